@@ -1,0 +1,629 @@
+"""The walking-log folder of ../shared/design/log-format.md (version 1): read, validate, write.
+
+One `WalkingLog` holds a folder's metadata and its streams as typed arrays;
+`read_log` validates everything the format promises and raises a one-line
+`LogFormatError` naming the file, the row (1-based data row and the file's
+line number) and the column; `write_log` writes the same folder back.
+Quaternions within QUAT_NORM_TOL of unit norm are normalised on read; any
+further off is an error. Unknown files and unknown extra columns are ignored.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import re
+import shutil
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from .errors import LogFormatError
+
+FORMAT_NAME = "drs-walking-log"
+FORMAT_VERSION = 1
+QUAT_NORM_TOL = 1e-3
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+NOISE_KEYS = ("gyro", "accel", "gyro_bias", "accel_bias", "encoder", "foot_velocity", "surface_orientation")
+XYZ = ("x", "y", "z")
+WXYZ = ("w", "x", "y", "z")
+
+
+# --------------------------------------------------------------------------- metadata
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """metadata.json: robot. `urdf` is absolute after reading (relative to the log in the file)."""
+
+    urdf: Path
+    imu_frame: str
+    feet: dict[str, str]  # foot name -> URDF sole frame
+
+
+@dataclass(frozen=True)
+class Metadata:
+    """metadata.json, typed; keys the format does not name are kept in `extra`."""
+
+    foot_names: tuple[str, ...]
+    robot: RobotSpec | None = None
+    gravity: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_GRAVITY))
+    noise: dict[str, float] = field(default_factory=dict)
+    camera: dict | None = None
+    markers: dict | None = None
+    extra: dict = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------- streams
+
+def _foot_cols(feet, suffixes):
+    return [f"{f}_{s}" for f in feet for s in suffixes]
+
+
+@dataclass(frozen=True)
+class ImuStream:
+    """imu.csv: gyro (rad/s) and specific force (m/s^2), both in the base (IMU) frame."""
+
+    FILE: ClassVar[str] = "imu.csv"
+    t: np.ndarray
+    gyro_base: np.ndarray   # (N, 3)
+    accel_base: np.ndarray  # (N, 3)
+
+    @staticmethod
+    def columns(meta):
+        return ["gx", "gy", "gz", "ax", "ay", "az"]
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a[:, :3], a[:, 3:6])
+
+    def to_array(self, meta):
+        return np.hstack([self.gyro_base, self.accel_base])
+
+
+@dataclass(frozen=True)
+class JointStream:
+    """joints.csv: one column per URDF joint (rad or m), in `names` order."""
+
+    FILE: ClassVar[str] = "joints.csv"
+    t: np.ndarray
+    names: tuple[str, ...]
+    q: np.ndarray  # (N, nq)
+
+    @staticmethod
+    def columns(meta):
+        return list(meta["joint_names"])
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, tuple(meta["joint_names"]), a)
+
+    def to_array(self, meta):
+        return self.q
+
+
+@dataclass(frozen=True)
+class FeetStream:
+    """feet.csv: sole positions (m) and optional orientations in the base frame, per foot."""
+
+    FILE: ClassVar[str] = "feet.csv"
+    t: np.ndarray
+    p_base_sole: np.ndarray                    # (N, F, 3)
+    quat_base_sole_wxyz: np.ndarray | None     # (N, F, 4) or None
+
+    @staticmethod
+    def columns(meta):
+        cols = _foot_cols(meta["feet"], ["px", "py", "pz"])
+        if meta.get("feet_quat", True):
+            cols += _foot_cols(meta["feet"], ["qw", "qx", "qy", "qz"])
+        return cols
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        F = len(meta["feet"])
+        p = a[:, :3 * F].reshape(len(t), F, 3)
+        q = a[:, 3 * F:].reshape(len(t), F, 4) if meta.get("feet_quat", True) else None
+        return cls(t, p, q)
+
+    def to_array(self, meta):
+        parts = [self.p_base_sole.reshape(len(self.t), -1)]
+        if self.quat_base_sole_wxyz is not None:
+            parts.append(self.quat_base_sole_wxyz.reshape(len(self.t), -1))
+        return np.hstack(parts)
+
+
+@dataclass(frozen=True)
+class ContactStream:
+    """contacts.csv: 1 where the foot is in contact."""
+
+    FILE: ClassVar[str] = "contacts.csv"
+    t: np.ndarray
+    in_contact: np.ndarray  # (N, F) bool, feet in metadata order
+
+    @staticmethod
+    def columns(meta):
+        return list(meta["feet"])
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        bad = np.argwhere((a != 0) & (a != 1))
+        if len(bad):
+            r, c = bad[0]
+            raise LogFormatError(f"{src}: row {r + 1} (line {r + 2}), column '{meta['feet'][c]}': "
+                                 f"contact flag must be 0 or 1, got {a[r, c]:g}")
+        return cls(t, a.astype(bool))
+
+    def to_array(self, meta):
+        return self.in_contact.astype(int)
+
+
+@dataclass(frozen=True)
+class SurfaceStream:
+    """surface.csv: surface frame pose in world, origin velocity and angular velocity (world frame)."""
+
+    FILE: ClassVar[str] = "surface.csv"
+    t: np.ndarray
+    p_world_surface: np.ndarray        # (N, 3)
+    quat_world_surface_wxyz: np.ndarray  # (N, 4)
+    v_world_surface: np.ndarray        # (N, 3)
+    w_world_surface: np.ndarray        # (N, 3)
+
+    @staticmethod
+    def columns(meta):
+        return ["px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz"]
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a[:, 0:3], a[:, 3:7], a[:, 7:10], a[:, 10:13])
+
+    def to_array(self, meta):
+        return np.hstack([self.p_world_surface, self.quat_world_surface_wxyz,
+                          self.v_world_surface, self.w_world_surface])
+
+
+@dataclass(frozen=True)
+class FootVelocityStream:
+    """foot_velocity.csv: world velocity (m/s) of the surface point under each sole's contact point."""
+
+    FILE: ClassVar[str] = "foot_velocity.csv"
+    t: np.ndarray
+    v_world: np.ndarray  # (N, F, 3)
+
+    @staticmethod
+    def columns(meta):
+        return _foot_cols(meta["feet"], ["vx", "vy", "vz"])
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a.reshape(len(t), len(meta["feet"]), 3))
+
+    def to_array(self, meta):
+        return self.v_world.reshape(len(self.t), -1)
+
+
+@dataclass(frozen=True)
+class ArucoStream:
+    """aruco.csv: detected marker corners (px, OpenCV order), one row per marker per frame."""
+
+    FILE: ClassVar[str] = "aruco.csv"
+    t: np.ndarray
+    ids: np.ndarray         # (N,) int
+    corners_px: np.ndarray  # (N, 4, 2)
+
+    @staticmethod
+    def columns(meta):
+        return ["id"] + [f"{a}{i}" for i in range(4) for a in ("u", "v")]
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        bad = np.flatnonzero(a[:, 0] != np.round(a[:, 0]))
+        if len(bad):
+            raise LogFormatError(f"{src}: row {bad[0] + 1} (line {bad[0] + 2}), column 'id': "
+                                 f"marker id must be an integer, got {a[bad[0], 0]:g}")
+        return cls(t, a[:, 0].astype(int), a[:, 1:9].reshape(len(t), 4, 2))
+
+    def to_array(self, meta):
+        return np.hstack([self.ids[:, None], self.corners_px.reshape(len(self.t), 8)])
+
+
+@dataclass(frozen=True)
+class GroundTruth:
+    """groundtruth.csv: true base pose in world and world velocity."""
+
+    FILE: ClassVar[str] = "groundtruth.csv"
+    t: np.ndarray
+    p_world_base: np.ndarray         # (N, 3)
+    quat_world_base_wxyz: np.ndarray  # (N, 4)
+    v_world_base: np.ndarray         # (N, 3)
+
+    @staticmethod
+    def columns(meta):
+        return ["px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz"]
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a[:, 0:3], a[:, 3:7], a[:, 7:10])
+
+    def to_array(self, meta):
+        return np.hstack([self.p_world_base, self.quat_world_base_wxyz, self.v_world_base])
+
+
+@dataclass(frozen=True)
+class GroundTruthFeet:
+    """groundtruth_feet.csv: true world sole positions per foot."""
+
+    FILE: ClassVar[str] = "groundtruth_feet.csv"
+    t: np.ndarray
+    p_world_sole: np.ndarray  # (N, F, 3)
+
+    @staticmethod
+    def columns(meta):
+        return _foot_cols(meta["feet"], ["px", "py", "pz"])
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a.reshape(len(t), len(meta["feet"]), 3))
+
+    def to_array(self, meta):
+        return self.p_world_sole.reshape(len(self.t), -1)
+
+
+@dataclass(frozen=True)
+class FramesStream:
+    """frames.csv: camera frame times and image files relative to the log folder."""
+
+    FILE: ClassVar[str] = "frames.csv"
+    t: np.ndarray
+    files: tuple[str, ...]
+
+
+# quaternion column groups to check and normalise, per numeric stream
+_QUAT_GROUPS = {
+    SurfaceStream: lambda meta: [["qw", "qx", "qy", "qz"]],
+    GroundTruth: lambda meta: [["qw", "qx", "qy", "qz"]],
+    FeetStream: lambda meta: ([[f"{f}_q{c}" for c in WXYZ] for f in meta["feet"]]
+                              if meta.get("feet_quat", True) else []),
+}
+# streams where several rows may share a time stamp (one row per marker per frame)
+_NON_DECREASING = {ArucoStream}
+# streams whose column names carry foot names: regex for 'FOOT_suffix' columns
+_FOOT_COLUMN_RE = {
+    FeetStream: re.compile(r"^(.+)_(px|py|pz|qw|qx|qy|qz)$"),
+    FootVelocityStream: re.compile(r"^(.+)_(vx|vy|vz)$"),
+    GroundTruthFeet: re.compile(r"^(.+)_(px|py|pz)$"),
+}
+
+
+@dataclass
+class WalkingLog:
+    """One walking-log folder: metadata plus streams (None where a file is absent)."""
+
+    metadata: Metadata
+    imu: ImuStream
+    contacts: ContactStream
+    surface: SurfaceStream
+    joints: JointStream | None = None
+    feet: FeetStream | None = None
+    foot_velocity: FootVelocityStream | None = None
+    frames: FramesStream | None = None
+    aruco: ArucoStream | None = None
+    groundtruth: GroundTruth | None = None
+    groundtruth_feet: GroundTruthFeet | None = None
+    folder: Path | None = None
+    _robot: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def foot_names(self) -> tuple[str, ...]:
+        return self.metadata.foot_names
+
+    def robot_model(self):
+        """The Pinocchio model of metadata.robot (loaded once)."""
+        if self._robot is None:
+            from .robot import RobotModel
+            spec = self.metadata.robot
+            if spec is None:
+                raise LogFormatError("metadata.json: this log has no 'robot' section (it uses feet.csv)")
+            self._robot = RobotModel(spec.urdf, spec.imu_frame, spec.feet)
+        return self._robot
+
+    def without_groundtruth(self) -> "WalkingLog":
+        """A copy with the ground-truth streams removed (what an estimator may see)."""
+        return replace(self, groundtruth=None, groundtruth_feet=None)
+
+
+# --------------------------------------------------------------------------- reading
+
+def _fail(src: str, msg: str, row: int | None = None, col: str | None = None):
+    where = "".join([f": row {row + 1} (line {row + 2})" if row is not None else "",
+                     f", column '{col}'" if col is not None and row is not None else
+                     (f": column '{col}'" if col is not None else "")])
+    raise LogFormatError(f"{src}{where}: {msg}")
+
+
+def _read_csv_text(path: Path):
+    """Header list and data rows (list of lists of str) of a CSV file."""
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        _fail(path.name, "not a text CSV file")
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows or not any(c.strip() for c in rows[0]):
+        _fail(path.name, "empty file (a header row is required)")
+    header = [c.strip() for c in rows[0]]
+    data = [r for r in rows[1:] if r and any(c.strip() for c in r)]
+    if len(data) != len([r for r in rows[1:] if r]):
+        blank = next(i for i, r in enumerate(rows[1:]) if r and not any(c.strip() for c in r))
+        _fail(path.name, "blank row", row=blank)
+    if len(set(header)) != len(header):
+        dup = next(c for c in header if header.count(c) > 1)
+        _fail(path.name, "duplicate column", col=dup)
+    return header, data
+
+
+def _read_numeric(path: Path, required: list[str], src: str):
+    """t (N,) and the required columns (N, C) as float64, fully validated."""
+    header, rows = _read_csv_text(path)
+    for c in ["t"] + required:
+        if c not in header:
+            _fail(src, "missing column", col=c)
+    if not rows:
+        _fail(src, "no data rows")
+    idx = [header.index(c) for c in ["t"] + required]
+    for r, row in enumerate(rows):
+        if len(row) != len(header):
+            _fail(src, f"{len(row)} fields, the header has {len(header)}", row=r)
+    try:
+        out = np.array([[row[k] for k in idx] for row in rows], dtype=float)
+    except ValueError:  # find the first bad cell for the message
+        for r, row in enumerate(rows):
+            for k in idx:
+                try:
+                    float(row[k])
+                except ValueError:
+                    _fail(src, f"not a number: '{row[k].strip()}'", row=r, col=header[k])
+        raise
+    bad = np.argwhere(~np.isfinite(out))
+    if len(bad):
+        r, j = bad[0]
+        _fail(src, f"not a finite number ({out[r, j]})", row=r, col=(["t"] + required)[j])
+    return header, out[:, 0], out[:, 1:]
+
+
+def _check_time(t: np.ndarray, src: str, strict: bool):
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0 if strict else dt < 0)
+    if len(bad):
+        r = bad[0] + 1
+        rel = "strictly increasing" if strict else "non-decreasing"
+        _fail(src, f"time must be {rel} (t = {float(t[r])!r} after {float(t[r - 1])!r})", row=r, col="t")
+
+
+def _check_quaternions(a: np.ndarray, cols: list[str], groups: list[list[str]], src: str):
+    for g in groups:
+        j = [cols.index(c) for c in g]
+        n = np.linalg.norm(a[:, j], axis=1)
+        bad = np.flatnonzero(np.abs(n - 1) > QUAT_NORM_TOL)
+        if len(bad):
+            _fail(src, f"quaternion norm {n[bad[0]]:.6f} is not 1 (tolerance {QUAT_NORM_TOL:g})",
+                  row=bad[0], col=",".join(g))
+        fix = np.abs(n - 1) > 1e-12   # unit to rounding: left bit-exact, so round trips are exact
+        a[np.ix_(fix, j)] /= n[fix, None]
+
+
+def _check_foot_columns(header: list[str], cls, meta: dict, src: str):
+    rx = _FOOT_COLUMN_RE.get(cls)
+    if rx is None:
+        return
+    for c in header:
+        m = rx.match(c)
+        if m and m.group(1) not in meta["feet"]:
+            _fail(src, f"unknown foot name '{m.group(1)}' (feet: {', '.join(meta['feet'])})", col=c)
+
+
+def _read_stream(folder: Path, cls, meta: dict):
+    path = folder / cls.FILE
+    header, t, a = _read_numeric(path, cls.columns(meta), cls.FILE)
+    _check_foot_columns(header, cls, meta, cls.FILE)
+    _check_time(t, cls.FILE, strict=cls not in _NON_DECREASING)
+    if cls in _QUAT_GROUPS:
+        _check_quaternions(a, cls.columns(meta), _QUAT_GROUPS[cls](meta), cls.FILE)
+    return cls.from_array(t, a, meta, cls.FILE)
+
+
+def _read_frames(folder: Path) -> FramesStream:
+    src = FramesStream.FILE
+    header, rows = _read_csv_text(folder / src)
+    for c in ("t", "file"):
+        if c not in header:
+            _fail(src, "missing column", col=c)
+    it, jf = header.index("t"), header.index("file")
+    t = np.empty(len(rows))
+    files = []
+    for r, row in enumerate(rows):
+        if len(row) != len(header):
+            _fail(src, f"{len(row)} fields, the header has {len(header)}", row=r)
+        try:
+            t[r] = float(row[it])
+        except ValueError:
+            _fail(src, f"not a number: '{row[it]}'", row=r, col="t")
+        if not np.isfinite(t[r]):
+            _fail(src, f"not a finite number ({t[r]})", row=r, col="t")
+        if not row[jf].strip():
+            _fail(src, "empty file name", row=r, col="file")
+        files.append(row[jf].strip())
+    if not rows:
+        _fail(src, "no data rows")
+    _check_time(t, src, strict=True)
+    return FramesStream(t, tuple(files))
+
+
+def _get(d: dict, key: str, kind, src="metadata.json", where=""):
+    if key not in d:
+        _fail(src, f"missing key '{where}{key}'")
+    if not isinstance(d[key], kind):
+        _fail(src, f"key '{where}{key}' must be {getattr(kind, '__name__', kind)}")
+    return d[key]
+
+
+def _read_metadata(folder: Path) -> Metadata:
+    path = folder / "metadata.json"
+    if not folder.is_dir():
+        raise LogFormatError(f"{folder}: log folder not found")
+    if not path.is_file():
+        _fail(str(path), "required file missing")
+    try:
+        raw = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise LogFormatError(f"metadata.json: line {exc.lineno}, column {exc.colno}: invalid JSON ({exc.msg})") from None
+    if not isinstance(raw, dict):
+        _fail("metadata.json", "must be a JSON object")
+    if raw.get("format") != FORMAT_NAME:
+        _fail("metadata.json", f"key 'format' must be '{FORMAT_NAME}', got {raw.get('format')!r}")
+    if raw.get("version") != FORMAT_VERSION:
+        _fail("metadata.json", f"unsupported version {raw.get('version')!r} (this reader reads {FORMAT_VERSION})")
+    robot = None
+    if "robot" in raw:
+        r = _get(raw, "robot", dict)
+        feet = _get(r, "feet", dict, where="robot.")
+        if not feet or not all(isinstance(v, str) for v in feet.values()):
+            _fail("metadata.json", "key 'robot.feet' must map foot names to URDF frame names")
+        robot = RobotSpec(urdf=(folder / _get(r, "urdf", str, where="robot.")).resolve(),
+                          imu_frame=_get(r, "imu_frame", str, where="robot."), feet=dict(feet))
+    gravity = raw.get("gravity", list(DEFAULT_GRAVITY))
+    if not (isinstance(gravity, list) and len(gravity) == 3 and all(isinstance(g, (int, float)) for g in gravity)):
+        _fail("metadata.json", "key 'gravity' must be a list of 3 numbers")
+    noise = raw.get("noise", {})
+    if not isinstance(noise, dict):
+        _fail("metadata.json", "key 'noise' must be an object")
+    for k, v in noise.items():
+        if k not in NOISE_KEYS:
+            _fail("metadata.json", f"unknown key 'noise.{k}' (known: {', '.join(NOISE_KEYS)})")
+        if not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            _fail("metadata.json", f"key 'noise.{k}' must be a non-negative number, got {v!r}")
+    feet_names = tuple(robot.feet) if robot else ()
+    known = {"format", "version", "robot", "gravity", "noise", "camera", "markers"}
+    return Metadata(foot_names=feet_names, robot=robot, gravity=np.array(gravity, dtype=float),
+                    noise={k: float(v) for k, v in noise.items()}, camera=raw.get("camera"),
+                    markers=raw.get("markers"), extra={k: v for k, v in raw.items() if k not in known})
+
+
+def read_log(folder: str | Path) -> WalkingLog:
+    """Read and validate a walking-log folder; raises LogFormatError on any violation."""
+    folder = Path(folder)
+    meta = _read_metadata(folder)
+    for name in ("imu.csv", "contacts.csv", "surface.csv"):
+        if not (folder / name).is_file():
+            _fail(name, "required file missing")
+    has_joints, has_feet = (folder / "joints.csv").is_file(), (folder / "feet.csv").is_file()
+    if not (has_joints or has_feet):
+        _fail("joints.csv", "one of joints.csv or feet.csv is required")
+    if has_joints and meta.robot is None:
+        _fail("metadata.json", "joints.csv needs a 'robot' section (URDF, IMU frame, feet)")
+
+    if meta.robot is None:
+        # No robot section: the feet are the columns of contacts.csv.
+        header, _ = _read_csv_text(folder / "contacts.csv")
+        names = tuple(c for c in header if c != "t")
+        if not names:
+            _fail("contacts.csv", "no foot columns")
+        meta = replace(meta, foot_names=names)
+    ctx: dict = {"feet": list(meta.foot_names)}
+    log_robot = None
+    if meta.robot is not None:
+        from .robot import RobotModel
+        log_robot = RobotModel(meta.robot.urdf, meta.robot.imu_frame, meta.robot.feet)
+        ctx["joint_names"] = log_robot.joint_names
+    if has_feet:
+        header, _ = _read_csv_text(folder / "feet.csv")
+        ctx["feet_quat"] = any(c.endswith("_qw") for c in header)
+
+    contacts_header, _ = _read_csv_text(folder / "contacts.csv")
+    for c in contacts_header:
+        if c != "t" and c not in meta.foot_names:
+            _fail("contacts.csv", f"unknown foot name '{c}' (feet: {', '.join(meta.foot_names)})", col=c)
+
+    def opt(cls):
+        return _read_stream(folder, cls, ctx) if (folder / cls.FILE).is_file() else None
+
+    log = WalkingLog(
+        metadata=meta,
+        imu=_read_stream(folder, ImuStream, ctx),
+        contacts=_read_stream(folder, ContactStream, ctx),
+        surface=_read_stream(folder, SurfaceStream, ctx),
+        joints=opt(JointStream) if has_joints else None,
+        feet=opt(FeetStream) if has_feet else None,
+        foot_velocity=opt(FootVelocityStream),
+        frames=_read_frames(folder) if (folder / FramesStream.FILE).is_file() else None,
+        aruco=opt(ArucoStream),
+        groundtruth=opt(GroundTruth),
+        groundtruth_feet=opt(GroundTruthFeet),
+        folder=folder,
+    )
+    log._robot = log_robot
+    return log
+
+
+# --------------------------------------------------------------------------- writing
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def write_table(path: Path, header: list[str], t: np.ndarray, data: np.ndarray, int_cols: int = 0) -> None:
+    """Write `t` and `data` (N, C) under `header` (without 't'); the first int_cols columns as integers.
+
+    Floats are written with repr() so that reading back is exact."""
+    t = np.asarray(t, dtype=float)
+    data = np.asarray(data, dtype=float).reshape(len(t), -1)
+    lines = [",".join(["t", *header])]
+    for ti, row in zip(t.tolist(), data.tolist()):
+        cells = [repr(ti)] + [str(int(v)) if j < int_cols else repr(v) for j, v in enumerate(row)]
+        lines.append(",".join(cells))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _metadata_json(meta: Metadata, urdf_name: str | None) -> dict:
+    out: dict = {"format": FORMAT_NAME, "version": FORMAT_VERSION}
+    if meta.robot is not None:
+        out["robot"] = {"urdf": urdf_name, "imu_frame": meta.robot.imu_frame, "feet": dict(meta.robot.feet)}
+    out["gravity"] = [float(g) for g in meta.gravity]
+    if meta.noise:
+        out["noise"] = dict(meta.noise)
+    if meta.camera is not None:
+        out["camera"] = meta.camera
+    if meta.markers is not None:
+        out["markers"] = meta.markers
+    out.update(meta.extra)
+    return out
+
+
+def write_log(log: WalkingLog, folder: str | Path) -> Path:
+    """Write `log` as a log-format.md folder; the URDF is copied beside metadata.json."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    meta = log.metadata
+    urdf_name = None
+    if meta.robot is not None:
+        urdf_name = meta.robot.urdf.name
+        target = folder / urdf_name
+        if not target.exists() or not target.samefile(meta.robot.urdf):
+            shutil.copyfile(meta.robot.urdf, target)
+    (folder / "metadata.json").write_text(json.dumps(_metadata_json(meta, urdf_name), indent=2) + "\n")
+    ctx: dict = {"feet": list(meta.foot_names)}
+    if log.joints is not None:
+        ctx["joint_names"] = list(log.joints.names)
+    if log.feet is not None:
+        ctx["feet_quat"] = log.feet.quat_base_sole_wxyz is not None
+    for s in (log.imu, log.contacts, log.surface, log.joints, log.feet, log.foot_velocity,
+              log.aruco, log.groundtruth, log.groundtruth_feet):
+        if s is not None:
+            int_cols = {ContactStream: len(meta.foot_names), ArucoStream: 1}.get(type(s), 0)
+            write_table(folder / s.FILE, s.columns(ctx), s.t, s.to_array(ctx), int_cols=int_cols)
+    if log.frames is not None:
+        with open(folder / FramesStream.FILE, "w", newline="") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow(["t", "file"])
+            for t, f in zip(log.frames.t.tolist(), log.frames.files):
+                w.writerow([repr(t), f])
+    return folder

@@ -1,0 +1,2 @@
+"""The DRS walking simulator: surface motions, gait, sensors, simulate()."""
+from .simulate import SimConfig, simulate, write_simulation  # noqa: F401

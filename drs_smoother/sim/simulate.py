@@ -1,0 +1,184 @@
+"""simulate(): a kinematically exact walking log on a moving rigid surface.
+
+Truth is analytic at every stream's own time stamps: surface pose and twist
+(sim/surface.py), base motion relative to the surface (sim/gait.py), their
+composition in world (sim/motion.py). The IMU reads the body angular rate
+R_wb^T w_wb and the specific force R_wb^T (a_wb - g) from the analytic
+derivatives; joint angles come from inverse kinematics on the URDF, so
+forward kinematics reproduces the sole poses; sensors add noise
+(sim/sensors.py).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import DrsError
+from ..lie import rotation_to_quat_wxyz, so3_exp
+from ..logs import (ContactStream, FootVelocityStream, GroundTruth, GroundTruthFeet, ImuStream, JointStream,
+                    Metadata, RobotSpec, SurfaceStream, WalkingLog, write_table)
+from ..robot import RobotModel
+from .gait import FEET, Gait
+from .motion import MotionState, compose, point_velocity
+from .sensors import SensorConfig, bias_random_walk, sample_times, white
+from .surface import Surface, make_surface
+
+DATA_DIR = Path(__file__).resolve().parents[2] / "data"
+DEFAULT_URDF = DATA_DIR / "digit_like.urdf"
+DEFAULT_FEET = {"left": "left_sole", "right": "right_sole"}
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything that defines a simulated log (with the seed, it is reproducible)."""
+
+    scenario: str = "rocking-treadmill"
+    duration_s: float = 30.0
+    seed: int = 0
+    belt_speed_m_s: float | None = None     # treadmill only; None = the scenario's default
+    gait: Gait = field(default_factory=Gait)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    urdf: Path = DEFAULT_URDF
+    imu_frame: str = "imu"
+    feet: dict = field(default_factory=lambda: dict(DEFAULT_FEET))
+    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+
+
+@dataclass
+class Truth:
+    """Analytic truth at given times: surface and base motion in world, soles in surface coordinates."""
+
+    surface: MotionState
+    base: MotionState
+    soles_surface: np.ndarray   # (N, 2, 3)
+    in_contact: np.ndarray      # (N, 2)
+
+
+def evaluate_truth(surface: Surface, gait: Gait, t: np.ndarray) -> Truth:
+    """Surface and base (IMU) motion in world and sole positions at times t."""
+    s = surface.motion.state(t)
+    base = compose(s, gait.base_motion(surface.belt_velocity_surface).state(t))
+    return Truth(s, base, gait.sole_positions(t, surface.belt_velocity_surface), gait.in_contact(t))
+
+
+def world_soles(truth: Truth) -> np.ndarray:
+    """(N, 2, 3) world sole positions."""
+    return truth.surface.p[:, None, :] + np.einsum("nij,nfj->nfi", truth.surface.R, truth.soles_surface)
+
+
+def contact_point_velocity(surface: Surface, truth: Truth) -> np.ndarray:
+    """(N, 2, 3) world velocity of the surface material point under each sole (projected onto z_s = 0)."""
+    r = truth.soles_surface.copy()
+    r[..., 2] = 0.0
+    u = np.broadcast_to(surface.belt_velocity_surface, r.shape[:1] + (3,))
+    return np.stack([point_velocity(truth.surface, r[:, f], u) for f in range(r.shape[1])], axis=1)
+
+
+def _initial_guess(robot: RobotModel) -> np.ndarray:
+    """Knees bent forward, by joint name where the names say so (zeros otherwise)."""
+    q = np.zeros(robot.nq)
+    for i, n in enumerate(robot.joint_names):
+        if "knee" in n:
+            q[i] = 0.8
+        elif "hip_pitch" in n or "ankle_pitch" in n:
+            q[i] = -0.4
+    return q
+
+
+def solve_joint_angles(robot: RobotModel, truth: Truth, progress: Callable[[float], None] | None = None) -> np.ndarray:
+    """(N, nq) joint angles putting the soles at their true IMU-frame poses (IK warm-started along time)."""
+    R_wb, p_wb = truth.base.R, truth.base.p
+    p_soles = world_soles(truth)
+    R_bw = np.swapaxes(R_wb, -1, -2)
+    p_imu_sole = np.einsum("nij,nfj->nfi", R_bw, p_soles - p_wb[:, None, :])
+    R_imu_sole = R_bw @ truth.surface.R   # soles parallel to the surface
+    Q = np.empty((len(p_wb), robot.nq))
+    q_prev2 = q_prev = _initial_guess(robot)
+    step = max(1, len(Q) // 50)
+    for n in range(len(Q)):
+        guess = 2 * q_prev - q_prev2 if n >= 2 else q_prev
+        Q[n] = robot.inverse_kinematics(p_imu_sole[n], np.stack([R_imu_sole[n]] * 2), guess)
+        q_prev2, q_prev = q_prev, Q[n]
+        if progress and n % step == 0:
+            progress(n / len(Q))
+    return Q
+
+
+def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = None) -> tuple[WalkingLog, dict]:
+    """Simulate a walking log; returns the log and extra truth tables (biases) for writing beside it."""
+    if config.duration_s <= 0:
+        raise DrsError(f"--duration: must be positive, got {config.duration_s}")
+    rng = np.random.default_rng(config.seed)
+    surface = make_surface(config.scenario, config.belt_speed_m_s)
+    gait = config.gait
+    sc = config.sensors
+    robot = RobotModel(config.urdf, config.imu_frame, config.feet)
+    g = np.asarray(config.gravity, dtype=float)
+    T = config.duration_s
+    o_imu, o_joint, o_contact, o_fv, o_surf = sc.offsets_s
+
+    # IMU: analytic body rate and specific force, plus noise and bias.
+    t_imu = sample_times(T, sc.imu_hz, o_imu, 0.0, rng)
+    tr = evaluate_truth(surface, gait, t_imu)
+    R_bw = np.swapaxes(tr.base.R, -1, -2)
+    gyro_true = np.einsum("nij,nj->ni", R_bw, tr.base.w)
+    accel_true = np.einsum("nij,nj->ni", R_bw, tr.base.a - g)
+    bg = bias_random_walk(rng, t_imu, sc.gyro_bias, sc.initial_gyro_bias)
+    ba = bias_random_walk(rng, t_imu, sc.accel_bias, sc.initial_accel_bias)
+    imu = ImuStream(t_imu, gyro_true + bg + white(rng, (len(t_imu), 3), sc.gyro * np.sqrt(sc.imu_hz)),
+                    accel_true + ba + white(rng, (len(t_imu), 3), sc.accel * np.sqrt(sc.imu_hz)))
+
+    # Joints by inverse kinematics at the encoder clock.
+    t_joint = sample_times(T, sc.joints_hz, o_joint, sc.jitter_s, rng)
+    tr_j = evaluate_truth(surface, gait, t_joint)
+    Q = solve_joint_angles(robot, tr_j, (lambda f: progress("inverse kinematics", f)) if progress else None)
+    joints = JointStream(t_joint, tuple(robot.joint_names), Q + white(rng, Q.shape, sc.encoder))
+
+    # Contact flags, optionally detected late.
+    t_contact = sample_times(T, sc.contacts_hz, o_contact, sc.jitter_s, rng)
+    flags = gait.in_contact(np.maximum(t_contact - sc.contact_delay_s, 0.0))
+    contacts = ContactStream(t_contact, flags)
+
+    # Surface pose and twist from its motion-monitoring system.
+    t_surf = sample_times(T, sc.surface_hz, o_surf, sc.jitter_s, rng)
+    ss = surface.motion.state(t_surf)
+    R_noisy = so3_exp(white(rng, (len(t_surf), 3), sc.surface_orientation)) @ ss.R
+    surf = SurfaceStream(t_surf, ss.p, rotation_to_quat_wxyz(R_noisy), ss.v, ss.w)
+
+    # Contact-point velocity (the filter's v~d) at the camera clock.
+    t_fv = sample_times(T, sc.foot_velocity_hz, o_fv, sc.jitter_s, rng)
+    v_fv = contact_point_velocity(surface, evaluate_truth(surface, gait, t_fv))
+    foot_velocity = FootVelocityStream(t_fv, v_fv + white(rng, v_fv.shape, sc.foot_velocity))
+
+    # Ground truth (motion capture) at its own clock.
+    t_gt = t_imu if sc.groundtruth_hz == sc.imu_hz else sample_times(T, sc.groundtruth_hz, 0.0, 0.0, rng)
+    tr_gt = tr if t_gt is t_imu else evaluate_truth(surface, gait, t_gt)
+    gt = GroundTruth(t_gt, tr_gt.base.p, rotation_to_quat_wxyz(tr_gt.base.R), tr_gt.base.v)
+    gt_feet = GroundTruthFeet(t_gt, world_soles(tr_gt))
+
+    meta = Metadata(
+        foot_names=FEET,
+        robot=RobotSpec(Path(config.urdf).resolve(), config.imu_frame, dict(config.feet)),
+        gravity=g, noise=sc.noise_metadata(),
+        extra={"simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
+                              "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
+                              "gait": asdict(gait), "sensors": asdict(sc)}})
+    log = WalkingLog(metadata=meta, imu=imu, contacts=contacts, surface=surf, joints=joints,
+                     foot_velocity=foot_velocity, groundtruth=gt, groundtruth_feet=gt_feet)
+    extra = {}
+    if sc.gyro_bias > 0 or sc.accel_bias > 0 or sc.initial_gyro_bias > 0 or sc.initial_accel_bias > 0:
+        extra["groundtruth_bias.csv"] = (["bgx", "bgy", "bgz", "bax", "bay", "baz"], t_imu, np.hstack([bg, ba]))
+    log._robot = robot
+    return log, extra
+
+
+def write_simulation(log: WalkingLog, extra: dict, folder: str | Path) -> Path:
+    """Write a simulated log and its extra truth tables."""
+    from ..logs import write_log
+    folder = write_log(log, folder)
+    for name, (header, t, data) in extra.items():
+        write_table(Path(folder) / name, header, t, data)
+    return Path(folder)

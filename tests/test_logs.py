@@ -1,0 +1,191 @@
+"""Walking-log reader and writer: exact round trips and one-line errors naming file, row and column."""
+import json
+import shutil
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from drs_smoother.errors import DrsError, LogFormatError
+from drs_smoother.logs import FeetStream, Metadata, read_log, write_log
+from drs_smoother.sim import SimConfig, simulate, write_simulation
+
+
+@pytest.fixture(scope="module")
+def sim_log():
+    log, extra = simulate(SimConfig(duration_s=2.0, seed=4))
+    return log, extra
+
+
+@pytest.fixture()
+def log_dir(sim_log, tmp_path):
+    log, extra = sim_log
+    return write_simulation(log, extra, tmp_path / "log")
+
+
+def _assert_same(a, b):
+    for name in ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "groundtruth", "groundtruth_feet"):
+        sa, sb = getattr(a, name), getattr(b, name)
+        assert (sa is None) == (sb is None), name
+        if sa is None:
+            continue
+        for fa, fb in zip(vars(sa).values(), vars(sb).values()):
+            if isinstance(fa, np.ndarray):
+                np.testing.assert_array_equal(fa, fb, err_msg=name)
+            else:
+                assert fa == fb, name
+
+
+def test_round_trip_is_exact(sim_log, log_dir, tmp_path):
+    log, _ = sim_log
+    back = read_log(log_dir)
+    _assert_same(log, back)
+    assert back.metadata.noise == log.metadata.noise
+    assert back.metadata.extra == json.loads(json.dumps(log.metadata.extra))
+    # write the read log elsewhere and read again: identical
+    again = read_log(write_log(back, tmp_path / "again"))
+    _assert_same(back, again)
+    assert (tmp_path / "again" / "digit_like.urdf").is_file()
+
+
+def test_feet_csv_log_without_robot(sim_log, tmp_path):
+    log, _ = sim_log
+    robot = log.robot_model()
+    p, R = robot.sole_poses_batch(log.joints.q)
+    from drs_smoother.lie import rotation_to_quat_wxyz
+    feet = FeetStream(log.joints.t, p, rotation_to_quat_wxyz(R))
+    no_robot = replace(log, joints=None, feet=feet, metadata=replace(log.metadata, robot=None), _robot=None)
+    back = read_log(write_log(no_robot, tmp_path / "feet"))
+    assert back.foot_names == ("left", "right") and back.joints is None
+    np.testing.assert_array_equal(back.feet.p_base_sole, p)
+    # position-only feet.csv is valid too
+    no_quat = replace(no_robot, feet=FeetStream(feet.t, p, None))
+    back2 = read_log(write_log(no_quat, tmp_path / "feet2"))
+    assert back2.feet.quat_base_sole_wxyz is None
+
+
+def _edit_cell(path, row, col, value):
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[row + 1].split(",")
+    cells[header.index(col)] = value
+    lines[row + 1] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+
+
+@pytest.mark.parametrize("file,row,col,value,message", [
+    ("imu.csv", 4, "gx", "nan", r"imu\.csv: row 5 \(line 6\), column 'gx': not a finite number"),
+    ("imu.csv", 7, "az", "inf", r"imu\.csv: row 8 \(line 9\), column 'az': not a finite number"),
+    ("imu.csv", 2, "ay", "abc", r"imu\.csv: row 3 \(line 4\), column 'ay': not a number: 'abc'"),
+    ("imu.csv", 3, "t", "0.0", r"imu\.csv: row 4 \(line 5\), column 't': time must be strictly increasing"),
+    ("surface.csv", 6, "qw", "0.5", r"surface\.csv: row 7 \(line 8\), column 'qw,qx,qy,qz': quaternion norm"),
+    ("groundtruth.csv", 1, "qx", "0.3", r"groundtruth\.csv: row 2 \(line 3\), column 'qw,qx,qy,qz': quaternion norm"),
+    ("contacts.csv", 9, "left", "2", r"contacts\.csv: row 10 \(line 11\), column 'left': contact flag must be 0 or 1"),
+    ("joints.csv", 0, "left_knee", "", r"joints\.csv: row 1 \(line 2\), column 'left_knee': not a number"),
+])
+def test_bad_cells_are_named(log_dir, file, row, col, value, message):
+    _edit_cell(log_dir / file, row, col, value)
+    with pytest.raises(LogFormatError, match=message):
+        read_log(log_dir)
+
+
+def _rename_column(path, old, new):
+    lines = path.read_text().splitlines()
+    lines[0] = ",".join(new if c == old else c for c in lines[0].split(","))
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_missing_file_and_column(log_dir):
+    (log_dir / "surface.csv").unlink()
+    with pytest.raises(LogFormatError, match=r"^surface\.csv: required file missing$"):
+        read_log(log_dir)
+
+
+def test_missing_column(log_dir):
+    _rename_column(log_dir / "imu.csv", "gy", "gyro_y")
+    with pytest.raises(LogFormatError, match=r"^imu\.csv: column 'gy': missing column$"):
+        read_log(log_dir)
+
+
+def test_missing_joint_column(log_dir):
+    _rename_column(log_dir / "joints.csv", "right_ankle_roll", "rar")
+    with pytest.raises(LogFormatError, match=r"joints\.csv: column 'right_ankle_roll': missing column"):
+        read_log(log_dir)
+
+
+def test_unknown_foot_names(log_dir):
+    _rename_column(log_dir / "contacts.csv", "right", "rigth")
+    with pytest.raises(LogFormatError, match=r"contacts\.csv: column 'rigth': unknown foot name 'rigth'"):
+        read_log(log_dir)
+
+
+def test_unknown_foot_in_foot_velocity(log_dir):
+    _rename_column(log_dir / "foot_velocity.csv", "left_vx", "middle_vx")
+    with pytest.raises(LogFormatError, match=r"foot_velocity\.csv: column 'left_vx': missing column"):
+        read_log(log_dir)
+    _rename_column(log_dir / "foot_velocity.csv", "middle_vx", "left_vx")
+    text = (log_dir / "foot_velocity.csv").read_text().splitlines()
+    text = [text[0] + ",tail_vx"] + [line + ",0" for line in text[1:]]
+    (log_dir / "foot_velocity.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(LogFormatError, match=r"foot_velocity\.csv: column 'tail_vx': unknown foot name 'tail'"):
+        read_log(log_dir)
+
+
+def test_unknown_extra_columns_and_files_are_ignored(log_dir):
+    text = (log_dir / "imu.csv").read_text().splitlines()
+    text = [text[0] + ",temperature"] + [line + ",25.0" for line in text[1:]]
+    (log_dir / "imu.csv").write_text("\n".join(text) + "\n")
+    (log_dir / "notes.txt").write_text("hello")
+    assert read_log(log_dir).imu.gyro_base.shape[1] == 3
+
+
+def test_urdf_frame_not_found(log_dir):
+    meta = json.loads((log_dir / "metadata.json").read_text())
+    meta["robot"]["feet"]["left"] = "left_toe"
+    (log_dir / "metadata.json").write_text(json.dumps(meta))
+    with pytest.raises(DrsError, match=r"digit_like\.urdf: frame 'left_toe' not found"):
+        read_log(log_dir)
+
+
+def test_metadata_errors(log_dir):
+    meta = json.loads((log_dir / "metadata.json").read_text())
+    (log_dir / "metadata.json").write_text(json.dumps({**meta, "version": 2}))
+    with pytest.raises(LogFormatError, match="unsupported version 2"):
+        read_log(log_dir)
+    (log_dir / "metadata.json").write_text(json.dumps({**meta, "noise": {"gyro": -1}}))
+    with pytest.raises(LogFormatError, match=r"key 'noise.gyro' must be a non-negative number"):
+        read_log(log_dir)
+    (log_dir / "metadata.json").write_text("{ not json")
+    with pytest.raises(LogFormatError, match=r"metadata\.json: line 1, column 3: invalid JSON"):
+        read_log(log_dir)
+
+
+def test_ragged_and_empty_files(log_dir):
+    lines = (log_dir / "imu.csv").read_text().splitlines()
+    lines[3] = ",".join(lines[3].split(",")[:-1])
+    (log_dir / "imu.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(LogFormatError, match=r"imu\.csv: row 3 \(line 4\): 6 fields, the header has 7"):
+        read_log(log_dir)
+    (log_dir / "imu.csv").write_text("t,gx,gy,gz,ax,ay,az\n")
+    with pytest.raises(LogFormatError, match=r"imu\.csv: no data rows"):
+        read_log(log_dir)
+    (log_dir / "imu.csv").write_text("")
+    with pytest.raises(LogFormatError, match=r"imu\.csv: empty file"):
+        read_log(log_dir)
+
+
+def test_nothing_is_reordered(log_dir):
+    """Swapped rows are an error, never silently sorted."""
+    lines = (log_dir / "contacts.csv").read_text().splitlines()
+    lines[5], lines[6] = lines[6], lines[5]
+    (log_dir / "contacts.csv").write_text("\n".join(lines) + "\n")
+    with pytest.raises(LogFormatError, match=r"contacts\.csv: row 6 \(line 7\), column 't': time must be strictly increasing \(t = 0\.008"):
+        read_log(log_dir)
+
+
+def test_missing_log_folder(tmp_path):
+    with pytest.raises(LogFormatError, match="log folder not found"):
+        read_log(tmp_path / "nothing")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(LogFormatError, match="metadata.json: required file missing"):
+        read_log(tmp_path / "empty")

@@ -1,0 +1,174 @@
+"""Tests that would catch a wrong simulator: IMU integration, FK, soles on the surface, contact velocity."""
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.interpolate import CubicSpline
+
+from drs_smoother.lie import quat_wxyz_to_rotation, so3_exp
+from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.sim.sensors import SensorConfig
+from drs_smoother.sim.simulate import evaluate_truth
+from drs_smoother.sim.surface import make_surface
+
+NOISE_FREE = SensorConfig(gyro=0, accel=0, encoder=0, foot_velocity=0, surface_orientation=0, jitter_s=0)
+
+
+@pytest.fixture(scope="module", params=["rocking-treadmill", "ship"])
+def clean_log(request):
+    log, _ = simulate(SimConfig(scenario=request.param, duration_s=30.0, seed=3, sensors=NOISE_FREE))
+    return log
+
+
+def _integrate_imu(log):
+    """RK4 strapdown integration of the noise-free IMU, cubic-spline interpolated between samples."""
+    t = log.imu.t
+    gyro, accel = CubicSpline(t, log.imu.gyro_base), CubicSpline(t, log.imu.accel_base)
+    g = log.metadata.gravity
+    gt = log.groundtruth
+    R = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
+    v, p = gt.v_world_base[0].copy(), gt.p_world_base[0].copy()
+    P = np.empty((len(t), 3))
+    P[0] = p
+
+    def f(tau, R, v):
+        return R @ accel(tau) + g
+
+    for k in range(len(t) - 1):
+        h = t[k + 1] - t[k]
+        # rotation: 4th-order Magnus-like RK on SO(3) using the gyro at the ends and middle
+        w0, wm, w1 = gyro(t[k]), gyro(t[k] + h / 2), gyro(t[k + 1])
+        Rm = R @ so3_exp((5 * w0 + 8 * wm - w1) * h / 24)   # R(t + h/2) to O(h^4)
+        R1 = R @ so3_exp((w0 + 4 * wm + w1) * h / 6 + np.cross(w0, w1) * h * h / 12)
+        a0, am, a1 = f(t[k], R, v), f(t[k] + h / 2, Rm, v), f(t[k + 1], R1, v)
+        p = p + h * v + h * h / 6 * (a0 + 2 * am)
+        v = v + h / 6 * (a0 + 4 * am + a1)
+        R = R1
+        P[k + 1] = p
+    return P, R
+
+
+def test_integrated_imu_reproduces_groundtruth(clean_log):
+    P, R_end = _integrate_imu(clean_log)
+    err = np.linalg.norm(P - clean_log.groundtruth.p_world_base, axis=1)
+    assert err.max() < 0.01, f"strapdown position error {err.max():.4f} m over 30 s"
+    R_true = quat_wxyz_to_rotation(clean_log.groundtruth.quat_world_base_wxyz[-1])
+    assert np.linalg.norm(R_true.T @ R_end - np.eye(3)) < 1e-5
+
+
+def test_forward_kinematics_of_joints_equals_groundtruth_soles(clean_log):
+    robot = clean_log.robot_model()
+    gt = clean_log.groundtruth
+    # joints are on their own clock: compare at the exact truth of the joint stamps
+    sim = clean_log.metadata.extra["simulation"]
+    truth = evaluate_truth(make_surface(sim["scenario"]), SimConfig().gait, clean_log.joints.t)
+    p_fk, R_fk = robot.sole_poses_batch(clean_log.joints.q)
+    soles_w = truth.surface.p[:, None] + np.einsum("nij,nfj->nfi", truth.surface.R, truth.soles_surface)
+    p_true = np.einsum("nji,nfj->nfi", truth.base.R, soles_w - truth.base.p[:, None])
+    assert np.abs(p_fk - p_true).max() < 1e-6
+    # and at the ground-truth clock, the log's groundtruth_feet agree with the same truth
+    tr_gt = evaluate_truth(make_surface(sim["scenario"]), SimConfig().gait, gt.t)
+    np.testing.assert_allclose(clean_log.groundtruth_feet.p_world_sole,
+                               tr_gt.surface.p[:, None] + np.einsum("nij,nfj->nfi", tr_gt.surface.R, tr_gt.soles_surface),
+                               atol=1e-12)
+    # sole z axes are parallel to the surface normal
+    n_sole_world = np.einsum("nij,nfj->nfi", truth.base.R, R_fk[..., 2])
+    n_surface = truth.surface.R[:, :, 2]
+    assert np.abs(n_sole_world - n_surface[:, None]).max() < 1e-6
+
+
+def _surface_at(log, t):
+    """Surface pose at times t from surface.csv (linear in position, nearest-sample-free slerp-like)."""
+    s = log.surface
+    R = quat_wxyz_to_rotation(np.stack([np.interp(t, s.t, s.quat_world_surface_wxyz[:, i]) for i in range(4)], 1))
+    p = np.stack([np.interp(t, s.t, s.p_world_surface[:, i]) for i in range(3)], 1)
+    return R, p
+
+
+def test_stance_soles_stay_on_the_surface_and_move_with_it(clean_log):
+    sim = clean_log.metadata.extra["simulation"]
+    gt_feet = clean_log.groundtruth_feet
+    t = gt_feet.t
+    truth = evaluate_truth(make_surface(sim["scenario"]), SimConfig().gait, t)
+    stance = truth.in_contact
+    r_surf = np.einsum("nji,nfj->nfi", truth.surface.R, gt_feet.p_world_sole - truth.surface.p[:, None])
+    assert np.abs(r_surf[..., 2][stance]).max() < 1e-6
+    # in belt coordinates (surface coords minus belt drift) a stance sole does not move
+    u = np.asarray(sim["belt_velocity_surface"])
+    belt = r_surf - u[None, None, :] * t[:, None, None]
+    for f in range(2):
+        st = stance[:, f]
+        edges = np.flatnonzero(np.diff(st.astype(int)) != 0)
+        segments = np.split(np.arange(len(t)), edges + 1)
+        moved = [np.ptp(belt[seg, f, :2], axis=0).max() for seg in segments if st[seg[0]] and len(seg) > 1]
+        assert len(moved) > 20 and max(moved) < 1e-9
+    # the log's surface.csv agrees with the analytic surface (noise-free log)
+    R_csv, p_csv = _surface_at(clean_log, t[10:-10])
+    assert np.abs(R_csv - truth.surface.R[10:-10]).max() < 1e-4
+    # swing soles leave the surface
+    assert r_surf[..., 2][~stance].max() > 0.04
+
+
+def test_contact_point_velocity_is_the_surface_point_velocity(clean_log):
+    """foot_velocity.csv (noise free) equals the finite-difference velocity of a stance sole in world."""
+    sim = clean_log.metadata.extra["simulation"]
+    surface, gait = make_surface(sim["scenario"]), SimConfig().gait
+    fv = clean_log.foot_velocity
+    h = 1e-5
+    tp, tm = evaluate_truth(surface, gait, fv.t + h), evaluate_truth(surface, gait, fv.t - h)
+
+    def world(tr):
+        return tr.surface.p[:, None] + np.einsum("nij,nfj->nfi", tr.surface.R, tr.soles_surface)
+
+    v_fd = (world(tp) - world(tm)) / (2 * h)
+    stance = tp.in_contact & tm.in_contact
+    assert stance.sum() > 500
+    np.testing.assert_allclose(fv.v_world[stance], v_fd[stance], atol=1e-6)
+    # the surface moves: the contact point is not stationary
+    assert np.linalg.norm(fv.v_world[stance], axis=1).max() > 0.1
+
+
+def test_surface_twist_matches_finite_differences():
+    for name in ("rocking-treadmill", "ship", "flat"):
+        motion = make_surface(name).motion
+        t = np.linspace(0.1, 29.9, 200)
+        h = 1e-5
+        s, sp, sm = motion.state(t), motion.state(t + h), motion.state(t - h)
+        np.testing.assert_allclose(s.v, (sp.p - sm.p) / (2 * h), atol=1e-8)
+        np.testing.assert_allclose(s.a, (sp.v - sm.v) / (2 * h), atol=1e-7)
+        np.testing.assert_allclose(s.alpha, (sp.w - sm.w) / (2 * h), atol=1e-7)
+        Rdot = (sp.R - sm.R) / (2 * h)
+        W = Rdot @ np.swapaxes(s.R, 1, 2)   # = w^
+        np.testing.assert_allclose(np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], 1), s.w, atol=1e-8)
+
+
+def test_rocking_treadmill_pitch_is_the_seeds():
+    t = np.linspace(0, 4, 101)
+    R = make_surface("rocking-treadmill").motion.state(t).R
+    pitch = np.arctan2(R[:, 0, 2], R[:, 0, 0])
+    np.testing.assert_allclose(pitch, np.deg2rad(3.0) * np.sin(1.5 * np.pi * t), atol=1e-12)
+
+
+def test_seeded_and_reproducible_and_noisy():
+    cfg = SimConfig(duration_s=2.0, seed=5)
+    a, _ = simulate(cfg)
+    b, _ = simulate(cfg)
+    c, _ = simulate(replace(cfg, seed=6))
+    np.testing.assert_array_equal(a.imu.gyro_base, b.imu.gyro_base)
+    np.testing.assert_array_equal(a.joints.q, b.joints.q)
+    assert np.abs(a.imu.gyro_base - c.imu.gyro_base).max() > 1e-3
+    # gyro noise has the stated per-sample std: density * sqrt(rate)
+    clean, _ = simulate(replace(cfg, sensors=NOISE_FREE))
+    std = np.std(a.imu.gyro_base - clean.imu.gyro_base)
+    assert abs(std / (0.002 * np.sqrt(500)) - 1) < 0.05
+
+
+def test_contact_delay_and_bias_options():
+    sens = replace(SensorConfig(), contact_delay_s=0.02, gyro_bias=1e-4, accel_bias=1e-3,
+                   initial_gyro_bias=0.01, initial_accel_bias=0.1)
+    log, extra = simulate(SimConfig(duration_s=3.0, seed=2, sensors=sens))
+    truth = SimConfig().gait.in_contact(log.contacts.t)
+    delayed = SimConfig().gait.in_contact(np.maximum(log.contacts.t - 0.02, 0))
+    np.testing.assert_array_equal(log.contacts.in_contact, delayed)
+    assert (log.contacts.in_contact != truth).any()
+    assert "groundtruth_bias.csv" in extra and log.metadata.noise["gyro_bias"] == 1e-4
