@@ -72,6 +72,85 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_filter(args) -> int:
+    from .estimates import write_estimate_csv, write_tum
+    from .inekf import FilterConfig, run_filter
+    from .inekf.filter import filter_estimate
+    from .logs import read_log
+    from .progress import Progress
+    log = read_log(args.log)
+    config = FilterConfig(variant=args.variant, debounce_s=args.debounce,
+                          estimate_bias=True if args.bias else (False if args.no_bias else None))
+    progress = Progress(f"filter ({args.variant})")
+    result = run_filter(log, config, progress=progress)
+    est = filter_estimate(result)
+    out = write_estimate_csv(est, args.output)
+    msg = f": {len(est.t)} estimates -> {out}"
+    if args.tum:
+        msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
+    progress.done(msg)
+    _report_stats(result.stats)
+    return 0
+
+
+def _report_stats(stats: dict) -> None:
+    """Data faults the estimator handled, one line on stderr (never hidden)."""
+    notes = []
+    if stats.get("imu_gaps"):
+        notes.append(f"{stats['imu_gaps']} IMU gaps (longest {stats['max_imu_gap_s']:.3f} s, propagated through)")
+    if stats.get("contact_flickers_ignored"):
+        notes.append(f"{stats['contact_flickers_ignored']} contact flickers shorter than the debounce ignored")
+    if stats.get("fallback_steps"):
+        notes.append(f"{stats['fallback_steps']} steps without a foot-velocity sample used the surface twist")
+    if stats.get("kinematics_before_imu"):
+        notes.append(f"{stats['kinematics_before_imu']} kinematics samples before the first IMU sample skipped")
+    if stats.get("support_reinit", 0) > 1:
+        notes.append(f"support point re-initialised {stats['support_reinit'] - 1} times after losing contact")
+    if notes:
+        print("note: " + "; ".join(notes), file=sys.stderr)
+
+
+def cmd_evaluate(args) -> int:
+    import json
+    from .estimates import read_estimate_csv
+    from .evaluation import estimate_errors, nees_from_std, summarize
+    from .logs import read_log
+    log = read_log(args.log)
+    if log.groundtruth is None:
+        raise DrsError(f"{args.log}: groundtruth.csv missing: nothing to evaluate against")
+    est = read_estimate_csv(args.estimate)
+    err = estimate_errors(est, log.groundtruth, align_time_s=args.align)
+    summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
+    if args.json:
+        print(json.dumps(summary.as_dict(), indent=2))
+    else:
+        print(format_summary(summary, Path(args.estimate).name))
+    return 0
+
+
+def format_summary(s, name: str) -> str:
+    """A human-readable table of a Summary."""
+    rows = [
+        ("velocity RMSE after settling", f"{s.rmse_v_m_s:.4f} m/s"),
+        ("roll RMSE after settling", f"{s.rmse_roll_deg:.3f} deg"),
+        ("pitch RMSE after settling", f"{s.rmse_pitch_deg:.3f} deg"),
+        ("yaw RMSE after settling", f"{s.rmse_yaw_deg:.3f} deg"),
+        ("velocity RMSE, whole log", f"{s.rmse_v_all_m_s:.4f} m/s"),
+        ("yaw RMSE, whole log", f"{s.rmse_yaw_all_deg:.3f} deg"),
+        ("final yaw error", f"{s.final_yaw_error_deg:.3f} deg"),
+        ("final position drift", f"{s.final_position_drift_m:.3f} m"),
+        ("convergence: velocity < 0.1 m/s", f"{s.convergence_v_s:.2f} s"),
+        ("convergence: roll/pitch < 1 deg", f"{s.convergence_roll_pitch_s:.2f} s"),
+        ("convergence: yaw < 2 deg", f"{s.convergence_yaw_s:.2f} s"),
+    ]
+    if s.mean_nees_6dof is not None:
+        rows += [("mean NEES (rotation+velocity, 6 DOF)", f"{s.mean_nees_6dof:.2f} (6 if consistent)"),
+                 ("NEES samples within 95% bound", f"{100 * s.nees_within_95_fraction:.1f} %")]
+    w = max(len(r[0]) for r in rows)
+    head = f"{name}: {s.duration_s:.1f} s, settled after {s.settle_s:g} s"
+    return "\n".join([head] + [f"  {k:<{w}}  {v}" for k, v in rows])
+
+
 def cmd_demo(args) -> int:
     from .demo import run_demo
     run_demo(Path(args.out))
@@ -88,6 +167,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out", metavar="OUT", help="output log folder")
     _add_sim_flags(p)
     p.set_defaults(func=cmd_simulate)
+
+    from .inekf import VARIANTS
+    p = sub.add_parser("filter", help="run the invariant EKF over a walking log",
+                       description="Run the right-invariant EKF (the seed's DRS filter or a baseline) over a "
+                                   "walking log and write the estimate CSV.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder")
+    p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
+    p.add_argument("--variant", default="proposed", choices=VARIANTS,
+                   help="proposed (default: DRS process + position + orientation), position-only, "
+                        "static-contact (Hartley et al.)")
+    p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
+    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    bias = p.add_mutually_exclusive_group()
+    bias.add_argument("--bias", action="store_true", help="estimate IMU biases (default: when metadata has bias noise)")
+    bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases")
+    p.set_defaults(func=cmd_filter)
+
+    p = sub.add_parser("evaluate", help="compare an estimate with ground truth",
+                       description="RMSE of velocity, roll, pitch, yaw, position drift, convergence times "
+                                   "and (with std columns) NEES of an estimate against groundtruth.csv.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder with groundtruth.csv")
+    p.add_argument("estimate", metavar="EST.csv", help="estimate CSV")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.add_argument("--settle", type=_nonnegative, default=5.0, help="RMSE after this many seconds (default 5)")
+    p.add_argument("--align", type=_nonnegative, default=0.0, help="position drift after alignment at this time in s (default 0)")
+    p.set_defaults(func=cmd_evaluate)
 
     p = sub.add_parser("demo", help="the main job: simulate the seed's rocking treadmill and evaluate",
                        description="Simulate the seed's rocking-treadmill walk, run the estimators, print the "

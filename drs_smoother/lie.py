@@ -24,14 +24,16 @@ SMALL_ANGLE = 0.1  # rad; below it the trigonometric coefficients use 8th-order 
 
 # --------------------------------------------------------------------------- SO(3)
 
+_HAT_INDEX = np.array([3, 2, 1, 2, 3, 0, 1, 0, 3])
+_HAT_SIGN = np.array([0.0, -1, 1, 1, 0, -1, -1, 1, 0])
+I3 = np.eye(3)
+
+
 def hat(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix w^ (..., 3, 3) of w (..., 3): w^ x = w x x."""
     w = np.asarray(w, dtype=float)
-    W = np.zeros(w.shape[:-1] + (3, 3))
-    W[..., 0, 1], W[..., 0, 2] = -w[..., 2], w[..., 1]
-    W[..., 1, 0], W[..., 1, 2] = w[..., 2], -w[..., 0]
-    W[..., 2, 0], W[..., 2, 1] = -w[..., 1], w[..., 0]
-    return W
+    padded = np.concatenate([w, np.zeros(w.shape[:-1] + (1,))], axis=-1)
+    return (padded[..., _HAT_INDEX] * _HAT_SIGN).reshape(w.shape[:-1] + (3, 3))
 
 
 def vee(W: np.ndarray) -> np.ndarray:
@@ -42,28 +44,46 @@ def vee(W: np.ndarray) -> np.ndarray:
                            W[..., 1, 0] - W[..., 0, 1]], axis=-1)
 
 
+# Taylor coefficients in powers of t^2 (rows: a, b, c, q2, q3; columns: t^0 .. t^8)
+_SERIES = np.array([
+    [1, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880],
+    [1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800],
+    [1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800],
+    [1 / 24, -1 / 720, 1 / 40320, -1 / 3628800, 1 / 479001600],
+    [1 / 120, -1 / 2520, 1 / 120960, -1 / 9979200, 0.0],
+])
+
+
+def _series(t2):
+    powers = t2[..., None] ** np.arange(5)
+    out = powers @ _SERIES.T
+    return tuple(np.moveaxis(out, -1, 0))
+
+
+def _exact(t):
+    sn, cs = np.sin(t), np.cos(t)
+    t2 = t * t
+    return (sn / t, (1 - cs) / t2, (t - sn) / (t2 * t), (t2 + 2 * cs - 2) / (2 * t2 * t2),
+            (2 * t - 3 * sn + t * cs) / (2 * t2 * t2 * t))
+
+
 def _coefficients(theta: np.ndarray):
     """Return (a, b, c, q2, q3) as functions of the angle t, series-safe near 0.
 
     a = sin t / t, b = (1 - cos t)/t^2, c = (t - sin t)/t^3 (SO(3)), and the
     two coefficients of Barfoot's Q matrix (eq. 7.86):
     q2 = (t^2 + 2 cos t - 2)/(2 t^4), q3 = (2 t - 3 sin t + t cos t)/(2 t^5).
+    Below SMALL_ANGLE, 8th-order Taylor series (error < 1e-16 relative).
     """
     t = np.asarray(theta, dtype=float)
     small = t < SMALL_ANGLE
-    ts = np.where(small, SMALL_ANGLE, t)  # keeps the exact branch away from 0/0
-    t2 = t * t
-    sn, cs = np.sin(ts), np.cos(ts)
-    a = np.where(small, 1 - t2 / 6 * (1 - t2 / 20 * (1 - t2 / 42 * (1 - t2 / 72))), sn / ts)
-    b = np.where(small, 0.5 - t2 / 24 * (1 - t2 / 30 * (1 - t2 / 56 * (1 - t2 / 90))),
-                 (1 - cs) / ts**2)
-    c = np.where(small, 1 / 6 - t2 / 120 * (1 - t2 / 42 * (1 - t2 / 72 * (1 - t2 / 110))),
-                 (ts - sn) / ts**3)
-    q2 = np.where(small, 1 / 24 - t2 / 720 * (1 - t2 / 56 * (1 - t2 / 90 * (1 - t2 / 132))),
-                  (ts**2 + 2 * cs - 2) / (2 * ts**4))
-    q3 = np.where(small, 1 / 120 - t2 / 2520 * (1 - t2 / 48 * (1 - t2 / 82.5)),
-                  (2 * ts - 3 * sn + ts * cs) / (2 * ts**5))
-    return a, b, c, q2, q3
+    if small.all():
+        return _series(t * t)
+    if not small.any():
+        return _exact(t)
+    ser = _series(t * t)
+    ex = _exact(np.where(small, SMALL_ANGLE, t))
+    return tuple(np.where(small, s_, e_) for s_, e_ in zip(ser, ex))
 
 
 def _angle(phi: np.ndarray) -> np.ndarray:

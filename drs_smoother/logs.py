@@ -361,15 +361,19 @@ def _read_csv_text(path: Path):
     return header, data
 
 
-def _read_numeric(path: Path, required: list[str], src: str):
-    """t (N,) and the required columns (N, C) as float64, fully validated."""
+def _read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, ...] = ()):
+    """t (N,) and the required columns (N, C) as float64, fully validated.
+
+    Columns named in nan_ok are read when present (appended after `required`, in
+    that order) and may hold NaN; the returned header lists what was read."""
     header, rows = _read_csv_text(path)
     for c in ["t"] + required:
         if c not in header:
             _fail(src, "missing column", col=c)
     if not rows:
         _fail(src, "no data rows")
-    idx = [header.index(c) for c in ["t"] + required]
+    wanted = ["t"] + required + [c for c in nan_ok if c in header]
+    idx = [header.index(c) for c in wanted]
     for r, row in enumerate(rows):
         if len(row) != len(header):
             _fail(src, f"{len(row)} fields, the header has {len(header)}", row=r)
@@ -383,11 +387,12 @@ def _read_numeric(path: Path, required: list[str], src: str):
                 except ValueError:
                     _fail(src, f"not a number: '{row[k].strip()}'", row=r, col=header[k])
         raise
-    bad = np.argwhere(~np.isfinite(out))
+    strict = np.array([c not in nan_ok for c in wanted])
+    bad = np.argwhere(~np.isfinite(out) & strict)
     if len(bad):
         r, j = bad[0]
-        _fail(src, f"not a finite number ({out[r, j]})", row=r, col=(["t"] + required)[j])
-    return header, out[:, 0], out[:, 1:]
+        _fail(src, f"not a finite number ({out[r, j]})", row=r, col=wanted[j])
+    return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
 
 
 def _check_time(t: np.ndarray, src: str, strict: bool):

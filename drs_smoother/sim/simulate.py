@@ -163,7 +163,8 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
         foot_names=FEET,
         robot=RobotSpec(Path(config.urdf).resolve(), config.imu_frame, dict(config.feet)),
         gravity=g, noise=sc.noise_metadata(),
-        extra={"simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
+        extra={"belt_velocity_surface": surface.belt_velocity_surface.tolist(),
+               "simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
                               "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                               "gait": asdict(gait), "sensors": asdict(sc)}})
     log = WalkingLog(metadata=meta, imu=imu, contacts=contacts, surface=surf, joints=joints,

@@ -1,0 +1,171 @@
+"""Errors of an estimate against ground truth: on the group, RMSE, convergence, NEES.
+
+Conventions (estimate minus truth):
+- rotation error as a world-frame rotation vector dtheta = Log(R_est R_true^T),
+  and roll/pitch/yaw as the ZYX Euler angles of R_true^T R_est (body frame);
+- velocity error v_est - v_true (world, m/s);
+- position drift dp(t) - dp(t_align), dp = p_est - p_true (position is not
+  observable: only its drift after alignment at t_align means something);
+- NEES on the right-invariant error xi = Log(X_est X_true^-1) of (R, v, p)
+  against the filter's covariance (Hartley's check), 9 DOF.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy.stats import chi2
+
+from .errors import DrsError
+from .estimates import Estimate
+from .lie import quat_wxyz_to_rotation, sek3_log, sek3_make, so3_exp, so3_log
+from .logs import GroundTruth
+
+
+def euler_zyx(R: np.ndarray) -> np.ndarray:
+    """(..., 3) roll, pitch, yaw (rad) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
+    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return np.stack([roll, pitch, yaw], axis=-1)
+
+
+@dataclass
+class TruthAt:
+    """Ground truth interpolated at estimate times."""
+
+    t: np.ndarray
+    R: np.ndarray   # (N, 3, 3)
+    v: np.ndarray   # (N, 3)
+    p: np.ndarray   # (N, 3)
+
+
+def groundtruth_at(gt: GroundTruth, t: np.ndarray) -> TruthAt:
+    """Ground truth at times t (inside its span): linear in p, v and slerp in R."""
+    if t[0] < gt.t[0] - 1e-9 or t[-1] > gt.t[-1] + 1e-9:
+        raise DrsError(f"groundtruth.csv covers [{gt.t[0]:.3f}, {gt.t[-1]:.3f}] s, the estimate "
+                       f"[{t[0]:.3f}, {t[-1]:.3f}] s: evaluate the overlap with --start/--end")
+    Rg = quat_wxyz_to_rotation(gt.quat_world_base_wxyz)
+    if len(gt.t) == len(t) and np.array_equal(gt.t, t):
+        return TruthAt(t, Rg, gt.v_world_base, gt.p_world_base)
+    i = np.clip(np.searchsorted(gt.t, t, side="right") - 1, 0, len(gt.t) - 2)
+    a = np.clip((t - gt.t[i]) / (gt.t[i + 1] - gt.t[i]), 0, 1)[:, None]
+    rel = so3_log(np.swapaxes(Rg[i], -1, -2) @ Rg[i + 1])
+    R = Rg[i] @ so3_exp(rel * a)
+    lin = lambda x: x[i] + (x[i + 1] - x[i]) * a  # noqa: E731
+    return TruthAt(t, R, lin(gt.v_world_base), lin(gt.p_world_base))
+
+
+@dataclass
+class TrajectoryErrors:
+    t: np.ndarray
+    rotvec_world: np.ndarray   # (N, 3) rad
+    rpy: np.ndarray            # (N, 3) rad, of R_true^T R_est
+    dv: np.ndarray             # (N, 3) m/s
+    dp_drift: np.ndarray       # (N, 3) m, after alignment at align_time_s
+    align_time_s: float
+
+
+def trajectory_errors(R_est, v_est, p_est, truth: TruthAt, align_time_s: float = 0.0) -> TrajectoryErrors:
+    """Errors of arrays (N, ...) against truth at the same times."""
+    rotvec = so3_log(R_est @ np.swapaxes(truth.R, -1, -2))
+    rpy = euler_zyx(np.swapaxes(truth.R, -1, -2) @ R_est)
+    dp = p_est - truth.p
+    k = int(np.clip(np.searchsorted(truth.t, truth.t[0] + align_time_s), 0, len(truth.t) - 1))
+    return TrajectoryErrors(truth.t, rotvec, rpy, v_est - truth.v, dp - dp[k], align_time_s)
+
+
+def estimate_errors(est: Estimate, gt: GroundTruth, align_time_s: float = 0.0) -> TrajectoryErrors:
+    return trajectory_errors(est.R_world_base, est.v_world_base, est.p_world_base,
+                             groundtruth_at(gt, est.t), align_time_s)
+
+
+def rmse(x: np.ndarray, axis=0) -> np.ndarray:
+    """Root mean square over `axis`; for (N, 3) vectors pass the norms to get a 3-D RMSE."""
+    return np.sqrt(np.mean(np.square(x), axis=axis))
+
+
+def convergence_time(t: np.ndarray, err_abs: np.ndarray, tol: float) -> float:
+    """First time after which |err| stays below tol to the end (NaN if it never does)."""
+    above = np.flatnonzero(err_abs >= tol)
+    if len(above) == 0:
+        return float(t[0])
+    if above[-1] == len(t) - 1:
+        return float("nan")
+    return float(t[above[-1] + 1])
+
+
+def right_invariant_error(R_est, v_est, p_est, truth: TruthAt) -> np.ndarray:
+    """(N, 9) xi = Log(X_est X_true^-1) on SE_2(3) with columns (v, p)."""
+    X_est = sek3_make(R_est, np.stack([v_est, p_est], axis=-2))
+    X_true_inv = sek3_make(np.swapaxes(truth.R, -1, -2),
+                           -np.einsum("nji,nkj->nki", truth.R, np.stack([truth.v, truth.p], axis=-2)))
+    return sek3_log(X_est @ X_true_inv)
+
+
+def nees(xi: np.ndarray, P: np.ndarray) -> np.ndarray:
+    """(N,) xi^T P^-1 xi."""
+    return np.einsum("ni,ni->n", xi, np.linalg.solve(P, xi[..., None])[..., 0])
+
+
+def chi2_band(dof: int, n_runs: int = 1, prob: float = 0.95) -> tuple[float, float]:
+    """Two-sided band of the average NEES over n_runs independent runs."""
+    lo, hi = chi2.ppf([(1 - prob) / 2, (1 + prob) / 2], dof * n_runs)
+    return lo / n_runs, hi / n_runs
+
+
+def nees_from_std(err: TrajectoryErrors, est: Estimate) -> np.ndarray | None:
+    """Diagonal NEES of (dtheta, dv) from the std columns (position drift is excluded), 6 DOF."""
+    if not est.std or not all(k in est.std for k in ("rx", "ry", "rz", "vx", "vy", "vz")):
+        return None
+    s = np.stack([est.std[k] for k in ("rx", "ry", "rz", "vx", "vy", "vz")], axis=1)
+    e = np.hstack([err.rotvec_world, err.dv])
+    return np.sum((e / s) ** 2, axis=1)
+
+
+@dataclass
+class Summary:
+    """The figures `evaluate` prints (degrees, m/s, m, s)."""
+
+    duration_s: float
+    settle_s: float
+    rmse_v_m_s: float
+    rmse_roll_deg: float
+    rmse_pitch_deg: float
+    rmse_yaw_deg: float
+    rmse_v_all_m_s: float
+    rmse_yaw_all_deg: float
+    final_yaw_error_deg: float
+    final_position_drift_m: float
+    convergence_v_s: float
+    convergence_roll_pitch_s: float
+    convergence_yaw_s: float
+    mean_nees_6dof: float | None           # from the std columns (diagonal), after settling
+    nees_within_95_fraction: float | None  # share of samples with NEES <= chi2_6(0.95) = 12.59
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0.1, tol_rp_deg: float = 1.0,
+              tol_yaw_deg: float = 2.0, nees_values: np.ndarray | None = None) -> Summary:
+    t = err.t
+    after = t >= t[0] + settle_s
+    if not after.any():
+        raise DrsError(f"--settle: {settle_s} s is longer than the estimate ({t[-1] - t[0]:.2f} s)")
+    dv = np.linalg.norm(err.dv, axis=1)
+    rpy = np.degrees(err.rpy)
+    rp = np.max(np.abs(rpy[:, :2]), axis=1)
+    return Summary(
+        duration_s=float(t[-1] - t[0]), settle_s=settle_s,
+        rmse_v_m_s=float(rmse(dv[after])), rmse_roll_deg=float(rmse(rpy[after, 0])),
+        rmse_pitch_deg=float(rmse(rpy[after, 1])), rmse_yaw_deg=float(rmse(rpy[after, 2])),
+        rmse_v_all_m_s=float(rmse(dv)), rmse_yaw_all_deg=float(rmse(rpy[:, 2])),
+        final_yaw_error_deg=float(rpy[-1, 2]), final_position_drift_m=float(np.linalg.norm(err.dp_drift[-1])),
+        convergence_v_s=convergence_time(t, dv, tol_v_m_s) - t[0],
+        convergence_roll_pitch_s=convergence_time(t, rp, tol_rp_deg) - t[0],
+        convergence_yaw_s=convergence_time(t, np.abs(rpy[:, 2]), tol_yaw_deg) - t[0],
+        mean_nees_6dof=None if nees_values is None else float(np.mean(nees_values[after])),
+        nees_within_95_fraction=None if nees_values is None else
+        float(np.mean(nees_values[after] <= chi2.ppf(0.95, 6))),
+    )

@@ -1,0 +1,284 @@
+"""The right-invariant EKF for walking on a dynamic rigid surface, run over a walking log.
+
+One code path serves one trial and a batch of M trials with different initial
+states (the Monte Carlo study): every array carries a leading trial axis and
+the sequence of events (IMU samples, kinematics samples, support switches)
+is the same for all trials.
+
+Events are applied in time order, each at its own time stamp: between events
+the state is propagated with the latest IMU sample held (zero-order hold) and
+the contact-point velocity v~d interpolated at the step's start. Estimates are
+reported at every IMU time stamp.
+
+Variants (cli.md): `proposed` = DRS process model + position + orientation;
+`position-only` = DRS process model + position; `static-contact` = Hartley
+et al.'s filter (v~d = 0, position only).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from ..errors import DrsError
+from ..logs import WalkingLog
+from .inputs import (belt_velocity_surface, foot_velocity_at, initial_attitude, kinematics_from_log, surface_at)
+from .measurements import orientation_model, plane_basis, position_model, update
+from .process import process_noise, propagate
+from .state import SL_P, FilterState, sl_d, world_error_jacobian
+from .support import REINIT, SWITCH, support_schedule
+
+VARIANTS = ("proposed", "position-only", "static-contact")
+DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
+                 "surface_orientation": 0.002, "gyro_bias": 1e-4, "accel_bias": 1e-3}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Filter settings; noise values left None come from the log's metadata, then DEFAULT_NOISE."""
+
+    variant: str = "proposed"
+    noise: dict = field(default_factory=dict)  # overrides of metadata.json 'noise' keys
+    contact_std_m: float = 0.002               # S_c: sole compliance / contact-point uncertainty
+    contact_velocity_floor: float = 0.01       # m/s/sqrt(Hz) added to the d process noise (slip)
+    debounce_s: float = 0.02
+    foot_velocity_max_gap_s: float = 0.2
+    init_window_s: float = 1.0
+    estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
+    cov_every: int = 1                         # keep the full covariance every n-th IMU sample
+    init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
+                                                    "bg": 0.01, "ba": 0.1})
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise DrsError(f"--variant: unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
+
+
+@dataclass
+class InitialState:
+    """Initial estimate for M trials (world frame) and the prior covariance of [xi_R, xi_v, xi_p] (+ biases)."""
+
+    R: np.ndarray            # (M, 3, 3)
+    v: np.ndarray            # (M, 3)
+    p: np.ndarray            # (M, 3)
+    P0: np.ndarray           # (M, 9, 9) or (M, 15, 15) with biases
+    bias: np.ndarray | None = None  # (M, 6)
+
+
+@dataclass
+class FilterResult:
+    """Estimates at the IMU time stamps, for M trials."""
+
+    t: np.ndarray            # (N,)
+    R: np.ndarray            # (M, N, 3, 3) R_world_base
+    v: np.ndarray            # (M, N, 3)
+    p: np.ndarray            # (M, N, 3)
+    d: np.ndarray            # (M, N, 3) support contact point (NaN while no foot supports)
+    bias: np.ndarray | None  # (M, N, 6)
+    std_world: np.ndarray    # (M, C, 12 (+6)) std of [dtheta, dv, dp, dd (, bg, ba)], world frame, at t_cov
+    t_cov: np.ndarray        # (C,)
+    P_xi: np.ndarray         # (M, C, n, n) right-invariant covariance at t_cov
+    support: np.ndarray      # (N,) support foot index (-1 none)
+    stats: dict
+
+
+def resolve_noise(log: WalkingLog, config: FilterConfig) -> dict:
+    noise = dict(DEFAULT_NOISE)
+    noise.update(log.metadata.noise)
+    noise.update(config.noise)
+    return noise
+
+
+def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
+    """cli.md's initialisation: roll/pitch from the accelerometer, yaw 0, v = 0, p = 0."""
+    R0 = initial_attitude(log, config.init_window_s)
+    return InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)),
+                        prior_covariance(config, R0, with_bias)[None],
+                        np.zeros((1, 6)) if with_bias else None)
+
+
+def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool) -> np.ndarray:
+    """P0 of [xi_R, xi_v, xi_p (, bg, ba)] from config.init_std (rotation std in world axes)."""
+    s = config.init_std
+    n = 15 if with_bias else 9
+    P = np.zeros((n, n))
+    P[0:3, 0:3] = np.diag([s["roll_pitch"] ** 2, s["roll_pitch"] ** 2, s["yaw"] ** 2])
+    P[3:6, 3:6] = np.eye(3) * s["v"] ** 2
+    P[6:9, 6:9] = np.eye(3) * s["p"] ** 2
+    if with_bias:
+        P[9:12, 9:12] = np.eye(3) * s["bg"] ** 2
+        P[12:15, 12:15] = np.eye(3) * s["ba"] ** 2
+    return P
+
+
+def _expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
+    """(M, 9(+6)) prior -> (M, 12(+6)) with an empty d block (filled at the first support)."""
+    M = P0.shape[0]
+    n = 12 + (6 if with_bias else 0)
+    P = np.zeros((M, n, n))
+    P[:, :9, :9] = P0[:, :9, :9]
+    if with_bias:
+        P[:, 12:, 12:] = P0[:, 9:, 9:]
+        P[:, 12:, :9] = P0[:, 9:, :9]
+        P[:, :9, 12:] = P0[:, :9, 9:]
+    return P
+
+
+def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
+               progress: Callable[[str, float], None] | None = None) -> FilterResult:
+    """Run the InEKF over a log for one or more trials (init's leading axis)."""
+    noise = resolve_noise(log, config)
+    with_bias = config.estimate_bias if config.estimate_bias is not None else (
+        "gyro_bias" in log.metadata.noise or "accel_bias" in log.metadata.noise)
+    if init is None:
+        init = default_initial_state(log, config, with_bias)
+    if (init.P0.shape[-1] == 15) != with_bias:
+        raise DrsError("initial covariance size does not match the bias setting (9 without, 15 with biases)")
+    g = log.metadata.gravity
+    variant = config.variant
+    use_orientation = variant == "proposed"
+    use_vd = variant != "static-contact"
+
+    kin = kinematics_from_log(log, noise["encoder"])
+    if use_orientation and kin.n_base_sole is None:
+        raise DrsError("feet.csv: the proposed variant needs sole orientations (F_qw..F_qz columns); "
+                       "use --variant position-only")
+    sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.debounce_s)
+    t_imu, gyro, accel = log.imu.t, log.imu.gyro_base, log.imu.accel_base
+    N, J = len(t_imu), len(kin.t)
+
+    # Events: IMU samples (kind 0) and kinematics samples (kind 1), in time order (IMU first on ties).
+    times = np.concatenate([t_imu, kin.t])
+    kinds = np.concatenate([np.zeros(N, int), np.ones(J, int)])
+    index = np.concatenate([np.arange(N), np.arange(J)])
+    order = np.lexsort((kinds, times))
+    times, kinds, index = times[order], kinds[order], index[order]
+
+    # Inputs at every event time (step starts), shared by all trials.
+    surf_ev = surface_at(log, times)
+    n_surface_kin = surface_at(log, kin.t).normal
+    B_kin = plane_basis(n_surface_kin)
+    fv = foot_velocity_at(log, times, config.foot_velocity_max_gap_s) if use_vd else None
+    u_belt = belt_velocity_surface(log)
+    # support foot in force at each event: the schedule at the latest kinematics sample so far
+    last_kin = np.maximum.accumulate(np.where(kinds == 1, np.arange(len(times)), -1))
+    support_at_event = np.where(last_kin >= 0, sched.support[index[np.maximum(last_kin, 0)]], -1)
+
+    M = init.R.shape[0]
+    s2c = config.contact_std_m ** 2
+    fv_std = noise["foot_velocity"]
+    fv_rate = 1.0 / np.median(np.diff(log.foot_velocity.t)) if log.foot_velocity is not None and len(log.foot_velocity.t) > 1 else 30.0
+    vd_density = np.sqrt(config.contact_velocity_floor ** 2 + (fv_std ** 2 / fv_rate if use_vd else 0.0))
+    Qc = process_noise(1, noise["gyro"], noise["accel"], vd_density,
+                       noise["gyro_bias"] if with_bias else None, noise["accel_bias"] if with_bias else None)
+
+    state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :],
+                        None if init.bias is None else init.bias.copy(), _expand_prior(init.P0, with_bias))
+    has_support = False
+    n_std = state.dim
+    out_R = np.empty((M, N, 3, 3))
+    out_v, out_p, out_d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
+    out_b = np.empty((M, N, 6)) if with_bias else None
+    cov_idx = np.arange(0, N, max(1, config.cov_every))
+    out_P = np.empty((M, len(cov_idx), n_std, n_std))
+    cov_slot = np.full(N, -1)
+    cov_slot[cov_idx] = np.arange(len(cov_idx))
+    out_support = np.full(N, -1)
+    stats = {"imu_gaps": 0, "kinematics_before_imu": 0, "fallback_steps": 0, "updates_position": 0,
+             "updates_orientation": 0, "support_switches": sched.n_switches, "support_reinit": sched.n_reinit,
+             "contact_flickers_ignored": sched.n_flickers, "max_imu_gap_s": 0.0}
+    nominal_dt = np.median(np.diff(t_imu)) if N > 1 else 0.0
+
+    t_cur = t_imu[0]
+    held = 0
+    step_report = max(1, len(times) // 40)
+    for e in range(len(times)):
+        te, kind, i = times[e], kinds[e], index[e]
+        if te < t_imu[0]:
+            stats["kinematics_before_imu"] += 1
+            continue
+        dt = te - t_cur
+        if dt > 0:
+            # v~d of the support foot at the step start (event e-1 is at t_cur)
+            vd = np.zeros((M, 1, 3))
+            sup = support_at_event[e - 1] if e > 0 else -1
+            if use_vd and has_support and sup >= 0:
+                if fv is not None and fv.valid[e - 1, sup]:
+                    vd[:] = fv.v_world[e - 1, sup]
+                else:
+                    stats["fallback_steps"] += 1
+                    r = state.d[:, 0] - surf_ev.p[e - 1]
+                    vd[:, 0] = surf_ev.v[e - 1] + np.cross(surf_ev.w[e - 1], r) + surf_ev.R[e - 1] @ u_belt
+            propagate(state, gyro[held], accel[held], vd, dt, g, Qc)
+            t_cur = te
+        if kind == 0:
+            if i > 0 and t_imu[i] - t_imu[i - 1] > 5 * nominal_dt:
+                stats["imu_gaps"] += 1
+                stats["max_imu_gap_s"] = max(stats["max_imu_gap_s"], float(t_imu[i] - t_imu[i - 1]))
+            held = i
+            out_R[:, i], out_v[:, i], out_p[:, i] = state.R, state.v, state.p
+            out_d[:, i] = state.d[:, 0] if has_support else np.nan
+            if with_bias:
+                out_b[:, i] = state.bias
+            if cov_slot[i] >= 0:
+                out_P[:, cov_slot[i]] = state.P
+            out_support[i] = support_at_event[e]
+        else:
+            act, foot = sched.action[i], sched.support[i]
+            if act == SWITCH and has_support:
+                old = sched.previous[i]
+                h = kin.p_base_sole[i, foot] - kin.p_base_sole[i, old]
+                state.d[:, 0] = state.d[:, 0] + np.einsum("mij,j->mi", state.R, h)
+                if kin.J_pos is not None:
+                    Jh = kin.J_pos[i, foot] - kin.J_pos[i, old]
+                    cov_h = noise["encoder"] ** 2 * Jh @ Jh.T
+                else:
+                    cov_h = kin.cov_pos[i, foot] + kin.cov_pos[i, old]
+                state.P[:, sl_d(0), sl_d(0)] += state.R @ cov_h @ np.swapaxes(state.R, -1, -2)
+            elif act == REINIT or (act == SWITCH and not has_support):
+                _reinit_contact(state, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + s2c * np.eye(3))
+                has_support = True
+            if foot < 0:
+                has_support = False
+            if sched.measure[i] and has_support:
+                z, H, Nn = position_model(state, 0, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + s2c * np.eye(3))
+                stats["updates_position"] += 1
+                if use_orientation:
+                    z2, H2, N2 = orientation_model(state, kin.n_base_sole[i, foot], kin.cov_rot[i, foot],
+                                                   n_surface_kin[i], noise["surface_orientation"], B_kin[i])
+                    z = np.concatenate([z, z2], axis=1)
+                    H = np.concatenate([H, H2], axis=0)
+                    Nb = np.zeros((M, 5, 5))
+                    Nb[:, :3, :3], Nb[:, 3:, 3:] = Nn, N2
+                    Nn = Nb
+                    stats["updates_orientation"] += 1
+                update(state, z, H, Nn)
+        if progress and e % step_report == 0:
+            progress("filter", e / len(times))
+    # world-frame standard deviations where the covariance was kept
+    d_now = np.nan_to_num(out_d[:, cov_idx])[:, :, None, :]
+    T = world_error_jacobian(out_v[:, cov_idx], out_p[:, cov_idx], d_now, n_std)
+    out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, out_P, T), 0.0))
+    out_std[:, :, 9:12] = np.where(np.isnan(out_d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
+    return FilterResult(t_imu, out_R, out_v, out_p, out_d, out_b, out_std, t_imu[cov_idx], out_P,
+                        out_support, stats)
+
+
+def _reinit_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarray) -> None:
+    """d = p + R h with xi_d = xi_p (+ R cov R^T): cross-covariances copied from the position block."""
+    state.d[:, 0] = state.p + np.einsum("mij,j->mi", state.R, p_base_sole)
+    sd = sl_d(0)
+    P = state.P
+    P[:, sd, :] = P[:, SL_P, :]
+    P[:, :, sd] = P[:, :, SL_P]
+    P[:, sd, sd] = P[:, SL_P, SL_P] + state.R @ cov_base @ np.swapaxes(state.R, -1, -2)
+
+
+
+def filter_estimate(result: FilterResult, trial: int = 0) -> "Estimate":
+    """One trial of a FilterResult as an Estimate (std columns where the covariance was kept)."""
+    from ..estimates import estimate_from_arrays
+    return estimate_from_arrays(result.t, result.R[trial], result.v[trial], result.p[trial], result.d[trial],
+                                None if result.bias is None else result.bias[trial],
+                                result.std_world[trial], result.t_cov)

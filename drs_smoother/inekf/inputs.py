@@ -1,0 +1,150 @@
+"""What the filter reads from a log, prepared once per log (shared by all trials).
+
+- kinematics at each joints.csv / feet.csv sample: sole positions and normals
+  in the base frame, their encoder-noise covariances (J S_q J^T) and J_pos;
+- the surface at any time: pose, twist and normal, interpolated from surface.csv;
+- the measured contact-point velocity v~d per foot, linearly interpolated from
+  foot_velocity.csv, valid only where the bracketing samples are at most
+  `max_gap_s` apart (elsewhere the filter falls back to the surface twist).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import DrsError
+from ..lie import quat_wxyz_to_rotation, so3_exp, so3_log
+from ..logs import WalkingLog
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Per kinematics sample j and foot f (base frame)."""
+
+    t: np.ndarray            # (J,)
+    p_base_sole: np.ndarray  # (J, F, 3)
+    n_base_sole: np.ndarray | None  # (J, F, 3) sole normal bR_f e3, None without orientations
+    cov_pos: np.ndarray      # (J, F, 3, 3) J_p S_q J_p^T (+ contact noise added by the filter)
+    cov_rot: np.ndarray | None  # (J, F, 3, 3) J_r S_q J_r^T
+    J_pos: np.ndarray | None  # (J, F, 3, nq) for the jump's h_d covariance (None for feet.csv)
+
+
+def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m: float = 0.005,
+                        feet_rot_std_rad: float = 0.01) -> Kinematics:
+    """Kinematics from joints.csv through the URDF, else from feet.csv with stated noise."""
+    if log.joints is not None:
+        robot = log.robot_model()
+        q = log.joints.q
+        # joints.csv columns are in URDF order already (the reader checks the names)
+        F, nJ = len(log.foot_names), len(q)
+        p = np.empty((nJ, F, 3))
+        n = np.empty((nJ, F, 3))
+        Jp = np.empty((nJ, F, 3, robot.nq))
+        Jr = np.empty((nJ, F, 3, robot.nq))
+        for j in range(nJ):
+            kin = robot.sole_kinematics(q[j])
+            p[j], n[j] = kin.p_imu_sole, kin.R_imu_sole[:, :, 2]
+            Jp[j], Jr[j] = kin.J_pos, kin.J_rot
+        s2 = encoder_std_rad**2
+        cov_pos = s2 * Jp @ np.swapaxes(Jp, -1, -2)
+        cov_rot = s2 * Jr @ np.swapaxes(Jr, -1, -2)
+        return Kinematics(log.joints.t, p, n, cov_pos, cov_rot, Jp)
+    feet = log.feet
+    J, F = feet.p_base_sole.shape[:2]
+    cov_pos = np.broadcast_to(np.eye(3) * feet_pos_std_m**2, (J, F, 3, 3)).copy()
+    if feet.quat_base_sole_wxyz is None:
+        return Kinematics(feet.t, feet.p_base_sole, None, cov_pos, None, None)
+    n = quat_wxyz_to_rotation(feet.quat_base_sole_wxyz)[..., 2]
+    cov_rot = np.broadcast_to(np.eye(3) * feet_rot_std_rad**2, (J, F, 3, 3)).copy()
+    return Kinematics(feet.t, feet.p_base_sole, n, cov_pos, cov_rot, None)
+
+
+@dataclass(frozen=True)
+class SurfaceAt:
+    """Surface state interpolated at given times (world frame)."""
+
+    R: np.ndarray   # (T, 3, 3)
+    p: np.ndarray   # (T, 3)
+    v: np.ndarray   # (T, 3)
+    w: np.ndarray   # (T, 3)
+
+    @property
+    def normal(self) -> np.ndarray:
+        return self.R[:, :, 2]
+
+
+def _interp_columns(t, tp, fp):
+    return np.stack([np.interp(t, tp, fp[:, i]) for i in range(fp.shape[1])], axis=1)
+
+
+def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
+    """Surface pose (slerp) and twist (linear) at times t; held constant outside surface.csv's span."""
+    s = log.surface
+    ts = s.t
+    R_samples = quat_wxyz_to_rotation(s.quat_world_surface_wxyz)
+    if len(ts) == 1:
+        n = len(t)
+        return SurfaceAt(np.repeat(R_samples, n, 0), np.repeat(s.p_world_surface, n, 0),
+                         np.repeat(s.v_world_surface, n, 0), np.repeat(s.w_world_surface, n, 0))
+    i = np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 2)
+    a = np.clip((t - ts[i]) / (ts[i + 1] - ts[i]), 0.0, 1.0)
+    rel = so3_log(np.swapaxes(R_samples[i], -1, -2) @ R_samples[i + 1])
+    R = R_samples[i] @ so3_exp(rel * a[:, None])
+    return SurfaceAt(R, _interp_columns(t, ts, s.p_world_surface), _interp_columns(t, ts, s.v_world_surface),
+                     _interp_columns(t, ts, s.w_world_surface))
+
+
+@dataclass(frozen=True)
+class FootVelocityAt:
+    """Measured contact-point velocity per foot at given times, with validity."""
+
+    v_world: np.ndarray  # (T, F, 3)
+    valid: np.ndarray    # (T, F) bool
+
+
+def foot_velocity_at(log: WalkingLog, t: np.ndarray, max_gap_s: float) -> FootVelocityAt | None:
+    """Linear interpolation of foot_velocity.csv; invalid across gaps longer than max_gap_s or outside it."""
+    fv = log.foot_velocity
+    if fv is None:
+        return None
+    tf = fv.t
+    F = fv.v_world.shape[1]
+    v = np.stack([_interp_columns(t, tf, fv.v_world[:, f]) for f in range(F)], axis=1)
+    i = np.searchsorted(tf, t, side="right")
+    inside = (i > 0) & (i < len(tf))
+    gap = np.where(inside, tf[np.clip(i, 0, len(tf) - 1)] - tf[np.clip(i - 1, 0, len(tf) - 1)], np.inf)
+    # the last sample itself is usable when t equals it
+    at_end = np.isclose(t, tf[-1])
+    valid = (gap <= max_gap_s) | at_end
+    return FootVelocityAt(v, np.repeat(valid[:, None], F, axis=1))
+
+
+def belt_velocity_surface(log: WalkingLog) -> np.ndarray:
+    """Belt velocity in the surface frame from metadata 'belt_velocity_surface' (default none)."""
+    u = log.metadata.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
+    if not (isinstance(u, list) and len(u) == 3):
+        raise DrsError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
+    return np.asarray(u, dtype=float)
+
+
+def initial_attitude(log: WalkingLog, window_s: float) -> np.ndarray:
+    """R_world_base with roll and pitch from the mean specific force over the first window_s, yaw 0."""
+    imu = log.imu
+    sel = imu.t <= imu.t[0] + window_s
+    f = imu.accel_base[sel].mean(axis=0)
+    g = log.metadata.gravity
+    up_base = f / np.linalg.norm(f)          # specific force points up at rest: R^T (-g) / |g|
+    up_world = -g / np.linalg.norm(g)
+    roll = np.arctan2(up_base[1], up_base[2])
+    pitch = np.arctan2(-up_base[0], np.hypot(up_base[1], up_base[2]))
+    Rx = so3_exp(np.array([roll, 0, 0]))
+    Ry = so3_exp(np.array([0, pitch, 0]))
+    R = Ry @ Rx
+    # align exactly with the world's up direction (gravity may not be along -z)
+    axis = np.cross(R @ up_base, up_world)
+    if np.linalg.norm(axis) > 1e-12:
+        ang = np.arcsin(np.clip(np.linalg.norm(axis), -1, 1))
+        R = so3_exp(axis / np.linalg.norm(axis) * ang) @ R
+    return R
+

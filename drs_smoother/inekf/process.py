@@ -1,0 +1,101 @@
+"""The DRS process model: mean propagation and right-invariant error dynamics.
+
+Continuous model (estimation-model.md): dR/dt = R (w~ - bg - n_g)^,
+dv/dt = R (a~ - ba - n_a) + g, dp/dt = v, dd/dt = v~d + R n_d.
+
+Mean: inputs held constant over dt (zero-order hold), integrated exactly:
+    R+ = R G0,  v+ = v + R G1 a dt + g dt,  p+ = p + v dt + R G2 a dt^2 + g dt^2 / 2,  d+ = d + v~d dt
+with phi = w dt, G0 = Exp(phi), G1 = J_l(phi), G2 = sum_n phi^n / (n+2)!.
+
+Error: xi' = A xi - Ad_X^ n, A = [[0,0,0,0],[g^,0,0,0],[0,I,0,0],[(v~d)^,0,0,0]]
+(one (v~d)^ row per contact column), with bias columns -Ad_X^[:, gyro/accel]
+when biases are estimated. Phi = expm(A dt) by its series (it terminates at
+A^2 without biases; to A^3, error O(dt^4), with them);
+Qd = Phi Ad Qc Ad^T Phi^T dt.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..lie import I3, _coefficients, hat
+from .state import SL_P, SL_R, SL_V, FilterState, sl_d
+
+
+def gamma2(phi: np.ndarray) -> np.ndarray:
+    """G2(phi) = I/2 + (t - sin t)/t^3 phi^ + (t^2 + 2 cos t - 2)/(2 t^4) phi^2 (batched)."""
+    _, _, c, q2, _ = _coefficients(np.linalg.norm(phi, axis=-1))
+    W = hat(phi)
+    return 0.5 * np.eye(3) + c[..., None, None] * W + q2[..., None, None] * (W @ W)
+
+
+def propagate_mean(state: FilterState, gyro_base: np.ndarray, accel_base: np.ndarray,
+                   v_d_world: np.ndarray, dt: float, g: np.ndarray) -> None:
+    """Exact ZOH integration of the mean over dt, in place; v_d_world is (M, K, 3)."""
+    w, a = gyro_base, accel_base
+    if state.bias is not None:
+        w, a = w - state.bias[:, :3], a - state.bias[:, 3:]
+    w = np.broadcast_to(w, (state.n_trials, 3))
+    a = np.broadcast_to(a, (state.n_trials, 3))
+    phi = w * dt
+    ca, cb, cc, cq2, _ = (x[:, None, None] for x in _coefficients(np.linalg.norm(phi, axis=-1)))
+    W = hat(phi)
+    W2 = W @ W
+    G0 = I3 + ca * W + cb * W2          # Exp(phi)
+    G1 = I3 + cb * W + cc * W2          # J_l(phi)
+    G2 = 0.5 * I3 + cc * W + cq2 * W2   # sum phi^n / (n+2)!
+    R = state.R
+    Ra1 = np.einsum("mij,mjk,mk->mi", R, G1, a)
+    Ra2 = np.einsum("mij,mjk,mk->mi", R, G2, a)
+    state.p = state.p + state.v * dt + Ra2 * dt * dt + 0.5 * g * dt * dt
+    state.v = state.v + Ra1 * dt + g * dt
+    state.R = R @ G0
+    state.d = state.d + v_d_world * dt
+
+
+def error_dynamics(state: FilterState, v_d_world: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """A (M, n, n) of the right-invariant error (evaluated at the current estimate)."""
+    M, n, K = state.n_trials, state.dim, state.n_contacts
+    A = np.zeros((M, n, n))
+    A[:, SL_V, SL_R] = hat(g)
+    A[:, SL_P, SL_V] = np.eye(3)
+    for k in range(K):
+        A[:, sl_d(k), SL_R] = hat(v_d_world[:, k])
+    if state.bias is not None:
+        Ad = state.adjoint()
+        sb = state.sl_bias
+        A[:, : 9 + 3 * K, sb.start:sb.start + 3] = -Ad[:, : 9 + 3 * K, SL_R]
+        A[:, : 9 + 3 * K, sb.start + 3:sb.stop] = -Ad[:, : 9 + 3 * K, SL_V]
+    return A
+
+
+def transition(A: np.ndarray, dt: float, with_bias: bool) -> np.ndarray:
+    """Phi = expm(A dt) by the series (exact without biases: A^3 = 0)."""
+    Adt = A * dt
+    A2 = Adt @ Adt
+    Phi = np.eye(A.shape[-1]) + Adt + 0.5 * A2
+    if with_bias:
+        Phi = Phi + A2 @ Adt / 6.0
+    return Phi
+
+
+def propagate(state: FilterState, gyro_base, accel_base, v_d_world: np.ndarray, dt: float,
+              g: np.ndarray, Qc: np.ndarray) -> None:
+    """One prediction step: covariance (at the pre-step estimate) then mean, in place."""
+    if dt <= 0:
+        return
+    A = error_dynamics(state, v_d_world, g)
+    Phi = transition(A, dt, state.bias is not None)
+    Ad = state.adjoint()
+    G = Phi @ Ad
+    Qd = G @ Qc @ np.swapaxes(G, -1, -2) * dt
+    state.P = Phi @ state.P @ np.swapaxes(Phi, -1, -2) + Qd
+    propagate_mean(state, gyro_base, accel_base, v_d_world, dt, g)
+
+
+def process_noise(n_contacts: int, gyro: float, accel: float, contact_velocity: float,
+                  gyro_bias: float | None = None, accel_bias: float | None = None) -> np.ndarray:
+    """Qc: continuous noise densities squared, in the body frame (mapped to the error by Ad_X^)."""
+    diag = [gyro**2] * 3 + [accel**2] * 3 + [0.0] * 3 + [contact_velocity**2] * (3 * n_contacts)
+    if gyro_bias is not None:
+        diag += [gyro_bias**2] * 3 + [accel_bias**2] * 3
+    return np.diag(diag)

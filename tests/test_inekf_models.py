@@ -1,0 +1,185 @@
+"""Process model, measurement models, update and jump of the InEKF against references."""
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from drs_smoother.inekf.measurements import orientation_model, plane_basis, position_model, update
+from drs_smoother.inekf.process import error_dynamics, propagate, propagate_mean, transition
+from drs_smoother.inekf.state import FilterState
+from drs_smoother.lie import hat, sek3_exp, sek3_log, sek3_make, sek3_split, so3_exp
+from helpers import numerical_jacobian
+
+RNG = np.random.default_rng(21)
+G = np.array([0.0, 0.0, -9.81])
+
+
+def _random_state(with_bias=False, M=1):
+    R = so3_exp(RNG.normal(size=(M, 3)))
+    b = RNG.normal(0, 0.05, (M, 6)) if with_bias else None
+    n = 12 + (6 if with_bias else 0)
+    return FilterState(R, RNG.normal(size=(M, 3)), RNG.normal(size=(M, 3)) * 3, RNG.normal(size=(M, 1, 3)) * 3,
+                       b, np.broadcast_to(np.eye(n) * 0.01, (M, n, n)).copy())
+
+
+def _X(s: FilterState, m=0):
+    return sek3_make(s.R[m], np.stack([s.v[m], s.p[m], s.d[m, 0]]))
+
+
+def _from_X(X, bias=None):
+    R, cols = sek3_split(X)
+    n = 12 + (0 if bias is None else 6)
+    return FilterState(R[None].copy(), cols[0][None].copy(), cols[1][None].copy(), cols[2][None, None].copy(),
+                       None if bias is None else bias[None].copy(), np.eye(n)[None] * 0.01)
+
+
+def test_mean_propagation_is_exact_for_held_inputs():
+    """The closed-form ZOH step equals a tight ODE integration of the continuous model (large dt)."""
+    s = _random_state()
+    w, a, vd = np.array([-0.9, 0.2, 1.3]), np.array([1.0, -0.5, 9.0]), np.array([0.2, -0.1, 0.05])
+    dt = 0.05
+
+    def rhs(t, y):
+        R = y[:9].reshape(3, 3)
+        return np.concatenate([(R @ hat(w)).ravel(), R @ a + G, y[9:12], vd])
+
+    y0 = np.concatenate([s.R[0].ravel(), s.v[0], s.p[0], s.d[0, 0]])
+    ref = solve_ivp(rhs, (0, dt), y0, rtol=1e-12, atol=1e-12, method="DOP853").y[:, -1]
+    propagate_mean(s, w, a, vd[None, None], dt, G)
+    np.testing.assert_allclose(s.R[0].ravel(), ref[:9], atol=1e-10)
+    np.testing.assert_allclose(s.v[0], ref[9:12], atol=1e-10)
+    np.testing.assert_allclose(s.p[0], ref[12:15], atol=1e-10)
+    np.testing.assert_allclose(s.d[0, 0], ref[15:18], atol=1e-12)
+
+
+@pytest.mark.parametrize("vd", [np.zeros(3), np.array([0.3, -0.2, 0.1])])
+def test_transition_is_the_exact_error_propagation(vd):
+    """Group affine: Log(X^+ X+^-1) is exactly linear in xi, with Jacobian Phi = expm(A dt)."""
+    s = _random_state()
+    X = _X(s)
+    w, a, dt = np.array([0.5, 0.1, -0.3]), np.array([0.2, 0.4, 9.9]), 0.01
+    vdb = vd[None, None]
+
+    def step(Xm):
+        st = _from_X(Xm)
+        propagate_mean(st, w, a, vdb, dt, G)
+        return _X(st)
+
+    X1 = step(X)
+    X1inv = np.linalg.inv(X1)
+    xi0 = RNG.normal(0, 0.3, 12)          # a large error: linearity is exact, not first order
+    f = lambda xi: sek3_log(step(sek3_exp(xi) @ X) @ X1inv)  # noqa: E731
+    Phi = transition(error_dynamics(s, vdb, G), dt, False)[0]
+    np.testing.assert_allclose(numerical_jacobian(f, xi0, eps=1e-6), Phi, atol=1e-7)
+    np.testing.assert_allclose(f(xi0), Phi @ xi0, atol=1e-9)
+
+
+def test_bias_columns_of_the_error_dynamics():
+    """d xi+ / d e_b matches finite differences; the discretisation error shrinks as dt^2."""
+    s = _random_state(with_bias=True)
+    X = _X(s)
+    b = s.bias[0].copy()
+    w, a = np.array([0.5, 0.1, -0.3]), np.array([0.2, 0.4, 9.9])
+    errors = []
+    for dt in (2e-3, 1e-3):
+        def step(Xm, bias):
+            st = _from_X(Xm, bias)
+            propagate_mean(st, w, a, np.zeros((1, 1, 3)), dt, G)
+            return _X(st)
+
+        X1inv = np.linalg.inv(step(X, b))
+        f = lambda eb: sek3_log(step(X, b + eb) @ X1inv)  # noqa: E731
+        Phi = transition(error_dynamics(s, np.zeros((1, 1, 3)), G), dt, True)[0]
+        J = numerical_jacobian(f, np.zeros(6))
+        np.testing.assert_allclose(J, Phi[:12, 12:], atol=20 * dt * dt)   # first-order exact
+        errors.append(np.abs(J - Phi[:12, 12:]).max())
+    assert 3.0 < errors[0] / errors[1] < 5.0       # O(dt^2) remainder
+
+
+def test_covariance_propagation_matches_monte_carlo():
+    """P after 50 noisy steps agrees with the sample covariance of the right-invariant error."""
+    s = _random_state(M=1)
+    s.P[:] = np.diag([0.02] * 3 + [0.05] * 3 + [0.01] * 3 + [0.01] * 3)
+    Qc = np.diag([0.05**2] * 3 + [0.3**2] * 3 + [0] * 3 + [0.02**2] * 3)
+    w, a, dt, n = np.array([0.3, -0.2, 0.5]), np.array([0.1, 0.2, 9.7]), 0.01, 50
+    vd = np.array([[[0.1, 0.0, -0.05]]])
+    M = 4000
+    L = np.linalg.cholesky(s.P[0])
+    xi0 = RNG.normal(size=(M, 12)) @ L.T
+    Xs = sek3_exp(xi0) @ _X(s)
+    R, cols = sek3_split(Xs)
+    mc = FilterState(R, cols[:, 0].copy(), cols[:, 1].copy(), cols[:, 2][:, None].copy(), None, np.zeros((M, 12, 12)))
+    ref = s.copy()
+    for _ in range(n):
+        propagate(ref, w, a, vd, dt, G, Qc)
+        # each sample: same inputs plus its own body-frame noise drawn from Qc / dt
+        nw = RNG.normal(size=(M, 3)) * 0.05 / np.sqrt(dt)
+        na = RNG.normal(size=(M, 3)) * 0.3 / np.sqrt(dt)
+        nd = RNG.normal(size=(M, 1, 3)) * 0.02 / np.sqrt(dt)
+        vd_noisy = vd + np.einsum("mij,mkj->mki", mc.R, nd)
+        propagate_mean(mc, w - nw, a - na, vd_noisy, dt, G)
+    xi = sek3_log(sek3_make(mc.R, np.stack([mc.v, mc.p, mc.d[:, 0]], 1)) @ np.linalg.inv(_X(ref)))
+    C = np.cov(xi.T)
+    rel = np.abs(C - ref.P[0]) / np.sqrt(np.outer(np.diag(C), np.diag(C)))
+    assert rel.max() < 0.12, rel.max()
+
+
+def _consistent_kinematics(s):
+    """Sole position and normal (base frame) and surface normal consistent with state s."""
+    R, p, d = s.R[0], s.p[0], s.d[0, 0]
+    h = R.T @ (d - p)
+    n_s = so3_exp(np.array([0.05, -0.04, 0.3])) @ np.array([0, 0, 1.0])
+    return h, R.T @ n_s, n_s
+
+
+def test_position_and_orientation_jacobians():
+    """z(Exp(xi) X) = -H xi to first order, at a consistent measurement."""
+    s = _random_state()
+    X = _X(s)
+    h, n_b, n_s = _consistent_kinematics(s)
+    B = plane_basis(n_s)
+
+    def z_pos(xi):
+        return position_model(_from_X(sek3_exp(xi) @ X), 0, h, np.eye(3))[0][0]
+
+    def z_ori(xi):
+        return orientation_model(_from_X(sek3_exp(xi) @ X), n_b, np.eye(3), n_s, 0.01, B)[0][0]
+
+    _, Hp, _ = position_model(s, 0, h, np.eye(3))
+    _, Ho, No = orientation_model(s, n_b, np.eye(3) * 1e-4, n_s, 0.01, B)
+    np.testing.assert_allclose(z_pos(np.zeros(12)), 0, atol=1e-12)
+    np.testing.assert_allclose(numerical_jacobian(z_pos, np.zeros(12)), -Hp, atol=1e-8)
+    np.testing.assert_allclose(numerical_jacobian(z_ori, np.zeros(12)), -Ho, atol=1e-8)
+    # the 3-D orientation innovation is rank 2: rotations about n_s are not seen
+    H3 = hat(n_s)
+    assert np.linalg.matrix_rank(H3) == 2 and np.linalg.matrix_rank(Ho) == 2
+    assert np.all(np.linalg.eigvalsh(No[0]) > 0)
+
+
+def test_update_equals_information_form():
+    s = _random_state()
+    A = RNG.normal(size=(12, 12))
+    s.P[0] = A @ A.T * 0.01 + np.eye(12) * 1e-3
+    h, n_b, n_s = _consistent_kinematics(s)
+    z, H, N = position_model(s, 0, h + np.array([0.01, -0.02, 0.005]), np.eye(3) * 1e-4)
+    P0 = s.P[0].copy()
+    u = update(s, z, H, N)
+    info = np.linalg.inv(P0) + H.T @ np.linalg.inv(N[0]) @ H
+    np.testing.assert_allclose(s.P[0], np.linalg.inv(info), atol=1e-12)
+    assert u.nis.shape == (1,) and u.nis[0] > 0
+
+
+def test_jump_is_identity_on_the_right_invariant_error():
+    """d+ = d + R h_d maps the error xi to itself exactly (identity jump map)."""
+    s = _random_state()
+    X = _X(s)
+    h_d = np.array([0.25, -0.2, 0.01])
+
+    def jump(Xm):
+        R, cols = sek3_split(Xm)
+        cols = cols.copy()
+        cols[2] = cols[2] + R @ h_d
+        return sek3_make(R, cols)
+
+    X1inv = np.linalg.inv(jump(X))
+    xi0 = RNG.normal(0, 0.2, 12)
+    np.testing.assert_allclose(sek3_log(jump(sek3_exp(xi0) @ X) @ X1inv), xi0, atol=1e-12)
