@@ -24,16 +24,18 @@ SMALL_ANGLE = 0.1  # rad; below it the trigonometric coefficients use 8th-order 
 
 # --------------------------------------------------------------------------- SO(3)
 
-_HAT_INDEX = np.array([3, 2, 1, 2, 3, 0, 1, 0, 3])
-_HAT_SIGN = np.array([0.0, -1, 1, 1, 0, -1, -1, 1, 0])
+# hat(w) = w @ _HAT_MAP reshaped: one matrix product (fast on small batches)
+_LEVI = np.zeros((3, 3, 3))
+_LEVI[0, 1, 2] = _LEVI[1, 2, 0] = _LEVI[2, 0, 1] = 1.0
+_LEVI[0, 2, 1] = _LEVI[2, 1, 0] = _LEVI[1, 0, 2] = -1.0
+_HAT_MAP = -_LEVI.reshape(9, 3).T.copy()
 I3 = np.eye(3)
 
 
 def hat(w: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix w^ (..., 3, 3) of w (..., 3): w^ x = w x x."""
     w = np.asarray(w, dtype=float)
-    padded = np.concatenate([w, np.zeros(w.shape[:-1] + (1,))], axis=-1)
-    return (padded[..., _HAT_INDEX] * _HAT_SIGN).reshape(w.shape[:-1] + (3, 3))
+    return (w @ _HAT_MAP).reshape(w.shape[:-1] + (3, 3))
 
 
 def vee(W: np.ndarray) -> np.ndarray:
@@ -57,7 +59,7 @@ _SERIES = np.array([
 def _series(t2):
     powers = t2[..., None] ** np.arange(5)
     out = powers @ _SERIES.T
-    return tuple(np.moveaxis(out, -1, 0))
+    return tuple(out[..., k] for k in range(5))
 
 
 def _exact(t):
@@ -87,7 +89,7 @@ def _coefficients(theta: np.ndarray):
 
 
 def _angle(phi: np.ndarray) -> np.ndarray:
-    return np.linalg.norm(phi, axis=-1)
+    return np.sqrt(np.sum(phi * phi, axis=-1))
 
 
 def so3_exp(phi: np.ndarray) -> np.ndarray:

@@ -183,3 +183,20 @@ def test_jump_is_identity_on_the_right_invariant_error():
     X1inv = np.linalg.inv(jump(X))
     xi0 = RNG.normal(0, 0.2, 12)
     np.testing.assert_allclose(sek3_log(jump(sek3_exp(xi0) @ X) @ X1inv), xi0, atol=1e-12)
+
+
+@pytest.mark.parametrize("M", [1, 3])
+def test_precomputed_increments_equal_the_reference_propagation(M):
+    from drs_smoother.inekf.process import IsotropicNoise, imu_increments, propagate_increments
+    s = _random_state(M=M)
+    s.P[:] = np.eye(12) * 0.02 + 0.001
+    noise = IsotropicNoise(0.01, 0.2, 0.03)
+    w, a = np.array([[0.5, -0.2, 0.9]]), np.array([[0.3, 0.1, 9.6]])
+    vd = RNG.normal(size=(M, 1, 3))
+    dt = 0.0023
+    ref = s.copy()
+    propagate(ref, w[0], a[0], vd, dt, G, noise.qc(1))
+    G0, U1, U2 = imu_increments(w, a, np.array([dt]))
+    propagate_increments(s, G0[0], U1[0], U2[0], vd, dt, G, noise)
+    for x, y in ((s.R, ref.R), (s.v, ref.v), (s.p, ref.p), (s.d, ref.d), (s.P, ref.P)):
+        np.testing.assert_allclose(x, y, atol=1e-14, rtol=1e-12)

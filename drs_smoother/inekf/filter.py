@@ -10,6 +10,15 @@ the state is propagated with the latest IMU sample held (zero-order hold) and
 the contact-point velocity v~d interpolated at the step's start. Estimates are
 reported at every IMU time stamp.
 
+Linearisation point of v~d: the mean integrates the measured v~d, but the
+error matrix A uses the surface-twist prediction v_s + w_s x (d^ - p_s) + R_s u_belt.
+Linearising about the noisy measurement makes yaw falsely observable: the
+first-order term v~d x xi_R is then mostly noise, while the matching
+second-order term (the noise rotated by the error) is dropped; on a static
+level floor such a filter "learns" yaw from foot-velocity noise (tested). For
+the same reason the orientation measurement's H is built from a smoothed
+surface normal (its innovation uses the measured one).
+
 Variants (cli.md): `proposed` = DRS process model + position + orientation;
 `position-only` = DRS process model + position; `static-contact` = Hartley
 et al.'s filter (v~d = 0, position only).
@@ -23,15 +32,16 @@ import numpy as np
 
 from ..errors import DrsError
 from ..logs import WalkingLog
-from .inputs import (belt_velocity_surface, foot_velocity_at, initial_attitude, kinematics_from_log, surface_at)
+from .inputs import (belt_velocity_surface, foot_velocity_at, initial_attitude, kinematics_from_log,
+                     smoothed_surface_normal, surface_at)
 from .measurements import orientation_model, plane_basis, position_model, update
-from .process import process_noise, propagate
+from .process import IsotropicNoise, imu_increments, propagate, propagate_increments
 from .state import SL_P, FilterState, sl_d, world_error_jacobian
 from .support import REINIT, SWITCH, support_schedule
 
 VARIANTS = ("proposed", "position-only", "static-contact")
 DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
-                 "surface_orientation": 0.002, "gyro_bias": 1e-4, "accel_bias": 1e-3}
+                 "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3}
 
 
 @dataclass(frozen=True)
@@ -40,17 +50,22 @@ class FilterConfig:
 
     variant: str = "proposed"
     noise: dict = field(default_factory=dict)  # overrides of metadata.json 'noise' keys
-    contact_std_m: float = 0.002               # S_c: sole compliance / contact-point uncertainty
-    contact_velocity_floor: float = 0.01       # m/s/sqrt(Hz) added to the d process noise (slip)
+    contact_std_m: float = 0.001               # S_c: sole compliance / contact-point uncertainty (m)
+    contact_velocity_floor: float = 0.003      # m/s/sqrt(Hz) added to the d process noise (slip)
+    sole_tilt_std_rad: float = 0.001           # added to the orientation measurement (sole/floor flatness)
     debounce_s: float = 0.02
     foot_velocity_max_gap_s: float = 0.2
     init_window_s: float = 1.0
+    linearize_vd: str = "surface"              # v~d in A: "surface" twist at d^ (default) or "measured"
+    surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
     estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
     cov_every: int = 1                         # keep the full covariance every n-th IMU sample
     init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
                                                     "bg": 0.01, "ba": 0.1})
 
     def __post_init__(self):
+        if self.linearize_vd not in ("surface", "measured"):
+            raise DrsError(f"linearize_vd: 'surface' or 'measured', got '{self.linearize_vd}'")
         if self.variant not in VARIANTS:
             raise DrsError(f"--variant: unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
 
@@ -158,7 +173,8 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     # Inputs at every event time (step starts), shared by all trials.
     surf_ev = surface_at(log, times)
     n_surface_kin = surface_at(log, kin.t).normal
-    B_kin = plane_basis(n_surface_kin)
+    n_surface_lin = smoothed_surface_normal(log, kin.t, config.surface_smoothing_s, noise["surface_orientation"])
+    B_kin = plane_basis(n_surface_lin)
     fv = foot_velocity_at(log, times, config.foot_velocity_max_gap_s) if use_vd else None
     u_belt = belt_velocity_surface(log)
     # support foot in force at each event: the schedule at the latest kinematics sample so far
@@ -170,8 +186,16 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     fv_std = noise["foot_velocity"]
     fv_rate = 1.0 / np.median(np.diff(log.foot_velocity.t)) if log.foot_velocity is not None and len(log.foot_velocity.t) > 1 else 30.0
     vd_density = np.sqrt(config.contact_velocity_floor ** 2 + (fv_std ** 2 / fv_rate if use_vd else 0.0))
-    Qc = process_noise(1, noise["gyro"], noise["accel"], vd_density,
-                       noise["gyro_bias"] if with_bias else None, noise["accel_bias"] if with_bias else None)
+    pnoise = IsotropicNoise(noise["gyro"], noise["accel"], vd_density,
+                            noise["gyro_bias"] if with_bias else None, noise["accel_bias"] if with_bias else None)
+    Qc = pnoise.qc(1)
+    # Each step runs from event e-1 to event e with the latest IMU sample held; without biases the
+    # IMU increments do not depend on the state and are computed for all steps at once.
+    last_imu = np.maximum.accumulate(np.where(kinds == 0, index, -1))
+    step_dt = np.diff(np.maximum(times, t_imu[0]), prepend=t_imu[0])
+    step_held = np.concatenate([[0], np.maximum(last_imu[:-1], 0)])
+    if not with_bias:
+        G0s, U1s, U2s = imu_increments(gyro[step_held], accel[step_held], step_dt)
 
     state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :],
                         None if init.bias is None else init.bias.copy(), _expand_prior(init.P0, with_bias))
@@ -191,7 +215,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     nominal_dt = np.median(np.diff(t_imu)) if N > 1 else 0.0
 
     t_cur = t_imu[0]
-    held = 0
+    zero_vd = np.zeros((M, 1, 3))
     step_report = max(1, len(times) // 40)
     for e in range(len(times)):
         te, kind, i = times[e], kinds[e], index[e]
@@ -201,22 +225,29 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
         dt = te - t_cur
         if dt > 0:
             # v~d of the support foot at the step start (event e-1 is at t_cur)
-            vd = np.zeros((M, 1, 3))
+            # v~d of the support foot at the step start (event e-1 is at t_cur): measured for the
+            # mean; the surface twist at d^ for the linearisation (see the module docstring)
+            vd = vd_lin = zero_vd
             sup = support_at_event[e - 1] if e > 0 else -1
             if use_vd and has_support and sup >= 0:
+                r = state.d[:, 0] - surf_ev.p[e - 1]
+                vd_lin = (surf_ev.v[e - 1] + np.cross(surf_ev.w[e - 1], r) + surf_ev.R[e - 1] @ u_belt)[:, None]
                 if fv is not None and fv.valid[e - 1, sup]:
-                    vd[:] = fv.v_world[e - 1, sup]
+                    vd = np.broadcast_to(fv.v_world[e - 1, sup], (M, 1, 3))
                 else:
                     stats["fallback_steps"] += 1
-                    r = state.d[:, 0] - surf_ev.p[e - 1]
-                    vd[:, 0] = surf_ev.v[e - 1] + np.cross(surf_ev.w[e - 1], r) + surf_ev.R[e - 1] @ u_belt
-            propagate(state, gyro[held], accel[held], vd, dt, g, Qc)
+                    vd = vd_lin
+                if config.linearize_vd == "measured":
+                    vd_lin = vd
+            if with_bias:
+                propagate(state, gyro[step_held[e]], accel[step_held[e]], vd, dt, g, Qc, vd_lin)
+            else:
+                propagate_increments(state, G0s[e], U1s[e], U2s[e], vd, dt, g, pnoise, vd_lin)
             t_cur = te
         if kind == 0:
             if i > 0 and t_imu[i] - t_imu[i - 1] > 5 * nominal_dt:
                 stats["imu_gaps"] += 1
                 stats["max_imu_gap_s"] = max(stats["max_imu_gap_s"], float(t_imu[i] - t_imu[i - 1]))
-            held = i
             out_R[:, i], out_v[:, i], out_p[:, i] = state.R, state.v, state.p
             out_d[:, i] = state.d[:, 0] if has_support else np.nan
             if with_bias:
@@ -246,7 +277,9 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
                 stats["updates_position"] += 1
                 if use_orientation:
                     z2, H2, N2 = orientation_model(state, kin.n_base_sole[i, foot], kin.cov_rot[i, foot],
-                                                   n_surface_kin[i], noise["surface_orientation"], B_kin[i])
+                                                   n_surface_kin[i], noise["surface_orientation"], B_kin[i],
+                                                   n_surface_lin[i])
+                    N2 = N2 + config.sole_tilt_std_rad ** 2 * np.eye(2)
                     z = np.concatenate([z, z2], axis=1)
                     H = np.concatenate([H, H2], axis=0)
                     Nb = np.zeros((M, 5, 5))

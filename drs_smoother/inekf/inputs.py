@@ -95,6 +95,37 @@ def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
                      _interp_columns(t, ts, s.w_world_surface))
 
 
+def smoothed_surface_normal(log: WalkingLog, t: np.ndarray, window_s: float, noise_std_rad: float,
+                            significance: float = 3.0) -> np.ndarray:
+    """(T, 3) denoised surface normal: the mean of the surface.csv normals R_s e3 within
+    +-window_s/2 of each t, its tilt from 'up' shrunk by `significance` times the mean's
+    noise (noise_std_rad / sqrt(samples)), so a level floor yields 'up' exactly.
+
+    The filter linearises the orientation measurement about this normal (its
+    innovation still uses the raw one). Linearising about a noisy normal makes yaw
+    falsely observable on a level floor: H's yaw column n x up is then pure noise,
+    and the large yaw variance turns it into a random walk of the yaw estimate."""
+    s = log.surface
+    normals = quat_wxyz_to_rotation(s.quat_world_surface_wxyz)[:, :, 2]
+    cs = np.vstack([np.zeros(3), np.cumsum(normals, axis=0)])
+    lo = np.searchsorted(s.t, t - window_s / 2, side="left")
+    hi = np.searchsorted(s.t, t + window_s / 2, side="right")
+    empty = hi <= lo
+    nearest = np.clip(np.searchsorted(s.t, t), 0, len(s.t) - 1)
+    hi = np.where(empty, nearest + 1, hi)
+    lo = np.where(empty, nearest, lo)
+    count = (hi - lo)[:, None]
+    mean = (cs[hi] - cs[lo]) / count
+    mean /= np.linalg.norm(mean, axis=1, keepdims=True)
+    up = -log.metadata.gravity / np.linalg.norm(log.metadata.gravity)
+    axis = np.cross(up, mean)
+    s = np.linalg.norm(axis, axis=1, keepdims=True)
+    tilt = np.arctan2(s, mean @ up[:, None])
+    shrunk = np.maximum(tilt - significance * noise_std_rad / np.sqrt(count), 0.0)
+    axis = np.where(s > 1e-15, axis / np.maximum(s, 1e-300), 0.0)
+    return so3_exp(axis * shrunk) @ up
+
+
 @dataclass(frozen=True)
 class FootVelocityAt:
     """Measured contact-point velocity per foot at given times, with validity."""

@@ -32,6 +32,15 @@ class Update:
     nis: np.ndarray    # (M,) z^T S^-1 z
 
 
+_EYES: dict[int, np.ndarray] = {}
+
+
+def _eye(n: int) -> np.ndarray:
+    if n not in _EYES:
+        _EYES[n] = np.eye(n)
+    return _EYES[n]
+
+
 def update(state: FilterState, z: np.ndarray, H: np.ndarray, N: np.ndarray) -> Update:
     """Right-invariant EKF update in place; z (M, m), H (M, m, n) or (m, n), N (M, m, m)."""
     P = state.P
@@ -42,21 +51,21 @@ def update(state: FilterState, z: np.ndarray, H: np.ndarray, N: np.ndarray) -> U
     S = 0.5 * (S + np.swapaxes(S, -1, -2))
     # K = P H^T S^-1  (solve, no explicit inverse)
     K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)
-    delta = np.einsum("mij,mj->mi", K, z)
-    IKH = np.eye(state.dim) - K @ H
+    delta = (K @ z[..., None])[..., 0]
+    IKH = _eye(state.dim) - K @ H
     state.P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ N @ np.swapaxes(K, -1, -2)
     state.retract(delta)
-    nis = np.einsum("mi,mi->m", z, np.linalg.solve(S, z[..., None])[..., 0])
+    nis = np.sum(z * np.linalg.solve(S, z[..., None])[..., 0], axis=-1)
     return Update(z, S, nis)
 
 
 def position_model(state: FilterState, k: int, p_base_sole: np.ndarray, cov_base: np.ndarray):
     """(z, H, N) of the leg-kinematics measurement of column k; cov_base (3, 3) in the base frame."""
     R = state.R
-    z = np.einsum("mij,j->mi", R, p_base_sole) + state.p - state.d[:, k]
+    z = R @ p_base_sole + state.p - state.d[:, k]
     H = np.zeros((3, state.dim))
-    H[:, SL_P] = -np.eye(3)
-    H[:, sl_d(k)] = np.eye(3)
+    H[:, SL_P] = -_eye(3)
+    H[:, sl_d(k)] = _eye(3)
     N = R @ cov_base @ np.swapaxes(R, -1, -2)
     return z, H, N
 
@@ -71,16 +80,19 @@ def plane_basis(n: np.ndarray) -> np.ndarray:
 
 
 def orientation_model(state: FilterState, n_base_sole: np.ndarray, cov_rot_base: np.ndarray,
-                      n_world_surface: np.ndarray, surface_std_rad: float, B: np.ndarray | None = None):
+                      n_world_surface: np.ndarray, surface_std_rad: float, B: np.ndarray | None = None,
+                      n_linearize: np.ndarray | None = None):
     """(z, H, N) of the sole-normal / surface-normal alignment, projected to 2-D.
 
     n_base_sole: sole normal bR_f e3 (3,); cov_rot_base: (3, 3) covariance of the
-    sole rotation in the base frame (J_r S_q J_r^T); n_world_surface: R_s e3;
-    B: plane_basis(n_world_surface), passed in when precomputed."""
+    sole rotation in the base frame (J_r S_q J_r^T); n_world_surface: measured R_s e3
+    (used in z); n_linearize: the normal H and B are built from (default: the measured
+    one); B: plane_basis(n_linearize), passed in when precomputed."""
     R = state.R
-    B = plane_basis(n_world_surface) if B is None else B
-    z3 = np.einsum("mij,j->mi", R, n_base_sole) - n_world_surface
-    Ns = hat(n_world_surface)
+    n_lin = n_world_surface if n_linearize is None else n_linearize
+    B = plane_basis(n_lin) if B is None else B
+    z3 = R @ n_base_sole - n_world_surface
+    Ns = hat(n_lin)
     H = np.zeros((2, state.dim))
     H[:, SL_R] = B.T @ Ns
     nb = hat(n_base_sole)

@@ -15,6 +15,8 @@ Qd = Phi Ad Qc Ad^T Phi^T dt.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..lie import I3, _coefficients, hat
@@ -34,18 +36,17 @@ def propagate_mean(state: FilterState, gyro_base: np.ndarray, accel_base: np.nda
     w, a = gyro_base, accel_base
     if state.bias is not None:
         w, a = w - state.bias[:, :3], a - state.bias[:, 3:]
-    w = np.broadcast_to(w, (state.n_trials, 3))
-    a = np.broadcast_to(a, (state.n_trials, 3))
-    phi = w * dt
-    ca, cb, cc, cq2, _ = (x[:, None, None] for x in _coefficients(np.linalg.norm(phi, axis=-1)))
+    phi = np.atleast_2d(w) * dt                      # (M or 1, 3)
+    a = np.atleast_2d(a)[..., None]                  # (M or 1, 3, 1)
+    ca, cb, cc, cq2, _ = (x[:, None, None] for x in _coefficients(np.sqrt(np.sum(phi * phi, axis=-1))))
     W = hat(phi)
     W2 = W @ W
     G0 = I3 + ca * W + cb * W2          # Exp(phi)
     G1 = I3 + cb * W + cc * W2          # J_l(phi)
     G2 = 0.5 * I3 + cc * W + cq2 * W2   # sum phi^n / (n+2)!
     R = state.R
-    Ra1 = np.einsum("mij,mjk,mk->mi", R, G1, a)
-    Ra2 = np.einsum("mij,mjk,mk->mi", R, G2, a)
+    Ra1 = (R @ (G1 @ a))[..., 0]
+    Ra2 = (R @ (G2 @ a))[..., 0]
     state.p = state.p + state.v * dt + Ra2 * dt * dt + 0.5 * g * dt * dt
     state.v = state.v + Ra1 * dt + g * dt
     state.R = R @ G0
@@ -79,17 +80,78 @@ def transition(A: np.ndarray, dt: float, with_bias: bool) -> np.ndarray:
 
 
 def propagate(state: FilterState, gyro_base, accel_base, v_d_world: np.ndarray, dt: float,
-              g: np.ndarray, Qc: np.ndarray) -> None:
-    """One prediction step: covariance (at the pre-step estimate) then mean, in place."""
+              g: np.ndarray, Qc: np.ndarray, v_d_linearize: np.ndarray | None = None) -> None:
+    """One prediction step: covariance (at the pre-step estimate) then mean, in place.
+
+    v_d_linearize: the v~d used in A (default: v_d_world)."""
     if dt <= 0:
         return
-    A = error_dynamics(state, v_d_world, g)
+    A = error_dynamics(state, v_d_world if v_d_linearize is None else v_d_linearize, g)
     Phi = transition(A, dt, state.bias is not None)
     Ad = state.adjoint()
     G = Phi @ Ad
     Qd = G @ Qc @ np.swapaxes(G, -1, -2) * dt
     state.P = Phi @ state.P @ np.swapaxes(Phi, -1, -2) + Qd
     propagate_mean(state, gyro_base, accel_base, v_d_world, dt, g)
+
+
+@dataclass(frozen=True)
+class IsotropicNoise:
+    """Continuous noise densities (per sqrt(Hz)) of isotropic sensors: Qc = diag(s^2 I) per block."""
+
+    gyro: float
+    accel: float
+    contact_velocity: float
+    gyro_bias: float | None = None
+    accel_bias: float | None = None
+
+    def qc(self, n_contacts: int) -> np.ndarray:
+        return process_noise(n_contacts, self.gyro, self.accel, self.contact_velocity, self.gyro_bias, self.accel_bias)
+
+
+def imu_increments(gyro_base: np.ndarray, accel_base: np.ndarray, dt: np.ndarray):
+    """Per-step (G0, G1 a dt, G2 a dt^2) for held inputs, batched over steps (no bias estimation)."""
+    phi = gyro_base * dt[:, None]
+    ca, cb, cc, cq2, _ = (x[:, None, None] for x in _coefficients(np.sqrt(np.sum(phi * phi, axis=-1))))
+    W = hat(phi)
+    W2 = W @ W
+    a = accel_base[..., None]
+    G0 = I3 + ca * W + cb * W2
+    U1 = ((I3 + cb * W + cc * W2) @ a)[..., 0] * dt[:, None]
+    U2 = ((0.5 * I3 + cc * W + cq2 * W2) @ a)[..., 0] * (dt * dt)[:, None]
+    return G0, U1, U2
+
+
+def propagate_increments(state: FilterState, G0: np.ndarray, U1: np.ndarray, U2: np.ndarray,
+                         v_d_world: np.ndarray, dt: float, g: np.ndarray, noise: IsotropicNoise,
+                         v_d_linearize: np.ndarray | None = None) -> None:
+    """propagate() for a step whose IMU increments were precomputed (no biases): same result, fewer operations.
+
+    Uses Ad Qc Ad^T = s_g^2 C C^T + blockdiag(0, s_a^2 I, 0, s_d^2 I...), C = [I; v^; p^; d^],
+    which holds because every noise block of Qc is isotropic (R s^2 I R^T = s^2 I)."""
+    M, K, n = state.n_trials, state.n_contacts, state.dim
+    cols = np.concatenate([state.v[:, None], state.p[:, None], state.d], axis=1)
+    C = np.concatenate([np.broadcast_to(I3, (M, 1, 3, 3)), hat(cols)], axis=1).reshape(M, n, 3)
+    Q = noise.gyro**2 * (C @ np.swapaxes(C, -1, -2))
+    idx = np.arange(3, 6)
+    Q[:, idx, idx] += noise.accel**2
+    idx_d = np.arange(9, n)
+    Q[:, idx_d, idx_d] += noise.contact_velocity**2
+    # Phi = I + A dt + A^2 dt^2 / 2, A^2 having only the (p, R) block g^
+    Phi = np.broadcast_to(np.eye(n), (M, n, n)).copy()
+    gx = hat(g)
+    Phi[:, SL_V, SL_R] = gx * dt
+    Phi[:, SL_P, SL_V] = I3 * dt
+    Phi[:, SL_P, SL_R] = 0.5 * dt * dt * gx
+    vl = v_d_world if v_d_linearize is None else v_d_linearize
+    Phi[:, 9:, SL_R] = (hat(np.broadcast_to(vl, (M, K, 3))) * dt).reshape(M, 3 * K, 3)
+    PhiT = np.swapaxes(Phi, -1, -2)
+    state.P = Phi @ state.P @ PhiT + Phi @ Q @ PhiT * dt
+    R = state.R
+    state.p = state.p + state.v * dt + (R @ U2[:, None])[..., 0] + 0.5 * g * dt * dt
+    state.v = state.v + (R @ U1[:, None])[..., 0] + g * dt
+    state.R = R @ G0
+    state.d = state.d + v_d_world * dt
 
 
 def process_noise(n_contacts: int, gyro: float, accel: float, contact_velocity: float,

@@ -73,13 +73,12 @@ class FilterState:
         phi = delta[:, SL_R]
         dR, J = so3_exp(phi), so3_left_jacobian(phi)
 
-        def col(c, s):
-            return np.einsum("mij,mj->mi", dR, c) + np.einsum("mij,mj->mi", J, delta[:, s])
-
+        K = self.n_contacts
+        cols = np.concatenate([self.v[:, None], self.p[:, None], self.d], axis=1)        # (M, 2+K, 3)
+        rho = delta[:, 3:9 + 3 * K].reshape(-1, 2 + K, 3)
+        cols = cols @ np.swapaxes(dR, -1, -2) + rho @ np.swapaxes(J, -1, -2)            # dR c + J rho
         self.R = dR @ self.R
-        self.v = col(self.v, SL_V)
-        self.p = col(self.p, SL_P)
-        self.d = np.stack([col(self.d[:, k], sl_d(k)) for k in range(self.n_contacts)], axis=1)
+        self.v, self.p, self.d = cols[:, 0], cols[:, 1], cols[:, 2:]
         if self.bias is not None:
             self.bias = self.bias + delta[:, self.sl_bias]
 

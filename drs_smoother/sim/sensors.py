@@ -31,7 +31,7 @@ class SensorConfig:
     initial_accel_bias: float = 0.0  # std of the initial accelerometer bias (m/s^2)
     encoder: float = 0.0087
     foot_velocity: float = 0.02
-    surface_orientation: float = 0.002
+    surface_orientation: float = 0.0005   # rad: a ship motion-reference unit is good to about 0.03 deg
     contact_delay_s: float = 0.0
 
     def noise_metadata(self) -> dict[str, float]:

@@ -1,0 +1,36 @@
+"""Shared set-ups of the filter tests: initial errors of the seed's experiment, error figures."""
+import numpy as np
+
+from drs_smoother.evaluation import euler_zyx, groundtruth_at
+from drs_smoother.inekf import FilterConfig, InitialState, run_filter
+from drs_smoother.inekf.filter import prior_covariance
+from drs_smoother.lie import quat_wxyz_to_rotation, so3_exp
+
+# 10 deg roll/pitch, 30 deg yaw (world-frame rotation vector) and 0.5 m/s velocity error
+ROT_ERROR = np.deg2rad([10.0, -10.0, 30.0])
+VEL_ERROR = 0.5 * np.array([1.0, 1.0, 1.0]) / np.sqrt(3.0)
+
+
+def seed_initial_state(log, config: FilterConfig, with_bias: bool = False) -> InitialState:
+    gt = log.groundtruth
+    R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
+    P0 = prior_covariance(config, R0, with_bias)
+    return InitialState((so3_exp(ROT_ERROR) @ R0)[None], (gt.v_world_base[0] + VEL_ERROR)[None],
+                        gt.p_world_base[0][None], P0[None], np.zeros((1, 6)) if with_bias else None)
+
+
+def errors(log, result, trial=0):
+    """t, |dv| (m/s), roll/pitch/yaw errors (deg) of R_true^T R_est."""
+    truth = groundtruth_at(log.groundtruth, result.t)
+    rpy = np.degrees(euler_zyx(np.swapaxes(truth.R, -1, -2) @ result.R[trial]))
+    dv = np.linalg.norm(result.v[trial] - truth.v, axis=1)
+    return result.t, dv, rpy
+
+
+def rms(x):
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def run_seed_case(log, variant):
+    cfg = FilterConfig(variant=variant)
+    return run_filter(log, cfg, seed_initial_state(log, cfg))
