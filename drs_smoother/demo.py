@@ -1,0 +1,71 @@
+"""The demo: simulate the seed's rocking-treadmill walk, run every estimator, compare, plot.
+
+Every filter starts from the seed's large initial errors (10 deg roll and
+pitch, 30 deg yaw, 0.5 m/s velocity), applied to the true initial state.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .estimates import write_estimate_csv
+from .evaluation import estimate_errors, summarize
+from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
+from .inekf.filter import filter_estimate, prior_covariance
+from .lie import quat_wxyz_to_rotation, so3_exp
+from .plots import plot_errors
+from .progress import Progress
+from .sim import SimConfig, simulate, write_simulation
+
+INITIAL_ROTATION_ERROR = np.deg2rad([10.0, -10.0, 30.0])   # world-frame rotation vector
+INITIAL_VELOCITY_ERROR = 0.5 * np.ones(3) / np.sqrt(3.0)    # 0.5 m/s
+
+
+def seed_initial_errors(log, config: FilterConfig) -> InitialState:
+    """The true initial state perturbed by the seed experiment's initial errors."""
+    gt = log.groundtruth
+    R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
+    return InitialState((so3_exp(INITIAL_ROTATION_ERROR) @ R0)[None],
+                        (gt.v_world_base[0] + INITIAL_VELOCITY_ERROR)[None], gt.p_world_base[0][None],
+                        prior_covariance(config, R0, False)[None])
+
+
+def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdout) -> dict:
+    """Simulate, filter with every variant, print the table, write estimates and the figure."""
+    t0 = time.perf_counter()
+    out.mkdir(parents=True, exist_ok=True)
+    progress = Progress("demo")
+    log, extra = simulate(SimConfig(scenario="rocking-treadmill", duration_s=duration_s, seed=seed),
+                          progress=progress)
+    write_simulation(log, extra, out / "log")
+    summaries, errors = {}, {}
+    for variant in VARIANTS:
+        cfg = FilterConfig(variant=variant)
+        res = run_filter(log, cfg, seed_initial_errors(log, cfg),
+                         progress=lambda s, f, v=variant: progress(f"filter {v}", f))
+        est = filter_estimate(res)
+        write_estimate_csv(est, out / f"est_{variant}.csv")
+        errors[variant] = estimate_errors(est, log.groundtruth)
+        summaries[variant] = summarize(errors[variant], settle_s=5.0)
+    fig = plot_errors(errors, out / "errors.png",
+                      title=f"Rocking treadmill (3 deg, 0.75 Hz), {duration_s:g} s, initial errors 10/10/30 deg, 0.5 m/s")
+    progress.done()
+    rows = [("velocity RMSE after 5 s [m/s]", "rmse_v_m_s", "{:.3f}"),
+            ("roll RMSE after 5 s [deg]", "rmse_roll_deg", "{:.2f}"),
+            ("pitch RMSE after 5 s [deg]", "rmse_pitch_deg", "{:.2f}"),
+            ("yaw RMSE after 5 s [deg]", "rmse_yaw_deg", "{:.2f}"),
+            ("final yaw error [deg]", "final_yaw_error_deg", "{:.2f}"),
+            ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
+            ("final position drift [m]", "final_position_drift_m", "{:.3f}")]
+    w = max(len(r[0]) for r in rows)
+    print(f"\n{'':<{w}}  " + "  ".join(f"{v:>15}" for v in VARIANTS), file=stream)
+    for label, key, fmt in rows:
+        cells = [fmt.format(getattr(summaries[v], key)) for v in VARIANTS]
+        print(f"{label:<{w}}  " + "  ".join(f"{c:>15}" for c in cells), file=stream)
+    print(f"\nlog: {out / 'log'}\nestimates: {out}/est_<variant>.csv\nfigure: {fig}\n"
+          f"({time.perf_counter() - t0:.0f} s; the factor-graph smoothers join this table in a later release)",
+          file=stream)
+    return summaries

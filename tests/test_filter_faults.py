@@ -1,0 +1,107 @@
+"""Faults in the data are handled and reported: missing foot velocity, flicker, sensor gaps; and the CLI."""
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from drs_smoother.cli import main
+from drs_smoother.estimates import read_estimate_csv
+from drs_smoother.inekf import FilterConfig, run_filter
+from drs_smoother.logs import ContactStream, FootVelocityStream, ImuStream, read_log
+from drs_smoother.sim import SimConfig, simulate, write_simulation
+from filter_helpers import errors, rms, seed_initial_state
+
+
+@pytest.fixture(scope="module")
+def log15():
+    return simulate(SimConfig(duration_s=15.0, seed=7))[0]
+
+
+def _run(log, variant="proposed"):
+    cfg = FilterConfig(variant=variant)
+    return run_filter(log, cfg, seed_initial_state(log, cfg))
+
+
+def _converged(log, res):
+    t, dv, rpy = errors(log, res)
+    return rms(dv[t >= 5]) < 0.05 and rms(rpy[t >= 5, :2]) < 0.5 and rms(rpy[t >= 10, 2]) < 2.0
+
+
+def test_without_foot_velocity_the_surface_twist_is_used(log15):
+    log = replace(log15, foot_velocity=None)
+    res = _run(log)
+    assert res.stats["fallback_steps"] > 0.9 * len(log.imu.t)
+    assert _converged(log, res)
+
+
+def test_foot_velocity_gap_falls_back_and_is_counted(log15):
+    fv = log15.foot_velocity
+    keep = (fv.t < 6.0) | (fv.t > 7.0)
+    log = replace(log15, foot_velocity=FootVelocityStream(fv.t[keep], fv.v_world[keep]))
+    res = _run(log)
+    n_before = _run(log15).stats["fallback_steps"]
+    assert res.stats["fallback_steps"] > n_before + 900   # about 1 s at 500 Hz (+ kinematics steps)
+    assert _converged(log, res)
+
+
+def test_contact_flicker_is_ignored_and_counted(log15):
+    c = log15.contacts
+    rng = np.random.default_rng(3)
+    flags = c.in_contact.copy()
+    flip = rng.choice(len(c.t), 40, replace=False)
+    flags[flip, 0] = ~flags[flip, 0]
+    res = _run(replace(log15, contacts=ContactStream(c.t, flags)))
+    clean = _run(log15)
+    assert res.stats["contact_flickers_ignored"] >= 35
+    assert res.stats["support_switches"] == clean.stats["support_switches"]
+    # a flicker only skips that sample's measurement (the raw flag says no contact)
+    assert _converged(replace(log15, contacts=ContactStream(c.t, flags)), res)
+    assert np.abs(res.R - clean.R).max() < 0.01
+
+
+def test_imu_gap_is_propagated_through_and_reported(log15):
+    imu = log15.imu
+    keep = (imu.t < 8.0) | (imu.t > 8.2)
+    log = replace(log15, imu=ImuStream(imu.t[keep], imu.gyro_base[keep], imu.accel_base[keep]))
+    res = _run(log)
+    assert res.stats["imu_gaps"] == 1 and 0.19 < res.stats["max_imu_gap_s"] < 0.21
+    k = np.searchsorted(res.t_cov, 8.2)
+    assert res.std_world[0, k, 3] > res.std_world[0, k - 1, 3]   # velocity std grew across the gap
+    assert _converged(log, res)
+
+
+def test_cli_filter_and_evaluate(tmp_path, capsys):
+    log, extra = simulate(SimConfig(duration_s=6.0, seed=2))
+    d = write_simulation(log, extra, tmp_path / "log")
+    est = tmp_path / "est.csv"
+    assert main(["filter", str(d), "-o", str(est), "--tum"]) == 0
+    e = read_estimate_csv(est)
+    assert len(e.t) == len(log.imu.t) and e.std is not None and "rz" in e.std
+    tum = np.loadtxt(tmp_path / "est.tum")
+    assert tum.shape == (len(e.t), 8)
+    np.testing.assert_allclose(tum[:, 7], e.quat_world_base_wxyz[:, 0], atol=1e-9)
+    capsys.readouterr()
+    assert main(["evaluate", str(d), str(est), "--json"]) == 0
+    import json
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["rmse_v_m_s"] < 0.1 and summary["mean_nees_6dof"] is not None
+
+
+def test_cli_errors_are_one_line(tmp_path):
+    def run(*args):
+        return subprocess.run([sys.executable, "-m", "drs_smoother.cli", *args], capture_output=True, text=True)
+
+    r = run("filter", str(tmp_path / "missing"), "-o", str(tmp_path / "e.csv"))
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "log folder not found" in r.stderr
+    r = run("filter", str(tmp_path), "-o", "e.csv", "--variant", "fancy")
+    assert r.returncode == 2 and "--variant" in r.stderr and r.stderr.count("\n") == 1
+    log, extra = simulate(SimConfig(duration_s=1.0, seed=2))
+    d = write_simulation(replace(log, groundtruth=None, groundtruth_feet=None), extra, tmp_path / "nogt")
+    (tmp_path / "e.csv").write_text("t,px\n0,0\n")
+    r = run("evaluate", str(d), str(tmp_path / "e.csv"))
+    assert r.returncode == 1 and "groundtruth.csv missing" in r.stderr
+    full = write_simulation(log, extra, tmp_path / "gt")
+    r = run("evaluate", str(full), str(tmp_path / "e.csv"))
+    assert r.returncode == 1 and "e.csv: column 'py': missing column" in r.stderr
