@@ -182,24 +182,33 @@ class SurfaceStream:
                           self.v_world_surface, self.w_world_surface])
 
 
-@dataclass(frozen=True)
-class FootVelocityStream:
-    """foot_velocity.csv: world velocity (m/s) of the surface point under each sole's contact point."""
+class _PerFootVector:
+    """Mixin of streams holding one 3-vector per foot, columns F_<suffix>."""
 
-    FILE: ClassVar[str] = "foot_velocity.csv"
-    t: np.ndarray
-    v_world: np.ndarray  # (N, F, 3)
+    SUFFIXES: ClassVar[tuple[str, str, str]]
+    FIELD: ClassVar[str]
 
-    @staticmethod
-    def columns(meta):
-        return _foot_cols(meta["feet"], ["vx", "vy", "vz"])
+    @classmethod
+    def columns(cls, meta):
+        return _foot_cols(meta["feet"], list(cls.SUFFIXES))
 
     @classmethod
     def from_array(cls, t, a, meta, src):
         return cls(t, a.reshape(len(t), len(meta["feet"]), 3))
 
     def to_array(self, meta):
-        return self.v_world.reshape(len(self.t), -1)
+        return getattr(self, self.FIELD).reshape(len(self.t), -1)
+
+
+@dataclass(frozen=True)
+class FootVelocityStream(_PerFootVector):
+    """foot_velocity.csv: world velocity (m/s) of the surface point under each sole's contact point."""
+
+    FILE: ClassVar[str] = "foot_velocity.csv"
+    SUFFIXES: ClassVar[tuple] = ("vx", "vy", "vz")
+    FIELD: ClassVar[str] = "v_world"
+    t: np.ndarray
+    v_world: np.ndarray  # (N, F, 3)
 
 
 @dataclass(frozen=True)
@@ -250,23 +259,14 @@ class GroundTruth:
 
 
 @dataclass(frozen=True)
-class GroundTruthFeet:
+class GroundTruthFeet(_PerFootVector):
     """groundtruth_feet.csv: true world sole positions per foot."""
 
     FILE: ClassVar[str] = "groundtruth_feet.csv"
+    SUFFIXES: ClassVar[tuple] = ("px", "py", "pz")
+    FIELD: ClassVar[str] = "p_world_sole"
     t: np.ndarray
     p_world_sole: np.ndarray  # (N, F, 3)
-
-    @staticmethod
-    def columns(meta):
-        return _foot_cols(meta["feet"], ["px", "py", "pz"])
-
-    @classmethod
-    def from_array(cls, t, a, meta, src):
-        return cls(t, a.reshape(len(t), len(meta["feet"]), 3))
-
-    def to_array(self, meta):
-        return self.p_world_sole.reshape(len(self.t), -1)
 
 
 @dataclass(frozen=True)

@@ -31,6 +31,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import DrsError
+from ..lie import hat
 from ..logs import WalkingLog
 from .inputs import (belt_velocity_surface, foot_velocity_at, initial_attitude, kinematics_from_log,
                      smoothed_surface_normal, surface_at)
@@ -177,6 +178,8 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     B_kin = plane_basis(n_surface_lin)
     fv = foot_velocity_at(log, times, config.foot_velocity_max_gap_s) if use_vd else None
     u_belt = belt_velocity_surface(log)
+    surf_W_T = np.swapaxes(hat(surf_ev.w), -1, -2)              # r @ W^T = w x r
+    surf_c = surf_ev.v - np.einsum("eij,ej->ei", hat(surf_ev.w), surf_ev.p) + surf_ev.R @ u_belt
     # support foot in force at each event: the schedule at the latest kinematics sample so far
     last_kin = np.maximum.accumulate(np.where(kinds == 1, np.arange(len(times)), -1))
     support_at_event = np.where(last_kin >= 0, sched.support[index[np.maximum(last_kin, 0)]], -1)
@@ -230,8 +233,8 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
             vd = vd_lin = zero_vd
             sup = support_at_event[e - 1] if e > 0 else -1
             if use_vd and has_support and sup >= 0:
-                r = state.d[:, 0] - surf_ev.p[e - 1]
-                vd_lin = (surf_ev.v[e - 1] + np.cross(surf_ev.w[e - 1], r) + surf_ev.R[e - 1] @ u_belt)[:, None]
+                # v_s + w_s x (d^ - p_s) + R_s u_belt
+                vd_lin = (surf_c[e - 1] + state.d[:, 0] @ surf_W_T[e - 1])[:, None]
                 if fv is not None and fv.valid[e - 1, sup]:
                     vd = np.broadcast_to(fv.v_world[e - 1, sup], (M, 1, 3))
                 else:

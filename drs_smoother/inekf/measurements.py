@@ -29,7 +29,11 @@ class Update:
 
     z: np.ndarray      # (M, m) innovation
     S: np.ndarray      # (M, m, m)
-    nis: np.ndarray    # (M,) z^T S^-1 z
+
+    @property
+    def nis(self) -> np.ndarray:
+        """(M,) normalised innovation squared z^T S^-1 z."""
+        return np.sum(self.z * np.linalg.solve(self.S, self.z[..., None])[..., 0], axis=-1)
 
 
 _EYES: dict[int, np.ndarray] = {}
@@ -55,8 +59,7 @@ def update(state: FilterState, z: np.ndarray, H: np.ndarray, N: np.ndarray) -> U
     IKH = _eye(state.dim) - K @ H
     state.P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ N @ np.swapaxes(K, -1, -2)
     state.retract(delta)
-    nis = np.sum(z * np.linalg.solve(S, z[..., None])[..., 0], axis=-1)
-    return Update(z, S, nis)
+    return Update(z, S)
 
 
 def position_model(state: FilterState, k: int, p_base_sole: np.ndarray, cov_base: np.ndarray):

@@ -122,36 +122,56 @@ def imu_increments(gyro_base: np.ndarray, accel_base: np.ndarray, dt: np.ndarray
     return G0, U1, U2
 
 
+def _phi_terms(n: int, g: np.ndarray):
+    """Phi = P0 + dt P1 + dt^2 P2 (+ the v~d rows): the dt-independent parts, cached per (n, g)."""
+    key = (n, tuple(np.round(g, 12)))
+    if key not in _PHI_CACHE:
+        P1 = np.zeros((n, n))
+        P2 = np.zeros((n, n))
+        gx = hat(g)
+        P1[SL_V, SL_R] = gx
+        P1[SL_P, SL_V] = I3
+        P2[SL_P, SL_R] = 0.5 * gx
+        _PHI_CACHE[key] = (np.eye(n), P1, P2)
+    return _PHI_CACHE[key]
+
+
+_PHI_CACHE: dict = {}
+
+
 def propagate_increments(state: FilterState, G0: np.ndarray, U1: np.ndarray, U2: np.ndarray,
                          v_d_world: np.ndarray, dt: float, g: np.ndarray, noise: IsotropicNoise,
                          v_d_linearize: np.ndarray | None = None) -> None:
     """propagate() for a step whose IMU increments were precomputed (no biases): same result, fewer operations.
 
     Uses Ad Qc Ad^T = s_g^2 C C^T + blockdiag(0, s_a^2 I, 0, s_d^2 I...), C = [I; v^; p^; d^],
-    which holds because every noise block of Qc is isotropic (R s^2 I R^T = s^2 I)."""
+    which holds because every noise block of Qc is isotropic (R s^2 I R^T = s^2 I), and
+    Phi P Phi^T + Phi Q Phi^T dt = Phi (P + Q dt) Phi^T."""
     M, K, n = state.n_trials, state.n_contacts, state.dim
     cols = np.concatenate([state.v[:, None], state.p[:, None], state.d], axis=1)
-    C = np.concatenate([np.broadcast_to(I3, (M, 1, 3, 3)), hat(cols)], axis=1).reshape(M, n, 3)
-    Q = noise.gyro**2 * (C @ np.swapaxes(C, -1, -2))
-    idx = np.arange(3, 6)
-    Q[:, idx, idx] += noise.accel**2
+    C = hat(cols).reshape(M, 3 * (2 + K), 3)
+    Q = np.empty((M, n, n))
+    Q[:, :3, :3] = I3
+    Q[:, :3, 3:] = np.swapaxes(C, -1, -2)
+    Q[:, 3:, :3] = C
+    Q[:, 3:, 3:] = C @ np.swapaxes(C, -1, -2)
+    Q *= noise.gyro**2
+    Q[:, _DIAG_V, _DIAG_V] += noise.accel**2
     idx_d = np.arange(9, n)
     Q[:, idx_d, idx_d] += noise.contact_velocity**2
-    # Phi = I + A dt + A^2 dt^2 / 2, A^2 having only the (p, R) block g^
-    Phi = np.broadcast_to(np.eye(n), (M, n, n)).copy()
-    gx = hat(g)
-    Phi[:, SL_V, SL_R] = gx * dt
-    Phi[:, SL_P, SL_V] = I3 * dt
-    Phi[:, SL_P, SL_R] = 0.5 * dt * dt * gx
+    P0, P1, P2 = _phi_terms(n, g)
     vl = v_d_world if v_d_linearize is None else v_d_linearize
-    Phi[:, 9:, SL_R] = (hat(np.broadcast_to(vl, (M, K, 3))) * dt).reshape(M, 3 * K, 3)
-    PhiT = np.swapaxes(Phi, -1, -2)
-    state.P = Phi @ state.P @ PhiT + Phi @ Q @ PhiT * dt
+    Phi = np.repeat((P0 + dt * P1 + (dt * dt) * P2)[None], M, axis=0)
+    Phi[:, 9:, SL_R] = (hat(vl) * dt).reshape(-1, 3 * K, 3)
+    state.P = Phi @ (state.P + Q * dt) @ np.swapaxes(Phi, -1, -2)
     R = state.R
     state.p = state.p + state.v * dt + (R @ U2[:, None])[..., 0] + 0.5 * g * dt * dt
     state.v = state.v + (R @ U1[:, None])[..., 0] + g * dt
     state.R = R @ G0
     state.d = state.d + v_d_world * dt
+
+
+_DIAG_V = np.arange(3, 6)
 
 
 def process_noise(n_contacts: int, gyro: float, accel: float, contact_velocity: float,

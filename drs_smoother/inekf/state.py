@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie import hat, so3_exp, so3_left_jacobian
+from ..lie import I3, _coefficients, hat
 
 SL_R, SL_V, SL_P = slice(0, 3), slice(3, 6), slice(6, 9)
 
@@ -71,7 +71,10 @@ class FilterState:
     def retract(self, delta: np.ndarray) -> None:
         """X^ <- Exp(delta_group) X^, b^ <- b^ + delta_bias (the right-invariant correction), in place."""
         phi = delta[:, SL_R]
-        dR, J = so3_exp(phi), so3_left_jacobian(phi)
+        a, b, c, _, _ = (x[:, None, None] for x in _coefficients(np.sqrt(np.sum(phi * phi, axis=-1))))
+        W = hat(phi)
+        W2 = W @ W
+        dR, J = I3 + a * W + b * W2, I3 + b * W + c * W2      # Exp(phi), J_l(phi)
 
         K = self.n_contacts
         cols = np.concatenate([self.v[:, None], self.p[:, None], self.d], axis=1)        # (M, 2+K, 3)
