@@ -91,3 +91,21 @@ def test_nees_over_20_independent_trials_is_inside_the_chi2_band():
     assert lo < anees.mean() < hi, f"time-averaged ANEES {anees.mean():.2f} outside [{lo:.2f}, {hi:.2f}]"
     # and no time is grossly overconfident
     assert np.max(anees) < 2 * hi
+
+
+def test_imu_biases_are_estimated_when_the_log_has_them():
+    from dataclasses import replace as dc_replace
+    from drs_smoother.sim.sensors import SensorConfig
+    sens = dc_replace(SensorConfig(), gyro_bias=1e-4, accel_bias=1e-3, initial_gyro_bias=0.005,
+                      initial_accel_bias=0.05)
+    log, extra = simulate(SimConfig(duration_s=25.0, seed=4, sensors=sens))
+    _, t_b, bias_true = extra["groundtruth_bias.csv"]
+    with_bias = run_filter(log, FilterConfig(), seed_initial_state(log, FilterConfig(), with_bias=True))
+    assert with_bias.bias is not None          # on by default: metadata has bias noise
+    t, dv, rpy = errors(log, with_bias)
+    assert rms(dv[t >= 5]) < 0.05 and rms(rpy[t >= 5, :2]) < 0.5 and rms(rpy[t >= 10, 2]) < 2.0
+    late = t >= 15
+    assert np.abs(with_bias.bias[0, late, :3] - bias_true[late, :3]).mean() < 1e-3   # rad/s
+    without = run_filter(log, FilterConfig(estimate_bias=False), seed_initial_state(log, FilterConfig()))
+    t, _, rpy_nb = errors(log, without)
+    assert rms(rpy_nb[t >= 10, 2]) > 2 * rms(rpy[t >= 10, 2])
