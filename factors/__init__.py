@@ -1,0 +1,13 @@
+"""GTSAM factors of the DRS smoother (estimation-model.md, factor table). Imports GTSAM and NumPy only.
+
+| factor | variables | module | GTSAM class |
+|---|---|---|---|
+| preintegrated IMU | X_k, X_k+1, B | imu.py | ImuFactor2 (built in) |
+| contact-velocity foot motion | D_k, D_k+1 | foot_motion.py | BetweenFactorPoint3 (built in) |
+| support-foot switching | X_k, D_old, D_new | support_switch.py | CustomFactor |
+| leg kinematics | X_k, D_k | leg_kinematics.py | CustomFactor |
+| foot/surface normal alignment | X_k | normal_alignment.py | AttitudeFactorNavState (built in) |
+
+X_k are gtsam.NavState (tangent [dR, dp, dv], retract (R Exp(dR), p + R dp, v + R dv)),
+D_k world points (numpy (3,)), B a gtsam.imuBias.ConstantBias.
+"""

@@ -1,0 +1,43 @@
+"""Preintegrated IMU between keyframes: GTSAM's PreintegratedImuMeasurements and ImuFactor2.
+
+Noise densities follow log-format.md (gyro rad/s/sqrt(Hz), accel m/s^2/sqrt(Hz)).
+"""
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+
+
+def preintegration_params(gravity_world: np.ndarray, gyro_density: float, accel_density: float,
+                          integration_std: float = 1e-6) -> gtsam.PreintegrationParams:
+    """Parameters for a world frame with gravity `gravity_world` (z up: [0, 0, -g])."""
+    g = np.asarray(gravity_world, float)
+    params = gtsam.PreintegrationParams(g)
+    params.setGyroscopeCovariance(gyro_density**2 * np.eye(3))
+    params.setAccelerometerCovariance(accel_density**2 * np.eye(3))
+    params.setIntegrationCovariance(integration_std**2 * np.eye(3))
+    return params
+
+
+def preintegrate(params: gtsam.PreintegrationParams, bias: gtsam.imuBias.ConstantBias, t: np.ndarray,
+                 gyro: np.ndarray, accel: np.ndarray, t0: float, t1: float) -> gtsam.PreintegratedImuMeasurements:
+    """Preintegrate the IMU over [t0, t1] with the midpoint rule: between samples i and i+1 the
+    mean of the two readings (second order; the last sample is held up to t1)."""
+    pim = gtsam.PreintegratedImuMeasurements(params, bias)
+    i0 = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
+    tau = t0
+    i = i0
+    while tau < t1 - 1e-12:
+        nxt = t[i + 1] if i + 1 < len(t) else t1
+        dt = min(nxt, t1) - tau
+        if dt > 0:
+            j = min(i + 1, len(t) - 1)
+            a, w = 0.5 * (accel[i] + accel[j]), 0.5 * (gyro[i] + gyro[j])
+            pim.integrateMeasurement(a, w, dt)   # GTSAM's order: acc, omega, dt
+        tau += dt
+        i += 1
+    return pim
+
+
+def imu_factor(key_i: int, key_j: int, key_bias: int, pim: gtsam.PreintegratedImuMeasurements) -> gtsam.ImuFactor2:
+    return gtsam.ImuFactor2(key_i, key_j, key_bias, pim)

@@ -1,0 +1,125 @@
+"""The smoother's factors: analytic Jacobians against numerical derivatives; built-ins against the model."""
+import gtsam
+import numpy as np
+import pytest
+
+from factors.foot_motion import foot_motion_factor, integrate_velocity
+from factors.imu import imu_factor, preintegrate, preintegration_params
+from factors.leg_kinematics import leg_kinematics_error, leg_kinematics_factor
+from factors.normal_alignment import normal_alignment_factor
+from factors.numerical import numerical_jacobians
+from factors.support_switch import support_switch_error, support_switch_factor
+
+RNG = np.random.default_rng(31)
+X, D, B = gtsam.symbol("x", 0), gtsam.symbol("d", 0), gtsam.symbol("b", 0)
+
+
+def _nav():
+    return gtsam.NavState(gtsam.Rot3.Expmap(RNG.normal(size=3)), RNG.normal(size=3), RNG.normal(size=3))
+
+
+@pytest.mark.parametrize("trial", range(5))
+def test_leg_kinematics_jacobians(trial):
+    nav, d, h = _nav(), RNG.normal(size=3), RNG.normal(size=3)
+    J = [None, None]
+    leg_kinematics_error(nav, d, h, J)
+    num = numerical_jacobians(lambda x, y: leg_kinematics_error(x, y, h), [nav, d])
+    np.testing.assert_allclose(J[0], num[0], atol=1e-9)
+    np.testing.assert_allclose(J[1], num[1], atol=1e-9)
+
+
+@pytest.mark.parametrize("trial", range(5))
+def test_support_switch_jacobians(trial):
+    nav, a, b, h = _nav(), RNG.normal(size=3), RNG.normal(size=3), RNG.normal(size=3)
+    J = [None, None, None]
+    support_switch_error(nav, a, b, h, J)
+    num = numerical_jacobians(lambda x, y, z: support_switch_error(x, y, z, h), [nav, a, b])
+    for k in range(3):
+        np.testing.assert_allclose(J[k], num[k], atol=1e-9)
+
+
+def test_custom_factors_linearize_inside_gtsam():
+    """The CustomFactors' whitened Jacobians from GTSAM's own linearize match ours."""
+    nav, d, h = _nav(), RNG.normal(size=3), RNG.normal(size=3)
+    values = gtsam.Values()
+    values.insert(X, nav)
+    values.insert(D, d)
+    cov = np.diag([0.01, 0.02, 0.03]) ** 2
+    f = leg_kinematics_factor(X, D, h, cov)
+    lin = f.linearize(values)
+    A, b = lin.jacobian()
+    J = [None, None]
+    e = leg_kinematics_error(nav, d, h, J)
+    W = np.linalg.inv(np.linalg.cholesky(cov))   # whitening
+    np.testing.assert_allclose(A, W @ np.hstack(J), atol=1e-9)
+    np.testing.assert_allclose(b, -W @ e, atol=1e-9)
+    assert abs(f.error(values) - 0.5 * e @ np.linalg.solve(cov, e)) < 1e-9
+    d2 = RNG.normal(size=3)
+    values.insert(gtsam.symbol("d", 1), d2)
+    s = support_switch_factor(X, D, gtsam.symbol("d", 1), h, cov)
+    J = [None, None, None]
+    e = support_switch_error(nav, d, d2, h, J)
+    A, b = s.linearize(values).jacobian()
+    np.testing.assert_allclose(A, W @ np.hstack(J), atol=1e-9)
+
+
+def test_foot_motion_is_the_integrated_contact_velocity():
+    t = np.linspace(0, 1, 31)
+    v = np.stack([np.sin(t), t**2, np.ones_like(t)], axis=1)
+    disp = integrate_velocity(t, v, 0.1, 0.7)
+    fine = np.linspace(0.1, 0.7, 20001)
+    ref = np.stack([np.trapezoid(np.interp(fine, t, v[:, i]), fine) for i in range(3)])
+    np.testing.assert_allclose(disp, ref, atol=1e-8)
+    f = foot_motion_factor(D, gtsam.symbol("d", 1), disp, 0.6, 0.01)
+    values = gtsam.Values()
+    values.insert(D, np.zeros(3))
+    values.insert(gtsam.symbol("d", 1), disp)
+    assert f.error(values) < 1e-20
+    np.testing.assert_allclose(f.noiseModel().covariance(), np.eye(3) * 0.01**2 * 0.6, atol=1e-15)
+
+
+def test_normal_alignment_is_the_seeds_orientation_measurement():
+    nav = _nav()
+    n_b = np.array([0.1, -0.2, 0.97])
+    n_b /= np.linalg.norm(n_b)
+    n_s = nav.attitude().matrix() @ n_b
+    f = normal_alignment_factor(X, n_s, n_b, 0.01)
+    values = gtsam.Values()
+    values.insert(X, nav)
+    assert f.error(values) < 1e-20
+    # a tilt of the base by a small angle about an axis normal to n_s shows as that angle
+    axis = np.cross(n_s, [1.0, 0, 0])
+    axis /= np.linalg.norm(axis)
+    tilted = gtsam.NavState(gtsam.Rot3.Expmap(axis * 0.003) * nav.attitude(), nav.position(), nav.velocity())
+    v2 = gtsam.Values()
+    v2.insert(X, tilted)
+    assert abs(np.linalg.norm(f.unwhitenedError(v2)) - 0.003) < 1e-5
+    # a rotation about n_s is not seen
+    spun = gtsam.NavState(gtsam.Rot3.Expmap(n_s * 0.5) * nav.attitude(), nav.position(), nav.velocity())
+    v3 = gtsam.Values()
+    v3.insert(X, spun)
+    assert f.error(v3) < 1e-16
+
+
+def test_imu_factor_on_simulated_noise_free_imu():
+    """GTSAM's preintegration of the simulator's IMU connects the true states (zero error)."""
+    from drs_smoother.lie import quat_wxyz_to_rotation
+    from drs_smoother.sim import SimConfig, simulate
+    from drs_smoother.sim.sensors import SensorConfig
+    nf = SensorConfig(gyro=0, accel=0, encoder=0, foot_velocity=0, surface_orientation=0, jitter_s=0)
+    log = simulate(SimConfig(duration_s=1.0, seed=0, sensors=nf))[0]
+    gt, imu = log.groundtruth, log.imu
+    params = preintegration_params(log.metadata.gravity, 0.002, 0.04)
+    i, j = 100, 120          # 40 ms apart, as between 50 Hz keyframes... and twice that
+    for j in (120, 150):
+        pim = preintegrate(params, gtsam.imuBias.ConstantBias(), imu.t, imu.gyro_base, imu.accel_base,
+                           imu.t[i], imu.t[j])
+        values = gtsam.Values()
+        for k, idx in ((gtsam.symbol("x", 0), i), (gtsam.symbol("x", 1), j)):
+            values.insert(k, gtsam.NavState(gtsam.Rot3(quat_wxyz_to_rotation(gt.quat_world_base_wxyz[idx])),
+                                            gt.p_world_base[idx], gt.v_world_base[idx]))
+        values.insert(B, gtsam.imuBias.ConstantBias())
+        f = imu_factor(gtsam.symbol("x", 0), gtsam.symbol("x", 1), B, pim)
+        err = f.unwhitenedError(values)
+        assert np.abs(err[:3]).max() < 5e-6      # rad (midpoint rule over 2 ms steps)
+        assert np.abs(err[3:]).max() < 2e-4      # m, m/s (a wrong gravity or frame convention gives metres)
