@@ -93,6 +93,32 @@ def cmd_filter(args) -> int:
     return 0
 
 
+def cmd_smooth(args) -> int:
+    from .estimates import write_estimate_csv, write_tum
+    from .inekf import FilterConfig
+    from .logs import read_log
+    from .progress import Progress
+    from .smoother.batch import smooth_batch, smoother_estimate
+    from .smoother.graph import SmootherConfig
+    if args.mode != "batch":
+        raise DrsError("--mode fixed-lag: not available yet (the batch smoother is; fixed-lag is the next step)")
+    log = read_log(args.log)
+    config = SmootherConfig(keyframe_hz=args.keyframe_rate, filter=FilterConfig(variant=args.variant))
+    progress = Progress("smooth (batch)")
+    result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
+    est = smoother_estimate(result)
+    out = write_estimate_csv(est, args.output)
+    s = result.stats
+    msg = (f": {s['keyframes']} keyframes, {s['iterations']} Gauss-Newton iterations "
+           f"(front end {s['front_end_s']:.1f} s, graph {s['graph_s']:.1f} s, solve {s['optimize_s']:.1f} s, "
+           f"covariances {s['covariance_s']:.1f} s) -> {out}")
+    if args.tum:
+        msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
+    progress.done(msg)
+    _report_stats(s["front_end"])
+    return 0
+
+
 def _report_stats(stats: dict) -> None:
     """Data faults the estimator handled, one line on stderr (never hidden)."""
     notes = []
@@ -183,6 +209,20 @@ def build_parser() -> argparse.ArgumentParser:
     bias.add_argument("--bias", action="store_true", help="estimate IMU biases (default: when metadata has bias noise)")
     bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases")
     p.set_defaults(func=cmd_filter)
+
+    p = sub.add_parser("smooth", help="run the GTSAM factor-graph smoother over a walking log",
+                       description="Smooth a walking log with the DRS factor graph (preintegrated IMU, "
+                                   "contact-velocity foot motion, leg kinematics, support switching, normal "
+                                   "alignment), initialised by the InEKF. Estimates at the keyframes.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder")
+    p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
+    p.add_argument("--mode", default="batch", choices=["batch", "fixed-lag"], help="batch (default) or fixed-lag")
+    p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
+    p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
+    p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
+    p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
+    p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
+    p.set_defaults(func=cmd_smooth)
 
     p = sub.add_parser("evaluate", help="compare an estimate with ground truth",
                        description="RMSE of velocity, roll, pitch, yaw, position drift, convergence times "

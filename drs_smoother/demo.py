@@ -1,7 +1,8 @@
 """The demo: simulate the seed's rocking-treadmill walk, run every estimator, compare, plot.
 
-Every filter starts from the seed's large initial errors (10 deg roll and
-pitch, 30 deg yaw, 0.5 m/s velocity), applied to the true initial state.
+Every filter (and the smoother's InEKF front end) starts from the seed's large
+initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s velocity), applied to
+the true initial state.
 """
 from __future__ import annotations
 
@@ -19,6 +20,8 @@ from .lie import quat_wxyz_to_rotation, so3_exp
 from .plots import plot_errors
 from .progress import Progress
 from .sim import SimConfig, simulate, write_simulation
+from .smoother.batch import smooth_batch, smoother_estimate
+from .smoother.graph import SmootherConfig
 
 INITIAL_ROTATION_ERROR = np.deg2rad([10.0, -10.0, 30.0])   # world-frame rotation vector
 INITIAL_VELOCITY_ERROR = 0.5 * np.ones(3) / np.sqrt(3.0)    # 0.5 m/s
@@ -30,7 +33,7 @@ def seed_initial_errors(log, config: FilterConfig) -> InitialState:
     R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
     return InitialState((so3_exp(INITIAL_ROTATION_ERROR) @ R0)[None],
                         (gt.v_world_base[0] + INITIAL_VELOCITY_ERROR)[None], gt.p_world_base[0][None],
-                        prior_covariance(config, R0, False)[None])
+                        prior_covariance(config, R0, False, gt.v_world_base[0], gt.p_world_base[0])[None])
 
 
 def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdout) -> dict:
@@ -50,6 +53,13 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
         write_estimate_csv(est, out / f"est_{variant}.csv")
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
+    smoothed = smooth_batch(log, SmootherConfig(), seed_initial_errors(log, FilterConfig()),
+                            progress=lambda s, f: progress("batch smoother", f))
+    est = smoother_estimate(smoothed)
+    write_estimate_csv(est, out / "est_batch-smoother.csv")
+    errors["batch-smoother"] = estimate_errors(est, log.groundtruth)
+    summaries["batch-smoother"] = summarize(errors["batch-smoother"], settle_s=5.0)
+    names = list(summaries)
     fig = plot_errors(errors, out / "errors.png",
                       title=f"Rocking treadmill (3 deg, 0.75 Hz), {duration_s:g} s, initial errors 10/10/30 deg, 0.5 m/s")
     progress.done()
@@ -57,15 +67,17 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
             ("roll RMSE after 5 s [deg]", "rmse_roll_deg", "{:.2f}"),
             ("pitch RMSE after 5 s [deg]", "rmse_pitch_deg", "{:.2f}"),
             ("yaw RMSE after 5 s [deg]", "rmse_yaw_deg", "{:.2f}"),
+            ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.3f}"),
+            ("yaw RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
             ("final yaw error [deg]", "final_yaw_error_deg", "{:.2f}"),
             ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
             ("final position drift [m]", "final_position_drift_m", "{:.3f}")]
     w = max(len(r[0]) for r in rows)
-    print(f"\n{'':<{w}}  " + "  ".join(f"{v:>15}" for v in VARIANTS), file=stream)
+    print(f"\n{'':<{w}}  " + "  ".join(f"{v:>15}" for v in names), file=stream)
     for label, key, fmt in rows:
-        cells = [fmt.format(getattr(summaries[v], key)) for v in VARIANTS]
+        cells = [fmt.format(getattr(summaries[v], key)) for v in names]
         print(f"{label:<{w}}  " + "  ".join(f"{c:>15}" for c in cells), file=stream)
     print(f"\nlog: {out / 'log'}\nestimates: {out}/est_<variant>.csv\nfigure: {fig}\n"
-          f"({time.perf_counter() - t0:.0f} s; the factor-graph smoothers join this table in a later release)",
+          f"({time.perf_counter() - t0:.0f} s; the batch smoother's estimates are at its 50 Hz keyframes)",
           file=stream)
     return summaries

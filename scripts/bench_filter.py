@@ -40,7 +40,7 @@ def main() -> None:
         R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
         for M in args.trials:
             cfg = FilterConfig(cov_every=1 if M == 1 else 25)
-            P0 = prior_covariance(cfg, R0, False)
+            P0 = prior_covariance(cfg, R0, False, gt.v_world_base[0], gt.p_world_base[0])
             R = so3_exp(rng.normal(0, 0.2, (M, 3))) @ R0
             init = InitialState(R, gt.v_world_base[0] + rng.normal(0, 0.3, (M, 3)),
                                 np.repeat(gt.p_world_base[:1], M, 0), np.repeat(P0[None], M, 0))

@@ -14,7 +14,7 @@ VEL_ERROR = 0.5 * np.array([1.0, 1.0, 1.0]) / np.sqrt(3.0)
 def seed_initial_state(log, config: FilterConfig, with_bias: bool = False) -> InitialState:
     gt = log.groundtruth
     R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
-    P0 = prior_covariance(config, R0, with_bias)
+    P0 = prior_covariance(config, R0, with_bias, gt.v_world_base[0], gt.p_world_base[0])
     return InitialState((so3_exp(ROT_ERROR) @ R0)[None], (gt.v_world_base[0] + VEL_ERROR)[None],
                         gt.p_world_base[0][None], P0[None], np.zeros((1, 6)) if with_bias else None)
 

@@ -39,7 +39,9 @@ def test_proposed_cannot_recover_yaw_on_a_flat_floor():
     log = simulate(SimConfig(scenario="flat", duration_s=20.0, seed=1))[0]
     res = run_seed_case(log, "proposed")
     t, dv, rpy = errors(log, res)
-    assert abs(rpy[-1, 2] - rpy[0, 2]) < 3.0
+    # yaw stays wrong, and the filter knows it: its yaw std stays large
+    assert abs(rpy[-1, 2]) > 15.0 and rms(rpy[t >= 10, 2]) > 15.0
+    assert np.degrees(res.std_world[0, -1, 2]) > 15.0
     # the tilt (gravity direction in the base frame) and the body-frame velocity still
     # converge; world-frame velocity and body-frame roll/pitch errors carry the yaw error
     truth = groundtruth_at(log.groundtruth, res.t)
@@ -77,7 +79,7 @@ def test_nees_over_20_independent_trials_is_inside_the_chi2_band():
         log = simulate(SimConfig(duration_s=6.0, seed=100 + k))[0]
         gt = log.groundtruth
         R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
-        P0 = prior_covariance(cfg, R0, False)
+        P0 = prior_covariance(cfg, R0, False, gt.v_world_base[0], gt.p_world_base[0])
         xi = rng.multivariate_normal(np.zeros(9), P0)
         X0 = sek3_exp(xi) @ sek3_make(R0, np.stack([gt.v_world_base[0], gt.p_world_base[0]]))
         R, cols = sek3_split(X0)

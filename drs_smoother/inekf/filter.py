@@ -106,6 +106,15 @@ def resolve_noise(log: WalkingLog, config: FilterConfig) -> dict:
     return noise
 
 
+def contact_velocity_density(log: WalkingLog, config: FilterConfig, noise: dict) -> float:
+    """Process-noise density (m/s/sqrt(Hz)) of the contact point: the measured v~d's noise held over
+    a camera period (s^2 / rate) plus the slip floor."""
+    fv = log.foot_velocity
+    rate = 1.0 / np.median(np.diff(fv.t)) if fv is not None and len(fv.t) > 1 else 30.0
+    measured = noise["foot_velocity"] ** 2 / rate if config.variant != "static-contact" else 0.0
+    return float(np.sqrt(config.contact_velocity_floor ** 2 + measured))
+
+
 def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
     """cli.md's initialisation: roll/pitch from the accelerometer, yaw 0, v = 0, p = 0."""
     R0 = initial_attitude(log, config.init_window_s)
@@ -114,8 +123,14 @@ def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool
                         np.zeros((1, 6)) if with_bias else None)
 
 
-def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool) -> np.ndarray:
-    """P0 of [xi_R, xi_v, xi_p (, bg, ba)] from config.init_std (rotation std in world axes)."""
+def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool,
+                     v0: np.ndarray | None = None, p0: np.ndarray | None = None) -> np.ndarray:
+    """P0 of [xi_R, xi_v, xi_p (, bg, ba)] for independent world-frame initial errors.
+
+    config.init_std gives the std of the world-frame errors (rotation about the world axes,
+    velocity, position); the right-invariant error is xi_v = dv + v^ x dtheta,
+    xi_p = dp + p^ x dtheta, so P0 carries the matching correlations (an error in R alone
+    does not move p)."""
     s = config.init_std
     n = 15 if with_bias else 9
     P = np.zeros((n, n))
@@ -125,7 +140,10 @@ def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool) -> n
     if with_bias:
         P[9:12, 9:12] = np.eye(3) * s["bg"] ** 2
         P[12:15, 12:15] = np.eye(3) * s["ba"] ** 2
-    return P
+    T_inv = np.eye(n)
+    T_inv[3:6, 0:3] = hat(np.zeros(3) if v0 is None else np.asarray(v0, float))
+    T_inv[6:9, 0:3] = hat(np.zeros(3) if p0 is None else np.asarray(p0, float))
+    return T_inv @ P @ T_inv.T
 
 
 def _expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
@@ -142,8 +160,10 @@ def _expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
 
 
 def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
-               progress: Callable[[str, float], None] | None = None) -> FilterResult:
-    """Run the InEKF over a log for one or more trials (init's leading axis)."""
+               progress: Callable[[str, float], None] | None = None, kinematics=None) -> FilterResult:
+    """Run the InEKF over a log for one or more trials (init's leading axis).
+
+    kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it)."""
     noise = resolve_noise(log, config)
     with_bias = config.estimate_bias if config.estimate_bias is not None else (
         "gyro_bias" in log.metadata.noise or "accel_bias" in log.metadata.noise)
@@ -156,7 +176,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     use_orientation = variant == "proposed"
     use_vd = variant != "static-contact"
 
-    kin = kinematics_from_log(log, noise["encoder"])
+    kin = kinematics if kinematics is not None else kinematics_from_log(log, noise["encoder"])
     if use_orientation and kin.n_base_sole is None:
         raise DrsError("feet.csv: the proposed variant needs sole orientations (F_qw..F_qz columns); "
                        "use --variant position-only")
@@ -186,9 +206,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
 
     M = init.R.shape[0]
     s2c = config.contact_std_m ** 2
-    fv_std = noise["foot_velocity"]
-    fv_rate = 1.0 / np.median(np.diff(log.foot_velocity.t)) if log.foot_velocity is not None and len(log.foot_velocity.t) > 1 else 30.0
-    vd_density = np.sqrt(config.contact_velocity_floor ** 2 + (fv_std ** 2 / fv_rate if use_vd else 0.0))
+    vd_density = contact_velocity_density(log, config, noise)
     pnoise = IsotropicNoise(noise["gyro"], noise["accel"], vd_density,
                             noise["gyro_bias"] if with_bias else None, noise["accel_bias"] if with_bias else None)
     Qc = pnoise.qc(1)

@@ -1,0 +1,1 @@
+"""The GTSAM factor-graph smoother of walking logs, initialised by the InEKF front end."""

@@ -1,0 +1,134 @@
+"""Batch smoothing of a whole log: Gauss-Newton driven from Python, marginals from GTSAM.
+
+Why not GTSAM's own optimisers: with Python CustomFactors they cost time proportional
+to the whole Values per factor (quadratic in the log length, measured in
+estimation-model.md); `graph.linearize` + `GaussianFactorGraph.optimize` + `retract`
+from Python stays linear. The iteration backtracks (halves the step) if the error grows.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import gtsam
+import numpy as np
+
+from ..errors import DrsError
+from ..inekf.filter import InitialState, resolve_noise, run_filter
+from ..inekf.inputs import kinematics_from_log
+from ..inekf.support import support_schedule
+from ..logs import WalkingLog
+from .graph import B, X, KeyframeGraph, SmootherConfig, build_graph
+
+
+@dataclass
+class SmootherResult:
+    """Smoothed keyframes (world frame) and their marginal covariances."""
+
+    t: np.ndarray               # (K,)
+    R: np.ndarray               # (K, 3, 3)
+    v: np.ndarray               # (K, 3)
+    p: np.ndarray               # (K, 3)
+    d: np.ndarray               # (K, 3) support point after each keyframe (NaN: none)
+    bias: np.ndarray | None     # (6,) [bg, ba] constant bias
+    cov_nav: np.ndarray | None  # (K, 9, 9) NavState tangent [dR, dp, dv] (body)
+    std_world: np.ndarray | None  # (K, 12) std of [dtheta, dv, dp, dd] in world axes
+    stats: dict
+    front: object = None        # the front-end FilterResult
+
+
+def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int,
+                 tolerance: float) -> tuple[gtsam.Values, dict]:
+    """Gauss-Newton with step halving; returns the values and iteration figures."""
+    err = graph.error(values)
+    info = {"initial_error": err, "iterations": 0}
+    for it in range(max_iterations):
+        delta = graph.linearize(values).optimize()
+        step = 1.0
+        while True:
+            trial = values.retract(delta if step == 1.0 else _scaled(delta, step))
+            new_err = graph.error(trial)
+            if new_err <= err or step < 1e-3:
+                break
+            step *= 0.5
+        decrease = (err - new_err) / max(err, 1e-300)
+        values, err = trial, new_err
+        info["iterations"] = it + 1
+        if np.max(np.abs(delta.vector())) * step < tolerance or decrease < 1e-7:
+            break
+    info["final_error"] = err
+    return values, info
+
+
+def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:
+    out = gtsam.VectorValues()
+    for k in delta.keys():
+        out.insert(k, delta.at(k) * s)
+    return out
+
+
+def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
+                 covariances: bool = True, progress: Callable[[str, float], None] | None = None) -> SmootherResult:
+    """Smooth a whole log: the InEKF front end, the graph, Gauss-Newton, marginal covariances."""
+    if init is not None and init.R.shape[0] != 1:
+        raise DrsError("the batch smoother runs one trial at a time")
+    timing = {}
+    t0 = time.perf_counter()
+    noise = resolve_noise(log, config.filter)
+    kin = kinematics_from_log(log, noise["encoder"])
+    sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s)
+    timing["kinematics_s"] = time.perf_counter() - t0
+    fcfg = config.filter
+    from dataclasses import replace
+    front = run_filter(log, replace(fcfg, cov_every=10 ** 9), init, kinematics=kin,
+                       progress=(lambda s, f: progress("front end", f)) if progress else None)
+    timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
+    t1 = time.perf_counter()
+    kg = build_graph(log, kin, sched, front, config, noise)
+    timing["graph_s"] = time.perf_counter() - t1
+    t2 = time.perf_counter()
+    values, info = gauss_newton(kg.graph, kg.values, config.max_iterations, config.tolerance)
+    timing["optimize_s"] = time.perf_counter() - t2
+    result = _collect(kg, values, covariances)
+    timing["covariance_s"] = time.perf_counter() - t2 - timing["optimize_s"]
+    timing["total_s"] = time.perf_counter() - t0
+    result.stats = {**kg.counts, **info, **timing, "front_end": front.stats}
+    result.front = front
+    return result
+
+
+def smoother_estimate(result: SmootherResult):
+    """The smoothed keyframes as an Estimate (std columns from the marginals)."""
+    from ..estimates import estimate_from_arrays
+    return estimate_from_arrays(result.t, result.R, result.v, result.p, result.d,
+                                None if result.bias is None else np.broadcast_to(result.bias, (len(result.t), 6)),
+                                result.std_world, result.t if result.std_world is not None else None)
+
+
+def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> SmootherResult:
+    K = len(kg.t)
+    R = np.empty((K, 3, 3))
+    v, p, d = np.empty((K, 3)), np.empty((K, 3)), np.full((K, 3), np.nan)
+    for k in range(K):
+        nav = values.atNavState(X(k))
+        R[k], p[k], v[k] = nav.attitude().matrix(), nav.position(), nav.velocity()
+        if kg.d_key_of[k] >= 0:
+            d[k] = values.atPoint3(int(kg.d_key_of[k]))
+    b = values.atConstantBias(B)
+    bias = np.concatenate([b.gyroscope(), b.accelerometer()]) if kg.with_bias else None
+    cov_nav = std = None
+    if covariances:
+        marg = gtsam.Marginals(kg.graph, values)
+        cov_nav = np.stack([marg.marginalCovariance(X(k)) for k in range(K)])
+        std = np.full((K, 12), np.nan)
+        for k in range(K):
+            C = cov_nav[k]
+            # world errors: dtheta = R dR, dp = R dp_body, dv = R dv_body
+            for s_out, s_in in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(6, 9)), (slice(6, 9), slice(3, 6))):
+                std[k, s_out] = np.sqrt(np.diag(R[k] @ C[s_in, s_in] @ R[k].T))
+            if kg.d_key_of[k] >= 0:
+                std[k, 9:12] = np.sqrt(np.diag(marg.marginalCovariance(int(kg.d_key_of[k]))))
+    return SmootherResult(kg.t, R, v, p, d, bias, cov_nav, std, {})
+
+

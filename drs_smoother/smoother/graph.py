@@ -1,0 +1,184 @@
+"""Build the DRS factor graph of a walking log (estimation-model.md, factor table).
+
+Keyframes sit on kinematics samples: every n-th one (the keyframe rate, default 50 Hz)
+and every sample where the support foot changes, so each switching factor uses the
+kinematics of its own instant. Variables: X_k (gtsam.NavState, base in world), one
+support point D per keyframe (two at a switch: the old foot's and the new foot's), one
+constant IMU bias B. Factors: ImuFactor2 between keyframes (GTSAM preintegration),
+BetweenFactorPoint3 of the integrated contact velocity between a foot's D variables,
+leg kinematics on (X_k, D), support switching on (X_k, D_old, D_new), normal alignment
+on X_k, and priors on X_0 (from the InEKF) and B.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+
+from factors.foot_motion import foot_motion_factor, integrate_velocity
+from factors.imu import imu_factor, preintegrate, preintegration_params
+from factors.leg_kinematics import leg_kinematics_factor
+from factors.normal_alignment import normal_alignment_factor
+from factors.support_switch import support_switch_factor
+
+from ..errors import DrsError
+from ..inekf.filter import FilterConfig, FilterResult, contact_velocity_density
+from ..inekf.inputs import Kinematics, belt_velocity_surface, surface_at
+from ..inekf.support import REINIT, SWITCH, SupportSchedule
+from ..lie import hat
+from ..logs import WalkingLog
+
+X = lambda k: gtsam.symbol("x", k)  # noqa: E731
+D = lambda k: gtsam.symbol("d", k)  # noqa: E731
+B = gtsam.symbol("b", 0)
+
+
+@dataclass(frozen=True)
+class SmootherConfig:
+    """Smoother settings (the filter's noise settings are shared through `filter`)."""
+
+    keyframe_hz: float = 50.0
+    filter: FilterConfig = field(default_factory=FilterConfig)
+    bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
+    max_iterations: int = 10
+    tolerance: float = 1e-6                               # max |delta| to stop
+
+
+@dataclass
+class KeyframeGraph:
+    """The graph, its initial values and what each key means."""
+
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    t: np.ndarray            # (K,) keyframe times
+    kin_index: np.ndarray    # (K,) kinematics sample of each keyframe
+    d_key_of: np.ndarray     # (K,) the D key in force after each keyframe (-1: no support)
+    with_bias: bool
+    counts: dict
+
+
+def select_keyframes(t_kin: np.ndarray, sched: SupportSchedule, t_imu0: float, rate_hz: float) -> np.ndarray:
+    """Kinematics-sample indices of the keyframes: a regular grid plus every support change."""
+    if len(t_kin) < 2:
+        raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
+    period = np.median(np.diff(t_kin))
+    step = max(1, int(round(1.0 / (rate_hz * period))))
+    first = int(np.searchsorted(t_kin, t_imu0))
+    grid = np.arange(first, len(t_kin), step)
+    events = np.flatnonzero(sched.action != 0)
+    return np.unique(np.concatenate([grid, events[events >= first], [len(t_kin) - 1]]))
+
+
+def _nav(R, p, v) -> gtsam.NavState:
+    return gtsam.NavState(gtsam.Rot3(R), np.asarray(p, float), np.asarray(v, float))
+
+
+def navstate_covariance(R: np.ndarray, v: np.ndarray, p: np.ndarray, P_xi: np.ndarray) -> np.ndarray:
+    """Covariance in GTSAM's NavState tangent [dR, dp, dv] (body) of a right-invariant (R, v, p) covariance.
+
+    X^ = Exp(xi) X = X Exp(Ad_{X^-1} xi): body = Ad_{X^-1} xi in [R, v, p] order, then reordered."""
+    Rt = R.T
+    Ad_inv = np.zeros((9, 9))
+    Ad_inv[0:3, 0:3] = Rt
+    Ad_inv[3:6, 3:6] = Rt
+    Ad_inv[6:9, 6:9] = Rt
+    Ad_inv[3:6, 0:3] = -Rt @ hat(v)
+    Ad_inv[6:9, 0:3] = -Rt @ hat(p)
+    body = Ad_inv @ P_xi @ Ad_inv.T
+    order = np.r_[0:3, 6:9, 3:6]
+    return body[np.ix_(order, order)]
+
+
+def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front: FilterResult,
+                config: SmootherConfig, noise: dict) -> KeyframeGraph:
+    """The whole-log graph with initial values from the front-end filter (trial 0)."""
+    fcfg = config.filter
+    kf = select_keyframes(kin.t, sched, log.imu.t[0], config.keyframe_hz)
+    t_kf = kin.t[kf]
+    with_bias = front.bias is not None
+    use_orientation = fcfg.variant == "proposed"
+    use_vd = fcfg.variant != "static-contact"
+    # front-end states at the keyframes (nearest earlier IMU sample)
+    i_imu = np.clip(np.searchsorted(front.t, t_kf, side="right") - 1, 0, len(front.t) - 1)
+    params = preintegration_params(log.metadata.gravity, noise["gyro"], noise["accel"])
+    b0 = gtsam.imuBias.ConstantBias(front.bias[0, 0, 3:], front.bias[0, 0, :3]) if with_bias \
+        else gtsam.imuBias.ConstantBias()
+    graph = gtsam.NonlinearFactorGraph()
+    values = gtsam.Values()
+    values.insert(B, b0)
+    sg, sa = config.bias_prior_std if with_bias else (1e-9, 1e-9)
+    graph.add(gtsam.PriorFactorConstantBias(B, b0, gtsam.noiseModel.Diagonal.Sigmas(np.r_[[sa] * 3, [sg] * 3])))
+    s2c = fcfg.contact_std_m ** 2 * np.eye(3)
+    density = contact_velocity_density(log, fcfg, noise)
+    n_s_raw = surface_at(log, t_kf).normal
+    u_belt = belt_velocity_surface(log)
+    fv = log.foot_velocity
+
+    counts = {"keyframes": len(kf), "imu": 0, "kinematics": 0, "orientation": 0, "switch": 0, "foot_motion": 0}
+    d_key_of = np.full(len(kf), -1)
+    cur_key, cur_foot, n_d = -1, -1, 0
+    for k, j in enumerate(kf):
+        m = i_imu[k]
+        values.insert(X(k), _nav(front.R[0, m], front.p[0, m], front.v[0, m]))
+        if k == 0:
+            P0 = front.P_xi[0, 0][:9, :9]
+            cov = navstate_covariance(front.R[0, m], front.v[0, m], front.p[0, m], P0)
+            graph.add(gtsam.PriorFactorNavState(X(0), values.atNavState(X(0)),
+                                                gtsam.noiseModel.Gaussian.Covariance(cov + 1e-12 * np.eye(9))))
+        else:
+            pim = preintegrate(params, b0, log.imu.t, log.imu.gyro_base, log.imu.accel_base, t_kf[k - 1], t_kf[k])
+            graph.add(imu_factor(X(k - 1), X(k), B, pim))
+            counts["imu"] += 1
+        act, foot = sched.action[j], sched.support[j]
+        before = sched.previous[j] if act == SWITCH else foot      # the foot on the ground before the action
+        R_k, p_k = front.R[0, m], front.p[0, m]
+        if cur_key >= 0 and before == cur_foot and act != REINIT:
+            # the support point moves with the surface since the previous keyframe
+            t0, t1 = t_kf[k - 1], t_kf[k]
+            if not use_vd:
+                disp = np.zeros(3)
+            elif fv is not None:
+                disp = integrate_velocity(fv.t, fv.v_world[:, cur_foot], t0, t1)
+            else:
+                s = surface_at(log, np.array([t0, t1]))
+                v = s.v + np.cross(s.w, values.atPoint3(cur_key) - s.p) + s.R @ u_belt
+                disp = 0.5 * (v[0] + v[1]) * (t1 - t0)
+            new = D(n_d)
+            n_d += 1
+            values.insert(new, values.atPoint3(cur_key) + disp)
+            graph.add(foot_motion_factor(cur_key, new, disp, t1 - t0, density))
+            counts["foot_motion"] += 1
+            cur_key = new
+        elif before >= 0:
+            # (re)initialised support point: tied to the base by the kinematics only
+            cur_key = D(n_d)
+            n_d += 1
+            values.insert(cur_key, p_k + R_k @ kin.p_base_sole[j, before])
+        else:
+            cur_key, cur_foot = -1, -1
+            continue
+        if sched.measure[j] or act == SWITCH:
+            graph.add(leg_kinematics_factor(X(k), cur_key, kin.p_base_sole[j, before], kin.cov_pos[j, before] + s2c))
+            counts["kinematics"] += 1
+            if use_orientation and kin.n_base_sole is not None:
+                sigma = np.sqrt(np.trace(kin.cov_rot[j, before]) / 3 + noise["surface_orientation"] ** 2
+                                + fcfg.sole_tilt_std_rad ** 2)
+                graph.add(normal_alignment_factor(X(k), n_s_raw[k], kin.n_base_sole[j, before], sigma))
+                counts["orientation"] += 1
+        if act == SWITCH:
+            h = kin.p_base_sole[j, foot] - kin.p_base_sole[j, before]
+            if kin.J_pos is not None:
+                Jh = kin.J_pos[j, foot] - kin.J_pos[j, before]
+                cov_h = noise["encoder"] ** 2 * Jh @ Jh.T + s2c
+            else:
+                cov_h = kin.cov_pos[j, foot] + kin.cov_pos[j, before] + s2c
+            new = D(n_d)
+            n_d += 1
+            values.insert(new, values.atPoint3(cur_key) + R_k @ h)
+            graph.add(support_switch_factor(X(k), cur_key, new, h, cov_h))
+            counts["switch"] += 1
+            cur_key = new
+        cur_foot = foot
+        d_key_of[k] = cur_key
+    return KeyframeGraph(graph, values, t_kf, kf, d_key_of, with_bias, counts)

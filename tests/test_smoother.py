@@ -1,0 +1,68 @@
+"""The batch factor-graph smoother against the filter on the seed's experiment."""
+import gtsam
+import numpy as np
+import pytest
+from scipy.stats import chi2
+
+from drs_smoother.evaluation import euler_zyx, groundtruth_at
+from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
+from drs_smoother.smoother.graph import SmootherConfig, navstate_covariance
+from filter_helpers import errors, rms, seed_initial_state
+from helpers import numerical_jacobian
+
+
+@pytest.fixture(scope="module")
+def smoothed():
+    log = simulate(SimConfig(scenario="rocking-treadmill", duration_s=30.0, seed=1))[0]
+    cfg = SmootherConfig()
+    return log, smooth_batch(log, cfg, seed_initial_state(log, cfg.filter))
+
+
+def test_batch_smoother_beats_the_filter_over_the_whole_log(smoothed):
+    log, res = smoothed
+    truth = groundtruth_at(log.groundtruth, res.t)
+    rpy = np.degrees(euler_zyx(np.swapaxes(truth.R, -1, -2) @ res.R))
+    dv = np.linalg.norm(res.v - truth.v, axis=1)
+    _, dv_f, rpy_f = errors(log, res.front)
+    assert rms(dv) < rms(dv_f)
+    for axis in range(3):
+        assert rms(rpy[:, axis]) < rms(rpy_f[:, axis])
+    assert rms(rpy[:, 2]) < 1.0                      # no convergence transient
+    assert res.stats["switch"] > 50 and res.stats["orientation"] > 1000
+
+
+def test_batch_smoother_covariance_is_honest(smoothed):
+    log, res = smoothed
+    truth = groundtruth_at(log.groundtruth, res.t)
+    nees = np.empty(len(res.t))
+    for k in range(len(res.t)):
+        est = gtsam.NavState(gtsam.Rot3(res.R[k]), res.p[k], res.v[k])
+        true = gtsam.NavState(gtsam.Rot3(truth.R[k]), truth.p[k], truth.v[k])
+        e = true.localCoordinates(est)
+        nees[k] = e @ np.linalg.solve(res.cov_nav[k], e)
+    assert 0.5 * 9 < nees.mean() < 1.5 * 9, nees.mean()
+    assert np.mean(nees < chi2.ppf(0.95, 9)) > 0.9
+
+
+def test_smoother_estimate_has_std_columns(smoothed, tmp_path):
+    _, res = smoothed
+    est = smoother_estimate(res)
+    assert est.std is not None and np.all(np.isfinite(est.std["rz"])) and len(est.t) == len(res.t)
+
+
+def test_navstate_covariance_mapping():
+    """Body NavState tangent covariance from a right-invariant one, against sampling the map."""
+    rng = np.random.default_rng(2)
+    from drs_smoother.lie import sek3_exp, sek3_make, sek3_split, so3_exp
+    R, v, p = so3_exp(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3)
+    X = sek3_make(R, np.stack([v, p]))
+    nav = gtsam.NavState(gtsam.Rot3(R), p, v)
+
+    def body_of_xi(xi):
+        Rx, cols = sek3_split(sek3_exp(xi) @ X)
+        return nav.localCoordinates(gtsam.NavState(gtsam.Rot3(Rx), cols[1], cols[0]))
+
+    J = numerical_jacobian(body_of_xi, np.zeros(9))
+    P = np.diag(rng.uniform(0.01, 0.1, 9))
+    np.testing.assert_allclose(navstate_covariance(R, v, p, P), J @ P @ J.T, atol=1e-8)
