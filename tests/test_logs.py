@@ -1,13 +1,12 @@
 """Walking-log reader and writer: exact round trips and one-line errors naming file, row and column."""
 import json
-import shutil
 from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from drs_smoother.errors import DrsError, LogFormatError
-from drs_smoother.logs import FeetStream, Metadata, read_log, write_log
+from drs_smoother.logs import FeetStream, read_log, write_log
 from drs_smoother.sim import SimConfig, simulate, write_simulation
 
 

@@ -30,7 +30,6 @@ def _unobservable_dims(scenario: str, orientation: bool, drs_process: bool = Tru
     sched = support_schedule(t, log.contacts.t, log.contacts.in_contact, 0.02)
     rows, Phi_acc = [], np.eye(12)
     for j in range(len(t)):
-        f = max(sched.support[j], 0)
         if j > 0:
             # Phi from j-1 to j along the truth (v~d of the support foot at j-1)
             fp = max(sched.support[j - 1], 0)

@@ -330,7 +330,7 @@ def _reinit_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.nd
 
 
 
-def filter_estimate(result: FilterResult, trial: int = 0) -> "Estimate":
+def filter_estimate(result: FilterResult, trial: int = 0):
     """One trial of a FilterResult as an Estimate (std columns where the covariance was kept)."""
     from ..estimates import estimate_from_arrays
     return estimate_from_arrays(result.t, result.R[trial], result.v[trial], result.p[trial], result.d[trial],
