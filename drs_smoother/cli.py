@@ -99,19 +99,25 @@ def cmd_smooth(args) -> int:
     from .logs import read_log
     from .progress import Progress
     from .smoother.batch import smooth_batch, smoother_estimate
+    from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
-    if args.mode != "batch":
-        raise DrsError("--mode fixed-lag: not available yet (the batch smoother is; fixed-lag is the next step)")
     log = read_log(args.log)
     config = SmootherConfig(keyframe_hz=args.keyframe_rate, filter=FilterConfig(variant=args.variant))
-    progress = Progress("smooth (batch)")
-    result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
+    progress = Progress(f"smooth ({args.mode})")
+    if args.mode == "batch":
+        result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
+    else:
+        result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress)
     est = smoother_estimate(result)
     out = write_estimate_csv(est, args.output)
     s = result.stats
-    msg = (f": {s['keyframes']} keyframes, {s['iterations']} Gauss-Newton iterations "
-           f"(front end {s['front_end_s']:.1f} s, graph {s['graph_s']:.1f} s, solve {s['optimize_s']:.1f} s, "
-           f"covariances {s['covariance_s']:.1f} s) -> {out}")
+    if args.mode == "batch":
+        work = f"{s['iterations']} Gauss-Newton iterations, solve {s['optimize_s']:.1f} s, covariances {s['covariance_s']:.1f} s"
+    else:
+        work = (f"lag {s['lag_s']:g} s, update mean {1e3 * s['update_mean_s']:.1f} ms, "
+                f"p99 {1e3 * s['update_p99_s']:.1f} ms, max {1e3 * s['update_max_s']:.1f} ms")
+    msg = (f": {s['keyframes']} keyframes, front end {s['front_end_s']:.1f} s, graph {s['graph_s']:.1f} s, "
+           f"{work} -> {out}")
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
@@ -216,7 +222,9 @@ def build_parser() -> argparse.ArgumentParser:
                                    "alignment), initialised by the InEKF. Estimates at the keyframes.")
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
-    p.add_argument("--mode", default="batch", choices=["batch", "fixed-lag"], help="batch (default) or fixed-lag")
+    p.add_argument("--mode", default="batch", choices=["batch", "fixed-lag"],
+                   help="batch (default: the whole log) or fixed-lag (GTSAM BatchFixedLagSmoother; each keyframe's "
+                        "estimate is the one available online at its time)")
     p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
     p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")

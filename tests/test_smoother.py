@@ -66,3 +66,35 @@ def test_navstate_covariance_mapping():
     J = numerical_jacobian(body_of_xi, np.zeros(9))
     P = np.diag(rng.uniform(0.01, 0.1, 9))
     np.testing.assert_allclose(navstate_covariance(R, v, p, P), J @ P @ J.T, atol=1e-8)
+
+
+def test_fixed_lag_output_is_the_online_estimate(tmp_path):
+    """Keyframes older than the inputs' look-ahead are identical whether or not the log goes on."""
+    from dataclasses import fields
+    from dataclasses import replace as dc_replace
+
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    log = simulate(SimConfig(duration_s=4.0, seed=3))[0]
+    cut = 3.0
+
+    def head(s):
+        k = s.t <= cut
+        vals = [getattr(s, f.name) for f in fields(s)]
+        return type(s)(*[x[k] if isinstance(x, np.ndarray) and x.shape[:1] == s.t.shape else x for x in vals])
+
+    short = dc_replace(log, imu=head(log.imu), joints=head(log.joints), contacts=head(log.contacts),
+                       surface=head(log.surface), foot_velocity=head(log.foot_velocity),
+                       groundtruth=head(log.groundtruth), groundtruth_feet=head(log.groundtruth_feet))
+    cfg = SmootherConfig()
+    full = smooth_fixed_lag(log, cfg, 0.5, seed_initial_state(log, cfg.filter), covariances=False)
+    part = smooth_fixed_lag(short, cfg, 0.5, seed_initial_state(log, cfg.filter), covariances=False)
+    old = part.t <= cut - 0.25
+    assert old.sum() > 100
+    # (1e-5, not 0: noise densities use the median sample rate of the whole stream)
+    np.testing.assert_allclose(part.R[old], full.R[: len(part.t)][old], atol=1e-5)
+    np.testing.assert_allclose(part.v[old], full.v[: len(part.t)][old], atol=1e-5)
+    assert full.stats["update_p99_s"] > 0 and len(full.t) == full.stats["keyframes"]
+    # and it estimates: velocity and tilt errors after the transient are small
+    truth = groundtruth_at(log.groundtruth, full.t)
+    late = full.t > 2.0
+    assert rms(np.linalg.norm(full.v - truth.v, axis=1)[late]) < 0.06

@@ -8,7 +8,7 @@ from Python stays linear. The iteration backtracks (halves the step) if the erro
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import gtsam
@@ -68,25 +68,31 @@ def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:
     return out
 
 
-def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
-                 covariances: bool = True, progress: Callable[[str, float], None] | None = None) -> SmootherResult:
-    """Smooth a whole log: the InEKF front end, the graph, Gauss-Newton, marginal covariances."""
+def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
+            progress: Callable[[str, float], None] | None = None):
+    """Kinematics, support schedule, the InEKF front end and the graph (shared by batch and fixed lag)."""
     if init is not None and init.R.shape[0] != 1:
-        raise DrsError("the batch smoother runs one trial at a time")
+        raise DrsError("the smoother runs one trial at a time")
     timing = {}
     t0 = time.perf_counter()
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
     sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s)
     timing["kinematics_s"] = time.perf_counter() - t0
-    fcfg = config.filter
-    from dataclasses import replace
-    front = run_filter(log, replace(fcfg, cov_every=10 ** 9), init, kinematics=kin,
+    front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     t1 = time.perf_counter()
     kg = build_graph(log, kin, sched, front, config, noise)
     timing["graph_s"] = time.perf_counter() - t1
+    return kg, front, timing
+
+
+def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
+                 covariances: bool = True, progress: Callable[[str, float], None] | None = None) -> SmootherResult:
+    """Smooth a whole log: the InEKF front end, the graph, Gauss-Newton, marginal covariances."""
+    t0 = time.perf_counter()
+    kg, front, timing = prepare(log, config, init, progress)
     t2 = time.perf_counter()
     values, info = gauss_newton(kg.graph, kg.values, config.max_iterations, config.tolerance)
     timing["optimize_s"] = time.perf_counter() - t2

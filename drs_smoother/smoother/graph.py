@@ -41,7 +41,8 @@ class SmootherConfig:
     keyframe_hz: float = 50.0
     filter: FilterConfig = field(default_factory=FilterConfig)
     bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
-    max_iterations: int = 10
+    max_iterations: int = 10                              # batch Gauss-Newton
+    fixed_lag_iterations: int = 1                         # LM iterations per fixed-lag update
     tolerance: float = 1e-6                               # max |delta| to stop
 
 
@@ -56,6 +57,13 @@ class KeyframeGraph:
     d_key_of: np.ndarray     # (K,) the D key in force after each keyframe (-1: no support)
     with_bias: bool
     counts: dict
+    factor_start: np.ndarray  # (K+1,) factors [factor_start[k], factor_start[k+1]) arrive with keyframe k
+    d_created: np.ndarray     # (n_D,) keyframe at which D(n) is created
+
+    def new_keys(self, k: int) -> list[int]:
+        """Keys first introduced at keyframe k (B with the first)."""
+        keys = [X(k)] + [D(n) for n in np.flatnonzero(self.d_created == k)]
+        return keys + [B] if k == 0 else keys
 
 
 def select_keyframes(t_kin: np.ndarray, sched: SupportSchedule, t_imu0: float, rate_hz: float) -> np.ndarray:
@@ -67,7 +75,13 @@ def select_keyframes(t_kin: np.ndarray, sched: SupportSchedule, t_imu0: float, r
     first = int(np.searchsorted(t_kin, t_imu0))
     grid = np.arange(first, len(t_kin), step)
     events = np.flatnonzero(sched.action != 0)
-    return np.unique(np.concatenate([grid, events[events >= first], [len(t_kin) - 1]]))
+    events = np.append(events[events >= first], len(t_kin) - 1)
+    # a grid keyframe closer than half a step to an event keyframe is dropped: very short
+    # IMU factors are nearly singular and make the fixed-lag smoother's solves fail
+    if len(events):
+        gap = np.min(np.abs(grid[:, None] - events[None, :]), axis=1)
+        grid = grid[(gap >= step / 2) | (grid == first)]
+    return np.unique(np.concatenate([grid, events]))
 
 
 def _nav(R, p, v) -> gtsam.NavState:
@@ -107,7 +121,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
     graph = gtsam.NonlinearFactorGraph()
     values = gtsam.Values()
     values.insert(B, b0)
-    sg, sa = config.bias_prior_std if with_bias else (1e-9, 1e-9)
+    sg, sa = config.bias_prior_std if with_bias else (1e-6, 1e-6)   # fixed, yet well conditioned
     graph.add(gtsam.PriorFactorConstantBias(B, b0, gtsam.noiseModel.Diagonal.Sigmas(np.r_[[sa] * 3, [sg] * 3])))
     s2c = fcfg.contact_std_m ** 2 * np.eye(3)
     density = contact_velocity_density(log, fcfg, noise)
@@ -118,7 +132,11 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
     counts = {"keyframes": len(kf), "imu": 0, "kinematics": 0, "orientation": 0, "switch": 0, "foot_motion": 0}
     d_key_of = np.full(len(kf), -1)
     cur_key, cur_foot, n_d = -1, -1, 0
+    factor_start = np.zeros(len(kf) + 1, dtype=int)
+    d_created = []
     for k, j in enumerate(kf):
+        factor_start[k] = 0 if k == 0 else graph.size()
+        d_created += [k - 1] * (n_d - len(d_created))     # D keys made in the previous iteration
         m = i_imu[k]
         values.insert(X(k), _nav(front.R[0, m], front.p[0, m], front.v[0, m]))
         if k == 0:
@@ -131,6 +149,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
             graph.add(imu_factor(X(k - 1), X(k), B, pim))
             counts["imu"] += 1
         act, foot = sched.action[j], sched.support[j]
+        fresh = False
         before = sched.previous[j] if act == SWITCH else foot      # the foot on the ground before the action
         R_k, p_k = front.R[0, m], front.p[0, m]
         if cur_key >= 0 and before == cur_foot and act != REINIT:
@@ -155,10 +174,11 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
             cur_key = D(n_d)
             n_d += 1
             values.insert(cur_key, p_k + R_k @ kin.p_base_sole[j, before])
+            fresh = True
         else:
             cur_key, cur_foot = -1, -1
             continue
-        if sched.measure[j] or act == SWITCH:
+        if sched.measure[j] or act == SWITCH or fresh:
             graph.add(leg_kinematics_factor(X(k), cur_key, kin.p_base_sole[j, before], kin.cov_pos[j, before] + s2c))
             counts["kinematics"] += 1
             if use_orientation and kin.n_base_sole is not None:
@@ -181,4 +201,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
             cur_key = new
         cur_foot = foot
         d_key_of[k] = cur_key
-    return KeyframeGraph(graph, values, t_kf, kf, d_key_of, with_bias, counts)
+    d_created += [len(kf) - 1] * (n_d - len(d_created))
+    factor_start[len(kf)] = graph.size()
+    return KeyframeGraph(graph, values, t_kf, kf, d_key_of, with_bias, counts, factor_start,
+                         np.asarray(d_created, dtype=int))
