@@ -1,0 +1,77 @@
+"""GTSAM's own legged estimators run on a walking log: outside peers to measure against.
+
+`gtsam.LeggedFixedLagSmoother` assumes stationary footholds and has no contact-velocity
+input and no orientation measurement; here it gets the same IMU and the same sole
+positions (base frame, from our kinematics) as our estimators, with contacts processed
+at `contact_hz` (one GTSAM keyframe each). With two feet,
+useFullContactInitialization must be off or it never initialises.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+
+from .inekf.filter import resolve_noise, FilterConfig
+from .inekf.inputs import kinematics_from_log
+from .logs import WalkingLog
+
+
+@dataclass
+class PeerResult:
+    t: np.ndarray        # (N,) times of the estimates (contact updates)
+    R: np.ndarray        # (N, 3, 3)
+    p: np.ndarray        # (N, 3)
+    v: np.ndarray        # (N, 3)
+    seconds: float       # wall time of the estimator calls only
+    n_imu: int
+
+
+def legged_fixed_lag_smoother(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, lag_s: float = 1.0,
+                              contact_hz: float = 50.0) -> PeerResult:
+    """Run gtsam.LeggedFixedLagSmoother over the log from nav0 (covariance cov0, GTSAM NavState tangent)."""
+    noise = resolve_noise(log, FilterConfig())
+    params = gtsam.LeggedEstimatorParams()
+    pim = gtsam.PreintegrationCombinedParams(np.asarray(log.metadata.gravity, float))
+    pim.setGyroscopeCovariance(noise["gyro"] ** 2 * np.eye(3))
+    pim.setAccelerometerCovariance(noise["accel"] ** 2 * np.eye(3))
+    pim.setIntegrationCovariance(1e-8 * np.eye(3))
+    pim.setBiasOmegaCovariance(noise["gyro_bias"] ** 2 * np.eye(3))
+    pim.setBiasAccCovariance(noise["accel_bias"] ** 2 * np.eye(3))
+    params.preintegrationParams = pim
+    params.useFullContactInitialization = False
+    params.body_P_imu = gtsam.Pose3()          # our base frame is the IMU frame
+    kin = kinematics_from_log(log, noise["encoder"])
+    imu = log.imu
+    names = list(log.foot_names)
+    j_at = np.clip(np.searchsorted(kin.t, imu.t, side="right") - 1, 0, len(kin.t) - 1)
+    c_at = np.clip(np.searchsorted(log.contacts.t, imu.t, side="right") - 1, 0, len(log.contacts.t) - 1)
+    R0, p0 = nav0.attitude().matrix(), nav0.position()
+    feet0 = (p0[:, None] + R0 @ kin.p_base_sole[j_at[0]].T)
+    est = gtsam.LeggedFixedLagSmoother(nav0, feet0, cov0, params, lag_s, names)
+    every = max(1, int(round(1.0 / (contact_hz * np.median(np.diff(imu.t))))))
+    prev = log.contacts.in_contact[c_at[0]].copy()
+    t_out, R_out, p_out, v_out = [], [], [], []
+    t0 = time.perf_counter()
+    for i in range(len(imu.t) - 1):
+        est.predict(imu.gyro_base[i], imu.accel_base[i], imu.t[i + 1] - imu.t[i])
+        if (i + 1) % every:
+            continue
+        flags = log.contacts.in_contact[c_at[i + 1]]
+        contacts = []
+        for f in range(len(names)):
+            if flags[f]:
+                c = gtsam.ContactMeasurement()
+                c.foot, c.bodyPoint, c.touchdown = f, kin.p_base_sole[j_at[i + 1], f], bool(not prev[f])
+                contacts.append(c)
+        prev = flags.copy()
+        est.processContacts(contacts)
+        M = est.estimate().matrix()
+        t_out.append(imu.t[i + 1])
+        R_out.append(M[:3, :3])
+        p_out.append(M[:3, 3])
+        v_out.append(M[:3, 4])
+    seconds = time.perf_counter() - t0
+    return PeerResult(np.array(t_out), np.array(R_out), np.array(p_out), np.array(v_out), seconds, len(imu.t))
