@@ -23,13 +23,6 @@ from ..lie import I3, _coefficients, hat
 from .state import SL_P, SL_R, SL_V, FilterState, sl_d
 
 
-def gamma2(phi: np.ndarray) -> np.ndarray:
-    """G2(phi) = I/2 + (t - sin t)/t^3 phi^ + (t^2 + 2 cos t - 2)/(2 t^4) phi^2 (batched)."""
-    _, _, c, q2, _ = _coefficients(np.linalg.norm(phi, axis=-1))
-    W = hat(phi)
-    return 0.5 * np.eye(3) + c[..., None, None] * W + q2[..., None, None] * (W @ W)
-
-
 def propagate_mean(state: FilterState, gyro_base: np.ndarray, accel_base: np.ndarray,
                    v_d_world: np.ndarray, dt: float, g: np.ndarray) -> None:
     """Exact ZOH integration of the mean over dt, in place; v_d_world is (M, K, 3)."""

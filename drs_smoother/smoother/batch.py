@@ -112,6 +112,16 @@ def smoother_estimate(result: SmootherResult):
                                 result.std_world, result.t if result.std_world is not None else None)
 
 
+def world_std(R: np.ndarray, cov_nav: np.ndarray) -> np.ndarray:
+    """(K, 12) std of [dtheta, dv, dp, dd] (world axes; dd NaN) from NavState covariances [dR, dp, dv] (body):
+    dtheta = R dR, dv = R dv_body, dp = R dp_body."""
+    std = np.full((len(R), 12), np.nan)
+    for s_out, s_in in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(6, 9)), (slice(6, 9), slice(3, 6))):
+        C = R @ cov_nav[:, s_in, s_in] @ np.swapaxes(R, -1, -2)
+        std[:, s_out] = np.sqrt(np.einsum("kii->ki", C))
+    return std
+
+
 def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> SmootherResult:
     K = len(kg.t)
     R = np.empty((K, 3, 3))
@@ -127,12 +137,8 @@ def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> Smoo
     if covariances:
         marg = gtsam.Marginals(kg.graph, values)
         cov_nav = np.stack([marg.marginalCovariance(X(k)) for k in range(K)])
-        std = np.full((K, 12), np.nan)
+        std = world_std(R, cov_nav)
         for k in range(K):
-            C = cov_nav[k]
-            # world errors: dtheta = R dR, dp = R dp_body, dv = R dv_body
-            for s_out, s_in in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(6, 9)), (slice(6, 9), slice(3, 6))):
-                std[k, s_out] = np.sqrt(np.diag(R[k] @ C[s_in, s_in] @ R[k].T))
             if kg.d_key_of[k] >= 0:
                 std[k, 9:12] = np.sqrt(np.diag(marg.marginalCovariance(int(kg.d_key_of[k]))))
     return SmootherResult(kg.t, R, v, p, d, bias, cov_nav, std, {})

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..inekf.filter import InitialState
 from ..logs import WalkingLog
-from .batch import SmootherResult, prepare
+from .batch import SmootherResult, prepare, world_std
 from .graph import B, X, SmootherConfig
 
 
@@ -80,12 +80,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
             cov_nav[k] = gtsam.Marginals(smoother.getFactors(), est).marginalCovariance(X(k))
         if progress and k % step == 0:
             progress("fixed-lag", k / K)
-    std = None
-    if covariances:
-        std = np.full((K, 12), np.nan)
-        for k in range(K):
-            for s_out, s_in in ((slice(0, 3), slice(0, 3)), (slice(3, 6), slice(6, 9)), (slice(6, 9), slice(3, 6))):
-                std[k, s_out] = np.sqrt(np.diag(R[k] @ cov_nav[k][s_in, s_in] @ R[k].T))
+    std = world_std(R, cov_nav) if covariances else None
     timing["fixed_lag_s"] = float(update_s.sum())
     timing["total_s"] = time.perf_counter() - t_start
     stats = {**kg.counts, **timing, "lag_s": lag_s, "update_mean_s": float(update_s.mean()),
