@@ -198,6 +198,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     B_kin = plane_basis(n_surface_lin)
     fv = foot_velocity_at(log, times, config.foot_velocity_max_gap_s) if use_vd else None
     u_belt = belt_velocity_surface(log)
+    # SurfaceAt.point_velocity split for the hot loop: v~d_lin = surf_c + d @ surf_W_T
     surf_W_T = np.swapaxes(hat(surf_ev.w), -1, -2)              # r @ W^T = w x r
     surf_c = surf_ev.v - np.einsum("eij,ej->ei", hat(surf_ev.w), surf_ev.p) + surf_ev.R @ u_belt
     # support foot in force at each event: the schedule at the latest kinematics sample so far
@@ -205,7 +206,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     support_at_event = np.where(last_kin >= 0, sched.support[index[np.maximum(last_kin, 0)]], -1)
 
     M = init.R.shape[0]
-    s2c = config.contact_std_m ** 2
+    S_contact = config.contact_std_m ** 2 * np.eye(3)
     vd_density = contact_velocity_density(log, config, noise)
     pnoise = IsotropicNoise(noise["gyro"], noise["accel"], vd_density,
                             noise["gyro_bias"] if with_bias else None, noise["accel_bias"] if with_bias else None)
@@ -289,12 +290,12 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
                     cov_h = kin.cov_pos[i, foot] + kin.cov_pos[i, old]
                 state.P[:, sl_d(0), sl_d(0)] += state.R @ cov_h @ np.swapaxes(state.R, -1, -2)
             elif act == REINIT or (act == SWITCH and not has_support):
-                _reinit_contact(state, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + s2c * np.eye(3))
+                _reinit_contact(state, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + S_contact)
                 has_support = True
             if foot < 0:
                 has_support = False
             if sched.measure[i] and has_support:
-                z, H, Nn = position_model(state, 0, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + s2c * np.eye(3))
+                z, H, Nn = position_model(state, 0, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + S_contact)
                 stats["updates_position"] += 1
                 if use_orientation:
                     z2, H2, N2 = orientation_model(state, kin.n_base_sole[i, foot], kin.cov_rot[i, foot],

@@ -73,6 +73,10 @@ class SurfaceAt:
     def normal(self) -> np.ndarray:
         return self.R[:, :, 2]
 
+    def point_velocity(self, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
+        """(T, 3) world velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt."""
+        return self.v + np.cross(self.w, x_world - self.p) + self.R @ u_belt_surface
+
 
 def _interp_columns(t, tp, fp):
     return np.stack([np.interp(t, tp, fp[:, i]) for i in range(fp.shape[1])], axis=1)

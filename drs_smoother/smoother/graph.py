@@ -160,8 +160,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
             elif fv is not None:
                 disp = integrate_velocity(fv.t, fv.v_world[:, cur_foot], t0, t1)
             else:
-                s = surface_at(log, np.array([t0, t1]))
-                v = s.v + np.cross(s.w, values.atPoint3(cur_key) - s.p) + s.R @ u_belt
+                v = surface_at(log, np.array([t0, t1])).point_velocity(values.atPoint3(cur_key), u_belt)
                 disp = 0.5 * (v[0] + v[1]) * (t1 - t0)
             new = D(n_d)
             n_d += 1
