@@ -1,4 +1,9 @@
-"""Leg-kinematics factor: the support foot seen from the base, e = R_k^T (D_k - p_k) - h_p(q_k).
+"""Leg-kinematics factor: the support foot seen from the base, e = R_k^T (D_k - p_k - tau v_k) - h_p.
+
+tau = 0 is Hartley et al.'s measurement at the keyframe; tau < 0 refers a reading
+averaged over the readings before the keyframe (mean time offset tau, see
+drs_smoother/smoother/kinematics_window.py) to the keyframe's state, base velocity
+included.
 
 A custom factor because no built-in GTSAM factor relates a NavState and a world
 point through a body-frame offset (Python has no expression factors). The error is
@@ -6,7 +11,7 @@ in the base frame, so its noise J_p S_q J_p^T + S_c (encoder noise through the l
 Jacobian, plus contact) is used as it comes from the kinematics.
 
 Jacobians (NavState tangent [dR, dp, dv], retract (R Exp(dR), p + R dp, v + R dv)):
-    d e / d X = [ (R^T (D - p))^, -I, 0 ]      d e / d D = R^T
+    d e / d X = [ (R^T (D - p - tau v))^, -I, -tau I ]      d e / d D = R^T
 """
 from __future__ import annotations
 
@@ -17,23 +22,25 @@ from ._linalg import hat
 
 
 def leg_kinematics_error(nav: gtsam.NavState, d_world: np.ndarray, p_base_sole: np.ndarray,
-                         jacobians: list | None = None) -> np.ndarray:
+                         jacobians: list | None = None, tau_s: float = 0.0) -> np.ndarray:
     """Error (3,) in the base frame; fills jacobians [dX (3x9), dD (3x3)] when given."""
     R = nav.attitude().matrix()
-    r = R.T @ (np.asarray(d_world) - nav.position())
+    r = R.T @ (np.asarray(d_world) - nav.position() - tau_s * nav.velocity())
     if jacobians is not None:
-        jacobians[0] = np.hstack([hat(r), -np.eye(3), np.zeros((3, 3))])   # d e / d X
+        jacobians[0] = np.hstack([hat(r), -np.eye(3), -tau_s * np.eye(3)])   # d e / d X
         jacobians[1] = R.T                                                 # d e / d D
     return r - p_base_sole
 
 
-def leg_kinematics_factor(key_x: int, key_d: int, p_base_sole: np.ndarray, cov_base: np.ndarray) -> gtsam.CustomFactor:
+def leg_kinematics_factor(key_x: int, key_d: int, p_base_sole: np.ndarray, cov_base: np.ndarray,
+                          tau_s: float = 0.0) -> gtsam.CustomFactor:
     """CustomFactor on (NavState key_x, Point3 key_d) with base-frame covariance cov_base (3x3)."""
     h = np.asarray(p_base_sole, dtype=float).copy()
+    tau = float(tau_s)
 
     def error(this, values, jacobians):
         nav = values.atNavState(this.keys()[0])
         d = values.atPoint3(this.keys()[1])
-        return leg_kinematics_error(nav, d, h, jacobians)
+        return leg_kinematics_error(nav, d, h, jacobians, tau)
 
     return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov_base, float)), [key_x, key_d], error)

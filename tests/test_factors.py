@@ -21,9 +21,10 @@ def _nav():
 @pytest.mark.parametrize("trial", range(5))
 def test_leg_kinematics_jacobians(trial):
     nav, d, h = _nav(), RNG.normal(size=3), RNG.normal(size=3)
+    tau = 0.0 if trial == 0 else -0.02 * trial     # at the keyframe, and referred from earlier readings
     J = [None, None]
-    leg_kinematics_error(nav, d, h, J)
-    num = numerical_jacobians(lambda x, y: leg_kinematics_error(x, y, h), [nav, d])
+    leg_kinematics_error(nav, d, h, J, tau)
+    num = numerical_jacobians(lambda x, y: leg_kinematics_error(x, y, h, tau_s=tau), [nav, d])
     np.testing.assert_allclose(J[0], num[0], atol=1e-9)
     np.testing.assert_allclose(J[1], num[1], atol=1e-9)
 

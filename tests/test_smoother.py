@@ -13,17 +13,26 @@ from helpers import numerical_jacobian
 
 
 @pytest.fixture(scope="module")
-def smoothed():
-    log = simulate(SimConfig(scenario="rocking-treadmill", duration_s=30.0, seed=1))[0]
+def log30():
+    return simulate(SimConfig(scenario="rocking-treadmill", duration_s=30.0, seed=1))[0]
+
+
+@pytest.fixture(scope="module")
+def smoothed(log30):
     cfg = SmootherConfig()
-    return log, smooth_batch(log, cfg, seed_initial_state(log, cfg.filter))
+    return log30, smooth_batch(log30, cfg, seed_initial_state(log30, cfg.filter))
+
+
+def _keyframe_errors(log, res):
+    """|dv| (m/s) and roll, pitch, yaw errors (deg) of a smoother result at its keyframes."""
+    truth = groundtruth_at(log.groundtruth, res.t)
+    rpy = np.degrees(euler_zyx(np.swapaxes(truth.R, -1, -2) @ res.R))
+    return np.linalg.norm(res.v - truth.v, axis=1), rpy
 
 
 def test_batch_smoother_beats_the_filter_over_the_whole_log(smoothed):
     log, res = smoothed
-    truth = groundtruth_at(log.groundtruth, res.t)
-    rpy = np.degrees(euler_zyx(np.swapaxes(truth.R, -1, -2) @ res.R))
-    dv = np.linalg.norm(res.v - truth.v, axis=1)
+    dv, rpy = _keyframe_errors(log, res)
     _, dv_f, rpy_f = errors(log, res.front)
     assert rms(dv) < rms(dv_f)
     for axis in range(3):
@@ -98,3 +107,22 @@ def test_fixed_lag_output_is_the_online_estimate(tmp_path):
     truth = groundtruth_at(log.groundtruth, full.t)
     late = full.t > 2.0
     assert rms(np.linalg.norm(full.v - truth.v, axis=1)[late]) < 0.06
+
+
+def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(smoothed):
+    """Online (1 s lag) RMSE over the whole log and after the filter's settling time (5 s):
+    below the InEKF's, above the batch smoother's (which also uses the future)."""
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    log, batch = smoothed
+    cfg = SmootherConfig()
+    online = smooth_fixed_lag(log, cfg, 1.0, seed_initial_state(log, cfg.filter), covariances=False)
+    assert np.array_equal(online.t, batch.t)
+    dv_o, rpy_o = _keyframe_errors(log, online)
+    dv_b, rpy_b = _keyframe_errors(log, batch)
+    t_f, dv_f, rpy_f = errors(log, online.front)
+    for t_from in (0.0, 5.0):
+        k, i = online.t >= t_from, t_f >= t_from
+        assert rms(dv_b[k]) < rms(dv_o[k]) < rms(dv_f[i]), t_from
+        for axis in range(3):
+            assert rms(rpy_b[k, axis]) < rms(rpy_o[k, axis]) < rms(rpy_f[i, axis]), (t_from, axis)
+    assert online.stats["kinematics_readings"] > 9 * online.stats["kinematics"]   # the windows are used

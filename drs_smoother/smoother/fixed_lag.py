@@ -46,7 +46,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     t_start = time.perf_counter()
     kg, front, timing = prepare(log, config, init, progress)
     params = gtsam.LevenbergMarquardtParams()
-    params.setMaxIterations(config.fixed_lag_iterations)
+    params.setMaxIterations(1)
     smoother = gtsam.BatchFixedLagSmoother(lag_s, params)
     K = len(kg.t)
     R = np.empty((K, 3, 3))
@@ -54,6 +54,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     cov_nav = np.full((K, 9, 9), np.nan) if covariances else None
     bias = None
     update_s = np.empty(K)
+    iterations = np.ones(K, dtype=int)
     step = max(1, K // 40)
     for k in range(K):
         factors = gtsam.NonlinearFactorGraph()
@@ -68,8 +69,18 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         t0 = time.perf_counter()
         smoother.update(factors, new, stamps)
         est = smoother.calculateEstimate()
-        update_s[k] = time.perf_counter() - t0
         nav = est.atNavState(X(k))
+        moved = new.atNavState(X(k)).localCoordinates(nav)
+        for _ in range(config.fixed_lag_iterations - 1):
+            # another linearisation while the newest attitude still moves (far from the front end's)
+            if np.linalg.norm(moved[:3]) < config.fixed_lag_relinearize_rad:
+                break
+            smoother.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), {B: float(kg.t[k])})
+            est = smoother.calculateEstimate()
+            moved = nav.localCoordinates(est.atNavState(X(k)))
+            nav = est.atNavState(X(k))
+            iterations[k] += 1
+        update_s[k] = time.perf_counter() - t0
         R[k], p[k], v[k] = nav.attitude().matrix(), nav.position(), nav.velocity()
         if kg.d_key_of[k] >= 0:
             d[k] = est.atPoint3(int(kg.d_key_of[k]))
@@ -85,5 +96,6 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     timing["total_s"] = time.perf_counter() - t_start
     stats = {**kg.counts, **timing, "lag_s": lag_s, "update_mean_s": float(update_s.mean()),
              "update_p99_s": float(np.percentile(update_s, 99)), "update_max_s": float(update_s.max()),
+             "iterations_mean": float(iterations.mean()), "iterations_max": int(iterations.max()),
              "front_end": front.stats}
     return SmootherResult(kg.t, R, v, p, d, bias, cov_nav, std, stats, front)

@@ -7,7 +7,9 @@ support point D per keyframe (two at a switch: the old foot's and the new foot's
 constant IMU bias B. Factors: ImuFactor2 between keyframes (GTSAM preintegration),
 BetweenFactorPoint3 of the integrated contact velocity between a foot's D variables,
 leg kinematics on (X_k, D), support switching on (X_k, D_old, D_new), normal alignment
-on X_k, and priors on X_0 (from the InEKF) and B.
+on X_k, and priors on X_0 (from the InEKF) and B. The leg-kinematics and normal-alignment
+factors carry every reading since the previous keyframe, referred to t_k and averaged
+(kinematics_window.py), so the graph uses the same kinematics as the 500 Hz filter.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from ..inekf.inputs import Kinematics, belt_velocity_surface, surface_at
 from ..inekf.support import REINIT, SWITCH, SupportSchedule
 from ..lie import hat
 from ..logs import WalkingLog
+from .kinematics_window import imu_track, window_measurement
 
 X = lambda k: gtsam.symbol("x", k)  # noqa: E731
 D = lambda k: gtsam.symbol("d", k)  # noqa: E731
@@ -42,7 +45,8 @@ class SmootherConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
     max_iterations: int = 10                              # batch Gauss-Newton
-    fixed_lag_iterations: int = 1                         # LM iterations per fixed-lag update
+    fixed_lag_iterations: int = 3                         # at most, per fixed-lag update
+    fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
     tolerance: float = 1e-6                               # max |delta| to stop
 
 
@@ -125,11 +129,16 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
     graph.add(gtsam.PriorFactorConstantBias(B, b0, gtsam.noiseModel.Diagonal.Sigmas(np.r_[[sa] * 3, [sg] * 3])))
     s2c = fcfg.contact_std_m ** 2 * np.eye(3)
     density = contact_velocity_density(log, fcfg, noise)
-    n_s_raw = surface_at(log, t_kf).normal
+    n_s_kin = surface_at(log, kin.t).normal if use_orientation else None
+    tilt2 = fcfg.sole_tilt_std_rad ** 2
+    g_world = np.asarray(log.metadata.gravity, float)
+    b_g, b_a = (front.bias[0, 0, :3], front.bias[0, 0, 3:]) if with_bias else (np.zeros(3), np.zeros(3))
+    track = imu_track(log.imu.t, log.imu.gyro_base - b_g, log.imu.accel_base - b_a, kin.t)
     u_belt = belt_velocity_surface(log)
     fv = log.foot_velocity
 
-    counts = {"keyframes": len(kf), "imu": 0, "kinematics": 0, "orientation": 0, "switch": 0, "foot_motion": 0}
+    counts = {"keyframes": len(kf), "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,
+              "orientation": 0, "switch": 0, "foot_motion": 0}
     d_key_of = np.full(len(kf), -1)
     cur_key, cur_foot, n_d = -1, -1, 0
     factor_start = np.zeros(len(kf) + 1, dtype=int)
@@ -152,6 +161,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
         fresh = False
         before = sched.previous[j] if act == SWITCH else foot      # the foot on the ground before the action
         R_k, p_k = front.R[0, m], front.p[0, m]
+        v_contact = np.zeros(3)        # contact-point velocity over the window (world)
         if cur_key >= 0 and before == cur_foot and act != REINIT:
             # the support point moves with the surface since the previous keyframe
             t0, t1 = t_kf[k - 1], t_kf[k]
@@ -166,6 +176,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
             n_d += 1
             values.insert(new, values.atPoint3(cur_key) + disp)
             graph.add(foot_motion_factor(cur_key, new, disp, t1 - t0, density))
+            v_contact = disp / (t1 - t0)
             counts["foot_motion"] += 1
             cur_key = new
         elif before >= 0:
@@ -177,13 +188,27 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
         else:
             cur_key, cur_foot = -1, -1
             continue
+        # the kinematics of the window (t_{k-1}, t_k], referred to t_k and averaged
+        idx = np.arange(kf[k - 1] + 1, j) if k > 0 and not fresh else np.arange(0)
+        ok = sched.measure[idx] & (sched.support[idx] == before)
+        if fresh:
+            counts["kinematics_unused"] += int(np.sum(sched.measure[kf[k - 1] + 1:j])) if k > 0 else 0
+        idx = idx[ok]
         if sched.measure[j] or act == SWITCH or fresh:
-            graph.add(leg_kinematics_factor(X(k), cur_key, kin.p_base_sole[j, before], kin.cov_pos[j, before] + s2c))
+            idx = np.append(idx, j)
+        if len(idx):
+            w = window_measurement(track, kin.t, j, idx, kin.p_base_sole[idx, before],
+                                   kin.cov_pos[idx, before] + s2c, R_k, g_world, v_contact,
+                                   None if not use_orientation or kin.n_base_sole is None else kin.n_base_sole[idx, before],
+                                   n_s_kin[idx] if use_orientation else None,
+                                   None if kin.cov_rot is None else
+                                   np.trace(kin.cov_rot[idx, before], axis1=1, axis2=2) / 3 + tilt2)
+            graph.add(leg_kinematics_factor(X(k), cur_key, w.p_base_sole, w.cov, w.tau_s))
             counts["kinematics"] += 1
-            if use_orientation and kin.n_base_sole is not None:
-                sigma = np.sqrt(np.trace(kin.cov_rot[j, before]) / 3 + noise["surface_orientation"] ** 2
-                                + fcfg.sole_tilt_std_rad ** 2)
-                graph.add(normal_alignment_factor(X(k), n_s_raw[k], kin.n_base_sole[j, before], sigma))
+            counts["kinematics_readings"] += w.n
+            if w.n_base_sole is not None:
+                sigma = np.sqrt(w.rot_var + noise["surface_orientation"] ** 2)
+                graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
                 counts["orientation"] += 1
         if act == SWITCH:
             h = kin.p_base_sole[j, foot] - kin.p_base_sole[j, before]
