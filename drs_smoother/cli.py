@@ -107,7 +107,8 @@ def cmd_smooth(args) -> int:
     if args.mode == "batch":
         result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
     else:
-        result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress)
+        result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress,
+                                  cov_every=args.cov_every)
     est = smoother_estimate(result)
     out = write_estimate_csv(est, args.output)
     s = result.stats
@@ -115,7 +116,8 @@ def cmd_smooth(args) -> int:
         work = f"{s['iterations']} Gauss-Newton iterations, solve {s['optimize_s']:.1f} s, covariances {s['covariance_s']:.1f} s"
     else:
         work = (f"lag {s['lag_s']:g} s, update mean {1e3 * s['update_mean_s']:.1f} ms, "
-                f"p99 {1e3 * s['update_p99_s']:.1f} ms, max {1e3 * s['update_max_s']:.1f} ms")
+                f"p99 {1e3 * s['update_p99_s']:.1f} ms, max {1e3 * s['update_max_s']:.1f} ms, "
+                f"{s['iterations_mean']:.2f} iterations per update")
     msg = (f": {s['keyframes']} keyframes, front end {s['front_end_s']:.1f} s, graph {s['graph_s']:.1f} s, "
            f"{work} -> {out}")
     if args.tum:
@@ -229,6 +231,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
+    p.add_argument("--cov-every", type=_positive(int), default=5, metavar="N",
+                   help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 5: "
+                        "10 Hz at 50 Hz keyframes; 1 costs about 7 ms per keyframe)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     p.set_defaults(func=cmd_smooth)
 

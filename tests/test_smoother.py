@@ -126,3 +126,19 @@ def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(smoothed):
         for axis in range(3):
             assert rms(rpy_b[k, axis]) < rms(rpy_o[k, axis]) < rms(rpy_f[i, axis]), (t_from, axis)
     assert online.stats["kinematics_readings"] > 9 * online.stats["kinematics"]   # the windows are used
+
+
+def test_newest_covariance_matches_gtsam_marginals():
+    from drs_smoother.smoother.fixed_lag import newest_covariance
+    rng = np.random.default_rng(5)
+    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+    x = [gtsam.symbol("x", k) for k in range(6)]
+    for k in x:
+        values.insert(k, gtsam.NavState(gtsam.Rot3.Expmap(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3)))
+    graph.add(gtsam.PriorFactorNavState(x[0], values.atNavState(x[0]), gtsam.noiseModel.Isotropic.Sigma(9, 0.1)))
+    for a, b in zip(x[:-1], x[1:]):
+        graph.add(gtsam.BetweenFactorNavState(a, b, gtsam.NavState(),
+                                              gtsam.noiseModel.Diagonal.Sigmas(rng.uniform(0.05, 0.2, 9))))
+    for key in (x[-1], x[2]):
+        np.testing.assert_allclose(newest_covariance(graph, values, key),
+                                   gtsam.Marginals(graph, values).marginalCovariance(key), atol=1e-12)

@@ -105,11 +105,16 @@ def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), ini
 
 
 def smoother_estimate(result: SmootherResult):
-    """The smoothed keyframes as an Estimate (std columns from the marginals)."""
+    """The smoothed keyframes as an Estimate (std columns from the marginals, held between the
+    keyframes that have them)."""
     from ..estimates import estimate_from_arrays
+    std = t_std = None
+    if result.std_world is not None:
+        have = np.isfinite(result.std_world[:, 0])
+        std, t_std = result.std_world[have], result.t[have]
     return estimate_from_arrays(result.t, result.R, result.v, result.p, result.d,
                                 None if result.bias is None else np.broadcast_to(result.bias, (len(result.t), 6)),
-                                result.std_world, result.t if result.std_world is not None else None)
+                                std, t_std)
 
 
 def world_std(R: np.ndarray, cov_nav: np.ndarray) -> np.ndarray:

@@ -9,8 +9,9 @@ refreshing its time stamp at every update.
 Why BatchFixedLagSmoother: it runs CustomFactors, marginalisation included (its
 optimiser's cost per factor grows with the Values, but the window keeps them small);
 IncrementalFixedLagSmoother has open crash reports. Covariances: the marginal of X_k
-from `gtsam.Marginals` on the smoother's current factors (its marginal factors
-included), since the batch smoother offers no marginalCovariance.
+from the smoother's current factors (its marginal factors included), eliminated with X_k
+last, since the batch smoother offers no marginalCovariance (tested against
+gtsam.Marginals).
 
 "Online" up to the inputs' interpolation look-ahead: the foot velocity between camera
 samples (at most one sample, 1/30 s) and the surface normal the filter linearises about
@@ -39,10 +40,23 @@ def _value_of(values: gtsam.Values, key: int):
     return values.atConstantBias(key)
 
 
+def newest_covariance(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, key: int) -> np.ndarray:
+    """Marginal covariance of one key: eliminate it last (COLAMD for the rest); its conditional's
+    R gives cov = (R^T R)^-1. Cheaper than gtsam.Marginals for one key (no Bayes tree queries)."""
+    lin = graph.linearize(values)
+    order = gtsam.Ordering.ColamdConstrainedLastGaussianFactorGraph(lin, gtsam.KeyVector([key]))
+    cond = lin.eliminateSequential(order).back()
+    if cond.firstFrontalKey() != key:
+        raise RuntimeError("elimination did not end with the requested key")
+    R_inv = np.linalg.inv(cond.R())
+    return R_inv @ R_inv.T
+
+
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                      init: InitialState | None = None, covariances: bool = True,
-                     progress: Callable[[str, float], None] | None = None) -> SmootherResult:
-    """Online estimates at every keyframe from a fixed-lag smoother with window lag_s."""
+                     progress: Callable[[str, float], None] | None = None, cov_every: int = 5) -> SmootherResult:
+    """Online estimates at every keyframe from a fixed-lag smoother with window lag_s;
+    the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     t_start = time.perf_counter()
     kg, front, timing = prepare(log, config, init, progress)
     params = gtsam.LevenbergMarquardtParams()
@@ -87,8 +101,8 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         if kg.with_bias:
             b = est.atConstantBias(B)
             bias = np.concatenate([b.gyroscope(), b.accelerometer()])
-        if covariances:
-            cov_nav[k] = gtsam.Marginals(smoother.getFactors(), est).marginalCovariance(X(k))
+        if covariances and k % cov_every == 0:
+            cov_nav[k] = newest_covariance(smoother.getFactors(), est, X(k))
         if progress and k % step == 0:
             progress("fixed-lag", k / K)
     std = world_std(R, cov_nav) if covariances else None
