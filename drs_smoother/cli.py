@@ -65,10 +65,41 @@ def cmd_simulate(args) -> int:
     from .progress import Progress
     from .sim import simulate, write_simulation
     progress = Progress("simulate")
-    log, extra = simulate(_sim_config(args), progress=progress)
-    out = write_simulation(log, extra, args.out)
+    config = _sim_config(args)
+    if args.camera:
+        from .sim.camera import CameraConfig
+        config = replace(config, camera=CameraConfig(rate_hz=args.camera_rate, exposure_s=args.exposure,
+                                                     pixel_noise=args.pixel_noise),
+                         foot_velocity_csv=args.keep_foot_velocity)
+    elif args.keep_foot_velocity:
+        raise DrsError("--keep-foot-velocity: only with --camera")
+    log, extra = simulate(config, progress=progress)
+    out = write_simulation(log, extra, args.out, progress=progress)
     read_log(out)  # the written log must read back
-    progress.done(f": {args.scenario}, {args.duration:g} s, seed {args.seed} -> {out}")
+    cam = f", {len(log.frames.t)} camera frames (run `drs-smoother detect {out}` next)" if args.camera else ""
+    progress.done(f": {args.scenario}, {args.duration:g} s, seed {args.seed}{cam} -> {out}")
+    return 0
+
+
+def cmd_detect(args) -> int:
+    from .logs import ArucoStream, read_log, write_table
+    from .progress import Progress
+    from .vision.contact_velocity import camera_foot_velocity
+    from .vision.detect import detect_log
+    log = read_log(args.log)
+    progress = Progress("detect")
+    aruco, report = detect_log(log, progress=progress)
+    out = Path(args.log) / ArucoStream.FILE
+    write_table(out, ArucoStream.columns({}), aruco.t, aruco.to_array({}), int_cols=1)
+    progress.done(f": {report.summary()} -> {out}")
+    if report.unreadable:
+        for name, reason in report.unreadable[:5]:
+            print(f"note: {name}: {reason} (frame skipped)", file=sys.stderr)
+    if len(aruco.t):
+        cam = camera_foot_velocity(replace(log, aruco=aruco))
+        print(f"note: {cam.report.summary()}; v~d std {cam.noise_std():.4f} m/s", file=sys.stderr)
+    if log.foot_velocity is not None:
+        print("note: the log also has foot_velocity.csv, which the estimators prefer to the camera", file=sys.stderr)
     return 0
 
 
@@ -142,6 +173,9 @@ def _report_stats(stats: dict) -> None:
         notes.append(f"support point re-initialised {stats['support_reinit'] - 1} times after losing contact")
     if notes:
         print("note: " + "; ".join(notes), file=sys.stderr)
+    if stats.get("camera_report"):
+        print(f"note: v~d from the camera (aruco.csv, std {stats['camera_velocity_std']:.4f} m/s): "
+              f"{stats['camera_report']}", file=sys.stderr)
 
 
 def cmd_evaluate(args) -> int:
@@ -200,7 +234,24 @@ def build_parser() -> argparse.ArgumentParser:
                                    "(log-format.md) with ground truth.")
     p.add_argument("out", metavar="OUT", help="output log folder")
     _add_sim_flags(p)
+    p.add_argument("--camera", action="store_true",
+                   help="render the head camera's frames of ArUco markers on the surface (frames.csv + "
+                        "frames/*.png, camera and markers in metadata.json); the camera then replaces "
+                        "foot_velocity.csv: run `detect` next")
+    p.add_argument("--keep-foot-velocity", action="store_true", help="with --camera: also write foot_velocity.csv")
+    p.add_argument("--camera-rate", type=_positive(float), default=30.0, help="camera frame rate in Hz (default 30)")
+    p.add_argument("--exposure", type=_nonnegative, default=0.0,
+                   help="exposure time in s for motion blur (default 0: none)")
+    p.add_argument("--pixel-noise", type=_nonnegative, default=2.0, help="image noise std in grey levels (default 2)")
     p.set_defaults(func=cmd_simulate)
+
+    p = sub.add_parser("detect", help="detect the ArUco markers in a log's camera frames (writes aruco.csv)",
+                       description="Read frames.csv and its images, detect the markers of metadata.json "
+                                   "(cv2.aruco, sub-pixel corners) and write aruco.csv into the log; the "
+                                   "estimators then take v~d from the camera when the log has no "
+                                   "foot_velocity.csv.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder with frames.csv")
+    p.set_defaults(func=cmd_detect)
 
     from .inekf import VARIANTS
     p = sub.add_parser("filter", help="run the invariant EKF over a walking log",

@@ -33,6 +33,7 @@ import numpy as np
 from ..errors import DrsError
 from ..lie import hat
 from ..logs import WalkingLog
+from ..vision.contact_velocity import with_camera_foot_velocity
 from .inputs import (belt_velocity_surface, foot_velocity_at, initial_attitude, kinematics_from_log,
                      smoothed_surface_normal, surface_at)
 from .measurements import orientation_model, plane_basis, position_model, update
@@ -163,7 +164,9 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
                progress: Callable[[str, float], None] | None = None, kinematics=None) -> FilterResult:
     """Run the InEKF over a log for one or more trials (init's leading axis).
 
-    kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it)."""
+    kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it).
+    Without foot_velocity.csv, v~d comes from aruco.csv when the log has it (vision/)."""
+    log, camera_stats = with_camera_foot_velocity(log)
     noise = resolve_noise(log, config)
     with_bias = config.estimate_bias if config.estimate_bias is not None else (
         "gyro_bias" in log.metadata.noise or "accel_bias" in log.metadata.noise)
@@ -233,7 +236,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     out_support = np.full(N, -1)
     stats = {"imu_gaps": 0, "kinematics_before_imu": 0, "fallback_steps": 0, "updates_position": 0,
              "updates_orientation": 0, "support_switches": sched.n_switches, "support_reinit": sched.n_reinit,
-             "contact_flickers_ignored": sched.n_flickers, "max_imu_gap_s": 0.0}
+             "contact_flickers_ignored": sched.n_flickers, "max_imu_gap_s": 0.0, **camera_stats}
     nominal_dt = np.median(np.diff(t_imu)) if N > 1 else 0.0
 
     t_cur = t_imu[0]

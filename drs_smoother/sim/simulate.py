@@ -18,11 +18,12 @@ import numpy as np
 
 from ..errors import DrsError
 from ..lie import rotation_to_quat_wxyz, so3_exp
-from ..logs import (ContactStream, FootVelocityStream, GroundTruth, GroundTruthFeet, ImuStream, JointStream,
-                    Metadata, RobotSpec, SurfaceStream, WalkingLog, write_table)
+from ..logs import (ContactStream, FootVelocityStream, FramesStream, GroundTruth, GroundTruthFeet, ImuStream,
+                    JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog, write_table)
 from ..robot import RobotModel
 from .gait import FEET, Gait
 from .motion import MotionState, compose, point_velocity
+from .camera import CameraConfig, CameraFrames, MarkerRenderer, camera_poses_in_surface, marker_layout
 from .sensors import SensorConfig, bias_random_walk, sample_times, white
 from .surface import Surface, make_surface
 
@@ -45,6 +46,8 @@ class SimConfig:
     imu_frame: str = "imu"
     feet: dict = field(default_factory=lambda: dict(DEFAULT_FEET))
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
+    camera: CameraConfig | None = None      # render the head camera's marker frames
+    foot_velocity_csv: bool = True          # write the measured v~d (False: the camera replaces it)
 
 
 @dataclass
@@ -159,27 +162,72 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     gt = GroundTruth(t_gt, tr_gt.base.p, rotation_to_quat_wxyz(tr_gt.base.R), tr_gt.base.v)
     gt_feet = GroundTruthFeet(t_gt, world_soles(tr_gt))
 
+    frames, camera_meta, marker_meta = None, None, None
+    extra = {}
+    if config.camera is not None:
+        frames = _camera_frames(config, surface, robot, rng)
+        camera_meta, marker_meta = frames.camera_meta, frames.marker_meta
+        extra["frames"] = frames
+    noise = sc.noise_metadata()
+    if not config.foot_velocity_csv:
+        foot_velocity = None
+        noise.pop("foot_velocity")
+
     meta = Metadata(
         foot_names=FEET,
         robot=RobotSpec(Path(config.urdf).resolve(), config.imu_frame, dict(config.feet)),
-        gravity=g, noise=sc.noise_metadata(),
+        gravity=g, noise=noise, camera=camera_meta, markers=marker_meta,
         extra={"belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                "simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
                               "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
-                              "gait": asdict(gait), "sensors": asdict(sc)}})
+                              "gait": asdict(gait), "sensors": asdict(sc),
+                              "camera": None if config.camera is None else asdict(config.camera)}})
     log = WalkingLog(metadata=meta, imu=imu, contacts=contacts, surface=surf, joints=joints,
-                     foot_velocity=foot_velocity, groundtruth=gt, groundtruth_feet=gt_feet)
-    extra = {}
+                     foot_velocity=foot_velocity, groundtruth=gt, groundtruth_feet=gt_feet,
+                     frames=None if frames is None else FramesStream(frames.t, frames.files))
     if sc.gyro_bias > 0 or sc.accel_bias > 0 or sc.initial_gyro_bias > 0 or sc.initial_accel_bias > 0:
         extra["groundtruth_bias.csv"] = (["bgx", "bgy", "bgz", "bax", "bay", "baz"], t_imu, np.hstack([bg, ba]))
     log._robot = robot
     return log, extra
 
 
-def write_simulation(log: WalkingLog, extra: dict, folder: str | Path) -> Path:
-    """Write a simulated log and its extra truth tables."""
+def _camera_frames(config: SimConfig, surface: Surface, robot: RobotModel, rng) -> CameraFrames:
+    """The camera clock, the marker layout ahead of the robot and the lazy frame renderer."""
+    cam = config.camera
+    T = config.duration_s
+    t_cam = sample_times(T, cam.rate_hz, cam.offset_s, config.sensors.jitter_s, rng)
+    tr = evaluate_truth(surface, config.gait, np.linspace(0.0, T, max(2, int(T * 10))))
+    base_x = np.einsum("nji,nj->ni", tr.surface.R, tr.base.p - tr.surface.p)[:, 0]
+    markers = marker_layout(cam, base_x)
+    model = cam.camera_model()
+    R_bc, p_bc = robot.frame_pose_in_imu(cam.frame, np.zeros(robot.nq))
+
+    def pose_at(times):
+        tr_t = evaluate_truth(surface, config.gait, times)
+        return camera_poses_in_surface(tr_t.base.R, tr_t.base.p, tr_t.surface.R, tr_t.surface.p, R_bc, p_bc)
+
+    frames = CameraFrames(MarkerRenderer(model, markers, cam), t_cam, pose_at, config.seed)
+    frames.camera_meta, frames.marker_meta = model.to_metadata(), markers.to_metadata()
+    return frames
+
+
+def write_simulation(log: WalkingLog, extra: dict, folder: str | Path,
+                     progress: Callable[[str, float], None] | None = None) -> Path:
+    """Write a simulated log, its extra truth tables and its rendered camera frames (PNG)."""
+    import cv2
+
     from ..logs import write_log
-    folder = write_log(log, folder)
-    for name, (header, t, data) in extra.items():
-        write_table(Path(folder) / name, header, t, data)
-    return Path(folder)
+    folder = Path(write_log(log, folder))
+    for name, item in extra.items():
+        if name == "frames":
+            (folder / "frames").mkdir(exist_ok=True)
+            step = max(1, len(item) // 40)
+            for i, file in enumerate(item.files):
+                if not cv2.imwrite(str(folder / file), item[i]):
+                    raise DrsError(f"{folder / file}: could not write the frame")
+                if progress and i % step == 0:
+                    progress("rendering frames", i / len(item))
+        else:
+            header, t, data = item
+            write_table(folder / name, header, t, data)
+    return folder

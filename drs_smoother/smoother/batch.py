@@ -19,6 +19,7 @@ from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import kinematics_from_log
 from ..inekf.support import support_schedule
 from ..logs import WalkingLog
+from ..vision.contact_velocity import with_camera_foot_velocity
 from .graph import B, X, KeyframeGraph, SmootherConfig, build_graph
 
 
@@ -75,6 +76,7 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
         raise DrsError("the smoother runs one trial at a time")
     timing = {}
     t0 = time.perf_counter()
+    log, camera_stats = with_camera_foot_velocity(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
     sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s)
@@ -82,6 +84,7 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
+    front.stats.update(camera_stats)
     t1 = time.perf_counter()
     kg = build_graph(log, kin, sched, front, config, noise)
     timing["graph_s"] = time.perf_counter() - t1
