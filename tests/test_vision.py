@@ -176,3 +176,38 @@ def test_filter_fed_by_the_camera_meets_the_filter_thresholds():
     (t, dv_c, rpy_c), (_, dv_f, rpy_f) = errors(log, res_cam), errors(log, res_fv)
     assert rms(dv_c[t >= 5]) < rms(dv_f[t >= 5]) + 0.005
     assert rms(rpy_c[t >= 10, 2]) < rms(rpy_f[t >= 10, 2]) + 0.2
+
+
+@pytest.mark.parametrize("scenario, exposure", [("flat", 0.0), ("rocking-treadmill", 0.015)])
+def test_markers_leaving_the_view_and_motion_blur(scenario, exposure):
+    """Walking over the floor the markers pass out of view under the robot; with 15 ms of
+    exposure the frames are blurred. Every frame still gives a pose and v~d stays accurate."""
+    log, extra = simulate(SimConfig(scenario=scenario, duration_s=2.0, seed=5,
+                                    camera=CameraConfig(exposure_s=exposure)))
+    frames = extra["frames"]
+    aruco, _ = detect_frames(frames.t, (frames[i] for i in range(len(frames))), marker_map(log.metadata.markers))
+    seen = [set(aruco.ids[rows].tolist()) for rows in frame_groups(aruco)]
+    if scenario == "flat":
+        assert len(seen[0] - seen[-1]) >= 2                  # markers passed out of view
+    cam = camera_foot_velocity(replace(log, aruco=aruco))
+    assert cam.report.poses >= 0.95 * len(frames)
+    surface = make_surface(scenario, None)
+    truth = evaluate_truth(surface, SimConfig().gait, cam.stream.t)
+    err = (cam.stream.v_world - contact_point_velocity(surface, truth))[truth.in_contact]
+    assert rms(err) < 0.01, rms(err)
+
+
+def test_cli_simulate_camera_detect_filter(tmp_path, capsys):
+    """The issue's command line: simulate --camera && detect && filter (v~d from the camera)."""
+    from drs_smoother.cli import main
+    log = tmp_path / "log"
+    assert main(["simulate", str(log), "--camera", "--duration", "2", "--seed", "3"]) == 0
+    assert (log / "frames.csv").is_file() and not (log / "foot_velocity.csv").exists()
+    assert main(["detect", str(log)]) == 0
+    assert (log / "aruco.csv").is_file()
+    assert main(["filter", str(log), "-o", str(tmp_path / "est.csv")]) == 0
+    err = capsys.readouterr().err
+    assert "v~d from the camera" in err and "camera pose in" in err
+    assert main(["simulate", str(tmp_path / "x"), "--keep-foot-velocity"]) != 0
+    assert "--keep-foot-velocity: only with --camera" in capsys.readouterr().err
+    assert main(["detect", str(tmp_path / "x")]) != 0           # not a log folder: one-line error

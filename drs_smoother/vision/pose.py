@@ -9,7 +9,7 @@ the detector's pixel noise (a fit with as many parameters as residuals says noth
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
