@@ -181,7 +181,7 @@ def _report_stats(stats: dict) -> None:
 def cmd_evaluate(args) -> int:
     import json
     from .estimates import read_estimate_csv
-    from .evaluation import estimate_errors, nees_from_std, summarize
+    from .evaluation import estimate_errors, nees_from_std, summarize, trajectory_metrics
     from .logs import read_log
     log = read_log(args.log)
     if log.groundtruth is None:
@@ -189,15 +189,16 @@ def cmd_evaluate(args) -> int:
     est = read_estimate_csv(args.estimate)
     err = estimate_errors(est, log.groundtruth, align_time_s=args.align)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
+    traj = trajectory_metrics(est, log.groundtruth)
     if args.json:
-        print(json.dumps(summary.as_dict(), indent=2))
+        print(json.dumps({**summary.as_dict(), **traj}, indent=2))
     else:
-        print(format_summary(summary, Path(args.estimate).name))
+        print(format_summary(summary, Path(args.estimate).name, traj))
     return 0
 
 
-def format_summary(s, name: str) -> str:
-    """A human-readable table of a Summary."""
+def format_summary(s, name: str, traj: dict | None = None) -> str:
+    """A human-readable table of a Summary (and of evaluation.trajectory_metrics)."""
     rows = [
         ("velocity RMSE after settling", f"{s.rmse_v_m_s:.4f} m/s"),
         ("roll RMSE after settling", f"{s.rmse_roll_deg:.3f} deg"),
@@ -214,9 +215,33 @@ def format_summary(s, name: str) -> str:
     if s.mean_nees_6dof is not None:
         rows += [("mean NEES (rotation+velocity, 6 DOF)", f"{s.mean_nees_6dof:.2f} (6 if consistent)"),
                  ("NEES samples within 95% bound", f"{100 * s.nees_within_95_fraction:.1f} %")]
+    if traj is not None:
+        rows += [("ATE (translation RMSE, no alignment)", f"{traj['ate_m']:.3f} m"),
+                 ("RPE (translation RMSE, 1 frame)", f"{1e3 * traj['rpe_m']:.3f} mm")]
     w = max(len(r[0]) for r in rows)
     head = f"{name}: {s.duration_s:.1f} s, settled after {s.settle_s:g} s"
     return "\n".join([head] + [f"  {k:<{w}}  {v}" for k, v in rows])
+
+
+def cmd_study(args) -> int:
+    from .progress import Progress
+    from .sim import SimConfig, simulate
+    from .study import ESTIMATORS, InitialErrorSpec, StudyConfig, markdown_table, run_study, write_study
+    estimators = tuple(args.estimators.split(",")) if args.estimators else ESTIMATORS
+    config = StudyConfig(scenario=args.scenario, duration_s=args.duration, trials=args.trials, seed=args.seed,
+                         errors=InitialErrorSpec(args.roll_pitch_deg, args.yaw_deg, args.velocity, args.position),
+                         estimators=estimators, lag_s=args.lag, settle_s=args.settle)
+    progress = Progress("study")
+    log, _ = simulate(SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed), progress=progress)
+    study = run_study(log, config, workers=args.workers, scheduler=args.scheduler, progress=progress)
+    paths = write_study(study, Path(args.out))
+    progress.done(f": {args.trials} trials x {len(estimators)} estimators in {study.wall_s:.0f} s on {study.workers}")
+    print(markdown_table(study))
+    print("\n" + "\n".join(f"{k}: {v}" for k, v in paths.items()))
+    notes = sorted({r.note for r in study.results if r.note})
+    for n in notes[:5]:
+        print(f"note: {n}", file=sys.stderr)
+    return 0
 
 
 def cmd_demo(args) -> int:
@@ -297,6 +322,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=_nonnegative, default=5.0, help="RMSE after this many seconds (default 5)")
     p.add_argument("--align", type=_nonnegative, default=0.0, help="position drift after alignment at this time in s (default 0)")
     p.set_defaults(func=cmd_evaluate)
+
+    from .study import ESTIMATORS
+    p = sub.add_parser("study", help="Monte Carlo study: every estimator from N random initial errors",
+                       description="Simulate one log, draw N initial errors (rotation vector components "
+                                   "uniform in +-roll/pitch and +-yaw, velocity of fixed magnitude in a random "
+                                   "direction, position uniform per axis), run every estimator from each, and "
+                                   "write results.csv / results.md (mean and spread per metric), trials.csv, "
+                                   "curves.npz and study.png (the seed's Fig. 2 layout).")
+    p.add_argument("--trials", type=_positive(int), default=100, help="number of trials (default 100)")
+    from .sim.surface import SCENARIOS
+    p.add_argument("--scenario", default="rocking-treadmill", choices=list(SCENARIOS), help="surface motion, as for simulate")
+    p.add_argument("--duration", type=_positive(float), default=30.0, help="log length in s (default 30)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the log and of the draws (default 0)")
+    p.add_argument("--out", default="study_out", help="output folder (default: study_out)")
+    p.add_argument("--estimators", default=None, metavar="A,B,...",
+                   help=f"comma-separated subset of {','.join(ESTIMATORS)} (default: all)")
+    p.add_argument("--workers", type=_positive(int), default=None, help="local worker processes (default: all cores)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the trials on a Dask distributed cluster (e.g. tcp://host:8786; "
+                        "pip install 'drs-smoother[cluster]')")
+    p.add_argument("--yaw-deg", type=_nonnegative, default=45.0, help="initial yaw error range +-deg (default 45)")
+    p.add_argument("--roll-pitch-deg", type=_nonnegative, default=10.0, help="roll/pitch range +-deg (default 10)")
+    p.add_argument("--velocity", type=_nonnegative, default=0.5, help="initial velocity error in m/s (default 0.5)")
+    p.add_argument("--position", type=_nonnegative, default=0.3, help="position error range +-m per axis (default 0.3)")
+    p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
+    p.add_argument("--settle", type=_nonnegative, default=5.0, help="settling time in s for the RMSE (default 5)")
+    p.set_defaults(func=cmd_study)
 
     p = sub.add_parser("demo", help="the main job: simulate the seed's rocking treadmill and evaluate",
                        description="Simulate the seed's rocking-treadmill walk, run the estimators, print the "

@@ -169,3 +169,40 @@ def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0
         nees_within_95_fraction=None if nees_values is None else
         float(np.mean(nees_values[after] <= chi2.ppf(0.95, 6))),
     )
+
+
+def associate(t_est: np.ndarray, t_ref: np.ndarray, max_dt_s: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Index pairs (i_est, i_ref): each estimate with the nearest reference stamp within max_dt_s
+    (evo's `associate_trajectories` rule, its default 0.01 s)."""
+    j = np.clip(np.searchsorted(t_ref, t_est), 1, len(t_ref) - 1)
+    j = np.where(np.abs(t_ref[j - 1] - t_est) <= np.abs(t_ref[j] - t_est), j - 1, j)
+    ok = np.abs(t_ref[j] - t_est) <= max_dt_s
+    return np.flatnonzero(ok), j[ok]
+
+
+def ate_rmse(p_est: np.ndarray, p_ref: np.ndarray) -> float:
+    """Absolute trajectory error: RMSE of the translation, no alignment (evo_ape's default)."""
+    return float(rmse(np.linalg.norm(p_est - p_ref, axis=1)))
+
+
+def rpe_rmse(R_est, p_est, R_ref, p_ref, delta: int = 1) -> float:
+    """Relative pose error, translation part, between poses `delta` apart (evo_rpe's default:
+    E = (Q_i^-1 Q_i+d)^-1 (P_i^-1 P_i+d), RMSE of |t(E)|)."""
+    def rel(R, p):
+        Rt = np.swapaxes(R[:-delta], -1, -2)
+        return Rt @ R[delta:], np.einsum("nij,nj->ni", Rt, p[delta:] - p[:-delta])
+    Rq, tq = rel(R_ref, p_ref)
+    Rp, tp = rel(R_est, p_est)
+    t_err = np.einsum("nji,nj->ni", Rq, tp - tq)       # translation of (Q^-1 Q')^-1 (P^-1 P')
+    return float(rmse(np.linalg.norm(t_err, axis=1)))
+
+
+def trajectory_metrics(est: Estimate, gt: GroundTruth, max_dt_s: float = 0.01) -> dict:
+    """ATE and RPE (translation, m) of an estimate against groundtruth.csv, evo's defaults."""
+    i, j = associate(est.t, gt.t, max_dt_s)
+    if len(i) < 2:
+        raise DrsError(f"no estimate within {max_dt_s} s of a ground-truth stamp: cannot compute ATE/RPE")
+    R_ref = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[j])
+    return {"ate_m": ate_rmse(est.p_world_base[i], gt.p_world_base[j]),
+            "rpe_m": rpe_rmse(est.R_world_base[i], est.p_world_base[i], R_ref, gt.p_world_base[j]),
+            "pairs": int(len(i))}

@@ -1,10 +1,11 @@
 """GTSAM's own legged estimators run on a walking log: outside peers to measure against.
 
-`gtsam.LeggedFixedLagSmoother` assumes stationary footholds and has no contact-velocity
-input and no orientation measurement; here it gets the same IMU and the same sole
-positions (base frame, from our kinematics) as our estimators, with contacts processed
-at `contact_hz` (one GTSAM keyframe each). With two feet,
-useFullContactInitialization must be off or it never initialises.
+`gtsam.LeggedFixedLagSmoother` and `gtsam.LeggedInvariantEKF` assume stationary
+footholds and have no contact-velocity input and no orientation measurement; here they
+get the same IMU and the same sole positions (base frame, from our kinematics) as our
+estimators, with contacts processed at `contact_hz` (one GTSAM keyframe each for the
+smoother). With two feet, useFullContactInitialization must be off or they never
+initialise. Their state matrix has p in column 3 and v in column 4.
 """
 from __future__ import annotations
 
@@ -29,9 +30,19 @@ class PeerResult:
     n_imu: int
 
 
+PEERS = ("gtsam-legged-iekf", "gtsam-legged-fls")
+
+
 def legged_fixed_lag_smoother(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, lag_s: float = 1.0,
                               contact_hz: float = 50.0) -> PeerResult:
     """Run gtsam.LeggedFixedLagSmoother over the log from nav0 (covariance cov0, GTSAM NavState tangent)."""
+    return legged_peer(log, nav0, cov0, "gtsam-legged-fls", lag_s, contact_hz)
+
+
+def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: str, lag_s: float = 1.0,
+                contact_hz: float = 50.0, foot_std_m: float = 0.01) -> PeerResult:
+    """Run one of PEERS over the log from nav0 (covariance cov0 of the 9-D navigation state;
+    the invariant EKF's footholds get foot_std_m)."""
     noise = resolve_noise(log, FilterConfig())
     params = gtsam.LeggedEstimatorParams()
     pim = gtsam.PreintegrationCombinedParams(np.asarray(log.metadata.gravity, float))
@@ -50,7 +61,14 @@ def legged_fixed_lag_smoother(log: WalkingLog, nav0: gtsam.NavState, cov0: np.nd
     c_at = np.clip(np.searchsorted(log.contacts.t, imu.t, side="right") - 1, 0, len(log.contacts.t) - 1)
     R0, p0 = nav0.attitude().matrix(), nav0.position()
     feet0 = (p0[:, None] + R0 @ kin.p_base_sole[j_at[0]].T)
-    est = gtsam.LeggedFixedLagSmoother(nav0, feet0, cov0, params, lag_s, names)
+    if kind == "gtsam-legged-fls":
+        est = gtsam.LeggedFixedLagSmoother(nav0, feet0, cov0, params, lag_s, names)
+    elif kind == "gtsam-legged-iekf":
+        P0 = np.eye(9 + 3 * len(names)) * foot_std_m ** 2
+        P0[:9, :9] = cov0
+        est = gtsam.LeggedInvariantEKF(nav0, feet0, P0, params, names)
+    else:
+        raise ValueError(f"unknown peer '{kind}' (choose from {', '.join(PEERS)})")
     every = max(1, int(round(1.0 / (contact_hz * np.median(np.diff(imu.t))))))
     prev = log.contacts.in_contact[c_at[0]].copy()
     t_out, R_out, p_out, v_out = [], [], [], []

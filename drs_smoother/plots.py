@@ -1,6 +1,7 @@
 """Figures: estimation errors against time, one panel per quantity (the seed's Fig. 2 layout)."""
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -35,6 +36,36 @@ def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: st
     axes[0].legend(loc="upper right", fontsize=8, ncol=len(errors))
     if title:
         axes[0].set_title(title)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_study(curves: dict[str, np.ndarray], t: np.ndarray, path: str | Path, title: str = "") -> Path:
+    """The seed's Fig. 2 layout for a Monte Carlo study: per estimator the mean error over
+    trials (line) and mean +- one standard deviation (band), one panel per quantity.
+    curves maps a legend label to (trials, G, 7) errors on the grid t (s)."""
+    fig, axes = plt.subplots(len(PANELS), 1, figsize=(9, 13), sharex=True)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for c, (label, x) in enumerate(curves.items()):
+        with warnings.catch_warnings():           # grid times before an estimator's first output
+            warnings.simplefilter("ignore", RuntimeWarning)
+            mean, std = np.nanmean(x, axis=0), np.nanstd(x, axis=0)
+        n = x.shape[0]
+        for k, ax in enumerate(axes):
+            col = colors[c % len(colors)]
+            ax.plot(t, mean[:, k], color=col, lw=1.2, label=f"{label} (n={n})")
+            ax.fill_between(t, mean[:, k] - std[:, k], mean[:, k] + std[:, k], color=col, alpha=0.18, lw=0)
+    for ax, (name, unit) in zip(axes, PANELS):
+        ax.set_ylabel(f"{name}\n[{unit}]")
+        ax.grid(True, alpha=0.3)
+        ax.axhline(0.0, color="k", lw=0.5)
+    axes[-1].set_xlabel("time [s]")
+    axes[0].legend(loc="upper right", fontsize=7, ncol=2)
+    axes[0].set_title((title + "\n" if title else "") + "mean error over trials, band: +-1 std", fontsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

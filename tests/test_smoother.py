@@ -142,3 +142,16 @@ def test_newest_covariance_matches_gtsam_marginals():
     for key in (x[-1], x[2]):
         np.testing.assert_allclose(newest_covariance(graph, values, key),
                                    gtsam.Marginals(graph, values).marginalCovariance(key), atol=1e-12)
+
+
+def test_smoothers_with_a_loose_position_prior():
+    """A 0.3 m initial position error with its prior (the study's): GTSAM's Cholesky of the
+    fixed-lag window's J^T J used to fail as 'indeterminate'; QR elimination does not."""
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    from drs_smoother.study import InitialErrorSpec, StudyConfig, initial_states
+    log = simulate(SimConfig(duration_s=4.0, seed=0))[0]
+    init = initial_states(log, StudyConfig(duration_s=4.0, trials=1, errors=InitialErrorSpec(yaw_deg=10)))
+    for res in (smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False),
+                smooth_batch(log, SmootherConfig(), init, covariances=False)):
+        truth = groundtruth_at(log.groundtruth, res.t)
+        assert rms(np.linalg.norm(res.v - truth.v, axis=1)[res.t > 2.0]) < 0.1

@@ -45,7 +45,7 @@ def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_it
     err = graph.error(values)
     info = {"initial_error": err, "iterations": 0}
     for it in range(max_iterations):
-        delta = graph.linearize(values).optimize()
+        delta = _solve(graph.linearize(values))
         step = 1.0
         while True:
             trial = values.retract(delta if step == 1.0 else _scaled(delta, step))
@@ -60,6 +60,15 @@ def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_it
             break
     info["final_error"] = err
     return values, info
+
+
+def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
+    """Multifrontal Cholesky (COLAMD); on a numerically indeterminate elimination (a weakly
+    anchored graph: large position priors) once more with a METIS ordering."""
+    try:
+        return lin.optimize()
+    except RuntimeError:
+        return lin.optimize(gtsam.Ordering.MetisGaussianFactorGraph(lin))
 
 
 def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:

@@ -60,6 +60,8 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     t_start = time.perf_counter()
     kg, front, timing = prepare(log, config, init, progress)
     params = gtsam.LevenbergMarquardtParams()
+    params.setLinearSolverType("MULTIFRONTAL_QR")   # Householder on the Jacobian: Cholesky of J^T J failed on
+    #                                                 weakly-anchored windows (large position priors)
     params.setMaxIterations(1)
     smoother = gtsam.BatchFixedLagSmoother(lag_s, params)
     K = len(kg.t)

@@ -1,0 +1,332 @@
+"""The Monte Carlo study (the seed's Fig. 2): every estimator on the same simulated log from
+N random initial errors.
+
+Initial errors (world frame, applied to the true initial state): rotation vector with
+components uniform in +-roll_pitch, +-roll_pitch, +-yaw; velocity error of fixed
+magnitude in a uniformly random direction; position uniform in +-position per axis. Each
+estimator's prior matches that distribution (std = range / sqrt(3)). The filter variants
+run as batched trials (one array pass per chunk of trials); the smoothers and GTSAM's
+peers run one task per trial. Tasks run in this process (workers=1), on local cores
+(concurrent.futures, the default) or on a Dask distributed cluster (`scheduler`: the
+address of a running dask scheduler, or a `distributed.Client`).
+"""
+from __future__ import annotations
+
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .errors import DrsError
+from .evaluation import TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
+from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
+from .inekf.filter import prior_covariance
+from .lie import quat_wxyz_to_rotation, so3_exp
+from .logs import WalkingLog
+
+ESTIMATORS = VARIANTS + ("fixed-lag", "batch", "gtsam-legged-iekf", "gtsam-legged-fls")
+CURVES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "position")
+# NavState tangent [dR, dp, dv]: 0.1 rad, 1 cm, 0.3 m/s, uncorrelated
+PEER_FALLBACK_PRIOR = np.diag([0.1 ** 2] * 3 + [0.01 ** 2] * 3 + [0.3 ** 2] * 3)
+FALLBACK_NOTE = "prior replaced by diag(0.1 rad, 1 cm, 0.3 m/s)"
+METRICS = ("rmse_v_m_s", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg", "rmse_v_all_m_s", "rmse_yaw_all_deg",
+           "final_yaw_error_deg", "final_position_drift_m", "convergence_yaw_s")
+
+
+@dataclass(frozen=True)
+class InitialErrorSpec:
+    roll_pitch_deg: float = 10.0
+    yaw_deg: float = 45.0
+    velocity_m_s: float = 0.5
+    position_m: float = 0.3
+
+    def draw(self, rng: np.random.Generator):
+        """One trial's (rotation vector (3,) rad, velocity error (3,), position error (3,))."""
+        rot = rng.uniform(-1, 1, 3) * np.deg2rad([self.roll_pitch_deg, self.roll_pitch_deg, self.yaw_deg])
+        u = rng.normal(size=3)
+        return rot, u / np.linalg.norm(u) * self.velocity_m_s, rng.uniform(-1, 1, 3) * self.position_m
+
+    def filter_config(self, variant: str = "proposed") -> FilterConfig:
+        s3 = np.sqrt(3.0)
+        std = {**FilterConfig().init_std, "roll_pitch": np.deg2rad(self.roll_pitch_deg) / s3,
+               "yaw": np.deg2rad(self.yaw_deg) / s3, "v": self.velocity_m_s / s3,
+               "p": max(self.position_m / s3, 1e-3)}
+        return FilterConfig(variant=variant, init_std=std)
+
+
+@dataclass(frozen=True)
+class StudyConfig:
+    scenario: str = "rocking-treadmill"
+    duration_s: float = 30.0
+    trials: int = 100
+    seed: int = 0
+    errors: InitialErrorSpec = field(default_factory=InitialErrorSpec)
+    estimators: tuple[str, ...] = ESTIMATORS
+    grid_hz: float = 10.0        # error curves sampled (held) on this grid
+    settle_s: float = 5.0
+    lag_s: float = 1.0
+    filter_chunk: int = 25       # trials per batched filter task
+
+    def __post_init__(self):
+        bad = [e for e in self.estimators if e not in ESTIMATORS]
+        if bad:
+            raise DrsError(f"--estimators: unknown '{bad[0]}' (choose from {', '.join(ESTIMATORS)})")
+        if self.trials < 1:
+            raise DrsError(f"--trials: at least 1, got {self.trials}")
+
+
+@dataclass
+class TrialResult:
+    estimator: str
+    trial: int
+    curves: np.ndarray     # (G, 7) errors on the grid: vx, vy, vz [m/s], roll, pitch, yaw [deg], position drift [m]
+    summary: dict          # evaluation.Summary fields (NaN when the estimator failed)
+    seconds: float
+    note: str = ""         # a failure or a fallback, reported in the tables
+
+
+def initial_states(log: WalkingLog, config: StudyConfig) -> InitialState:
+    """The N trials' initial estimates and priors (same draws for every estimator; trial m's
+    draw depends on the seed and m only, not on N)."""
+    gt = log.groundtruth
+    R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
+    rot, dv, dp = (np.array(x) for x in zip(*[config.errors.draw(np.random.default_rng([config.seed, 1, m]))
+                                              for m in range(config.trials)]))
+    R = so3_exp(rot) @ R0
+    v, p = gt.v_world_base[0] + dv, gt.p_world_base[0] + dp
+    fcfg = config.errors.filter_config()
+    P0 = np.stack([prior_covariance(fcfg, R[m], False, v[m], p[m]) for m in range(config.trials)])
+    return InitialState(R, v, p, P0)
+
+
+def _subset(init: InitialState, trials) -> InitialState:
+    idx = np.atleast_1d(trials)
+    return InitialState(init.R[idx], init.v[idx], init.p[idx], init.P0[idx])
+
+
+def _curves(err: TrajectoryErrors, t_grid: np.ndarray) -> np.ndarray:
+    """Errors held from the latest estimate at or before each grid time (NaN before the first)."""
+    i = np.searchsorted(err.t, t_grid + 1e-9, side="right") - 1
+    vals = np.hstack([err.dv, np.degrees(err.rpy), np.linalg.norm(err.dp_drift, axis=1)[:, None]])
+    out = vals[np.clip(i, 0, len(err.t) - 1)]
+    out[i < 0] = np.nan
+    return out
+
+
+def _result(estimator, trial, t, R, v, p, log, config, t_grid, seconds) -> TrialResult:
+    err = trajectory_errors(R, v, p, groundtruth_at(log.groundtruth, t), config.settle_s)
+    return TrialResult(estimator, int(trial), _curves(err, t_grid),
+                       asdict(summarize(err, settle_s=config.settle_s)), seconds)
+
+
+def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[int]) -> list[TrialResult]:
+    """One unit of work: a chunk of batched filter trials, or one smoother / peer trial."""
+    import gtsam
+
+    from .peers import legged_peer
+    from .smoother.batch import smooth_batch
+    from .smoother.fixed_lag import smooth_fixed_lag
+    from .smoother.graph import SmootherConfig, navstate_covariance
+    init = _subset(initial_states(log, config), trials)
+    t_grid = np.arange(log.imu.t[0], log.imu.t[-1] + 1e-9, 1.0 / config.grid_hz)
+    t0 = time.perf_counter()
+    if estimator in VARIANTS:
+        res = run_filter(log, replace(config.errors.filter_config(estimator), cov_every=10 ** 9), init)
+        sec = (time.perf_counter() - t0) / len(trials)
+        return [_result(estimator, m, res.t, res.R[k], res.v[k], res.p[k], log, config, t_grid, sec)
+                for k, m in enumerate(trials)]
+    (m,) = trials
+    note = ""
+    try:
+        if estimator in ("batch", "fixed-lag"):
+            scfg = SmootherConfig(filter=config.errors.filter_config())
+            res = (smooth_batch(log, scfg, init, covariances=False) if estimator == "batch"
+                   else smooth_fixed_lag(log, scfg, config.lag_s, init, covariances=False))
+        else:
+            nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
+            cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
+            try:
+                res = legged_peer(log, nav0, cov0, estimator, config.lag_s)
+            except RuntimeError as exc:
+                # gtsam's legged smoother reports an indeterminate system with the study's loose,
+                # correlated prior: once more with PEER_FALLBACK_PRIOR (noted in the tables)
+                note = f"{FALLBACK_NOTE} after: {str(exc).strip().splitlines()[0]}"
+                res = legged_peer(log, nav0, PEER_FALLBACK_PRIOR.copy(), estimator, config.lag_s)
+    except RuntimeError as exc:
+        nan = {k: float("nan") for k in asdict(summarize(trajectory_errors(
+            init.R[:1], init.v[:1], init.p[:1], groundtruth_at(log.groundtruth, log.imu.t[:1])), settle_s=0.0))}
+        return [TrialResult(estimator, m, np.full((len(t_grid), len(CURVES)), np.nan), nan,
+                            time.perf_counter() - t0, f"failed: {str(exc).strip().splitlines()[0]}")]
+    out = _result(estimator, m, res.t, res.R, res.v, res.p, log, config, t_grid, time.perf_counter() - t0)
+    out.note = note
+    return [out]
+
+
+def tasks(config: StudyConfig) -> list[tuple[str, list[int]]]:
+    out = []
+    for est in config.estimators:
+        if est in VARIANTS:
+            out += [(est, list(range(a, min(a + config.filter_chunk, config.trials))))
+                    for a in range(0, config.trials, config.filter_chunk)]
+        else:
+            out += [(est, [m]) for m in range(config.trials)]
+    # the slow ones first, so that parallel workers finish together
+    cost = {"fixed-lag": 0, "batch": 1, "gtsam-legged-fls": 2}
+    return sorted(out, key=lambda t: cost.get(t[0], 3))
+
+
+_WORKER_LOG: WalkingLog | None = None
+
+
+def _init_worker(log: WalkingLog) -> None:
+    global _WORKER_LOG
+    _WORKER_LOG = log
+
+
+def _run_in_worker(config: StudyConfig, estimator: str, trials: list[int]) -> list[TrialResult]:
+    return run_task(_WORKER_LOG, config, estimator, trials)
+
+
+@dataclass
+class StudyResult:
+    config: StudyConfig
+    t_grid: np.ndarray
+    results: list[TrialResult]
+    wall_s: float
+    workers: str
+
+    def by_estimator(self) -> dict[str, list[TrialResult]]:
+        out = {e: [] for e in self.config.estimators}
+        for r in self.results:
+            out[r.estimator].append(r)
+        return {e: sorted(v, key=lambda r: r.trial) for e, v in out.items()}
+
+    def table(self) -> list[dict]:
+        """Per estimator and metric: mean, std, median, min, max over trials (failed trials
+        count in n, not in the statistics; 'failed' and 'fallback' rows count them)."""
+        rows = []
+        for est, res in self.by_estimator().items():
+            for what in ("failed", "fallback"):
+                k = sum(r.note.startswith("failed" if what == "failed" else FALLBACK_NOTE) for r in res)
+                rows.append({"estimator": est, "metric": what, "n": len(res), "finite": len(res),
+                             "mean": float(k), "std": 0.0, "median": float(k), "min": float(k), "max": float(k)})
+            for metric in METRICS + ("seconds",):
+                x = np.array([r.seconds if metric == "seconds" else r.summary[metric] for r in res], float)
+                ok = x[np.isfinite(x)]
+                rows.append({"estimator": est, "metric": metric, "n": len(x), "finite": len(ok),
+                             **{k: float(f(ok)) if len(ok) else float("nan") for k, f in
+                                (("mean", np.mean), ("std", np.std), ("median", np.median), ("min", np.min),
+                                 ("max", np.max))}})
+        return rows
+
+
+def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, scheduler=None,
+              progress: Callable[[str, float], None] | None = None) -> StudyResult:
+    """Run every task; workers=None uses every local core."""
+    t0 = time.perf_counter()
+    todo = tasks(config)
+    shipped = replace(log, _robot=None)          # the Pinocchio model is rebuilt where it runs
+    results: list[TrialResult] = []
+
+    def collect(done_list, i):
+        results.extend(done_list)
+        if progress:
+            progress("study", (i + 1) / len(todo))
+
+    if scheduler is not None:
+        from distributed import Client, as_completed as dask_completed
+        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        log_future = client.scatter(shipped, broadcast=True)
+        futures = [client.submit(run_task, log_future, config, e, tr, pure=False) for e, tr in todo]
+        for i, fut in enumerate(dask_completed(futures)):
+            collect(fut.result(), i)
+        how = f"dask {client.scheduler.address}"
+        if client is not scheduler:
+            client.close()
+    else:
+        n = workers or os.cpu_count() or 1
+        if n == 1:
+            for i, (e, tr) in enumerate(todo):
+                collect(run_task(log, config, e, tr), i)
+        else:
+            with ProcessPoolExecutor(n, initializer=_init_worker, initargs=(shipped,)) as pool:
+                futures = [pool.submit(_run_in_worker, config, e, tr) for e, tr in todo]
+                for i, fut in enumerate(as_completed(futures)):
+                    collect(fut.result(), i)
+        how = f"{n} local process{'es' if n > 1 else ''}"
+    t_grid = np.arange(log.imu.t[0], log.imu.t[-1] + 1e-9, 1.0 / config.grid_hz)
+    return StudyResult(config, t_grid, results, time.perf_counter() - t0, how)
+
+
+LABELS = {"static-contact": "static-contact InEKF (Hartley)", "position-only": "DRS InEKF, position only",
+          "proposed": "DRS InEKF, proposed (seed)", "fixed-lag": "fixed-lag smoother (1 s)",
+          "batch": "batch smoother", "gtsam-legged-iekf": "gtsam.LeggedInvariantEKF",
+          "gtsam-legged-fls": "gtsam.LeggedFixedLagSmoother"}
+TABLE_ROWS = [("velocity RMSE after settling [m/s]", "rmse_v_m_s", "{:.3f}"),
+              ("roll RMSE after settling [deg]", "rmse_roll_deg", "{:.2f}"),
+              ("pitch RMSE after settling [deg]", "rmse_pitch_deg", "{:.2f}"),
+              ("yaw RMSE after settling [deg]", "rmse_yaw_deg", "{:.2f}"),
+              ("yaw RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
+              ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.3f}"),
+              ("final position drift [m]", "final_position_drift_m", "{:.2f}"),
+              ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
+              ("wall time per trial [s]", "seconds", "{:.2f}"),
+              ("failed trials", "failed", "{:.0f}"),
+              ("trials run with the peers' fallback prior (see notes)", "fallback", "{:.0f}")]
+
+
+def markdown_table(study: StudyResult) -> str:
+    """Mean +- std over trials (yaw convergence: median and the share of trials that converged)."""
+    rows = {(r["estimator"], r["metric"]): r for r in study.table()}
+    ests = list(study.config.estimators)
+    lines = ["| | " + " | ".join(LABELS[e] for e in ests) + " |", "|---|" + "---:|" * len(ests)]
+    for label, metric, fmt in TABLE_ROWS:
+        cells = []
+        for e in ests:
+            r = rows[(e, metric)]
+            if metric in ("failed", "fallback"):
+                cells.append(f"{r['mean']:.0f}")
+            elif metric == "convergence_yaw_s":
+                cells.append(f"{fmt.format(r['median'])} ({r['finite']}/{r['n']})" if r["finite"] else
+                             f"never (0/{r['n']})")
+            else:
+                cells.append(f"{fmt.format(r['mean'])} +- {fmt.format(r['std'])}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def write_study(study: StudyResult, out: Path) -> dict[str, Path]:
+    """results.csv (every metric's statistics), results.md, trials.csv (every trial), curves.npz, study.png."""
+    import csv
+
+    from .plots import plot_study
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"table": out / "results.csv", "markdown": out / "results.md", "trials": out / "trials.csv",
+             "curves": out / "curves.npz"}
+    table = study.table()
+    with open(paths["table"], "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(table[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(table)
+    with open(paths["trials"], "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["estimator", "trial", "seconds"] + list(METRICS) + ["note"])
+        for r in sorted(study.results, key=lambda r: (r.estimator, r.trial)):
+            w.writerow([r.estimator, r.trial, f"{r.seconds:.4f}"] + [repr(float(r.summary[m])) for m in METRICS]
+                       + [r.note])
+    cfg = study.config
+    header = (f"{cfg.trials} trials, {cfg.scenario}, {cfg.duration_s:g} s, seed {cfg.seed}; initial errors "
+              f"roll/pitch +-{cfg.errors.roll_pitch_deg:g} deg, yaw +-{cfg.errors.yaw_deg:g} deg, velocity "
+              f"{cfg.errors.velocity_m_s:g} m/s, position +-{cfg.errors.position_m:g} m; settling {cfg.settle_s:g} s; "
+              f"{study.wall_s:.0f} s on {study.workers}")
+    paths["markdown"].write_text(f"{header}\n\n{markdown_table(study)}\n")
+    groups = study.by_estimator()
+    np.savez_compressed(paths["curves"], t=study.t_grid, names=np.array(CURVES),
+                        **{e: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs})
+    paths["figure"] = plot_study({LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs},
+                                 study.t_grid - study.t_grid[0], out / "study.png", title=header.split(";")[0])
+    return paths

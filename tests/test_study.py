@@ -1,0 +1,71 @@
+"""The Monte Carlo study on a small case: the estimators' ordering on yaw, outputs, and the Dask path."""
+import numpy as np
+import pytest
+
+from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.study import StudyConfig, markdown_table, run_study, write_study
+
+CASE = StudyConfig(duration_s=12.0, trials=3, seed=2, settle_s=6.0)
+
+
+@pytest.fixture(scope="module")
+def log():
+    return simulate(SimConfig(duration_s=CASE.duration_s, seed=CASE.seed))[0]
+
+
+@pytest.fixture(scope="module")
+def study(log):
+    return run_study(log, CASE, workers=2)
+
+
+def _mean(study, est, metric):
+    """Mean over the trials that ran (GTSAM's legged smoother may fail: counted, reported)."""
+    return np.nanmean([r.summary[metric] for r in study.by_estimator()[est]])
+
+
+def test_yaw_converges_only_with_the_orientation_measurement(study):
+    """The seed's claim, plus the smoothers: yaw after settling is small for the proposed filter,
+    the fixed-lag and the batch smoother, and stays large for the estimators without the sole-normal
+    measurement (position-only, static-contact, GTSAM's legged estimators); the batch smoother has
+    the smallest whole-log yaw error (no convergence transient)."""
+    good = ("proposed", "fixed-lag", "batch")
+    bad = ("position-only", "static-contact", "gtsam-legged-iekf", "gtsam-legged-fls")
+    yaw = {e: _mean(study, e, "rmse_yaw_deg") for e in good + bad}
+    ran = [e for e in bad if np.isfinite(yaw[e])]
+    assert len(ran) >= 3 and max(yaw[e] for e in good) < 2.0 < 5.0 < min(yaw[e] for e in ran), yaw
+    whole = {e: _mean(study, e, "rmse_yaw_all_deg") for e in good}
+    assert whole["batch"] < whole["fixed-lag"] and whole["batch"] < whole["proposed"], whole
+    # a belt at 0.4 m/s: static footholds put the velocity off by about the belt speed
+    assert _mean(study, "static-contact", "rmse_v_m_s") > 0.3 > 0.05 > _mean(study, "proposed", "rmse_v_m_s")
+    assert len(study.results) == 7 * CASE.trials
+    failed = [r for r in study.results if r.note.startswith("failed")]
+    assert all(r.estimator == "gtsam-legged-fls" for r in failed)          # ours never fail
+    rows = {(r["estimator"], r["metric"]): r for r in study.table()}
+    assert rows[("gtsam-legged-fls", "failed")]["mean"] == len(failed)    # and failures are reported
+
+
+def test_study_outputs(study, tmp_path):
+    paths = write_study(study, tmp_path)
+    assert all(p.is_file() for p in paths.values())
+    md = paths["markdown"].read_text()
+    assert "DRS InEKF, proposed (seed)" in md and "3 trials" in md
+    assert "+-" in markdown_table(study)
+    curves = np.load(paths["curves"])
+    assert curves["proposed"].shape == (CASE.trials, len(curves["t"]), 7)
+    # the initial yaw errors were drawn within +-45 deg and the filter starts from them
+    assert np.nanmax(np.abs(curves["proposed"][:, 0, 5])) <= 45.0
+
+
+def test_study_on_a_dask_cluster_equals_the_local_run(log, study):
+    distributed = pytest.importorskip("distributed")
+    small = StudyConfig(duration_s=CASE.duration_s, trials=2, seed=CASE.seed, settle_s=6.0,
+                        estimators=("proposed", "batch", "gtsam-legged-iekf"))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
+            distributed.Client(cl) as client:
+        remote = run_study(log, small, scheduler=client)
+    assert remote.workers.startswith("dask")
+    local = {(r.estimator, r.trial): r.summary["rmse_yaw_deg"] for r in study.results}
+    for r in remote.results:
+        # GTSAM's TBB-parallel elimination sums in a thread-dependent order: 1e-3 for the smoother
+        rel = 1e-9 if r.estimator == "proposed" else 1e-3
+        assert r.summary["rmse_yaw_deg"] == pytest.approx(local[(r.estimator, r.trial)], rel=rel), r.estimator
