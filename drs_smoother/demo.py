@@ -1,8 +1,9 @@
 """The demo: simulate the seed's rocking-treadmill walk, run every estimator, compare, plot.
 
-Every filter (and the smoother's InEKF front end) starts from the seed's large
-initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s velocity), applied to
-the true initial state.
+Every estimator (the three filter variants, the fixed-lag and batch smoothers through
+their InEKF front end, GTSAM's LeggedInvariantEKF and LeggedFixedLagSmoother) starts
+from the seed's large initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s
+velocity), applied to the true initial state, with the same prior.
 """
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ from .plots import plot_errors
 from .progress import Progress
 from .sim import SimConfig, simulate, write_simulation
 from .smoother.batch import smooth_batch, smoother_estimate
-from .smoother.graph import SmootherConfig
+from .smoother.fixed_lag import smooth_fixed_lag
+from .smoother.graph import SmootherConfig, navstate_covariance
 
 INITIAL_ROTATION_ERROR = np.deg2rad([10.0, -10.0, 30.0])   # world-frame rotation vector
 INITIAL_VELOCITY_ERROR = 0.5 * np.ones(3) / np.sqrt(3.0)    # 0.5 m/s
@@ -53,15 +55,22 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
         write_estimate_csv(est, out / f"est_{variant}.csv")
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
-    smoothed = smooth_batch(log, SmootherConfig(), seed_initial_errors(log, FilterConfig()),
-                            progress=lambda s, f: progress("batch smoother", f))
-    est = smoother_estimate(smoothed)
-    write_estimate_csv(est, out / "est_batch-smoother.csv")
-    errors["batch-smoother"] = estimate_errors(est, log.groundtruth)
-    summaries["batch-smoother"] = summarize(errors["batch-smoother"], settle_s=5.0)
+    init = seed_initial_errors(log, FilterConfig())
+    for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
+                                                             progress=lambda _, f: progress("fixed-lag smoother", f))),
+                      ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
+                                                              progress=lambda _, f: progress("batch smoother", f)))):
+        est = smoother_estimate(run())
+        write_estimate_csv(est, out / f"est_{name}.csv")
+        errors[name] = estimate_errors(est, log.groundtruth)
+        summaries[name] = summarize(errors[name], settle_s=5.0)
+    notes = _run_peers(log, init, out, errors, summaries, progress)
     names = list(summaries)
     fig = plot_errors(errors, out / "errors.png",
                       title=f"Rocking treadmill (3 deg, 0.75 Hz), {duration_s:g} s, initial errors 10/10/30 deg, 0.5 m/s")
+    ours = {k: errors[k] for k in ("proposed", "fixed-lag", "batch-smoother")}
+    fig_zoom = plot_errors(ours, out / "errors_drs.png",
+                           title="The DRS estimators only: filter, fixed-lag (online) and batch smoother")
     progress.done()
     rows = [("velocity RMSE after 5 s [m/s]", "rmse_v_m_s", "{:.3f}"),
             ("roll RMSE after 5 s [deg]", "rmse_roll_deg", "{:.2f}"),
@@ -73,11 +82,40 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
             ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
             ("final position drift [m]", "final_position_drift_m", "{:.3f}")]
     w = max(len(r[0]) for r in rows)
-    print(f"\n{'':<{w}}  " + "  ".join(f"{v:>15}" for v in names), file=stream)
+    cw = max(15, max(len(v) for v in names))
+    print(f"\n{'':<{w}}  " + "  ".join(f"{v:>{cw}}" for v in names), file=stream)
     for label, key, fmt in rows:
         cells = [fmt.format(getattr(summaries[v], key)) for v in names]
-        print(f"{label:<{w}}  " + "  ".join(f"{c:>15}" for c in cells), file=stream)
-    print(f"\nlog: {out / 'log'}\nestimates: {out}/est_<variant>.csv\nfigure: {fig}\n"
-          f"({time.perf_counter() - t0:.0f} s; the batch smoother's estimates are at its 50 Hz keyframes)",
-          file=stream)
+        print(f"{label:<{w}}  " + "  ".join(f"{c:>{cw}}" for c in cells), file=stream)
+    for name, why in notes.items():
+        print(f"note: {name}: {why}", file=stream)
+    print(f"\nlog: {out / 'log'}\nestimates: {out}/est_<estimator>.csv\nfigures: {fig}, {fig_zoom}\n"
+          f"({time.perf_counter() - t0:.0f} s; the smoothers' estimates are at their 50 Hz keyframes, the GTSAM "
+          f"peers' at their contact updates)", file=stream)
     return summaries
+
+
+def _run_peers(log, init: InitialState, out: Path, errors: dict, summaries: dict, progress) -> dict[str, str]:
+    """GTSAM's legged estimators from the same initial state and prior; failures and fallbacks are
+    returned (printed), not hidden."""
+    import gtsam
+
+    from .estimates import estimate_from_arrays
+    from .peers import PEERS, legged_peer_or_fallback
+    nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
+    cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
+    notes = {}
+    for kind in PEERS:
+        progress(kind, 0.0)
+        try:
+            res, note = legged_peer_or_fallback(log, nav0, cov0, kind)
+        except RuntimeError as exc:
+            notes[kind] = f"failed: {str(exc).strip().splitlines()[0]}"
+            continue
+        if note:
+            notes[kind] = note
+        est = estimate_from_arrays(res.t, res.R, res.v, res.p)
+        write_estimate_csv(est, out / f"est_{kind}.csv")
+        errors[kind] = estimate_errors(est, log.groundtruth)
+        summaries[kind] = summarize(errors[kind], settle_s=5.0)
+    return notes

@@ -93,3 +93,20 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
         v_out.append(M[:3, 4])
     seconds = time.perf_counter() - t0
     return PeerResult(np.array(t_out), np.array(R_out), np.array(p_out), np.array(v_out), seconds, len(imu.t))
+
+
+# NavState tangent [dR, dp, dv]: 0.1 rad, 1 cm, 0.3 m/s, uncorrelated
+FALLBACK_PRIOR = np.diag([0.1 ** 2] * 3 + [0.01 ** 2] * 3 + [0.3 ** 2] * 3)
+FALLBACK_NOTE = "prior replaced by diag(0.1 rad, 1 cm, 0.3 m/s)"
+
+
+def legged_peer_or_fallback(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: str,
+                            lag_s: float = 1.0) -> tuple[PeerResult, str]:
+    """legged_peer with the caller's prior; if GTSAM reports an indeterminate system (its legged
+    smoother does with loose, correlated priors and large initial errors), once more with
+    FALLBACK_PRIOR. Returns the result and a note ('' if none); a second failure raises."""
+    try:
+        return legged_peer(log, nav0, cov0, kind, lag_s), ""
+    except RuntimeError as exc:
+        note = f"{FALLBACK_NOTE} after: {str(exc).strip().splitlines()[0]}"
+        return legged_peer(log, nav0, FALLBACK_PRIOR.copy(), kind, lag_s), note

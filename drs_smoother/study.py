@@ -27,12 +27,10 @@ from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
 from .lie import quat_wxyz_to_rotation, so3_exp
 from .logs import WalkingLog
+from .peers import FALLBACK_NOTE
 
 ESTIMATORS = VARIANTS + ("fixed-lag", "batch", "gtsam-legged-iekf", "gtsam-legged-fls")
 CURVES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "position")
-# NavState tangent [dR, dp, dv]: 0.1 rad, 1 cm, 0.3 m/s, uncorrelated
-PEER_FALLBACK_PRIOR = np.diag([0.1 ** 2] * 3 + [0.01 ** 2] * 3 + [0.3 ** 2] * 3)
-FALLBACK_NOTE = "prior replaced by diag(0.1 rad, 1 cm, 0.3 m/s)"
 METRICS = ("rmse_v_m_s", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg", "rmse_v_all_m_s", "rmse_yaw_all_deg",
            "final_yaw_error_deg", "final_position_drift_m", "convergence_yaw_s")
 
@@ -127,7 +125,7 @@ def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[
     """One unit of work: a chunk of batched filter trials, or one smoother / peer trial."""
     import gtsam
 
-    from .peers import legged_peer
+    from .peers import legged_peer_or_fallback
     from .smoother.batch import smooth_batch
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig, navstate_covariance
@@ -149,13 +147,7 @@ def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[
         else:
             nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
             cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
-            try:
-                res = legged_peer(log, nav0, cov0, estimator, config.lag_s)
-            except RuntimeError as exc:
-                # gtsam's legged smoother reports an indeterminate system with the study's loose,
-                # correlated prior: once more with PEER_FALLBACK_PRIOR (noted in the tables)
-                note = f"{FALLBACK_NOTE} after: {str(exc).strip().splitlines()[0]}"
-                res = legged_peer(log, nav0, PEER_FALLBACK_PRIOR.copy(), estimator, config.lag_s)
+            res, note = legged_peer_or_fallback(log, nav0, cov0, estimator, config.lag_s)
     except RuntimeError as exc:
         nan = {k: float("nan") for k in asdict(summarize(trajectory_errors(
             init.R[:1], init.v[:1], init.p[:1], groundtruth_at(log.groundtruth, log.imu.t[:1])), settle_s=0.0))}
