@@ -69,7 +69,7 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
     fig = plot_errors(errors, out / "errors.png",
                       title=f"Rocking treadmill (3 deg, 0.75 Hz), {duration_s:g} s, initial errors 10/10/30 deg, 0.5 m/s")
     ours = {k: errors[k] for k in ("proposed", "fixed-lag", "batch-smoother")}
-    fig_zoom = plot_errors(ours, out / "errors_drs.png",
+    fig_zoom = plot_errors(ours, out / "errors_drs.png", zoom_after_s=1.0,
                            title="The DRS estimators only: filter, fixed-lag (online) and batch smoother")
     progress.done()
     rows = [("velocity RMSE after 5 s [m/s]", "rmse_v_m_s", "{:.3f}"),

@@ -22,12 +22,23 @@ def _series(err: TrajectoryErrors):
             np.linalg.norm(err.dp_drift, axis=1)]
 
 
-def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: str = "") -> Path:
-    """Error vs time per estimator; `errors` maps a legend label to its errors."""
+def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: str = "",
+                zoom_after_s: float | None = None) -> Path:
+    """Error vs time per estimator; `errors` maps a legend label to its errors. With zoom_after_s,
+    each panel's y range fits the errors after that time (the initial transient is clipped)."""
     fig, axes = plt.subplots(len(PANELS), 1, figsize=(8, 12), sharex=True)
+    peak = np.zeros(len(PANELS))
     for label, err in errors.items():
-        for ax, y in zip(axes, _series(err)):
+        for k, (ax, y) in enumerate(zip(axes, _series(err))):
             ax.plot(err.t, y, lw=1.0, label=label)
+            if zoom_after_s is not None:
+                late = err.t >= err.t[0] + zoom_after_s
+                peak[k] = max(peak[k], float(np.nanmax(np.abs(y[late]))) if late.any() else 0.0)
+    if zoom_after_s is not None:
+        for ax, m in zip(axes, peak):
+            if m > 0:
+                ax.set_ylim(-1.15 * m, 1.15 * m)
+        title = (title + "\n" if title else "") + f"(y ranges fit t > {zoom_after_s:g} s; the initial transient is clipped)"
     for ax, (name, unit) in zip(axes, PANELS):
         ax.set_ylabel(f"{name}\n[{unit}]")
         ax.grid(True, alpha=0.3)
