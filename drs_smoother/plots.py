@@ -44,10 +44,13 @@ def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: st
         ax.grid(True, alpha=0.3)
         ax.axhline(0.0, color="k", lw=0.5)
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize=8, ncol=len(errors))
+    handles, labels = axes[0].get_legend_handles_labels()
+    rows = -(-len(labels) // 4)
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 1.0 - 0.035 * (title.count("\n") + 1)),
+               fontsize=8, ncol=min(4, len(labels)))
     if title:
-        axes[0].set_title(title)
-    fig.tight_layout()
+        fig.suptitle(title, fontsize=10, y=0.995)
+    fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.035 * (title.count("\n") + 1) - 0.022 * rows))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -55,29 +58,37 @@ def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: st
     return path
 
 
-def plot_study(curves: dict[str, np.ndarray], t: np.ndarray, path: str | Path, title: str = "") -> Path:
-    """The seed's Fig. 2 layout for a Monte Carlo study: per estimator the mean error over
-    trials (line) and mean +- one standard deviation (band), one panel per quantity.
-    curves maps a legend label to (trials, G, 7) errors on the grid t (s)."""
-    fig, axes = plt.subplots(len(PANELS), 1, figsize=(9, 13), sharex=True)
+def plot_study(curves: dict[str, np.ndarray], t: np.ndarray, path: str | Path, title: str = "",
+               align_s: float | None = None) -> Path:
+    """A Monte Carlo study in the seed's Fig. 2 layout, one panel per quantity: per estimator the
+    RMS over the trials of the error at each time (line, log scale) and the 10-90 % range of
+    |error| over the trials (band). curves maps a legend label to (trials, G, 7) errors on the
+    grid t (s)."""
+    fig, axes = plt.subplots(len(PANELS), 1, figsize=(9, 14), sharex=True)
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    floor = [1e-3, 1e-3, 1e-3, 1e-2, 1e-2, 1e-2, 1e-3]
     for c, (label, x) in enumerate(curves.items()):
         with warnings.catch_warnings():           # grid times before an estimator's first output
             warnings.simplefilter("ignore", RuntimeWarning)
-            mean, std = np.nanmean(x, axis=0), np.nanstd(x, axis=0)
-        n = x.shape[0]
+            rms = np.sqrt(np.nanmean(x ** 2, axis=0))
+            lo, hi = np.nanpercentile(np.abs(x), [10, 90], axis=0)
+        col = colors[c % len(colors)]
         for k, ax in enumerate(axes):
-            col = colors[c % len(colors)]
-            ax.plot(t, mean[:, k], color=col, lw=1.2, label=f"{label} (n={n})")
-            ax.fill_between(t, mean[:, k] - std[:, k], mean[:, k] + std[:, k], color=col, alpha=0.18, lw=0)
-    for ax, (name, unit) in zip(axes, PANELS):
-        ax.set_ylabel(f"{name}\n[{unit}]")
-        ax.grid(True, alpha=0.3)
-        ax.axhline(0.0, color="k", lw=0.5)
+            ax.plot(t, np.maximum(rms[:, k], floor[k]), color=col, lw=1.3, label=f"{label} (n={x.shape[0]})")
+            ax.fill_between(t, np.maximum(lo[:, k], floor[k]), np.maximum(hi[:, k], floor[k]), color=col,
+                            alpha=0.12, lw=0)
+    for k, (ax, (name, unit)) in enumerate(zip(axes, PANELS)):
+        extra = f", aligned at {align_s:g} s" if k == len(PANELS) - 1 and align_s is not None else ""
+        ax.set_ylabel(f"|{name}|{extra}\n[{unit}]", fontsize=9)
+        ax.set_yscale("log")
+        ax.set_ylim(bottom=floor[k])
+        ax.grid(True, which="both", alpha=0.25)
     axes[-1].set_xlabel("time [s]")
-    axes[0].legend(loc="upper right", fontsize=7, ncol=2)
-    axes[0].set_title((title + "\n" if title else "") + "mean error over trials, band: +-1 std", fontsize=9)
-    fig.tight_layout()
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, 0.965), fontsize=8, ncol=2)
+    fig.suptitle((title + "\n" if title else "") + "RMS over trials (line) and 10-90 % of |error| (band)",
+                 fontsize=10, y=0.995)
+    fig.tight_layout(rect=(0, 0, 1, 0.915))
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=110)

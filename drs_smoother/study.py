@@ -320,5 +320,6 @@ def write_study(study: StudyResult, out: Path) -> dict[str, Path]:
     np.savez_compressed(paths["curves"], t=study.t_grid, names=np.array(CURVES),
                         **{e: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs})
     paths["figure"] = plot_study({LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs},
-                                 study.t_grid - study.t_grid[0], out / "study.png", title=header.split(";")[0])
+                                 study.t_grid - study.t_grid[0], out / "study.png", title=header.split(";")[0],
+                                 align_s=cfg.settle_s)
     return paths
