@@ -307,9 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
-    p.add_argument("--cov-every", type=_positive(int), default=5, metavar="N",
-                   help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 5: "
-                        "10 Hz at 50 Hz keyframes; 1 costs about 7 ms per keyframe)")
+    p.add_argument("--cov-every", type=_positive(int), default=10, metavar="N",
+                   help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 10: "
+                        "5 Hz at 50 Hz keyframes; each costs 7-20 ms)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     p.set_defaults(func=cmd_smooth)
 

@@ -54,7 +54,7 @@ def newest_covariance(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, k
 
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                      init: InitialState | None = None, covariances: bool = True,
-                     progress: Callable[[str, float], None] | None = None, cov_every: int = 5) -> SmootherResult:
+                     progress: Callable[[str, float], None] | None = None, cov_every: int = 10) -> SmootherResult:
     """Online estimates at every keyframe from a fixed-lag smoother with window lag_s;
     the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     t_start = time.perf_counter()
