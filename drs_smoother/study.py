@@ -15,14 +15,14 @@ from __future__ import annotations
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
 from .errors import DrsError
-from .evaluation import TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
+from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
 from .lie import quat_wxyz_to_rotation, so3_exp
@@ -149,8 +149,7 @@ def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[
             cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
             res, note = legged_peer_or_fallback(log, nav0, cov0, estimator, config.lag_s)
     except RuntimeError as exc:
-        nan = {k: float("nan") for k in asdict(summarize(trajectory_errors(
-            init.R[:1], init.v[:1], init.p[:1], groundtruth_at(log.groundtruth, log.imu.t[:1])), settle_s=0.0))}
+        nan = {f.name: float("nan") for f in fields(Summary)}
         return [TrialResult(estimator, m, np.full((len(t_grid), len(CURVES)), np.nan), nan,
                             time.perf_counter() - t0, f"failed: {str(exc).strip().splitlines()[0]}")]
     out = _result(estimator, m, res.t, res.R, res.v, res.p, log, config, t_grid, time.perf_counter() - t0)

@@ -69,3 +69,15 @@ def test_study_on_a_dask_cluster_equals_the_local_run(log, study):
         # GTSAM's TBB-parallel elimination sums in a thread-dependent order: 1e-3 for the smoother
         rel = 1e-9 if r.estimator == "proposed" else 1e-3
         assert r.summary["rmse_yaw_deg"] == pytest.approx(local[(r.estimator, r.trial)], rel=rel), r.estimator
+
+
+def test_a_failing_estimator_is_recorded_not_hidden():
+    from unittest import mock
+
+    from drs_smoother.study import run_task
+    log = simulate(SimConfig(duration_s=2.0, seed=0))[0]
+    cfg = StudyConfig(duration_s=2.0, trials=1, settle_s=1.0)
+    with mock.patch("drs_smoother.smoother.batch.smooth_batch", side_effect=RuntimeError("Indeterminate system")):
+        (r,) = run_task(log, cfg, "batch", [0])
+    assert r.note == "failed: Indeterminate system"
+    assert np.isnan(r.summary["rmse_yaw_deg"]) and np.all(np.isnan(r.curves))
