@@ -110,9 +110,9 @@ def cmd_filter(args) -> int:
     from .logs import read_log
     from .progress import Progress
     log = read_log(args.log)
-    config = FilterConfig(variant=args.variant, debounce_s=args.debounce,
+    config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
-    progress = Progress(f"filter ({args.variant})")
+    progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
     result = run_filter(log, config, progress=progress)
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
@@ -133,7 +133,8 @@ def cmd_smooth(args) -> int:
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     log = read_log(args.log)
-    config = SmootherConfig(keyframe_hz=args.keyframe_rate, filter=FilterConfig(variant=args.variant))
+    config = SmootherConfig(keyframe_hz=args.keyframe_rate,
+                            filter=FilterConfig(variant=args.variant, debounce_s=args.debounce))
     progress = Progress(f"smooth ({args.mode})")
     if args.mode == "batch":
         result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
@@ -169,6 +170,11 @@ def _report_stats(stats: dict) -> None:
         notes.append(f"{stats['fallback_steps']} steps without a foot-velocity sample used the surface twist")
     if stats.get("kinematics_before_imu"):
         notes.append(f"{stats['kinematics_before_imu']} kinematics samples before the first IMU sample skipped")
+    if stats.get("kinematics_missing"):
+        notes.append(f"{stats['kinematics_missing']} foot samples without kinematics (feet out of contact)")
+    if stats.get("contact_policy") == "all":
+        notes.append(f"{stats['touchdowns']} touchdowns, {stats['liftoffs']} lift-offs, "
+                     f"up to {stats['max_contacts']} contact columns")
     if stats.get("support_reinit", 0) > 1:
         notes.append(f"support point re-initialised {stats['support_reinit'] - 1} times after losing contact")
     if notes:
@@ -176,6 +182,25 @@ def _report_stats(stats: dict) -> None:
     if stats.get("camera_report"):
         print(f"note: v~d from the camera (aruco.csv, std {stats['camera_velocity_std']:.4f} m/s): "
               f"{stats['camera_report']}", file=sys.stderr)
+
+
+def cmd_import(args) -> int:
+    from .importers.common import parse_noise, parse_pose
+    noise = parse_noise(args.noise)
+    if args.format == "gtsam-legged":
+        from .importers.gtsam_legged import import_gtsam_legged
+        R, t = parse_pose(args.body_p_imu, "--body-p-imu") if args.body_p_imu else (None, None)
+        report = import_gtsam_legged(args.src, args.out, R, t, noise)
+    else:
+        from .importers.rosbag import import_rosbag, load_mapping
+        flags = {k: getattr(args, k) for k in ("imu", "joints", "contacts", "groundtruth", "surface", "urdf",
+                                               "imu_frame", "feet", "stamp")}
+        flags["noise"] = noise or None
+        report = import_rosbag(args.src, args.out, load_mapping(args.topics, flags))
+    print(f"import {args.format}: {report.summary()} -> {report.out}", file=sys.stderr)
+    for note in report.notes:
+        print(f"note: {note}", file=sys.stderr)
+    return 0
 
 
 def cmd_evaluate(args) -> int:
@@ -279,6 +304,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_detect)
 
     from .inekf import VARIANTS
+    from .inekf.contacts import POLICIES
     p = sub.add_parser("filter", help="run the invariant EKF over a walking log",
                        description="Run the right-invariant EKF (the seed's DRS filter or a baseline) over a "
                                    "walking log and write the estimate CSV.")
@@ -289,6 +315,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "static-contact (Hartley et al.)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    p.add_argument("--contacts", default="support", choices=POLICIES,
+                   help="contact columns: support (default, the seed's: one support foot, jump at a switch) or "
+                        "all (one column per foot on the ground, added at touchdown, removed at lift-off)")
     bias = p.add_mutually_exclusive_group()
     bias.add_argument("--bias", action="store_true", help="estimate IMU biases (default: when metadata has bias noise)")
     bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases")
@@ -306,12 +335,46 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
     p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
+    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
     p.add_argument("--cov-every", type=_positive(int), default=10, metavar="N",
                    help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 10: "
                         "5 Hz at 50 Hz keyframes; each costs 7-20 ms)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     p.set_defaults(func=cmd_smooth)
+
+    p = sub.add_parser("import", help="convert a recording (GTSAM legged CSV, ROS bag) into a walking log",
+                       description="Convert a recording into a walking log (log-format.md).")
+    formats = p.add_subparsers(dest="format", metavar="FORMAT", required=True)
+    g = formats.add_parser("gtsam-legged", help="GTSAM's legged CSV logs (metadata.csv, imu.csv, contacts.csv)",
+                           description="Convert a GTSAM legged CSV log (e.g. the legged_staircase example in the "
+                                       "gtsam wheel) into a walking log with feet.csv.")
+    g.add_argument("src", metavar="SRC", help="folder with metadata.csv, imu.csv and contacts.csv")
+    g.add_argument("out", metavar="OUT", help="walking-log folder to write")
+    g.add_argument("--body-p-imu", metavar="X,Y,Z[,QW,QX,QY,QZ]", default=None,
+                   help="the IMU's pose in the body frame of contacts.csv (GTSAM's body_P_imu; the staircase "
+                        "example uses 0.30,0,0.15); default: the contact points are already in the IMU frame")
+    r = formats.add_parser("rosbag", help="ROS 1 .bag, ROS 2 bag folder or .db3/.mcap file",
+                           description="Convert a ROS bag (read with rosbags, no ROS installation) into a "
+                                       "walking log. Topics by flag or by a YAML mapping (--topics); flags win.")
+    r.add_argument("src", metavar="BAG", help="ROS 1 .bag, ROS 2 bag folder, or a .db3 / .mcap file")
+    r.add_argument("out", metavar="OUT", help="walking-log folder to write")
+    r.add_argument("--topics", metavar="MAP.yaml", default=None,
+                   help="YAML with keys imu, joints, contacts, groundtruth, surface, urdf, imu_frame, feet, stamp, noise")
+    r.add_argument("--imu", metavar="TOPIC", help="sensor_msgs/Imu topic")
+    r.add_argument("--joints", metavar="TOPIC", help="sensor_msgs/JointState topic")
+    r.add_argument("--contacts", metavar="TOPIC", help="std_msgs *MultiArray topic: one 0/1 per foot, in --feet order")
+    r.add_argument("--groundtruth", metavar="TOPIC", help="geometry_msgs/PoseStamped or nav_msgs/Odometry of the base")
+    r.add_argument("--surface", metavar="TOPIC", help="PoseStamped or Odometry of the surface (default: static floor)")
+    r.add_argument("--urdf", metavar="FILE", help="robot URDF (copied into the log)")
+    r.add_argument("--imu-frame", dest="imu_frame", metavar="FRAME", help="URDF frame of the IMU")
+    r.add_argument("--feet", metavar="NAME=FRAME,...", help="foot names and URDF sole frames, in contact-array order")
+    r.add_argument("--stamp", choices=["header", "bag"], default=None,
+                   help="time stamps: message headers (default) or bag receive times")
+    for q in (g, r):
+        q.add_argument("--noise", metavar="KEY=V,...", default=None,
+                       help="sensor noise for metadata.json, e.g. gyro=8e-4,accel=0.02,foot_position=0.03")
+        q.set_defaults(func=cmd_import)
 
     p = sub.add_parser("evaluate", help="compare an estimate with ground truth",
                        description="RMSE of velocity, roll, pitch, yaw, position drift, convergence times "

@@ -26,7 +26,9 @@ FORMAT_NAME = "drs-walking-log"
 FORMAT_VERSION = 1
 QUAT_NORM_TOL = 1e-3
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
-NOISE_KEYS = ("gyro", "accel", "gyro_bias", "accel_bias", "encoder", "foot_velocity", "surface_orientation")
+# log-format.md's keys, plus foot_position (m, per-axis std of feet.csv positions; this project's extension)
+NOISE_KEYS = ("gyro", "accel", "gyro_bias", "accel_bias", "encoder", "foot_velocity", "surface_orientation",
+              "foot_position")
 XYZ = ("x", "y", "z")
 WXYZ = ("w", "x", "y", "z")
 
@@ -361,12 +363,16 @@ def _read_csv_text(path: Path):
     return header, data
 
 
-def _read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, ...] = ()):
+def _read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, ...] = (),
+                  missing_ok: bool = False):
     """t (N,) and the required columns (N, C) as float64, fully validated.
 
     Columns named in nan_ok are read when present (appended after `required`, in
-    that order) and may hold NaN; the returned header lists what was read."""
+    that order) and may hold NaN; the returned header lists what was read. With
+    missing_ok, an empty cell or 'nan' in a required column (not t) is read as NaN."""
     header, rows = _read_csv_text(path)
+    if missing_ok:
+        rows = [[c if c.strip() else "nan" for c in row] for row in rows]
     for c in ["t"] + required:
         if c not in header:
             _fail(src, "missing column", col=c)
@@ -389,6 +395,8 @@ def _read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, 
         raise
     strict = np.array([c not in nan_ok for c in wanted])
     bad = np.argwhere(~np.isfinite(out) & strict)
+    if missing_ok:
+        bad = np.argwhere((~np.isfinite(out) & strict) & ~(np.isnan(out) & (np.arange(len(wanted)) > 0)))
     if len(bad):
         r, j = bad[0]
         _fail(src, f"not a finite number ({out[r, j]})", row=r, col=wanted[j])
@@ -426,9 +434,39 @@ def _check_foot_columns(header: list[str], cls, meta: dict, src: str):
             _fail(src, f"unknown foot name '{m.group(1)}' (feet: {', '.join(meta['feet'])})", col=c)
 
 
+def _check_missing_feet(a: np.ndarray, cols: list[str], feet: list[str], src: str) -> None:
+    """A foot's values in feet.csv are missing together (all its columns) or not at all."""
+    for f in feet:
+        j = [k for k, c in enumerate(cols) if c.startswith(f + "_")]
+        miss = np.isnan(a[:, j])
+        part = np.flatnonzero(miss.any(axis=1) & ~miss.all(axis=1))
+        if len(part):
+            r = part[0]
+            col = cols[j[int(np.flatnonzero(~miss[r])[0])]]
+            _fail(src, f"foot '{f}' has missing values in other columns of this row; a foot out of contact "
+                       "leaves all its columns empty", row=r, col=col)
+
+
+def _check_missing_in_contact(feet: "FeetStream", contacts: "ContactStream", names: list[str]) -> None:
+    """A missing foot in feet.csv is allowed only where contacts.csv says that foot is not in contact."""
+    miss = np.isnan(feet.p_base_sole).any(axis=-1)                 # (N, F)
+    if not miss.any():
+        return
+    idx = np.searchsorted(contacts.t, feet.t, side="right") - 1
+    down = np.where(idx[:, None] >= 0, contacts.in_contact[np.maximum(idx, 0)], False)
+    bad = np.argwhere(miss & down)
+    if len(bad):
+        r, f = bad[0]
+        _fail(FeetStream.FILE, f"foot '{names[f]}' is missing while contacts.csv says it is in contact "
+                               f"(contacts.csv row {idx[r] + 1}, t = {contacts.t[idx[r]]!r})", row=r,
+              col=f"{names[f]}_px")
+
+
 def _read_stream(folder: Path, cls, meta: dict):
     path = folder / cls.FILE
-    header, t, a = _read_numeric(path, cls.columns(meta), cls.FILE)
+    header, t, a = _read_numeric(path, cls.columns(meta), cls.FILE, missing_ok=cls is FeetStream)
+    if cls is FeetStream:
+        _check_missing_feet(a, cls.columns(meta), meta["feet"], cls.FILE)
     _check_foot_columns(header, cls, meta, cls.FILE)
     _check_time(t, cls.FILE, strict=cls not in _NON_DECREASING)
     if cls in _QUAT_GROUPS:
@@ -565,6 +603,8 @@ def read_log(folder: str | Path) -> WalkingLog:
         groundtruth_feet=opt(GroundTruthFeet),
         folder=folder,
     )
+    if log.feet is not None:
+        _check_missing_in_contact(log.feet, log.contacts, list(meta.foot_names))
     log._robot = log_robot
     return log
 

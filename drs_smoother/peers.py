@@ -39,10 +39,8 @@ def legged_fixed_lag_smoother(log: WalkingLog, nav0: gtsam.NavState, cov0: np.nd
     return legged_peer(log, nav0, cov0, "gtsam-legged-fls", lag_s, contact_hz)
 
 
-def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: str, lag_s: float = 1.0,
-                contact_hz: float = 50.0, foot_std_m: float = 0.01) -> PeerResult:
-    """Run one of PEERS over the log from nav0 (covariance cov0 of the 9-D navigation state;
-    the invariant EKF's footholds get foot_std_m)."""
+def peer_params(log: WalkingLog) -> gtsam.LeggedEstimatorParams:
+    """GTSAM legged-estimator parameters from the log's noise (metadata, else our defaults)."""
     noise = resolve_noise(log, FilterConfig())
     params = gtsam.LeggedEstimatorParams()
     pim = gtsam.PreintegrationCombinedParams(np.asarray(log.metadata.gravity, float))
@@ -54,13 +52,28 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
     params.preintegrationParams = pim
     params.useFullContactInitialization = False
     params.body_P_imu = gtsam.Pose3()          # our base frame is the IMU frame
-    kin = kinematics_from_log(log, noise["encoder"])
+    return params
+
+
+def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: str, lag_s: float = 1.0,
+                contact_hz: float = 50.0, foot_std_m: float = 0.01, params: gtsam.LeggedEstimatorParams | None = None,
+                at_kinematics: bool = False) -> PeerResult:
+    """Run one of PEERS over the log from nav0 (covariance cov0 of the 9-D navigation state;
+    the invariant EKF's footholds get foot_std_m).
+
+    Contacts are processed every 1/contact_hz on the IMU grid with the latest kinematics, or with
+    at_kinematics at each kinematics time (predicting up to it with the held IMU sample, as GTSAM's
+    legged example replays its logs: each reading used once)."""
+    params = peer_params(log) if params is None else params
+    kin = kinematics_from_log(log, resolve_noise(log, FilterConfig())["encoder"])
     imu = log.imu
     names = list(log.foot_names)
     j_at = np.clip(np.searchsorted(kin.t, imu.t, side="right") - 1, 0, len(kin.t) - 1)
     c_at = np.clip(np.searchsorted(log.contacts.t, imu.t, side="right") - 1, 0, len(log.contacts.t) - 1)
     R0, p0 = nav0.attitude().matrix(), nav0.position()
-    feet0 = (p0[:, None] + R0 @ kin.p_base_sole[j_at[0]].T)
+    # feet without kinematics at the start (out of contact) start at the base; GTSAM
+    # re-initialises a foothold at its touchdown
+    feet0 = (p0[:, None] + R0 @ np.nan_to_num(kin.p_base_sole[j_at[0]]).T)
     if kind == "gtsam-legged-fls":
         est = gtsam.LeggedFixedLagSmoother(nav0, feet0, cov0, params, lag_s, names)
     elif kind == "gtsam-legged-iekf":
@@ -69,28 +82,49 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
         est = gtsam.LeggedInvariantEKF(nav0, feet0, P0, params, names)
     else:
         raise ValueError(f"unknown peer '{kind}' (choose from {', '.join(PEERS)})")
-    every = max(1, int(round(1.0 / (contact_hz * np.median(np.diff(imu.t))))))
     prev = log.contacts.in_contact[c_at[0]].copy()
     t_out, R_out, p_out, v_out = [], [], [], []
-    t0 = time.perf_counter()
-    for i in range(len(imu.t) - 1):
-        est.predict(imu.gyro_base[i], imu.accel_base[i], imu.t[i + 1] - imu.t[i])
-        if (i + 1) % every:
-            continue
-        flags = log.contacts.in_contact[c_at[i + 1]]
+
+    def process(t: float, j: int) -> None:
+        nonlocal prev
+        flags = log.contacts.in_contact[max(0, int(np.searchsorted(log.contacts.t, t, side="right")) - 1)]
         contacts = []
         for f in range(len(names)):
-            if flags[f]:
+            if flags[f] and np.all(np.isfinite(kin.p_base_sole[j, f])):
                 c = gtsam.ContactMeasurement()
-                c.foot, c.bodyPoint, c.touchdown = f, kin.p_base_sole[j_at[i + 1], f], bool(not prev[f])
+                c.foot, c.bodyPoint, c.touchdown = f, kin.p_base_sole[j, f], bool(not prev[f])
                 contacts.append(c)
         prev = flags.copy()
         est.processContacts(contacts)
         M = est.estimate().matrix()
-        t_out.append(imu.t[i + 1])
+        t_out.append(t)
         R_out.append(M[:3, :3])
         p_out.append(M[:3, 3])
         v_out.append(M[:3, 4])
+
+    t0 = time.perf_counter()
+    if at_kinematics:
+        # events: IMU samples (0) and kinematics times (1), IMU first on ties; the IMU sample is held
+        jj = np.flatnonzero((kin.t >= imu.t[0]) & (kin.t <= imu.t[-1]))
+        times = np.concatenate([imu.t[1:], kin.t[jj]])
+        kinds = np.concatenate([np.zeros(len(imu.t) - 1, int), np.ones(len(jj), int)])
+        ref = np.concatenate([np.arange(1, len(imu.t)), jj])
+        order = np.lexsort((kinds, times))
+        held, t_cur = 0, imu.t[0]
+        for e in order:
+            if times[e] > t_cur:
+                est.predict(imu.gyro_base[held], imu.accel_base[held], times[e] - t_cur)
+                t_cur = times[e]
+            if kinds[e] == 0:
+                held = ref[e]
+            else:
+                process(times[e], ref[e])
+    else:
+        every = max(1, int(round(1.0 / (contact_hz * np.median(np.diff(imu.t))))))
+        for i in range(len(imu.t) - 1):
+            est.predict(imu.gyro_base[i], imu.accel_base[i], imu.t[i + 1] - imu.t[i])
+            if (i + 1) % every == 0:
+                process(imu.t[i + 1], j_at[i + 1])
     seconds = time.perf_counter() - t0
     return PeerResult(np.array(t_out), np.array(R_out), np.array(p_out), np.array(v_out), seconds, len(imu.t))
 

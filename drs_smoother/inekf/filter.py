@@ -22,6 +22,13 @@ surface normal (its innovation uses the measured one).
 Variants (cli.md): `proposed` = DRS process model + position + orientation;
 `position-only` = DRS process model + position; `static-contact` = Hartley
 et al.'s filter (v~d = 0, position only).
+
+Contact policies (`contacts`): `support` (the default, the seed's) keeps one
+column for the support foot with the identity jump at a switch (support.py);
+`all` keeps one column per foot on the ground, added at touchdown and
+marginalised at lift-off (Hartley et al.'s augmentation, contacts.py), for
+robots with more than two contact points or multi-contact phases. Both take
+each column's v~d from its own foot.
 """
 from __future__ import annotations
 
@@ -38,7 +45,8 @@ from .inputs import (belt_velocity_surface, foot_velocity_at, initial_attitude, 
                      smoothed_surface_normal, surface_at)
 from .measurements import orientation_model, plane_basis, position_model, update
 from .process import IsotropicNoise, imu_increments, propagate, propagate_increments
-from .state import SL_P, FilterState, sl_d, world_error_jacobian
+from .state import SL_P, FilterState, add_contact, remove_contact, sl_d, world_error_jacobian
+from .contacts import POLICIES, contact_schedule
 from .support import REINIT, SWITCH, support_schedule
 
 VARIANTS = ("proposed", "position-only", "static-contact")
@@ -51,6 +59,7 @@ class FilterConfig:
     """Filter settings; noise values left None come from the log's metadata, then DEFAULT_NOISE."""
 
     variant: str = "proposed"
+    contacts: str = "support"                  # contact policy: "support" (the seed's) or "all" (contacts.py)
     noise: dict = field(default_factory=dict)  # overrides of metadata.json 'noise' keys
     contact_std_m: float = 0.001               # S_c: sole compliance / contact-point uncertainty (m)
     contact_velocity_floor: float = 0.003      # m/s/sqrt(Hz) added to the d process noise (slip)
@@ -68,6 +77,8 @@ class FilterConfig:
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
             raise DrsError(f"linearize_vd: 'surface' or 'measured', got '{self.linearize_vd}'")
+        if self.contacts not in POLICIES:
+            raise DrsError(f"--contacts: unknown policy '{self.contacts}' (choose from {', '.join(POLICIES)})")
         if self.variant not in VARIANTS:
             raise DrsError(f"--variant: unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
 
@@ -98,6 +109,8 @@ class FilterResult:
     P_xi: np.ndarray         # (M, C, n, n) right-invariant covariance at t_cov
     support: np.ndarray      # (N,) support foot index (-1 none)
     stats: dict
+    # with states_at_kinematics: (R (M, J, 3, 3), v (M, J, 3), p (M, J, 3)) after each kinematics sample's update
+    at_kinematics: tuple | None = None
 
 
 def resolve_noise(log: WalkingLog, config: FilterConfig) -> dict:
@@ -161,10 +174,12 @@ def _expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
 
 
 def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
-               progress: Callable[[str, float], None] | None = None, kinematics=None) -> FilterResult:
+               progress: Callable[[str, float], None] | None = None, kinematics=None,
+               states_at_kinematics: bool = False) -> FilterResult:
     """Run the InEKF over a log for one or more trials (init's leading axis).
 
-    kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it).
+    kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it);
+    states_at_kinematics: also keep the state after each kinematics sample (the smoother's keyframes).
     Without foot_velocity.csv, v~d comes from aruco.csv when the log has it (vision/)."""
     log, camera_stats = with_camera_foot_velocity(log)
     noise = resolve_noise(log, config)
@@ -183,7 +198,12 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     if use_orientation and kin.n_base_sole is None:
         raise DrsError("feet.csv: the proposed variant needs sole orientations (F_qw..F_qz columns); "
                        "use --variant position-only")
-    sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.debounce_s)
+    multi = config.contacts == "all"
+    if multi:
+        csched = contact_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.debounce_s, kin.finite)
+    else:
+        sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.debounce_s,
+                                 finite=kin.finite)
     t_imu, gyro, accel = log.imu.t, log.imu.gyro_base, log.imu.accel_base
     N, J = len(t_imu), len(kin.t)
 
@@ -206,14 +226,14 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     surf_c = surf_ev.v - np.einsum("eij,ej->ei", hat(surf_ev.w), surf_ev.p) + surf_ev.R @ u_belt
     # support foot in force at each event: the schedule at the latest kinematics sample so far
     last_kin = np.maximum.accumulate(np.where(kinds == 1, np.arange(len(times)), -1))
-    support_at_event = np.where(last_kin >= 0, sched.support[index[np.maximum(last_kin, 0)]], -1)
+    if not multi:
+        support_at_event = np.where(last_kin >= 0, sched.support[index[np.maximum(last_kin, 0)]], -1)
 
     M = init.R.shape[0]
     S_contact = config.contact_std_m ** 2 * np.eye(3)
     vd_density = contact_velocity_density(log, config, noise)
     pnoise = IsotropicNoise(noise["gyro"], noise["accel"], vd_density,
                             noise["gyro_bias"] if with_bias else None, noise["accel_bias"] if with_bias else None)
-    Qc = pnoise.qc(1)
     # Each step runs from event e-1 to event e with the latest IMU sample held; without biases the
     # IMU increments do not depend on the state and are computed for all steps at once.
     last_imu = np.maximum.accumulate(np.where(kinds == 0, index, -1))
@@ -222,10 +242,15 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     if not with_bias:
         G0s, U1s, U2s = imu_increments(gyro[step_held], accel[step_held], step_dt)
 
-    state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :],
-                        None if init.bias is None else init.bias.copy(), _expand_prior(init.P0, with_bias))
+    if multi:   # no contact column until the first touchdown
+        state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)),
+                            None if init.bias is None else init.bias.copy(), init.P0.copy())
+    else:
+        state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :],
+                            None if init.bias is None else init.bias.copy(), _expand_prior(init.P0, with_bias))
+    columns: list[int] = []      # foot of each contact column (multi-contact policy)
     has_support = False
-    n_std = state.dim
+    n_std = 12 + (6 if with_bias else 0)      # reported: [R, v, p, d (column 0), biases]
     out_R = np.empty((M, N, 3, 3))
     out_v, out_p, out_d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
     out_b = np.empty((M, N, 6)) if with_bias else None
@@ -234,9 +259,19 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     cov_slot = np.full(N, -1)
     cov_slot[cov_idx] = np.arange(len(cov_idx))
     out_support = np.full(N, -1)
+    kin_R, kin_v, kin_p = ((np.full((M, J, 3, 3), np.nan), np.full((M, J, 3), np.nan), np.full((M, J, 3), np.nan))
+                           if states_at_kinematics else (None, None, None))
     stats = {"imu_gaps": 0, "kinematics_before_imu": 0, "fallback_steps": 0, "updates_position": 0,
-             "updates_orientation": 0, "support_switches": sched.n_switches, "support_reinit": sched.n_reinit,
-             "contact_flickers_ignored": sched.n_flickers, "max_imu_gap_s": 0.0, **camera_stats}
+             "updates_orientation": 0, "max_imu_gap_s": 0.0, **camera_stats}
+    if multi:
+        stats.update(contact_policy="all", touchdowns=csched.n_touchdowns, liftoffs=csched.n_liftoffs,
+                     max_contacts=int(csched.has_column.sum(axis=1).max(initial=0)),
+                     contact_flickers_ignored=csched.n_flickers)
+    else:
+        stats.update(support_switches=sched.n_switches, support_reinit=sched.n_reinit,
+                     contact_flickers_ignored=sched.n_flickers)
+    if kin.finite is not None:
+        stats["kinematics_missing"] = int((~kin.finite).sum())
     nominal_dt = np.median(np.diff(t_imu)) if N > 1 else 0.0
 
     t_cur = t_imu[0]
@@ -249,23 +284,22 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
             continue
         dt = te - t_cur
         if dt > 0:
-            # v~d of the support foot at the step start (event e-1 is at t_cur)
-            # v~d of the support foot at the step start (event e-1 is at t_cur): measured for the
+            # v~d of the contact points at the step start (event e-1 is at t_cur): measured for the
             # mean; the surface twist at d^ for the linearisation (see the module docstring)
-            vd = vd_lin = zero_vd
-            sup = support_at_event[e - 1] if e > 0 else -1
-            if use_vd and has_support and sup >= 0:
-                # v_s + w_s x (d^ - p_s) + R_s u_belt
-                vd_lin = (surf_c[e - 1] + state.d[:, 0] @ surf_W_T[e - 1])[:, None]
-                if fv is not None and fv.valid[e - 1, sup]:
-                    vd = np.broadcast_to(fv.v_world[e - 1, sup], (M, 1, 3))
-                else:
-                    stats["fallback_steps"] += 1
-                    vd = vd_lin
-                if config.linearize_vd == "measured":
-                    vd_lin = vd
+            if multi:
+                vd, vd_lin, fallbacks = _column_velocities(state, columns, fv, e - 1, surf_c, surf_W_T, use_vd,
+                                                           config.linearize_vd)
+                stats["fallback_steps"] += fallbacks
+            else:
+                vd = vd_lin = zero_vd
+                sup = support_at_event[e - 1] if e > 0 else -1
+                if use_vd and has_support and sup >= 0:
+                    vd, vd_lin, fallbacks = _column_velocities(state, [sup], fv, e - 1, surf_c, surf_W_T, True,
+                                                               config.linearize_vd)
+                    stats["fallback_steps"] += fallbacks
             if with_bias:
-                propagate(state, gyro[step_held[e]], accel[step_held[e]], vd, dt, g, Qc, vd_lin)
+                propagate(state, gyro[step_held[e]], accel[step_held[e]], vd, dt, g,
+                          pnoise.qc(state.n_contacts), vd_lin)
             else:
                 propagate_increments(state, G0s[e], U1s[e], U2s[e], vd, dt, g, pnoise, vd_lin)
             t_cur = te
@@ -274,44 +308,39 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
                 stats["imu_gaps"] += 1
                 stats["max_imu_gap_s"] = max(stats["max_imu_gap_s"], float(t_imu[i] - t_imu[i - 1]))
             out_R[:, i], out_v[:, i], out_p[:, i] = state.R, state.v, state.p
-            out_d[:, i] = state.d[:, 0] if has_support else np.nan
+            reported = bool(columns) if multi else has_support
+            out_d[:, i] = state.d[:, 0] if reported else np.nan
             if with_bias:
                 out_b[:, i] = state.bias
             if cov_slot[i] >= 0:
-                out_P[:, cov_slot[i]] = state.P
-            out_support[i] = support_at_event[e]
+                out_P[:, cov_slot[i]] = _reported_covariance(state, n_std) if multi else state.P
+            out_support[i] = (columns[0] if columns else -1) if multi else support_at_event[e]
         else:
-            act, foot = sched.action[i], sched.support[i]
-            if act == SWITCH and has_support:
-                old = sched.previous[i]
-                h = kin.p_base_sole[i, foot] - kin.p_base_sole[i, old]
-                state.d[:, 0] = state.d[:, 0] + np.einsum("mij,j->mi", state.R, h)
-                if kin.J_pos is not None:
-                    Jh = kin.J_pos[i, foot] - kin.J_pos[i, old]
-                    cov_h = noise["encoder"] ** 2 * Jh @ Jh.T
-                else:
-                    cov_h = kin.cov_pos[i, foot] + kin.cov_pos[i, old]
-                state.P[:, sl_d(0), sl_d(0)] += state.R @ cov_h @ np.swapaxes(state.R, -1, -2)
-            elif act == REINIT or (act == SWITCH and not has_support):
-                _reinit_contact(state, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + S_contact)
-                has_support = True
-            if foot < 0:
-                has_support = False
-            if sched.measure[i] and has_support:
-                z, H, Nn = position_model(state, 0, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + S_contact)
-                stats["updates_position"] += 1
-                if use_orientation:
-                    z2, H2, N2 = orientation_model(state, kin.n_base_sole[i, foot], kin.cov_rot[i, foot],
-                                                   n_surface_kin[i], noise["surface_orientation"], B_kin[i],
-                                                   n_surface_lin[i])
-                    N2 = N2 + config.sole_tilt_std_rad ** 2 * np.eye(2)
-                    z = np.concatenate([z, z2], axis=1)
-                    H = np.concatenate([H, H2], axis=0)
-                    Nb = np.zeros((M, 5, 5))
-                    Nb[:, :3, :3], Nb[:, 3:, 3:] = Nn, N2
-                    Nn = Nb
-                    stats["updates_orientation"] += 1
-                update(state, z, H, Nn)
+            if multi:
+                for f in csched.removed(i):
+                    remove_contact(state, columns.index(f))
+                    columns.remove(f)
+                for f in csched.added(i):
+                    add_contact(state, kin.p_base_sole[i, f], kin.cov_pos[i, f] + S_contact)
+                    columns.append(int(f))
+                measured = [(k, f) for k, f in enumerate(columns) if csched.measure[i, f]]
+            else:
+                has_support = _support_event(state, sched, i, kin, noise, S_contact, has_support)
+                measured = [(0, sched.support[i])] if sched.measure[i] and has_support else []
+            if measured:
+                models = []
+                for k, f in measured:
+                    models.append(position_model(state, k, kin.p_base_sole[i, f], kin.cov_pos[i, f] + S_contact))
+                    stats["updates_position"] += 1
+                    if use_orientation:
+                        z2, H2, N2 = orientation_model(state, kin.n_base_sole[i, f], kin.cov_rot[i, f],
+                                                       n_surface_kin[i], noise["surface_orientation"], B_kin[i],
+                                                       n_surface_lin[i])
+                        models.append((z2, H2, N2 + config.sole_tilt_std_rad ** 2 * np.eye(2)))
+                        stats["updates_orientation"] += 1
+                update(state, *_stack(models, M))
+            if states_at_kinematics:
+                kin_R[:, i], kin_v[:, i], kin_p[:, i] = state.R, state.v, state.p
         if progress and e % step_report == 0:
             progress("filter", e / len(times))
     # world-frame standard deviations where the covariance was kept
@@ -320,7 +349,74 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, out_P, T), 0.0))
     out_std[:, :, 9:12] = np.where(np.isnan(out_d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
     return FilterResult(t_imu, out_R, out_v, out_p, out_d, out_b, out_std, t_imu[cov_idx], out_P,
-                        out_support, stats)
+                        out_support, stats, (kin_R, kin_v, kin_p) if states_at_kinematics else None)
+
+
+def _column_velocities(state: FilterState, feet: list[int], fv, e: int, surf_c: np.ndarray, surf_W_T: np.ndarray,
+                       use_vd: bool, linearize: str):
+    """(v~d for the mean, v~d for A, number of fallbacks), each (M, K, 3), for the columns' feet at event e.
+
+    The mean takes the measured foot velocity where valid, else the surface twist at d^;
+    A takes the surface twist at d^ (or the measured value with linearize == "measured")."""
+    M, K = state.n_trials, len(feet)
+    if not use_vd or K == 0:
+        zero = np.zeros((M, K, 3))
+        return zero, zero, 0
+    lin = surf_c[e] + state.d @ surf_W_T[e]          # v_s + w_s x (d^ - p_s) + R_s u_belt
+    vd = lin.copy()
+    fallbacks = 0
+    for k, f in enumerate(feet):
+        if fv is not None and fv.valid[e, f]:
+            vd[:, k] = fv.v_world[e, f]
+        else:
+            fallbacks += 1
+    return vd, (vd if linearize == "measured" else lin), fallbacks
+
+
+def _stack(models: list, M: int):
+    """One (z, H, N) from several measurement models (block-diagonal N)."""
+    if len(models) == 1:
+        return models[0]
+    z = np.concatenate([m[0] for m in models], axis=1)
+    H = np.concatenate([np.broadcast_to(m[1], (M,) + m[1].shape[-2:]) for m in models], axis=1)
+    sizes = [m[0].shape[1] for m in models]
+    Nb = np.zeros((M, sum(sizes), sum(sizes)))
+    o = 0
+    for m, s in zip(models, sizes):
+        Nb[:, o:o + s, o:o + s] = m[2]
+        o += s
+    return z, H, Nb
+
+
+def _reported_covariance(state: FilterState, n_std: int) -> np.ndarray:
+    """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
+    M, K = state.n_trials, state.n_contacts
+    idx = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(9 + 3 * K, state.dim))
+    out = np.zeros((M, n_std, n_std))
+    pos = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(12, n_std))
+    out[np.ix_(np.arange(M), pos, pos)] = state.P[np.ix_(np.arange(M), idx, idx)]
+    return out
+
+
+def _support_event(state: FilterState, sched, i: int, kin, noise: dict, S_contact: np.ndarray,
+                   has_support: bool) -> bool:
+    """Apply the support policy's action at kinematics sample i (jump or re-initialisation); returns
+    whether a support column is in force afterwards."""
+    act, foot = sched.action[i], sched.support[i]
+    if act == SWITCH and has_support:
+        old = sched.previous[i]
+        h = kin.p_base_sole[i, foot] - kin.p_base_sole[i, old]
+        state.d[:, 0] = state.d[:, 0] + np.einsum("mij,j->mi", state.R, h)
+        if kin.J_pos is not None:
+            Jh = kin.J_pos[i, foot] - kin.J_pos[i, old]
+            cov_h = noise["encoder"] ** 2 * Jh @ Jh.T
+        else:
+            cov_h = kin.cov_pos[i, foot] + kin.cov_pos[i, old]
+        state.P[:, sl_d(0), sl_d(0)] += state.R @ cov_h @ np.swapaxes(state.R, -1, -2)
+    elif act == REINIT or (act == SWITCH and not has_support):
+        _reinit_contact(state, kin.p_base_sole[i, foot], kin.cov_pos[i, foot] + S_contact)
+        has_support = True
+    return has_support and foot >= 0
 
 
 def _reinit_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarray) -> None:

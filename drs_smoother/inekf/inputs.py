@@ -29,10 +29,20 @@ class Kinematics:
     cov_rot: np.ndarray | None  # (J, F, 3, 3) J_r S_q J_r^T
     J_pos: np.ndarray | None  # (J, F, 3, nq) for the jump's h_d covariance (None for feet.csv)
 
+    @property
+    def finite(self) -> np.ndarray | None:
+        """(J, F) where a foot's kinematics are present, or None when they are everywhere
+        (feet.csv may leave a foot out of contact empty, log-format.md)."""
+        ok = np.isfinite(self.p_base_sole).all(axis=-1)
+        return None if ok.all() else ok
 
-def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m: float = 0.005,
+
+def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m: float | None = None,
                         feet_rot_std_rad: float = 0.01) -> Kinematics:
-    """Kinematics from joints.csv through the URDF, else from feet.csv with stated noise."""
+    """Kinematics from joints.csv through the URDF, else from feet.csv with stated noise
+    (feet_pos_std_m default: metadata noise 'foot_position', else 5 mm per axis)."""
+    if feet_pos_std_m is None:
+        feet_pos_std_m = float(log.metadata.noise.get("foot_position", 0.005))
     if log.joints is not None:
         robot = log.robot_model()
         q = log.joints.q

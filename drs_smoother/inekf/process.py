@@ -155,7 +155,7 @@ def propagate_increments(state: FilterState, G0: np.ndarray, U1: np.ndarray, U2:
     P0, P1, P2 = _phi_terms(n, g)
     vl = v_d_world if v_d_linearize is None else v_d_linearize
     Phi = np.repeat((P0 + dt * P1 + (dt * dt) * P2)[None], M, axis=0)
-    Phi[:, 9:, SL_R] = (hat(vl) * dt).reshape(-1, 3 * K, 3)
+    Phi[:, 9:, SL_R] = (hat(vl) * dt).reshape(M, 3 * K, 3)
     state.P = Phi @ (state.P + Q * dt) @ np.swapaxes(Phi, -1, -2)
     R = state.R
     state.p = state.p + state.v * dt + (R @ U2[:, None])[..., 0] + 0.5 * g * dt * dt

@@ -99,3 +99,29 @@ def world_error_jacobian(v: np.ndarray, p: np.ndarray, d: np.ndarray, dim: int) 
     for c in range(cols.shape[-2]):
         T[..., 3 + 3 * c:6 + 3 * c, SL_R] = H[..., c, :, :]
     return T
+
+
+def add_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarray) -> None:
+    """Append a contact column d = p + R h (touchdown), in place, for every trial.
+
+    Its right-invariant error is xi_p plus the kinematics noise R h~ (Hartley et al.):
+    P+ = T P T^T + blockdiag(0, R cov_base R^T), T copying the xi_p rows into the new
+    column; the biases stay last."""
+    M, K, n = state.n_trials, state.n_contacts, state.dim
+    n_group = 9 + 3 * K
+    T = np.zeros((n + 3, n))
+    T[:n_group, :n_group] = np.eye(n_group)
+    T[n_group:n_group + 3, SL_P] = np.eye(3)
+    T[n_group + 3:, n_group:] = np.eye(n - n_group)
+    P = T @ state.P @ T.T
+    P[:, n_group:n_group + 3, n_group:n_group + 3] += state.R @ cov_base @ np.swapaxes(state.R, -1, -2)
+    d_new = state.p + np.einsum("mij,j->mi", state.R, p_base_sole)
+    state.d = np.concatenate([state.d, d_new[:, None]], axis=1)
+    state.P = P
+
+
+def remove_contact(state: FilterState, k: int) -> None:
+    """Delete contact column k (lift-off): marginalise it out of the covariance, in place."""
+    keep = np.delete(np.arange(state.dim), np.arange(9 + 3 * k, 12 + 3 * k))
+    state.P = state.P[:, keep][:, :, keep]
+    state.d = np.delete(state.d, k, axis=1)

@@ -11,6 +11,9 @@ sample (in time order):
   down with none supporting, the column is re-initialised from the base:
   d = p + R h_p (its right-invariant error equals xi_p, so P_dd = P_pp);
 - measurements use the support foot only while its raw flag is 1.
+Kinematics may be missing (NaN) for a foot out of contact (feet.csv, log-format.md):
+an action that needs a foot's kinematics waits for a sample where they are
+usable (raw flag 1 and finite values).
 The schedule depends on the contact stream only, so it is computed once and
 shared by every trial of a batched run.
 """
@@ -63,12 +66,29 @@ def debounce(t: np.ndarray, flags: np.ndarray, hold_s: float) -> tuple[np.ndarra
     return out, flickers
 
 
+def contact_at(t_kin: np.ndarray, t_contact: np.ndarray) -> np.ndarray:
+    """(J,) index of the latest contact sample at or before each kinematics time (-1: none yet)."""
+    return np.searchsorted(t_contact, t_kin, side="right") - 1
+
+
+def usable_kinematics(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray,
+                      finite: np.ndarray | None) -> np.ndarray:
+    """(J, F): the foot's raw contact flag is 1 at t_kin and its kinematics are finite."""
+    idx = contact_at(t_kin, t_contact)
+    raw = np.where(idx[:, None] >= 0, flags[np.maximum(idx, 0)], False).astype(bool)
+    return raw if finite is None else raw & finite
+
+
 def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
-                     initial: int | None = None) -> SupportSchedule:
-    """The support foot, jumps and re-initialisations at the kinematics times t_kin."""
+                     initial: int | None = None, finite: np.ndarray | None = None) -> SupportSchedule:
+    """The support foot, jumps and re-initialisations at the kinematics times t_kin.
+
+    finite: (J, F) where the kinematics are finite (None: everywhere)."""
     stable, flickers = debounce(t_contact, flags, debounce_s)
-    idx = np.searchsorted(t_contact, t_kin, side="right") - 1   # latest contact sample at or before t
+    idx = contact_at(t_kin, t_contact)
     J = len(t_kin)
+    usable = usable_kinematics(t_kin, t_contact, flags, finite)
+    ok = np.ones(flags.shape[1], dtype=bool) if finite is None else None
     support = np.full(J, -1)
     action = np.zeros(J, dtype=int)
     previous = np.full(J, -1)
@@ -81,25 +101,29 @@ def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
             support[j] = cur
             continue
         down = stable[idx[j]]
+        use = usable[j] if ok is None else ok
         if cur < 0:
-            if initial is not None and j == 0:
+            if initial is not None and j == 0 and use[initial]:
                 cur = initial
                 action[j] = REINIT
-            elif down.any():
-                cur = int(np.flatnonzero(down)[0])
+            elif (down & use).any():
+                cur = int(np.flatnonzero(down & use)[0])
                 action[j] = REINIT
         else:
-            new = np.flatnonzero(down & ~was_down)
+            new = np.flatnonzero(down & ~was_down & use)
             new = new[new != cur]
-            if down[cur] and len(new):
+            if down[cur] and len(new) and use[cur]:
                 cur, action[j] = int(new[0]), SWITCH
+            elif down[cur] and len(new):
+                cur, action[j] = int(new[0]), REINIT      # the old foot's kinematics are missing
             elif not down[cur]:
-                if down.any():
-                    cur, action[j] = int(np.flatnonzero(down)[0]), REINIT
+                if (down & use).any():
+                    cur, action[j] = int(np.flatnonzero(down & use)[0]), REINIT
                 else:
                     cur = -1
-        was_down = down
+        # a touchdown whose kinematics are missing stays 'new' until a usable sample
+        was_down = down & (use | was_down)
         support[j] = cur
-        measure[j] = cur >= 0 and bool(flags[idx[j], cur])
+        measure[j] = cur >= 0 and bool(usable[j, cur])
     return SupportSchedule(support, action, previous, measure, int((action == SWITCH).sum()),
                            int((action == REINIT).sum()), flickers)

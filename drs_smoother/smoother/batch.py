@@ -72,10 +72,7 @@ def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
 
 
 def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:
-    out = gtsam.VectorValues()
-    for k in delta.keys():
-        out.insert(k, delta.at(k) * s)
-    return out
+    return delta.scale(s)
 
 
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
@@ -90,7 +87,7 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     kin = kinematics_from_log(log, noise["encoder"])
     sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s)
     timing["kinematics_s"] = time.perf_counter() - t0
-    front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin,
+    front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     front.stats.update(camera_stats)

@@ -108,6 +108,15 @@ def navstate_covariance(R: np.ndarray, v: np.ndarray, p: np.ndarray, P_xi: np.nd
     return body[np.ix_(order, order)]
 
 
+def _front_state(front: FilterResult, j: int, m: int) -> gtsam.NavState:
+    """The front end's state at kinematics sample j (after its update) when it kept those, else at
+    IMU sample m (the latest at or before the keyframe)."""
+    if front.at_kinematics is not None and np.isfinite(front.at_kinematics[2][0, j, 0]):
+        R, v, p = (a[0, j] for a in front.at_kinematics)
+        return _nav(R, p, v)
+    return _nav(front.R[0, m], front.p[0, m], front.v[0, m])
+
+
 def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front: FilterResult,
                 config: SmootherConfig, noise: dict) -> KeyframeGraph:
     """The whole-log graph with initial values from the front-end filter (trial 0)."""
@@ -147,7 +156,8 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
         factor_start[k] = 0 if k == 0 else graph.size()
         d_created += [k - 1] * (n_d - len(d_created))     # D keys made in the previous iteration
         m = i_imu[k]
-        values.insert(X(k), _nav(front.R[0, m], front.p[0, m], front.v[0, m]))
+        nav_k = _front_state(front, j, m)
+        values.insert(X(k), nav_k)
         if k == 0:
             P0 = front.P_xi[0, 0][:9, :9]
             cov = navstate_covariance(front.R[0, m], front.v[0, m], front.p[0, m], P0)
@@ -160,7 +170,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
         act, foot = sched.action[j], sched.support[j]
         fresh = False
         before = sched.previous[j] if act == SWITCH else foot      # the foot on the ground before the action
-        R_k, p_k = front.R[0, m], front.p[0, m]
+        R_k, p_k = nav_k.attitude().matrix(), nav_k.position()
         v_contact = np.zeros(3)        # contact-point velocity over the window (world)
         if cur_key >= 0 and before == cur_foot and act != REINIT:
             # the support point moves with the surface since the previous keyframe

@@ -1,0 +1,3 @@
+"""Converters from other recording formats into walking logs (`drs-smoother import FORMAT SRC OUT`)."""
+
+FORMATS = ("gtsam-legged", "rosbag")
