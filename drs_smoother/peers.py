@@ -39,14 +39,15 @@ def legged_fixed_lag_smoother(log: WalkingLog, nav0: gtsam.NavState, cov0: np.nd
     return legged_peer(log, nav0, cov0, "gtsam-legged-fls", lag_s, contact_hz)
 
 
-def peer_params(log: WalkingLog) -> gtsam.LeggedEstimatorParams:
-    """GTSAM legged-estimator parameters from the log's noise (metadata, else our defaults)."""
+def peer_params(log: WalkingLog, integration_std: float = 1e-4) -> gtsam.LeggedEstimatorParams:
+    """GTSAM legged-estimator parameters from the log's noise (metadata, else our defaults);
+    integration_std: the preintegration's integration noise (GTSAM's legged example uses 1e-3)."""
     noise = resolve_noise(log, FilterConfig())
     params = gtsam.LeggedEstimatorParams()
     pim = gtsam.PreintegrationCombinedParams(np.asarray(log.metadata.gravity, float))
     pim.setGyroscopeCovariance(noise["gyro"] ** 2 * np.eye(3))
     pim.setAccelerometerCovariance(noise["accel"] ** 2 * np.eye(3))
-    pim.setIntegrationCovariance(1e-8 * np.eye(3))
+    pim.setIntegrationCovariance(integration_std ** 2 * np.eye(3))
     pim.setBiasOmegaCovariance(noise["gyro_bias"] ** 2 * np.eye(3))
     pim.setBiasAccCovariance(noise["accel_bias"] ** 2 * np.eye(3))
     params.preintegrationParams = pim

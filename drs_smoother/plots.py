@@ -94,3 +94,33 @@ def plot_study(curves: dict[str, np.ndarray], t: np.ndarray, path: str | Path, t
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_crosscheck(cc, path: str | Path, title: str = "") -> Path:
+    """The cross-check's trajectories (displacement from cc.t_align): top and side views, and the
+    pairs' displacement differences against time (crosscheck.CrossCheck)."""
+    from .crosscheck import LABELS, PAIRS
+    fig = plt.figure(figsize=(11, 9))
+    top, side, diff = fig.add_subplot(2, 2, 1), fig.add_subplot(2, 2, 2), fig.add_subplot(2, 1, 2)
+    for name, d in cc.displacement.items():
+        style = "--" if name.startswith("gtsam") else "-"
+        top.plot(d[:, 0], d[:, 1], style, lw=1.2, label=LABELS[name])
+        side.plot(d[:, 0], d[:, 2], style, lw=1.2)
+    top.set(xlabel="x [m]", ylabel="y [m]", title="top view")
+    side.set(xlabel="x [m]", ylabel="z [m]", title="side view (climb)")
+    for ax in (top, side):
+        ax.grid(alpha=0.3)
+    side.set_aspect("equal", adjustable="datalim")
+    for a, b in PAIRS:
+        diff.plot(cc.t_grid, np.linalg.norm(cc.difference(a, b), axis=1), lw=1.0, label=f"{a} vs {b}")
+    diff.set(xlabel="time [s]", ylabel="|difference| [m]",
+             title=f"difference of the displacements from t = {cc.t_align:.2f} s")
+    diff.grid(alpha=0.3)
+    diff.legend(fontsize=8, ncol=2)
+    fig.suptitle(title, y=0.99)
+    fig.legend(*top.get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.965), ncol=3,
+               fontsize=8)
+    fig.tight_layout(rect=(0, 0, 1, 0.9))
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)

@@ -275,6 +275,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     nominal_dt = np.median(np.diff(t_imu)) if N > 1 else 0.0
 
     t_cur = t_imu[0]
+    nis_sum, nis_dof = 0.0, 0          # normalised innovations squared (mean over trials), their dimension
     zero_vd = np.zeros((M, 1, 3))
     step_report = max(1, len(times) // 40)
     for e in range(len(times)):
@@ -338,11 +339,15 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
                                                        n_surface_lin[i])
                         models.append((z2, H2, N2 + config.sole_tilt_std_rad ** 2 * np.eye(2)))
                         stats["updates_orientation"] += 1
-                update(state, *_stack(models, M))
+                upd = update(state, *_stack(models, M))
+                nis_sum += float(upd.nis.mean())
+                nis_dof += upd.z.shape[1]
             if states_at_kinematics:
                 kin_R[:, i], kin_v[:, i], kin_p[:, i] = state.R, state.v, state.p
         if progress and e % step_report == 0:
             progress("filter", e / len(times))
+    # NIS per innovation dimension: about 1 when the noise model fits the data
+    stats["nis_per_dof"] = nis_sum / nis_dof if nis_dof else float("nan")
     # world-frame standard deviations where the covariance was kept
     d_now = np.nan_to_num(out_d[:, cov_idx])[:, :, None, :]
     T = world_error_jacobian(out_v[:, cov_idx], out_p[:, cov_idx], d_now, n_std)

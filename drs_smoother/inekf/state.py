@@ -107,7 +107,7 @@ def add_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarra
     Its right-invariant error is xi_p plus the kinematics noise R h~ (Hartley et al.):
     P+ = T P T^T + blockdiag(0, R cov_base R^T), T copying the xi_p rows into the new
     column; the biases stay last."""
-    M, K, n = state.n_trials, state.n_contacts, state.dim
+    K, n = state.n_contacts, state.dim
     n_group = 9 + 3 * K
     T = np.zeros((n + 3, n))
     T[:n_group, :n_group] = np.eye(n_group)

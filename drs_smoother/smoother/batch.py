@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import DrsError
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import kinematics_from_log
+from ..inekf.contacts import contact_schedule
 from ..inekf.support import support_schedule
 from ..logs import WalkingLog
 from ..vision.contact_velocity import with_camera_foot_velocity
@@ -85,7 +86,11 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     log, camera_stats = with_camera_foot_velocity(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
-    sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s)
+    if config.filter.contacts == "all":
+        sched = contact_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s, kin.finite)
+    else:
+        sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s,
+                                 finite=kin.finite)
     timing["kinematics_s"] = time.perf_counter() - t0
     front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)

@@ -27,6 +27,7 @@ from factors.support_switch import support_switch_factor
 from ..errors import DrsError
 from ..inekf.filter import FilterConfig, FilterResult, contact_velocity_density
 from ..inekf.inputs import Kinematics, belt_velocity_surface, surface_at
+from ..inekf.contacts import ContactSchedule
 from ..inekf.support import REINIT, SWITCH, SupportSchedule
 from ..lie import hat
 from ..logs import WalkingLog
@@ -70,22 +71,35 @@ class KeyframeGraph:
         return keys + [B] if k == 0 else keys
 
 
-def select_keyframes(t_kin: np.ndarray, sched: SupportSchedule, t_imu0: float, rate_hz: float) -> np.ndarray:
-    """Kinematics-sample indices of the keyframes: a regular grid plus every support change."""
+def select_keyframes(t_kin: np.ndarray, events: np.ndarray, t_imu0: float, rate_hz: float) -> np.ndarray:
+    """Kinematics-sample indices of the keyframes: a regular grid plus every contact event
+    (events: samples where the support foot changes; empty for the multi-contact graph, whose
+    windows carry touchdowns and lift-offs), and the last sample."""
     if len(t_kin) < 2:
         raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
     period = np.median(np.diff(t_kin))
     step = max(1, int(round(1.0 / (rate_hz * period))))
     first = int(np.searchsorted(t_kin, t_imu0))
     grid = np.arange(first, len(t_kin), step)
-    events = np.flatnonzero(sched.action != 0)
     events = np.append(events[events >= first], len(t_kin) - 1)
-    # a grid keyframe closer than half a step to an event keyframe is dropped: very short
-    # IMU factors are nearly singular and make the fixed-lag smoother's solves fail
-    if len(events):
-        gap = np.min(np.abs(grid[:, None] - events[None, :]), axis=1)
-        grid = grid[(gap >= step / 2) | (grid == first)]
-    return np.unique(np.concatenate([grid, events]))
+    # a grid keyframe closer than half a keyframe period to an event or to the previous grid
+    # keyframe is dropped: very short IMU factors are nearly singular (the fixed-lag smoother's
+    # solves and the marginals fail on them); its readings join the next keyframe's window
+    min_gap = 0.5 / rate_hz - 1e-9
+    gap = np.min(np.abs(t_kin[grid][:, None] - t_kin[events][None, :]), axis=1)
+    kept, last = [], -np.inf
+    for g, d in zip(grid, gap):
+        if g == first or (d >= min_gap and t_kin[g] - last >= min_gap):
+            kept.append(g)
+            last = t_kin[g]
+    return np.unique(np.concatenate([np.asarray(kept, dtype=int), events]))
+
+
+def contact_events(sched) -> np.ndarray:
+    """Kinematics samples that must be keyframes: where a SupportSchedule acts (none for a ContactSchedule)."""
+    if isinstance(sched, ContactSchedule):
+        return np.zeros(0, dtype=int)
+    return np.flatnonzero(sched.action != 0)
 
 
 def _nav(R, p, v) -> gtsam.NavState:
@@ -117,11 +131,15 @@ def _front_state(front: FilterResult, j: int, m: int) -> gtsam.NavState:
     return _nav(front.R[0, m], front.p[0, m], front.v[0, m])
 
 
-def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front: FilterResult,
+def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule | ContactSchedule, front: FilterResult,
                 config: SmootherConfig, noise: dict) -> KeyframeGraph:
-    """The whole-log graph with initial values from the front-end filter (trial 0)."""
+    """The whole-log graph with initial values from the front-end filter (trial 0).
+
+    sched: the support policy's schedule (one support point chain, switching factors) or the
+    multi-contact policy's (one chain per foot on the ground, from touchdown to lift-off)."""
     fcfg = config.filter
-    kf = select_keyframes(kin.t, sched, log.imu.t[0], config.keyframe_hz)
+    multi = isinstance(sched, ContactSchedule)
+    kf = select_keyframes(kin.t, contact_events(sched), log.imu.t[0], config.keyframe_hz)
     t_kf = kin.t[kf]
     with_bias = front.bias is not None
     use_orientation = fcfg.variant == "proposed"
@@ -145,11 +163,57 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
     track = imu_track(log.imu.t, log.imu.gyro_base - b_g, log.imu.accel_base - b_a, kin.t)
     u_belt = belt_velocity_surface(log)
     fv = log.foot_velocity
+    measure = sched.measure if multi else None
 
     counts = {"keyframes": len(kf), "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,
               "orientation": 0, "switch": 0, "foot_motion": 0}
     d_key_of = np.full(len(kf), -1)
-    cur_key, cur_foot, n_d = -1, -1, 0
+    n_d = 0
+
+    def new_d(value: np.ndarray) -> int:
+        nonlocal n_d
+        key = D(n_d)
+        n_d += 1
+        values.insert(key, value)
+        return key
+
+    def moved_d(k: int, key: int, foot: int) -> tuple[int, np.ndarray]:
+        """The next D of a foot in contact since keyframe k-1: moved with the surface (foot-motion factor);
+        returns it and the contact-point velocity over the window."""
+        t0, t1 = t_kf[k - 1], t_kf[k]
+        if not use_vd:
+            disp = np.zeros(3)
+        elif fv is not None:
+            disp = integrate_velocity(fv.t, fv.v_world[:, foot], t0, t1)
+        else:
+            v = surface_at(log, np.array([t0, t1])).point_velocity(values.atPoint3(key), u_belt)
+            disp = 0.5 * (v[0] + v[1]) * (t1 - t0)
+        new = new_d(values.atPoint3(key) + disp)
+        graph.add(foot_motion_factor(key, new, disp, t1 - t0, density))
+        counts["foot_motion"] += 1
+        return new, disp / (t1 - t0)
+
+    def kinematics_factors(k: int, j: int, idx: np.ndarray, foot: int, key: int, R_k: np.ndarray,
+                           v_contact: np.ndarray) -> None:
+        """Leg kinematics (and normal alignment) of the readings idx of one foot, referred to keyframe k."""
+        if not len(idx):
+            return
+        w = window_measurement(track, kin.t, j, idx, kin.p_base_sole[idx, foot],
+                               kin.cov_pos[idx, foot] + s2c, R_k, g_world, v_contact,
+                               None if not use_orientation or kin.n_base_sole is None else kin.n_base_sole[idx, foot],
+                               n_s_kin[idx] if use_orientation else None,
+                               None if kin.cov_rot is None else
+                               np.trace(kin.cov_rot[idx, foot], axis1=1, axis2=2) / 3 + tilt2)
+        graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s))
+        counts["kinematics"] += 1
+        counts["kinematics_readings"] += w.n
+        if w.n_base_sole is not None:
+            sigma = np.sqrt(w.rot_var + noise["surface_orientation"] ** 2)
+            graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
+            counts["orientation"] += 1
+
+    cur_key, cur_foot = -1, -1          # support policy: the support point chain
+    chains: dict[int, int] = {}         # multi-contact policy: foot -> its current D key (insertion order)
     factor_start = np.zeros(len(kf) + 1, dtype=int)
     d_created = []
     for k, j in enumerate(kf):
@@ -167,33 +231,33 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
             pim = preintegrate(params, b0, log.imu.t, log.imu.gyro_base, log.imu.accel_base, t_kf[k - 1], t_kf[k])
             graph.add(imu_factor(X(k - 1), X(k), B, pim))
             counts["imu"] += 1
+        R_k, p_k = nav_k.attitude().matrix(), nav_k.position()
+        if multi:
+            window = np.arange(kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
+            for foot in list(chains):
+                chains[foot], v_contact = moved_d(k, chains[foot], foot)
+                kinematics_factors(k, j, window[measure[window, foot]], foot, chains[foot], R_k, v_contact)
+                if not sched.has_column[j, foot]:                                 # lifted off in the window
+                    del chains[foot]
+            for foot in np.flatnonzero(sched.has_column[j]):                       # touched down in the window
+                foot = int(foot)
+                if foot not in chains:
+                    idx = window[measure[window, foot]]
+                    # the world point under the foot, from its reading nearest the keyframe
+                    chains[foot] = new_d(p_k + R_k @ kin.p_base_sole[idx[-1], foot])
+                    kinematics_factors(k, j, idx, foot, chains[foot], R_k, np.zeros(3))
+            d_key_of[k] = next(iter(chains.values()), -1)
+            continue
         act, foot = sched.action[j], sched.support[j]
         fresh = False
         before = sched.previous[j] if act == SWITCH else foot      # the foot on the ground before the action
-        R_k, p_k = nav_k.attitude().matrix(), nav_k.position()
         v_contact = np.zeros(3)        # contact-point velocity over the window (world)
         if cur_key >= 0 and before == cur_foot and act != REINIT:
             # the support point moves with the surface since the previous keyframe
-            t0, t1 = t_kf[k - 1], t_kf[k]
-            if not use_vd:
-                disp = np.zeros(3)
-            elif fv is not None:
-                disp = integrate_velocity(fv.t, fv.v_world[:, cur_foot], t0, t1)
-            else:
-                v = surface_at(log, np.array([t0, t1])).point_velocity(values.atPoint3(cur_key), u_belt)
-                disp = 0.5 * (v[0] + v[1]) * (t1 - t0)
-            new = D(n_d)
-            n_d += 1
-            values.insert(new, values.atPoint3(cur_key) + disp)
-            graph.add(foot_motion_factor(cur_key, new, disp, t1 - t0, density))
-            v_contact = disp / (t1 - t0)
-            counts["foot_motion"] += 1
-            cur_key = new
+            cur_key, v_contact = moved_d(k, cur_key, cur_foot)
         elif before >= 0:
             # (re)initialised support point: tied to the base by the kinematics only
-            cur_key = D(n_d)
-            n_d += 1
-            values.insert(cur_key, p_k + R_k @ kin.p_base_sole[j, before])
+            cur_key = new_d(p_k + R_k @ kin.p_base_sole[j, before])
             fresh = True
         else:
             cur_key, cur_foot = -1, -1
@@ -206,20 +270,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
         idx = idx[ok]
         if sched.measure[j] or act == SWITCH or fresh:
             idx = np.append(idx, j)
-        if len(idx):
-            w = window_measurement(track, kin.t, j, idx, kin.p_base_sole[idx, before],
-                                   kin.cov_pos[idx, before] + s2c, R_k, g_world, v_contact,
-                                   None if not use_orientation or kin.n_base_sole is None else kin.n_base_sole[idx, before],
-                                   n_s_kin[idx] if use_orientation else None,
-                                   None if kin.cov_rot is None else
-                                   np.trace(kin.cov_rot[idx, before], axis1=1, axis2=2) / 3 + tilt2)
-            graph.add(leg_kinematics_factor(X(k), cur_key, w.p_base_sole, w.cov, w.tau_s))
-            counts["kinematics"] += 1
-            counts["kinematics_readings"] += w.n
-            if w.n_base_sole is not None:
-                sigma = np.sqrt(w.rot_var + noise["surface_orientation"] ** 2)
-                graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
-                counts["orientation"] += 1
+        kinematics_factors(k, j, idx, before, cur_key, R_k, v_contact)
         if act == SWITCH:
             h = kin.p_base_sole[j, foot] - kin.p_base_sole[j, before]
             if kin.J_pos is not None:
@@ -227,9 +278,7 @@ def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule, front:
                 cov_h = noise["encoder"] ** 2 * Jh @ Jh.T + s2c
             else:
                 cov_h = kin.cov_pos[j, foot] + kin.cov_pos[j, before] + s2c
-            new = D(n_d)
-            n_d += 1
-            values.insert(new, values.atPoint3(cur_key) + R_k @ h)
+            new = new_d(values.atPoint3(cur_key) + R_k @ h)
             graph.add(support_switch_factor(X(k), cur_key, new, h, cov_h))
             counts["switch"] += 1
             cur_key = new
