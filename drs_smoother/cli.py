@@ -112,6 +112,7 @@ def cmd_filter(args) -> int:
     log = read_log(args.log)
     config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
+    _warn_debounce(log, args.debounce)
     progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
     result = run_filter(log, config, progress=progress)
     est = filter_estimate(result)
@@ -134,7 +135,8 @@ def cmd_smooth(args) -> int:
     from .smoother.graph import SmootherConfig
     log = read_log(args.log)
     config = SmootherConfig(keyframe_hz=args.keyframe_rate,
-                            filter=FilterConfig(variant=args.variant, debounce_s=args.debounce))
+                            filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
+    _warn_debounce(log, args.debounce)
     progress = Progress(f"smooth ({args.mode})")
     if args.mode == "batch":
         result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
@@ -155,8 +157,21 @@ def cmd_smooth(args) -> int:
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
+    if args.mode == "batch" and not s["converged"]:
+        print(f"note: Gauss-Newton stopped at its {s['iterations']}-iteration cap before converging", file=sys.stderr)
     _report_stats(s["front_end"])
     return 0
+
+
+def _warn_debounce(log, debounce_s: float) -> None:
+    """A debounce shorter than the contact period delays every confirmed change by one sample."""
+    import numpy as np
+    t = log.contacts.t
+    period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+    if debounce_s > 0 and period > debounce_s:
+        print(f"note: contacts.csv has one sample every {period:.3f} s, longer than --debounce {debounce_s:g} s: "
+              "each contact change is confirmed one sample late; use --debounce 0 for event-rate contacts",
+              file=sys.stderr)
 
 
 def _report_stats(stats: dict) -> None:
@@ -336,6 +351,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    p.add_argument("--contacts", default="support", choices=POLICIES,
+                   help="contact policy of the front end and the graph, as for filter (default: support)")
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
     p.add_argument("--cov-every", type=_positive(int), default=10, metavar="N",
                    help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 10: "

@@ -58,13 +58,14 @@ def peer_params(log: WalkingLog, integration_std: float = 1e-4) -> gtsam.LeggedE
 
 def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: str, lag_s: float = 1.0,
                 contact_hz: float = 50.0, foot_std_m: float = 0.01, params: gtsam.LeggedEstimatorParams | None = None,
-                at_kinematics: bool = False) -> PeerResult:
+                at_kinematics: bool = False, feet0: np.ndarray | None = None) -> PeerResult:
     """Run one of PEERS over the log from nav0 (covariance cov0 of the 9-D navigation state;
     the invariant EKF's footholds get foot_std_m).
 
     Contacts are processed every 1/contact_hz on the IMU grid with the latest kinematics, or with
     at_kinematics at each kinematics time (predicting up to it with the held IMU sample, as GTSAM's
-    legged example replays its logs: each reading used once)."""
+    legged example replays its logs: each reading used once). feet0 (3, F): the initial footholds
+    (default: from the first kinematics sample; feet without kinematics at the base)."""
     params = peer_params(log) if params is None else params
     kin = kinematics_from_log(log, resolve_noise(log, FilterConfig())["encoder"])
     imu = log.imu
@@ -74,7 +75,7 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
     R0, p0 = nav0.attitude().matrix(), nav0.position()
     # feet without kinematics at the start (out of contact) start at the base; GTSAM
     # re-initialises a foothold at its touchdown
-    feet0 = (p0[:, None] + R0 @ np.nan_to_num(kin.p_base_sole[j_at[0]]).T)
+    feet0 = (p0[:, None] + R0 @ np.nan_to_num(kin.p_base_sole[j_at[0]]).T) if feet0 is None else feet0
     if kind == "gtsam-legged-fls":
         est = gtsam.LeggedFixedLagSmoother(nav0, feet0, cov0, params, lag_s, names)
     elif kind == "gtsam-legged-iekf":

@@ -62,8 +62,8 @@ def check_increasing(t: np.ndarray, src: str, what: str = "timestamp") -> None:
     bad = np.flatnonzero(np.diff(t) <= 0)
     if len(bad):
         r = bad[0] + 1
-        raise LogFormatError(f"{src}: row {r + 1}: {what} {t[r]!r} does not increase (previous {t[r - 1]!r}); "
-                             "rows are never reordered")
+        raise LogFormatError(f"{src}: row {r + 1} (line {r + 2}): {what} {float(t[r])!r} does not increase "
+                             f"(previous {float(t[r - 1])!r}); rows are never reordered")
 
 
 def parse_pose(text: str, flag: str) -> tuple[np.ndarray, np.ndarray]:

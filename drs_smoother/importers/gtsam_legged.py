@@ -97,7 +97,11 @@ def import_gtsam_legged(src: str | Path, out: str | Path, R_body_imu: np.ndarray
         r = int(np.flatnonzero(~same_t)[0])
         raise LogFormatError(f"{c_path}: row {r + 1} (line {r + 2}), column 'timestamp_s': differs from the "
                              f"first row of event {ev[r]:g}")
-    check_increasing(t_ev, str(c_path), "event timestamp_s")
+    bad = np.flatnonzero(np.diff(t_ev) <= 0)
+    if len(bad):
+        r = int(starts[bad[0] + 1])
+        raise LogFormatError(f"{c_path}: row {r + 1} (line {r + 2}), column 'timestamp_s': event {ev[r]:g} at "
+                             f"{float(t_ev[bad[0] + 1])!r} s is not after the previous event; rows are never reordered")
 
     if R_body_imu is None:
         R_body_imu, t_body_imu = np.eye(3), np.zeros(3)

@@ -44,7 +44,7 @@ def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_it
                  tolerance: float) -> tuple[gtsam.Values, dict]:
     """Gauss-Newton with step halving; returns the values and iteration figures."""
     err = graph.error(values)
-    info = {"initial_error": err, "iterations": 0}
+    info = {"initial_error": err, "iterations": 0, "converged": False}
     for it in range(max_iterations):
         delta = _solve(graph.linearize(values))
         step = 1.0
@@ -58,6 +58,7 @@ def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_it
         values, err = trial, new_err
         info["iterations"] = it + 1
         if np.max(np.abs(delta.vector())) * step < tolerance or decrease < 1e-7:
+            info["converged"] = True
             break
     info["final_error"] = err
     return values, info

@@ -1,0 +1,125 @@
+"""Multi-contact filtering (`--contacts all`): column augmentation, marginalisation, the schedule, accuracy."""
+import numpy as np
+import pytest
+
+from drs_smoother.inekf import FilterConfig, run_filter
+from drs_smoother.inekf.contacts import contact_schedule
+from drs_smoother.inekf.state import FilterState, add_contact, remove_contact, sl_d
+from drs_smoother.lie import hat, so3_exp
+from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.smoother.batch import smooth_batch
+from drs_smoother.smoother.graph import SmootherConfig
+from filter_helpers import errors, rms, seed_initial_state
+
+
+def _random_state(rng, K, with_bias):
+    n = 9 + 3 * K + (6 if with_bias else 0)
+    A = rng.normal(size=(n, n))
+    return FilterState(so3_exp(rng.normal(size=3))[None], rng.normal(size=(1, 3)), rng.normal(size=(1, 3)),
+                       rng.normal(size=(1, K, 3)), rng.normal(size=(1, 6)) if with_bias else None,
+                       (A @ A.T + n * np.eye(n))[None])
+
+
+@pytest.mark.parametrize("with_bias", [False, True])
+def test_touchdown_augmentation_is_the_linearised_map_of_d_equals_p_plus_R_h(with_bias):
+    """The new column's covariance equals the Monte Carlo covariance of d = p + R h under the
+    right-invariant errors of (R, p) and the kinematics noise, with the biases kept last."""
+    rng = np.random.default_rng(0)
+    st = _random_state(rng, 2, with_bias)
+    st.P *= 1e-6                                  # small errors: first order holds
+    h, cov_h = rng.normal(size=3), np.diag([1e-6, 2e-6, 3e-6])
+    old = st.copy()
+    add_contact(st, h, cov_h)
+    assert st.n_contacts == 3 and st.dim == old.dim + 3
+    np.testing.assert_allclose(st.d[0, 2], old.p[0] + old.R[0] @ h)
+    # right-invariant error of d_new: xi_d = d^ - Exp(xi_R) d (first order: xi_p + R^ h~)
+    N = 20000
+    xi = rng.multivariate_normal(np.zeros(old.dim), old.P[0], size=N)
+    noise = rng.multivariate_normal(np.zeros(3), cov_h, size=N)
+    R_true = np.swapaxes(so3_exp(xi[:, :3]), -1, -2) @ old.R[0]          # X^ = Exp(xi) X
+    # p_true from xi_p = p^ - Exp(xi_R) p  (first order)
+    p_true = np.einsum("nij,nj->ni", np.swapaxes(so3_exp(xi[:, :3]), -1, -2), old.p[0] - xi[:, 6:9])
+    d_true = p_true + np.einsum("nij,nj->ni", R_true, h - noise)        # the reading h = h_true + noise
+    xi_d = st.d[0, 2] - np.einsum("nij,nj->ni", so3_exp(xi[:, :3]), d_true)
+    emp = np.cov(np.hstack([xi[:, :9], xi_d]).T)
+    idx = np.r_[0:9, sl_d(2)]
+    np.testing.assert_allclose(st.P[0][np.ix_(idx, idx)], emp, atol=5e-7, rtol=0.05)
+    # everything that was there is unchanged, biases included
+    keep = np.arange(old.dim)
+    keep_new = np.r_[0:9 + 6, 18:st.dim] if with_bias else np.arange(old.dim)
+    np.testing.assert_array_equal(st.P[0][np.ix_(keep_new, keep_new)], old.P[0][np.ix_(keep, keep)])
+
+
+def test_liftoff_marginalises_the_column():
+    rng = np.random.default_rng(1)
+    st = _random_state(rng, 3, True)
+    old = st.copy()
+    remove_contact(st, 1)
+    keep = np.r_[0:12, 15:old.dim]
+    np.testing.assert_array_equal(st.P[0], old.P[0][np.ix_(keep, keep)])
+    np.testing.assert_array_equal(st.d[0], old.d[0, [0, 2]])
+    # marginal of a Gaussian = the sub-block: its inverse equals the Schur complement of the information
+    info = np.linalg.inv(old.P[0])
+    r = np.r_[12:15]
+    schur = info[np.ix_(keep, keep)] - info[np.ix_(keep, r)] @ np.linalg.solve(info[np.ix_(r, r)], info[np.ix_(r, keep)])
+    np.testing.assert_allclose(np.linalg.inv(st.P[0]), schur, rtol=1e-8, atol=1e-10)
+
+
+def test_schedule_adds_at_touchdown_removes_at_liftoff_and_waits_for_missing_kinematics():
+    t = np.arange(8) * 0.1
+    flags = np.array([[1, 0], [1, 1], [1, 1], [0, 1], [0, 1], [1, 1], [1, 0], [1, 0]], bool)
+    finite = np.ones((8, 2), bool)
+    finite[5, 0] = False                           # foot 0's touchdown sample has no kinematics
+    s = contact_schedule(t, t, flags, 0.0, finite)
+    np.testing.assert_array_equal(s.has_column[:, 0], [1, 1, 1, 0, 0, 0, 1, 1])
+    np.testing.assert_array_equal(s.has_column[:, 1], [0, 1, 1, 1, 1, 1, 0, 0])
+    assert list(s.added(1)) == [1] and list(s.removed(3)) == [0] and list(s.added(6)) == [0]
+    assert not s.measure[5, 0]
+    assert s.n_touchdowns == 3 and s.n_liftoffs == 2
+
+
+@pytest.fixture(scope="module")
+def rocking():
+    return simulate(SimConfig(scenario="rocking-treadmill", duration_s=15.0, seed=1))[0]
+
+
+def test_all_contacts_policy_meets_the_seed_targets_on_the_biped(rocking):
+    """On the biped (double support phases) the multi-contact filter converges like the seed's:
+    both feet measured in double support, each column driven by its own foot's v~d."""
+    out = {}
+    for policy in ("support", "all"):
+        cfg = FilterConfig(contacts=policy)
+        res = run_filter(rocking, cfg, seed_initial_state(rocking, cfg))
+        t, dv, rpy = errors(rocking, res)
+        out[policy] = (rms(dv[t >= 5]), rms(rpy[t >= 5, 0]), rms(rpy[t >= 5, 1]), rms(rpy[t >= 10, 2]), res.stats)
+    v, roll, pitch, yaw, stats = out["all"]
+    assert v < 0.05 and roll < 0.5 and pitch < 0.5 and yaw < 2.0
+    assert stats["max_contacts"] == 2 and stats["touchdowns"] > 10
+    # more measurements (both feet in double support), accuracy of the same order as the seed's policy
+    assert stats["updates_position"] > out["support"][4]["updates_position"]
+    assert v < 1.5 * out["support"][0]
+
+
+def test_smoother_with_the_multi_contact_graph(rocking):
+    cfg = SmootherConfig(filter=FilterConfig(contacts="all"))
+    res = smooth_batch(rocking, cfg, seed_initial_state(rocking, cfg.filter), covariances=False)
+    truth_v = np.array([np.interp(res.t, rocking.groundtruth.t, rocking.groundtruth.v_world_base[:, c])
+                        for c in range(3)]).T
+    after = res.t >= 5.0
+    assert rms(np.linalg.norm(res.v - truth_v, axis=1)[after]) < 0.03
+    assert res.stats["switch"] == 0 and res.stats["kinematics_readings"] > 0.9 * res.stats["foot_motion"]
+    assert res.stats["converged"]
+
+
+def test_contact_policy_is_checked():
+    from drs_smoother.errors import DrsError
+    with pytest.raises(DrsError, match="--contacts"):
+        FilterConfig(contacts="some")
+
+
+def test_hat_identity_used_by_the_augmentation():
+    # d = p + R h: the rotation error moves d by -(d^) x xi_R in world coordinates, which the
+    # right-invariant error absorbs (xi_d = xi_p + R h~): check the identity the test above relies on
+    rng = np.random.default_rng(3)
+    phi, x = rng.normal(size=3) * 1e-4, rng.normal(size=3)
+    np.testing.assert_allclose(so3_exp(phi) @ x - x, hat(phi) @ x, atol=1e-7)
