@@ -209,7 +209,7 @@ def cmd_import(args) -> int:
     else:
         from .importers.rosbag import import_rosbag, load_mapping
         flags = {k: getattr(args, k) for k in ("imu", "joints", "contacts", "groundtruth", "surface", "urdf",
-                                               "imu_frame", "feet", "stamp")}
+                                               "imu_frame", "feet", "stamp", "belt_velocity")}
         flags["noise"] = noise or None
         report = import_rosbag(args.src, args.out, load_mapping(args.topics, flags))
     print(f"import {args.format}: {report.summary()} -> {report.out}", file=sys.stderr)
@@ -386,6 +386,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--urdf", metavar="FILE", help="robot URDF (copied into the log)")
     r.add_argument("--imu-frame", dest="imu_frame", metavar="FRAME", help="URDF frame of the IMU")
     r.add_argument("--feet", metavar="NAME=FRAME,...", help="foot names and URDF sole frames, in contact-array order")
+    r.add_argument("--belt-velocity", dest="belt_velocity", metavar="VX,VY,VZ", default=None,
+                   help="treadmill belt velocity in the surface frame, m/s (metadata belt_velocity_surface); "
+                        "write --belt-velocity=-0.4,0,0 for a leading minus")
     r.add_argument("--stamp", choices=["header", "bag"], default=None,
                    help="time stamps: message headers (default) or bag receive times")
     for q in (g, r):

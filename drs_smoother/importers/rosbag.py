@@ -11,6 +11,9 @@ Topics (flags, or keys of a YAML mapping given with `--topics`; flags win):
 | `groundtruth` | `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` | `groundtruth.csv` |
 | `surface` | `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` | `surface.csv` (else a static floor) |
 
+Also `belt_velocity` (a treadmill belt's velocity in the surface frame, m/s) and `noise`
+(metadata.json's sensor noise), which a bag does not carry.
+
 The robot: `urdf`, `imu_frame` and `feet` (foot name -> URDF sole frame), as in
 metadata.json. Times are the messages' header stamps (`stamp: header`, the
 default) or the bag's receive times (`stamp: bag`); MultiArray messages have no
@@ -55,6 +58,7 @@ class BagMapping:
     feet: dict             # foot name -> URDF frame, in contact-array order
     stamp: str = "header"
     noise: dict | None = None
+    belt_velocity: list | None = None   # m/s in the surface frame (metadata belt_velocity_surface)
 
 
 def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
@@ -72,7 +76,7 @@ def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
             raise DrsError(f"{path}: invalid YAML" + (f" at line {line + 1}" if line is not None else "")) from None
         if not isinstance(raw, dict):
             raise DrsError(f"{path}: the mapping must be a YAML dictionary")
-        unknown = set(raw) - set(TOPIC_KEYS) - {"urdf", "imu_frame", "feet", "stamp", "noise"}
+        unknown = set(raw) - set(TOPIC_KEYS) - {"urdf", "imu_frame", "feet", "stamp", "noise", "belt_velocity"}
         if unknown:
             raise DrsError(f"{path}: unknown key '{sorted(unknown)[0]}'")
     raw.update({k: v for k, v in overrides.items() if v is not None})
@@ -91,8 +95,17 @@ def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
     urdf = Path(raw["urdf"])
     if not urdf.is_absolute() and path is not None and "urdf" not in overrides:
         urdf = base / urdf
+    belt = raw.get("belt_velocity")
+    if isinstance(belt, str):
+        try:
+            belt = [float(x) for x in belt.split(",")]
+        except ValueError:
+            raise DrsError(f"--belt-velocity: expected VX,VY,VZ, got '{belt}'") from None
+    if belt is not None and (not isinstance(belt, list) or len(belt) != 3):
+        raise DrsError("belt_velocity: expected 3 numbers (m/s, surface frame)")
     return BagMapping({k: raw[k] for k in TOPIC_KEYS if raw.get(k)}, urdf, str(raw["imu_frame"]),
-                      {str(k): str(v) for k, v in feet.items()}, stamp, raw.get("noise"))
+                      {str(k): str(v) for k, v in feet.items()}, stamp, raw.get("noise"),
+                      None if belt is None else [float(x) for x in belt])
 
 
 def _open(bag: Path):
@@ -143,9 +156,14 @@ def _messages(reader, bag: Path, key: str, topic: str, stamp: str) -> tuple[np.n
     bad = np.flatnonzero(np.diff(s) <= 0)
     if len(bad):
         k = bad[0] + 1
-        raise DrsError(f"{bag}: topic '{topic}': message {k + 1} has stamp {s[k] * 1e-9:.9f} s, not after the "
-                       f"previous {s[k - 1] * 1e-9:.9f} s (messages are never reordered; try --stamp bag)")
+        raise DrsError(f"{bag}: topic '{topic}': message {k + 1} has stamp {_sec(s[k])} s, not after the "
+                       f"previous {_sec(s[k - 1])} s (messages are never reordered; try --stamp bag)")
     return s, msgs, msgtype
+
+
+def _sec(ns: int) -> str:
+    """Nanoseconds as exact decimal seconds."""
+    return f"{int(ns) // 10 ** 9}.{int(ns) % 10 ** 9:09d}"
 
 
 def _vec(v) -> list[float]:
@@ -258,7 +276,8 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
                                                              dict(mapping.feet)),
                     noise=dict(mapping.noise or {}),
                     extra={"source": {"format": "rosbag", "bag": str(bag.resolve()), "time_offset_ns": t0,
-                                      "topics": dict(mapping.topics), "stamp": mapping.stamp}})
+                                      "topics": dict(mapping.topics), "stamp": mapping.stamp},
+                           **({"belt_velocity_surface": mapping.belt_velocity} if mapping.belt_velocity else {})})
     log = WalkingLog(meta, imu, ContactStream(sec["contacts"], flags), surface,
                      joints=JointStream(sec["joints"], tuple(robot.joint_names), q), groundtruth=gt)
     write_log(log, out)
