@@ -155,3 +155,27 @@ def test_smoothers_with_a_loose_position_prior():
                 smooth_batch(log, SmootherConfig(), init, covariances=False)):
         truth = groundtruth_at(log.groundtruth, res.t)
         assert rms(np.linalg.norm(res.v - truth.v, axis=1)[res.t > 2.0]) < 0.1
+
+
+def test_gauss_newton_halves_steps_that_increase_the_error():
+    """A cubic residual e = x^3 - 1 from x = 0.2: the full Gauss-Newton step overshoots, the halved one
+    does not; the optimum x = 1 is reached (the step-halving path, gtsam's own LM as the reference)."""
+    from drs_smoother.smoother.batch import gauss_newton
+
+    def error(this, values, jacobians):
+        x = values.atVector(0)[0]
+        if jacobians is not None:
+            jacobians[0] = np.array([[3 * x * x]])
+        return np.array([x ** 3 - 1.0])
+
+    graph = gtsam.NonlinearFactorGraph()
+    graph.add(gtsam.CustomFactor(gtsam.noiseModel.Unit.Create(1), [0], error))
+    values = gtsam.Values()
+    values.insert(0, np.array([0.2]))
+    lin = graph.linearize(values)
+    full = values.retract(lin.optimize())
+    assert graph.error(full) > graph.error(values)            # the full step makes it worse
+    out, info = gauss_newton(graph, values, 50, 1e-10)
+    assert info["converged"] and abs(out.atVector(0)[0] - 1.0) < 1e-8
+    lm = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
+    assert abs(lm.atVector(0)[0] - out.atVector(0)[0]) < 1e-6
