@@ -1,5 +1,4 @@
 """The staircase cross-check (issue 7): our estimators against GTSAM's legged estimators on recorded data."""
-import numpy as np
 import pytest
 
 from drs_smoother.crosscheck import LABELS, import_staircase, markdown, run_crosscheck
