@@ -42,7 +42,10 @@ def test_foot_velocity_gap_falls_back_and_is_counted(log15):
     log = replace(log15, foot_velocity=FootVelocityStream(fv.t[keep], fv.v_world[keep]))
     res = _run(log)
     n_before = _run(log15).stats["fallback_steps"]
-    assert res.stats["fallback_steps"] > n_before + 900   # about 1 s at 500 Hz (+ kinematics steps)
+    # the last sample before the gap is held for max_gap_s (0.2 s), then the surface twist takes
+    # over: about 0.8 s of IMU and kinematics steps at 500 Hz each
+    steps = np.sum((log.imu.t > 6.2) & (log.imu.t < 7.0)) + np.sum((log.joints.t > 6.2) & (log.joints.t < 7.0))
+    assert n_before + 0.9 * steps < res.stats["fallback_steps"] < n_before + 1.1 * steps
     assert _converged(log, res)
 
 

@@ -44,18 +44,32 @@ class ContactSchedule:
         return np.flatnonzero(before & ~self.has_column[j])
 
 
+class ContactPolicy:
+    """The feet with a column, one kinematics sample at a time: step(down, usable) -> (has_column, measure)."""
+
+    def __init__(self, n_feet: int):
+        self.has = np.zeros(n_feet, dtype=bool)
+        self.n_touchdowns = self.n_liftoffs = 0
+
+    def step(self, down: np.ndarray | None, usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        down = np.zeros_like(self.has) if down is None else down
+        has = down & (self.has | usable)
+        self.n_touchdowns += int((has & ~self.has).sum())
+        self.n_liftoffs += int((~has & self.has).sum())
+        self.has = has
+        return has.copy(), has & usable
+
+
 def contact_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
                      finite: np.ndarray | None = None) -> ContactSchedule:
-    """Touchdowns, lift-offs and measured feet at the kinematics times t_kin (finite: (J, F) or None)."""
+    """Touchdowns, lift-offs and measured feet at the kinematics times t_kin (finite: (J, F) or None),
+    by running the ContactPolicy over the samples."""
     stable, flickers = debounce(t_contact, flags, debounce_s)
     idx = contact_at(t_kin, t_contact)
-    down = np.where(idx[:, None] >= 0, stable[np.maximum(idx, 0)], False)
     usable = usable_kinematics(t_kin, t_contact, flags, finite)
-    has = np.zeros_like(down)
-    prev = np.zeros(flags.shape[1], dtype=bool)
-    for j in range(len(t_kin)):
-        has[j] = down[j] & (prev | usable[j])
-        prev = has[j]
-    grown = has & ~np.vstack([np.zeros_like(has[:1]), has[:-1]])
-    shrunk = ~has & np.vstack([np.zeros_like(has[:1]), has[:-1]])
-    return ContactSchedule(has, has & usable, int(grown.sum()), int(shrunk.sum()), flickers)
+    policy = ContactPolicy(flags.shape[1])
+    rows = [policy.step(stable[i] if i >= 0 else None, usable[j]) for j, i in enumerate(idx)]
+    F = flags.shape[1]
+    has = np.array([r[0] for r in rows], dtype=bool).reshape(len(t_kin), F)
+    measure = np.array([r[1] for r in rows], dtype=bool).reshape(len(t_kin), F)
+    return ContactSchedule(has, measure, policy.n_touchdowns, policy.n_liftoffs, flickers)

@@ -177,9 +177,13 @@ def initial_attitude(log: WalkingLog, window_s: float) -> np.ndarray:
     """R_world_base with roll and pitch from the mean specific force over the first window_s, yaw 0."""
     imu = log.imu
     sel = imu.t <= imu.t[0] + window_s
-    f = imu.accel_base[sel].mean(axis=0)
-    g = log.metadata.gravity
-    up_base = f / np.linalg.norm(f)          # specific force points up at rest: R^T (-g) / |g|
+    return attitude_from_specific_force(imu.accel_base[sel].mean(axis=0), log.metadata.gravity)
+
+
+def attitude_from_specific_force(f_base: np.ndarray, gravity_world: np.ndarray) -> np.ndarray:
+    """R_world_base with roll and pitch that align a mean specific force (base frame) with 'up', yaw 0."""
+    g = np.asarray(gravity_world, float)
+    up_base = f_base / np.linalg.norm(f_base)    # specific force points up at rest: R^T (-g) / |g|
     up_world = -g / np.linalg.norm(g)
     roll = np.arctan2(up_base[1], up_base[2])
     pitch = np.arctan2(-up_base[0], np.hypot(up_base[1], up_base[2]))
@@ -192,4 +196,3 @@ def initial_attitude(log: WalkingLog, window_s: float) -> np.ndarray:
         ang = np.arcsin(np.clip(np.linalg.norm(axis), -1, 1))
         R = so3_exp(axis / np.linalg.norm(axis) * ang) @ R
     return R
-

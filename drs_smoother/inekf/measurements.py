@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie import hat
+from ..lie import cross, hat
 from .state import SL_P, SL_R, FilterState, sl_d
 
 
@@ -77,9 +77,9 @@ def plane_basis(n: np.ndarray) -> np.ndarray:
     """(..., 3, 2) orthonormal bases of the planes normal to unit vectors n (..., 3)."""
     n = np.asarray(n, dtype=float)
     helper = np.where(np.abs(n[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
-    b1 = np.cross(n, helper)
+    b1 = cross(n, helper)
     b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
-    return np.stack([b1, np.cross(n, b1)], axis=-1)
+    return np.stack([b1, cross(n, b1)], axis=-1)
 
 
 def orientation_model(state: FilterState, n_base_sole: np.ndarray, cov_rot_base: np.ndarray,

@@ -15,11 +15,12 @@ Qd = Phi Ad Qc Ad^T Phi^T dt.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie import I3, _coefficients, hat
+from ..lie import I3, _coefficients, coefficients1, hat, hat1
 from .state import SL_P, SL_R, SL_V, FilterState, sl_d
 
 
@@ -112,6 +113,18 @@ def imu_increments(gyro_base: np.ndarray, accel_base: np.ndarray, dt: np.ndarray
     G0 = I3 + ca * W + cb * W2
     U1 = ((I3 + cb * W + cc * W2) @ a)[..., 0] * dt[:, None]
     U2 = ((0.5 * I3 + cc * W + cq2 * W2) @ a)[..., 0] * (dt * dt)[:, None]
+    return G0, U1, U2
+
+
+def imu_increment(gyro_base: np.ndarray, accel_base: np.ndarray, dt: float):
+    """imu_increments for one step, in plain floats where it counts (the streaming filter's hot path)."""
+    phi = gyro_base * dt
+    ca, cb, cc, cq2 = coefficients1(math.sqrt(float(phi @ phi)))
+    W = hat1(phi)
+    W2 = W @ W
+    G0 = I3 + ca * W + cb * W2
+    U1 = (I3 + cb * W + cc * W2) @ accel_base * dt
+    U2 = (0.5 * I3 + cc * W + cq2 * W2) @ accel_base * (dt * dt)
     return G0, U1, U2
 
 

@@ -39,31 +39,43 @@ class SupportSchedule:
     n_flickers: int
 
 
-def debounce(t: np.ndarray, flags: np.ndarray, hold_s: float) -> tuple[np.ndarray, int]:
-    """Debounced flags (N, F) and the number of ignored flickers (runs shorter than hold_s).
+class Debouncer:
+    """Debounced contact flags, one contact sample at a time (the same rule as `debounce`).
 
-    A change is confirmed hold_s after it began; a run that ends sooner is a flicker."""
-    out = flags.astype(bool).copy()
-    flickers = 0
-    for f in range(flags.shape[1]):
-        x = out[:, f].copy()
-        edges = np.flatnonzero(np.diff(x.astype(int)) != 0) + 1
-        state = bool(x[0])
-        for s, e in zip(edges, np.append(edges[1:], len(x))):
-            run_on = bool(x[s])
-            if run_on == state:
-                out[s:e, f] = state
-                continue
-            t_end = t[e] if e < len(x) else np.inf
-            if t_end - t[s] < hold_s:
-                flickers += 1
-                out[s:e, f] = state
-            else:
-                c = min(int(np.searchsorted(t, t[s] + hold_s - 1e-12)), e)
-                out[s:c, f] = state
-                out[c:e, f] = run_on
-                state = run_on
-    return out, flickers
+    A change is confirmed at the first sample at least hold_s after it began; a run that
+    ends sooner is a flicker (counted, ignored). The first sample is taken as it is."""
+
+    def __init__(self, n_feet: int, hold_s: float):
+        self.hold_s = hold_s
+        self.stable = np.zeros(n_feet, dtype=bool)
+        self.raw = np.zeros(n_feet, dtype=bool)
+        self._since = np.full(n_feet, np.nan)      # start time of an unconfirmed change (NaN: none)
+        self.started = False
+        self.flickers = 0
+
+    def update(self, t: float, raw: np.ndarray) -> np.ndarray:
+        raw = np.asarray(raw, dtype=bool)
+        self.raw = raw.copy()
+        if not self.started:
+            self.stable, self.started = raw.copy(), True
+            return self.stable
+        pending = ~np.isnan(self._since)
+        back = pending & (raw == self.stable)              # returned before confirmation: a flicker
+        self.flickers += int(back.sum())
+        self._since[back] = np.nan
+        new = ~pending & (raw != self.stable)
+        self._since[new] = t
+        confirm = ~np.isnan(self._since) & (t >= self._since + self.hold_s - 1e-12)
+        self.stable[confirm] = raw[confirm]
+        self._since[confirm] = np.nan
+        return self.stable
+
+
+def debounce(t: np.ndarray, flags: np.ndarray, hold_s: float) -> tuple[np.ndarray, int]:
+    """Debounced flags (N, F) and the number of ignored flickers, by running a Debouncer."""
+    d = Debouncer(flags.shape[1], hold_s)
+    out = np.array([d.update(ti, f).copy() for ti, f in zip(t, flags)]).reshape(flags.shape)
+    return out, d.flickers
 
 
 def contact_at(t_kin: np.ndarray, t_contact: np.ndarray) -> np.ndarray:
@@ -79,51 +91,59 @@ def usable_kinematics(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarra
     return raw if finite is None else raw & finite
 
 
-def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
-                     initial: int | None = None, finite: np.ndarray | None = None) -> SupportSchedule:
-    """The support foot, jumps and re-initialisations at the kinematics times t_kin.
+class SupportPolicy:
+    """The support foot, one kinematics sample at a time (see the module docstring).
 
-    finite: (J, F) where the kinematics are finite (None: everywhere)."""
-    stable, flickers = debounce(t_contact, flags, debounce_s)
-    idx = contact_at(t_kin, t_contact)
-    J = len(t_kin)
-    usable = usable_kinematics(t_kin, t_contact, flags, finite)
-    ok = np.ones(flags.shape[1], dtype=bool) if finite is None else None
-    support = np.full(J, -1)
-    action = np.zeros(J, dtype=int)
-    previous = np.full(J, -1)
-    measure = np.zeros(J, dtype=bool)
-    cur = -1
-    was_down = np.zeros(flags.shape[1], dtype=bool)
-    for j in range(J):
-        previous[j] = cur
-        if idx[j] < 0:
-            support[j] = cur
-            continue
-        down = stable[idx[j]]
-        use = usable[j] if ok is None else ok
+    step(down, usable): the debounced flags at the sample's time and where the kinematics
+    are usable (raw flag 1, finite); returns (support, action, previous, measure)."""
+
+    def __init__(self, n_feet: int, initial: int | None = None):
+        self.cur = -1
+        self.was_down = np.zeros(n_feet, dtype=bool)
+        self.initial = initial
+        self.first = True
+        self.n_switches = self.n_reinit = 0
+
+    def step(self, down: np.ndarray | None, usable: np.ndarray) -> tuple[int, int, int, bool]:
+        previous, cur, action = self.cur, self.cur, NONE
+        if down is None:                                      # no contact sample yet
+            self.first = False
+            return cur, NONE, previous, False
+        use = usable
         if cur < 0:
-            if initial is not None and j == 0 and use[initial]:
-                cur = initial
-                action[j] = REINIT
+            if self.initial is not None and self.first and use[self.initial]:
+                cur, action = self.initial, REINIT
             elif (down & use).any():
-                cur = int(np.flatnonzero(down & use)[0])
-                action[j] = REINIT
+                cur, action = int(np.flatnonzero(down & use)[0]), REINIT
         else:
-            new = np.flatnonzero(down & ~was_down & use)
+            new = np.flatnonzero(down & ~self.was_down & use)
             new = new[new != cur]
             if down[cur] and len(new) and use[cur]:
-                cur, action[j] = int(new[0]), SWITCH
+                cur, action = int(new[0]), SWITCH
             elif down[cur] and len(new):
-                cur, action[j] = int(new[0]), REINIT      # the old foot's kinematics are missing
+                cur, action = int(new[0]), REINIT      # the old foot's kinematics are missing
             elif not down[cur]:
                 if (down & use).any():
-                    cur, action[j] = int(np.flatnonzero(down & use)[0]), REINIT
+                    cur, action = int(np.flatnonzero(down & use)[0]), REINIT
                 else:
                     cur = -1
         # a touchdown whose kinematics are missing stays 'new' until a usable sample
-        was_down = down & (use | was_down)
-        support[j] = cur
-        measure[j] = cur >= 0 and bool(usable[j, cur])
-    return SupportSchedule(support, action, previous, measure, int((action == SWITCH).sum()),
-                           int((action == REINIT).sum()), flickers)
+        self.was_down = down & (use | self.was_down)
+        self.cur, self.first = cur, False
+        self.n_switches += action == SWITCH
+        self.n_reinit += action == REINIT
+        return cur, action, previous, bool(cur >= 0 and use[cur])
+
+
+def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
+                     initial: int | None = None, finite: np.ndarray | None = None) -> SupportSchedule:
+    """The support foot, jumps and re-initialisations at the kinematics times t_kin, by running
+    the SupportPolicy over the samples (finite: (J, F) where the kinematics are finite, None: everywhere)."""
+    stable, flickers = debounce(t_contact, flags, debounce_s)
+    idx = contact_at(t_kin, t_contact)
+    usable = usable_kinematics(t_kin, t_contact, flags, finite)
+    policy = SupportPolicy(flags.shape[1], initial)
+    rows = [policy.step(stable[i] if i >= 0 else None, usable[j]) for j, i in enumerate(idx)]
+    support, action, previous, measure = (np.array([r[k] for r in rows]).reshape(len(t_kin)) for k in range(4))
+    return SupportSchedule(support.astype(int), action.astype(int), previous.astype(int), measure.astype(bool),
+                           policy.n_switches, policy.n_reinit, flickers)

@@ -17,11 +17,10 @@ import numpy as np
 from ..errors import DrsError
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import kinematics_from_log
-from ..inekf.contacts import contact_schedule
-from ..inekf.support import support_schedule
+from ..inekf.inputs import belt_velocity_surface
 from ..logs import WalkingLog
 from ..vision.contact_velocity import with_camera_foot_velocity
-from .graph import B, X, KeyframeGraph, SmootherConfig, build_graph
+from .graph import B, X, GraphBuilder, GraphData, KeyframeGraph, KeyframeSelector, SmootherConfig, is_event
 
 
 @dataclass
@@ -79,7 +78,8 @@ def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:
 
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
             progress: Callable[[str, float], None] | None = None):
-    """Kinematics, support schedule, the InEKF front end and the graph (shared by batch and fixed lag)."""
+    """Kinematics, the InEKF front end (its contact schedule and states at the kinematics samples)
+    and the whole-log graph, built keyframe by keyframe by the online builder."""
     if init is not None and init.R.shape[0] != 1:
         raise DrsError("the smoother runs one trial at a time")
     timing = {}
@@ -87,20 +87,66 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     log, camera_stats = with_camera_foot_velocity(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
-    if config.filter.contacts == "all":
-        sched = contact_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s, kin.finite)
-    else:
-        sched = support_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.filter.debounce_s,
-                                 finite=kin.finite)
     timing["kinematics_s"] = time.perf_counter() - t0
     front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     front.stats.update(camera_stats)
     t1 = time.perf_counter()
-    kg = build_graph(log, kin, sched, front, config, noise)
+    kg = build_graph(log, kin, front, config, noise)
     timing["graph_s"] = time.perf_counter() - t1
     return kg, front, timing
+
+
+def graph_data(log: WalkingLog, kin, front, fv_max_gap_s: float) -> GraphData:
+    """The builder's data for a whole log: its streams, the front end's states and contact schedule."""
+    F = len(log.foot_names)
+    data = GraphData(F, log.metadata.gravity, fv_max_gap_s)
+    data.imu_t.extend(log.imu.t)
+    data.gyro.extend(log.imu.gyro_base)
+    data.accel.extend(log.imu.accel_base)
+    s = log.surface
+    data.surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
+    if log.foot_velocity is not None:
+        data.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
+        data.has_fv = True
+    R, v, p = (a[0] for a in front.at_kinematics)
+    for j in range(len(kin.t)):
+        data.add_kinematics(kin.t[j], kin.p_base_sole[j], kin.cov_pos[j],
+                            None if kin.n_base_sole is None else kin.n_base_sole[j],
+                            None if kin.cov_rot is None else kin.cov_rot[j], None if kin.J_pos is None else kin.J_pos[j])
+        data.add_schedule(front.steps[j] if front.steps[j] is not None else _no_step(F, front.stats))
+        data.add_front(R[j], v[j], p[j])
+    return data
+
+
+def _no_step(F: int, stats: dict):
+    """The schedule entry of a kinematics sample the filter skipped (before the first IMU sample)."""
+    if stats.get("contact_policy") == "all":
+        return np.zeros(F, dtype=bool), np.zeros(F, dtype=bool)
+    return -1, 0, -1, False
+
+
+def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict) -> KeyframeGraph:
+    """The whole-log graph: every kinematics sample through the KeyframeSelector, each keyframe through
+    the GraphBuilder (the online fixed-lag smoother runs the same two as the data arrive)."""
+    if len(kin.t) < 2:
+        raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
+    data = graph_data(log, kin, front, config.filter.foot_velocity_max_gap_s)
+    with_bias = front.bias is not None
+    builder = GraphBuilder(data, config, noise, log.metadata.gravity, belt_velocity_surface(log),
+                           config.filter.contacts == "all", with_bias, front.P0[0][:9, :9],
+                           front.bias[0, 0] if with_bias else None)
+    selector = KeyframeSelector(config.keyframe_hz)
+    t_imu0 = log.imu.t[0]
+    for j in range(len(kin.t)):
+        if kin.t[j] < t_imu0 or front.steps[j] is None:
+            continue
+        for jk in selector.push(j, float(kin.t[j]), is_event(front.steps[j])):
+            builder.add_keyframe(jk)
+    for jk in selector.flush(len(kin.t) - 1, float(kin.t[-1])):
+        builder.add_keyframe(jk)
+    return builder.keyframe_graph()
 
 
 def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,

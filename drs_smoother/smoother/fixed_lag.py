@@ -1,34 +1,40 @@
-"""Fixed-lag smoothing: GTSAM's BatchFixedLagSmoother over the same graph, fed keyframe by keyframe.
+"""Fixed-lag smoothing online: GTSAM's BatchFixedLagSmoother fed keyframe by keyframe as the data arrive.
 
-The graph of graph.py is built once; at keyframe k the smoother receives the factors
-and the variables that keyframe introduces (initial values from the InEKF front end),
-marginalises whatever is older than the lag, and its estimate of X_k is what was
-available online at t_k (the output). The constant bias B is kept in the window by
-refreshing its time stamp at every update.
+`OnlineFixedLag` takes the same measurements as the online filter (it runs one as its
+front end): as the front end applies each kinematics sample, the KeyframeSelector decides
+keyframes and the GraphBuilder adds each keyframe's factors and variables (initial values
+from the front end) once the IMU sample after it is in; the smoother marginalises
+whatever is older than the lag, and its estimate of X_k is the online output at t_k.
+The constant bias B is kept in the window by refreshing its time stamp at every update.
+`smooth_fixed_lag` streams a log through it (one code path for the command line and
+online use).
 
 Why BatchFixedLagSmoother: it runs CustomFactors, marginalisation included (its
 optimiser's cost per factor grows with the Values, but the window keeps them small);
 IncrementalFixedLagSmoother has open crash reports. Covariances: the marginal of X_k
 from the smoother's current factors (its marginal factors included), eliminated with X_k
 last, since the batch smoother offers no marginalCovariance (tested against
-gtsam.Marginals).
-
-"Online" up to the inputs' interpolation look-ahead: the foot velocity between camera
-samples (at most one sample, 1/30 s) and the surface normal the filter linearises about
-(half its smoothing window, 0.1 s).
+gtsam.Marginals). Online delays: an event keyframe is added one IMU sample after its
+time, a grid keyframe half a keyframe period after it (KeyframeSelector).
 """
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from typing import Callable
 
 import gtsam
 import numpy as np
 
-from ..inekf.filter import InitialState
-from ..logs import WalkingLog
-from .batch import SmootherResult, prepare, world_std
-from .graph import B, X, SmootherConfig
+from ..errors import DrsError
+from ..inekf.config import InitialState, resolve_noise
+from ..inekf.filter import _LogRecorder, feed_log, result_from_recorder
+from ..inekf.inputs import kinematics_from_log
+from ..inekf.online import OnlineFilter
+from ..logs import Metadata, WalkingLog
+from ..vision.contact_velocity import with_camera_foot_velocity
+from .batch import SmootherResult, world_std
+from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event
 
 
 def _value_of(values: gtsam.Values, key: int):
@@ -52,66 +58,182 @@ def newest_covariance(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, k
     return R_inv @ R_inv.T
 
 
+@dataclass
+class KeyframeEstimate:
+    """The fixed-lag smoother's online estimate of one keyframe."""
+
+    t: float
+    R: np.ndarray            # (3, 3)
+    v: np.ndarray            # (3,)
+    p: np.ndarray            # (3,)
+    d: np.ndarray            # (3,) support point (NaN: none)
+    bias: np.ndarray | None  # (6,)
+    cov_nav: np.ndarray | None   # (9, 9) NavState [dR, dp, dv] (body), when computed
+    update_s: float          # wall time of the smoother update
+    iterations: int
+
+
+class OnlineFixedLag:
+    """The streaming fixed-lag smoother (module docstring); the add_* methods are the online filter's."""
+
+    def __init__(self, metadata: Metadata, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
+                 init: InitialState | None = None, robot=None, tolerance_s: float = 0.0, covariances: bool = True,
+                 cov_every: int = 10):
+        if init is not None and init.R.shape[0] != 1:
+            raise DrsError("the smoother runs one trial at a time")
+        self.config, self.lag_s, self.covariances, self.cov_every = config, lag_s, covariances, cov_every
+        self.filter = f = OnlineFilter(metadata, config.filter, init, robot, tolerance_s, recorder=self)
+        self.noise = resolve_noise(metadata, config.filter)
+        self.data = GraphData(f.F, metadata.gravity, config.filter.foot_velocity_max_gap_s)
+        self.data.surface, self.data.fv = f.surface, f.fv        # the front end's histories
+        self.selector = KeyframeSelector(config.keyframe_hz)
+        self.builder: GraphBuilder | None = None
+        params = gtsam.LevenbergMarquardtParams()
+        params.setLinearSolverType("MULTIFRONTAL_QR")   # Householder on the Jacobian: Cholesky of J^T J failed on
+        #                                                 weakly-anchored windows (large position priors)
+        params.setMaxIterations(1)
+        self.smoother = gtsam.BatchFixedLagSmoother(lag_s, params)
+        self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
+        self.keyframes: list[KeyframeEstimate] = []
+        self.on_keyframe = None                          # optional callback(KeyframeEstimate)
+        self.progress = None                             # (callback(stage, fraction), n_imu, every)
+        self.front_recorder = None                       # optional: keeps the front end's estimates (logs)
+        for name in ("add_imu", "add_joints", "add_feet", "add_kinematics", "add_contacts", "add_foot_velocity",
+                     "add_surface"):
+            setattr(self, name, getattr(f, name))
+
+    # the front end's recorder ------------------------------------------------
+    def imu(self, i: int, t: float, f: OnlineFilter) -> None:
+        g, a = f._imu_held
+        self.data.imu_t.append(t)
+        self.data.gyro.append(g)
+        self.data.accel.append(a)
+        self.data.has_fv = len(f.fv) > 0
+        if self.front_recorder is not None:
+            self.front_recorder.imu(i, t, f)
+        while self._ready and self.data.kin_t.a[self._ready[0]] < t:
+            self._keyframe(self._ready.pop(0))
+        if self.progress is not None and i % self.progress[2] == 0:
+            self.progress[0]("fixed-lag", i / self.progress[1])
+
+    def kinematics(self, j: int, t: float, f: OnlineFilter) -> None:
+        kin = f.last_kinematics
+        self.data.add_kinematics(t, kin.p_base_sole, kin.cov_pos, kin.n_base_sole, kin.cov_rot, kin.J_pos)
+        step = f.last_step
+        if step is None:                                  # before the first IMU sample: not a keyframe
+            F = f.F
+            self.data.add_schedule((np.zeros(F, bool), np.zeros(F, bool)) if f.multi else (-1, 0, -1, False))
+            self.data.add_front(np.full((3, 3), np.nan), np.full(3, np.nan), np.full(3, np.nan))
+            return
+        self.data.add_schedule(step)
+        st = f.state
+        self.data.add_front(st.R[0], st.v[0], st.p[0])
+        self._ready += self.selector.push(j, t, is_event(step))
+
+    # -------------------------------------------------------------------------
+    def flush(self) -> None:
+        """The end of the stream: apply everything buffered and add the last keyframes."""
+        self.filter.flush()
+        n = self.data.kin_t.n
+        if n:
+            self._ready += [j for j in self.selector.flush(n - 1, float(self.data.kin_t.a[-1]))
+                            if self.data.front_R.a[j, 0, 0] == self.data.front_R.a[j, 0, 0]]
+        while self._ready:
+            self._keyframe(self._ready.pop(0))
+
+    def estimate(self) -> KeyframeEstimate | None:
+        """The newest keyframe's online estimate (None before the first keyframe)."""
+        return self.keyframes[-1] if self.keyframes else None
+
+    def _keyframe(self, j: int) -> None:
+        f = self.filter
+        if self.builder is None:
+            P0 = f.initial_state.P0[0][:9, :9]
+            b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
+            self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.multi, f.with_bias,
+                                        P0, b0)
+        b = self.builder
+        start, n_d = (b.graph.size() if b.kf else 0), b.n_d
+        k = b.add_keyframe(j)
+        t_k = b.t_kf[k]
+        factors = b.factors_since(start)
+        new = gtsam.Values()
+        stamps = {}
+        for key in [X(k)] + [D(n) for n in range(n_d, b.n_d)] + ([B] if k == 0 else []):
+            new.insert(key, _value_of(b.values, key))
+            stamps[key] = t_k
+        stamps[B] = t_k
+        t0 = time.perf_counter()
+        self.smoother.update(factors, new, stamps)
+        est = self.smoother.calculateEstimate()
+        nav = est.atNavState(X(k))
+        moved = new.atNavState(X(k)).localCoordinates(nav)
+        iterations = 1
+        for _ in range(self.config.fixed_lag_iterations - 1):
+            # another linearisation while the newest attitude still moves (far from the front end's)
+            if np.linalg.norm(moved[:3]) < self.config.fixed_lag_relinearize_rad:
+                break
+            self.smoother.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), {B: t_k})
+            est = self.smoother.calculateEstimate()
+            moved = nav.localCoordinates(est.atNavState(X(k)))
+            nav = est.atNavState(X(k))
+            iterations += 1
+        update_s = time.perf_counter() - t0
+        d_key = b.d_key_of[k]
+        d = est.atPoint3(int(d_key)) if d_key >= 0 else np.full(3, np.nan)
+        bias = None
+        if b.with_bias:
+            bb = est.atConstantBias(B)
+            bias = np.concatenate([bb.gyroscope(), bb.accelerometer()])
+        cov = None
+        if self.covariances and k % self.cov_every == 0:
+            cov = newest_covariance(self.smoother.getFactors(), est, X(k))
+        out = KeyframeEstimate(t_k, nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
+                               bias, cov, update_s, iterations)
+        self.keyframes.append(out)
+        if self.on_keyframe is not None:
+            self.on_keyframe(out)
+
+
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                      init: InitialState | None = None, covariances: bool = True,
                      progress: Callable[[str, float], None] | None = None, cov_every: int = 10) -> SmootherResult:
-    """Online estimates at every keyframe from a fixed-lag smoother with window lag_s;
-    the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
+    """Online estimates at every keyframe from the fixed-lag smoother with window lag_s, the log streamed
+    through OnlineFixedLag; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     t_start = time.perf_counter()
-    kg, front, timing = prepare(log, config, init, progress)
-    params = gtsam.LevenbergMarquardtParams()
-    params.setLinearSolverType("MULTIFRONTAL_QR")   # Householder on the Jacobian: Cholesky of J^T J failed on
-    #                                                 weakly-anchored windows (large position priors)
-    params.setMaxIterations(1)
-    smoother = gtsam.BatchFixedLagSmoother(lag_s, params)
-    K = len(kg.t)
-    R = np.empty((K, 3, 3))
-    v, p, d = np.empty((K, 3)), np.empty((K, 3)), np.full((K, 3), np.nan)
-    cov_nav = np.full((K, 9, 9), np.nan) if covariances else None
-    bias = None
-    update_s = np.empty(K)
-    iterations = np.ones(K, dtype=int)
-    step = max(1, K // 40)
-    for k in range(K):
-        factors = gtsam.NonlinearFactorGraph()
-        for i in range(kg.factor_start[k], kg.factor_start[k + 1]):
-            factors.add(kg.graph.at(i))
-        new = gtsam.Values()
-        stamps = {}
-        for key in kg.new_keys(k):
-            new.insert(key, _value_of(kg.values, key))
-            stamps[key] = float(kg.t[k])
-        stamps[B] = float(kg.t[k])
-        t0 = time.perf_counter()
-        smoother.update(factors, new, stamps)
-        est = smoother.calculateEstimate()
-        nav = est.atNavState(X(k))
-        moved = new.atNavState(X(k)).localCoordinates(nav)
-        for _ in range(config.fixed_lag_iterations - 1):
-            # another linearisation while the newest attitude still moves (far from the front end's)
-            if np.linalg.norm(moved[:3]) < config.fixed_lag_relinearize_rad:
-                break
-            smoother.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), {B: float(kg.t[k])})
-            est = smoother.calculateEstimate()
-            moved = nav.localCoordinates(est.atNavState(X(k)))
-            nav = est.atNavState(X(k))
-            iterations[k] += 1
-        update_s[k] = time.perf_counter() - t0
-        R[k], p[k], v[k] = nav.attitude().matrix(), nav.position(), nav.velocity()
-        if kg.d_key_of[k] >= 0:
-            d[k] = est.atPoint3(int(kg.d_key_of[k]))
-        if kg.with_bias:
-            b = est.atConstantBias(B)
-            bias = np.concatenate([b.gyroscope(), b.accelerometer()])
-        if covariances and k % cov_every == 0:
-            cov_nav[k] = newest_covariance(smoother.getFactors(), est, X(k))
-        if progress and k % step == 0:
-            progress("fixed-lag", k / K)
+    log, camera_stats = with_camera_foot_velocity(log)
+    noise = resolve_noise(log, config.filter)
+    kin = kinematics_from_log(log, noise["encoder"])
+    if len(kin.t) < 2:
+        raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
+    if init is None:
+        from ..inekf.config import default_initial_state
+        with_bias = config.filter.estimate_bias if config.filter.estimate_bias is not None else (
+            "gyro_bias" in log.metadata.noise or "accel_bias" in log.metadata.noise)
+        init = default_initial_state(log, config.filter, with_bias)
+    fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every)
+    if progress:
+        fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
+    n_std = 12 + (6 if fl.filter.with_bias else 0)
+    fl.front_recorder = _LogRecorder(len(log.imu.t), len(kin.t), 1, n_std, fl.filter.with_bias, 10 ** 9, False)
+    feed_log(fl.filter, log, kin)
+    fl.flush()
+    front = result_from_recorder(log, kin, config.filter, fl.front_recorder, fl.filter, camera_stats, init)
+    ks = fl.keyframes
+    K = len(ks)
+    R = np.array([e.R for e in ks])
+    v, p, d = np.array([e.v for e in ks]), np.array([e.p for e in ks]), np.array([e.d for e in ks])
+    cov_nav = np.array([e.cov_nav if e.cov_nav is not None else np.full((9, 9), np.nan) for e in ks]) \
+        if covariances else None
+    update_s = np.array([e.update_s for e in ks])
+    iterations = np.array([e.iterations for e in ks])
     std = world_std(R, cov_nav) if covariances else None
-    timing["fixed_lag_s"] = float(update_s.sum())
-    timing["total_s"] = time.perf_counter() - t_start
-    stats = {**kg.counts, **timing, "lag_s": lag_s, "update_mean_s": float(update_s.mean()),
-             "update_p99_s": float(np.percentile(update_s, 99)), "update_max_s": float(update_s.max()),
-             "iterations_mean": float(iterations.mean()), "iterations_max": int(iterations.max()),
-             "front_end": front.stats}
-    return SmootherResult(kg.t, R, v, p, d, bias, cov_nav, std, stats, front)
+    total = time.perf_counter() - t_start
+    stats = {**fl.builder.counts, "fixed_lag_s": float(update_s.sum()), "total_s": total, "lag_s": lag_s,
+             "update_mean_s": float(update_s.mean()), "update_p99_s": float(np.percentile(update_s, 99)),
+             "update_max_s": float(update_s.max()), "iterations_mean": float(iterations.mean()),
+             "iterations_max": int(iterations.max()), "front_end_s": total - float(update_s.sum()),
+             "graph_s": 0.0, "front_end": {**fl.filter.stats, **camera_stats}}
+    stats["front_end"]["late_rejected"] = sum(fl.filter.stats["late_rejected"].values())
+    return SmootherResult(np.array([e.t for e in ks]), R, v, p, d, ks[-1].bias if K else None, cov_nav, std, stats,
+                          front)

@@ -1,8 +1,11 @@
-"""Build the DRS factor graph of a walking log (estimation-model.md, factor table).
+"""Build the DRS factor graph of a walking log (estimation-model.md, factor table), keyframe by keyframe.
 
-Keyframes sit on kinematics samples: every n-th one (the keyframe rate, default 50 Hz)
-and every sample where the support foot changes, so each switching factor uses the
-kinematics of its own instant. Variables: X_k (gtsam.NavState, base in world), one
+One builder serves the batch smoother (all keyframes, then Gauss-Newton) and the online
+fixed-lag smoother (each keyframe as soon as its data are in): it only reads data up to
+the keyframe's time (and the IMU sample after it, for the midpoint rule), through causal
+histories. Keyframes sit on kinematics samples: a regular time grid (the keyframe rate,
+default 50 Hz) and every sample where the support foot changes, so each switching factor
+uses the kinematics of its own instant (KeyframeSelector). Variables: X_k (gtsam.NavState, base in world), one
 support point D per keyframe (two at a switch: the old foot's and the new foot's), one
 constant IMU bias B. Factors: ImuFactor2 between keyframes (GTSAM preintegration),
 BetweenFactorPoint3 of the integrated contact velocity between a foot's D variables,
@@ -18,17 +21,16 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from factors.foot_motion import foot_motion_factor, integrate_velocity
+from factors.foot_motion import foot_motion_factor
 from factors.imu import imu_factor, preintegrate, preintegration_params
 from factors.leg_kinematics import leg_kinematics_factor
 from factors.normal_alignment import normal_alignment_factor
 from factors.support_switch import support_switch_factor
 
 from ..errors import DrsError
-from ..inekf.filter import FilterConfig, FilterResult, contact_velocity_density
-from ..inekf.inputs import Kinematics, belt_velocity_surface, surface_at
-from ..inekf.contacts import ContactSchedule
-from ..inekf.support import REINIT, SWITCH, SupportSchedule
+from ..inekf.config import FilterConfig, contact_velocity_density
+from ..inekf.histories import FootVelocityHistory, Growing, SurfaceHistory
+from ..inekf.support import NONE, REINIT, SWITCH
 from ..lie import hat
 from ..logs import WalkingLog
 from .kinematics_window import imu_track, window_measurement
@@ -71,35 +73,294 @@ class KeyframeGraph:
         return keys + [B] if k == 0 else keys
 
 
-def select_keyframes(t_kin: np.ndarray, events: np.ndarray, t_imu0: float, rate_hz: float) -> np.ndarray:
-    """Kinematics-sample indices of the keyframes: a regular grid plus every contact event
-    (events: samples where the support foot changes; empty for the multi-contact graph, whose
-    windows carry touchdowns and lift-offs), and the last sample."""
-    if len(t_kin) < 2:
-        raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
-    period = np.median(np.diff(t_kin))
-    step = max(1, int(round(1.0 / (rate_hz * period))))
-    first = int(np.searchsorted(t_kin, t_imu0))
-    grid = np.arange(first, len(t_kin), step)
-    events = np.append(events[events >= first], len(t_kin) - 1)
-    # a grid keyframe closer than half a keyframe period to an event or to the previous grid
-    # keyframe is dropped: very short IMU factors are nearly singular (the fixed-lag smoother's
-    # solves and the marginals fail on them); its readings join the next keyframe's window
-    min_gap = 0.5 / rate_hz - 1e-9
-    gap = np.min(np.abs(t_kin[grid][:, None] - t_kin[events][None, :]), axis=1)
-    kept, last = [], -np.inf
-    for g, d in zip(grid, gap):
-        if g == first or (d >= min_gap and t_kin[g] - last >= min_gap):
-            kept.append(g)
-            last = t_kin[g]
-    return np.unique(np.concatenate([np.asarray(kept, dtype=int), events]))
+class KeyframeSelector:
+    """Chooses keyframes among kinematics samples as they come (the same rule for batch and online).
+
+    Events (support changes) are always keyframes; a grid keyframe is the first sample at least
+    one keyframe period after the previous keyframe, dropped if an event follows within half a
+    period (very short IMU factors are nearly singular: the marginals and the fixed-lag solves
+    fail on them; its readings join the event's window). So a grid keyframe is decided half a
+    period after its time (the online delay)."""
+
+    def __init__(self, rate_hz: float):
+        self.period = 1.0 / rate_hz
+        self.min_gap = 0.5 * self.period - 1e-9
+        self.last = -np.inf
+        self.pending: tuple[int, float] | None = None
+
+    def push(self, j: int, t: float, event: bool) -> list[int]:
+        """Feed sample j (time t); returns the keyframes decided now, in order."""
+        out = []
+        if self.pending is not None and (t - self.pending[1] >= self.min_gap or event):
+            if not (event and t - self.pending[1] < self.min_gap):
+                out.append(self.pending[0])
+                self.last = self.pending[1]
+            self.pending = None
+        if event:
+            out.append(j)
+            self.last = t
+        elif self.last == -np.inf:
+            out.append(j)                  # the first sample
+            self.last = t
+        elif self.pending is None and t - self.last >= self.period - 1e-9:
+            self.pending = (j, t)
+        return out
+
+    def flush(self, j_last: int, t_last: float) -> list[int]:
+        """At the end of the stream: the pending keyframe, and the last sample."""
+        out = []
+        if self.pending is not None:
+            out.append(self.pending[0])
+            self.last = self.pending[1]
+            self.pending = None
+        if t_last > self.last:
+            out.append(j_last)
+            self.last = t_last
+        return out
 
 
-def contact_events(sched) -> np.ndarray:
-    """Kinematics samples that must be keyframes: where a SupportSchedule acts (none for a ContactSchedule)."""
-    if isinstance(sched, ContactSchedule):
-        return np.zeros(0, dtype=int)
-    return np.flatnonzero(sched.action != 0)
+class GraphData:
+    """What the builder reads, per kinematics sample j and as histories (batch: filled at once;
+    online: appended as the front end applies the measurements)."""
+
+    def __init__(self, n_feet: int, gravity: np.ndarray, fv_max_gap_s: float):
+        self.imu_t, self.gyro, self.accel = Growing(), Growing((3,)), Growing((3,))
+        self.kin_t = Growing()
+        self.p_base_sole, self.cov_pos = Growing((n_feet, 3)), Growing((n_feet, 3, 3))
+        self.n_base_sole, self.cov_rot, self.J_pos = None, None, None
+        self.support, self.action, self.previous, self.measure1 = Growing(), Growing(), Growing(), Growing()
+        self.has_column, self.measure = Growing((n_feet,)), Growing((n_feet,))
+        self.front_R, self.front_v, self.front_p = Growing((3, 3)), Growing((3,)), Growing((3,))
+        self.surface = SurfaceHistory(gravity)
+        self.fv = FootVelocityHistory(n_feet, fv_max_gap_s)
+        self.has_fv = False
+
+    def add_kinematics(self, t: float, p_base_sole, cov_pos, n_base_sole, cov_rot, J_pos) -> None:
+        self.kin_t.append(t)
+        self.p_base_sole.append(p_base_sole)
+        self.cov_pos.append(cov_pos)
+        for name, x in (("n_base_sole", n_base_sole), ("cov_rot", cov_rot), ("J_pos", J_pos)):
+            if x is not None:
+                if getattr(self, name) is None:
+                    setattr(self, name, Growing(np.shape(x)))
+                getattr(self, name).append(x)
+
+    def add_schedule(self, step) -> None:
+        """The contact policy's output at this sample: (foot, action, previous, measure) or (has, measure)."""
+        if len(step) == 4:
+            foot, action, previous, measure = step
+            self.support.append(foot)
+            self.action.append(action)
+            self.previous.append(previous)
+            self.measure1.append(measure)
+        else:
+            self.has_column.append(step[0])
+            self.measure.append(step[1])
+
+    def add_front(self, R, v, p) -> None:
+        self.front_R.append(R)
+        self.front_v.append(v)
+        self.front_p.append(p)
+
+
+class GraphBuilder:
+    """Adds one keyframe at a time to the DRS graph (see the module docstring).
+
+    prior: (R0, v0, p0, P0) of the first keyframe's state (P0: right-invariant 9x9);
+    b0: the initial bias [bg, ba] (or None without bias estimation)."""
+
+    def __init__(self, data: GraphData, config: SmootherConfig, noise: dict, gravity: np.ndarray,
+                 u_belt: np.ndarray, multi: bool, with_bias: bool, P0: np.ndarray, b0: np.ndarray | None):
+        self.data, self.config, self.noise, self.multi, self.with_bias = data, config, noise, multi, with_bias
+        fcfg = config.filter
+        self.use_orientation = fcfg.variant == "proposed"
+        self.use_vd = fcfg.variant != "static-contact"
+        self.g = np.asarray(gravity, float)
+        self.u_belt = u_belt
+        self.P0 = P0
+        self.params = preintegration_params(gravity, noise["gyro"], noise["accel"])
+        self.b_init = np.zeros(6) if b0 is None else np.asarray(b0, float)
+        self.b0 = gtsam.imuBias.ConstantBias(self.b_init[3:], self.b_init[:3])
+        self.graph = gtsam.NonlinearFactorGraph()
+        self.values = gtsam.Values()
+        self.values.insert(B, self.b0)
+        sg, sa = config.bias_prior_std if with_bias else (1e-6, 1e-6)   # fixed, yet well conditioned
+        self.graph.add(gtsam.PriorFactorConstantBias(B, self.b0, gtsam.noiseModel.Diagonal.Sigmas(
+            np.r_[[sa] * 3, [sg] * 3])))
+        self.s2c = fcfg.contact_std_m ** 2 * np.eye(3)
+        self.tilt2 = fcfg.sole_tilt_std_rad ** 2
+        self.counts = {"keyframes": 0, "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,
+                       "orientation": 0, "switch": 0, "foot_motion": 0}
+        self.kf: list[int] = []
+        self.t_kf: list[float] = []
+        self.d_key_of: list[int] = []
+        self.factor_start: list[int] = []
+        self.d_created: list[int] = []
+        self.n_d = 0
+        self.cur_key, self.cur_foot = -1, -1          # support policy: the support point chain
+        self.chains: dict[int, int] = {}              # multi-contact: foot -> its current D key
+
+    # -------------------------------------------------------------- helpers
+    def _new_d(self, value: np.ndarray) -> int:
+        key = D(self.n_d)
+        self.n_d += 1
+        self.values.insert(key, value)
+        self.d_created.append(len(self.kf) - 1)
+        return key
+
+    def _moved_d(self, k: int, key: int, foot: int) -> tuple[int, np.ndarray]:
+        """The next D of a foot in contact since keyframe k-1, moved with the surface (foot-motion
+        factor); returns it and the contact-point velocity over the window."""
+        t0, t1 = self.t_kf[k - 1], self.t_kf[k]
+        data = self.data
+        if not self.use_vd:
+            disp = np.zeros(3)
+        elif data.has_fv:
+            disp = data.fv.integral(t0, t1, foot)
+        else:
+            x = self.values.atPoint3(key)
+            disp = 0.5 * (data.surface.point_velocity(t0, x, self.u_belt)
+                          + data.surface.point_velocity(t1, x, self.u_belt)) * (t1 - t0)
+        new = self._new_d(self.values.atPoint3(key) + disp)
+        density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
+        self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density))
+        self.counts["foot_motion"] += 1
+        return new, disp / (t1 - t0)
+
+    def _kinematics_factors(self, k: int, j: int, idx: np.ndarray, foot: int, key: int, R_k: np.ndarray,
+                            v_contact: np.ndarray) -> None:
+        """Leg kinematics (and normal alignment) of the readings idx of one foot, referred to keyframe k."""
+        if not len(idx):
+            return
+        data = self.data
+        kin_t = data.kin_t.a
+        t_q = np.append(kin_t[idx], kin_t[j])
+        track = self._track(t_q)
+        local = np.arange(len(idx))
+        use_n = self.use_orientation and data.n_base_sole is not None
+        n_s = np.array([data.surface.at(t)[0][:, 2] for t in kin_t[idx]]) if use_n else None
+        w = window_measurement(track, t_q, len(idx), local, data.p_base_sole.a[idx, foot],
+                               data.cov_pos.a[idx, foot] + self.s2c, R_k, self.g, v_contact,
+                               data.n_base_sole.a[idx, foot] if use_n else None, n_s,
+                               None if data.cov_rot is None else
+                               np.trace(data.cov_rot.a[idx, foot], axis1=1, axis2=2) / 3 + self.tilt2)
+        self.graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s))
+        self.counts["kinematics"] += 1
+        self.counts["kinematics_readings"] += w.n
+        if w.n_base_sole is not None:
+            sigma = np.sqrt(w.rot_var + self.noise["surface_orientation"] ** 2)
+            self.graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
+            self.counts["orientation"] += 1
+
+    def _track(self, t_query: np.ndarray):
+        """The bias-corrected IMU dead-reckoned over the IMU samples around t_query (relative motion only)."""
+        d = self.data
+        ti = d.imu_t.a
+        lo = max(int(np.searchsorted(ti, t_query.min(), side="right")) - 1, 0)
+        hi = min(int(np.searchsorted(ti, t_query.max(), side="right")) + 1, len(ti))
+        return imu_track(ti[lo:hi], d.gyro.a[lo:hi] - self.b_init[:3], d.accel.a[lo:hi] - self.b_init[3:], t_query)
+
+    # -------------------------------------------------------------- one keyframe
+    def add_keyframe(self, j: int) -> int:
+        """Add kinematics sample j as the next keyframe; returns its index k."""
+        data = self.data
+        k = len(self.kf)
+        self.kf.append(j)
+        self.t_kf.append(float(data.kin_t.a[j]))
+        self.factor_start.append(self.graph.size() if k else 0)
+        self.counts["keyframes"] += 1
+        R_k, v_k, p_k = data.front_R.a[j], data.front_v.a[j], data.front_p.a[j]
+        nav_k = _nav(R_k, p_k, v_k)
+        self.values.insert(X(k), nav_k)
+        if k == 0:
+            cov = navstate_covariance(R_k, v_k, p_k, self.P0)
+            self.graph.add(gtsam.PriorFactorNavState(X(0), nav_k, gtsam.noiseModel.Gaussian.Covariance(
+                cov + 1e-12 * np.eye(9))))
+        else:
+            pim = preintegrate(self.params, self.b0, data.imu_t.a, data.gyro.a, data.accel.a, self.t_kf[k - 1],
+                               self.t_kf[k])
+            self.graph.add(imu_factor(X(k - 1), X(k), B, pim))
+            self.counts["imu"] += 1
+        window = np.arange(self.kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
+        self.d_key_of.append(self._multi(k, j, window, R_k, p_k) if self.multi else
+                             self._support(k, j, R_k, p_k))
+        return k
+
+    def _multi(self, k, j, window, R_k, p_k) -> int:
+        data = self.data
+        has, measure = data.has_column.a.astype(bool), data.measure.a.astype(bool)
+        for foot in list(self.chains):
+            self.chains[foot], v_contact = self._moved_d(k, self.chains[foot], foot)
+            self._kinematics_factors(k, j, window[measure[window, foot]], foot, self.chains[foot], R_k, v_contact)
+            if not has[j, foot]:                                   # lifted off in the window
+                del self.chains[foot]
+        for foot in np.flatnonzero(has[j]):                       # touched down in the window
+            foot = int(foot)
+            if foot not in self.chains:
+                idx = window[measure[window, foot]]
+                # the world point under the foot, from its reading nearest the keyframe
+                self.chains[foot] = self._new_d(p_k + R_k @ data.p_base_sole.a[idx[-1], foot])
+                self._kinematics_factors(k, j, idx, foot, self.chains[foot], R_k, np.zeros(3))
+        return next(iter(self.chains.values()), -1)
+
+    def _support(self, k, j, R_k, p_k) -> int:
+        data = self.data
+        support, action = data.support.a.astype(int), data.action.a.astype(int)
+        previous, measure = data.previous.a.astype(int), data.measure1.a.astype(bool)
+        act, foot = action[j], support[j]
+        fresh = False
+        before = previous[j] if act == SWITCH else foot      # the foot on the ground before the action
+        v_contact = np.zeros(3)        # contact-point velocity over the window (world)
+        if self.cur_key >= 0 and before == self.cur_foot and act != REINIT:
+            # the support point moves with the surface since the previous keyframe
+            self.cur_key, v_contact = self._moved_d(k, self.cur_key, self.cur_foot)
+        elif before >= 0:
+            # (re)initialised support point: tied to the base by the kinematics only
+            self.cur_key = self._new_d(p_k + R_k @ data.p_base_sole.a[j, before])
+            fresh = True
+        else:
+            self.cur_key, self.cur_foot = -1, -1
+            return -1
+        # the kinematics of the window (t_{k-1}, t_k], referred to t_k and averaged
+        lo = self.kf[k - 1] + 1 if k > 0 else j
+        idx = np.arange(lo, j) if k > 0 and not fresh else np.arange(0)
+        ok = measure[idx] & (support[idx] == before)
+        if fresh and k > 0:
+            self.counts["kinematics_unused"] += int(np.sum(measure[lo:j]))
+        idx = idx[ok]
+        if measure[j] or act == SWITCH or fresh:
+            idx = np.append(idx, j)
+        self._kinematics_factors(k, j, idx, before, self.cur_key, R_k, v_contact)
+        if act == SWITCH:
+            h = data.p_base_sole.a[j, foot] - data.p_base_sole.a[j, before]
+            if data.J_pos is not None:
+                Jh = data.J_pos.a[j, foot] - data.J_pos.a[j, before]
+                cov_h = self.noise["encoder"] ** 2 * Jh @ Jh.T + self.s2c
+            else:
+                cov_h = data.cov_pos.a[j, foot] + data.cov_pos.a[j, before] + self.s2c
+            new = self._new_d(self.values.atPoint3(self.cur_key) + R_k @ h)
+            self.graph.add(support_switch_factor(X(k), self.cur_key, new, h, cov_h))
+            self.counts["switch"] += 1
+            self.cur_key = new
+        self.cur_foot = foot
+        return self.cur_key
+
+    def keyframe_graph(self) -> KeyframeGraph:
+        return KeyframeGraph(self.graph, self.values, np.asarray(self.t_kf), np.asarray(self.kf, dtype=int),
+                             np.asarray(self.d_key_of, dtype=int), self.with_bias, dict(self.counts),
+                             np.asarray(self.factor_start + [self.graph.size()], dtype=int),
+                             np.asarray(self.d_created, dtype=int))
+
+    def factors_since(self, start: int) -> gtsam.NonlinearFactorGraph:
+        out = gtsam.NonlinearFactorGraph()
+        for i in range(start, self.graph.size()):
+            out.add(self.graph.at(i))
+        return out
+
+
+def is_event(step) -> bool:
+    """Whether a contact-policy step must be a keyframe (the support policy's actions)."""
+    return len(step) == 4 and step[1] != NONE
 
 
 def _nav(R, p, v) -> gtsam.NavState:
@@ -122,169 +383,3 @@ def navstate_covariance(R: np.ndarray, v: np.ndarray, p: np.ndarray, P_xi: np.nd
     return body[np.ix_(order, order)]
 
 
-def _front_state(front: FilterResult, j: int, m: int) -> gtsam.NavState:
-    """The front end's state at kinematics sample j (after its update) when it kept those, else at
-    IMU sample m (the latest at or before the keyframe)."""
-    if front.at_kinematics is not None and np.isfinite(front.at_kinematics[2][0, j, 0]):
-        R, v, p = (a[0, j] for a in front.at_kinematics)
-        return _nav(R, p, v)
-    return _nav(front.R[0, m], front.p[0, m], front.v[0, m])
-
-
-def build_graph(log: WalkingLog, kin: Kinematics, sched: SupportSchedule | ContactSchedule, front: FilterResult,
-                config: SmootherConfig, noise: dict) -> KeyframeGraph:
-    """The whole-log graph with initial values from the front-end filter (trial 0).
-
-    sched: the support policy's schedule (one support point chain, switching factors) or the
-    multi-contact policy's (one chain per foot on the ground, from touchdown to lift-off)."""
-    fcfg = config.filter
-    multi = isinstance(sched, ContactSchedule)
-    kf = select_keyframes(kin.t, contact_events(sched), log.imu.t[0], config.keyframe_hz)
-    t_kf = kin.t[kf]
-    with_bias = front.bias is not None
-    use_orientation = fcfg.variant == "proposed"
-    use_vd = fcfg.variant != "static-contact"
-    # front-end states at the keyframes (nearest earlier IMU sample)
-    i_imu = np.clip(np.searchsorted(front.t, t_kf, side="right") - 1, 0, len(front.t) - 1)
-    params = preintegration_params(log.metadata.gravity, noise["gyro"], noise["accel"])
-    b0 = gtsam.imuBias.ConstantBias(front.bias[0, 0, 3:], front.bias[0, 0, :3]) if with_bias \
-        else gtsam.imuBias.ConstantBias()
-    graph = gtsam.NonlinearFactorGraph()
-    values = gtsam.Values()
-    values.insert(B, b0)
-    sg, sa = config.bias_prior_std if with_bias else (1e-6, 1e-6)   # fixed, yet well conditioned
-    graph.add(gtsam.PriorFactorConstantBias(B, b0, gtsam.noiseModel.Diagonal.Sigmas(np.r_[[sa] * 3, [sg] * 3])))
-    s2c = fcfg.contact_std_m ** 2 * np.eye(3)
-    density = contact_velocity_density(log, fcfg, noise)
-    n_s_kin = surface_at(log, kin.t).normal if use_orientation else None
-    tilt2 = fcfg.sole_tilt_std_rad ** 2
-    g_world = np.asarray(log.metadata.gravity, float)
-    b_g, b_a = (front.bias[0, 0, :3], front.bias[0, 0, 3:]) if with_bias else (np.zeros(3), np.zeros(3))
-    track = imu_track(log.imu.t, log.imu.gyro_base - b_g, log.imu.accel_base - b_a, kin.t)
-    u_belt = belt_velocity_surface(log)
-    fv = log.foot_velocity
-    measure = sched.measure if multi else None
-
-    counts = {"keyframes": len(kf), "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,
-              "orientation": 0, "switch": 0, "foot_motion": 0}
-    d_key_of = np.full(len(kf), -1)
-    n_d = 0
-
-    def new_d(value: np.ndarray) -> int:
-        nonlocal n_d
-        key = D(n_d)
-        n_d += 1
-        values.insert(key, value)
-        return key
-
-    def moved_d(k: int, key: int, foot: int) -> tuple[int, np.ndarray]:
-        """The next D of a foot in contact since keyframe k-1: moved with the surface (foot-motion factor);
-        returns it and the contact-point velocity over the window."""
-        t0, t1 = t_kf[k - 1], t_kf[k]
-        if not use_vd:
-            disp = np.zeros(3)
-        elif fv is not None:
-            disp = integrate_velocity(fv.t, fv.v_world[:, foot], t0, t1)
-        else:
-            v = surface_at(log, np.array([t0, t1])).point_velocity(values.atPoint3(key), u_belt)
-            disp = 0.5 * (v[0] + v[1]) * (t1 - t0)
-        new = new_d(values.atPoint3(key) + disp)
-        graph.add(foot_motion_factor(key, new, disp, t1 - t0, density))
-        counts["foot_motion"] += 1
-        return new, disp / (t1 - t0)
-
-    def kinematics_factors(k: int, j: int, idx: np.ndarray, foot: int, key: int, R_k: np.ndarray,
-                           v_contact: np.ndarray) -> None:
-        """Leg kinematics (and normal alignment) of the readings idx of one foot, referred to keyframe k."""
-        if not len(idx):
-            return
-        w = window_measurement(track, kin.t, j, idx, kin.p_base_sole[idx, foot],
-                               kin.cov_pos[idx, foot] + s2c, R_k, g_world, v_contact,
-                               None if not use_orientation or kin.n_base_sole is None else kin.n_base_sole[idx, foot],
-                               n_s_kin[idx] if use_orientation else None,
-                               None if kin.cov_rot is None else
-                               np.trace(kin.cov_rot[idx, foot], axis1=1, axis2=2) / 3 + tilt2)
-        graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s))
-        counts["kinematics"] += 1
-        counts["kinematics_readings"] += w.n
-        if w.n_base_sole is not None:
-            sigma = np.sqrt(w.rot_var + noise["surface_orientation"] ** 2)
-            graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
-            counts["orientation"] += 1
-
-    cur_key, cur_foot = -1, -1          # support policy: the support point chain
-    chains: dict[int, int] = {}         # multi-contact policy: foot -> its current D key (insertion order)
-    factor_start = np.zeros(len(kf) + 1, dtype=int)
-    d_created = []
-    for k, j in enumerate(kf):
-        factor_start[k] = 0 if k == 0 else graph.size()
-        d_created += [k - 1] * (n_d - len(d_created))     # D keys made in the previous iteration
-        m = i_imu[k]
-        nav_k = _front_state(front, j, m)
-        values.insert(X(k), nav_k)
-        if k == 0:
-            P0 = front.P_xi[0, 0][:9, :9]
-            cov = navstate_covariance(front.R[0, m], front.v[0, m], front.p[0, m], P0)
-            graph.add(gtsam.PriorFactorNavState(X(0), values.atNavState(X(0)),
-                                                gtsam.noiseModel.Gaussian.Covariance(cov + 1e-12 * np.eye(9))))
-        else:
-            pim = preintegrate(params, b0, log.imu.t, log.imu.gyro_base, log.imu.accel_base, t_kf[k - 1], t_kf[k])
-            graph.add(imu_factor(X(k - 1), X(k), B, pim))
-            counts["imu"] += 1
-        R_k, p_k = nav_k.attitude().matrix(), nav_k.position()
-        if multi:
-            window = np.arange(kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
-            for foot in list(chains):
-                chains[foot], v_contact = moved_d(k, chains[foot], foot)
-                kinematics_factors(k, j, window[measure[window, foot]], foot, chains[foot], R_k, v_contact)
-                if not sched.has_column[j, foot]:                                 # lifted off in the window
-                    del chains[foot]
-            for foot in np.flatnonzero(sched.has_column[j]):                       # touched down in the window
-                foot = int(foot)
-                if foot not in chains:
-                    idx = window[measure[window, foot]]
-                    # the world point under the foot, from its reading nearest the keyframe
-                    chains[foot] = new_d(p_k + R_k @ kin.p_base_sole[idx[-1], foot])
-                    kinematics_factors(k, j, idx, foot, chains[foot], R_k, np.zeros(3))
-            d_key_of[k] = next(iter(chains.values()), -1)
-            continue
-        act, foot = sched.action[j], sched.support[j]
-        fresh = False
-        before = sched.previous[j] if act == SWITCH else foot      # the foot on the ground before the action
-        v_contact = np.zeros(3)        # contact-point velocity over the window (world)
-        if cur_key >= 0 and before == cur_foot and act != REINIT:
-            # the support point moves with the surface since the previous keyframe
-            cur_key, v_contact = moved_d(k, cur_key, cur_foot)
-        elif before >= 0:
-            # (re)initialised support point: tied to the base by the kinematics only
-            cur_key = new_d(p_k + R_k @ kin.p_base_sole[j, before])
-            fresh = True
-        else:
-            cur_key, cur_foot = -1, -1
-            continue
-        # the kinematics of the window (t_{k-1}, t_k], referred to t_k and averaged
-        idx = np.arange(kf[k - 1] + 1, j) if k > 0 and not fresh else np.arange(0)
-        ok = sched.measure[idx] & (sched.support[idx] == before)
-        if fresh:
-            counts["kinematics_unused"] += int(np.sum(sched.measure[kf[k - 1] + 1:j])) if k > 0 else 0
-        idx = idx[ok]
-        if sched.measure[j] or act == SWITCH or fresh:
-            idx = np.append(idx, j)
-        kinematics_factors(k, j, idx, before, cur_key, R_k, v_contact)
-        if act == SWITCH:
-            h = kin.p_base_sole[j, foot] - kin.p_base_sole[j, before]
-            if kin.J_pos is not None:
-                Jh = kin.J_pos[j, foot] - kin.J_pos[j, before]
-                cov_h = noise["encoder"] ** 2 * Jh @ Jh.T + s2c
-            else:
-                cov_h = kin.cov_pos[j, foot] + kin.cov_pos[j, before] + s2c
-            new = new_d(values.atPoint3(cur_key) + R_k @ h)
-            graph.add(support_switch_factor(X(k), cur_key, new, h, cov_h))
-            counts["switch"] += 1
-            cur_key = new
-        cur_foot = foot
-        d_key_of[k] = cur_key
-    d_created += [len(kf) - 1] * (n_d - len(d_created))
-    factor_start[len(kf)] = graph.size()
-    return KeyframeGraph(graph, values, t_kf, kf, d_key_of, with_bias, counts, factor_start,
-                         np.asarray(d_created, dtype=int))

@@ -1,0 +1,117 @@
+"""Filter settings, initial states and priors (shared by the online filter, the log runner and the smoother)."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DrsError
+from ..lie import hat
+from ..logs import WalkingLog
+from .contacts import POLICIES
+from .inputs import initial_attitude
+
+VARIANTS = ("proposed", "position-only", "static-contact")
+DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
+                 "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3}
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Filter settings; noise values left None come from the log's metadata, then DEFAULT_NOISE."""
+
+    variant: str = "proposed"
+    contacts: str = "support"                  # contact policy: "support" (the seed's) or "all" (contacts.py)
+    noise: dict = field(default_factory=dict)  # overrides of metadata.json 'noise' keys
+    contact_std_m: float = 0.001               # S_c: sole compliance / contact-point uncertainty (m)
+    contact_velocity_floor: float = 0.003      # m/s/sqrt(Hz) added to the d process noise (slip)
+    sole_tilt_std_rad: float = 0.001           # added to the orientation measurement (sole/floor flatness)
+    debounce_s: float = 0.02
+    foot_velocity_max_gap_s: float = 0.2
+    init_window_s: float = 1.0
+    linearize_vd: str = "surface"              # v~d in A: "surface" twist at d^ (default) or "measured"
+    surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
+    estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
+    cov_every: int = 1                         # keep the full covariance every n-th IMU sample
+    init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
+                                                    "bg": 0.01, "ba": 0.1})
+
+    def __post_init__(self):
+        if self.linearize_vd not in ("surface", "measured"):
+            raise DrsError(f"linearize_vd: 'surface' or 'measured', got '{self.linearize_vd}'")
+        if self.contacts not in POLICIES:
+            raise DrsError(f"--contacts: unknown policy '{self.contacts}' (choose from {', '.join(POLICIES)})")
+        if self.variant not in VARIANTS:
+            raise DrsError(f"--variant: unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
+
+
+@dataclass
+class InitialState:
+    """Initial estimate for M trials (world frame) and the prior covariance of [xi_R, xi_v, xi_p] (+ biases)."""
+
+    R: np.ndarray            # (M, 3, 3)
+    v: np.ndarray            # (M, 3)
+    p: np.ndarray            # (M, 3)
+    P0: np.ndarray           # (M, 9, 9) or (M, 15, 15) with biases
+    bias: np.ndarray | None = None  # (M, 6)
+
+
+def resolve_noise(source, config: FilterConfig) -> dict:
+    """Noise values: DEFAULT_NOISE, then the metadata's (source: a WalkingLog or its Metadata), then config's."""
+    meta = getattr(source, "metadata", source)
+    noise = dict(DEFAULT_NOISE)
+    noise.update(meta.noise)
+    noise.update(config.noise)
+    return noise
+
+
+def contact_velocity_density(config: FilterConfig, noise: dict, foot_velocity_rate_hz: float | None) -> float:
+    """Process-noise density (m/s/sqrt(Hz)) of a contact point: the measured v~d's noise held over
+    a sample period (s^2 / rate; 30 Hz without a rate) plus the slip floor."""
+    rate = foot_velocity_rate_hz or 30.0
+    measured = noise["foot_velocity"] ** 2 / rate if config.variant != "static-contact" else 0.0
+    return float(np.sqrt(config.contact_velocity_floor ** 2 + measured))
+
+
+def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
+    """cli.md's initialisation: roll/pitch from the accelerometer, yaw 0, v = 0, p = 0."""
+    R0 = initial_attitude(log, config.init_window_s)
+    return InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)),
+                        prior_covariance(config, R0, with_bias)[None],
+                        np.zeros((1, 6)) if with_bias else None)
+
+
+def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool,
+                     v0: np.ndarray | None = None, p0: np.ndarray | None = None) -> np.ndarray:
+    """P0 of [xi_R, xi_v, xi_p (, bg, ba)] for independent world-frame initial errors.
+
+    config.init_std gives the std of the world-frame errors (rotation about the world axes,
+    velocity, position); the right-invariant error is xi_v = dv + v^ x dtheta,
+    xi_p = dp + p^ x dtheta, so P0 carries the matching correlations (an error in R alone
+    does not move p)."""
+    s = config.init_std
+    n = 15 if with_bias else 9
+    P = np.zeros((n, n))
+    P[0:3, 0:3] = np.diag([s["roll_pitch"] ** 2, s["roll_pitch"] ** 2, s["yaw"] ** 2])
+    P[3:6, 3:6] = np.eye(3) * s["v"] ** 2
+    P[6:9, 6:9] = np.eye(3) * s["p"] ** 2
+    if with_bias:
+        P[9:12, 9:12] = np.eye(3) * s["bg"] ** 2
+        P[12:15, 12:15] = np.eye(3) * s["ba"] ** 2
+    T_inv = np.eye(n)
+    T_inv[3:6, 0:3] = hat(np.zeros(3) if v0 is None else np.asarray(v0, float))
+    T_inv[6:9, 0:3] = hat(np.zeros(3) if p0 is None else np.asarray(p0, float))
+    return T_inv @ P @ T_inv.T
+
+
+def _expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
+    """(M, 9(+6)) prior -> (M, 12(+6)) with an empty d block (filled at the first support)."""
+    M = P0.shape[0]
+    n = 12 + (6 if with_bias else 0)
+    P = np.zeros((M, n, n))
+    P[:, :9, :9] = P0[:, :9, :9]
+    if with_bias:
+        P[:, 12:, 12:] = P0[:, 9:, 9:]
+        P[:, 12:, :9] = P0[:, 9:, :9]
+        P[:, :9, 12:] = P0[:, :9, 9:]
+    return P

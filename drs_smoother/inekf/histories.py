@@ -1,0 +1,154 @@
+"""Causal histories of the input streams: what the online estimators know at time t.
+
+Measurements are appended as they arrive (in time order); a query at time t uses only
+samples at or before t, so the log-based runs and the online ones see the same values:
+- the surface: the latest sample extrapolated with its own twist (exact for a
+  stationary floor and for constant twists), and a trailing-window mean normal;
+- the measured contact-point velocity v~d: the latest sample, valid while it is at most
+  `max_gap_s` old (zero-order hold), and its integral over an interval.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..lie import cross, quat_wxyz_to_rotation, so3_exp1
+
+
+class Growing:
+    """An append-only (N, ...) float array with amortised O(1) appends; `.a` is the filled part."""
+
+    def __init__(self, shape: tuple = (), capacity: int = 256):
+        self._buf = np.empty((capacity,) + tuple(shape))
+        self.n = 0
+
+    def append(self, row) -> None:
+        if self.n == len(self._buf):
+            self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
+        self._buf[self.n] = row
+        self.n += 1
+
+    def extend(self, rows: np.ndarray) -> None:
+        rows = np.asarray(rows, float)
+        need = self.n + len(rows)
+        if need > len(self._buf):
+            grown = np.empty((max(need, 2 * len(self._buf)),) + self._buf.shape[1:])
+            grown[:self.n] = self._buf[:self.n]
+            self._buf = grown
+        self._buf[self.n:need] = rows
+        self.n = need
+
+    @property
+    def a(self) -> np.ndarray:
+        return self._buf[:self.n]
+
+
+class SurfaceHistory:
+    """surface.csv samples: pose, origin velocity and angular velocity in the world."""
+
+    def __init__(self, gravity: np.ndarray):
+        self.t, self.p, self.v, self.w = Growing(), Growing((3,)), Growing((3,)), Growing((3,))
+        self.R, self.n_sum = Growing((3, 3)), Growing((3,))     # rotations, cumulative sums of normals
+        self.up = -np.asarray(gravity, float) / np.linalg.norm(gravity)
+        self._cache = None
+        self._normal_cache = None
+
+    def append(self, t: float, p, q_wxyz, v, w) -> None:
+        self.extend(np.array([t]), np.asarray(p)[None], np.asarray(q_wxyz)[None], np.asarray(v)[None],
+                    np.asarray(w)[None])
+
+    def extend(self, t, p, q_wxyz, v, w) -> None:
+        R = quat_wxyz_to_rotation(np.asarray(q_wxyz, float))
+        last = self.n_sum.a[-1] if self.n_sum.n else np.zeros(3)
+        self.t.extend(t)
+        self.p.extend(p)
+        self.v.extend(v)
+        self.w.extend(w)
+        self.R.extend(R)
+        self.n_sum.extend(last + np.cumsum(R[:, :, 2], axis=0))
+
+    def __len__(self) -> int:
+        return self.t.n
+
+    def _latest(self, t: float) -> int:
+        return max(int(np.searchsorted(self.t.a, t, side="right")) - 1, 0)
+
+    def at(self, t: float):
+        """(R, p, v, w) at t from the latest sample at or before t (the first one before the first)."""
+        if self._cache is not None and self._cache[0] == t and self._cache[1] == self.t.n:
+            return self._cache[2]
+        i = self._latest(t)
+        h = max(t - self.t.a[i], 0.0)
+        w = self.w.a[i]
+        R = so3_exp1(w * h) @ self.R.a[i] if h > 0 else self.R.a[i]
+        out = (R, self.p.a[i] + self.v.a[i] * h, self.v.a[i], w)
+        self._cache = (t, self.t.n, out)
+        return out
+
+    def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
+        """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt."""
+        R, p, v, w = self.at(t)
+        return v + cross(w, np.asarray(x_world, float) - p) + R @ u_belt_surface
+
+    def smoothed_normal(self, t: float, window_s: float, noise_std_rad: float, significance: float = 3.0):
+        """The mean of the sample normals R_s e3 within (t - window_s, t] (the latest one if none),
+        its tilt from 'up' shrunk by significance x the mean's noise (noise / sqrt(samples)), so a
+        level floor yields 'up' exactly. The filter linearises the orientation measurement about it:
+        a noisy normal would make yaw falsely observable on a level floor."""
+        ts = self.t.a
+        hi = int(np.searchsorted(ts, t, side="right"))
+        lo = int(np.searchsorted(ts, t - window_s, side="right"))
+        if hi <= lo:
+            hi, lo = max(hi, 1), max(hi, 1) - 1
+        key = (lo, hi, window_s, noise_std_rad, significance)
+        if self._normal_cache is not None and self._normal_cache[0] == key:
+            return self._normal_cache[1]
+        cs = self.n_sum.a
+        total = cs[hi - 1] - (cs[lo - 1] if lo > 0 else 0.0)
+        count = hi - lo
+        mean = total / np.linalg.norm(total)
+        axis = cross(self.up, mean)
+        s = np.linalg.norm(axis)
+        tilt = np.arctan2(s, mean @ self.up)
+        shrunk = max(tilt - significance * noise_std_rad / np.sqrt(count), 0.0)
+        n = so3_exp1(axis / s * shrunk) @ self.up if s > 1e-15 else self.up.copy()
+        self._normal_cache = (key, n)
+        return n
+
+
+class FootVelocityHistory:
+    """foot_velocity.csv samples: world velocity of the surface point under each foot."""
+
+    def __init__(self, n_feet: int, max_gap_s: float):
+        self.t, self.v = Growing(), Growing((n_feet, 3))
+        self.max_gap_s = max_gap_s
+
+    def append(self, t: float, v_world: np.ndarray) -> None:
+        self.t.append(t)
+        self.v.append(v_world)
+
+    def extend(self, t: np.ndarray, v_world: np.ndarray) -> None:
+        self.t.extend(t)
+        self.v.extend(v_world)
+
+    def __len__(self) -> int:
+        return self.t.n
+
+    def at(self, t: float) -> tuple[np.ndarray | None, bool]:
+        """(v (F, 3), valid): the latest sample at or before t, valid while at most max_gap_s old."""
+        i = int(np.searchsorted(self.t.a, t, side="right")) - 1
+        if i < 0:
+            return None, False
+        return self.v.a[i], t - self.t.a[i] <= self.max_gap_s
+
+    def integral(self, t0: float, t1: float, foot: int) -> np.ndarray:
+        """Integral of the held samples of one foot over [t0, t1] (samples at or before t1 only)."""
+        ts = self.t.a
+        i0 = max(int(np.searchsorted(ts, t0, side="right")) - 1, 0)
+        i1 = int(np.searchsorted(ts, t1, side="right"))
+        edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
+        return np.sum(self.v.a[i0:i1, foot] * np.diff(edges)[:, None], axis=0) if i1 > i0 else np.zeros(3)
+
+    def rate_hz(self, recent: int = 50) -> float | None:
+        """1 / the median interval of the latest samples (None before two samples)."""
+        ts = self.t.a[-recent - 1:]
+        return float(1.0 / np.median(np.diff(ts))) if len(ts) > 1 else None

@@ -1,0 +1,458 @@
+"""The InEKF as a streaming estimator: measurements in as they arrive, the latest estimate out.
+
+    f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+    f.add_imu(t, gyro_base, accel_base)          # rad/s, m/s^2, IMU frame
+    f.add_joints(t, q)                           # URDF joint order (or add_feet / add_kinematics)
+    f.add_contacts(t, flags)                     # one bool per foot
+    f.add_foot_velocity(t, v_world)              # (F, 3) v~d per foot, world frame
+    f.add_surface(t, p, q_wxyz, v, w)            # surface pose and twist in the world
+    est = f.estimate()                           # state and covariance after the latest event
+    est = f.estimate(t_now)                      # ... predicted to t_now with the held IMU sample
+
+Every measurement carries its own time stamp. Events are applied in time order (on equal
+times: contacts, surface and foot velocity first, then the IMU sample, then kinematics),
+each at its own stamp: between IMU and kinematics events the state is propagated with the
+latest IMU sample held, v~d and the surface taken as known at the step's start
+(histories.py). Arrivals up to `tolerance_s` out of order are buffered and applied in
+order: an event is applied once a measurement at least `tolerance_s` newer has arrived
+(so the estimate lags the newest measurement by the tolerance; 0 applies at once). A
+measurement older than what was already applied is rejected, counted per stream in
+`stats["late_rejected"]` and reported in `warnings`, never applied out of order.
+Without an initial state the filter waits for `init_window_s` of IMU data and
+initialises roll and pitch from it (yaw 0, v = 0, p = 0), as the log runner does.
+
+The log runner (`filter.run_filter`) feeds a log's streams through this class, so the
+command line and the online use share one code path; it runs M trials in lockstep when
+the initial state has M rows.
+"""
+from __future__ import annotations
+
+import heapq
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import DrsError
+from ..lie import cross
+from ..logs import Metadata
+from .config import FilterConfig, InitialState, _expand_prior, contact_velocity_density, resolve_noise
+from .config import prior_covariance
+from .contacts import ContactPolicy
+from .histories import FootVelocityHistory, SurfaceHistory
+from .inputs import attitude_from_specific_force
+from .measurements import orientation_model, plane_basis, position_model, update
+from .process import IsotropicNoise, imu_increment, propagate, propagate_increments
+from .state import SL_P, FilterState, add_contact, remove_contact, sl_d, world_error_jacobian
+from .support import REINIT, SWITCH, Debouncer, SupportPolicy
+
+# event kinds and their order on equal time stamps
+CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS = 0, 1, 2, 3, 4
+STREAMS = {CONTACTS: "contacts", SURFACE: "surface", FOOT_VELOCITY: "foot_velocity", IMU: "imu",
+           KINEMATICS: "kinematics"}
+_PRIORITY = {CONTACTS: 0, SURFACE: 0, FOOT_VELOCITY: 0, IMU: 1, KINEMATICS: 2}
+
+
+@dataclass(frozen=True)
+class KinematicsSample:
+    """One kinematics reading, base (IMU) frame, per foot f."""
+
+    p_base_sole: np.ndarray            # (F, 3) sole positions (NaN rows: foot without kinematics)
+    n_base_sole: np.ndarray | None     # (F, 3) sole normals bR_f e3
+    cov_pos: np.ndarray                # (F, 3, 3)
+    cov_rot: np.ndarray | None         # (F, 3, 3)
+    J_pos: np.ndarray | None           # (F, 3, nq) for the jump's covariance
+
+    @property
+    def finite(self) -> np.ndarray:
+        return np.isfinite(self.p_base_sole).all(axis=-1)
+
+
+@dataclass
+class OnlineEstimate:
+    """The filter's state at time t for M trials, with the covariance of [R, v, p, d, (biases)]."""
+
+    t: float
+    R: np.ndarray            # (M, 3, 3) R_world_base
+    v: np.ndarray            # (M, 3) m/s, world
+    p: np.ndarray            # (M, 3) m, world
+    d: np.ndarray            # (M, 3) support (oldest) contact point, NaN without contact
+    bias: np.ndarray | None  # (M, 6) [bg, ba]
+    P: np.ndarray            # (M, n, n) right-invariant covariance, n = 12 (+6)
+    support: int             # foot of the reported contact column (-1: none)
+
+    @property
+    def std_world(self) -> np.ndarray:
+        """(M, n) std of the world-frame errors [dtheta, dv, dp, dd (, bg, ba)] (NaN d without contact)."""
+        T = world_error_jacobian(self.v, self.p, np.nan_to_num(self.d)[:, None, :], self.P.shape[-1])
+        std = np.sqrt(np.maximum(np.einsum("mij,mjk,mik->mi", T, self.P, T), 0.0))
+        std[:, 9:12] = np.where(np.isnan(self.d), np.nan, std[:, 9:12])
+        return std
+
+
+class OnlineFilter:
+    """The streaming InEKF (module docstring). recorder: an object with imu(i, t, filter) and
+    kinematics(j, t, filter) methods, called after each IMU and kinematics event (the log runner's)."""
+
+    def __init__(self, metadata: Metadata, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
+                 robot=None, tolerance_s: float = 0.0, recorder=None, use_sole_orientation: bool = True):
+        if tolerance_s < 0:
+            raise DrsError(f"tolerance: must be >= 0 s, got {tolerance_s}")
+        self.meta, self.config, self.robot, self.tolerance_s, self.recorder = metadata, config, robot, tolerance_s, recorder
+        self.noise = noise = resolve_noise(metadata, config)
+        self.with_bias = config.estimate_bias if config.estimate_bias is not None else (
+            "gyro_bias" in metadata.noise or "accel_bias" in metadata.noise)
+        if init is not None and (init.P0.shape[-1] == 15) != self.with_bias:
+            raise DrsError("initial covariance size does not match the bias setting (9 without, 15 with biases)")
+        self.F = F = len(metadata.foot_names)
+        self.g = np.asarray(metadata.gravity, float)
+        u = metadata.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
+        if not (isinstance(u, list) and len(u) == 3):
+            raise DrsError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
+        self.u_belt = np.asarray(u, float)
+        self.multi = config.contacts == "all"
+        self.use_orientation = config.variant == "proposed" and use_sole_orientation
+        self.use_vd = config.variant != "static-contact"
+        self.surface = SurfaceHistory(self.g)
+        self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
+        self.debouncer = Debouncer(F, config.debounce_s)
+        self.policy = ContactPolicy(F) if self.multi else SupportPolicy(F)
+        self.S_contact = config.contact_std_m ** 2 * np.eye(3)
+        self._init = init
+        self.initial_state: InitialState | None = None     # the one used (after initialisation)
+        self.state: FilterState | None = None
+        self.columns: list[int] = []            # foot of each contact column (multi-contact policy)
+        self.has_support = False
+        self.support = -1                       # the support policy's foot in force
+        self.t_cur = -np.inf                    # time of the state
+        self._queue: list = []
+        self._seq = 0
+        self._done = (-np.inf, -1)              # (t, priority) of the latest applied event
+        self._newest = -np.inf
+        self._imu_held = None                   # (gyro, accel) of the latest applied IMU sample
+        self._t_imu_last = None
+        self._t_imu0 = None
+        self._imu_span = None                   # (first, last) IMU time stamps before initialisation
+        self._imu_intervals: list = []          # the first IMU intervals (the nominal period for gaps)
+        self._density = (None, None)            # (number of v~d samples, density) cache
+        self._basis = None                      # (normal, plane basis) cache
+        self.n_imu = self.n_kinematics = 0
+        self.last_kinematics: KinematicsSample | None = None
+        self.last_step = None       # the contact policy's output at the latest kinematics sample (None: skipped)
+        self.warnings: list[str] = []
+        self.stats = {"imu_gaps": 0, "kinematics_before_imu": 0, "fallback_steps": 0, "updates_position": 0,
+                      "updates_orientation": 0, "max_imu_gap_s": 0.0, "kinematics_missing": 0,
+                      "late_rejected": {}, "nis_sum": 0.0, "nis_dof": 0}
+        self._nominal_dt = 0.0
+
+    # ------------------------------------------------------------------ measurements in
+    def add_imu(self, t: float, gyro_base, accel_base) -> None:
+        self._push(t, IMU, (np.asarray(gyro_base, float), np.asarray(accel_base, float)))
+
+    def add_joints(self, t: float, q) -> None:
+        """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
+        if self.robot is None:
+            raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
+        kin = self.robot.sole_kinematics(np.asarray(q, float))
+        s2 = self.noise["encoder"] ** 2
+        Jp, Jr = kin.J_pos, kin.J_rot
+        self.add_kinematics(t, KinematicsSample(kin.p_imu_sole, kin.R_imu_sole[:, :, 2], s2 * Jp @ np.swapaxes(Jp, -1, -2),
+                                                s2 * Jr @ np.swapaxes(Jr, -1, -2), Jp))
+
+    def add_feet(self, t: float, p_base_sole, quat_base_sole_wxyz=None, pos_std_m: float | None = None,
+                 rot_std_rad: float = 0.01) -> None:
+        """Sole positions (F, 3) and optional orientations (F, 4) in the base frame (NaN: foot without)."""
+        from ..lie import quat_wxyz_to_rotation
+        p = np.asarray(p_base_sole, float)
+        s = float(self.noise.get("foot_position", 0.005)) if pos_std_m is None else pos_std_m
+        cov = np.broadcast_to(np.eye(3) * s * s, (self.F, 3, 3))
+        n = cov_r = None
+        if quat_base_sole_wxyz is not None:
+            n = quat_wxyz_to_rotation(np.asarray(quat_base_sole_wxyz, float))[..., 2]
+            cov_r = np.broadcast_to(np.eye(3) * rot_std_rad ** 2, (self.F, 3, 3))
+        self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
+
+    def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
+        self._push(t, KINEMATICS, sample)
+
+    def add_contacts(self, t: float, flags) -> None:
+        self._push(t, CONTACTS, np.asarray(flags, dtype=bool))
+
+    def add_foot_velocity(self, t: float, v_world) -> None:
+        self._push(t, FOOT_VELOCITY, np.asarray(v_world, float))
+
+    def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
+        self._push(t, SURFACE, (p, q_wxyz, v, w))
+
+    def flush(self) -> None:
+        """Apply everything buffered (the end of a stream)."""
+        self._advance(np.inf)
+
+    # ------------------------------------------------------------------ estimate out
+    def estimate(self, t: float | None = None) -> OnlineEstimate | None:
+        """The state after the latest applied event, or predicted to t (> that time) with the held
+        IMU sample and no measurement (the covariance grows). None before initialisation."""
+        if self.state is None:
+            return None
+        st, t_est = self.state, self.t_cur
+        if t is not None and t > self.t_cur and self._imu_held is not None:
+            st = self.state.copy()
+            self._propagate(st, t - self.t_cur)
+            t_est = t
+        n_std = 12 + (6 if self.with_bias else 0)
+        reported = bool(self.columns) if self.multi else self.has_support
+        d = st.d[:, 0] if reported else np.full((st.n_trials, 3), np.nan)
+        P = _reported_covariance(st, n_std) if self.multi else st.P.copy()
+        support = (self.columns[0] if self.columns else -1) if self.multi else (self.support if self.has_support else -1)
+        return OnlineEstimate(t_est, st.R.copy(), st.v.copy(), st.p.copy(), d.copy(),
+                              None if st.bias is None else st.bias.copy(), P, support)
+
+    @property
+    def nis_per_dof(self) -> float:
+        """Normalised innovation squared per innovation dimension (about 1 when the noise model fits)."""
+        return self.stats["nis_sum"] / self.stats["nis_dof"] if self.stats["nis_dof"] else float("nan")
+
+    # ------------------------------------------------------------------ internals
+    def _push(self, t: float, kind: int, payload) -> None:
+        t = float(t)
+        if not np.isfinite(t):
+            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
+        key = (t, _PRIORITY[kind])
+        if key < self._done:
+            name = STREAMS[kind]
+            late = self.stats["late_rejected"]
+            late[name] = late.get(name, 0) + 1
+            if late[name] <= 3:
+                self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self._done[0]:.6f} s "
+                                     f"had been applied (tolerance {self.tolerance_s:g} s): rejected")
+            return
+        heapq.heappush(self._queue, (t, _PRIORITY[kind], self._seq, kind, payload))
+        self._seq += 1
+        if kind == IMU and self.state is None:
+            a, b = self._imu_span or (t, t)
+            self._imu_span = (min(a, t), max(b, t))
+        if t > self._newest:
+            self._newest = t
+            self._advance(t - self.tolerance_s)
+
+    def _advance(self, horizon: float) -> None:
+        if self.state is None and not self._try_initialise(horizon):
+            return
+        q = self._queue
+        while q and q[0][0] <= horizon:
+            t, prio, _, kind, payload = heapq.heappop(q)
+            self._done = (t, prio)
+            self._apply(t, kind, payload)
+
+    def _try_initialise(self, horizon: float) -> bool:
+        """Initialise once the IMU covers init_window_s (or at the end of the stream)."""
+        if self._imu_span is None:
+            return False
+        t0, t_last = self._imu_span
+        window = self.config.init_window_s
+        if self._init is None and t_last <= t0 + window and np.isfinite(horizon):
+            return False
+        init = self._init
+        if init is None:
+            acc = np.array([e[4][1] for e in self._queue if e[3] == IMU and e[0] <= t0 + window])
+            R0 = attitude_from_specific_force(acc.mean(axis=0), self.g)
+            init = InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)),
+                                prior_covariance(self.config, R0, self.with_bias)[None],
+                                np.zeros((1, 6)) if self.with_bias else None)
+        self.initial_state = init
+        M = init.R.shape[0]
+        bias = None if init.bias is None else init.bias.copy()
+        if self.multi:      # no contact column until the first touchdown
+            self.state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)), bias,
+                                     init.P0.copy())
+        else:
+            self.state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :], bias,
+                                     _expand_prior(init.P0, self.with_bias))
+        self._t_imu0 = self.t_cur = t0
+        return True
+
+    def _apply(self, t: float, kind: int, payload) -> None:
+        if kind == CONTACTS:
+            self.debouncer.update(t, payload)
+            return
+        if kind == SURFACE:
+            self.surface.append(t, *payload)
+            return
+        if kind == FOOT_VELOCITY:
+            self.fv.append(t, payload)
+            return
+        if t < self._t_imu0:
+            if kind == KINEMATICS:
+                self.stats["kinematics_before_imu"] += 1
+                self.last_kinematics, self.last_step = payload, None
+                if self.recorder is not None:
+                    self.recorder.kinematics(self.n_kinematics, t, self)
+                self.n_kinematics += 1
+            return
+        if t > self.t_cur and self._imu_held is not None:
+            self._propagate(self.state, t - self.t_cur, count=True)
+        self.t_cur = max(self.t_cur, t)
+        if kind == IMU:
+            self._imu_event(t, payload)
+        else:
+            self._kinematics_event(t, payload)
+
+    def _density_now(self) -> float:
+        n = len(self.fv)
+        if self._density[0] != n:
+            self._density = (n, contact_velocity_density(self.config, self.noise, self.fv.rate_hz()))
+        return self._density[1]
+
+    def _propagate(self, state: FilterState, dt: float, count: bool = False) -> None:
+        """One step of dt from self.t_cur with the held IMU sample and v~d / surface known at t_cur."""
+        gyro, accel = self._imu_held
+        vd, vd_lin = self._contact_velocities(state, count)
+        nz = self.noise
+        pnoise = IsotropicNoise(nz["gyro"], nz["accel"], self._density_now(),
+                                nz["gyro_bias"] if self.with_bias else None, nz["accel_bias"] if self.with_bias else None)
+        if self.with_bias:
+            propagate(state, gyro, accel, vd, dt, self.g, pnoise.qc(state.n_contacts), vd_lin)
+        else:
+            G0, U1, U2 = imu_increment(gyro, accel, dt)
+            propagate_increments(state, G0, U1, U2, vd, dt, self.g, pnoise, vd_lin)
+
+    def _contact_velocities(self, state: FilterState, count: bool):
+        """(v~d for the mean, v~d for A), each (M, K, 3), of the contact columns at t_cur.
+
+        The mean takes the measured foot velocity where valid, else the surface twist at d^;
+        A takes the surface twist at d^ (or the measured value with linearize_vd == "measured")."""
+        M = state.n_trials
+        feet = self.columns if self.multi else ([self.support] if self.has_support and self.support >= 0 else [])
+        if not self.use_vd or not feet or len(self.surface) == 0:
+            zero = np.zeros((M, state.n_contacts, 3))
+            return zero, zero
+        R_s, p_s, v_s, w_s = self.surface.at(self.t_cur)
+        lin = v_s + cross(w_s, state.d - p_s) + R_s @ self.u_belt      # (M, K, 3)
+        vd = lin.copy()
+        v_meas, valid = self.fv.at(self.t_cur) if len(self.fv) else (None, False)
+        for k, f in enumerate(feet):
+            if valid:
+                vd[:, k] = v_meas[f]
+            elif count:
+                self.stats["fallback_steps"] += 1
+        return vd, (vd if self.config.linearize_vd == "measured" else lin)
+
+    def _imu_event(self, t: float, payload) -> None:
+        if self._t_imu_last is not None:
+            gap = t - self._t_imu_last
+            if len(self._imu_intervals) < 50:
+                self._imu_intervals.append(gap)
+                self._nominal_dt = float(np.median(self._imu_intervals))
+            if gap > 5 * self._nominal_dt:
+                self.stats["imu_gaps"] += 1
+                self.stats["max_imu_gap_s"] = max(self.stats["max_imu_gap_s"], float(gap))
+        self._t_imu_last = t
+        self._imu_held = payload
+        if self.recorder is not None:
+            self.recorder.imu(self.n_imu, t, self)
+        self.n_imu += 1
+
+    def _kinematics_event(self, t: float, kin: KinematicsSample) -> None:
+        st = self.state
+        finite = kin.finite
+        self.stats["kinematics_missing"] += int((~finite).sum())
+        down = self.debouncer.stable.copy() if self.debouncer.started else None
+        usable = (self.debouncer.raw & finite) if self.debouncer.started else np.zeros(self.F, dtype=bool)
+        self.last_kinematics = kin
+        if self.multi:
+            has, measure = self.policy.step(down, usable)
+            self.last_step = (has, measure)
+            for f in [f for f in self.columns if not has[f]]:
+                remove_contact(st, self.columns.index(f))
+                self.columns.remove(f)
+            for f in np.flatnonzero(has):
+                if int(f) not in self.columns:
+                    add_contact(st, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact)
+                    self.columns.append(int(f))
+            measured = [(k, f) for k, f in enumerate(self.columns) if measure[f]]
+        else:
+            foot, action, previous, measure = self.policy.step(down, usable)
+            self.last_step = (foot, action, previous, measure)
+            self._support_action(action, foot, previous, kin)
+            self.support = foot
+            measured = [(0, foot)] if measure and self.has_support else []
+        if measured:
+            models = []
+            n_s = n_lin = B = None
+            use_orientation = self.use_orientation and len(self.surface) > 0    # no surface sample yet: skip
+            if self.use_orientation and not use_orientation:
+                self.stats["orientation_before_surface"] = self.stats.get("orientation_before_surface", 0) + 1
+            if use_orientation:
+                R_s = self.surface.at(t)[0]
+                n_s = R_s[:, 2]
+                n_lin = self.surface.smoothed_normal(t, self.config.surface_smoothing_s,
+                                                     self.noise["surface_orientation"])
+                if self._basis is None or self._basis[0] is not n_lin:
+                    self._basis = (n_lin, plane_basis(n_lin))
+                B = self._basis[1]
+            for k, f in measured:
+                models.append(position_model(st, k, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact))
+                self.stats["updates_position"] += 1
+                if use_orientation:
+                    z2, H2, N2 = orientation_model(st, kin.n_base_sole[f], kin.cov_rot[f], n_s,
+                                                   self.noise["surface_orientation"], B, n_lin)
+                    models.append((z2, H2, N2 + self.config.sole_tilt_std_rad ** 2 * np.eye(2)))
+                    self.stats["updates_orientation"] += 1
+            upd = update(st, *_stack(models, st.n_trials))
+            self.stats["nis_sum"] += float(upd.nis.mean())
+            self.stats["nis_dof"] += upd.z.shape[1]
+        if self.recorder is not None:
+            self.recorder.kinematics(self.n_kinematics, t, self)
+        self.n_kinematics += 1
+
+    def _support_action(self, action: int, foot: int, previous: int, kin: KinematicsSample) -> None:
+        """The support policy's jump (SWITCH) or re-initialisation (REINIT) at this kinematics sample."""
+        st = self.state
+        if action == SWITCH and self.has_support:
+            h = kin.p_base_sole[foot] - kin.p_base_sole[previous]
+            st.d[:, 0] = st.d[:, 0] + np.einsum("mij,j->mi", st.R, h)
+            if kin.J_pos is not None:
+                Jh = kin.J_pos[foot] - kin.J_pos[previous]
+                cov_h = self.noise["encoder"] ** 2 * Jh @ Jh.T
+            else:
+                cov_h = kin.cov_pos[foot] + kin.cov_pos[previous]
+            st.P[:, sl_d(0), sl_d(0)] += st.R @ cov_h @ np.swapaxes(st.R, -1, -2)
+        elif action == REINIT or (action == SWITCH and not self.has_support):
+            _reinit_contact(st, kin.p_base_sole[foot], kin.cov_pos[foot] + self.S_contact)
+            self.has_support = True
+        self.has_support = self.has_support and foot >= 0
+
+
+def _stack(models: list, M: int):
+    """One (z, H, N) from several measurement models (block-diagonal N)."""
+    if len(models) == 1:
+        return models[0]
+    z = np.concatenate([m[0] for m in models], axis=1)
+    H = np.concatenate([np.broadcast_to(m[1], (M,) + m[1].shape[-2:]) for m in models], axis=1)
+    sizes = [m[0].shape[1] for m in models]
+    Nb = np.zeros((M, sum(sizes), sum(sizes)))
+    o = 0
+    for m, s in zip(models, sizes):
+        Nb[:, o:o + s, o:o + s] = m[2]
+        o += s
+    return z, H, Nb
+
+
+def _reported_covariance(state: FilterState, n_std: int) -> np.ndarray:
+    """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
+    M, K = state.n_trials, state.n_contacts
+    idx = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(9 + 3 * K, state.dim))
+    out = np.zeros((M, n_std, n_std))
+    pos = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(12, n_std))
+    out[np.ix_(np.arange(M), pos, pos)] = state.P[np.ix_(np.arange(M), idx, idx)]
+    return out
+
+
+def _reinit_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarray) -> None:
+    """d = p + R h with xi_d = xi_p (+ R cov R^T): cross-covariances copied from the position block."""
+    state.d[:, 0] = state.p + np.einsum("mij,j->mi", state.R, p_base_sole)
+    sd = sl_d(0)
+    P = state.P
+    P[:, sd, :] = P[:, SL_P, :]
+    P[:, :, sd] = P[:, :, SL_P]
+    P[:, sd, sd] = P[:, SL_P, SL_P] + state.R @ cov_base @ np.swapaxes(state.R, -1, -2)
+
