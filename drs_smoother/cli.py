@@ -132,9 +132,10 @@ def cmd_smooth(args) -> int:
     from .progress import Progress
     from .smoother.batch import smooth_batch, smoother_estimate
     from .smoother.fixed_lag import smooth_fixed_lag
-    from .smoother.graph import SmootherConfig
+    from .smoother.graph import FIXED_LAG_KEYFRAME_HZ, SmootherConfig
     log = read_log(args.log)
-    config = SmootherConfig(keyframe_hz=args.keyframe_rate,
+    rate = args.keyframe_rate or (FIXED_LAG_KEYFRAME_HZ if args.mode == "fixed-lag" else SmootherConfig.keyframe_hz)
+    config = SmootherConfig(keyframe_hz=rate,
                             filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
     _warn_debounce(log, args.debounce)
     progress = Progress(f"smooth ({args.mode})")
@@ -215,6 +216,25 @@ def cmd_import(args) -> int:
     print(f"import {args.format}: {report.summary()} -> {report.out}", file=sys.stderr)
     for note in report.notes:
         print(f"note: {note}", file=sys.stderr)
+    return 0
+
+
+def cmd_replay(args) -> int:
+    import json
+    from .inekf import FilterConfig
+    from .logs import read_log
+    from .progress import Progress
+    from .replay import replay
+    from .smoother.graph import SmootherConfig
+    log = read_log(args.log).without_groundtruth()
+    fcfg = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce)
+    config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
+    progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
+    rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress)
+    progress.done("")
+    for w in rep.warnings:
+        print(f"warning: {w}", file=sys.stderr)
+    print(json.dumps(rep.as_dict(), indent=2) if args.json else rep.table())
     return 0
 
 
@@ -348,7 +368,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="batch (default: the whole log) or fixed-lag (GTSAM BatchFixedLagSmoother; each keyframe's "
                         "estimate is the one available online at its time)")
     p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
-    p.add_argument("--keyframe-rate", type=_positive(float), default=50.0, help="keyframes per second (default 50)")
+    p.add_argument("--keyframe-rate", type=_positive(float), default=None,
+                   help="keyframes per second (default: 50 for batch, 25 for fixed-lag, where each update must "
+                        "finish within a keyframe period)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
     p.add_argument("--contacts", default="support", choices=POLICIES,
@@ -359,6 +381,27 @@ def build_parser() -> argparse.ArgumentParser:
                         "5 Hz at 50 Hz keyframes; each costs 7-20 ms)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     p.set_defaults(func=cmd_smooth)
+
+    p = sub.add_parser("replay", help="stream a log through the online API in real time; latency table",
+                       description="Stream a walking log through the online estimator (the streaming API) at "
+                                   "its own time stamps, scaled by --speed, and report the latency of every "
+                                   "measurement (mean, p99, max) and the deadline misses.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder")
+    p.add_argument("--estimator", default="filter", choices=["filter", "fixed-lag"],
+                   help="filter (the InEKF, default) or fixed-lag (the fixed-lag smoother with its InEKF front end)")
+    p.add_argument("--speed", type=_nonnegative, default=1.0, help="x real time (default 1; 0: as fast as possible)")
+    p.add_argument("--deadline", type=_positive(float), default=None, metavar="S",
+                   help="latency deadline in s (default: one IMU period)")
+    p.add_argument("--tolerance", type=_nonnegative, default=0.0, metavar="S",
+                   help="out-of-order tolerance in s: arrivals this much late are buffered (default 0)")
+    p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
+    p.add_argument("--keyframe-rate", type=_positive(float), default=25.0,
+                   help="fixed-lag keyframes per second (default 25, as for smooth --mode fixed-lag)")
+    p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
+    p.add_argument("--contacts", default="support", choices=POLICIES, help="contact policy, as for filter")
+    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("import", help="convert a recording (GTSAM legged CSV, ROS bag) into a walking log",
                        description="Convert a recording into a walking log (log-format.md).")

@@ -21,14 +21,21 @@ import numpy as np
 from ._linalg import hat
 
 
+_I3 = np.eye(3)
+
+
 def leg_kinematics_error(nav: gtsam.NavState, d_world: np.ndarray, p_base_sole: np.ndarray,
                          jacobians: list | None = None, tau_s: float = 0.0) -> np.ndarray:
     """Error (3,) in the base frame; fills jacobians [dX (3x9), dD (3x3)] when given."""
     R = nav.attitude().matrix()
-    r = R.T @ (np.asarray(d_world) - nav.position() - tau_s * nav.velocity())
+    r = R.T @ (d_world - nav.position() - tau_s * nav.velocity())
     if jacobians is not None:
-        jacobians[0] = np.hstack([hat(r), -np.eye(3), -tau_s * np.eye(3)])   # d e / d X
-        jacobians[1] = R.T                                                 # d e / d D
+        J = np.empty((3, 9))                                           # d e / d X
+        J[:, 0:3] = hat(r)
+        J[:, 3:6] = -_I3
+        J[:, 6:9] = -tau_s * _I3
+        jacobians[0] = J
+        jacobians[1] = R.T                                             # d e / d D
     return r - p_base_sole
 
 
@@ -39,8 +46,6 @@ def leg_kinematics_factor(key_x: int, key_d: int, p_base_sole: np.ndarray, cov_b
     tau = float(tau_s)
 
     def error(this, values, jacobians):
-        nav = values.atNavState(this.keys()[0])
-        d = values.atPoint3(this.keys()[1])
-        return leg_kinematics_error(nav, d, h, jacobians, tau)
+        return leg_kinematics_error(values.atNavState(key_x), values.atPoint3(key_d), h, jacobians, tau)
 
     return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov_base, float)), [key_x, key_d], error)

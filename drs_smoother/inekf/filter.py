@@ -175,11 +175,11 @@ def _max_contacts(log: WalkingLog, kin, config: FilterConfig) -> int:
     return int(s.has_column.sum(axis=1).max(initial=0))
 
 
-def log_events(log: WalkingLog, kin) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def log_events(log: WalkingLog, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times, kinds, row indices) of every measurement of a log in the online filter's order
     (time, then contacts / surface / foot velocity, IMU, kinematics)."""
     from .online import _PRIORITY
-    parts = [(log.imu.t, IMU), (kin.t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
+    parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
     if log.foot_velocity is not None:
         parts.append((log.foot_velocity.t, FOOT_VELOCITY))
     times = np.concatenate([t for t, _ in parts])
@@ -192,7 +192,7 @@ def log_events(log: WalkingLog, kin) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 def feed_log(f: OnlineFilter, log: WalkingLog, kin, until: int | None = None) -> None:
     """Stream a log's measurements into an OnlineFilter in time order (kin: the log's Kinematics)."""
-    times, kinds, rows = log_events(log, kin)
+    times, kinds, rows = log_events(log, kin.t)
     imu, c, s, fv = log.imu, log.contacts, log.surface, log.foot_velocity
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
         if kind == IMU:

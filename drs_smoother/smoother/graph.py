@@ -40,6 +40,11 @@ D = lambda k: gtsam.symbol("d", k)  # noqa: E731
 B = gtsam.symbol("b", 0)
 
 
+# the command line's fixed-lag keyframe rate: each online update must end within a keyframe period
+# (p99 10 ms at 25 Hz, 22 ms at 50 Hz on this project's machines; scripts/bench_latency.py)
+FIXED_LAG_KEYFRAME_HZ = 25.0
+
+
 @dataclass(frozen=True)
 class SmootherConfig:
     """Smoother settings (the filter's noise settings are shared through `filter`)."""
@@ -48,7 +53,7 @@ class SmootherConfig:
     filter: FilterConfig = field(default_factory=FilterConfig)
     bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
     max_iterations: int = 30                              # batch Gauss-Newton (converged runs stop earlier)
-    fixed_lag_iterations: int = 3                         # at most, per fixed-lag update
+    fixed_lag_iterations: int = 2                         # at most, per fixed-lag update (bounds its latency)
     fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
     tolerance: float = 1e-6                               # max |delta| to stop
 

@@ -1,0 +1,186 @@
+"""The streaming API: same estimates as the log path, buffered out-of-order arrivals, late rejection,
+a stream that stops, and `drs-smoother replay`."""
+import numpy as np
+import pytest
+
+from drs_smoother.cli import main
+from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
+from drs_smoother.inekf.config import default_initial_state
+from drs_smoother.inekf.filter import log_events
+from drs_smoother.inekf.online import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE
+from drs_smoother.logs import write_log
+from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
+from drs_smoother.smoother.graph import SmootherConfig
+
+
+@pytest.fixture(scope="module")
+def log():
+    return simulate(SimConfig(duration_s=4.0, seed=5))[0].without_groundtruth()
+
+
+def _measurements(log):
+    """[(t, kind, row)] of the log in time order (the order a robot would deliver them)."""
+    times, kinds, rows = log_events(log, log.joints.t)
+    return list(zip(times.tolist(), kinds.tolist(), rows.tolist()))
+
+
+def _send(est, log, t, kind, r):
+    f = est if isinstance(est, OnlineFilter) else est.filter
+    if kind == IMU:
+        f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
+    elif kind == KINEMATICS:
+        f.add_joints(t, log.joints.q[r])                     # the kinematics computed online
+    elif kind == CONTACTS:
+        f.add_contacts(t, log.contacts.in_contact[r])
+    elif kind == SURFACE:
+        s = log.surface
+        f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
+                      s.w_world_surface[r])
+    elif kind == FOOT_VELOCITY:
+        f.add_foot_velocity(t, log.foot_velocity.v_world[r])
+
+
+class _Trace:
+    """Records the filter's state after each IMU sample (a recorder, as the log runner uses)."""
+
+    def __init__(self):
+        self.t, self.p, self.v, self.P = [], [], [], []
+
+    def imu(self, i, t, f):
+        est = f.estimate()
+        self.t.append(t)
+        self.p.append(est.p[0].copy())
+        self.v.append(est.v[0].copy())
+        self.P.append(est.P[0].copy())
+
+    def kinematics(self, j, t, f):
+        pass
+
+
+def test_streaming_filter_gives_the_log_path_estimates(log):
+    cfg = FilterConfig()
+    ref = run_filter(log, cfg)
+    f = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
+    seen = []
+    for t, kind, r in _measurements(log):
+        _send(f, log, t, kind, r)
+        if kind == IMU and f.state is not None:
+            est = f.estimate()
+            seen.append((est.t, est.p[0].copy(), est.R[0].copy()))
+    f.flush()
+    # after the initialisation window every IMU sample's estimate is available as soon as it arrives
+    t_seen = np.array([s[0] for s in seen])
+    i = np.searchsorted(ref.t, t_seen)
+    assert len(seen) > 0.7 * len(ref.t)
+    np.testing.assert_allclose(np.array([s[1] for s in seen]), ref.p[0, i], atol=1e-9)
+    np.testing.assert_allclose(np.array([s[2] for s in seen]), ref.R[0, i], atol=1e-9)
+    final = f.estimate()
+    np.testing.assert_allclose(final.p[0], ref.p[0, -1], atol=1e-9)
+    np.testing.assert_allclose(final.std_world[0], ref.std_world[0, -1], rtol=1e-7, atol=1e-12)
+
+
+def test_shuffled_arrivals_within_the_tolerance_give_the_same_result(log):
+    cfg = FilterConfig()
+    init = default_initial_state(log, cfg, False)
+    tol = 0.01
+    rng = np.random.default_rng(0)
+    ms = _measurements(log)
+    arrival = np.array([t for t, _, _ in ms]) + rng.uniform(0, 0.999 * tol, len(ms))
+    shuffled = [ms[k] for k in np.argsort(arrival, kind="stable")]
+    assert shuffled != ms                                     # really out of order
+    traces = []
+    for stream, tolerance in ((ms, 0.0), (shuffled, tol)):
+        tr = _Trace()
+        f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model(), tolerance_s=tolerance, recorder=tr)
+        for t, kind, r in stream:
+            _send(f, log, t, kind, r)
+        f.flush()
+        assert sum(f.stats["late_rejected"].values()) == 0
+        traces.append(tr)
+    a, b = traces
+    np.testing.assert_array_equal(a.t, b.t)
+    np.testing.assert_allclose(np.array(b.p), np.array(a.p), atol=1e-12)
+    np.testing.assert_allclose(np.array(b.P), np.array(a.P), atol=1e-15)
+
+
+def test_a_measurement_later_than_the_tolerance_is_rejected_and_reported(log):
+    cfg = FilterConfig()
+    init = default_initial_state(log, cfg, False)
+    ms = _measurements(log)
+    late = next(k for k, (t, kind, _) in enumerate(ms) if kind == KINEMATICS and t > 2.0)
+    delayed = ms[:late] + ms[late + 1:late + 60] + [ms[late]] + ms[late + 60:]   # ~20 ms late, tolerance 5 ms
+    without = ms[:late] + ms[late + 1:]
+    out = []
+    for stream in (delayed, without):
+        f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model(), tolerance_s=0.005)
+        for t, kind, r in stream:
+            _send(f, log, t, kind, r)
+        f.flush()
+        out.append(f)
+    f_late, f_ref = out
+    assert f_late.stats["late_rejected"] == {"kinematics": 1} and not f_ref.stats["late_rejected"]
+    assert "kinematics: measurement at t = " in f_late.warnings[0] and "rejected" in f_late.warnings[0]
+    np.testing.assert_array_equal(f_late.estimate().p, f_ref.estimate().p)     # not applied, not reordered
+
+
+def test_a_stream_that_stops_leaves_a_growing_covariance(log):
+    f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+    for t, kind, r in _measurements(log):
+        if t > 2.0 and kind != IMU:
+            continue                                  # legs and contact sensors unplugged at 2 s
+        _send(f, log, t, kind, r)
+        if kind == IMU and abs(t - 2.0) < 1e-3:
+            std_at_2 = f.estimate().std_world[0].copy()
+    std_end = f.estimate().std_world[0]
+    assert np.all(std_end[3:9] > 2 * std_at_2[3:9])          # velocity and position
+    # and the IMU stops too: asked later, the filter predicts with the held sample
+    later = f.estimate(f.t_cur + 1.0)
+    assert later.t == pytest.approx(f.t_cur + 1.0)
+    assert np.all(later.std_world[0][6:9] > std_end[6:9])
+
+
+def test_streaming_fixed_lag_gives_the_log_path_estimates(log):
+    cfg = SmootherConfig(keyframe_hz=25.0)
+    init = default_initial_state(log, cfg.filter, False)
+    ref = smooth_fixed_lag(log, cfg, 1.0, init, covariances=False)
+    fl = OnlineFixedLag(log.metadata, cfg, 1.0, init, robot=log.robot_model(), covariances=False)
+    for t, kind, r in _measurements(log):
+        _send(fl, log, t, kind, r)
+    fl.flush()
+    assert len(fl.keyframes) == len(ref.t)
+    np.testing.assert_allclose([k.t for k in fl.keyframes], ref.t)
+    np.testing.assert_allclose(np.array([k.p for k in fl.keyframes]), ref.p, atol=1e-9)
+    # each keyframe's estimate was there one IMU sample (event) or half a period (grid) after its time
+    assert fl.estimate().t == ref.t[-1]
+
+
+def test_replay_command_prints_the_latency_table(tmp_path, log, capsys):
+    write_log(log, tmp_path / "log")
+    assert main(["replay", str(tmp_path / "log"), "--speed", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "imu" in out and "p99 [ms]" in out and "late measurements rejected: 0" in out
+    assert main(["replay", str(tmp_path / "log"), "--estimator", "fixed-lag", "--speed", "0", "--json"]) == 0
+    import json
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["keyframes"]["n"] > 50
+    n_all = len(log.imu.t) + len(log.joints.t) + len(log.contacts.t) + len(log.surface.t) + len(log.foot_velocity.t)
+    assert rep["warmup_n"] + rep["streams"]["all"]["n"] == n_all           # every measurement timed
+
+
+def test_replay_in_real_time_keeps_pace(tmp_path):
+    short = simulate(SimConfig(duration_s=2.0, seed=6))[0].without_groundtruth()
+    from drs_smoother.replay import replay
+    rep = replay(short, "filter", speed=1.0)
+    assert rep.log_s == pytest.approx(2.0, abs=0.01)
+    assert rep.wall_s == pytest.approx(rep.log_s, rel=0.25)      # paced by the log's time stamps
+    assert rep.warmup_s < 1.6 and rep.streams["kinematics"].p99 < 0.02     # after the 1 s initialisation
+
+
+def test_bad_replay_flags(tmp_path, log, capsys):
+    write_log(log, tmp_path / "log")
+    with pytest.raises(SystemExit) as exc:
+        main(["replay", str(tmp_path / "log"), "--estimator", "ukf"])
+    assert exc.value.code == 2 and "--estimator" in capsys.readouterr().err
+    assert main(["replay", str(tmp_path / "nowhere")]) == 1
+    assert "log folder not found" in capsys.readouterr().err
