@@ -122,9 +122,9 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     times, kinds, rows = log_events(log, kin_t)
     imu, c, s, fv = log.imu, log.contacts, log.surface, log.foot_velocity
     lat = np.empty(len(times))
+    behind_at = np.zeros(len(times))        # how far behind the schedule each measurement was handed over
     t0_log = float(times[0])
     step = max(1, len(times) // 40)
-    behind = 0.0
     t_ready = None                     # log time at which the filter had initialised
     w0 = time.perf_counter()
     for e, (t, kind, r) in enumerate(zip(times.tolist(), kinds.tolist(), rows.tolist())):
@@ -136,7 +136,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
                     break
                 if wait > 2e-4:
                     time.sleep(min(wait - 1e-4, 0.005))
-            behind = max(behind, time.perf_counter() - arrival)
+            behind_at[e] = time.perf_counter() - arrival
         if kind == IMU:
             f.add_imu(t, imu.gyro_base[r], imu.accel_base[r])
             est.estimate()
@@ -160,7 +160,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
             progress("replay", e / len(times))
     est.flush()
     wall = time.perf_counter() - w0
-    rep = ReplayReport(estimator, speed, deadline_s, float(times[-1] - t0_log), wall, max_behind_s=behind)
+    rep = ReplayReport(estimator, speed, deadline_s, float(times[-1] - t0_log), wall)
     # without an initial state the filter first collects init_window_s of IMU data, then applies that
     # second at once: measurements until it has caught up are reported apart (the warm-up)
     ok = np.flatnonzero((times >= t_ready) & (lat <= deadline_s)) if t_ready is not None else np.zeros(0, int)
@@ -172,6 +172,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
             rep.streams[STREAMS[kind]] = Latencies.of(lat[start:][sel], deadline_s)
     rep.streams["all"] = Latencies.of(lat[start:], deadline_s)
     rep.warmup = Latencies.of(lat[:start], deadline_s)
+    rep.max_behind_s = float(behind_at[start:].max()) if start < len(times) else 0.0
     if estimator == "fixed-lag":
         rep.keyframe_period_s = 1.0 / est.config.keyframe_hz
         rep.keyframes = Latencies.of([k.update_s for k in est.keyframes], rep.keyframe_period_s)

@@ -3,7 +3,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from factors.foot_motion import foot_motion_factor, integrate_velocity
+from factors.foot_motion import foot_motion_factor
 from factors.imu import imu_factor, preintegrate, preintegration_params
 from factors.leg_kinematics import leg_kinematics_error, leg_kinematics_factor
 from factors.normal_alignment import normal_alignment_factor
@@ -65,12 +65,20 @@ def test_custom_factors_linearize_inside_gtsam():
 
 
 def test_foot_motion_is_the_integrated_contact_velocity():
+    """The displacement integrates the held (causal) v~d samples: a step function, checked on a fine grid."""
+    from drs_smoother.inekf.histories import FootVelocityHistory
     t = np.linspace(0, 1, 31)
     v = np.stack([np.sin(t), t**2, np.ones_like(t)], axis=1)
-    disp = integrate_velocity(t, v, 0.1, 0.7)
-    fine = np.linspace(0.1, 0.7, 20001)
-    ref = np.stack([np.trapezoid(np.interp(fine, t, v[:, i]), fine) for i in range(3)])
-    np.testing.assert_allclose(disp, ref, atol=1e-8)
+    hist = FootVelocityHistory(1, 1.0)
+    hist.extend(t, v[:, None, :])
+    disp = hist.integral(0.1, 0.7, 0)
+    fine = np.linspace(0.1, 0.7, 600001)
+    held = v[np.searchsorted(t, fine, side="right") - 1]
+    ref = np.trapezoid(held, fine, axis=0)
+    np.testing.assert_allclose(disp, ref, atol=1e-5)
+    # only samples up to t1 count: a sample after it changes nothing
+    hist.append(2.0, np.full((1, 3), 100.0))
+    np.testing.assert_array_equal(hist.integral(0.1, 0.7, 0), disp)
     f = foot_motion_factor(D, gtsam.symbol("d", 1), disp, 0.6, 0.01)
     values = gtsam.Values()
     values.insert(D, np.zeros(3))

@@ -184,3 +184,24 @@ def test_bad_replay_flags(tmp_path, log, capsys):
     assert exc.value.code == 2 and "--estimator" in capsys.readouterr().err
     assert main(["replay", str(tmp_path / "nowhere")]) == 1
     assert "log folder not found" in capsys.readouterr().err
+
+
+def test_surface_history_is_causal_and_exact_for_a_constant_twist():
+    from drs_smoother.inekf.histories import SurfaceHistory
+    from drs_smoother.lie import rotation_to_quat_wxyz, so3_exp
+    w, v = np.array([0.1, -0.2, 0.3]), np.array([0.5, 0.0, -0.1])
+    h = SurfaceHistory(np.array([0, 0, -9.81]))
+    for t in (0.0, 0.5):
+        h.append(t, v * t, rotation_to_quat_wxyz(so3_exp(w * t)), v, w)
+    R, p, _, _ = h.at(0.8)                                   # extrapolated with the twist
+    np.testing.assert_allclose(R, so3_exp(w * 0.8), atol=1e-12)
+    np.testing.assert_allclose(p, v * 0.8, atol=1e-12)
+    before = h.at(0.3)[0].copy()
+    h.append(1.0, np.zeros(3), [1.0, 0, 0, 0], np.zeros(3), np.zeros(3))   # a later, different sample
+    np.testing.assert_array_equal(h.at(0.3)[0], before)         # changes nothing earlier
+    level = SurfaceHistory(np.array([0, 0, -9.81]))
+    rng = np.random.default_rng(0)
+    for t in np.arange(0, 1, 0.01):
+        q = rotation_to_quat_wxyz(so3_exp(rng.normal(size=3) * 1e-4))   # a level floor with orientation noise
+        level.append(t, np.zeros(3), q, np.zeros(3), np.zeros(3))
+    np.testing.assert_array_equal(level.smoothed_normal(0.9, 0.2, 1e-4), [0.0, 0.0, 1.0])

@@ -2,10 +2,8 @@
 
 - kinematics at each joints.csv / feet.csv sample: sole positions and normals
   in the base frame, their encoder-noise covariances (J S_q J^T) and J_pos;
-- the surface at any time: pose, twist and normal, interpolated from surface.csv;
-- the measured contact-point velocity v~d per foot, linearly interpolated from
-  foot_velocity.csv, valid only where the bracketing samples are at most
-  `max_gap_s` apart (elsewhere the filter falls back to the surface twist).
+- the surface at any time, interpolated from surface.csv (the camera path and the
+  tools; the estimators read the causal histories of histories.py instead).
 """
 from __future__ import annotations
 
@@ -107,62 +105,6 @@ def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
     R = R_samples[i] @ so3_exp(rel * a[:, None])
     return SurfaceAt(R, _interp_columns(t, ts, s.p_world_surface), _interp_columns(t, ts, s.v_world_surface),
                      _interp_columns(t, ts, s.w_world_surface))
-
-
-def smoothed_surface_normal(log: WalkingLog, t: np.ndarray, window_s: float, noise_std_rad: float,
-                            significance: float = 3.0) -> np.ndarray:
-    """(T, 3) denoised surface normal: the mean of the surface.csv normals R_s e3 within
-    +-window_s/2 of each t, its tilt from 'up' shrunk by `significance` times the mean's
-    noise (noise_std_rad / sqrt(samples)), so a level floor yields 'up' exactly.
-
-    The filter linearises the orientation measurement about this normal (its
-    innovation still uses the raw one). Linearising about a noisy normal makes yaw
-    falsely observable on a level floor: H's yaw column n x up is then pure noise,
-    and the large yaw variance turns it into a random walk of the yaw estimate."""
-    s = log.surface
-    normals = quat_wxyz_to_rotation(s.quat_world_surface_wxyz)[:, :, 2]
-    cs = np.vstack([np.zeros(3), np.cumsum(normals, axis=0)])
-    lo = np.searchsorted(s.t, t - window_s / 2, side="left")
-    hi = np.searchsorted(s.t, t + window_s / 2, side="right")
-    empty = hi <= lo
-    nearest = np.clip(np.searchsorted(s.t, t), 0, len(s.t) - 1)
-    hi = np.where(empty, nearest + 1, hi)
-    lo = np.where(empty, nearest, lo)
-    count = (hi - lo)[:, None]
-    mean = (cs[hi] - cs[lo]) / count
-    mean /= np.linalg.norm(mean, axis=1, keepdims=True)
-    up = -log.metadata.gravity / np.linalg.norm(log.metadata.gravity)
-    axis = np.cross(up, mean)
-    s = np.linalg.norm(axis, axis=1, keepdims=True)
-    tilt = np.arctan2(s, mean @ up[:, None])
-    shrunk = np.maximum(tilt - significance * noise_std_rad / np.sqrt(count), 0.0)
-    axis = np.where(s > 1e-15, axis / np.maximum(s, 1e-300), 0.0)
-    return so3_exp(axis * shrunk) @ up
-
-
-@dataclass(frozen=True)
-class FootVelocityAt:
-    """Measured contact-point velocity per foot at given times, with validity."""
-
-    v_world: np.ndarray  # (T, F, 3)
-    valid: np.ndarray    # (T, F) bool
-
-
-def foot_velocity_at(log: WalkingLog, t: np.ndarray, max_gap_s: float) -> FootVelocityAt | None:
-    """Linear interpolation of foot_velocity.csv; invalid across gaps longer than max_gap_s or outside it."""
-    fv = log.foot_velocity
-    if fv is None:
-        return None
-    tf = fv.t
-    F = fv.v_world.shape[1]
-    v = np.stack([_interp_columns(t, tf, fv.v_world[:, f]) for f in range(F)], axis=1)
-    i = np.searchsorted(tf, t, side="right")
-    inside = (i > 0) & (i < len(tf))
-    gap = np.where(inside, tf[np.clip(i, 0, len(tf) - 1)] - tf[np.clip(i - 1, 0, len(tf) - 1)], np.inf)
-    # the last sample itself is usable when t equals it
-    at_end = np.isclose(t, tf[-1])
-    valid = (gap <= max_gap_s) | at_end
-    return FootVelocityAt(v, np.repeat(valid[:, None], F, axis=1))
 
 
 def belt_velocity_surface(log: WalkingLog) -> np.ndarray:

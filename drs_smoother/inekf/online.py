@@ -98,7 +98,7 @@ class OnlineFilter:
         if tolerance_s < 0:
             raise DrsError(f"tolerance: must be >= 0 s, got {tolerance_s}")
         self.meta, self.config, self.robot, self.tolerance_s, self.recorder = metadata, config, robot, tolerance_s, recorder
-        self.noise = noise = resolve_noise(metadata, config)
+        self.noise = resolve_noise(metadata, config)
         self.with_bias = config.estimate_bias if config.estimate_bias is not None else (
             "gyro_bias" in metadata.noise or "accel_bias" in metadata.noise)
         if init is not None and (init.P0.shape[-1] == 15) != self.with_bias:

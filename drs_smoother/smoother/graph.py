@@ -27,12 +27,10 @@ from factors.leg_kinematics import leg_kinematics_factor
 from factors.normal_alignment import normal_alignment_factor
 from factors.support_switch import support_switch_factor
 
-from ..errors import DrsError
 from ..inekf.config import FilterConfig, contact_velocity_density
 from ..inekf.histories import FootVelocityHistory, Growing, SurfaceHistory
 from ..inekf.support import NONE, REINIT, SWITCH
 from ..lie import hat
-from ..logs import WalkingLog
 from .kinematics_window import imu_track, window_measurement
 
 X = lambda k: gtsam.symbol("x", k)  # noqa: E731
