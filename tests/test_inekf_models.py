@@ -187,7 +187,7 @@ def test_jump_is_identity_on_the_right_invariant_error():
 
 @pytest.mark.parametrize("M", [1, 3])
 def test_precomputed_increments_equal_the_reference_propagation(M):
-    from drs_smoother.inekf.process import IsotropicNoise, imu_increments, propagate_increments
+    from drs_smoother.inekf.process import IsotropicNoise, imu_increment, propagate_increments
     s = _random_state(M=M)
     s.P[:] = np.eye(12) * 0.02 + 0.001
     noise = IsotropicNoise(0.01, 0.2, 0.03)
@@ -196,7 +196,7 @@ def test_precomputed_increments_equal_the_reference_propagation(M):
     dt = 0.0023
     ref = s.copy()
     propagate(ref, w[0], a[0], vd, dt, G, noise.qc(1))
-    G0, U1, U2 = imu_increments(w, a, np.array([dt]))
-    propagate_increments(s, G0[0], U1[0], U2[0], vd, dt, G, noise)
+    G0, U1, U2 = imu_increment(w[0], a[0], dt)
+    propagate_increments(s, G0, U1, U2, vd, dt, G, noise)
     for x, y in ((s.R, ref.R), (s.v, ref.v), (s.p, ref.p), (s.d, ref.d), (s.P, ref.P)):
         np.testing.assert_allclose(x, y, atol=1e-14, rtol=1e-12)

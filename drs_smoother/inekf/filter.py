@@ -157,8 +157,8 @@ def result_from_recorder(log: WalkingLog, kin, config: FilterConfig, rec: "_LogR
     stats.update(camera_stats)
     stats["nis_per_dof"] = f.nis_per_dof
     if f.multi:
-        stats.update(contact_policy="all", touchdowns=f.policy.n_touchdowns, liftoffs=f.policy.n_liftoffs,
-                     max_contacts=int(_max_contacts(log, kin, config)))
+        stats.update(contact_policy="all", touchdowns=f.policy.n_touchdowns, liftoffs=f.policy.n_liftoffs)
+        stats.setdefault("max_contacts", 0)
     else:
         stats.update(support_switches=f.policy.n_switches, support_reinit=f.policy.n_reinit)
     stats["contact_flickers_ignored"] = f.debouncer.flickers
@@ -167,12 +167,6 @@ def result_from_recorder(log: WalkingLog, kin, config: FilterConfig, rec: "_LogR
     stats["late_rejected"] = sum(f.stats["late_rejected"].values())
     return FilterResult(log.imu.t, rec.R, rec.v, rec.p, rec.d, rec.b, out_std, log.imu.t[cov_idx], rec.P,
                         rec.support, stats, rec.kin, rec.steps, init.P0)
-
-
-def _max_contacts(log: WalkingLog, kin, config: FilterConfig) -> int:
-    from .contacts import contact_schedule
-    s = contact_schedule(kin.t, log.contacts.t, log.contacts.in_contact, config.debounce_s, kin.finite)
-    return int(s.has_column.sum(axis=1).max(initial=0))
 
 
 def log_events(log: WalkingLog, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

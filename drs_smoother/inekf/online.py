@@ -369,6 +369,7 @@ class OnlineFilter:
                     add_contact(st, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact)
                     self.columns.append(int(f))
             measured = [(k, f) for k, f in enumerate(self.columns) if measure[f]]
+            self.stats["max_contacts"] = max(self.stats.get("max_contacts", 0), len(self.columns))
         else:
             foot, action, previous, measure = self.policy.step(down, usable)
             self.last_step = (foot, action, previous, measure)

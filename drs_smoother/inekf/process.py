@@ -103,21 +103,9 @@ class IsotropicNoise:
         return process_noise(n_contacts, self.gyro, self.accel, self.contact_velocity, self.gyro_bias, self.accel_bias)
 
 
-def imu_increments(gyro_base: np.ndarray, accel_base: np.ndarray, dt: np.ndarray):
-    """Per-step (G0, G1 a dt, G2 a dt^2) for held inputs, batched over steps (no bias estimation)."""
-    phi = gyro_base * dt[:, None]
-    ca, cb, cc, cq2, _ = (x[:, None, None] for x in _coefficients(np.sqrt(np.sum(phi * phi, axis=-1))))
-    W = hat(phi)
-    W2 = W @ W
-    a = accel_base[..., None]
-    G0 = I3 + ca * W + cb * W2
-    U1 = ((I3 + cb * W + cc * W2) @ a)[..., 0] * dt[:, None]
-    U2 = ((0.5 * I3 + cc * W + cq2 * W2) @ a)[..., 0] * (dt * dt)[:, None]
-    return G0, U1, U2
-
-
 def imu_increment(gyro_base: np.ndarray, accel_base: np.ndarray, dt: float):
-    """imu_increments for one step, in plain floats where it counts (the streaming filter's hot path)."""
+    """(G0, G1 a dt, G2 a dt^2) of one step with held inputs (no bias estimation): the state-independent
+    part of propagate(), in plain floats where it counts (the streaming filter's hot path)."""
     phi = gyro_base * dt
     ca, cb, cc, cq2 = coefficients1(math.sqrt(float(phi @ phi)))
     W = hat1(phi)
