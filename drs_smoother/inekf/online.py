@@ -249,6 +249,8 @@ class OnlineFilter:
             return False
         t0, t_last = self._imu_span
         window = self.config.init_window_s
+        if t0 > horizon:        # an earlier IMU sample may still arrive within the tolerance
+            return False
         if self._init is None and t_last <= t0 + window and np.isfinite(horizon):
             return False
         init = self._init
