@@ -310,6 +310,15 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _add_contact_flags(p) -> None:
+    """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph)."""
+    from .inekf.contacts import POLICIES
+    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    p.add_argument("--contacts", default="support", choices=POLICIES,
+                   help="contact columns: support (default, the seed's: one support foot, jump at a switch) or "
+                        "all (one column per foot on the ground, added at touchdown, removed at lift-off)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="drs-smoother", description="State estimation for bipedal walking on dynamic rigid surfaces.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -339,7 +348,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_detect)
 
     from .inekf import VARIANTS
-    from .inekf.contacts import POLICIES
     p = sub.add_parser("filter", help="run the invariant EKF over a walking log",
                        description="Run the right-invariant EKF (the seed's DRS filter or a baseline) over a "
                                    "walking log and write the estimate CSV.")
@@ -349,10 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="proposed (default: DRS process + position + orientation), position-only, "
                         "static-contact (Hartley et al.)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
-    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
-    p.add_argument("--contacts", default="support", choices=POLICIES,
-                   help="contact columns: support (default, the seed's: one support foot, jump at a switch) or "
-                        "all (one column per foot on the ground, added at touchdown, removed at lift-off)")
+    _add_contact_flags(p)
     bias = p.add_mutually_exclusive_group()
     bias.add_argument("--bias", action="store_true", help="estimate IMU biases (default: when metadata has bias noise)")
     bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases")
@@ -372,9 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="keyframes per second (default: 50 for batch, 25 for fixed-lag, where each update must "
                         "finish within a keyframe period)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
-    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
-    p.add_argument("--contacts", default="support", choices=POLICIES,
-                   help="contact policy of the front end and the graph, as for filter (default: support)")
+    _add_contact_flags(p)
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
     p.add_argument("--cov-every", type=_positive(int), default=10, metavar="N",
                    help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 10: "
@@ -398,8 +401,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keyframe-rate", type=_positive(float), default=25.0,
                    help="fixed-lag keyframes per second (default 25, as for smooth --mode fixed-lag)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
-    p.add_argument("--contacts", default="support", choices=POLICIES, help="contact policy, as for filter")
-    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    _add_contact_flags(p)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.set_defaults(func=cmd_replay)
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import DrsError
-from .inekf.filter import log_events
+from .inekf.filter import log_events, send
 from .inekf.online import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
 from .logs import WalkingLog
 
@@ -120,7 +120,6 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
         deadline_s = float(np.median(np.diff(log.imu.t)))
     kin_t = log.joints.t if log.joints is not None else log.feet.t
     times, kinds, rows = log_events(log, kin_t)
-    imu, c, s, fv = log.imu, log.contacts, log.surface, log.foot_velocity
     lat = np.empty(len(times))
     behind_at = np.zeros(len(times))        # how far behind the schedule each measurement was handed over
     t0_log = float(times[0])
@@ -137,22 +136,9 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
                 if wait > 2e-4:
                     time.sleep(min(wait - 1e-4, 0.005))
             behind_at[e] = time.perf_counter() - arrival
+        send(f, log, t, kind, r)                 # joints through add_joints: kinematics online
         if kind == IMU:
-            f.add_imu(t, imu.gyro_base[r], imu.accel_base[r])
             est.estimate()
-        elif kind == KINEMATICS:
-            if log.joints is not None:
-                f.add_joints(t, log.joints.q[r])
-            else:
-                q = log.feet.quat_base_sole_wxyz
-                f.add_feet(t, log.feet.p_base_sole[r], None if q is None else q[r])
-        elif kind == CONTACTS:
-            f.add_contacts(t, c.in_contact[r])
-        elif kind == SURFACE:
-            f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
-                          s.w_world_surface[r])
-        else:
-            f.add_foot_velocity(t, fv.v_world[r])
         lat[e] = time.perf_counter() - arrival
         if t_ready is None and f.state is not None:
             t_ready = t

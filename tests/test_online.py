@@ -6,8 +6,8 @@ import pytest
 from drs_smoother.cli import main
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf.config import default_initial_state
-from drs_smoother.inekf.filter import log_events
-from drs_smoother.inekf.online import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE
+from drs_smoother.inekf.filter import log_events, send
+from drs_smoother.inekf.online import IMU, KINEMATICS
 from drs_smoother.logs import write_log
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
@@ -26,19 +26,8 @@ def _measurements(log):
 
 
 def _send(est, log, t, kind, r):
-    f = est if isinstance(est, OnlineFilter) else est.filter
-    if kind == IMU:
-        f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
-    elif kind == KINEMATICS:
-        f.add_joints(t, log.joints.q[r])                     # the kinematics computed online
-    elif kind == CONTACTS:
-        f.add_contacts(t, log.contacts.in_contact[r])
-    elif kind == SURFACE:
-        s = log.surface
-        f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
-                      s.w_world_surface[r])
-    elif kind == FOOT_VELOCITY:
-        f.add_foot_velocity(t, log.foot_velocity.v_world[r])
+    """One measurement to an OnlineFilter or OnlineFixedLag, joints through add_joints (kinematics online)."""
+    send(est if isinstance(est, OnlineFilter) else est.filter, log, t, kind, r)
 
 
 class _Trace:

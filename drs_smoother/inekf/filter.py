@@ -184,22 +184,34 @@ def log_events(log: WalkingLog, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarr
     return times[order], kinds[order], rows[order]
 
 
-def feed_log(f: OnlineFilter, log: WalkingLog, kin, until: int | None = None) -> None:
+def feed_log(f: OnlineFilter, log: WalkingLog, kin) -> None:
     """Stream a log's measurements into an OnlineFilter in time order (kin: the log's Kinematics)."""
     times, kinds, rows = log_events(log, kin.t)
-    imu, c, s, fv = log.imu, log.contacts, log.surface, log.foot_velocity
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
-        if kind == IMU:
-            f.add_imu(t, imu.gyro_base[r], imu.accel_base[r])
-        elif kind == KINEMATICS:
+        send(f, log, t, kind, r, kin)
+
+
+def send(f: OnlineFilter, log: WalkingLog, t: float, kind: int, r: int, kin=None) -> None:
+    """Hand row r of one of the log's streams to the online filter. Kinematics: row r of the
+    precomputed `kin`, or (kin None) the joints / feet reading, the kinematics computed online."""
+    if kind == IMU:
+        f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
+    elif kind == KINEMATICS:
+        if kin is not None:
             f.add_kinematics(t, kinematics_sample(kin, r))
-        elif kind == CONTACTS:
-            f.add_contacts(t, c.in_contact[r])
-        elif kind == SURFACE:
-            f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
-                          s.w_world_surface[r])
+        elif log.joints is not None:
+            f.add_joints(t, log.joints.q[r])
         else:
-            f.add_foot_velocity(t, fv.v_world[r])
+            q = log.feet.quat_base_sole_wxyz
+            f.add_feet(t, log.feet.p_base_sole[r], None if q is None else q[r])
+    elif kind == CONTACTS:
+        f.add_contacts(t, log.contacts.in_contact[r])
+    elif kind == SURFACE:
+        s = log.surface
+        f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
+                      s.w_world_surface[r])
+    else:
+        f.add_foot_velocity(t, log.foot_velocity.v_world[r])
 
 
 def kinematics_sample(kin, j: int) -> KinematicsSample:
