@@ -197,3 +197,17 @@ def test_surface_history_is_causal_and_exact_for_a_constant_twist():
         q = rotation_to_quat_wxyz(so3_exp(rng.normal(size=3) * 1e-4))   # a level floor with orientation noise
         level.append(t, np.zeros(3), q, np.zeros(3), np.zeros(3))
     np.testing.assert_array_equal(level.smoothed_normal(0.9, 0.2, 1e-4), [0.0, 0.0, 1.0])
+
+
+def test_bad_measurements_give_one_line_errors(log):
+    from drs_smoother.errors import DrsError
+    f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+    for call, msg in ((lambda: f.add_imu(0.0, [0, 0], [0, 0, 9.8]), "add_imu: gyro: expected shape (3,)"),
+                      (lambda: f.add_contacts(0.0, [1, 0, 1]), "add_contacts: expected 2 flags (feet left, right)"),
+                      (lambda: f.add_joints(0.0, np.zeros(3)), "add_joints: q: expected shape (12,)"),
+                      (lambda: f.add_foot_velocity(0.0, np.full((2, 3), np.nan)), "add_foot_velocity: v_world: not finite"),
+                      (lambda: f.add_surface(0.0, np.zeros(3), [1, 1, 0, 0], np.zeros(3), np.zeros(3)),
+                       "add_surface: quaternion norm 1.414214 is not 1"),
+                      (lambda: f.add_imu(float("nan"), np.zeros(3), np.zeros(3)), "imu: time stamp nan is not finite")):
+        with pytest.raises(DrsError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+            call()

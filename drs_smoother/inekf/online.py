@@ -146,13 +146,13 @@ class OnlineFilter:
 
     # ------------------------------------------------------------------ measurements in
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
-        self._push(t, IMU, (np.asarray(gyro_base, float), np.asarray(accel_base, float)))
+        self._push(t, IMU, (_array(gyro_base, (3,), "add_imu: gyro"), _array(accel_base, (3,), "add_imu: accel")))
 
     def add_joints(self, t: float, q) -> None:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
         if self.robot is None:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
-        kin = self.robot.sole_kinematics(np.asarray(q, float))
+        kin = self.robot.sole_kinematics(_array(q, (self.robot.nq,), "add_joints: q"))
         s2 = self.noise["encoder"] ** 2
         Jp, Jr = kin.J_pos, kin.J_rot
         self.add_kinematics(t, KinematicsSample(kin.p_imu_sole, kin.R_imu_sole[:, :, 2], s2 * Jp @ np.swapaxes(Jp, -1, -2),
@@ -162,12 +162,12 @@ class OnlineFilter:
                  rot_std_rad: float = 0.01) -> None:
         """Sole positions (F, 3) and optional orientations (F, 4) in the base frame (NaN: foot without)."""
         from ..lie import quat_wxyz_to_rotation
-        p = np.asarray(p_base_sole, float)
+        p = _array(p_base_sole, (self.F, 3), "add_feet: p_base_sole", nan_ok=True)
         s = float(self.noise.get("foot_position", 0.005)) if pos_std_m is None else pos_std_m
         cov = np.broadcast_to(np.eye(3) * s * s, (self.F, 3, 3))
         n = cov_r = None
         if quat_base_sole_wxyz is not None:
-            n = quat_wxyz_to_rotation(np.asarray(quat_base_sole_wxyz, float))[..., 2]
+            n = quat_wxyz_to_rotation(_array(quat_base_sole_wxyz, (self.F, 4), "add_feet: quat", nan_ok=True))[..., 2]
             cov_r = np.broadcast_to(np.eye(3) * rot_std_rad ** 2, (self.F, 3, 3))
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
 
@@ -175,13 +175,21 @@ class OnlineFilter:
         self._push(t, KINEMATICS, sample)
 
     def add_contacts(self, t: float, flags) -> None:
-        self._push(t, CONTACTS, np.asarray(flags, dtype=bool))
+        f = np.asarray(flags)
+        if f.shape != (self.F,):
+            raise DrsError(f"add_contacts: expected {self.F} flags (feet {', '.join(self.meta.foot_names)}), "
+                           f"got shape {f.shape}")
+        self._push(t, CONTACTS, f.astype(bool))
 
     def add_foot_velocity(self, t: float, v_world) -> None:
-        self._push(t, FOOT_VELOCITY, np.asarray(v_world, float))
+        self._push(t, FOOT_VELOCITY, _array(v_world, (self.F, 3), "add_foot_velocity: v_world"))
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
-        self._push(t, SURFACE, (p, q_wxyz, v, w))
+        q = _array(q_wxyz, (4,), "add_surface: q_wxyz")
+        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
+            raise DrsError(f"add_surface: quaternion norm {np.linalg.norm(q):.6f} is not 1")
+        self._push(t, SURFACE, (_array(p, (3,), "add_surface: p"), q, _array(v, (3,), "add_surface: v"),
+                                _array(w, (3,), "add_surface: w")))
 
     def flush(self) -> None:
         """Apply everything buffered (the end of a stream)."""
@@ -423,6 +431,16 @@ class OnlineFilter:
             _reinit_contact(st, kin.p_base_sole[foot], kin.cov_pos[foot] + self.S_contact)
             self.has_support = True
         self.has_support = self.has_support and foot >= 0
+
+
+def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
+    """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
+    a = np.asarray(x, dtype=float)
+    if a.shape != shape:
+        raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
+    if not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
+        raise DrsError(f"{what}: not finite ({a.tolist()})")
+    return a
 
 
 def _stack(models: list, M: int):
