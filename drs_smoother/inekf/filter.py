@@ -140,11 +140,11 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     f = OnlineFilter(log.metadata, config, init, recorder=rec)
     feed_log(f, log, kin)
     f.flush()
-    return result_from_recorder(log, kin, config, rec, f, camera_stats, init)
+    return result_from_recorder(log, rec, f, camera_stats, init)
 
 
-def result_from_recorder(log: WalkingLog, kin, config: FilterConfig, rec: "_LogRecorder", f: OnlineFilter,
-                         camera_stats: dict, init: InitialState) -> FilterResult:
+def result_from_recorder(log: WalkingLog, rec: "_LogRecorder", f: OnlineFilter, camera_stats: dict,
+                         init: InitialState) -> FilterResult:
     """The FilterResult of a log streamed through f with recorder rec."""
     n_std = rec.P.shape[-1]
     # world-frame standard deviations where the covariance was kept

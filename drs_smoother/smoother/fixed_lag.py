@@ -218,7 +218,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     fl.front_recorder = _LogRecorder(len(log.imu.t), len(kin.t), 1, n_std, fl.filter.with_bias, 10 ** 9, False)
     feed_log(fl.filter, log, kin)
     fl.flush()
-    front = result_from_recorder(log, kin, config.filter, fl.front_recorder, fl.filter, camera_stats, init)
+    front = result_from_recorder(log, fl.front_recorder, fl.filter, camera_stats, init)
     ks = fl.keyframes
     K = len(ks)
     R = np.array([e.R for e in ks])
