@@ -67,13 +67,6 @@ class KeyframeGraph:
     d_key_of: np.ndarray     # (K,) the D key in force after each keyframe (-1: no support)
     with_bias: bool
     counts: dict
-    factor_start: np.ndarray  # (K+1,) factors [factor_start[k], factor_start[k+1]) arrive with keyframe k
-    d_created: np.ndarray     # (n_D,) keyframe at which D(n) is created
-
-    def new_keys(self, k: int) -> list[int]:
-        """Keys first introduced at keyframe k (B with the first)."""
-        keys = [X(k)] + [D(n) for n in np.flatnonzero(self.d_created == k)]
-        return keys + [B] if k == 0 else keys
 
 
 class KeyframeSelector:
@@ -197,8 +190,6 @@ class GraphBuilder:
         self.kf: list[int] = []
         self.t_kf: list[float] = []
         self.d_key_of: list[int] = []
-        self.factor_start: list[int] = []
-        self.d_created: list[int] = []
         self.n_d = 0
         self.cur_key, self.cur_foot = -1, -1          # support policy: the support point chain
         self.chains: dict[int, int] = {}              # multi-contact: foot -> its current D key
@@ -208,7 +199,6 @@ class GraphBuilder:
         key = D(self.n_d)
         self.n_d += 1
         self.values.insert(key, value)
-        self.d_created.append(len(self.kf) - 1)
         return key
 
     def _moved_d(self, k: int, key: int, foot: int) -> tuple[int, np.ndarray]:
@@ -270,7 +260,6 @@ class GraphBuilder:
         k = len(self.kf)
         self.kf.append(j)
         self.t_kf.append(float(data.kin_t.a[j]))
-        self.factor_start.append(self.graph.size() if k else 0)
         self.counts["keyframes"] += 1
         R_k, v_k, p_k = data.front_R.a[j], data.front_v.a[j], data.front_p.a[j]
         nav_k = _nav(R_k, p_k, v_k)
@@ -350,9 +339,7 @@ class GraphBuilder:
 
     def keyframe_graph(self) -> KeyframeGraph:
         return KeyframeGraph(self.graph, self.values, np.asarray(self.t_kf), np.asarray(self.kf, dtype=int),
-                             np.asarray(self.d_key_of, dtype=int), self.with_bias, dict(self.counts),
-                             np.asarray(self.factor_start + [self.graph.size()], dtype=int),
-                             np.asarray(self.d_created, dtype=int))
+                             np.asarray(self.d_key_of, dtype=int), self.with_bias, dict(self.counts))
 
     def factors_since(self, start: int) -> gtsam.NonlinearFactorGraph:
         out = gtsam.NonlinearFactorGraph()
