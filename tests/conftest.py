@@ -1,4 +1,54 @@
+"""Shared, session-scoped logs and estimator runs: built once, on first use, for the whole suite."""
 import sys
+from functools import lru_cache
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).parent))
+
+# seeds of the accuracy tests: figures that depend on the noise are bounded over all of them
+SEEDS = (1, 2, 3)
+ROCKING_DURATION_S = 15.0
+
+
+class SeedRuns:
+    """The seed's experiment (rocking treadmill, 15 s, seed's initial errors) per noise seed,
+    each estimator run at most once per session. The proposed filter's run is the batch
+    smoother's front end (the same filter, configuration and initial state)."""
+
+    @lru_cache(maxsize=None)
+    def log(self, seed: int):
+        from drs_smoother.sim import SimConfig, simulate
+        return simulate(SimConfig(scenario="rocking-treadmill", duration_s=ROCKING_DURATION_S, seed=seed))[0]
+
+    @lru_cache(maxsize=None)
+    def batch(self, seed: int):
+        from drs_smoother.smoother.batch import smooth_batch
+        from drs_smoother.smoother.graph import SmootherConfig
+        from filter_helpers import seed_initial_state
+        cfg = SmootherConfig()
+        return smooth_batch(self.log(seed), cfg, seed_initial_state(self.log(seed), cfg.filter))
+
+    @lru_cache(maxsize=None)
+    def fixed_lag(self, seed: int):
+        from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+        from drs_smoother.smoother.graph import SmootherConfig
+        from filter_helpers import seed_initial_state
+        cfg = SmootherConfig()
+        return smooth_fixed_lag(self.log(seed), cfg, 1.0, seed_initial_state(self.log(seed), cfg.filter),
+                                covariances=False)
+
+    @lru_cache(maxsize=None)
+    def filter(self, seed: int, variant: str = "proposed", contacts: str = "support"):
+        from drs_smoother.inekf import FilterConfig, run_filter
+        from filter_helpers import seed_initial_state
+        if (variant, contacts) == ("proposed", "support"):
+            return self.batch(seed).front
+        cfg = FilterConfig(variant=variant, contacts=contacts)
+        return run_filter(self.log(seed), cfg, seed_initial_state(self.log(seed), cfg))
+
+
+@pytest.fixture(scope="session")
+def seed_runs() -> SeedRuns:
+    return SeedRuns()

@@ -16,24 +16,27 @@ def _row(cc, pair):
 
 
 def test_filter_agrees_with_gtsam_legged_invariant_ekf(crosscheck):
+    # bounds at ~1.5x the figures measured in December 2026 (final 0.041, climb +0.032, max 0.171, rms 0.047 m)
     r = _row(crosscheck, "filter vs gtsam-legged-iekf")
-    assert r["final_m"] < 0.25 and abs(r["climb_m"]) < 0.1
-    assert r["max_m"] < 0.25 and r["rms_m"] < 0.1          # the same filter, over the whole log
+    assert r["final_m"] < 0.06 and abs(r["climb_m"]) < 0.05
+    assert r["max_m"] < 0.26 and r["rms_m"] < 0.07          # the same filter, over the whole log
 
 
 def test_batch_smoother_agrees_with_gtsam_legged_fixed_lag_smoother_at_the_end(crosscheck):
+    # measured: final 0.078, climb -0.067 m (the prior difference the README explains)
     r = _row(crosscheck, "batch vs gtsam-legged-fls")
-    assert r["final_m"] < 0.25 and abs(r["climb_m"]) < 0.1
+    assert r["final_m"] < 0.12 and abs(r["climb_m"]) < 0.1
     # ours online fixed-lag vs theirs: the like-for-like pair agrees over the whole log
+    # (measured: final 0.026, climb +0.005, max 0.113 m; GTSAM's threads move these by ~1e-3)
     r = _row(crosscheck, "fixed-lag vs gtsam-legged-fls")
-    assert r["final_m"] < 0.1 and abs(r["climb_m"]) < 0.05 and r["max_m"] < 0.2
+    assert r["final_m"] < 0.04 and abs(r["climb_m"]) < 0.01 and r["max_m"] < 0.17
 
 
 def test_the_climb_is_a_staircase_climb(crosscheck):
     for name, d in crosscheck.displacement.items():
-        assert 3.5 < d[-1, 2] < 4.3, name                  # about 3.9 m up over 15.5 m forward
-        assert 15.0 < d[-1, 0] < 16.0, name
-    assert 0.8 < crosscheck.nis_per_dof < 1.2               # the noise model fits this log
+        assert 3.7 < d[-1, 2] < 4.0, name                  # 3.81-3.90 m up over 15.46-15.55 m forward
+        assert 15.3 < d[-1, 0] < 15.7, name
+    assert 0.85 < crosscheck.nis_per_dof < 1.0              # the noise model fits this log (0.927)
 
 
 def test_report_and_plot(crosscheck, tmp_path):

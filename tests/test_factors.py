@@ -65,17 +65,17 @@ def test_custom_factors_linearize_inside_gtsam():
 
 
 def test_foot_motion_is_the_integrated_contact_velocity():
-    """The displacement integrates the held (causal) v~d samples: a step function, checked on a fine grid."""
+    """The displacement integrates the held (causal) v~d samples: a step function, checked against its exact integral."""
     from drs_smoother.inekf.histories import FootVelocityHistory
     t = np.linspace(0, 1, 31)
     v = np.stack([np.sin(t), t**2, np.ones_like(t)], axis=1)
     hist = FootVelocityHistory(1, 1.0)
     hist.extend(t, v[:, None, :])
     disp = hist.integral(0.1, 0.7, 0)
-    fine = np.linspace(0.1, 0.7, 600001)
-    held = v[np.searchsorted(t, fine, side="right") - 1]
-    ref = np.trapezoid(held, fine, axis=0)
-    np.testing.assert_allclose(disp, ref, atol=1e-5)
+    # exact integral of the step function: each sample held over its overlap with [0.1, 0.7]
+    edges = np.clip(np.append(t, np.inf), 0.1, 0.7)
+    ref = np.sum(v * np.diff(edges)[:, None], axis=0)
+    np.testing.assert_allclose(disp, ref, atol=1e-12)
     # only samples up to t1 count: a sample after it changes nothing
     hist.append(2.0, np.full((1, 3), 100.0))
     np.testing.assert_array_equal(hist.integral(0.1, 0.7, 0), disp)

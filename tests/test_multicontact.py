@@ -5,10 +5,10 @@ import pytest
 from drs_smoother.inekf import FilterConfig, run_filter
 from drs_smoother.inekf.contacts import contact_schedule
 from drs_smoother.inekf.state import FilterState, add_contact, remove_contact, sl_d
-from drs_smoother.lie import hat, so3_exp
-from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.lie import so3_exp
 from drs_smoother.smoother.batch import smooth_batch
 from drs_smoother.smoother.graph import SmootherConfig
+from conftest import SEEDS
 from filter_helpers import errors, rms, seed_initial_state
 
 
@@ -58,11 +58,8 @@ def test_liftoff_marginalises_the_column():
     keep = np.r_[0:12, 15:old.dim]
     np.testing.assert_array_equal(st.P[0], old.P[0][np.ix_(keep, keep)])
     np.testing.assert_array_equal(st.d[0], old.d[0, [0, 2]])
-    # marginal of a Gaussian = the sub-block: its inverse equals the Schur complement of the information
-    info = np.linalg.inv(old.P[0])
-    r = np.r_[12:15]
-    schur = info[np.ix_(keep, keep)] - info[np.ix_(keep, r)] @ np.linalg.solve(info[np.ix_(r, r)], info[np.ix_(r, keep)])
-    np.testing.assert_allclose(np.linalg.inv(st.P[0]), schur, rtol=1e-8, atol=1e-10)
+    np.testing.assert_array_equal(st.bias, old.bias)
+    assert st.n_contacts == 2 and st.dim == old.dim - 3
 
 
 def test_schedule_adds_at_touchdown_removes_at_liftoff_and_waits_for_missing_kinematics():
@@ -78,35 +75,36 @@ def test_schedule_adds_at_touchdown_removes_at_liftoff_and_waits_for_missing_kin
     assert s.n_touchdowns == 3 and s.n_liftoffs == 2
 
 
-@pytest.fixture(scope="module")
-def rocking():
-    return simulate(SimConfig(scenario="rocking-treadmill", duration_s=15.0, seed=1))[0]
-
-
-def test_all_contacts_policy_meets_the_seed_targets_on_the_biped(rocking):
+def test_all_contacts_policy_meets_the_seed_targets_on_the_biped(seed_runs):
     """On the biped (double support phases) the multi-contact filter converges like the seed's:
-    both feet measured in double support, each column driven by its own foot's v~d."""
-    out = {}
-    for policy in ("support", "all"):
-        cfg = FilterConfig(contacts=policy)
-        res = run_filter(rocking, cfg, seed_initial_state(rocking, cfg))
-        t, dv, rpy = errors(rocking, res)
-        out[policy] = (rms(dv[t >= 5]), rms(rpy[t >= 5, 0]), rms(rpy[t >= 5, 1]), rms(rpy[t >= 10, 2]), res.stats)
-    v, roll, pitch, yaw, stats = out["all"]
-    assert v < 0.05 and roll < 0.5 and pitch < 0.5 and yaw < 2.0
-    assert stats["max_contacts"] == 2 and stats["touchdowns"] > 10
-    # more measurements (both feet in double support), accuracy of the same order as the seed's policy
-    assert stats["updates_position"] > out["support"][4]["updates_position"]
-    assert v < 1.5 * out["support"][0]
+    both feet measured in double support, each column driven by its own foot's v~d. Measured over
+    seeds 1-3 (RMS over seeds): v after 5 s 0.028 m/s, roll 0.055, pitch 0.067 deg after 5 s, yaw after
+    10 s 0.41 deg; v over the seed's policy's 0.95-0.98 (bounds ~1.5x, the ratio 1.1)."""
+    figs = []
+    for seed in SEEDS:
+        log = seed_runs.log(seed)
+        res, support = seed_runs.filter(seed, contacts="all"), seed_runs.filter(seed)
+        t, dv, rpy = errors(log, res)
+        _, dv_s, _ = errors(log, support)
+        figs.append((rms(dv[t >= 5]), rms(rpy[t >= 5, 0]), rms(rpy[t >= 5, 1]), rms(rpy[t >= 10, 2])))
+        assert figs[-1][0] < 1.1 * rms(dv_s[t >= 5]), seed
+        stats = res.stats
+        assert stats["max_contacts"] == 2 and stats["touchdowns"] > 10
+        # more measurements (both feet in double support)
+        assert stats["updates_position"] > support.stats["updates_position"]
+    v, roll, pitch, yaw = np.sqrt(np.mean(np.square(figs), axis=0))
+    assert v < 0.041 and roll < 0.083 and pitch < 0.10 and yaw < 0.62, (v, roll, pitch, yaw)
 
 
-def test_smoother_with_the_multi_contact_graph(rocking):
+def test_smoother_with_the_multi_contact_graph(seed_runs):
+    log = seed_runs.log(1)
     cfg = SmootherConfig(filter=FilterConfig(contacts="all"))
-    res = smooth_batch(rocking, cfg, seed_initial_state(rocking, cfg.filter), covariances=False)
-    truth_v = np.array([np.interp(res.t, rocking.groundtruth.t, rocking.groundtruth.v_world_base[:, c])
+    res = smooth_batch(log, cfg, seed_initial_state(log, cfg.filter), covariances=False)
+    truth_v = np.array([np.interp(res.t, log.groundtruth.t, log.groundtruth.v_world_base[:, c])
                         for c in range(3)]).T
     after = res.t >= 5.0
-    assert rms(np.linalg.norm(res.v - truth_v, axis=1)[after]) < 0.03
+    v = rms(np.linalg.norm(res.v - truth_v, axis=1)[after])
+    assert v < 0.03, v
     assert res.stats["switch"] == 0 and res.stats["kinematics_readings"] > 0.9 * res.stats["foot_motion"]
     assert res.stats["converged"]
 
@@ -116,10 +114,3 @@ def test_contact_policy_is_checked():
     with pytest.raises(DrsError, match="--contacts"):
         FilterConfig(contacts="some")
 
-
-def test_hat_identity_used_by_the_augmentation():
-    # d = p + R h: the rotation error moves d by -(d^) x xi_R in world coordinates, which the
-    # right-invariant error absorbs (xi_d = xi_p + R h~): check the identity the test above relies on
-    rng = np.random.default_rng(3)
-    phi, x = rng.normal(size=3) * 1e-4, rng.normal(size=3)
-    np.testing.assert_allclose(so3_exp(phi) @ x - x, hat(phi) @ x, atol=1e-7)

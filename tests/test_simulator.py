@@ -51,9 +51,10 @@ def _integrate_imu(log):
 def test_integrated_imu_reproduces_groundtruth(clean_log):
     P, R_end = _integrate_imu(clean_log)
     err = np.linalg.norm(P - clean_log.groundtruth.p_world_base, axis=1)
-    assert err.max() < 0.01, f"strapdown position error {err.max():.4f} m over 30 s"
+    # noise-free analytic IMU and a 4th-order integrator: 5e-8 m and 1.6e-11 measured over 30 s
+    assert err.max() < 1e-6, f"strapdown position error {err.max():.2e} m over 30 s"
     R_true = quat_wxyz_to_rotation(clean_log.groundtruth.quat_world_base_wxyz[-1])
-    assert np.linalg.norm(R_true.T @ R_end - np.eye(3)) < 1e-5
+    assert np.linalg.norm(R_true.T @ R_end - np.eye(3)) < 1e-9
 
 
 def test_forward_kinematics_of_joints_equals_groundtruth_soles(clean_log):
