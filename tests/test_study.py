@@ -5,7 +5,7 @@ import pytest
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.study import StudyConfig, markdown_table, run_study, write_study
 
-CASE = StudyConfig(duration_s=12.0, trials=3, seed=2, settle_s=6.0)
+CASE = StudyConfig(duration_s=8.0, trials=3, seed=2, settle_s=4.0)
 
 
 @pytest.fixture(scope="module")
@@ -32,11 +32,14 @@ def test_yaw_converges_only_with_the_orientation_measurement(study):
     bad = ("position-only", "static-contact", "gtsam-legged-iekf", "gtsam-legged-fls")
     yaw = {e: _mean(study, e, "rmse_yaw_deg") for e in good + bad}
     ran = [e for e in bad if np.isfinite(yaw[e])]
-    assert len(ran) >= 3 and max(yaw[e] for e in good) < 2.0 < 5.0 < min(yaw[e] for e in ran), yaw
+    # measured (8 s, 3 trials): at most 0.24 deg for the good ones, at least 22.9 deg for the others
+    assert len(ran) >= 3 and max(yaw[e] for e in good) < 0.4 and min(yaw[e] for e in ran) > 15.0, yaw
     whole = {e: _mean(study, e, "rmse_yaw_all_deg") for e in good}
-    assert whole["batch"] < whole["fixed-lag"] and whole["batch"] < whole["proposed"], whole
-    # a belt at 0.4 m/s: static footholds put the velocity off by about the belt speed
-    assert _mean(study, "static-contact", "rmse_v_m_s") > 0.3 > 0.05 > _mean(study, "proposed", "rmse_v_m_s")
+    # whole log: batch 0.17 deg against 2.16 (fixed-lag) and 2.35 (filter)
+    assert whole["batch"] < 0.11 * min(whole["fixed-lag"], whole["proposed"]), whole
+    # a belt at 0.4 m/s: static footholds put the velocity off by about the belt speed (0.42 measured);
+    # the proposed filter 0.023 m/s
+    assert _mean(study, "static-contact", "rmse_v_m_s") > 0.35 and _mean(study, "proposed", "rmse_v_m_s") < 0.035
     assert len(study.results) == 7 * CASE.trials
     failed = [r for r in study.results if r.note.startswith("failed")]
     assert all(r.estimator == "gtsam-legged-fls" for r in failed)          # ours never fail
@@ -58,7 +61,7 @@ def test_study_outputs(study, tmp_path):
 
 def test_study_on_a_dask_cluster_equals_the_local_run(log, study):
     distributed = pytest.importorskip("distributed")
-    small = StudyConfig(duration_s=CASE.duration_s, trials=2, seed=CASE.seed, settle_s=6.0,
+    small = StudyConfig(duration_s=CASE.duration_s, trials=2, seed=CASE.seed, settle_s=4.0,
                         estimators=("proposed", "batch", "gtsam-legged-iekf"))
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl, \
             distributed.Client(cl) as client:
