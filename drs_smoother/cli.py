@@ -16,9 +16,16 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
+def _number(kind, text):
+    try:
+        return kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+
+
 def _positive(kind):
     def parse(text):
-        v = kind(text)
+        v = _number(kind, text)
         if v <= 0:
             raise argparse.ArgumentTypeError(f"must be positive, got {text}")
         return v
@@ -26,7 +33,7 @@ def _positive(kind):
 
 
 def _nonnegative(text):
-    v = float(text)
+    v = _number(float, text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return v
@@ -304,9 +311,17 @@ def cmd_study(args) -> int:
     return 0
 
 
+def _demo_duration(text):
+    """The demo's table gives RMSE after 5 s: a log must be longer than that."""
+    v = _number(float, text)
+    if v <= 5.0:
+        raise argparse.ArgumentTypeError(f"must be longer than the table's 5 s settling time, got {text}")
+    return v
+
+
 def cmd_demo(args) -> int:
     from .demo import run_demo
-    run_demo(Path(args.out))
+    run_demo(Path(args.out), duration_s=args.duration)
     return 0
 
 
@@ -482,6 +497,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Simulate the seed's rocking-treadmill walk, run the estimators, print the "
                                    "comparison and write the results.")
     p.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
+    p.add_argument("--duration", type=_demo_duration, default=30.0,
+                   help="log length in s, more than the table's 5 s settling time (default 30)")
     p.set_defaults(func=cmd_demo)
     return parser
 

@@ -23,10 +23,14 @@ from .logs import GroundTruth
 
 
 def euler_zyx(R: np.ndarray) -> np.ndarray:
-    """(..., 3) roll, pitch, yaw (rad) with R = Rz(yaw) Ry(pitch) Rx(roll)."""
-    roll = np.arctan2(R[..., 2, 1], R[..., 2, 2])
-    pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
-    yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    """(..., 3) roll, pitch, yaw (rad) with R = Rz(yaw) Ry(pitch) Rx(roll).
+
+    At pitch +-90 deg (|cos pitch| < 1e-7) only yaw -+ roll is defined: roll is set to 0 there."""
+    cos_pitch = np.hypot(R[..., 0, 0], R[..., 1, 0])
+    pitch = np.arctan2(-R[..., 2, 0], cos_pitch)
+    lock = cos_pitch < 1e-7
+    roll = np.where(lock, 0.0, np.arctan2(R[..., 2, 1], R[..., 2, 2]))
+    yaw = np.where(lock, np.arctan2(-R[..., 0, 1], R[..., 1, 1]), np.arctan2(R[..., 1, 0], R[..., 0, 0]))
     return np.stack([roll, pitch, yaw], axis=-1)
 
 

@@ -25,6 +25,9 @@ from .logs import WalkingLog
 ESTIMATORS = ("filter", "fixed-lag")
 
 
+CAUGHT_UP_S = 1e-3    # a measurement handed over at most this late (s) is on schedule
+
+
 @dataclass
 class Latencies:
     """Latency figures of one stream (seconds)."""
@@ -124,7 +127,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     behind_at = np.zeros(len(times))        # how far behind the schedule each measurement was handed over
     t0_log = float(times[0])
     step = max(1, len(times) // 40)
-    t_ready = None                     # log time at which the filter had initialised
+    e_ready = None                     # index of the measurement at which the filter initialised
     w0 = time.perf_counter()
     for e, (t, kind, r) in enumerate(zip(times.tolist(), kinds.tolist(), rows.tolist())):
         arrival = w0 + (t - t0_log) / speed if speed > 0 else time.perf_counter()
@@ -140,16 +143,18 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
         if kind == IMU:
             est.estimate()
         lat[e] = time.perf_counter() - arrival
-        if t_ready is None and f.state is not None:
-            t_ready = t
+        if e_ready is None and f.state is not None:
+            e_ready = e
         if progress and e % step == 0:
             progress("replay", e / len(times))
     est.flush()
     wall = time.perf_counter() - w0
     rep = ReplayReport(estimator, speed, deadline_s, float(times[-1] - t0_log), wall)
     # without an initial state the filter first collects init_window_s of IMU data, then applies that
-    # second at once: measurements until it has caught up are reported apart (the warm-up)
-    ok = np.flatnonzero((times >= t_ready) & (lat <= deadline_s)) if t_ready is not None else np.zeros(0, int)
+    # second at once: measurements until it has caught up (the first one after the initialising one that
+    # was handed over on schedule, within CAUGHT_UP_S) are reported apart (the warm-up), whatever the deadline
+    after = np.arange(len(times)) > e_ready if e_ready is not None else np.zeros(len(times), bool)
+    ok = np.flatnonzero(after & (behind_at <= CAUGHT_UP_S))
     start = int(ok[0]) if len(ok) else len(times)
     rep.warmup_s, rep.warmup_n = float(times[min(start, len(times) - 1)] - t0_log), start
     for kind in (IMU, KINEMATICS, CONTACTS, SURFACE, FOOT_VELOCITY):

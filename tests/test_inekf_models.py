@@ -200,3 +200,88 @@ def test_precomputed_increments_equal_the_reference_propagation(M):
     propagate_increments(s, G0, U1, U2, vd, dt, G, noise)
     for x, y in ((s.R, ref.R), (s.v, ref.v), (s.p, ref.p), (s.d, ref.d), (s.P, ref.P)):
         np.testing.assert_allclose(x, y, atol=1e-14, rtol=1e-12)
+
+
+def _skew(w):
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+@pytest.mark.parametrize("K, with_bias, separate_linearization",
+                         [(1, False, False), (2, False, True), (1, True, True), (2, True, False)])
+def test_update_mean_is_the_right_invariant_correction(K, with_bias, separate_linearization):
+    """The update's mean against X+ = expm((K z)^) X^ and b+ = b^ + (K z)_b, with z, H, N, S, K
+    built here from the formulas (not the package's builders) for the stacked position (every
+    contact column) and orientation measurements, as the online filter stacks them. The
+    orientation's 2-D projection uses SciPy's null-space basis (K z does not depend on the basis);
+    with separate_linearization H and the plane use a smoothed normal n_lin != n_s (online.py)."""
+    from scipy.linalg import block_diag, expm, null_space
+    from scipy.spatial.transform import Rotation
+
+    from drs_smoother.inekf.online import _stack
+
+    rng = np.random.default_rng(40 + 4 * K + 2 * with_bias + separate_linearization)
+    R = Rotation.random(random_state=rng).as_matrix()
+    v, p, d = rng.normal(size=3), rng.normal(size=3) * 3, rng.normal(size=(K, 3)) * 3
+    bias = rng.normal(0, 0.05, 6) if with_bias else None
+    n = 9 + 3 * K + (6 if with_bias else 0)
+    A = rng.normal(size=(n, n))
+    P = A @ A.T * 0.01 + np.eye(n) * 1e-3
+    state = FilterState(R[None].copy(), v[None].copy(), p[None].copy(), d[None].copy(),
+                        None if bias is None else bias[None].copy(), P[None].copy())
+
+    def spd(scale):
+        B = rng.normal(size=(3, 3))
+        return (B @ B.T + np.eye(3)) * scale
+
+    h = [R.T @ (d[k] - p) + rng.normal(0, 0.02, 3) for k in range(K)]     # sole positions, base frame
+    C_pos = [spd(1e-4) for _ in range(K)]
+    e3 = np.array([0.0, 0.0, 1.0])
+    n_s = Rotation.from_rotvec(rng.normal(0, 0.2, 3)).apply(e3)            # measured surface normal
+    n_lin = Rotation.from_rotvec(rng.normal(0, 0.01, 3)).apply(n_s) if separate_linearization else n_s
+    n_b = R.T @ Rotation.from_rotvec(rng.normal(0, 0.05, 3)).apply(n_s)   # sole normal, base frame
+    C_rot, s_s = spd(1e-4), 0.01
+
+    # the package: its models stacked and its update
+    models = [position_model(state, k, h[k], C_pos[k]) for k in range(K)]
+    models.append(orientation_model(state, n_b, C_rot, n_s, s_s, None, n_lin if separate_linearization else None))
+    update(state, *_stack(models, 1))
+
+    # the reference
+    zs, Hs, Ns = [], [], []
+    for k in range(K):
+        H = np.zeros((3, n))
+        H[:, 6:9], H[:, 9 + 3 * k:12 + 3 * k] = -np.eye(3), np.eye(3)
+        zs.append(R @ h[k] + p - d[k])
+        Hs.append(H)
+        Ns.append(R @ C_pos[k] @ R.T)
+    Bp = null_space(n_lin[None])                                            # (3, 2), orthonormal, _|_ n_lin
+    H3 = np.zeros((3, n))
+    H3[:, 0:3] = _skew(n_lin)
+    N3 = R @ _skew(n_b) @ C_rot @ _skew(n_b).T @ R.T + s_s ** 2 * _skew(n_lin) @ _skew(n_lin).T
+    zs.append(Bp.T @ (R @ n_b - n_s))
+    Hs.append(Bp.T @ H3)
+    Ns.append(Bp.T @ N3 @ Bp)
+    z, H, N = np.concatenate(zs), np.vstack(Hs), block_diag(*Ns)
+    S = H @ P @ H.T + N
+    Kg = P @ H.T @ np.linalg.inv(S)
+    delta = Kg @ z
+    m = 5 + K                                                               # (3 + (2 + K)) square
+    Xi = np.zeros((m, m))
+    Xi[:3, :3] = _skew(delta[:3])
+    for c in range(2 + K):
+        Xi[:3, 3 + c] = delta[3 + 3 * c:6 + 3 * c]
+    X = np.eye(m)
+    X[:3, :3], X[:3, 3], X[:3, 4], X[:3, 5:] = R, v, p, d.T
+    X_new = expm(Xi) @ X
+
+    assert np.linalg.norm(delta[:3]) > 1e-3 and np.linalg.norm(delta[3:9 + 3 * K]) > 1e-3   # a real correction
+    np.testing.assert_allclose(state.R[0], X_new[:3, :3], atol=1e-10)
+    np.testing.assert_allclose(state.v[0], X_new[:3, 3], atol=1e-10)
+    np.testing.assert_allclose(state.p[0], X_new[:3, 4], atol=1e-10)
+    np.testing.assert_allclose(state.d[0], X_new[:3, 5:].T, atol=1e-10)
+    if with_bias:
+        assert np.linalg.norm(delta[-6:]) > 1e-4
+        np.testing.assert_allclose(state.bias[0], bias + delta[-6:], atol=1e-10)
+    else:
+        assert state.bias is None
+    np.testing.assert_allclose(state.P[0], (np.eye(n) - Kg @ H) @ P, atol=1e-10)

@@ -87,9 +87,9 @@ def test_camera_pose_is_the_true_one(short):
     c_true = -np.einsum("nji,nj->ni", R, t)
     c_est = -np.einsum("nji,nj->ni", poses.R_camera_surface, poses.t_camera_surface)
     pos_err = np.linalg.norm(c_est - c_true, axis=1)
-    assert rms(rot_err) < 0.3 and rms(pos_err) < 0.01, (rms(rot_err), rms(pos_err))
-    # the stated covariance is honest: normalised errors of the camera centre are O(1)
-    assert np.all(np.isfinite(poses.cov)) and np.all(poses.rms_px < 1.5)
+    # measured: 0.041 deg and 1.4 mm RMS, reprojection RMS at most 0.90 px (bounds ~1.5x)
+    assert rms(rot_err) < 0.065 and rms(pos_err) < 0.0022, (rms(rot_err), rms(pos_err))
+    assert np.all(poses.rms_px < 1.35), poses.rms_px.max()
 
 
 def test_contact_point_velocity_against_truth(short):
@@ -98,7 +98,7 @@ def test_contact_point_velocity_against_truth(short):
     surface = make_surface("rocking-treadmill", None)
     truth = evaluate_truth(surface, SimConfig().gait, cam.stream.t)
     err = (cam.stream.v_world - contact_point_velocity(surface, truth))[truth.in_contact]
-    assert rms(err) < 0.005, rms(err)             # m/s (the filter's foot_velocity.csv noise is 0.02)
+    assert rms(err) < 0.0011, rms(err)            # m/s: 0.73 mm/s measured (foot_velocity.csv noise: 0.02)
     np.testing.assert_allclose(cam.r_surface_sole[truth.in_contact][:, :2],
                                truth.soles_surface[truth.in_contact][:, :2], atol=0.03)
     assert 0.0 < cam.noise_std() < 0.02
@@ -114,7 +114,7 @@ def test_single_marker_frames_still_give_a_pose(short):
         R_true, t_true = frames.pose_at(aruco.t[[r]])
         assert n == 1 and np.all(np.isfinite(cov))
         errs.append(np.degrees(np.linalg.norm(so3_log(R_true[0].T @ cv2.Rodrigues(rvec)[0]))))
-    assert np.median(errs) < 2.0, errs
+    assert np.median(errs) < 0.4, errs             # deg: 0.27 measured
 
 
 def test_blank_frames_unknown_ids_and_corrupt_images_are_reported(short, tmp_path):
@@ -157,25 +157,25 @@ def test_missing_camera_metadata_is_a_one_line_error(short):
         marker_map(bad_dict.markers)
 
 
-def test_filter_fed_by_the_camera_meets_the_filter_thresholds():
-    """Same log, v~d from foot_velocity.csv or from the rendered frames: the seed's thresholds
-    (test_filter.py) hold for both, and the camera path is within 0.005 m/s of the other."""
-    log, extra = simulate(SimConfig(duration_s=30.0, seed=1, camera=CameraConfig()))
+def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
+    """Same log, v~d from foot_velocity.csv or from the rendered frames. Measured with the camera
+    (seed 1, 15 s): v after 5 s 0.028 m/s, roll/pitch 0.062/0.066 deg after 5 s, yaw after 10 s
+    0.40 deg (bounds ~1.5x); with foot_velocity.csv 0.033 m/s and 0.39 deg."""
+    log, extra = simulate(SimConfig(duration_s=15.0, seed=1, camera=CameraConfig()))
+    # the camera changes nothing else in the log: the foot_velocity.csv run is the shared one
+    assert np.array_equal(log.imu.gyro_base, seed_runs.log(1).imu.gyro_base)
     frames = extra["frames"]
     aruco, _ = detect_frames(frames.t, (frames[i] for i in range(len(frames))), marker_map(log.metadata.markers))
     noise = {k: v for k, v in log.metadata.noise.items() if k != "foot_velocity"}
     camera_log = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, noise=noise))
-    res_cam, res_fv = run_seed_case(camera_log, "proposed"), run_seed_case(log, "proposed")
+    res_cam, res_fv = run_seed_case(camera_log, "proposed"), seed_runs.filter(1)
     assert res_cam.stats["camera_poses"] == len(frames)
-    for res in (res_cam, res_fv):
-        t, dv, rpy = errors(log, res)
-        after5, after10 = t >= 5.0, t >= 10.0
-        assert rms(dv[after5]) < 0.05
-        assert rms(rpy[after5, 0]) < 0.5 and rms(rpy[after5, 1]) < 0.5
-        assert rms(rpy[after10, 2]) < 2.0
     (t, dv_c, rpy_c), (_, dv_f, rpy_f) = errors(log, res_cam), errors(log, res_fv)
-    assert rms(dv_c[t >= 5]) < rms(dv_f[t >= 5]) + 0.005
-    assert rms(rpy_c[t >= 10, 2]) < rms(rpy_f[t >= 10, 2]) + 0.2
+    after5, after10 = t >= 5.0, t >= 10.0
+    assert rms(dv_c[after5]) < 0.042 and rms(rpy_c[after10, 2]) < 0.6
+    assert rms(rpy_c[after5, 0]) < 0.093 and rms(rpy_c[after5, 1]) < 0.1
+    assert rms(dv_c[after5]) < 1.1 * rms(dv_f[after5])
+    assert rms(rpy_c[after10, 2]) < rms(rpy_f[after10, 2]) + 0.1
 
 
 @pytest.mark.parametrize("scenario, exposure", [("flat", 0.0), ("rocking-treadmill", 0.015)])
@@ -194,7 +194,7 @@ def test_markers_leaving_the_view_and_motion_blur(scenario, exposure):
     surface = make_surface(scenario, None)
     truth = evaluate_truth(surface, SimConfig().gait, cam.stream.t)
     err = (cam.stream.v_world - contact_point_velocity(surface, truth))[truth.in_contact]
-    assert rms(err) < 0.01, rms(err)
+    assert rms(err) < 0.0015, rms(err)       # m/s: 0 on the static floor, 0.94 mm/s blurred on the belt
 
 
 def test_cli_simulate_camera_detect_filter(tmp_path, capsys):
@@ -211,3 +211,82 @@ def test_cli_simulate_camera_detect_filter(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "x"), "--keep-foot-velocity"]) != 0
     assert "--keep-foot-velocity: only with --camera" in capsys.readouterr().err
     assert main(["detect", str(tmp_path / "x")]) != 0           # not a log folder: one-line error
+
+
+def _camera_pose_nees(log, frames, aruco):
+    """pose.py's poses of the `short` log with, per frame: the NEES of [rvec, tvec] (OpenCV's
+    X_c = R X_s + t, the parameters pose.py states its covariance in) against the true pose,
+    the Jacobian of each frame's corner projections in [rvec, tvec] by central differences through
+    SciPy's rotation vector (not cv2's Jacobian), and the marker centroids of the corner errors
+    (detections minus true projections)."""
+    from scipy.spatial.transform import Rotation
+    from helpers import numerical_jacobian
+    camera, markers = camera_model(log.metadata.camera), marker_map(log.metadata.markers)
+    poses, report = estimate_camera_poses(aruco, camera, markers)
+    assert report.poses == len(frames) and report.rejected_markers == 0 and report.unknown_detections == 0
+    R, t = frames.pose_at(poses.t)
+    rv = Rotation.from_matrix(R).as_rotvec()
+    # the true rotation on the branch of OpenCV's rvec (|rvec| may exceed pi)
+    ang = np.linalg.norm(rv, axis=1, keepdims=True)
+    alt = rv * (1 - 2 * np.pi / ang)
+    rv = np.where(np.linalg.norm(alt - poses.rvec, axis=1, keepdims=True)
+                  < np.linalg.norm(rv - poses.rvec, axis=1, keepdims=True), alt, rv)
+    e = np.hstack([poses.rvec - rv, poses.t_camera_surface - t])
+    assert np.max(np.abs(e[:, :3])) < 0.05                   # same branch, small errors
+    nees = np.einsum("ni,ni->n", e, np.linalg.solve(poses.cov, e[..., None])[..., 0])
+    index, corners = markers.index_of(), markers.corners_surface()
+    jacobians, centroids = [], []
+    for n, rows in enumerate(frame_groups(aruco)):
+        assert aruco.t[rows[0]] == poses.t[n]
+        obj = corners[[index[int(i)] for i in aruco.ids[rows]]].reshape(-1, 3)
+        J = numerical_jacobian(lambda x: camera.project(Rotation.from_rotvec(x[:3]).apply(obj) + x[3:]),
+                               np.r_[poses.rvec[n], poses.t_camera_surface[n]], eps=1e-7)
+        jacobians.append(J.reshape(-1, 2, 6))                  # (corners, 2, 6)
+        truth = camera.project(Rotation.from_rotvec(rv[n]).apply(obj) + t[n]).reshape(-1, 4, 2)
+        centroids.append((aruco.corners_px[rows] - truth).mean(axis=1))
+    return poses, nees, jacobians, np.concatenate(centroids)
+
+
+def test_camera_pose_nees_is_conservative_by_a_known_factor(short):
+    """NEES of the true camera pose errors against pose.py's covariance (6 DOF, 90 frames): measured
+    mean 1.83, every frame below chi2_6(0.99). The covariance is conservative by ~3.3x: s^2 is the PnP
+    residual variance (0.19 px^2), dominated by corner errors within each marker (OpenCV's corners sit
+    ~0.33 px inside the true ones) that move no pose. Bounded on both sides, so that an optimistic
+    covariance, or one that grows more conservative, fails."""
+    from scipy.stats import chi2
+    log, frames, _, aruco, _ = short
+    _, nees, _, _ = _camera_pose_nees(log, frames, aruco)
+    assert 1.2 < nees.mean() < 2.8, nees.mean()
+    assert np.mean(nees < chi2.ppf(0.99, 6)) >= 0.95
+
+
+def test_camera_pose_covariance_has_the_right_shape(short):
+    """pose.py's covariance is s^2 (J^T J)^-1 in [rvec, tvec] (J here by other code); it is not
+    optimistic; and with s^2 replaced by the noise that moves a pose (4 x the variance of a
+    marker's mean corner error, the detections against the true projections) the NEES of the
+    true pose errors is inside the chi-square band (measured: mean 6.2, 99 % below chi2_6(0.99))."""
+    from scipy.stats import chi2
+    log, frames, _, aruco, _ = short
+    poses, nees, jacobians, centroids = _camera_pose_nees(log, frames, aruco)
+    # cov = s^2 (J^T J)^-1 over the corners PnP kept, s^2 = max(sum r^2 / (2 N - 6), 0.3^2): pose.py
+    # does not report RANSAC's inlier corners, so also try each set with one corner left out
+    s2, dropped = np.empty(len(nees)), 0
+    for n, J in enumerate(jacobians):
+        A = np.einsum("cki,ckj->ij", J, J)
+        for drop in [None] + list(range(len(J))):
+            A_c = A if drop is None else A - J[drop].T @ J[drop]
+            s2[n] = np.trace(poses.cov[n] @ A_c) / 6
+            N = len(J) - (drop is not None)
+            if (np.abs(poses.cov[n] - s2[n] * np.linalg.inv(A_c)).max() < 1e-4 * np.abs(poses.cov[n]).max()
+                    and abs(s2[n] / max(poses.rms_px[n] ** 2 * N / (2 * N - 6), 0.3 ** 2) - 1) < 1e-4):
+                dropped += drop is not None
+                break
+        else:
+            raise AssertionError(f"frame {n}: the covariance is not s^2 (J^T J)^-1")
+    assert dropped <= 0.1 * len(nees), dropped                         # measured: 5 of 90 frames
+    # not optimistic (measured: mean NEES 1.83, every frame below chi2_6(0.99))
+    assert nees.mean() < 2 * 6 and np.mean(nees < chi2.ppf(0.99, 6)) >= 0.85, nees.mean()
+    sigma2 = 4 * np.mean(centroids ** 2)                               # px^2 per corner coordinate
+    nees_pose_noise = nees * s2 / sigma2
+    assert 0.5 * 6 < nees_pose_noise.mean() < 2 * 6, nees_pose_noise.mean()
+    assert np.mean(nees_pose_noise < chi2.ppf(0.99, 6)) >= 0.85

@@ -1,0 +1,135 @@
+"""evaluation.euler_zyx and evaluation.groundtruth_at against SciPy (independent references)."""
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation, Slerp
+
+from drs_smoother.errors import DrsError
+from drs_smoother.evaluation import euler_zyx, groundtruth_at
+from drs_smoother.logs import GroundTruth
+
+
+def _angle_between(Ra, Rb):
+    """(N,) angle (rad) of Ra^T Rb, by SciPy."""
+    return np.linalg.norm(Rotation.from_matrix(np.swapaxes(Ra, -1, -2) @ Rb).as_rotvec(), axis=-1)
+
+
+# --------------------------------------------------------------------------- euler_zyx
+
+def test_euler_zyx_equals_scipy_on_random_rotations():
+    """SciPy's intrinsic 'ZYX' gives [yaw, pitch, roll] with R = Rz(yaw) Ry(pitch) Rx(roll);
+    euler_zyx returns [roll, pitch, yaw]. Away from pitch = +-90 deg the angles are unique."""
+    rot = Rotation.random(2000, random_state=np.random.default_rng(11))
+    R = rot.as_matrix()
+    ours = euler_zyx(R)
+    ref = rot.as_euler("ZYX")[:, ::-1]
+    assert np.all(np.abs(ref[:, 1]) < np.pi / 2)          # every sample has a unique answer
+    np.testing.assert_allclose(ours, ref, atol=1e-9)
+    # batched over leading axes the same
+    np.testing.assert_allclose(euler_zyx(R.reshape(40, 50, 3, 3)), ours.reshape(40, 50, 3), atol=0)
+
+
+def test_euler_zyx_on_known_angles():
+    """Hand-built Rz(yaw) Ry(pitch) Rx(roll) with angles in the principal ranges."""
+    rng = np.random.default_rng(12)
+    rpy = np.column_stack([rng.uniform(-np.pi, np.pi, 500), rng.uniform(-1.5, 1.5, 500),
+                           rng.uniform(-np.pi, np.pi, 500)])
+    R = Rotation.from_euler("ZYX", rpy[:, ::-1]).as_matrix()
+    np.testing.assert_allclose(euler_zyx(R), rpy, atol=1e-9)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+@pytest.mark.parametrize("offset_rad", [1e-2, 1e-4, 1e-6])
+def test_euler_zyx_near_gimbal_lock_rebuilds_the_rotation(sign, offset_rad):
+    """Near pitch = +-90 deg roll and yaw are only determined as a combination: compare the
+    rotation rebuilt from the returned angles (by SciPy) with the input."""
+    rng = np.random.default_rng(13)
+    n = 300
+    pitch = sign * (np.pi / 2 - offset_rad * rng.uniform(0.5, 1.5, n))
+    ypr = np.column_stack([rng.uniform(-np.pi, np.pi, n), pitch, rng.uniform(-np.pi, np.pi, n)])
+    R = Rotation.from_euler("ZYX", ypr).as_matrix()
+    rpy = euler_zyx(R)
+    rebuilt = Rotation.from_euler("ZYX", rpy[:, ::-1]).as_matrix()
+    assert np.max(_angle_between(R, rebuilt)) < 1e-8
+    np.testing.assert_allclose(rpy[:, 1], pitch, atol=1e-7)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_euler_zyx_at_gimbal_lock_rebuilds_the_rotation(sign):
+    rng = np.random.default_rng(14)
+    n = 200
+    ypr = np.column_stack([rng.uniform(-np.pi, np.pi, n), np.full(n, sign * np.pi / 2),
+                           rng.uniform(-np.pi, np.pi, n)])
+    R = Rotation.from_euler("ZYX", ypr).as_matrix()
+    rebuilt = Rotation.from_euler("ZYX", euler_zyx(R)[:, ::-1]).as_matrix()
+    assert np.max(_angle_between(R, rebuilt)) < 1e-6
+
+
+# --------------------------------------------------------------------------- groundtruth_at
+
+def _smooth_groundtruth(n=300, seed=15):
+    """A GroundTruth (logs.py) of n samples at irregular times: a smooth random rotation
+    (sum of sinusoids in the rotation vector, up to ~0.2 rad between samples), random smooth
+    p and v, and quaternions with random signs (both q and -q are valid in groundtruth.csv)."""
+    rng = np.random.default_rng(seed)
+    t = 2.0 + np.cumsum(rng.uniform(0.005, 0.015, n))
+    amp, freq, phase = rng.normal(size=(3, 3)), rng.uniform(0.5, 2.0, (3, 3)), rng.uniform(0, 2 * np.pi, (3, 3))
+    rotvec = np.stack([np.sum(amp[i] * np.sin(2 * np.pi * freq[i] * t[:, None] + phase[i]), axis=1)
+                       for i in range(3)], axis=1)
+    rot = Rotation.from_rotvec(rotvec)
+    q_xyzw = rot.as_quat()
+    q_wxyz = np.column_stack([q_xyzw[:, 3], q_xyzw[:, :3]]) * rng.choice([-1.0, 1.0], (n, 1))
+    p = np.column_stack([np.sin(t), np.cos(2 * t), 0.1 * t]) + rng.normal(0, 0.01, (n, 3))
+    v = np.column_stack([np.cos(t), -2 * np.sin(2 * t), np.full(n, 0.1)]) + rng.normal(0, 0.01, (n, 3))
+    gt = GroundTruth(t, p, q_wxyz, v)
+    step = _angle_between(rot.as_matrix()[:-1], rot.as_matrix()[1:])
+    assert 0.05 < step.max() < 0.5                       # linear interpolation of matrices would show
+    return gt, rot
+
+
+def test_groundtruth_at_between_samples_is_interp_and_slerp():
+    gt, rot = _smooth_groundtruth()
+    rng = np.random.default_rng(16)
+    t = np.sort(rng.uniform(gt.t[0], gt.t[-1], 1000))
+    out = groundtruth_at(gt, t)
+    np.testing.assert_array_equal(out.t, t)
+    for k in range(3):
+        np.testing.assert_allclose(out.p[:, k], np.interp(t, gt.t, gt.p_world_base[:, k]), atol=1e-12)
+        np.testing.assert_allclose(out.v[:, k], np.interp(t, gt.t, gt.v_world_base[:, k]), atol=1e-12)
+    R_ref = Slerp(gt.t, rot)(t).as_matrix()
+    assert np.max(_angle_between(out.R, R_ref)) < 1e-10
+    # the result is a rotation matrix
+    np.testing.assert_allclose(np.swapaxes(out.R, -1, -2) @ out.R, np.broadcast_to(np.eye(3), out.R.shape),
+                               atol=1e-12)
+
+
+def test_groundtruth_at_sample_times_returns_the_samples():
+    """Exactly at the stamps: all of them (gt.t itself) and a subset of them (the interpolating path)."""
+    gt, rot = _smooth_groundtruth()
+    R_samples = Rotation.from_quat(np.column_stack([gt.quat_world_base_wxyz[:, 1:],
+                                                    gt.quat_world_base_wxyz[:, :1]])).as_matrix()
+    full = groundtruth_at(gt, gt.t.copy())
+    sub_idx = np.r_[0, np.sort(np.random.default_rng(17).choice(np.arange(1, len(gt.t) - 1), 40, replace=False)),
+                    len(gt.t) - 1]
+    sub = groundtruth_at(gt, gt.t[sub_idx])
+    for out, idx in ((full, np.arange(len(gt.t))), (sub, sub_idx)):
+        np.testing.assert_allclose(out.p, gt.p_world_base[idx], atol=1e-12)
+        np.testing.assert_allclose(out.v, gt.v_world_base[idx], atol=1e-12)
+        np.testing.assert_allclose(out.R, R_samples[idx], atol=1e-12)
+        np.testing.assert_allclose(out.R, rot.as_matrix()[idx], atol=1e-12)
+
+
+def test_groundtruth_at_outside_its_span_raises_with_the_span():
+    """Documented: times must lie inside the ground truth's span (1e-9 s of slack at both ends);
+    outside, a DrsError naming both spans; within the slack the end sample is held."""
+    gt, _ = _smooth_groundtruth()
+    inside = np.linspace(gt.t[0], gt.t[-1], 50)
+    for bad in (np.r_[gt.t[0] - 1e-6, inside[1:]], np.r_[inside[:-1], gt.t[-1] + 1e-6],
+                np.r_[gt.t[0] - 5.0, inside], gt.t[-1] + np.array([1.0, 2.0])):
+        with pytest.raises(DrsError, match=r"groundtruth\.csv covers \[.*\] s, the estimate \[.*\] s"):
+            groundtruth_at(gt, bad)
+    edge = groundtruth_at(gt, np.array([gt.t[0] - 5e-10, gt.t[-1] + 5e-10]))
+    np.testing.assert_allclose(edge.p, gt.p_world_base[[0, -1]], atol=1e-12)
+    np.testing.assert_allclose(edge.v, gt.v_world_base[[0, -1]], atol=1e-12)
+    R_ends = Rotation.from_quat(np.column_stack([gt.quat_world_base_wxyz[[0, -1], 1:],
+                                                 gt.quat_world_base_wxyz[[0, -1], :1]])).as_matrix()
+    np.testing.assert_allclose(edge.R, R_ends, atol=1e-12)
