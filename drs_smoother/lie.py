@@ -48,8 +48,8 @@ def vee(W: np.ndarray) -> np.ndarray:
                            W[..., 1, 0] - W[..., 0, 1]], axis=-1)
 
 
-# Taylor coefficients in powers of t^2 (rows: a, b, c, q2, q3; columns: t^0 .. t^8)
-_SERIES = np.array([
+# Taylor coefficients in powers of t^2 (rows: a, b, c, q2, q3; columns: t^0 .. t^8), below SMALL_ANGLE
+SERIES = np.array([
     [1, -1 / 6, 1 / 120, -1 / 5040, 1 / 362880],
     [1 / 2, -1 / 24, 1 / 720, -1 / 40320, 1 / 3628800],
     [1 / 6, -1 / 120, 1 / 5040, -1 / 362880, 1 / 39916800],
@@ -60,7 +60,7 @@ _SERIES = np.array([
 
 def _series(t2):
     powers = t2[..., None] ** np.arange(5)
-    out = powers @ _SERIES.T
+    out = powers @ SERIES.T
     return tuple(out[..., k] for k in range(5))
 
 
@@ -102,7 +102,7 @@ def so3_exp(phi: np.ndarray) -> np.ndarray:
     return np.eye(3) + a[..., None, None] * W + b[..., None, None] * (W @ W)
 
 
-_SERIES_ROWS = [[float(c) for c in row] for row in _SERIES[:4]]
+_SERIES_ROWS = [[float(c) for c in row] for row in SERIES[:4]]
 
 
 def coefficients1(theta: float) -> tuple[float, float, float, float]:

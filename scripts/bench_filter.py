@@ -1,9 +1,13 @@
 #!/usr/bin/env python3
-"""Benchmark the InEKF: wall time and peak memory per log length, single and batched trials.
+"""Benchmark the InEKF against gtsam.LeggedInvariantEKF on the same log, in the same process.
 
-Prints one row per case: log length, trials, filter wall time, time per IMU
-sample, real-time factor, and the process's peak resident memory so far.
-Usage: python scripts/bench_filter.py [--durations 10 30 120] [--trials 1 20]
+For each log length: our filter over the log (one trial, and M trials batched), our filter
+through the streaming API (add_imu / add_joints ... per sample, as a robot calls it), and
+GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU sample,
+contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
+and the process's peak resident memory so far. The first call pays the kernels' compile or
+cache load; it is timed apart and reported.
+Usage: python scripts/bench_filter.py [--durations 30] [--imu-rate 400] [--kin-rate 250] [--trials 100] [--no-stream]
 """
 from __future__ import annotations
 
@@ -11,45 +15,80 @@ import argparse
 import resource
 import time
 
+import gtsam
 import numpy as np
 
-from drs_smoother.inekf import FilterConfig, InitialState, run_filter
-from drs_smoother.inekf.filter import prior_covariance
+from drs_smoother.inekf import FilterConfig, InitialState, OnlineFilter, run_filter
+from drs_smoother.inekf.filter import log_events, prior_covariance, send
 from drs_smoother.lie import quat_wxyz_to_rotation, so3_exp
+from drs_smoother.peers import legged_peer
 from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.sim.sensors import SensorConfig
 
 
 def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
+def initial_states(log, cfg: FilterConfig, M: int, rng) -> InitialState:
+    gt = log.groundtruth
+    R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
+    P0 = prior_covariance(cfg, R0, False, gt.v_world_base[0], gt.p_world_base[0])
+    R = so3_exp(rng.normal(0, 0.2, (M, 3))) @ R0
+    return InitialState(R, gt.v_world_base[0] + rng.normal(0, 0.3, (M, 3)), np.repeat(gt.p_world_base[:1], M, 0),
+                        np.repeat(P0[None], M, 0))
+
+
+def timed(f):
+    t0 = time.perf_counter()
+    out = f()
+    return time.perf_counter() - t0, out
+
+
+def stream(log, cfg, init) -> None:
+    """The log through the streaming API, one call per measurement (kinematics computed online)."""
+    f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model() if log.joints is not None else None)
+    kin_t = log.joints.t if log.joints is not None else log.feet.t
+    times, kinds, rows = log_events(log, kin_t)
+    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
+        send(f, log, t, kind, r)
+    f.flush()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--durations", type=float, nargs="+", default=[10.0, 30.0, 120.0])
-    ap.add_argument("--trials", type=int, nargs="+", default=[1, 20])
+    ap.add_argument("--durations", type=float, nargs="+", default=[30.0])
+    ap.add_argument("--imu-rate", type=float, default=400.0)
+    ap.add_argument("--kin-rate", type=float, default=250.0, help="joints and contacts rate in Hz (default 250)")
+    ap.add_argument("--trials", type=int, default=100, help="trials of the batched run (default 100)")
+    ap.add_argument("--no-stream", action="store_true", help="skip the streaming-API run")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
-    print(f"{'log [s]':>8} {'trials':>6} {'sim [s]':>8} {'filter [s]':>10} {'us/IMU/trial':>12} "
-          f"{'x real time':>11} {'peak RSS [MB]':>13}")
     rng = np.random.default_rng(args.seed)
+    cfg1, cfgM = FilterConfig(), FilterConfig(cov_every=25)
+    print(f"{'log [s]':>7} {'case':<22} {'wall [s]':>9} {'us/IMU/trial':>12} {'x GTSAM':>8} {'peak RSS [MB]':>13}")
     for T in args.durations:
-        t0 = time.perf_counter()
-        log, _ = simulate(SimConfig(duration_s=T, seed=args.seed))
-        t_sim = time.perf_counter() - t0
+        log, _ = simulate(SimConfig(duration_s=T, seed=args.seed, sensors=SensorConfig(imu_hz=args.imu_rate, joints_hz=args.kin_rate,
+                                                                                contacts_hz=args.kin_rate)))
+        n = len(log.imu.t)
         gt = log.groundtruth
-        R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
-        for M in args.trials:
-            cfg = FilterConfig(cov_every=1 if M == 1 else 25)
-            P0 = prior_covariance(cfg, R0, False, gt.v_world_base[0], gt.p_world_base[0])
-            R = so3_exp(rng.normal(0, 0.2, (M, 3))) @ R0
-            init = InitialState(R, gt.v_world_base[0] + rng.normal(0, 0.3, (M, 3)),
-                                np.repeat(gt.p_world_base[:1], M, 0), np.repeat(P0[None], M, 0))
-            t0 = time.perf_counter()
-            run_filter(log, cfg, init)
-            dt = time.perf_counter() - t0
-            n = len(log.imu.t)
-            print(f"{T:8.0f} {M:6d} {t_sim:8.1f} {dt:10.2f} {dt / n / M * 1e6:12.1f} {T / dt:11.2f} "
-                  f"{peak_rss_mb():13.0f}", flush=True)
+        nav0 = gtsam.NavState(gtsam.Rot3(quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])), gt.p_world_base[0],
+                              gt.v_world_base[0])
+        cov0 = np.diag([0.01] * 3 + [1e-4] * 3 + [0.01] * 3)
+        peer = legged_peer(log, nav0, cov0, "gtsam-legged-iekf", at_kinematics=True)
+        us_gtsam = peer.seconds / n * 1e6
+        rows = [("gtsam LeggedInvariantEKF", peer.seconds, 1)]
+        first, _ = timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng)))
+        rows.append(("first run (load/compile)", first, 1))
+        rows.append(("ours, log, 1 trial", timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng)))[0], 1))
+        if not args.no_stream:
+            rows.append(("ours, streaming API", timed(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng)))[0], 1))
+        M = args.trials
+        rows.append((f"ours, log, {M} trials", timed(lambda: run_filter(log, cfgM, initial_states(log, cfgM, M, rng)))[0],
+                     M))
+        for name, sec, m in rows:
+            us = sec / n / m * 1e6
+            print(f"{T:7.0f} {name:<22} {sec:9.2f} {us:12.1f} {us / us_gtsam:8.2f} {peak_rss_mb():13.0f}", flush=True)
 
 
 if __name__ == "__main__":

@@ -186,8 +186,8 @@ def test_jump_is_identity_on_the_right_invariant_error():
 
 
 @pytest.mark.parametrize("M", [1, 3])
-def test_precomputed_increments_equal_the_reference_propagation(M):
-    from drs_smoother.inekf.process import IsotropicNoise, imu_increment, propagate_increments
+def test_isotropic_propagation_equals_the_general_one(M):
+    from drs_smoother.inekf.process import IsotropicNoise, propagate_isotropic
     s = _random_state(M=M)
     s.P[:] = np.eye(12) * 0.02 + 0.001
     noise = IsotropicNoise(0.01, 0.2, 0.03)
@@ -196,8 +196,7 @@ def test_precomputed_increments_equal_the_reference_propagation(M):
     dt = 0.0023
     ref = s.copy()
     propagate(ref, w[0], a[0], vd, dt, G, noise.qc(1))
-    G0, U1, U2 = imu_increment(w[0], a[0], dt)
-    propagate_increments(s, G0, U1, U2, vd, dt, G, noise)
+    propagate_isotropic(s, w[0], a[0], vd, dt, G, noise)
     for x, y in ((s.R, ref.R), (s.v, ref.v), (s.p, ref.p), (s.d, ref.d), (s.P, ref.P)):
         np.testing.assert_allclose(x, y, atol=1e-14, rtol=1e-12)
 
@@ -217,7 +216,7 @@ def test_update_mean_is_the_right_invariant_correction(K, with_bias, separate_li
     from scipy.linalg import block_diag, expm, null_space
     from scipy.spatial.transform import Rotation
 
-    from drs_smoother.inekf.online import _stack
+    from numpy_reference import _stack
 
     rng = np.random.default_rng(40 + 4 * K + 2 * with_bias + separate_linearization)
     R = Rotation.random(random_state=rng).as_matrix()

@@ -12,6 +12,7 @@ n_s = R_s e3 (surface normal, world):
                   N = R^ n_b^ J_r S_q J_r^T n_b^T R^T + s_s^2 n_s^ n_s^T.
 H and N have rank 2 (rotation about n_s is not seen), so the update uses
 z, H, N projected on an orthonormal basis B of the plane normal to n_s.
+The arithmetic is compiled (kernel.py); these are the entry points on a FilterState.
 """
 from __future__ import annotations
 
@@ -19,58 +20,33 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie import cross, hat
-from .state import SL_P, SL_R, FilterState, sl_d
+from ..lie import cross
+from . import kernel
+from .state import FilterState
 
 
 @dataclass
 class Update:
     """What one update did, per trial (kept for inspection, NIS and tests)."""
 
-    z: np.ndarray      # (M, m) innovation
-    S: np.ndarray      # (M, m, m)
-
-    @property
-    def nis(self) -> np.ndarray:
-        """(M,) normalised innovation squared z^T S^-1 z."""
-        return np.sum(self.z * np.linalg.solve(self.S, self.z[..., None])[..., 0], axis=-1)
-
-
-_EYES: dict[int, np.ndarray] = {}
-
-
-def _eye(n: int) -> np.ndarray:
-    if n not in _EYES:
-        _EYES[n] = np.eye(n)
-    return _EYES[n]
+    nis: np.ndarray    # (M,) normalised innovation squared z^T S^-1 z
+    dim: int           # size of the innovation
 
 
 def update(state: FilterState, z: np.ndarray, H: np.ndarray, N: np.ndarray) -> Update:
     """Right-invariant EKF update in place; z (M, m), H (M, m, n) or (m, n), N (M, m, m)."""
-    P = state.P
-    H = np.broadcast_to(H, (state.n_trials,) + H.shape[-2:])
-    Ht = np.swapaxes(H, -1, -2)
-    PHt = P @ Ht
-    S = H @ PHt + N
-    S = 0.5 * (S + np.swapaxes(S, -1, -2))
-    # K = P H^T S^-1  (solve, no explicit inverse)
-    K = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)
-    delta = (K @ z[..., None])[..., 0]
-    IKH = _eye(state.dim) - K @ H
-    state.P = IKH @ P @ np.swapaxes(IKH, -1, -2) + K @ N @ np.swapaxes(K, -1, -2)
-    state.retract(delta)
-    return Update(z, S)
+    M = state.n_trials
+    z = np.ascontiguousarray(z, dtype=float)
+    H = np.ascontiguousarray(np.broadcast_to(H, (M,) + np.shape(H)[-2:]), dtype=float)
+    N = np.ascontiguousarray(np.broadcast_to(N, (M,) + np.shape(N)[-2:]), dtype=float)
+    nis = kernel.update(state.R, state.v, state.p, state.d, state.bias_array, state.P, z, H, N)
+    return Update(nis, z.shape[1])
 
 
 def position_model(state: FilterState, k: int, p_base_sole: np.ndarray, cov_base: np.ndarray):
     """(z, H, N) of the leg-kinematics measurement of column k; cov_base (3, 3) in the base frame."""
-    R = state.R
-    z = R @ p_base_sole + state.p - state.d[:, k]
-    H = np.zeros((3, state.dim))
-    H[:, SL_P] = -_eye(3)
-    H[:, sl_d(k)] = _eye(3)
-    N = R @ cov_base @ np.swapaxes(R, -1, -2)
-    return z, H, N
+    z, H, N = _models(state, [k], p_base_sole[None], np.asarray(cov_base, float)[None])
+    return z, H[0], N
 
 
 def plane_basis(n: np.ndarray) -> np.ndarray:
@@ -91,15 +67,40 @@ def orientation_model(state: FilterState, n_base_sole: np.ndarray, cov_rot_base:
     sole rotation in the base frame (J_r S_q J_r^T); n_world_surface: measured R_s e3
     (used in z); n_linearize: the normal H and B are built from (default: the measured
     one); B: plane_basis(n_linearize), passed in when precomputed."""
-    R = state.R
     n_lin = n_world_surface if n_linearize is None else n_linearize
     B = plane_basis(n_lin) if B is None else B
-    z3 = R @ n_base_sole - n_world_surface
-    Ns = hat(n_lin)
-    H = np.zeros((2, state.dim))
-    H[:, SL_R] = B.T @ Ns
-    nb = hat(n_base_sole)
-    BR = B.T @ R                                   # (M, 2, 3)
-    N = (BR @ (nb @ cov_rot_base @ nb.T) @ np.swapaxes(BR, -1, -2)
-         + surface_std_rad**2 * (B.T @ Ns @ Ns.T @ B))
-    return z3 @ B, H, N
+    zero = np.zeros((1, 3))
+    z, H, N = _models(state, [0], zero, np.zeros((1, 3, 3)), (np.asarray(n_base_sole, float)[None],
+                      np.asarray(cov_rot_base, float)[None], n_world_surface, n_lin, B, surface_std_rad ** 2, 0.0))
+    return z[:, 3:], H[0, 3:], N[:, 3:, 3:]
+
+
+def contact_update(state: FilterState, columns, p_base_sole: np.ndarray, cov_base: np.ndarray,
+                   orientation: tuple | None = None) -> Update:
+    """Update with the stacked measurements of the given contact columns: per column its leg-kinematics
+    position (p_base_sole (L, 3), cov_base (L, 3, 3)) and, with `orientation` = (n_base_sole (L, 3),
+    cov_rot_base (L, 3, 3), n_world_surface, n_linearize, B, surface variance, extra variance), its
+    sole/surface-normal rows."""
+    use, args = _orientation_args(orientation, len(columns))
+    nis, m = kernel.contact_update(state.R, state.v, state.p, state.d, state.bias_array, state.P,
+                                   np.asarray(columns, np.int64), np.ascontiguousarray(p_base_sole, dtype=float),
+                                   np.ascontiguousarray(cov_base, dtype=float), use, *args)
+    return Update(nis, m)
+
+
+def _orientation_args(orientation, L: int):
+    if orientation is None:
+        zero3 = np.zeros((L, 3))
+        return False, (zero3, np.zeros((L, 3, 3)), np.zeros(3), np.array([0.0, 0.0, 1.0]), np.zeros((3, 2)),
+                       0.0, 0.0)
+    n_b, cov_r, n_s, n_lin, B, s2, extra = orientation
+    return True, (np.ascontiguousarray(n_b, dtype=float), np.ascontiguousarray(cov_r, dtype=float),
+                  np.asarray(n_s, float), np.asarray(n_lin, float), np.ascontiguousarray(B, dtype=float),
+                  float(s2), float(extra))
+
+
+def _models(state: FilterState, columns, p_base_sole, cov_base, orientation=None):
+    use, args = _orientation_args(orientation, len(columns))
+    return kernel.contact_models(state.R, state.v, state.p, state.d, state.dim, np.asarray(columns, np.int64),
+                                 np.ascontiguousarray(p_base_sole, dtype=float),
+                                 np.ascontiguousarray(cov_base, dtype=float), use, *args)

@@ -40,9 +40,10 @@ from .config import prior_covariance
 from .contacts import ContactPolicy
 from .histories import FootVelocityHistory, SurfaceHistory
 from .inputs import attitude_from_specific_force
-from .measurements import orientation_model, plane_basis, position_model, update
-from .process import IsotropicNoise, imu_increment, propagate, propagate_increments
-from .state import SL_P, FilterState, add_contact, remove_contact, sl_d, world_error_jacobian
+from . import kernel
+from .measurements import contact_update, plane_basis
+from .process import IsotropicNoise, propagate, propagate_isotropic
+from .state import FilterState, add_contact, remove_contact, world_error_jacobian
 from .support import REINIT, SWITCH, Debouncer, SupportPolicy
 
 # event kinds and their order on equal time stamps
@@ -322,8 +323,7 @@ class OnlineFilter:
         if self.with_bias:
             propagate(state, gyro, accel, vd, dt, self.g, pnoise.qc(state.n_contacts), vd_lin)
         else:
-            G0, U1, U2 = imu_increment(gyro, accel, dt)
-            propagate_increments(state, G0, U1, U2, vd, dt, self.g, pnoise, vd_lin)
+            propagate_isotropic(state, gyro, accel, vd, dt, self.g, pnoise, vd_lin)
 
     def _contact_velocities(self, state: FilterState, count: bool):
         """(v~d for the mean, v~d for A), each (M, K, 3), of the contact columns at t_cur.
@@ -387,8 +387,8 @@ class OnlineFilter:
             self.support = foot
             measured = [(0, foot)] if measure and self.has_support else []
         if measured:
-            models = []
-            n_s = n_lin = B = None
+            orientation = None
+            feet = [f for _, f in measured]
             use_orientation = self.use_orientation and len(self.surface) > 0    # no surface sample yet: skip
             if self.use_orientation and not use_orientation:
                 self.stats["orientation_before_surface"] = self.stats.get("orientation_before_surface", 0) + 1
@@ -399,18 +399,14 @@ class OnlineFilter:
                                                      self.noise["surface_orientation"])
                 if self._basis is None or self._basis[0] is not n_lin:
                     self._basis = (n_lin, plane_basis(n_lin))
-                B = self._basis[1]
-            for k, f in measured:
-                models.append(position_model(st, k, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact))
-                self.stats["updates_position"] += 1
-                if use_orientation:
-                    z2, H2, N2 = orientation_model(st, kin.n_base_sole[f], kin.cov_rot[f], n_s,
-                                                   self.noise["surface_orientation"], B, n_lin)
-                    models.append((z2, H2, N2 + self.config.sole_tilt_std_rad ** 2 * np.eye(2)))
-                    self.stats["updates_orientation"] += 1
-            upd = update(st, *_stack(models, st.n_trials))
+                orientation = (kin.n_base_sole[feet], kin.cov_rot[feet], n_s, n_lin, self._basis[1],
+                               self.noise["surface_orientation"] ** 2, self.config.sole_tilt_std_rad ** 2)
+                self.stats["updates_orientation"] += len(measured)
+            upd = contact_update(st, [k for k, _ in measured], kin.p_base_sole[feet],
+                                 kin.cov_pos[feet] + self.S_contact, orientation)
+            self.stats["updates_position"] += len(measured)
             self.stats["nis_sum"] += float(upd.nis.mean())
-            self.stats["nis_dof"] += upd.z.shape[1]
+            self.stats["nis_dof"] += upd.dim
         if self.recorder is not None:
             self.recorder.kinematics(self.n_kinematics, t, self)
         self.n_kinematics += 1
@@ -420,15 +416,15 @@ class OnlineFilter:
         st = self.state
         if action == SWITCH and self.has_support:
             h = kin.p_base_sole[foot] - kin.p_base_sole[previous]
-            st.d[:, 0] = st.d[:, 0] + np.einsum("mij,j->mi", st.R, h)
             if kin.J_pos is not None:
                 Jh = kin.J_pos[foot] - kin.J_pos[previous]
                 cov_h = self.noise["encoder"] ** 2 * Jh @ Jh.T
             else:
                 cov_h = kin.cov_pos[foot] + kin.cov_pos[previous]
-            st.P[:, sl_d(0), sl_d(0)] += st.R @ cov_h @ np.swapaxes(st.R, -1, -2)
+            kernel.jump(st.R, st.d, st.P, np.ascontiguousarray(h), np.ascontiguousarray(cov_h))
         elif action == REINIT or (action == SWITCH and not self.has_support):
-            _reinit_contact(st, kin.p_base_sole[foot], kin.cov_pos[foot] + self.S_contact)
+            kernel.reinit_contact(st.R, st.p, st.d, st.P, np.ascontiguousarray(kin.p_base_sole[foot]),
+                                  np.ascontiguousarray(kin.cov_pos[foot] + self.S_contact))
             self.has_support = True
         self.has_support = self.has_support and foot >= 0
 
@@ -443,21 +439,6 @@ def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     return a
 
 
-def _stack(models: list, M: int):
-    """One (z, H, N) from several measurement models (block-diagonal N)."""
-    if len(models) == 1:
-        return models[0]
-    z = np.concatenate([m[0] for m in models], axis=1)
-    H = np.concatenate([np.broadcast_to(m[1], (M,) + m[1].shape[-2:]) for m in models], axis=1)
-    sizes = [m[0].shape[1] for m in models]
-    Nb = np.zeros((M, sum(sizes), sum(sizes)))
-    o = 0
-    for m, s in zip(models, sizes):
-        Nb[:, o:o + s, o:o + s] = m[2]
-        o += s
-    return z, H, Nb
-
-
 def _reported_covariance(state: FilterState, n_std: int) -> np.ndarray:
     """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
     M, K = state.n_trials, state.n_contacts
@@ -466,14 +447,3 @@ def _reported_covariance(state: FilterState, n_std: int) -> np.ndarray:
     pos = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(12, n_std))
     out[np.ix_(np.arange(M), pos, pos)] = state.P[np.ix_(np.arange(M), idx, idx)]
     return out
-
-
-def _reinit_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarray) -> None:
-    """d = p + R h with xi_d = xi_p (+ R cov R^T): cross-covariances copied from the position block."""
-    state.d[:, 0] = state.p + np.einsum("mij,j->mi", state.R, p_base_sole)
-    sd = sl_d(0)
-    P = state.P
-    P[:, sd, :] = P[:, SL_P, :]
-    P[:, :, sd] = P[:, :, SL_P]
-    P[:, sd, sd] = P[:, SL_P, SL_P] + state.R @ cov_base @ np.swapaxes(state.R, -1, -2)
-

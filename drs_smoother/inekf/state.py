@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie import I3, _coefficients, hat
+from ..lie import hat
+from . import kernel
 
 SL_R, SL_V, SL_P = slice(0, 3), slice(3, 6), slice(6, 9)
 
@@ -30,6 +31,13 @@ class FilterState:
     d: np.ndarray          # (M, K, 3) contact points in world (m)
     bias: np.ndarray | None  # (M, 6) [bg (rad/s), ba (m/s^2)] or None
     P: np.ndarray          # (M, n, n) covariance of [xi, e_b]
+
+    def __post_init__(self):
+        # the kernels update these arrays in place: C-contiguous float64
+        for name in ("R", "v", "p", "d", "bias", "P"):
+            a = getattr(self, name)
+            if a is not None:
+                setattr(self, name, np.ascontiguousarray(a, dtype=float))
 
     @property
     def n_trials(self) -> int:
@@ -52,38 +60,16 @@ class FilterState:
         return FilterState(self.R.copy(), self.v.copy(), self.p.copy(), self.d.copy(),
                            None if self.bias is None else self.bias.copy(), self.P.copy())
 
-    def adjoint(self) -> np.ndarray:
-        """(M, n, n): Ad_X^ on the group part, identity on the biases."""
-        M, K = self.n_trials, self.n_contacts
-        Ad = np.zeros((M, self.dim, self.dim))
-        R = self.R
-        cols = np.concatenate([self.v[:, None], self.p[:, None], self.d], axis=1)   # (M, 2+K, 3)
-        tR = hat(cols) @ R[:, None]
-        Ad[:, SL_R, SL_R] = R
-        for c in range(2 + K):
-            s = slice(3 + 3 * c, 6 + 3 * c)
-            Ad[:, s, s] = R
-            Ad[:, s, SL_R] = tR[:, c]
-        if self.bias is not None:
-            Ad[:, self.sl_bias, self.sl_bias] = np.eye(6)
-        return Ad
+    @property
+    def bias_array(self) -> np.ndarray:
+        """The biases as the kernels take them: (M, 6), or (M, 0) when they are not estimated."""
+        return self.bias if self.bias is not None else np.empty((self.n_trials, 0))
 
     def retract(self, delta: np.ndarray) -> None:
         """X^ <- Exp(delta_group) X^, b^ <- b^ + delta_bias (the right-invariant correction), in place."""
-        phi = delta[:, SL_R]
-        a, b, c, _, _ = (x[:, None, None] for x in _coefficients(np.sqrt(np.sum(phi * phi, axis=-1))))
-        W = hat(phi)
-        W2 = W @ W
-        dR, J = I3 + a * W + b * W2, I3 + b * W + c * W2      # Exp(phi), J_l(phi)
-
-        K = self.n_contacts
-        cols = np.concatenate([self.v[:, None], self.p[:, None], self.d], axis=1)        # (M, 2+K, 3)
-        rho = delta[:, 3:9 + 3 * K].reshape(-1, 2 + K, 3)
-        cols = cols @ np.swapaxes(dR, -1, -2) + rho @ np.swapaxes(J, -1, -2)            # dR c + J rho
-        self.R = dR @ self.R
-        self.v, self.p, self.d = cols[:, 0], cols[:, 1], cols[:, 2:]
-        if self.bias is not None:
-            self.bias = self.bias + delta[:, self.sl_bias]
+        delta = np.ascontiguousarray(delta, dtype=float)
+        for m in range(self.n_trials):
+            kernel.retract(self.R, self.v, self.p, self.d, self.bias_array, m, delta[m])
 
     def world_error_jacobian(self) -> np.ndarray:
         """(M, n, n) T with [dtheta, dv, dp, dd, db] = T [xi, e_b] to first order (estimate minus truth)."""
@@ -107,21 +93,10 @@ def add_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarra
     Its right-invariant error is xi_p plus the kinematics noise R h~ (Hartley et al.):
     P+ = T P T^T + blockdiag(0, R cov_base R^T), T copying the xi_p rows into the new
     column; the biases stay last."""
-    K, n = state.n_contacts, state.dim
-    n_group = 9 + 3 * K
-    T = np.zeros((n + 3, n))
-    T[:n_group, :n_group] = np.eye(n_group)
-    T[n_group:n_group + 3, SL_P] = np.eye(3)
-    T[n_group + 3:, n_group:] = np.eye(n - n_group)
-    P = T @ state.P @ T.T
-    P[:, n_group:n_group + 3, n_group:n_group + 3] += state.R @ cov_base @ np.swapaxes(state.R, -1, -2)
-    d_new = state.p + np.einsum("mij,j->mi", state.R, p_base_sole)
-    state.d = np.concatenate([state.d, d_new[:, None]], axis=1)
-    state.P = P
+    state.d, state.P = kernel.add_contact(state.R, state.p, state.d, state.P, np.asarray(p_base_sole, float),
+                                          np.ascontiguousarray(cov_base, dtype=float))
 
 
 def remove_contact(state: FilterState, k: int) -> None:
     """Delete contact column k (lift-off): marginalise it out of the covariance, in place."""
-    keep = np.delete(np.arange(state.dim), np.arange(9 + 3 * k, 12 + 3 * k))
-    state.P = state.P[:, keep][:, :, keep]
-    state.d = np.delete(state.d, k, axis=1)
+    state.d, state.P = kernel.remove_contact(state.d, state.P, k)

@@ -1,0 +1,399 @@
+"""The compiled InEKF core (numba): propagation, the stacked contact update, the jump, contact add/remove.
+
+Every function works in place on the batched state arrays of state.FilterState (M trials in
+lockstep): R (M, 3, 3), v (M, 3), p (M, 3), d (M, K, 3), bias (M, 6) (or (M, 0) without biases),
+P (M, n, n) with the tangent layout [xi_R, xi_v, xi_p, xi_d_0 .. xi_d_K-1, (bg, ba)].
+The formulas are those of process.py, measurements.py and state.py (module docstrings there);
+compiled once per machine (`cache=True`), so a second run pays no compile.
+Small matrices are handled with explicit loops: at these sizes they beat BLAS calls.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..lie import SERIES, SMALL_ANGLE
+
+_SERIES4 = np.ascontiguousarray(SERIES[:4])
+_SMALL = float(SMALL_ANGLE)
+
+
+@njit(cache=True)
+def coefficients(theta):
+    """(a, b, c, q2) of lie._coefficients for one angle: sin t / t, (1 - cos t)/t^2, (t - sin t)/t^3,
+    (t^2 + 2 cos t - 2)/(2 t^4); Taylor series below SMALL_ANGLE."""
+    if theta < _SMALL:
+        t2 = theta * theta
+        out = np.empty(4)
+        for r in range(4):
+            acc = 0.0
+            for j in range(4, -1, -1):
+                acc = acc * t2 + _SERIES4[r, j]
+            out[r] = acc
+        return out[0], out[1], out[2], out[3]
+    sn, cs = math.sin(theta), math.cos(theta)
+    t2 = theta * theta
+    return sn / theta, (1.0 - cs) / t2, (theta - sn) / (t2 * theta), (t2 + 2.0 * cs - 2.0) / (2.0 * t2 * t2)
+
+
+@njit(cache=True)
+def _hat(w, out):
+    out[0, 0], out[0, 1], out[0, 2] = 0.0, -w[2], w[1]
+    out[1, 0], out[1, 1], out[1, 2] = w[2], 0.0, -w[0]
+    out[2, 0], out[2, 1], out[2, 2] = -w[1], w[0], 0.0
+
+
+@njit(cache=True)
+def _so3_series(phi):
+    """(I + a W + b W^2, I + b W + c W^2, 1/2 I + c W + q2 W^2) of phi: Exp, J_l and the G2 term."""
+    a, b, c, q2 = coefficients(math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]))
+    W = np.empty((3, 3))
+    _hat(phi, W)
+    W2 = W @ W
+    G0, G1, G2 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            e = 1.0 if i == j else 0.0
+            G0[i, j] = e + a * W[i, j] + b * W2[i, j]
+            G1[i, j] = e + b * W[i, j] + c * W2[i, j]
+            G2[i, j] = 0.5 * e + c * W[i, j] + q2 * W2[i, j]
+    return G0, G1, G2
+
+
+@njit(cache=True)
+def _sandwich(A, X):
+    """A X A^T."""
+    return A @ X @ A.T
+
+
+@njit(cache=True)
+def _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g):
+    """ZOH mean of trial m with the increments U1 = G1 a dt, U2 = G2 a dt^2 (base frame)."""
+    Rm = R[m].copy()
+    for i in range(3):
+        ru1 = Rm[i, 0] * U1[0] + Rm[i, 1] * U1[1] + Rm[i, 2] * U1[2]
+        ru2 = Rm[i, 0] * U2[0] + Rm[i, 1] * U2[1] + Rm[i, 2] * U2[2]
+        p[m, i] = p[m, i] + v[m, i] * dt + ru2 + 0.5 * g[i] * dt * dt
+        v[m, i] = v[m, i] + ru1 + g[i] * dt
+    R[m] = Rm @ G0
+    for k in range(d.shape[1]):
+        for i in range(3):
+            d[m, k, i] = d[m, k, i] + vd[m, k, i] * dt
+
+
+@njit(cache=True)
+def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_accel, s_contact):
+    """One prediction step without biases, in place: P = Phi (P + Q dt) Phi^T, then the mean.
+
+    Q = Ad Qc Ad^T = s_g^2 C C^T + blockdiag(0, s_a^2 I, 0, s_d^2 I ...), C = [I; v^; p^; d^] (every
+    noise block is isotropic); Phi = I + dt [g^ in (v, R), I in (p, v), v~d_lin^ in (d_k, R)]
+    + dt^2/2 [g^ in (p, R)]. vd: v~d of the mean, vl: v~d of Phi, both (M, K, 3)."""
+    if dt <= 0.0:
+        return
+    M, K, n = R.shape[0], d.shape[1], P.shape[1]
+    phi = gyro * dt
+    G0, G1, G2 = _so3_series(phi)
+    U1 = (G1 @ accel) * dt
+    U2 = (G2 @ accel) * (dt * dt)
+    gx = np.empty((3, 3))
+    _hat(g, gx)
+    Phi = np.eye(n)
+    for i in range(3):
+        for j in range(3):
+            Phi[3 + i, j] = dt * gx[i, j]
+            Phi[6 + i, j] = 0.5 * dt * dt * gx[i, j]
+        Phi[6 + i, 3 + i] = dt
+    C = np.empty((3 * (2 + K), 3))
+    W = np.empty((3, 3))
+    sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
+    for m in range(M):
+        _hat(v[m], W)
+        C[0:3] = W
+        _hat(p[m], W)
+        C[3:6] = W
+        for k in range(K):
+            _hat(d[m, k], W)
+            C[6 + 3 * k:9 + 3 * k] = W
+            _hat(vl[m, k], W)
+            for i in range(3):
+                for j in range(3):
+                    Phi[9 + 3 * k + i, j] = dt * W[i, j]
+        X = P[m].copy()
+        for i in range(3):
+            X[i, i] += sg2 * dt
+        for i in range(n - 3):
+            for j in range(3):
+                q = sg2 * dt * C[i, j]
+                X[3 + i, j] += q
+                X[j, 3 + i] += q
+            for j in range(n - 3):
+                X[3 + i, 3 + j] += sg2 * dt * (C[i, 0] * C[j, 0] + C[i, 1] * C[j, 1] + C[i, 2] * C[j, 2])
+        for i in range(3, 6):
+            X[i, i] += sa2 * dt
+        for i in range(9, n):
+            X[i, i] += sd2 * dt
+        P[m] = _sandwich(Phi, X)
+        _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g)
+
+
+@njit(cache=True)
+def adjoint(R, v, p, d, m, n, with_bias):
+    """(n, n) Ad_X^ of trial m on the group part, identity on the biases."""
+    K = d.shape[1]
+    Ad = np.zeros((n, n))
+    W = np.empty((3, 3))
+    Rm = R[m]
+    Ad[0:3, 0:3] = Rm
+    for c in range(2 + K):
+        col = v[m] if c == 0 else (p[m] if c == 1 else d[m, c - 2])
+        _hat(col, W)
+        s = 3 + 3 * c
+        Ad[s:s + 3, s:s + 3] = Rm
+        Ad[s:s + 3, 0:3] = W @ Rm
+    if with_bias:
+        for i in range(n - 6, n):
+            Ad[i, i] = 1.0
+    return Ad
+
+
+@njit(cache=True)
+def error_dynamics(R, v, p, d, m, n, with_bias, vl, g):
+    """A (n, n) of trial m's right-invariant error: [[0],[g^,0],[0,I,0],[(v~d_lin)^,0,0,0]] and, with
+    biases, the columns -Ad_X^[:, R] (gyro bias) and -Ad_X^[:, v] (accel bias)."""
+    K = d.shape[1]
+    A = np.zeros((n, n))
+    W = np.empty((3, 3))
+    _hat(g, W)
+    A[3:6, 0:3] = W
+    for i in range(3):
+        A[6 + i, 3 + i] = 1.0
+    for k in range(K):
+        _hat(vl[m, k], W)
+        A[9 + 3 * k:12 + 3 * k, 0:3] = W
+    if with_bias:
+        Ad = adjoint(R, v, p, d, m, n, with_bias)
+        ng = 9 + 3 * K
+        for i in range(ng):
+            for j in range(3):
+                A[i, ng + j] = -Ad[i, j]
+                A[i, ng + 3 + j] = -Ad[i, 3 + j]
+    return A
+
+
+@njit(cache=True)
+def transition(A, dt, with_bias):
+    """Phi = expm(A dt) by its series: exact at A^2 without biases (A^3 = 0), to A^3 with them."""
+    Adt = A * dt
+    A2 = Adt @ Adt
+    Phi = np.eye(A.shape[0]) + Adt + 0.5 * A2
+    if with_bias:
+        Phi += A2 @ Adt / 6.0
+    return Phi
+
+
+@njit(cache=True)
+def _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g):
+    """The ZOH mean of trial m with its bias-corrected inputs gyro, accel (3,)."""
+    w, a = gyro.copy(), accel.copy()
+    if bias.shape[1] == 6:
+        for i in range(3):
+            w[i] -= bias[m, i]
+            a[i] -= bias[m, 3 + i]
+    G0, G1, G2 = _so3_series(w * dt)
+    _mean_step(R, v, p, d, m, G0, (G1 @ a) * dt, (G2 @ a) * (dt * dt), vd, dt, g)
+
+
+@njit(cache=True)
+def propagate_mean(R, v, p, d, bias, gyro, accel, vd, dt, g):
+    """Exact ZOH integration of the mean over dt, in place, with per-trial inputs gyro, accel (M, 3)
+    corrected by the biases (bias (M, 6) or (M, 0)): R+ = R G0, v+ = v + R G1 a dt + g dt,
+    p+ = p + v dt + R G2 a dt^2 + g dt^2/2, d+ = d + v~d dt."""
+    for m in range(R.shape[0]):
+        _mean_trial(R, v, p, d, bias, m, gyro[m], accel[m], vd, dt, g)
+
+
+@njit(cache=True)
+def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc_diag):
+    """One prediction step with biases (or any diagonal Qc), in place: A at the pre-step estimate,
+    Qd = Phi Ad Qc Ad^T Phi^T dt, P = Phi P Phi^T + Qd; then the mean (bias (M, 6), or (M, 0) for none)."""
+    if dt <= 0.0:
+        return
+    n = P.shape[1]
+    with_bias = bias.shape[1] == 6
+    for m in range(R.shape[0]):
+        Phi = transition(error_dynamics(R, v, p, d, m, n, with_bias, vl, g), dt, with_bias)
+        G = Phi @ adjoint(R, v, p, d, m, n, with_bias)
+        P[m] = _sandwich(Phi, P[m]) + ((G * qc_diag) @ G.T) * dt
+        _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g)
+
+
+@njit(cache=True)
+def retract(R, v, p, d, bias, m, delta):
+    """Trial m: X^ <- Exp(delta) X^ (columns c <- dR c + J_l rho), b^ <- b^ + delta_bias."""
+    K = d.shape[1]
+    dR, J, _ = _so3_series(delta[0:3])
+    cols = np.empty((2 + K, 3))
+    cols[0], cols[1] = v[m], p[m]
+    for k in range(K):
+        cols[2 + k] = d[m, k]
+    for c in range(2 + K):
+        rho = delta[3 + 3 * c:6 + 3 * c]
+        new = dR @ cols[c] + J @ rho
+        if c == 0:
+            v[m] = new
+        elif c == 1:
+            p[m] = new
+        else:
+            d[m, c - 2] = new
+    R[m] = dR @ R[m]
+    if bias.shape[1] == 6:
+        ng = 9 + 3 * K
+        for i in range(6):
+            bias[m, i] += delta[ng + i]
+
+
+@njit(cache=True)
+def update(R, v, p, d, bias, P, z, H, N):
+    """Right-invariant EKF update of every trial in place (Joseph form), z (M, k), H (M, k, n), N (M, k, k):
+    S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- (I - K H) P (I - K H)^T + K N K^T.
+    Returns the NIS z^T S^-1 z per trial."""
+    M, n = P.shape[0], P.shape[1]
+    nis = np.empty(M)
+    I = np.eye(n)
+    for m in range(M):
+        Hm, Pm = H[m], P[m]
+        PHt = Pm @ Hm.T
+        S = Hm @ PHt + N[m]
+        S = 0.5 * (S + S.T)
+        Kt = np.linalg.solve(S, PHt.T)            # K^T = S^-1 (P H^T)^T
+        Km = Kt.T
+        delta = Km @ z[m]
+        IKH = I - Km @ Hm
+        P[m] = _sandwich(IKH, Pm) + _sandwich(Km, N[m])
+        nis[m] = z[m] @ np.linalg.solve(S, z[m])
+        retract(R, v, p, d, bias, m, delta)
+    return nis
+
+
+@njit(cache=True)
+def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sole, cov_rot, n_world_surface,
+                   n_linearize, B, surface_var, tilt_var):
+    """Stacked (z, H, N) of the measured contact columns, per column the position rows (3) then, with
+    use_orientation, the sole/surface-normal rows (2, projected on the plane basis B of n_linearize):
+    position z = R^ h + p^ - d^_k, H = [0, 0, -I, I_k], N = R^ cov_h R^T;
+    orientation z = B^T (R^ n_b - n_s), H = [B^T n_lin^, 0...], N = B^T R^ n_b^ cov_rot n_b^T R^T B
+    + s_s^2 B^T n_lin^ n_lin^T B + tilt_var I."""
+    M, L = R.shape[0], columns.shape[0]
+    rows = 3 + (2 if use_orientation else 0)
+    k_tot = L * rows
+    z, H, N = np.zeros((M, k_tot)), np.zeros((M, k_tot, n)), np.zeros((M, k_tot, k_tot))
+    Ns, nb = np.empty((3, 3)), np.empty((3, 3))
+    _hat(n_linearize, Ns)
+    BtNs = B.T @ Ns
+    Nsurf = surface_var * (BtNs @ BtNs.T)
+    for m in range(M):
+        Rm = R[m]
+        for l in range(L):
+            k, o = columns[l], l * rows
+            zp = Rm @ h[l] + p[m] - d[m, k]
+            Np = _sandwich(Rm, cov_h[l])
+            for i in range(3):
+                z[m, o + i] = zp[i]
+                H[m, o + i, 6 + i] = -1.0
+                H[m, o + i, 9 + 3 * k + i] = 1.0
+                for j in range(3):
+                    N[m, o + i, o + j] = Np[i, j]
+            if use_orientation:
+                z3 = Rm @ n_base_sole[l] - n_world_surface
+                _hat(n_base_sole[l], nb)
+                BR = B.T @ Rm
+                No = _sandwich(BR, nb @ cov_rot[l] @ nb.T) + Nsurf
+                for i in range(2):
+                    z[m, o + 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
+                    for j in range(3):
+                        H[m, o + 3 + i, j] = BtNs[i, j]
+                    for j in range(2):
+                        N[m, o + 3 + i, o + 3 + j] = No[i, j] + (tilt_var if i == j else 0.0)
+    return z, H, N
+
+
+@njit(cache=True)
+def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                   n_world_surface, n_linearize, B, surface_var, tilt_var):
+    """contact_models, then update; returns the NIS per trial and the innovation size."""
+    z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                             n_world_surface, n_linearize, B, surface_var, tilt_var)
+    return update(R, v, p, d, bias, P, z, H, N), z.shape[1]
+
+
+@njit(cache=True)
+def jump(R, d, P, h_base, cov_h_base):
+    """The support switch d+ = d + R^ h_d on column 0; the right-invariant error is unchanged, the encoder
+    noise of h_d adds R^ cov_h R^T to the d block."""
+    for m in range(R.shape[0]):
+        Rm = R[m]
+        d[m, 0] += Rm @ h_base
+        P[m, 9:12, 9:12] += _sandwich(Rm, cov_h_base)
+
+
+@njit(cache=True)
+def reinit_contact(R, p, d, P, h_base, cov_base):
+    """Column 0 re-initialised from the base: d = p + R^ h, xi_d = xi_p (+ R^ cov R^T): the d rows and
+    columns copy the position's."""
+    for m in range(R.shape[0]):
+        Rm = R[m]
+        d[m, 0] = p[m] + Rm @ h_base
+        P[m, 9:12, :] = P[m, 6:9, :]
+        P[m, :, 9:12] = P[m, :, 6:9]
+        P[m, 9:12, 9:12] = P[m, 6:9, 6:9] + _sandwich(Rm, cov_base)
+
+
+@njit(cache=True)
+def add_contact(R, p, d, P, h_base, cov_base):
+    """A new last column d = p + R^ h (touchdown): returns (d, P) grown by one column, its error xi_p plus
+    the kinematics noise R^ h~ (P+ = T P T^T + blockdiag(0, R^ cov R^T), biases kept last)."""
+    M, K, n = R.shape[0], d.shape[1], P.shape[1]
+    ng = 9 + 3 * K
+    d_new = np.empty((M, K + 1, 3))
+    P_new = np.zeros((M, n + 3, n + 3))
+    idx = np.empty(n + 3, np.int64)             # source row of each new row
+    for i in range(ng):
+        idx[i] = i
+    for i in range(3):
+        idx[ng + i] = 6 + i
+    for i in range(ng, n):
+        idx[i + 3] = i
+    for m in range(M):
+        d_new[m, :K] = d[m]
+        d_new[m, K] = p[m] + R[m] @ h_base
+        for i in range(n + 3):
+            for j in range(n + 3):
+                P_new[m, i, j] = P[m, idx[i], idx[j]]
+        P_new[m, ng:ng + 3, ng:ng + 3] += _sandwich(R[m], cov_base)
+    return d_new, P_new
+
+
+@njit(cache=True)
+def remove_contact(d, P, k):
+    """Column k deleted (lift-off): its rows and columns marginalised out; returns (d, P)."""
+    M, K, n = d.shape[0], d.shape[1], P.shape[1]
+    keep = np.empty(n - 3, np.int64)
+    j = 0
+    for i in range(n):
+        if i < 9 + 3 * k or i >= 12 + 3 * k:
+            keep[j] = i
+            j += 1
+    d_new = np.empty((M, K - 1, 3))
+    P_new = np.empty((M, n - 3, n - 3))
+    for m in range(M):
+        c = 0
+        for kk in range(K):
+            if kk != k:
+                d_new[m, c] = d[m, kk]
+                c += 1
+        for a in range(n - 3):
+            for b in range(n - 3):
+                P_new[m, a, b] = P[m, keep[a], keep[b]]
+    return d_new, P_new

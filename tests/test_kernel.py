@@ -1,0 +1,109 @@
+"""The compiled core (inekf/kernel.py) equals the filter's former NumPy implementation (numpy_reference.py)
+at random states: M trials in lockstep, one to three contact columns, with and without biases."""
+import numpy as np
+import pytest
+
+import numpy_reference as ref
+from drs_smoother.inekf import kernel
+from drs_smoother.inekf.measurements import contact_update, plane_basis
+from drs_smoother.inekf.process import IsotropicNoise, propagate, propagate_isotropic
+from drs_smoother.inekf.state import FilterState, add_contact, remove_contact
+from drs_smoother.lie import so3_exp
+
+G = np.array([0.0, 0.0, -9.81])
+CASES = [(1, 1, False), (3, 2, False), (2, 1, True), (3, 3, True)]
+
+
+def _state(rng, M, K, with_bias):
+    n = 9 + 3 * K + (6 if with_bias else 0)
+    A = rng.normal(size=(M, n, n))
+    return FilterState(so3_exp(rng.normal(size=(M, 3))), rng.normal(size=(M, 3)), rng.normal(size=(M, 3)) * 3,
+                       rng.normal(size=(M, K, 3)) * 3, rng.normal(size=(M, 6)) * 0.01 if with_bias else None,
+                       (A @ np.swapaxes(A, -1, -2) + n * np.eye(n)) * 1e-3)
+
+
+def _assert_equal(a: FilterState, b: FilterState, tol=1e-12):
+    for x, y in ((a.R, b.R), (a.v, b.v), (a.p, b.p), (a.d, b.d), (a.P, b.P)):
+        np.testing.assert_allclose(x, y, rtol=tol, atol=tol)
+    if a.bias is not None:
+        np.testing.assert_allclose(a.bias, b.bias, rtol=tol, atol=tol)
+
+
+@pytest.mark.parametrize("M, K, with_bias", CASES)
+def test_propagation_equals_the_numpy_reference(M, K, with_bias):
+    rng = np.random.default_rng(M + 10 * K + with_bias)
+    s = _state(rng, M, K, with_bias)
+    o = s.copy()
+    gyro, accel = rng.normal(size=3), rng.normal(size=3) * 3
+    vd, vl, dt = rng.normal(size=(M, K, 3)), rng.normal(size=(M, K, 3)), 0.0025
+    noise = IsotropicNoise(0.002, 0.04, 0.01, 1e-4 if with_bias else None, 1e-3 if with_bias else None)
+    if with_bias:
+        propagate(s, gyro, accel, vd, dt, G, noise.qc(K), vl)
+    else:
+        propagate_isotropic(s, gyro, accel, vd, dt, G, noise, vl)
+    ref.propagate(o, gyro, accel, vd, dt, G, noise.qc(K), vl)
+    _assert_equal(s, o)
+
+
+@pytest.mark.parametrize("M, K, with_bias", CASES)
+def test_contact_update_equals_the_numpy_reference(M, K, with_bias):
+    """Position and orientation rows of one or two columns stacked, the Joseph update, the retraction, the NIS."""
+    rng = np.random.default_rng(100 + M + 10 * K + with_bias)
+    s = _state(rng, M, K, with_bias)
+    o = s.copy()
+    cols = [0, K - 1] if K > 1 else [0]
+    h = rng.normal(size=(len(cols), 3)) * 0.5
+    cov_h = np.stack([np.eye(3) * 1e-4 * (i + 1) for i in range(len(cols))])
+    n_b = rng.normal(size=(len(cols), 3))
+    n_b /= np.linalg.norm(n_b, axis=1, keepdims=True)
+    cov_r = np.stack([np.diag([1e-5, 2e-5, 3e-5])] * len(cols))
+    n_s, n_lin = np.array([0.05, 0.02, 1.0]), np.array([0.04, 0.02, 1.0])
+    n_s, n_lin = n_s / np.linalg.norm(n_s), n_lin / np.linalg.norm(n_lin)
+    B = plane_basis(n_lin)
+    upd = contact_update(s, cols, h, cov_h, (n_b, cov_r, n_s, n_lin, B, 0.0005 ** 2, 0.001 ** 2))
+    models = []
+    for l, k in enumerate(cols):
+        models.append(ref.position_model(o, k, h[l], cov_h[l]))
+        z2, H2, N2 = ref.orientation_model(o, n_b[l], cov_r[l], n_s, 0.0005, B, n_lin)
+        models.append((z2, H2, N2 + 0.001 ** 2 * np.eye(2)))
+    z, S = ref.update(o, *ref._stack(models, M))
+    _assert_equal(s, o, 1e-11)
+    assert upd.dim == z.shape[1] == 5 * len(cols)
+    np.testing.assert_allclose(upd.nis, np.sum(z * np.linalg.solve(S, z[..., None])[..., 0], axis=-1), rtol=1e-10)
+    # without the orientation rows
+    s2, o2 = _state(rng, M, K, with_bias), None
+    o2 = s2.copy()
+    contact_update(s2, cols, h, cov_h)
+    ref.update(o2, *ref._stack([ref.position_model(o2, k, h[l], cov_h[l]) for l, k in enumerate(cols)], M))
+    _assert_equal(s2, o2, 1e-11)
+
+
+@pytest.mark.parametrize("M, K, with_bias", CASES)
+def test_contact_add_remove_reinit_and_jump_equal_the_numpy_reference(M, K, with_bias):
+    rng = np.random.default_rng(200 + M + 10 * K + with_bias)
+    h, cov = rng.normal(size=3), np.diag([1e-4, 2e-4, 3e-4])
+    s = _state(rng, M, K, with_bias)
+    o = s.copy()
+    add_contact(s, h, cov)
+    ref.add_contact(o, h, cov)
+    _assert_equal(s, o, 1e-15)
+    remove_contact(s, 1)
+    ref.remove_contact(o, 1)
+    _assert_equal(s, o, 1e-15)
+    s = _state(rng, M, K, with_bias)
+    o = s.copy()
+    kernel.reinit_contact(s.R, s.p, s.d, s.P, h, cov)
+    ref._reinit_contact(o, h, cov)
+    _assert_equal(s, o, 1e-15)
+    # the jump d+ = d + R h on column 0, with R cov R^T added to its block
+    kernel.jump(s.R, s.d, s.P, h, cov)
+    o.d[:, 0] = o.d[:, 0] + np.einsum("mij,j->mi", o.R, h)
+    o.P[:, 9:12, 9:12] += o.R @ cov @ np.swapaxes(o.R, -1, -2)
+    _assert_equal(s, o, 1e-14)
+
+
+def test_coefficients_equal_the_batched_ones_across_the_series_switch():
+    t = np.concatenate([np.linspace(0, 0.2, 101), [1e-9, 0.0999999, 0.1, 0.1000001, 1.0, 3.0]])
+    batched = ref._coefficients(t)
+    for i, theta in enumerate(t):
+        np.testing.assert_allclose(kernel.coefficients(theta), [c[i] for c in batched[:4]], rtol=1e-14, atol=1e-16)
