@@ -17,7 +17,7 @@ import numpy as np
 
 from .errors import LogFormatError
 from .lie import quat_wxyz_to_rotation, rotation_to_quat_wxyz
-from .logs import _read_numeric, _check_time, write_table
+from .logs import read_numeric, check_time, write_table
 
 BASE_COLUMNS = ["px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz"]
 STD_ORDER = ["rx", "ry", "rz", "vx", "vy", "vz", "px", "py", "pz", "dx", "dy", "dz",
@@ -81,8 +81,8 @@ def read_estimate_csv(path: str | Path) -> Estimate:
     if not path.is_file():
         raise LogFormatError(f"{path}: estimate file not found")
     optional = ("dx", "dy", "dz", "bgx", "bgy", "bgz", "bax", "bay", "baz") + tuple(f"std_{n}" for n in STD_ORDER)
-    header, t, a = _read_numeric(path, BASE_COLUMNS, path.name, nan_ok=optional)
-    _check_time(t, path.name, strict=True)
+    header, t, a = read_numeric(path, BASE_COLUMNS, path.name, nan_ok=optional)
+    check_time(t, path.name, strict=True)
     col = {c: a[:, i] for i, c in enumerate(header[1:])}
 
     def take(names):

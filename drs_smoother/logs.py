@@ -343,7 +343,7 @@ def _fail(src: str, msg: str, row: int | None = None, col: str | None = None):
     raise LogFormatError(f"{src}{where}: {msg}")
 
 
-def _read_csv_text(path: Path):
+def read_csv_text(path: Path):
     """Header list and data rows (list of lists of str) of a CSV file."""
     try:
         text = path.read_text()
@@ -363,14 +363,14 @@ def _read_csv_text(path: Path):
     return header, data
 
 
-def _read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, ...] = (),
+def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, ...] = (),
                   missing_ok: bool = False):
     """t (N,) and the required columns (N, C) as float64, fully validated.
 
     Columns named in nan_ok are read when present (appended after `required`, in
     that order) and may hold NaN; the returned header lists what was read. With
     missing_ok, an empty cell or 'nan' in a required column (not t) is read as NaN."""
-    header, rows = _read_csv_text(path)
+    header, rows = read_csv_text(path)
     if missing_ok:
         rows = [[c if c.strip() else "nan" for c in row] for row in rows]
     for c in ["t"] + required:
@@ -403,7 +403,7 @@ def _read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, 
     return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
 
 
-def _check_time(t: np.ndarray, src: str, strict: bool):
+def check_time(t: np.ndarray, src: str, strict: bool):
     dt = np.diff(t)
     bad = np.flatnonzero(dt <= 0 if strict else dt < 0)
     if len(bad):
@@ -464,11 +464,11 @@ def _check_missing_in_contact(feet: "FeetStream", contacts: "ContactStream", nam
 
 def _read_stream(folder: Path, cls, meta: dict):
     path = folder / cls.FILE
-    header, t, a = _read_numeric(path, cls.columns(meta), cls.FILE, missing_ok=cls is FeetStream)
+    header, t, a = read_numeric(path, cls.columns(meta), cls.FILE, missing_ok=cls is FeetStream)
     if cls is FeetStream:
         _check_missing_feet(a, cls.columns(meta), meta["feet"], cls.FILE)
     _check_foot_columns(header, cls, meta, cls.FILE)
-    _check_time(t, cls.FILE, strict=cls not in _NON_DECREASING)
+    check_time(t, cls.FILE, strict=cls not in _NON_DECREASING)
     if cls in _QUAT_GROUPS:
         _check_quaternions(a, cls.columns(meta), _QUAT_GROUPS[cls](meta), cls.FILE)
     return cls.from_array(t, a, meta, cls.FILE)
@@ -476,7 +476,7 @@ def _read_stream(folder: Path, cls, meta: dict):
 
 def _read_frames(folder: Path) -> FramesStream:
     src = FramesStream.FILE
-    header, rows = _read_csv_text(folder / src)
+    header, rows = read_csv_text(folder / src)
     for c in ("t", "file"):
         if c not in header:
             _fail(src, "missing column", col=c)
@@ -497,7 +497,7 @@ def _read_frames(folder: Path) -> FramesStream:
         files.append(row[jf].strip())
     if not rows:
         _fail(src, "no data rows")
-    _check_time(t, src, strict=True)
+    check_time(t, src, strict=True)
     return FramesStream(t, tuple(files))
 
 
@@ -566,7 +566,7 @@ def read_log(folder: str | Path) -> WalkingLog:
 
     if meta.robot is None:
         # No robot section: the feet are the columns of contacts.csv.
-        header, _ = _read_csv_text(folder / "contacts.csv")
+        header, _ = read_csv_text(folder / "contacts.csv")
         names = tuple(c for c in header if c != "t")
         if not names:
             _fail("contacts.csv", "no foot columns")
@@ -578,10 +578,10 @@ def read_log(folder: str | Path) -> WalkingLog:
         log_robot = RobotModel(meta.robot.urdf, meta.robot.imu_frame, meta.robot.feet)
         ctx["joint_names"] = log_robot.joint_names
     if has_feet:
-        header, _ = _read_csv_text(folder / "feet.csv")
+        header, _ = read_csv_text(folder / "feet.csv")
         ctx["feet_quat"] = any(c.endswith("_qw") for c in header)
 
-    contacts_header, _ = _read_csv_text(folder / "contacts.csv")
+    contacts_header, _ = read_csv_text(folder / "contacts.csv")
     for c in contacts_header:
         if c != "t" and c not in meta.foot_names:
             _fail("contacts.csv", f"unknown foot name '{c}' (feet: {', '.join(meta.foot_names)})", col=c)

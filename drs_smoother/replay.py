@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import DrsError
 from .inekf.filter import log_events, send
-from .inekf.online import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
+from .inekf.events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
 from .logs import WalkingLog
 
 ESTIMATORS = ("filter", "fixed-lag")

@@ -3,12 +3,12 @@ import gtsam
 import numpy as np
 import pytest
 
-from factors.foot_motion import foot_motion_factor
-from factors.imu import imu_factor, preintegrate, preintegration_params
-from factors.leg_kinematics import leg_kinematics_error, leg_kinematics_factor
-from factors.normal_alignment import normal_alignment_factor
-from factors.numerical import numerical_jacobians
-from factors.support_switch import support_switch_error, support_switch_factor
+from drs_smoother.factors.foot_motion import foot_motion_factor
+from drs_smoother.factors.imu import imu_factor, preintegrate, preintegration_params
+from drs_smoother.factors.leg_kinematics import leg_kinematics_error, leg_kinematics_factor
+from drs_smoother.factors.normal_alignment import normal_alignment_factor
+from drs_smoother.factors.numerical import numerical_jacobians
+from drs_smoother.factors.support_switch import support_switch_error, support_switch_factor
 
 RNG = np.random.default_rng(31)
 X, D, B = gtsam.symbol("x", 0), gtsam.symbol("d", 0), gtsam.symbol("b", 0)

@@ -7,7 +7,7 @@ from drs_smoother.cli import main
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf.config import default_initial_state
 from drs_smoother.inekf.filter import log_events, send
-from drs_smoother.inekf.online import IMU, KINEMATICS
+from drs_smoother.inekf.events import IMU, KINEMATICS
 from drs_smoother.logs import write_log
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DrsError, LogFormatError
 from ..lie import quat_wxyz_to_rotation
-from ..logs import NOISE_KEYS, SurfaceStream, _read_csv_text
+from ..logs import NOISE_KEYS, SurfaceStream, read_csv_text
 
 
 @dataclass
@@ -29,7 +29,7 @@ def read_columns(path: Path, numeric: list[str], text: tuple[str, ...] = ()) -> 
     Errors name the file, the 1-based data row (and line) and the column."""
     if not path.is_file():
         raise LogFormatError(f"{path}: file not found")
-    header, rows = _read_csv_text(path)
+    header, rows = read_csv_text(path)
     for c in [*numeric, *text]:
         if c not in header:
             raise LogFormatError(f"{path}: missing column '{c}' (columns: {', '.join(header)})")

@@ -73,12 +73,25 @@ def contact_velocity_density(config: FilterConfig, noise: dict, foot_velocity_ra
     return float(np.sqrt(config.contact_velocity_floor ** 2 + measured))
 
 
-def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
-    """cli.md's initialisation: roll/pitch from the accelerometer, yaw 0, v = 0, p = 0."""
-    R0 = initial_attitude(log, config.init_window_s)
-    return InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)),
-                        prior_covariance(config, R0, with_bias)[None],
+def estimates_bias(metadata, config: FilterConfig) -> bool:
+    """Whether the filter estimates IMU biases: config.estimate_bias, else when the metadata's noise has
+    gyro_bias or accel_bias."""
+    if config.estimate_bias is not None:
+        return config.estimate_bias
+    return "gyro_bias" in metadata.noise or "accel_bias" in metadata.noise
+
+
+def attitude_initial_state(R0: np.ndarray, config: FilterConfig, with_bias: bool) -> InitialState:
+    """The initial state without ground truth: R0 (roll/pitch from the accelerometer), v = 0, p = 0,
+    zero biases, the prior of config.init_std."""
+    return InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)), prior_covariance(config, R0, with_bias)[None],
                         np.zeros((1, 6)) if with_bias else None)
+
+
+def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
+    """The initialisation of the command line: roll/pitch from the accelerometer over the first
+    init_window_s, yaw 0, v = 0, p = 0."""
+    return attitude_initial_state(initial_attitude(log, config.init_window_s), config, with_bias)
 
 
 def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool,
@@ -104,7 +117,7 @@ def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool,
     return T_inv @ P @ T_inv.T
 
 
-def _expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
+def expand_prior(P0: np.ndarray, with_bias: bool) -> np.ndarray:
     """(M, 9(+6)) prior -> (M, 12(+6)) with an empty d block (filled at the first support)."""
     M = P0.shape[0]
     n = 12 + (6 if with_bias else 0)

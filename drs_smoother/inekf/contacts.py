@@ -20,9 +20,29 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .support import contact_at, debounce, usable_kinematics
+from .state import add_contact, remove_contact
+from .support import SupportContacts, SupportStep, contact_at, debounce, usable_kinematics
 
 POLICIES = ("support", "all")
+
+
+@dataclass(frozen=True)
+class ColumnsStep:
+    """The multi-contact policy at one kinematics sample: which feet have a column after it (F,) and
+    which are measured (F,)."""
+
+    has_column: np.ndarray
+    measure: np.ndarray
+
+    @property
+    def is_event(self) -> bool:
+        """Touchdowns and lift-offs are handled inside keyframe windows: never a forced keyframe."""
+        return False
+
+    @staticmethod
+    def skipped(n_feet: int) -> "ColumnsStep":
+        """The step of a kinematics sample the filter skipped (before the first IMU sample)."""
+        return ColumnsStep(np.zeros(n_feet, dtype=bool), np.zeros(n_feet, dtype=bool))
 
 
 @dataclass(frozen=True)
@@ -45,19 +65,19 @@ class ContactSchedule:
 
 
 class ContactPolicy:
-    """The feet with a column, one kinematics sample at a time: step(down, usable) -> (has_column, measure)."""
+    """The feet with a column, one kinematics sample at a time: step(down, usable) -> ColumnsStep."""
 
     def __init__(self, n_feet: int):
         self.has = np.zeros(n_feet, dtype=bool)
         self.n_touchdowns = self.n_liftoffs = 0
 
-    def step(self, down: np.ndarray | None, usable: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, down: np.ndarray | None, usable: np.ndarray) -> ColumnsStep:
         down = np.zeros_like(self.has) if down is None else down
         has = down & (self.has | usable)
         self.n_touchdowns += int((has & ~self.has).sum())
         self.n_liftoffs += int((~has & self.has).sum())
         self.has = has
-        return has.copy(), has & usable
+        return ColumnsStep(has.copy(), has & usable)
 
 
 def contact_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
@@ -70,6 +90,68 @@ def contact_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
     policy = ContactPolicy(flags.shape[1])
     rows = [policy.step(stable[i] if i >= 0 else None, usable[j]) for j, i in enumerate(idx)]
     F = flags.shape[1]
-    has = np.array([r[0] for r in rows], dtype=bool).reshape(len(t_kin), F)
-    measure = np.array([r[1] for r in rows], dtype=bool).reshape(len(t_kin), F)
+    has = np.array([r.has_column for r in rows], dtype=bool).reshape(len(t_kin), F)
+    measure = np.array([r.measure for r in rows], dtype=bool).reshape(len(t_kin), F)
     return ContactSchedule(has, measure, policy.n_touchdowns, policy.n_liftoffs, flickers)
+
+
+class ColumnContacts:
+    """Hartley et al.'s contact model for the filter: one contact column per foot on the ground, added at
+    touchdown (d = p + R h) and marginalised at lift-off (module docstring). Columns are kept in the
+    order they were added; column 0 is reported as the estimate's contact point."""
+
+    name = "all"
+
+    def __init__(self, n_feet: int, encoder_std_rad: float, S_contact: np.ndarray):
+        self.policy = ContactPolicy(n_feet)
+        self.S_contact = S_contact
+        self.columns: list[int] = []          # the foot of each column
+        self.max_columns = 0
+
+    def initial_state(self, init, with_bias: bool):
+        """The filter state at initialisation: no contact column until the first touchdown."""
+        from .state import FilterState
+        M = init.R.shape[0]
+        bias = None if init.bias is None else init.bias.copy()
+        return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)), bias, init.P0.copy())
+
+    def step(self, state, down, usable, kin) -> tuple[ColumnsStep, list]:
+        """The policy at this kinematics sample, its lift-offs and touchdowns applied to state;
+        returns the step and the measured (column, foot) pairs."""
+        step = self.policy.step(down, usable)
+        for f in [f for f in self.columns if not step.has_column[f]]:
+            remove_contact(state, self.columns.index(f))
+            self.columns.remove(f)
+        for f in np.flatnonzero(step.has_column):
+            if int(f) not in self.columns:
+                add_contact(state, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact)
+                self.columns.append(int(f))
+        self.max_columns = max(self.max_columns, len(self.columns))
+        return step, [(k, f) for k, f in enumerate(self.columns) if step.measure[f]]
+
+    def column_feet(self) -> list[int]:
+        """The foot of each contact column whose v~d drives it."""
+        return self.columns
+
+    def reported(self, state) -> tuple[np.ndarray, int]:
+        """(d (M, 3) of the oldest column, NaN without one; its foot, -1 without)."""
+        if self.columns:
+            return state.d[:, 0], self.columns[0]
+        return np.full((state.n_trials, 3), np.nan), -1
+
+    def reported_covariance(self, state, n_std: int) -> np.ndarray:
+        """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
+        M, K = state.n_trials, state.n_contacts
+        idx = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(9 + 3 * K, state.dim))
+        out = np.zeros((M, n_std, n_std))
+        pos = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(12, n_std))
+        out[np.ix_(np.arange(M), pos, pos)] = state.P[np.ix_(np.arange(M), idx, idx)]
+        return out
+
+    def counts(self) -> dict:
+        return {"contact_policy": "all", "touchdowns": self.policy.n_touchdowns, "liftoffs": self.policy.n_liftoffs,
+                "max_contacts": self.max_columns}
+
+
+CONTACT_MODELS = {"support": SupportContacts, "all": ColumnContacts}
+STEP_TYPES = {"support": SupportStep, "all": ColumnsStep}

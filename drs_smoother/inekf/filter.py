@@ -42,9 +42,10 @@ import numpy as np
 from ..logs import WalkingLog
 from ..vision.contact_velocity import with_camera_foot_velocity
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
-                     default_initial_state, prior_covariance, resolve_noise)
+                     default_initial_state, estimates_bias, prior_covariance, resolve_noise)
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, PRIORITY, SURFACE
 from .inputs import kinematics_from_log
-from .online import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, KinematicsSample, OnlineFilter
+from .online import KinematicsSample, OnlineFilter
 from .state import world_error_jacobian
 
 
@@ -69,7 +70,7 @@ class FilterResult:
     P0: np.ndarray | None = None   # (M, n, n) the initial covariance (reported layout)
 
 
-class _LogRecorder:
+class LogRecorder:
     """Collects the online filter's state at every IMU sample (and kinematics sample) of a log."""
 
     def __init__(self, N: int, J: int, M: int, n_std: int, with_bias: bool, cov_every: int, at_kinematics: bool):
@@ -89,16 +90,11 @@ class _LogRecorder:
     def imu(self, i: int, t: float, f: OnlineFilter) -> None:
         st = f.state
         self.R[:, i], self.v[:, i], self.p[:, i] = st.R, st.v, st.p
-        full = self.cov_slot[i] >= 0
-        if full or f.multi:
+        if self.cov_slot[i] >= 0:
             est = f.estimate()
-            self.d[:, i] = est.d
-            if full:
-                self.P[:, self.cov_slot[i]] = est.P
-            self.support[i] = est.support
+            self.d[:, i], self.P[:, self.cov_slot[i]], self.support[i] = est.d, est.P, est.support
         else:
-            self.d[:, i] = st.d[:, 0] if f.has_support else np.nan
-            self.support[i] = f.support if f.has_support else -1
+            self.d[:, i], self.support[i] = f.contacts.reported(st)
         if self.b is not None:
             self.b[:, i] = st.bias
         if self.progress is not None and i % self.progress[1] == 0:
@@ -128,13 +124,12 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
         from ..errors import DrsError
         raise DrsError("feet.csv: the proposed variant needs sole orientations (F_qw..F_qz columns); "
                        "use --variant position-only")
-    with_bias = config.estimate_bias if config.estimate_bias is not None else (
-        "gyro_bias" in log.metadata.noise or "accel_bias" in log.metadata.noise)
+    with_bias = estimates_bias(log.metadata, config)
     if init is None:
         init = default_initial_state(log, config, with_bias)
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
     n_std = 12 + (6 if with_bias else 0)
-    rec = _LogRecorder(N, J, M, n_std, with_bias, config.cov_every, states_at_kinematics)
+    rec = LogRecorder(N, J, M, n_std, with_bias, config.cov_every, states_at_kinematics)
     if progress:
         rec.progress = (progress, max(1, N // 40))
     f = OnlineFilter(log.metadata, config, init, recorder=rec)
@@ -143,7 +138,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     return result_from_recorder(log, rec, f, camera_stats, init)
 
 
-def result_from_recorder(log: WalkingLog, rec: "_LogRecorder", f: OnlineFilter, camera_stats: dict,
+def result_from_recorder(log: WalkingLog, rec: "LogRecorder", f: OnlineFilter, camera_stats: dict,
                          init: InitialState) -> FilterResult:
     """The FilterResult of a log streamed through f with recorder rec."""
     n_std = rec.P.shape[-1]
@@ -156,11 +151,7 @@ def result_from_recorder(log: WalkingLog, rec: "_LogRecorder", f: OnlineFilter, 
     stats = dict(f.stats)
     stats.update(camera_stats)
     stats["nis_per_dof"] = f.nis_per_dof
-    if f.multi:
-        stats.update(contact_policy="all", touchdowns=f.policy.n_touchdowns, liftoffs=f.policy.n_liftoffs)
-        stats.setdefault("max_contacts", 0)
-    else:
-        stats.update(support_switches=f.policy.n_switches, support_reinit=f.policy.n_reinit)
+    stats.update(f.contacts.counts())
     stats["contact_flickers_ignored"] = f.debouncer.flickers
     if not stats["kinematics_missing"]:
         del stats["kinematics_missing"]
@@ -172,14 +163,13 @@ def result_from_recorder(log: WalkingLog, rec: "_LogRecorder", f: OnlineFilter, 
 def log_events(log: WalkingLog, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times, kinds, row indices) of every measurement of a log in the online filter's order
     (time, then contacts / surface / foot velocity, IMU, kinematics)."""
-    from .online import _PRIORITY
     parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
     if log.foot_velocity is not None:
         parts.append((log.foot_velocity.t, FOOT_VELOCITY))
     times = np.concatenate([t for t, _ in parts])
     kinds = np.concatenate([np.full(len(t), k) for t, k in parts])
     rows = np.concatenate([np.arange(len(t)) for t, _ in parts])
-    prio = np.array([_PRIORITY[k] for k in range(5)])[kinds]
+    prio = np.array([PRIORITY[k] for k in sorted(PRIORITY)])[kinds]
     order = np.lexsort((kinds, prio, times))
     return times[order], kinds[order], rows[order]
 

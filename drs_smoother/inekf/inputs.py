@@ -45,18 +45,9 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
         robot = log.robot_model()
         q = log.joints.q
         # joints.csv columns are in URDF order already (the reader checks the names)
-        F, nJ = len(log.foot_names), len(q)
-        p = np.empty((nJ, F, 3))
-        n = np.empty((nJ, F, 3))
-        Jp = np.empty((nJ, F, 3, robot.nq))
-        Jr = np.empty((nJ, F, 3, robot.nq))
-        for j in range(nJ):
-            kin = robot.sole_kinematics(q[j])
-            p[j], n[j] = kin.p_imu_sole, kin.R_imu_sole[:, :, 2]
-            Jp[j], Jr[j] = kin.J_pos, kin.J_rot
-        s2 = encoder_std_rad**2
-        cov_pos = s2 * Jp @ np.swapaxes(Jp, -1, -2)
-        cov_rot = s2 * Jr @ np.swapaxes(Jr, -1, -2)
+        rows = [joint_kinematics(robot, qj, encoder_std_rad) for qj in q]
+        p, n, cov_pos, cov_rot, Jp = (np.array([r[k] for r in rows]).reshape((len(q),) + np.shape(rows[0][k]))
+                                      for k in range(5))
         return Kinematics(log.joints.t, p, n, cov_pos, cov_rot, Jp)
     feet = log.feet
     J, F = feet.p_base_sole.shape[:2]
@@ -66,6 +57,16 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
     n = quat_wxyz_to_rotation(feet.quat_base_sole_wxyz)[..., 2]
     cov_rot = np.broadcast_to(np.eye(3) * feet_rot_std_rad**2, (J, F, 3, 3)).copy()
     return Kinematics(feet.t, feet.p_base_sole, n, cov_pos, cov_rot, None)
+
+
+def joint_kinematics(robot, q: np.ndarray, encoder_std_rad: float):
+    """One joints reading through the URDF (base = IMU frame), per foot: sole positions (F, 3), sole
+    normals bR_f e3 (F, 3), their encoder-noise covariances J S_q J^T (F, 3, 3) and J_pos (F, 3, nq)."""
+    kin = robot.sole_kinematics(q)
+    s2 = encoder_std_rad ** 2
+    Jp, Jr = kin.J_pos, kin.J_rot
+    return (kin.p_imu_sole, kin.R_imu_sole[:, :, 2], s2 * Jp @ np.swapaxes(Jp, -1, -2),
+            s2 * Jr @ np.swapaxes(Jr, -1, -2), Jp)
 
 
 @dataclass(frozen=True)
@@ -86,7 +87,8 @@ class SurfaceAt:
         return self.v + np.cross(self.w, x_world - self.p) + self.R @ u_belt_surface
 
 
-def _interp_columns(t, tp, fp):
+def interp_columns(t, tp, fp):
+    """np.interp of every column of fp (N, C) at t."""
     return np.stack([np.interp(t, tp, fp[:, i]) for i in range(fp.shape[1])], axis=1)
 
 
@@ -103,8 +105,8 @@ def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
     a = np.clip((t - ts[i]) / (ts[i + 1] - ts[i]), 0.0, 1.0)
     rel = so3_log(np.swapaxes(R_samples[i], -1, -2) @ R_samples[i + 1])
     R = R_samples[i] @ so3_exp(rel * a[:, None])
-    return SurfaceAt(R, _interp_columns(t, ts, s.p_world_surface), _interp_columns(t, ts, s.v_world_surface),
-                     _interp_columns(t, ts, s.w_world_surface))
+    return SurfaceAt(R, interp_columns(t, ts, s.p_world_surface), interp_columns(t, ts, s.v_world_surface),
+                     interp_columns(t, ts, s.w_world_surface))
 
 
 def belt_velocity_surface(log: WalkingLog) -> np.ndarray:

@@ -27,7 +27,6 @@ the initial state has M rows.
 """
 from __future__ import annotations
 
-import heapq
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,22 +34,16 @@ import numpy as np
 from ..errors import DrsError
 from ..lie import cross
 from ..logs import Metadata
-from .config import FilterConfig, InitialState, _expand_prior, contact_velocity_density, resolve_noise
-from .config import prior_covariance
-from .contacts import ContactPolicy
+from .config import (FilterConfig, InitialState, attitude_initial_state, contact_velocity_density, estimates_bias,
+                     resolve_noise)
+from .contacts import CONTACT_MODELS
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE, EventQueue
 from .histories import FootVelocityHistory, SurfaceHistory
-from .inputs import attitude_from_specific_force
-from . import kernel
+from .inputs import attitude_from_specific_force, joint_kinematics
 from .measurements import contact_update, plane_basis
 from .process import IsotropicNoise, propagate, propagate_isotropic
-from .state import FilterState, add_contact, remove_contact, world_error_jacobian
-from .support import REINIT, SWITCH, Debouncer, SupportPolicy
-
-# event kinds and their order on equal time stamps
-CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS = 0, 1, 2, 3, 4
-STREAMS = {CONTACTS: "contacts", SURFACE: "surface", FOOT_VELOCITY: "foot_velocity", IMU: "imu",
-           KINEMATICS: "kinematics"}
-_PRIORITY = {CONTACTS: 0, SURFACE: 0, FOOT_VELOCITY: 0, IMU: 1, KINEMATICS: 2}
+from .state import FilterState, world_error_jacobian
+from .support import Debouncer
 
 
 @dataclass(frozen=True)
@@ -96,12 +89,10 @@ class OnlineFilter:
 
     def __init__(self, metadata: Metadata, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
                  robot=None, tolerance_s: float = 0.0, recorder=None, use_sole_orientation: bool = True):
-        if tolerance_s < 0:
-            raise DrsError(f"tolerance: must be >= 0 s, got {tolerance_s}")
+        self.events = EventQueue(tolerance_s)
         self.meta, self.config, self.robot, self.tolerance_s, self.recorder = metadata, config, robot, tolerance_s, recorder
         self.noise = resolve_noise(metadata, config)
-        self.with_bias = config.estimate_bias if config.estimate_bias is not None else (
-            "gyro_bias" in metadata.noise or "accel_bias" in metadata.noise)
+        self.with_bias = estimates_bias(metadata, config)
         if init is not None and (init.P0.shape[-1] == 15) != self.with_bias:
             raise DrsError("initial covariance size does not match the bias setting (9 without, 15 with biases)")
         self.F = F = len(metadata.foot_names)
@@ -110,25 +101,17 @@ class OnlineFilter:
         if not (isinstance(u, list) and len(u) == 3):
             raise DrsError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
         self.u_belt = np.asarray(u, float)
-        self.multi = config.contacts == "all"
         self.use_orientation = config.variant == "proposed" and use_sole_orientation
         self.use_vd = config.variant != "static-contact"
         self.surface = SurfaceHistory(self.g)
         self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
         self.debouncer = Debouncer(F, config.debounce_s)
-        self.policy = ContactPolicy(F) if self.multi else SupportPolicy(F)
         self.S_contact = config.contact_std_m ** 2 * np.eye(3)
+        self.contacts = CONTACT_MODELS[config.contacts](F, self.noise["encoder"], self.S_contact)
         self._init = init
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
         self.state: FilterState | None = None
-        self.columns: list[int] = []            # foot of each contact column (multi-contact policy)
-        self.has_support = False
-        self.support = -1                       # the support policy's foot in force
         self.t_cur = -np.inf                    # time of the state
-        self._queue: list = []
-        self._seq = 0
-        self._done = (-np.inf, -1)              # (t, priority) of the latest applied event
-        self._newest = -np.inf
         self._imu_held = None                   # (gyro, accel) of the latest applied IMU sample
         self._t_imu_last = None
         self._t_imu0 = None
@@ -138,11 +121,11 @@ class OnlineFilter:
         self._basis = None                      # (normal, plane basis) cache
         self.n_imu = self.n_kinematics = 0
         self.last_kinematics: KinematicsSample | None = None
-        self.last_step = None       # the contact policy's output at the latest kinematics sample (None: skipped)
-        self.warnings: list[str] = []
+        self.last_step = None       # the contact model's step at the latest kinematics sample (None: skipped)
+        self.warnings = self.events.warnings
         self.stats = {"imu_gaps": 0, "kinematics_before_imu": 0, "fallback_steps": 0, "updates_position": 0,
                       "updates_orientation": 0, "max_imu_gap_s": 0.0, "kinematics_missing": 0,
-                      "late_rejected": {}, "nis_sum": 0.0, "nis_dof": 0}
+                      "late_rejected": self.events.late_rejected, "nis_sum": 0.0, "nis_dof": 0}
         self._nominal_dt = 0.0
 
     # ------------------------------------------------------------------ measurements in
@@ -153,11 +136,9 @@ class OnlineFilter:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
         if self.robot is None:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
-        kin = self.robot.sole_kinematics(_array(q, (self.robot.nq,), "add_joints: q"))
-        s2 = self.noise["encoder"] ** 2
-        Jp, Jr = kin.J_pos, kin.J_rot
-        self.add_kinematics(t, KinematicsSample(kin.p_imu_sole, kin.R_imu_sole[:, :, 2], s2 * Jp @ np.swapaxes(Jp, -1, -2),
-                                                s2 * Jr @ np.swapaxes(Jr, -1, -2), Jp))
+        p, n, cov_pos, cov_rot, J_pos = joint_kinematics(self.robot, _array(q, (self.robot.nq,), "add_joints: q"),
+                                                         self.noise["encoder"])
+        self.add_kinematics(t, KinematicsSample(p, n, cov_pos, cov_rot, J_pos))
 
     def add_feet(self, t: float, p_base_sole, quat_base_sole_wxyz=None, pos_std_m: float | None = None,
                  rot_std_rad: float = 0.01) -> None:
@@ -208,12 +189,15 @@ class OnlineFilter:
             self._propagate(st, t - self.t_cur)
             t_est = t
         n_std = 12 + (6 if self.with_bias else 0)
-        reported = bool(self.columns) if self.multi else self.has_support
-        d = st.d[:, 0] if reported else np.full((st.n_trials, 3), np.nan)
-        P = _reported_covariance(st, n_std) if self.multi else st.P.copy()
-        support = (self.columns[0] if self.columns else -1) if self.multi else (self.support if self.has_support else -1)
+        d, foot = self.contacts.reported(st)
         return OnlineEstimate(t_est, st.R.copy(), st.v.copy(), st.p.copy(), d.copy(),
-                              None if st.bias is None else st.bias.copy(), P, support)
+                              None if st.bias is None else st.bias.copy(), self.contacts.reported_covariance(st, n_std),
+                              foot)
+
+    @property
+    def held_imu(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(gyro, accel) of the latest applied IMU sample (held until the next one)."""
+        return self._imu_held
 
     @property
     def nis_per_dof(self) -> float:
@@ -223,33 +207,19 @@ class OnlineFilter:
     # ------------------------------------------------------------------ internals
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
-        if not np.isfinite(t):
-            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
-        key = (t, _PRIORITY[kind])
-        if key < self._done:
-            name = STREAMS[kind]
-            late = self.stats["late_rejected"]
-            late[name] = late.get(name, 0) + 1
-            if late[name] <= 3:
-                self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self._done[0]:.6f} s "
-                                     f"had been applied (tolerance {self.tolerance_s:g} s): rejected")
+        newer = t > self.events.newest
+        if not self.events.push(t, kind, payload):
             return
-        heapq.heappush(self._queue, (t, _PRIORITY[kind], self._seq, kind, payload))
-        self._seq += 1
         if kind == IMU and self.state is None:
             a, b = self._imu_span or (t, t)
             self._imu_span = (min(a, t), max(b, t))
-        if t > self._newest:
-            self._newest = t
+        if newer:
             self._advance(t - self.tolerance_s)
 
     def _advance(self, horizon: float) -> None:
         if self.state is None and not self._try_initialise(horizon):
             return
-        q = self._queue
-        while q and q[0][0] <= horizon:
-            t, prio, _, kind, payload = heapq.heappop(q)
-            self._done = (t, prio)
+        for t, kind, payload in self.events.release(horizon):
             self._apply(t, kind, payload)
 
     def _try_initialise(self, horizon: float) -> bool:
@@ -264,20 +234,11 @@ class OnlineFilter:
             return False
         init = self._init
         if init is None:
-            acc = np.array([e[4][1] for e in self._queue if e[3] == IMU and e[0] <= t0 + window])
-            R0 = attitude_from_specific_force(acc.mean(axis=0), self.g)
-            init = InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)),
-                                prior_covariance(self.config, R0, self.with_bias)[None],
-                                np.zeros((1, 6)) if self.with_bias else None)
+            acc = np.array([e[4][1] for e in self.events.pending() if e[3] == IMU and e[0] <= t0 + window])
+            init = attitude_initial_state(attitude_from_specific_force(acc.mean(axis=0), self.g), self.config,
+                                          self.with_bias)
         self.initial_state = init
-        M = init.R.shape[0]
-        bias = None if init.bias is None else init.bias.copy()
-        if self.multi:      # no contact column until the first touchdown
-            self.state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)), bias,
-                                     init.P0.copy())
-        else:
-            self.state = FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :], bias,
-                                     _expand_prior(init.P0, self.with_bias))
+        self.state = self.contacts.initial_state(init, self.with_bias)
         self._t_imu0 = self.t_cur = t0
         return True
 
@@ -331,7 +292,7 @@ class OnlineFilter:
         The mean takes the measured foot velocity where valid, else the surface twist at d^;
         A takes the surface twist at d^ (or the measured value with linearize_vd == "measured")."""
         M = state.n_trials
-        feet = self.columns if self.multi else ([self.support] if self.has_support and self.support >= 0 else [])
+        feet = self.contacts.column_feet()
         if not self.use_vd or not feet or len(self.surface) == 0:
             zero = np.zeros((M, state.n_contacts, 3))
             return zero, zero
@@ -368,24 +329,7 @@ class OnlineFilter:
         down = self.debouncer.stable.copy() if self.debouncer.started else None
         usable = (self.debouncer.raw & finite) if self.debouncer.started else np.zeros(self.F, dtype=bool)
         self.last_kinematics = kin
-        if self.multi:
-            has, measure = self.policy.step(down, usable)
-            self.last_step = (has, measure)
-            for f in [f for f in self.columns if not has[f]]:
-                remove_contact(st, self.columns.index(f))
-                self.columns.remove(f)
-            for f in np.flatnonzero(has):
-                if int(f) not in self.columns:
-                    add_contact(st, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact)
-                    self.columns.append(int(f))
-            measured = [(k, f) for k, f in enumerate(self.columns) if measure[f]]
-            self.stats["max_contacts"] = max(self.stats.get("max_contacts", 0), len(self.columns))
-        else:
-            foot, action, previous, measure = self.policy.step(down, usable)
-            self.last_step = (foot, action, previous, measure)
-            self._support_action(action, foot, previous, kin)
-            self.support = foot
-            measured = [(0, foot)] if measure and self.has_support else []
+        self.last_step, measured = self.contacts.step(st, down, usable, kin)
         if measured:
             orientation = None
             feet = [f for _, f in measured]
@@ -411,23 +355,6 @@ class OnlineFilter:
             self.recorder.kinematics(self.n_kinematics, t, self)
         self.n_kinematics += 1
 
-    def _support_action(self, action: int, foot: int, previous: int, kin: KinematicsSample) -> None:
-        """The support policy's jump (SWITCH) or re-initialisation (REINIT) at this kinematics sample."""
-        st = self.state
-        if action == SWITCH and self.has_support:
-            h = kin.p_base_sole[foot] - kin.p_base_sole[previous]
-            if kin.J_pos is not None:
-                Jh = kin.J_pos[foot] - kin.J_pos[previous]
-                cov_h = self.noise["encoder"] ** 2 * Jh @ Jh.T
-            else:
-                cov_h = kin.cov_pos[foot] + kin.cov_pos[previous]
-            kernel.jump(st.R, st.d, st.P, np.ascontiguousarray(h), np.ascontiguousarray(cov_h))
-        elif action == REINIT or (action == SWITCH and not self.has_support):
-            kernel.reinit_contact(st.R, st.p, st.d, st.P, np.ascontiguousarray(kin.p_base_sole[foot]),
-                                  np.ascontiguousarray(kin.cov_pos[foot] + self.S_contact))
-            self.has_support = True
-        self.has_support = self.has_support and foot >= 0
-
 
 def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
@@ -437,13 +364,3 @@ def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     if not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
         raise DrsError(f"{what}: not finite ({a.tolist()})")
     return a
-
-
-def _reported_covariance(state: FilterState, n_std: int) -> np.ndarray:
-    """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
-    M, K = state.n_trials, state.n_contacts
-    idx = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(9 + 3 * K, state.dim))
-    out = np.zeros((M, n_std, n_std))
-    pos = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(12, n_std))
-    out[np.ix_(np.arange(M), pos, pos)] = state.P[np.ix_(np.arange(M), idx, idx)]
-    return out

@@ -23,7 +23,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernel
+
 NONE, SWITCH, REINIT = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class SupportStep:
+    """The support policy at one kinematics sample: the support foot (-1 none) after it, the action
+    (NONE / SWITCH / REINIT), the support foot before it, and whether the support foot is measured."""
+
+    foot: int
+    action: int
+    previous: int
+    measure: bool
+
+    @property
+    def is_event(self) -> bool:
+        """A jump or a re-initialisation (the smoother makes it a keyframe)."""
+        return self.action != NONE
+
+    @staticmethod
+    def skipped(n_feet: int) -> "SupportStep":
+        """The step of a kinematics sample the filter skipped (before the first IMU sample)."""
+        return SupportStep(-1, NONE, -1, False)
 
 
 @dataclass(frozen=True)
@@ -95,7 +118,7 @@ class SupportPolicy:
     """The support foot, one kinematics sample at a time (see the module docstring).
 
     step(down, usable): the debounced flags at the sample's time and where the kinematics
-    are usable (raw flag 1, finite); returns (support, action, previous, measure)."""
+    are usable (raw flag 1, finite); returns a SupportStep."""
 
     def __init__(self, n_feet: int, initial: int | None = None):
         self.cur = -1
@@ -104,11 +127,11 @@ class SupportPolicy:
         self.first = True
         self.n_switches = self.n_reinit = 0
 
-    def step(self, down: np.ndarray | None, usable: np.ndarray) -> tuple[int, int, int, bool]:
+    def step(self, down: np.ndarray | None, usable: np.ndarray) -> SupportStep:
         previous, cur, action = self.cur, self.cur, NONE
         if down is None:                                      # no contact sample yet
             self.first = False
-            return cur, NONE, previous, False
+            return SupportStep(cur, NONE, previous, False)
         use = usable
         if cur < 0:
             if self.initial is not None and self.first and use[self.initial]:
@@ -132,7 +155,7 @@ class SupportPolicy:
         self.cur, self.first = cur, False
         self.n_switches += action == SWITCH
         self.n_reinit += action == REINIT
-        return cur, action, previous, bool(cur >= 0 and use[cur])
+        return SupportStep(cur, action, previous, bool(cur >= 0 and use[cur]))
 
 
 def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
@@ -144,6 +167,68 @@ def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
     usable = usable_kinematics(t_kin, t_contact, flags, finite)
     policy = SupportPolicy(flags.shape[1], initial)
     rows = [policy.step(stable[i] if i >= 0 else None, usable[j]) for j, i in enumerate(idx)]
-    support, action, previous, measure = (np.array([r[k] for r in rows]).reshape(len(t_kin)) for k in range(4))
+    support, action, previous, measure = (np.array([getattr(r, k) for r in rows]).reshape(len(t_kin))
+                                          for k in ("foot", "action", "previous", "measure"))
     return SupportSchedule(support.astype(int), action.astype(int), previous.astype(int), measure.astype(bool),
                            policy.n_switches, policy.n_reinit, flickers)
+
+
+class SupportContacts:
+    """The seed's contact model for the filter: one contact column, the support foot's, carried over a
+    support switch by the jump and re-initialised from the base when it is lost (module docstring).
+
+    encoder_std_rad: for the jump's covariance from the joint Jacobians; S_contact (3, 3): the
+    contact-point uncertainty added to a kinematics covariance."""
+
+    name = "support"
+
+    def __init__(self, n_feet: int, encoder_std_rad: float, S_contact: np.ndarray):
+        self.policy = SupportPolicy(n_feet)
+        self.encoder_std_rad, self.S_contact = encoder_std_rad, S_contact
+        self.has_support = False
+        self.foot = -1                       # the support foot in force
+
+    def initial_state(self, init, with_bias: bool):
+        """The filter state at initialisation: one column at the base (filled at the first support)."""
+        from .config import expand_prior
+        from .state import FilterState
+        bias = None if init.bias is None else init.bias.copy()
+        return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :], bias,
+                           expand_prior(init.P0, with_bias))
+
+    def step(self, state, down, usable, kin) -> tuple[SupportStep, list]:
+        """The policy at this kinematics sample, its jump or re-initialisation applied to state;
+        returns the step and the measured (column, foot) pairs."""
+        step = self.policy.step(down, usable)
+        foot, action, previous = step.foot, step.action, step.previous
+        if action == SWITCH and self.has_support:
+            h = kin.p_base_sole[foot] - kin.p_base_sole[previous]
+            if kin.J_pos is not None:
+                Jh = kin.J_pos[foot] - kin.J_pos[previous]
+                cov_h = self.encoder_std_rad ** 2 * Jh @ Jh.T
+            else:
+                cov_h = kin.cov_pos[foot] + kin.cov_pos[previous]
+            kernel.jump(state.R, state.d, state.P, np.ascontiguousarray(h), np.ascontiguousarray(cov_h))
+        elif action == REINIT or (action == SWITCH and not self.has_support):
+            kernel.reinit_contact(state.R, state.p, state.d, state.P, np.ascontiguousarray(kin.p_base_sole[foot]),
+                                  np.ascontiguousarray(kin.cov_pos[foot] + self.S_contact))
+            self.has_support = True
+        self.has_support = self.has_support and foot >= 0
+        self.foot = foot
+        return step, ([(0, foot)] if step.measure and self.has_support else [])
+
+    def column_feet(self) -> list[int]:
+        """The foot of each contact column whose v~d drives it."""
+        return [self.foot] if self.has_support and self.foot >= 0 else []
+
+    def reported(self, state) -> tuple[np.ndarray, int]:
+        """(d (M, 3) of the support point, NaN without one; its foot, -1 without)."""
+        if self.has_support:
+            return state.d[:, 0], self.foot
+        return np.full((state.n_trials, 3), np.nan), -1
+
+    def reported_covariance(self, state, n_std: int) -> np.ndarray:
+        return state.P.copy()
+
+    def counts(self) -> dict:
+        return {"support_switches": self.policy.n_switches, "support_reinit": self.policy.n_reinit}

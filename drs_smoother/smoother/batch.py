@@ -15,9 +15,10 @@ import gtsam
 import numpy as np
 
 from ..errors import DrsError
+from ..inekf.config import FilterConfig
+from ..inekf.contacts import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
-from ..inekf.inputs import kinematics_from_log
-from ..inekf.inputs import belt_velocity_surface
+from ..inekf.inputs import belt_velocity_surface, kinematics_from_log
 from ..logs import WalkingLog
 from ..vision.contact_velocity import with_camera_foot_velocity
 from .graph import B, X, GraphBuilder, GraphData, KeyframeGraph, KeyframeSelector, SmootherConfig, is_event
@@ -98,10 +99,10 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     return kg, front, timing
 
 
-def graph_data(log: WalkingLog, kin, front, fv_max_gap_s: float) -> GraphData:
+def graph_data(log: WalkingLog, kin, front, filter_config: FilterConfig) -> GraphData:
     """The builder's data for a whole log: its streams, the front end's states and contact schedule."""
     F = len(log.foot_names)
-    data = GraphData(F, log.metadata.gravity, fv_max_gap_s)
+    data = GraphData(F, log.metadata.gravity, filter_config.foot_velocity_max_gap_s)
     data.imu_t.extend(log.imu.t)
     data.gyro.extend(log.imu.gyro_base)
     data.accel.extend(log.imu.accel_base)
@@ -115,16 +116,9 @@ def graph_data(log: WalkingLog, kin, front, fv_max_gap_s: float) -> GraphData:
         data.add_kinematics(kin.t[j], kin.p_base_sole[j], kin.cov_pos[j],
                             None if kin.n_base_sole is None else kin.n_base_sole[j],
                             None if kin.cov_rot is None else kin.cov_rot[j], None if kin.J_pos is None else kin.J_pos[j])
-        data.add_schedule(front.steps[j] if front.steps[j] is not None else _no_step(F, front.stats))
+        data.add_schedule(front.steps[j] if front.steps[j] is not None else STEP_TYPES[filter_config.contacts].skipped(F))
         data.add_front(R[j], v[j], p[j])
     return data
-
-
-def _no_step(F: int, stats: dict):
-    """The schedule entry of a kinematics sample the filter skipped (before the first IMU sample)."""
-    if stats.get("contact_policy") == "all":
-        return np.zeros(F, dtype=bool), np.zeros(F, dtype=bool)
-    return -1, 0, -1, False
 
 
 def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict) -> KeyframeGraph:
@@ -132,7 +126,7 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
     the GraphBuilder (the online fixed-lag smoother runs the same two as the data arrive)."""
     if len(kin.t) < 2:
         raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
-    data = graph_data(log, kin, front, config.filter.foot_velocity_max_gap_s)
+    data = graph_data(log, kin, front, config.filter)
     with_bias = front.bias is not None
     builder = GraphBuilder(data, config, noise, log.metadata.gravity, belt_velocity_surface(log),
                            config.filter.contacts == "all", with_bias, front.P0[0][:9, :9],

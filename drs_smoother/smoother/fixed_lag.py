@@ -27,8 +27,9 @@ import gtsam
 import numpy as np
 
 from ..errors import DrsError
-from ..inekf.config import InitialState, resolve_noise
-from ..inekf.filter import _LogRecorder, feed_log, result_from_recorder
+from ..inekf.config import InitialState, estimates_bias, resolve_noise
+from ..inekf.contacts import STEP_TYPES
+from ..inekf.filter import LogRecorder, feed_log, result_from_recorder
 from ..inekf.inputs import kinematics_from_log
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
@@ -98,13 +99,32 @@ class OnlineFixedLag:
         self.on_keyframe = None                          # optional callback(KeyframeEstimate)
         self.progress = None                             # (callback(stage, fraction), n_imu, every)
         self.front_recorder = None                       # optional: keeps the front end's estimates (logs)
-        for name in ("add_imu", "add_joints", "add_feet", "add_kinematics", "add_contacts", "add_foot_velocity",
-                     "add_surface"):
-            setattr(self, name, getattr(f, name))
+
+    # measurements in: the front end's streaming API ---------------------------
+    def add_imu(self, t: float, gyro_base, accel_base) -> None:
+        self.filter.add_imu(t, gyro_base, accel_base)
+
+    def add_joints(self, t: float, q) -> None:
+        self.filter.add_joints(t, q)
+
+    def add_feet(self, t: float, p_base_sole, quat_base_sole_wxyz=None, **kwargs) -> None:
+        self.filter.add_feet(t, p_base_sole, quat_base_sole_wxyz, **kwargs)
+
+    def add_kinematics(self, t: float, sample) -> None:
+        self.filter.add_kinematics(t, sample)
+
+    def add_contacts(self, t: float, flags) -> None:
+        self.filter.add_contacts(t, flags)
+
+    def add_foot_velocity(self, t: float, v_world) -> None:
+        self.filter.add_foot_velocity(t, v_world)
+
+    def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
+        self.filter.add_surface(t, p, q_wxyz, v, w)
 
     # the front end's recorder ------------------------------------------------
     def imu(self, i: int, t: float, f: OnlineFilter) -> None:
-        g, a = f._imu_held
+        g, a = f.held_imu
         self.data.imu_t.append(t)
         self.data.gyro.append(g)
         self.data.accel.append(a)
@@ -121,8 +141,7 @@ class OnlineFixedLag:
         self.data.add_kinematics(t, kin.p_base_sole, kin.cov_pos, kin.n_base_sole, kin.cov_rot, kin.J_pos)
         step = f.last_step
         if step is None:                                  # before the first IMU sample: not a keyframe
-            F = f.F
-            self.data.add_schedule((np.zeros(F, bool), np.zeros(F, bool)) if f.multi else (-1, 0, -1, False))
+            self.data.add_schedule(STEP_TYPES[f.config.contacts].skipped(f.F))
             self.data.add_front(np.full((3, 3), np.nan), np.full(3, np.nan), np.full(3, np.nan))
             return
         self.data.add_schedule(step)
@@ -150,7 +169,7 @@ class OnlineFixedLag:
         if self.builder is None:
             P0 = f.initial_state.P0[0][:9, :9]
             b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
-            self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.multi, f.with_bias,
+            self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all", f.with_bias,
                                         P0, b0)
         b = self.builder
         start, n_d = (b.graph.size() if b.kf else 0), b.n_d
@@ -208,14 +227,13 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
     if init is None:
         from ..inekf.config import default_initial_state
-        with_bias = config.filter.estimate_bias if config.filter.estimate_bias is not None else (
-            "gyro_bias" in log.metadata.noise or "accel_bias" in log.metadata.noise)
+        with_bias = estimates_bias(log.metadata, config.filter)
         init = default_initial_state(log, config.filter, with_bias)
     fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every)
     if progress:
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
     n_std = 12 + (6 if fl.filter.with_bias else 0)
-    fl.front_recorder = _LogRecorder(len(log.imu.t), len(kin.t), 1, n_std, fl.filter.with_bias, 10 ** 9, False)
+    fl.front_recorder = LogRecorder(len(log.imu.t), len(kin.t), 1, n_std, fl.filter.with_bias, 10 ** 9, False)
     feed_log(fl.filter, log, kin)
     fl.flush()
     front = result_from_recorder(log, fl.front_recorder, fl.filter, camera_stats, init)

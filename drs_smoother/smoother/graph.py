@@ -21,15 +21,16 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from factors.foot_motion import foot_motion_factor
-from factors.imu import imu_factor, preintegrate, preintegration_params
-from factors.leg_kinematics import leg_kinematics_factor
-from factors.normal_alignment import normal_alignment_factor
-from factors.support_switch import support_switch_factor
+from ..factors.foot_motion import foot_motion_factor
+from ..factors.imu import imu_factor, preintegrate, preintegration_params
+from ..factors.leg_kinematics import leg_kinematics_factor
+from ..factors.normal_alignment import normal_alignment_factor
+from ..factors.support_switch import support_switch_factor
 
 from ..inekf.config import FilterConfig, contact_velocity_density
 from ..inekf.histories import FootVelocityHistory, Growing, SurfaceHistory
-from ..inekf.support import NONE, REINIT, SWITCH
+from ..inekf.contacts import ColumnsStep
+from ..inekf.support import REINIT, SWITCH, SupportStep
 from ..lie import hat
 from .kinematics_window import imu_track, window_measurement
 
@@ -141,17 +142,16 @@ class GraphData:
                     setattr(self, name, Growing(np.shape(x)))
                 getattr(self, name).append(x)
 
-    def add_schedule(self, step) -> None:
-        """The contact policy's output at this sample: (foot, action, previous, measure) or (has, measure)."""
-        if len(step) == 4:
-            foot, action, previous, measure = step
-            self.support.append(foot)
-            self.action.append(action)
-            self.previous.append(previous)
-            self.measure1.append(measure)
+    def add_schedule(self, step: SupportStep | ColumnsStep) -> None:
+        """The contact model's step at this sample (the support policy's or the multi-contact one's)."""
+        if isinstance(step, SupportStep):
+            self.support.append(step.foot)
+            self.action.append(step.action)
+            self.previous.append(step.previous)
+            self.measure1.append(step.measure)
         else:
-            self.has_column.append(step[0])
-            self.measure.append(step[1])
+            self.has_column.append(step.has_column)
+            self.measure.append(step.measure)
 
     def add_front(self, R, v, p) -> None:
         self.front_R.append(R)
@@ -348,9 +348,9 @@ class GraphBuilder:
         return out
 
 
-def is_event(step) -> bool:
-    """Whether a contact-policy step must be a keyframe (the support policy's actions)."""
-    return len(step) == 4 and step[1] != NONE
+def is_event(step: SupportStep | ColumnsStep) -> bool:
+    """Whether a contact-model step must be a keyframe (the support policy's jumps and re-initialisations)."""
+    return step.is_event
 
 
 def _nav(R, p, v) -> gtsam.NavState:

@@ -50,7 +50,7 @@ def _points_in_surface(rvec, t_cs, x_camera):
 def camera_foot_velocity(log: WalkingLog, poses: CameraPoses | None = None,
                          report: PoseReport | None = None) -> CameraFootVelocity:
     """v~d of every foot at the frames with a camera pose (poses from aruco.csv unless given)."""
-    from ..inekf.inputs import _interp_columns, belt_velocity_surface, kinematics_from_log, surface_at
+    from ..inekf.inputs import interp_columns, belt_velocity_surface, kinematics_from_log, surface_at
     camera = camera_model(log.metadata.camera)
     if poses is None:
         if log.aruco is None:
@@ -63,7 +63,7 @@ def camera_foot_velocity(log: WalkingLog, poses: CameraPoses | None = None,
     kin = kinematics_from_log(log, 0.0)
     t = poses.t
     F = len(log.foot_names)
-    p_bs = _interp_columns(t, kin.t, kin.p_base_sole.reshape(len(kin.t), -1)).reshape(len(t), F, 3)
+    p_bs = interp_columns(t, kin.t, kin.p_base_sole.reshape(len(kin.t), -1)).reshape(len(t), F, 3)
     x_cam = np.einsum("ji,nfj->nfi", R_bc, p_bs - p_bc)                # R_bc^T (p - p_bc)
     r = np.einsum("nji,nfj->nfi", poses.R_camera_surface, x_cam - poses.t_camera_surface[:, None])
     surf = surface_at(log, t)

@@ -1,0 +1,86 @@
+"""The streaming filter's events: the stream kinds, their order on equal time stamps, and the buffer
+that applies arrivals up to a tolerance out of order and rejects later ones.
+
+On equal time stamps: contacts, surface and foot velocity first, then the IMU sample, then
+kinematics. An event is released once a measurement at least `tolerance_s` newer has arrived
+(0: at once). A measurement older than what was already released is rejected, counted per
+stream and reported (the first three per stream) in `warnings`, never applied out of order.
+"""
+from __future__ import annotations
+
+import heapq
+from enum import IntEnum
+
+import numpy as np
+
+from ..errors import DrsError
+
+
+class Stream(IntEnum):
+    """A measurement stream of the online filter."""
+
+    CONTACTS = 0
+    SURFACE = 1
+    FOOT_VELOCITY = 2
+    IMU = 3
+    KINEMATICS = 4
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+    @property
+    def priority(self) -> int:
+        """Order on equal time stamps (lower first)."""
+        return PRIORITY[self]
+
+
+PRIORITY = {Stream.CONTACTS: 0, Stream.SURFACE: 0, Stream.FOOT_VELOCITY: 0, Stream.IMU: 1, Stream.KINEMATICS: 2}
+CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS = (Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY,
+                                                     Stream.IMU, Stream.KINEMATICS)
+STREAMS = {s: s.label for s in Stream}
+
+
+class EventQueue:
+    """Events in time order (then priority, then arrival), released up to a horizon."""
+
+    def __init__(self, tolerance_s: float = 0.0):
+        if tolerance_s < 0:
+            raise DrsError(f"tolerance: must be >= 0 s, got {tolerance_s}")
+        self.tolerance_s = tolerance_s
+        self._heap: list = []
+        self._seq = 0
+        self.done = (-np.inf, -1)          # (t, priority) of the latest released event
+        self.newest = -np.inf              # newest time stamp pushed
+        self.late_rejected: dict[str, int] = {}
+        self.warnings: list[str] = []
+
+    def push(self, t: float, kind: Stream, payload) -> bool:
+        """Buffer one measurement; False (and counted) when it is older than what was released."""
+        t = float(t)
+        if not np.isfinite(t):
+            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
+        key = (t, PRIORITY[kind])
+        if key < self.done:
+            name = STREAMS[kind]
+            n = self.late_rejected[name] = self.late_rejected.get(name, 0) + 1
+            if n <= 3:
+                self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self.done[0]:.6f} s "
+                                     f"had been applied (tolerance {self.tolerance_s:g} s): rejected")
+            return False
+        heapq.heappush(self._heap, (t, PRIORITY[kind], self._seq, kind, payload))
+        self._seq += 1
+        self.newest = max(self.newest, t)
+        return True
+
+    def pending(self):
+        """The buffered events (t, priority, seq, kind, payload), unordered."""
+        return self._heap
+
+    def release(self, horizon: float):
+        """Yield (t, kind, payload) of the buffered events up to horizon, in order."""
+        q = self._heap
+        while q and q[0][0] <= horizon:
+            t, prio, _, kind, payload = heapq.heappop(q)
+            self.done = (t, prio)
+            yield t, kind, payload
