@@ -19,8 +19,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from .state import add_contact, remove_contact
 from .support import SupportContacts, SupportStep, contact_at, debounce, usable_kinematics
 
 POLICIES = ("support", "all")
@@ -64,6 +64,19 @@ class ContactSchedule:
         return np.flatnonzero(before & ~self.has_column[j])
 
 
+@njit(cache=True)
+def columns_step(down, started, use, has_column):
+    """The feet with a column after one kinematics sample, in place: has = down & (has | usable) (no
+    contact sample yet: none). Returns (touchdowns, lift-offs)."""
+    touchdowns = liftoffs = 0
+    for f in range(has_column.shape[0]):
+        has = (down[f] if started else False) and (has_column[f] or use[f])
+        touchdowns += has and not has_column[f]
+        liftoffs += has_column[f] and not has
+        has_column[f] = has
+    return touchdowns, liftoffs
+
+
 class ContactPolicy:
     """The feet with a column, one kinematics sample at a time: step(down, usable) -> ColumnsStep."""
 
@@ -72,12 +85,13 @@ class ContactPolicy:
         self.n_touchdowns = self.n_liftoffs = 0
 
     def step(self, down: np.ndarray | None, usable: np.ndarray) -> ColumnsStep:
-        down = np.zeros_like(self.has) if down is None else down
-        has = down & (self.has | usable)
-        self.n_touchdowns += int((has & ~self.has).sum())
-        self.n_liftoffs += int((~has & self.has).sum())
-        self.has = has
-        return ColumnsStep(has.copy(), has & usable)
+        usable = np.asarray(usable, dtype=bool)
+        started = down is not None
+        touchdowns, liftoffs = columns_step(np.zeros_like(self.has) if down is None else np.asarray(down, dtype=bool),
+                                            started, usable, self.has)
+        self.n_touchdowns += touchdowns
+        self.n_liftoffs += liftoffs
+        return ColumnsStep(self.has.copy(), self.has & usable)
 
 
 def contact_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
@@ -98,15 +112,13 @@ def contact_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
 class ColumnContacts:
     """Hartley et al.'s contact model for the filter: one contact column per foot on the ground, added at
     touchdown (d = p + R h) and marginalised at lift-off (module docstring). Columns are kept in the
-    order they were added; column 0 is reported as the estimate's contact point."""
+    order they were added; column 0 is reported as the estimate's contact point. Its rules run in the
+    compiled event loop (engine.py); this describes its state and steps."""
 
     name = "all"
 
     def __init__(self, n_feet: int, encoder_std_rad: float, S_contact: np.ndarray):
-        self.policy = ContactPolicy(n_feet)
-        self.S_contact = S_contact
-        self.columns: list[int] = []          # the foot of each column
-        self.max_columns = 0
+        self.n_feet = n_feet
 
     def initial_state(self, init, with_bias: bool):
         """The filter state at initialisation: no contact column until the first touchdown."""
@@ -115,42 +127,28 @@ class ColumnContacts:
         bias = None if init.bias is None else init.bias.copy()
         return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)), bias, init.P0.copy())
 
-    def step(self, state, down, usable, kin) -> tuple[ColumnsStep, list]:
-        """The policy at this kinematics sample, its lift-offs and touchdowns applied to state;
-        returns the step and the measured (column, foot) pairs."""
-        step = self.policy.step(down, usable)
-        for f in [f for f in self.columns if not step.has_column[f]]:
-            remove_contact(state, self.columns.index(f))
-            self.columns.remove(f)
-        for f in np.flatnonzero(step.has_column):
-            if int(f) not in self.columns:
-                add_contact(state, kin.p_base_sole[f], kin.cov_pos[f] + self.S_contact)
-                self.columns.append(int(f))
-        self.max_columns = max(self.max_columns, len(self.columns))
-        return step, [(k, f) for k, f in enumerate(self.columns) if step.measure[f]]
-
-    def column_feet(self) -> list[int]:
-        """The foot of each contact column whose v~d drives it."""
-        return self.columns
-
-    def reported(self, state) -> tuple[np.ndarray, int]:
+    def reported(self, state, registers) -> tuple[np.ndarray, int]:
         """(d (M, 3) of the oldest column, NaN without one; its foot, -1 without)."""
-        if self.columns:
-            return state.d[:, 0], self.columns[0]
+        if state.n_contacts:
+            return state.d[:, 0], int(registers.columns[0])
         return np.full((state.n_trials, 3), np.nan), -1
 
     def reported_covariance(self, state, n_std: int) -> np.ndarray:
         """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
-        M, K = state.n_trials, state.n_contacts
-        idx = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(9 + 3 * K, state.dim))
-        out = np.zeros((M, n_std, n_std))
-        pos = list(range(9)) + (list(range(9, 12)) if K else []) + list(range(12, n_std))
-        out[np.ix_(np.arange(M), pos, pos)] = state.P[np.ix_(np.arange(M), idx, idx)]
-        return out
+        from .engine import reported_covariance
+        return reported_covariance(state.P, state.n_contacts, n_std)
 
-    def counts(self) -> dict:
-        return {"contact_policy": "all", "touchdowns": self.policy.n_touchdowns, "liftoffs": self.policy.n_liftoffs,
-                "max_contacts": self.max_columns}
+    def recorded_step(self, outputs, j: int) -> ColumnsStep | None:
+        """The step the loop kept for kinematics sample j (None: skipped before the first IMU sample)."""
+        if outputs.st_foot[j] == -2:
+            return None
+        return ColumnsStep(outputs.st_has[j].copy(), outputs.st_measure_f[j].copy())
+
+    def counts(self, registers) -> dict:
+        from . import engine
+        si = registers.si
+        return {"contact_policy": "all", "touchdowns": int(si[engine.I_N_TOUCH]), "liftoffs": int(si[engine.I_N_LIFT]),
+                "max_contacts": int(si[engine.I_MAX_COLS])}
 
 
 CONTACT_MODELS = {"support": SupportContacts, "all": ColumnContacts}

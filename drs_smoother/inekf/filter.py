@@ -45,6 +45,7 @@ from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contac
                      default_initial_state, estimates_bias, prior_covariance, resolve_noise)
 from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, PRIORITY, SURFACE
 from .inputs import kinematics_from_log
+from .engine import FilterOutputs
 from .online import KinematicsSample, OnlineFilter
 from .state import world_error_jacobian
 
@@ -70,48 +71,11 @@ class FilterResult:
     P0: np.ndarray | None = None   # (M, n, n) the initial covariance (reported layout)
 
 
-class LogRecorder:
-    """Collects the online filter's state at every IMU sample (and kinematics sample) of a log."""
-
-    def __init__(self, N: int, J: int, M: int, n_std: int, with_bias: bool, cov_every: int, at_kinematics: bool):
-        self.R = np.empty((M, N, 3, 3))
-        self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
-        self.b = np.empty((M, N, 6)) if with_bias else None
-        self.cov_idx = np.arange(0, N, max(1, cov_every))
-        self.P = np.empty((M, len(self.cov_idx), n_std, n_std))
-        self.cov_slot = np.full(N, -1)
-        self.cov_slot[self.cov_idx] = np.arange(len(self.cov_idx))
-        self.support = np.full(N, -1)
-        self.kin = ((np.full((M, J, 3, 3), np.nan), np.full((M, J, 3), np.nan), np.full((M, J, 3), np.nan))
-                    if at_kinematics else None)
-        self.steps: list = [None] * J if at_kinematics else None
-        self.progress = None
-
-    def imu(self, i: int, t: float, f: OnlineFilter) -> None:
-        st = f.state
-        self.R[:, i], self.v[:, i], self.p[:, i] = st.R, st.v, st.p
-        if self.cov_slot[i] >= 0:
-            est = f.estimate()
-            self.d[:, i], self.P[:, self.cov_slot[i]], self.support[i] = est.d, est.P, est.support
-        else:
-            self.d[:, i], self.support[i] = f.contacts.reported(st)
-        if self.b is not None:
-            self.b[:, i] = st.bias
-        if self.progress is not None and i % self.progress[1] == 0:
-            self.progress[0]("filter", i / len(self.support))
-
-    def kinematics(self, j: int, t: float, f: OnlineFilter) -> None:
-        if self.kin is not None and f.last_step is not None:
-            self.steps[j] = f.last_step
-            st = f.state
-            self.kin[0][:, j], self.kin[1][:, j], self.kin[2][:, j] = st.R, st.v, st.p
-
-
 def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
                progress: Callable[[str, float], None] | None = None, kinematics=None,
                states_at_kinematics: bool = False) -> FilterResult:
-    """Run the InEKF over a log for one or more trials (init's leading axis), streaming the log's
-    measurements in time order through OnlineFilter.
+    """Run the InEKF over a log for one or more trials (init's leading axis): the log's measurements
+    in time order through OnlineFilter's compiled event loop.
 
     kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it);
     states_at_kinematics: also keep the state after each kinematics sample (the smoother's keyframes).
@@ -129,35 +93,35 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
         init = default_initial_state(log, config, with_bias)
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
     n_std = 12 + (6 if with_bias else 0)
-    rec = LogRecorder(N, J, M, n_std, with_bias, config.cov_every, states_at_kinematics)
-    if progress:
-        rec.progress = (progress, max(1, N // 40))
-    f = OnlineFilter(log.metadata, config, init, recorder=rec)
-    feed_log(f, log, kin)
-    f.flush()
-    return result_from_recorder(log, rec, f, camera_stats, init)
+    outputs = FilterOutputs(N, J, M, n_std, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names))
+    f = OnlineFilter(log.metadata, config, init, outputs=outputs)
+    f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
+    return filter_result(log, outputs, f, camera_stats, init)
 
 
-def result_from_recorder(log: WalkingLog, rec: "LogRecorder", f: OnlineFilter, camera_stats: dict,
-                         init: InitialState) -> FilterResult:
-    """The FilterResult of a log streamed through f with recorder rec."""
-    n_std = rec.P.shape[-1]
+def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, camera_stats: dict,
+                  init: InitialState) -> FilterResult:
+    """The FilterResult of a log that went through f, which kept `out`."""
+    n_std = out.P.shape[-1]
     # world-frame standard deviations where the covariance was kept
-    cov_idx = rec.cov_idx
-    d_now = np.nan_to_num(rec.d[:, cov_idx])[:, :, None, :]
-    T = world_error_jacobian(rec.v[:, cov_idx], rec.p[:, cov_idx], d_now, n_std)
-    out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, rec.P, T), 0.0))
-    out_std[:, :, 9:12] = np.where(np.isnan(rec.d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
+    cov_idx = out.cov_idx
+    d_now = np.nan_to_num(out.d[:, cov_idx])[:, :, None, :]
+    T = world_error_jacobian(out.v[:, cov_idx], out.p[:, cov_idx], d_now, n_std)
+    out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, out.P, T), 0.0))
+    out_std[:, :, 9:12] = np.where(np.isnan(out.d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
     stats = dict(f.stats)
     stats.update(camera_stats)
     stats["nis_per_dof"] = f.nis_per_dof
-    stats.update(f.contacts.counts())
-    stats["contact_flickers_ignored"] = f.debouncer.flickers
+    stats.update(f.contacts.counts(f.registers))
+    stats["contact_flickers_ignored"] = f.contact_flickers
     if not stats["kinematics_missing"]:
         del stats["kinematics_missing"]
     stats["late_rejected"] = sum(f.stats["late_rejected"].values())
-    return FilterResult(log.imu.t, rec.R, rec.v, rec.p, rec.d, rec.b, out_std, log.imu.t[cov_idx], rec.P,
-                        rec.support, stats, rec.kin, rec.steps, init.P0)
+    J = len(out.st_foot)
+    steps = [f.contacts.recorded_step(out, j) for j in range(J)] if out.at_kinematics else None
+    return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out_std, log.imu.t[cov_idx], out.P,
+                        out.support, stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
+                        init.P0)
 
 
 def log_events(log: WalkingLog, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,7 +11,59 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..lie import cross, quat_wxyz_to_rotation, so3_exp1
+import math
+
+from numba import njit
+
+from ..lie import cross, quat_wxyz_to_rotation
+from .kernel import so3_exp
+
+
+@njit(cache=True)
+def latest_index(ts, n, t):
+    """Index of the latest of the first n samples at or before t (-1: none)."""
+    return np.searchsorted(ts[:n], t, side="right") - 1
+
+
+@njit(cache=True)
+def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
+    """(R, p, v, w) of the surface at t from the latest of the first n samples at or before t (the first
+    one before the first), extrapolated with its own twist."""
+    i = max(latest_index(surf_t, n, t), 0)
+    h = max(t - surf_t[i], 0.0)
+    w = surf_w[i]
+    R = so3_exp(w * h) @ surf_R[i] if h > 0 else surf_R[i].copy()
+    return R, surf_p[i] + surf_v[i] * h, surf_v[i].copy(), w.copy()
+
+
+@njit(cache=True)
+def smoothed_normal(surf_t, surf_nsum, n, t, window_s, noise_std_rad, up):
+    """The mean of the sample normals R_s e3 within (t - window_s, t] (the latest one if none) of the first
+    n samples (surf_nsum: their cumulative sums), its tilt from 'up' shrunk by 3 x the mean's noise
+    (noise / sqrt(samples)), so a level floor yields 'up' exactly. The filter linearises the orientation
+    measurement about it: a noisy normal would make yaw falsely observable on a level floor."""
+    ts = surf_t[:n]
+    hi = np.searchsorted(ts, t, side="right")
+    lo = np.searchsorted(ts, t - window_s, side="right")
+    if hi <= lo:
+        hi = max(hi, 1)
+        lo = hi - 1
+    total = surf_nsum[hi - 1] - (surf_nsum[lo - 1] if lo > 0 else np.zeros(3))
+    mean = total / np.linalg.norm(total)
+    axis = np.cross(up, mean)
+    s = np.linalg.norm(axis)
+    tilt = math.atan2(s, mean @ up)
+    shrunk = max(tilt - 3.0 * noise_std_rad / math.sqrt(hi - lo), 0.0)
+    if s > 1e-15:
+        return so3_exp(axis / s * shrunk) @ up
+    return up.copy()
+
+
+@njit(cache=True)
+def foot_velocity_at(fv_t, n, t, max_gap_s):
+    """(index of the latest of the first n v~d samples at or before t (-1: none), valid: at most max_gap_s old)."""
+    i = latest_index(fv_t, n, t) if n > 0 else -1
+    return i, i >= 0 and t - fv_t[i] <= max_gap_s
 
 
 class Growing:
@@ -50,7 +102,6 @@ class SurfaceHistory:
         self.R, self.n_sum = Growing((3, 3)), Growing((3,))     # rotations, cumulative sums of normals
         self.up = -np.asarray(gravity, float) / np.linalg.norm(gravity)
         self._cache = None
-        self._normal_cache = None
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
         self.extend(np.array([t]), np.asarray(p)[None], np.asarray(q_wxyz)[None], np.asarray(v)[None],
@@ -69,50 +120,22 @@ class SurfaceHistory:
     def __len__(self) -> int:
         return self.t.n
 
-    def _latest(self, t: float) -> int:
-        return max(int(np.searchsorted(self.t.a, t, side="right")) - 1, 0)
-
     def at(self, t: float):
         """(R, p, v, w) at t from the latest sample at or before t (the first one before the first)."""
         if self._cache is not None and self._cache[0] == t and self._cache[1] == self.t.n:
             return self._cache[2]
-        i = self._latest(t)
-        h = max(t - self.t.a[i], 0.0)
-        w = self.w.a[i]
-        R = so3_exp1(w * h) @ self.R.a[i] if h > 0 else self.R.a[i]
-        out = (R, self.p.a[i] + self.v.a[i] * h, self.v.a[i], w)
+        out = surface_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
         self._cache = (t, self.t.n, out)
         return out
+
+    def smoothed_normal(self, t: float, window_s: float, noise_std_rad: float) -> np.ndarray:
+        """The trailing-window mean normal at t (the module function smoothed_normal)."""
+        return smoothed_normal(self.t.a, self.n_sum.a, self.t.n, t, window_s, noise_std_rad, self.up)
 
     def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
         """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt."""
         R, p, v, w = self.at(t)
         return v + cross(w, np.asarray(x_world, float) - p) + R @ u_belt_surface
-
-    def smoothed_normal(self, t: float, window_s: float, noise_std_rad: float, significance: float = 3.0):
-        """The mean of the sample normals R_s e3 within (t - window_s, t] (the latest one if none),
-        its tilt from 'up' shrunk by significance x the mean's noise (noise / sqrt(samples)), so a
-        level floor yields 'up' exactly. The filter linearises the orientation measurement about it:
-        a noisy normal would make yaw falsely observable on a level floor."""
-        ts = self.t.a
-        hi = int(np.searchsorted(ts, t, side="right"))
-        lo = int(np.searchsorted(ts, t - window_s, side="right"))
-        if hi <= lo:
-            hi, lo = max(hi, 1), max(hi, 1) - 1
-        key = (lo, hi, window_s, noise_std_rad, significance)
-        if self._normal_cache is not None and self._normal_cache[0] == key:
-            return self._normal_cache[1]
-        cs = self.n_sum.a
-        total = cs[hi - 1] - (cs[lo - 1] if lo > 0 else 0.0)
-        count = hi - lo
-        mean = total / np.linalg.norm(total)
-        axis = cross(self.up, mean)
-        s = np.linalg.norm(axis)
-        tilt = np.arctan2(s, mean @ self.up)
-        shrunk = max(tilt - significance * noise_std_rad / np.sqrt(count), 0.0)
-        n = so3_exp1(axis / s * shrunk) @ self.up if s > 1e-15 else self.up.copy()
-        self._normal_cache = (key, n)
-        return n
 
 
 class FootVelocityHistory:
@@ -135,10 +158,8 @@ class FootVelocityHistory:
 
     def at(self, t: float) -> tuple[np.ndarray | None, bool]:
         """(v (F, 3), valid): the latest sample at or before t, valid while at most max_gap_s old."""
-        i = int(np.searchsorted(self.t.a, t, side="right")) - 1
-        if i < 0:
-            return None, False
-        return self.v.a[i], t - self.t.a[i] <= self.max_gap_s
+        i, valid = foot_velocity_at(self.t.a, self.t.n, t, self.max_gap_s)
+        return (None, False) if i < 0 else (self.v.a[i], bool(valid))
 
     def integral(self, t0: float, t1: float, foot: int) -> np.ndarray:
         """Integral of the held samples of one foot over [t0, t1] (samples at or before t1 only)."""

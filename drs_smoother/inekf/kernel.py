@@ -63,6 +63,13 @@ def _so3_series(phi):
 
 
 @njit(cache=True)
+def so3_exp(phi):
+    """Exp(phi) (3, 3) of one rotation vector."""
+    R, _, _ = _so3_series(phi)
+    return R
+
+
+@njit(cache=True)
 def _sandwich(A, X):
     """A X A^T."""
     return A @ X @ A.T

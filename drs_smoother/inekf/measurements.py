@@ -20,7 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..lie import cross
+from numba import njit
+
 from . import kernel
 from .state import FilterState
 
@@ -49,13 +50,23 @@ def position_model(state: FilterState, k: int, p_base_sole: np.ndarray, cov_base
     return z, H[0], N
 
 
+@njit(cache=True)
+def plane_basis_of(n):
+    """(3, 2) orthonormal basis of the plane normal to one unit vector n (3,)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(n, helper)
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(n, b1)
+    B = np.empty((3, 2))
+    B[:, 0], B[:, 1] = b1, b2
+    return B
+
+
 def plane_basis(n: np.ndarray) -> np.ndarray:
     """(..., 3, 2) orthonormal bases of the planes normal to unit vectors n (..., 3)."""
     n = np.asarray(n, dtype=float)
-    helper = np.where(np.abs(n[..., :1]) < 0.9, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
-    b1 = cross(n, helper)
-    b1 /= np.linalg.norm(b1, axis=-1, keepdims=True)
-    return np.stack([b1, cross(n, b1)], axis=-1)
+    flat = n.reshape(-1, 3)
+    return np.stack([plane_basis_of(np.ascontiguousarray(x)) for x in flat]).reshape(n.shape[:-1] + (3, 2))
 
 
 def orientation_model(state: FilterState, n_base_sole: np.ndarray, cov_rot_base: np.ndarray,

@@ -28,22 +28,20 @@ the initial state has M rows.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
 from ..errors import DrsError
-from ..lie import cross
 from ..logs import Metadata
-from .config import (FilterConfig, InitialState, attitude_initial_state, contact_velocity_density, estimates_bias,
-                     resolve_noise)
+from . import engine
+from .config import FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise
 from .contacts import CONTACT_MODELS
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE, EventQueue
-from .histories import FootVelocityHistory, SurfaceHistory
+from .engine import EngineRegisters, FilterOutputs, engine_config
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueue
+from .histories import FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
-from .measurements import contact_update, plane_basis
-from .process import IsotropicNoise, propagate, propagate_isotropic
 from .state import FilterState, world_error_jacobian
-from .support import Debouncer
 
 
 @dataclass(frozen=True)
@@ -85,10 +83,12 @@ class OnlineEstimate:
 
 class OnlineFilter:
     """The streaming InEKF (module docstring). recorder: an object with imu(i, t, filter) and
-    kinematics(j, t, filter) methods, called after each IMU and kinematics event (the log runner's)."""
+    kinematics(j, t, filter) methods, called after each IMU and kinematics event; outputs: a
+    FilterOutputs that keeps the state after every IMU and kinematics sample (the log runner's)."""
 
     def __init__(self, metadata: Metadata, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
-                 robot=None, tolerance_s: float = 0.0, recorder=None, use_sole_orientation: bool = True):
+                 robot=None, tolerance_s: float = 0.0, recorder=None, use_sole_orientation: bool = True,
+                 outputs: "FilterOutputs | None" = None):
         self.events = EventQueue(tolerance_s)
         self.meta, self.config, self.robot, self.tolerance_s, self.recorder = metadata, config, robot, tolerance_s, recorder
         self.noise = resolve_noise(metadata, config)
@@ -102,31 +102,22 @@ class OnlineFilter:
             raise DrsError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
         self.u_belt = np.asarray(u, float)
         self.use_orientation = config.variant == "proposed" and use_sole_orientation
-        self.use_vd = config.variant != "static-contact"
         self.surface = SurfaceHistory(self.g)
         self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
-        self.debouncer = Debouncer(F, config.debounce_s)
+        self.imu_gyro, self.imu_accel = Growing((3,)), Growing((3,))
         self.S_contact = config.contact_std_m ** 2 * np.eye(3)
         self.contacts = CONTACT_MODELS[config.contacts](F, self.noise["encoder"], self.S_contact)
         self._init = init
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
         self.state: FilterState | None = None
-        self.t_cur = -np.inf                    # time of the state
-        self._imu_held = None                   # (gyro, accel) of the latest applied IMU sample
-        self._t_imu_last = None
-        self._t_imu0 = None
+        self.registers: EngineRegisters | None = None
+        self.outputs = outputs
+        self._scratch: FilterOutputs | None = None          # one-row outputs without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
-        self._imu_intervals: list = []          # the first IMU intervals (the nominal period for gaps)
-        self._density = (None, None)            # (number of v~d samples, density) cache
-        self._basis = None                      # (normal, plane basis) cache
-        self.n_imu = self.n_kinematics = 0
         self.last_kinematics: KinematicsSample | None = None
         self.last_step = None       # the contact model's step at the latest kinematics sample (None: skipped)
         self.warnings = self.events.warnings
-        self.stats = {"imu_gaps": 0, "kinematics_before_imu": 0, "fallback_steps": 0, "updates_position": 0,
-                      "updates_orientation": 0, "max_imu_gap_s": 0.0, "kinematics_missing": 0,
-                      "late_rejected": self.events.late_rejected, "nis_sum": 0.0, "nis_dof": 0}
-        self._nominal_dt = 0.0
+        self._config_array = engine_config(config, self.noise, self.use_orientation, F)
 
     # ------------------------------------------------------------------ measurements in
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
@@ -177,6 +168,33 @@ class OnlineFilter:
         """Apply everything buffered (the end of a stream)."""
         self._advance(np.inf)
 
+    def run_log(self, log, kin, progress: Callable[[float], None] | None = None) -> None:
+        """Apply every measurement of a log (the log runner): the same rules as the streaming calls,
+        without buffering (a log's streams are already in time order), in 40 slices of events
+        (progress(fraction) after each). kin: the log's inputs.Kinematics."""
+        if self.state is not None or self.events.pending():
+            raise DrsError("run_log: the filter has already received measurements")
+        from .filter import log_events
+        imu = log.imu
+        self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
+        acc = imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s]
+        self._start(self._init if self._init is not None else attitude_initial_state(
+            attitude_from_specific_force(acc.mean(axis=0), self.g), self.config, self.with_bias), float(imu.t[0]))
+        s = log.surface
+        self.surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
+        if log.foot_velocity is not None:
+            self.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
+        self.imu_gyro.extend(imu.gyro_base)
+        self.imu_accel.extend(imu.accel_base)
+        times, kinds, rows = log_events(log, kin.t)
+        kinds = kinds.astype(np.int64)
+        edges = np.linspace(0, len(times), 41).astype(int)
+        for a, b in zip(edges[:-1], edges[1:]):
+            self._run(times[a:b], kinds[a:b], rows[a:b], log.contacts.in_contact, kin, self.outputs)
+            if progress is not None:
+                progress(b / len(times))
+        self.events.done = (float(times[-1]), 2)
+
     # ------------------------------------------------------------------ estimate out
     def estimate(self, t: float | None = None) -> OnlineEstimate | None:
         """The state after the latest applied event, or predicted to t (> that time) with the held
@@ -184,25 +202,66 @@ class OnlineFilter:
         if self.state is None:
             return None
         st, t_est = self.state, self.t_cur
-        if t is not None and t > self.t_cur and self._imu_held is not None:
+        held = self.held_imu
+        if t is not None and t > self.t_cur and held is not None:
             st = self.state.copy()
-            self._propagate(st, t - self.t_cur)
+            reg = self.registers.copy()
+            engine.predict(st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_array, self.g,
+                           self.u_belt, held[0], held[1], t - self.t_cur, reg.columns, *self._histories())
             t_est = t
         n_std = 12 + (6 if self.with_bias else 0)
-        d, foot = self.contacts.reported(st)
+        d, foot = self.contacts.reported(st, self.registers)
         return OnlineEstimate(t_est, st.R.copy(), st.v.copy(), st.p.copy(), d.copy(),
                               None if st.bias is None else st.bias.copy(), self.contacts.reported_covariance(st, n_std),
                               foot)
 
     @property
+    def t_cur(self) -> float:
+        """Time of the state (s); -inf before initialisation."""
+        return float(self.registers.sf[engine.F_T_CUR]) if self.registers is not None else -np.inf
+
+    @property
+    def n_imu(self) -> int:
+        return int(self.registers.si[engine.I_N_IMU]) if self.registers is not None else 0
+
+    @property
+    def n_kinematics(self) -> int:
+        return int(self.registers.si[engine.I_N_KIN]) if self.registers is not None else 0
+
+    @property
     def held_imu(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(gyro, accel) of the latest applied IMU sample (held until the next one)."""
-        return self._imu_held
+        reg = self.registers
+        if reg is None or not reg.si[engine.I_HELD]:
+            return None
+        r = int(reg.si[engine.I_HELD_ROW])
+        return self.imu_gyro.a[r], self.imu_accel.a[r]
+
+    @property
+    def stats(self) -> dict:
+        """Counters of the run: gaps, fallbacks, updates, NIS sums, late arrivals per stream."""
+        reg = self.registers
+        si = reg.si if reg is not None else np.zeros(engine.N_INT, np.int64)
+        sf = reg.sf if reg is not None else np.zeros(engine.N_FLOAT)
+        out = {"imu_gaps": int(si[engine.I_IMU_GAPS]), "kinematics_before_imu": int(si[engine.I_KIN_BEFORE]),
+               "fallback_steps": int(si[engine.I_FALLBACK]), "updates_position": int(si[engine.I_UPD_POS]),
+               "updates_orientation": int(si[engine.I_UPD_ORI]), "max_imu_gap_s": float(sf[engine.F_MAX_GAP]),
+               "kinematics_missing": int(si[engine.I_KIN_MISSING]), "late_rejected": self.events.late_rejected,
+               "nis_sum": float(sf[engine.F_NIS_SUM]), "nis_dof": int(si[engine.I_NIS_DOF])}
+        if si[engine.I_ORI_BEFORE]:
+            out["orientation_before_surface"] = int(si[engine.I_ORI_BEFORE])
+        return out
+
+    @property
+    def contact_flickers(self) -> int:
+        """Contact-flag changes shorter than the debounce time: ignored, counted."""
+        return int(self.registers.si[engine.I_FLICKERS]) if self.registers is not None else 0
 
     @property
     def nis_per_dof(self) -> float:
         """Normalised innovation squared per innovation dimension (about 1 when the noise model fits)."""
-        return self.stats["nis_sum"] / self.stats["nis_dof"] if self.stats["nis_dof"] else float("nan")
+        st = self.stats
+        return st["nis_sum"] / st["nis_dof"] if st["nis_dof"] else float("nan")
 
     # ------------------------------------------------------------------ internals
     def _push(self, t: float, kind: int, payload) -> None:
@@ -237,123 +296,98 @@ class OnlineFilter:
             acc = np.array([e[4][1] for e in self.events.pending() if e[3] == IMU and e[0] <= t0 + window])
             init = attitude_initial_state(attitude_from_specific_force(acc.mean(axis=0), self.g), self.config,
                                           self.with_bias)
-        self.initial_state = init
-        self.state = self.contacts.initial_state(init, self.with_bias)
-        self._t_imu0 = self.t_cur = t0
+        self._start(init, t0)
         return True
 
+    def _start(self, init: InitialState, t0: float) -> None:
+        self.initial_state = init
+        self.state = self.contacts.initial_state(init, self.with_bias)
+        self.registers = EngineRegisters.start(self.F, t0, self.state.n_contacts)
+
+    def _histories(self):
+        s, fv = self.surface, self.fv
+        return s.t.a, s.R.a, s.p.a, s.v.a, s.w.a, fv.t.a, fv.v.a
+
+    def _run(self, times, kinds, rows, contact_flags, kin, outputs) -> None:
+        """engine.apply_events over the given events; outputs: rows from the current counters."""
+        st, reg = self.state, self.registers
+        s, fv = self.surface, self.fv
+        F, M = self.F, st.n_trials
+        base_imu, base_kin = (0, 0) if outputs is not None else (self.n_imu, self.n_kinematics)
+        out = outputs if outputs is not None else self._scratch_outputs()
+        nq = 0 if kin.J_pos is None else kin.J_pos.shape[-1]
+        st.d, st.P = engine.apply_events(
+            times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_with(kin),
+            self.g, self.u_belt, s.up, reg.stable, reg.raw, reg.since, reg.was_down, reg.has_column, reg.columns,
+            reg.intervals, self.imu_gyro.a, self.imu_accel.a, contact_flags, s.t.a, s.R.a, s.p.a, s.v.a, s.w.a,
+            s.n_sum.a, fv.t.a, fv.v.a, kin.p_base_sole,
+            kin.n_base_sole if kin.n_base_sole is not None else np.zeros((len(kin.p_base_sole), F, 3)),
+            kin.cov_pos, kin.cov_rot if kin.cov_rot is not None else np.zeros((len(kin.p_base_sole), F, 3, 3)),
+            kin.J_pos if kin.J_pos is not None else np.zeros((len(kin.p_base_sole), F, 3, nq)),
+            base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support,
+            out.b if out.b is not None else np.zeros((M, len(out.support), 0)), out.P, out.kin_R, out.kin_v, out.kin_p,
+            out.st_foot, out.st_action, out.st_previous, out.st_measure, out.st_has, out.st_measure_f)
+
+    def _config_with(self, kin) -> np.ndarray:
+        cfg = self._config_array
+        cfg[engine.C_HAS_J] = kin.J_pos is not None
+        return cfg
+
+    def _scratch_outputs(self) -> "FilterOutputs":
+        if self._scratch is None:
+            self._scratch = FilterOutputs(1, 1, self.state.n_trials, 12 + (6 if self.with_bias else 0), self.with_bias,
+                                          1, True, self.F)
+        return self._scratch
+
     def _apply(self, t: float, kind: int, payload) -> None:
-        if kind == CONTACTS:
-            self.debouncer.update(t, payload)
-            return
+        """One released measurement through the engine (then the recorder's callbacks)."""
+        flags, kin = _NO_FLAGS, None
+        row = 0
         if kind == SURFACE:
             self.surface.append(t, *payload)
-            return
-        if kind == FOOT_VELOCITY:
+            row = len(self.surface) - 1
+        elif kind == FOOT_VELOCITY:
             self.fv.append(t, payload)
-            return
-        if t < self._t_imu0:
-            if kind == KINEMATICS:
-                self.stats["kinematics_before_imu"] += 1
-                self.last_kinematics, self.last_step = payload, None
-                if self.recorder is not None:
-                    self.recorder.kinematics(self.n_kinematics, t, self)
-                self.n_kinematics += 1
-            return
-        if t > self.t_cur and self._imu_held is not None:
-            self._propagate(self.state, t - self.t_cur, count=True)
-        self.t_cur = max(self.t_cur, t)
-        if kind == IMU:
-            self._imu_event(t, payload)
+            row = len(self.fv) - 1
+        elif kind == IMU:
+            self.imu_gyro.append(payload[0])
+            self.imu_accel.append(payload[1])
+            row = self.imu_gyro.n - 1
+        elif kind == CONTACTS:
+            flags = payload[None]
         else:
-            self._kinematics_event(t, payload)
+            kin = _one_row(payload)
+            self.last_kinematics = payload
+        n_imu, n_kin = self.n_imu, self.n_kinematics
+        self._run(np.array([t]), np.array([int(kind)], np.int64), np.array([row], np.int64),
+                  flags if flags.shape[-1] == self.F else np.zeros((1, self.F), bool),
+                  kin if kin is not None else _empty_kinematics(self.F), self.outputs)
+        if kind == IMU and self.n_imu > n_imu and self.recorder is not None:
+            self.recorder.imu(n_imu, t, self)
+        elif kind == KINEMATICS and self.n_kinematics > n_kin:
+            out = self.outputs if self.outputs is not None else self._scratch
+            j = n_kin if self.outputs is not None else 0
+            self.last_step = self.contacts.recorded_step(out, j)
+            if self.recorder is not None:
+                self.recorder.kinematics(n_kin, t, self)
 
-    def _density_now(self) -> float:
-        n = len(self.fv)
-        if self._density[0] != n:
-            self._density = (n, contact_velocity_density(self.config, self.noise, self.fv.rate_hz()))
-        return self._density[1]
 
-    def _propagate(self, state: FilterState, dt: float, count: bool = False) -> None:
-        """One step of dt from self.t_cur with the held IMU sample and v~d / surface known at t_cur."""
-        gyro, accel = self._imu_held
-        vd, vd_lin = self._contact_velocities(state, count)
-        nz = self.noise
-        pnoise = IsotropicNoise(nz["gyro"], nz["accel"], self._density_now(),
-                                nz["gyro_bias"] if self.with_bias else None, nz["accel_bias"] if self.with_bias else None)
-        if self.with_bias:
-            propagate(state, gyro, accel, vd, dt, self.g, pnoise.qc(state.n_contacts), vd_lin)
-        else:
-            propagate_isotropic(state, gyro, accel, vd, dt, self.g, pnoise, vd_lin)
+_NO_FLAGS = np.zeros((1, 0), bool)
 
-    def _contact_velocities(self, state: FilterState, count: bool):
-        """(v~d for the mean, v~d for A), each (M, K, 3), of the contact columns at t_cur.
 
-        The mean takes the measured foot velocity where valid, else the surface twist at d^;
-        A takes the surface twist at d^ (or the measured value with linearize_vd == "measured")."""
-        M = state.n_trials
-        feet = self.contacts.column_feet()
-        if not self.use_vd or not feet or len(self.surface) == 0:
-            zero = np.zeros((M, state.n_contacts, 3))
-            return zero, zero
-        R_s, p_s, v_s, w_s = self.surface.at(self.t_cur)
-        lin = v_s + cross(w_s, state.d - p_s) + R_s @ self.u_belt      # (M, K, 3)
-        vd = lin.copy()
-        v_meas, valid = self.fv.at(self.t_cur) if len(self.fv) else (None, False)
-        for k, f in enumerate(feet):
-            if valid:
-                vd[:, k] = v_meas[f]
-            elif count:
-                self.stats["fallback_steps"] += 1
-        return vd, (vd if self.config.linearize_vd == "measured" else lin)
+def _one_row(k: KinematicsSample):
+    """A KinematicsSample as one-row inputs.Kinematics arrays for the engine."""
+    from .inputs import Kinematics
+    return Kinematics(np.zeros(1), np.ascontiguousarray(k.p_base_sole, dtype=float)[None],
+                      None if k.n_base_sole is None else np.ascontiguousarray(k.n_base_sole, dtype=float)[None],
+                      np.ascontiguousarray(k.cov_pos, dtype=float)[None],
+                      None if k.cov_rot is None else np.ascontiguousarray(k.cov_rot, dtype=float)[None],
+                      None if k.J_pos is None else np.ascontiguousarray(k.J_pos, dtype=float)[None])
 
-    def _imu_event(self, t: float, payload) -> None:
-        if self._t_imu_last is not None:
-            gap = t - self._t_imu_last
-            if len(self._imu_intervals) < 50:
-                self._imu_intervals.append(gap)
-                self._nominal_dt = float(np.median(self._imu_intervals))
-            if gap > 5 * self._nominal_dt:
-                self.stats["imu_gaps"] += 1
-                self.stats["max_imu_gap_s"] = max(self.stats["max_imu_gap_s"], float(gap))
-        self._t_imu_last = t
-        self._imu_held = payload
-        if self.recorder is not None:
-            self.recorder.imu(self.n_imu, t, self)
-        self.n_imu += 1
 
-    def _kinematics_event(self, t: float, kin: KinematicsSample) -> None:
-        st = self.state
-        finite = kin.finite
-        self.stats["kinematics_missing"] += int((~finite).sum())
-        down = self.debouncer.stable.copy() if self.debouncer.started else None
-        usable = (self.debouncer.raw & finite) if self.debouncer.started else np.zeros(self.F, dtype=bool)
-        self.last_kinematics = kin
-        self.last_step, measured = self.contacts.step(st, down, usable, kin)
-        if measured:
-            orientation = None
-            feet = [f for _, f in measured]
-            use_orientation = self.use_orientation and len(self.surface) > 0    # no surface sample yet: skip
-            if self.use_orientation and not use_orientation:
-                self.stats["orientation_before_surface"] = self.stats.get("orientation_before_surface", 0) + 1
-            if use_orientation:
-                R_s = self.surface.at(t)[0]
-                n_s = R_s[:, 2]
-                n_lin = self.surface.smoothed_normal(t, self.config.surface_smoothing_s,
-                                                     self.noise["surface_orientation"])
-                if self._basis is None or self._basis[0] is not n_lin:
-                    self._basis = (n_lin, plane_basis(n_lin))
-                orientation = (kin.n_base_sole[feet], kin.cov_rot[feet], n_s, n_lin, self._basis[1],
-                               self.noise["surface_orientation"] ** 2, self.config.sole_tilt_std_rad ** 2)
-                self.stats["updates_orientation"] += len(measured)
-            upd = contact_update(st, [k for k, _ in measured], kin.p_base_sole[feet],
-                                 kin.cov_pos[feet] + self.S_contact, orientation)
-            self.stats["updates_position"] += len(measured)
-            self.stats["nis_sum"] += float(upd.nis.mean())
-            self.stats["nis_dof"] += upd.dim
-        if self.recorder is not None:
-            self.recorder.kinematics(self.n_kinematics, t, self)
-        self.n_kinematics += 1
+def _empty_kinematics(F: int):
+    from .inputs import Kinematics
+    return Kinematics(np.zeros(1), np.zeros((1, F, 3)), None, np.zeros((1, F, 3, 3)), None, None)
 
 
 def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:

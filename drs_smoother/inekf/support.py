@@ -22,10 +22,77 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
-from . import kernel
+from numba import njit
 
 NONE, SWITCH, REINIT = 0, 1, 2
+
+
+@njit(cache=True)
+def debounce_update(t, raw, stable, raw_now, since, started, hold_s):
+    """One contact sample through the debouncer, in place (stable, raw_now, since: (F,) arrays; since
+    NaN where no change is pending). The first sample is taken as it is; a change is confirmed at the
+    first sample at least hold_s after it began; a run that ends sooner is a flicker.
+    Returns the number of flickers this sample ended."""
+    raw_now[:] = raw
+    if not started:
+        stable[:] = raw
+        return 0
+    flickers = 0
+    for f in range(raw.shape[0]):
+        pending = not np.isnan(since[f])
+        if pending and raw[f] == stable[f]:
+            flickers += 1
+            since[f] = np.nan
+        elif not pending and raw[f] != stable[f]:
+            since[f] = t
+        if not np.isnan(since[f]) and t >= since[f] + hold_s - 1e-12:
+            stable[f] = raw[f]
+            since[f] = np.nan
+    return flickers
+
+
+@njit(cache=True)
+def support_step(cur, first, initial, down, started, use, was_down):
+    """The support policy at one kinematics sample (module docstring), was_down updated in place.
+    cur: the support foot before (-1 none); first: no sample seen yet; initial: the foot to start on
+    (-1: any); down: debounced flags, started: whether any contact sample was seen; use: usable
+    kinematics. Returns (foot, action, previous, measure)."""
+    previous, action = cur, NONE
+    F = use.shape[0]
+    if not started:
+        return cur, NONE, previous, False
+    if cur < 0:
+        if initial >= 0 and first and use[initial]:
+            cur, action = initial, REINIT
+        else:
+            for f in range(F):
+                if down[f] and use[f]:
+                    cur, action = f, REINIT
+                    break
+    else:
+        new = -1
+        for f in range(F):
+            if down[f] and not was_down[f] and use[f] and f != cur:
+                new = f
+                break
+        if down[cur] and new >= 0 and use[cur]:
+            cur, action = new, SWITCH
+        elif down[cur] and new >= 0:
+            cur, action = new, REINIT      # the old foot's kinematics are missing
+        elif not down[cur]:
+            found = -1
+            for f in range(F):
+                if down[f] and use[f]:
+                    found = f
+                    break
+            if found >= 0:
+                cur, action = found, REINIT
+            else:
+                cur = -1
+    # a touchdown whose kinematics are missing stays 'new' until a usable sample
+    for f in range(F):
+        was_down[f] = down[f] and (use[f] or was_down[f])
+    return cur, action, previous, cur >= 0 and use[cur]
 
 
 @dataclass(frozen=True)
@@ -63,10 +130,7 @@ class SupportSchedule:
 
 
 class Debouncer:
-    """Debounced contact flags, one contact sample at a time (the same rule as `debounce`).
-
-    A change is confirmed at the first sample at least hold_s after it began; a run that
-    ends sooner is a flicker (counted, ignored). The first sample is taken as it is."""
+    """Debounced contact flags, one contact sample at a time (debounce_update)."""
 
     def __init__(self, n_feet: int, hold_s: float):
         self.hold_s = hold_s
@@ -77,20 +141,9 @@ class Debouncer:
         self.flickers = 0
 
     def update(self, t: float, raw: np.ndarray) -> np.ndarray:
-        raw = np.asarray(raw, dtype=bool)
-        self.raw = raw.copy()
-        if not self.started:
-            self.stable, self.started = raw.copy(), True
-            return self.stable
-        pending = ~np.isnan(self._since)
-        back = pending & (raw == self.stable)              # returned before confirmation: a flicker
-        self.flickers += int(back.sum())
-        self._since[back] = np.nan
-        new = ~pending & (raw != self.stable)
-        self._since[new] = t
-        confirm = ~np.isnan(self._since) & (t >= self._since + self.hold_s - 1e-12)
-        self.stable[confirm] = raw[confirm]
-        self._since[confirm] = np.nan
+        self.flickers += debounce_update(float(t), np.asarray(raw, dtype=bool), self.stable, self.raw, self._since,
+                                         self.started, self.hold_s)
+        self.started = True
         return self.stable
 
 
@@ -115,10 +168,10 @@ def usable_kinematics(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarra
 
 
 class SupportPolicy:
-    """The support foot, one kinematics sample at a time (see the module docstring).
+    """The support foot, one kinematics sample at a time (support_step, the module docstring).
 
-    step(down, usable): the debounced flags at the sample's time and where the kinematics
-    are usable (raw flag 1, finite); returns a SupportStep."""
+    step(down, usable): the debounced flags at the sample's time (None before any contact sample) and
+    where the kinematics are usable (raw flag 1, finite); returns a SupportStep."""
 
     def __init__(self, n_feet: int, initial: int | None = None):
         self.cur = -1
@@ -128,34 +181,14 @@ class SupportPolicy:
         self.n_switches = self.n_reinit = 0
 
     def step(self, down: np.ndarray | None, usable: np.ndarray) -> SupportStep:
-        previous, cur, action = self.cur, self.cur, NONE
-        if down is None:                                      # no contact sample yet
-            self.first = False
-            return SupportStep(cur, NONE, previous, False)
-        use = usable
-        if cur < 0:
-            if self.initial is not None and self.first and use[self.initial]:
-                cur, action = self.initial, REINIT
-            elif (down & use).any():
-                cur, action = int(np.flatnonzero(down & use)[0]), REINIT
-        else:
-            new = np.flatnonzero(down & ~self.was_down & use)
-            new = new[new != cur]
-            if down[cur] and len(new) and use[cur]:
-                cur, action = int(new[0]), SWITCH
-            elif down[cur] and len(new):
-                cur, action = int(new[0]), REINIT      # the old foot's kinematics are missing
-            elif not down[cur]:
-                if (down & use).any():
-                    cur, action = int(np.flatnonzero(down & use)[0]), REINIT
-                else:
-                    cur = -1
-        # a touchdown whose kinematics are missing stays 'new' until a usable sample
-        self.was_down = down & (use | self.was_down)
-        self.cur, self.first = cur, False
+        started = down is not None
+        down = np.zeros_like(self.was_down) if down is None else np.asarray(down, dtype=bool)
+        foot, action, previous, measure = support_step(self.cur, self.first, -1 if self.initial is None else self.initial,
+                                                       down, started, np.asarray(usable, dtype=bool), self.was_down)
+        self.cur, self.first = int(foot), False
         self.n_switches += action == SWITCH
         self.n_reinit += action == REINIT
-        return SupportStep(cur, action, previous, bool(cur >= 0 and use[cur]))
+        return SupportStep(int(foot), int(action), int(previous), bool(measure))
 
 
 def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray, debounce_s: float,
@@ -176,17 +209,12 @@ def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
 class SupportContacts:
     """The seed's contact model for the filter: one contact column, the support foot's, carried over a
     support switch by the jump and re-initialised from the base when it is lost (module docstring).
-
-    encoder_std_rad: for the jump's covariance from the joint Jacobians; S_contact (3, 3): the
-    contact-point uncertainty added to a kinematics covariance."""
+    Its rules run in the compiled event loop (engine.py); this describes its state and steps."""
 
     name = "support"
 
     def __init__(self, n_feet: int, encoder_std_rad: float, S_contact: np.ndarray):
-        self.policy = SupportPolicy(n_feet)
-        self.encoder_std_rad, self.S_contact = encoder_std_rad, S_contact
-        self.has_support = False
-        self.foot = -1                       # the support foot in force
+        self.n_feet = n_feet
 
     def initial_state(self, init, with_bias: bool):
         """The filter state at initialisation: one column at the base (filled at the first support)."""
@@ -196,39 +224,24 @@ class SupportContacts:
         return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :], bias,
                            expand_prior(init.P0, with_bias))
 
-    def step(self, state, down, usable, kin) -> tuple[SupportStep, list]:
-        """The policy at this kinematics sample, its jump or re-initialisation applied to state;
-        returns the step and the measured (column, foot) pairs."""
-        step = self.policy.step(down, usable)
-        foot, action, previous = step.foot, step.action, step.previous
-        if action == SWITCH and self.has_support:
-            h = kin.p_base_sole[foot] - kin.p_base_sole[previous]
-            if kin.J_pos is not None:
-                Jh = kin.J_pos[foot] - kin.J_pos[previous]
-                cov_h = self.encoder_std_rad ** 2 * Jh @ Jh.T
-            else:
-                cov_h = kin.cov_pos[foot] + kin.cov_pos[previous]
-            kernel.jump(state.R, state.d, state.P, np.ascontiguousarray(h), np.ascontiguousarray(cov_h))
-        elif action == REINIT or (action == SWITCH and not self.has_support):
-            kernel.reinit_contact(state.R, state.p, state.d, state.P, np.ascontiguousarray(kin.p_base_sole[foot]),
-                                  np.ascontiguousarray(kin.cov_pos[foot] + self.S_contact))
-            self.has_support = True
-        self.has_support = self.has_support and foot >= 0
-        self.foot = foot
-        return step, ([(0, foot)] if step.measure and self.has_support else [])
-
-    def column_feet(self) -> list[int]:
-        """The foot of each contact column whose v~d drives it."""
-        return [self.foot] if self.has_support and self.foot >= 0 else []
-
-    def reported(self, state) -> tuple[np.ndarray, int]:
+    def reported(self, state, registers) -> tuple[np.ndarray, int]:
         """(d (M, 3) of the support point, NaN without one; its foot, -1 without)."""
-        if self.has_support:
-            return state.d[:, 0], self.foot
+        from . import engine
+        if registers.si[engine.I_HAS_SUPPORT]:
+            return state.d[:, 0], int(registers.si[engine.I_SUP_CUR])
         return np.full((state.n_trials, 3), np.nan), -1
 
     def reported_covariance(self, state, n_std: int) -> np.ndarray:
         return state.P.copy()
 
-    def counts(self) -> dict:
-        return {"support_switches": self.policy.n_switches, "support_reinit": self.policy.n_reinit}
+    def recorded_step(self, outputs, j: int) -> SupportStep | None:
+        """The step the loop kept for kinematics sample j (None: skipped before the first IMU sample)."""
+        if outputs.st_foot[j] == -2:
+            return None
+        return SupportStep(int(outputs.st_foot[j]), int(outputs.st_action[j]), int(outputs.st_previous[j]),
+                           bool(outputs.st_measure[j]))
+
+    def counts(self, registers) -> dict:
+        from . import engine
+        si = registers.si
+        return {"support_switches": int(si[engine.I_N_SWITCH]), "support_reinit": int(si[engine.I_N_REINIT])}

@@ -29,7 +29,8 @@ import numpy as np
 from ..errors import DrsError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contacts import STEP_TYPES
-from ..inekf.filter import LogRecorder, feed_log, result_from_recorder
+from ..inekf.engine import FilterOutputs
+from ..inekf.filter import feed_log, filter_result
 from ..inekf.inputs import kinematics_from_log
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
@@ -79,11 +80,12 @@ class OnlineFixedLag:
 
     def __init__(self, metadata: Metadata, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                  init: InitialState | None = None, robot=None, tolerance_s: float = 0.0, covariances: bool = True,
-                 cov_every: int = 10):
+                 cov_every: int = 10, front_outputs: FilterOutputs | None = None):
         if init is not None and init.R.shape[0] != 1:
             raise DrsError("the smoother runs one trial at a time")
         self.config, self.lag_s, self.covariances, self.cov_every = config, lag_s, covariances, cov_every
-        self.filter = f = OnlineFilter(metadata, config.filter, init, robot, tolerance_s, recorder=self)
+        self.filter = f = OnlineFilter(metadata, config.filter, init, robot, tolerance_s, recorder=self,
+                                       outputs=front_outputs)
         self.noise = resolve_noise(metadata, config.filter)
         self.data = GraphData(f.F, metadata.gravity, config.filter.foot_velocity_max_gap_s)
         self.data.surface, self.data.fv = f.surface, f.fv        # the front end's histories
@@ -98,7 +100,6 @@ class OnlineFixedLag:
         self.keyframes: list[KeyframeEstimate] = []
         self.on_keyframe = None                          # optional callback(KeyframeEstimate)
         self.progress = None                             # (callback(stage, fraction), n_imu, every)
-        self.front_recorder = None                       # optional: keeps the front end's estimates (logs)
 
     # measurements in: the front end's streaming API ---------------------------
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
@@ -129,8 +130,6 @@ class OnlineFixedLag:
         self.data.gyro.append(g)
         self.data.accel.append(a)
         self.data.has_fv = len(f.fv) > 0
-        if self.front_recorder is not None:
-            self.front_recorder.imu(i, t, f)
         while self._ready and self.data.kin_t.a[self._ready[0]] < t:
             self._keyframe(self._ready.pop(0))
         if self.progress is not None and i % self.progress[2] == 0:
@@ -229,14 +228,16 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         from ..inekf.config import default_initial_state
         with_bias = estimates_bias(log.metadata, config.filter)
         init = default_initial_state(log, config.filter, with_bias)
-    fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every)
+    with_bias = estimates_bias(log.metadata, config.filter)
+    front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, 12 + (6 if with_bias else 0), with_bias, 10 ** 9,
+                                  False, len(log.foot_names))
+    fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every,
+                        front_outputs=front_outputs)
     if progress:
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
-    n_std = 12 + (6 if fl.filter.with_bias else 0)
-    fl.front_recorder = LogRecorder(len(log.imu.t), len(kin.t), 1, n_std, fl.filter.with_bias, 10 ** 9, False)
     feed_log(fl.filter, log, kin)
     fl.flush()
-    front = result_from_recorder(log, fl.front_recorder, fl.filter, camera_stats, init)
+    front = filter_result(log, front_outputs, fl.filter, camera_stats, init)
     ks = fl.keyframes
     K = len(ks)
     R = np.array([e.R for e in ks])

@@ -1,0 +1,390 @@
+"""The compiled event loop of the InEKF (numba): measurements applied in time order, in one call.
+
+`apply_events` runs the filter over a sequence of already ordered events (events.py): the
+contact debouncer, the contact model (the seed's support foot with its jump, or one column
+per foot on the ground), the causal surface and v~d histories (histories.py), propagation
+between events with the held IMU sample, and the stacked contact update (kernel.py). Both
+the log runner (every event of a log in one call) and the streaming filter (the events it
+releases, usually one) use it, so there is one implementation. The rules are those of
+online.py, support.py, contacts.py and histories.py (their docstrings).
+
+Its state lives in a few arrays owned by the caller (`EngineState` in online.py): the filter
+state (R, v, p, d, bias, P), integer and float registers (the indices below) and small per-foot
+arrays. The contact columns change the sizes of d and P: the function returns both.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from . import kernel
+from .contacts import columns_step
+from .histories import foot_velocity_at, smoothed_normal, surface_at
+from .measurements import plane_basis_of
+from .support import REINIT, SWITCH, debounce_update, support_step
+
+# event kinds (events.Stream)
+EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS = 0, 1, 2, 3, 4
+
+# integer registers
+(I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
+ I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_FLICKERS, I_N_INTERVALS,
+ I_IMU_GAPS, I_KIN_BEFORE, I_FALLBACK, I_UPD_POS, I_UPD_ORI, I_KIN_MISSING, I_NIS_DOF, I_ORI_BEFORE,
+ I_DENSITY_N, I_K, I_STEP_VALID) = range(29)
+N_INT = 29
+# float registers
+(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY) = range(7)
+N_FLOAT = 7
+# configuration (floats), with_bias etc. as flags
+(C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
+ C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED, C_STATIC,
+ C_HAS_N, C_HAS_J) = range(20)
+N_CONFIG = 20
+
+
+@njit(cache=True)
+def _density(si, sf, cfg, fv_t):
+    """Process-noise density of a contact point (config.contact_velocity_density), recomputed when the
+    number of applied v~d samples changes: the rate is 1 / the median of the latest 50 intervals."""
+    n = si[I_N_FV]
+    if si[I_DENSITY_N] != n:
+        lo = max(n - 51, 0)
+        rate = 30.0
+        if n - lo > 1:
+            rate = 1.0 / np.median(np.diff(fv_t[lo:n]))
+        measured = 0.0 if cfg[C_STATIC] else cfg[C_FV_NOISE] ** 2 / rate
+        sf[F_DENSITY] = math.sqrt(cfg[C_VD_FLOOR] ** 2 + measured)
+        si[I_DENSITY_N] = n
+    return sf[F_DENSITY]
+
+
+@njit(cache=True)
+def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, count, multi, columns,
+               surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v):
+    """One step of dt from t_cur with the held IMU sample, v~d and the surface known at t_cur."""
+    M, K = R.shape[0], d.shape[1]
+    if multi:
+        feet = columns[:K]
+    elif si[I_HAS_SUPPORT] and si[I_SUP_CUR] >= 0:
+        feet = np.full(1, si[I_SUP_CUR], np.int64)
+    else:
+        feet = np.empty(0, np.int64)
+    vd = np.zeros((M, K, 3))
+    vl = np.zeros((M, K, 3))
+    t_cur = sf[F_T_CUR]
+    if cfg[C_USE_VD] and len(feet) > 0 and si[I_N_SURF] > 0:
+        R_s, p_s, v_s, w_s = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], t_cur)
+        belt = R_s @ u_belt
+        for m in range(M):
+            for k in range(K):
+                vl[m, k] = v_s + np.cross(w_s, d[m, k] - p_s) + belt
+        vd[:] = vl
+        i, valid = foot_velocity_at(fv_t, si[I_N_FV], t_cur, cfg[C_FV_GAP])
+        for k in range(len(feet)):
+            if valid:
+                for m in range(M):
+                    vd[m, k] = fv_v[i, feet[k]]
+            elif count:
+                si[I_FALLBACK] += 1
+        if cfg[C_LIN_MEASURED]:
+            vl[:] = vd
+    density = _density(si, sf, cfg, fv_t)
+    if bias.shape[1] == 6:
+        n = P.shape[1]
+        qc = np.zeros(n)
+        qc[0:3] = cfg[C_GYRO] ** 2
+        qc[3:6] = cfg[C_ACCEL] ** 2
+        qc[9:9 + 3 * K] = density ** 2
+        qc[n - 6:n - 3] = cfg[C_GYRO_BIAS] ** 2
+        qc[n - 3:n] = cfg[C_ACCEL_BIAS] ** 2
+        kernel.propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc)
+    else:
+        kernel.propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, cfg[C_GYRO], cfg[C_ACCEL], density)
+
+
+@njit(cache=True)
+def predict(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, columns,
+            surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v):
+    """The state predicted by dt with the held IMU sample and no measurement, in place (counts nothing)."""
+    _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, False, cfg[C_MULTI] != 0.0, columns,
+               surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v)
+
+
+@njit(cache=True)
+def reported_covariance(P, K, n_std):
+    """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
+    M, n = P.shape[0], P.shape[1]
+    idx = np.empty(n_std, np.int64)
+    pos = np.empty(n_std, np.int64)
+    c = 0
+    for i in range(9):
+        idx[c], pos[c] = i, i
+        c += 1
+    if K > 0:
+        for i in range(3):
+            idx[c], pos[c] = 9 + i, 9 + i
+            c += 1
+    for i in range(9 + 3 * K, n):
+        idx[c], pos[c] = i, 12 + (i - 9 - 3 * K)
+        c += 1
+    out = np.zeros((M, n_std, n_std))
+    for m in range(M):
+        for a in range(c):
+            for b in range(c):
+                out[m, pos[a], pos[b]] = P[m, idx[a], idx[b]]
+    return out
+
+
+@njit(cache=True)
+def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt, up,
+                 deb_stable, deb_raw, deb_since, was_down, has_col, columns, intervals,
+                 imu_gyro, imu_accel, contact_flags, surf_t, surf_R, surf_p, surf_v, surf_w, surf_nsum, fv_t, fv_v,
+                 kin_p, kin_n, kin_cp, kin_cr, kin_J,
+                 base_imu, base_kin, cov_slot, out_R, out_v, out_p, out_d, out_support, out_b, out_P,
+                 kin_R, kin_v, kin_pp, st_foot, st_action, st_prev, st_measure, st_has, st_meas):
+    """Apply the events (times, kinds, rows into the stream arrays) in order; returns (d, P), whose
+    sizes change with the contact columns. The state after every IMU sample is written to row
+    n_imu - base_imu of out_* (the reported covariance where cov_slot >= 0), the state and the contact
+    model's step after every kinematics sample to row n_kin - base_kin of kin_*, st_* (st_foot -2: a
+    sample skipped before the first IMU sample)."""
+    F = deb_stable.shape[0]
+    M = R.shape[0]
+    multi = cfg[C_MULTI] != 0.0
+    with_bias = bias.shape[1] == 6
+    n_std = 12 + (6 if with_bias else 0)
+    S_c = cfg[C_CONTACT_VAR] * np.eye(3)
+    for e in range(len(times)):
+        t, kind, r = times[e], kinds[e], rows[e]
+        if kind == EV_CONTACTS:
+            si[I_FLICKERS] += debounce_update(t, contact_flags[r], deb_stable, deb_raw, deb_since,
+                                              si[I_DEB_STARTED] != 0, cfg[C_DEBOUNCE])
+            si[I_DEB_STARTED] = 1
+            continue
+        if kind == EV_SURFACE:
+            si[I_N_SURF] += 1
+            continue
+        if kind == EV_FOOT_VELOCITY:
+            si[I_N_FV] += 1
+            continue
+        if t < sf[F_T_IMU0]:
+            if kind == EV_KINEMATICS:
+                si[I_KIN_BEFORE] += 1
+                si[I_STEP_VALID] = 0
+                if si[I_N_KIN] - base_kin < st_foot.shape[0]:
+                    st_foot[si[I_N_KIN] - base_kin] = -2          # skipped
+                si[I_N_KIN] += 1
+            continue
+        if t > sf[F_T_CUR] and si[I_HELD]:
+            h = si[I_HELD_ROW]
+            _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, imu_gyro[h], imu_accel[h], t - sf[F_T_CUR],
+                       True, multi, columns, surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v)
+        sf[F_T_CUR] = max(sf[F_T_CUR], t)
+        if kind == EV_IMU:
+            if not np.isnan(sf[F_T_IMU_LAST]):
+                gap = t - sf[F_T_IMU_LAST]
+                if si[I_N_INTERVALS] < 50:
+                    intervals[si[I_N_INTERVALS]] = gap
+                    si[I_N_INTERVALS] += 1
+                    sf[F_NOMINAL_DT] = np.median(intervals[:si[I_N_INTERVALS]])
+                if gap > 5 * sf[F_NOMINAL_DT]:
+                    si[I_IMU_GAPS] += 1
+                    sf[F_MAX_GAP] = max(sf[F_MAX_GAP], gap)
+            sf[F_T_IMU_LAST] = t
+            si[I_HELD], si[I_HELD_ROW] = 1, r
+            i = si[I_N_IMU] - base_imu
+            if i < out_R.shape[1]:
+                out_R[:, i], out_v[:, i], out_p[:, i] = R, v, p
+                K = d.shape[1]
+                reported = (K > 0) if multi else si[I_HAS_SUPPORT] != 0
+                for m in range(M):
+                    if reported:
+                        out_d[m, i] = d[m, 0]
+                    else:
+                        out_d[m, i] = np.nan
+                out_support[i] = (columns[0] if multi else si[I_SUP_CUR]) if reported else -1
+                if with_bias:
+                    out_b[:, i] = bias
+                if cov_slot[i] >= 0:
+                    out_P[:, cov_slot[i]] = reported_covariance(P, K, n_std) if multi else P
+            si[I_N_IMU] += 1
+            continue
+        # kinematics
+        finite = np.ones(F, np.bool_)
+        for f in range(F):
+            for c in range(3):
+                if not np.isfinite(kin_p[r, f, c]):
+                    finite[f] = False
+            if not finite[f]:
+                si[I_KIN_MISSING] += 1
+        started = si[I_DEB_STARTED] != 0
+        use = np.zeros(F, np.bool_)
+        if started:
+            for f in range(F):
+                use[f] = deb_raw[f] and finite[f]
+        down = deb_stable.copy()
+        meas_cols = np.empty(F, np.int64)
+        meas_feet = np.empty(F, np.int64)
+        L = 0
+        if multi:
+            K = d.shape[1]
+            touchdowns, liftoffs = columns_step(down, started, use, has_col)
+            si[I_N_TOUCH] += touchdowns
+            si[I_N_LIFT] += liftoffs
+            # lift-offs, then touchdowns (columns keep the order they were added in)
+            k = 0
+            while k < K:
+                if not has_col[columns[k]]:
+                    d, P = kernel.remove_contact(d, P, k)
+                    for j in range(k, K - 1):
+                        columns[j] = columns[j + 1]
+                    K -= 1
+                else:
+                    k += 1
+            for f in range(F):
+                if has_col[f]:
+                    present = False
+                    for j in range(K):
+                        if columns[j] == f:
+                            present = True
+                    if not present:
+                        d, P = kernel.add_contact(R, p, d, P, kin_p[r, f].copy(), kin_cp[r, f] + S_c)
+                        columns[K] = f
+                        K += 1
+            si[I_K] = K
+            si[I_MAX_COLS] = max(si[I_MAX_COLS], K)
+            for k in range(K):
+                if has_col[columns[k]] and use[columns[k]]:
+                    meas_cols[L], meas_feet[L] = k, columns[k]
+                    L += 1
+            j = si[I_N_KIN] - base_kin
+            if j < st_has.shape[0]:
+                st_foot[j] = -1
+                for f in range(F):
+                    st_has[j, f] = has_col[f]
+                    st_meas[j, f] = has_col[f] and use[f]
+        else:
+            foot, action, previous, measure = support_step(si[I_SUP_CUR], si[I_SUP_FIRST] != 0, si[I_SUP_INITIAL],
+                                                           down, started, use, was_down)
+            si[I_SUP_CUR], si[I_SUP_FIRST] = foot, 0
+            si[I_N_SWITCH] += action == SWITCH
+            si[I_N_REINIT] += action == REINIT
+            if action == SWITCH and si[I_HAS_SUPPORT]:
+                hd = kin_p[r, foot] - kin_p[r, previous]
+                if cfg[C_HAS_J]:
+                    Jh = kin_J[r, foot] - kin_J[r, previous]
+                    cov_h = cfg[C_ENCODER] ** 2 * (Jh @ Jh.T)
+                else:
+                    cov_h = kin_cp[r, foot] + kin_cp[r, previous]
+                kernel.jump(R, d, P, hd, cov_h)
+            elif action == REINIT or (action == SWITCH and not si[I_HAS_SUPPORT]):
+                kernel.reinit_contact(R, p, d, P, kin_p[r, foot].copy(), kin_cp[r, foot] + S_c)
+                si[I_HAS_SUPPORT] = 1
+            si[I_HAS_SUPPORT] = 1 if (si[I_HAS_SUPPORT] and foot >= 0) else 0
+            if measure and si[I_HAS_SUPPORT]:
+                meas_cols[0], meas_feet[0] = 0, foot
+                L = 1
+            j = si[I_N_KIN] - base_kin
+            if j < st_foot.shape[0]:
+                st_foot[j], st_action[j], st_prev[j], st_measure[j] = foot, action, previous, measure
+        si[I_STEP_VALID] = 1
+        if L > 0:
+            use_orientation = cfg[C_USE_ORIENT] != 0.0 and si[I_N_SURF] > 0
+            if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:
+                si[I_ORI_BEFORE] += 1
+            cols = meas_cols[:L].copy()
+            hp = np.empty((L, 3))
+            cp = np.empty((L, 3, 3))
+            nb = np.zeros((L, 3))
+            cr = np.zeros((L, 3, 3))
+            for l in range(L):
+                hp[l] = kin_p[r, meas_feet[l]]
+                cp[l] = kin_cp[r, meas_feet[l]] + S_c
+                if use_orientation:
+                    nb[l] = kin_n[r, meas_feet[l]]
+                    cr[l] = kin_cr[r, meas_feet[l]]
+            n_s = np.zeros(3)
+            n_lin = up.copy()
+            B = np.zeros((3, 2))
+            if use_orientation:
+                R_s, _, _, _ = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], t)
+                n_s = R_s[:, 2].copy()
+                n_lin = smoothed_normal(surf_t, surf_nsum, si[I_N_SURF], t, cfg[C_SMOOTHING], cfg[C_SURF_STD], up)
+                B = plane_basis_of(n_lin)
+                si[I_UPD_ORI] += L
+            nis, dim = kernel.contact_update(R, v, p, d, bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
+                                             B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR])
+            si[I_UPD_POS] += L
+            sf[F_NIS_SUM] += nis.mean()
+            si[I_NIS_DOF] += dim
+        j = si[I_N_KIN] - base_kin
+        if j < kin_R.shape[1]:                  # the states at the kinematics samples are kept
+            kin_R[:, j], kin_v[:, j], kin_pp[:, j] = R, v, p
+        si[I_N_KIN] += 1
+    return d, P
+
+
+class EngineRegisters:
+    """The event loop's state besides the filter state (the module docstring): integer and float
+    registers, the debouncer's per-foot flags, the contact model's per-foot arrays, the first IMU
+    intervals."""
+
+    def __init__(self, si, sf, stable, raw, since, was_down, has_column, columns, intervals):
+        self.si, self.sf, self.stable, self.raw, self.since = si, sf, stable, raw, since
+        self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
+
+    @classmethod
+    def start(cls, n_feet: int, t0: float, n_columns: int) -> "EngineRegisters":
+        si = np.zeros(N_INT, np.int64)
+        si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N], si[I_K] = -1, 1, -1, -1, n_columns
+        sf = np.zeros(N_FLOAT)
+        sf[F_T_CUR], sf[F_T_IMU_LAST], sf[F_T_IMU0] = t0, np.nan, t0
+        F = n_feet
+        return cls(si, sf, np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.full(F, np.nan), np.zeros(F, np.bool_),
+                   np.zeros(F, np.bool_), np.zeros(F, np.int64), np.zeros(50))
+
+    def copy(self) -> "EngineRegisters":
+        return EngineRegisters(*(a.copy() for a in (self.si, self.sf, self.stable, self.raw, self.since,
+                                                     self.was_down, self.has_column, self.columns, self.intervals)))
+
+
+def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:
+    """The filter settings and noise values (config.FilterConfig, resolved noise) as the loop reads them."""
+    c = np.zeros(N_CONFIG)
+    c[C_GYRO], c[C_ACCEL] = noise["gyro"], noise["accel"]
+    c[C_GYRO_BIAS], c[C_ACCEL_BIAS] = noise["gyro_bias"], noise["accel_bias"]
+    c[C_ENCODER], c[C_FV_NOISE], c[C_SURF_STD] = noise["encoder"], noise["foot_velocity"], noise["surface_orientation"]
+    c[C_VD_FLOOR], c[C_CONTACT_VAR] = config.contact_velocity_floor, config.contact_std_m ** 2
+    c[C_TILT_VAR], c[C_DEBOUNCE] = config.sole_tilt_std_rad ** 2, config.debounce_s
+    c[C_FV_GAP], c[C_SMOOTHING] = config.foot_velocity_max_gap_s, config.surface_smoothing_s
+    c[C_MULTI], c[C_USE_ORIENT] = config.contacts == "all", use_orientation
+    c[C_USE_VD], c[C_LIN_MEASURED] = config.variant != "static-contact", config.linearize_vd == "measured"
+    c[C_STATIC] = config.variant == "static-contact"
+    return c
+
+
+class FilterOutputs:
+    """What the loop keeps of a run: the state after every IMU sample (N rows; the reported covariance
+    every cov_every-th), and with at_kinematics the state and the contact model's step after every
+    kinematics sample (J rows), for M trials."""
+
+    def __init__(self, N: int, J: int, M: int, n_std: int, with_bias: bool, cov_every: int, at_kinematics: bool,
+                 n_feet: int):
+        self.R = np.empty((M, N, 3, 3))
+        self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
+        self.b = np.empty((M, N, 6)) if with_bias else None
+        self.cov_idx = np.arange(0, N, max(1, cov_every))
+        self.P = np.empty((M, len(self.cov_idx), n_std, n_std))
+        self.cov_slot = np.full(N, -1, np.int64)
+        self.cov_slot[self.cov_idx] = np.arange(len(self.cov_idx))
+        self.support = np.full(N, -1, np.int64)
+        Jk = J                                  # the contact model's steps are always kept
+        self.at_kinematics = at_kinematics
+        self.kin_R, self.kin_v, self.kin_p = (np.full((M, J, 3, 3), np.nan), np.full((M, J, 3), np.nan),
+                                              np.full((M, J, 3), np.nan)) if at_kinematics else (
+            np.empty((M, 1, 3, 3)), np.empty((M, 1, 3)), np.empty((M, 1, 3)))
+        self.st_foot = np.full(Jk, -2, np.int64)
+        self.st_action, self.st_previous = np.zeros(Jk, np.int64), np.zeros(Jk, np.int64)
+        self.st_measure = np.zeros(Jk, np.bool_)
+        self.st_has, self.st_measure_f = np.zeros((Jk, n_feet), np.bool_), np.zeros((Jk, n_feet), np.bool_)
