@@ -5,8 +5,9 @@ For each log length: our filter over the log (one trial, and M trials batched), 
 through the streaming API (add_imu / add_joints ... per sample, as a robot calls it), and
 GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU sample,
 contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
-and the process's peak resident memory so far. The first call pays the kernels' compile or
-cache load; it is timed apart and reported.
+and the process's peak resident memory so far. The log runs get the log's kinematics computed
+once beforehand (as GTSAM's does; the kinematics through Pinocchio are timed apart). The first
+call pays the kernels' compile or cache load; it is timed apart and reported.
 Usage: python scripts/bench_filter.py [--durations 30] [--imu-rate 400] [--kin-rate 250] [--trials 100] [--no-stream]
 """
 from __future__ import annotations
@@ -19,7 +20,9 @@ import gtsam
 import numpy as np
 
 from drs_smoother.inekf import FilterConfig, InitialState, OnlineFilter, run_filter
-from drs_smoother.inekf.filter import log_events, prior_covariance, send
+from drs_smoother.inekf.events import IMU
+from drs_smoother.inekf.filter import log_events, prior_covariance, resolve_noise, send
+from drs_smoother.inekf.inputs import kinematics_from_log
 from drs_smoother.lie import quat_wxyz_to_rotation, so3_exp
 from drs_smoother.peers import legged_peer
 from drs_smoother.sim import SimConfig, simulate
@@ -46,12 +49,15 @@ def timed(f):
 
 
 def stream(log, cfg, init) -> None:
-    """The log through the streaming API, one call per measurement (kinematics computed online)."""
+    """The log through the streaming API, one call per measurement (kinematics computed online by
+    add_joints), the estimate read after every IMU sample, as a robot's control loop would."""
     f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model() if log.joints is not None else None)
     kin_t = log.joints.t if log.joints is not None else log.feet.t
     times, kinds, rows = log_events(log, kin_t)
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
         send(f, log, t, kind, r)
+        if kind == IMU:
+            f.estimate()
     f.flush()
 
 
@@ -78,14 +84,17 @@ def main() -> None:
         peer = legged_peer(log, nav0, cov0, "gtsam-legged-iekf", at_kinematics=True)
         us_gtsam = peer.seconds / n * 1e6
         rows = [("gtsam LeggedInvariantEKF", peer.seconds, 1)]
-        first, _ = timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng)))
+        t_kin, kin = timed(lambda: kinematics_from_log(log, resolve_noise(log, cfg1)["encoder"]))
+        rows.append(("kinematics (Pinocchio)", t_kin, 1))
+        first, _ = timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng), kinematics=kin))
         rows.append(("first run (load/compile)", first, 1))
-        rows.append(("ours, log, 1 trial", timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng)))[0], 1))
+        rows.append(("ours, log, 1 trial", timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng),
+                                                                     kinematics=kin))[0], 1))
         if not args.no_stream:
             rows.append(("ours, streaming API", timed(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng)))[0], 1))
         M = args.trials
-        rows.append((f"ours, log, {M} trials", timed(lambda: run_filter(log, cfgM, initial_states(log, cfgM, M, rng)))[0],
-                     M))
+        rows.append((f"ours, log, {M} trials", timed(lambda: run_filter(log, cfgM, initial_states(log, cfgM, M, rng),
+                                                                         kinematics=kin))[0], M))
         for name, sec, m in rows:
             us = sec / n / m * 1e6
             print(f"{T:7.0f} {name:<22} {sec:9.2f} {us:12.1f} {us / us_gtsam:8.2f} {peak_rss_mb():13.0f}", flush=True)

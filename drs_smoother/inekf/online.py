@@ -109,8 +109,9 @@ class OnlineFilter:
         self.contacts = CONTACT_MODELS[config.contacts](F, self.noise["encoder"], self.S_contact)
         self._init = init
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
-        self.state: FilterState | None = None
-        self.registers: EngineRegisters | None = None
+        self._state: FilterState | None = None
+        self._registers: EngineRegisters | None = None
+        self._pending: list = []                # released events not yet through the loop (t, kind, row, payload)
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # one-row outputs without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
@@ -118,6 +119,7 @@ class OnlineFilter:
         self.last_step = None       # the contact model's step at the latest kinematics sample (None: skipped)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
+        self._no_kinematics = _empty_kinematics(F)
 
     # ------------------------------------------------------------------ measurements in
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
@@ -172,7 +174,7 @@ class OnlineFilter:
         """Apply every measurement of a log (the log runner): the same rules as the streaming calls,
         without buffering (a log's streams are already in time order), in 40 slices of events
         (progress(fraction) after each). kin: the log's inputs.Kinematics."""
-        if self.state is not None or self.events.pending():
+        if self._state is not None or self.events.pending():
             raise DrsError("run_log: the filter has already received measurements")
         from .filter import log_events
         imu = log.imu
@@ -196,6 +198,18 @@ class OnlineFilter:
         self.events.done = (float(times[-1]), 2)
 
     # ------------------------------------------------------------------ estimate out
+    @property
+    def state(self) -> FilterState | None:
+        """The filter state after every released measurement (None before initialisation)."""
+        self._process_pending()
+        return self._state
+
+    @property
+    def registers(self) -> EngineRegisters | None:
+        """The event loop's registers after every released measurement (None before initialisation)."""
+        self._process_pending()
+        return self._registers
+
     def estimate(self, t: float | None = None) -> OnlineEstimate | None:
         """The state after the latest applied event, or predicted to t (> that time) with the held
         IMU sample and no measurement (the covariance grows). None before initialisation."""
@@ -269,14 +283,14 @@ class OnlineFilter:
         newer = t > self.events.newest
         if not self.events.push(t, kind, payload):
             return
-        if kind == IMU and self.state is None:
+        if kind == IMU and self._state is None:
             a, b = self._imu_span or (t, t)
             self._imu_span = (min(a, t), max(b, t))
         if newer:
             self._advance(t - self.tolerance_s)
 
     def _advance(self, horizon: float) -> None:
-        if self.state is None and not self._try_initialise(horizon):
+        if self._state is None and not self._try_initialise(horizon):
             return
         for t, kind, payload in self.events.release(horizon):
             self._apply(t, kind, payload)
@@ -301,8 +315,8 @@ class OnlineFilter:
 
     def _start(self, init: InitialState, t0: float) -> None:
         self.initial_state = init
-        self.state = self.contacts.initial_state(init, self.with_bias)
-        self.registers = EngineRegisters.start(self.F, t0, self.state.n_contacts)
+        self._state = self.contacts.initial_state(init, self.with_bias)
+        self._registers = EngineRegisters.start(self.F, t0, self._state.n_contacts)
 
     def _histories(self):
         s, fv = self.surface, self.fv
@@ -310,11 +324,15 @@ class OnlineFilter:
 
     def _run(self, times, kinds, rows, contact_flags, kin, outputs) -> None:
         """engine.apply_events over the given events; outputs: rows from the current counters."""
-        st, reg = self.state, self.registers
+        st, reg = self._state, self._registers
         s, fv = self.surface, self.fv
         F, M = self.F, st.n_trials
-        base_imu, base_kin = (0, 0) if outputs is not None else (self.n_imu, self.n_kinematics)
-        out = outputs if outputs is not None else self._scratch_outputs()
+        if outputs is not None:
+            base_imu = base_kin = 0
+            out = outputs
+        else:
+            base_imu, base_kin = int(reg.si[engine.I_N_IMU]), int(reg.si[engine.I_N_KIN])
+            out = self._scratch_outputs(int(np.sum(kinds == IMU)), int(np.sum(kinds == KINEMATICS)))
         nq = 0 if kin.J_pos is None else kin.J_pos.shape[-1]
         st.d, st.P = engine.apply_events(
             times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_with(kin),
@@ -333,15 +351,18 @@ class OnlineFilter:
         cfg[engine.C_HAS_J] = kin.J_pos is not None
         return cfg
 
-    def _scratch_outputs(self) -> "FilterOutputs":
-        if self._scratch is None:
-            self._scratch = FilterOutputs(1, 1, self.state.n_trials, 12 + (6 if self.with_bias else 0), self.with_bias,
-                                          1, True, self.F)
-        return self._scratch
+    def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
+        """Outputs for a batch of released events (without `outputs`): grown as needed, reused."""
+        sc = self._scratch
+        if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
+            size = max(8, n_imu, n_kin)
+            sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, 12 + (6 if self.with_bias else 0),
+                                               self.with_bias, 10 ** 9, True, self.F)
+        return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:
-        """One released measurement through the engine (then the recorder's callbacks)."""
-        flags, kin = _NO_FLAGS, None
+        """A released measurement: into its history, then through the loop, at once with a recorder
+        (it is called after each IMU and kinematics sample), else with the next state query."""
         row = 0
         if kind == SURFACE:
             self.surface.append(t, *payload)
@@ -353,36 +374,51 @@ class OnlineFilter:
             self.imu_gyro.append(payload[0])
             self.imu_accel.append(payload[1])
             row = self.imu_gyro.n - 1
-        elif kind == CONTACTS:
-            flags = payload[None]
-        else:
-            kin = _one_row(payload)
-            self.last_kinematics = payload
-        n_imu, n_kin = self.n_imu, self.n_kinematics
-        self._run(np.array([t]), np.array([int(kind)], np.int64), np.array([row], np.int64),
-                  flags if flags.shape[-1] == self.F else np.zeros((1, self.F), bool),
-                  kin if kin is not None else _empty_kinematics(self.F), self.outputs)
-        if kind == IMU and self.n_imu > n_imu and self.recorder is not None:
-            self.recorder.imu(n_imu, t, self)
-        elif kind == KINEMATICS and self.n_kinematics > n_kin:
-            out = self.outputs if self.outputs is not None else self._scratch
-            j = n_kin if self.outputs is not None else 0
-            self.last_step = self.contacts.recorded_step(out, j)
-            if self.recorder is not None:
+        self._pending.append((t, kind, row, payload))
+        if self.recorder is not None:
+            self._process_pending()
+
+    def _process_pending(self) -> None:
+        """The pending events through the loop in one call (contacts and kinematics stacked)."""
+        pending = self._pending
+        if not pending:
+            return
+        self._pending = []
+        kinds = np.array([int(e[1]) for e in pending], np.int64)
+        rows = np.array([e[2] for e in pending], np.int64)
+        flags = [e[3] for e in pending if e[1] == CONTACTS]
+        kins = [e[3] for e in pending if e[1] == KINEMATICS]
+        rows[kinds == CONTACTS] = np.arange(len(flags))
+        rows[kinds == KINEMATICS] = np.arange(len(kins))
+        reg = self._registers
+        n_imu, n_kin = int(reg.si[engine.I_N_IMU]), int(reg.si[engine.I_N_KIN])
+        out = self.outputs
+        self._run(np.array([e[0] for e in pending]), kinds, rows,
+                  np.array(flags) if flags else np.zeros((1, self.F), bool),
+                  _stacked(kins) if kins else self._no_kinematics, out)
+        if kins:
+            self.last_kinematics = kins[-1]
+            j = n_kin + len(kins) - 1
+            self.last_step = self.contacts.recorded_step(out if out is not None else self._scratch,
+                                                         j if out is not None else len(kins) - 1)
+        if self.recorder is not None:           # one event
+            t, kind = pending[0][0], pending[0][1]
+            if kind == IMU and reg.si[engine.I_N_IMU] > n_imu:
+                self.recorder.imu(n_imu, t, self)
+            elif kind == KINEMATICS and reg.si[engine.I_N_KIN] > n_kin:
                 self.recorder.kinematics(n_kin, t, self)
 
 
-_NO_FLAGS = np.zeros((1, 0), bool)
-
-
-def _one_row(k: KinematicsSample):
-    """A KinematicsSample as one-row inputs.Kinematics arrays for the engine."""
+def _stacked(samples: list):
+    """KinematicsSamples as inputs.Kinematics arrays (one row each) for the loop."""
     from .inputs import Kinematics
-    return Kinematics(np.zeros(1), np.ascontiguousarray(k.p_base_sole, dtype=float)[None],
-                      None if k.n_base_sole is None else np.ascontiguousarray(k.n_base_sole, dtype=float)[None],
-                      np.ascontiguousarray(k.cov_pos, dtype=float)[None],
-                      None if k.cov_rot is None else np.ascontiguousarray(k.cov_rot, dtype=float)[None],
-                      None if k.J_pos is None else np.ascontiguousarray(k.J_pos, dtype=float)[None])
+
+    def stack(name):
+        rows = [getattr(k, name) for k in samples]
+        return None if rows[0] is None else np.ascontiguousarray(np.array(rows, dtype=float))
+
+    return Kinematics(np.zeros(len(samples)), stack("p_base_sole"), stack("n_base_sole"), stack("cov_pos"),
+                      stack("cov_rot"), stack("J_pos"))
 
 
 def _empty_kinematics(F: int):
