@@ -208,6 +208,7 @@ def test_bad_measurements_give_one_line_errors(log):
                       (lambda: f.add_foot_velocity(0.0, np.full((2, 3), np.nan)), "add_foot_velocity: v_world: not finite"),
                       (lambda: f.add_surface(0.0, np.zeros(3), [1, 1, 0, 0], np.zeros(3), np.zeros(3)),
                        "add_surface: quaternion norm 1.414214 is not 1"),
-                      (lambda: f.add_imu(float("nan"), np.zeros(3), np.zeros(3)), "imu: time stamp nan is not finite")):
+                      (lambda: f.add_imu(float("nan"), np.zeros(3), np.zeros(3)), "imu: time stamp nan is not finite"),
+                      (lambda: f.add_feet(0.0, np.zeros((2, 3))), "the proposed variant needs sole orientations")):
         with pytest.raises(DrsError, match=msg.replace("(", r"\(").replace(")", r"\)")):
             call()

@@ -290,7 +290,7 @@ def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt
                 st_foot[j], st_action[j], st_prev[j], st_measure[j] = foot, action, previous, measure
         si[I_STEP_VALID] = 1
         if L > 0:
-            use_orientation = cfg[C_USE_ORIENT] != 0.0 and si[I_N_SURF] > 0
+            use_orientation = cfg[C_USE_ORIENT] != 0.0 and cfg[C_HAS_N] != 0.0 and si[I_N_SURF] > 0
             if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:
                 si[I_ORI_BEFORE] += 1
             cols = meas_cols[:L].copy()

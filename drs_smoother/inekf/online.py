@@ -147,6 +147,9 @@ class OnlineFilter:
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
 
     def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
+        if self.use_orientation and sample.n_base_sole is None:
+            raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
+                           "quat_base_sole_wxyz); use the position-only variant")
         self._push(t, KINEMATICS, sample)
 
     def add_contacts(self, t: float, flags) -> None:
@@ -349,6 +352,7 @@ class OnlineFilter:
     def _config_with(self, kin) -> np.ndarray:
         cfg = self._config_array
         cfg[engine.C_HAS_J] = kin.J_pos is not None
+        cfg[engine.C_HAS_N] = kin.n_base_sole is not None
         return cfg
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
