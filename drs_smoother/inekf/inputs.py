@@ -45,9 +45,12 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
         robot = log.robot_model()
         q = log.joints.q
         # joints.csv columns are in URDF order already (the reader checks the names)
-        rows = [joint_kinematics(robot, qj, encoder_std_rad) for qj in q]
-        p, n, cov_pos, cov_rot, Jp = (np.array([r[k] for r in rows]).reshape((len(q),) + np.shape(rows[0][k]))
-                                      for k in range(5))
+        F, nJ = len(log.foot_names), len(q)
+        p, n = np.empty((nJ, F, 3)), np.empty((nJ, F, 3))
+        cov_pos, cov_rot = np.empty((nJ, F, 3, 3)), np.empty((nJ, F, 3, 3))
+        Jp = np.empty((nJ, F, 3, robot.nq))
+        for j in range(nJ):
+            p[j], n[j], cov_pos[j], cov_rot[j], Jp[j] = joint_kinematics(robot, q[j], encoder_std_rad)
         return Kinematics(log.joints.t, p, n, cov_pos, cov_rot, Jp)
     feet = log.feet
     J, F = feet.p_base_sole.shape[:2]
