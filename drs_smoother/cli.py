@@ -116,7 +116,8 @@ def cmd_filter(args) -> int:
     from .inekf.filter import filter_estimate
     from .logs import read_log
     from .progress import Progress
-    log = read_log(args.log)
+    from .sources import resolve_contact_velocity
+    log, source = resolve_contact_velocity(read_log(args.log))
     config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
     _warn_debounce(log, args.debounce)
@@ -128,7 +129,7 @@ def cmd_filter(args) -> int:
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
-    _report_stats(result.stats)
+    _report_stats({**result.stats, **source})
     return 0
 
 
@@ -140,7 +141,8 @@ def cmd_smooth(args) -> int:
     from .smoother.batch import smooth_batch, smoother_estimate
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import FIXED_LAG_KEYFRAME_HZ, SmootherConfig
-    log = read_log(args.log)
+    from .sources import resolve_contact_velocity
+    log, source = resolve_contact_velocity(read_log(args.log))
     rate = args.keyframe_rate or (FIXED_LAG_KEYFRAME_HZ if args.mode == "fixed-lag" else SmootherConfig.keyframe_hz)
     config = SmootherConfig(keyframe_hz=rate,
                             filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
@@ -167,7 +169,7 @@ def cmd_smooth(args) -> int:
     progress.done(msg)
     if args.mode == "batch" and not s["converged"]:
         print(f"note: Gauss-Newton stopped at its {s['iterations']}-iteration cap before converging", file=sys.stderr)
-    _report_stats(s["front_end"])
+    _report_stats({**s["front_end"], **source})
     return 0
 
 

@@ -113,10 +113,10 @@ def make_estimator(log: WalkingLog, estimator: str, config=None, tolerance_s: fl
 def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadline_s: float | None = None,
            tolerance_s: float = 0.0, config=None, lag_s: float = 1.0, progress=None) -> ReplayReport:
     """Stream the log through the online estimator at `speed` x real time; latency per measurement."""
-    from .vision.contact_velocity import with_camera_foot_velocity
+    from .sources import resolve_contact_velocity
     if speed < 0:
         raise DrsError(f"--speed: must be >= 0 (0: as fast as possible), got {speed}")
-    log, _ = with_camera_foot_velocity(log)
+    log, _ = resolve_contact_velocity(log)
     est = make_estimator(log, estimator, config, tolerance_s, lag_s)
     f = est if estimator == "filter" else est.filter
     if deadline_s is None:

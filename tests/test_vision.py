@@ -5,14 +5,15 @@ import cv2
 import numpy as np
 import pytest
 
-from drs_smoother.errors import LogFormatError
+from drs_smoother.errors import DrsError, LogFormatError
 from drs_smoother.lie import so3_log
 from drs_smoother.logs import read_log
 from drs_smoother.sim import SimConfig, simulate, write_simulation
 from drs_smoother.sim.camera import CameraConfig
 from drs_smoother.sim.simulate import contact_point_velocity, evaluate_truth
 from drs_smoother.sim.surface import make_surface
-from drs_smoother.vision.contact_velocity import camera_foot_velocity, with_camera_foot_velocity
+from drs_smoother.sources import resolve_contact_velocity
+from drs_smoother.vision.contact_velocity import camera_foot_velocity
 from drs_smoother.vision.detect import detect_frames, detect_log
 from drs_smoother.vision.markers import camera_model, marker_map
 from drs_smoother.vision.pose import estimate_camera_poses, frame_groups, solve_frame
@@ -151,7 +152,7 @@ def test_missing_camera_metadata_is_a_one_line_error(short):
     log, _, _, aruco, _ = short
     broken = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, camera=None))
     with pytest.raises(LogFormatError, match="metadata.json: 'camera'"):
-        with_camera_foot_velocity(broken)
+        resolve_contact_velocity(broken)
     bad_dict = replace(log.metadata, markers={**log.metadata.markers, "dictionary": "DICT_NOPE"})
     with pytest.raises(LogFormatError, match="markers.dictionary"):
         marker_map(bad_dict.markers)
@@ -168,8 +169,11 @@ def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
     aruco, _ = detect_frames(frames.t, (frames[i] for i in range(len(frames))), marker_map(log.metadata.markers))
     noise = {k: v for k, v in log.metadata.noise.items() if k != "foot_velocity"}
     camera_log = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, noise=noise))
-    res_cam, res_fv = run_seed_case(camera_log, "proposed"), seed_runs.filter(1)
-    assert res_cam.stats["camera_poses"] == len(frames)
+    with pytest.raises(DrsError, match="aruco.csv: the camera path's v~d has not been resolved"):
+        run_seed_case(camera_log, "proposed")               # the estimators do not guess the v~d source
+    resolved, source = resolve_contact_velocity(camera_log)
+    res_cam, res_fv = run_seed_case(resolved, "proposed"), seed_runs.filter(1)
+    assert source["camera_poses"] == len(frames) and res_cam.stats["fallback_steps"] < 30
     (t, dv_c, rpy_c), (_, dv_f, rpy_f) = errors(log, res_cam), errors(log, res_fv)
     after5, after10 = t >= 5.0, t >= 10.0
     assert rms(dv_c[after5]) < 0.042 and rms(rpy_c[after10, 2]) < 0.6

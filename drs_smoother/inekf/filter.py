@@ -40,11 +40,10 @@ from typing import Callable
 import numpy as np
 
 from ..logs import WalkingLog
-from ..vision.contact_velocity import with_camera_foot_velocity
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
                      default_initial_state, estimates_bias, prior_covariance, resolve_noise)
 from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, PRIORITY, SURFACE
-from .inputs import kinematics_from_log
+from .inputs import kinematics_from_log, require_contact_velocity_source
 from .engine import FilterOutputs
 from .online import KinematicsSample, OnlineFilter
 from .state import world_error_jacobian
@@ -79,8 +78,8 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
 
     kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it);
     states_at_kinematics: also keep the state after each kinematics sample (the smoother's keyframes).
-    Without foot_velocity.csv, v~d comes from aruco.csv when the log has it (vision/)."""
-    log, camera_stats = with_camera_foot_velocity(log)
+    A log with aruco.csv must have had its v~d source chosen (sources.resolve_contact_velocity)."""
+    require_contact_velocity_source(log)
     noise = resolve_noise(log, config)
     kin = kinematics if kinematics is not None else kinematics_from_log(log, noise["encoder"])
     use_sole = config.variant == "proposed"
@@ -96,11 +95,10 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     outputs = FilterOutputs(N, J, M, n_std, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names))
     f = OnlineFilter(log.metadata, config, init, outputs=outputs)
     f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
-    return filter_result(log, outputs, f, camera_stats, init)
+    return filter_result(log, outputs, f, init)
 
 
-def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, camera_stats: dict,
-                  init: InitialState) -> FilterResult:
+def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState) -> FilterResult:
     """The FilterResult of a log that went through f, which kept `out`."""
     n_std = out.P.shape[-1]
     # world-frame standard deviations where the covariance was kept
@@ -110,7 +108,6 @@ def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, camera_s
     out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, out.P, T), 0.0))
     out_std[:, :, 9:12] = np.where(np.isnan(out.d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
     stats = dict(f.stats)
-    stats.update(camera_stats)
     stats["nis_per_dof"] = f.nis_per_dof
     stats.update(f.contacts.counts(f.registers))
     stats["contact_flickers_ignored"] = f.contact_flickers

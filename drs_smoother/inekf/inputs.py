@@ -112,6 +112,14 @@ def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
                      interp_columns(t, ts, s.w_world_surface))
 
 
+def require_contact_velocity_source(log: WalkingLog) -> None:
+    """A log with aruco.csv and no foot_velocity.csv must have had its v~d source chosen
+    (sources.resolve_contact_velocity): the estimators do not guess it."""
+    if log.aruco is not None and log.foot_velocity is None:
+        raise DrsError("aruco.csv: the camera path's v~d has not been resolved; pass the log through "
+                       "drs_smoother.sources.resolve_contact_velocity first")
+
+
 def belt_velocity_surface(log: WalkingLog) -> np.ndarray:
     """Belt velocity in the surface frame from metadata 'belt_velocity_surface' (default none)."""
     u = log.metadata.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])

@@ -18,9 +18,8 @@ from ..errors import DrsError
 from ..inekf.config import FilterConfig
 from ..inekf.contacts import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
-from ..inekf.inputs import belt_velocity_surface, kinematics_from_log
+from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
 from ..logs import WalkingLog
-from ..vision.contact_velocity import with_camera_foot_velocity
 from .graph import B, X, GraphBuilder, GraphData, KeyframeGraph, KeyframeSelector, SmootherConfig, is_event
 
 
@@ -85,14 +84,13 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
         raise DrsError("the smoother runs one trial at a time")
     timing = {}
     t0 = time.perf_counter()
-    log, camera_stats = with_camera_foot_velocity(log)
+    require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
     timing["kinematics_s"] = time.perf_counter() - t0
     front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
-    front.stats.update(camera_stats)
     t1 = time.perf_counter()
     kg = build_graph(log, kin, front, config, noise)
     timing["graph_s"] = time.perf_counter() - t1

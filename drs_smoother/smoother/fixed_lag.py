@@ -31,10 +31,9 @@ from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contacts import STEP_TYPES
 from ..inekf.engine import FilterOutputs
 from ..inekf.filter import feed_log, filter_result
-from ..inekf.inputs import kinematics_from_log
+from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
-from ..vision.contact_velocity import with_camera_foot_velocity
 from .batch import SmootherResult, world_std
 from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event
 
@@ -219,7 +218,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     """Online estimates at every keyframe from the fixed-lag smoother with window lag_s, the log streamed
     through OnlineFixedLag; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     t_start = time.perf_counter()
-    log, camera_stats = with_camera_foot_velocity(log)
+    require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
     if len(kin.t) < 2:
@@ -237,7 +236,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
     feed_log(fl.filter, log, kin)
     fl.flush()
-    front = filter_result(log, front_outputs, fl.filter, camera_stats, init)
+    front = filter_result(log, front_outputs, fl.filter, init)
     ks = fl.keyframes
     K = len(ks)
     R = np.array([e.R for e in ks])
@@ -252,7 +251,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
              "update_mean_s": float(update_s.mean()), "update_p99_s": float(np.percentile(update_s, 99)),
              "update_max_s": float(update_s.max()), "iterations_mean": float(iterations.mean()),
              "iterations_max": int(iterations.max()), "front_end_s": total - float(update_s.sum()),
-             "graph_s": 0.0, "front_end": {**fl.filter.stats, **camera_stats}}
+             "graph_s": 0.0, "front_end": dict(fl.filter.stats)}
     stats["front_end"]["late_rejected"] = sum(fl.filter.stats["late_rejected"].values())
     return SmootherResult(np.array([e.t for e in ks]), R, v, p, d, ks[-1].bias if K else None, cov_nav, std, stats,
                           front)

@@ -86,16 +86,3 @@ def camera_foot_velocity(log: WalkingLog, poses: CameraPoses | None = None,
         cov_v = np.einsum("ij,fjk,kl,fml,nm->fin", M, J, poses.cov[n], J, M)
         std[n] = np.sqrt(np.maximum(np.einsum("fii->fi", cov_v), 0.0) + so ** 2)
     return CameraFootVelocity(FootVelocityStream(t, v), std, r, poses, report or PoseReport())
-
-
-def with_camera_foot_velocity(log: WalkingLog) -> tuple[WalkingLog, dict]:
-    """The log the estimators read: foot_velocity.csv if present, else v~d from aruco.csv (with the
-    camera path's noise as metadata noise 'foot_velocity'), else unchanged (surface twist fallback)."""
-    if log.foot_velocity is not None or log.aruco is None:
-        return log, {}
-    cam = camera_foot_velocity(log)
-    noise = {**log.metadata.noise, "foot_velocity": cam.noise_std()}
-    info = {"camera_frames": cam.report.frames, "camera_poses": cam.report.poses,
-            "camera_frames_without_pose": cam.report.frames - cam.report.poses,
-            "camera_velocity_std": cam.noise_std(), "camera_report": cam.report.summary()}
-    return replace(log, foot_velocity=cam.stream, metadata=replace(log.metadata, noise=noise)), info
