@@ -117,7 +117,7 @@ class ColumnContacts:
 
     name = "all"
 
-    def __init__(self, n_feet: int, encoder_std_rad: float, S_contact: np.ndarray):
+    def __init__(self, n_feet: int):
         self.n_feet = n_feet
 
     def initial_state(self, init, with_bias: bool):

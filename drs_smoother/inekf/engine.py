@@ -32,8 +32,8 @@ EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS = 0, 1, 2, 3, 4
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
  I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_FLICKERS, I_N_INTERVALS,
  I_IMU_GAPS, I_KIN_BEFORE, I_FALLBACK, I_UPD_POS, I_UPD_ORI, I_KIN_MISSING, I_NIS_DOF, I_ORI_BEFORE,
- I_DENSITY_N, I_K, I_STEP_VALID) = range(29)
-N_INT = 29
+ I_DENSITY_N, I_K) = range(28)
+N_INT = 28
 # float registers
 (F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY) = range(7)
 N_FLOAT = 7
@@ -171,7 +171,6 @@ def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt
         if t < sf[F_T_IMU0]:
             if kind == EV_KINEMATICS:
                 si[I_KIN_BEFORE] += 1
-                si[I_STEP_VALID] = 0
                 if si[I_N_KIN] - base_kin < st_foot.shape[0]:
                     st_foot[si[I_N_KIN] - base_kin] = -2          # skipped
                 si[I_N_KIN] += 1
@@ -288,7 +287,6 @@ def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt
             j = si[I_N_KIN] - base_kin
             if j < st_foot.shape[0]:
                 st_foot[j], st_action[j], st_prev[j], st_measure[j] = foot, action, previous, measure
-        si[I_STEP_VALID] = 1
         if L > 0:
             use_orientation = cfg[C_USE_ORIENT] != 0.0 and cfg[C_HAS_N] != 0.0 and si[I_N_SURF] > 0
             if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:

@@ -21,9 +21,11 @@ measurement older than what was already applied is rejected, counted per stream 
 Without an initial state the filter waits for `init_window_s` of IMU data and
 initialises roll and pitch from it (yaw 0, v = 0, p = 0), as the log runner does.
 
-The log runner (`filter.run_filter`) feeds a log's streams through this class, so the
-command line and the online use share one code path; it runs M trials in lockstep when
-the initial state has M rows.
+The rules run in the compiled event loop (engine.py): the streaming calls hand it the
+events released since the last state query (each one at once when a recorder is attached),
+and the log runner (`filter.run_filter`, through `run_log`) a whole log's events, so the
+command line and the online use share one code path; it runs M trials in lockstep when the
+initial state has M rows.
 """
 from __future__ import annotations
 
@@ -105,8 +107,7 @@ class OnlineFilter:
         self.surface = SurfaceHistory(self.g)
         self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
         self.imu_gyro, self.imu_accel = Growing((3,)), Growing((3,))
-        self.S_contact = config.contact_std_m ** 2 * np.eye(3)
-        self.contacts = CONTACT_MODELS[config.contacts](F, self.noise["encoder"], self.S_contact)
+        self.contacts = CONTACT_MODELS[config.contacts](F)
         self._init = init
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
         self._state: FilterState | None = None

@@ -213,7 +213,7 @@ class SupportContacts:
 
     name = "support"
 
-    def __init__(self, n_feet: int, encoder_std_rad: float, S_contact: np.ndarray):
+    def __init__(self, n_feet: int):
         self.n_feet = n_feet
 
     def initial_state(self, init, with_bias: bool):
