@@ -329,7 +329,7 @@ def cmd_demo(args) -> int:
 
 def _add_contact_flags(p) -> None:
     """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph)."""
-    from .inekf.contacts import POLICIES
+    from .inekf.config import POLICIES
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
     p.add_argument("--contacts", default="support", choices=POLICIES,
                    help="contact columns: support (default, the seed's: one support foot, jump at a switch) or "

@@ -8,10 +8,10 @@ import numpy as np
 from ..errors import DrsError
 from ..lie import hat
 from ..logs import WalkingLog
-from .contacts import POLICIES
 from .inputs import initial_attitude
 
 VARIANTS = ("proposed", "position-only", "static-contact")
+POLICIES = ("support", "all")          # contact models: the seed's support foot, one column per foot (contacts.py)
 DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
                  "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3}
 

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import registers as rg
+from .config import POLICIES  # noqa: F401  (re-exported: the policies' names)
+from .state import reported_covariance
 from .support import SupportContacts, SupportStep, contact_at, debounce, usable_kinematics
-
-POLICIES = ("support", "all")
-
 
 @dataclass(frozen=True)
 class ColumnsStep:
@@ -135,7 +135,6 @@ class ColumnContacts:
 
     def reported_covariance(self, state, n_std: int) -> np.ndarray:
         """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
-        from .engine import reported_covariance
         return reported_covariance(state.P, state.n_contacts, n_std)
 
     def recorded_step(self, outputs, j: int) -> ColumnsStep | None:
@@ -145,10 +144,9 @@ class ColumnContacts:
         return ColumnsStep(outputs.st_has[j].copy(), outputs.st_measure_f[j].copy())
 
     def counts(self, registers) -> dict:
-        from . import engine
         si = registers.si
-        return {"contact_policy": "all", "touchdowns": int(si[engine.I_N_TOUCH]), "liftoffs": int(si[engine.I_N_LIFT]),
-                "max_contacts": int(si[engine.I_MAX_COLS])}
+        return {"contact_policy": "all", "touchdowns": int(si[rg.I_N_TOUCH]), "liftoffs": int(si[rg.I_N_LIFT]),
+                "max_contacts": int(si[rg.I_MAX_COLS])}
 
 
 CONTACT_MODELS = {"support": SupportContacts, "all": ColumnContacts}

@@ -8,9 +8,9 @@ the log runner (every event of a log in one call) and the streaming filter (the 
 releases, usually one) use it, so there is one implementation. The rules are those of
 online.py, support.py, contacts.py and histories.py (their docstrings).
 
-Its state lives in a few arrays owned by the caller (`EngineState` in online.py): the filter
-state (R, v, p, d, bias, P), integer and float registers (the indices below) and small per-foot
-arrays. The contact columns change the sizes of d and P: the function returns both.
+Its state lives in arrays owned by the caller: the filter state (R, v, p, d, bias, P) and the
+registers (registers.py: integer and float registers, per-foot arrays, the configuration, the
+outputs). The contact columns change the sizes of d and P: the function returns both.
 """
 from __future__ import annotations
 
@@ -21,27 +21,21 @@ from numba import njit
 
 from . import kernel
 from .contacts import columns_step
+from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCODER, C_FV_GAP, C_FV_NOISE,
+                        C_GYRO, C_GYRO_BIAS, C_HAS_J, C_HAS_N, C_LIN_MEASURED, C_MULTI, C_SMOOTHING,
+                        C_STATIC, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, EV_CONTACTS,
+                        EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS, EV_SURFACE, F_DENSITY, F_MAX_GAP, F_NIS_SUM,
+                        F_NOMINAL_DT, F_T_CUR, F_T_IMU0, F_T_IMU_LAST, I_DEB_STARTED, I_DENSITY_N,
+                        I_FALLBACK, I_FLICKERS, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_IMU_GAPS, I_K,
+                        I_KIN_BEFORE, I_KIN_MISSING, I_MAX_COLS, I_NIS_DOF, I_N_FV, I_N_IMU, I_N_INTERVALS,
+                        I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_ORI_BEFORE,
+                        I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_UPD_ORI, I_UPD_POS)
+from .state import reported_covariance
 from .histories import foot_velocity_at, smoothed_normal, surface_at
 from .measurements import plane_basis_of
 from .support import REINIT, SWITCH, debounce_update, support_step
 
-# event kinds (events.Stream)
-EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS = 0, 1, 2, 3, 4
 
-# integer registers
-(I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
- I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_FLICKERS, I_N_INTERVALS,
- I_IMU_GAPS, I_KIN_BEFORE, I_FALLBACK, I_UPD_POS, I_UPD_ORI, I_KIN_MISSING, I_NIS_DOF, I_ORI_BEFORE,
- I_DENSITY_N, I_K) = range(28)
-N_INT = 28
-# float registers
-(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY) = range(7)
-N_FLOAT = 7
-# configuration (floats), with_bias etc. as flags
-(C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
- C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED, C_STATIC,
- C_HAS_N, C_HAS_J) = range(20)
-N_CONFIG = 20
 
 
 @njit(cache=True)
@@ -110,31 +104,6 @@ def predict(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, column
     """The state predicted by dt with the held IMU sample and no measurement, in place (counts nothing)."""
     _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, False, cfg[C_MULTI] != 0.0, columns,
                surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v)
-
-
-@njit(cache=True)
-def reported_covariance(P, K, n_std):
-    """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
-    M, n = P.shape[0], P.shape[1]
-    idx = np.empty(n_std, np.int64)
-    pos = np.empty(n_std, np.int64)
-    c = 0
-    for i in range(9):
-        idx[c], pos[c] = i, i
-        c += 1
-    if K > 0:
-        for i in range(3):
-            idx[c], pos[c] = 9 + i, 9 + i
-            c += 1
-    for i in range(9 + 3 * K, n):
-        idx[c], pos[c] = i, 12 + (i - 9 - 3 * K)
-        c += 1
-    out = np.zeros((M, n_std, n_std))
-    for m in range(M):
-        for a in range(c):
-            for b in range(c):
-                out[m, pos[a], pos[b]] = P[m, idx[a], idx[b]]
-    return out
 
 
 @njit(cache=True)
@@ -322,67 +291,3 @@ def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt
         si[I_N_KIN] += 1
     return d, P
 
-
-class EngineRegisters:
-    """The event loop's state besides the filter state (the module docstring): integer and float
-    registers, the debouncer's per-foot flags, the contact model's per-foot arrays, the first IMU
-    intervals."""
-
-    def __init__(self, si, sf, stable, raw, since, was_down, has_column, columns, intervals):
-        self.si, self.sf, self.stable, self.raw, self.since = si, sf, stable, raw, since
-        self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
-
-    @classmethod
-    def start(cls, n_feet: int, t0: float, n_columns: int) -> "EngineRegisters":
-        si = np.zeros(N_INT, np.int64)
-        si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N], si[I_K] = -1, 1, -1, -1, n_columns
-        sf = np.zeros(N_FLOAT)
-        sf[F_T_CUR], sf[F_T_IMU_LAST], sf[F_T_IMU0] = t0, np.nan, t0
-        F = n_feet
-        return cls(si, sf, np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.full(F, np.nan), np.zeros(F, np.bool_),
-                   np.zeros(F, np.bool_), np.zeros(F, np.int64), np.zeros(50))
-
-    def copy(self) -> "EngineRegisters":
-        return EngineRegisters(*(a.copy() for a in (self.si, self.sf, self.stable, self.raw, self.since,
-                                                     self.was_down, self.has_column, self.columns, self.intervals)))
-
-
-def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:
-    """The filter settings and noise values (config.FilterConfig, resolved noise) as the loop reads them."""
-    c = np.zeros(N_CONFIG)
-    c[C_GYRO], c[C_ACCEL] = noise["gyro"], noise["accel"]
-    c[C_GYRO_BIAS], c[C_ACCEL_BIAS] = noise["gyro_bias"], noise["accel_bias"]
-    c[C_ENCODER], c[C_FV_NOISE], c[C_SURF_STD] = noise["encoder"], noise["foot_velocity"], noise["surface_orientation"]
-    c[C_VD_FLOOR], c[C_CONTACT_VAR] = config.contact_velocity_floor, config.contact_std_m ** 2
-    c[C_TILT_VAR], c[C_DEBOUNCE] = config.sole_tilt_std_rad ** 2, config.debounce_s
-    c[C_FV_GAP], c[C_SMOOTHING] = config.foot_velocity_max_gap_s, config.surface_smoothing_s
-    c[C_MULTI], c[C_USE_ORIENT] = config.contacts == "all", use_orientation
-    c[C_USE_VD], c[C_LIN_MEASURED] = config.variant != "static-contact", config.linearize_vd == "measured"
-    c[C_STATIC] = config.variant == "static-contact"
-    return c
-
-
-class FilterOutputs:
-    """What the loop keeps of a run: the state after every IMU sample (N rows; the reported covariance
-    every cov_every-th), and with at_kinematics the state and the contact model's step after every
-    kinematics sample (J rows), for M trials."""
-
-    def __init__(self, N: int, J: int, M: int, n_std: int, with_bias: bool, cov_every: int, at_kinematics: bool,
-                 n_feet: int):
-        self.R = np.empty((M, N, 3, 3))
-        self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
-        self.b = np.empty((M, N, 6)) if with_bias else None
-        self.cov_idx = np.arange(0, N, max(1, cov_every))
-        self.P = np.empty((M, len(self.cov_idx), n_std, n_std))
-        self.cov_slot = np.full(N, -1, np.int64)
-        self.cov_slot[self.cov_idx] = np.arange(len(self.cov_idx))
-        self.support = np.full(N, -1, np.int64)
-        Jk = J                                  # the contact model's steps are always kept
-        self.at_kinematics = at_kinematics
-        self.kin_R, self.kin_v, self.kin_p = (np.full((M, J, 3, 3), np.nan), np.full((M, J, 3), np.nan),
-                                              np.full((M, J, 3), np.nan)) if at_kinematics else (
-            np.empty((M, 1, 3, 3)), np.empty((M, 1, 3)), np.empty((M, 1, 3)))
-        self.st_foot = np.full(Jk, -2, np.int64)
-        self.st_action, self.st_previous = np.zeros(Jk, np.int64), np.zeros(Jk, np.int64)
-        self.st_measure = np.zeros(Jk, np.bool_)
-        self.st_has, self.st_measure_f = np.zeros((Jk, n_feet), np.bool_), np.zeros((Jk, n_feet), np.bool_)

@@ -84,3 +84,17 @@ class EventQueue:
             t, prio, _, kind, payload = heapq.heappop(q)
             self.done = (t, prio)
             yield t, kind, payload
+
+
+def log_events(log, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(times, kinds, row indices) of every measurement of a log in the online filter's order
+    (time, then contacts / surface / foot velocity, IMU, kinematics)."""
+    parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
+    if log.foot_velocity is not None:
+        parts.append((log.foot_velocity.t, FOOT_VELOCITY))
+    times = np.concatenate([t for t, _ in parts])
+    kinds = np.concatenate([np.full(len(t), k) for t, k in parts])
+    rows = np.concatenate([np.arange(len(t)) for t, _ in parts])
+    prio = np.array([PRIORITY[k] for k in sorted(PRIORITY)])[kinds]
+    order = np.lexsort((kinds, prio, times))
+    return times[order], kinds[order], rows[order]

@@ -42,9 +42,9 @@ import numpy as np
 from ..logs import WalkingLog
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
                      default_initial_state, estimates_bias, prior_covariance, resolve_noise)
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, PRIORITY, SURFACE
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
 from .inputs import kinematics_from_log, require_contact_velocity_source
-from .engine import FilterOutputs
+from .registers import FilterOutputs
 from .online import KinematicsSample, OnlineFilter
 from .state import world_error_jacobian
 
@@ -119,20 +119,6 @@ def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: In
     return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out_std, log.imu.t[cov_idx], out.P,
                         out.support, stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
                         init.P0)
-
-
-def log_events(log: WalkingLog, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(times, kinds, row indices) of every measurement of a log in the online filter's order
-    (time, then contacts / surface / foot velocity, IMU, kinematics)."""
-    parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
-    if log.foot_velocity is not None:
-        parts.append((log.foot_velocity.t, FOOT_VELOCITY))
-    times = np.concatenate([t for t, _ in parts])
-    kinds = np.concatenate([np.full(len(t), k) for t, k in parts])
-    rows = np.concatenate([np.arange(len(t)) for t, _ in parts])
-    prio = np.array([PRIORITY[k] for k in sorted(PRIORITY)])[kinds]
-    order = np.lexsort((kinds, prio, times))
-    return times[order], kinds[order], rows[order]
 
 
 def feed_log(f: OnlineFilter, log: WalkingLog, kin) -> None:

@@ -39,8 +39,9 @@ from ..logs import Metadata
 from . import engine
 from .config import FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise
 from .contacts import CONTACT_MODELS
-from .engine import EngineRegisters, FilterOutputs, engine_config
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueue
+from . import registers as rg
+from .registers import EngineRegisters, FilterOutputs, engine_config
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueue, log_events
 from .histories import FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .state import FilterState, world_error_jacobian
@@ -180,7 +181,6 @@ class OnlineFilter:
         (progress(fraction) after each). kin: the log's inputs.Kinematics."""
         if self._state is not None or self.events.pending():
             raise DrsError("run_log: the filter has already received measurements")
-        from .filter import log_events
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
         acc = imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s]
@@ -236,44 +236,44 @@ class OnlineFilter:
     @property
     def t_cur(self) -> float:
         """Time of the state (s); -inf before initialisation."""
-        return float(self.registers.sf[engine.F_T_CUR]) if self.registers is not None else -np.inf
+        return float(self.registers.sf[rg.F_T_CUR]) if self.registers is not None else -np.inf
 
     @property
     def n_imu(self) -> int:
-        return int(self.registers.si[engine.I_N_IMU]) if self.registers is not None else 0
+        return int(self.registers.si[rg.I_N_IMU]) if self.registers is not None else 0
 
     @property
     def n_kinematics(self) -> int:
-        return int(self.registers.si[engine.I_N_KIN]) if self.registers is not None else 0
+        return int(self.registers.si[rg.I_N_KIN]) if self.registers is not None else 0
 
     @property
     def held_imu(self) -> tuple[np.ndarray, np.ndarray] | None:
         """(gyro, accel) of the latest applied IMU sample (held until the next one)."""
         reg = self.registers
-        if reg is None or not reg.si[engine.I_HELD]:
+        if reg is None or not reg.si[rg.I_HELD]:
             return None
-        r = int(reg.si[engine.I_HELD_ROW])
+        r = int(reg.si[rg.I_HELD_ROW])
         return self.imu_gyro.a[r], self.imu_accel.a[r]
 
     @property
     def stats(self) -> dict:
         """Counters of the run: gaps, fallbacks, updates, NIS sums, late arrivals per stream."""
         reg = self.registers
-        si = reg.si if reg is not None else np.zeros(engine.N_INT, np.int64)
-        sf = reg.sf if reg is not None else np.zeros(engine.N_FLOAT)
-        out = {"imu_gaps": int(si[engine.I_IMU_GAPS]), "kinematics_before_imu": int(si[engine.I_KIN_BEFORE]),
-               "fallback_steps": int(si[engine.I_FALLBACK]), "updates_position": int(si[engine.I_UPD_POS]),
-               "updates_orientation": int(si[engine.I_UPD_ORI]), "max_imu_gap_s": float(sf[engine.F_MAX_GAP]),
-               "kinematics_missing": int(si[engine.I_KIN_MISSING]), "late_rejected": self.events.late_rejected,
-               "nis_sum": float(sf[engine.F_NIS_SUM]), "nis_dof": int(si[engine.I_NIS_DOF])}
-        if si[engine.I_ORI_BEFORE]:
-            out["orientation_before_surface"] = int(si[engine.I_ORI_BEFORE])
+        si = reg.si if reg is not None else np.zeros(rg.N_INT, np.int64)
+        sf = reg.sf if reg is not None else np.zeros(rg.N_FLOAT)
+        out = {"imu_gaps": int(si[rg.I_IMU_GAPS]), "kinematics_before_imu": int(si[rg.I_KIN_BEFORE]),
+               "fallback_steps": int(si[rg.I_FALLBACK]), "updates_position": int(si[rg.I_UPD_POS]),
+               "updates_orientation": int(si[rg.I_UPD_ORI]), "max_imu_gap_s": float(sf[rg.F_MAX_GAP]),
+               "kinematics_missing": int(si[rg.I_KIN_MISSING]), "late_rejected": self.events.late_rejected,
+               "nis_sum": float(sf[rg.F_NIS_SUM]), "nis_dof": int(si[rg.I_NIS_DOF])}
+        if si[rg.I_ORI_BEFORE]:
+            out["orientation_before_surface"] = int(si[rg.I_ORI_BEFORE])
         return out
 
     @property
     def contact_flickers(self) -> int:
         """Contact-flag changes shorter than the debounce time: ignored, counted."""
-        return int(self.registers.si[engine.I_FLICKERS]) if self.registers is not None else 0
+        return int(self.registers.si[rg.I_FLICKERS]) if self.registers is not None else 0
 
     @property
     def nis_per_dof(self) -> float:
@@ -335,7 +335,7 @@ class OnlineFilter:
             base_imu = base_kin = 0
             out = outputs
         else:
-            base_imu, base_kin = int(reg.si[engine.I_N_IMU]), int(reg.si[engine.I_N_KIN])
+            base_imu, base_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
             out = self._scratch_outputs(int(np.sum(kinds == IMU)), int(np.sum(kinds == KINEMATICS)))
         nq = 0 if kin.J_pos is None else kin.J_pos.shape[-1]
         st.d, st.P = engine.apply_events(
@@ -352,8 +352,8 @@ class OnlineFilter:
 
     def _config_with(self, kin) -> np.ndarray:
         cfg = self._config_array
-        cfg[engine.C_HAS_J] = kin.J_pos is not None
-        cfg[engine.C_HAS_N] = kin.n_base_sole is not None
+        cfg[rg.C_HAS_J] = kin.J_pos is not None
+        cfg[rg.C_HAS_N] = kin.n_base_sole is not None
         return cfg
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
@@ -396,7 +396,7 @@ class OnlineFilter:
         rows[kinds == CONTACTS] = np.arange(len(flags))
         rows[kinds == KINEMATICS] = np.arange(len(kins))
         reg = self._registers
-        n_imu, n_kin = int(reg.si[engine.I_N_IMU]), int(reg.si[engine.I_N_KIN])
+        n_imu, n_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
         out = self.outputs
         self._run(np.array([e[0] for e in pending]), kinds, rows,
                   np.array(flags) if flags else np.zeros((1, self.F), bool),
@@ -408,9 +408,9 @@ class OnlineFilter:
                                                          j if out is not None else len(kins) - 1)
         if self.recorder is not None:           # one event
             t, kind = pending[0][0], pending[0][1]
-            if kind == IMU and reg.si[engine.I_N_IMU] > n_imu:
+            if kind == IMU and reg.si[rg.I_N_IMU] > n_imu:
                 self.recorder.imu(n_imu, t, self)
-            elif kind == KINEMATICS and reg.si[engine.I_N_KIN] > n_kin:
+            elif kind == KINEMATICS and reg.si[rg.I_N_KIN] > n_kin:
                 self.recorder.kinematics(n_kin, t, self)
 
 

@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from numba import njit
+
 from ..lie import hat
 from . import kernel
 
@@ -100,3 +102,28 @@ def add_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarra
 def remove_contact(state: FilterState, k: int) -> None:
     """Delete contact column k (lift-off): marginalise it out of the covariance, in place."""
     state.d, state.P = kernel.remove_contact(state.d, state.P, k)
+
+
+@njit(cache=True)
+def reported_covariance(P, K, n_std):
+    """(M, n_std, n_std) covariance of [R, v, p, d of column 0 (zero without columns), biases]."""
+    M, n = P.shape[0], P.shape[1]
+    idx = np.empty(n_std, np.int64)
+    pos = np.empty(n_std, np.int64)
+    c = 0
+    for i in range(9):
+        idx[c], pos[c] = i, i
+        c += 1
+    if K > 0:
+        for i in range(3):
+            idx[c], pos[c] = 9 + i, 9 + i
+            c += 1
+    for i in range(9 + 3 * K, n):
+        idx[c], pos[c] = i, 12 + (i - 9 - 3 * K)
+        c += 1
+    out = np.zeros((M, n_std, n_std))
+    for m in range(M):
+        for a in range(c):
+            for b in range(c):
+                out[m, pos[a], pos[b]] = P[m, idx[a], idx[b]]
+    return out

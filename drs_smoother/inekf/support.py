@@ -24,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from . import registers as rg
+
 NONE, SWITCH, REINIT = 0, 1, 2
 
 
@@ -226,9 +228,8 @@ class SupportContacts:
 
     def reported(self, state, registers) -> tuple[np.ndarray, int]:
         """(d (M, 3) of the support point, NaN without one; its foot, -1 without)."""
-        from . import engine
-        if registers.si[engine.I_HAS_SUPPORT]:
-            return state.d[:, 0], int(registers.si[engine.I_SUP_CUR])
+        if registers.si[rg.I_HAS_SUPPORT]:
+            return state.d[:, 0], int(registers.si[rg.I_SUP_CUR])
         return np.full((state.n_trials, 3), np.nan), -1
 
     def reported_covariance(self, state, n_std: int) -> np.ndarray:
@@ -242,6 +243,5 @@ class SupportContacts:
                            bool(outputs.st_measure[j]))
 
     def counts(self, registers) -> dict:
-        from . import engine
         si = registers.si
-        return {"support_switches": int(si[engine.I_N_SWITCH]), "support_reinit": int(si[engine.I_N_REINIT])}
+        return {"support_switches": int(si[rg.I_N_SWITCH]), "support_reinit": int(si[rg.I_N_REINIT])}

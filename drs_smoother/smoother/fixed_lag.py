@@ -29,7 +29,7 @@ import numpy as np
 from ..errors import DrsError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contacts import STEP_TYPES
-from ..inekf.engine import FilterOutputs
+from ..inekf.registers import FilterOutputs
 from ..inekf.filter import feed_log, filter_result
 from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
