@@ -129,7 +129,7 @@ def cmd_filter(args) -> int:
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
-    _report_stats({**result.stats, **source})
+    _report_stats(result.stats, source)
     return 0
 
 
@@ -169,7 +169,7 @@ def cmd_smooth(args) -> int:
     progress.done(msg)
     if args.mode == "batch" and not s["converged"]:
         print(f"note: Gauss-Newton stopped at its {s['iterations']}-iteration cap before converging", file=sys.stderr)
-    _report_stats({**s["front_end"], **source})
+    _report_stats(s["front_end"], source)
     return 0
 
 
@@ -184,29 +184,14 @@ def _warn_debounce(log, debounce_s: float) -> None:
               file=sys.stderr)
 
 
-def _report_stats(stats: dict) -> None:
-    """Data faults the estimator handled, one line on stderr (never hidden)."""
-    notes = []
-    if stats.get("imu_gaps"):
-        notes.append(f"{stats['imu_gaps']} IMU gaps (longest {stats['max_imu_gap_s']:.3f} s, propagated through)")
-    if stats.get("contact_flickers_ignored"):
-        notes.append(f"{stats['contact_flickers_ignored']} contact flickers shorter than the debounce ignored")
-    if stats.get("fallback_steps"):
-        notes.append(f"{stats['fallback_steps']} steps without a foot-velocity sample used the surface twist")
-    if stats.get("kinematics_before_imu"):
-        notes.append(f"{stats['kinematics_before_imu']} kinematics samples before the first IMU sample skipped")
-    if stats.get("kinematics_missing"):
-        notes.append(f"{stats['kinematics_missing']} foot samples without kinematics (feet out of contact)")
-    if stats.get("contact_policy") == "all":
-        notes.append(f"{stats['touchdowns']} touchdowns, {stats['liftoffs']} lift-offs, "
-                     f"up to {stats['max_contacts']} contact columns")
-    if stats.get("support_reinit", 0) > 1:
-        notes.append(f"support point re-initialised {stats['support_reinit'] - 1} times after losing contact")
+def _report_stats(stats, camera) -> None:
+    """Data faults the estimator handled (stats.FilterStats), one line on stderr (never hidden); the
+    camera path's figures when it gave the v~d (sources.CameraSource)."""
+    notes = stats.notes()
     if notes:
         print("note: " + "; ".join(notes), file=sys.stderr)
-    if stats.get("camera_report"):
-        print(f"note: v~d from the camera (aruco.csv, std {stats['camera_velocity_std']:.4f} m/s): "
-              f"{stats['camera_report']}", file=sys.stderr)
+    if camera is not None:
+        print(f"note: {camera.note()}", file=sys.stderr)
 
 
 def cmd_import(args) -> int:

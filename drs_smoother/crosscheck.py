@@ -144,7 +144,7 @@ def run_crosscheck(log: WalkingLog, lag_s: float = 1.0, foothold_init_sigma: flo
 
     t_align = first_full_contact(log)
     grid = log.contacts.t[(log.contacts.t >= t_align) & (log.contacts.t <= min(tr.t[-1] for tr in out.values()))]
-    cc = CrossCheck(out, t_align, grid, nis_per_dof=front.stats["nis_per_dof"])
+    cc = CrossCheck(out, t_align, grid, nis_per_dof=front.stats.nis_per_dof)
     for name, tr in out.items():
         p_grid = np.stack([np.interp(grid, tr.t, tr.p[:, c]) for c in range(3)], axis=1)
         cc.displacement[name] = p_grid - p_grid[0]

@@ -167,7 +167,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     if estimator == "fixed-lag":
         rep.keyframe_period_s = 1.0 / est.config.keyframe_hz
         rep.keyframes = Latencies.of([k.update_s for k in est.keyframes], rep.keyframe_period_s)
-    rep.late_rejected = sum(f.stats["late_rejected"].values())
+    rep.late_rejected = f.stats.late_rejected_total
     rep.warnings = list(f.warnings)
     rep.final = est.estimate()
     return rep

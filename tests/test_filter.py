@@ -32,7 +32,7 @@ def test_proposed_converges_in_velocity_roll_pitch_and_yaw(seed_runs):
 def test_innovations_are_consistent_with_their_covariance(seed_runs):
     """NIS per dimension of the position and orientation updates: 0.88-0.89 measured over seeds 1-3."""
     for seed in SEEDS:
-        nis = seed_runs.filter(seed).stats["nis_per_dof"]
+        nis = seed_runs.filter(seed).stats.nis_per_dof
         assert 0.8 < nis < 1.0, (seed, nis)
 
 

@@ -32,7 +32,7 @@ def _converged(log, res):
 def test_without_foot_velocity_the_surface_twist_is_used(log15):
     log = replace(log15, foot_velocity=None)
     res = _run(log)
-    assert res.stats["fallback_steps"] > 0.9 * len(log.imu.t)
+    assert res.stats.fallback_steps > 0.9 * len(log.imu.t)
     assert _converged(log, res)
 
 
@@ -41,11 +41,11 @@ def test_foot_velocity_gap_falls_back_and_is_counted(log15):
     keep = (fv.t < 6.0) | (fv.t > 7.0)
     log = replace(log15, foot_velocity=FootVelocityStream(fv.t[keep], fv.v_world[keep]))
     res = _run(log)
-    n_before = _run(log15).stats["fallback_steps"]
+    n_before = _run(log15).stats.fallback_steps
     # the last sample before the gap is held for max_gap_s (0.2 s), then the surface twist takes
     # over: about 0.8 s of IMU and kinematics steps at 500 Hz each
     steps = np.sum((log.imu.t > 6.2) & (log.imu.t < 7.0)) + np.sum((log.joints.t > 6.2) & (log.joints.t < 7.0))
-    assert n_before + 0.9 * steps < res.stats["fallback_steps"] < n_before + 1.1 * steps
+    assert n_before + 0.9 * steps < res.stats.fallback_steps < n_before + 1.1 * steps
     assert _converged(log, res)
 
 
@@ -57,8 +57,8 @@ def test_contact_flicker_is_ignored_and_counted(log15):
     flags[flip, 0] = ~flags[flip, 0]
     res = _run(replace(log15, contacts=ContactStream(c.t, flags)))
     clean = _run(log15)
-    assert res.stats["contact_flickers_ignored"] >= 35
-    assert res.stats["support_switches"] == clean.stats["support_switches"]
+    assert res.stats.contact_flickers_ignored >= 35
+    assert res.stats.contacts.switches == clean.stats.contacts.switches
     # a flicker only skips that sample's measurement (the raw flag says no contact)
     assert _converged(replace(log15, contacts=ContactStream(c.t, flags)), res)
     assert np.abs(res.R - clean.R).max() < 0.01
@@ -69,7 +69,7 @@ def test_imu_gap_is_propagated_through_and_reported(log15):
     keep = (imu.t < 8.0) | (imu.t > 8.2)
     log = replace(log15, imu=ImuStream(imu.t[keep], imu.gyro_base[keep], imu.accel_base[keep]))
     res = _run(log)
-    assert res.stats["imu_gaps"] == 1 and 0.19 < res.stats["max_imu_gap_s"] < 0.21
+    assert res.stats.imu_gaps == 1 and 0.19 < res.stats.max_imu_gap_s < 0.21
     k = np.searchsorted(res.t_cov, 8.2)
     assert res.std_world[0, k, 3] > res.std_world[0, k - 1, 3]   # velocity std grew across the gap
     assert _converged(log, res)

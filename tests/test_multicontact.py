@@ -89,9 +89,9 @@ def test_all_contacts_policy_meets_the_seed_targets_on_the_biped(seed_runs):
         figs.append((rms(dv[t >= 5]), rms(rpy[t >= 5, 0]), rms(rpy[t >= 5, 1]), rms(rpy[t >= 10, 2])))
         assert figs[-1][0] < 1.1 * rms(dv_s[t >= 5]), seed
         stats = res.stats
-        assert stats["max_contacts"] == 2 and stats["touchdowns"] > 10
+        assert stats.contacts.max_columns == 2 and stats.contacts.touchdowns > 10
         # more measurements (both feet in double support)
-        assert stats["updates_position"] > support.stats["updates_position"]
+        assert stats.updates_position > support.stats.updates_position
     v, roll, pitch, yaw = np.sqrt(np.mean(np.square(figs), axis=0))
     assert v < 0.041 and roll < 0.083 and pitch < 0.10 and yaw < 0.62, (v, roll, pitch, yaw)
 

@@ -85,7 +85,7 @@ def test_shuffled_arrivals_within_the_tolerance_give_the_same_result(log):
         for t, kind, r in stream:
             _send(f, log, t, kind, r)
         f.flush()
-        assert sum(f.stats["late_rejected"].values()) == 0
+        assert f.stats.late_rejected_total == 0
         traces.append(tr)
     a, b = traces
     np.testing.assert_array_equal(a.t, b.t)
@@ -108,7 +108,7 @@ def test_a_measurement_later_than_the_tolerance_is_rejected_and_reported(log):
         f.flush()
         out.append(f)
     f_late, f_ref = out
-    assert f_late.stats["late_rejected"] == {"kinematics": 1} and not f_ref.stats["late_rejected"]
+    assert f_late.stats.late_rejected == {"kinematics": 1} and not f_ref.stats.late_rejected
     assert "kinematics: measurement at t = " in f_late.warnings[0] and "rejected" in f_late.warnings[0]
     np.testing.assert_array_equal(f_late.estimate().p, f_ref.estimate().p)     # not applied, not reordered
 

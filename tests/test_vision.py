@@ -173,7 +173,7 @@ def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
         run_seed_case(camera_log, "proposed")               # the estimators do not guess the v~d source
     resolved, source = resolve_contact_velocity(camera_log)
     res_cam, res_fv = run_seed_case(resolved, "proposed"), seed_runs.filter(1)
-    assert source["camera_poses"] == len(frames) and res_cam.stats["fallback_steps"] < 30
+    assert source.poses == len(frames) and res_cam.stats.fallback_steps < 30
     (t, dv_c, rpy_c), (_, dv_f, rpy_f) = errors(log, res_cam), errors(log, res_fv)
     after5, after10 = t >= 5.0, t >= 10.0
     assert rms(dv_c[after5]) < 0.042 and rms(rpy_c[after10, 2]) < 0.6

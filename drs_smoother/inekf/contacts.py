@@ -24,6 +24,7 @@ from numba import njit
 from . import registers as rg
 from .config import POLICIES  # noqa: F401  (re-exported: the policies' names)
 from .state import reported_covariance
+from .stats import ColumnCounts
 from .support import SupportContacts, SupportStep, contact_at, debounce, usable_kinematics
 
 @dataclass(frozen=True)
@@ -143,10 +144,10 @@ class ColumnContacts:
             return None
         return ColumnsStep(outputs.st_has[j].copy(), outputs.st_measure_f[j].copy())
 
-    def counts(self, registers) -> dict:
+    def counts(self, registers) -> ColumnCounts:
+        """stats.ColumnCounts of the run so far."""
         si = registers.si
-        return {"contact_policy": "all", "touchdowns": int(si[rg.I_N_TOUCH]), "liftoffs": int(si[rg.I_N_LIFT]),
-                "max_contacts": int(si[rg.I_MAX_COLS])}
+        return ColumnCounts(int(si[rg.I_N_TOUCH]), int(si[rg.I_N_LIFT]), int(si[rg.I_MAX_COLS]))
 
 
 CONTACT_MODELS = {"support": SupportContacts, "all": ColumnContacts}

@@ -47,6 +47,7 @@ from .inputs import kinematics_from_log, require_contact_velocity_source
 from .registers import FilterOutputs
 from .online import KinematicsSample, OnlineFilter
 from .state import world_error_jacobian
+from .stats import FilterStats
 
 
 @dataclass
@@ -63,7 +64,7 @@ class FilterResult:
     t_cov: np.ndarray        # (C,)
     P_xi: np.ndarray         # (M, C, n, n) right-invariant covariance at t_cov
     support: np.ndarray      # (N,) support foot index (-1 none)
-    stats: dict
+    stats: FilterStats
     # with states_at_kinematics: (R (M, J, 3, 3), v (M, J, 3), p (M, J, 3)) after each kinematics sample's update
     at_kinematics: tuple | None = None
     steps: list | None = None   # with states_at_kinematics: the contact policy's output per kinematics sample
@@ -107,17 +108,10 @@ def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: In
     T = world_error_jacobian(out.v[:, cov_idx], out.p[:, cov_idx], d_now, n_std)
     out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, out.P, T), 0.0))
     out_std[:, :, 9:12] = np.where(np.isnan(out.d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
-    stats = dict(f.stats)
-    stats["nis_per_dof"] = f.nis_per_dof
-    stats.update(f.contacts.counts(f.registers))
-    stats["contact_flickers_ignored"] = f.contact_flickers
-    if not stats["kinematics_missing"]:
-        del stats["kinematics_missing"]
-    stats["late_rejected"] = sum(f.stats["late_rejected"].values())
     J = len(out.st_foot)
     steps = [f.contacts.recorded_step(out, j) for j in range(J)] if out.at_kinematics else None
     return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out_std, log.imu.t[cov_idx], out.P,
-                        out.support, stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
+                        out.support, f.stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
                         init.P0)
 
 

@@ -17,7 +17,7 @@ latest IMU sample held, v~d and the surface taken as known at the step's start
 order: an event is applied once a measurement at least `tolerance_s` newer has arrived
 (so the estimate lags the newest measurement by the tolerance; 0 applies at once). A
 measurement older than what was already applied is rejected, counted per stream in
-`stats["late_rejected"]` and reported in `warnings`, never applied out of order.
+`stats.late_rejected` and reported in `warnings`, never applied out of order.
 Without an initial state the filter waits for `init_window_s` of IMU data and
 initialises roll and pitch from it (yaw 0, v = 0, p = 0), as the log runner does.
 
@@ -45,6 +45,7 @@ from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueu
 from .histories import FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .state import FilterState, world_error_jacobian
+from .stats import FilterStats
 
 
 @dataclass(frozen=True)
@@ -256,30 +257,22 @@ class OnlineFilter:
         return self.imu_gyro.a[r], self.imu_accel.a[r]
 
     @property
-    def stats(self) -> dict:
-        """Counters of the run: gaps, fallbacks, updates, NIS sums, late arrivals per stream."""
+    def stats(self) -> FilterStats:
+        """What the run counted so far (stats.FilterStats)."""
         reg = self.registers
-        si = reg.si if reg is not None else np.zeros(rg.N_INT, np.int64)
-        sf = reg.sf if reg is not None else np.zeros(rg.N_FLOAT)
-        out = {"imu_gaps": int(si[rg.I_IMU_GAPS]), "kinematics_before_imu": int(si[rg.I_KIN_BEFORE]),
-               "fallback_steps": int(si[rg.I_FALLBACK]), "updates_position": int(si[rg.I_UPD_POS]),
-               "updates_orientation": int(si[rg.I_UPD_ORI]), "max_imu_gap_s": float(sf[rg.F_MAX_GAP]),
-               "kinematics_missing": int(si[rg.I_KIN_MISSING]), "late_rejected": self.events.late_rejected,
-               "nis_sum": float(sf[rg.F_NIS_SUM]), "nis_dof": int(si[rg.I_NIS_DOF])}
-        if si[rg.I_ORI_BEFORE]:
-            out["orientation_before_surface"] = int(si[rg.I_ORI_BEFORE])
-        return out
-
-    @property
-    def contact_flickers(self) -> int:
-        """Contact-flag changes shorter than the debounce time: ignored, counted."""
-        return int(self.registers.si[rg.I_FLICKERS]) if self.registers is not None else 0
+        if reg is None:
+            return FilterStats(late_rejected=dict(self.events.late_rejected))
+        si, sf = reg.si, reg.sf
+        return FilterStats(int(si[rg.I_IMU_GAPS]), float(sf[rg.F_MAX_GAP]), int(si[rg.I_KIN_BEFORE]),
+                           int(si[rg.I_KIN_MISSING]), int(si[rg.I_FALLBACK]), int(si[rg.I_UPD_POS]),
+                           int(si[rg.I_UPD_ORI]), int(si[rg.I_ORI_BEFORE]), float(sf[rg.F_NIS_SUM]),
+                           int(si[rg.I_NIS_DOF]), dict(self.events.late_rejected), int(si[rg.I_FLICKERS]),
+                           self.contacts.counts(reg))
 
     @property
     def nis_per_dof(self) -> float:
         """Normalised innovation squared per innovation dimension (about 1 when the noise model fits)."""
-        st = self.stats
-        return st["nis_sum"] / st["nis_dof"] if st["nis_dof"] else float("nan")
+        return self.stats.nis_per_dof
 
     # ------------------------------------------------------------------ internals
     def _push(self, t: float, kind: int, payload) -> None:

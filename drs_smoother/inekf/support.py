@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit
 
 from . import registers as rg
+from .stats import SupportCounts
 
 NONE, SWITCH, REINIT = 0, 1, 2
 
@@ -242,6 +243,7 @@ class SupportContacts:
         return SupportStep(int(outputs.st_foot[j]), int(outputs.st_action[j]), int(outputs.st_previous[j]),
                            bool(outputs.st_measure[j]))
 
-    def counts(self, registers) -> dict:
+    def counts(self, registers) -> SupportCounts:
+        """stats.SupportCounts of the run so far."""
         si = registers.si
-        return {"support_switches": int(si[rg.I_N_SWITCH]), "support_reinit": int(si[rg.I_N_REINIT])}
+        return SupportCounts(int(si[rg.I_N_SWITCH]), int(si[rg.I_N_REINIT]))

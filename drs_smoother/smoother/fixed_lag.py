@@ -251,7 +251,6 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
              "update_mean_s": float(update_s.mean()), "update_p99_s": float(np.percentile(update_s, 99)),
              "update_max_s": float(update_s.max()), "iterations_mean": float(iterations.mean()),
              "iterations_max": int(iterations.max()), "front_end_s": total - float(update_s.sum()),
-             "graph_s": 0.0, "front_end": dict(fl.filter.stats)}
-    stats["front_end"]["late_rejected"] = sum(fl.filter.stats["late_rejected"].values())
+             "graph_s": 0.0, "front_end": fl.filter.stats}
     return SmootherResult(np.array([e.t for e in ks]), R, v, p, d, ks[-1].bias if K else None, cov_nav, std, stats,
                           front)

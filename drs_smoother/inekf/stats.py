@@ -1,0 +1,75 @@
+"""What a filter run counted: data faults it handled and what it did, as one typed record the
+command line prints (`notes`), never hidden."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class SupportCounts:
+    """The seed's support-foot model: jumps at support switches, re-initialisations of the point."""
+
+    switches: int
+    reinit: int
+
+
+@dataclass(frozen=True)
+class ColumnCounts:
+    """One column per foot on the ground: touchdowns (columns added), lift-offs (marginalised)."""
+
+    touchdowns: int
+    liftoffs: int
+    max_columns: int
+
+
+@dataclass(frozen=True)
+class FilterStats:
+    """Counters of one filter run (all trials share them)."""
+
+    imu_gaps: int = 0                       # IMU intervals over 5x the nominal period (propagated through)
+    max_imu_gap_s: float = 0.0
+    kinematics_before_imu: int = 0          # kinematics samples before the first IMU sample (skipped)
+    kinematics_missing: int = 0             # foot samples without kinematics (feet out of contact)
+    fallback_steps: int = 0                 # propagation steps whose v~d came from the surface twist
+    updates_position: int = 0               # leg-kinematics measurements applied
+    updates_orientation: int = 0            # sole/surface-normal measurements applied
+    orientation_before_surface: int = 0     # orientation measurements skipped before any surface sample
+    nis_sum: float = 0.0                    # sum over the updates of the trials' mean NIS
+    nis_dof: int = 0                        # innovation dimensions summed over the updates
+    late_rejected: dict = field(default_factory=dict)   # per stream: arrivals after their time was applied
+    contact_flickers_ignored: int = 0       # contact-flag changes shorter than the debounce time
+    contacts: SupportCounts | ColumnCounts | None = None
+
+    @property
+    def nis_per_dof(self) -> float:
+        """Normalised innovation squared per innovation dimension (about 1 when the noise model fits)."""
+        return self.nis_sum / self.nis_dof if self.nis_dof else float("nan")
+
+    @property
+    def late_rejected_total(self) -> int:
+        return sum(self.late_rejected.values())
+
+    def notes(self) -> list[str]:
+        """The faults handled and the contact model's work, one phrase each (empty: nothing to say)."""
+        notes = []
+        if self.imu_gaps:
+            notes.append(f"{self.imu_gaps} IMU gaps (longest {self.max_imu_gap_s:.3f} s, propagated through)")
+        if self.contact_flickers_ignored:
+            notes.append(f"{self.contact_flickers_ignored} contact flickers shorter than the debounce ignored")
+        if self.fallback_steps:
+            notes.append(f"{self.fallback_steps} steps without a foot-velocity sample used the surface twist")
+        if self.kinematics_before_imu:
+            notes.append(f"{self.kinematics_before_imu} kinematics samples before the first IMU sample skipped")
+        if self.kinematics_missing:
+            notes.append(f"{self.kinematics_missing} foot samples without kinematics (feet out of contact)")
+        if self.orientation_before_surface:
+            notes.append(f"{self.orientation_before_surface} orientation measurements before the first surface "
+                         "sample skipped")
+        if self.late_rejected_total:
+            notes.append(f"{self.late_rejected_total} measurements arrived too late and were rejected")
+        c = self.contacts
+        if isinstance(c, ColumnCounts):
+            notes.append(f"{c.touchdowns} touchdowns, {c.liftoffs} lift-offs, up to {c.max_columns} contact columns")
+        elif isinstance(c, SupportCounts) and c.reinit > 1:
+            notes.append(f"support point re-initialised {c.reinit - 1} times after losing contact")
+        return notes
