@@ -142,6 +142,8 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
         send(f, log, t, kind, r)                 # joints through add_joints: kinematics online
         if kind == IMU:
             est.estimate()
+        else:
+            f.apply_pending()                    # each measurement pays for its own update
         lat[e] = time.perf_counter() - arrival
         if e_ready is None and f.state is not None:
             e_ready = e

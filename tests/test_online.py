@@ -212,3 +212,38 @@ def test_bad_measurements_give_one_line_errors(log):
                       (lambda: f.add_feet(0.0, np.zeros((2, 3))), "the proposed variant needs sole orientations")):
         with pytest.raises(DrsError, match=msg.replace("(", r"\(").replace(")", r"\)")):
             call()
+
+
+def test_streaming_inputs_are_copied_checked_and_consistent(log):
+    """Measurements applied later than they arrive (batched until the next state query) keep the values
+    they had when added; a foot count that differs from the metadata and biases given without being
+    estimated are one-line errors; v~d samples with one stamp do not divide by zero."""
+    from drs_smoother.errors import DrsError
+    from drs_smoother.inekf.online import KinematicsSample
+    cfg = FilterConfig(variant="position-only")
+    a, b = OnlineFilter(log.metadata, cfg), OnlineFilter(log.metadata, cfg)
+    buf = np.zeros((2, 3))
+    cov = np.broadcast_to(np.eye(3) * 1e-4, (2, 3, 3))
+    kin_t = log.joints.t[:700]
+    p = np.array([[0.0, 0.1, -0.8], [0.0, -0.1, -0.8]])
+    for f in (a, b):
+        f.add_foot_velocity(0.0, np.zeros((2, 3)))
+        f.add_foot_velocity(0.0, np.zeros((2, 3)))          # the same stamp twice
+    for i, t in enumerate(log.imu.t[:700]):
+        for f in (a, b):
+            f.add_imu(t, log.imu.gyro_base[i], log.imu.accel_base[i])
+            f.add_contacts(t, [True, True])
+        buf[:] = p + 1e-3 * i
+        a.add_kinematics(kin_t[i], KinematicsSample(buf, None, cov, None, None))   # buffer reused
+        b.add_kinematics(kin_t[i], KinematicsSample(buf.copy(), None, cov, None, None))
+        b.estimate()                                           # b applies each sample at once
+    ea, eb = a.estimate(), b.estimate()
+    np.testing.assert_allclose(ea.p, eb.p, atol=1e-12)
+    np.testing.assert_allclose(ea.P, eb.P, atol=1e-12)
+    with pytest.raises(DrsError, match=r"add_kinematics: p_base_sole: expected shape \(2, 3\)"):
+        a.add_kinematics(1.0, KinematicsSample(np.zeros((1, 3)), None, np.zeros((1, 3, 3)), None, None))
+    from drs_smoother.inekf import InitialState
+    init = InitialState(np.eye(3)[None], np.zeros((1, 3)), np.zeros((1, 3)), np.eye(9)[None] * 0.01, np.zeros((1, 6)))
+    c = OnlineFilter(log.metadata, FilterConfig(estimate_bias=False), init)
+    with pytest.raises(DrsError, match="biases given but not estimated"):
+        c.add_imu(0.0, np.zeros(3), np.array([0, 0, 9.81]))

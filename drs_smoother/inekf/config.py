@@ -1,9 +1,11 @@
 """Filter settings, initial states and priors (shared by the online filter, the log runner and the smoother)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from ..errors import DrsError
 from ..lie import hat
@@ -65,12 +67,19 @@ def resolve_noise(source, config: FilterConfig) -> dict:
     return noise
 
 
+@njit(cache=True)
+def density_of(floor, foot_velocity_std, rate_hz, static):
+    """Process-noise density (m/s/sqrt(Hz)) of a contact point: the measured v~d's noise held over a
+    sample period (s^2 / rate; 30 Hz without a rate, rate_hz 0) plus the slip floor (static: floor only)."""
+    rate = rate_hz if rate_hz > 0 else 30.0
+    measured = 0.0 if static else foot_velocity_std ** 2 / rate
+    return math.sqrt(floor ** 2 + measured)
+
+
 def contact_velocity_density(config: FilterConfig, noise: dict, foot_velocity_rate_hz: float | None) -> float:
-    """Process-noise density (m/s/sqrt(Hz)) of a contact point: the measured v~d's noise held over
-    a sample period (s^2 / rate; 30 Hz without a rate) plus the slip floor."""
-    rate = foot_velocity_rate_hz or 30.0
-    measured = noise["foot_velocity"] ** 2 / rate if config.variant != "static-contact" else 0.0
-    return float(np.sqrt(config.contact_velocity_floor ** 2 + measured))
+    """density_of with the filter's settings (foot_velocity_rate_hz None: no rate yet)."""
+    return float(density_of(config.contact_velocity_floor, noise["foot_velocity"], foot_velocity_rate_hz or 0.0,
+                            config.variant == "static-contact"))
 
 
 def estimates_bias(metadata, config: FilterConfig) -> bool:

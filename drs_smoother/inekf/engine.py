@@ -14,8 +14,6 @@ outputs). The contact columns change the sizes of d and P: the function returns 
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
@@ -23,15 +21,16 @@ from . import kernel
 from .contacts import columns_step
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCODER, C_FV_GAP, C_FV_NOISE,
                         C_GYRO, C_GYRO_BIAS, C_HAS_J, C_HAS_N, C_LIN_MEASURED, C_MULTI, C_SMOOTHING,
-                        C_STATIC, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, EV_CONTACTS,
+                        C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, EV_CONTACTS,
                         EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS, EV_SURFACE, F_DENSITY, F_MAX_GAP, F_NIS_SUM,
                         F_NOMINAL_DT, F_T_CUR, F_T_IMU0, F_T_IMU_LAST, I_DEB_STARTED, I_DENSITY_N,
-                        I_FALLBACK, I_FLICKERS, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_IMU_GAPS, I_K,
+                        I_FALLBACK, I_FLICKERS, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_IMU_GAPS,
                         I_KIN_BEFORE, I_KIN_MISSING, I_MAX_COLS, I_NIS_DOF, I_N_FV, I_N_IMU, I_N_INTERVALS,
                         I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_ORI_BEFORE,
                         I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_UPD_ORI, I_UPD_POS)
 from .state import reported_covariance
-from .histories import foot_velocity_at, smoothed_normal, surface_at
+from .config import density_of
+from .histories import foot_velocity_at, median_rate_hz, smoothed_normal, surface_at
 from .measurements import plane_basis_of
 from .support import REINIT, SWITCH, debounce_update, support_step
 
@@ -44,12 +43,7 @@ def _density(si, sf, cfg, fv_t):
     number of applied v~d samples changes: the rate is 1 / the median of the latest 50 intervals."""
     n = si[I_N_FV]
     if si[I_DENSITY_N] != n:
-        lo = max(n - 51, 0)
-        rate = 30.0
-        if n - lo > 1:
-            rate = 1.0 / np.median(np.diff(fv_t[lo:n]))
-        measured = 0.0 if cfg[C_STATIC] else cfg[C_FV_NOISE] ** 2 / rate
-        sf[F_DENSITY] = math.sqrt(cfg[C_VD_FLOOR] ** 2 + measured)
+        sf[F_DENSITY] = density_of(cfg[C_VD_FLOOR], cfg[C_FV_NOISE], median_rate_hz(fv_t, n, 50), cfg[C_USE_VD] == 0.0)
         si[I_DENSITY_N] = n
     return sf[F_DENSITY]
 
@@ -220,7 +214,6 @@ def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt
                         d, P = kernel.add_contact(R, p, d, P, kin_p[r, f].copy(), kin_cp[r, f] + S_c)
                         columns[K] = f
                         K += 1
-            si[I_K] = K
             si[I_MAX_COLS] = max(si[I_MAX_COLS], K)
             for k in range(K):
                 if has_col[columns[k]] and use[columns[k]]:

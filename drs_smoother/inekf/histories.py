@@ -60,6 +60,17 @@ def smoothed_normal(surf_t, surf_nsum, n, t, window_s, noise_std_rad, up):
 
 
 @njit(cache=True)
+def median_rate_hz(ts, n, recent):
+    """1 / the median interval of the latest recent + 1 of the first n samples (0 before two samples,
+    inf when the median interval is 0)."""
+    lo = max(n - recent - 1, 0)
+    if n - lo < 2:
+        return 0.0
+    med = np.median(np.diff(ts[lo:n]))
+    return np.inf if med <= 0 else 1.0 / med
+
+
+@njit(cache=True)
 def foot_velocity_at(fv_t, n, t, max_gap_s):
     """(index of the latest of the first n v~d samples at or before t (-1: none), valid: at most max_gap_s old)."""
     i = latest_index(fv_t, n, t) if n > 0 else -1
@@ -171,5 +182,5 @@ class FootVelocityHistory:
 
     def rate_hz(self, recent: int = 50) -> float | None:
         """1 / the median interval of the latest samples (None before two samples)."""
-        ts = self.t.a[-recent - 1:]
-        return float(1.0 / np.median(np.diff(ts))) if len(ts) > 1 else None
+        rate = median_rate_hz(self.t.a, self.t.n, recent)
+        return None if rate == 0.0 else float(rate)

@@ -118,8 +118,8 @@ class OnlineFilter:
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # one-row outputs without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
-        self.last_kinematics: KinematicsSample | None = None
-        self.last_step = None       # the contact model's step at the latest kinematics sample (None: skipped)
+        self._last_kinematics: KinematicsSample | None = None
+        self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
         self._no_kinematics = _empty_kinematics(F)
@@ -153,7 +153,16 @@ class OnlineFilter:
         if self.use_orientation and sample.n_base_sole is None:
             raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
                            "quat_base_sole_wxyz); use the position-only variant")
-        self._push(t, KINEMATICS, sample)
+        F = self.F
+        for name, shape in (("p_base_sole", (F, 3)), ("n_base_sole", (F, 3)), ("cov_pos", (F, 3, 3)),
+                            ("cov_rot", (F, 3, 3))):
+            x = getattr(sample, name)
+            if x is not None and np.shape(x) != shape:
+                raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
+                               f"{', '.join(self.meta.foot_names)}), got {np.shape(x)}")
+        # copied: the sample may be applied later (tolerance, batching) than the caller reuses its arrays
+        self._push(t, KINEMATICS, KinematicsSample(*(None if x is None else np.array(x, dtype=float) for x in (
+            sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos))))
 
     def add_contacts(self, t: float, flags) -> None:
         f = np.asarray(flags)
@@ -182,6 +191,10 @@ class OnlineFilter:
         (progress(fraction) after each). kin: the log's inputs.Kinematics."""
         if self._state is not None or self.events.pending():
             raise DrsError("run_log: the filter has already received measurements")
+        if self.use_orientation and kin.n_base_sole is None:
+            raise DrsError("run_log: the proposed variant needs sole orientations; use the position-only variant")
+        if kin.p_base_sole.shape[1] != self.F:
+            raise DrsError(f"run_log: kinematics for {kin.p_base_sole.shape[1]} feet, the metadata names {self.F}")
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
         acc = imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s]
@@ -208,6 +221,23 @@ class OnlineFilter:
         """The filter state after every released measurement (None before initialisation)."""
         self._process_pending()
         return self._state
+
+    @property
+    def last_kinematics(self) -> KinematicsSample | None:
+        """The latest applied kinematics sample."""
+        self._process_pending()
+        return self._last_kinematics
+
+    @property
+    def last_step(self):
+        """The contact model's step (support.SupportStep / contacts.ColumnsStep) at the latest applied
+        kinematics sample (None: skipped, before the first IMU sample)."""
+        self._process_pending()
+        return self._last_step
+
+    def apply_pending(self) -> None:
+        """Apply the released measurements now (a state query does it too)."""
+        self._process_pending()
 
     @property
     def registers(self) -> EngineRegisters | None:
@@ -311,9 +341,15 @@ class OnlineFilter:
         return True
 
     def _start(self, init: InitialState, t0: float) -> None:
+        M = init.R.shape[0]
+        if self.with_bias and init.bias is None:          # biases estimated from zero
+            init = InitialState(init.R, init.v, init.p, init.P0, np.zeros((M, 6)))
+        elif not self.with_bias and init.bias is not None:
+            raise DrsError("initial state: biases given but not estimated (FilterConfig.estimate_bias or the "
+                           "metadata's bias noise)")
         self.initial_state = init
         self._state = self.contacts.initial_state(init, self.with_bias)
-        self._registers = EngineRegisters.start(self.F, t0, self._state.n_contacts)
+        self._registers = EngineRegisters.start(self.F, t0)
 
     def _histories(self):
         s, fv = self.surface, self.fv
@@ -376,6 +412,17 @@ class OnlineFilter:
         if self.recorder is not None:
             self._process_pending()
 
+    def _compact_imu(self) -> None:
+        """Streaming: keep only the held IMU sample once every released event went through the loop."""
+        reg = self._registers
+        if self.outputs is None and self.imu_gyro.n > 1024 and reg.si[rg.I_HELD]:
+            r = int(reg.si[rg.I_HELD_ROW])
+            g, a = self.imu_gyro.a[r].copy(), self.imu_accel.a[r].copy()
+            self.imu_gyro, self.imu_accel = Growing((3,)), Growing((3,))
+            self.imu_gyro.append(g)
+            self.imu_accel.append(a)
+            reg.si[rg.I_HELD_ROW] = 0
+
     def _process_pending(self) -> None:
         """The pending events through the loop in one call (contacts and kinematics stacked)."""
         pending = self._pending
@@ -395,10 +442,11 @@ class OnlineFilter:
                   np.array(flags) if flags else np.zeros((1, self.F), bool),
                   _stacked(kins) if kins else self._no_kinematics, out)
         if kins:
-            self.last_kinematics = kins[-1]
+            self._last_kinematics = kins[-1]
             j = n_kin + len(kins) - 1
-            self.last_step = self.contacts.recorded_step(out if out is not None else self._scratch,
-                                                         j if out is not None else len(kins) - 1)
+            self._last_step = self.contacts.recorded_step(out if out is not None else self._scratch,
+                                                          j if out is not None else len(kins) - 1)
+        self._compact_imu()
         if self.recorder is not None:           # one event
             t, kind = pending[0][0], pending[0][1]
             if kind == IMU and reg.si[rg.I_N_IMU] > n_imu:
@@ -413,6 +461,9 @@ def _stacked(samples: list):
 
     def stack(name):
         rows = [getattr(k, name) for k in samples]
+        present = [r is not None for r in rows]
+        if any(present) and not all(present):
+            raise DrsError(f"kinematics: {name} given for some samples and not for others")
         return None if rows[0] is None else np.ascontiguousarray(np.array(rows, dtype=float))
 
     return Kinematics(np.zeros(len(samples)), stack("p_base_sole"), stack("n_base_sole"), stack("cov_pos"),

@@ -11,16 +11,16 @@ EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS = 0, 1, 2, 3, 4
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
  I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_FLICKERS, I_N_INTERVALS,
  I_IMU_GAPS, I_KIN_BEFORE, I_FALLBACK, I_UPD_POS, I_UPD_ORI, I_KIN_MISSING, I_NIS_DOF, I_ORI_BEFORE,
- I_DENSITY_N, I_K) = range(28)
-N_INT = 28
+ I_DENSITY_N) = range(27)
+N_INT = 27
 # float registers
 (F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY) = range(7)
 N_FLOAT = 7
 # configuration (floats), with_bias etc. as flags
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
- C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED, C_STATIC,
- C_HAS_N, C_HAS_J) = range(20)
-N_CONFIG = 20
+ C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
+ C_HAS_N, C_HAS_J) = range(19)
+N_CONFIG = 19
 
 
 class EngineRegisters:
@@ -33,9 +33,9 @@ class EngineRegisters:
         self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
 
     @classmethod
-    def start(cls, n_feet: int, t0: float, n_columns: int) -> "EngineRegisters":
+    def start(cls, n_feet: int, t0: float) -> "EngineRegisters":
         si = np.zeros(N_INT, np.int64)
-        si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N], si[I_K] = -1, 1, -1, -1, n_columns
+        si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N] = -1, 1, -1, -1
         sf = np.zeros(N_FLOAT)
         sf[F_T_CUR], sf[F_T_IMU_LAST], sf[F_T_IMU0] = t0, np.nan, t0
         F = n_feet
@@ -58,7 +58,6 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_FV_GAP], c[C_SMOOTHING] = config.foot_velocity_max_gap_s, config.surface_smoothing_s
     c[C_MULTI], c[C_USE_ORIENT] = config.contacts == "all", use_orientation
     c[C_USE_VD], c[C_LIN_MEASURED] = config.variant != "static-contact", config.linearize_vd == "measured"
-    c[C_STATIC] = config.variant == "static-contact"
     return c
 
 
@@ -77,12 +76,11 @@ class FilterOutputs:
         self.cov_slot = np.full(N, -1, np.int64)
         self.cov_slot[self.cov_idx] = np.arange(len(self.cov_idx))
         self.support = np.full(N, -1, np.int64)
-        Jk = J                                  # the contact model's steps are always kept
         self.at_kinematics = at_kinematics
         self.kin_R, self.kin_v, self.kin_p = (np.full((M, J, 3, 3), np.nan), np.full((M, J, 3), np.nan),
                                               np.full((M, J, 3), np.nan)) if at_kinematics else (
             np.empty((M, 1, 3, 3)), np.empty((M, 1, 3)), np.empty((M, 1, 3)))
-        self.st_foot = np.full(Jk, -2, np.int64)
-        self.st_action, self.st_previous = np.zeros(Jk, np.int64), np.zeros(Jk, np.int64)
-        self.st_measure = np.zeros(Jk, np.bool_)
-        self.st_has, self.st_measure_f = np.zeros((Jk, n_feet), np.bool_), np.zeros((Jk, n_feet), np.bool_)
+        self.st_foot = np.full(J, -2, np.int64)      # the contact model's steps are always kept
+        self.st_action, self.st_previous = np.zeros(J, np.int64), np.zeros(J, np.int64)
+        self.st_measure = np.zeros(J, np.bool_)
+        self.st_has, self.st_measure_f = np.zeros((J, n_feet), np.bool_), np.zeros((J, n_feet), np.bool_)
