@@ -28,13 +28,11 @@ from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCO
                         I_KIN_BEFORE, I_KIN_MISSING, I_MAX_COLS, I_NIS_DOF, I_N_FV, I_N_IMU, I_N_INTERVALS,
                         I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_ORI_BEFORE,
                         I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_UPD_ORI, I_UPD_POS)
-from .state import reported_covariance
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, smoothed_normal, surface_at
 from .measurements import plane_basis_of
+from .state import reported_covariance
 from .support import REINIT, SWITCH, debounce_update, support_step
-
-
 
 
 @njit(cache=True)

@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import numpy as np
 
-# event kinds (events.Stream)
-EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS = 0, 1, 2, 3, 4
+from .events import Stream
+
+# event kinds as the loop reads them (events.Stream)
+EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS = (int(s) for s in (
+    Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY, Stream.IMU, Stream.KINEMATICS))
 
 # integer registers
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
