@@ -116,7 +116,7 @@ class OnlineFilter:
         self._registers: EngineRegisters | None = None
         self._pending: list = []                # released events not yet through the loop (t, kind, row, payload)
         self.outputs = outputs
-        self._scratch: FilterOutputs | None = None          # one-row outputs without `outputs`
+        self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_kinematics: KinematicsSample | None = None
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
