@@ -366,17 +366,14 @@ class OnlineFilter:
         else:
             base_imu, base_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
             out = self._scratch_outputs(int(np.sum(kinds == IMU)), int(np.sum(kinds == KINEMATICS)))
-        nq = 0 if kin.J_pos is None else kin.J_pos.shape[-1]
+        n_b, cov_rot, J_pos = _kinematics_arrays(kin, F)
         st.d, st.P = engine.apply_events(
             times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_with(kin),
             self.g, self.u_belt, s.up, reg.stable, reg.raw, reg.since, reg.was_down, reg.has_column, reg.columns,
             reg.intervals, self.imu_gyro.a, self.imu_accel.a, contact_flags, s.t.a, s.R.a, s.p.a, s.v.a, s.w.a,
-            s.n_sum.a, fv.t.a, fv.v.a, kin.p_base_sole,
-            kin.n_base_sole if kin.n_base_sole is not None else np.zeros((len(kin.p_base_sole), F, 3)),
-            kin.cov_pos, kin.cov_rot if kin.cov_rot is not None else np.zeros((len(kin.p_base_sole), F, 3, 3)),
-            kin.J_pos if kin.J_pos is not None else np.zeros((len(kin.p_base_sole), F, 3, nq)),
-            base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support,
-            out.b if out.b is not None else np.zeros((M, len(out.support), 0)), out.P, out.kin_R, out.kin_v, out.kin_p,
+            s.n_sum.a, fv.t.a, fv.v.a, kin.p_base_sole, n_b, kin.cov_pos, cov_rot, J_pos,
+            base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support, out.b_array, out.P,
+            out.kin_R, out.kin_v, out.kin_p,
             out.st_foot, out.st_action, out.st_previous, out.st_measure, out.st_has, out.st_measure_f)
 
     def _config_with(self, kin) -> np.ndarray:
@@ -468,6 +465,27 @@ def _stacked(samples: list):
 
     return Kinematics(np.zeros(len(samples)), stack("p_base_sole"), stack("n_base_sole"), stack("cov_pos"),
                       stack("cov_rot"), stack("J_pos"))
+
+
+_ZEROS: dict = {}
+
+
+def _zeros(shape: tuple) -> np.ndarray:
+    """An array of zeros (the loop's stand-in for an input a stream does not have; never written), cached
+    for the small batches of the streaming calls."""
+    if shape[0] > 64:
+        return np.zeros(shape)
+    if shape not in _ZEROS:
+        _ZEROS[shape] = np.zeros(shape)
+    return _ZEROS[shape]
+
+
+def _kinematics_arrays(kin, F: int):
+    """(sole normals, rotation covariances, J_pos) of inputs.Kinematics, zeros where it has none."""
+    J = len(kin.p_base_sole)
+    return (kin.n_base_sole if kin.n_base_sole is not None else _zeros((J, F, 3)),
+            kin.cov_rot if kin.cov_rot is not None else _zeros((J, F, 3, 3)),
+            kin.J_pos if kin.J_pos is not None else _zeros((J, F, 3, 0)))
 
 
 def _empty_kinematics(F: int):

@@ -74,6 +74,7 @@ class FilterOutputs:
         self.R = np.empty((M, N, 3, 3))
         self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
         self.b = np.empty((M, N, 6)) if with_bias else None
+        self.b_array = self.b if with_bias else np.empty((M, N, 0))     # as the loop takes it
         self.cov_idx = np.arange(0, N, max(1, cov_every))
         self.P = np.empty((M, len(self.cov_idx), n_std, n_std))
         self.cov_slot = np.full(N, -1, np.int64)
