@@ -17,7 +17,6 @@ Taylor series below SMALL_ANGLE so that nothing divides by a tiny angle.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
@@ -100,38 +99,6 @@ def so3_exp(phi: np.ndarray) -> np.ndarray:
     a, b, *_ = _coefficients(_angle(phi))
     W = hat(phi)
     return np.eye(3) + a[..., None, None] * W + b[..., None, None] * (W @ W)
-
-
-_SERIES_ROWS = [[float(c) for c in row] for row in SERIES[:4]]
-
-
-def coefficients1(theta: float) -> tuple[float, float, float, float]:
-    """(a, b, c, q2) of _coefficients for one angle, in plain floats (the streaming filter's hot path)."""
-    if theta < SMALL_ANGLE:
-        t2 = theta * theta
-        out = []
-        for row in _SERIES_ROWS:
-            acc = 0.0
-            for c in reversed(row):      # Horner in t^2
-                acc = acc * t2 + c
-            out.append(acc)
-        return out[0], out[1], out[2], out[3]
-    sn, cs = math.sin(theta), math.cos(theta)
-    t2 = theta * theta
-    return sn / theta, (1 - cs) / t2, (theta - sn) / (t2 * theta), (t2 + 2 * cs - 2) / (2 * t2 * t2)
-
-
-def so3_exp1(phi: np.ndarray) -> np.ndarray:
-    """so3_exp of one rotation vector (3,), without the batched machinery."""
-    a, b, _, _ = coefficients1(math.sqrt(float(phi @ phi)))
-    W = hat1(phi)
-    return I3 + a * W + b * (W @ W)
-
-
-def hat1(w: np.ndarray) -> np.ndarray:
-    """hat of one vector (3,)."""
-    x, y, z = float(w[0]), float(w[1]), float(w[2])
-    return np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:

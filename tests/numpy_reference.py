@@ -9,7 +9,7 @@ import numpy as np
 from drs_smoother.inekf.process import IsotropicNoise
 from drs_smoother.inekf.state import SL_P, SL_R, SL_V, FilterState, sl_d
 from drs_smoother.inekf.measurements import plane_basis
-from drs_smoother.lie import I3, SERIES, SMALL_ANGLE, coefficients1, cross, hat, hat1
+from drs_smoother.lie import I3, SERIES, SMALL_ANGLE, hat
 
 
 def _coefficients(t):
@@ -113,8 +113,8 @@ def imu_increment(gyro_base: np.ndarray, accel_base: np.ndarray, dt: float):
     """(G0, G1 a dt, G2 a dt^2) of one step with held inputs (no bias estimation): the state-independent
     part of propagate(), in plain floats where it counts (the streaming filter's hot path)."""
     phi = gyro_base * dt
-    ca, cb, cc, cq2 = coefficients1(math.sqrt(float(phi @ phi)))
-    W = hat1(phi)
+    ca, cb, cc, cq2 = (float(c) for c in _coefficients(math.sqrt(float(phi @ phi)))[:4])
+    W = hat(phi)
     W2 = W @ W
     G0 = I3 + ca * W + cb * W2
     U1 = (I3 + cb * W + cc * W2) @ accel_base * dt
@@ -206,12 +206,7 @@ def position_model(state: FilterState, k: int, p_base_sole: np.ndarray, cov_base
 def orientation_model(state: FilterState, n_base_sole: np.ndarray, cov_rot_base: np.ndarray,
                       n_world_surface: np.ndarray, surface_std_rad: float, B: np.ndarray | None = None,
                       n_linearize: np.ndarray | None = None):
-    """(z, H, N) of the sole-normal / surface-normal alignment, projected to 2-D.
-
-    n_base_sole: sole normal bR_f e3 (3,); cov_rot_base: (3, 3) covariance of the
-    sole rotation in the base frame (J_r S_q J_r^T); n_world_surface: measured R_s e3
-    (used in z); n_linearize: the normal H and B are built from (default: the measured
-    one); B: plane_basis(n_linearize), passed in when precomputed."""
+    """(z, H, N) of the sole/surface-normal alignment, projected to 2-D (as measurements.orientation_model)."""
     R = state.R
     n_lin = n_world_surface if n_linearize is None else n_linearize
     B = plane_basis(n_lin) if B is None else B

@@ -92,8 +92,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     if init is None:
         init = default_initial_state(log, config, with_bias)
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
-    n_std = 12 + (6 if with_bias else 0)
-    outputs = FilterOutputs(N, J, M, n_std, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names))
+    outputs = FilterOutputs(N, J, M, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names))
     f = OnlineFilter(log.metadata, config, init, outputs=outputs)
     f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
     return filter_result(log, outputs, f, init)

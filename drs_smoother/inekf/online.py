@@ -197,9 +197,8 @@ class OnlineFilter:
             raise DrsError(f"run_log: kinematics for {kin.p_base_sole.shape[1]} feet, the metadata names {self.F}")
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
-        acc = imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s]
-        self._start(self._init if self._init is not None else attitude_initial_state(
-            attitude_from_specific_force(acc.mean(axis=0), self.g), self.config, self.with_bias), float(imu.t[0]))
+        self._start(self._init if self._init is not None else self._attitude_init(
+            imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s]), float(imu.t[0]))
         s = log.surface
         self.surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
         if log.foot_velocity is not None:
@@ -334,11 +333,16 @@ class OnlineFilter:
             return False
         init = self._init
         if init is None:
-            acc = np.array([e[4][1] for e in self.events.pending() if e[3] == IMU and e[0] <= t0 + window])
-            init = attitude_initial_state(attitude_from_specific_force(acc.mean(axis=0), self.g), self.config,
-                                          self.with_bias)
+            init = self._attitude_init(np.array([e[4][1] for e in self.events.pending()
+                                                 if e[3] == IMU and e[0] <= t0 + window]))
         self._start(init, t0)
         return True
+
+    def _attitude_init(self, accel_base: np.ndarray) -> InitialState:
+        """The initial state without one given: roll and pitch from the mean specific force of the first
+        init_window_s of IMU samples (N, 3)."""
+        return attitude_initial_state(attitude_from_specific_force(accel_base.mean(axis=0), self.g), self.config,
+                                      self.with_bias)
 
     def _start(self, init: InitialState, t0: float) -> None:
         M = init.R.shape[0]
@@ -387,8 +391,7 @@ class OnlineFilter:
         sc = self._scratch
         if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
             size = max(8, n_imu, n_kin)
-            sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, 12 + (6 if self.with_bias else 0),
-                                               self.with_bias, 10 ** 9, True, self.F)
+            sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, self.with_bias, 10 ** 9, True, self.F)
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:

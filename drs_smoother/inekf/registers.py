@@ -69,8 +69,8 @@ class FilterOutputs:
     every cov_every-th), and with at_kinematics the state and the contact model's step after every
     kinematics sample (J rows), for M trials."""
 
-    def __init__(self, N: int, J: int, M: int, n_std: int, with_bias: bool, cov_every: int, at_kinematics: bool,
-                 n_feet: int):
+    def __init__(self, N: int, J: int, M: int, with_bias: bool, cov_every: int, at_kinematics: bool, n_feet: int):
+        n_std = 12 + (6 if with_bias else 0)           # [R, v, p, d of the reported column (, biases)]
         self.R = np.empty((M, N, 3, 3))
         self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
         self.b = np.empty((M, N, 6)) if with_bias else None

@@ -223,13 +223,11 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     kin = kinematics_from_log(log, noise["encoder"])
     if len(kin.t) < 2:
         raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
+    with_bias = estimates_bias(log.metadata, config.filter)
     if init is None:
         from ..inekf.config import default_initial_state
-        with_bias = estimates_bias(log.metadata, config.filter)
         init = default_initial_state(log, config.filter, with_bias)
-    with_bias = estimates_bias(log.metadata, config.filter)
-    front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, 12 + (6 if with_bias else 0), with_bias, 10 ** 9,
-                                  False, len(log.foot_names))
+    front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias, 10 ** 9, False, len(log.foot_names))
     fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every,
                         front_outputs=front_outputs)
     if progress:
