@@ -17,8 +17,8 @@ Taylor series below SMALL_ANGLE so that nothing divides by a tiny angle.
 """
 from __future__ import annotations
 
-
 import numpy as np
+from numba import njit
 
 SMALL_ANGLE = 0.1  # rad; below it the trigonometric coefficients use 8th-order series
 
@@ -133,18 +133,26 @@ def rotation_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
 def quat_wxyz_to_rotation(q: np.ndarray) -> np.ndarray:
     """Rotation matrices of quaternions (w, x, y, z); the quaternion is normalised first."""
     q = np.asarray(q, dtype=float)
-    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    R = np.empty(q.shape[:-1] + (3, 3))
-    R[..., 0, 0] = 1 - 2 * (y * y + z * z)
-    R[..., 0, 1] = 2 * (x * y - w * z)
-    R[..., 0, 2] = 2 * (x * z + w * y)
-    R[..., 1, 0] = 2 * (x * y + w * z)
-    R[..., 1, 1] = 1 - 2 * (x * x + z * z)
-    R[..., 1, 2] = 2 * (y * z - w * x)
-    R[..., 2, 0] = 2 * (x * z - w * y)
-    R[..., 2, 1] = 2 * (y * z + w * x)
-    R[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return _quat_rotations(np.ascontiguousarray(q.reshape(-1, 4))).reshape(q.shape[:-1] + (3, 3))
+
+
+@njit(cache=True)
+def _quat_rotations(q):
+    """(N, 3, 3) rotations of (N, 4) quaternions (w, x, y, z), compiled (the streaming filter converts one
+    surface sample at a time)."""
+    R = np.empty((q.shape[0], 3, 3))
+    for i in range(q.shape[0]):
+        s = np.sqrt(q[i, 0] ** 2 + q[i, 1] ** 2 + q[i, 2] ** 2 + q[i, 3] ** 2)
+        w, x, y, z = q[i, 0] / s, q[i, 1] / s, q[i, 2] / s, q[i, 3] / s
+        R[i, 0, 0] = 1 - 2 * (y * y + z * z)
+        R[i, 0, 1] = 2 * (x * y - w * z)
+        R[i, 0, 2] = 2 * (x * z + w * y)
+        R[i, 1, 0] = 2 * (x * y + w * z)
+        R[i, 1, 1] = 1 - 2 * (x * x + z * z)
+        R[i, 1, 2] = 2 * (y * z - w * x)
+        R[i, 2, 0] = 2 * (x * z - w * y)
+        R[i, 2, 1] = 2 * (y * z + w * x)
+        R[i, 2, 2] = 1 - 2 * (x * x + y * y)
     return R
 
 

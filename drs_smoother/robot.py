@@ -1,4 +1,4 @@
-"""Leg kinematics from a URDF with Pinocchio: sole poses in the IMU frame.
+"""Leg kinematics from a URDF (parsed by Pinocchio, computed by chain.py): sole poses in the IMU frame.
 
 The model is loaded fixed-base (the root link is Pinocchio's universe), so
 every pose it computes is relative to the root; poses are then re-expressed
@@ -8,7 +8,7 @@ even behind a joint). For sole F and joint angles q:
     p_imu_sole = R_root_imu^T (p_root_sole - p_root_imu)
     R_imu_sole = R_root_imu^T R_root_sole
 
-Jacobians w.r.t. q (from Pinocchio's LOCAL_WORLD_ALIGNED frame Jacobians,
+Jacobians w.r.t. q (from LOCAL_WORLD_ALIGNED frame Jacobians,
 i.e. root-aligned linear and angular velocity of each frame origin):
 
     d p_imu_sole / dq = R_root_imu^T (Jv_sole - Jv_imu + (p_sole - p_imu)^ Jw_imu)
@@ -25,10 +25,8 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from .chain import ChainModel, sole_kinematics_batch
 from .errors import DrsError
-from .lie import hat
-
-_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 
 @dataclass(frozen=True)
@@ -68,63 +66,46 @@ class RobotModel:
         self._sole_ids = [self.model.getFrameId(f) for f in self.sole_frames]
         self.joint_names = list(self.model.names[1:])
         self.nq = self.model.nq
+        self.chain = ChainModel.from_pinocchio(self.model)
+        self._imu_frame = self.chain.frame(self.model, self._imu_id)
+        soles = [self.chain.frame(self.model, fid) for fid in self._sole_ids]
+        self._sole_frames = (np.array([s[0] for s in soles], np.int64), np.array([s[1] for s in soles]),
+                             np.array([s[2] for s in soles]))
 
     # ------------------------------------------------------------------ forward kinematics
 
-    def _frame(self, fid: int):
-        M = self.data.oMf[fid]
-        return M.rotation, M.translation
-
     def frame_pose_in_imu(self, frame: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(R_imu_frame, p_imu_frame) of any URDF frame, e.g. the camera."""
+        """(R_imu_frame, p_imu_frame) of any URDF frame, e.g. the camera (through Pinocchio)."""
         if not self.model.existFrame(frame):
             raise DrsError(f"{self.urdf_path}: frame '{frame}' not found in the URDF")
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        Ri, pi = self._frame(self._imu_id)
-        Rf, pf = self._frame(self.model.getFrameId(frame))
-        return Ri.T @ Rf, Ri.T @ (pf - pi)
+        Mi, Mf = self.data.oMf[self._imu_id], self.data.oMf[self.model.getFrameId(frame)]
+        return Mi.rotation.T @ Mf.rotation, Mi.rotation.T @ (Mf.translation - Mi.translation)
 
     def sole_poses(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """p_imu_sole (F, 3) and R_imu_sole (F, 3, 3) for one joint vector q (nq,)."""
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        Ri, pi = self._frame(self._imu_id)
-        p = np.empty((len(self._sole_ids), 3))
-        R = np.empty((len(self._sole_ids), 3, 3))
-        for k, fid in enumerate(self._sole_ids):
-            Rs, ps = self._frame(fid)
-            p[k] = Ri.T @ (ps - pi)
-            R[k] = Ri.T @ Rs
-        return p, R
+        p, R = self.sole_poses_batch(np.asarray(q, dtype=float)[None])
+        return p[0], R[0]
 
     def sole_poses_batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """sole_poses over samples: Q (N, nq) -> p (N, F, 3), R (N, F, 3, 3)."""
-        Q = np.asarray(Q, dtype=float)
-        p = np.empty((len(Q), len(self._sole_ids), 3))
-        R = np.empty((len(Q), len(self._sole_ids), 3, 3))
-        for n, q in enumerate(Q):
-            p[n], R[n] = self.sole_poses(q)
+        p, R, _, _ = self.sole_kinematics_batch(Q)
         return p, R
 
     def sole_kinematics(self, q: np.ndarray) -> SoleKinematics:
         """Sole poses and their Jacobians w.r.t. q, all in the IMU frame."""
-        q = np.asarray(q, dtype=float)
-        pin.computeJointJacobians(self.model, self.data, q)
-        pin.updateFramePlacements(self.model, self.data)
-        Ri, pi = self._frame(self._imu_id)
-        Ji = pin.getFrameJacobian(self.model, self.data, self._imu_id, _LWA)
-        F = len(self._sole_ids)
-        p, R = np.empty((F, 3)), np.empty((F, 3, 3))
-        Jp, Jr = np.empty((F, 3, self.nq)), np.empty((F, 3, self.nq))
-        for k, fid in enumerate(self._sole_ids):
-            Rs, ps = self._frame(fid)
-            Js = pin.getFrameJacobian(self.model, self.data, fid, _LWA)
-            p[k] = Ri.T @ (ps - pi)
-            R[k] = Ri.T @ Rs
-            # d p_imu_sole / dq = R_i^T (Jv_s - Jv_i + (p_s - p_i)^ Jw_i)
-            Jp[k] = Ri.T @ (Js[:3] - Ji[:3] + hat(ps - pi) @ Ji[3:])
-            # d R_imu_sole / dq (left, IMU frame) = R_i^T (Jw_s - Jw_i)
-            Jr[k] = Ri.T @ (Js[3:] - Ji[3:])
-        return SoleKinematics(p, R, Jp, Jr)
+        p, R, Jp, Jr = self.sole_kinematics_batch(np.asarray(q, dtype=float)[None])
+        return SoleKinematics(p[0], R[0], Jp[0], Jr[0])
+
+    def sole_kinematics_batch(self, Q: np.ndarray):
+        """(p_imu_sole (N, F, 3), R_imu_sole (N, F, 3, 3), J_pos, J_rot (N, F, 3, nq)) for Q (N, nq),
+        compiled (chain.py)."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self.nq:
+            raise DrsError(f"{self.urdf_path}: expected joint vectors of {self.nq} angles, got shape {Q.shape}")
+        c = self.chain
+        return sole_kinematics_batch(Q, c.parent, c.R_parent_joint, c.p_parent_joint, c.S_joint, c.q_index,
+                                     *self._imu_frame, *self._sole_frames)
 
     # ------------------------------------------------------------------ inverse kinematics
 

@@ -9,6 +9,7 @@ stream and reported (the first three per stream) in `warnings`, never applied ou
 from __future__ import annotations
 
 import heapq
+import math
 from enum import IntEnum
 
 import numpy as np
@@ -62,16 +63,33 @@ class EventQueue:
             raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
         key = (t, PRIORITY[kind])
         if key < self.done:
-            name = STREAMS[kind]
-            n = self.late_rejected[name] = self.late_rejected.get(name, 0) + 1
-            if n <= 3:
-                self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self.done[0]:.6f} s "
-                                     f"had been applied (tolerance {self.tolerance_s:g} s): rejected")
+            self._reject(t, kind)
             return False
         heapq.heappush(self._heap, (t, PRIORITY[kind], self._seq, kind, payload))
         self._seq += 1
         self.newest = max(self.newest, t)
         return True
+
+    def accept(self, t: float, kind: Stream) -> bool:
+        """Release one measurement at once, unbuffered (tolerance 0, nothing pending): push and release in
+        one step; False (and counted) when it is older than what was released."""
+        if not math.isfinite(t):
+            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
+        key = (t, PRIORITY[kind])
+        if key < self.done:
+            self._reject(t, kind)
+            return False
+        self.done = key
+        if t > self.newest:
+            self.newest = t
+        return True
+
+    def _reject(self, t: float, kind: Stream) -> None:
+        name = STREAMS[kind]
+        n = self.late_rejected[name] = self.late_rejected.get(name, 0) + 1
+        if n <= 3:
+            self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self.done[0]:.6f} s "
+                                 f"had been applied (tolerance {self.tolerance_s:g} s): rejected")
 
     def pending(self):
         """The buffered events (t, priority, seq, kind, payload), unordered."""

@@ -42,16 +42,8 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
     if feet_pos_std_m is None:
         feet_pos_std_m = float(log.metadata.noise.get("foot_position", 0.005))
     if log.joints is not None:
-        robot = log.robot_model()
-        q = log.joints.q
         # joints.csv columns are in URDF order already (the reader checks the names)
-        F, nJ = len(log.foot_names), len(q)
-        p, n = np.empty((nJ, F, 3)), np.empty((nJ, F, 3))
-        cov_pos, cov_rot = np.empty((nJ, F, 3, 3)), np.empty((nJ, F, 3, 3))
-        Jp = np.empty((nJ, F, 3, robot.nq))
-        for j in range(nJ):
-            p[j], n[j], cov_pos[j], cov_rot[j], Jp[j] = joint_kinematics(robot, q[j], encoder_std_rad)
-        return Kinematics(log.joints.t, p, n, cov_pos, cov_rot, Jp)
+        return Kinematics(log.joints.t, *joint_kinematics_batch(log.robot_model(), log.joints.q, encoder_std_rad))
     feet = log.feet
     J, F = feet.p_base_sole.shape[:2]
     cov_pos = np.broadcast_to(np.eye(3) * feet_pos_std_m**2, (J, F, 3, 3)).copy()
@@ -62,14 +54,19 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
     return Kinematics(feet.t, feet.p_base_sole, n, cov_pos, cov_rot, None)
 
 
-def joint_kinematics(robot, q: np.ndarray, encoder_std_rad: float):
-    """One joints reading through the URDF (base = IMU frame), per foot: sole positions (F, 3), sole
-    normals bR_f e3 (F, 3), their encoder-noise covariances J S_q J^T (F, 3, 3) and J_pos (F, 3, nq)."""
-    kin = robot.sole_kinematics(q)
+def joint_kinematics_batch(robot, Q: np.ndarray, encoder_std_rad: float):
+    """Joints readings Q (N, nq) through the URDF (base = IMU frame), per sample and foot: sole positions
+    (N, F, 3), sole normals bR_f e3 (N, F, 3), their encoder-noise covariances J S_q J^T (N, F, 3, 3) and
+    J_pos (N, F, 3, nq)."""
+    p, R, Jp, Jr = robot.sole_kinematics_batch(Q)
     s2 = encoder_std_rad ** 2
-    Jp, Jr = kin.J_pos, kin.J_rot
-    return (kin.p_imu_sole, kin.R_imu_sole[:, :, 2], s2 * Jp @ np.swapaxes(Jp, -1, -2),
-            s2 * Jr @ np.swapaxes(Jr, -1, -2), Jp)
+    return (p, np.ascontiguousarray(R[..., 2]), s2 * Jp @ np.swapaxes(Jp, -1, -2), s2 * Jr @ np.swapaxes(Jr, -1, -2),
+            Jp)
+
+
+def joint_kinematics(robot, q: np.ndarray, encoder_std_rad: float):
+    """One joints reading q (nq,): joint_kinematics_batch's arrays without the sample axis."""
+    return tuple(a[0] for a in joint_kinematics_batch(robot, np.asarray(q, dtype=float)[None], encoder_std_rad))
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,7 @@ initial state has M rows.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
@@ -41,7 +42,7 @@ from .config import FilterConfig, InitialState, attitude_initial_state, estimate
 from .contacts import CONTACT_MODELS
 from . import registers as rg
 from .registers import EngineRegisters, FilterOutputs, engine_config
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueue, log_events
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueue, Stream, log_events
 from .histories import FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .state import FilterState, world_error_jacobian
@@ -115,6 +116,7 @@ class OnlineFilter:
         self._state: FilterState | None = None
         self._registers: EngineRegisters | None = None
         self._pending: list = []                # released events not yet through the loop (t, kind, row, payload)
+        self._n_pending_of = dict.fromkeys(Stream, 0)
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
@@ -306,6 +308,10 @@ class OnlineFilter:
     # ------------------------------------------------------------------ internals
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
+        if self.tolerance_s == 0.0 and self._state is not None and not self.events.pending():
+            if self.events.accept(t, kind):      # released at once, nothing buffered to order it against
+                self._apply(t, kind, payload)
+            return
         newer = t > self.events.newest
         if not self.events.push(t, kind, payload):
             return
@@ -369,7 +375,8 @@ class OnlineFilter:
             out = outputs
         else:
             base_imu, base_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
-            out = self._scratch_outputs(int(np.sum(kinds == IMU)), int(np.sum(kinds == KINEMATICS)))
+            out = self._scratch_outputs(int(np.count_nonzero(kinds == int(IMU))),
+                                       int(np.count_nonzero(kinds == int(KINEMATICS))))
         n_b, cov_rot, J_pos = _kinematics_arrays(kin, F)
         st.d, st.P = engine.apply_events(
             times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_with(kin),
@@ -397,7 +404,7 @@ class OnlineFilter:
     def _apply(self, t: float, kind: int, payload) -> None:
         """A released measurement: into its history, then through the loop, at once with a recorder
         (it is called after each IMU and kinematics sample), else with the next state query."""
-        row = 0
+        row = self._n_pending_of[kind]     # contacts, kinematics: row in this batch's stacked arrays
         if kind == SURFACE:
             self.surface.append(t, *payload)
             row = len(self.surface) - 1
@@ -408,7 +415,8 @@ class OnlineFilter:
             self.imu_gyro.append(payload[0])
             self.imu_accel.append(payload[1])
             row = self.imu_gyro.n - 1
-        self._pending.append((t, kind, row, payload))
+        self._n_pending_of[kind] += 1
+        self._pending.append((t, int(kind), row, payload))
         if self.recorder is not None:
             self._process_pending()
 
@@ -429,12 +437,11 @@ class OnlineFilter:
         if not pending:
             return
         self._pending = []
-        kinds = np.array([int(e[1]) for e in pending], np.int64)
+        self._n_pending_of = dict.fromkeys(Stream, 0)
+        kinds = np.array([e[1] for e in pending], np.int64)
         rows = np.array([e[2] for e in pending], np.int64)
         flags = [e[3] for e in pending if e[1] == CONTACTS]
         kins = [e[3] for e in pending if e[1] == KINEMATICS]
-        rows[kinds == CONTACTS] = np.arange(len(flags))
-        rows[kinds == KINEMATICS] = np.arange(len(kins))
         reg = self._registers
         n_imu, n_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
         out = self.outputs
@@ -461,6 +468,8 @@ def _stacked(samples: list):
 
     def stack(name):
         rows = [getattr(k, name) for k in samples]
+        if len(rows) == 1:
+            return None if rows[0] is None else rows[0][None]
         present = [r is not None for r in rows]
         if any(present) and not all(present):
             raise DrsError(f"kinematics: {name} given for some samples and not for others")
@@ -501,6 +510,6 @@ def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != shape:
         raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
-    if not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
+    if not math.isfinite(a.sum()) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
         raise DrsError(f"{what}: not finite ({a.tolist()})")
     return a
