@@ -51,7 +51,7 @@ def _so3_series(phi):
     a, b, c, q2 = coefficients(math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]))
     W = np.empty((3, 3))
     _hat(phi, W)
-    W2 = W @ W
+    W2 = _mm(W, W)
     G0, G1, G2 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -70,21 +70,63 @@ def so3_exp(phi):
 
 
 @njit(cache=True)
+def _mm(A, B):
+    """A B by explicit loops, skipping the zeros of A (at these sizes faster than a BLAS call; the
+    transition and the Jacobians are mostly zeros)."""
+    out = np.zeros((A.shape[0], B.shape[1]))
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += a * B[k, j]
+    return out
+
+
+@njit(cache=True)
+def _mmt(A, B):
+    """A B^T by explicit loops, skipping the zeros of B."""
+    out = np.zeros((A.shape[0], B.shape[0]))
+    for j in range(B.shape[0]):
+        for k in range(B.shape[1]):
+            b = B[j, k]
+            if b != 0.0:
+                for i in range(A.shape[0]):
+                    out[i, j] += A[i, k] * b
+    return out
+
+
+@njit(cache=True)
+def _mv(A, x):
+    """A x (A (a, b), x (b,))."""
+    out = np.zeros(A.shape[0])
+    for i in range(A.shape[0]):
+        acc = 0.0
+        for k in range(A.shape[1]):
+            acc += A[i, k] * x[k]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True)
 def _sandwich(A, X):
     """A X A^T."""
-    return A @ X @ A.T
+    return _mmt(_mm(A, X), A)
 
 
 @njit(cache=True)
 def _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g):
     """ZOH mean of trial m with the increments U1 = G1 a dt, U2 = G2 a dt^2 (base frame)."""
-    Rm = R[m].copy()
+    Rm = R[m]
     for i in range(3):
         ru1 = Rm[i, 0] * U1[0] + Rm[i, 1] * U1[1] + Rm[i, 2] * U1[2]
         ru2 = Rm[i, 0] * U2[0] + Rm[i, 1] * U2[1] + Rm[i, 2] * U2[2]
         p[m, i] = p[m, i] + v[m, i] * dt + ru2 + 0.5 * g[i] * dt * dt
         v[m, i] = v[m, i] + ru1 + g[i] * dt
-    R[m] = Rm @ G0
+    for i in range(3):                  # R <- R G0, row by row
+        r0, r1, r2 = Rm[i, 0], Rm[i, 1], Rm[i, 2]
+        for j in range(3):
+            Rm[i, j] = r0 * G0[0, j] + r1 * G0[1, j] + r2 * G0[2, j]
     for k in range(d.shape[1]):
         for i in range(3):
             d[m, k, i] = d[m, k, i] + vd[m, k, i] * dt
@@ -96,24 +138,25 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
 
     Q = Ad Qc Ad^T = s_g^2 C C^T + blockdiag(0, s_a^2 I, 0, s_d^2 I ...), C = [I; v^; p^; d^] (every
     noise block is isotropic); Phi = I + dt [g^ in (v, R), I in (p, v), v~d_lin^ in (d_k, R)]
-    + dt^2/2 [g^ in (p, R)]. vd: v~d of the mean, vl: v~d of Phi, both (M, K, 3)."""
+    + dt^2/2 [g^ in (p, R)]. vd: v~d of the mean, vl: v~d of Phi, both (M, K, 3). Phi is applied
+    by its blocks (rows, then columns) in work arrays."""
     if dt <= 0.0:
         return
     M, K, n = R.shape[0], d.shape[1], P.shape[1]
     phi = gyro * dt
     G0, G1, G2 = _so3_series(phi)
-    U1 = (G1 @ accel) * dt
-    U2 = (G2 @ accel) * (dt * dt)
+    U1 = _mv(G1, accel) * dt
+    U2 = _mv(G2, accel) * (dt * dt)
     gx = np.empty((3, 3))
     _hat(g, gx)
-    Phi = np.eye(n)
+    A = np.empty((2 + K, 3, 3))         # the (v, R), (p, R), (d_k, R) blocks of Phi
     for i in range(3):
         for j in range(3):
-            Phi[3 + i, j] = dt * gx[i, j]
-            Phi[6 + i, j] = 0.5 * dt * dt * gx[i, j]
-        Phi[6 + i, 3 + i] = dt
+            A[0, i, j] = dt * gx[i, j]
+            A[1, i, j] = 0.5 * dt * dt * gx[i, j]
     C = np.empty((3 * (2 + K), 3))
     W = np.empty((3, 3))
+    X = np.empty((n, n))
     sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
     for m in range(M):
         _hat(v[m], W)
@@ -126,8 +169,8 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
             _hat(vl[m, k], W)
             for i in range(3):
                 for j in range(3):
-                    Phi[9 + 3 * k + i, j] = dt * W[i, j]
-        X = P[m].copy()
+                    A[2 + k, i, j] = dt * W[i, j]
+        X[:] = P[m]
         for i in range(3):
             X[i, i] += sg2 * dt
         for i in range(n - 3):
@@ -141,8 +184,39 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
             X[i, i] += sa2 * dt
         for i in range(9, n):
             X[i, i] += sd2 * dt
-        P[m] = _sandwich(Phi, X)
+        _transition_rows(X, A, dt, K)
+        _transition_columns(X, A, dt, K)
+        P[m] = X
         _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g)
+
+
+@njit(cache=True)
+def _transition_rows(X, A, dt, K):
+    """X <- Phi X for Phi = I + [A_0 in (v, R), A_1 in (p, R), dt I in (p, v), A_2+k in (d_k, R)]
+    (rows p before v: p reads the old v)."""
+    for j in range(X.shape[1]):
+        r0, r1, r2 = X[0, j], X[1, j], X[2, j]
+        for i in range(3):
+            X[6 + i, j] += A[1, i, 0] * r0 + A[1, i, 1] * r1 + A[1, i, 2] * r2 + dt * X[3 + i, j]
+        for i in range(3):
+            X[3 + i, j] += A[0, i, 0] * r0 + A[0, i, 1] * r1 + A[0, i, 2] * r2
+        for k in range(K):
+            for i in range(3):
+                X[9 + 3 * k + i, j] += A[2 + k, i, 0] * r0 + A[2 + k, i, 1] * r1 + A[2 + k, i, 2] * r2
+
+
+@njit(cache=True)
+def _transition_columns(X, A, dt, K):
+    """X <- X Phi^T (the transpose of _transition_rows)."""
+    for j in range(X.shape[0]):
+        r0, r1, r2 = X[j, 0], X[j, 1], X[j, 2]
+        for i in range(3):
+            X[j, 6 + i] += A[1, i, 0] * r0 + A[1, i, 1] * r1 + A[1, i, 2] * r2 + dt * X[j, 3 + i]
+        for i in range(3):
+            X[j, 3 + i] += A[0, i, 0] * r0 + A[0, i, 1] * r1 + A[0, i, 2] * r2
+        for k in range(K):
+            for i in range(3):
+                X[j, 9 + 3 * k + i] += A[2 + k, i, 0] * r0 + A[2 + k, i, 1] * r1 + A[2 + k, i, 2] * r2
 
 
 @njit(cache=True)
@@ -158,7 +232,7 @@ def adjoint(R, v, p, d, m, n, with_bias):
         _hat(col, W)
         s = 3 + 3 * c
         Ad[s:s + 3, s:s + 3] = Rm
-        Ad[s:s + 3, 0:3] = W @ Rm
+        Ad[s:s + 3, 0:3] = _mm(W, Rm)
     if with_bias:
         for i in range(n - 6, n):
             Ad[i, i] = 1.0
@@ -193,10 +267,10 @@ def error_dynamics(R, v, p, d, m, n, with_bias, vl, g):
 def transition(A, dt, with_bias):
     """Phi = expm(A dt) by its series: exact at A^2 without biases (A^3 = 0), to A^3 with them."""
     Adt = A * dt
-    A2 = Adt @ Adt
+    A2 = _mm(Adt, Adt)
     Phi = np.eye(A.shape[0]) + Adt + 0.5 * A2
     if with_bias:
-        Phi += A2 @ Adt / 6.0
+        Phi += _mm(A2, Adt) / 6.0
     return Phi
 
 
@@ -209,7 +283,7 @@ def _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g):
             w[i] -= bias[m, i]
             a[i] -= bias[m, 3 + i]
     G0, G1, G2 = _so3_series(w * dt)
-    _mean_step(R, v, p, d, m, G0, (G1 @ a) * dt, (G2 @ a) * (dt * dt), vd, dt, g)
+    _mean_step(R, v, p, d, m, G0, _mv(G1, a) * dt, _mv(G2, a) * (dt * dt), vd, dt, g)
 
 
 @njit(cache=True)
@@ -231,8 +305,8 @@ def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc_diag):
     with_bias = bias.shape[1] == 6
     for m in range(R.shape[0]):
         Phi = transition(error_dynamics(R, v, p, d, m, n, with_bias, vl, g), dt, with_bias)
-        G = Phi @ adjoint(R, v, p, d, m, n, with_bias)
-        P[m] = _sandwich(Phi, P[m]) + ((G * qc_diag) @ G.T) * dt
+        G = _mm(Phi, adjoint(R, v, p, d, m, n, with_bias))
+        P[m] = _sandwich(Phi, P[m]) + _mmt(G * qc_diag, G) * dt
         _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g)
 
 
@@ -247,14 +321,14 @@ def retract(R, v, p, d, bias, m, delta):
         cols[2 + k] = d[m, k]
     for c in range(2 + K):
         rho = delta[3 + 3 * c:6 + 3 * c]
-        new = dR @ cols[c] + J @ rho
+        new = _mv(dR, cols[c]) + _mv(J, rho)
         if c == 0:
             v[m] = new
         elif c == 1:
             p[m] = new
         else:
             d[m, c - 2] = new
-    R[m] = dR @ R[m]
+    R[m] = _mm(dR, R[m])
     if bias.shape[1] == 6:
         ng = 9 + 3 * K
         for i in range(6):
@@ -262,24 +336,104 @@ def retract(R, v, p, d, bias, m, delta):
 
 
 @njit(cache=True)
+def _cholesky(S, L):
+    """Lower Cholesky factor of the symmetric S into L; False when S is not positive definite."""
+    k = S.shape[0]
+    for j in range(k):
+        acc = S[j, j]
+        for c in range(j):
+            acc -= L[j, c] * L[j, c]
+        if not acc > 0.0:
+            return False
+        L[j, j] = math.sqrt(acc)
+        for i in range(j + 1, k):
+            acc = S[i, j]
+            for c in range(j):
+                acc -= L[i, c] * L[j, c]
+            L[i, j] = acc / L[j, j]
+        for i in range(j):
+            L[i, j] = 0.0
+    return True
+
+
+@njit(cache=True)
+def _forward(L, B):
+    """B <- L^-1 B in place (B (k, r))."""
+    k, r = B.shape
+    for i in range(k):
+        for c in range(r):
+            acc = B[i, c]
+            for j in range(i):
+                acc -= L[i, j] * B[j, c]
+            B[i, c] = acc / L[i, i]
+
+
+@njit(cache=True)
 def update(R, v, p, d, bias, P, z, H, N):
-    """Right-invariant EKF update of every trial in place (Joseph form), z (M, k), H (M, k, n), N (M, k, k):
-    S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- (I - K H) P (I - K H)^T + K N K^T.
-    Returns the NIS z^T S^-1 z per trial."""
-    M, n = P.shape[0], P.shape[1]
+    """Right-invariant EKF update of every trial in place, z (M, k), H (M, k, n), N (M, k, k):
+    S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- P - K S K^T (symmetric by construction:
+    P H^T L^-T (P H^T L^-T)^T with S = L L^T). Returns the NIS z^T S^-1 z per trial."""
+    M, n, k = P.shape[0], P.shape[1], z.shape[1]
     nis = np.empty(M)
-    I = np.eye(n)
+    PHt = np.empty((n, k))
+    S = np.empty((k, k))
+    L = np.empty((k, k))
+    B = np.empty((k, n + 1))        # [ (P H^T)^T | z ], then L^-1 of it
+    delta = np.empty(n)
+    nz = np.empty((k, n), np.int64)         # the nonzero columns of each row of H
+    n_nz = np.empty(k, np.int64)
     for m in range(M):
         Hm, Pm = H[m], P[m]
-        PHt = Pm @ Hm.T
-        S = Hm @ PHt + N[m]
-        S = 0.5 * (S + S.T)
-        Kt = np.linalg.solve(S, PHt.T)            # K^T = S^-1 (P H^T)^T
-        Km = Kt.T
-        delta = Km @ z[m]
-        IKH = I - Km @ Hm
-        P[m] = _sandwich(IKH, Pm) + _sandwich(Km, N[m])
-        nis[m] = z[m] @ np.linalg.solve(S, z[m])
+        for c in range(k):
+            n_nz[c] = 0
+            for j in range(n):
+                if Hm[c, j] != 0.0:
+                    nz[c, n_nz[c]] = j
+                    n_nz[c] += 1
+        for i in range(n):
+            for c in range(k):
+                acc = 0.0
+                for q in range(n_nz[c]):
+                    j = nz[c, q]
+                    acc += Pm[i, j] * Hm[c, j]
+                PHt[i, c] = acc
+        for a in range(k):
+            for b in range(k):
+                acc = 0.0
+                for q in range(n_nz[a]):
+                    j = nz[a, q]
+                    acc += Hm[a, j] * PHt[j, b]
+                S[a, b] = acc
+        for a in range(k):                      # symmetrised, plus the noise
+            for b in range(a):
+                sym = 0.5 * (S[a, b] + S[b, a]) + 0.5 * (N[m, a, b] + N[m, b, a])
+                S[a, b] = sym
+                S[b, a] = sym
+            S[a, a] += N[m, a, a]
+        if not _cholesky(S, L):
+            raise ValueError("InEKF update: innovation covariance not positive definite")
+        for a in range(k):
+            for i in range(n):
+                B[a, i] = PHt[i, a]
+            B[a, n] = z[m, a]
+        _forward(L, B)                          # B = L^-1 [(P H^T)^T | z]
+        nis_m = 0.0
+        for a in range(k):
+            nis_m += B[a, n] * B[a, n]
+        nis[m] = nis_m
+        for i in range(n):                      # delta = P H^T S^-1 z = (L^-1 PHt^T)^T (L^-1 z)
+            acc = 0.0
+            for a in range(k):
+                acc += B[a, i] * B[a, n]
+            delta[i] = acc
+        for i in range(n):                      # P -= (L^-1 PHt^T)^T (L^-1 PHt^T)
+            for j in range(i + 1):
+                acc = 0.0
+                for a in range(k):
+                    acc += B[a, i] * B[a, j]
+                x = 0.5 * (Pm[i, j] + Pm[j, i]) - acc
+                Pm[i, j] = x
+                Pm[j, i] = x
         retract(R, v, p, d, bias, m, delta)
     return nis
 
@@ -298,13 +452,13 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
     z, H, N = np.zeros((M, k_tot)), np.zeros((M, k_tot, n)), np.zeros((M, k_tot, k_tot))
     Ns, nb = np.empty((3, 3)), np.empty((3, 3))
     _hat(n_linearize, Ns)
-    BtNs = B.T @ Ns
-    Nsurf = surface_var * (BtNs @ BtNs.T)
+    BtNs = _mm(B.T, Ns)
+    Nsurf = surface_var * _mmt(BtNs, BtNs)
     for m in range(M):
         Rm = R[m]
         for l in range(L):
             k, o = columns[l], l * rows
-            zp = Rm @ h[l] + p[m] - d[m, k]
+            zp = _mv(Rm, h[l]) + p[m] - d[m, k]
             Np = _sandwich(Rm, cov_h[l])
             for i in range(3):
                 z[m, o + i] = zp[i]
@@ -313,10 +467,10 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
                 for j in range(3):
                     N[m, o + i, o + j] = Np[i, j]
             if use_orientation:
-                z3 = Rm @ n_base_sole[l] - n_world_surface
+                z3 = _mv(Rm, n_base_sole[l]) - n_world_surface
                 _hat(n_base_sole[l], nb)
-                BR = B.T @ Rm
-                No = _sandwich(BR, nb @ cov_rot[l] @ nb.T) + Nsurf
+                BR = _mm(B.T, Rm)
+                No = _sandwich(BR, _sandwich(nb, cov_rot[l])) + Nsurf
                 for i in range(2):
                     z[m, o + 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
                     for j in range(3):
@@ -341,7 +495,7 @@ def jump(R, d, P, h_base, cov_h_base):
     noise of h_d adds R^ cov_h R^T to the d block."""
     for m in range(R.shape[0]):
         Rm = R[m]
-        d[m, 0] += Rm @ h_base
+        d[m, 0] += _mv(Rm, h_base)
         P[m, 9:12, 9:12] += _sandwich(Rm, cov_h_base)
 
 
@@ -351,7 +505,7 @@ def reinit_contact(R, p, d, P, h_base, cov_base):
     columns copy the position's."""
     for m in range(R.shape[0]):
         Rm = R[m]
-        d[m, 0] = p[m] + Rm @ h_base
+        d[m, 0] = p[m] + _mv(Rm, h_base)
         P[m, 9:12, :] = P[m, 6:9, :]
         P[m, :, 9:12] = P[m, :, 6:9]
         P[m, 9:12, 9:12] = P[m, 6:9, 6:9] + _sandwich(Rm, cov_base)
@@ -374,7 +528,7 @@ def add_contact(R, p, d, P, h_base, cov_base):
         idx[i + 3] = i
     for m in range(M):
         d_new[m, :K] = d[m]
-        d_new[m, K] = p[m] + R[m] @ h_base
+        d_new[m, K] = p[m] + _mv(R[m], h_base)
         for i in range(n + 3):
             for j in range(n + 3):
                 P_new[m, i, j] = P[m, idx[i], idx[j]]
