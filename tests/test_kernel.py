@@ -47,7 +47,8 @@ def test_propagation_equals_the_numpy_reference(M, K, with_bias):
 
 @pytest.mark.parametrize("M, K, with_bias", CASES)
 def test_contact_update_equals_the_numpy_reference(M, K, with_bias):
-    """Position and orientation rows of one or two columns stacked, the Joseph update, the retraction, the NIS."""
+    """Position and orientation rows of one or two columns stacked, the update (the kernel's symmetric form
+    P - K S K^T against the oracle's Joseph form), the retraction, the NIS."""
     rng = np.random.default_rng(100 + M + 10 * K + with_bias)
     s = _state(rng, M, K, with_bias)
     o = s.copy()
@@ -107,3 +108,11 @@ def test_coefficients_equal_the_batched_ones_across_the_series_switch():
     batched = ref._coefficients(t)
     for i, theta in enumerate(t):
         np.testing.assert_allclose(kernel.coefficients(theta), [c[i] for c in batched[:4]], rtol=1e-14, atol=1e-16)
+
+
+def test_update_refuses_an_innovation_covariance_that_is_not_positive_definite():
+    rng = np.random.default_rng(5)
+    s = _state(rng, 1, 1, False)
+    s.P[:] = -np.eye(s.P.shape[-1])
+    with pytest.raises(ValueError, match="not positive definite"):
+        contact_update(s, [0], np.zeros((1, 3)), np.zeros((1, 3, 3)))

@@ -99,13 +99,13 @@ def predict(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, column
 
 
 @njit(cache=True)
-def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt, up,
+def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt, up,
                  deb_stable, deb_raw, deb_since, was_down, has_col, columns, intervals,
                  imu_gyro, imu_accel, contact_flags, surf_t, surf_R, surf_p, surf_v, surf_w, surf_nsum, fv_t, fv_v,
                  kin_p, kin_n, kin_cp, kin_cr, kin_J,
                  base_imu, base_kin, cov_slot, out_R, out_v, out_p, out_d, out_support, out_b, out_P,
                  kin_R, kin_v, kin_pp, st_foot, st_action, st_prev, st_measure, st_has, st_meas):
-    """Apply the events (times, kinds, rows into the stream arrays) in order; returns (d, P), whose
+    """Apply the first n_events events (times, kinds, rows into the stream arrays) in order; returns (d, P), whose
     sizes change with the contact columns. The state after every IMU sample is written to row
     n_imu - base_imu of out_* (the reported covariance where cov_slot >= 0), the state and the contact
     model's step after every kinematics sample to row n_kin - base_kin of kin_*, st_* (st_foot -2: a
@@ -116,7 +116,7 @@ def apply_events(times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt
     with_bias = bias.shape[1] == 6
     n_std = 12 + (6 if with_bias else 0)
     S_c = cfg[C_CONTACT_VAR] * np.eye(3)
-    for e in range(len(times)):
+    for e in range(n_events):
         t, kind, r = times[e], kinds[e], rows[e]
         if kind == EV_CONTACTS:
             si[I_FLICKERS] += debounce_update(t, contact_flags[r], deb_stable, deb_raw, deb_since,

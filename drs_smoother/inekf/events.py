@@ -104,6 +104,32 @@ class EventQueue:
             yield t, kind, payload
 
 
+class EventBatch:
+    """Released events not yet through the loop, in release order: time, kind and row (into the
+    stream's history, or for contacts and kinematics into this batch's own rows, `row_of`)."""
+
+    def __init__(self, capacity: int = 64):
+        self.t, self.kind, self.row = np.empty(capacity), np.empty(capacity, np.int64), np.empty(capacity, np.int64)
+        self.n = 0
+        self.count = [0] * len(Stream)      # events of each kind in the batch
+
+    def add(self, t: float, kind: int, row: int) -> None:
+        n = self.n
+        if n == len(self.t):
+            self.t, self.kind, self.row = (np.concatenate([a, np.empty_like(a)]) for a in (self.t, self.kind, self.row))
+        self.t[n], self.kind[n], self.row[n] = t, kind, row
+        self.n = n + 1
+        self.count[kind] += 1
+
+    def row_of(self, kind: int) -> int:
+        """The batch row of the next event of a kind."""
+        return self.count[kind]
+
+    def clear(self) -> None:
+        self.n = 0
+        self.count = [0] * len(Stream)
+
+
 def log_events(log, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times, kinds, row indices) of every measurement of a log in the online filter's order
     (time, then contacts / surface / foot velocity, IMU, kinematics)."""

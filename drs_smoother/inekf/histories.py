@@ -80,8 +80,8 @@ def foot_velocity_at(fv_t, n, t, max_gap_s):
 class Growing:
     """An append-only (N, ...) float array with amortised O(1) appends; `.a` is the filled part."""
 
-    def __init__(self, shape: tuple = (), capacity: int = 256):
-        self._buf = np.empty((capacity,) + tuple(shape))
+    def __init__(self, shape: tuple = (), capacity: int = 256, dtype=float):
+        self._buf = np.empty((capacity,) + tuple(shape), dtype)
         self.n = 0
 
     def append(self, row) -> None:
@@ -91,10 +91,10 @@ class Growing:
         self.n += 1
 
     def extend(self, rows: np.ndarray) -> None:
-        rows = np.asarray(rows, float)
+        rows = np.asarray(rows, self._buf.dtype)
         need = self.n + len(rows)
         if need > len(self._buf):
-            grown = np.empty((max(need, 2 * len(self._buf)),) + self._buf.shape[1:])
+            grown = np.empty((max(need, 2 * len(self._buf)),) + self._buf.shape[1:], self._buf.dtype)
             grown[:self.n] = self._buf[:self.n]
             self._buf = grown
         self._buf[self.n:need] = rows
@@ -103,6 +103,11 @@ class Growing:
     @property
     def a(self) -> np.ndarray:
         return self._buf[:self.n]
+
+    @property
+    def buffer(self) -> np.ndarray:
+        """The whole buffer (filled up to n; readers that carry their own count take it unsliced)."""
+        return self._buf
 
 
 class SurfaceHistory:
@@ -115,8 +120,14 @@ class SurfaceHistory:
         self._cache = None
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
-        self.extend(np.array([t]), np.asarray(p)[None], np.asarray(q_wxyz)[None], np.asarray(v)[None],
-                    np.asarray(w)[None])
+        R = quat_wxyz_to_rotation(q_wxyz)
+        n = self.n_sum.n
+        self.t.append(t)
+        self.p.append(p)
+        self.v.append(v)
+        self.w.append(w)
+        self.R.append(R)
+        self.n_sum.append(R[:, 2] + self.n_sum.buffer[n - 1] if n else R[:, 2])
 
     def extend(self, t, p, q_wxyz, v, w) -> None:
         R = quat_wxyz_to_rotation(np.asarray(q_wxyz, float))

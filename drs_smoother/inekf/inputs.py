@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import DrsError
 from ..lie import quat_wxyz_to_rotation, so3_exp, so3_log
@@ -59,14 +60,31 @@ def joint_kinematics_batch(robot, Q: np.ndarray, encoder_std_rad: float):
     (N, F, 3), sole normals bR_f e3 (N, F, 3), their encoder-noise covariances J S_q J^T (N, F, 3, 3) and
     J_pos (N, F, 3, nq)."""
     p, R, Jp, Jr = robot.sole_kinematics_batch(Q)
-    s2 = encoder_std_rad ** 2
-    return (p, np.ascontiguousarray(R[..., 2]), s2 * Jp @ np.swapaxes(Jp, -1, -2), s2 * Jr @ np.swapaxes(Jr, -1, -2),
-            Jp)
+    cov_pos, cov_rot = _encoder_covariances(Jp, Jr, encoder_std_rad ** 2)
+    return p, np.ascontiguousarray(R[..., 2]), cov_pos, cov_rot, Jp
 
 
 def joint_kinematics(robot, q: np.ndarray, encoder_std_rad: float):
     """One joints reading q (nq,): joint_kinematics_batch's arrays without the sample axis."""
-    return tuple(a[0] for a in joint_kinematics_batch(robot, np.asarray(q, dtype=float)[None], encoder_std_rad))
+    p, n, cov_pos, cov_rot, Jp = joint_kinematics_batch(robot, np.asarray(q, dtype=float)[None], encoder_std_rad)
+    return p[0], n[0], cov_pos[0], cov_rot[0], Jp[0]
+
+
+@njit(cache=True)
+def _encoder_covariances(Jp, Jr, s2):
+    """s2 J J^T of the position and rotation Jacobians (N, F, 3, nq), compiled (a log's every sample)."""
+    N, F, _, nq = Jp.shape
+    cp, cr = np.empty((N, F, 3, 3)), np.empty((N, F, 3, 3))
+    for n in range(N):
+        for f in range(F):
+            for i in range(3):
+                for j in range(3):
+                    a = b = 0.0
+                    for c in range(nq):
+                        a += Jp[n, f, i, c] * Jp[n, f, j, c]
+                        b += Jr[n, f, i, c] * Jr[n, f, j, c]
+                    cp[n, f, i, j], cr[n, f, i, j] = s2 * a, s2 * b
+    return cp, cr
 
 
 @dataclass(frozen=True)

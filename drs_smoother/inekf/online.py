@@ -42,7 +42,7 @@ from .config import FilterConfig, InitialState, attitude_initial_state, estimate
 from .contacts import CONTACT_MODELS
 from . import registers as rg
 from .registers import EngineRegisters, FilterOutputs, engine_config
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventQueue, Stream, log_events
+from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
 from .histories import FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .state import FilterState, world_error_jacobian
@@ -115,8 +115,9 @@ class OnlineFilter:
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
         self._state: FilterState | None = None
         self._registers: EngineRegisters | None = None
-        self._pending: list = []                # released events not yet through the loop (t, kind, row, payload)
-        self._n_pending_of = dict.fromkeys(Stream, 0)
+        self._batch = EventBatch()              # released events not yet through the loop
+        self._batch_flags = Growing((F,), 16, np.bool_)     # their contact flags and kinematics
+        self._batch_kinematics = KinematicsBatch(F)
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
@@ -124,7 +125,6 @@ class OnlineFilter:
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
-        self._no_kinematics = _empty_kinematics(F)
 
     # ------------------------------------------------------------------ measurements in
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
@@ -136,7 +136,8 @@ class OnlineFilter:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
         p, n, cov_pos, cov_rot, J_pos = joint_kinematics(self.robot, _array(q, (self.robot.nq,), "add_joints: q"),
                                                          self.noise["encoder"])
-        self.add_kinematics(t, KinematicsSample(p, n, cov_pos, cov_rot, J_pos))
+        # the arrays are this call's own (no copy) and of the model's shapes (no check)
+        self._push(t, KINEMATICS, KinematicsSample(p, n, cov_pos, cov_rot, J_pos))
 
     def add_feet(self, t: float, p_base_sole, quat_base_sole_wxyz=None, pos_std_m: float | None = None,
                  rot_std_rad: float = 0.01) -> None:
@@ -178,8 +179,9 @@ class OnlineFilter:
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
         q = _array(q_wxyz, (4,), "add_surface: q_wxyz")
-        if abs(np.linalg.norm(q) - 1.0) > 1e-3:
-            raise DrsError(f"add_surface: quaternion norm {np.linalg.norm(q):.6f} is not 1")
+        norm = math.sqrt(sum(x * x for x in q.tolist()))
+        if abs(norm - 1.0) > 1e-3:
+            raise DrsError(f"add_surface: quaternion norm {norm:.6f} is not 1")
         self._push(t, SURFACE, (_array(p, (3,), "add_surface: p"), q, _array(v, (3,), "add_surface: v"),
                                 _array(w, (3,), "add_surface: w")))
 
@@ -210,8 +212,9 @@ class OnlineFilter:
         times, kinds, rows = log_events(log, kin.t)
         kinds = kinds.astype(np.int64)
         edges = np.linspace(0, len(times), 41).astype(int)
+        kin_arrays = _kinematics_arrays(kin, self.F)
         for a, b in zip(edges[:-1], edges[1:]):
-            self._run(times[a:b], kinds[a:b], rows[a:b], log.contacts.in_contact, kin, self.outputs)
+            self._run(b - a, times[a:b], kinds[a:b], rows[a:b], log.contacts.in_contact, kin_arrays, self.outputs)
             if progress is not None:
                 progress(b / len(times))
         self.events.done = (float(times[-1]), 2)
@@ -249,11 +252,12 @@ class OnlineFilter:
     def estimate(self, t: float | None = None) -> OnlineEstimate | None:
         """The state after the latest applied event, or predicted to t (> that time) with the held
         IMU sample and no measurement (the covariance grows). None before initialisation."""
-        if self.state is None:
+        st = self.state
+        if st is None:
             return None
-        st, t_est = self.state, self.t_cur
-        held = self.held_imu
-        if t is not None and t > self.t_cur and held is not None:
+        t_est = self.t_cur
+        if t is not None and t > t_est and self.held_imu is not None:
+            held = self.held_imu
             st = self.state.copy()
             reg = self.registers.copy()
             engine.predict(st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_array, self.g,
@@ -365,33 +369,33 @@ class OnlineFilter:
         s, fv = self.surface, self.fv
         return s.t.a, s.R.a, s.p.a, s.v.a, s.w.a, fv.t.a, fv.v.a
 
-    def _run(self, times, kinds, rows, contact_flags, kin, outputs) -> None:
-        """engine.apply_events over the given events; outputs: rows from the current counters."""
-        st, reg = self._state, self._registers
-        s, fv = self.surface, self.fv
-        F, M = self.F, st.n_trials
+    def _run(self, n_events, times, kinds, rows, contact_flags, kin_arrays, outputs, n_imu=0, n_kin=0) -> None:
+        """engine.apply_events over the first n_events events; outputs: rows from the run's start, else
+        (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs.
+        kin_arrays: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J) of _kinematics_arrays."""
+        st, reg, s, fv = self._state, self._registers, self.surface, self.fv
         if outputs is not None:
             base_imu = base_kin = 0
             out = outputs
         else:
-            base_imu, base_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
-            out = self._scratch_outputs(int(np.count_nonzero(kinds == int(IMU))),
-                                       int(np.count_nonzero(kinds == int(KINEMATICS))))
-        n_b, cov_rot, J_pos = _kinematics_arrays(kin, F)
-        st.d, st.P = engine.apply_events(
-            times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_with(kin),
-            self.g, self.u_belt, s.up, reg.stable, reg.raw, reg.since, reg.was_down, reg.has_column, reg.columns,
-            reg.intervals, self.imu_gyro.a, self.imu_accel.a, contact_flags, s.t.a, s.R.a, s.p.a, s.v.a, s.w.a,
-            s.n_sum.a, fv.t.a, fv.v.a, kin.p_base_sole, n_b, kin.cov_pos, cov_rot, J_pos,
-            base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support, out.b_array, out.P,
-            out.kin_R, out.kin_v, out.kin_p,
-            out.st_foot, out.st_action, out.st_previous, out.st_measure, out.st_has, out.st_measure_f)
-
-    def _config_with(self, kin) -> np.ndarray:
+            si = reg.si
+            base_imu, base_kin = int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])
+            out = self._scratch_outputs(n_imu, n_kin)
+        kin_p, kin_n, kin_cp, kin_cr, kin_J, has_n, has_J = kin_arrays
         cfg = self._config_array
-        cfg[rg.C_HAS_J] = kin.J_pos is not None
-        cfg[rg.C_HAS_N] = kin.n_base_sole is not None
-        return cfg
+        cfg[rg.C_HAS_J], cfg[rg.C_HAS_N] = has_J, has_n
+        try:
+            st.d, st.P = engine.apply_events(
+                n_events, times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, cfg,
+                self.g, self.u_belt, s.up, reg.stable, reg.raw, reg.since, reg.was_down, reg.has_column, reg.columns,
+                reg.intervals, self.imu_gyro.buffer, self.imu_accel.buffer, contact_flags, s.t.buffer, s.R.buffer,
+                s.p.buffer, s.v.buffer, s.w.buffer, s.n_sum.buffer, fv.t.buffer, fv.v.buffer,
+                kin_p, kin_n, kin_cp, kin_cr, kin_J,
+                base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support, out.b_array, out.P,
+                out.kin_R, out.kin_v, out.kin_p,
+                out.st_foot, out.st_action, out.st_previous, out.st_measure, out.st_has, out.st_measure_f)
+        except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
+            raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[-1]:.6f} s") from None
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
         """Outputs for a batch of released events (without `outputs`): grown as needed, reused."""
@@ -402,21 +406,28 @@ class OnlineFilter:
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:
-        """A released measurement: into its history, then through the loop, at once with a recorder
-        (it is called after each IMU and kinematics sample), else with the next state query."""
-        row = self._n_pending_of[kind]     # contacts, kinematics: row in this batch's stacked arrays
-        if kind == SURFACE:
-            self.surface.append(t, *payload)
-            row = len(self.surface) - 1
-        elif kind == FOOT_VELOCITY:
-            self.fv.append(t, payload)
-            row = len(self.fv) - 1
-        elif kind == IMU:
+        """A released measurement: into its history (contacts and kinematics: into the batch's rows),
+        then through the loop, at once with a recorder (it is called after each IMU and kinematics
+        sample), else with the next state query."""
+        batch = self._batch
+        if kind == IMU:
             self.imu_gyro.append(payload[0])
             self.imu_accel.append(payload[1])
             row = self.imu_gyro.n - 1
-        self._n_pending_of[kind] += 1
-        self._pending.append((t, int(kind), row, payload))
+        elif kind == KINEMATICS:
+            row = batch.row_of(KINEMATICS)
+            self._batch_kinematics.add(payload)
+            self._last_kinematics = payload
+        elif kind == CONTACTS:
+            row = batch.row_of(CONTACTS)
+            self._batch_flags.append(payload)
+        elif kind == SURFACE:
+            self.surface.append(t, *payload)
+            row = len(self.surface) - 1
+        else:
+            self.fv.append(t, payload)
+            row = len(self.fv) - 1
+        batch.add(t, int(kind), row)
         if self.recorder is not None:
             self._process_pending()
 
@@ -432,51 +443,77 @@ class OnlineFilter:
             reg.si[rg.I_HELD_ROW] = 0
 
     def _process_pending(self) -> None:
-        """The pending events through the loop in one call (contacts and kinematics stacked)."""
-        pending = self._pending
-        if not pending:
+        """The batch of released events through the loop in one call."""
+        batch = self._batch
+        n = batch.n
+        if n == 0:
             return
-        self._pending = []
-        self._n_pending_of = dict.fromkeys(Stream, 0)
-        kinds = np.array([e[1] for e in pending], np.int64)
-        rows = np.array([e[2] for e in pending], np.int64)
-        flags = [e[3] for e in pending if e[1] == CONTACTS]
-        kins = [e[3] for e in pending if e[1] == KINEMATICS]
         reg = self._registers
         n_imu, n_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
+        n_kin_batch = batch.count[KINEMATICS]
+        first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         out = self.outputs
-        self._run(np.array([e[0] for e in pending]), kinds, rows,
-                  np.array(flags) if flags else np.zeros((1, self.F), bool),
-                  _stacked(kins) if kins else self._no_kinematics, out)
-        if kins:
-            self._last_kinematics = kins[-1]
-            j = n_kin + len(kins) - 1
+        try:
+            self._run(n, batch.t, batch.kind, batch.row, self._batch_flags.buffer, self._batch_kinematics.arrays(),
+                      out, batch.count[IMU], n_kin_batch)
+        finally:
+            batch.clear()
+            self._batch_flags.n = 0
+            self._batch_kinematics.clear()
+        if n_kin_batch:
+            j = n_kin + n_kin_batch - 1
             self._last_step = self.contacts.recorded_step(out if out is not None else self._scratch,
-                                                          j if out is not None else len(kins) - 1)
+                                                          j if out is not None else n_kin_batch - 1)
         self._compact_imu()
         if self.recorder is not None:           # one event
-            t, kind = pending[0][0], pending[0][1]
-            if kind == IMU and reg.si[rg.I_N_IMU] > n_imu:
-                self.recorder.imu(n_imu, t, self)
-            elif kind == KINEMATICS and reg.si[rg.I_N_KIN] > n_kin:
-                self.recorder.kinematics(n_kin, t, self)
+            if first_kind == IMU and reg.si[rg.I_N_IMU] > n_imu:
+                self.recorder.imu(n_imu, first_t, self)
+            elif first_kind == KINEMATICS and reg.si[rg.I_N_KIN] > n_kin:
+                self.recorder.kinematics(n_kin, first_t, self)
 
 
-def _stacked(samples: list):
-    """KinematicsSamples as inputs.Kinematics arrays (one row each) for the loop."""
-    from .inputs import Kinematics
+class KinematicsBatch:
+    """The kinematics samples of a batch of released events, stacked as the loop reads them."""
 
-    def stack(name):
-        rows = [getattr(k, name) for k in samples]
-        if len(rows) == 1:
-            return None if rows[0] is None else rows[0][None]
-        present = [r is not None for r in rows]
-        if any(present) and not all(present):
+    def __init__(self, n_feet: int):
+        self.F = n_feet
+        self.p, self.cov_pos = Growing((n_feet, 3), 16), Growing((n_feet, 3, 3), 16)
+        self.n, self.cov_rot = Growing((n_feet, 3), 16), Growing((n_feet, 3, 3), 16)
+        self.J: Growing | None = None
+        self.present = (False, False, False)        # n_base_sole, cov_rot, J_pos of the batch's samples
+
+    def add(self, sample: KinematicsSample) -> None:
+        present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None)
+        if self.p.n == 0:
+            self.present = present
+            if present[2] and (self.J is None or self.J.buffer.shape[1:] != sample.J_pos.shape):
+                self.J = Growing(sample.J_pos.shape, 16)
+        elif present != self.present:
+            name = ("n_base_sole", "cov_rot", "J_pos")[[a != b for a, b in zip(present, self.present)].index(True)]
             raise DrsError(f"kinematics: {name} given for some samples and not for others")
-        return None if rows[0] is None else np.ascontiguousarray(np.array(rows, dtype=float))
+        self.p.append(sample.p_base_sole)
+        self.cov_pos.append(sample.cov_pos)
+        if present[0]:
+            self.n.append(sample.n_base_sole)
+        if present[1]:
+            self.cov_rot.append(sample.cov_rot)
+        if present[2]:
+            self.J.append(sample.J_pos)
 
-    return Kinematics(np.zeros(len(samples)), stack("p_base_sole"), stack("n_base_sole"), stack("cov_pos"),
-                      stack("cov_rot"), stack("J_pos"))
+    def arrays(self):
+        """(p, n, cov_pos, cov_rot, J_pos, has_n, has_J) of the batch (_kinematics_arrays' layout): the
+        whole buffers (the loop reads the batch's rows), zeros where the samples have none."""
+        cap, F = len(self.p.buffer), self.F
+        has_n, has_r, has_J = self.present if self.p.n else (False, False, False)
+        return (self.p.buffer, self.n.buffer if has_n else _zeros((cap, F, 3)), self.cov_pos.buffer,
+                self.cov_rot.buffer if has_r else _zeros((cap, F, 3, 3)),
+                self.J.buffer if has_J else _zeros((cap, F, 3, 0)), has_n, has_J)
+
+    def clear(self) -> None:
+        for g in (self.p, self.cov_pos, self.n, self.cov_rot):
+            g.n = 0
+        if self.J is not None:
+            self.J.n = 0
 
 
 _ZEROS: dict = {}
@@ -485,7 +522,7 @@ _ZEROS: dict = {}
 def _zeros(shape: tuple) -> np.ndarray:
     """An array of zeros (the loop's stand-in for an input a stream does not have; never written), cached
     for the small batches of the streaming calls."""
-    if shape[0] > 64:
+    if shape[0] > 256:
         return np.zeros(shape)
     if shape not in _ZEROS:
         _ZEROS[shape] = np.zeros(shape)
@@ -493,16 +530,13 @@ def _zeros(shape: tuple) -> np.ndarray:
 
 
 def _kinematics_arrays(kin, F: int):
-    """(sole normals, rotation covariances, J_pos) of inputs.Kinematics, zeros where it has none."""
+    """inputs.Kinematics as the loop reads it: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J), zeros where
+    it has none."""
     J = len(kin.p_base_sole)
-    return (kin.n_base_sole if kin.n_base_sole is not None else _zeros((J, F, 3)),
+    return (kin.p_base_sole, kin.n_base_sole if kin.n_base_sole is not None else _zeros((J, F, 3)), kin.cov_pos,
             kin.cov_rot if kin.cov_rot is not None else _zeros((J, F, 3, 3)),
-            kin.J_pos if kin.J_pos is not None else _zeros((J, F, 3, 0)))
-
-
-def _empty_kinematics(F: int):
-    from .inputs import Kinematics
-    return Kinematics(np.zeros(1), np.zeros((1, F, 3)), None, np.zeros((1, F, 3, 3)), None, None)
+            kin.J_pos if kin.J_pos is not None else _zeros((J, F, 3, 0)),
+            kin.n_base_sole is not None, kin.J_pos is not None)
 
 
 def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
@@ -510,6 +544,6 @@ def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     a = np.asarray(x, dtype=float)
     if a.shape != shape:
         raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
-    if not math.isfinite(a.sum()) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
+    if not math.isfinite(sum(a.ravel().tolist())) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
         raise DrsError(f"{what}: not finite ({a.tolist()})")
     return a
