@@ -125,42 +125,81 @@ def _frame_jacobian(joint, p_frame, Ro, po, parent, S, q_index, J):
 
 
 @njit(cache=True)
+def _sole_sample(q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole, p_j_sole,
+                 work, p_out, R_out, Jp, Jr):
+    """One joint vector q: p_imu_sole (F, 3), R_imu_sole (F, 3, 3), J_pos and J_rot (F, 3, nq) into the
+    given arrays (the formulas of robot.py's docstring); work: _work's arrays."""
+    Ro, po, Rx, px, Rm, pm, Ri, pi, Rs, ps, Ji, Js, dp = work
+    nq = Ji.shape[1]
+    _joint_poses(q, parent, R_pj, p_pj, S, q_index, Ro, po, Rx, px, Rm, pm)
+    _compose(Ro[imu_joint], po[imu_joint], R_j_imu, p_j_imu, Ri, pi)
+    _frame_jacobian(imu_joint, pi, Ro, po, parent, S, q_index, Ji)
+    for f in range(sole_joint.shape[0]):
+        jf = sole_joint[f]
+        _compose(Ro[jf], po[jf], R_j_sole[f], p_j_sole[f], Rs, ps)
+        _frame_jacobian(jf, ps, Ro, po, parent, S, q_index, Js)
+        for i in range(3):
+            dp[i] = ps[i] - pi[i]
+        for i in range(3):
+            p_out[f, i] = Ri[0, i] * dp[0] + Ri[1, i] * dp[1] + Ri[2, i] * dp[2]
+            for j in range(3):
+                R_out[f, i, j] = Ri[0, i] * Rs[0, j] + Ri[1, i] * Rs[1, j] + Ri[2, i] * Rs[2, j]
+        for c in range(nq):
+            # R_i^T (Jv_s - Jv_i + (p_s - p_i) x Jw_i) and R_i^T (Jw_s - Jw_i)
+            a0 = Js[0, c] - Ji[0, c] + dp[1] * Ji[5, c] - dp[2] * Ji[4, c]
+            a1 = Js[1, c] - Ji[1, c] + dp[2] * Ji[3, c] - dp[0] * Ji[5, c]
+            a2 = Js[2, c] - Ji[2, c] + dp[0] * Ji[4, c] - dp[1] * Ji[3, c]
+            b0, b1, b2 = Js[3, c] - Ji[3, c], Js[4, c] - Ji[4, c], Js[5, c] - Ji[5, c]
+            for i in range(3):
+                Jp[f, i, c] = Ri[0, i] * a0 + Ri[1, i] * a1 + Ri[2, i] * a2
+                Jr[f, i, c] = Ri[0, i] * b0 + Ri[1, i] * b1 + Ri[2, i] * b2
+
+
+@njit(cache=True)
+def _work(nj, nq):
+    return (np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3),
+            np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((6, nq)), np.empty((6, nq)),
+            np.empty(3))
+
+
+@njit(cache=True)
 def sole_kinematics_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                           p_j_sole):
-    """For joint vectors Q (N, nq): p_imu_sole (N, F, 3), R_imu_sole (N, F, 3, 3), J_pos and J_rot (N, F, 3, nq)
-    (the formulas of robot.py's docstring)."""
+    """For joint vectors Q (N, nq): p_imu_sole (N, F, 3), R_imu_sole (N, F, 3, 3), J_pos and J_rot (N, F, 3, nq)."""
     N, nq = Q.shape
-    F, nj = sole_joint.shape[0], parent.shape[0]
-    p_out = np.empty((N, F, 3))
-    R_out = np.empty((N, F, 3, 3))
-    Jp = np.empty((N, F, 3, nq))
-    Jr = np.empty((N, F, 3, nq))
-    Ro, po = np.empty((nj, 3, 3)), np.empty((nj, 3))
-    Rx, px, Rm, pm = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    Ri, pi, Rs, ps = np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3)
-    Ji, Js = np.empty((6, nq)), np.empty((6, nq))
-    dp = np.empty(3)
+    F = sole_joint.shape[0]
+    p_out, R_out = np.empty((N, F, 3)), np.empty((N, F, 3, 3))
+    Jp, Jr = np.empty((N, F, 3, nq)), np.empty((N, F, 3, nq))
+    work = _work(parent.shape[0], nq)
     for n in range(N):
-        _joint_poses(Q[n], parent, R_pj, p_pj, S, q_index, Ro, po, Rx, px, Rm, pm)
-        _compose(Ro[imu_joint], po[imu_joint], R_j_imu, p_j_imu, Ri, pi)
-        _frame_jacobian(imu_joint, pi, Ro, po, parent, S, q_index, Ji)
-        for f in range(F):
-            jf = sole_joint[f]
-            _compose(Ro[jf], po[jf], R_j_sole[f], p_j_sole[f], Rs, ps)
-            _frame_jacobian(jf, ps, Ro, po, parent, S, q_index, Js)
-            for i in range(3):
-                dp[i] = ps[i] - pi[i]
-            for i in range(3):
-                p_out[n, f, i] = Ri[0, i] * dp[0] + Ri[1, i] * dp[1] + Ri[2, i] * dp[2]
-                for j in range(3):
-                    R_out[n, f, i, j] = Ri[0, i] * Rs[0, j] + Ri[1, i] * Rs[1, j] + Ri[2, i] * Rs[2, j]
-            for c in range(nq):
-                # R_i^T (Jv_s - Jv_i + (p_s - p_i) x Jw_i) and R_i^T (Jw_s - Jw_i)
-                a0 = Js[0, c] - Ji[0, c] + dp[1] * Ji[5, c] - dp[2] * Ji[4, c]
-                a1 = Js[1, c] - Ji[1, c] + dp[2] * Ji[3, c] - dp[0] * Ji[5, c]
-                a2 = Js[2, c] - Ji[2, c] + dp[0] * Ji[4, c] - dp[1] * Ji[3, c]
-                b0, b1, b2 = Js[3, c] - Ji[3, c], Js[4, c] - Ji[4, c], Js[5, c] - Ji[5, c]
-                for i in range(3):
-                    Jp[n, f, i, c] = Ri[0, i] * a0 + Ri[1, i] * a1 + Ri[2, i] * a2
-                    Jr[n, f, i, c] = Ri[0, i] * b0 + Ri[1, i] * b1 + Ri[2, i] * b2
+        _sole_sample(Q[n], parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+                     p_j_sole, work, p_out[n], R_out[n], Jp[n], Jr[n])
     return p_out, R_out, Jp, Jr
+
+
+@njit(cache=True)
+def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+                            p_j_sole, var_q):
+    """What the estimators take of each joints reading Q (N, nq), without keeping J_rot: p_imu_sole (N, F, 3),
+    the sole normals R_imu_sole e3 (N, F, 3), the encoder-noise covariances var_q J J^T of the position and
+    rotation (N, F, 3, 3) and J_pos (N, F, 3, nq)."""
+    N, nq = Q.shape
+    F = sole_joint.shape[0]
+    p_out, n_out = np.empty((N, F, 3)), np.empty((N, F, 3))
+    cov_p, cov_r = np.empty((N, F, 3, 3)), np.empty((N, F, 3, 3))
+    Jp = np.empty((N, F, 3, nq))
+    R1, Jr = np.empty((F, 3, 3)), np.empty((F, 3, nq))
+    work = _work(parent.shape[0], nq)
+    for n in range(N):
+        _sole_sample(Q[n], parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+                     p_j_sole, work, p_out[n], R1, Jp[n], Jr)
+        for f in range(F):
+            for i in range(3):
+                n_out[n, f, i] = R1[f, i, 2]
+                for j in range(3):
+                    a = b = 0.0
+                    for c in range(nq):
+                        a += Jp[n, f, i, c] * Jp[n, f, j, c]
+                        b += Jr[f, i, c] * Jr[f, j, c]
+                    cov_p[n, f, i, j], cov_r[n, f, i, j] = var_q * a, var_q * b
+    return p_out, n_out, cov_p, cov_r, Jp

@@ -117,12 +117,12 @@ def cmd_filter(args) -> int:
     from .logs import read_log
     from .progress import Progress
     from .sources import resolve_contact_velocity
-    log, source = resolve_contact_velocity(read_log(args.log))
+    log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
     config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
     _warn_debounce(log, args.debounce)
     progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
-    result = run_filter(log, config, progress=progress)
+    result = run_filter(log, replace(config, cov_every=10 ** 9), progress=progress)    # std columns only
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
     msg = f": {len(est.t)} estimates -> {out}"
@@ -142,7 +142,7 @@ def cmd_smooth(args) -> int:
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import FIXED_LAG_KEYFRAME_HZ, SmootherConfig
     from .sources import resolve_contact_velocity
-    log, source = resolve_contact_velocity(read_log(args.log))
+    log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
     rate = args.keyframe_rate or (FIXED_LAG_KEYFRAME_HZ if args.mode == "fixed-lag" else SmootherConfig.keyframe_hz)
     config = SmootherConfig(keyframe_hz=rate,
                             filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
@@ -220,7 +220,7 @@ def cmd_replay(args) -> int:
     from .progress import Progress
     from .replay import replay
     from .smoother.graph import SmootherConfig
-    log = read_log(args.log).without_groundtruth()
+    log = read_log(args.log, groundtruth=False)
     fcfg = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce)
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
@@ -280,7 +280,8 @@ def format_summary(s, name: str, traj: dict | None = None) -> str:
 def cmd_study(args) -> int:
     from .progress import Progress
     from .sim import SimConfig, simulate
-    from .study import ESTIMATORS, InitialErrorSpec, StudyConfig, markdown_table, run_study, write_study
+    from .study import InitialErrorSpec, StudyConfig, markdown_table, run_study, write_study
+    from .estimators import ESTIMATORS
     estimators = tuple(args.estimators.split(",")) if args.estimators else ESTIMATORS
     config = StudyConfig(scenario=args.scenario, duration_s=args.duration, trials=args.trials, seed=args.seed,
                          errors=InitialErrorSpec(args.roll_pitch_deg, args.yaw_deg, args.velocity, args.position),
@@ -453,7 +454,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--align", type=_nonnegative, default=0.0, help="position drift after alignment at this time in s (default 0)")
     p.set_defaults(func=cmd_evaluate)
 
-    from .study import ESTIMATORS
+    from .estimators import ESTIMATORS
     p = sub.add_parser("study", help="Monte Carlo study: every estimator from N random initial errors",
                        description="Simulate one log, draw N initial errors (rotation vector components "
                                    "uniform in +-roll/pitch and +-yaw, velocity of fixed magnitude in a random "

@@ -46,7 +46,7 @@ def estimate_from_arrays(t, R, v, p, d=None, bias=None, std_world=None, t_std=No
     std = None
     if std_world is not None:
         idx = np.clip(np.searchsorted(t_std, t, side="right") - 1, 0, len(t_std) - 1)
-        S = std_world[idx]
+        S = std_world if len(idx) == len(std_world) and (idx == np.arange(len(idx))).all() else std_world[idx]
         std = {name: S[:, k] for k, name in enumerate(STD_ORDER[: S.shape[1]])}
     return Estimate(np.asarray(t), np.asarray(p), rotation_to_quat_wxyz(R), np.asarray(v),
                     None if d is None else np.asarray(d), None if bias is None else np.asarray(bias), std)
@@ -70,8 +70,7 @@ def write_estimate_csv(est: Estimate, path: str | Path) -> Path:
                 parts.append(est.std[name][:, None])
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = np.hstack(parts)
-    write_table(path, header, est.t, data)
+    write_table(path, header, est.t, parts)
     return path
 
 

@@ -115,6 +115,12 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def rotation_to_quat_wxyz(R: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z), w >= 0, of rotation matrices (Shepperd's method)."""
     R = np.asarray(R, dtype=float)
+    if R.ndim == 3 and len(R) > 50000:          # in pieces: the candidates take 16 numbers per matrix
+        return np.concatenate([_rotation_to_quat(R[a:a + 50000]) for a in range(0, len(R), 50000)])
+    return _rotation_to_quat(R)
+
+
+def _rotation_to_quat(R: np.ndarray) -> np.ndarray:
     tr = np.trace(R, axis1=-2, axis2=-1)
     d0, d1, d2 = R[..., 0, 0], R[..., 1, 1], R[..., 2, 2]
     # Four candidate expressions; each is well conditioned where its pivot is largest.

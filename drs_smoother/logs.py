@@ -14,12 +14,14 @@ import io
 import json
 import re
 import shutil
+import warnings
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
 
+from .atomic import atomic_open
 from .errors import LogFormatError
 
 FORMAT_NAME = "drs-walking-log"
@@ -350,17 +352,32 @@ def read_csv_text(path: Path):
     except UnicodeDecodeError:
         _fail(path.name, "not a text CSV file")
     rows = list(csv.reader(io.StringIO(text)))
-    if not rows or not any(c.strip() for c in rows[0]):
-        _fail(path.name, "empty file (a header row is required)")
-    header = [c.strip() for c in rows[0]]
+    header = _checked_header(path, rows[0] if rows else [])
     data = [r for r in rows[1:] if r and any(c.strip() for c in r)]
     if len(data) != len([r for r in rows[1:] if r]):
         blank = next(i for i, r in enumerate(rows[1:]) if r and not any(c.strip() for c in r))
         _fail(path.name, "blank row", row=blank)
+    return header, data
+
+
+def read_csv_header(path: Path) -> list[str]:
+    """The header row of a CSV file, checked as read_csv_text checks it, without reading the rest."""
+    try:
+        with open(path, encoding="utf-8", newline="") as fh:
+            first = fh.readline()
+    except UnicodeDecodeError:
+        _fail(path.name, "not a text CSV file")
+    return _checked_header(path, next(csv.reader([first]), []))
+
+
+def _checked_header(path: Path, cells: list[str]) -> list[str]:
+    if not any(c.strip() for c in cells):
+        _fail(path.name, "empty file (a header row is required)")
+    header = [c.strip() for c in cells]
     if len(set(header)) != len(header):
         dup = next(c for c in header if header.count(c) > 1)
         _fail(path.name, "duplicate column", col=dup)
-    return header, data
+    return header
 
 
 def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, ...] = (),
@@ -370,6 +387,16 @@ def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, .
     Columns named in nan_ok are read when present (appended after `required`, in
     that order) and may hold NaN; the returned header lists what was read. With
     missing_ok, an empty cell or 'nan' in a required column (not t) is read as NaN."""
+    fast = None if missing_ok else _read_numeric_fast(path)
+    if fast is not None:
+        header, out = fast
+        for c in ["t"] + required:
+            if c not in header:
+                _fail(src, "missing column", col=c)
+        wanted = ["t"] + required + [c for c in nan_ok if c in header]
+        out = out[:, [header.index(c) for c in wanted]]
+        _check_finite(out, wanted, src, nan_ok, missing_ok)
+        return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
     header, rows = read_csv_text(path)
     if missing_ok:
         rows = [[c if c.strip() else "nan" for c in row] for row in rows]
@@ -384,15 +411,24 @@ def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, .
         if len(row) != len(header):
             _fail(src, f"{len(row)} fields, the header has {len(header)}", row=r)
     try:
+        if any("_" in row[k] for row in rows for k in idx):
+            raise ValueError("digit separator")     # Python's float() accepts '1_000'; a number cell does not
         out = np.array([[row[k] for k in idx] for row in rows], dtype=float)
     except ValueError:  # find the first bad cell for the message
         for r, row in enumerate(rows):
             for k in idx:
                 try:
+                    if "_" in row[k]:
+                        raise ValueError
                     float(row[k])
                 except ValueError:
                     _fail(src, f"not a number: '{row[k].strip()}'", row=r, col=header[k])
         raise
+    _check_finite(out, wanted, src, nan_ok, missing_ok)
+    return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
+
+
+def _check_finite(out: np.ndarray, wanted: list[str], src: str, nan_ok: tuple[str, ...], missing_ok: bool) -> None:
     strict = np.array([c not in nan_ok for c in wanted])
     bad = np.argwhere(~np.isfinite(out) & strict)
     if missing_ok:
@@ -400,7 +436,35 @@ def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, .
     if len(bad):
         r, j = bad[0]
         _fail(src, f"not a finite number ({out[r, j]})", row=r, col=wanted[j])
-    return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
+
+
+def _read_numeric_fast(path: Path):
+    """(header, (N, C) floats) of a well-formed numeric CSV through NumPy's C parser, or None when the file
+    is anything else (then the line-by-line reader finds and names the fault): a bad header, a blank or
+    ragged row, a cell that is not a plain number."""
+    try:
+        header = read_csv_header(path)
+        if not all(header):
+            return None
+        n_lines = 0
+        last = b""
+        with open(path, "rb") as f:
+            f.readline()
+            for chunk in iter(lambda: f.read(1 << 20), b""):
+                n_lines += chunk.count(b"\n")
+                last = chunk
+        if last and not last.endswith(b"\n"):
+            n_lines += 1
+        if n_lines == 0:
+            return None
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")          # e.g. 'input contained no data'
+            a = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2, comments=None, dtype=float, encoding="utf-8")
+    except (ValueError, UnicodeDecodeError, UserWarning):
+        return None
+    if a.shape != (n_lines, len(header)):           # blank lines are skipped by loadtxt: the slow path names them
+        return None
+    return header, a
 
 
 def check_time(t: np.ndarray, src: str, strict: bool):
@@ -551,8 +615,9 @@ def _read_metadata(folder: Path) -> Metadata:
                     markers=raw.get("markers"), extra={k: v for k, v in raw.items() if k not in known})
 
 
-def read_log(folder: str | Path) -> WalkingLog:
-    """Read and validate a walking-log folder; raises LogFormatError on any violation."""
+def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
+    """Read and validate a walking-log folder; raises LogFormatError on any violation. groundtruth=False
+    leaves the ground-truth files unread (an estimator's run: less memory and time on long logs)."""
     folder = Path(folder)
     meta = _read_metadata(folder)
     for name in ("imu.csv", "contacts.csv", "surface.csv"):
@@ -566,7 +631,7 @@ def read_log(folder: str | Path) -> WalkingLog:
 
     if meta.robot is None:
         # No robot section: the feet are the columns of contacts.csv.
-        header, _ = read_csv_text(folder / "contacts.csv")
+        header = read_csv_header(folder / "contacts.csv")
         names = tuple(c for c in header if c != "t")
         if not names:
             _fail("contacts.csv", "no foot columns")
@@ -578,10 +643,10 @@ def read_log(folder: str | Path) -> WalkingLog:
         log_robot = RobotModel(meta.robot.urdf, meta.robot.imu_frame, meta.robot.feet)
         ctx["joint_names"] = log_robot.joint_names
     if has_feet:
-        header, _ = read_csv_text(folder / "feet.csv")
+        header = read_csv_header(folder / "feet.csv")
         ctx["feet_quat"] = any(c.endswith("_qw") for c in header)
 
-    contacts_header, _ = read_csv_text(folder / "contacts.csv")
+    contacts_header = read_csv_header(folder / "contacts.csv")
     for c in contacts_header:
         if c != "t" and c not in meta.foot_names:
             _fail("contacts.csv", f"unknown foot name '{c}' (feet: {', '.join(meta.foot_names)})", col=c)
@@ -599,8 +664,8 @@ def read_log(folder: str | Path) -> WalkingLog:
         foot_velocity=opt(FootVelocityStream),
         frames=_read_frames(folder) if (folder / FramesStream.FILE).is_file() else None,
         aruco=opt(ArucoStream),
-        groundtruth=opt(GroundTruth),
-        groundtruth_feet=opt(GroundTruthFeet),
+        groundtruth=opt(GroundTruth) if groundtruth else None,
+        groundtruth_feet=opt(GroundTruthFeet) if groundtruth else None,
         folder=folder,
     )
     if log.feet is not None:
@@ -615,17 +680,19 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
-def write_table(path: Path, header: list[str], t: np.ndarray, data: np.ndarray, int_cols: int = 0) -> None:
-    """Write `t` and `data` (N, C) under `header` (without 't'); the first int_cols columns as integers.
-
-    Floats are written with repr() so that reading back is exact."""
+def write_table(path: Path, header: list[str], t: np.ndarray, data, int_cols: int = 0) -> None:
+    """Write `t` and `data` (N, C), or a list of column blocks (N, C_i), under `header` (without 't'); the
+    first int_cols columns as integers. Floats are written with repr() so that reading back is exact;
+    the file is replaced whole (atomic.py)."""
     t = np.asarray(t, dtype=float)
-    data = np.asarray(data, dtype=float).reshape(len(t), -1)
-    lines = [",".join(["t", *header])]
-    for ti, row in zip(t.tolist(), data.tolist()):
-        cells = [repr(ti)] + [str(int(v)) if j < int_cols else repr(v) for j, v in enumerate(row)]
-        lines.append(",".join(cells))
-    path.write_text("\n".join(lines) + "\n")
+    blocks = [np.asarray(b, dtype=float).reshape(len(t), -1) for b in (data if isinstance(data, list) else [data])]
+    C = sum(b.shape[1] for b in blocks)
+    row_format = ",".join(["%r"] + ["%d"] * int_cols + ["%r"] * (C - int_cols)) + "\n"
+    with atomic_open(path, "w", newline="") as fh:
+        fh.write(",".join(["t", *header]) + "\n")
+        for a in range(0, len(t), 20000):            # in chunks: the text of a long log is never held whole
+            rows = np.column_stack([t[a:a + 20000]] + [b[a:a + 20000] for b in blocks]).tolist()  # %d: as int()
+            fh.write("".join(row_format % tuple(r) for r in rows))
 
 
 def _metadata_json(meta: Metadata, urdf_name: str | None) -> dict:

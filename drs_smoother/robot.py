@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
-from .chain import ChainModel, sole_kinematics_batch
+from .chain import ChainModel, sole_kinematics_batch, sole_measurements_batch
 from .errors import DrsError
 
 
@@ -100,12 +100,20 @@ class RobotModel:
     def sole_kinematics_batch(self, Q: np.ndarray):
         """(p_imu_sole (N, F, 3), R_imu_sole (N, F, 3, 3), J_pos, J_rot (N, F, 3, nq)) for Q (N, nq),
         compiled (chain.py)."""
+        return sole_kinematics_batch(*self._chain_args(Q))
+
+    def sole_measurements_batch(self, Q: np.ndarray, encoder_std_rad: float):
+        """(p_imu_sole, sole normals R_imu_sole e3 (N, F, 3), encoder-noise covariances s^2 J_pos J_pos^T and
+        s^2 J_rot J_rot^T (N, F, 3, 3), J_pos (N, F, 3, nq)) for Q (N, nq): what the estimators take."""
+        return sole_measurements_batch(*self._chain_args(Q), float(encoder_std_rad) ** 2)
+
+    def _chain_args(self, Q: np.ndarray) -> tuple:
         Q = np.ascontiguousarray(Q, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise DrsError(f"{self.urdf_path}: expected joint vectors of {self.nq} angles, got shape {Q.shape}")
         c = self.chain
-        return sole_kinematics_batch(Q, c.parent, c.R_parent_joint, c.p_parent_joint, c.S_joint, c.q_index,
-                                     *self._imu_frame, *self._sole_frames)
+        return (Q, c.parent, c.R_parent_joint, c.p_parent_joint, c.S_joint, c.q_index, *self._imu_frame,
+                *self._sole_frames)
 
     # ------------------------------------------------------------------ inverse kinematics
 

@@ -22,6 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import DrsError
+from .estimators import ESTIMATORS
 from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
@@ -29,7 +30,6 @@ from .lie import quat_wxyz_to_rotation, so3_exp
 from .logs import WalkingLog
 from .peers import FALLBACK_NOTE
 
-ESTIMATORS = VARIANTS + ("fixed-lag", "batch", "gtsam-legged-iekf", "gtsam-legged-fls")
 CURVES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "position")
 METRICS = ("rmse_v_m_s", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg", "rmse_v_all_m_s", "rmse_yaw_all_deg",
            "final_yaw_error_deg", "final_position_drift_m", "convergence_yaw_s")
@@ -133,7 +133,7 @@ def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[
     t_grid = np.arange(log.imu.t[0], log.imu.t[-1] + 1e-9, 1.0 / config.grid_hz)
     t0 = time.perf_counter()
     if estimator in VARIANTS:
-        res = run_filter(log, replace(config.errors.filter_config(estimator), cov_every=10 ** 9), init)
+        res = run_filter(log, replace(config.errors.filter_config(estimator), cov_every=10 ** 9, std_every=10 ** 9), init)
         sec = (time.perf_counter() - t0) / len(trials)
         return [_result(estimator, m, res.t, res.R[k], res.v[k], res.p[k], log, config, t_grid, sec)
                 for k, m in enumerate(trials)]

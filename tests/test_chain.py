@@ -77,3 +77,16 @@ def test_wrong_joint_count_is_named(tmp_path):
     robot = RobotModel(_random_urdf(np.random.default_rng(4), tmp_path / "r.urdf"), "imu", {"a": "sole0"})
     with pytest.raises(Exception, match="expected joint vectors of"):
         robot.sole_kinematics_batch(np.zeros((2, robot.nq + 1)))
+
+
+def test_measurements_are_the_kinematics_with_encoder_covariances(tmp_path):
+    rng = np.random.default_rng(7)
+    robot = RobotModel(_random_urdf(rng, tmp_path / "r.urdf"), "imu", {f"f{k}": f"sole{k}" for k in range(3)})
+    Q = rng.uniform(-2.0, 2.0, (5, robot.nq))
+    p, R, Jp, Jr = robot.sole_kinematics_batch(Q)
+    p2, n2, cov_p, cov_r, Jp2 = robot.sole_measurements_batch(Q, 0.01)
+    np.testing.assert_array_equal(p2, p)
+    np.testing.assert_array_equal(n2, R[..., 2])
+    np.testing.assert_array_equal(Jp2, Jp)
+    np.testing.assert_allclose(cov_p, 1e-4 * Jp @ np.swapaxes(Jp, -1, -2), rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(cov_r, 1e-4 * Jr @ np.swapaxes(Jr, -1, -2), rtol=1e-13, atol=1e-18)

@@ -70,7 +70,7 @@ def test_imu_gap_is_propagated_through_and_reported(log15):
     log = replace(log15, imu=ImuStream(imu.t[keep], imu.gyro_base[keep], imu.accel_base[keep]))
     res = _run(log)
     assert res.stats.imu_gaps == 1 and 0.19 < res.stats.max_imu_gap_s < 0.21
-    k = np.searchsorted(res.t_cov, 8.2)
+    k = np.searchsorted(res.t_std, 8.2)
     assert res.std_world[0, k, 3] > res.std_world[0, k - 1, 3]   # velocity std grew across the gap
     assert _converged(log, res)
 

@@ -116,3 +116,17 @@ def test_update_refuses_an_innovation_covariance_that_is_not_positive_definite()
     s.P[:] = -np.eye(s.P.shape[-1])
     with pytest.raises(ValueError, match="not positive definite"):
         contact_update(s, [0], np.zeros((1, 3)), np.zeros((1, 3, 3)))
+
+
+def test_growing_takes_an_array_without_copy_and_never_writes_to_it():
+    from drs_smoother.inekf.histories import Growing
+    src = np.arange(6.0).reshape(3, 2)
+    g = Growing((2,))
+    g.extend(src)
+    assert g.a.base is src or g.a.base is src.base or np.shares_memory(g.a, src)
+    g.append([9.0, 9.0])
+    g.n = 0
+    g.append([7.0, 7.0])
+    g.extend(np.ones((2, 2)))
+    np.testing.assert_array_equal(src, np.arange(6.0).reshape(3, 2))
+    np.testing.assert_array_equal(g.a, [[7.0, 7.0], [1.0, 1.0], [1.0, 1.0]])

@@ -8,11 +8,12 @@ import numpy as np
 from numba import njit
 
 from ..errors import DrsError
+from ..estimators import FILTER_VARIANTS
 from ..lie import hat
 from ..logs import WalkingLog
 from .inputs import initial_attitude
 
-VARIANTS = ("proposed", "position-only", "static-contact")
+VARIANTS = FILTER_VARIANTS
 POLICIES = ("support", "all")          # contact models: the seed's support foot, one column per foot (contacts.py)
 DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
                  "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3}
@@ -35,6 +36,7 @@ class FilterConfig:
     surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
     estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
     cov_every: int = 1                         # keep the full covariance every n-th IMU sample
+    std_every: int = 1                         # keep the world-frame std every n-th IMU sample
     init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
                                                     "bg": 0.01, "ba": 0.1})
 

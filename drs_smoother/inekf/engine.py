@@ -31,7 +31,7 @@ from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCO
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, smoothed_normal, surface_at
 from .measurements import plane_basis_of
-from .state import reported_covariance
+from .state import reported_covariance, world_std
 from .support import REINIT, SWITCH, debounce_update, support_step
 
 
@@ -103,11 +103,11 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
                  deb_stable, deb_raw, deb_since, was_down, has_col, columns, intervals,
                  imu_gyro, imu_accel, contact_flags, surf_t, surf_R, surf_p, surf_v, surf_w, surf_nsum, fv_t, fv_v,
                  kin_p, kin_n, kin_cp, kin_cr, kin_J,
-                 base_imu, base_kin, cov_slot, out_R, out_v, out_p, out_d, out_support, out_b, out_P,
+                 base_imu, base_kin, cov_slot, out_R, out_v, out_p, out_d, out_support, out_b, out_P, std_slot, out_std,
                  kin_R, kin_v, kin_pp, st_foot, st_action, st_prev, st_measure, st_has, st_meas):
     """Apply the first n_events events (times, kinds, rows into the stream arrays) in order; returns (d, P), whose
     sizes change with the contact columns. The state after every IMU sample is written to row
-    n_imu - base_imu of out_* (the reported covariance where cov_slot >= 0), the state and the contact
+    n_imu - base_imu of out_* (the reported covariance where cov_slot >= 0, its world std where std_slot >= 0), the state and the contact
     model's step after every kinematics sample to row n_kin - base_kin of kin_*, st_* (st_foot -2: a
     sample skipped before the first IMU sample)."""
     F = deb_stable.shape[0]
@@ -166,8 +166,12 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
                 out_support[i] = (columns[0] if multi else si[I_SUP_CUR]) if reported else -1
                 if with_bias:
                     out_b[:, i] = bias
-                if cov_slot[i] >= 0:
-                    out_P[:, cov_slot[i]] = reported_covariance(P, K, n_std) if multi else P
+                if cov_slot[i] >= 0 or std_slot[i] >= 0:
+                    P_rep = reported_covariance(P, K, n_std) if multi else P
+                    if cov_slot[i] >= 0:
+                        out_P[:, cov_slot[i]] = P_rep
+                    if std_slot[i] >= 0:
+                        world_std(P_rep, v, p, out_d[:, i], out_std[:, std_slot[i]])
             si[I_N_IMU] += 1
             continue
         # kinematics

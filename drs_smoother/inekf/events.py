@@ -130,15 +130,19 @@ class EventBatch:
         self.count = [0] * len(Stream)
 
 
-def log_events(log, kin_t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(times, kinds, row indices) of every measurement of a log in the online filter's order
-    (time, then contacts / surface / foot velocity, IMU, kinematics)."""
+def log_events(log, kin_t: np.ndarray, t_from: float = -np.inf, t_to: float = np.inf
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(times, kinds, row indices) of every measurement of a log with t_from <= t < t_to in the online
+    filter's order (time, then contacts / surface / foot velocity, IMU, kinematics): consecutive windows
+    give the whole log's order piece by piece."""
     parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
     if log.foot_velocity is not None:
         parts.append((log.foot_velocity.t, FOOT_VELOCITY))
-    times = np.concatenate([t for t, _ in parts])
-    kinds = np.concatenate([np.full(len(t), k) for t, k in parts])
-    rows = np.concatenate([np.arange(len(t)) for t, _ in parts])
+    spans = [(int(np.searchsorted(t, t_from, side="left")), int(np.searchsorted(t, t_to, side="left")))
+             for t, _ in parts]
+    times = np.concatenate([t[a:b] for (t, _), (a, b) in zip(parts, spans)])
+    kinds = np.concatenate([np.full(b - a, int(k), np.int64) for (_, k), (a, b) in zip(parts, spans)])
+    rows = np.concatenate([np.arange(a, b) for a, b in spans])
     prio = np.array([PRIORITY[k] for k in sorted(PRIORITY)])[kinds]
     order = np.lexsort((kinds, prio, times))
     return times[order], kinds[order], rows[order]

@@ -43,10 +43,9 @@ from ..logs import WalkingLog
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
                      default_initial_state, estimates_bias, prior_covariance, resolve_noise)
 from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
-from .inputs import kinematics_from_log, require_contact_velocity_source
+from .inputs import JointsKinematics, kinematics_from_log, require_contact_velocity_source
 from .registers import FilterOutputs
 from .online import KinematicsSample, OnlineFilter
-from .state import world_error_jacobian
 from .stats import FilterStats
 
 
@@ -60,7 +59,8 @@ class FilterResult:
     p: np.ndarray            # (M, N, 3)
     d: np.ndarray            # (M, N, 3) support contact point (NaN while no foot supports)
     bias: np.ndarray | None  # (M, N, 6)
-    std_world: np.ndarray    # (M, C, 12 (+6)) std of [dtheta, dv, dp, dd (, bg, ba)], world frame, at t_cov
+    std_world: np.ndarray    # (M, S, 12 (+6)) std of [dtheta, dv, dp, dd (, bg, ba)], world frame, at t_std
+    t_std: np.ndarray        # (S,)
     t_cov: np.ndarray        # (C,)
     P_xi: np.ndarray         # (M, C, n, n) right-invariant covariance at t_cov
     support: np.ndarray      # (N,) support foot index (-1 none)
@@ -82,9 +82,14 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     A log with aruco.csv must have had its v~d source chosen (sources.resolve_contact_velocity)."""
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config)
-    kin = kinematics if kinematics is not None else kinematics_from_log(log, noise["encoder"])
+    if kinematics is not None:
+        kin = kinematics
+    elif log.joints is not None:
+        kin = JointsKinematics(log, noise["encoder"])       # computed slice by slice
+    else:
+        kin = kinematics_from_log(log, noise["encoder"])
     use_sole = config.variant == "proposed"
-    if use_sole and kin.n_base_sole is None:
+    if use_sole and not kin.has_orientation:
         from ..errors import DrsError
         raise DrsError("feet.csv: the proposed variant needs sole orientations (F_qw..F_qz columns); "
                        "use --variant position-only")
@@ -92,7 +97,8 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     if init is None:
         init = default_initial_state(log, config, with_bias)
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
-    outputs = FilterOutputs(N, J, M, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names))
+    outputs = FilterOutputs(N, J, M, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names),
+                            config.std_every)
     f = OnlineFilter(log.metadata, config, init, outputs=outputs)
     f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
     return filter_result(log, outputs, f, init)
@@ -100,16 +106,10 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
 
 def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState) -> FilterResult:
     """The FilterResult of a log that went through f, which kept `out`."""
-    n_std = out.P.shape[-1]
-    # world-frame standard deviations where the covariance was kept
-    cov_idx = out.cov_idx
-    d_now = np.nan_to_num(out.d[:, cov_idx])[:, :, None, :]
-    T = world_error_jacobian(out.v[:, cov_idx], out.p[:, cov_idx], d_now, n_std)
-    out_std = np.sqrt(np.maximum(np.einsum("mcij,mcjk,mcik->mci", T, out.P, T), 0.0))
-    out_std[:, :, 9:12] = np.where(np.isnan(out.d[:, cov_idx]), np.nan, out_std[:, :, 9:12])
     J = len(out.st_foot)
     steps = [f.contacts.recorded_step(out, j) for j in range(J)] if out.at_kinematics else None
-    return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out_std, log.imu.t[cov_idx], out.P,
+    return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out.std, log.imu.t[out.std_idx],
+                        log.imu.t[out.cov_idx], out.P,
                         out.support, f.stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
                         init.P0)
 
@@ -156,4 +156,4 @@ def filter_estimate(result: FilterResult, trial: int = 0):
     from ..estimates import estimate_from_arrays
     return estimate_from_arrays(result.t, result.R[trial], result.v[trial], result.p[trial], result.d[trial],
                                 None if result.bias is None else result.bias[trial],
-                                result.std_world[trial], result.t_cov)
+                                result.std_world[trial], result.t_std)

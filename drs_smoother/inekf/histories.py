@@ -78,25 +78,32 @@ def foot_velocity_at(fv_t, n, t, max_gap_s):
 
 
 class Growing:
-    """An append-only (N, ...) float array with amortised O(1) appends; `.a` is the filled part."""
+    """An append-only (N, ...) float array with amortised O(1) appends; `.a` is the filled part. The
+    first extend of an empty one takes the given array itself (no copy of a log's stream); it is
+    copied before anything is written to it."""
 
     def __init__(self, shape: tuple = (), capacity: int = 256, dtype=float):
         self._buf = np.empty((capacity,) + tuple(shape), dtype)
         self.n = 0
+        self._shared = False        # _buf is the caller's array: copy before writing
 
     def append(self, row) -> None:
-        if self.n == len(self._buf):
+        if self.n == len(self._buf) or self._shared:
             self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
+            self._shared = False
         self._buf[self.n] = row
         self.n += 1
 
     def extend(self, rows: np.ndarray) -> None:
         rows = np.asarray(rows, self._buf.dtype)
+        if self.n == 0 and len(rows) and rows.shape[1:] == self._buf.shape[1:] and rows.flags.c_contiguous:
+            self._buf, self.n, self._shared = rows, len(rows), True
+            return
         need = self.n + len(rows)
-        if need > len(self._buf):
+        if need > len(self._buf) or self._shared:
             grown = np.empty((max(need, 2 * len(self._buf)),) + self._buf.shape[1:], self._buf.dtype)
             grown[:self.n] = self._buf[:self.n]
-            self._buf = grown
+            self._buf, self._shared = grown, False
         self._buf[self.n:need] = rows
         self.n = need
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from ..errors import DrsError
 from ..lie import quat_wxyz_to_rotation, so3_exp, so3_log
@@ -27,6 +26,21 @@ class Kinematics:
     cov_pos: np.ndarray      # (J, F, 3, 3) J_p S_q J_p^T (+ contact noise added by the filter)
     cov_rot: np.ndarray | None  # (J, F, 3, 3) J_r S_q J_r^T
     J_pos: np.ndarray | None  # (J, F, 3, nq) for the jump's h_d covariance (None for feet.csv)
+
+    @property
+    def has_orientation(self) -> bool:
+        return self.n_base_sole is not None
+
+    @property
+    def n_feet(self) -> int:
+        return self.p_base_sole.shape[1]
+
+    def rows(self, j0: int, j1: int) -> "Kinematics":
+        """Samples j0 .. j1 - 1 (views)."""
+        def cut(a):
+            return None if a is None else a[j0:j1]
+        return Kinematics(self.t[j0:j1], self.p_base_sole[j0:j1], cut(self.n_base_sole), self.cov_pos[j0:j1],
+                          cut(self.cov_rot), cut(self.J_pos))
 
     @property
     def finite(self) -> np.ndarray | None:
@@ -55,36 +69,30 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
     return Kinematics(feet.t, feet.p_base_sole, n, cov_pos, cov_rot, None)
 
 
+class JointsKinematics:
+    """A joints.csv log's Kinematics computed on demand, a range of samples at a time (the filter's log
+    runner takes a long log's kinematics slice by slice instead of holding them whole)."""
+
+    def __init__(self, log: WalkingLog, encoder_std_rad: float):
+        self.robot, self.q, self.t = log.robot_model(), log.joints.q, log.joints.t
+        self.encoder_std_rad = encoder_std_rad
+        self.has_orientation, self.n_feet = True, len(log.foot_names)
+
+    def rows(self, j0: int, j1: int) -> Kinematics:
+        return Kinematics(self.t[j0:j1], *joint_kinematics_batch(self.robot, self.q[j0:j1], self.encoder_std_rad))
+
+
 def joint_kinematics_batch(robot, Q: np.ndarray, encoder_std_rad: float):
     """Joints readings Q (N, nq) through the URDF (base = IMU frame), per sample and foot: sole positions
     (N, F, 3), sole normals bR_f e3 (N, F, 3), their encoder-noise covariances J S_q J^T (N, F, 3, 3) and
-    J_pos (N, F, 3, nq)."""
-    p, R, Jp, Jr = robot.sole_kinematics_batch(Q)
-    cov_pos, cov_rot = _encoder_covariances(Jp, Jr, encoder_std_rad ** 2)
-    return p, np.ascontiguousarray(R[..., 2]), cov_pos, cov_rot, Jp
+    J_pos (N, F, 3, nq) (compiled: robot.sole_measurements_batch)."""
+    return robot.sole_measurements_batch(Q, encoder_std_rad)
 
 
 def joint_kinematics(robot, q: np.ndarray, encoder_std_rad: float):
     """One joints reading q (nq,): joint_kinematics_batch's arrays without the sample axis."""
     p, n, cov_pos, cov_rot, Jp = joint_kinematics_batch(robot, np.asarray(q, dtype=float)[None], encoder_std_rad)
     return p[0], n[0], cov_pos[0], cov_rot[0], Jp[0]
-
-
-@njit(cache=True)
-def _encoder_covariances(Jp, Jr, s2):
-    """s2 J J^T of the position and rotation Jacobians (N, F, 3, nq), compiled (a log's every sample)."""
-    N, F, _, nq = Jp.shape
-    cp, cr = np.empty((N, F, 3, 3)), np.empty((N, F, 3, 3))
-    for n in range(N):
-        for f in range(F):
-            for i in range(3):
-                for j in range(3):
-                    a = b = 0.0
-                    for c in range(nq):
-                        a += Jp[n, f, i, c] * Jp[n, f, j, c]
-                        b += Jr[n, f, i, c] * Jr[n, f, j, c]
-                    cp[n, f, i, j], cr[n, f, i, j] = s2 * a, s2 * b
-    return cp, cr
 
 
 @dataclass(frozen=True)

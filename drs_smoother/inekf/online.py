@@ -45,7 +45,7 @@ from .registers import EngineRegisters, FilterOutputs, engine_config
 from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
 from .histories import FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
-from .state import FilterState, world_error_jacobian
+from .state import FilterState, world_std
 from .stats import FilterStats
 
 
@@ -80,9 +80,8 @@ class OnlineEstimate:
     @property
     def std_world(self) -> np.ndarray:
         """(M, n) std of the world-frame errors [dtheta, dv, dp, dd (, bg, ba)] (NaN d without contact)."""
-        T = world_error_jacobian(self.v, self.p, np.nan_to_num(self.d)[:, None, :], self.P.shape[-1])
-        std = np.sqrt(np.maximum(np.einsum("mij,mjk,mik->mi", T, self.P, T), 0.0))
-        std[:, 9:12] = np.where(np.isnan(self.d), np.nan, std[:, 9:12])
+        std = np.empty(self.P.shape[:2])
+        world_std(self.P, self.v, self.p, self.d, std)
         return std
 
 
@@ -192,13 +191,14 @@ class OnlineFilter:
     def run_log(self, log, kin, progress: Callable[[float], None] | None = None) -> None:
         """Apply every measurement of a log (the log runner): the same rules as the streaming calls,
         without buffering (a log's streams are already in time order), in 40 slices of events
-        (progress(fraction) after each). kin: the log's inputs.Kinematics."""
+        (progress(fraction) after each). kin: the log's inputs.Kinematics, or anything with its t,
+        has_orientation, n_feet and rows(j0, j1) (inputs.JointsKinematics: computed slice by slice)."""
         if self._state is not None or self.events.pending():
             raise DrsError("run_log: the filter has already received measurements")
-        if self.use_orientation and kin.n_base_sole is None:
+        if self.use_orientation and not kin.has_orientation:
             raise DrsError("run_log: the proposed variant needs sole orientations; use the position-only variant")
-        if kin.p_base_sole.shape[1] != self.F:
-            raise DrsError(f"run_log: kinematics for {kin.p_base_sole.shape[1]} feet, the metadata names {self.F}")
+        if kin.n_feet != self.F:
+            raise DrsError(f"run_log: kinematics for {kin.n_feet} feet, the metadata names {self.F}")
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
         self._start(self._init if self._init is not None else self._attitude_init(
@@ -209,15 +209,22 @@ class OnlineFilter:
             self.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
         self.imu_gyro.extend(imu.gyro_base)
         self.imu_accel.extend(imu.accel_base)
-        times, kinds, rows = log_events(log, kin.t)
-        kinds = kinds.astype(np.int64)
-        edges = np.linspace(0, len(times), 41).astype(int)
-        kin_arrays = _kinematics_arrays(kin, self.F)
-        for a, b in zip(edges[:-1], edges[1:]):
-            self._run(b - a, times[a:b], kinds[a:b], rows[a:b], log.contacts.in_contact, kin_arrays, self.outputs)
+        t_first = min(float(t[0]) for t in (imu.t, kin.t, log.contacts.t, s.t) if len(t))
+        t_last = max(float(t[-1]) for t in (imu.t, kin.t, log.contacts.t, s.t) if len(t))
+        if log.foot_velocity is not None:
+            t_first, t_last = min(t_first, float(log.foot_velocity.t[0])), max(t_last, float(log.foot_velocity.t[-1]))
+        edges = np.linspace(t_first, t_last, 41)
+        edges[-1] = np.inf
+        for w, (t_from, t_to) in enumerate(zip(edges[:-1], edges[1:])):       # 40 windows of time
+            times, kinds, rows = log_events(log, kin.t, t_from, t_to)
+            at_kin = kinds == int(KINEMATICS)
+            j0, j1 = (int(rows[at_kin].min()), int(rows[at_kin].max()) + 1) if at_kin.any() else (0, 1)
+            rows = np.where(at_kin, rows - j0, rows)           # into this window's kinematics
+            self._run(len(times), times, kinds, rows, log.contacts.in_contact,
+                      _kinematics_arrays(kin.rows(j0, j1), self.F), self.outputs)
             if progress is not None:
-                progress(b / len(times))
-        self.events.done = (float(times[-1]), 2)
+                progress((w + 1) / 40)
+        self.events.done = (t_last, 2)
 
     # ------------------------------------------------------------------ estimate out
     @property
@@ -392,6 +399,7 @@ class OnlineFilter:
                 s.p.buffer, s.v.buffer, s.w.buffer, s.n_sum.buffer, fv.t.buffer, fv.v.buffer,
                 kin_p, kin_n, kin_cp, kin_cr, kin_J,
                 base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support, out.b_array, out.P,
+                out.std_slot, out.std,
                 out.kin_R, out.kin_v, out.kin_p,
                 out.st_foot, out.st_action, out.st_previous, out.st_measure, out.st_has, out.st_measure_f)
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
@@ -402,7 +410,8 @@ class OnlineFilter:
         sc = self._scratch
         if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
             size = max(8, n_imu, n_kin)
-            sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, self.with_bias, 10 ** 9, True, self.F)
+            sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, self.with_bias, 10 ** 9, True, self.F,
+                                               10 ** 9)
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:

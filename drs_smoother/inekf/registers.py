@@ -66,10 +66,11 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
 
 class FilterOutputs:
     """What the loop keeps of a run: the state after every IMU sample (N rows; the reported covariance
-    every cov_every-th), and with at_kinematics the state and the contact model's step after every
+    every cov_every-th, its world-frame std every std_every-th), and with at_kinematics the state and the contact model's step after every
     kinematics sample (J rows), for M trials."""
 
-    def __init__(self, N: int, J: int, M: int, with_bias: bool, cov_every: int, at_kinematics: bool, n_feet: int):
+    def __init__(self, N: int, J: int, M: int, with_bias: bool, cov_every: int, at_kinematics: bool, n_feet: int,
+                 std_every: int = 1):
         n_std = 12 + (6 if with_bias else 0)           # [R, v, p, d of the reported column (, biases)]
         self.R = np.empty((M, N, 3, 3))
         self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
@@ -79,6 +80,10 @@ class FilterOutputs:
         self.P = np.empty((M, len(self.cov_idx), n_std, n_std))
         self.cov_slot = np.full(N, -1, np.int64)
         self.cov_slot[self.cov_idx] = np.arange(len(self.cov_idx))
+        self.std_idx = np.arange(0, N, max(1, std_every))       # world-frame std (state.world_std)
+        self.std = np.empty((M, len(self.std_idx), n_std))
+        self.std_slot = np.full(N, -1, np.int64)
+        self.std_slot[self.std_idx] = np.arange(len(self.std_idx))
         self.support = np.full(N, -1, np.int64)
         self.at_kinematics = at_kinematics
         self.kin_R, self.kin_v, self.kin_p = (np.full((M, J, 3, 3), np.nan), np.full((M, J, 3), np.nan),

@@ -127,3 +127,35 @@ def reported_covariance(P, K, n_std):
             for b in range(c):
                 out[m, pos[a], pos[b]] = P[m, idx[a], idx[b]]
     return out
+
+
+@njit(cache=True)
+def world_std(P_reported, v, p, d, out):
+    """out (M, n_std) = std of the world-frame errors [dtheta, dv, dp, dd (, bg, ba)] of the reported
+    covariance (M, n_std, n_std): the diagonal of T P T^T (world_error_jacobian: dc = xi_c - c^ x xi_R for
+    c = v, p, d); the d entries NaN where d is NaN (no reported contact)."""
+    M, n = P_reported.shape[0], P_reported.shape[1]
+    for m in range(M):
+        P = P_reported[m]
+        for i in range(3):
+            out[m, i] = np.sqrt(max(P[i, i], 0.0))
+        for c in range(3):
+            col = v[m] if c == 0 else (p[m] if c == 1 else d[m])
+            missing = c == 2 and np.isnan(col[0])
+            s = 3 + 3 * c
+            for i in range(3):
+                if missing:
+                    out[m, s + i] = np.nan
+                    continue
+                # row i of T: e_(s+i) - (col^)_i in the R columns; (col^)_i . xi_R = (col x xi_R)_i
+                h = np.zeros(3)
+                h[(i + 1) % 3] = -col[(i + 2) % 3]
+                h[(i + 2) % 3] = col[(i + 1) % 3]
+                var = P[s + i, s + i]
+                for a in range(3):
+                    var -= 2.0 * h[a] * P[a, s + i]
+                    for b in range(3):
+                        var += h[a] * h[b] * P[a, b]
+                out[m, s + i] = np.sqrt(max(var, 0.0))
+        for i in range(12, n):
+            out[m, i] = np.sqrt(max(P[i, i], 0.0))

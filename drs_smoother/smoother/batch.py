@@ -88,7 +88,7 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
     timing["kinematics_s"] = time.perf_counter() - t0
-    front = run_filter(log, replace(config.filter, cov_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
+    front = run_filter(log, replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     t1 = time.perf_counter()
