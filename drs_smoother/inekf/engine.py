@@ -62,10 +62,13 @@ def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, cou
     t_cur = sf[F_T_CUR]
     if cfg[C_USE_VD] and len(feet) > 0 and si[I_N_SURF] > 0:
         R_s, p_s, v_s, w_s = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], t_cur)
-        belt = R_s @ u_belt
+        belt = kernel.small_matvec(R_s, u_belt)
         for m in range(M):
             for k in range(K):
-                vl[m, k] = v_s + np.cross(w_s, d[m, k] - p_s) + belt
+                r0, r1, r2 = d[m, k, 0] - p_s[0], d[m, k, 1] - p_s[1], d[m, k, 2] - p_s[2]
+                vl[m, k, 0] = v_s[0] + w_s[1] * r2 - w_s[2] * r1 + belt[0]
+                vl[m, k, 1] = v_s[1] + w_s[2] * r0 - w_s[0] * r2 + belt[1]
+                vl[m, k, 2] = v_s[2] + w_s[0] * r1 - w_s[1] * r0 + belt[2]
         vd[:] = vl
         i, valid = foot_velocity_at(fv_t, si[I_N_FV], t_cur, cfg[C_FV_GAP])
         for k in range(len(feet)):
@@ -237,7 +240,7 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
                 hd = kin_p[r, foot] - kin_p[r, previous]
                 if cfg[C_HAS_J]:
                     Jh = kin_J[r, foot] - kin_J[r, previous]
-                    cov_h = cfg[C_ENCODER] ** 2 * (Jh @ Jh.T)
+                    cov_h = cfg[C_ENCODER] ** 2 * kernel.small_matmul_t(Jh, Jh)
                 else:
                     cov_h = kin_cp[r, foot] + kin_cp[r, previous]
                 kernel.jump(R, d, P, hd, cov_h)

@@ -9,14 +9,13 @@ samples at or before t, so the log-based runs and the online ones see the same v
 """
 from __future__ import annotations
 
-import numpy as np
-
 import math
 
+import numpy as np
 from numba import njit
 
 from ..lie import cross, quat_wxyz_to_rotation
-from .kernel import so3_exp
+from .kernel import small_matmul, small_matvec, so3_exp
 
 
 @njit(cache=True)
@@ -32,7 +31,7 @@ def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
     i = max(latest_index(surf_t, n, t), 0)
     h = max(t - surf_t[i], 0.0)
     w = surf_w[i]
-    R = so3_exp(w * h) @ surf_R[i] if h > 0 else surf_R[i].copy()
+    R = small_matmul(so3_exp(w * h), surf_R[i]) if h > 0 else surf_R[i].copy()
     return R, surf_p[i] + surf_v[i] * h, surf_v[i].copy(), w.copy()
 
 
@@ -55,7 +54,7 @@ def smoothed_normal(surf_t, surf_nsum, n, t, window_s, noise_std_rad, up):
     tilt = math.atan2(s, mean @ up)
     shrunk = max(tilt - 3.0 * noise_std_rad / math.sqrt(hi - lo), 0.0)
     if s > 1e-15:
-        return so3_exp(axis / s * shrunk) @ up
+        return small_matvec(so3_exp(axis / s * shrunk), up)
     return up.copy()
 
 

@@ -51,7 +51,7 @@ def _so3_series(phi):
     a, b, c, q2 = coefficients(math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]))
     W = np.empty((3, 3))
     _hat(phi, W)
-    W2 = _mm(W, W)
+    W2 = small_matmul(W, W)
     G0, G1, G2 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for i in range(3):
         for j in range(3):
@@ -70,7 +70,7 @@ def so3_exp(phi):
 
 
 @njit(cache=True)
-def _mm(A, B):
+def small_matmul(A, B):
     """A B by explicit loops, skipping the zeros of A (at these sizes faster than a BLAS call; the
     transition and the Jacobians are mostly zeros)."""
     out = np.zeros((A.shape[0], B.shape[1]))
@@ -84,7 +84,7 @@ def _mm(A, B):
 
 
 @njit(cache=True)
-def _mmt(A, B):
+def small_matmul_t(A, B):
     """A B^T by explicit loops, skipping the zeros of B."""
     out = np.zeros((A.shape[0], B.shape[0]))
     for j in range(B.shape[0]):
@@ -97,7 +97,7 @@ def _mmt(A, B):
 
 
 @njit(cache=True)
-def _mv(A, x):
+def small_matvec(A, x):
     """A x (A (a, b), x (b,))."""
     out = np.zeros(A.shape[0])
     for i in range(A.shape[0]):
@@ -111,7 +111,7 @@ def _mv(A, x):
 @njit(cache=True)
 def _sandwich(A, X):
     """A X A^T."""
-    return _mmt(_mm(A, X), A)
+    return small_matmul_t(small_matmul(A, X), A)
 
 
 @njit(cache=True)
@@ -145,8 +145,8 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
     M, K, n = R.shape[0], d.shape[1], P.shape[1]
     phi = gyro * dt
     G0, G1, G2 = _so3_series(phi)
-    U1 = _mv(G1, accel) * dt
-    U2 = _mv(G2, accel) * (dt * dt)
+    U1 = small_matvec(G1, accel) * dt
+    U2 = small_matvec(G2, accel) * (dt * dt)
     gx = np.empty((3, 3))
     _hat(g, gx)
     A = np.empty((2 + K, 3, 3))         # the (v, R), (p, R), (d_k, R) blocks of Phi
@@ -232,7 +232,7 @@ def adjoint(R, v, p, d, m, n, with_bias):
         _hat(col, W)
         s = 3 + 3 * c
         Ad[s:s + 3, s:s + 3] = Rm
-        Ad[s:s + 3, 0:3] = _mm(W, Rm)
+        Ad[s:s + 3, 0:3] = small_matmul(W, Rm)
     if with_bias:
         for i in range(n - 6, n):
             Ad[i, i] = 1.0
@@ -267,10 +267,10 @@ def error_dynamics(R, v, p, d, m, n, with_bias, vl, g):
 def transition(A, dt, with_bias):
     """Phi = expm(A dt) by its series: exact at A^2 without biases (A^3 = 0), to A^3 with them."""
     Adt = A * dt
-    A2 = _mm(Adt, Adt)
+    A2 = small_matmul(Adt, Adt)
     Phi = np.eye(A.shape[0]) + Adt + 0.5 * A2
     if with_bias:
-        Phi += _mm(A2, Adt) / 6.0
+        Phi += small_matmul(A2, Adt) / 6.0
     return Phi
 
 
@@ -283,7 +283,7 @@ def _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g):
             w[i] -= bias[m, i]
             a[i] -= bias[m, 3 + i]
     G0, G1, G2 = _so3_series(w * dt)
-    _mean_step(R, v, p, d, m, G0, _mv(G1, a) * dt, _mv(G2, a) * (dt * dt), vd, dt, g)
+    _mean_step(R, v, p, d, m, G0, small_matvec(G1, a) * dt, small_matvec(G2, a) * (dt * dt), vd, dt, g)
 
 
 @njit(cache=True)
@@ -305,8 +305,8 @@ def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc_diag):
     with_bias = bias.shape[1] == 6
     for m in range(R.shape[0]):
         Phi = transition(error_dynamics(R, v, p, d, m, n, with_bias, vl, g), dt, with_bias)
-        G = _mm(Phi, adjoint(R, v, p, d, m, n, with_bias))
-        P[m] = _sandwich(Phi, P[m]) + _mmt(G * qc_diag, G) * dt
+        G = small_matmul(Phi, adjoint(R, v, p, d, m, n, with_bias))
+        P[m] = _sandwich(Phi, P[m]) + small_matmul_t(G * qc_diag, G) * dt
         _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g)
 
 
@@ -315,20 +315,18 @@ def retract(R, v, p, d, bias, m, delta):
     """Trial m: X^ <- Exp(delta) X^ (columns c <- dR c + J_l rho), b^ <- b^ + delta_bias."""
     K = d.shape[1]
     dR, J, _ = _so3_series(delta[0:3])
-    cols = np.empty((2 + K, 3))
-    cols[0], cols[1] = v[m], p[m]
-    for k in range(K):
-        cols[2 + k] = d[m, k]
     for c in range(2 + K):
-        rho = delta[3 + 3 * c:6 + 3 * c]
-        new = _mv(dR, cols[c]) + _mv(J, rho)
-        if c == 0:
-            v[m] = new
-        elif c == 1:
-            p[m] = new
-        else:
-            d[m, c - 2] = new
-    R[m] = _mm(dR, R[m])
+        col = v[m] if c == 0 else (p[m] if c == 1 else d[m, c - 2])     # a view: updated in place
+        o = 3 + 3 * c
+        x0, x1, x2 = col[0], col[1], col[2]
+        for i in range(3):
+            col[i] = (dR[i, 0] * x0 + dR[i, 1] * x1 + dR[i, 2] * x2
+                      + J[i, 0] * delta[o] + J[i, 1] * delta[o + 1] + J[i, 2] * delta[o + 2])
+    Rm = R[m]
+    for j in range(3):                  # R <- dR R, column by column
+        r0, r1, r2 = Rm[0, j], Rm[1, j], Rm[2, j]
+        for i in range(3):
+            Rm[i, j] = dR[i, 0] * r0 + dR[i, 1] * r1 + dR[i, 2] * r2
     if bias.shape[1] == 6:
         ng = 9 + 3 * K
         for i in range(6):
@@ -452,13 +450,13 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
     z, H, N = np.zeros((M, k_tot)), np.zeros((M, k_tot, n)), np.zeros((M, k_tot, k_tot))
     Ns, nb = np.empty((3, 3)), np.empty((3, 3))
     _hat(n_linearize, Ns)
-    BtNs = _mm(B.T, Ns)
-    Nsurf = surface_var * _mmt(BtNs, BtNs)
+    BtNs = small_matmul(B.T, Ns)
+    Nsurf = surface_var * small_matmul_t(BtNs, BtNs)
     for m in range(M):
         Rm = R[m]
         for l in range(L):
             k, o = columns[l], l * rows
-            zp = _mv(Rm, h[l]) + p[m] - d[m, k]
+            zp = small_matvec(Rm, h[l]) + p[m] - d[m, k]
             Np = _sandwich(Rm, cov_h[l])
             for i in range(3):
                 z[m, o + i] = zp[i]
@@ -467,9 +465,9 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
                 for j in range(3):
                     N[m, o + i, o + j] = Np[i, j]
             if use_orientation:
-                z3 = _mv(Rm, n_base_sole[l]) - n_world_surface
+                z3 = small_matvec(Rm, n_base_sole[l]) - n_world_surface
                 _hat(n_base_sole[l], nb)
-                BR = _mm(B.T, Rm)
+                BR = small_matmul(B.T, Rm)
                 No = _sandwich(BR, _sandwich(nb, cov_rot[l])) + Nsurf
                 for i in range(2):
                     z[m, o + 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
@@ -495,7 +493,7 @@ def jump(R, d, P, h_base, cov_h_base):
     noise of h_d adds R^ cov_h R^T to the d block."""
     for m in range(R.shape[0]):
         Rm = R[m]
-        d[m, 0] += _mv(Rm, h_base)
+        d[m, 0] += small_matvec(Rm, h_base)
         P[m, 9:12, 9:12] += _sandwich(Rm, cov_h_base)
 
 
@@ -505,7 +503,7 @@ def reinit_contact(R, p, d, P, h_base, cov_base):
     columns copy the position's."""
     for m in range(R.shape[0]):
         Rm = R[m]
-        d[m, 0] = p[m] + _mv(Rm, h_base)
+        d[m, 0] = p[m] + small_matvec(Rm, h_base)
         P[m, 9:12, :] = P[m, 6:9, :]
         P[m, :, 9:12] = P[m, :, 6:9]
         P[m, 9:12, 9:12] = P[m, 6:9, 6:9] + _sandwich(Rm, cov_base)
@@ -528,7 +526,7 @@ def add_contact(R, p, d, P, h_base, cov_base):
         idx[i + 3] = i
     for m in range(M):
         d_new[m, :K] = d[m]
-        d_new[m, K] = p[m] + _mv(R[m], h_base)
+        d_new[m, K] = p[m] + small_matvec(R[m], h_base)
         for i in range(n + 3):
             for j in range(n + 3):
                 P_new[m, i, j] = P[m, idx[i], idx[j]]
