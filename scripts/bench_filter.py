@@ -6,7 +6,7 @@ through the streaming API (add_imu / add_joints ... per sample, as a robot calls
 GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU sample,
 contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
 and the process's peak resident memory so far. The log runs get the log's kinematics computed
-once beforehand (as GTSAM's does; the kinematics through Pinocchio are timed apart). The first
+once beforehand (as GTSAM's does; the compiled kinematics, chain.py, are timed apart). The first
 call pays the kernels' compile or cache load; it is timed apart and reported.
 Usage: python scripts/bench_filter.py [--durations 30] [--imu-rate 400] [--kin-rate 250] [--trials 100] [--no-stream]
 """
@@ -85,7 +85,7 @@ def main() -> None:
         us_gtsam = peer.seconds / n * 1e6
         rows = [("gtsam LeggedInvariantEKF", peer.seconds, 1)]
         t_kin, kin = timed(lambda: kinematics_from_log(log, resolve_noise(log, cfg1)["encoder"]))
-        rows.append(("kinematics (Pinocchio)", t_kin, 1))
+        rows.append(("kinematics (chain.py)", t_kin, 1))
         first, _ = timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng), kinematics=kin))
         rows.append(("first run (load/compile)", first, 1))
         rows.append(("ours, log, 1 trial", timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng),
