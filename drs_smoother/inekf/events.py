@@ -59,11 +59,7 @@ class EventQueue:
     def push(self, t: float, kind: Stream, payload) -> bool:
         """Buffer one measurement; False (and counted) when it is older than what was released."""
         t = float(t)
-        if not np.isfinite(t):
-            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
-        key = (t, PRIORITY[kind])
-        if key < self.done:
-            self._reject(t, kind)
+        if not self._admitted(t, kind):
             return False
         heapq.heappush(self._heap, (t, PRIORITY[kind], self._seq, kind, payload))
         self._seq += 1
@@ -73,23 +69,25 @@ class EventQueue:
     def accept(self, t: float, kind: Stream) -> bool:
         """Release one measurement at once, unbuffered (tolerance 0, nothing pending): push and release in
         one step; False (and counted) when it is older than what was released."""
-        if not math.isfinite(t):
-            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
-        key = (t, PRIORITY[kind])
-        if key < self.done:
-            self._reject(t, kind)
+        if not self._admitted(t, kind):
             return False
-        self.done = key
+        self.done = (t, PRIORITY[kind])
         if t > self.newest:
             self.newest = t
         return True
 
-    def _reject(self, t: float, kind: Stream) -> None:
+    def _admitted(self, t: float, kind: Stream) -> bool:
+        """A finite time stamp not older than what was released (else counted and reported)."""
+        if not math.isfinite(t):
+            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
+        if (t, PRIORITY[kind]) >= self.done:
+            return True
         name = STREAMS[kind]
         n = self.late_rejected[name] = self.late_rejected.get(name, 0) + 1
         if n <= 3:
             self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self.done[0]:.6f} s "
                                  f"had been applied (tolerance {self.tolerance_s:g} s): rejected")
+        return False
 
     def pending(self):
         """The buffered events (t, priority, seq, kind, payload), unordered."""

@@ -367,6 +367,18 @@ def _forward(L, B):
 
 
 @njit(cache=True)
+def _times_h_transpose(X, H, nz, n_nz, out):
+    """out = X H^T over the nonzero columns nz[c, :n_nz[c]] of each row c of H."""
+    for i in range(X.shape[0]):
+        for c in range(H.shape[0]):
+            acc = 0.0
+            for q in range(n_nz[c]):
+                j = nz[c, q]
+                acc += X[i, j] * H[c, j]
+            out[i, c] = acc
+
+
+@njit(cache=True)
 def update(R, v, p, d, bias, P, z, H, N):
     """Right-invariant EKF update of every trial in place, z (M, k), H (M, k, n), N (M, k, k):
     S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- P - K S K^T (symmetric by construction:
@@ -388,20 +400,8 @@ def update(R, v, p, d, bias, P, z, H, N):
                 if Hm[c, j] != 0.0:
                     nz[c, n_nz[c]] = j
                     n_nz[c] += 1
-        for i in range(n):
-            for c in range(k):
-                acc = 0.0
-                for q in range(n_nz[c]):
-                    j = nz[c, q]
-                    acc += Pm[i, j] * Hm[c, j]
-                PHt[i, c] = acc
-        for a in range(k):
-            for b in range(k):
-                acc = 0.0
-                for q in range(n_nz[a]):
-                    j = nz[a, q]
-                    acc += Hm[a, j] * PHt[j, b]
-                S[a, b] = acc
+        _times_h_transpose(Pm, Hm, nz, n_nz, PHt)      # P H^T
+        _times_h_transpose(PHt.T, Hm, nz, n_nz, S)     # (H P H^T)^T, symmetrised below
         for a in range(k):                      # symmetrised, plus the noise
             for b in range(a):
                 sym = 0.5 * (S[a, b] + S[b, a]) + 0.5 * (N[m, a, b] + N[m, b, a])
