@@ -157,7 +157,8 @@ def cmd_smooth(args) -> int:
     out = write_estimate_csv(est, args.output)
     s = result.stats
     if args.mode == "batch":
-        work = f"{s['iterations']} Gauss-Newton iterations, solve {s['optimize_s']:.1f} s, covariances {s['covariance_s']:.1f} s"
+        work = (f"{s['iterations']} Levenberg-Marquardt iterations (error {s['initial_error']:.4g} -> "
+                f"{s['final_error']:.4g}), solve {s['optimize_s']:.1f} s, covariances {s['covariance_s']:.1f} s")
     else:
         work = (f"lag {s['lag_s']:g} s, update mean {1e3 * s['update_mean_s']:.1f} ms, "
                 f"p99 {1e3 * s['update_p99_s']:.1f} ms, max {1e3 * s['update_max_s']:.1f} ms, "
@@ -168,7 +169,8 @@ def cmd_smooth(args) -> int:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
     if args.mode == "batch" and not s["converged"]:
-        print(f"note: Gauss-Newton stopped at its {s['iterations']}-iteration cap before converging", file=sys.stderr)
+        print(f"note: Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
+              f"(relative decrease still above {config.relative_tolerance:g})", file=sys.stderr)
     _report_stats(s["front_end"], source)
     return 0
 

@@ -633,3 +633,17 @@ def test_non_numeric_value_message(flag, tmp_path, capsys):
     code, err = run_fail(capsys, "simulate", tmp_path / "x", flag, "abc")
     assert code == 2 and flag in err
     assert "not a number: 'abc'" in err and "parse" not in err and "_nonnegative" not in err, err
+
+
+def test_smooth_a_log_without_any_contact_is_one_line(tmp_path, capsys):
+    """Every contact flag 0: the batch graph has nothing that anchors the position (GTSAM's
+    'indeterminate linear system' traceback before)."""
+    run(capsys, "simulate", tmp_path / "log", "--duration", "3")
+    c = tmp_path / "log" / "contacts.csv"
+    rows = c.read_text().splitlines()
+    c.write_text("\n".join([rows[0]] + [r.split(",")[0] + ",0" * (len(rows[0].split(",")) - 1) for r in rows[1:]])
+                 + "\n")
+    code, err = run_fail(capsys, "smooth", tmp_path / "log", "-o", tmp_path / "est.csv")
+    assert code != 0 and "no foot is in contact" in err and "Traceback" not in err
+    assert [line for line in err.splitlines() if "error" in line] == [err.strip().splitlines()[-1]]
+    assert not (tmp_path / "est.csv").exists()

@@ -157,10 +157,10 @@ def test_smoothers_with_a_loose_position_prior():
         assert rms(np.linalg.norm(res.v - truth.v, axis=1)[res.t > 2.0]) < 0.1
 
 
-def test_gauss_newton_halves_steps_that_increase_the_error():
-    """A cubic residual e = x^3 - 1 from x = 0.2: the full Gauss-Newton step overshoots, the halved one
-    does not; the optimum x = 1 is reached (the step-halving path, gtsam's own LM as the reference)."""
-    from drs_smoother.smoother.batch import gauss_newton
+def test_levenberg_marquardt_damps_steps_that_increase_the_error():
+    """A cubic residual e = x^3 - 1 from x = 0.2: the full Gauss-Newton step overshoots, the damped one
+    does not; the optimum x = 1 is reached (gtsam's own LM as the reference)."""
+    from drs_smoother.smoother.batch import levenberg_marquardt
 
     def error(this, values, jacobians):
         x = values.atVector(0)[0]
@@ -175,7 +175,27 @@ def test_gauss_newton_halves_steps_that_increase_the_error():
     lin = graph.linearize(values)
     full = values.retract(lin.optimize())
     assert graph.error(full) > graph.error(values)            # the full step makes it worse
-    out, info = gauss_newton(graph, values, 50, 1e-10)
-    assert info["converged"] and abs(out.atVector(0)[0] - 1.0) < 1e-8
+    out, info = levenberg_marquardt(graph, values, 50, 1e-12)
+    assert info["converged"] and abs(out.atVector(0)[0] - 1.0) < 1e-6
     lm = gtsam.LevenbergMarquardtOptimizer(graph, values).optimize()
     assert abs(lm.atVector(0)[0] - out.atVector(0)[0]) < 1e-6
+
+
+def test_batch_converges_on_the_test_logs_within_15_iterations(seed_runs):
+    for seed in (1, 2, 3):
+        s = seed_runs.batch(seed).stats
+        assert s["method"] == "Levenberg-Marquardt" and s["converged"] and s["iterations"] <= 15, (seed, s)
+        assert s["final_error"] < s["initial_error"]
+
+
+def test_batch_converges_on_gtsams_staircase_with_an_offset_imu(tmp_path):
+    """GTSAM's staircase as `import gtsam-legged --body-p-imu 0.30,0,0.15` writes it (default noise),
+    smoothed with every contact as a column: plain Gauss-Newton stopped at its 30-iteration cap."""
+    from drs_smoother.crosscheck import staircase_source
+    from drs_smoother.importers.gtsam_legged import import_gtsam_legged
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.logs import read_log
+    import_gtsam_legged(staircase_source(), tmp_path / "stair", np.eye(3), np.array([0.30, 0.0, 0.15]))
+    res = smooth_batch(read_log(tmp_path / "stair"),
+                       SmootherConfig(filter=FilterConfig(variant="static-contact", contacts="all")), covariances=False)
+    assert res.stats["converged"] and res.stats["iterations"] <= 15, res.stats["iterations"]

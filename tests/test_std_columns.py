@@ -19,7 +19,7 @@ from drs_smoother.estimates import STD_ORDER, read_estimate_csv, write_estimate_
 from drs_smoother.inekf import FilterConfig, run_filter
 from drs_smoother.inekf.filter import filter_estimate
 from drs_smoother.sim import SimConfig, simulate
-from drs_smoother.smoother.batch import gauss_newton, prepare, smooth_batch, smoother_estimate
+from drs_smoother.smoother.batch import levenberg_marquardt, prepare, smooth_batch, smoother_estimate
 from drs_smoother.smoother.graph import X as XKEY
 from drs_smoother.smoother.graph import SmootherConfig
 from helpers import numerical_jacobian
@@ -102,7 +102,7 @@ def test_smoother_std_columns_are_the_gtsam_marginals(log3, tmp_path):
     res = smooth_batch(log3, cfg)
     est = read_estimate_csv(write_estimate_csv(smoother_estimate(res), tmp_path / "est.csv"))
     kg, _, _ = prepare(log3, cfg, None)
-    values, _ = gauss_newton(kg.graph, kg.values, cfg.max_iterations, cfg.tolerance)
+    values, _ = levenberg_marquardt(kg.graph, kg.values, cfg.max_iterations, cfg.relative_tolerance)
     marginals = gtsam.Marginals(kg.graph, values)
     K = len(res.t)
     assert len(est.t) == K

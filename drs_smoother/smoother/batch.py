@@ -1,9 +1,9 @@
-"""Batch smoothing of a whole log: Gauss-Newton driven from Python, marginals from GTSAM.
+"""Batch smoothing of a whole log: Levenberg-Marquardt driven from Python, marginals from GTSAM.
 
 Why not GTSAM's own optimisers: with Python CustomFactors they cost time proportional
-to the whole Values per factor (quadratic in the log length, measured in
-estimation-model.md); `graph.linearize` + `GaussianFactorGraph.optimize` + `retract`
-from Python stays linear. The iteration backtracks (halves the step) if the error grows.
+to the whole Values per factor (quadratic in the log length); `graph.linearize` +
+`GaussianFactorGraph.optimize` + `retract` from Python stays linear. The damping is
+GTSAM's (a sqrt(lambda) I prior on every variable added to the linearised graph).
 """
 from __future__ import annotations
 
@@ -39,28 +39,52 @@ class SmootherResult:
     front: object = None        # the front-end FilterResult
 
 
-def gauss_newton(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int,
-                 tolerance: float) -> tuple[gtsam.Values, dict]:
-    """Gauss-Newton with step halving; returns the values and iteration figures."""
+def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, max_iterations: int,
+                        relative_tolerance: float) -> tuple[gtsam.Values, dict]:
+    """Levenberg-Marquardt on the graph's own linearisation, driven from Python: each iteration
+    solves (J^T J + lambda I) delta = -J^T e (the linearised graph plus a prior sqrt(lambda) I on
+    every variable's tangent), accepts the step when the nonlinear error decreases (lambda / 10)
+    and otherwise retries with lambda x 10 from the same linearisation. Converged when an accepted
+    step lowers the error by less than relative_tolerance of it (or the error is zero); returns the
+    values and the iteration figures."""
     err = graph.error(values)
-    info = {"initial_error": err, "iterations": 0, "converged": False}
+    info = {"initial_error": err, "iterations": 0, "converged": False, "method": "Levenberg-Marquardt"}
+    zero = values.zeroVectors()
+    dims = {k: zero.at(k).shape[0] for k in values.keys()}        # tangent sizes
+    lam = 1e-5
     for it in range(max_iterations):
-        delta = _solve(graph.linearize(values))
-        step = 1.0
-        while True:
-            trial = values.retract(delta if step == 1.0 else _scaled(delta, step))
+        lin = graph.linearize(values)
+        accepted = False
+        while lam < 1e10:
+            delta = _solve(_damped(lin, dims, lam))
+            trial = values.retract(delta)
             new_err = graph.error(trial)
-            if new_err <= err or step < 1e-3:
+            if new_err <= err:
+                accepted = True
                 break
-            step *= 0.5
-        decrease = (err - new_err) / max(err, 1e-300)
-        values, err = trial, new_err
+            lam *= 10.0
         info["iterations"] = it + 1
-        if np.max(np.abs(delta.vector())) * step < tolerance or decrease < 1e-7:
+        if not accepted:                        # no step lowers the error: a minimum to working precision
+            info["converged"] = True
+            break
+        decrease = (err - new_err) / err if err > 0 else 0.0
+        values, err = trial, new_err
+        lam = max(lam / 10.0, 1e-12)
+        if decrease < relative_tolerance:
             info["converged"] = True
             break
     info["final_error"] = err
+    info["final_lambda"] = lam
     return values, info
+
+
+def _damped(lin: gtsam.GaussianFactorGraph, dims: dict, lam: float) -> gtsam.GaussianFactorGraph:
+    """The linearised graph with sqrt(lam) I on every variable (GTSAM's own LM damping)."""
+    damped = lin.clone()
+    s = np.sqrt(lam)
+    for key, n in dims.items():
+        damped.add(gtsam.JacobianFactor(key, s * np.eye(n), np.zeros(n), gtsam.noiseModel.Unit.Create(n)))
+    return damped
 
 
 def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
@@ -69,7 +93,11 @@ def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
     try:
         return lin.optimize()
     except RuntimeError:
-        return lin.optimize(gtsam.Ordering.MetisGaussianFactorGraph(lin))
+        try:
+            return lin.optimize(gtsam.Ordering.MetisGaussianFactorGraph(lin))
+        except RuntimeError as exc:
+            raise DrsError("smoother: the linearised graph is indeterminate (some variables are not constrained "
+                           f"by any measurement; GTSAM: {str(exc).splitlines()[0]})") from None
 
 
 def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:
@@ -138,7 +166,11 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
             builder.add_keyframe(jk)
     for jk in selector.flush(len(kin.t) - 1, float(kin.t[-1])):
         builder.add_keyframe(jk)
-    return builder.keyframe_graph()
+    kg = builder.keyframe_graph()
+    if kg.counts["kinematics"] == 0:
+        raise DrsError("contacts.csv: no foot is in contact with kinematics at any keyframe: without a leg-kinematics "
+                       "factor the smoother has nothing to anchor the base's position and velocity")
+    return kg
 
 
 def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
@@ -147,7 +179,7 @@ def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), ini
     t0 = time.perf_counter()
     kg, front, timing = prepare(log, config, init, progress)
     t2 = time.perf_counter()
-    values, info = gauss_newton(kg.graph, kg.values, config.max_iterations, config.tolerance)
+    values, info = levenberg_marquardt(kg.graph, kg.values, config.max_iterations, config.relative_tolerance)
     timing["optimize_s"] = time.perf_counter() - t2
     result = _collect(kg, values, covariances)
     timing["covariance_s"] = time.perf_counter() - t2 - timing["optimize_s"]

@@ -51,10 +51,10 @@ class SmootherConfig:
     keyframe_hz: float = 50.0
     filter: FilterConfig = field(default_factory=FilterConfig)
     bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
-    max_iterations: int = 30                              # batch Gauss-Newton (converged runs stop earlier)
+    max_iterations: int = 30                              # batch Levenberg-Marquardt (converged runs stop earlier)
     fixed_lag_iterations: int = 2                         # at most, per fixed-lag update (bounds its latency)
     fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
-    tolerance: float = 1e-6                               # max |delta| to stop
+    relative_tolerance: float = 1e-6                      # batch: stop when a step lowers the error less
 
 
 @dataclass
