@@ -152,7 +152,7 @@ def cmd_smooth(args) -> int:
         result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
     else:
         result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress,
-                                  cov_every=args.cov_every)
+                                  cov_every=args.cov_every, estimates=args.estimates)
     est = smoother_estimate(result)
     out = write_estimate_csv(est, args.output)
     s = result.stats
@@ -375,12 +375,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
     p.add_argument("--mode", default="batch", choices=["batch", "fixed-lag"],
-                   help="batch (default: the whole log) or fixed-lag (GTSAM BatchFixedLagSmoother; each keyframe's "
-                        "estimate is the one available online at its time)")
+                   help="batch (default: the whole log) or fixed-lag (GTSAM's IncrementalFixedLagSmoother, iSAM2; "
+                        "see --estimates)")
+    p.add_argument("--estimates", default="online", choices=["online", "lagged"],
+                   help="fixed-lag output: online (default: each keyframe's estimate when it is the newest, as a "
+                        "robot has it at that time) or lagged (each keyframe's estimate when it leaves the window: "
+                        "smoothed, available --lag seconds later)")
     p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
     p.add_argument("--keyframe-rate", type=_positive(float), default=None,
-                   help="keyframes per second (default: 50 for batch, 25 for fixed-lag, where each update must "
-                        "finish within a keyframe period)")
+                   help="keyframes per second (default 50; for fixed-lag each update must finish within a "
+                        "keyframe period)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     _add_contact_flags(p)
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
@@ -403,8 +407,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tolerance", type=_nonnegative, default=0.0, metavar="S",
                    help="out-of-order tolerance in s: arrivals this much late are buffered (default 0)")
     p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
-    p.add_argument("--keyframe-rate", type=_positive(float), default=25.0,
-                   help="fixed-lag keyframes per second (default 25, as for smooth --mode fixed-lag)")
+    p.add_argument("--keyframe-rate", type=_positive(float), default=50.0,
+                   help="fixed-lag keyframes per second (default 50, as for smooth --mode fixed-lag)")
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     _add_contact_flags(p)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")

@@ -31,13 +31,13 @@ class SeedRuns:
         return smooth_batch(self.log(seed), cfg, seed_initial_state(self.log(seed), cfg.filter))
 
     @lru_cache(maxsize=None)
-    def fixed_lag(self, seed: int):
+    def fixed_lag(self, seed: int, estimates: str = "online"):
         from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
         from drs_smoother.smoother.graph import SmootherConfig
         from filter_helpers import seed_initial_state
         cfg = SmootherConfig()
         return smooth_fixed_lag(self.log(seed), cfg, 1.0, seed_initial_state(self.log(seed), cfg.filter),
-                                covariances=False)
+                                covariances=False, estimates=estimates)
 
     @lru_cache(maxsize=None)
     def filter(self, seed: int, variant: str = "proposed", contacts: str = "support"):

@@ -413,7 +413,7 @@ def test_smooth_batch(logs, capsys):
     _, err = run(capsys, "smooth", log.folder, "-o", root / "batch.csv")
     est = read_estimate_csv(root / "batch.csv")
     n = int(re.search(r": (\d+) keyframes", err).group(1))
-    assert n == len(est.t) and "Gauss-Newton iterations" in err
+    assert n == len(est.t) and "Levenberg-Marquardt iterations" in err
     # keyframes at 50 Hz (the first kinematics sample one period after the previous: a little less)
     assert 0.9 * 50 * DURATION <= n <= 50 * DURATION + 1
     assert np.median(np.diff(est.t)) == pytest.approx(0.02, rel=0.1)
@@ -451,12 +451,19 @@ def test_smooth_fixed_lag_lag_and_cov_every(logs, capsys):
     est = read_estimate_csv(out)
     n = len(est.t)
     assert n == int(re.search(r": (\d+) keyframes", err).group(1))
-    assert 0.9 * 25 * DURATION <= n <= 25 * DURATION + 1                        # fixed-lag default: 25 Hz keyframes
+    assert 0.9 * 50 * DURATION <= n <= 50 * DURATION + 1                        # fixed-lag default: 50 Hz keyframes
     assert np.all(np.isfinite(est.std["vx"])) and np.all(est.std["vx"] > 0)
     # a marginal covariance at every 5th keyframe, held between
     changes = np.count_nonzero(np.diff(est.std["vx"]))
     assert (n - 1) // 5 - 1 <= changes <= (n - 1) // 5 + 1, (n, changes)
     assert len(np.loadtxt(out.with_suffix(".tum"))) == n
+    # the lagged output: the same keyframes, each as it left the window (smoothed: not the online values)
+    lagged = root / "fixed_lag_lagged.csv"
+    run(capsys, "smooth", log.folder, "-o", lagged, "--mode", "fixed-lag", "--lag", "0.5", "--estimates", "lagged",
+        "--no-cov")
+    lag = read_estimate_csv(lagged)
+    np.testing.assert_array_equal(lag.t, est.t)
+    assert np.abs(lag.v_world_base - est.v_world_base).max() > 1e-6
 
 
 # --------------------------------------------------------------------------- replay

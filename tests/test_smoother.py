@@ -113,8 +113,8 @@ def test_fixed_lag_output_is_the_online_estimate(tmp_path):
 
 def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
     """Online (1 s lag) against the InEKF and the batch smoother (which also uses the future), per seed
-    (seeds 1, 2). Measured, fixed-lag over filter: v whole log 1.02/0.98 and after 5 s 0.98/1.01, yaw
-    whole log 1.02/0.93, roll 0.45/0.45, pitch 0.52/0.36; batch over fixed-lag, v whole log 0.35/0.39."""
+    (seeds 1, 2). Measured (iSAM2), fixed-lag over filter: v whole log 1.03/0.97 and after 5 s 0.98/1.00,
+    yaw whole log 1.06/0.94, roll 0.47/0.45, pitch 0.52/0.36; batch over fixed-lag, v whole log 0.34/0.40."""
     for seed in (1, 2):
         log, online, batch = seed_runs.log(seed), seed_runs.fixed_lag(seed), seed_runs.batch(seed)
         assert np.array_equal(online.t, batch.t)
@@ -126,6 +126,20 @@ def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
         assert rms(dv_o[online.t >= 5]) < 1.1 * rms(dv_f[t_f >= 5])
         assert _whole_log(*_keyframe_errors(log, batch))[0] < 0.55 * fl[0]
         assert online.stats["kinematics_readings"] > 9 * online.stats["kinematics"]   # the windows are used
+
+
+def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs):
+    """Each keyframe as it leaves the 1 s window against the batch smoother over the whole log (seeds 1,
+    2; rocking treadmill). Measured, lagged over batch: v 0.99/0.99, yaw 0.91/0.83. (On a ship-deck log
+    the lagged yaw is 2-4x the batch smoother's: an open target.)"""
+    for seed in (1, 2):
+        log, lagged, batch = seed_runs.log(seed), seed_runs.fixed_lag(seed, "lagged"), seed_runs.batch(seed)
+        assert np.array_equal(lagged.t, batch.t) and lagged.stats["estimates"] == "lagged"
+        lag_err = _whole_log(*_keyframe_errors(log, lagged))
+        batch_err = _whole_log(*_keyframe_errors(log, batch))
+        assert lag_err[0] < 1.3 * batch_err[0] and lag_err[3] < 1.3 * batch_err[3], (seed, lag_err, batch_err)
+        online = seed_runs.fixed_lag(seed)
+        assert lag_err[0] < _whole_log(*_keyframe_errors(log, online))[0]     # smoothed: better than online
 
 
 def test_newest_covariance_matches_gtsam_marginals():

@@ -94,7 +94,7 @@ def _world_errors_of(nav_est: gtsam.NavState, nav_true: gtsam.NavState) -> np.nd
 
 def test_smoother_std_columns_are_the_gtsam_marginals(log3, tmp_path):
     """smooth_batch's graph and values are not kept in its result: the graph is rebuilt with the
-    same (deterministic) front end and optimised with the same Gauss-Newton; its values must equal
+    same (deterministic) front end and optimised with the same Levenberg-Marquardt; its values must equal
     the result's keyframes, then gtsam.Marginals gives each keyframe's covariance in NavState
     tangent coordinates, mapped to [dtheta, dv, dp] by d(world error)/d(tangent) through
     NavState.retract (the chart the marginals are stated in)."""

@@ -175,7 +175,7 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
 
 def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
                  covariances: bool = True, progress: Callable[[str, float], None] | None = None) -> SmootherResult:
-    """Smooth a whole log: the InEKF front end, the graph, Gauss-Newton, marginal covariances."""
+    """Smooth a whole log: the InEKF front end, the graph, Levenberg-Marquardt, marginal covariances."""
     t0 = time.perf_counter()
     kg, front, timing = prepare(log, config, init, progress)
     t2 = time.perf_counter()

@@ -1,17 +1,24 @@
-"""Fixed-lag smoothing online: GTSAM's BatchFixedLagSmoother fed keyframe by keyframe as the data arrive.
+"""Fixed-lag smoothing online: GTSAM's IncrementalFixedLagSmoother (iSAM2) fed keyframe by keyframe as the data arrive.
 
 `OnlineFixedLag` takes the same measurements as the online filter (it runs one as its
 front end): as the front end applies each kinematics sample, the KeyframeSelector decides
 keyframes and the GraphBuilder adds each keyframe's factors and variables (initial values
 from the front end) once the IMU sample after it is in; the smoother marginalises
-whatever is older than the lag, and its estimate of X_k is the online output at t_k.
-The constant bias B is kept in the window by refreshing its time stamp at every update.
+whatever is older than the lag. Two outputs: `online`, the estimate of X_k when it is the
+newest (at t_k, what a robot has at that time), and `lagged`, the estimate of X_k when it
+leaves the window (smoothed by lag_s of later data, available lag_s later). The constant
+bias B is kept in the window by refreshing its time stamp at every update.
 `smooth_fixed_lag` streams a log through it (one code path for the command line and
 online use).
 
-Why BatchFixedLagSmoother: it runs CustomFactors, marginalisation included (its
-optimiser's cost per factor grows with the Values, but the window keeps them small);
-IncrementalFixedLagSmoother has open crash reports. Covariances: the marginal of X_k
+Why iSAM2, and with QR: an update relinearises only the factors of variables that moved more
+than SmootherConfig.isam2_relinearize_threshold; at 50 Hz keyframes the update costs 3.6 ms on
+average (p99 7.6 ms) where the BatchFixedLagSmoother re-solved the whole window (6.9 / 11.2 ms).
+A looser threshold (0.05, checked every 5th update) costs 2.2-2.5 ms but leaves the transient
+from a poor initial state at stale linearisations: whole-log velocity error 2.6x the filter's.
+The Cholesky variant stops on this graph as "indeterminate" (a 30 s rocking-treadmill log,
+about 27 s in: the reported IncrementalFixedLagSmoother failures apply); QR elimination of the
+same factors runs every test log. Covariances: the marginal of X_k
 from the smoother's current factors (its marginal factors included), eliminated with X_k
 last, since the batch smoother offers no marginalCovariance (tested against
 gtsam.Marginals). Online delays: an event keyframe is added one IMU sample after its
@@ -90,13 +97,14 @@ class OnlineFixedLag:
         self.data.surface, self.data.fv = f.surface, f.fv        # the front end's histories
         self.selector = KeyframeSelector(config.keyframe_hz)
         self.builder: GraphBuilder | None = None
-        params = gtsam.LevenbergMarquardtParams()
-        params.setLinearSolverType("MULTIFRONTAL_QR")   # Householder on the Jacobian: Cholesky of J^T J failed on
-        #                                                 weakly-anchored windows (large position priors)
-        params.setMaxIterations(1)
-        self.smoother = gtsam.BatchFixedLagSmoother(lag_s, params)
+        params = gtsam.ISAM2Params()
+        params.setFactorization("QR")                     # Cholesky of the window fails as indeterminate (docstring)
+        params.setRelinearizeThreshold(config.isam2_relinearize_threshold)
+        params.relinearizeSkip = config.isam2_relinearize_skip
+        self.smoother = gtsam.IncrementalFixedLagSmoother(lag_s, params)
         self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
-        self.keyframes: list[KeyframeEstimate] = []
+        self.keyframes: list[KeyframeEstimate] = []      # online: each keyframe when it was the newest
+        self.lagged: list[KeyframeEstimate] = []         # lagged: each keyframe when it left the window
         self.on_keyframe = None                          # optional callback(KeyframeEstimate)
         self.progress = None                             # (callback(stage, fraction), n_imu, every)
 
@@ -157,10 +165,42 @@ class OnlineFixedLag:
                             if self.data.front_R.a[j, 0, 0] == self.data.front_R.a[j, 0, 0]]
         while self._ready:
             self._keyframe(self._ready.pop(0))
+        for k in range(len(self.lagged), len(self.keyframes)):   # the window's keyframes, in their final state
+            self.lagged.append(self._estimate_of(k, 0.0, 0))
 
     def estimate(self) -> KeyframeEstimate | None:
         """The newest keyframe's online estimate (None before the first keyframe)."""
         return self.keyframes[-1] if self.keyframes else None
+
+    def lagged_estimate(self) -> KeyframeEstimate | None:
+        """The newest lagged estimate: of the latest keyframe that left the window (None before one has)."""
+        return self.lagged[-1] if self.lagged else None
+
+    def _estimate_of(self, k: int, update_s: float, iterations: int) -> KeyframeEstimate:
+        """The smoother's current estimate of keyframe k (in the window), its covariance on every
+        cov_every-th keyframe."""
+        b, sm = self.builder, self.smoother
+        nav = sm.calculateEstimateNavState(X(k))
+        d_key = b.d_key_of[k]
+        d = sm.calculateEstimatePoint3(int(d_key)) if d_key >= 0 else np.full(3, np.nan)
+        bias = None
+        if b.with_bias:
+            bb = sm.calculateEstimateConstantBias(B)
+            bias = np.concatenate([bb.gyroscope(), bb.accelerometer()])
+        cov = None
+        if self.covariances and k % self.cov_every == 0:
+            cov = newest_covariance(sm.getFactors(), sm.calculateEstimate(), X(k))
+        return KeyframeEstimate(b.t_kf[k], nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
+                                bias, cov, update_s, iterations)
+
+    def _leaving(self, t_new: float) -> None:
+        """Keep the lagged estimates of the keyframes the update at t_new will marginalise (older than
+        t_new - lag_s), before it does."""
+        t_kf = self.builder.t_kf if self.builder is not None else []
+        k = len(self.lagged)
+        while k < len(self.keyframes) and t_kf[k] < t_new - self.lag_s:
+            self.lagged.append(self._estimate_of(k, 0.0, 0))
+            k += 1
 
     def _keyframe(self, j: int) -> None:
         f = self.filter
@@ -173,6 +213,7 @@ class OnlineFixedLag:
         start, n_d = (b.graph.size() if b.kf else 0), b.n_d
         k = b.add_keyframe(j)
         t_k = b.t_kf[k]
+        self._leaving(t_k)
         factors = b.factors_since(start)
         new = gtsam.Values()
         stamps = {}
@@ -182,8 +223,7 @@ class OnlineFixedLag:
         stamps[B] = t_k
         t0 = time.perf_counter()
         self.smoother.update(factors, new, stamps)
-        est = self.smoother.calculateEstimate()
-        nav = est.atNavState(X(k))
+        nav = self.smoother.calculateEstimateNavState(X(k))
         moved = new.atNavState(X(k)).localCoordinates(nav)
         iterations = 1
         for _ in range(self.config.fixed_lag_iterations - 1):
@@ -191,22 +231,12 @@ class OnlineFixedLag:
             if np.linalg.norm(moved[:3]) < self.config.fixed_lag_relinearize_rad:
                 break
             self.smoother.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), {B: t_k})
-            est = self.smoother.calculateEstimate()
-            moved = nav.localCoordinates(est.atNavState(X(k)))
-            nav = est.atNavState(X(k))
+            nav_new = self.smoother.calculateEstimateNavState(X(k))
+            moved = nav.localCoordinates(nav_new)
+            nav = nav_new
             iterations += 1
         update_s = time.perf_counter() - t0
-        d_key = b.d_key_of[k]
-        d = est.atPoint3(int(d_key)) if d_key >= 0 else np.full(3, np.nan)
-        bias = None
-        if b.with_bias:
-            bb = est.atConstantBias(B)
-            bias = np.concatenate([bb.gyroscope(), bb.accelerometer()])
-        cov = None
-        if self.covariances and k % self.cov_every == 0:
-            cov = newest_covariance(self.smoother.getFactors(), est, X(k))
-        out = KeyframeEstimate(t_k, nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
-                               bias, cov, update_s, iterations)
+        out = self._estimate_of(k, update_s, iterations)
         self.keyframes.append(out)
         if self.on_keyframe is not None:
             self.on_keyframe(out)
@@ -214,9 +244,13 @@ class OnlineFixedLag:
 
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                      init: InitialState | None = None, covariances: bool = True,
-                     progress: Callable[[str, float], None] | None = None, cov_every: int = 10) -> SmootherResult:
-    """Online estimates at every keyframe from the fixed-lag smoother with window lag_s, the log streamed
-    through OnlineFixedLag; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
+                     progress: Callable[[str, float], None] | None = None, cov_every: int = 10,
+                     estimates: str = "online") -> SmootherResult:
+    """The fixed-lag smoother's estimates at every keyframe (estimates: "online", each when it was the
+    newest, or "lagged", each when it left the window), the log streamed through OnlineFixedLag with
+    window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
+    if estimates not in ("online", "lagged"):
+        raise DrsError(f"--estimates: 'online' or 'lagged', got '{estimates}'")
     t_start = time.perf_counter()
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
@@ -235,17 +269,19 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     feed_log(fl.filter, log, kin)
     fl.flush()
     front = filter_result(log, front_outputs, fl.filter, init)
-    ks = fl.keyframes
+    timed = fl.keyframes
+    ks = fl.keyframes if estimates == "online" else fl.lagged
     K = len(ks)
     R = np.array([e.R for e in ks])
     v, p, d = np.array([e.v for e in ks]), np.array([e.p for e in ks]), np.array([e.d for e in ks])
     cov_nav = np.array([e.cov_nav if e.cov_nav is not None else np.full((9, 9), np.nan) for e in ks]) \
         if covariances else None
-    update_s = np.array([e.update_s for e in ks])
-    iterations = np.array([e.iterations for e in ks])
+    update_s = np.array([e.update_s for e in timed])
+    iterations = np.array([e.iterations for e in timed])
     std = world_std(R, cov_nav) if covariances else None
     total = time.perf_counter() - t_start
     stats = {**fl.builder.counts, "fixed_lag_s": float(update_s.sum()), "total_s": total, "lag_s": lag_s,
+             "estimates": estimates,
              "update_mean_s": float(update_s.mean()), "update_p99_s": float(np.percentile(update_s, 99)),
              "update_max_s": float(update_s.max()), "iterations_mean": float(iterations.mean()),
              "iterations_max": int(iterations.max()), "front_end_s": total - float(update_s.sum()),

@@ -1,6 +1,6 @@
 """Build the DRS factor graph of a walking log (estimation-model.md, factor table), keyframe by keyframe.
 
-One builder serves the batch smoother (all keyframes, then Gauss-Newton) and the online
+One builder serves the batch smoother (all keyframes, then Levenberg-Marquardt) and the online
 fixed-lag smoother (each keyframe as soon as its data are in): it only reads data up to
 the keyframe's time (and the IMU sample after it, for the midpoint rule), through causal
 histories. Keyframes sit on kinematics samples: a regular time grid (the keyframe rate,
@@ -40,8 +40,8 @@ B = gtsam.symbol("b", 0)
 
 
 # the command line's fixed-lag keyframe rate: each online update must end within a keyframe period
-# (p99 10 ms at 25 Hz, 22 ms at 50 Hz on this project's machines; scripts/bench_latency.py)
-FIXED_LAG_KEYFRAME_HZ = 25.0
+# (iSAM2: mean 3.6 ms, p99 7.6 ms at 50 Hz on this project's machines; scripts/bench_smoother.py)
+FIXED_LAG_KEYFRAME_HZ = 50.0
 
 
 @dataclass(frozen=True)
@@ -54,6 +54,8 @@ class SmootherConfig:
     max_iterations: int = 30                              # batch Levenberg-Marquardt (converged runs stop earlier)
     fixed_lag_iterations: int = 2                         # at most, per fixed-lag update (bounds its latency)
     fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
+    isam2_relinearize_threshold: float = 0.01             # fixed-lag (iSAM2): relinearise variables that moved more
+    isam2_relinearize_skip: int = 1                       # ... checked every n-th update
     relative_tolerance: float = 1e-6                      # batch: stop when a step lowers the error less
 
 
