@@ -30,7 +30,7 @@ def main() -> None:
     args = ap.parse_args()
     rows = []
     print(f"{'log [s]':>8} {'keyframes':>9} {'total [s]':>9} {'front end':>9} {'graph':>6} {'solve':>6} "
-          f"{'marginals':>9} {'GN iters':>8} {'s per log-s':>11} {'peak RSS [MB]':>13}")
+          f"{'marginals':>9} {'LM iters':>8} {'s per log-s':>11} {'peak RSS [MB]':>13}")
     for T in args.durations:
         log, _ = simulate(SimConfig(duration_s=T, seed=args.seed))
         t0 = time.perf_counter()
