@@ -36,6 +36,16 @@ def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
 
 
 @njit(cache=True)
+def surface_normals_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, times):
+    """(T, 3) surface normals R_s e3 at each of times (surface_at)."""
+    out = np.empty((len(times), 3))
+    for i in range(len(times)):
+        R, _, _, _ = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, times[i])
+        out[i] = R[:, 2]
+    return out
+
+
+@njit(cache=True)
 def smoothed_normal(surf_t, surf_nsum, n, t, window_s, noise_std_rad, up):
     """The mean of the sample normals R_s e3 within (t - window_s, t] (the latest one if none) of the first
     n samples (surf_nsum: their cumulative sums), its tilt from 'up' shrunk by 3 x the mean's noise
@@ -155,6 +165,11 @@ class SurfaceHistory:
         out = surface_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
         self._cache = (t, self.t.n, out)
         return out
+
+    def normals_at(self, times: np.ndarray) -> np.ndarray:
+        """(T, 3) surface normals at times (each from the latest sample at or before it)."""
+        return surface_normals_at(self.t.buffer, self.R.buffer, self.p.buffer, self.v.buffer, self.w.buffer, self.t.n,
+                                  np.ascontiguousarray(times, dtype=float))
 
     def smoothed_normal(self, t: float, window_s: float, noise_std_rad: float) -> np.ndarray:
         """The trailing-window mean normal at t (the module function smoothed_normal)."""

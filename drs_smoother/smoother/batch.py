@@ -43,39 +43,43 @@ def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
                         relative_tolerance: float) -> tuple[gtsam.Values, dict]:
     """Levenberg-Marquardt on the graph's own linearisation, driven from Python: each iteration
     solves (J^T J + lambda I) delta = -J^T e (the linearised graph plus a prior sqrt(lambda) I on
-    every variable's tangent), accepts the step when the nonlinear error decreases (lambda / 10)
-    and otherwise retries with lambda x 10 from the same linearisation. Converged when an accepted
-    step lowers the error by less than relative_tolerance of it (or the error is zero); returns the
-    values and the iteration figures."""
+    every variable's tangent), accepts the step when the nonlinear error does not grow (lambda / 10,
+    down to 0: a plain Gauss-Newton step while those succeed) and otherwise retries from the same
+    linearisation with lambda x 10 (from 1e-5). Converged when an accepted step lowers the error by
+    less than relative_tolerance of it, or when no step lowers it; returns the values and the
+    iteration figures."""
     err = graph.error(values)
     info = {"initial_error": err, "iterations": 0, "converged": False, "method": "Levenberg-Marquardt"}
     zero = values.zeroVectors()
     dims = {k: zero.at(k).shape[0] for k in values.keys()}        # tangent sizes
-    lam = 1e-5
+    lam = 0.0
     for it in range(max_iterations):
         lin = graph.linearize(values)
         accepted = False
         while lam < 1e10:
-            delta = _solve(_damped(lin, dims, lam))
+            delta = _solve(_damped(lin, dims, lam) if lam > 0 else lin)
             trial = values.retract(delta)
             new_err = graph.error(trial)
             if new_err <= err:
                 accepted = True
                 break
-            lam *= 10.0
+            lam = max(10.0 * lam, LAMBDA_MIN)
         info["iterations"] = it + 1
         if not accepted:                        # no step lowers the error: a minimum to working precision
             info["converged"] = True
             break
         decrease = (err - new_err) / err if err > 0 else 0.0
         values, err = trial, new_err
-        lam = max(lam / 10.0, 1e-12)
+        lam = lam / 10.0 if lam > LAMBDA_MIN else 0.0
         if decrease < relative_tolerance:
             info["converged"] = True
             break
     info["final_error"] = err
     info["final_lambda"] = lam
     return values, info
+
+
+LAMBDA_MIN = 1e-5           # the first damping after a rejected Gauss-Newton step
 
 
 def _damped(lin: gtsam.GaussianFactorGraph, dims: dict, lam: float) -> gtsam.GaussianFactorGraph:
@@ -138,12 +142,8 @@ def graph_data(log: WalkingLog, kin, front, filter_config: FilterConfig) -> Grap
         data.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
         data.has_fv = True
     R, v, p = (a[0] for a in front.at_kinematics)
-    for j in range(len(kin.t)):
-        data.add_kinematics(kin.t[j], kin.p_base_sole[j], kin.cov_pos[j],
-                            None if kin.n_base_sole is None else kin.n_base_sole[j],
-                            None if kin.cov_rot is None else kin.cov_rot[j], None if kin.J_pos is None else kin.J_pos[j])
-        data.add_schedule(front.steps[j] if front.steps[j] is not None else STEP_TYPES[filter_config.contacts].skipped(F))
-        data.add_front(R[j], v[j], p[j])
+    skipped = STEP_TYPES[filter_config.contacts].skipped(F)
+    data.extend(kin, [s if s is not None else skipped for s in front.steps], R, v, p)
     return data
 
 

@@ -160,6 +160,28 @@ class GraphData:
         self.front_v.append(v)
         self.front_p.append(p)
 
+    def extend(self, kin, steps: list, front_R: np.ndarray, front_v: np.ndarray, front_p: np.ndarray) -> None:
+        """A whole log at once (the batch smoother): its inputs.Kinematics, the contact model's step at
+        every sample (all of one type) and the front end's states there, as add_* one by one would."""
+        self.kin_t.extend(kin.t)
+        self.p_base_sole.extend(kin.p_base_sole)
+        self.cov_pos.extend(kin.cov_pos)
+        for name in ("n_base_sole", "cov_rot", "J_pos"):
+            x = getattr(kin, name)
+            if x is not None:
+                setattr(self, name, Growing(x.shape[1:]))
+                getattr(self, name).extend(x)
+        if steps and isinstance(steps[0], SupportStep):
+            for field_name, g in (("foot", self.support), ("action", self.action), ("previous", self.previous),
+                                  ("measure", self.measure1)):
+                g.extend(np.array([getattr(s, field_name) for s in steps], float))
+        elif steps:
+            self.has_column.extend(np.array([s.has_column for s in steps], float))
+            self.measure.extend(np.array([s.measure for s in steps], float))
+        self.front_R.extend(front_R)
+        self.front_v.extend(front_v)
+        self.front_p.extend(front_p)
+
 
 class GraphBuilder:
     """Adds one keyframe at a time to the DRS graph (see the module docstring).
@@ -233,7 +255,7 @@ class GraphBuilder:
         track = self._track(t_q)
         local = np.arange(len(idx))
         use_n = self.use_orientation and data.n_base_sole is not None
-        n_s = np.array([data.surface.at(t)[0][:, 2] for t in kin_t[idx]]) if use_n else None
+        n_s = data.surface.normals_at(kin_t[idx]) if use_n else None
         w = window_measurement(track, t_q, len(idx), local, data.p_base_sole.a[idx, foot],
                                data.cov_pos.a[idx, foot] + self.s2c, R_k, self.g, v_contact,
                                data.n_base_sole.a[idx, foot] if use_n else None, n_s,

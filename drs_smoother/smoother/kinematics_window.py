@@ -21,8 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from ..lie import so3_exp
+from ..inekf.kernel import small_matmul, small_matmul_t, small_matvec, so3_exp
 
 
 @dataclass(frozen=True)
@@ -34,37 +35,41 @@ class ImuTrack:
     p: np.ndarray   # (n, 3)
 
 
-def _prefix_products(M: np.ndarray) -> np.ndarray:
-    """M_0, M_0 M_1, M_0 M_1 M_2, ... by doubling (log2 n batched products)."""
-    out = M.copy()
-    s = 1
-    while s < len(out):
-        out[s:] = out[:-s] @ out[s:]
-        s *= 2
-    return out
-
-
 def imu_track(t_imu: np.ndarray, gyro: np.ndarray, accel: np.ndarray, t_query: np.ndarray) -> ImuTrack:
     """Strapdown integration (bias-corrected readings given) evaluated at t_query.
 
     Between samples i and i+1 the mean of the two readings is held (the preintegration's
     midpoint rule); before the first sample and after the last the end reading is held."""
-    t_imu = np.asarray(t_imu, float)
-    dt = np.diff(t_imu)
-    w = np.vstack([0.5 * (gyro[:-1] + gyro[1:]), gyro[-1:]])
-    a = np.vstack([0.5 * (accel[:-1] + accel[1:]), accel[-1:]])
-    R = np.empty((len(t_imu), 3, 3))
+    return ImuTrack(*_imu_track(np.ascontiguousarray(t_imu, dtype=float), np.ascontiguousarray(gyro, dtype=float),
+                                np.ascontiguousarray(accel, dtype=float), np.ascontiguousarray(t_query, dtype=float)))
+
+
+@njit(cache=True)
+def _imu_track(t_imu, gyro, accel, t_query):
+    N = len(t_imu)
+    R, v, p = np.empty((N, 3, 3)), np.zeros((N, 3)), np.zeros((N, 3))
+    w, a = np.empty((N, 3)), np.empty((N, 3))
+    for i in range(N):
+        j = min(i + 1, N - 1)
+        w[i] = 0.5 * (gyro[i] + gyro[j])
+        a[i] = 0.5 * (accel[i] + accel[j])
     R[0] = np.eye(3)
-    if len(dt):
-        R[1:] = _prefix_products(so3_exp(w[:-1] * dt[:, None]))
-    dv = np.einsum("nij,nj->ni", R[:-1], a[:-1]) * dt[:, None]
-    v = np.vstack([np.zeros((1, 3)), np.cumsum(dv, axis=0)])
-    dp = v[:-1] * dt[:, None] + 0.5 * dv * dt[:, None]
-    p = np.vstack([np.zeros((1, 3)), np.cumsum(dp, axis=0)])
-    i = np.clip(np.searchsorted(t_imu, t_query, side="right") - 1, 0, len(t_imu) - 1)
-    h = (np.asarray(t_query, float) - t_imu[i])[:, None]
-    acc = np.einsum("nij,nj->ni", R[i], a[i])
-    return ImuTrack(R[i] @ so3_exp(w[i] * h), v[i] + acc * h, p[i] + v[i] * h + 0.5 * acc * h * h)
+    for i in range(N - 1):
+        dt = t_imu[i + 1] - t_imu[i]
+        dv = small_matvec(R[i], a[i]) * dt
+        v[i + 1] = v[i] + dv
+        p[i + 1] = p[i] + v[i] * dt + 0.5 * dv * dt
+        R[i + 1] = small_matmul(R[i], so3_exp(w[i] * dt))
+    Q = len(t_query)
+    Rq, vq, pq = np.empty((Q, 3, 3)), np.empty((Q, 3)), np.empty((Q, 3))
+    for q in range(Q):
+        i = min(max(np.searchsorted(t_imu, t_query[q], side="right") - 1, 0), N - 1)
+        h = t_query[q] - t_imu[i]
+        acc = small_matvec(R[i], a[i])
+        Rq[q] = small_matmul(R[i], so3_exp(w[i] * h))
+        vq[q] = v[i] + acc * h
+        pq[q] = p[i] + v[i] * h + 0.5 * acc * h * h
+    return Rq, vq, pq
 
 
 @dataclass(frozen=True)
@@ -87,20 +92,48 @@ def window_measurement(track: ImuTrack, t_kin: np.ndarray, k: int, idx: np.ndarr
                        rot_var: np.ndarray | None = None) -> WindowMeasurement:
     """Average the readings idx (kinematics samples of one foot, per-sample covariances cov_pos
     including contact noise) referred to the keyframe at kinematics sample k."""
-    tau = t_kin[idx] - t_kin[k]
-    Rk_T = track.R[k].T
-    dR = Rk_T @ track.R[idx]
-    dp = np.einsum("ij,nj->ni", Rk_T, track.p[idx] - track.p[k] - track.v[k] * tau[:, None])
-    world = np.outer(0.5 * tau * tau, gravity_world) - np.outer(tau, v_contact_world)
-    y = np.einsum("nij,nj->ni", dR, p_base_sole) + dp + world @ R_world_base_k
+    has_n = n_base_sole is not None
+    F3 = np.zeros((1, 3))
+    y, cov, tau_mean, nb, ns, var = _window(track.R, track.p, track.v, np.ascontiguousarray(t_kin, dtype=float), k,
+                                            np.ascontiguousarray(idx, dtype=np.int64),
+                                            np.ascontiguousarray(p_base_sole, dtype=float),
+                                            np.ascontiguousarray(cov_pos, dtype=float),
+                                            np.ascontiguousarray(R_world_base_k, dtype=float),
+                                            np.asarray(gravity_world, dtype=float),
+                                            np.asarray(v_contact_world, dtype=float),
+                                            np.ascontiguousarray(n_base_sole, dtype=float) if has_n else F3,
+                                            np.ascontiguousarray(n_world_surface, dtype=float) if has_n else F3,
+                                            float(np.sum(rot_var)) if has_n else 0.0, has_n)
+    return WindowMeasurement(y, cov, tau_mean, nb if has_n else None, ns if has_n else None, var, len(idx))
+
+
+@njit(cache=True)
+def _window(track_R, track_p, track_v, t_kin, k, idx, p_base_sole, cov_pos, R_world_base_k, g, v_contact,
+            n_base_sole, n_world_surface, rot_var_sum, has_n):
+    """window_measurement's arithmetic (module docstring), compiled."""
     n = len(idx)
-    cov = np.einsum("nij,njk,nlk->il", dR, cov_pos, dR) / n**2
-    nb = ns = None
+    Rk_T = track_R[k].T.copy()
+    y = np.zeros(3)
+    cov = np.zeros((3, 3))
+    nb = np.zeros(3)
+    tau_sum = 0.0
+    for m in range(n):
+        j = idx[m]
+        tau = t_kin[j] - t_kin[k]
+        tau_sum += tau
+        dR = small_matmul(Rk_T, track_R[j])
+        dp = small_matvec(Rk_T, track_p[j] - track_p[k] - track_v[k] * tau)
+        world = 0.5 * tau * tau * g - tau * v_contact
+        y += small_matvec(dR, p_base_sole[m]) + dp + small_matvec(R_world_base_k.T.copy(), world)
+        cov += small_matmul_t(small_matmul(dR, cov_pos[m]), dR)
+        if has_n:
+            nb += small_matvec(dR, n_base_sole[m])
+    ns = np.zeros(3)
     var = 0.0
-    if n_base_sole is not None:
-        nb = np.einsum("nij,nj->i", dR, n_base_sole)
-        nb /= np.linalg.norm(nb)
-        ns = np.sum(n_world_surface, axis=0)
-        ns /= np.linalg.norm(ns)
-        var = float(np.sum(rot_var)) / n**2
-    return WindowMeasurement(y.mean(axis=0), cov, float(tau.mean()), nb, ns, var, n)
+    if has_n:
+        nb /= np.sqrt(nb @ nb)
+        for m in range(n):
+            ns += n_world_surface[m]
+        ns /= np.sqrt(ns @ ns)
+        var = rot_var_sum / (n * n)
+    return y / n, cov / (n * n), tau_sum / n, nb, ns, var
