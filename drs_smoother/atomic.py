@@ -30,3 +30,27 @@ def atomic_open(path: str | Path, mode: str = "w", **kwargs):
     """open() of a temporary sibling that replaces `path` when the block ends without an exception."""
     with atomic_path(path) as tmp, open(tmp, mode, **kwargs) as fh:
         yield fh
+
+
+def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ()) -> None:
+    """Before a run: every output (flag -> path) is a writable file path, none is an input of the run
+    (a file, or a file inside an input folder) or another output; one DrsError line otherwise."""
+    from .errors import DrsError
+    taken: dict[Path, str] = {}
+    protected = set()
+    for src in inputs:
+        src = Path(src)
+        protected |= {p.resolve() for p in src.iterdir() if p.is_file()} if src.is_dir() else {src.resolve()}
+    for flag, path in outputs.items():
+        path = Path(path)
+        real = path.resolve()
+        if path.is_dir():
+            raise DrsError(f"{flag}: {path} is a directory (give a file path)")
+        if real in protected:
+            raise DrsError(f"{flag}: {path} is an input of this run (it would be overwritten)")
+        if real in taken:
+            raise DrsError(f"{flag}: {path} is also the output of {taken[real]}")
+        taken[real] = flag
+        folder = next((p for p in [real.parent, *real.parent.parents] if p.exists()), None)
+        if folder is None or not folder.is_dir() or not os.access(folder, os.W_OK):
+            raise DrsError(f"{flag}: cannot write into {folder or real.parent}")

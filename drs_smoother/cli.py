@@ -71,8 +71,10 @@ def cmd_simulate(args) -> int:
     from .logs import read_log
     from .progress import Progress
     from .sim import simulate, write_simulation
+    from .logs import prepare_log_folder
     progress = Progress("simulate")
     config = _sim_config(args)
+    prepare_log_folder(args.out, args.force)
     if args.camera:
         from .sim.camera import CameraConfig
         config = replace(config, camera=CameraConfig(rate_hz=args.camera_rate, exposure_s=args.exposure,
@@ -117,6 +119,7 @@ def cmd_filter(args) -> int:
     from .logs import read_log
     from .progress import Progress
     from .sources import resolve_contact_velocity
+    _check_estimate_outputs(args)
     log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
     config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
@@ -142,6 +145,7 @@ def cmd_smooth(args) -> int:
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import FIXED_LAG_KEYFRAME_HZ, SmootherConfig
     from .sources import resolve_contact_velocity
+    _check_estimate_outputs(args)
     log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
     rate = args.keyframe_rate or (FIXED_LAG_KEYFRAME_HZ if args.mode == "fixed-lag" else SmootherConfig.keyframe_hz)
     config = SmootherConfig(keyframe_hz=rate,
@@ -175,6 +179,15 @@ def cmd_smooth(args) -> int:
     return 0
 
 
+def _check_estimate_outputs(args) -> None:
+    """-o (and the TUM file beside it) must be new files or files of no input of the run: checked before the work."""
+    from .atomic import check_outputs
+    outputs = {"-o": args.output}
+    if args.tum:
+        outputs["--tum"] = Path(args.output).with_suffix(".tum")
+    check_outputs(outputs, inputs=[args.log])
+
+
 def _warn_debounce(log, debounce_s: float) -> None:
     """A debounce shorter than the contact period delays every confirmed change by one sample."""
     import numpy as np
@@ -198,7 +211,9 @@ def _report_stats(stats, camera) -> None:
 
 def cmd_import(args) -> int:
     from .importers.common import parse_noise, parse_pose
+    from .logs import prepare_log_folder
     noise = parse_noise(args.noise)
+    prepare_log_folder(args.out, args.force)
     if args.format == "gtsam-legged":
         from .importers.gtsam_legged import import_gtsam_legged
         R, t = parse_pose(args.body_p_imu, "--body-p-imu") if args.body_p_imu else (None, None)
@@ -331,7 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("simulate", help="write a simulated walking log with ground truth",
                        description="Simulate a biped walking on a moving rigid surface and write a walking log "
                                    "(log-format.md) with ground truth.")
-    p.add_argument("out", metavar="OUT", help="output log folder")
+    p.add_argument("out", metavar="OUT", help="output log folder (new or empty; see --force)")
+    p.add_argument("--force", action="store_true",
+                   help="write into a non-empty folder: the log files already there are removed first")
     _add_sim_flags(p)
     p.add_argument("--camera", action="store_true",
                    help="render the head camera's frames of ArUco markers on the surface (frames.csv + "
@@ -421,7 +438,9 @@ def build_parser() -> argparse.ArgumentParser:
                            description="Convert a GTSAM legged CSV log (e.g. the legged_staircase example in the "
                                        "gtsam wheel) into a walking log with feet.csv.")
     g.add_argument("src", metavar="SRC", help="folder with metadata.csv, imu.csv and contacts.csv")
-    g.add_argument("out", metavar="OUT", help="walking-log folder to write")
+    g.add_argument("out", metavar="OUT", help="walking-log folder to write (new or empty; see --force)")
+    g.add_argument("--force", action="store_true",
+                   help="write into a non-empty folder: the log files already there are removed first")
     g.add_argument("--body-p-imu", metavar="X,Y,Z[,QW,QX,QY,QZ]", default=None,
                    help="the IMU's pose in the body frame of contacts.csv (GTSAM's body_P_imu; the staircase "
                         "example uses 0.30,0,0.15); default: the contact points are already in the IMU frame")
@@ -429,7 +448,9 @@ def build_parser() -> argparse.ArgumentParser:
                            description="Convert a ROS bag (read with rosbags, no ROS installation) into a "
                                        "walking log. Topics by flag or by a YAML mapping (--topics); flags win.")
     r.add_argument("src", metavar="BAG", help="ROS 1 .bag, ROS 2 bag folder, or a .db3 / .mcap file")
-    r.add_argument("out", metavar="OUT", help="walking-log folder to write")
+    r.add_argument("out", metavar="OUT", help="walking-log folder to write (new or empty; see --force)")
+    r.add_argument("--force", action="store_true",
+                   help="write into a non-empty folder: the log files already there are removed first")
     r.add_argument("--topics", metavar="MAP.yaml", default=None,
                    help="YAML with keys imu, joints, contacts, groundtruth, surface, urdf, imu_frame, feet, stamp, noise")
     r.add_argument("--imu", metavar="TOPIC", help="sensor_msgs/Imu topic")

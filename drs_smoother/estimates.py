@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_path
 from .errors import LogFormatError
 from .lie import quat_wxyz_to_rotation, rotation_to_quat_wxyz
 from .logs import read_numeric, check_time, write_table
@@ -103,6 +104,6 @@ def write_tum(est: Estimate, path: str | Path) -> Path:
     q = est.quat_world_base_wxyz
     data = np.column_stack([est.t, est.p_world_base, q[:, 1], q[:, 2], q[:, 3], q[:, 0]])
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    np.savetxt(path, data, fmt="%.9f")
+    with atomic_path(path) as tmp:
+        np.savetxt(tmp, data, fmt="%.9f")
     return path

@@ -721,7 +721,8 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
         target = folder / urdf_name
         if not target.exists() or not target.samefile(meta.robot.urdf):
             shutil.copyfile(meta.robot.urdf, target)
-    (folder / "metadata.json").write_text(json.dumps(_metadata_json(meta, urdf_name), indent=2) + "\n")
+    with atomic_open(folder / "metadata.json", "w") as fh:
+        fh.write(json.dumps(_metadata_json(meta, urdf_name), indent=2) + "\n")
     ctx: dict = {"feet": list(meta.foot_names)}
     if log.joints is not None:
         ctx["joint_names"] = list(log.joints.names)
@@ -733,9 +734,35 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
             int_cols = {ContactStream: len(meta.foot_names), ArucoStream: 1}.get(type(s), 0)
             write_table(folder / s.FILE, s.columns(ctx), s.t, s.to_array(ctx), int_cols=int_cols)
     if log.frames is not None:
-        with open(folder / FramesStream.FILE, "w", newline="") as fh:
+        with atomic_open(folder / FramesStream.FILE, "w", newline="") as fh:
             w = csv.writer(fh, lineterminator="\n")
             w.writerow(["t", "file"])
             for t, f in zip(log.frames.t.tolist(), log.frames.files):
                 w.writerow([repr(t), f])
+    return folder
+
+
+LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
+             FootVelocityStream.FILE, ArucoStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE, FramesStream.FILE,
+             "groundtruth_bias.csv")
+
+
+def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT") -> Path:
+    """A folder a new log is written into: absent or empty, or (force) with the log files a
+    previous log left there removed first (the URDF and the frames/ folder too; anything else is
+    kept), so that no stream of an old log survives beside the new one."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise LogFormatError(f"{flag}: {folder} exists and is not a folder")
+    if not folder.exists() or not any(folder.iterdir()):
+        return folder
+    if not force:
+        raise LogFormatError(f"{flag}: {folder} is not empty (a log is written into a new or empty folder; "
+                             "--force replaces the log files in it)")
+    for name in LOG_FILES:
+        (folder / name).unlink(missing_ok=True)
+    for urdf in folder.glob("*.urdf"):
+        urdf.unlink()
+    if (folder / "frames").is_dir():
+        shutil.rmtree(folder / "frames")
     return folder

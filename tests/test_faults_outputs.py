@@ -1,0 +1,71 @@
+"""Outputs are whole or untouched: no output may overwrite an input or another output, a log is
+written into a new or empty folder (--force replaces the log files there), and a write that fails
+half-way leaves the previous file as it was."""
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drs_smoother.cli import main
+from drs_smoother.logs import write_table
+
+
+def _fail(capsys, *args) -> str:
+    capsys.readouterr()
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:
+        code = exc.code
+    assert code != 0
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return err.strip().splitlines()[-1]
+
+
+@pytest.fixture(scope="module")
+def log2(tmp_path_factory):
+    out = tmp_path_factory.mktemp("faults") / "log"
+    assert main(["simulate", str(out), "--duration", "2"]) == 0
+    return out
+
+
+def test_an_output_that_is_an_input_is_refused(log2, capsys):
+    before = (log2 / "imu.csv").read_bytes()
+    assert "-o: " in _fail(capsys, "filter", log2, "-o", log2 / "imu.csv") and "is an input of this run" in \
+        _fail(capsys, "smooth", log2, "-o", log2 / "imu.csv")
+    assert (log2 / "imu.csv").read_bytes() == before
+
+
+def test_two_outputs_on_one_file_and_a_directory_are_refused(log2, tmp_path, capsys):
+    assert "--tum" in _fail(capsys, "filter", log2, "-o", tmp_path / "same.tum", "--tum")
+    assert not (tmp_path / "same.tum").exists()
+    (tmp_path / "dir").mkdir()
+    assert "is a directory" in _fail(capsys, "filter", log2, "-o", tmp_path / "dir")
+
+
+def test_simulate_and_import_refuse_a_non_empty_folder_and_force_removes_the_old_log(tmp_path, capsys):
+    out = tmp_path / "log"
+    assert main(["simulate", str(out), "--duration", "1", "--camera"]) == 0
+    assert (out / "frames").is_dir() and (out / "frames.csv").exists()
+    (out / "notes.txt").write_text("mine\n")
+    meta = (out / "metadata.json").read_bytes()
+    assert "is not empty" in _fail(capsys, "simulate", out, "--duration", "1")
+    assert (out / "metadata.json").read_bytes() == meta
+    from drs_smoother.crosscheck import staircase_source
+    assert "is not empty" in _fail(capsys, "import", "gtsam-legged", staircase_source(), out)
+    assert main(["simulate", str(out), "--duration", "1", "--force"]) == 0
+    assert not (out / "frames").exists() and not (out / "frames.csv").exists()      # the old camera log is gone
+    assert (out / "notes.txt").read_text() == "mine\n"                                # not a log file: kept
+    assert (out / "foot_velocity.csv").exists()
+
+
+def test_a_write_that_fails_half_way_leaves_the_previous_file(tmp_path):
+    path = tmp_path / "contacts.csv"
+    write_table(path, ["a"], np.arange(3.0), np.ones((3, 1)), int_cols=1)
+    before = path.read_bytes()
+    data = np.ones((50000, 1))
+    data[30000, 0] = np.nan                     # an integer column cannot hold NaN: fails in the second chunk
+    with pytest.raises(ValueError):
+        write_table(path, ["a"], np.arange(50000.0), data, int_cols=1)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["contacts.csv"]          # no temporary file left
