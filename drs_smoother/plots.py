@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .atomic import atomic_path  # noqa: E402
 from .evaluation import TrajectoryErrors  # noqa: E402
 
 PANELS = [("v_x error", "m/s"), ("v_y error", "m/s"), ("v_z error", "m/s"),
@@ -51,9 +52,7 @@ def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: st
     if title:
         fig.suptitle(title, fontsize=10, y=0.995)
     fig.tight_layout(rect=(0, 0, 1, 1.0 - 0.035 * (title.count("\n") + 1) - 0.022 * rows))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -89,9 +88,7 @@ def plot_study(curves: dict[str, np.ndarray], t: np.ndarray, path: str | Path, t
     fig.suptitle((title + "\n" if title else "") + "RMS over trials (line) and 10-90 % of |error| (band)",
                  fontsize=10, y=0.995)
     fig.tight_layout(rect=(0, 0, 1, 0.915))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return path
 
@@ -121,6 +118,12 @@ def plot_crosscheck(cc, path: str | Path, title: str = "") -> Path:
     fig.legend(*top.get_legend_handles_labels(), loc="upper center", bbox_to_anchor=(0.5, 0.965), ncol=3,
                fontsize=8)
     fig.tight_layout(rect=(0, 0, 1, 0.9))
-    fig.savefig(path, dpi=110)
+    _save(fig, path)
     plt.close(fig)
     return Path(path)
+
+
+def _save(fig, path) -> None:
+    """The figure as a PNG, written whole or not at all (atomic.py)."""
+    with atomic_path(Path(path)) as tmp:
+        fig.savefig(tmp, dpi=110, format="png")

@@ -21,6 +21,7 @@ from typing import Callable
 
 import numpy as np
 
+from .atomic import atomic_open
 from .errors import DrsError
 from .estimators import ESTIMATORS
 from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
@@ -299,11 +300,11 @@ def write_study(study: StudyResult, out: Path) -> dict[str, Path]:
     paths = {"table": out / "results.csv", "markdown": out / "results.md", "trials": out / "trials.csv",
              "curves": out / "curves.npz"}
     table = study.table()
-    with open(paths["table"], "w", newline="") as fh:
+    with atomic_open(paths["table"], "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=list(table[0]), lineterminator="\n")
         w.writeheader()
         w.writerows(table)
-    with open(paths["trials"], "w", newline="") as fh:
+    with atomic_open(paths["trials"], "w", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["estimator", "trial", "seconds"] + list(METRICS) + ["note"])
         for r in sorted(study.results, key=lambda r: (r.estimator, r.trial)):
@@ -314,10 +315,12 @@ def write_study(study: StudyResult, out: Path) -> dict[str, Path]:
               f"roll/pitch +-{cfg.errors.roll_pitch_deg:g} deg, yaw +-{cfg.errors.yaw_deg:g} deg, velocity "
               f"{cfg.errors.velocity_m_s:g} m/s, position +-{cfg.errors.position_m:g} m; settling {cfg.settle_s:g} s; "
               f"{study.wall_s:.0f} s on {study.workers}")
-    paths["markdown"].write_text(f"{header}\n\n{markdown_table(study)}\n")
+    with atomic_open(paths["markdown"], "w") as fh:
+        fh.write(f"{header}\n\n{markdown_table(study)}\n")
     groups = study.by_estimator()
-    np.savez_compressed(paths["curves"], t=study.t_grid, names=np.array(CURVES),
-                        **{e: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs})
+    with atomic_open(paths["curves"], "wb") as fh:
+        np.savez_compressed(fh, t=study.t_grid, names=np.array(CURVES),
+                            **{e: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs})
     paths["figure"] = plot_study({LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs},
                                  study.t_grid - study.t_grid[0], out / "study.png", title=header.split(";")[0],
                                  align_s=cfg.settle_s)
