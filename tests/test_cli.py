@@ -654,3 +654,15 @@ def test_smooth_a_log_without_any_contact_is_one_line(tmp_path, capsys):
     assert code != 0 and "no foot is in contact" in err and "Traceback" not in err
     assert [line for line in err.splitlines() if "error" in line] == [err.strip().splitlines()[-1]]
     assert not (tmp_path / "est.csv").exists()
+
+
+def test_filter_on_a_log_without_any_contact_says_so(tmp_path, capsys):
+    run(capsys, "simulate", tmp_path / "log", "--duration", "3")
+    c = tmp_path / "log" / "contacts.csv"
+    rows = c.read_text().splitlines()
+    c.write_text("\n".join([rows[0]] + [r.split(",")[0] + ",0" * (len(rows[0].split(",")) - 1) for r in rows[1:]])
+                 + "\n")
+    for mode in ([], ["--mode", "fixed-lag"]):
+        cmd = ["filter"] if not mode else ["smooth", *mode]
+        _, err = run(capsys, *cmd, tmp_path / "log", "-o", tmp_path / "est.csv")
+        assert "no leg-kinematics update at all" in err, cmd

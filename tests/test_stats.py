@@ -5,8 +5,9 @@ from drs_smoother.inekf.stats import ColumnCounts, FilterStats, SupportCounts
 
 
 def test_notes_name_every_fault_and_nothing_else():
-    assert FilterStats(contacts=SupportCounts(3, 1)).notes() == []
-    s = FilterStats(imu_gaps=2, max_imu_gap_s=0.2, kinematics_before_imu=4, kinematics_missing=7, fallback_steps=9,
+    assert FilterStats(updates_position=5, contacts=SupportCounts(3, 1)).notes() == []
+    assert FilterStats(contacts=SupportCounts(0, 0)).notes()[0].startswith("no leg-kinematics update at all")
+    s = FilterStats(updates_position=5, imu_gaps=2, max_imu_gap_s=0.2, kinematics_before_imu=4, kinematics_missing=7, fallback_steps=9,
                     orientation_before_surface=5, late_rejected={"imu": 1, "kinematics": 2}, contact_flickers_ignored=6,
                     contacts=ColumnCounts(11, 10, 2))
     assert s.notes() == ["2 IMU gaps (longest 0.200 s, propagated through)",
@@ -17,7 +18,8 @@ def test_notes_name_every_fault_and_nothing_else():
                          "5 orientation measurements before the first surface sample skipped",
                          "3 measurements arrived too late and were rejected",
                          "11 touchdowns, 10 lift-offs, up to 2 contact columns"]
-    assert FilterStats(contacts=SupportCounts(3, 4)).notes() == ["support point re-initialised 3 times after losing contact"]
+    assert FilterStats(updates_position=5, contacts=SupportCounts(3, 4)).notes() == [
+        "support point re-initialised 3 times after losing contact"]
 
 
 def test_nis_per_dof():

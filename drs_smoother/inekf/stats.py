@@ -52,6 +52,9 @@ class FilterStats:
     def notes(self) -> list[str]:
         """The faults handled and the contact model's work, one phrase each (empty: nothing to say)."""
         notes = []
+        if self.updates_position == 0:
+            notes.append("no leg-kinematics update at all (contacts.csv never has a foot in contact, or no kinematics): "
+                         "position and velocity are the IMU's dead reckoning and grow without bound")
         if self.imu_gaps:
             notes.append(f"{self.imu_gaps} IMU gaps (longest {self.max_imu_gap_s:.3f} s, propagated through)")
         if self.contact_flickers_ignored:
