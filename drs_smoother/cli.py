@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -17,10 +18,27 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _number(kind, text):
+    """A finite number of the given kind, written plainly (no '1_000': Python's int and float accept it)."""
     try:
-        return kind(text)
+        if "_" in text:
+            raise ValueError
+        v = kind(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text}")
+    return v
+
+
+def _finite(text):
+    return _number(float, text)
+
+
+def _natural(text):
+    v = _number(int, text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return v
 
 
 def _positive(kind):
@@ -58,8 +76,8 @@ def _add_sim_flags(p):
     p.add_argument("--scenario", default="rocking-treadmill", choices=list(SCENARIOS),
                    help="surface motion (default: rocking-treadmill, pitch 3 deg sin(1.5 pi t))")
     p.add_argument("--duration", type=_positive(float), default=30.0, help="log length in s (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--belt-speed", type=float, default=None, help="treadmill belt speed in m/s (default 0.4)")
+    p.add_argument("--seed", type=_natural, default=0, help="random seed (default 0)")
+    p.add_argument("--belt-speed", type=_finite, default=None, help="treadmill belt speed in m/s (default 0.4)")
     p.add_argument("--imu-rate", type=_positive(float), default=500.0, help="IMU, encoder and contact rate in Hz (default 500)")
     p.add_argument("--jitter", type=_nonnegative, default=2e-4, help="time-stamp jitter std in s of non-IMU streams (default 2e-4)")
     p.add_argument("--contact-delay", type=_nonnegative, default=0.0, help="contact detection delay in s (default 0)")
@@ -492,7 +510,7 @@ def build_parser() -> argparse.ArgumentParser:
     from .sim.surface import SCENARIOS
     p.add_argument("--scenario", default="rocking-treadmill", choices=list(SCENARIOS), help="surface motion, as for simulate")
     p.add_argument("--duration", type=_positive(float), default=30.0, help="log length in s (default 30)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the log and of the draws (default 0)")
+    p.add_argument("--seed", type=_natural, default=0, help="seed of the log and of the draws (default 0)")
     p.add_argument("--out", default="study_out", help="output folder (default: study_out)")
     p.add_argument("--estimators", default=None, metavar="A,B,...",
                    help=f"comma-separated subset of {','.join(ESTIMATORS)} (default: all)")

@@ -351,7 +351,7 @@ def read_csv_text(path: Path):
         text = path.read_text()
     except UnicodeDecodeError:
         _fail(path.name, "not a text CSV file")
-    rows = list(csv.reader(io.StringIO(text)))
+    rows = list(csv.reader(io.StringIO(text.removeprefix("\ufeff"))))     # a UTF-8 byte-order mark: not data
     header = _checked_header(path, rows[0] if rows else [])
     data = [r for r in rows[1:] if r and any(c.strip() for c in r)]
     if len(data) != len([r for r in rows[1:] if r]):
@@ -367,7 +367,7 @@ def read_csv_header(path: Path) -> list[str]:
             first = fh.readline()
     except UnicodeDecodeError:
         _fail(path.name, "not a text CSV file")
-    return _checked_header(path, next(csv.reader([first]), []))
+    return _checked_header(path, next(csv.reader([first.removeprefix("\ufeff")]), []))
 
 
 def _checked_header(path: Path, cells: list[str]) -> list[str]:
@@ -526,6 +526,23 @@ def _check_missing_in_contact(feet: "FeetStream", contacts: "ContactStream", nam
               col=f"{names[f]}_px")
 
 
+# the largest magnitude a reading of each kind can have (far beyond any robot's sensors: a value past it
+# is a corrupted cell, not a measurement); column -> (limit, what)
+_PLAUSIBLE = {ImuStream: {**{c: (100.0, "gyro reading (rad/s)") for c in ("gx", "gy", "gz")},
+                          **{c: (2000.0, "accelerometer reading (m/s^2)") for c in ("ax", "ay", "az")}}}
+_PLAUSIBLE_ANY = (1e6, "value (a position, velocity, angle or rate of a walking log)")
+
+
+def _check_plausible(a: np.ndarray, cols: list[str], cls, src: str) -> None:
+    """One line naming the first cell whose magnitude no sensor of that kind produces (e.g. 1e300)."""
+    limits = np.array([_PLAUSIBLE.get(cls, {}).get(c, _PLAUSIBLE_ANY)[0] for c in cols[:a.shape[1]]])
+    bad = np.argwhere(np.abs(a[:, :len(limits)]) > limits)          # NaN (a missing foot) compares False
+    if len(bad):
+        r, j = bad[0]
+        limit, what = _PLAUSIBLE.get(cls, {}).get(cols[j], _PLAUSIBLE_ANY)
+        _fail(src, f"{float(a[r, j])!r} is not a plausible {what}: beyond +-{limit:g}", row=int(r), col=cols[j])
+
+
 def _read_stream(folder: Path, cls, meta: dict):
     path = folder / cls.FILE
     header, t, a = read_numeric(path, cls.columns(meta), cls.FILE, missing_ok=cls is FeetStream)
@@ -533,6 +550,7 @@ def _read_stream(folder: Path, cls, meta: dict):
         _check_missing_feet(a, cls.columns(meta), meta["feet"], cls.FILE)
     _check_foot_columns(header, cls, meta, cls.FILE)
     check_time(t, cls.FILE, strict=cls not in _NON_DECREASING)
+    _check_plausible(a, cls.columns(meta), cls, cls.FILE)
     if cls in _QUAT_GROUPS:
         _check_quaternions(a, cls.columns(meta), _QUAT_GROUPS[cls](meta), cls.FILE)
     return cls.from_array(t, a, meta, cls.FILE)
@@ -588,7 +606,9 @@ def _read_metadata(folder: Path) -> Metadata:
     if raw.get("format") != FORMAT_NAME:
         _fail("metadata.json", f"key 'format' must be '{FORMAT_NAME}', got {raw.get('format')!r}")
     if raw.get("version") != FORMAT_VERSION:
-        _fail("metadata.json", f"unsupported version {raw.get('version')!r} (this reader reads {FORMAT_VERSION})")
+        v = raw.get("version")
+        kind = f" (a {type(v).__name__}; the version is the number {FORMAT_VERSION})" if not isinstance(v, int) else ""
+        _fail("metadata.json", f"key 'version': unsupported version {v!r}{kind}; this reader reads {FORMAT_VERSION}")
     robot = None
     if "robot" in raw:
         r = _get(raw, "robot", dict)

@@ -69,3 +69,41 @@ def test_a_write_that_fails_half_way_leaves_the_previous_file(tmp_path):
         write_table(path, ["a"], np.arange(50000.0), data, int_cols=1)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["contacts.csv"]          # no temporary file left
+
+
+def _corrupt(log2, tmp_path, name, edit):
+    import shutil
+    out = tmp_path / "bad"
+    shutil.copytree(log2, out)
+    p = out / name
+    p.write_text(edit(p.read_text()))
+    return out
+
+
+def test_corrupted_cells_and_headers_are_named(log2, tmp_path, capsys):
+    """1e300 in an accelerometer cell, '1_000', a UTF-8 byte-order mark, version "1" as a string."""
+    def cell(value):
+        def edit(text):
+            lines = text.splitlines()
+            parts = lines[5].split(",")
+            parts[4] = value
+            lines[5] = ",".join(parts)
+            return "\n".join(lines) + "\n"
+        return edit
+    err = _fail(capsys, "filter", _corrupt(log2, tmp_path / "a", "imu.csv", cell("1e300")), "-o", tmp_path / "e.csv")
+    assert "imu.csv: row 5 (line 6), column 'ax': 1e+300 is not a plausible accelerometer reading" in err
+    err = _fail(capsys, "filter", _corrupt(log2, tmp_path / "b", "imu.csv", cell("1_000")), "-o", tmp_path / "e.csv")
+    assert "imu.csv: row 5 (line 6), column 'ax': not a number: '1_000'" in err
+    bom = _corrupt(log2, tmp_path / "c", "imu.csv", lambda text: "\ufeff" + text)
+    assert main(["filter", str(bom), "-o", str(tmp_path / "bom.csv")]) == 0
+    ver = _corrupt(log2, tmp_path / "d", "metadata.json", lambda text: text.replace('"version": 1', '"version": "1"'))
+    assert "key 'version': unsupported version '1' (a str; the version is the number 1)" in \
+        _fail(capsys, "filter", ver, "-o", tmp_path / "e.csv")
+
+
+@pytest.mark.parametrize("flag, value, message", [("--duration", "nan", "must be finite"), ("--duration", "inf",
+                         "must be finite"), ("--imu-rate", "nan", "must be finite"), ("--seed", "-5", "must be >= 0"),
+                         ("--belt-speed", "nan", "--belt-speed: must be finite")])
+def test_simulate_flags_are_checked(tmp_path, capsys, flag, value, message):
+    assert message in _fail(capsys, "simulate", tmp_path / "log", flag, value)
+    assert not (tmp_path / "log").exists()
