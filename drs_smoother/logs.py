@@ -551,6 +551,11 @@ def _read_stream(folder: Path, cls, meta: dict):
     _check_foot_columns(header, cls, meta, cls.FILE)
     check_time(t, cls.FILE, strict=cls not in _NON_DECREASING)
     _check_plausible(a, cls.columns(meta), cls, cls.FILE)
+    if cls is ImuStream and len(t) > 1:
+        step = float(np.median(np.diff(t)))
+        if step > 0.5:
+            hint = " (they look like nanoseconds)" if step > 1e5 else ""
+            _fail(cls.FILE, f"the median interval is {step:g} s: time stamps must be in seconds{hint}", col="t")
     if cls in _QUAT_GROUPS:
         _check_quaternions(a, cls.columns(meta), _QUAT_GROUPS[cls](meta), cls.FILE)
     return cls.from_array(t, a, meta, cls.FILE)

@@ -107,3 +107,13 @@ def test_corrupted_cells_and_headers_are_named(log2, tmp_path, capsys):
 def test_simulate_flags_are_checked(tmp_path, capsys, flag, value, message):
     assert message in _fail(capsys, "simulate", tmp_path / "log", flag, value)
     assert not (tmp_path / "log").exists()
+
+
+def test_time_stamps_in_nanoseconds_are_named(log2, tmp_path, capsys):
+    def to_ns(text):
+        lines = text.splitlines()
+        return "\n".join([lines[0]] + [f"{int(float(r.split(',')[0]) * 1e9) + 1_700_000_000_000_000_000},"
+                                       + r.split(",", 1)[1] for r in lines[1:]]) + "\n"
+    bad = _corrupt(log2, tmp_path, "imu.csv", to_ns)
+    err = _fail(capsys, "filter", bad, "-o", tmp_path / "e.csv")
+    assert "imu.csv: column 't': the median interval is" in err and "nanoseconds" in err
