@@ -13,9 +13,15 @@ def atomic_path(path: str | Path):
     """Yield a temporary path in the target's folder; on success it replaces `path` (os.replace),
     on any exception it is removed and `path` is left as it was."""
     path = Path(path)
+    if path.exists() and not path.is_file() and not path.is_dir():      # /dev/stdout, a pipe: written directly
+        yield path
+        return
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, path.stat().st_mode & 0o7777 if path.is_file() else 0o666 & ~umask)   # not mkstemp's 0600
     try:
         yield Path(tmp)
         os.replace(tmp, path)
@@ -46,6 +52,8 @@ def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ())
         real = path.resolve()
         if path.is_dir():
             raise DrsError(f"{flag}: {path} is a directory (give a file path)")
+        if path.exists() and not path.is_file():          # /dev/stdout, a pipe
+            continue
         if real in protected:
             raise DrsError(f"{flag}: {path} is an input of this run (it would be overwritten)")
         if real in taken:

@@ -143,7 +143,7 @@ def cmd_filter(args) -> int:
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
     _warn_debounce(log, args.debounce)
     progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
-    result = run_filter(log, replace(config, cov_every=10 ** 9), progress=progress)    # std columns only
+    result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), progress=progress)    # std columns only
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
     msg = f": {len(est.t)} estimates -> {out}"
@@ -164,6 +164,8 @@ def cmd_smooth(args) -> int:
     from .smoother.graph import FIXED_LAG_KEYFRAME_HZ, SmootherConfig
     from .sources import resolve_contact_velocity
     _check_estimate_outputs(args)
+    if args.mode == "batch" and args.estimates != "online":
+        raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
     log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
     rate = args.keyframe_rate or (FIXED_LAG_KEYFRAME_HZ if args.mode == "fixed-lag" else SmootherConfig.keyframe_hz)
     config = SmootherConfig(keyframe_hz=rate,
@@ -231,7 +233,8 @@ def cmd_import(args) -> int:
     from .importers.common import parse_noise, parse_pose
     from .logs import prepare_log_folder
     noise = parse_noise(args.noise)
-    prepare_log_folder(args.out, args.force)
+    prepare_log_folder(args.out, args.force, inputs=(args.src, getattr(args, "urdf", None),
+                                                     getattr(args, "topics", None)))
     if args.format == "gtsam-legged":
         from .importers.gtsam_legged import import_gtsam_legged
         R, t = parse_pose(args.body_p_imu, "--body-p-imu") if args.body_p_imu else (None, None)

@@ -149,6 +149,8 @@ def _quat_rotations(q):
     R = np.empty((q.shape[0], 3, 3))
     for i in range(q.shape[0]):
         s = np.sqrt(q[i, 0] ** 2 + q[i, 1] ** 2 + q[i, 2] ** 2 + q[i, 3] ** 2)
+        if s == 0.0:
+            s = np.nan                  # no rotation: NaN, as NumPy's division gave
         w, x, y, z = q[i, 0] / s, q[i, 1] / s, q[i, 2] / s, q[i, 3] / s
         R[i, 0, 0] = 1 - 2 * (y * y + z * z)
         R[i, 0, 1] = 2 * (x * y - w * z)

@@ -772,22 +772,31 @@ LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE,
              "groundtruth_bias.csv")
 
 
-def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT") -> Path:
+def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT", inputs: tuple = ()) -> Path:
     """A folder a new log is written into: absent or empty, or (force) with the log files a
-    previous log left there removed first (the URDF and the frames/ folder too; anything else is
-    kept), so that no stream of an old log survives beside the new one."""
+    previous log left there removed first (the URDF its metadata.json names and the frames/ folder
+    too; anything else is kept), so that no stream of an old log survives beside the new one.
+    inputs: the run's sources, which may not lie in it (they would be deleted or overwritten)."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise LogFormatError(f"{flag}: {folder} exists and is not a folder")
+    real = folder.resolve()
+    for src in inputs:
+        if src is not None and (Path(src).resolve() == real or real in Path(src).resolve().parents):
+            raise LogFormatError(f"{flag}: {folder} holds an input of this run ({src}): write the log elsewhere")
     if not folder.exists() or not any(folder.iterdir()):
         return folder
     if not force:
         raise LogFormatError(f"{flag}: {folder} is not empty (a log is written into a new or empty folder; "
                              "--force replaces the log files in it)")
+    try:
+        urdf = json.loads((folder / "metadata.json").read_text()).get("robot", {}).get("urdf")
+    except (OSError, ValueError, AttributeError):
+        urdf = None
     for name in LOG_FILES:
         (folder / name).unlink(missing_ok=True)
-    for urdf in folder.glob("*.urdf"):
-        urdf.unlink()
+    if isinstance(urdf, str) and Path(urdf).name == urdf:
+        (folder / urdf).unlink(missing_ok=True)
     if (folder / "frames").is_dir():
         shutil.rmtree(folder / "frames")
     return folder

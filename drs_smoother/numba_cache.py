@@ -16,11 +16,12 @@ STAMP = PACKAGE / "__pycache__" / "numba-sources.sha1"
 
 
 def sources_digest() -> str:
-    """SHA-1 of the package's modules that define compiled (njit) functions."""
+    """SHA-1 of the package's modules that define compiled (njit) functions and of every module of
+    inekf/ (the loop's data layout, registers.py and events.py, is frozen into the compiled code)."""
     h = hashlib.sha1()
     for path in sorted(PACKAGE.rglob("*.py")):
         text = path.read_bytes()
-        if b"@njit" in text:
+        if b"@njit" in text or path.parent.name == "inekf":
             h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0" + text)
     return h.hexdigest()
 

@@ -126,4 +126,4 @@ def plot_crosscheck(cc, path: str | Path, title: str = "") -> Path:
 def _save(fig, path) -> None:
     """The figure as a PNG, written whole or not at all (atomic.py)."""
     with atomic_path(Path(path)) as tmp:
-        fig.savefig(tmp, dpi=110, format="png")
+        fig.savefig(tmp, dpi=110, format=Path(path).suffix.lstrip(".") or "png")

@@ -117,3 +117,30 @@ def test_time_stamps_in_nanoseconds_are_named(log2, tmp_path, capsys):
     bad = _corrupt(log2, tmp_path, "imu.csv", to_ns)
     err = _fail(capsys, "filter", bad, "-o", tmp_path / "e.csv")
     assert "imu.csv: column 't': the median interval is" in err and "nanoseconds" in err
+
+
+def test_outputs_keep_the_usual_file_mode(log2, tmp_path):
+    import os
+    import stat
+    est = tmp_path / "est.csv"
+    assert main(["filter", str(log2), "-o", str(est)]) == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE(est.stat().st_mode) == 0o666 & ~umask          # not the temporary file's 0600
+    est.chmod(0o640)
+    assert main(["filter", str(log2), "-o", str(est)]) == 0
+    assert stat.S_IMODE(est.stat().st_mode) == 0o640                   # a replaced file keeps its mode
+
+
+def test_force_never_deletes_the_runs_own_inputs(tmp_path, capsys):
+    import shutil
+    from drs_smoother.crosscheck import staircase_source
+    src = tmp_path / "src"
+    shutil.copytree(staircase_source(), src)
+    assert "holds an input of this run" in _fail(capsys, "import", "gtsam-legged", src, src, "--force")
+    assert (src / "imu.csv").exists() and (src / "contacts.csv").exists()
+
+
+def test_lagged_estimates_are_a_fixed_lag_option(log2, tmp_path, capsys):
+    assert "--estimates: only with --mode fixed-lag" in _fail(capsys, "smooth", log2, "-o", tmp_path / "e.csv",
+                                                              "--estimates", "lagged")

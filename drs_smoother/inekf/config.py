@@ -36,7 +36,7 @@ class FilterConfig:
     surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
     estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
     cov_every: int = 1                         # keep the full covariance every n-th IMU sample
-    std_every: int = 1                         # keep the world-frame std every n-th IMU sample
+    std_every: int | None = None               # keep the world-frame std every n-th IMU sample (None: cov_every)
     init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
                                                     "bg": 0.01, "ba": 0.1})
 

@@ -147,7 +147,12 @@ class OnlineFilter:
         cov = np.broadcast_to(np.eye(3) * s * s, (self.F, 3, 3))
         n = cov_r = None
         if quat_base_sole_wxyz is not None:
-            n = quat_wxyz_to_rotation(_array(quat_base_sole_wxyz, (self.F, 4), "add_feet: quat", nan_ok=True))[..., 2]
+            q = _array(quat_base_sole_wxyz, (self.F, 4), "add_feet: quat", nan_ok=True)
+            norm = np.linalg.norm(q, axis=1)
+            bad = np.flatnonzero(np.isfinite(norm) & (np.abs(norm - 1.0) > 1e-3))
+            if len(bad):
+                raise DrsError(f"add_feet: quat of foot {self.meta.foot_names[bad[0]]}: norm {norm[bad[0]]:.6f} is not 1")
+            n = quat_wxyz_to_rotation(q)[..., 2]
             cov_r = np.broadcast_to(np.eye(3) * rot_std_rad ** 2, (self.F, 3, 3))
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
 

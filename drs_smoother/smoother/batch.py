@@ -49,6 +49,8 @@ def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
     less than relative_tolerance of it, or when no step lowers it; returns the values and the
     iteration figures."""
     err = graph.error(values)
+    if not np.isfinite(err):
+        raise DrsError(f"smoother: the graph's error at the initial values is {err} (a non-finite input?)")
     info = {"initial_error": err, "iterations": 0, "converged": False, "method": "Levenberg-Marquardt"}
     zero = values.zeroVectors()
     dims = {k: zero.at(k).shape[0] for k in values.keys()}        # tangent sizes
@@ -65,8 +67,7 @@ def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
                 break
             lam = max(10.0 * lam, LAMBDA_MIN)
         info["iterations"] = it + 1
-        if not accepted:                        # no step lowers the error: a minimum to working precision
-            info["converged"] = True
+        if not accepted:                        # even a tiny damped step raises the error: stuck, not converged
             break
         decrease = (err - new_err) / err if err > 0 else 0.0
         values, err = trial, new_err

@@ -261,7 +261,8 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     if init is None:
         from ..inekf.config import default_initial_state
         init = default_initial_state(log, config.filter, with_bias)
-    front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias, 10 ** 9, False, len(log.foot_names))
+    front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias, 10 ** 9, False, len(log.foot_names),
+                                  10 ** 9)
     fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every,
                         front_outputs=front_outputs)
     if progress:
