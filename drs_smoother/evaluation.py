@@ -48,7 +48,8 @@ def groundtruth_at(gt: GroundTruth, t: np.ndarray) -> TruthAt:
     """Ground truth at times t (inside its span): linear in p, v and slerp in R."""
     if t[0] < gt.t[0] - 1e-9 or t[-1] > gt.t[-1] + 1e-9:
         raise DrsError(f"groundtruth.csv covers [{gt.t[0]:.3f}, {gt.t[-1]:.3f}] s, the estimate "
-                       f"[{t[0]:.3f}, {t[-1]:.3f}] s: evaluate the overlap with --start/--end")
+                       f"[{t[0]:.3f}, {t[-1]:.3f}] s: the estimate must lie inside the ground truth's span "
+                       "(is it an estimate of another log?)")
     Rg = quat_wxyz_to_rotation(gt.quat_world_base_wxyz)
     if len(gt.t) == len(t) and np.array_equal(gt.t, t):
         return TruthAt(t, Rg, gt.v_world_base, gt.p_world_base)

@@ -144,3 +144,13 @@ def test_force_never_deletes_the_runs_own_inputs(tmp_path, capsys):
 def test_lagged_estimates_are_a_fixed_lag_option(log2, tmp_path, capsys):
     assert "--estimates: only with --mode fixed-lag" in _fail(capsys, "smooth", log2, "-o", tmp_path / "e.csv",
                                                               "--estimates", "lagged")
+
+
+def test_evaluate_an_estimate_outside_the_ground_truth_names_both_spans(log2, tmp_path, capsys):
+    est = tmp_path / "est.csv"
+    assert main(["filter", str(log2), "-o", str(est)]) == 0
+    rows = est.read_text().splitlines()
+    shifted = [rows[0]] + [f"{float(r.split(',')[0]) + 100.0!r}," + r.split(",", 1)[1] for r in rows[1:]]
+    est.write_text("\n".join(shifted) + "\n")
+    err = _fail(capsys, "evaluate", log2, est)
+    assert "groundtruth.csv covers" in err and "inside the ground truth's span" in err and "--start" not in err
