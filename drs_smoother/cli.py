@@ -161,13 +161,13 @@ def cmd_smooth(args) -> int:
     from .progress import Progress
     from .smoother.batch import smooth_batch, smoother_estimate
     from .smoother.fixed_lag import smooth_fixed_lag
-    from .smoother.graph import FIXED_LAG_KEYFRAME_HZ, SmootherConfig
+    from .smoother.graph import SmootherConfig
     from .sources import resolve_contact_velocity
     _check_estimate_outputs(args)
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
     log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
-    rate = args.keyframe_rate or (FIXED_LAG_KEYFRAME_HZ if args.mode == "fixed-lag" else SmootherConfig.keyframe_hz)
+    rate = args.keyframe_rate or SmootherConfig.keyframe_hz
     config = SmootherConfig(keyframe_hz=rate,
                             filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
     _warn_debounce(log, args.debounce)

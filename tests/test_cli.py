@@ -642,14 +642,19 @@ def test_non_numeric_value_message(flag, tmp_path, capsys):
     assert "not a number: 'abc'" in err and "parse" not in err and "_nonnegative" not in err, err
 
 
-def test_smooth_a_log_without_any_contact_is_one_line(tmp_path, capsys):
-    """Every contact flag 0: the batch graph has nothing that anchors the position (GTSAM's
-    'indeterminate linear system' traceback before)."""
+def _log_without_contact(tmp_path, capsys) -> None:
+    """A 3 s log at tmp_path/log with every contact flag 0."""
     run(capsys, "simulate", tmp_path / "log", "--duration", "3")
     c = tmp_path / "log" / "contacts.csv"
     rows = c.read_text().splitlines()
     c.write_text("\n".join([rows[0]] + [r.split(",")[0] + ",0" * (len(rows[0].split(",")) - 1) for r in rows[1:]])
                  + "\n")
+
+
+def test_smooth_a_log_without_any_contact_is_one_line(tmp_path, capsys):
+    """Every contact flag 0: the batch graph has nothing that anchors the position (GTSAM's
+    'indeterminate linear system' traceback before)."""
+    _log_without_contact(tmp_path, capsys)
     code, err = run_fail(capsys, "smooth", tmp_path / "log", "-o", tmp_path / "est.csv")
     assert code != 0 and "no foot is in contact" in err and "Traceback" not in err
     assert [line for line in err.splitlines() if "error" in line] == [err.strip().splitlines()[-1]]
@@ -657,11 +662,7 @@ def test_smooth_a_log_without_any_contact_is_one_line(tmp_path, capsys):
 
 
 def test_filter_on_a_log_without_any_contact_says_so(tmp_path, capsys):
-    run(capsys, "simulate", tmp_path / "log", "--duration", "3")
-    c = tmp_path / "log" / "contacts.csv"
-    rows = c.read_text().splitlines()
-    c.write_text("\n".join([rows[0]] + [r.split(",")[0] + ",0" * (len(rows[0].split(",")) - 1) for r in rows[1:]])
-                 + "\n")
+    _log_without_contact(tmp_path, capsys)
     for mode in ([], ["--mode", "fixed-lag"]):
         cmd = ["filter"] if not mode else ["smooth", *mode]
         _, err = run(capsys, *cmd, tmp_path / "log", "-o", tmp_path / "est.csv")

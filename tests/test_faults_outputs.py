@@ -1,8 +1,6 @@
 """Outputs are whole or untouched: no output may overwrite an input or another output, a log is
 written into a new or empty folder (--force replaces the log files there), and a write that fails
 half-way leaves the previous file as it was."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 

@@ -105,10 +105,6 @@ def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
                            f"by any measurement; GTSAM: {str(exc).splitlines()[0]})") from None
 
 
-def _scaled(delta: gtsam.VectorValues, s: float) -> gtsam.VectorValues:
-    return delta.scale(s)
-
-
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
             progress: Callable[[str, float], None] | None = None):
     """Kinematics, the InEKF front end (its contact schedule and states at the kinematics samples)

@@ -39,16 +39,11 @@ D = lambda k: gtsam.symbol("d", k)  # noqa: E731
 B = gtsam.symbol("b", 0)
 
 
-# the command line's fixed-lag keyframe rate: each online update must end within a keyframe period
-# (iSAM2: mean 3.6 ms, p99 7.6 ms at 50 Hz on this project's machines; scripts/bench_smoother.py)
-FIXED_LAG_KEYFRAME_HZ = 50.0
-
-
 @dataclass(frozen=True)
 class SmootherConfig:
     """Smoother settings (the filter's noise settings are shared through `filter`)."""
 
-    keyframe_hz: float = 50.0
+    keyframe_hz: float = 50.0      # batch and fixed-lag (iSAM2 update mean 3.6 ms, p99 7.6 ms at 50 Hz: within the period)
     filter: FilterConfig = field(default_factory=FilterConfig)
     bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
     max_iterations: int = 30                              # batch Levenberg-Marquardt (converged runs stop earlier)
