@@ -19,8 +19,9 @@ class _Parser(argparse.ArgumentParser):
 
 def _number(kind, text):
     """A finite number of the given kind, written plainly (no '1_000': Python's int and float accept it)."""
+    from .logs import plain_number_text
     try:
-        if "_" in text:
+        if not plain_number_text(text):
             raise ValueError
         v = kind(text)
     except ValueError:
@@ -134,11 +135,10 @@ def cmd_filter(args) -> int:
     from .estimates import write_estimate_csv, write_tum
     from .inekf import FilterConfig, run_filter
     from .inekf.filter import filter_estimate
-    from .logs import read_log
     from .progress import Progress
     from .sources import resolve_contact_velocity
     _check_estimate_outputs(args)
-    log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
+    log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
     config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
     _warn_debounce(log, args.debounce)
@@ -146,6 +146,7 @@ def cmd_filter(args) -> int:
     result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), progress=progress)    # std columns only
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
+    _write_sidecar(args, "filter", est, source)
     msg = f": {len(est.t)} estimates -> {out}"
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
@@ -157,7 +158,6 @@ def cmd_filter(args) -> int:
 def cmd_smooth(args) -> int:
     from .estimates import write_estimate_csv, write_tum
     from .inekf import FilterConfig
-    from .logs import read_log
     from .progress import Progress
     from .smoother.batch import smooth_batch, smoother_estimate
     from .smoother.fixed_lag import smooth_fixed_lag
@@ -166,7 +166,7 @@ def cmd_smooth(args) -> int:
     _check_estimate_outputs(args)
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
-    log, source = resolve_contact_velocity(read_log(args.log, groundtruth=False))
+    log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
     rate = args.keyframe_rate or SmootherConfig.keyframe_hz
     config = SmootherConfig(keyframe_hz=rate,
                             filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
@@ -179,6 +179,7 @@ def cmd_smooth(args) -> int:
                                   cov_every=args.cov_every, estimates=args.estimates)
     est = smoother_estimate(result)
     out = write_estimate_csv(est, args.output)
+    _write_sidecar(args, f"smooth {args.mode}", est, source)
     s = result.stats
     if args.mode == "batch":
         work = (f"{s['iterations']} Levenberg-Marquardt iterations (error {s['initial_error']:.4g} -> "
@@ -199,13 +200,35 @@ def cmd_smooth(args) -> int:
     return 0
 
 
+def _estimation_log(path, variant: str):
+    """The log an estimator runs on, without its ground truth: refused in one line when no estimate
+    of it could be right (log_checks), with a note on what the estimate will not cover."""
+    from .log_checks import check_log
+    from .logs import read_log
+    log = read_log(path, groundtruth=False)
+    for note in check_log(log, uses_surface=variant != "static-contact"):
+        print(f"note: {note}", file=sys.stderr)
+    return log
+
+
 def _check_estimate_outputs(args) -> None:
     """-o (and the TUM file beside it) must be new files or files of no input of the run: checked before the work."""
     from .atomic import check_outputs
+    from .provenance import sidecar_path
     outputs = {"-o": args.output}
+    if Path(args.output).is_file() or not Path(args.output).exists():
+        outputs["the estimate's sidecar"] = sidecar_path(args.output)
     if args.tum:
         outputs["--tum"] = Path(args.output).with_suffix(".tum")
     check_outputs(outputs, inputs=[args.log])
+
+
+def _write_sidecar(args, estimator: str, est, camera) -> None:
+    """EST.json beside EST.csv: the source log, the estimator, its options (the command's flags)."""
+    from .provenance import write_sidecar
+    options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command")}
+    options["contact_velocity"] = "camera" if camera is not None else "log"
+    write_sidecar(args.output, args.log, estimator, options, est.t)
 
 
 def _warn_debounce(log, debounce_s: float) -> None:
@@ -254,11 +277,10 @@ def cmd_import(args) -> int:
 def cmd_replay(args) -> int:
     import json
     from .inekf import FilterConfig
-    from .logs import read_log
     from .progress import Progress
     from .replay import replay
     from .smoother.graph import SmootherConfig
-    log = read_log(args.log, groundtruth=False)
+    log = _estimation_log(args.log, args.variant)
     fcfg = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce)
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
@@ -275,10 +297,16 @@ def cmd_evaluate(args) -> int:
     from .estimates import read_estimate_csv
     from .evaluation import estimate_errors, nees_from_std, summarize, trajectory_metrics
     from .logs import read_log
+    from .provenance import provenance_warnings
     log = read_log(args.log)
     if log.groundtruth is None:
         raise DrsError(f"{args.log}: groundtruth.csv missing: nothing to evaluate against")
     est = read_estimate_csv(args.estimate)
+    if not est.t[0] + args.align <= est.t[-1]:
+        raise DrsError(f"--align {args.align:g}: after the estimate's end ({args.estimate} covers "
+                       f"{est.t[0]:.2f}-{est.t[-1]:.2f} s; --align is counted from its start)")
+    for warning in provenance_warnings(args.estimate, args.log, est.t, log.imu.t):
+        print(f"warning: {warning}", file=sys.stderr)
     err = estimate_errors(est, log.groundtruth, align_time_s=args.align)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
     traj = trajectory_metrics(est, log.groundtruth)

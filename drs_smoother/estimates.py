@@ -79,7 +79,7 @@ def read_estimate_csv(path: str | Path) -> Estimate:
     """Read an estimate CSV written by any estimator of this project (or anyone following the format)."""
     path = Path(path)
     if not path.is_file():
-        raise LogFormatError(f"{path}: estimate file not found")
+        raise LogFormatError(f"{path}: " + ("a directory, not an estimate file" if path.is_dir() else "estimate file not found"))
     optional = ("dx", "dy", "dz", "bgx", "bgy", "bgz", "bax", "bay", "baz") + tuple(f"std_{n}" for n in STD_ORDER)
     header, t, a = read_numeric(path, BASE_COLUMNS, path.name, nan_ok=optional)
     check_time(t, path.name, strict=True)

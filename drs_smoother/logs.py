@@ -411,14 +411,14 @@ def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, .
         if len(row) != len(header):
             _fail(src, f"{len(row)} fields, the header has {len(header)}", row=r)
     try:
-        if any("_" in row[k] for row in rows for k in idx):
-            raise ValueError("digit separator")     # Python's float() accepts '1_000'; a number cell does not
+        if any(not plain_number_text(row[k]) for row in rows for k in idx):
+            raise ValueError("not a plain number")
         out = np.array([[row[k] for k in idx] for row in rows], dtype=float)
     except ValueError:  # find the first bad cell for the message
         for r, row in enumerate(rows):
             for k in idx:
                 try:
-                    if "_" in row[k]:
+                    if not plain_number_text(row[k]):
                         raise ValueError
                     float(row[k])
                 except ValueError:
@@ -426,6 +426,11 @@ def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, .
         raise
     _check_finite(out, wanted, src, nan_ok, missing_ok)
     return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
+
+
+def plain_number_text(cell: str) -> bool:
+    """Python's float() also accepts '1_000' and non-ASCII digits ('\uff11'); a number cell does not."""
+    return cell.isascii() and "_" not in cell
 
 
 def _check_finite(out: np.ndarray, wanted: list[str], src: str, nan_ok: tuple[str, ...], missing_ok: bool) -> None:

@@ -1,0 +1,131 @@
+"""Checks of a walking log's consistency before it is estimated: what would give a silently
+wrong answer is refused in one line, what the estimators handle is returned as a note.
+
+- refused: an accelerometer whose mean specific force over the first second is far from |g|
+  (swapped gyro/accelerometer columns, or readings in g); a surface stream that cannot cover
+  the IMU's span (one row, or more than SPAN_TOLERANCE_S of the IMU's span outside it);
+- noted: streams whose time spans differ by more than SPAN_TOLERANCE_S (the estimates cover the
+  IMU's span only); contact flags that never change while the legs move.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import LogFormatError
+from .logs import WalkingLog
+
+SPAN_TOLERANCE_S = 1.0
+STANDING_WINDOW_S = 1.0
+SPECIFIC_FORCE_TOLERANCE = 0.3          # relative to |g|
+LEGS_MOVING_RAD = 0.2                   # a joint's range over the log
+LEGS_MOVING_M = 0.05                    # a foot's range in the base frame
+
+
+def check_log(log: WalkingLog, uses_surface: bool = True) -> list[str]:
+    """Raise LogFormatError for a log no estimator can use as it stands; return the notes
+    (one short sentence each) on what the estimate will not cover.
+    uses_surface: the variant reads surface.csv (all but static-contact)."""
+    check_specific_force(log)
+    if uses_surface:
+        check_surface_covers(log)
+    notes = []
+    spans = stream_spans_note(log)
+    if spans:
+        notes.append(spans)
+    contacts = frozen_contacts_note(log)
+    if contacts:
+        notes.append(contacts)
+    return notes
+
+
+def check_specific_force(log: WalkingLog) -> None:
+    """The mean specific force over the first second is |g| within 30 % (the robot is
+    upright at the start and does not accelerate on average); else name the columns."""
+    g = float(np.linalg.norm(log.metadata.gravity))
+    t = log.imu.t
+    if g < 1.0 or len(t) == 0:
+        return
+    first = t <= t[0] + STANDING_WINDOW_S
+    accel = float(np.linalg.norm(log.imu.accel_base[first], axis=1).mean())
+    if abs(accel - g) <= SPECIFIC_FORCE_TOLERANCE * g:
+        return
+    gyro = float(np.linalg.norm(log.imu.gyro_base[first], axis=1).mean())
+    if abs(gyro - g) <= SPECIFIC_FORCE_TOLERANCE * g:
+        hint = f"the gyro columns gx, gy, gz average {gyro:.2f}: are the two column triples swapped?"
+    elif abs(accel - 1.0) <= SPECIFIC_FORCE_TOLERANCE:
+        hint = "readings in g rather than m/s^2?"
+    else:
+        hint = "check the accelerometer's units and columns"
+    raise LogFormatError(f"imu.csv: columns ax, ay, az: the specific force averages {accel:.2f} m/s^2 over the "
+                         f"first {STANDING_WINDOW_S:g} s, not near |g| = {g:.2f} m/s^2 ({hint})")
+
+
+def check_surface_covers(log: WalkingLog) -> None:
+    """surface.csv has two rows or more and covers the IMU's span to within SPAN_TOLERANCE_S."""
+    s, t = log.surface.t, log.imu.t
+    if len(t) == 0:
+        return
+    if len(s) < 2:
+        raise LogFormatError(f"surface.csv: {len(s)} row{'' if len(s) == 1 else 's'}: the surface's motion cannot be interpolated over the "
+                             f"IMU's {_span(t)} (two rows or more covering it are needed)")
+    outside = max(s[0] - t[0], 0.0) + max(t[-1] - s[-1], 0.0)
+    if outside > SPAN_TOLERANCE_S:
+        raise LogFormatError(f"surface.csv: covers {_span(s)}, {outside:.2f} s of the IMU's {_span(t)} outside it "
+                             "(the surface's motion would be extrapolated)")
+
+
+def stream_spans_note(log: WalkingLog) -> str | None:
+    """One line on the streams' time spans when their starts or ends differ by more than
+    SPAN_TOLERANCE_S, or None."""
+    spans = {name: (float(t[0]), float(t[-1])) for name, t in _stream_times(log) if len(t)}
+    if len(spans) < 2:
+        return None
+    starts = [a for a, _ in spans.values()]
+    ends = [b for _, b in spans.values()]
+    if max(starts) - min(starts) <= SPAN_TOLERANCE_S and max(ends) - min(ends) <= SPAN_TOLERANCE_S:
+        return None
+    listed = ", ".join(f"{name} {a:.2f}-{b:.2f} s" for name, (a, b) in spans.items())
+    return f"the streams cover different spans ({listed}): estimates cover imu.csv's only"
+
+
+def frozen_contacts_note(log: WalkingLog) -> str | None:
+    """One line when some foot is in contact, no contact flag ever changes and the legs move
+    (a joint ranges over LEGS_MOVING_RAD, or a foot over LEGS_MOVING_M in the base frame), or None.
+    A log with no contact at all is the estimators' to report (a note or an error)."""
+    c = log.contacts.in_contact
+    if len(c) < 2 or not c.any() or (c != c[0]).any():
+        return None
+    moving = _legs_moving(log)
+    if moving is None:
+        return None
+    held = ", ".join(f for f, on in zip(log.metadata.foot_names, c[0]) if on)
+    return (f"contacts.csv: the contact flags never change ({held} in contact throughout) while {moving}: "
+            "a walking log's contacts are probably not recorded (the estimate assumes those feet never slip)")
+
+
+def _legs_moving(log: WalkingLog) -> str | None:
+    if log.joints is not None and len(log.joints.t) > 1:
+        rng = np.nanmax(log.joints.q, axis=0) - np.nanmin(log.joints.q, axis=0)
+        k = int(np.argmax(rng))
+        if rng[k] > LEGS_MOVING_RAD:
+            return f"joint {log.joints.names[k]} ranges over {rng[k]:.2f} rad"
+    if log.feet is not None and len(log.feet.t) > 1:
+        p = log.feet.p_base_sole
+        rng = np.linalg.norm(np.nanmax(p, axis=0) - np.nanmin(p, axis=0), axis=-1)
+        k = int(np.nanargmax(rng)) if np.isfinite(rng).any() else 0
+        if np.isfinite(rng[k]) and rng[k] > LEGS_MOVING_M:
+            return f"foot {log.metadata.foot_names[k]} moves {rng[k]:.2f} m in the base frame"
+    return None
+
+
+def _stream_times(log: WalkingLog):
+    yield "imu.csv", log.imu.t
+    for name, stream in (("joints.csv", log.joints), ("feet.csv", log.feet), ("contacts.csv", log.contacts),
+                         ("surface.csv", log.surface), ("foot_velocity.csv", log.foot_velocity),
+                         ("aruco.csv", log.aruco)):
+        if stream is not None:
+            yield name, stream.t
+
+
+def _span(t: np.ndarray) -> str:
+    return f"{t[0]:.2f}-{t[-1]:.2f} s"

@@ -1,0 +1,231 @@
+"""Logs that would give a silently wrong answer: refused in one line naming the file and columns,
+or run with a note; an estimate's provenance (its sidecar) checked by evaluate; the log reader
+under random corruptions (hypothesis): the project's format error naming a file, or the data."""
+import json
+import shutil
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+from drs_smoother.cli import main
+from drs_smoother.errors import LogFormatError
+from drs_smoother.logs import read_log
+
+
+def _run(capsys, *args) -> tuple[int, str]:
+    capsys.readouterr()
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:
+        code = exc.code
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return code, err
+
+
+def _fail(capsys, *args) -> str:
+    code, err = _run(capsys, *args)
+    assert code != 0
+    return err.strip().splitlines()[-1]
+
+
+@pytest.fixture(scope="module")
+def log2(tmp_path_factory):
+    out = tmp_path_factory.mktemp("inputs") / "log"
+    assert main(["simulate", str(out), "--duration", "3", "--imu-rate", "200", "--seed", "4"]) == 0
+    return out
+
+
+def _edited(log2, tmp_path, name, edit):
+    out = tmp_path / "edited"
+    shutil.copytree(log2, out)
+    lines = (out / name).read_text().splitlines()
+    (out / name).write_text("\n".join(edit(lines)) + "\n")
+    return out
+
+
+def _cells(lines, value):
+    """Every data cell but t set to value."""
+    return [lines[0]] + [",".join([r.split(",")[0]] + [value] * (len(r.split(",")) - 1)) for r in lines[1:]]
+
+
+def test_contact_flags_that_never_change_while_the_legs_move_are_noted(log2, tmp_path, capsys):
+    log = _edited(log2, tmp_path, "contacts.csv", lambda lines: _cells(lines, "1"))
+    code, err = _run(capsys, "filter", log, "-o", tmp_path / "est.csv")
+    assert code == 0
+    note = next(line for line in err.splitlines() if "contacts.csv" in line)
+    assert "never change" in note and "rad" in note
+    _, err = _run(capsys, "filter", log2, "-o", tmp_path / "est2.csv")      # the walking log: no such note
+    assert "never change" not in err
+
+
+def test_no_contact_is_noted_by_the_filter_and_refused_by_the_batch_smoother(log2, tmp_path, capsys):
+    log = _edited(log2, tmp_path, "contacts.csv", lambda lines: _cells(lines, "0"))
+    code, err = _run(capsys, "filter", log, "-o", tmp_path / "est.csv")
+    assert code == 0 and "no leg-kinematics update at all" in err
+    assert "contacts.csv" in _fail(capsys, "smooth", log, "-o", tmp_path / "sm.csv")
+
+
+def test_an_imu_stream_ending_early_is_noted_with_every_streams_span(log2, tmp_path, capsys):
+    log = _edited(log2, tmp_path, "imu.csv", lambda lines: [lines[0]] + [r for r in lines[1:]
+                                                                       if float(r.split(",")[0]) <= 1.5])
+    code, err = _run(capsys, "filter", log, "-o", tmp_path / "est.csv")
+    assert code == 0
+    note = next(line for line in err.splitlines() if "different spans" in line)
+    assert "imu.csv 0.00-1.50 s" in note and "contacts.csv 0.00-3.00 s" in note
+
+
+def test_a_surface_stream_that_cannot_cover_the_log_is_refused(log2, tmp_path, capsys):
+    one_row = _edited(log2, tmp_path, "surface.csv", lambda lines: lines[:2])
+    before = (tmp_path / "keep.csv")
+    before.write_text("previous\n")
+    msg = _fail(capsys, "filter", one_row, "-o", before)
+    assert msg.startswith("drs-smoother filter: error: surface.csv: 1 row") and before.read_text() == "previous\n"
+    assert "surface.csv" in _fail(capsys, "smooth", one_row, "-o", before)
+    code, _ = _run(capsys, "filter", one_row, "-o", tmp_path / "sc.csv", "--variant", "static-contact")
+    assert code == 0                                        # Hartley et al.'s filter does not read the surface
+    shutil.rmtree(one_row)
+    short = _edited(log2, tmp_path, "surface.csv", lambda lines: [lines[0]] + [r for r in lines[1:]
+                                                                             if float(r.split(",")[0]) <= 1.0])
+    assert "outside it" in _fail(capsys, "filter", short, "-o", tmp_path / "e.csv")
+
+
+def test_swapped_gyro_and_accelerometer_columns_and_readings_in_g_are_named(log2, tmp_path, capsys):
+    swapped = _edited(log2, tmp_path, "imu.csv", lambda lines: ["t,ax,ay,az,gx,gy,gz"] + lines[1:])
+    msg = _fail(capsys, "filter", swapped, "-o", tmp_path / "e.csv")
+    assert "imu.csv: columns ax, ay, az" in msg and "swapped" in msg
+    shutil.rmtree(swapped)
+
+    def in_g(lines):
+        head = lines[0].split(",")
+        out = [lines[0]]
+        for r in lines[1:]:
+            cells = r.split(",")
+            for c in ("ax", "ay", "az"):
+                cells[head.index(c)] = repr(float(cells[head.index(c)]) / 9.81)
+            out.append(",".join(cells))
+        return out
+    assert "in g rather than m/s^2" in _fail(capsys, "smooth", _edited(log2, tmp_path, "imu.csv", in_g),
+                                             "-o", tmp_path / "e.csv")
+
+
+def test_the_sidecar_records_the_source_and_evaluate_warns_on_another_log(log2, tmp_path, capsys):
+    est = tmp_path / "est.csv"
+    assert _run(capsys, "filter", log2, "-o", est, "--debounce", "0.05")[0] == 0
+    side = json.loads((tmp_path / "est.json").read_text())
+    assert side["log"] == str(log2.resolve()) and side["estimator"] == "filter"
+    assert side["options"]["debounce"] == 0.05 and side["rows"] == len(read_log(log2).imu.t)
+    code, err = _run(capsys, "evaluate", log2, est, "--settle", "1")
+    assert code == 0 and "warning" not in err
+    other = _edited(log2, tmp_path, "contacts.csv", lambda lines: lines[:-1])
+    code, err = _run(capsys, "evaluate", other, est, "--settle", "1")
+    assert code == 0 and "whose input streams differ" in err and "est.csv was made from" in err
+
+
+def test_evaluate_reports_a_partial_estimate_and_checks_align(log2, tmp_path, capsys):
+    est = tmp_path / "est.csv"
+    assert _run(capsys, "filter", log2, "-o", est)[0] == 0
+    lines = est.read_text().splitlines()
+    est.write_text("\n".join(lines[: len(lines) // 3]) + "\n")
+    code, err = _run(capsys, "evaluate", log2, est, "--settle", "0.1")
+    assert code == 0 and "est.csv covers 0.00-" in err and "of the log's 0.00-3.00 s" in err
+    assert "--align 100: after the estimate's end" in _fail(capsys, "evaluate", log2, est, "--align", "100")
+    assert "--align" in _fail(capsys, "evaluate", log2, est, "--align", "nan")
+    (tmp_path / "d.tum").mkdir()
+    assert "a directory, not an estimate file" in _fail(capsys, "evaluate", log2, tmp_path / "d.tum")
+
+
+def test_the_sidecar_never_overwrites_an_input(log2, tmp_path, capsys):
+    meta = (log2 / "metadata.json").read_bytes()
+    assert "sidecar" in _fail(capsys, "filter", log2, "-o", log2 / "metadata.csv")
+    assert (log2 / "metadata.json").read_bytes() == meta and not (log2 / "metadata.csv").exists()
+
+
+def test_an_output_below_a_file_is_refused_before_the_work(log2, tmp_path, capsys):
+    (tmp_path / "afile").write_text("x\n")
+    assert "cannot write into" in _fail(capsys, "smooth", log2, "-o", tmp_path / "afile" / "est.csv")
+
+
+# -- the reader under random corruptions ------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def small_log(tmp_path_factory):
+    out = tmp_path_factory.mktemp("reader") / "log"
+    assert main(["simulate", str(out), "--duration", "1", "--imu-rate", "100"]) == 0
+    return out
+
+
+STREAMS = ("imu.csv", "joints.csv", "contacts.csv", "surface.csv", "foot_velocity.csv", "groundtruth.csv")
+GARBAGE = st.text(alphabet="0123456789.-+eE xyz_#@,;\"'", min_size=1, max_size=8).filter(
+    lambda s: any(c in s for c in "xyz_#@;\"'")) | st.sampled_from(
+    ["1_000", "0x10", "1e999", "-1e999", "1e300", "1.2.3", "--1", "\uff11", "1,5", "True", "0b1", "1d3"])
+
+
+def _arrays(log) -> dict:
+    out = {}
+    for name in ("imu", "joints", "contacts", "surface", "foot_velocity", "groundtruth"):
+        stream = getattr(log, name)
+        for field, value in vars(stream).items():
+            if isinstance(value, np.ndarray):
+                out[f"{name}.{field}"] = value
+    return out
+
+
+@settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(name=st.sampled_from(STREAMS), kind=st.sampled_from(["garbage", "ragged", "truncate", "benign"]),
+       row=st.integers(0, 10 ** 6), col=st.integers(0, 10 ** 6), garbage=GARBAGE, cut=st.floats(0, 1))
+def test_random_corruptions_raise_the_format_error_or_read_back_the_data(small_log, tmp_path_factory, name, kind,
+                                                                        row, col, garbage, cut):
+    work = tmp_path_factory.mktemp("corrupt") / "log"
+    shutil.copytree(small_log, work)
+    text = (small_log / name).read_text()
+    lines = text.splitlines()
+    r = 1 + row % (len(lines) - 1)
+    cells = lines[r].split(",")
+    c = col % len(cells)
+    prefix = None
+    if kind == "garbage":                  # a cell that is no number
+        cells[c] = garbage
+        lines[r] = ",".join(cells)
+        new = "\n".join(lines) + "\n"
+    elif kind == "ragged":                 # a cell dropped
+        lines[r] = ",".join(cells[:c] + cells[c + 1:])
+        new = "\n".join(lines) + "\n"
+    elif kind == "truncate":               # the file cut at any byte
+        k = int(cut * len(text))
+        new = text[:k]
+        prefix = max(new.count("\n") - 1, 0)     # whole rows kept: those rows (and the cut one), or an error
+    else:                                  # the same numbers written otherwise: read back exactly
+        cells = [f" {float(x):.17e} " if x.strip() not in ("", "nan") else x for x in cells]
+        lines[r] = ",".join(cells)
+        new = "\r\n".join(lines) + "\r\n"
+    (work / name).write_text(new, newline="")
+    try:
+        got = read_log(work)
+    except LogFormatError as exc:
+        assert name in str(exc) or "metadata.json" in str(exc) or kind == "truncate", str(exc)
+        assert kind != "benign", str(exc)
+        return
+    assert kind in ("benign", "truncate"), f"{kind} corruption of {name} read without an error"
+    want = _arrays(read_log(small_log))
+    stream = name.removesuffix(".csv")
+    for key, value in _arrays(got).items():
+        expected = want[key]
+        if kind == "truncate" and key.startswith(stream + "."):
+            assert len(value) in (prefix, prefix + 1), key
+            value, expected = value[:prefix], expected[:prefix]
+        np.testing.assert_array_equal(value, expected, err_msg=key)
+
+
+@pytest.mark.parametrize("args", [["smooth", "--lag"], ["smooth", "--keyframe-rate"], ["filter", "--debounce"],
+                                  ["smooth", "--debounce"], ["replay", "--speed"], ["replay", "--tolerance"],
+                                  ["replay", "--deadline"], ["replay", "--lag"], ["evaluate", "--settle"],
+                                  ["evaluate", "--align"], ["simulate", "--jitter"]])
+@pytest.mark.parametrize("value", ["nan", "inf", "1_0", "\uff11"])
+def test_every_number_flag_takes_plain_finite_numbers_only(tmp_path, capsys, args, value):
+    command, flag = args
+    where = {"filter": ["LOG", "-o", tmp_path / "e.csv"], "smooth": ["LOG", "-o", tmp_path / "e.csv"],
+             "replay": ["LOG"], "evaluate": ["LOG", "EST.csv"], "simulate": [tmp_path / "new"]}[command]
+    msg = _fail(capsys, command, *where, flag, value)
+    assert f"argument {flag}:" in msg and not (tmp_path / "e.csv").exists()
