@@ -575,6 +575,10 @@ def main(argv: list[str] | None = None) -> int:
     except DrsError as exc:
         print(f"drs-smoother {args.command}: error: {exc}", file=sys.stderr)
         return 1
+    except OSError as exc:      # a full disk, a folder without write permission: the previous output is kept
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"drs-smoother {args.command}: error: {where}{exc.strerror or exc} (no output changed)", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("drs-smoother: interrupted", file=sys.stderr)
         return 130

@@ -1,6 +1,8 @@
 """Outputs are whole or untouched: no output may overwrite an input or another output, a log is
 written into a new or empty folder (--force replaces the log files there), and a write that fails
 half-way leaves the previous file as it was."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -152,3 +154,28 @@ def test_evaluate_an_estimate_outside_the_ground_truth_names_both_spans(log2, tm
     est.write_text("\n".join(shifted) + "\n")
     err = _fail(capsys, "evaluate", log2, est)
     assert "groundtruth.csv covers" in err and "inside the ground truth's span" in err and "--start" not in err
+
+
+def test_a_full_disk_or_a_read_only_folder_gives_one_line_and_keeps_the_previous_output(log2, tmp_path, capsys,
+                                                                                      monkeypatch):
+    import os
+    from drs_smoother import atomic
+    est = tmp_path / "est.csv"
+    est.write_text("previous\n")
+
+    def full(src, dst):
+        raise OSError(28, "No space left on device", str(dst))
+    monkeypatch.setattr(atomic.os, "replace", full)
+    msg = _fail(capsys, "filter", log2, "-o", est)
+    assert "No space left on device (no output changed)" in msg and str(est) in msg
+    assert est.read_text() == "previous\n" and sorted(p.name for p in tmp_path.iterdir()) == ["est.csv"]
+    monkeypatch.undo()
+    monkeypatch.setattr(atomic.os, "access", lambda path, mode: Path(path) != tmp_path)   # root writes anywhere
+    assert f"-o: cannot write into {tmp_path}" in _fail(capsys, "smooth", log2, "-o", est)
+    assert est.read_text() == "previous\n"
+
+
+def test_simulate_onto_an_existing_file_is_refused(tmp_path, capsys):
+    (tmp_path / "afile").write_text("mine\n")
+    assert "OUT: " in _fail(capsys, "simulate", tmp_path / "afile", "--duration", "1")
+    assert (tmp_path / "afile").read_text() == "mine\n"
