@@ -18,24 +18,21 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from ._linalg import hat
-
-
-_I3 = np.eye(3)
 
 
 def leg_kinematics_error(nav: gtsam.NavState, d_world: np.ndarray, p_base_sole: np.ndarray,
                          jacobians: list | None = None, tau_s: float = 0.0) -> np.ndarray:
-    """Error (3,) in the base frame; fills jacobians [dX (3x9), dD (3x3)] when given."""
-    R = nav.attitude().matrix()
-    r = R.T @ (d_world - nav.position() - tau_s * nav.velocity())
+    """Error (3,) in the base frame; fills jacobians [dX (3x9), dD (3x3)] when given. Written for the
+    interpreter: the factor is linearised ~50 times per fixed-lag window (one array op per line)."""
+    Rt = nav.attitude().matrix().T
+    r = Rt @ (d_world - nav.position() - tau_s * nav.velocity()) if tau_s else Rt @ (d_world - nav.position())
     if jacobians is not None:
-        J = np.empty((3, 9))                                           # d e / d X
-        J[:, 0:3] = hat(r)
-        J[:, 3:6] = -_I3
-        J[:, 6:9] = -tau_s * _I3
+        J = np.zeros((3, 9))                                           # d e / d X
+        J[0, 1], J[0, 2], J[1, 0], J[1, 2], J[2, 0], J[2, 1] = -r[2], r[1], r[2], -r[0], -r[1], r[0]   # hat(r)
+        J[0, 3] = J[1, 4] = J[2, 5] = -1.0
+        J[0, 6] = J[1, 7] = J[2, 8] = -tau_s
         jacobians[0] = J
-        jacobians[1] = R.T                                             # d e / d D
+        jacobians[1] = Rt                                              # d e / d D
     return r - p_base_sole
 
 
@@ -47,5 +44,4 @@ def leg_kinematics_factor(key_x: int, key_d: int, p_base_sole: np.ndarray, cov_b
 
     def error(this, values, jacobians):
         return leg_kinematics_error(values.atNavState(key_x), values.atPoint3(key_d), h, jacobians, tau)
-
     return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov_base, float)), [key_x, key_d], error)

@@ -111,27 +111,68 @@ def test_fixed_lag_output_is_the_online_estimate(tmp_path):
     assert rms(np.linalg.norm(full.v - truth.v, axis=1)[late]) < 0.06
 
 
-def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
-    """Online (1 s lag) against the InEKF and the batch smoother (which also uses the future), per seed
-    (seeds 1, 2). Measured (iSAM2), fixed-lag over filter: v whole log 1.03/0.97 and after 5 s 0.98/1.00,
-    yaw whole log 1.06/0.94, roll 0.47/0.45, pitch 0.52/0.36; batch over fixed-lag, v whole log 0.34/0.40."""
-    for seed in (1, 2):
-        log, online, batch = seed_runs.log(seed), seed_runs.fixed_lag(seed), seed_runs.batch(seed)
-        assert np.array_equal(online.t, batch.t)
-        dv_o, rpy_o = _keyframe_errors(log, online)
-        t_f, dv_f, rpy_f = errors(log, online.front)
-        fl, filt = _whole_log(dv_o, rpy_o), _whole_log(dv_f, rpy_f)
-        ratio = fl / filt
-        assert np.all(ratio < [1.1, 0.7, 0.8, 1.1]), (seed, ratio)
-        assert rms(dv_o[online.t >= 5]) < 1.1 * rms(dv_f[t_f >= 5])
-        assert _whole_log(*_keyframe_errors(log, batch))[0] < 0.55 * fl[0]
+def _after(t, x, t0=5.0):
+    return rms(x[t >= t0])
+
+
+def _tilt_yaw(rpy):
+    return np.hypot(rpy[:, 0], rpy[:, 1]), np.abs(rpy[:, 2])
+
+
+@pytest.fixture(scope="module")
+def ship_runs():
+    """A 15 s ship-deck log from the seed's initial errors: fixed-lag online and lagged, and the batch."""
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    log = simulate(SimConfig(scenario="ship", duration_s=15.0, seed=1))[0]
+    cfg = SmootherConfig()
+    init = seed_initial_state(log, cfg.filter)
+    return (log, smooth_fixed_lag(log, cfg, 1.0, init, covariances=False),
+            smooth_fixed_lag(log, cfg, 1.0, init, covariances=False, estimates="lagged"),
+            smooth_batch(log, cfg, init, covariances=False))
+
+
+def _online_and_filter(log, online):
+    """(online, filter) RMS after 5 s of |dv|, tilt, |yaw|."""
+    dv_o, rpy_o = _keyframe_errors(log, online)
+    t_f, dv_f, rpy_f = errors(log, online.front)
+    mine = [_after(online.t, dv_o)] + [_after(online.t, x) for x in _tilt_yaw(rpy_o)]
+    theirs = [_after(t_f, dv_f)] + [_after(t_f, x) for x in _tilt_yaw(rpy_f)]
+    return np.array(mine), np.array(theirs)
+
+
+def test_fixed_lag_online_is_never_worse_than_the_filter(seed_runs, ship_runs):
+    """The online estimate (1 s lag) against the InEKF after 5 s in velocity, tilt and yaw: at most 5 %
+    worse (rocking treadmill seeds 1, 2 and a ship deck, from the seed's initial errors). Measured,
+    online over filter (v, tilt, yaw): 0.99/0.97/0.98, 1.00/0.97/1.04, ship 0.99/1.01/1.01. The window's
+    prior is the filter's estimate at its first keyframe; with iSAM2's marginal factors instead (fixed at
+    the transient's linearisation) the yaw was 1.21 and 1.15 on seed 2 and the ship."""
+    runs = [(seed_runs.log(seed), seed_runs.fixed_lag(seed)) for seed in (1, 2)] + [ship_runs[:2]]
+    for log, online in runs:
+        mine, theirs = _online_and_filter(log, online)
+        assert np.all(mine <= 1.05 * theirs), (mine / theirs)
         assert online.stats["kinematics_readings"] > 9 * online.stats["kinematics"]   # the windows are used
 
 
-def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs):
-    """Each keyframe as it leaves the 1 s window against the batch smoother over the whole log (seeds 1,
-    2; rocking treadmill). Measured, lagged over batch: v 0.99/0.99, yaw 0.91/0.83. (On a ship-deck log
-    the lagged yaw is 2-4x the batch smoother's: an open target.)"""
+def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
+    """Whole log (rocking treadmill seeds 1, 2): online over filter v 0.99-1.05, tilt 0.5-0.6; the batch
+    smoother, which also uses the future, well below both (v 0.35-0.4x the online)."""
+    for seed in (1, 2):
+        log, online, batch = seed_runs.log(seed), seed_runs.fixed_lag(seed), seed_runs.batch(seed)
+        assert np.array_equal(online.t, batch.t)
+        fl = _whole_log(*_keyframe_errors(log, online))
+        t_f, dv_f, rpy_f = errors(log, online.front)
+        ratio = fl / _whole_log(dv_f, rpy_f)
+        assert np.all(ratio < [1.1, 0.7, 0.8, 1.1]), (seed, ratio)
+        assert _whole_log(*_keyframe_errors(log, batch))[0] < 0.55 * fl[0]
+
+
+def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs, ship_runs):
+    """Each keyframe's estimate once it is 1 s old against the batch smoother over the whole log
+    (rocking treadmill seeds 1, 2): within 1.3x in velocity and yaw. Measured, lagged over batch:
+    v 1.05/1.01, yaw 1.28/0.73. On the ship deck the velocity is within 1.3x (1.01) but not the yaw
+    (3.5x): from a 30 deg heading error the filter's yaw settles to 1-1.6 deg within 2 s and then drifts
+    back over 10 s as the slow roll makes yaw observable; the batch smoother uses those 10 s for the
+    start too (0.3 deg), a 1 s lag cannot (asserted: lagged yaw below the filter's)."""
     for seed in (1, 2):
         log, lagged, batch = seed_runs.log(seed), seed_runs.fixed_lag(seed, "lagged"), seed_runs.batch(seed)
         assert np.array_equal(lagged.t, batch.t) and lagged.stats["estimates"] == "lagged"
@@ -140,22 +181,74 @@ def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs):
         assert lag_err[0] < 1.3 * batch_err[0] and lag_err[3] < 1.3 * batch_err[3], (seed, lag_err, batch_err)
         online = seed_runs.fixed_lag(seed)
         assert lag_err[0] < _whole_log(*_keyframe_errors(log, online))[0]     # smoothed: better than online
+    log, _, lagged, batch = ship_runs
+    lag_err, batch_err = _whole_log(*_keyframe_errors(log, lagged)), _whole_log(*_keyframe_errors(log, batch))
+    _, dv_f, rpy_f = errors(log, lagged.front)
+    assert lag_err[0] < 1.3 * batch_err[0] and lag_err[3] < 0.5 * _whole_log(dv_f, rpy_f)[3], (lag_err, batch_err)
 
 
-def test_newest_covariance_matches_gtsam_marginals():
-    from drs_smoother.smoother.fixed_lag import newest_covariance
-    rng = np.random.default_rng(5)
-    graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-    x = [gtsam.symbol("x", k) for k in range(6)]
-    for k in x:
-        values.insert(k, gtsam.NavState(gtsam.Rot3.Expmap(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3)))
-    graph.add(gtsam.PriorFactorNavState(x[0], values.atNavState(x[0]), gtsam.noiseModel.Isotropic.Sigma(9, 0.1)))
-    for a, b in zip(x[:-1], x[1:]):
-        graph.add(gtsam.BetweenFactorNavState(a, b, gtsam.NavState(),
-                                              gtsam.noiseModel.Diagonal.Sigmas(rng.uniform(0.05, 0.2, 9))))
-    for key in (x[-1], x[2]):
-        np.testing.assert_allclose(newest_covariance(graph, values, key),
-                                   gtsam.Marginals(graph, values).marginalCovariance(key), atol=1e-12)
+def _window_run(seconds: float, with_bias: bool):
+    """An OnlineFixedLag fed the first seconds of a rocking-treadmill log (bias estimated or not)."""
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.inekf.filter import send
+    from drs_smoother.inekf.events import log_events
+    from drs_smoother.inekf.inputs import kinematics_from_log
+    from drs_smoother.smoother.fixed_lag import OnlineFixedLag
+    log = simulate(SimConfig(duration_s=seconds, seed=3))[0]
+    cfg = SmootherConfig(filter=FilterConfig(estimate_bias=with_bias))
+    fl = OnlineFixedLag(log.metadata, cfg, 0.5, robot=log.robot_model())
+    kin = kinematics_from_log(log, 0.0 + log.metadata.noise.get("encoder", 0.0))
+    times, kinds, rows = log_events(log, kin.t)
+    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
+        send(fl.filter, log, t, kind, r, kin)
+    fl.flush()
+    return fl
+
+
+@pytest.mark.parametrize("with_bias", [False, True])
+def test_the_window_restarts_on_the_front_ends_prior_and_its_covariance_is_gtsams_marginal(with_bias):
+    """The window (lag 0.5 s) restarts every restart_every_s with the InEKF's estimate as the prior of its
+    first keyframe; the covariance the smoother reports is gtsam.Marginals' on the window's graph
+    (at iSAM2's linearisation point)."""
+    from drs_smoother.smoother.graph import X
+    fl = _window_run(2.0, with_bias)
+    t_kf = fl.builder.t_kf
+    assert fl.restarts >= 3 and t_kf[-1] - t_kf[fl.k0] <= 0.5 + SmootherConfig().fixed_lag_restart_every_s + 0.03
+    graph, values = fl.isam.getFactorsUnsafe(), fl.isam.getLinearizationPoint()
+    assert not values.exists(X(fl.k0 - 1)) and values.exists(X(fl.k0))
+    marg = gtsam.Marginals(graph, values)             # iSAM2's marginals are at its linearisation point
+    for k in (fl.k0, len(t_kf) - 1):
+        np.testing.assert_allclose(fl.isam.marginalCovariance(X(k)), marg.marginalCovariance(X(k)), rtol=1e-6,
+                                   atol=1e-12)
+    assert len(fl.lagged) == len(fl.keyframes)            # flushed: every keyframe has its lagged estimate
+    assert all(abs(e.t - t) < 1e-12 for e, t in zip(fl.lagged, t_kf))
+
+
+def test_the_window_prior_is_the_filters_gaussian_in_navstates_chart():
+    """window_prior at the front end's estimate: its error at nav.retract(dx) (and the bias's) is
+    0.5 dx^T C^-1 dx with C the front end's covariance mapped by navstate_jacobian (checked against
+    the right-invariant perturbation it stands for, to first order)."""
+    from drs_smoother.inekf.state import FilterState
+    from drs_smoother.lie import so3_exp
+    from drs_smoother.smoother.fixed_lag import front_prior, window_prior
+    from drs_smoother.smoother.graph import B, X, navstate_jacobian
+    rng = np.random.default_rng(2)
+    R, v, p = so3_exp(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3)
+    A = rng.normal(size=(18, 18))
+    P = A @ A.T * 1e-3 + np.eye(18) * 1e-4
+    st = FilterState(R[None], v[None], p[None], rng.normal(size=(1, 1, 3)), rng.normal(size=(1, 6)) * 0.01, P[None])
+    nav, bias, cov = front_prior(st)
+    factor = window_prior(X(0), B, nav, bias, cov)
+    dx = rng.normal(size=15) * 1e-2
+    values = gtsam.Values()
+    values.insert(X(0), nav.retract(dx[:9]))
+    values.insert(B, bias.retract(dx[9:]))
+    assert abs(factor.error(values) - 0.5 * dx @ np.linalg.solve(cov, dx)) < 1e-7 * factor.error(values)
+    # the mapping: X^ = Exp(xi) X, a small right-invariant error, in NavState's chart is T xi
+    xi = rng.normal(size=9) * 1e-6
+    Rp = so3_exp(xi[:3]) @ R
+    moved = gtsam.NavState(gtsam.Rot3(Rp), so3_exp(xi[:3]) @ p + xi[6:9], so3_exp(xi[:3]) @ v + xi[3:6])
+    np.testing.assert_allclose(nav.localCoordinates(moved), navstate_jacobian(R, v, p) @ xi, rtol=0, atol=1e-11)
 
 
 def test_smoothers_with_a_loose_position_prior():

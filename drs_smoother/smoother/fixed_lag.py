@@ -1,28 +1,28 @@
-"""Fixed-lag smoothing online: GTSAM's IncrementalFixedLagSmoother (iSAM2) fed keyframe by keyframe as the data arrive.
+"""Fixed-lag smoothing online: a window of the last lag_s seconds of keyframes solved by iSAM2,
+fed keyframe by keyframe as the data arrive, with the InEKF front end's estimate as the window's prior.
 
 `OnlineFixedLag` takes the same measurements as the online filter (it runs one as its
 front end): as the front end applies each kinematics sample, the KeyframeSelector decides
 keyframes and the GraphBuilder adds each keyframe's factors and variables (initial values
-from the front end) once the IMU sample after it is in; the smoother marginalises
-whatever is older than the lag. Two outputs: `online`, the estimate of X_k when it is the
-newest (at t_k, what a robot has at that time), and `lagged`, the estimate of X_k when it
-leaves the window (smoothed by lag_s of later data, available lag_s later). The constant
-bias B is kept in the window by refreshing its time stamp at every update.
-`smooth_fixed_lag` streams a log through it (one code path for the command line and
-online use).
+from the front end) once the IMU sample after it is in. Two outputs: `online`, the estimate
+of X_k when it is the newest (at t_k, what a robot has at that time), and `lagged`, the
+estimate of X_k when it leaves the window (smoothed by at least lag_s of later data).
+`smooth_fixed_lag` streams a log through it (one code path for the command line and online use).
 
-Why iSAM2, and with QR: an update relinearises only the factors of variables that moved more
-than SmootherConfig.isam2_relinearize_threshold; at 50 Hz keyframes the update costs 3.6 ms on
-average (p99 7.6 ms) where the BatchFixedLagSmoother re-solved the whole window (6.9 / 11.2 ms).
-A looser threshold (0.05, checked every 5th update) costs 2.2-2.5 ms but leaves the transient
-from a poor initial state at stale linearisations: whole-log velocity error 2.6x the filter's.
-The Cholesky variant stops on this graph as "indeterminate" (a 30 s rocking-treadmill log,
-about 27 s in: the reported IncrementalFixedLagSmoother failures apply); QR elimination of the
-same factors runs every test log. Covariances: the marginal of X_k
-from the smoother's current factors (its marginal factors included), eliminated with X_k
-last, since the batch smoother offers no marginalCovariance (tested against
-gtsam.Marginals). Online delays: an event keyframe is added one IMU sample after its
-time, a grid keyframe half a keyframe period after it (KeyframeSelector).
+The window: new keyframes are added to a gtsam.ISAM2 incrementally (only the top of its
+Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, it restarts at
+the first keyframe k0 no older than lag_s: a new ISAM2 holds the factors among the kept
+keyframes and, as the prior of X_k0 (and of the bias B when it is estimated), the front end's
+estimate and covariance at t_k0, which summarise every measurement before t_k0 (the readings
+at k0 itself are counted twice: one keyframe's window in the 1 s). Why not GTSAM's
+IncrementalFixedLagSmoother: it marginalises one keyframe per update, which re-eliminates the
+whole window every time (3.6 ms an update at 50 Hz keyframes), and its marginal factors stay
+linearised at the estimates of the moment they were made, in NavState's body-frame chart,
+so that a yaw corrected later leaves them wrong (the online yaw was 1.1-1.2x the filter's).
+The filter's right-invariant error is the chart its covariance is valid in whatever the yaw;
+it is mapped to NavState's chart at its own estimate (graph.navstate_covariance).
+QR factorisation: GTSAM's Cholesky stops as "indeterminate" on short IMU factors here.
+Covariances: ISAM2's marginal of X_k.
 """
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
 from .batch import SmootherResult, world_std
-from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event
+from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
 
 
 def _value_of(values: gtsam.Values, key: int):
@@ -52,18 +52,6 @@ def _value_of(values: gtsam.Values, key: int):
     if ch == ord("d"):
         return values.atPoint3(key)
     return values.atConstantBias(key)
-
-
-def newest_covariance(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, key: int) -> np.ndarray:
-    """Marginal covariance of one key: eliminate it last (COLAMD for the rest); its conditional's
-    R gives cov = (R^T R)^-1. Cheaper than gtsam.Marginals for one key (no Bayes tree queries)."""
-    lin = graph.linearize(values)
-    order = gtsam.Ordering.ColamdConstrainedLastGaussianFactorGraph(lin, gtsam.KeyVector([key]))
-    cond = lin.eliminateSequential(order).back()
-    if cond.firstFrontalKey() != key:
-        raise RuntimeError("elimination did not end with the requested key")
-    R_inv = np.linalg.inv(cond.R())
-    return R_inv @ R_inv.T
 
 
 @dataclass
@@ -97,11 +85,17 @@ class OnlineFixedLag:
         self.data.surface, self.data.fv = f.surface, f.fv        # the front end's histories
         self.selector = KeyframeSelector(config.keyframe_hz)
         self.builder: GraphBuilder | None = None
-        params = gtsam.ISAM2Params()
-        params.setFactorization("QR")                     # Cholesky of the window fails as indeterminate (docstring)
-        params.setRelinearizeThreshold(config.isam2_relinearize_threshold)
-        params.relinearizeSkip = config.isam2_relinearize_skip
-        self.smoother = gtsam.IncrementalFixedLagSmoother(lag_s, params)
+        self.params = gtsam.ISAM2Params()
+        self.params.setFactorization("QR")              # Cholesky stops as indeterminate (docstring)
+        self.params.setRelinearizeThreshold(config.isam2_relinearize_threshold)
+        self.params.relinearizeSkip = config.isam2_relinearize_skip
+        self.isam = gtsam.ISAM2(self.params)
+        self.k0 = 0                                      # the window's first keyframe
+        self.restarts = 0
+        self._front_prior: dict[int, tuple] = {}          # kinematics sample -> the front end's (X, B, cov) there
+        self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same
+        self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
+        self._d_start: list[int] = []                     # keyframe -> its first D index
         self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
         self.keyframes: list[KeyframeEstimate] = []      # online: each keyframe when it was the newest
         self.lagged: list[KeyframeEstimate] = []         # lagged: each keyframe when it left the window
@@ -153,6 +147,8 @@ class OnlineFixedLag:
         self.data.add_schedule(step)
         st = f.state
         self.data.add_front(st.R[0], st.v[0], st.p[0])
+        self._front_prior[j] = front_prior(st)
+        self._front_prior.pop(j - PRIOR_SAMPLES_KEPT, None)
         self._ready += self.selector.push(j, t, is_event(step))
 
     # -------------------------------------------------------------------------
@@ -179,7 +175,7 @@ class OnlineFixedLag:
     def _estimate_of(self, k: int, update_s: float, iterations: int) -> KeyframeEstimate:
         """The smoother's current estimate of keyframe k (in the window), its covariance on every
         cov_every-th keyframe."""
-        b, sm = self.builder, self.smoother
+        b, sm = self.builder, self.isam
         nav = sm.calculateEstimateNavState(X(k))
         d_key = b.d_key_of[k]
         d = sm.calculateEstimatePoint3(int(d_key)) if d_key >= 0 else np.full(3, np.nan)
@@ -187,59 +183,121 @@ class OnlineFixedLag:
         if b.with_bias:
             bb = sm.calculateEstimateConstantBias(B)
             bias = np.concatenate([bb.gyroscope(), bb.accelerometer()])
-        cov = None
-        if self.covariances and k % self.cov_every == 0:
-            cov = newest_covariance(sm.getFactors(), sm.calculateEstimate(), X(k))
+        cov = sm.marginalCovariance(X(k)) if self.covariances and k % self.cov_every == 0 else None
         return KeyframeEstimate(b.t_kf[k], nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
                                 bias, cov, update_s, iterations)
-
-    def _leaving(self, t_new: float) -> None:
-        """Keep the lagged estimates of the keyframes the update at t_new will marginalise (older than
-        t_new - lag_s), before it does."""
-        t_kf = self.builder.t_kf if self.builder is not None else []
-        k = len(self.lagged)
-        while k < len(self.keyframes) and t_kf[k] < t_new - self.lag_s:
-            self.lagged.append(self._estimate_of(k, 0.0, 0))
-            k += 1
 
     def _keyframe(self, j: int) -> None:
         f = self.filter
         if self.builder is None:
             P0 = f.initial_state.P0[0][:9, :9]
             b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
-            self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all", f.with_bias,
-                                        P0, b0)
+            self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all",
+                                        f.with_bias, P0, b0)
         b = self.builder
         start, n_d = (b.graph.size() if b.kf else 0), b.n_d
+        self._factor_start.append(start)
+        self._d_start.append(n_d)
         k = b.add_keyframe(j)
-        t_k = b.t_kf[k]
-        self._leaving(t_k)
-        factors = b.factors_since(start)
+        self._prior_of[k] = self._front_prior[j]
+        t0 = time.perf_counter()
         new = gtsam.Values()
-        stamps = {}
         for key in [X(k)] + [D(n) for n in range(n_d, b.n_d)] + ([B] if k == 0 else []):
             new.insert(key, _value_of(b.values, key))
-            stamps[key] = t_k
-        stamps[B] = t_k
-        t0 = time.perf_counter()
-        self.smoother.update(factors, new, stamps)
-        nav = self.smoother.calculateEstimateNavState(X(k))
-        moved = new.atNavState(X(k)).localCoordinates(nav)
+        self.isam.update(b.factors_since(start), new)
+        nav = self.isam.calculateEstimateNavState(X(k))
+        moved = b.values.atNavState(X(k)).localCoordinates(nav)
         iterations = 1
         for _ in range(self.config.fixed_lag_iterations - 1):
             # another linearisation while the newest attitude still moves (far from the front end's)
             if np.linalg.norm(moved[:3]) < self.config.fixed_lag_relinearize_rad:
                 break
-            self.smoother.update(gtsam.NonlinearFactorGraph(), gtsam.Values(), {B: t_k})
-            nav_new = self.smoother.calculateEstimateNavState(X(k))
+            self.isam.update()
+            nav_new = self.isam.calculateEstimateNavState(X(k))
             moved = nav.localCoordinates(nav_new)
             nav = nav_new
             iterations += 1
-        update_s = time.perf_counter() - t0
-        out = self._estimate_of(k, update_s, iterations)
+        t_kf = b.t_kf
+        while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
+            self.lagged.append(self._estimate_of(len(self.lagged), 0.0, 0))
+        out = self._estimate_of(k, 0.0, iterations)
+        if t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
+            self._restart(k)
+        out.update_s = time.perf_counter() - t0
         self.keyframes.append(out)
         if self.on_keyframe is not None:
             self.on_keyframe(out)
+
+    def _restart(self, k: int) -> None:
+        """Restart the window (newest keyframe k) at the first keyframe no older than lag_s (module docstring)."""
+        b = self.builder
+        k0 = self.k0
+        while b.t_kf[k0] < b.t_kf[k] - self.lag_s:
+            k0 += 1
+        current = self.isam.calculateEstimate()
+        d_min = self._d_start[k0]
+        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
+        # keyframe k0's own factors may reach back (its IMU factor, its foot-motion factors); later ones do not
+        first_later = self._factor_start[k0 + 1] if k0 + 1 <= k else b.graph.size()
+        for i in range(self._factor_start[k0], first_later):
+            factor = b.graph.at(i)
+            if all(_kept(key, k0, d_min) for key in factor.keys()):
+                graph.add(factor)
+        for i in range(first_later, b.graph.size()):
+            graph.add(b.graph.at(i))
+        for m in range(k0, k + 1):
+            values.insert(X(m), current.atNavState(X(m)))
+        for n in range(d_min, b.n_d):
+            values.insert(D(n), current.atPoint3(D(n)))
+        values.insert(B, current.atConstantBias(B))
+        graph.add(window_prior(X(k0), B if b.with_bias else None, *self._prior_of[k0]))
+        if not b.with_bias:
+            graph.add(b.graph.at(0))                     # the fixed bias's prior
+        for m in range(self.k0, k0):
+            self._prior_of.pop(m, None)
+        self.k0 = k0
+        self.restarts += 1
+        self.isam = gtsam.ISAM2(self.params)
+        self.isam.update(graph, values)
+
+
+def _kept(key: int, k0: int, d_min: int) -> bool:
+    """Whether a variable is in a window that starts at keyframe k0 (and D index d_min)."""
+    sym = gtsam.Symbol(key)
+    return key == B or (sym.chr() == ord("x") and sym.index() >= k0) or (sym.chr() == ord("d") and sym.index() >= d_min)
+
+
+PRIOR_SAMPLES_KEPT = 256       # kinematics samples whose front-end state is kept until they are decided on
+
+
+def front_prior(st) -> tuple:
+    """The front end's (NavState, ConstantBias or None, covariance in [NavState chart (9), bias chart
+    (6, [ba, bg])]) of trial 0 of a FilterState (right-invariant covariance mapped at its estimate)."""
+    P = st.P[0]
+    nav = gtsam.NavState(gtsam.Rot3(st.R[0]), st.p[0].copy(), st.v[0].copy())
+    T = navstate_jacobian(st.R[0], st.v[0], st.p[0])
+    if st.bias is None:
+        return nav, None, T @ P[:9, :9] @ T.T
+    idx = np.r_[0:9, np.arange(st.sl_bias.start, st.sl_bias.stop)[[3, 4, 5, 0, 1, 2]]]
+    J = np.zeros((15, 15))
+    J[:9, :9] = T
+    J[9:, 9:] = np.eye(6)
+    bias = gtsam.imuBias.ConstantBias(st.bias[0, 3:].copy(), st.bias[0, :3].copy())
+    return nav, bias, J @ P[np.ix_(idx, idx)] @ J.T
+
+
+def window_prior(key_x: int, key_b: int | None, nav: gtsam.NavState, bias, cov: np.ndarray):
+    """The window's prior: on X alone (PriorFactorNavState), or on X and B jointly (their
+    cross-covariance kept) as a linear factor at the front end's estimate."""
+    cov = 0.5 * (cov + cov.T) + 1e-12 * np.eye(len(cov))
+    if key_b is None:
+        return gtsam.PriorFactorNavState(key_x, nav, gtsam.noiseModel.Gaussian.Covariance(cov))
+    A = np.linalg.inv(np.linalg.cholesky(cov))             # whitened: |A dx|^2 = dx^T cov^-1 dx
+    jf = gtsam.JacobianFactor(key_x, A[:, :9], key_b, A[:, 9:], np.zeros(15), gtsam.noiseModel.Unit.Create(15))
+    lin = gtsam.Values()
+    lin.insert(key_x, nav)
+    lin.insert(key_b, bias)
+    return gtsam.LinearContainerFactor(jf, lin)
 
 
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,

@@ -37,6 +37,7 @@ from .kinematics_window import imu_track, window_measurement
 X = lambda k: gtsam.symbol("x", k)  # noqa: E731
 D = lambda k: gtsam.symbol("d", k)  # noqa: E731
 B = gtsam.symbol("b", 0)
+FIXED_BIAS_STD = 1e-6    # the bias prior when it is not estimated
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class SmootherConfig:
     fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
     isam2_relinearize_threshold: float = 0.01             # fixed-lag (iSAM2): relinearise variables that moved more
     isam2_relinearize_skip: int = 1                       # ... checked every n-th update
+    fixed_lag_restart_every_s: float = 0.25               # fixed-lag: the window spans lag_s to lag_s + this
     relative_tolerance: float = 1e-6                      # batch: stop when a step lowers the error less
 
 
@@ -199,7 +201,7 @@ class GraphBuilder:
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
         self.values.insert(B, self.b0)
-        sg, sa = config.bias_prior_std if with_bias else (1e-6, 1e-6)   # fixed, yet well conditioned
+        sg, sa = config.bias_prior_std if with_bias else (FIXED_BIAS_STD, FIXED_BIAS_STD)
         self.graph.add(gtsam.PriorFactorConstantBias(B, self.b0, gtsam.noiseModel.Diagonal.Sigmas(
             np.r_[[sa] * 3, [sg] * 3])))
         self.s2c = fcfg.contact_std_m ** 2 * np.eye(3)
@@ -376,10 +378,9 @@ def _nav(R, p, v) -> gtsam.NavState:
     return gtsam.NavState(gtsam.Rot3(R), np.asarray(p, float), np.asarray(v, float))
 
 
-def navstate_covariance(R: np.ndarray, v: np.ndarray, p: np.ndarray, P_xi: np.ndarray) -> np.ndarray:
-    """Covariance in GTSAM's NavState tangent [dR, dp, dv] (body) of a right-invariant (R, v, p) covariance.
-
-    X^ = Exp(xi) X = X Exp(Ad_{X^-1} xi): body = Ad_{X^-1} xi in [R, v, p] order, then reordered."""
+def navstate_jacobian(R: np.ndarray, v: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """T with xi_nav = T xi: a right-invariant error xi = [R, v, p] (X^ = Exp(xi) X) in GTSAM's NavState
+    tangent [dR, dp, dv] (body) at the estimate: X^ = X Exp(Ad_{X^-1} xi), body = Ad_{X^-1} xi, reordered."""
     Rt = R.T
     Ad_inv = np.zeros((9, 9))
     Ad_inv[0:3, 0:3] = Rt
@@ -387,8 +388,10 @@ def navstate_covariance(R: np.ndarray, v: np.ndarray, p: np.ndarray, P_xi: np.nd
     Ad_inv[6:9, 6:9] = Rt
     Ad_inv[3:6, 0:3] = -Rt @ hat(v)
     Ad_inv[6:9, 0:3] = -Rt @ hat(p)
-    body = Ad_inv @ P_xi @ Ad_inv.T
-    order = np.r_[0:3, 6:9, 3:6]
-    return body[np.ix_(order, order)]
+    return Ad_inv[np.r_[0:3, 6:9, 3:6]]
 
 
+def navstate_covariance(R: np.ndarray, v: np.ndarray, p: np.ndarray, P_xi: np.ndarray) -> np.ndarray:
+    """Covariance in GTSAM's NavState tangent [dR, dp, dv] (body) of a right-invariant (R, v, p) covariance."""
+    T = navstate_jacobian(R, v, p)
+    return T @ P_xi @ T.T
