@@ -28,6 +28,7 @@ class PeerResult:
     v: np.ndarray        # (N, 3)
     seconds: float       # wall time of the estimator calls only
     n_imu: int
+    update_s: np.ndarray | None = None   # (N,) wall time of each contact update (processContacts)
 
 
 PEERS = ("gtsam-legged-iekf", "gtsam-legged-fls")
@@ -85,7 +86,7 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
     else:
         raise ValueError(f"unknown peer '{kind}' (choose from {', '.join(PEERS)})")
     prev = log.contacts.in_contact[c_at[0]].copy()
-    t_out, R_out, p_out, v_out = [], [], [], []
+    t_out, R_out, p_out, v_out, updates = [], [], [], [], []
 
     def process(t: float, j: int) -> None:
         nonlocal prev
@@ -97,7 +98,9 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
                 c.foot, c.bodyPoint, c.touchdown = f, kin.p_base_sole[j, f], bool(not prev[f])
                 contacts.append(c)
         prev = flags.copy()
+        tic = time.perf_counter()
         est.processContacts(contacts)
+        updates.append(time.perf_counter() - tic)
         M = est.estimate().matrix()
         t_out.append(t)
         R_out.append(M[:3, :3])
@@ -128,7 +131,8 @@ def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: s
             if (i + 1) % every == 0:
                 process(imu.t[i + 1], j_at[i + 1])
     seconds = time.perf_counter() - t0
-    return PeerResult(np.array(t_out), np.array(R_out), np.array(p_out), np.array(v_out), seconds, len(imu.t))
+    return PeerResult(np.array(t_out), np.array(R_out), np.array(p_out), np.array(v_out), seconds, len(imu.t),
+                      np.array(updates))
 
 
 # NavState tangent [dR, dp, dv]: 0.1 rad, 1 cm, 0.3 m/s, uncorrelated

@@ -92,6 +92,7 @@ class OnlineFixedLag:
         self.isam = gtsam.ISAM2(self.params)
         self.k0 = 0                                      # the window's first keyframe
         self.restarts = 0
+        self.shadow: _Shadow | None = None               # the next window while it is built
         self._front_prior: dict[int, tuple] = {}          # kinematics sample -> the front end's (X, B, cov) there
         self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
@@ -221,44 +222,68 @@ class OnlineFixedLag:
         while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
             self.lagged.append(self._estimate_of(len(self.lagged), 0.0, 0))
         out = self._estimate_of(k, 0.0, iterations)
-        if t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
-            self._restart(k)
+        if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
+            self.shadow = self._start_shadow(k)
+        if self.shadow is not None:
+            self._grow_shadow(k)
         out.update_s = time.perf_counter() - t0
         self.keyframes.append(out)
         if self.on_keyframe is not None:
             self.on_keyframe(out)
 
-    def _restart(self, k: int) -> None:
-        """Restart the window (newest keyframe k) at the first keyframe no older than lag_s (module docstring)."""
+    def _start_shadow(self, k: int) -> "_Shadow":
+        """The next window, from the first keyframe no older than lag_s at keyframe k: a new ISAM2 with
+        the front end's prior on that keyframe (module docstring), its keyframes added by _grow_shadow."""
         b = self.builder
         k0 = self.k0
         while b.t_kf[k0] < b.t_kf[k] - self.lag_s:
             k0 += 1
-        current = self.isam.calculateEstimate()
-        d_min = self._d_start[k0]
-        graph, values = gtsam.NonlinearFactorGraph(), gtsam.Values()
-        # keyframe k0's own factors may reach back (its IMU factor, its foot-motion factors); later ones do not
-        first_later = self._factor_start[k0 + 1] if k0 + 1 <= k else b.graph.size()
-        for i in range(self._factor_start[k0], first_later):
-            factor = b.graph.at(i)
-            if all(_kept(key, k0, d_min) for key in factor.keys()):
-                graph.add(factor)
-        for i in range(first_later, b.graph.size()):
-            graph.add(b.graph.at(i))
-        for m in range(k0, k + 1):
-            values.insert(X(m), current.atNavState(X(m)))
-        for n in range(d_min, b.n_d):
-            values.insert(D(n), current.atPoint3(D(n)))
-        values.insert(B, current.atConstantBias(B))
+        graph = gtsam.NonlinearFactorGraph()
         graph.add(window_prior(X(k0), B if b.with_bias else None, *self._prior_of[k0]))
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
-        for m in range(self.k0, k0):
-            self._prior_of.pop(m, None)
-        self.k0 = k0
-        self.restarts += 1
-        self.isam = gtsam.ISAM2(self.params)
-        self.isam.update(graph, values)
+        d_min = self._d_start[k0]
+        for i in range(self._factor_start[k0], self._factor_start[k0 + 1] if k0 < k else b.graph.size()):
+            factor = b.graph.at(i)                       # keyframe k0's factors that stay in the window
+            if all(_kept(key, k0, d_min) for key in factor.keys()):
+                graph.add(factor)
+        return _Shadow(gtsam.ISAM2(self.params), k0, k0, graph)
+
+    def _grow_shadow(self, k: int) -> None:
+        """Add the next keyframes (at most restart_chunk per update) to the shadow window, from the
+        current window's estimates; once it holds keyframe k it becomes the window."""
+        b, sh = self.builder, self.shadow
+        last = min(sh.next_k + self.config.fixed_lag_restart_chunk, k + 1)
+        current = self.isam.calculateEstimate()
+        values = gtsam.Values()
+        for m in range(sh.next_k, last):
+            values.insert(X(m), current.atNavState(X(m)))
+            if m > sh.k0:
+                for i in range(self._factor_start[m], self._factor_start[m + 1] if m < k else b.graph.size()):
+                    sh.pending.add(b.graph.at(i))
+        d_end = self._d_start[last] if last <= k else b.n_d
+        for n in range(self._d_start[sh.next_k], d_end):
+            values.insert(D(n), current.atPoint3(D(n)))
+        if sh.next_k == sh.k0:
+            values.insert(B, current.atConstantBias(B))
+        sh.isam.update(sh.pending, values)
+        sh.pending = gtsam.NonlinearFactorGraph()
+        sh.next_k = last
+        if last == k + 1:
+            for m in range(self.k0, sh.k0):
+                self._prior_of.pop(m, None)
+            self.isam, self.k0, self.shadow = sh.isam, sh.k0, None
+            self.restarts += 1
+
+
+@dataclass
+class _Shadow:
+    """The next window while it is built: keyframes k0 .. next_k - 1 are in it."""
+
+    isam: gtsam.ISAM2
+    k0: int
+    next_k: int
+    pending: gtsam.NonlinearFactorGraph
 
 
 def _kept(key: int, k0: int, d_min: int) -> bool:
