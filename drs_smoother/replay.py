@@ -106,7 +106,7 @@ def make_estimator(log: WalkingLog, estimator: str, config=None, tolerance_s: fl
         from .smoother.fixed_lag import OnlineFixedLag
         from .smoother.graph import SmootherConfig
         return OnlineFixedLag(log.metadata, config or SmootherConfig(), lag_s, robot=robot, tolerance_s=tolerance_s,
-                              covariances=False)
+                              covariances=None)
     raise DrsError(f"--estimator: unknown estimator '{estimator}' (choose from {', '.join(ESTIMATORS)})")
 
 

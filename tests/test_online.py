@@ -133,7 +133,7 @@ def test_streaming_fixed_lag_gives_the_log_path_estimates(log):
     cfg = SmootherConfig(keyframe_hz=25.0)
     init = default_initial_state(log, cfg.filter, False)
     ref = smooth_fixed_lag(log, cfg, 1.0, init, covariances=False)
-    fl = OnlineFixedLag(log.metadata, cfg, 1.0, init, robot=log.robot_model(), covariances=False)
+    fl = OnlineFixedLag(log.metadata, cfg, 1.0, init, robot=log.robot_model(), covariances=None)
     for t, kind, r in _measurements(log):
         _send(fl, log, t, kind, r)
     fl.flush()

@@ -195,7 +195,7 @@ def _window_run(seconds: float, with_bias: bool):
     from drs_smoother.inekf.inputs import kinematics_from_log
     from drs_smoother.smoother.fixed_lag import OnlineFixedLag
     log = simulate(SimConfig(duration_s=seconds, seed=3))[0]
-    cfg = SmootherConfig(filter=FilterConfig(estimate_bias=with_bias))
+    cfg = SmootherConfig(filter=FilterConfig(estimate_bias=with_bias), fixed_lag_restart_every_s=0.25)
     fl = OnlineFixedLag(log.metadata, cfg, 0.5, robot=log.robot_model())
     kin = kinematics_from_log(log, 0.0 + log.metadata.noise.get("encoder", 0.0))
     times, kinds, rows = log_events(log, kin.t)
@@ -207,13 +207,14 @@ def _window_run(seconds: float, with_bias: bool):
 
 @pytest.mark.parametrize("with_bias", [False, True])
 def test_the_window_restarts_on_the_front_ends_prior_and_its_covariance_is_gtsams_marginal(with_bias):
-    """The window (lag 0.5 s) restarts every restart_every_s with the InEKF's estimate as the prior of its
+    """The window (lag 0.5 s) restarts every 0.25 s with the InEKF's estimate as the prior of its
     first keyframe; the covariance the smoother reports is gtsam.Marginals' on the window's graph
     (at iSAM2's linearisation point)."""
     from drs_smoother.smoother.graph import X
     fl = _window_run(2.0, with_bias)
     t_kf = fl.builder.t_kf
-    assert fl.restarts >= 3 and t_kf[-1] - t_kf[fl.k0] <= 0.5 + SmootherConfig().fixed_lag_restart_every_s + 0.03
+    chunk = SmootherConfig().fixed_lag_restart_chunk
+    assert fl.restarts >= 3 and t_kf[-1] - t_kf[fl.k0] <= 0.5 + 0.25 + 0.02 * (0.5 / 0.02 / (chunk - 1) + 2)
     graph, values = fl.isam.getFactorsUnsafe(), fl.isam.getLinearizationPoint()
     assert not values.exists(X(fl.k0 - 1)) and values.exists(X(fl.k0))
     marg = gtsam.Marginals(graph, values)             # iSAM2's marginals are at its linearisation point

@@ -73,10 +73,12 @@ class OnlineFixedLag:
     """The streaming fixed-lag smoother (module docstring); the add_* methods are the online filter's."""
 
     def __init__(self, metadata: Metadata, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
-                 init: InitialState | None = None, robot=None, tolerance_s: float = 0.0, covariances: bool = True,
+                 init: InitialState | None = None, robot=None, tolerance_s: float = 0.0, covariances: str | None = "online",
                  cov_every: int = 10, front_outputs: FilterOutputs | None = None):
         if init is not None and init.R.shape[0] != 1:
             raise DrsError("the smoother runs one trial at a time")
+        if covariances not in ("online", "lagged", None):
+            raise DrsError(f"covariances: 'online', 'lagged' or None, got {covariances!r}")
         self.config, self.lag_s, self.covariances, self.cov_every = config, lag_s, covariances, cov_every
         self.filter = f = OnlineFilter(metadata, config.filter, init, robot, tolerance_s, recorder=self,
                                        outputs=front_outputs)
@@ -99,7 +101,7 @@ class OnlineFixedLag:
         self._d_start: list[int] = []                     # keyframe -> its first D index
         self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
         self.keyframes: list[KeyframeEstimate] = []      # online: each keyframe when it was the newest
-        self.lagged: list[KeyframeEstimate] = []         # lagged: each keyframe when it left the window
+        self.lagged: list[KeyframeEstimate] = []         # lagged: each keyframe once it is lag_s old
         self.on_keyframe = None                          # optional callback(KeyframeEstimate)
         self.progress = None                             # (callback(stage, fraction), n_imu, every)
 
@@ -163,7 +165,7 @@ class OnlineFixedLag:
         while self._ready:
             self._keyframe(self._ready.pop(0))
         for k in range(len(self.lagged), len(self.keyframes)):   # the window's keyframes, in their final state
-            self.lagged.append(self._estimate_of(k, 0.0, 0))
+            self.lagged.append(self._estimate_of(k, 0.0, 0, "lagged"))
 
     def estimate(self) -> KeyframeEstimate | None:
         """The newest keyframe's online estimate (None before the first keyframe)."""
@@ -173,9 +175,9 @@ class OnlineFixedLag:
         """The newest lagged estimate: of the latest keyframe that left the window (None before one has)."""
         return self.lagged[-1] if self.lagged else None
 
-    def _estimate_of(self, k: int, update_s: float, iterations: int) -> KeyframeEstimate:
-        """The smoother's current estimate of keyframe k (in the window), its covariance on every
-        cov_every-th keyframe."""
+    def _estimate_of(self, k: int, update_s: float, iterations: int, output: str) -> KeyframeEstimate:
+        """The smoother's current estimate of keyframe k (in the window) for one output ("online" or
+        "lagged"), with its covariance on every cov_every-th keyframe when that output carries them."""
         b, sm = self.builder, self.isam
         nav = sm.calculateEstimateNavState(X(k))
         d_key = b.d_key_of[k]
@@ -184,7 +186,7 @@ class OnlineFixedLag:
         if b.with_bias:
             bb = sm.calculateEstimateConstantBias(B)
             bias = np.concatenate([bb.gyroscope(), bb.accelerometer()])
-        cov = sm.marginalCovariance(X(k)) if self.covariances and k % self.cov_every == 0 else None
+        cov = sm.marginalCovariance(X(k)) if self.covariances == output and k % self.cov_every == 0 else None
         return KeyframeEstimate(b.t_kf[k], nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
                                 bias, cov, update_s, iterations)
 
@@ -220,8 +222,8 @@ class OnlineFixedLag:
             iterations += 1
         t_kf = b.t_kf
         while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
-            self.lagged.append(self._estimate_of(len(self.lagged), 0.0, 0))
-        out = self._estimate_of(k, 0.0, iterations)
+            self.lagged.append(self._estimate_of(len(self.lagged), 0.0, 0, "lagged"))
+        out = self._estimate_of(k, 0.0, iterations, "online")
         if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
             self.shadow = self._start_shadow(k)
         if self.shadow is not None:
@@ -346,7 +348,8 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         init = default_initial_state(log, config.filter, with_bias)
     front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias, 10 ** 9, False, len(log.foot_names),
                                   10 ** 9)
-    fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=covariances, cov_every=cov_every,
+    fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=estimates if covariances else None,
+                        cov_every=cov_every,
                         front_outputs=front_outputs)
     if progress:
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))

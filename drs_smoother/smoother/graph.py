@@ -52,7 +52,7 @@ class SmootherConfig:
     fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
     isam2_relinearize_threshold: float = 0.05             # fixed-lag (iSAM2): relinearise variables that moved more
     isam2_relinearize_skip: int = 1                       # ... checked every n-th update
-    fixed_lag_restart_every_s: float = 0.25               # fixed-lag: a new window starts once one spans lag_s + this
+    fixed_lag_restart_every_s: float = 0.5                # fixed-lag: a new window starts once one spans lag_s + this
     fixed_lag_restart_chunk: int = 10                     # ... built over several updates, this many keyframes each
     relative_tolerance: float = 1e-6                      # batch: stop when a step lowers the error less
 
