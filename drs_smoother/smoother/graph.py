@@ -302,16 +302,17 @@ class GraphBuilder:
 
     def _multi(self, k, j, window, R_k, p_k) -> int:
         data = self.data
-        has, measure = data.has_column.a.astype(bool), data.measure.a.astype(bool)
+        has, measure = data.has_column.a, data.measure.a            # float registers: read where needed
         for foot in list(self.chains):
             self.chains[foot], v_contact = self._moved_d(k, self.chains[foot], foot)
-            self._kinematics_factors(k, j, window[measure[window, foot]], foot, self.chains[foot], R_k, v_contact)
+            self._kinematics_factors(k, j, window[measure[window, foot] != 0], foot, self.chains[foot], R_k,
+                                     v_contact)
             if not has[j, foot]:                                   # lifted off in the window
                 del self.chains[foot]
         for foot in np.flatnonzero(has[j]):                       # touched down in the window
             foot = int(foot)
             if foot not in self.chains:
-                idx = window[measure[window, foot]]
+                idx = window[measure[window, foot] != 0]
                 # the world point under the foot, from its reading nearest the keyframe
                 self.chains[foot] = self._new_d(p_k + R_k @ data.p_base_sole.a[idx[-1], foot])
                 self._kinematics_factors(k, j, idx, foot, self.chains[foot], R_k, np.zeros(3))
@@ -319,11 +320,10 @@ class GraphBuilder:
 
     def _support(self, k, j, R_k, p_k) -> int:
         data = self.data
-        support, action = data.support.a.astype(int), data.action.a.astype(int)
-        previous, measure = data.previous.a.astype(int), data.measure1.a.astype(bool)
-        act, foot = action[j], support[j]
+        support, measure = data.support.a, data.measure1.a          # float registers: read where needed
+        act, foot = int(data.action.a[j]), int(support[j])
         fresh = False
-        before = previous[j] if act == SWITCH else foot      # the foot on the ground before the action
+        before = int(data.previous.a[j]) if act == SWITCH else foot      # the foot on the ground before the action
         v_contact = np.zeros(3)        # contact-point velocity over the window (world)
         if self.cur_key >= 0 and before == self.cur_foot and act != REINIT:
             # the support point moves with the surface since the previous keyframe
@@ -338,9 +338,9 @@ class GraphBuilder:
         # the kinematics of the window (t_{k-1}, t_k], referred to t_k and averaged
         lo = self.kf[k - 1] + 1 if k > 0 else j
         idx = np.arange(lo, j) if k > 0 and not fresh else np.arange(0)
-        ok = measure[idx] & (support[idx] == before)
+        ok = (measure[idx] != 0) & (support[idx] == before)
         if fresh and k > 0:
-            self.counts["kinematics_unused"] += int(np.sum(measure[lo:j]))
+            self.counts["kinematics_unused"] += int(np.count_nonzero(measure[lo:j]))
         idx = idx[ok]
         if measure[j] or act == SWITCH or fresh:
             idx = np.append(idx, j)
