@@ -294,3 +294,65 @@ def test_camera_pose_covariance_has_the_right_shape(short):
     nees_pose_noise = nees * s2 / sigma2
     assert 0.5 * 6 < nees_pose_noise.mean() < 2 * 6, nees_pose_noise.mean()
     assert np.mean(nees_pose_noise < chi2.ppf(0.99, 6)) >= 0.85
+
+
+def _marker_scene(rng, n_markers=10, size_m=0.15, f_px=500.0, spread_m=2.0):
+    """A wide camera (640x480, f 500 px, distorted) and 15 cm markers on the surface plane, each at its
+    own yaw, spread over 4 x 4 m."""
+    from drs_smoother.lie import so3_exp
+    from drs_smoother.vision.markers import CameraModel, MarkerMap
+    K = np.array([[f_px, 0, 320], [0, f_px, 240], [0, 0, 1.0]])
+    camera = CameraModel("cam", K, np.array([0.02, -0.01, 0, 0, 0]), 640, 480)
+    R = np.stack([so3_exp(np.array([0, 0, y])) for y in rng.uniform(-np.pi, np.pi, n_markers)])
+    p = np.c_[rng.uniform(-spread_m, spread_m, (n_markers, 2)), np.zeros(n_markers)]
+    return camera, MarkerMap("DICT_4X4_100", size_m, np.arange(n_markers), R, p)
+
+
+def _oblique_view(rng, camera, markers, noise_px=0.8):
+    """A camera 2-4 m away looking at the markers obliquely (tilt 11-52 deg): the ids and noisy corners
+    of the markers it sees whole (at least four), the true R, t (X_c = R X_s + t), the markers' sides."""
+    while True:
+        tilt, az, dist = rng.uniform(0.2, 0.9), rng.uniform(-np.pi, np.pi), rng.uniform(2.0, 4.0)
+        centre = np.array([np.sin(tilt) * np.cos(az), np.sin(tilt) * np.sin(az), np.cos(tilt)]) * dist
+        centre[:2] += rng.uniform(-0.5, 0.5, 2)
+        z = -centre / np.linalg.norm(centre)
+        x = np.cross([0, 0, 1.0], z)
+        x /= np.linalg.norm(x)
+        R = np.c_[x, np.cross(z, x), z].T
+        t = -R @ centre
+        X = np.einsum("ij,mcj->mci", R, markers.corners_surface()) + t
+        uv = camera.project(X)
+        seen = np.all((uv[..., 0] > 5) & (uv[..., 0] < 635) & (uv[..., 1] > 5) & (uv[..., 1] < 475), axis=1)
+        if seen.sum() >= 4:
+            side = np.linalg.norm(uv[seen][:, 0] - uv[seen][:, 1], axis=1)
+            return markers.ids[seen], uv[seen] + rng.normal(0, noise_px, uv[seen].shape), R, t, side
+
+
+def test_multi_marker_pose_in_wide_views_with_small_markers_and_an_outlier():
+    """Four or more 13-30 px markers at varied yaw, 0.8 px corner noise, and in every third frame one
+    marker's detection 25 px off (a misdetection): a pose in at least 98 % of the frames (measured
+    100 %; RANSAC over corners, the previous method, gave one in 60 % of such frames without the
+    misdetections); camera centre error p90 2.7 cm at 2-4 m (4.4 cm with a marker rejected; bounds
+    1.5x), the bad marker rejected and no other."""
+    rng = np.random.default_rng(0)
+    n, got, sides = 240, 0, []
+    errors_m = {True: [], False: []}
+    exact_rejections = 0
+    for i in range(n):
+        camera, markers = _marker_scene(rng)
+        ids, corners, R, t, side = _oblique_view(rng, camera, markers)
+        sides += list(side)
+        bad = i % 3 == 0
+        if bad:
+            corners[0] += 25.0
+        sol = solve_frame(ids, corners, camera, markers)
+        if sol is None or sol[4] > 3.0:
+            continue
+        got += 1
+        exact_rejections += int(sol[5] == int(bad))
+        R_est = cv2.Rodrigues(sol[0])[0]
+        errors_m[bad].append(np.linalg.norm(R_est.T @ sol[1] - R.T @ t))
+    assert 10 < np.percentile(sides, 10) and np.percentile(sides, 90) < 32          # the markers are small
+    assert got >= 0.98 * n, got
+    assert np.percentile(errors_m[False], 90) < 0.04 and np.percentile(errors_m[True], 90) < 0.065
+    assert exact_rejections >= 0.98 * n, exact_rejections

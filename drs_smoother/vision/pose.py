@@ -1,11 +1,17 @@
-"""Camera pose in the surface frame from one frame's marker detections (cv2.solvePnP).
+"""Camera pose in the surface frame from one frame's marker detections (OpenCV).
 
-All known markers of a frame are used together: with two or more, RANSAC
-(`solvePnPRansac`, SQPnP minimal solver, 3 px) and Levenberg-Marquardt refinement on the
-inliers; with one, IPPE_SQUARE on the marker's own square (of its two solutions the one
-with the smaller reprojection error). Covariance of [rvec, tvec] (OpenCV's X_c = R X_s + t):
-s^2 (J^T J)^-1 with J from cv2.projectPoints and s^2 the residual variance, floored at
-the detector's pixel noise (a fit with as many parameters as residuals says nothing).
+All known markers of a frame are used together. With two or more, the candidate poses are
+SQPnP over every corner of the frame (and, with three or more markers, over all but one
+marker, for each marker) and IPPE on each marker's own square (both of its solutions). The
+four with the most markers within 3x the gate (3 px reprojection RMS) are refined by
+Levenberg-Marquardt on those markers, then twice on the markers within the gate; the one
+with the most markers within the gate wins (then the lowest truncated cost, a marker counting
+at most the gate), and those markers are the inliers. RANSAC over corners (the previous
+method) lost 31-39 % of such frames: four corners of one small marker are a near-degenerate
+minimal set. With one marker: IPPE_SQUARE on its square (of its two solutions the one with
+the smaller reprojection error). Covariance of [rvec, tvec] (OpenCV's X_c = R X_s + t):
+s^2 (J^T J)^-1 with J from cv2.projectPoints and s^2 the residual variance, floored at the
+detector's pixel noise (a fit with as many parameters as residuals says nothing).
 """
 from __future__ import annotations
 
@@ -37,7 +43,7 @@ class PoseReport:
     single_marker: int = 0
     no_known_marker: int = 0
     failed: int = 0
-    rejected_markers: int = 0      # RANSAC outliers
+    rejected_markers: int = 0      # markers whose reprojection exceeded the gate
     unknown_detections: int = 0
 
     def summary(self) -> str:
@@ -70,8 +76,74 @@ def _covariance(obj, img, rvec, tvec, camera: CameraModel, pixel_std: float):
     return s2 * np.linalg.inv(J.T @ J), float(np.sqrt(np.mean(np.sum(r * r, axis=1))))
 
 
+def _marker_rms(obj, img, rvec, tvec, camera: CameraModel) -> np.ndarray:
+    """Reprojection RMS (px) of each marker (4 consecutive corners) under one pose."""
+    import cv2
+    proj = cv2.projectPoints(obj, rvec, tvec, camera.K, camera.dist)[0].reshape(-1, 2)
+    r2 = np.sum((proj - img) ** 2, axis=1).reshape(-1, 4)
+    return np.sqrt(r2.mean(axis=1))
+
+
+def _ippe_candidates(img_marker, R_sm, p_sm, camera: CameraModel, size_m: float):
+    """Both IPPE solutions of one marker's square as camera-surface poses (rvec, tvec)."""
+    import cv2
+    n, rvecs, tvecs, _ = cv2.solvePnPGeneric(marker_corners_local(size_m), img_marker, camera.K, camera.dist,
+                                             flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    out = []
+    for i in range(n):
+        R_cs = cv2.Rodrigues(rvecs[i])[0] @ R_sm.T
+        out.append((cv2.Rodrigues(R_cs)[0].ravel(), tvecs[i].ravel() - R_cs @ p_sm))
+    return out
+
+
+REFINED_CANDIDATES = 4        # the best raw candidates refined per frame
+
+
+def _refined(obj, img, rvec, tvec, camera: CameraModel, gate_px: float):
+    """A candidate pose refined by Levenberg-Marquardt on the markers within 3x the gate, then twice on
+    those within the gate: (rvec, tvec, inlier marker mask, truncated cost), or None."""
+    import cv2
+    for gate in (3.0 * gate_px, gate_px, gate_px):
+        inliers = _marker_rms(obj, img, rvec, tvec, camera) < gate
+        if not inliers.any():
+            return None
+        corner = np.repeat(inliers, 4)
+        rvec, tvec = cv2.solvePnPRefineLM(obj[corner], img[corner], camera.K, camera.dist,
+                                          np.asarray(rvec, float).reshape(3, 1).copy(),
+                                          np.asarray(tvec, float).reshape(3, 1).copy())
+        rvec, tvec = rvec.ravel(), tvec.ravel()
+    rms = _marker_rms(obj, img, rvec, tvec, camera)
+    return rvec, tvec, rms < gate_px, float(np.sum(np.minimum(rms, gate_px) ** 2))
+
+
+def _multi_marker_pose(obj, img, rows, camera: CameraModel, markers: MarkerMap, gate_px: float):
+    """(rvec, tvec, inlier marker mask) of a frame with two or more known markers (module docstring):
+    the refined candidate with the most inlier markers, then the lowest truncated cost."""
+    import cv2
+    candidates = []
+    n_m = len(rows)
+    subsets = [np.ones(n_m, bool)] + ([~np.eye(n_m, dtype=bool)[k] for k in range(n_m)] if n_m >= 3 else [])
+    for use in subsets:                              # all markers, and each one left out
+        corner = np.repeat(use, 4)
+        ok, rvec, tvec = cv2.solvePnP(obj[corner], img[corner], camera.K, camera.dist, flags=cv2.SOLVEPNP_SQPNP)
+        if ok:
+            candidates.append((rvec.ravel(), tvec.ravel()))
+    for k, m in enumerate(rows):
+        candidates += _ippe_candidates(img[4 * k:4 * k + 4], markers.R_surface_marker[m], markers.p_surface_marker[m],
+                                       camera, markers.size_m)
+    def raw_score(c):                                # before refinement: markers within 3x the gate, then cost
+        rms = _marker_rms(obj, img, c[0], c[1], camera)
+        return -int(np.count_nonzero(rms < 3.0 * gate_px)), float(np.sum(np.minimum(rms, 3.0 * gate_px) ** 2))
+    best = None
+    for rvec, tvec in sorted(candidates, key=raw_score)[:REFINED_CANDIDATES]:
+        sol = _refined(obj, img, rvec, tvec, camera, gate_px)
+        if sol is not None and (best is None or (sol[2].sum(), -sol[3]) > (best[2].sum(), -best[3])):
+            best = sol
+    return None if best is None or not best[2].any() else best[:3]
+
+
 def solve_frame(ids: np.ndarray, corners: np.ndarray, camera: CameraModel, markers: MarkerMap,
-                pixel_std: float = 0.3, ransac_px: float = 3.0):
+                pixel_std: float = 0.3, gate_px: float = 3.0):
     """(rvec, tvec, cov, n_used, rms_px, n_rejected) for one frame's known markers, or None."""
     import cv2
     index = markers.index_of()
@@ -85,28 +157,19 @@ def solve_frame(ids: np.ndarray, corners: np.ndarray, camera: CameraModel, marke
     try:
         if len(keep) == 1:
             m = rows[0]
-            local = marker_corners_local(markers.size_m)
-            n, rvecs, tvecs, errs = cv2.solvePnPGeneric(local, img, camera.K, camera.dist,
-                                                        flags=cv2.SOLVEPNP_IPPE_SQUARE)
-            if n == 0:
+            cands = _ippe_candidates(img, markers.R_surface_marker[m], markers.p_surface_marker[m], camera,
+                                     markers.size_m)
+            if not cands:
                 return None
-            best = int(np.argmin(np.ravel(errs)))
-            R_cm = cv2.Rodrigues(rvecs[best])[0]
-            R_sm, p_sm = markers.R_surface_marker[m], markers.p_surface_marker[m]
-            R_cs = R_cm @ R_sm.T
-            t = tvecs[best].ravel() - R_cs @ p_sm
-            rvec = cv2.Rodrigues(R_cs)[0].ravel()
+            rvec, t = min(cands, key=lambda c: float(_marker_rms(obj, img, c[0], c[1], camera)[0]))
         else:
-            ok, rvec, t, inliers = cv2.solvePnPRansac(obj, img, camera.K, camera.dist, flags=cv2.SOLVEPNP_SQPNP,
-                                                      reprojectionError=ransac_px, confidence=0.999,
-                                                      iterationsCount=100)
-            if not ok or inliers is None or len(inliers) < 4:
+            sol = _multi_marker_pose(obj, img, rows, camera, markers, gate_px)
+            if sol is None:
                 return None
-            inl = np.sort(inliers.ravel())
-            rejected = len(keep) - len(np.unique(inl // 4))
-            obj, img = obj[inl], img[inl]
-            rvec, t = cv2.solvePnPRefineLM(obj, img, camera.K, camera.dist, rvec, t)
-            rvec, t = rvec.ravel(), t.ravel()
+            rvec, t, inliers = sol
+            rejected = int(np.count_nonzero(~inliers))
+            corner = np.repeat(inliers, 4)
+            obj, img = obj[corner], img[corner]
     except cv2.error:
         return None
     cov, rms = _covariance(obj, img, rvec, t, camera, pixel_std)
