@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -574,6 +575,9 @@ def main(argv: list[str] | None = None) -> int:
         return args.func(args)
     except DrsError as exc:
         print(f"drs-smoother {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    except BrokenPipeError:     # the reader of stdout went away (`| head`): nothing to say to it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     except OSError as exc:      # a full disk, a folder without write permission: the previous output is kept
         where = f"{exc.filename}: " if exc.filename else ""

@@ -179,3 +179,20 @@ def test_simulate_onto_an_existing_file_is_refused(tmp_path, capsys):
     (tmp_path / "afile").write_text("mine\n")
     assert "OUT: " in _fail(capsys, "simulate", tmp_path / "afile", "--duration", "1")
     assert (tmp_path / "afile").read_text() == "mine\n"
+
+
+def test_a_closed_stdout_pipe_is_not_reported_as_an_error():
+    """`drs-smoother evaluate ... | head -1`: the reader leaving is no error of the run (no message,
+    no traceback), exit status 1."""
+    import subprocess
+    import sys
+    child = ("import sys\nfrom drs_smoother import cli\n"
+             "def table(args):\n    for _ in range(10000):\n        print('row ' * 20)\n    return 0\n"
+             "p = cli.build_parser()\ncli.build_parser = lambda: p\n"
+             "p._subparsers._group_actions[0].choices['evaluate'].set_defaults(func=table)\n"
+             "sys.exit(cli.main(['evaluate', 'LOG', 'EST.csv']))\n")
+    proc = subprocess.Popen([sys.executable, "-c", child], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.readline()
+    proc.stdout.close()                                  # as `head -1` does
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 1 and err == "", err

@@ -14,7 +14,7 @@ from drs_smoother.sim.surface import make_surface
 NOISE_FREE = SensorConfig(gyro=0, accel=0, encoder=0, foot_velocity=0, surface_orientation=0, jitter_s=0)
 
 
-@pytest.fixture(scope="module", params=["rocking-treadmill", "ship"])
+@pytest.fixture(scope="module", params=["rocking-treadmill", "ship", "platform"])
 def clean_log(request):
     log, _ = simulate(SimConfig(scenario=request.param, duration_s=30.0, seed=3, sensors=NOISE_FREE))
     return log
@@ -173,3 +173,33 @@ def test_contact_delay_and_bias_options():
     np.testing.assert_array_equal(log.contacts.in_contact, delayed)
     assert (log.contacts.in_contact != truth).any()
     assert "groundtruth_bias.csv" in extra and log.metadata.noise["gyro_bias"] == 1e-4
+
+
+@pytest.mark.parametrize("name", ["platform", "deck", "ship", "rocking-treadmill"])
+def test_surface_twist_and_acceleration_are_the_poses_derivatives(name):
+    """Every scenario's surface motion: world velocity and acceleration of the origin and the angular
+    velocity and acceleration against central differences of its pose (the platform and the deck
+    rotate about a point away from the walk)."""
+    from drs_smoother.lie import so3_log
+    motion = make_surface(name).motion
+    t = np.linspace(0.3, 29.7, 41)
+    h = 1e-4
+    s, sp, sm = motion.state(t), motion.state(t + h), motion.state(t - h)
+    np.testing.assert_allclose(s.v, (sp.p - sm.p) / (2 * h), atol=1e-6)
+    np.testing.assert_allclose(s.a, (sp.p - 2 * s.p + sm.p) / h ** 2, atol=2e-4)
+    w_num = np.stack([so3_log(a @ b.T) for a, b in zip(sp.R, sm.R)]) / (2 * h)
+    np.testing.assert_allclose(s.w, w_num, atol=1e-7)
+    np.testing.assert_allclose(s.alpha, (sp.w - sm.w) / (2 * h), atol=1e-6)
+
+
+def test_platform_and_deck_walks_are_far_from_the_rotation_centre():
+    """Where the walk is: the platform's origin 4.1 m from its pivot, the deck's 18.4 m; the deck's
+    surface origin accelerates by the roll about a far centre (about |omega'| r)."""
+    for name, dist in (("platform", 4.12), ("deck", 18.44)):
+        motion = make_surface(name).motion
+        assert abs(np.linalg.norm(motion.offset) - dist) < 0.01
+        s = motion.state(np.linspace(0, 30, 3001))
+        pivot = s.p - np.einsum("nij,j->ni", s.R, np.asarray(motion.offset))
+        assert np.allclose(pivot[:, :2], 0.0, atol=1e-12)              # the pivot only heaves
+    deck = make_surface("deck").motion.state(np.linspace(0, 30, 3001))
+    assert 0.5 < np.abs(deck.a).max() < 3.0

@@ -56,10 +56,12 @@ class MotionState:
 
 @dataclass(frozen=True)
 class RigidMotion:
-    """R(t) = prod Exp(angle_i(t) axis_i); p(t) = (x(t), y(t), z(t))."""
+    """R(t) = prod Exp(angle_i(t) axis_i); p(t) = (x(t), y(t), z(t)) + R(t) offset: the rotations turn
+    about the point (x, y, z), which the frame's origin sits `offset` away from."""
 
     rotations: tuple[tuple[tuple[float, float, float], Signal], ...] = ()
     translation: tuple[Signal, Signal, Signal] = (Signal(), Signal(), Signal())
+    offset: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the frame's origin in the rotating frame (m)
 
     def state(self, t: np.ndarray) -> MotionState:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -79,7 +81,13 @@ class RigidMotion:
         p = np.stack([v[0] for v in vals], axis=1)
         v = np.stack([v[1] for v in vals], axis=1)
         a = np.stack([v[2] for v in vals], axis=1)
-        return MotionState(P, p, w, v, alpha, a)
+        pivot = MotionState(P, p, w, v, alpha, a)
+        if not any(self.offset):
+            return pivot
+        zero = np.zeros((n, 3))
+        fixed = MotionState(np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.broadcast_to(self.offset, (n, 3)).copy(),
+                            zero, zero, zero, zero)
+        return compose(pivot, fixed)
 
 
 def compose(parent: MotionState, child: MotionState) -> MotionState:

@@ -52,7 +52,31 @@ def ship() -> Surface:
                    np.zeros(3))
 
 
-SCENARIOS = {"rocking-treadmill": rocking_treadmill, "flat": flat, "ship": ship}
+def platform() -> Surface:
+    """A tilting platform: pitch 4 deg at 0.6 Hz, roll 1.5 deg at 0.45 Hz, heave 5 cm at 0.3 Hz, about a
+    point 4 m behind and 1 m beside the walk's start (the walk, 0.4 m/s along x, moves away from it;
+    10 m from it, after 15 s, the surface under the feet accelerates at up to 10 m/s^2)."""
+    pitch = Signal(sines=((4.0 * DEG, 2 * np.pi * 0.6, 0.0),))
+    roll = Signal(sines=((1.5 * DEG, 2 * np.pi * 0.45, 0.7),))
+    heave = Signal(sines=((0.05, 2 * np.pi * 0.3, 0.2),))
+    return Surface("platform", RigidMotion(rotations=(((0, 1.0, 0), pitch), ((1.0, 0, 0), roll)),
+                                           translation=(Signal(), Signal(), heave), offset=(4.0, 1.0, 0.0)),
+                   np.zeros(3))
+
+
+def deck() -> Surface:
+    """A ship's deck far from its centre of roll and pitch: roll 5 deg at 0.09 Hz, pitch 2 deg at 0.13 Hz,
+    heave 0.4 m at 0.1 Hz, the walk starting 18 m from the centre (12 m ahead, 14 m to the side) and
+    moving away from it (23 m after 15 s)."""
+    roll = Signal(sines=((5.0 * DEG, 2 * np.pi * 0.09, 0.0),))
+    pitch = Signal(sines=((2.0 * DEG, 2 * np.pi * 0.13, 1.3),))
+    heave = Signal(sines=((0.4, 2 * np.pi * 0.1, 0.4),))
+    return Surface("deck", RigidMotion(rotations=(((0, 1.0, 0), pitch), ((1.0, 0, 0), roll)),
+                                       translation=(Signal(), Signal(), heave), offset=(12.0, 14.0, 0.0)),
+                   np.zeros(3))
+
+
+SCENARIOS = {"rocking-treadmill": rocking_treadmill, "flat": flat, "ship": ship, "platform": platform, "deck": deck}
 
 
 def make_surface(name: str, belt_speed_m_s: float | None = None) -> Surface:
