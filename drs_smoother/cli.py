@@ -1,4 +1,4 @@
-"""drs-smoother: thin subcommands that parse, call the library and print (../shared/design/cli.md)."""
+"""drs-smoother: thin subcommands that parse, call the library and print (the README's command table)."""
 from __future__ import annotations
 
 import argparse
@@ -395,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("simulate", help="write a simulated walking log with ground truth",
                        description="Simulate a biped walking on a moving rigid surface and write a walking log "
-                                   "(log-format.md) with ground truth.")
+                                   "(docs/formats.md) with ground truth.")
     p.add_argument("out", metavar="OUT", help="output log folder (new or empty; see --force)")
     p.add_argument("--force", action="store_true",
                    help="write into a non-empty folder: the log files already there are removed first")
@@ -482,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("import", help="convert a recording (GTSAM legged CSV, ROS bag) into a walking log",
-                       description="Convert a recording into a walking log (log-format.md).")
+                       description="Convert a recording into a walking log (docs/formats.md).")
     formats = p.add_subparsers(dest="format", metavar="FORMAT", required=True)
     g = formats.add_parser("gtsam-legged", help="GTSAM's legged CSV logs (metadata.csv, imu.csv, contacts.csv)",
                            description="Convert a GTSAM legged CSV log (e.g. the legged_staircase example in the "

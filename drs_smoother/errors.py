@@ -6,4 +6,4 @@ class DrsError(Exception):
 
 
 class LogFormatError(DrsError):
-    """A walking log that breaks log-format.md; the message names file, row and column."""
+    """A walking log that breaks its format (docs/formats.md); the message names file, row and column."""

@@ -1,4 +1,4 @@
-"""The estimate CSV of log-format.md and the TUM trajectory export.
+"""The estimate CSV of docs/formats.md and the TUM trajectory export.
 
 Columns: t, px..pz, qw..qz (base in world), vx..vz (world velocity), then
 optionally dx..dz (support contact point, world), bgx..bgz, bax..baz

@@ -1,4 +1,4 @@
-"""The walking-log folder of ../shared/design/log-format.md (version 1): read, validate, write.
+"""The walking-log folder of docs/formats.md (version 1): read, validate, write.
 
 One `WalkingLog` holds a folder's metadata and its streams as typed arrays;
 `read_log` validates everything the format promises and raises a one-line
@@ -28,7 +28,7 @@ FORMAT_NAME = "drs-walking-log"
 FORMAT_VERSION = 1
 QUAT_NORM_TOL = 1e-3
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
-# log-format.md's keys, plus foot_position (m, per-axis std of feet.csv positions; this project's extension)
+# docs/formats.md's keys, foot_position included (m, per-axis std of feet.csv positions; this project's extension)
 NOISE_KEYS = ("gyro", "accel", "gyro_bias", "accel_bias", "encoder", "foot_velocity", "surface_orientation",
               "foot_position")
 XYZ = ("x", "y", "z")
@@ -741,7 +741,7 @@ def _metadata_json(meta: Metadata, urdf_name: str | None) -> dict:
 
 
 def write_log(log: WalkingLog, folder: str | Path) -> Path:
-    """Write `log` as a log-format.md folder; the URDF is copied beside metadata.json."""
+    """Write `log` as a walking-log folder (docs/formats.md); the URDF is copied beside metadata.json."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     meta = log.metadata

@@ -1,4 +1,4 @@
-"""GTSAM factors of the DRS smoother (estimation-model.md, factor table). Imports GTSAM and NumPy only.
+"""GTSAM factors of the DRS smoother (docs/model.md, the factor table). Imports GTSAM and NumPy only.
 
 | factor | variables | module | GTSAM class |
 |---|---|---|---|

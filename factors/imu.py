@@ -1,6 +1,6 @@
 """Preintegrated IMU between keyframes: GTSAM's PreintegratedImuMeasurements and ImuFactor2.
 
-Noise densities follow log-format.md (gyro rad/s/sqrt(Hz), accel m/s^2/sqrt(Hz)).
+Noise densities follow docs/formats.md (gyro rad/s/sqrt(Hz), accel m/s^2/sqrt(Hz)).
 """
 from __future__ import annotations
 

@@ -1,4 +1,4 @@
-"""Observability rank of the linearised filter along true trajectories (estimation-model.md).
+"""Observability rank of the linearised filter along true trajectories (docs/model.md).
 
 O = [H_0; H_1 Phi_1; H_2 Phi_2 Phi_1; ...] over 2 s of walking, built with the
 filter's own A (DRS process model), H (position, orientation) and the identity

@@ -84,7 +84,7 @@ def parse_pose(text: str, flag: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def parse_noise(text: str | None, flag: str = "--noise") -> dict:
-    """'gyro=8e-4,accel=0.02' -> metadata.json noise entries (log-format.md keys)."""
+    """'gyro=8e-4,accel=0.02' -> metadata.json noise entries (docs/formats.md keys)."""
     if not text:
         return {}
     out = {}
@@ -103,7 +103,7 @@ def parse_noise(text: str | None, flag: str = "--noise") -> dict:
 
 
 def static_floor(t0: float, t1: float) -> SurfaceStream:
-    """surface.csv of a stationary level floor: the identity at each end (log-format.md)."""
+    """surface.csv of a stationary level floor: the identity at each end (docs/formats.md)."""
     t = np.array([t0, t1]) if t1 > t0 else np.array([t0, t0 + 1e-6])
     zero = np.zeros((2, 3))
     return SurfaceStream(t, zero.copy(), np.tile([1.0, 0, 0, 0], (2, 1)), zero.copy(), zero.copy())

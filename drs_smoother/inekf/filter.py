@@ -21,7 +21,7 @@ level floor such a filter "learns" yaw from foot-velocity noise (tested). For
 the same reason the orientation measurement's H is built from a smoothed
 surface normal (its innovation uses the measured one).
 
-Variants (cli.md): `proposed` = DRS process model + position + orientation;
+Variants (the README's command table): `proposed` = DRS process model + position + orientation;
 `position-only` = DRS process model + position; `static-contact` = Hartley
 et al.'s filter (v~d = 0, position only).
 

@@ -45,7 +45,7 @@ class Kinematics:
     @property
     def finite(self) -> np.ndarray | None:
         """(J, F) where a foot's kinematics are present, or None when they are everywhere
-        (feet.csv may leave a foot out of contact empty, log-format.md)."""
+        (feet.csv may leave a foot out of contact empty, docs/formats.md)."""
         ok = np.isfinite(self.p_base_sole).all(axis=-1)
         return None if ok.all() else ok
 

@@ -1,6 +1,6 @@
 """The DRS process model: mean propagation and right-invariant error dynamics.
 
-Continuous model (estimation-model.md): dR/dt = R (w~ - bg - n_g)^,
+Continuous model (docs/model.md): dR/dt = R (w~ - bg - n_g)^,
 dv/dt = R (a~ - ba - n_a) + g, dp/dt = v, dd/dt = v~d + R n_d.
 
 Mean: inputs held constant over dt (zero-order hold), integrated exactly:

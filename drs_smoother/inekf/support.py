@@ -11,7 +11,7 @@ sample (in time order):
   down with none supporting, the column is re-initialised from the base:
   d = p + R h_p (its right-invariant error equals xi_p, so P_dd = P_pp);
 - measurements use the support foot only while its raw flag is 1.
-Kinematics may be missing (NaN) for a foot out of contact (feet.csv, log-format.md):
+Kinematics may be missing (NaN) for a foot out of contact (feet.csv, docs/formats.md):
 an action that needs a foot's kinematics waits for a sample where they are
 usable (raw flag 1 and finite values).
 The schedule depends on the contact stream only, so it is computed once and

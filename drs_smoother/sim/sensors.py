@@ -8,7 +8,7 @@ import numpy as np
 
 @dataclass(frozen=True)
 class SensorConfig:
-    """Rates (Hz), clock offsets and jitter (s) and noise levels (log-format.md units).
+    """Rates (Hz), clock offsets and jitter (s) and noise levels (docs/formats.md units).
 
     gyro/accel are white-noise densities (per sqrt(Hz)); *_bias are bias
     random-walk densities (0 = no bias); encoder, foot_velocity and

@@ -1,4 +1,4 @@
-"""Build the DRS factor graph of a walking log (estimation-model.md, factor table), keyframe by keyframe.
+"""Build the DRS factor graph of a walking log (docs/model.md, the factor table), keyframe by keyframe.
 
 One builder serves the batch smoother (all keyframes, then Levenberg-Marquardt) and the online
 fixed-lag smoother (each keyframe as soon as its data are in): it only reads data up to

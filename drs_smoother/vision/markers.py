@@ -1,4 +1,4 @@
-"""The camera model and the marker map of a log's metadata.json (log-format.md).
+"""The camera model and the marker map of a log's metadata.json (docs/formats.md).
 
 camera: {"frame", "K" 3x3, "dist" (k1 k2 p1 p2 [k3]), "width", "height"}, the frame in
 OpenCV's optical convention (z forward, x right, y down). markers: {"dictionary" (a
