@@ -146,6 +146,7 @@ def cmd_filter(args) -> int:
     progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
     result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), progress=progress)    # std columns only
     est = filter_estimate(result)
+    _drop_old_sidecar(args.output)
     out = write_estimate_csv(est, args.output)
     _write_sidecar(args, "filter", est, source)
     msg = f": {len(est.t)} estimates -> {out}"
@@ -179,6 +180,7 @@ def cmd_smooth(args) -> int:
         result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress,
                                   cov_every=args.cov_every, estimates=args.estimates)
     est = smoother_estimate(result)
+    _drop_old_sidecar(args.output)
     out = write_estimate_csv(est, args.output)
     _write_sidecar(args, f"smooth {args.mode}", est, source)
     s = result.stats
@@ -222,6 +224,15 @@ def _check_estimate_outputs(args) -> None:
     if args.tum:
         outputs["--tum"] = Path(args.output).with_suffix(".tum")
     check_outputs(outputs, inputs=[args.log])
+
+
+def _drop_old_sidecar(output) -> None:
+    """A previous run's EST.json goes before EST.csv is replaced: if the new sidecar cannot be written,
+    none is left to describe an estimate it does not belong to."""
+    from .provenance import sidecar_path
+    side = sidecar_path(output)
+    if side.is_file() and (Path(output).is_file() or not Path(output).exists()):
+        side.unlink()
 
 
 def _write_sidecar(args, estimator: str, est, camera) -> None:
@@ -572,16 +583,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()          # a reader gone away (`| head`) is found here, not at exit
+        return code
     except DrsError as exc:
         print(f"drs-smoother {args.command}: error: {exc}", file=sys.stderr)
         return 1
     except BrokenPipeError:     # the reader of stdout went away (`| head`): nothing to say to it
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # (Python's own flush at exit too)
         return 1
-    except OSError as exc:      # a full disk, a folder without write permission: the previous output is kept
+    except OSError as exc:      # a full disk, a folder without write permission: that file is left as it was
         where = f"{exc.filename}: " if exc.filename else ""
-        print(f"drs-smoother {args.command}: error: {where}{exc.strerror or exc} (no output changed)", file=sys.stderr)
+        print(f"drs-smoother {args.command}: error: {where}{exc.strerror or exc} (that file left as it was)",
+              file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("drs-smoother: interrupted", file=sys.stderr)

@@ -2,8 +2,8 @@
 wrong answer is refused in one line, what the estimators handle is returned as a note.
 
 - refused: an accelerometer whose mean specific force over the first second is far from |g|
-  (swapped gyro/accelerometer columns, or readings in g); a surface stream that cannot cover
-  the IMU's span (one row, or more than SPAN_TOLERANCE_S of the IMU's span outside it);
+  (swapped gyro/accelerometer columns, or readings in g); a moving surface's stream that cannot
+  cover the IMU's span (one row, or more than SPAN_TOLERANCE_S of the IMU's span outside it);
 - noted: streams whose time spans differ by more than SPAN_TOLERANCE_S (the estimates cover the
   IMU's span only); contact flags that never change while the legs move.
 """
@@ -61,17 +61,24 @@ def check_specific_force(log: WalkingLog) -> None:
 
 
 def check_surface_covers(log: WalkingLog) -> None:
-    """surface.csv has two rows or more and covers the IMU's span to within SPAN_TOLERANCE_S."""
-    s, t = log.surface.t, log.imu.t
+    """A moving surface's stream covers the IMU's span to within SPAN_TOLERANCE_S (or two of its own
+    sample intervals); a stationary one (zero twist at its ends) may be a single row, extrapolated
+    exactly."""
+    surf, t = log.surface, log.imu.t
+    s = surf.t
     if len(t) == 0:
         return
+    moving = [bool(np.any(surf.v_world_surface[i] != 0) or np.any(surf.w_world_surface[i] != 0)) for i in (0, -1)]
     if len(s) < 2:
-        raise LogFormatError(f"surface.csv: {len(s)} row{'' if len(s) == 1 else 's'}: the surface's motion cannot be interpolated over the "
-                             f"IMU's {_span(t)} (two rows or more covering it are needed)")
-    outside = max(s[0] - t[0], 0.0) + max(t[-1] - s[-1], 0.0)
-    if outside > SPAN_TOLERANCE_S:
-        raise LogFormatError(f"surface.csv: covers {_span(s)}, {outside:.2f} s of the IMU's {_span(t)} outside it "
-                             "(the surface's motion would be extrapolated)")
+        if moving[0]:
+            raise LogFormatError(f"surface.csv: 1 row with a non-zero twist: the surface's motion cannot be "
+                                 f"interpolated over the IMU's {_span(t)} (two rows or more covering it are needed)")
+        return
+    tolerance = max(SPAN_TOLERANCE_S, 2.0 * float(np.median(np.diff(s))))
+    before, after = max(s[0] - t[0], 0.0) * moving[0], max(t[-1] - s[-1], 0.0) * moving[1]
+    if before + after > tolerance:
+        raise LogFormatError(f"surface.csv: covers {_span(s)}, {before + after:.2f} s of the IMU's {_span(t)} "
+                             "outside it while the surface moves (its motion would be extrapolated)")
 
 
 def stream_spans_note(log: WalkingLog) -> str | None:

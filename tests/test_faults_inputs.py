@@ -88,7 +88,11 @@ def test_a_surface_stream_that_cannot_cover_the_log_is_refused(log2, tmp_path, c
     shutil.rmtree(one_row)
     short = _edited(log2, tmp_path, "surface.csv", lambda lines: [lines[0]] + [r for r in lines[1:]
                                                                              if float(r.split(",")[0]) <= 1.0])
-    assert "outside it" in _fail(capsys, "filter", short, "-o", tmp_path / "e.csv")
+    assert "outside it while the surface moves" in _fail(capsys, "filter", short, "-o", tmp_path / "e.csv")
+    shutil.rmtree(short)
+    # a stationary floor may be one row (its zero twist extrapolates exactly)
+    still = _edited(log2, tmp_path, "surface.csv", lambda lines: [lines[0], ",".join(lines[1].split(",")[:8] + ["0"] * 6)])
+    assert _run(capsys, "filter", still, "-o", tmp_path / "still.csv")[0] == 0
 
 
 def test_swapped_gyro_and_accelerometer_columns_and_readings_in_g_are_named(log2, tmp_path, capsys):

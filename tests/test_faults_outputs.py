@@ -167,7 +167,7 @@ def test_a_full_disk_or_a_read_only_folder_gives_one_line_and_keeps_the_previous
         raise OSError(28, "No space left on device", str(dst))
     monkeypatch.setattr(atomic.os, "replace", full)
     msg = _fail(capsys, "filter", log2, "-o", est)
-    assert "No space left on device (no output changed)" in msg and str(est) in msg
+    assert "No space left on device (that file left as it was)" in msg and str(est) in msg
     assert est.read_text() == "previous\n" and sorted(p.name for p in tmp_path.iterdir()) == ["est.csv"]
     monkeypatch.undo()
     monkeypatch.setattr(atomic.os, "access", lambda path, mode: Path(path) != tmp_path)   # root writes anywhere

@@ -226,30 +226,43 @@ def test_the_window_restarts_on_the_front_ends_prior_and_its_covariance_is_gtsam
 
 
 def test_the_window_prior_is_the_filters_gaussian_in_navstates_chart():
-    """window_prior at the front end's estimate: its error at nav.retract(dx) (and the bias's) is
-    0.5 dx^T C^-1 dx with C the front end's covariance mapped by navstate_jacobian (checked against
-    the right-invariant perturbation it stands for, to first order)."""
+    """window_priors at the front end's estimate (one support point, bias estimated): the sum of their
+    errors at (nav.retract(dx), d + dd, bias.retract(db)) is 0.5 e^T C^-1 e with C the front end's
+    covariance mapped by front_prior (the joint, exactly); the mapping is checked against the
+    right-invariant perturbation it stands for, to first order."""
     from drs_smoother.inekf.state import FilterState
     from drs_smoother.lie import so3_exp
-    from drs_smoother.smoother.fixed_lag import front_prior, window_prior
-    from drs_smoother.smoother.graph import B, X, navstate_jacobian
+    from drs_smoother.smoother.fixed_lag import front_prior, window_priors
+    from drs_smoother.smoother.graph import B, D, X
     rng = np.random.default_rng(2)
-    R, v, p = so3_exp(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3)
+    R, v, p, d = so3_exp(rng.normal(size=3)), rng.normal(size=3), rng.normal(size=3), rng.normal(size=3)
     A = rng.normal(size=(18, 18))
     P = A @ A.T * 1e-3 + np.eye(18) * 1e-4
-    st = FilterState(R[None], v[None], p[None], rng.normal(size=(1, 1, 3)), rng.normal(size=(1, 6)) * 0.01, P[None])
-    nav, bias, cov = front_prior(st)
-    factor = window_prior(X(0), B, nav, bias, cov)
-    dx = rng.normal(size=15) * 1e-2
+    st = FilterState(R[None], v[None], p[None], d[None, None], rng.normal(size=(1, 6)) * 0.01, P[None])
+    prior = front_prior(st, [1])
+    factors = window_priors(prior, X(0), B, {1: D(7)})
+    assert len(factors) == 2
+    e = rng.normal(size=18) * 1e-2                       # [nav 9, d 3, bias 6]
     values = gtsam.Values()
-    values.insert(X(0), nav.retract(dx[:9]))
-    values.insert(B, bias.retract(dx[9:]))
-    assert abs(factor.error(values) - 0.5 * dx @ np.linalg.solve(cov, dx)) < 1e-7 * factor.error(values)
-    # the mapping: X^ = Exp(xi) X, a small right-invariant error, in NavState's chart is T xi
-    xi = rng.normal(size=9) * 1e-6
-    Rp = so3_exp(xi[:3]) @ R
-    moved = gtsam.NavState(gtsam.Rot3(Rp), so3_exp(xi[:3]) @ p + xi[6:9], so3_exp(xi[:3]) @ v + xi[3:6])
-    np.testing.assert_allclose(nav.localCoordinates(moved), navstate_jacobian(R, v, p) @ xi, rtol=0, atol=1e-11)
+    values.insert(X(0), prior.nav.retract(e[:9]))
+    values.insert(D(7), d + e[9:12])
+    values.insert(B, prior.bias.retract(e[12:]))
+    total = sum(f.error(values) for f in factors)
+    assert abs(total - 0.5 * e @ np.linalg.solve(prior.cov, e)) < 1e-7 * total
+    # the mapping: X^ = Exp(xi) X (a small right-invariant error) in the smoother's charts
+    from drs_smoother.smoother.graph import navstate_jacobian
+    xi = rng.normal(size=12) * 1e-6
+    Rx = so3_exp(xi[:3])
+    moved = gtsam.NavState(gtsam.Rot3(Rx @ R), Rx @ p + xi[6:9], Rx @ v + xi[3:6])
+    np.testing.assert_allclose(prior.nav.localCoordinates(moved), navstate_jacobian(R, v, p) @ xi[:9], atol=1e-11)
+    # a rotation error alone moves the support point by xi_R x d: its covariance is d^ S d^T
+    P_rot = np.zeros((12, 12))
+    P_rot[:3, :3] = np.eye(3) * 1e-4
+    rot_only = front_prior(FilterState(R[None], v[None], p[None], d[None, None], None, P_rot[None]), [1]).cov
+    hd = np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+    np.testing.assert_allclose(rot_only[9:12, 9:12], hd @ hd.T * 1e-4, atol=1e-15)
+    np.testing.assert_allclose(rot_only[9:12, :3], -hd @ R * 1e-4, atol=1e-15)      # NavState's dR = R^T xi_R
+
 
 
 def test_smoothers_with_a_loose_position_prior():
@@ -307,3 +320,18 @@ def test_batch_converges_on_gtsams_staircase_with_an_offset_imu(tmp_path):
     res = smooth_batch(read_log(tmp_path / "stair"),
                        SmootherConfig(filter=FilterConfig(variant="static-contact", contacts="all")), covariances=False)
     assert res.stats["converged"] and res.stats["iterations"] <= 15, res.stats["iterations"]
+
+
+def test_fixed_lag_windows_anchor_the_support_points_in_multi_contact_mode():
+    """`--contacts all` at 100 Hz keyframes (shorter than the 20 ms debounce): after each lift-off a
+    column lives on unmeasured, so a window starting there has support points joined only by
+    foot-motion factors; the front end's conditional prior on each support point anchors them
+    (without it iSAM2 stopped as "indeterminate")."""
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    log = simulate(SimConfig(duration_s=5.0, seed=4))[0]
+    cfg = SmootherConfig(keyframe_hz=100.0, filter=FilterConfig(contacts="all"), fixed_lag_restart_every_s=0.25)
+    res = smooth_fixed_lag(log, cfg, 0.5, seed_initial_state(log, cfg.filter), covariances=False)
+    truth = groundtruth_at(log.groundtruth, res.t)
+    late = res.t > 2.0
+    assert rms(np.linalg.norm(res.v - truth.v, axis=1)[late]) < 0.06

@@ -128,6 +128,10 @@ class ColumnContacts:
         bias = None if init.bias is None else init.bias.copy()
         return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)), bias, init.P0.copy())
 
+    def column_feet(self, state, registers) -> list[int]:
+        """The foot of each contact column of the state, in column order."""
+        return [int(f) for f in registers.columns[:state.n_contacts]]
+
     def reported(self, state, registers) -> tuple[np.ndarray, int]:
         """(d (M, 3) of the oldest column, NaN without one; its foot, -1 without)."""
         if state.n_contacts:

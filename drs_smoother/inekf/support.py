@@ -227,6 +227,10 @@ class SupportContacts:
         return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :], bias,
                            expand_prior(init.P0, with_bias))
 
+    def column_feet(self, state, registers) -> list[int]:
+        """The foot of each contact column of the state (the support foot, or none)."""
+        return [int(registers.si[rg.I_SUP_CUR])] if registers.si[rg.I_HAS_SUPPORT] and state.n_contacts else []
+
     def reported(self, state, registers) -> tuple[np.ndarray, int]:
         """(d (M, 3) of the support point, NaN without one; its foot, -1 without)."""
         if registers.si[rg.I_HAS_SUPPORT]:

@@ -42,6 +42,8 @@ from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
 from .batch import SmootherResult, world_std
+from ..inekf.state import sl_d
+from ..lie import hat
 from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
 
 
@@ -77,6 +79,10 @@ class OnlineFixedLag:
                  cov_every: int = 10, front_outputs: FilterOutputs | None = None):
         if init is not None and init.R.shape[0] != 1:
             raise DrsError("the smoother runs one trial at a time")
+        if config.fixed_lag_restart_chunk < 2 or not config.fixed_lag_restart_every_s >= 0:
+            raise DrsError("fixed-lag: restart_chunk must be at least 2 keyframes (else the next window never "
+                           f"catches up) and restart_every_s >= 0, got {config.fixed_lag_restart_chunk} and "
+                           f"{config.fixed_lag_restart_every_s}")
         if covariances not in ("online", "lagged", None):
             raise DrsError(f"covariances: 'online', 'lagged' or None, got {covariances!r}")
         self.config, self.lag_s, self.covariances, self.cov_every = config, lag_s, covariances, cov_every
@@ -95,8 +101,9 @@ class OnlineFixedLag:
         self.k0 = 0                                      # the window's first keyframe
         self.restarts = 0
         self.shadow: _Shadow | None = None               # the next window while it is built
-        self._front_prior: dict[int, tuple] = {}          # kinematics sample -> the front end's (X, B, cov) there
-        self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same
+        self._front_prior: dict[int, FrontPrior] = {}     # undecided kinematics sample -> the front end there
+        self._prior_of: dict[int, FrontPrior] = {}        # keyframe in the window -> the same
+        self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
         self._d_start: list[int] = []                     # keyframe -> its first D index
         self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
@@ -150,9 +157,11 @@ class OnlineFixedLag:
         self.data.add_schedule(step)
         st = f.state
         self.data.add_front(st.R[0], st.v[0], st.p[0])
-        self._front_prior[j] = front_prior(st)
-        self._front_prior.pop(j - PRIOR_SAMPLES_KEPT, None)
+        self._front_prior[j] = front_prior(st, f.contacts.column_feet(st, f.registers))
         self._ready += self.selector.push(j, t, is_event(step))
+        undecided = min([j] + self._ready + ([self.selector.pending[0]] if self.selector.pending else []))
+        while next(iter(self._front_prior)) < undecided:        # samples that will never be keyframes
+            del self._front_prior[next(iter(self._front_prior))]
 
     # -------------------------------------------------------------------------
     def flush(self) -> None:
@@ -202,12 +211,13 @@ class OnlineFixedLag:
         self._factor_start.append(start)
         self._d_start.append(n_d)
         k = b.add_keyframe(j)
-        self._prior_of[k] = self._front_prior[j]
+        self._prior_of[k] = self._front_prior.pop(j)
+        self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         t0 = time.perf_counter()
         new = gtsam.Values()
         for key in [X(k)] + [D(n) for n in range(n_d, b.n_d)] + ([B] if k == 0 else []):
             new.insert(key, _value_of(b.values, key))
-        self.isam.update(b.factors_since(start), new)
+        _update(self.isam, b.t_kf[k], b.factors_since(start), new)
         nav = self.isam.calculateEstimateNavState(X(k))
         moved = b.values.atNavState(X(k)).localCoordinates(nav)
         iterations = 1
@@ -215,7 +225,7 @@ class OnlineFixedLag:
             # another linearisation while the newest attitude still moves (far from the front end's)
             if np.linalg.norm(moved[:3]) < self.config.fixed_lag_relinearize_rad:
                 break
-            self.isam.update()
+            _update(self.isam, b.t_kf[k])
             nav_new = self.isam.calculateEstimateNavState(X(k))
             moved = nav.localCoordinates(nav_new)
             nav = nav_new
@@ -241,7 +251,8 @@ class OnlineFixedLag:
         while b.t_kf[k0] < b.t_kf[k] - self.lag_s:
             k0 += 1
         graph = gtsam.NonlinearFactorGraph()
-        graph.add(window_prior(X(k0), B if b.with_bias else None, *self._prior_of[k0]))
+        for factor in window_priors(self._prior_of[k0], X(k0), B if b.with_bias else None, self._d_in_force[k0]):
+            graph.add(factor)
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
@@ -268,12 +279,13 @@ class OnlineFixedLag:
             values.insert(D(n), current.atPoint3(D(n)))
         if sh.next_k == sh.k0:
             values.insert(B, current.atConstantBias(B))
-        sh.isam.update(sh.pending, values)
+        _update(sh.isam, b.t_kf[k], sh.pending, values)
         sh.pending = gtsam.NonlinearFactorGraph()
         sh.next_k = last
         if last == k + 1:
             for m in range(self.k0, sh.k0):
                 self._prior_of.pop(m, None)
+                self._d_in_force.pop(m, None)
             self.isam, self.k0, self.shadow = sh.isam, sh.k0, None
             self.restarts += 1
 
@@ -288,43 +300,89 @@ class _Shadow:
     pending: gtsam.NonlinearFactorGraph
 
 
+def _update(isam: gtsam.ISAM2, t_s: float, *args) -> None:
+    """isam.update(*args), GTSAM's failure as one line naming the keyframe's time."""
+    try:
+        isam.update(*args)
+    except RuntimeError as exc:
+        raise DrsError(f"fixed-lag smoother: iSAM2 failed at the keyframe at t = {t_s:.3f} s "
+                       f"({str(exc).strip().splitlines()[0]})") from None
+
+
 def _kept(key: int, k0: int, d_min: int) -> bool:
     """Whether a variable is in a window that starts at keyframe k0 (and D index d_min)."""
     sym = gtsam.Symbol(key)
     return key == B or (sym.chr() == ord("x") and sym.index() >= k0) or (sym.chr() == ord("d") and sym.index() >= d_min)
 
 
-PRIOR_SAMPLES_KEPT = 256       # kinematics samples whose front-end state is kept until they are decided on
+@dataclass
+class FrontPrior:
+    """The front end's estimate at a kinematics sample, in the smoother's charts: the NavState, the
+    bias (None when not estimated), the contact points (K, 3) and their feet (K,), and the joint
+    covariance over [NavState tangent (9), contact points (3 K, world), bias ([ba, bg], 6)]."""
+
+    nav: gtsam.NavState
+    bias: gtsam.imuBias.ConstantBias | None
+    d: np.ndarray
+    feet: list[int]
+    cov: np.ndarray
 
 
-def front_prior(st) -> tuple:
-    """The front end's (NavState, ConstantBias or None, covariance in [NavState chart (9), bias chart
-    (6, [ba, bg])]) of trial 0 of a FilterState (right-invariant covariance mapped at its estimate)."""
+def front_prior(st, feet: list[int]) -> FrontPrior:
+    """Trial 0 of a FilterState as a FrontPrior: its right-invariant covariance mapped at its estimate
+    (navstate_jacobian for X; a contact point's world error is xi_d - d^ x xi_R; the bias's is e_b)."""
     P = st.P[0]
+    K, n = len(feet), P.shape[0]
+    rows = 9 + 3 * K + (6 if st.bias is not None else 0)
+    J = np.zeros((rows, n))
+    J[:9, :9] = navstate_jacobian(st.R[0], st.v[0], st.p[0])
+    for c in range(K):
+        J[9 + 3 * c:12 + 3 * c, 0:3] = -hat(st.d[0, c])
+        J[9 + 3 * c:12 + 3 * c, sl_d(c)] = np.eye(3)
+    bias = None
+    if st.bias is not None:
+        b0 = st.sl_bias.start
+        J[rows - 6:rows - 3, b0 + 3:b0 + 6] = np.eye(3)            # ConstantBias's order: accelerometer, gyro
+        J[rows - 3:, b0:b0 + 3] = np.eye(3)
+        bias = gtsam.imuBias.ConstantBias(st.bias[0, 3:].copy(), st.bias[0, :3].copy())
     nav = gtsam.NavState(gtsam.Rot3(st.R[0]), st.p[0].copy(), st.v[0].copy())
-    T = navstate_jacobian(st.R[0], st.v[0], st.p[0])
-    if st.bias is None:
-        return nav, None, T @ P[:9, :9] @ T.T
-    idx = np.r_[0:9, np.arange(st.sl_bias.start, st.sl_bias.stop)[[3, 4, 5, 0, 1, 2]]]
-    J = np.zeros((15, 15))
-    J[:9, :9] = T
-    J[9:, 9:] = np.eye(6)
-    bias = gtsam.imuBias.ConstantBias(st.bias[0, 3:].copy(), st.bias[0, :3].copy())
-    return nav, bias, J @ P[np.ix_(idx, idx)] @ J.T
+    return FrontPrior(nav, bias, st.d[0, :K].copy(), list(feet), J @ P @ J.T)
 
 
-def window_prior(key_x: int, key_b: int | None, nav: gtsam.NavState, bias, cov: np.ndarray):
-    """The window's prior: on X alone (PriorFactorNavState), or on X and B jointly (their
-    cross-covariance kept) as a linear factor at the front end's estimate."""
-    cov = 0.5 * (cov + cov.T) + 1e-12 * np.eye(len(cov))
-    if key_b is None:
-        return gtsam.PriorFactorNavState(key_x, nav, gtsam.noiseModel.Gaussian.Covariance(cov))
-    A = np.linalg.inv(np.linalg.cholesky(cov))             # whitened: |A dx|^2 = dx^T cov^-1 dx
-    jf = gtsam.JacobianFactor(key_x, A[:, :9], key_b, A[:, 9:], np.zeros(15), gtsam.noiseModel.Unit.Create(15))
+def window_priors(prior: FrontPrior, key_x: int, key_b: int | None, d_keys: dict[int, int]) -> list:
+    """The window's prior factors from the front end's estimate at its first keyframe: X (and B, jointly)
+    by their marginal, and each support point in force there (d_keys: foot -> D key) by its conditional
+    given X and B (the exact joint with one support point; with several, their correlation given the
+    base is dropped). Linear factors at the front end's estimate."""
+    K = len(prior.feet)
+    y = np.r_[0:9, (np.arange(9 + 3 * K, 15 + 3 * K) if key_b is not None else np.arange(0))]
+    C = 0.5 * (prior.cov + prior.cov.T)
+    C_yy = C[np.ix_(y, y)] + 1e-12 * np.eye(len(y))
     lin = gtsam.Values()
-    lin.insert(key_x, nav)
-    lin.insert(key_b, bias)
-    return gtsam.LinearContainerFactor(jf, lin)
+    lin.insert(key_x, prior.nav)
+    if key_b is None:
+        out = [gtsam.PriorFactorNavState(key_x, prior.nav, gtsam.noiseModel.Gaussian.Covariance(C_yy))]
+    else:
+        lin.insert(key_b, prior.bias)
+        A = np.linalg.inv(np.linalg.cholesky(C_yy))          # whitened: |A dy|^2 = dy^T C_yy^-1 dy
+        out = [gtsam.LinearContainerFactor(gtsam.JacobianFactor(key_x, A[:, :9], key_b, A[:, 9:], np.zeros(15),
+                                                                gtsam.noiseModel.Unit.Create(15)), lin)]
+    for c, foot in enumerate(prior.feet):
+        if foot not in d_keys:
+            continue
+        dc = np.arange(9 + 3 * c, 12 + 3 * c)
+        G = np.linalg.solve(C_yy, C[np.ix_(y, dc)]).T           # E[dD | dy] = G dy
+        S = C[np.ix_(dc, dc)] - G @ C[np.ix_(y, dc)] + 1e-12 * np.eye(3)
+        A = np.linalg.inv(np.linalg.cholesky(S))
+        lin_d = gtsam.Values(lin)
+        lin_d.insert(d_keys[foot], prior.d[c])
+        unit = gtsam.noiseModel.Unit.Create(3)
+        if key_b is None:
+            jf = gtsam.JacobianFactor(d_keys[foot], A, key_x, -A @ G, np.zeros(3), unit)
+        else:
+            jf = gtsam.JacobianFactor(d_keys[foot], A, key_x, -A @ G[:, :9], key_b, -A @ G[:, 9:], np.zeros(3), unit)
+        out.append(gtsam.LinearContainerFactor(jf, lin_d))
+    return out
 
 
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,

@@ -6,7 +6,8 @@ marker, for each marker) and IPPE on each marker's own square (both of its solut
 four with the most markers within 3x the gate (3 px reprojection RMS) are refined by
 Levenberg-Marquardt on those markers, then twice on the markers within the gate; the one
 with the most markers within the gate wins (then the lowest truncated cost, a marker counting
-at most the gate), and those markers are the inliers. RANSAC over corners (the previous
+at most the gate), and those markers are the inliers (two at least: with two markers that
+disagree the frame has no pose). RANSAC over corners (the previous
 method) lost 31-39 % of such frames: four corners of one small marker are a near-degenerate
 minimal set. With one marker: IPPE_SQUARE on its square (of its two solutions the one with
 the smaller reprojection error). Covariance of [rvec, tvec] (OpenCV's X_c = R X_s + t):
@@ -139,7 +140,7 @@ def _multi_marker_pose(obj, img, rows, camera: CameraModel, markers: MarkerMap, 
         sol = _refined(obj, img, rvec, tvec, camera, gate_px)
         if sol is not None and (best is None or (sol[2].sum(), -sol[3]) > (best[2].sum(), -best[3])):
             best = sol
-    return None if best is None or not best[2].any() else best[:3]
+    return None if best is None or best[2].sum() < 2 else best[:3]      # one marker alone is no consensus
 
 
 def solve_frame(ids: np.ndarray, corners: np.ndarray, camera: CameraModel, markers: MarkerMap,
