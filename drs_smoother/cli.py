@@ -307,7 +307,8 @@ def cmd_replay(args) -> int:
 def cmd_evaluate(args) -> int:
     import json
     from .estimates import read_estimate_csv
-    from .evaluation import estimate_errors, nees_from_std, summarize, trajectory_metrics
+    from .evaluation import (estimate_errors, groundtruth_at, nees_from_std, summarize, surface_position_errors,
+                             trajectory_metrics)
     from .logs import read_log
     from .provenance import provenance_warnings
     log = read_log(args.log)
@@ -322,6 +323,7 @@ def cmd_evaluate(args) -> int:
     err = estimate_errors(est, log.groundtruth, align_time_s=args.align)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
     traj = trajectory_metrics(est, log.groundtruth)
+    traj.update(surface_position_errors(est, groundtruth_at(log.groundtruth, est.t), log.surface, args.settle))
     if args.json:
         print(json.dumps({**summary.as_dict(), **traj}, indent=2))
     else:
@@ -350,6 +352,10 @@ def format_summary(s, name: str, traj: dict | None = None) -> str:
     if traj is not None:
         rows += [("ATE (translation RMSE, no alignment)", f"{traj['ate_m']:.3f} m"),
                  ("RPE (translation RMSE, 1 frame)", f"{1e3 * traj['rpe_m']:.3f} mm")]
+        if "rmse_p_surface_m" in traj:
+            x, y, z = traj["rmse_p_surface_xyz_m"]
+            rows.append(("position on the surface, RMSE after settling",
+                         f"{traj['rmse_p_surface_m']:.3f} m (surface x/y/z {x:.3f}/{y:.3f}/{z:.3f})"))
     w = max(len(r[0]) for r in rows)
     head = f"{name}: {s.duration_s:.1f} s, settled after {s.settle_s:g} s"
     return "\n".join([head] + [f"  {k:<{w}}  {v}" for k, v in rows])

@@ -53,12 +53,32 @@ def groundtruth_at(gt: GroundTruth, t: np.ndarray) -> TruthAt:
     Rg = quat_wxyz_to_rotation(gt.quat_world_base_wxyz)
     if len(gt.t) == len(t) and np.array_equal(gt.t, t):
         return TruthAt(t, Rg, gt.v_world_base, gt.p_world_base)
-    i = np.clip(np.searchsorted(gt.t, t, side="right") - 1, 0, len(gt.t) - 2)
-    a = np.clip((t - gt.t[i]) / (gt.t[i + 1] - gt.t[i]), 0, 1)[:, None]
-    rel = so3_log(np.swapaxes(Rg[i], -1, -2) @ Rg[i + 1])
-    R = Rg[i] @ so3_exp(rel * a)
-    lin = lambda x: x[i] + (x[i + 1] - x[i]) * a  # noqa: E731
-    return TruthAt(t, R, lin(gt.v_world_base), lin(gt.p_world_base))
+    R, (v, p) = interpolate_pose(gt.t, Rg, (gt.v_world_base, gt.p_world_base), t)
+    return TruthAt(t, R, v, p)
+
+
+def interpolate_pose(t_src: np.ndarray, R_src: np.ndarray, vectors: tuple, t: np.ndarray):
+    """(R (N, 3, 3), [each of `vectors` (M, 3)]) at times t inside t_src's span: slerp in R, linear
+    in the vectors (a single sample is held)."""
+    if len(t_src) == 1:
+        return np.broadcast_to(R_src[0], (len(t), 3, 3)).copy(), [np.broadcast_to(x[0], (len(t), 3)).copy()
+                                                                  for x in vectors]
+    i = np.clip(np.searchsorted(t_src, t, side="right") - 1, 0, len(t_src) - 2)
+    a = np.clip((t - t_src[i]) / (t_src[i + 1] - t_src[i]), 0, 1)[:, None]
+    rel = so3_log(np.swapaxes(R_src[i], -1, -2) @ R_src[i + 1])
+    return R_src[i] @ so3_exp(rel * a), [x[i] + (x[i + 1] - x[i]) * a for x in vectors]
+
+
+def surface_position_errors(est: Estimate, truth: TruthAt, surface, settle_s: float) -> dict:
+    """The base's position on the surface, estimate minus truth in the surface frame (no alignment:
+    where on the deck the robot stands is observable with the camera): RMSE after settling, its norm
+    and per surface axis (m). (Its norm equals the world-frame position error's.)"""
+    R_s, (p_s,) = interpolate_pose(surface.t, quat_wxyz_to_rotation(surface.quat_world_surface_wxyz),
+                                   (surface.p_world_surface,), est.t)
+    e = np.einsum("nji,nj->ni", R_s, est.p_world_base - truth.p)
+    after = est.t >= est.t[0] + settle_s
+    return {"rmse_p_surface_m": float(rmse(np.linalg.norm(e[after], axis=1))),
+            "rmse_p_surface_xyz_m": [float(x) for x in rmse(e[after])]}
 
 
 @dataclass

@@ -133,3 +133,21 @@ def test_groundtruth_at_outside_its_span_raises_with_the_span():
     R_ends = Rotation.from_quat(np.column_stack([gt.quat_world_base_wxyz[[0, -1], 1:],
                                                  gt.quat_world_base_wxyz[[0, -1], :1]])).as_matrix()
     np.testing.assert_allclose(edge.R, R_ends, atol=1e-12)
+
+
+def test_the_position_on_the_surface_is_the_error_in_the_surface_frame():
+    """evaluate's position on the surface: estimate minus truth rotated into the surface frame, without
+    alignment (a 10 cm error along the deck's x axis reads 0.1 m along surface x, whatever its yaw)."""
+    from types import SimpleNamespace
+    from drs_smoother.evaluation import TruthAt, surface_position_errors
+    from drs_smoother.lie import rotation_to_quat_wxyz, so3_exp
+    t = np.linspace(0.0, 10.0, 101)
+    R_s = np.stack([so3_exp(np.array([0.1 * np.sin(x), 0.05, 0.3 * x])) for x in t])
+    surface = SimpleNamespace(t=t, quat_world_surface_wxyz=rotation_to_quat_wxyz(R_s),
+                              p_world_surface=np.c_[t, 2 * t, np.zeros_like(t)])
+    truth = TruthAt(t, np.broadcast_to(np.eye(3), (101, 3, 3)), np.zeros((101, 3)), np.c_[t, t, t])
+    offset = np.einsum("nij,j->ni", R_s, [0.1, 0.0, 0.0])         # 10 cm along surface x
+    est = SimpleNamespace(t=t, p_world_base=truth.p + offset)
+    out = surface_position_errors(est, truth, surface, settle_s=2.0)
+    assert abs(out["rmse_p_surface_m"] - 0.1) < 1e-12
+    np.testing.assert_allclose(out["rmse_p_surface_xyz_m"], [0.1, 0.0, 0.0], atol=1e-12)
