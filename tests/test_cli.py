@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from drs_smoother.cli import main
+from cli_helpers import run_fail
 from drs_smoother.estimates import read_estimate_csv
 from drs_smoother.logs import read_log
 
@@ -32,16 +33,6 @@ def run(capsys, *args) -> tuple[str, str]:
     assert main([str(a) for a in args]) == 0
     out = capsys.readouterr()
     return out.out, out.err
-
-
-def run_fail(capsys, *args) -> tuple[int, str]:
-    """The exit code of a failing main(args) (returned or raised by argparse) and its stderr."""
-    capsys.readouterr()
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as exc:
-        code = exc.code
-    return code, capsys.readouterr().err
 
 
 def help_text(capsys, *cmd) -> str:

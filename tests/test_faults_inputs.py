@@ -9,25 +9,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from drs_smoother.cli import main
+from cli_helpers import fail_line, run_fail
 from drs_smoother.errors import LogFormatError
 from drs_smoother.logs import read_log
-
-
-def _run(capsys, *args) -> tuple[int, str]:
-    capsys.readouterr()
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as exc:
-        code = exc.code
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return code, err
-
-
-def _fail(capsys, *args) -> str:
-    code, err = _run(capsys, *args)
-    assert code != 0
-    return err.strip().splitlines()[-1]
 
 
 @pytest.fixture(scope="module")
@@ -52,25 +36,25 @@ def _cells(lines, value):
 
 def test_contact_flags_that_never_change_while_the_legs_move_are_noted(log2, tmp_path, capsys):
     log = _edited(log2, tmp_path, "contacts.csv", lambda lines: _cells(lines, "1"))
-    code, err = _run(capsys, "filter", log, "-o", tmp_path / "est.csv")
+    code, err = run_fail(capsys, "filter", log, "-o", tmp_path / "est.csv")
     assert code == 0
     note = next(line for line in err.splitlines() if "contacts.csv" in line)
     assert "never change" in note and "rad" in note
-    _, err = _run(capsys, "filter", log2, "-o", tmp_path / "est2.csv")      # the walking log: no such note
+    _, err = run_fail(capsys, "filter", log2, "-o", tmp_path / "est2.csv")      # the walking log: no such note
     assert "never change" not in err
 
 
 def test_no_contact_is_noted_by_the_filter_and_refused_by_the_batch_smoother(log2, tmp_path, capsys):
     log = _edited(log2, tmp_path, "contacts.csv", lambda lines: _cells(lines, "0"))
-    code, err = _run(capsys, "filter", log, "-o", tmp_path / "est.csv")
+    code, err = run_fail(capsys, "filter", log, "-o", tmp_path / "est.csv")
     assert code == 0 and "no leg-kinematics update at all" in err
-    assert "contacts.csv" in _fail(capsys, "smooth", log, "-o", tmp_path / "sm.csv")
+    assert "contacts.csv" in fail_line(capsys, "smooth", log, "-o", tmp_path / "sm.csv")
 
 
 def test_an_imu_stream_ending_early_is_noted_with_every_streams_span(log2, tmp_path, capsys):
     log = _edited(log2, tmp_path, "imu.csv", lambda lines: [lines[0]] + [r for r in lines[1:]
                                                                        if float(r.split(",")[0]) <= 1.5])
-    code, err = _run(capsys, "filter", log, "-o", tmp_path / "est.csv")
+    code, err = run_fail(capsys, "filter", log, "-o", tmp_path / "est.csv")
     assert code == 0
     note = next(line for line in err.splitlines() if "different spans" in line)
     assert "imu.csv 0.00-1.50 s" in note and "contacts.csv 0.00-3.00 s" in note
@@ -80,24 +64,24 @@ def test_a_surface_stream_that_cannot_cover_the_log_is_refused(log2, tmp_path, c
     one_row = _edited(log2, tmp_path, "surface.csv", lambda lines: lines[:2])
     before = (tmp_path / "keep.csv")
     before.write_text("previous\n")
-    msg = _fail(capsys, "filter", one_row, "-o", before)
+    msg = fail_line(capsys, "filter", one_row, "-o", before)
     assert msg.startswith("drs-smoother filter: error: surface.csv: 1 row") and before.read_text() == "previous\n"
-    assert "surface.csv" in _fail(capsys, "smooth", one_row, "-o", before)
-    code, _ = _run(capsys, "filter", one_row, "-o", tmp_path / "sc.csv", "--variant", "static-contact")
+    assert "surface.csv" in fail_line(capsys, "smooth", one_row, "-o", before)
+    code, _ = run_fail(capsys, "filter", one_row, "-o", tmp_path / "sc.csv", "--variant", "static-contact")
     assert code == 0                                        # Hartley et al.'s filter does not read the surface
     shutil.rmtree(one_row)
     short = _edited(log2, tmp_path, "surface.csv", lambda lines: [lines[0]] + [r for r in lines[1:]
                                                                              if float(r.split(",")[0]) <= 1.0])
-    assert "outside it while the surface moves" in _fail(capsys, "filter", short, "-o", tmp_path / "e.csv")
+    assert "outside it while the surface moves" in fail_line(capsys, "filter", short, "-o", tmp_path / "e.csv")
     shutil.rmtree(short)
     # a stationary floor may be one row (its zero twist extrapolates exactly)
     still = _edited(log2, tmp_path, "surface.csv", lambda lines: [lines[0], ",".join(lines[1].split(",")[:8] + ["0"] * 6)])
-    assert _run(capsys, "filter", still, "-o", tmp_path / "still.csv")[0] == 0
+    assert run_fail(capsys, "filter", still, "-o", tmp_path / "still.csv")[0] == 0
 
 
 def test_swapped_gyro_and_accelerometer_columns_and_readings_in_g_are_named(log2, tmp_path, capsys):
     swapped = _edited(log2, tmp_path, "imu.csv", lambda lines: ["t,ax,ay,az,gx,gy,gz"] + lines[1:])
-    msg = _fail(capsys, "filter", swapped, "-o", tmp_path / "e.csv")
+    msg = fail_line(capsys, "filter", swapped, "-o", tmp_path / "e.csv")
     assert "imu.csv: columns ax, ay, az" in msg and "swapped" in msg
     shutil.rmtree(swapped)
 
@@ -110,45 +94,45 @@ def test_swapped_gyro_and_accelerometer_columns_and_readings_in_g_are_named(log2
                 cells[head.index(c)] = repr(float(cells[head.index(c)]) / 9.81)
             out.append(",".join(cells))
         return out
-    assert "in g rather than m/s^2" in _fail(capsys, "smooth", _edited(log2, tmp_path, "imu.csv", in_g),
+    assert "in g rather than m/s^2" in fail_line(capsys, "smooth", _edited(log2, tmp_path, "imu.csv", in_g),
                                              "-o", tmp_path / "e.csv")
 
 
 def test_the_sidecar_records_the_source_and_evaluate_warns_on_another_log(log2, tmp_path, capsys):
     est = tmp_path / "est.csv"
-    assert _run(capsys, "filter", log2, "-o", est, "--debounce", "0.05")[0] == 0
+    assert run_fail(capsys, "filter", log2, "-o", est, "--debounce", "0.05")[0] == 0
     side = json.loads((tmp_path / "est.json").read_text())
     assert side["log"] == str(log2.resolve()) and side["estimator"] == "filter"
     assert side["options"]["debounce"] == 0.05 and side["rows"] == len(read_log(log2).imu.t)
-    code, err = _run(capsys, "evaluate", log2, est, "--settle", "1")
+    code, err = run_fail(capsys, "evaluate", log2, est, "--settle", "1")
     assert code == 0 and "warning" not in err
     other = _edited(log2, tmp_path, "contacts.csv", lambda lines: lines[:-1])
-    code, err = _run(capsys, "evaluate", other, est, "--settle", "1")
+    code, err = run_fail(capsys, "evaluate", other, est, "--settle", "1")
     assert code == 0 and "whose input streams differ" in err and "est.csv was made from" in err
 
 
 def test_evaluate_reports_a_partial_estimate_and_checks_align(log2, tmp_path, capsys):
     est = tmp_path / "est.csv"
-    assert _run(capsys, "filter", log2, "-o", est)[0] == 0
+    assert run_fail(capsys, "filter", log2, "-o", est)[0] == 0
     lines = est.read_text().splitlines()
     est.write_text("\n".join(lines[: len(lines) // 3]) + "\n")
-    code, err = _run(capsys, "evaluate", log2, est, "--settle", "0.1")
+    code, err = run_fail(capsys, "evaluate", log2, est, "--settle", "0.1")
     assert code == 0 and "est.csv covers 0.00-" in err and "of the log's 0.00-3.00 s" in err
-    assert "--align 100: after the estimate's end" in _fail(capsys, "evaluate", log2, est, "--align", "100")
-    assert "--align" in _fail(capsys, "evaluate", log2, est, "--align", "nan")
+    assert "--align 100: after the estimate's end" in fail_line(capsys, "evaluate", log2, est, "--align", "100")
+    assert "--align" in fail_line(capsys, "evaluate", log2, est, "--align", "nan")
     (tmp_path / "d.tum").mkdir()
-    assert "a directory, not an estimate file" in _fail(capsys, "evaluate", log2, tmp_path / "d.tum")
+    assert "a directory, not an estimate file" in fail_line(capsys, "evaluate", log2, tmp_path / "d.tum")
 
 
 def test_the_sidecar_never_overwrites_an_input(log2, tmp_path, capsys):
     meta = (log2 / "metadata.json").read_bytes()
-    assert "sidecar" in _fail(capsys, "filter", log2, "-o", log2 / "metadata.csv")
+    assert "sidecar" in fail_line(capsys, "filter", log2, "-o", log2 / "metadata.csv")
     assert (log2 / "metadata.json").read_bytes() == meta and not (log2 / "metadata.csv").exists()
 
 
 def test_an_output_below_a_file_is_refused_before_the_work(log2, tmp_path, capsys):
     (tmp_path / "afile").write_text("x\n")
-    assert "cannot write into" in _fail(capsys, "smooth", log2, "-o", tmp_path / "afile" / "est.csv")
+    assert "cannot write into" in fail_line(capsys, "smooth", log2, "-o", tmp_path / "afile" / "est.csv")
 
 
 # -- the reader under random corruptions ------------------------------------------------------------
@@ -231,5 +215,5 @@ def test_every_number_flag_takes_plain_finite_numbers_only(tmp_path, capsys, arg
     command, flag = args
     where = {"filter": ["LOG", "-o", tmp_path / "e.csv"], "smooth": ["LOG", "-o", tmp_path / "e.csv"],
              "replay": ["LOG"], "evaluate": ["LOG", "EST.csv"], "simulate": [tmp_path / "new"]}[command]
-    msg = _fail(capsys, command, *where, flag, value)
+    msg = fail_line(capsys, command, *where, flag, value)
     assert f"argument {flag}:" in msg and not (tmp_path / "e.csv").exists()

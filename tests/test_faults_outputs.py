@@ -7,19 +7,8 @@ import numpy as np
 import pytest
 
 from drs_smoother.cli import main
+from cli_helpers import fail_line
 from drs_smoother.logs import write_table
-
-
-def _fail(capsys, *args) -> str:
-    capsys.readouterr()
-    try:
-        code = main([str(a) for a in args])
-    except SystemExit as exc:
-        code = exc.code
-    assert code != 0
-    err = capsys.readouterr().err
-    assert "Traceback" not in err
-    return err.strip().splitlines()[-1]
 
 
 @pytest.fixture(scope="module")
@@ -31,16 +20,16 @@ def log2(tmp_path_factory):
 
 def test_an_output_that_is_an_input_is_refused(log2, capsys):
     before = (log2 / "imu.csv").read_bytes()
-    assert "-o: " in _fail(capsys, "filter", log2, "-o", log2 / "imu.csv") and "is an input of this run" in \
-        _fail(capsys, "smooth", log2, "-o", log2 / "imu.csv")
+    assert "-o: " in fail_line(capsys, "filter", log2, "-o", log2 / "imu.csv") and "is an input of this run" in \
+        fail_line(capsys, "smooth", log2, "-o", log2 / "imu.csv")
     assert (log2 / "imu.csv").read_bytes() == before
 
 
 def test_two_outputs_on_one_file_and_a_directory_are_refused(log2, tmp_path, capsys):
-    assert "--tum" in _fail(capsys, "filter", log2, "-o", tmp_path / "same.tum", "--tum")
+    assert "--tum" in fail_line(capsys, "filter", log2, "-o", tmp_path / "same.tum", "--tum")
     assert not (tmp_path / "same.tum").exists()
     (tmp_path / "dir").mkdir()
-    assert "is a directory" in _fail(capsys, "filter", log2, "-o", tmp_path / "dir")
+    assert "is a directory" in fail_line(capsys, "filter", log2, "-o", tmp_path / "dir")
 
 
 def test_simulate_and_import_refuse_a_non_empty_folder_and_force_removes_the_old_log(tmp_path, capsys):
@@ -49,10 +38,10 @@ def test_simulate_and_import_refuse_a_non_empty_folder_and_force_removes_the_old
     assert (out / "frames").is_dir() and (out / "frames.csv").exists()
     (out / "notes.txt").write_text("mine\n")
     meta = (out / "metadata.json").read_bytes()
-    assert "is not empty" in _fail(capsys, "simulate", out, "--duration", "1")
+    assert "is not empty" in fail_line(capsys, "simulate", out, "--duration", "1")
     assert (out / "metadata.json").read_bytes() == meta
     from drs_smoother.crosscheck import staircase_source
-    assert "is not empty" in _fail(capsys, "import", "gtsam-legged", staircase_source(), out)
+    assert "is not empty" in fail_line(capsys, "import", "gtsam-legged", staircase_source(), out)
     assert main(["simulate", str(out), "--duration", "1", "--force"]) == 0
     assert not (out / "frames").exists() and not (out / "frames.csv").exists()      # the old camera log is gone
     assert (out / "notes.txt").read_text() == "mine\n"                                # not a log file: kept
@@ -90,22 +79,22 @@ def test_corrupted_cells_and_headers_are_named(log2, tmp_path, capsys):
             lines[5] = ",".join(parts)
             return "\n".join(lines) + "\n"
         return edit
-    err = _fail(capsys, "filter", _corrupt(log2, tmp_path / "a", "imu.csv", cell("1e300")), "-o", tmp_path / "e.csv")
+    err = fail_line(capsys, "filter", _corrupt(log2, tmp_path / "a", "imu.csv", cell("1e300")), "-o", tmp_path / "e.csv")
     assert "imu.csv: row 5 (line 6), column 'ax': 1e+300 is not a plausible accelerometer reading" in err
-    err = _fail(capsys, "filter", _corrupt(log2, tmp_path / "b", "imu.csv", cell("1_000")), "-o", tmp_path / "e.csv")
+    err = fail_line(capsys, "filter", _corrupt(log2, tmp_path / "b", "imu.csv", cell("1_000")), "-o", tmp_path / "e.csv")
     assert "imu.csv: row 5 (line 6), column 'ax': not a number: '1_000'" in err
     bom = _corrupt(log2, tmp_path / "c", "imu.csv", lambda text: "\ufeff" + text)
     assert main(["filter", str(bom), "-o", str(tmp_path / "bom.csv")]) == 0
     ver = _corrupt(log2, tmp_path / "d", "metadata.json", lambda text: text.replace('"version": 1', '"version": "1"'))
     assert "key 'version': unsupported version '1' (a str; the version is the number 1)" in \
-        _fail(capsys, "filter", ver, "-o", tmp_path / "e.csv")
+        fail_line(capsys, "filter", ver, "-o", tmp_path / "e.csv")
 
 
 @pytest.mark.parametrize("flag, value, message", [("--duration", "nan", "must be finite"), ("--duration", "inf",
                          "must be finite"), ("--imu-rate", "nan", "must be finite"), ("--seed", "-5", "must be >= 0"),
                          ("--belt-speed", "nan", "--belt-speed: must be finite")])
 def test_simulate_flags_are_checked(tmp_path, capsys, flag, value, message):
-    assert message in _fail(capsys, "simulate", tmp_path / "log", flag, value)
+    assert message in fail_line(capsys, "simulate", tmp_path / "log", flag, value)
     assert not (tmp_path / "log").exists()
 
 
@@ -115,7 +104,7 @@ def test_time_stamps_in_nanoseconds_are_named(log2, tmp_path, capsys):
         return "\n".join([lines[0]] + [f"{int(float(r.split(',')[0]) * 1e9) + 1_700_000_000_000_000_000},"
                                        + r.split(",", 1)[1] for r in lines[1:]]) + "\n"
     bad = _corrupt(log2, tmp_path, "imu.csv", to_ns)
-    err = _fail(capsys, "filter", bad, "-o", tmp_path / "e.csv")
+    err = fail_line(capsys, "filter", bad, "-o", tmp_path / "e.csv")
     assert "imu.csv: column 't': the median interval is" in err and "nanoseconds" in err
 
 
@@ -137,12 +126,12 @@ def test_force_never_deletes_the_runs_own_inputs(tmp_path, capsys):
     from drs_smoother.crosscheck import staircase_source
     src = tmp_path / "src"
     shutil.copytree(staircase_source(), src)
-    assert "holds an input of this run" in _fail(capsys, "import", "gtsam-legged", src, src, "--force")
+    assert "holds an input of this run" in fail_line(capsys, "import", "gtsam-legged", src, src, "--force")
     assert (src / "imu.csv").exists() and (src / "contacts.csv").exists()
 
 
 def test_lagged_estimates_are_a_fixed_lag_option(log2, tmp_path, capsys):
-    assert "--estimates: only with --mode fixed-lag" in _fail(capsys, "smooth", log2, "-o", tmp_path / "e.csv",
+    assert "--estimates: only with --mode fixed-lag" in fail_line(capsys, "smooth", log2, "-o", tmp_path / "e.csv",
                                                               "--estimates", "lagged")
 
 
@@ -152,7 +141,7 @@ def test_evaluate_an_estimate_outside_the_ground_truth_names_both_spans(log2, tm
     rows = est.read_text().splitlines()
     shifted = [rows[0]] + [f"{float(r.split(',')[0]) + 100.0!r}," + r.split(",", 1)[1] for r in rows[1:]]
     est.write_text("\n".join(shifted) + "\n")
-    err = _fail(capsys, "evaluate", log2, est)
+    err = fail_line(capsys, "evaluate", log2, est)
     assert "groundtruth.csv covers" in err and "inside the ground truth's span" in err and "--start" not in err
 
 
@@ -166,18 +155,18 @@ def test_a_full_disk_or_a_read_only_folder_gives_one_line_and_keeps_the_previous
     def full(src, dst):
         raise OSError(28, "No space left on device", str(dst))
     monkeypatch.setattr(atomic.os, "replace", full)
-    msg = _fail(capsys, "filter", log2, "-o", est)
+    msg = fail_line(capsys, "filter", log2, "-o", est)
     assert "No space left on device (that file left as it was)" in msg and str(est) in msg
     assert est.read_text() == "previous\n" and sorted(p.name for p in tmp_path.iterdir()) == ["est.csv"]
     monkeypatch.undo()
     monkeypatch.setattr(atomic.os, "access", lambda path, mode: Path(path) != tmp_path)   # root writes anywhere
-    assert f"-o: cannot write into {tmp_path}" in _fail(capsys, "smooth", log2, "-o", est)
+    assert f"-o: cannot write into {tmp_path}" in fail_line(capsys, "smooth", log2, "-o", est)
     assert est.read_text() == "previous\n"
 
 
 def test_simulate_onto_an_existing_file_is_refused(tmp_path, capsys):
     (tmp_path / "afile").write_text("mine\n")
-    assert "OUT: " in _fail(capsys, "simulate", tmp_path / "afile", "--duration", "1")
+    assert "OUT: " in fail_line(capsys, "simulate", tmp_path / "afile", "--duration", "1")
     assert (tmp_path / "afile").read_text() == "mine\n"
 
 
