@@ -6,23 +6,23 @@ front end): as the front end applies each kinematics sample, the KeyframeSelecto
 keyframes and the GraphBuilder adds each keyframe's factors and variables (initial values
 from the front end) once the IMU sample after it is in. Two outputs: `online`, the estimate
 of X_k when it is the newest (at t_k, what a robot has at that time), and `lagged`, the
-estimate of X_k when it leaves the window (smoothed by at least lag_s of later data).
+estimate of X_k once it is lag_s old (smoothed by lag_s of later data).
 `smooth_fixed_lag` streams a log through it (one code path for the command line and online use).
 
 The window: new keyframes are added to a gtsam.ISAM2 incrementally (only the top of its
-Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, it restarts at
-the first keyframe k0 no older than lag_s: a new ISAM2 holds the factors among the kept
-keyframes and, as the prior of X_k0 (and of the bias B when it is estimated), the front end's
-estimate and covariance at t_k0, which summarise every measurement before t_k0 (the readings
-at k0 itself are counted twice: one keyframe's window in the 1 s). Why not GTSAM's
+Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, the next window
+starts at the first keyframe k0 no older than lag_s (a new ISAM2, filled with the factors among
+the kept keyframes restart_chunk keyframes per update, then swapped in) and holds, as the prior of X_k0 (and of the bias B when it is estimated) and of its support
+points, the front end's estimate and covariance at t_k0, which summarise every measurement up to
+t_k0 (so keyframe k0's own leg-kinematics and normal factors are left out). Why not GTSAM's
 IncrementalFixedLagSmoother: it marginalises one keyframe per update, which re-eliminates the
 whole window every time (3.6 ms an update at 50 Hz keyframes), and its marginal factors stay
 linearised at the estimates of the moment they were made, in NavState's body-frame chart,
 so that a yaw corrected later leaves them wrong (the online yaw was 1.1-1.2x the filter's).
 The filter's right-invariant error is the chart its covariance is valid in whatever the yaw;
-it is mapped to NavState's chart at its own estimate (graph.navstate_covariance).
+it is mapped to NavState's chart at its own estimate (graph.navstate_jacobian, front_prior).
 QR factorisation: GTSAM's Cholesky stops as "indeterminate" on short IMU factors here.
-Covariances: ISAM2's marginal of X_k.
+Covariances: ISAM2's marginal of X_k, for the output that is written.
 """
 from __future__ import annotations
 
@@ -256,9 +256,13 @@ class OnlineFixedLag:
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
+        prior_keys = {X(k0)} | {self._d_in_force[k0][f] for f in self._prior_of[k0].feet if f in self._d_in_force[k0]}
         for i in range(self._factor_start[k0], self._factor_start[k0 + 1] if k0 < k else b.graph.size()):
             factor = b.graph.at(i)                       # keyframe k0's factors that stay in the window
-            if all(_kept(key, k0, d_min) for key in factor.keys()):
+            keys = set(factor.keys())
+            if keys <= prior_keys:
+                continue                                 # its readings are in the front end's prior
+            if all(_kept(key, k0, d_min) for key in keys):
                 graph.add(factor)
         return _Shadow(gtsam.ISAM2(self.params), k0, k0, graph)
 
