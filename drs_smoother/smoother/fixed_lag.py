@@ -12,9 +12,10 @@ estimate of X_k once it is lag_s old (smoothed by lag_s of later data).
 The window: new keyframes are added to a gtsam.ISAM2 incrementally (only the top of its
 Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, the next window
 starts at the first keyframe k0 no older than lag_s (a new ISAM2, filled with the factors among
-the kept keyframes restart_chunk keyframes per update, then swapped in) and holds, as the prior of X_k0 (and of the bias B when it is estimated) and of its support
-points, the front end's estimate and covariance at t_k0, which summarise every measurement up to
-t_k0 (so keyframe k0's own leg-kinematics and normal factors are left out). Why not GTSAM's
+the kept keyframes restart_chunk keyframes per update, then swapped in) and holds, as the
+prior of X_k0 (and of the bias B when it is estimated) and of its support points, the front
+end's estimate and covariance at t_k0, which summarise every measurement up to t_k0 (so
+keyframe k0's own leg-kinematics and normal factors are left out). Why not GTSAM's
 IncrementalFixedLagSmoother: it marginalises one keyframe per update, which re-eliminates the
 whole window every time (3.6 ms an update at 50 Hz keyframes), and its marginal factors stay
 linearised at the estimates of the moment they were made, in NavState's body-frame chart,
