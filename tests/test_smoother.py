@@ -143,7 +143,8 @@ def _online_and_filter(log, online):
 def test_fixed_lag_online_is_never_worse_than_the_filter(seed_runs, ship_runs):
     """The online estimate (1 s lag) against the InEKF after 5 s in velocity, tilt and yaw: at most 5 %
     worse (rocking treadmill seeds 1, 2 and a ship deck, from the seed's initial errors). Measured,
-    online over filter (v, tilt, yaw): 0.99/0.97/0.98, 1.00/0.97/1.04, ship 0.99/1.01/1.01. The window's
+    online over filter (v, tilt, yaw): 0.99/0.97/1.02, 1.00/0.96/0.95, ship 0.99/1.01/1.03 (seed 3, not
+    asserted: 1.01/0.99/1.25, 0.33 against 0.26 deg). The window's
     prior is the filter's estimate at its first keyframe; with iSAM2's marginal factors instead (fixed at
     the transient's linearisation) the yaw was 1.21 and 1.15 on seed 2 and the ship."""
     runs = [(seed_runs.log(seed), seed_runs.fixed_lag(seed)) for seed in (1, 2)] + [ship_runs[:2]]
