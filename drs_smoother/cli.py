@@ -146,8 +146,8 @@ def cmd_filter(args) -> int:
     progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
     result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), progress=progress)    # std columns only
     est = filter_estimate(result)
-    _drop_old_sidecar(args.output)
     out = write_estimate_csv(est, args.output)
+    _drop_old_sidecar(args.output)
     _write_sidecar(args, "filter", est, source)
     msg = f": {len(est.t)} estimates -> {out}"
     if args.tum:
@@ -180,8 +180,8 @@ def cmd_smooth(args) -> int:
         result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress,
                                   cov_every=args.cov_every, estimates=args.estimates)
     est = smoother_estimate(result)
-    _drop_old_sidecar(args.output)
     out = write_estimate_csv(est, args.output)
+    _drop_old_sidecar(args.output)
     _write_sidecar(args, f"smooth {args.mode}", est, source)
     s = result.stats
     if args.mode == "batch":
@@ -227,8 +227,9 @@ def _check_estimate_outputs(args) -> None:
 
 
 def _drop_old_sidecar(output) -> None:
-    """A previous run's EST.json goes before EST.csv is replaced: if the new sidecar cannot be written,
-    none is left to describe an estimate it does not belong to."""
+    """A previous run's EST.json goes once the new EST.csv is in place: if the new sidecar cannot be
+    written, none is left to describe an estimate it does not belong to (a failed CSV write leaves
+    both old files)."""
     from .provenance import sidecar_path
     side = sidecar_path(output)
     if side.is_file() and (Path(output).is_file() or not Path(output).exists()):

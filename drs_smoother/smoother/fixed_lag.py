@@ -257,15 +257,22 @@ class OnlineFixedLag:
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
-        prior_keys = {X(k0)} | {self._d_in_force[k0][f] for f in self._prior_of[k0].feet if f in self._d_in_force[k0]}
+        in_force = self._d_in_force[k0]
+        prior_keys = {X(k0)} | {in_force[f] for f in self._prior_of[k0].feet if f in in_force}
+        # support points created at k0 that no later factor uses (the old foot's at a switch, a foot
+        # lifting off): their readings, too, are in the front end's estimate at k0
+        created = {D(n) for n in range(d_min, self._d_start[k0 + 1] if k0 < k else b.n_d)}
+        dead = created - set(in_force.values())
+        used = set()
         for i in range(self._factor_start[k0], self._factor_start[k0 + 1] if k0 < k else b.graph.size()):
             factor = b.graph.at(i)                       # keyframe k0's factors that stay in the window
             keys = set(factor.keys())
-            if keys <= prior_keys:
+            if keys <= prior_keys | dead:
                 continue                                 # its readings are in the front end's prior
             if all(_kept(key, k0, d_min) for key in keys):
                 graph.add(factor)
-        return _Shadow(gtsam.ISAM2(self.params), k0, k0, graph)
+                used |= keys
+        return _Shadow(gtsam.ISAM2(self.params), k0, k0, graph, dead - used)
 
     def _grow_shadow(self, k: int) -> None:
         """Add the next keyframes (at most restart_chunk per update) to the shadow window, from the
@@ -281,7 +288,8 @@ class OnlineFixedLag:
                     sh.pending.add(b.graph.at(i))
         d_end = self._d_start[last] if last <= k else b.n_d
         for n in range(self._d_start[sh.next_k], d_end):
-            values.insert(D(n), current.atPoint3(D(n)))
+            if D(n) not in sh.unused:
+                values.insert(D(n), current.atPoint3(D(n)))
         if sh.next_k == sh.k0:
             values.insert(B, current.atConstantBias(B))
         _update(sh.isam, b.t_kf[k], sh.pending, values)
@@ -303,6 +311,7 @@ class _Shadow:
     k0: int
     next_k: int
     pending: gtsam.NonlinearFactorGraph
+    unused: set            # D keys of keyframe k0 without a factor in the window (not inserted)
 
 
 def _update(isam: gtsam.ISAM2, t_s: float, *args) -> None:
