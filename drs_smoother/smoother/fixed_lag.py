@@ -43,7 +43,7 @@ from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
 from .batch import SmootherResult, world_std
-from ..inekf.state import sl_d
+from ..inekf.state import FilterState, sl_d
 from ..lie import hat
 from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
 
@@ -102,7 +102,7 @@ class OnlineFixedLag:
         self.k0 = 0                                      # the window's first keyframe
         self.restarts = 0
         self.shadow: _Shadow | None = None               # the next window while it is built
-        self._front_prior: dict[int, FrontPrior] = {}     # undecided kinematics sample -> the front end there
+        self._front_state: dict[int, tuple] = {}          # undecided kinematics sample -> (front end's state, feet)
         self._prior_of: dict[int, FrontPrior] = {}        # keyframe in the window -> the same
         self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
@@ -158,11 +158,11 @@ class OnlineFixedLag:
         self.data.add_schedule(step)
         st = f.state
         self.data.add_front(st.R[0], st.v[0], st.p[0])
-        self._front_prior[j] = front_prior(st, f.contacts.column_feet(st, f.registers))
+        self._front_state[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))   # mapped if a keyframe
         self._ready += self.selector.push(j, t, is_event(step))
         undecided = min([j] + self._ready + ([self.selector.pending[0]] if self.selector.pending else []))
-        while next(iter(self._front_prior)) < undecided:        # samples that will never be keyframes
-            del self._front_prior[next(iter(self._front_prior))]
+        while next(iter(self._front_state)) < undecided:        # samples that will never be keyframes
+            del self._front_state[next(iter(self._front_state))]
 
     # -------------------------------------------------------------------------
     def flush(self) -> None:
@@ -175,17 +175,17 @@ class OnlineFixedLag:
         while self._ready:
             self._keyframe(self._ready.pop(0))
         for k in range(len(self.lagged), len(self.keyframes)):   # the window's keyframes, in their final state
-            self.lagged.append(self._estimate_of(k, 0.0, 0, "lagged"))
+            self.lagged.append(self._estimate_of(k, 0, "lagged"))
 
     def estimate(self) -> KeyframeEstimate | None:
         """The newest keyframe's online estimate (None before the first keyframe)."""
         return self.keyframes[-1] if self.keyframes else None
 
     def lagged_estimate(self) -> KeyframeEstimate | None:
-        """The newest lagged estimate: of the latest keyframe that left the window (None before one has)."""
+        """The newest lagged estimate: of the latest keyframe that is lag_s old (None before one is)."""
         return self.lagged[-1] if self.lagged else None
 
-    def _estimate_of(self, k: int, update_s: float, iterations: int, output: str) -> KeyframeEstimate:
+    def _estimate_of(self, k: int, iterations: int, output: str) -> KeyframeEstimate:
         """The smoother's current estimate of keyframe k (in the window) for one output ("online" or
         "lagged"), with its covariance on every cov_every-th keyframe when that output carries them."""
         b, sm = self.builder, self.isam
@@ -198,7 +198,7 @@ class OnlineFixedLag:
             bias = np.concatenate([bb.gyroscope(), bb.accelerometer()])
         cov = sm.marginalCovariance(X(k)) if self.covariances == output and k % self.cov_every == 0 else None
         return KeyframeEstimate(b.t_kf[k], nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
-                                bias, cov, update_s, iterations)
+                                bias, cov, 0.0, iterations)
 
     def _keyframe(self, j: int) -> None:
         f = self.filter
@@ -212,7 +212,7 @@ class OnlineFixedLag:
         self._factor_start.append(start)
         self._d_start.append(n_d)
         k = b.add_keyframe(j)
-        self._prior_of[k] = self._front_prior.pop(j)
+        self._prior_of[k] = front_prior(*self._front_state.pop(j))
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         t0 = time.perf_counter()
         new = gtsam.Values()
@@ -233,8 +233,8 @@ class OnlineFixedLag:
             iterations += 1
         t_kf = b.t_kf
         while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
-            self.lagged.append(self._estimate_of(len(self.lagged), 0.0, 0, "lagged"))
-        out = self._estimate_of(k, 0.0, iterations, "online")
+            self.lagged.append(self._estimate_of(len(self.lagged), 0, "lagged"))
+        out = self._estimate_of(k, iterations, "online")
         if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
             self.shadow = self._start_shadow(k)
         if self.shadow is not None:
@@ -243,6 +243,14 @@ class OnlineFixedLag:
         self.keyframes.append(out)
         if self.on_keyframe is not None:
             self.on_keyframe(out)
+
+    def _factor_range(self, m: int, k: int) -> range:
+        """The builder's factors of keyframe m (k: the newest keyframe)."""
+        return range(self._factor_start[m], self._factor_start[m + 1] if m < k else self.builder.graph.size())
+
+    def _d_range(self, m: int, end: int, k: int) -> range:
+        """The D indices created at keyframes m .. end - 1 (k: the newest keyframe)."""
+        return range(self._d_start[m], self._d_start[end] if end <= k else self.builder.n_d)
 
     def _start_shadow(self, k: int) -> "_Shadow":
         """The next window, from the first keyframe no older than lag_s at keyframe k: a new ISAM2 with
@@ -261,10 +269,10 @@ class OnlineFixedLag:
         prior_keys = {X(k0)} | {in_force[f] for f in self._prior_of[k0].feet if f in in_force}
         # support points created at k0 that no later factor uses (the old foot's at a switch, a foot
         # lifting off): their readings, too, are in the front end's estimate at k0
-        created = {D(n) for n in range(d_min, self._d_start[k0 + 1] if k0 < k else b.n_d)}
+        created = {D(n) for n in self._d_range(k0, k0 + 1, k)}
         dead = created - set(in_force.values())
         used = set()
-        for i in range(self._factor_start[k0], self._factor_start[k0 + 1] if k0 < k else b.graph.size()):
+        for i in self._factor_range(k0, k):
             factor = b.graph.at(i)                       # keyframe k0's factors that stay in the window
             keys = set(factor.keys())
             if keys <= prior_keys | dead:
@@ -284,10 +292,9 @@ class OnlineFixedLag:
         for m in range(sh.next_k, last):
             values.insert(X(m), current.atNavState(X(m)))
             if m > sh.k0:
-                for i in range(self._factor_start[m], self._factor_start[m + 1] if m < k else b.graph.size()):
+                for i in self._factor_range(m, k):
                     sh.pending.add(b.graph.at(i))
-        d_end = self._d_start[last] if last <= k else b.n_d
-        for n in range(self._d_start[sh.next_k], d_end):
+        for n in self._d_range(sh.next_k, last, k):
             if D(n) not in sh.unused:
                 values.insert(D(n), current.atPoint3(D(n)))
         if sh.next_k == sh.k0:
@@ -340,6 +347,12 @@ class FrontPrior:
     d: np.ndarray
     feet: list[int]
     cov: np.ndarray
+
+
+def _snapshot(st):
+    """A copy of trial 0 of a FilterState (the loop updates the state in place)."""
+    return FilterState(st.R[:1].copy(), st.v[:1].copy(), st.p[:1].copy(), st.d[:1].copy(),
+                       None if st.bias is None else st.bias[:1].copy(), st.P[:1].copy())
 
 
 def front_prior(st, feet: list[int]) -> FrontPrior:
