@@ -336,3 +336,33 @@ def test_fixed_lag_windows_anchor_the_support_points_in_multi_contact_mode():
     truth = groundtruth_at(log.groundtruth, res.t)
     late = res.t > 2.0
     assert rms(np.linalg.norm(res.v - truth.v, axis=1)[late]) < 0.06
+
+
+@pytest.mark.parametrize("contacts,bias,foot_velocity", [("support", False, True), ("all", True, False)])
+def test_fixed_lag_log_runner_equals_streaming_the_log(contacts, bias, foot_velocity):
+    """smooth_fixed_lag's offline run (compiled front end, preloaded histories) gives exactly the
+    keyframes, online and lagged estimates of streaming the same log through OnlineFixedLag."""
+    from dataclasses import replace as dc_replace
+
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.inekf.config import resolve_noise
+    from drs_smoother.inekf.filter import feed_log
+    from drs_smoother.inekf.inputs import kinematics_from_log
+    from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
+    log = simulate(SimConfig(scenario="ship", duration_s=4.0, seed=6))[0]
+    if not foot_velocity:
+        log = dc_replace(log, foot_velocity=None)
+    cfg = SmootherConfig(filter=FilterConfig(contacts=contacts, estimate_bias=bias))
+    init = seed_initial_state(log, cfg.filter, bias)
+    kin = kinematics_from_log(log, resolve_noise(log, cfg.filter)["encoder"])
+    streamed = OnlineFixedLag(log.metadata, cfg, 0.5, init, covariances=None)
+    feed_log(streamed.filter, log, kin)
+    streamed.flush()
+    for output, ours in (("online", streamed.keyframes), ("lagged", streamed.lagged)):
+        offline = smooth_fixed_lag(log, cfg, 0.5, init, covariances=False, estimates=output)
+        assert len(offline.t) == len(ours) > 150
+        np.testing.assert_array_equal(offline.t, [e.t for e in ours])
+        np.testing.assert_array_equal(offline.R, [e.R for e in ours])
+        np.testing.assert_array_equal(offline.v, [e.v for e in ours])
+        np.testing.assert_array_equal(offline.p, [e.p for e in ours])
+    assert streamed.restarts > 3

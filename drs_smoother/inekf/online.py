@@ -193,11 +193,14 @@ class OnlineFilter:
         """Apply everything buffered (the end of a stream)."""
         self._advance(np.inf)
 
-    def run_log(self, log, kin, progress: Callable[[float], None] | None = None) -> None:
+    def run_log(self, log, kin, progress: Callable[[float], None] | None = None, stops=None,
+                on_stop: Callable[[int], None] | None = None) -> None:
         """Apply every measurement of a log (the log runner): the same rules as the streaming calls,
         without buffering (a log's streams are already in time order), in 40 slices of events
         (progress(fraction) after each). kin: the log's inputs.Kinematics, or anything with its t,
-        has_orientation, n_feet and rows(j0, j1) (inputs.JointsKinematics: computed slice by slice)."""
+        has_orientation, n_feet and rows(j0, j1) (inputs.JointsKinematics: computed slice by slice).
+        stops: increasing kinematics rows; on_stop(j) is called once row j is applied (the state then
+        is the streaming filter's after that sample), e.g. to copy it."""
         if self._state is not None or self.events.pending():
             raise DrsError("run_log: the filter has already received measurements")
         if self.use_orientation and not kin.has_orientation:
@@ -224,9 +227,20 @@ class OnlineFilter:
             times, kinds, rows = log_events(log, kin.t, t_from, t_to)
             at_kin = kinds == int(KINEMATICS)
             j0, j1 = (int(rows[at_kin].min()), int(rows[at_kin].max()) + 1) if at_kin.any() else (0, 1)
+            kin_arrays = _kinematics_arrays(kin.rows(j0, j1), self.F)
+            cuts, stop_rows = [], []
+            if stops is not None:
+                stop_at = at_kin & np.isin(rows, stops)
+                cuts, stop_rows = list(np.flatnonzero(stop_at) + 1), rows[stop_at].tolist()
             rows = np.where(at_kin, rows - j0, rows)           # into this window's kinematics
-            self._run(len(times), times, kinds, rows, log.contacts.in_contact,
-                      _kinematics_arrays(kin.rows(j0, j1), self.F), self.outputs)
+            a = 0
+            for b, j in zip(cuts + [len(times)], stop_rows + [None]):
+                if b > a:
+                    self._run(b - a, times[a:b], kinds[a:b], rows[a:b], log.contacts.in_contact, kin_arrays,
+                              self.outputs)
+                if j is not None:
+                    on_stop(j)
+                a = b
             if progress is not None:
                 progress((w + 1) / 40)
         self.events.done = (t_last, 2)

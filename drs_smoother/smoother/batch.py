@@ -144,6 +144,19 @@ def graph_data(log: WalkingLog, kin, front, filter_config: FilterConfig) -> Grap
     return data
 
 
+def keyframe_decisions(kin_t: np.ndarray, t_imu0: float, steps: list, keyframe_hz: float) -> list[tuple[int, int]]:
+    """(keyframe, the sample at which the KeyframeSelector decided it, -1: at the end of the data) for
+    every keyframe among the kinematics samples, in order, given the front end's contact schedule
+    (steps; None before its first IMU sample)."""
+    selector = KeyframeSelector(keyframe_hz)
+    out = []
+    for j in range(len(kin_t)):
+        if kin_t[j] < t_imu0 or steps[j] is None:
+            continue
+        out += [(jk, j) for jk in selector.push(j, float(kin_t[j]), is_event(steps[j]))]
+    return out + [(jk, -1) for jk in selector.flush(len(kin_t) - 1, float(kin_t[-1]))]
+
+
 def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict) -> KeyframeGraph:
     """The whole-log graph: every kinematics sample through the KeyframeSelector, each keyframe through
     the GraphBuilder (the online fixed-lag smoother runs the same two as the data arrive)."""
@@ -154,15 +167,8 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
     builder = GraphBuilder(data, config, noise, log.metadata.gravity, belt_velocity_surface(log),
                            config.filter.contacts == "all", with_bias, front.P0[0][:9, :9],
                            front.bias[0, 0] if with_bias else None)
-    selector = KeyframeSelector(config.keyframe_hz)
-    t_imu0 = log.imu.t[0]
-    for j in range(len(kin.t)):
-        if kin.t[j] < t_imu0 or front.steps[j] is None:
-            continue
-        for jk in selector.push(j, float(kin.t[j]), is_event(front.steps[j])):
-            builder.add_keyframe(jk)
-    for jk in selector.flush(len(kin.t) - 1, float(kin.t[-1])):
-        builder.add_keyframe(jk)
+    for j, _ in keyframe_decisions(kin.t, log.imu.t[0], front.steps, config.keyframe_hz):
+        builder.add_keyframe(j)
     kg = builder.keyframe_graph()
     if kg.counts["kinematics"] == 0:
         raise DrsError("contacts.csv: no foot is in contact with kinematics at any keyframe: without a leg-kinematics "

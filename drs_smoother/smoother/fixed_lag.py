@@ -7,7 +7,8 @@ keyframes and the GraphBuilder adds each keyframe's factors and variables (initi
 from the front end) once the IMU sample after it is in. Two outputs: `online`, the estimate
 of X_k when it is the newest (at t_k, what a robot has at that time), and `lagged`, the
 estimate of X_k once it is lag_s old (smoothed by lag_s of later data).
-`smooth_fixed_lag` streams a log through it (one code path for the command line and online use).
+`smooth_fixed_lag` runs a log through it offline (`run_log`: the same keyframes, factors and updates
+as streaming the log, tested, without the per-sample streaming calls).
 
 The window: new keyframes are added to a gtsam.ISAM2 incrementally (only the top of its
 Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, the next window
@@ -28,7 +29,7 @@ Covariances: ISAM2's marginal of X_k, for the output that is written.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import gtsam
@@ -38,7 +39,7 @@ from ..errors import DrsError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contacts import STEP_TYPES
 from ..inekf.registers import FilterOutputs
-from ..inekf.filter import feed_log, filter_result
+from ..inekf.filter import run_filter
 from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..logs import Metadata, WalkingLog
@@ -165,6 +166,50 @@ class OnlineFixedLag:
             del self._front_state[next(iter(self._front_state))]
 
     # -------------------------------------------------------------------------
+    def run_log(self, log: WalkingLog, kin, front) -> None:
+        """A whole log offline: the keyframes, factors and updates of streaming it (each keyframe's
+        update reads data only up to the IMU sample after it), without the per-sample streaming calls.
+        front: run_filter over the log with states_at_kinematics (the contact schedule and states at
+        the kinematics samples); the front end's full state at each keyframe comes from a run of this
+        smoother's own front end that stops there."""
+        from .batch import graph_data, keyframe_decisions
+        if self.builder is not None or self.data.kin_t.n:
+            raise DrsError("run_log: the fixed-lag smoother has already received measurements")
+        self.data = data = graph_data(log, kin, front, self.config.filter)
+        decisions = keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz)
+        keyframes = [j for j, _ in decisions]
+        # what streaming has received when it adds each keyframe: the IMU sample after the sample that
+        # decided it, and every surface and foot-velocity sample up to that time (the end: all)
+        imu_t = log.imu.t
+        n_imu = np.array([np.searchsorted(imu_t, kin.t[jd], side="right") + 1 if jd >= 0 else len(imu_t) + 1
+                          for _, jd in decisions])
+        t_in = np.where(n_imu <= len(imu_t), imu_t[np.minimum(n_imu, len(imu_t)) - 1], np.inf)
+        n_surface = np.searchsorted(log.surface.t, t_in, side="right")
+        n_fv = (np.searchsorted(log.foot_velocity.t, t_in, side="right") if log.foot_velocity is not None
+                else np.zeros(len(decisions), int))
+        n_imu = np.minimum(n_imu, len(imu_t))
+        imu_arrays = (data.imu_t, data.gyro, data.accel)
+        surface_arrays = (data.surface.t, data.surface.p, data.surface.v, data.surface.w, data.surface.R,
+                          data.surface.n_sum)
+        f, states = self.filter, {}
+
+        def keep(j: int) -> None:
+            st = f.state
+            states[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))
+
+        f.run_log(log, kin, stops=np.asarray(keyframes), on_stop=keep)
+        every = max(1, len(keyframes) // 40)
+        for n, j in enumerate(keyframes):
+            _set_counts(imu_arrays, n_imu[n])
+            _set_counts(surface_arrays, n_surface[n])
+            _set_counts((data.fv.t, data.fv.v), n_fv[n])
+            data.has_fv = bool(n_fv[n])
+            self._front_state[j] = states.pop(j)
+            self._keyframe(j)
+            if self.progress is not None and n % every == 0:
+                self.progress[0]("fixed-lag", n / len(keyframes))
+        self._lag_out_window()
+
     def flush(self) -> None:
         """The end of the stream: apply everything buffered and add the last keyframes."""
         self.filter.flush()
@@ -174,7 +219,11 @@ class OnlineFixedLag:
                             if self.data.front_R.a[j, 0, 0] == self.data.front_R.a[j, 0, 0]]
         while self._ready:
             self._keyframe(self._ready.pop(0))
-        for k in range(len(self.lagged), len(self.keyframes)):   # the window's keyframes, in their final state
+        self._lag_out_window()
+
+    def _lag_out_window(self) -> None:
+        """At the end: the window's keyframes, in their final state, as lagged estimates."""
+        for k in range(len(self.lagged), len(self.keyframes)):
             self.lagged.append(self._estimate_of(k, 0, "lagged"))
 
     def estimate(self) -> KeyframeEstimate | None:
@@ -310,6 +359,12 @@ class OnlineFixedLag:
             self.restarts += 1
 
 
+def _set_counts(arrays, n: int) -> None:
+    """Show only the first n rows of preloaded histories (Growing arrays of one stream)."""
+    for g in arrays:
+        g.n = int(n)
+
+
 @dataclass
 class _Shadow:
     """The next window while it is built: keyframes k0 .. next_k - 1 are in it."""
@@ -431,16 +486,14 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     if init is None:
         from ..inekf.config import default_initial_state
         init = default_initial_state(log, config.filter, with_bias)
-    front_outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias, 10 ** 9, False, len(log.foot_names),
-                                  10 ** 9)
+    quiet = replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9)
+    front = run_filter(log, quiet, init, kinematics=kin, states_at_kinematics=True)
     fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=estimates if covariances else None,
-                        cov_every=cov_every,
-                        front_outputs=front_outputs)
+                        cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
+                                                                         10 ** 9, False, len(log.foot_names), 10 ** 9))
     if progress:
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
-    feed_log(fl.filter, log, kin)
-    fl.flush()
-    front = filter_result(log, front_outputs, fl.filter, init)
+    fl.run_log(log, kin, front)
     timed = fl.keyframes
     ks = fl.keyframes if estimates == "online" else fl.lagged
     K = len(ks)
