@@ -216,6 +216,18 @@ class FootVelocityStream(_PerFootVector):
 
 
 @dataclass(frozen=True)
+class BasePoseStream:
+    """The base's pose in the world measured by the camera (not a file: derived from aruco.csv, the
+    camera extrinsics and surface.csv by vision.base_pose), with its covariance over
+    [rotation error n_R (world, R_meas = Exp(n_R) R), position (m)]."""
+
+    t: np.ndarray               # (N,) frame times
+    R_world_base: np.ndarray    # (N, 3, 3)
+    p_world_base: np.ndarray    # (N, 3)
+    cov: np.ndarray             # (N, 6, 6)
+
+
+@dataclass(frozen=True)
 class ArucoStream:
     """aruco.csv: detected marker corners (px, OpenCV order), one row per marker per frame."""
 
@@ -312,6 +324,7 @@ class WalkingLog:
     foot_velocity: FootVelocityStream | None = None
     frames: FramesStream | None = None
     aruco: ArucoStream | None = None
+    camera_pose: BasePoseStream | None = None     # set by sources.resolve_contact_velocity, never read
     groundtruth: GroundTruth | None = None
     groundtruth_feet: GroundTruthFeet | None = None
     folder: Path | None = None

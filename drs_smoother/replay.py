@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import DrsError
 from .inekf.filter import log_events, send
-from .inekf.events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
+from .inekf.events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
 from .logs import WalkingLog
 
 ESTIMATORS = ("filter", "fixed-lag")
@@ -159,7 +159,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     ok = np.flatnonzero(after & (behind_at <= CAUGHT_UP_S))
     start = int(ok[0]) if len(ok) else len(times)
     rep.warmup_s, rep.warmup_n = float(times[min(start, len(times) - 1)] - t0_log), start
-    for kind in (IMU, KINEMATICS, CONTACTS, SURFACE, FOOT_VELOCITY):
+    for kind in (IMU, KINEMATICS, CONTACTS, SURFACE, FOOT_VELOCITY, CAMERA_POSE):
         sel = kinds[start:] == kind
         if sel.any():
             rep.streams[STREAMS[kind]] = Latencies.of(lat[start:][sel], deadline_s)

@@ -1,10 +1,11 @@
-"""Where the estimators' v~d (the velocity of the support foot's contact point) comes from, chosen once
-per log before any estimator runs:
-1. foot_velocity.csv, when the log has it;
-2. else the camera path (aruco.csv -> camera poses -> v~d, vision/), its noise taken from the camera
-   path's own covariances (metadata noise 'foot_velocity');
-3. else the surface twist at the estimated foot, inside the filter (counted as fallback steps).
-The estimators take the log this returns; they refuse a log whose aruco.csv was not resolved.
+"""What the estimators take from a log's camera and where their v~d (the velocity of the support
+foot's contact point) comes from, chosen once per log before any estimator runs:
+- the camera (aruco.csv), when the log has it: the base's world pose at every frame with a marker
+  pose (vision/base_pose.py), a measurement of the filter and a factor of the smoothers;
+- v~d: foot_velocity.csv when the log has it (carried to each IMU step with the surface's motion
+  since its sample), else the surface twist at the estimated contact point at every IMU step,
+  inside the filter (counted as the steps that used the surface twist).
+The estimators refuse a log whose aruco.csv was not resolved.
 """
 from __future__ import annotations
 
@@ -15,23 +16,27 @@ from .logs import WalkingLog
 
 @dataclass(frozen=True)
 class CameraSource:
-    """The camera path's figures when it gave the v~d."""
+    """The camera's figures when it gave base poses."""
 
     frames: int
-    poses: int                  # frames with a camera pose
-    velocity_std: float         # m/s, the v~d noise the estimators use
+    poses: int                  # frames with a base pose
+    rotation_std_rad: float     # median over the frames
+    position_std_m: float
     report: str                 # the pose step's summary
 
     def note(self) -> str:
-        return f"v~d from the camera (aruco.csv, std {self.velocity_std:.4f} m/s): {self.report}"
+        return (f"camera base pose measured in {self.poses} of {self.frames} frames (median std "
+                f"{self.rotation_std_rad * 57.29577951308232:.2f} deg, {100 * self.position_std_m:.1f} cm): "
+                f"{self.report}")
 
 
 def resolve_contact_velocity(log: WalkingLog) -> tuple[WalkingLog, CameraSource | None]:
-    """(the log the estimators read, the camera path's figures: None when it is not the source)."""
-    if log.foot_velocity is not None or log.aruco is None:
+    """(the log the estimators read: with its camera base poses when it has aruco.csv, the camera's
+    figures: None without a camera)."""
+    if log.aruco is None:
         return log, None
-    from .vision.contact_velocity import camera_foot_velocity
-    cam = camera_foot_velocity(log)
-    noise = {**log.metadata.noise, "foot_velocity": cam.noise_std()}
-    source = CameraSource(cam.report.frames, cam.report.poses, cam.noise_std(), cam.report.summary())
-    return replace(log, foot_velocity=cam.stream, metadata=replace(log.metadata, noise=noise)), source
+    from .vision.base_pose import camera_base_poses
+    cam = camera_base_poses(log)
+    rot, pos = cam.std_summary()
+    source = CameraSource(cam.report.frames, cam.report.poses, rot, pos, cam.report.summary())
+    return replace(log, camera_pose=cam.stream), source

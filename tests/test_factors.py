@@ -3,6 +3,7 @@ import gtsam
 import numpy as np
 import pytest
 
+from drs_smoother.factors.camera_pose import camera_pose_error, camera_pose_factor
 from drs_smoother.factors.foot_motion import foot_motion_factor
 from drs_smoother.factors.imu import imu_factor, preintegrate, preintegration_params
 from drs_smoother.factors.leg_kinematics import leg_kinematics_error, leg_kinematics_factor
@@ -27,6 +28,33 @@ def test_leg_kinematics_jacobians(trial):
     num = numerical_jacobians(lambda x, y: leg_kinematics_error(x, y, h, tau_s=tau), [nav, d])
     np.testing.assert_allclose(J[0], num[0], atol=1e-9)
     np.testing.assert_allclose(J[1], num[1], atol=1e-9)
+
+
+@pytest.mark.parametrize("trial", range(5))
+def test_camera_pose_jacobians(trial):
+    """Analytic Jacobian of the camera base-pose error against central differences on NavState's
+    retraction, at measurements away from the estimate (rotation error up to ~1 rad)."""
+    nav = _nav()
+    R_m = gtsam.Rot3.Expmap(RNG.normal(size=3)).matrix()
+    dR = gtsam.Rot3.Expmap(RNG.normal(0, 0.05, 3)).matrix()
+    p_m, c = RNG.normal(size=3), RNG.normal(0, 0.01, 3)
+    tau = -0.004 * trial
+    J = [None]
+    e = camera_pose_error(nav, R_m, p_m, dR, c, tau, J)
+    num = numerical_jacobians(lambda x: camera_pose_error(x, R_m, p_m, dR, c, tau), [nav])
+    np.testing.assert_allclose(J[0], num[0], atol=1e-8)
+    # at the truth the error vanishes: the measurement of the state itself, referred back by dR, c, tau
+    R_k, p_k, v_k = nav.attitude().matrix(), nav.position(), nav.velocity()
+    e0 = camera_pose_error(nav, R_k @ dR, p_k + tau * v_k + c, dR, c, tau)
+    np.testing.assert_allclose(e0, np.zeros(6), atol=1e-12)
+    values = gtsam.Values()
+    values.insert(X, nav)
+    cov = np.diag([1e-4, 2e-4, 3e-4, 1e-4, 4e-4, 9e-4])
+    f = camera_pose_factor(X, R_m, p_m, cov, dR, c, tau, R_k)
+    T = np.zeros((6, 6))
+    T[:3, :3], T[3:, 3:] = R_m.T, R_k.T
+    S = T @ cov @ T.T
+    assert abs(f.error(values) - 0.5 * e @ np.linalg.solve(S, e)) < 1e-9 * max(1.0, f.error(values))
 
 
 @pytest.mark.parametrize("trial", range(5))

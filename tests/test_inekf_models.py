@@ -284,3 +284,57 @@ def test_update_mean_is_the_right_invariant_correction(K, with_bias, separate_li
     else:
         assert state.bias is None
     np.testing.assert_allclose(state.P[0], (np.eye(n) - Kg @ H) @ P, atol=1e-10)
+
+
+def test_error_dynamics_of_the_surface_twist_at_the_estimated_contact_point():
+    """v~d = v_s + w_s x (d - p_s) + R_s u at each state's own d: the Jacobian of one step's
+    Log(X^+ X+^-1) in xi (finite differences) is Phi = expm(A dt) with A's d rows
+    [(v~d)^ - w_s^ d^, 0, 0, w_s^] up to O(dt^2) (the dynamics are not group affine and the mean
+    is a ZOH step), while A with v~d as a known input is wrong at O(dt)."""
+    s = _random_state()
+    X = _X(s)
+    w, a = np.array([0.5, 0.1, -0.3]), np.array([0.2, 0.4, 9.9])
+    v_s, w_s, p_s, belt = np.array([0.3, -0.1, 0.2]), np.array([0.4, -0.7, 0.25]), np.array([5.0, -3.0, 1.0]), \
+        np.array([0.1, 0.05, 0.0])
+
+    def twist(d):
+        return (v_s + np.cross(w_s, d - p_s) + belt)[None, None]
+
+    A = error_dynamics(s, twist(s.d[0, 0]), G, w_s)
+    np.testing.assert_allclose(A[0, 9:12, 9:12], hat(w_s), atol=1e-15)
+    np.testing.assert_allclose(A[0, 9:12, 0:3], hat(twist(s.d[0, 0])[0, 0]) - hat(w_s) @ hat(s.d[0, 0]), atol=1e-14)
+    ours, as_input = [], []
+    for dt in (4e-3, 2e-3):
+        def step(Xm):
+            st = _from_X(Xm)
+            propagate_mean(st, w, a, twist(st.d[0, 0]), dt, G)
+            return _X(st)
+
+        X1inv = np.linalg.inv(step(X))
+        f = lambda xi: sek3_log(step(sek3_exp(xi) @ X) @ X1inv)  # noqa: E731
+        J = numerical_jacobian(f, np.zeros(12), eps=1e-6)
+        ours.append(np.abs(J - transition(A, dt, False)[0]).max())
+        as_input.append(np.abs(J - transition(error_dynamics(s, twist(s.d[0, 0]), G), dt, False)[0]).max())
+    assert ours[0] < 0.02 * as_input[0]
+    assert 3.0 < ours[0] / ours[1] < 5.0          # O(dt^2)
+    assert 1.7 < as_input[0] / as_input[1] < 2.3  # O(dt)
+
+
+@pytest.mark.parametrize("M,K", [(1, 1), (3, 2)])
+def test_isotropic_propagation_equals_the_general_one_with_a_rotating_surface(M, K):
+    """The isotropic kernel's blockwise Phi (the (d, d) blocks applied first) equals the general one."""
+    from drs_smoother.inekf.process import IsotropicNoise, propagate_isotropic
+    R = so3_exp(RNG.normal(size=(M, 3)))
+    n = 9 + 3 * K
+    P = np.broadcast_to(np.eye(n) * 0.02 + 0.001, (M, n, n)).copy()
+    s = FilterState(R, RNG.normal(size=(M, 3)), RNG.normal(size=(M, 3)) * 3, RNG.normal(size=(M, K, 3)) * 10, None, P)
+    noise = IsotropicNoise(0.01, 0.2, 0.03)
+    w, a = np.array([0.5, -0.2, 0.9]), np.array([0.3, 0.1, 9.6])
+    vd = RNG.normal(size=(M, K, 3))
+    wl = RNG.normal(size=(M, K, 3))
+    wl[0, 0] = 0.0                                   # one measured v~d among them
+    ref = s.copy()
+    propagate(ref, w, a, vd, 0.0023, G, noise.qc(K), w_surface=wl)
+    propagate_isotropic(s, w, a, vd, 0.0023, G, noise, w_surface=wl)
+    for x, y in ((s.R, ref.R), (s.v, ref.v), (s.p, ref.p), (s.d, ref.d), (s.P, ref.P)):
+        np.testing.assert_allclose(x, y, atol=1e-13, rtol=1e-12)

@@ -159,9 +159,10 @@ def test_missing_camera_metadata_is_a_one_line_error(short):
 
 
 def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
-    """Same log, v~d from foot_velocity.csv or from the rendered frames. Measured with the camera
-    (seed 1, 15 s): v after 5 s 0.028 m/s, roll/pitch 0.062/0.066 deg after 5 s, yaw after 10 s
-    0.40 deg (bounds ~1.5x); with foot_velocity.csv 0.033 m/s and 0.39 deg."""
+    """Same log, v~d from foot_velocity.csv, or the rendered frames' base poses as measurements with
+    v~d from the surface twist. Measured with the camera (seed 1, 15 s): v after 5 s 0.019 m/s, yaw
+    after 10 s 0.027 deg (bounds ~1.5-2x); with foot_velocity.csv and no camera 0.033 m/s and 0.39 deg:
+    the camera makes yaw observable directly."""
     log, extra = simulate(SimConfig(duration_s=15.0, seed=1, camera=CameraConfig()))
     # the camera changes nothing else in the log: the foot_velocity.csv run is the shared one
     assert np.array_equal(log.imu.gyro_base, seed_runs.log(1).imu.gyro_base)
@@ -169,17 +170,17 @@ def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
     aruco, _ = detect_frames(frames.t, (frames[i] for i in range(len(frames))), marker_map(log.metadata.markers))
     noise = {k: v for k, v in log.metadata.noise.items() if k != "foot_velocity"}
     camera_log = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, noise=noise))
-    with pytest.raises(DrsError, match="aruco.csv: the camera path's v~d has not been resolved"):
-        run_seed_case(camera_log, "proposed")               # the estimators do not guess the v~d source
+    with pytest.raises(DrsError, match="aruco.csv: the camera's base poses have not been resolved"):
+        run_seed_case(camera_log, "proposed")               # the estimators do not guess the camera's poses
     resolved, source = resolve_contact_velocity(camera_log)
     res_cam, res_fv = run_seed_case(resolved, "proposed"), seed_runs.filter(1)
-    assert source.poses == len(frames) and res_cam.stats.fallback_steps < 30
+    assert source.poses == len(frames) == res_cam.stats.updates_camera
     (t, dv_c, rpy_c), (_, dv_f, rpy_f) = errors(log, res_cam), errors(log, res_fv)
     after5, after10 = t >= 5.0, t >= 10.0
-    assert rms(dv_c[after5]) < 0.042 and rms(rpy_c[after10, 2]) < 0.6
+    assert rms(dv_c[after5]) < 0.03 and rms(rpy_c[after10, 2]) < 0.05
     assert rms(rpy_c[after5, 0]) < 0.093 and rms(rpy_c[after5, 1]) < 0.1
-    assert rms(dv_c[after5]) < 1.1 * rms(dv_f[after5])
-    assert rms(rpy_c[after10, 2]) < rms(rpy_f[after10, 2]) + 0.1
+    assert rms(dv_c[after5]) < 0.8 * rms(dv_f[after5])
+    assert rms(rpy_c[after10, 2]) < 0.2 * rms(rpy_f[after10, 2])
 
 
 @pytest.mark.parametrize("scenario, exposure", [("flat", 0.0), ("rocking-treadmill", 0.015)])

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numba import njit
@@ -39,6 +39,9 @@ class FilterConfig:
     std_every: int | None = None               # keep the world-frame std every n-th IMU sample (None: cov_every)
     init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
                                                     "bg": 0.01, "ba": 0.1})
+    # the position prior of the command line's start (p = 0) when the log observes the position in the
+    # world: camera base poses, or v~d from a rotating surface's twist (default_initial_state)
+    unknown_position_std_m: float = 30.0
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
@@ -92,17 +95,30 @@ def estimates_bias(metadata, config: FilterConfig) -> bool:
     return "gyro_bias" in metadata.noise or "accel_bias" in metadata.noise
 
 
-def attitude_initial_state(R0: np.ndarray, config: FilterConfig, with_bias: bool) -> InitialState:
+def attitude_initial_state(R0: np.ndarray, config: FilterConfig, with_bias: bool,
+                           position_std_m: float | None = None) -> InitialState:
     """The initial state without ground truth: R0 (roll/pitch from the accelerometer), v = 0, p = 0,
-    zero biases, the prior of config.init_std."""
+    zero biases, the prior of config.init_std (its position std replaced by position_std_m if given)."""
+    if position_std_m is not None:
+        config = replace(config, init_std={**config.init_std, "p": position_std_m})
     return InitialState(R0[None], np.zeros((1, 3)), np.zeros((1, 3)), prior_covariance(config, R0, with_bias)[None],
                         np.zeros((1, 6)) if with_bias else None)
 
 
+def position_is_observed(log: WalkingLog) -> bool:
+    """Whether the log observes the base's position in the world: camera base poses, or v~d from
+    the twist of a surface that rotates (w_s x (d - p_s) depends on where the foot stands)."""
+    if log.camera_pose is not None and len(log.camera_pose.t):
+        return True
+    return log.foot_velocity is None and bool(np.abs(log.surface.w_world_surface).max(initial=0.0) > 1e-3)
+
+
 def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
     """The initialisation of the command line: roll/pitch from the accelerometer over the first
-    init_window_s, yaw 0, v = 0, p = 0."""
-    return attitude_initial_state(initial_attitude(log, config.init_window_s), config, with_bias)
+    init_window_s, yaw 0, v = 0, p = 0 (std config.init_std['p'], or unknown_position_std_m when
+    the log observes the position: position_is_observed)."""
+    return attitude_initial_state(initial_attitude(log, config.init_window_s), config, with_bias,
+                                  config.unknown_position_std_m if position_is_observed(log) else None)
 
 
 def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool,

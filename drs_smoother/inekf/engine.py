@@ -21,15 +21,15 @@ from . import kernel
 from .contacts import columns_step
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCODER, C_FV_GAP, C_FV_NOISE,
                         C_GYRO, C_GYRO_BIAS, C_HAS_J, C_HAS_N, C_LIN_MEASURED, C_MULTI, C_SMOOTHING,
-                        C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, EV_CONTACTS,
+                        C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, EV_CAMERA_POSE, EV_CONTACTS,
                         EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS, EV_SURFACE, F_DENSITY, F_MAX_GAP, F_NIS_SUM,
-                        F_NOMINAL_DT, F_T_CUR, F_T_IMU0, F_T_IMU_LAST, I_DEB_STARTED, I_DENSITY_N,
+                        F_NOMINAL_DT, F_T_CUR, F_T_IMU0, F_T_IMU_LAST, I_CAMERA_BEFORE, I_DEB_STARTED, I_DENSITY_N,
                         I_FALLBACK, I_FLICKERS, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_IMU_GAPS,
                         I_KIN_BEFORE, I_KIN_MISSING, I_MAX_COLS, I_NIS_DOF, I_N_FV, I_N_IMU, I_N_INTERVALS,
-                        I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_ORI_BEFORE,
+                        I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_ORI_BEFORE, I_UPD_CAMERA,
                         I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_UPD_ORI, I_UPD_POS)
 from .config import density_of
-from .histories import foot_velocity_at, median_rate_hz, smoothed_normal, surface_at
+from .histories import foot_velocity_at, median_rate_hz, smoothed_normal, surface_at, surface_motion_at
 from .measurements import plane_basis_of
 from .state import reported_covariance, world_std
 from .support import REINIT, SWITCH, debounce_update, support_step
@@ -47,6 +47,21 @@ def _density(si, sf, cfg, fv_t):
 
 
 @njit(cache=True)
+def _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, d, u_belt, out):
+    """out (M, K, 3) <- the world velocity v_s + w_s x (d - p_s) + R_s u_belt of the surface's material
+    points at the contact point estimates d at t (histories.surface_motion_at); returns w_s."""
+    R_s, p_s, v_s, w_s = surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
+    belt = kernel.small_matvec(R_s, u_belt)
+    for m in range(d.shape[0]):
+        for k in range(d.shape[1]):
+            r0, r1, r2 = d[m, k, 0] - p_s[0], d[m, k, 1] - p_s[1], d[m, k, 2] - p_s[2]
+            out[m, k, 0] = v_s[0] + w_s[1] * r2 - w_s[2] * r1 + belt[0]
+            out[m, k, 1] = v_s[1] + w_s[2] * r0 - w_s[0] * r2 + belt[1]
+            out[m, k, 2] = v_s[2] + w_s[0] * r1 - w_s[1] * r0 + belt[2]
+    return w_s
+
+
+@njit(cache=True)
 def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, count, multi, columns,
                surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v):
     """One step of dt from t_cur with the held IMU sample, v~d and the surface known at t_cur."""
@@ -59,24 +74,29 @@ def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, cou
         feet = np.empty(0, np.int64)
     vd = np.zeros((M, K, 3))
     vl = np.zeros((M, K, 3))
+    wl = np.zeros((M, K, 3))        # where v~d is the surface twist at the estimate: its angular velocity
     t_cur = sf[F_T_CUR]
     if cfg[C_USE_VD] and len(feet) > 0 and si[I_N_SURF] > 0:
-        R_s, p_s, v_s, w_s = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], t_cur)
-        belt = kernel.small_matvec(R_s, u_belt)
-        for m in range(M):
-            for k in range(K):
-                r0, r1, r2 = d[m, k, 0] - p_s[0], d[m, k, 1] - p_s[1], d[m, k, 2] - p_s[2]
-                vl[m, k, 0] = v_s[0] + w_s[1] * r2 - w_s[2] * r1 + belt[0]
-                vl[m, k, 1] = v_s[1] + w_s[2] * r0 - w_s[0] * r2 + belt[1]
-                vl[m, k, 2] = v_s[2] + w_s[0] * r1 - w_s[1] * r0 + belt[2]
+        # the surface twist at each contact point estimate, at the step's midpoint
+        w_s = _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], t_cur + 0.5 * dt, d, u_belt,
+                                vl)
         vd[:] = vl
         i, valid = foot_velocity_at(fv_t, si[I_N_FV], t_cur, cfg[C_FV_GAP])
+        if valid:
+            # the measured v~d, carried to the step's time with the surface's motion since its sample
+            held = np.empty((M, K, 3))
+            w_i = _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], fv_t[i], d, u_belt, held)
         for k in range(len(feet)):
             if valid:
                 for m in range(M):
-                    vd[m, k] = fv_v[i, feet[k]]
-            elif count:
-                si[I_FALLBACK] += 1
+                    for c in range(3):
+                        vd[m, k, c] = fv_v[i, feet[k], c] + vl[m, k, c] - held[m, k, c]
+                        wl[m, k, c] = w_s[c] - w_i[c]
+            else:
+                for m in range(M):
+                    wl[m, k] = w_s
+                if count:
+                    si[I_FALLBACK] += 1
         if cfg[C_LIN_MEASURED]:
             vl[:] = vd
     density = _density(si, sf, cfg, fv_t)
@@ -88,9 +108,9 @@ def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, cou
         qc[9:9 + 3 * K] = density ** 2
         qc[n - 6:n - 3] = cfg[C_GYRO_BIAS] ** 2
         qc[n - 3:n] = cfg[C_ACCEL_BIAS] ** 2
-        kernel.propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc)
+        kernel.propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, qc)
     else:
-        kernel.propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, cfg[C_GYRO], cfg[C_ACCEL], density)
+        kernel.propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, cfg[C_GYRO], cfg[C_ACCEL], density)
 
 
 @njit(cache=True)
@@ -105,7 +125,7 @@ def predict(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, column
 def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg, g, u_belt, up,
                  deb_stable, deb_raw, deb_since, was_down, has_col, columns, intervals,
                  imu_gyro, imu_accel, contact_flags, surf_t, surf_R, surf_p, surf_v, surf_w, surf_nsum, fv_t, fv_v,
-                 kin_p, kin_n, kin_cp, kin_cr, kin_J,
+                 cam_R, cam_p, cam_cov, kin_p, kin_n, kin_cp, kin_cr, kin_J,
                  base_imu, base_kin, cov_slot, out_R, out_v, out_p, out_d, out_support, out_b, out_P, std_slot, out_std,
                  kin_R, kin_v, kin_pp, st_foot, st_action, st_prev, st_measure, st_has, st_meas):
     """Apply the first n_events events (times, kinds, rows into the stream arrays) in order; returns (d, P), whose
@@ -133,6 +153,8 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
             si[I_N_FV] += 1
             continue
         if t < sf[F_T_IMU0]:
+            if kind == EV_CAMERA_POSE:
+                si[I_CAMERA_BEFORE] += 1
             if kind == EV_KINEMATICS:
                 si[I_KIN_BEFORE] += 1
                 if si[I_N_KIN] - base_kin < st_foot.shape[0]:
@@ -144,6 +166,12 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
             _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, imu_gyro[h], imu_accel[h], t - sf[F_T_CUR],
                        True, multi, columns, surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v)
         sf[F_T_CUR] = max(sf[F_T_CUR], t)
+        if kind == EV_CAMERA_POSE:
+            nis = kernel.pose_update(R, v, p, d, bias, P, cam_R[r], cam_p[r], cam_cov[r])
+            sf[F_NIS_SUM] += nis.mean()
+            si[I_NIS_DOF] += 6
+            si[I_UPD_CAMERA] += 1
+            continue
         if kind == EV_IMU:
             if not np.isnan(sf[F_T_IMU_LAST]):
                 gap = t - sf[F_T_IMU_LAST]

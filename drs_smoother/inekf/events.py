@@ -2,7 +2,7 @@
 that applies arrivals up to a tolerance out of order and rejects later ones.
 
 On equal time stamps: contacts, surface and foot velocity first, then the IMU sample, then
-kinematics. An event is released once a measurement at least `tolerance_s` newer has arrived
+kinematics, then the camera's base pose. An event is released once a measurement at least `tolerance_s` newer has arrived
 (0: at once). A measurement older than what was already released is rejected, counted per
 stream and reported (the first three per stream) in `warnings`, never applied out of order.
 """
@@ -25,6 +25,7 @@ class Stream(IntEnum):
     FOOT_VELOCITY = 2
     IMU = 3
     KINEMATICS = 4
+    CAMERA_POSE = 5
 
     @property
     def label(self) -> str:
@@ -36,9 +37,10 @@ class Stream(IntEnum):
         return PRIORITY[self]
 
 
-PRIORITY = {Stream.CONTACTS: 0, Stream.SURFACE: 0, Stream.FOOT_VELOCITY: 0, Stream.IMU: 1, Stream.KINEMATICS: 2}
-CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS = (Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY,
-                                                     Stream.IMU, Stream.KINEMATICS)
+PRIORITY = {Stream.CONTACTS: 0, Stream.SURFACE: 0, Stream.FOOT_VELOCITY: 0, Stream.IMU: 1, Stream.KINEMATICS: 2,
+            Stream.CAMERA_POSE: 2}
+CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS, CAMERA_POSE = (
+    Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY, Stream.IMU, Stream.KINEMATICS, Stream.CAMERA_POSE)
 STREAMS = {s: s.label for s in Stream}
 
 
@@ -136,6 +138,8 @@ def log_events(log, kin_t: np.ndarray, t_from: float = -np.inf, t_to: float = np
     parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
     if log.foot_velocity is not None:
         parts.append((log.foot_velocity.t, FOOT_VELOCITY))
+    if log.camera_pose is not None:
+        parts.append((log.camera_pose.t, CAMERA_POSE))
     spans = [(int(np.searchsorted(t, t_from, side="left")), int(np.searchsorted(t, t_to, side="left")))
              for t, _ in parts]
     times = np.concatenate([t[a:b] for (t, _), (a, b) in zip(parts, spans)])

@@ -42,7 +42,7 @@ import numpy as np
 from ..logs import WalkingLog
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
                      default_initial_state, estimates_bias, prior_covariance, resolve_noise)
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
+from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
 from .inputs import JointsKinematics, kinematics_from_log, require_contact_velocity_source
 from .registers import FilterOutputs
 from .online import KinematicsSample, OnlineFilter
@@ -140,6 +140,9 @@ def send(f: OnlineFilter, log: WalkingLog, t: float, kind: int, r: int, kin=None
         s = log.surface
         f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
                       s.w_world_surface[r])
+    elif kind == CAMERA_POSE:
+        c = log.camera_pose
+        f.add_camera_pose(t, c.R_world_base[r], c.p_world_base[r], c.cov[r])
     else:
         f.add_foot_velocity(t, log.foot_velocity.v_world[r])
 

@@ -3,7 +3,8 @@
 Measurements are appended as they arrive (in time order); a query at time t uses only
 samples at or before t, so the log-based runs and the online ones see the same values:
 - the surface: the latest sample extrapolated with its own twist (exact for a
-  stationary floor and for constant twists), and a trailing-window mean normal;
+  stationary floor and for constant twists), its velocities also to first order
+  (surface_motion_at), and a trailing-window mean normal;
 - the measured contact-point velocity v~d: the latest sample, valid while it is at most
   `max_gap_s` old (zero-order hold), and its integral over an interval.
 """
@@ -33,6 +34,35 @@ def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
     w = surf_w[i]
     R = small_matmul(so3_exp(w * h), surf_R[i]) if h > 0 else surf_R[i].copy()
     return R, surf_p[i] + surf_v[i] * h, surf_v[i].copy(), w.copy()
+
+
+@njit(cache=True)
+def surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
+    """(R, p, v, w) of the surface at t with its velocities first-order: v and w interpolated linearly
+    between the first n samples around t, or past the latest one extrapolated with the rate of change of
+    the last two (for at most their interval; held beyond, and with a single sample); p and R as surface_at
+    (the position also with the acceleration). The contact point's v~d at an IMU step's own time: a
+    held twist misses the surface's acceleration (10 m/s^2 on a platform: 5 mm/s per ms)."""
+    R, p, v, w = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
+    i = latest_index(surf_t, n, t)
+    if i < 0:                                         # before the first sample: held
+        return R, p, v, w
+    if i + 1 < n:                                     # a sample after t: interpolate
+        j, k = i, i + 1
+    elif i >= 1:                                      # extrapolate from the last two
+        j, k = i - 1, i
+    else:
+        return R, p, v, w
+    span = surf_t[k] - surf_t[j]
+    h = t - surf_t[i]
+    if not span > 0.0 or h > 2.0 * span:
+        return R, p, v, w
+    for c in range(3):
+        a = (surf_v[k, c] - surf_v[j, c]) / span
+        v[c] = surf_v[i, c] + a * h
+        p[c] += 0.5 * a * h * h
+        w[c] = surf_w[i, c] + (surf_w[k, c] - surf_w[j, c]) / span * h
+    return R, p, v, w
 
 
 @njit(cache=True)
@@ -216,3 +246,25 @@ class FootVelocityHistory:
         """1 / the median interval of the latest samples (None before two samples)."""
         rate = median_rate_hz(self.t.a, self.t.n, recent)
         return None if rate == 0.0 else float(rate)
+
+
+class CameraPoseHistory:
+    """The camera's base-pose measurements (logs.BasePoseStream), as the loop reads them."""
+
+    def __init__(self):
+        self.t, self.R, self.p, self.cov = Growing(), Growing((3, 3)), Growing((3,)), Growing((6, 6))
+
+    def append(self, t: float, R_world_base, p_world_base, cov) -> None:
+        self.t.append(t)
+        self.R.append(R_world_base)
+        self.p.append(p_world_base)
+        self.cov.append(cov)
+
+    def extend(self, stream) -> None:
+        self.t.extend(stream.t)
+        self.R.extend(stream.R_world_base)
+        self.p.extend(stream.p_world_base)
+        self.cov.extend(stream.cov)
+
+    def __len__(self) -> int:
+        return self.t.n

@@ -136,10 +136,10 @@ def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
 
 
 def require_contact_velocity_source(log: WalkingLog) -> None:
-    """A log with aruco.csv and no foot_velocity.csv must have had its v~d source chosen
-    (sources.resolve_contact_velocity): the estimators do not guess it."""
-    if log.aruco is not None and log.foot_velocity is None:
-        raise DrsError("aruco.csv: the camera path's v~d has not been resolved; pass the log through "
+    """A log with aruco.csv must have had its camera base poses resolved
+    (sources.resolve_contact_velocity): the estimators do not guess them."""
+    if log.aruco is not None and log.camera_pose is None:
+        raise DrsError("aruco.csv: the camera's base poses have not been resolved; pass the log through "
                        "drs_smoother.sources.resolve_contact_velocity first")
 
 

@@ -133,13 +133,16 @@ def _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g):
 
 
 @njit(cache=True)
-def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_accel, s_contact):
+def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s_accel, s_contact):
     """One prediction step without biases, in place: P = Phi (P + Q dt) Phi^T, then the mean.
 
     Q = Ad Qc Ad^T = s_g^2 C C^T + blockdiag(0, s_a^2 I, 0, s_d^2 I ...), C = [I; v^; p^; d^] (every
-    noise block is isotropic); Phi = I + dt [g^ in (v, R), I in (p, v), v~d_lin^ in (d_k, R)]
-    + dt^2/2 [g^ in (p, R)]. vd: v~d of the mean, vl: v~d of Phi, both (M, K, 3). Phi is applied
-    by its blocks (rows, then columns) in work arrays."""
+    noise block is isotropic); Phi = I + dt A + dt^2/2 A^2 (error_dynamics' A; exact when wl = 0,
+    where A^3 = 0): g^ dt in (v, R), I dt in (p, v), g^ dt^2/2 in (p, R), (I + dt/2 W) B dt in
+    (d_k, R) with B = v~d_lin^ - W d^ and dt W + dt^2/2 W^2 in (d_k, d_k), W = wl_k^.
+    vd: v~d of the mean, vl: v~d of Phi, wl: the surface's angular velocity where v~d is the surface
+    twist at the estimated contact point (0 where it is measured), all (M, K, 3). Phi is applied by
+    its blocks (rows, then columns) in work arrays."""
     if dt <= 0.0:
         return
     M, K, n = R.shape[0], d.shape[1], P.shape[1]
@@ -150,13 +153,17 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
     gx = np.empty((3, 3))
     _hat(g, gx)
     A = np.empty((2 + K, 3, 3))         # the (v, R), (p, R), (d_k, R) blocks of Phi
+    Dd = np.zeros((K, 3, 3))            # the (d_k, d_k) blocks of Phi - I
     for i in range(3):
         for j in range(3):
             A[0, i, j] = dt * gx[i, j]
             A[1, i, j] = 0.5 * dt * dt * gx[i, j]
     C = np.empty((3 * (2 + K), 3))
     W = np.empty((3, 3))
+    Wd = np.empty((3, 3))
+    Ww = np.empty((3, 3))
     X = np.empty((n, n))
+    moving = False
     sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
     for m in range(M):
         _hat(v[m], W)
@@ -164,12 +171,24 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
         _hat(p[m], W)
         C[3:6] = W
         for k in range(K):
-            _hat(d[m, k], W)
-            C[6 + 3 * k:9 + 3 * k] = W
+            _hat(d[m, k], Wd)
+            C[6 + 3 * k:9 + 3 * k] = Wd
             _hat(vl[m, k], W)
-            for i in range(3):
-                for j in range(3):
-                    A[2 + k, i, j] = dt * W[i, j]
+            if wl[m, k, 0] != 0.0 or wl[m, k, 1] != 0.0 or wl[m, k, 2] != 0.0:
+                moving = True
+                _hat(wl[m, k], Ww)
+                Bk = W - small_matmul(Ww, Wd)
+                WB = small_matmul(Ww, Bk)
+                WW = small_matmul(Ww, Ww)
+                for i in range(3):
+                    for j in range(3):
+                        A[2 + k, i, j] = dt * Bk[i, j] + 0.5 * dt * dt * WB[i, j]
+                        Dd[k, i, j] = dt * Ww[i, j] + 0.5 * dt * dt * WW[i, j]
+            else:
+                for i in range(3):
+                    for j in range(3):
+                        A[2 + k, i, j] = dt * W[i, j]
+                        Dd[k, i, j] = 0.0
         X[:] = P[m]
         for i in range(3):
             X[i, i] += sg2 * dt
@@ -184,10 +203,30 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, dt, g, s_gyro, s_acc
             X[i, i] += sa2 * dt
         for i in range(9, n):
             X[i, i] += sd2 * dt
+        if moving:
+            _contact_blocks(X, Dd, K)
         _transition_rows(X, A, dt, K)
         _transition_columns(X, A, dt, K)
         P[m] = X
         _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g)
+
+
+@njit(cache=True)
+def _contact_blocks(X, Dd, K):
+    """X <- D X D^T for D = I + blockdiag(0, 0, 0, Dd_k ...): the (d_k, d_k) blocks of Phi, applied before
+    the other blocks (Phi = Phi_0 D exactly: only the d_k rows of Phi_0 have entries in the d_k columns,
+    the identity)."""
+    n = X.shape[0]
+    for k in range(K):
+        o = 9 + 3 * k
+        for j in range(n):                        # rows
+            r0, r1, r2 = X[o, j], X[o + 1, j], X[o + 2, j]
+            for i in range(3):
+                X[o + i, j] += Dd[k, i, 0] * r0 + Dd[k, i, 1] * r1 + Dd[k, i, 2] * r2
+        for j in range(n):                        # columns
+            r0, r1, r2 = X[j, o], X[j, o + 1], X[j, o + 2]
+            for i in range(3):
+                X[j, o + i] += Dd[k, i, 0] * r0 + Dd[k, i, 1] * r1 + Dd[k, i, 2] * r2
 
 
 @njit(cache=True)
@@ -240,9 +279,11 @@ def adjoint(R, v, p, d, m, n, with_bias):
 
 
 @njit(cache=True)
-def error_dynamics(R, v, p, d, m, n, with_bias, vl, g):
-    """A (n, n) of trial m's right-invariant error: [[0],[g^,0],[0,I,0],[(v~d_lin)^,0,0,0]] and, with
-    biases, the columns -Ad_X^[:, R] (gyro bias) and -Ad_X^[:, v] (accel bias)."""
+def error_dynamics(R, v, p, d, m, n, with_bias, vl, wl, g):
+    """A (n, n) of trial m's right-invariant error: [[0],[g^,0],[0,I,0],[(v~d_lin)^ - W d^,0,0,W]],
+    W = wl^ the surface's angular velocity where v~d is the surface twist at the estimated contact
+    point (v_s + w_s x (d - p_s): xi_d' gains W dd, dd = xi_d - d^ xi_R; 0 where v~d is measured),
+    and, with biases, the columns -Ad_X^[:, R] (gyro bias) and -Ad_X^[:, v] (accel bias)."""
     K = d.shape[1]
     A = np.zeros((n, n))
     W = np.empty((3, 3))
@@ -250,9 +291,15 @@ def error_dynamics(R, v, p, d, m, n, with_bias, vl, g):
     A[3:6, 0:3] = W
     for i in range(3):
         A[6 + i, 3 + i] = 1.0
+    Ww = np.empty((3, 3))
+    Wd = np.empty((3, 3))
     for k in range(K):
+        o = 9 + 3 * k
         _hat(vl[m, k], W)
-        A[9 + 3 * k:12 + 3 * k, 0:3] = W
+        _hat(wl[m, k], Ww)
+        _hat(d[m, k], Wd)
+        A[o:o + 3, 0:3] = W - small_matmul(Ww, Wd)
+        A[o:o + 3, o:o + 3] = Ww
     if with_bias:
         Ad = adjoint(R, v, p, d, m, n, with_bias)
         ng = 9 + 3 * K
@@ -265,7 +312,8 @@ def error_dynamics(R, v, p, d, m, n, with_bias, vl, g):
 
 @njit(cache=True)
 def transition(A, dt, with_bias):
-    """Phi = expm(A dt) by its series: exact at A^2 without biases (A^3 = 0), to A^3 with them."""
+    """Phi = expm(A dt) by its series: to A^2 without biases (exact while no contact point moves with
+    a rotating surface: A^3 = 0), to A^3 with them."""
     Adt = A * dt
     A2 = small_matmul(Adt, Adt)
     Phi = np.eye(A.shape[0]) + Adt + 0.5 * A2
@@ -296,7 +344,7 @@ def propagate_mean(R, v, p, d, bias, gyro, accel, vd, dt, g):
 
 
 @njit(cache=True)
-def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc_diag):
+def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, qc_diag):
     """One prediction step with biases (or any diagonal Qc), in place: A at the pre-step estimate,
     Qd = Phi Ad Qc Ad^T Phi^T dt, P = Phi P Phi^T + Qd; then the mean (bias (M, 6), or (M, 0) for none)."""
     if dt <= 0.0:
@@ -304,7 +352,7 @@ def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, dt, g, qc_diag):
     n = P.shape[1]
     with_bias = bias.shape[1] == 6
     for m in range(R.shape[0]):
-        Phi = transition(error_dynamics(R, v, p, d, m, n, with_bias, vl, g), dt, with_bias)
+        Phi = transition(error_dynamics(R, v, p, d, m, n, with_bias, vl, wl, g), dt, with_bias)
         G = small_matmul(Phi, adjoint(R, v, p, d, m, n, with_bias))
         P[m] = _sandwich(Phi, P[m]) + small_matmul_t(G * qc_diag, G) * dt
         _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g)
@@ -556,3 +604,62 @@ def remove_contact(d, P, k):
             for b in range(n - 3):
                 P_new[m, a, b] = P[m, keep[a], keep[b]]
     return d_new, P_new
+
+
+@njit(cache=True)
+def so3_log(R):
+    """Log(R) (3,) of one rotation, through its quaternion (Shepperd's choice of the largest component:
+    accurate near 0 and near pi)."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    q = np.empty(4)
+    if tr > max(R[0, 0], R[1, 1], R[2, 2]):
+        s = 2.0 * math.sqrt(1.0 + tr)
+        q[0], q[1], q[2], q[3] = 0.25 * s, (R[2, 1] - R[1, 2]) / s, (R[0, 2] - R[2, 0]) / s, (R[1, 0] - R[0, 1]) / s
+    elif R[0, 0] >= R[1, 1] and R[0, 0] >= R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
+        q[0], q[1], q[2], q[3] = (R[2, 1] - R[1, 2]) / s, 0.25 * s, (R[0, 1] + R[1, 0]) / s, (R[0, 2] + R[2, 0]) / s
+    elif R[1, 1] >= R[2, 2]:
+        s = 2.0 * math.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
+        q[0], q[1], q[2], q[3] = (R[0, 2] - R[2, 0]) / s, (R[0, 1] + R[1, 0]) / s, 0.25 * s, (R[1, 2] + R[2, 1]) / s
+    else:
+        s = 2.0 * math.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
+        q[0], q[1], q[2], q[3] = (R[1, 0] - R[0, 1]) / s, (R[0, 2] + R[2, 0]) / s, (R[1, 2] + R[2, 1]) / s, 0.25 * s
+    if q[0] < 0.0:
+        q = -q
+    n = math.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    ratio = 2.0 / q[0] * (1.0 - n * n / (3.0 * q[0] * q[0])) if n < 1e-6 else 2.0 * math.atan2(n, q[0]) / n
+    return q[1:] * ratio
+
+
+@njit(cache=True)
+def pose_models(R, p, n, R_meas, p_meas):
+    """(z (M, 6), H (M, 6, n)) of a world-frame base pose measurement (R_meas, p_meas) in Hartley's
+    convention z = -H xi: z = [Log(R_meas R^T), p_meas - p^], H = [[I, 0, 0, 0], [-p^^, 0, I, 0]]
+    (a world-frame position is not of the right-invariant form X^-1 b, so H depends on p^)."""
+    M = R.shape[0]
+    z = np.empty((M, 6))
+    H = np.zeros((M, 6, n))
+    W = np.empty((3, 3))
+    for m in range(M):
+        z[m, 0:3] = so3_log(small_matmul_t(R_meas, R[m]))
+        for i in range(3):
+            z[m, 3 + i] = p_meas[i] - p[m, i]
+            H[m, i, i] = 1.0
+            H[m, 3 + i, 6 + i] = 1.0
+        _hat(p[m], W)
+        for i in range(3):
+            for j in range(3):
+                H[m, 3 + i, j] = -W[i, j]
+    return z, H
+
+
+@njit(cache=True)
+def pose_update(R, v, p, d, bias, P, R_meas, p_meas, cov):
+    """pose_models, then update with the measurement's covariance cov (6, 6) of [rotation (world, left:
+    R_meas = Exp(n_R) R), position]; returns the NIS per trial."""
+    M = R.shape[0]
+    z, H = pose_models(R, p, P.shape[1], R_meas, p_meas)
+    N = np.empty((M, 6, 6))
+    for m in range(M):
+        N[m] = cov
+    return update(R, v, p, d, bias, P, z, H, N)

@@ -6,14 +6,15 @@
     f.add_contacts(t, flags)                     # one bool per foot
     f.add_foot_velocity(t, v_world)              # (F, 3) v~d per foot, world frame
     f.add_surface(t, p, q_wxyz, v, w)            # surface pose and twist in the world
+    f.add_camera_pose(t, R, p, cov)              # the base's world pose from the camera (6x6 cov)
     est = f.estimate()                           # state and covariance after the latest event
     est = f.estimate(t_now)                      # ... predicted to t_now with the held IMU sample
 
 Every measurement carries its own time stamp. Events are applied in time order (on equal
-times: contacts, surface and foot velocity first, then the IMU sample, then kinematics),
-each at its own stamp: between IMU and kinematics events the state is propagated with the
-latest IMU sample held, v~d and the surface taken as known at the step's start
-(histories.py). Arrivals up to `tolerance_s` out of order are buffered and applied in
+times: contacts, surface and foot velocity first, then the IMU sample, then kinematics, then
+the camera pose), each at its own stamp: between events the state is propagated with the
+latest IMU sample held, v~d at the step's midpoint from the surface's motion known so far
+(histories.py, engine._propagate). Arrivals up to `tolerance_s` out of order are buffered and applied in
 order: an event is applied once a measurement at least `tolerance_s` newer has arrived
 (so the estimate lags the newest measurement by the tolerance; 0 applies at once). A
 measurement older than what was already applied is rejected, counted per stream in
@@ -42,8 +43,8 @@ from .config import FilterConfig, InitialState, attitude_initial_state, estimate
 from .contacts import CONTACT_MODELS
 from . import registers as rg
 from .registers import EngineRegisters, FilterOutputs, engine_config
-from .events import CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
-from .histories import FootVelocityHistory, Growing, SurfaceHistory
+from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
+from .histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .state import FilterState, world_std
 from .stats import FilterStats
@@ -108,6 +109,7 @@ class OnlineFilter:
         self.use_orientation = config.variant == "proposed" and use_sole_orientation
         self.surface = SurfaceHistory(self.g)
         self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
+        self.camera = CameraPoseHistory()
         self.imu_gyro, self.imu_accel = Growing((3,)), Growing((3,))
         self.contacts = CONTACT_MODELS[config.contacts](F)
         self._init = init
@@ -181,6 +183,17 @@ class OnlineFilter:
     def add_foot_velocity(self, t: float, v_world) -> None:
         self._push(t, FOOT_VELOCITY, _array(v_world, (self.F, 3), "add_foot_velocity: v_world"))
 
+    def add_camera_pose(self, t: float, R_world_base, p_world_base, cov) -> None:
+        """The base's world pose measured by the camera at t (vision.base_pose): cov (6, 6) over
+        [rotation error (world, R_meas = Exp(n) R), position]."""
+        R = _array(R_world_base, (3, 3), "add_camera_pose: R_world_base")
+        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
+            raise DrsError("add_camera_pose: R_world_base is not a rotation")
+        C = _array(cov, (6, 6), "add_camera_pose: cov")
+        if np.abs(C - C.T).max() > 1e-9 * max(1.0, np.abs(C).max()) or np.linalg.eigvalsh(C).min() <= 0:
+            raise DrsError("add_camera_pose: cov is not symmetric positive definite")
+        self._push(t, CAMERA_POSE, (R, _array(p_world_base, (3,), "add_camera_pose: p_world_base"), C))
+
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
         q = _array(q_wxyz, (4,), "add_surface: q_wxyz")
         norm = math.sqrt(sum(x * x for x in q.tolist()))
@@ -215,12 +228,15 @@ class OnlineFilter:
         self.surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
         if log.foot_velocity is not None:
             self.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
+        if log.camera_pose is not None:
+            self.camera.extend(log.camera_pose)
         self.imu_gyro.extend(imu.gyro_base)
         self.imu_accel.extend(imu.accel_base)
         t_first = min(float(t[0]) for t in (imu.t, kin.t, log.contacts.t, s.t) if len(t))
         t_last = max(float(t[-1]) for t in (imu.t, kin.t, log.contacts.t, s.t) if len(t))
-        if log.foot_velocity is not None:
-            t_first, t_last = min(t_first, float(log.foot_velocity.t[0])), max(t_last, float(log.foot_velocity.t[-1]))
+        for extra in (log.foot_velocity, log.camera_pose):
+            if extra is not None and len(extra.t):
+                t_first, t_last = min(t_first, float(extra.t[0])), max(t_last, float(extra.t[-1]))
         edges = np.linspace(t_first, t_last, 41)
         edges[-1] = np.inf
         for w, (t_from, t_to) in enumerate(zip(edges[:-1], edges[1:])):       # 40 windows of time
@@ -328,7 +344,7 @@ class OnlineFilter:
                            int(si[rg.I_KIN_MISSING]), int(si[rg.I_FALLBACK]), int(si[rg.I_UPD_POS]),
                            int(si[rg.I_UPD_ORI]), int(si[rg.I_ORI_BEFORE]), float(sf[rg.F_NIS_SUM]),
                            int(si[rg.I_NIS_DOF]), dict(self.events.late_rejected), int(si[rg.I_FLICKERS]),
-                           self.contacts.counts(reg))
+                           self.contacts.counts(reg), int(si[rg.I_UPD_CAMERA]), int(si[rg.I_CAMERA_BEFORE]))
 
     @property
     def nis_per_dof(self) -> float:
@@ -399,7 +415,7 @@ class OnlineFilter:
         """engine.apply_events over the first n_events events; outputs: rows from the run's start, else
         (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs.
         kin_arrays: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J) of _kinematics_arrays."""
-        st, reg, s, fv = self._state, self._registers, self.surface, self.fv
+        st, reg, s, fv, cam = self._state, self._registers, self.surface, self.fv, self.camera
         if outputs is not None:
             base_imu = base_kin = 0
             out = outputs
@@ -416,7 +432,7 @@ class OnlineFilter:
                 self.g, self.u_belt, s.up, reg.stable, reg.raw, reg.since, reg.was_down, reg.has_column, reg.columns,
                 reg.intervals, self.imu_gyro.buffer, self.imu_accel.buffer, contact_flags, s.t.buffer, s.R.buffer,
                 s.p.buffer, s.v.buffer, s.w.buffer, s.n_sum.buffer, fv.t.buffer, fv.v.buffer,
-                kin_p, kin_n, kin_cp, kin_cr, kin_J,
+                cam.R.buffer, cam.p.buffer, cam.cov.buffer, kin_p, kin_n, kin_cp, kin_cr, kin_J,
                 base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support, out.b_array, out.P,
                 out.std_slot, out.std,
                 out.kin_R, out.kin_v, out.kin_p,
@@ -452,6 +468,9 @@ class OnlineFilter:
         elif kind == SURFACE:
             self.surface.append(t, *payload)
             row = len(self.surface) - 1
+        elif kind == CAMERA_POSE:
+            self.camera.append(t, *payload)
+            row = len(self.camera) - 1
         else:
             self.fv.append(t, payload)
             row = len(self.fv) - 1

@@ -9,8 +9,11 @@ with phi = w dt, G0 = Exp(phi), G1 = J_l(phi), G2 = sum_n phi^n / (n+2)!.
 
 Error: xi' = A xi - Ad_X^ n, A = [[0,0,0,0],[g^,0,0,0],[0,I,0,0],[(v~d)^,0,0,0]]
 (one (v~d)^ row per contact column), with bias columns -Ad_X^[:, gyro/accel]
-when biases are estimated. Phi = expm(A dt) by its series (it terminates at
-A^2 without biases; to A^3, error O(dt^4), with them);
+when biases are estimated. Where v~d is the surface twist at the estimated contact point,
+v~d = v_s + w_s x (d - p_s) + R_s u_belt depends on d: that row becomes
+[(v~d)^ - w_s^ d^, 0, 0, w_s^] (docs/model.md). Phi = expm(A dt) by its series (to A^2
+without biases, where it terminates unless a contact point moves with a rotating surface,
+the remainder O((|w_s| dt)^3); to A^3, error O(dt^4), with biases);
 Qd = Phi Ad Qc Ad^T Phi^T dt. Without biases every noise block is isotropic and
 Ad Qc Ad^T = s_g^2 C C^T + blockdiag(0, s_a^2 I, 0, s_d^2 I...), C = [I; v^; p^; d^], so
 Phi P Phi^T + Qd = Phi (P + Q dt) Phi^T is used (fewer operations, the same result).
@@ -41,11 +44,15 @@ def propagate_mean(state: FilterState, gyro_base: np.ndarray, accel_base: np.nda
                           np.asarray(g, float))
 
 
-def error_dynamics(state: FilterState, v_d_world: np.ndarray, g: np.ndarray) -> np.ndarray:
-    """A (M, n, n) of the right-invariant error (evaluated at the current estimate)."""
+def error_dynamics(state: FilterState, v_d_world: np.ndarray, g: np.ndarray,
+                   w_surface: np.ndarray | None = None) -> np.ndarray:
+    """A (M, n, n) of the right-invariant error (evaluated at the current estimate). w_surface: the
+    surface's world angular velocity where v~d is its twist at the estimated contact point
+    (v~d = v_s + w_s x (d - p_s) depends on d; (3,) or (M, K, 3); None: v~d is measured)."""
     vd, g = _vd(state, v_d_world), np.asarray(g, float)
+    wl = _vd(state, np.zeros(3) if w_surface is None else w_surface)
     return np.stack([kernel.error_dynamics(state.R, state.v, state.p, state.d, m, state.dim, state.bias is not None,
-                                           vd, g) for m in range(state.n_trials)])
+                                           vd, wl, g) for m in range(state.n_trials)])
 
 
 def transition(A: np.ndarray, dt: float, with_bias: bool) -> np.ndarray:
@@ -56,23 +63,27 @@ def transition(A: np.ndarray, dt: float, with_bias: bool) -> np.ndarray:
 
 
 def propagate(state: FilterState, gyro_base, accel_base, v_d_world: np.ndarray, dt: float,
-              g: np.ndarray, Qc: np.ndarray, v_d_linearize: np.ndarray | None = None) -> None:
+              g: np.ndarray, Qc: np.ndarray, v_d_linearize: np.ndarray | None = None,
+              w_surface: np.ndarray | None = None) -> None:
     """One prediction step with a diagonal Qc (n, n): covariance (at the pre-step estimate) then mean,
-    in place. v_d_linearize: the v~d used in A (default: v_d_world)."""
+    in place. v_d_linearize: the v~d used in A (default: v_d_world); w_surface: as for error_dynamics."""
     vd = _vd(state, v_d_world)
     vl = vd if v_d_linearize is None else _vd(state, v_d_linearize)
+    wl = _vd(state, np.zeros(3) if w_surface is None else w_surface)
     kernel.propagate_general(state.R, state.v, state.p, state.d, state.bias_array, state.P,
-                             np.asarray(gyro_base, float), np.asarray(accel_base, float), vd, vl, dt,
+                             np.asarray(gyro_base, float), np.asarray(accel_base, float), vd, vl, wl, dt,
                              np.asarray(g, float), np.ascontiguousarray(np.diag(Qc)))
 
 
 def propagate_isotropic(state: FilterState, gyro_base, accel_base, v_d_world: np.ndarray, dt: float,
-                        g: np.ndarray, noise: "IsotropicNoise", v_d_linearize: np.ndarray | None = None) -> None:
+                        g: np.ndarray, noise: "IsotropicNoise", v_d_linearize: np.ndarray | None = None,
+                        w_surface: np.ndarray | None = None) -> None:
     """propagate() without biases for isotropic sensor noise (the module docstring's form), in place."""
     vd = _vd(state, v_d_world)
     vl = vd if v_d_linearize is None else _vd(state, v_d_linearize)
+    wl = _vd(state, np.zeros(3) if w_surface is None else w_surface)
     kernel.propagate_isotropic(state.R, state.v, state.p, state.d, state.P, np.asarray(gyro_base, float),
-                               np.asarray(accel_base, float), vd, vl, dt, np.asarray(g, float),
+                               np.asarray(accel_base, float), vd, vl, wl, dt, np.asarray(g, float),
                                noise.gyro, noise.accel, noise.contact_velocity)
 
 

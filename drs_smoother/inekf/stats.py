@@ -39,6 +39,8 @@ class FilterStats:
     late_rejected: dict = field(default_factory=dict)   # per stream: arrivals after their time was applied
     contact_flickers_ignored: int = 0       # contact-flag changes shorter than the debounce time
     contacts: SupportCounts | ColumnCounts | None = None
+    updates_camera: int = 0                 # camera base-pose measurements applied
+    camera_before_imu: int = 0              # camera base poses before the first IMU sample (skipped)
 
     @property
     def nis_per_dof(self) -> float:
@@ -61,6 +63,8 @@ class FilterStats:
             notes.append(f"{self.contact_flickers_ignored} contact flickers shorter than the debounce ignored")
         if self.fallback_steps:
             notes.append(f"{self.fallback_steps} steps without a foot-velocity sample used the surface twist")
+        if self.camera_before_imu:
+            notes.append(f"{self.camera_before_imu} camera base poses before the first IMU sample skipped")
         if self.kinematics_before_imu:
             notes.append(f"{self.kinematics_before_imu} kinematics samples before the first IMU sample skipped")
         if self.kinematics_missing:

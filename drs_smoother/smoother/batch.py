@@ -138,6 +138,8 @@ def graph_data(log: WalkingLog, kin, front, filter_config: FilterConfig) -> Grap
     if log.foot_velocity is not None:
         data.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
         data.has_fv = True
+    if log.camera_pose is not None:
+        data.camera.extend(log.camera_pose)
     R, v, p = (a[0] for a in front.at_kinematics)
     skipped = STEP_TYPES[filter_config.contacts].skipped(F)
     data.extend(kin, [s if s is not None else skipped for s in front.steps], R, v, p)

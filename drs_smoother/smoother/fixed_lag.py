@@ -92,7 +92,7 @@ class OnlineFixedLag:
                                        outputs=front_outputs)
         self.noise = resolve_noise(metadata, config.filter)
         self.data = GraphData(f.F, metadata.gravity, config.filter.foot_velocity_max_gap_s)
-        self.data.surface, self.data.fv = f.surface, f.fv        # the front end's histories
+        self.data.surface, self.data.fv, self.data.camera = f.surface, f.fv, f.camera   # the front end's histories
         self.selector = KeyframeSelector(config.keyframe_hz)
         self.builder: GraphBuilder | None = None
         self.params = gtsam.ISAM2Params()
@@ -179,7 +179,7 @@ class OnlineFixedLag:
         decisions = keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz)
         keyframes = [j for j, _ in decisions]
         # what streaming has received when it adds each keyframe: the IMU sample after the sample that
-        # decided it, and every surface and foot-velocity sample up to that time (the end: all)
+        # decided it, and every surface, foot-velocity and camera sample up to that time (the end: all)
         imu_t = log.imu.t
         n_imu = np.array([np.searchsorted(imu_t, kin.t[jd], side="right") + 1 if jd >= 0 else len(imu_t) + 1
                           for _, jd in decisions])
@@ -187,6 +187,9 @@ class OnlineFixedLag:
         n_surface = np.searchsorted(log.surface.t, t_in, side="right")
         n_fv = (np.searchsorted(log.foot_velocity.t, t_in, side="right") if log.foot_velocity is not None
                 else np.zeros(len(decisions), int))
+        n_cam = (np.searchsorted(log.camera_pose.t, t_in, side="right") if log.camera_pose is not None
+                 else np.zeros(len(decisions), int))
+        camera_arrays = (data.camera.t, data.camera.R, data.camera.p, data.camera.cov)
         n_imu = np.minimum(n_imu, len(imu_t))
         imu_arrays = (data.imu_t, data.gyro, data.accel)
         surface_arrays = (data.surface.t, data.surface.p, data.surface.v, data.surface.w, data.surface.R,
@@ -203,6 +206,7 @@ class OnlineFixedLag:
             _set_counts(imu_arrays, n_imu[n])
             _set_counts(surface_arrays, n_surface[n])
             _set_counts((data.fv.t, data.fv.v), n_fv[n])
+            _set_counts(camera_arrays, n_cam[n])
             data.has_fv = bool(n_fv[n])
             self._front_state[j] = states.pop(j)
             self._keyframe(j)

@@ -10,7 +10,8 @@ support point D per keyframe (two at a switch: the old foot's and the new foot's
 constant IMU bias B. Factors: ImuFactor2 between keyframes (GTSAM preintegration),
 BetweenFactorPoint3 of the integrated contact velocity between a foot's D variables,
 leg kinematics on (X_k, D), support switching on (X_k, D_old, D_new), normal alignment
-on X_k, and priors on X_0 (from the InEKF) and B. The leg-kinematics and normal-alignment
+on X_k, the camera's base poses on X_k (each frame on the keyframe after it), and priors on
+X_0 (from the InEKF) and B. The leg-kinematics and normal-alignment
 factors carry every reading since the previous keyframe, referred to t_k and averaged
 (kinematics_window.py), so the graph uses the same kinematics as the 500 Hz filter.
 """
@@ -21,6 +22,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
+from ..factors.camera_pose import camera_pose_factor
 from ..factors.foot_motion import foot_motion_factor
 from ..factors.imu import imu_factor, preintegrate, preintegration_params
 from ..factors.leg_kinematics import leg_kinematics_factor
@@ -28,7 +30,7 @@ from ..factors.normal_alignment import normal_alignment_factor
 from ..factors.support_switch import support_switch_factor
 
 from ..inekf.config import FilterConfig, contact_velocity_density
-from ..inekf.histories import FootVelocityHistory, Growing, SurfaceHistory
+from ..inekf.histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory
 from ..inekf.contacts import ColumnsStep
 from ..inekf.support import REINIT, SWITCH, SupportStep
 from ..lie import hat
@@ -130,6 +132,7 @@ class GraphData:
         self.front_R, self.front_v, self.front_p = Growing((3, 3)), Growing((3,)), Growing((3,))
         self.surface = SurfaceHistory(gravity)
         self.fv = FootVelocityHistory(n_feet, fv_max_gap_s)
+        self.camera = CameraPoseHistory()
         self.has_fv = False
 
     def add_kinematics(self, t: float, p_base_sole, cov_pos, n_base_sole, cov_rot, J_pos) -> None:
@@ -208,7 +211,7 @@ class GraphBuilder:
         self.s2c = fcfg.contact_std_m ** 2 * np.eye(3)
         self.tilt2 = fcfg.sole_tilt_std_rad ** 2
         self.counts = {"keyframes": 0, "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,
-                       "orientation": 0, "switch": 0, "foot_motion": 0}
+                       "orientation": 0, "switch": 0, "foot_motion": 0, "camera": 0}
         self.kf: list[int] = []
         self.t_kf: list[float] = []
         self.d_key_of: list[int] = []
@@ -298,7 +301,29 @@ class GraphBuilder:
         window = np.arange(self.kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
         self.d_key_of.append(self._multi(k, j, window, R_k, p_k) if self.multi else
                              self._support(k, j, R_k, p_k))
+        if len(data.camera):
+            self._camera_factors(k, R_k)
         return k
+
+    def _camera_factors(self, k: int, R_k: np.ndarray) -> None:
+        """The camera's base poses of the window (t_{k-1}, t_k] (the first keyframe: within one keyframe
+        period before it), referred to t_k with the IMU's motion between the two times."""
+        cam = self.data.camera
+        t_k = self.t_kf[k]
+        t0 = self.t_kf[k - 1] if k > 0 else t_k - 1.0 / self.config.keyframe_hz
+        ts = cam.t.a
+        idx = np.arange(int(np.searchsorted(ts, t0, side="right")), int(np.searchsorted(ts, t_k, side="right")))
+        if not len(idx):
+            return
+        track = self._track(np.append(ts[idx], t_k))
+        Rk_t, vk_t, pk_t = track.R[-1], track.v[-1], track.p[-1]
+        for n, i in enumerate(idx):
+            tau = float(ts[i] - t_k)
+            dR = Rk_t.T @ track.R[n]                                  # R_k^T R(t_f)
+            beyond = Rk_t.T @ (track.p[n] - pk_t - vk_t * tau)         # base frame at t_k, without gravity
+            c = R_k @ beyond + 0.5 * self.g * tau * tau
+            self.graph.add(camera_pose_factor(X(k), cam.R.a[i], cam.p.a[i], cam.cov.a[i], dR, c, tau, R_k))
+            self.counts["camera"] += 1
 
     def _multi(self, k, j, window, R_k, p_k) -> int:
         data = self.data
