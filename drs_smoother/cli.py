@@ -113,7 +113,7 @@ def cmd_simulate(args) -> int:
 def cmd_detect(args) -> int:
     from .logs import ArucoStream, read_log, write_table
     from .progress import Progress
-    from .vision.contact_velocity import camera_foot_velocity
+    from .vision.base_pose import camera_base_poses
     from .vision.detect import detect_log
     log = read_log(args.log)
     progress = Progress("detect")
@@ -125,10 +125,13 @@ def cmd_detect(args) -> int:
         for name, reason in report.unreadable[:5]:
             print(f"note: {name}: {reason} (frame skipped)", file=sys.stderr)
     if len(aruco.t):
-        cam = camera_foot_velocity(replace(log, aruco=aruco))
-        print(f"note: {cam.report.summary()}; v~d std {cam.noise_std():.4f} m/s", file=sys.stderr)
+        cam = camera_base_poses(replace(log, aruco=aruco))
+        rot, pos = cam.std_summary()
+        print(f"note: {cam.report.summary()}; base pose std {math.degrees(rot):.3f} deg, {100 * pos:.2f} cm "
+              "(median)", file=sys.stderr)
     if log.foot_velocity is not None:
-        print("note: the log also has foot_velocity.csv, which the estimators prefer to the camera", file=sys.stderr)
+        print("note: the log also has foot_velocity.csv: the estimators take v~d from it, the camera's base poses "
+              "as measurements", file=sys.stderr)
     return 0
 
 

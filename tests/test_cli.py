@@ -300,8 +300,8 @@ def test_detect_writes_aruco_csv(logs, capsys):
     _, err = run(capsys, "detect", cam.folder)
     assert f"-> {cam.folder / 'aruco.csv'}" in err
     assert "camera pose in 20 of 20 frames" in err
-    v_std = float(re.search(r"v~d std ([0-9.]+) m/s", err).group(1))
-    assert 0 < v_std < 0.02                                       # the simulator's 2 grey-level noise
+    found = re.search(r"base pose std ([0-9.]+) deg, ([0-9.]+) cm", err)
+    assert 0 < float(found.group(1)) < 0.5 and 0 < float(found.group(2)) < 2.0   # the simulator's 2 grey-level noise
     aruco = read_log(cam.folder).aruco
     assert header(cam.folder / "aruco.csv") == ["t", "id", "u0", "v0", "u1", "v1", "u2", "v2", "u3", "v3"]
     assert set(aruco.ids) <= {int(k) for k in cam.metadata.markers["poses"]}
@@ -314,10 +314,10 @@ def test_detect_writes_aruco_csv(logs, capsys):
     x, y = u, v
     area = 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=1) - np.roll(x, -1, axis=1) * y, axis=1))
     assert np.all(area > 200)
-    # the estimators then take v~d from the camera
+    # the estimators then take the camera's base poses as measurements
     out = logs["root"] / "est_camera.csv"
     _, err = run(capsys, "filter", cam.folder, "-o", out)
-    assert "v~d from the camera (aruco.csv" in err
+    assert "camera base pose measured in 20 of 20 frames" in err
     assert rmse_v_after(out, cam, 1.2) < 0.06
 
 

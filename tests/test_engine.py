@@ -1,6 +1,7 @@
 """The compiled filter (engine.py) against the estimates of the filter's NumPy implementation before
 it (data/filter_reference_2026-12.npz, scripts/make_filter_reference.py): the same numbers to 1e-9."""
 import importlib.util
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -27,6 +28,7 @@ SCRIPT = _reference_script()
 @pytest.mark.parametrize("name", list(SCRIPT.CASES))
 def test_estimates_equal_the_numpy_implementation(name):
     log, c, with_bias = SCRIPT.case(name)
+    c = replace(c, vd_model="input")            # the seed's v~d, which the NumPy implementation had
     r = run_filter(log, c, seed_initial_state(log, c, with_bias=with_bias))
     ref = {k.split("/")[1]: REFERENCE[k] for k in REFERENCE.files if k.startswith(name + "/")}
     np.testing.assert_allclose(r.R[0, ::5], ref["R"], rtol=0, atol=1e-9)

@@ -338,3 +338,22 @@ def test_isotropic_propagation_equals_the_general_one_with_a_rotating_surface(M,
     propagate_isotropic(s, w, a, vd, 0.0023, G, noise, w_surface=wl)
     for x, y in ((s.R, ref.R), (s.v, ref.v), (s.p, ref.p), (s.d, ref.d), (s.P, ref.P)):
         np.testing.assert_allclose(x, y, atol=1e-13, rtol=1e-12)
+
+
+def test_camera_pose_measurement_jacobian():
+    """kernel.pose_models: z = [Log(R_m R^^T), p_m - p^] of a measurement of the true pose X, with
+    X^ = Exp(xi) X, equals -H xi to first order (central differences in xi)."""
+    from drs_smoother.inekf.kernel import pose_models
+    s = _random_state()
+    X = _X(s)
+    R_true, cols = sek3_split(X)
+
+    def z_of(xi):
+        st = _from_X(sek3_exp(xi) @ X)
+        return pose_models(st.R, st.p, 12, R_true, cols[1])[0][0]
+
+    st = _from_X(sek3_exp(np.zeros(12)) @ X)
+    H = pose_models(st.R, st.p, 12, R_true, cols[1])[1][0]
+    np.testing.assert_allclose(numerical_jacobian(z_of, np.zeros(12), eps=1e-6), -H, atol=1e-8)
+    xi = RNG.normal(0, 1e-3, 12)
+    assert np.abs(z_of(xi) + H @ xi).max() < 10 * (1 + np.abs(cols[1]).max()) * np.dot(xi, xi)   # second order

@@ -247,3 +247,41 @@ def test_streaming_inputs_are_copied_checked_and_consistent(log):
     c = OnlineFilter(log.metadata, FilterConfig(estimate_bias=False), init)
     with pytest.raises(DrsError, match="biases given but not estimated"):
         c.add_imu(0.0, np.zeros(3), np.array([0, 0, 9.81]))
+
+
+def test_streamed_camera_poses_give_the_log_path_estimates():
+    """add_camera_pose in the streaming API: the same estimates as the log runner with a log's
+    BasePoseStream (here the ground truth at 30 Hz with noise of its stated covariance), applied
+    after the kinematics on equal time stamps; a bad rotation or covariance is one line."""
+    from dataclasses import replace
+
+    from drs_smoother.errors import DrsError
+    from drs_smoother.lie import so3_exp
+    from drs_smoother.logs import BasePoseStream
+    from drs_smoother.evaluation import groundtruth_at
+    full = simulate(SimConfig(scenario="deck", duration_s=3.0, seed=8))[0]
+    rng = np.random.default_rng(3)
+    t = np.arange(0.013, 3.0, 1 / 30)
+    truth = groundtruth_at(full.groundtruth, t)
+    cov = np.diag([0.002] * 3 + [0.01] * 3) ** 2
+    noise = rng.multivariate_normal(np.zeros(6), cov, len(t))
+    cam = BasePoseStream(t, so3_exp(noise[:, :3]) @ truth.R, truth.p + noise[:, 3:], np.repeat(cov[None], len(t), 0))
+    log = replace(full.without_groundtruth(), camera_pose=cam)
+    cfg = FilterConfig()
+    init = default_initial_state(log, cfg, False)
+    ref = run_filter(log, cfg, init)
+    assert ref.stats.updates_camera == len(t)
+    f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model())
+    for tm, kind, r in _measurements(log):
+        _send(f, log, tm, kind, r)
+    f.flush()
+    assert f.stats.updates_camera == len(t)
+    np.testing.assert_allclose(f.estimate().p[0], ref.p[0, -1], atol=1e-9)
+    np.testing.assert_allclose(f.estimate().R[0], ref.R[0, -1], atol=1e-9)
+    # from the command line's start (p = 0, 30 m prior) the camera puts the robot where it is
+    end = groundtruth_at(full.groundtruth, ref.t[-1:])
+    assert np.linalg.norm(ref.p[0, -1] - end.p[0]) < 0.05 < np.linalg.norm(end.p[0])
+    with pytest.raises(DrsError, match="add_camera_pose: R_world_base is not a rotation"):
+        f.add_camera_pose(3.1, 2 * np.eye(3), np.zeros(3), cov)
+    with pytest.raises(DrsError, match="add_camera_pose: cov is not symmetric positive definite"):
+        f.add_camera_pose(3.1, np.eye(3), np.zeros(3), -cov)

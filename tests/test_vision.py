@@ -203,7 +203,7 @@ def test_markers_leaving_the_view_and_motion_blur(scenario, exposure):
 
 
 def test_cli_simulate_camera_detect_filter(tmp_path, capsys):
-    """The issue's command line: simulate --camera && detect && filter (v~d from the camera)."""
+    """The issue's command line: simulate --camera && detect && filter (the camera's base poses measured)."""
     from drs_smoother.cli import main
     log = tmp_path / "log"
     assert main(["simulate", str(log), "--camera", "--duration", "2", "--seed", "3"]) == 0
@@ -212,7 +212,7 @@ def test_cli_simulate_camera_detect_filter(tmp_path, capsys):
     assert (log / "aruco.csv").is_file()
     assert main(["filter", str(log), "-o", str(tmp_path / "est.csv")]) == 0
     err = capsys.readouterr().err
-    assert "v~d from the camera" in err and "camera pose in" in err
+    assert "camera base pose measured in 60 of 60 frames" in err and "camera pose in" in err
     assert main(["simulate", str(tmp_path / "x"), "--keep-foot-velocity"]) != 0
     assert "--keep-foot-velocity: only with --camera" in capsys.readouterr().err
     assert main(["detect", str(tmp_path / "x")]) != 0           # not a log folder: one-line error

@@ -33,6 +33,10 @@ class FilterConfig:
     foot_velocity_max_gap_s: float = 0.2
     init_window_s: float = 1.0
     linearize_vd: str = "surface"              # v~d in A: "surface" twist at d^ (default) or "measured"
+    # v~d: "state" (default): the surface's motion at each step's midpoint, a function of d in A (a
+    # foot_velocity.csv sample carried with it); "input": the seed's, the latest sample (or the surface
+    # twist at the step's start) held, a known input
+    vd_model: str = "state"
     surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
     estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
     cov_every: int = 1                         # keep the full covariance every n-th IMU sample
@@ -46,6 +50,8 @@ class FilterConfig:
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
             raise DrsError(f"linearize_vd: 'surface' or 'measured', got '{self.linearize_vd}'")
+        if self.vd_model not in ("state", "input"):
+            raise DrsError(f"vd_model: 'state' or 'input', got '{self.vd_model}'")
         if self.contacts not in POLICIES:
             raise DrsError(f"--contacts: unknown policy '{self.contacts}' (choose from {', '.join(POLICIES)})")
         if self.variant not in VARIANTS:

@@ -21,7 +21,7 @@ from . import kernel
 from .contacts import columns_step
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCODER, C_FV_GAP, C_FV_NOISE,
                         C_GYRO, C_GYRO_BIAS, C_HAS_J, C_HAS_N, C_LIN_MEASURED, C_MULTI, C_SMOOTHING,
-                        C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, EV_CAMERA_POSE, EV_CONTACTS,
+                        C_SURF_STD, C_TILT_VAR, C_USE_ORIENT, C_USE_VD, C_VD_FLOOR, C_VD_STATE, EV_CAMERA_POSE, EV_CONTACTS,
                         EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS, EV_SURFACE, F_DENSITY, F_MAX_GAP, F_NIS_SUM,
                         F_NOMINAL_DT, F_T_CUR, F_T_IMU0, F_T_IMU_LAST, I_CAMERA_BEFORE, I_DEB_STARTED, I_DENSITY_N,
                         I_FALLBACK, I_FLICKERS, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_IMU_GAPS,
@@ -47,10 +47,14 @@ def _density(si, sf, cfg, fv_t):
 
 
 @njit(cache=True)
-def _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, d, u_belt, out):
+def _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, d, u_belt, out, first_order):
     """out (M, K, 3) <- the world velocity v_s + w_s x (d - p_s) + R_s u_belt of the surface's material
-    points at the contact point estimates d at t (histories.surface_motion_at); returns w_s."""
-    R_s, p_s, v_s, w_s = surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
+    points at the contact point estimates d at t (histories.surface_motion_at, or with first_order
+    False surface_at: the twist held); returns w_s."""
+    if first_order:
+        R_s, p_s, v_s, w_s = surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
+    else:
+        R_s, p_s, v_s, w_s = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
     belt = kernel.small_matvec(R_s, u_belt)
     for m in range(d.shape[0]):
         for k in range(d.shape[1]):
@@ -76,25 +80,31 @@ def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, cou
     vl = np.zeros((M, K, 3))
     wl = np.zeros((M, K, 3))        # where v~d is the surface twist at the estimate: its angular velocity
     t_cur = sf[F_T_CUR]
+    state = cfg[C_VD_STATE] != 0.0
     if cfg[C_USE_VD] and len(feet) > 0 and si[I_N_SURF] > 0:
-        # the surface twist at each contact point estimate, at the step's midpoint
-        w_s = _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], t_cur + 0.5 * dt, d, u_belt,
-                                vl)
+        # the surface twist at each contact point estimate, at the step's midpoint (the seed's: its start)
+        w_s = _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF],
+                                t_cur + 0.5 * dt if state else t_cur, d, u_belt, vl, state)
         vd[:] = vl
         i, valid = foot_velocity_at(fv_t, si[I_N_FV], t_cur, cfg[C_FV_GAP])
-        if valid:
+        if valid and state:
             # the measured v~d, carried to the step's time with the surface's motion since its sample
             held = np.empty((M, K, 3))
-            w_i = _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], fv_t[i], d, u_belt, held)
+            w_i = _point_velocities(surf_t, surf_R, surf_p, surf_v, surf_w, si[I_N_SURF], fv_t[i], d, u_belt, held,
+                                    True)
         for k in range(len(feet)):
             if valid:
                 for m in range(M):
                     for c in range(3):
-                        vd[m, k, c] = fv_v[i, feet[k], c] + vl[m, k, c] - held[m, k, c]
-                        wl[m, k, c] = w_s[c] - w_i[c]
+                        if state:
+                            vd[m, k, c] = fv_v[i, feet[k], c] + vl[m, k, c] - held[m, k, c]
+                            wl[m, k, c] = w_s[c] - w_i[c]
+                        else:
+                            vd[m, k, c] = fv_v[i, feet[k], c]
             else:
-                for m in range(M):
-                    wl[m, k] = w_s
+                if state:
+                    for m in range(M):
+                        wl[m, k] = w_s
                 if count:
                     si[I_FALLBACK] += 1
         if cfg[C_LIN_MEASURED]:

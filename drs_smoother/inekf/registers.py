@@ -22,8 +22,8 @@ N_FLOAT = 7
 # configuration (floats), with_bias etc. as flags
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
- C_HAS_N, C_HAS_J) = range(19)
-N_CONFIG = 19
+ C_HAS_N, C_HAS_J, C_VD_STATE) = range(20)
+N_CONFIG = 20
 
 
 class EngineRegisters:
@@ -61,6 +61,7 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_FV_GAP], c[C_SMOOTHING] = config.foot_velocity_max_gap_s, config.surface_smoothing_s
     c[C_MULTI], c[C_USE_ORIENT] = config.contacts == "all", use_orientation
     c[C_USE_VD], c[C_LIN_MEASURED] = config.variant != "static-contact", config.linearize_vd == "measured"
+    c[C_VD_STATE] = config.vd_model == "state"
     return c
 
 
