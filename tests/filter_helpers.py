@@ -34,3 +34,15 @@ def rms(x):
 def run_seed_case(log, variant):
     cfg = FilterConfig(variant=variant)
     return run_filter(log, cfg, seed_initial_state(log, cfg))
+
+
+def truth_camera_poses(log, rate_hz: float = 30.0, rot_std: float = 0.002, pos_std: float = 0.01, seed: int = 3):
+    """A BasePoseStream of the log's ground truth at rate_hz with noise of its stated covariance
+    (a stand-in for the camera's base poses where rendering frames is not the point)."""
+    from drs_smoother.logs import BasePoseStream
+    rng = np.random.default_rng(seed)
+    t = np.arange(log.imu.t[0] + 0.013, log.imu.t[-1], 1 / rate_hz)
+    truth = groundtruth_at(log.groundtruth, t)
+    cov = np.diag([rot_std] * 3 + [pos_std] * 3) ** 2
+    noise = rng.multivariate_normal(np.zeros(6), cov, len(t))
+    return BasePoseStream(t, so3_exp(noise[:, :3]) @ truth.R, truth.p + noise[:, 3:], np.repeat(cov[None], len(t), 0))

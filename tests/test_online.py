@@ -256,16 +256,11 @@ def test_streamed_camera_poses_give_the_log_path_estimates():
     from dataclasses import replace
 
     from drs_smoother.errors import DrsError
-    from drs_smoother.lie import so3_exp
-    from drs_smoother.logs import BasePoseStream
     from drs_smoother.evaluation import groundtruth_at
+    from filter_helpers import truth_camera_poses
     full = simulate(SimConfig(scenario="deck", duration_s=3.0, seed=8))[0]
-    rng = np.random.default_rng(3)
-    t = np.arange(0.013, 3.0, 1 / 30)
-    truth = groundtruth_at(full.groundtruth, t)
-    cov = np.diag([0.002] * 3 + [0.01] * 3) ** 2
-    noise = rng.multivariate_normal(np.zeros(6), cov, len(t))
-    cam = BasePoseStream(t, so3_exp(noise[:, :3]) @ truth.R, truth.p + noise[:, 3:], np.repeat(cov[None], len(t), 0))
+    cam = truth_camera_poses(full)
+    t, cov = cam.t, cam.cov[0]
     log = replace(full.without_groundtruth(), camera_pose=cam)
     cfg = FilterConfig()
     init = default_initial_state(log, cfg, False)

@@ -9,7 +9,7 @@ from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
 from drs_smoother.smoother.graph import SmootherConfig, navstate_covariance
 from conftest import SEEDS
-from filter_helpers import errors, rms, seed_initial_state
+from filter_helpers import errors, rms, seed_initial_state, truth_camera_poses
 from helpers import numerical_jacobian
 
 
@@ -341,7 +341,8 @@ def test_fixed_lag_windows_anchor_the_support_points_in_multi_contact_mode():
 @pytest.mark.parametrize("contacts,bias,foot_velocity", [("support", False, True), ("all", True, False)])
 def test_fixed_lag_log_runner_equals_streaming_the_log(contacts, bias, foot_velocity):
     """smooth_fixed_lag's offline run (compiled front end, preloaded histories) gives exactly the
-    keyframes, online and lagged estimates of streaming the same log through OnlineFixedLag."""
+    keyframes, online and lagged estimates of streaming the same log through OnlineFixedLag
+    (also with camera base poses, their factors added as their frames arrive)."""
     from dataclasses import replace as dc_replace
 
     from drs_smoother.inekf import FilterConfig
@@ -350,8 +351,8 @@ def test_fixed_lag_log_runner_equals_streaming_the_log(contacts, bias, foot_velo
     from drs_smoother.inekf.inputs import kinematics_from_log
     from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
     log = simulate(SimConfig(scenario="ship", duration_s=4.0, seed=6))[0]
-    if not foot_velocity:
-        log = dc_replace(log, foot_velocity=None)
+    if not foot_velocity:                       # and the camera's base poses (the ground truth's, noisy)
+        log = dc_replace(log, foot_velocity=None, camera_pose=truth_camera_poses(log))
     cfg = SmootherConfig(filter=FilterConfig(contacts=contacts, estimate_bias=bias))
     init = seed_initial_state(log, cfg.filter, bias)
     kin = kinematics_from_log(log, resolve_noise(log, cfg.filter)["encoder"])

@@ -136,6 +136,9 @@ class OnlineFixedLag:
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
         self.filter.add_surface(t, p, q_wxyz, v, w)
 
+    def add_camera_pose(self, t: float, R_world_base, p_world_base, cov) -> None:
+        self.filter.add_camera_pose(t, R_world_base, p_world_base, cov)
+
     # the front end's recorder ------------------------------------------------
     def imu(self, i: int, t: float, f: OnlineFilter) -> None:
         g, a = f.held_imu
