@@ -102,6 +102,9 @@ def cmd_simulate(args) -> int:
                          foot_velocity_csv=args.keep_foot_velocity)
     elif args.keep_foot_velocity:
         raise DrsError("--keep-foot-velocity: only with --camera")
+    if args.foot_imu:
+        from .sim.sensors import FootImuConfig
+        config = replace(config, foot_imu=FootImuConfig(rate_hz=args.foot_imu_rate))
     log, extra = simulate(config, progress=progress)
     out = write_simulation(log, extra, args.out, progress=progress)
     read_log(out)  # the written log must read back
@@ -327,7 +330,8 @@ def cmd_evaluate(args) -> int:
     err = estimate_errors(est, log.groundtruth, align_time_s=args.align)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
     traj = trajectory_metrics(est, log.groundtruth)
-    traj.update(surface_position_errors(est, groundtruth_at(log.groundtruth, est.t), log.surface, args.settle))
+    if log.surface is not None:
+        traj.update(surface_position_errors(est, groundtruth_at(log.groundtruth, est.t), log.surface, args.settle))
     if args.json:
         print(json.dumps({**summary.as_dict(), **traj}, indent=2))
     else:
@@ -424,19 +428,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", action="store_true",
                    help="render the head camera's frames of ArUco markers on the surface (frames.csv + "
                         "frames/*.png, camera and markers in metadata.json); the camera then replaces "
-                        "foot_velocity.csv: run `detect` next")
+                        "foot_velocity.csv (v~d from the surface's motion): run `detect` next")
     p.add_argument("--keep-foot-velocity", action="store_true", help="with --camera: also write foot_velocity.csv")
     p.add_argument("--camera-rate", type=_positive(float), default=30.0, help="camera frame rate in Hz (default 30)")
     p.add_argument("--exposure", type=_nonnegative, default=0.0,
                    help="exposure time in s for motion blur (default 0: none)")
     p.add_argument("--pixel-noise", type=_nonnegative, default=2.0, help="image noise std in grey levels (default 2)")
+    p.add_argument("--foot-imu", action="store_true",
+                   help="also write foot_imu.csv: an IMU on each foot (its URDF frame and noise in metadata.json "
+                        "robot.foot_imus), on its own clock")
+    p.add_argument("--foot-imu-rate", type=_positive(float), default=400.0,
+                   help="with --foot-imu: its rate in Hz (default 400)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("detect", help="detect the ArUco markers in a log's camera frames (writes aruco.csv)",
                        description="Read frames.csv and its images, detect the markers of metadata.json "
                                    "(cv2.aruco, sub-pixel corners) and write aruco.csv into the log; the "
-                                   "estimators then take v~d from the camera when the log has no "
-                                   "foot_velocity.csv.")
+                                   "estimators then measure the base's pose on the surface with it.")
     p.add_argument("log", metavar="LOG", help="walking-log folder with frames.csv")
     p.set_defaults(func=cmd_detect)
 

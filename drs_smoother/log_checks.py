@@ -25,6 +25,9 @@ def check_log(log: WalkingLog, uses_surface: bool = True) -> list[str]:
     """Raise LogFormatError for a log no estimator can use as it stands; return the notes
     (one short sentence each) on what the estimate will not cover.
     uses_surface: the variant reads surface.csv (all but static-contact)."""
+    if log.surface is None:
+        raise LogFormatError("surface.csv: missing: the estimators need the surface's motion in the world "
+                             "(foot_imu.csv does not replace it for them)")
     check_specific_force(log)
     if uses_surface:
         check_surface_covers(log)
@@ -129,7 +132,7 @@ def _stream_times(log: WalkingLog):
     yield "imu.csv", log.imu.t
     for name, stream in (("joints.csv", log.joints), ("feet.csv", log.feet), ("contacts.csv", log.contacts),
                          ("surface.csv", log.surface), ("foot_velocity.csv", log.foot_velocity),
-                         ("aruco.csv", log.aruco)):
+                         ("aruco.csv", log.aruco), ("foot_imu.csv", log.foot_imu)):
         if stream is not None:
             yield name, stream.t
 

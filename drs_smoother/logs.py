@@ -38,12 +38,23 @@ WXYZ = ("w", "x", "y", "z")
 # --------------------------------------------------------------------------- metadata
 
 @dataclass(frozen=True)
+class FootImuSpec:
+    """metadata.json: robot.foot_imus: an IMU rigidly on each foot (its frame a URDF frame on that
+    foot's link) and its white-noise densities (per sqrt(Hz), as for `noise`)."""
+
+    frames: dict[str, str]  # foot name -> URDF frame of its IMU
+    gyro: float
+    accel: float
+
+
+@dataclass(frozen=True)
 class RobotSpec:
     """metadata.json: robot. `urdf` is absolute after reading (relative to the log in the file)."""
 
     urdf: Path
     imu_frame: str
     feet: dict[str, str]  # foot name -> URDF sole frame
+    foot_imus: FootImuSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -216,6 +227,28 @@ class FootVelocityStream(_PerFootVector):
 
 
 @dataclass(frozen=True)
+class FootImuStream:
+    """foot_imu.csv: each foot IMU's gyro (rad/s) and specific force (m/s^2) in its own frame."""
+
+    FILE: ClassVar[str] = "foot_imu.csv"
+    t: np.ndarray
+    gyro: np.ndarray    # (N, F, 3)
+    accel: np.ndarray   # (N, F, 3)
+
+    @staticmethod
+    def columns(meta):
+        return _foot_cols(meta["feet"], ["gx", "gy", "gz", "ax", "ay", "az"])
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        b = a.reshape(len(t), len(meta["feet"]), 6)
+        return cls(t, b[..., :3].copy(), b[..., 3:].copy())
+
+    def to_array(self, meta):
+        return np.concatenate([self.gyro, self.accel], axis=2).reshape(len(self.t), -1)
+
+
+@dataclass(frozen=True)
 class BasePoseStream:
     """The base's pose in the world measured by the camera (not a file: derived from aruco.csv, the
     camera extrinsics and surface.csv by vision.base_pose), with its covariance over
@@ -318,12 +351,13 @@ class WalkingLog:
     metadata: Metadata
     imu: ImuStream
     contacts: ContactStream
-    surface: SurfaceStream
+    surface: SurfaceStream | None      # None only when the log has foot_imu.csv
     joints: JointStream | None = None
     feet: FeetStream | None = None
     foot_velocity: FootVelocityStream | None = None
     frames: FramesStream | None = None
     aruco: ArucoStream | None = None
+    foot_imu: FootImuStream | None = None
     camera_pose: BasePoseStream | None = None     # set by sources.resolve_contact_velocity, never read
     groundtruth: GroundTruth | None = None
     groundtruth_feet: GroundTruthFeet | None = None
@@ -614,6 +648,28 @@ def _get(d: dict, key: str, kind, src="metadata.json", where=""):
     return d[key]
 
 
+def _foot_imus(raw, feet: dict) -> FootImuSpec:
+    """robot.foot_imus of metadata.json, validated."""
+    if not isinstance(raw, dict):
+        _fail("metadata.json", "key 'robot.foot_imus' must be an object")
+    frames = _get(raw, "frames", dict, where="robot.foot_imus.")
+    for name, frame in frames.items():
+        if name not in feet:
+            _fail("metadata.json", f"key 'robot.foot_imus.frames': unknown foot '{name}' (feet: {', '.join(feet)})")
+        if not isinstance(frame, str):
+            _fail("metadata.json", f"key 'robot.foot_imus.frames.{name}' must be a URDF frame name")
+    if set(frames) != set(feet):
+        missing = [f for f in feet if f not in frames]
+        _fail("metadata.json", f"key 'robot.foot_imus.frames': no IMU frame for foot '{missing[0]}'")
+    dens = {}
+    for key in ("gyro", "accel"):
+        v = raw.get(key)
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v < 0:
+            _fail("metadata.json", f"key 'robot.foot_imus.{key}' must be a non-negative number, got {v!r}")
+        dens[key] = float(v)
+    return FootImuSpec(dict(frames), dens["gyro"], dens["accel"])
+
+
 def _read_metadata(folder: Path) -> Metadata:
     path = folder / "metadata.json"
     if not folder.is_dir():
@@ -639,7 +695,8 @@ def _read_metadata(folder: Path) -> Metadata:
         if not feet or not all(isinstance(v, str) for v in feet.values()):
             _fail("metadata.json", "key 'robot.feet' must map foot names to URDF frame names")
         robot = RobotSpec(urdf=(folder / _get(r, "urdf", str, where="robot.")).resolve(),
-                          imu_frame=_get(r, "imu_frame", str, where="robot."), feet=dict(feet))
+                          imu_frame=_get(r, "imu_frame", str, where="robot."), feet=dict(feet),
+                          foot_imus=_foot_imus(r["foot_imus"], feet) if "foot_imus" in r else None)
     gravity = raw.get("gravity", list(DEFAULT_GRAVITY))
     if not (isinstance(gravity, list) and len(gravity) == 3 and all(isinstance(g, (int, float)) for g in gravity)):
         _fail("metadata.json", "key 'gravity' must be a list of 3 numbers")
@@ -663,9 +720,13 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
     leaves the ground-truth files unread (an estimator's run: less memory and time on long logs)."""
     folder = Path(folder)
     meta = _read_metadata(folder)
-    for name in ("imu.csv", "contacts.csv", "surface.csv"):
+    has_foot_imu = (folder / FootImuStream.FILE).is_file()
+    for name in ("imu.csv", "contacts.csv") + (() if has_foot_imu else ("surface.csv",)):
         if not (folder / name).is_file():
-            _fail(name, "required file missing")
+            _fail(name, "required file missing" if name != "surface.csv" else
+                  "required file missing (only a log with foot_imu.csv may leave it out)")
+    if has_foot_imu and (meta.robot is None or meta.robot.foot_imus is None):
+        _fail("metadata.json", "foot_imu.csv needs 'robot.foot_imus' (each foot IMU's URDF frame and noise)")
     has_joints, has_feet = (folder / "joints.csv").is_file(), (folder / "feet.csv").is_file()
     if not (has_joints or has_feet):
         _fail("joints.csv", "one of joints.csv or feet.csv is required")
@@ -701,18 +762,24 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
         metadata=meta,
         imu=_read_stream(folder, ImuStream, ctx),
         contacts=_read_stream(folder, ContactStream, ctx),
-        surface=_read_stream(folder, SurfaceStream, ctx),
+        surface=opt(SurfaceStream),
         joints=opt(JointStream) if has_joints else None,
         feet=opt(FeetStream) if has_feet else None,
         foot_velocity=opt(FootVelocityStream),
         frames=_read_frames(folder) if (folder / FramesStream.FILE).is_file() else None,
         aruco=opt(ArucoStream),
+        foot_imu=opt(FootImuStream),
         groundtruth=opt(GroundTruth) if groundtruth else None,
         groundtruth_feet=opt(GroundTruthFeet) if groundtruth else None,
         folder=folder,
     )
     if log.feet is not None:
         _check_missing_in_contact(log.feet, log.contacts, list(meta.foot_names))
+    if log.foot_imu is not None and log_robot is not None:
+        for name, frame in meta.robot.foot_imus.frames.items():
+            if not log_robot.model.existFrame(frame):
+                _fail("metadata.json", f"key 'robot.foot_imus.frames.{name}': frame '{frame}' not found in "
+                      f"{meta.robot.urdf.name}")
     log._robot = log_robot
     return log
 
@@ -742,6 +809,9 @@ def _metadata_json(meta: Metadata, urdf_name: str | None) -> dict:
     out: dict = {"format": FORMAT_NAME, "version": FORMAT_VERSION}
     if meta.robot is not None:
         out["robot"] = {"urdf": urdf_name, "imu_frame": meta.robot.imu_frame, "feet": dict(meta.robot.feet)}
+        fi = meta.robot.foot_imus
+        if fi is not None:
+            out["robot"]["foot_imus"] = {"frames": dict(fi.frames), "gyro": fi.gyro, "accel": fi.accel}
     out["gravity"] = [float(g) for g in meta.gravity]
     if meta.noise:
         out["noise"] = dict(meta.noise)
@@ -772,7 +842,7 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
     if log.feet is not None:
         ctx["feet_quat"] = log.feet.quat_base_sole_wxyz is not None
     for s in (log.imu, log.contacts, log.surface, log.joints, log.feet, log.foot_velocity,
-              log.aruco, log.groundtruth, log.groundtruth_feet):
+              log.aruco, log.foot_imu, log.groundtruth, log.groundtruth_feet):
         if s is not None:
             int_cols = {ContactStream: len(meta.foot_names), ArucoStream: 1}.get(type(s), 0)
             write_table(folder / s.FILE, s.columns(ctx), s.t, s.to_array(ctx), int_cols=int_cols)
@@ -786,8 +856,8 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
 
 
 LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
-             FootVelocityStream.FILE, ArucoStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE, FramesStream.FILE,
-             "groundtruth_bias.csv")
+             FootVelocityStream.FILE, ArucoStream.FILE, FootImuStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE,
+             FramesStream.FILE, "groundtruth_bias.csv")
 
 
 def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT", inputs: tuple = ()) -> Path:

@@ -96,7 +96,7 @@ def _rename_column(path, old, new):
 
 def test_missing_file_and_column(log_dir):
     (log_dir / "surface.csv").unlink()
-    with pytest.raises(LogFormatError, match=r"^surface\.csv: required file missing$"):
+    with pytest.raises(LogFormatError, match=r"^surface\.csv: required file missing \(only a log with foot_imu"):
         read_log(log_dir)
 
 
@@ -188,3 +188,54 @@ def test_missing_log_folder(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(LogFormatError, match="metadata.json: required file missing"):
         read_log(tmp_path / "empty")
+
+
+@pytest.fixture(scope="module")
+def foot_imu_log():
+    from drs_smoother.sim.sensors import FootImuConfig
+    return simulate(SimConfig(scenario="deck", duration_s=1.5, seed=6, foot_imu=FootImuConfig()))
+
+
+def test_foot_imu_round_trip_and_a_log_without_surface_csv(foot_imu_log, tmp_path):
+    """foot_imu.csv and robot.foot_imus read back exactly; with them surface.csv may be left out, and
+    the estimators (which need the surface's motion) then refuse in one line."""
+    log, extra = foot_imu_log
+    folder = write_simulation(log, extra, tmp_path / "log")
+    back = read_log(folder)
+    _assert_same(log, back)
+    for a, b in ((log.foot_imu.gyro, back.foot_imu.gyro), (log.foot_imu.accel, back.foot_imu.accel)):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(back.foot_imu.t, log.foot_imu.t)
+    assert back.metadata.robot.foot_imus == log.metadata.robot.foot_imus
+    assert len(back.foot_imu.t) != len(back.imu.t)                      # its own clock
+    (folder / "surface.csv").unlink()
+    no_surface = read_log(folder)
+    assert no_surface.surface is None and no_surface.foot_imu is not None
+    from drs_smoother.cli import main
+    assert main(["filter", str(folder), "-o", str(tmp_path / "est.csv")]) != 0
+    assert not (tmp_path / "est.csv").exists()
+
+
+def test_foot_imu_errors_are_named(foot_imu_log, tmp_path, capsys):
+    log, extra = foot_imu_log
+    folder = write_simulation(log, extra, tmp_path / "log")
+    meta = json.loads((folder / "metadata.json").read_text())
+    cases = [
+        (lambda m: m["robot"].pop("foot_imus"), r"foot_imu\.csv needs 'robot\.foot_imus'"),
+        (lambda m: m["robot"]["foot_imus"]["frames"].update(middle="x"), r"unknown foot 'middle'"),
+        (lambda m: m["robot"]["foot_imus"]["frames"].pop("right"), r"no IMU frame for foot 'right'"),
+        (lambda m: m["robot"]["foot_imus"].update(gyro="fast"), r"'robot\.foot_imus\.gyro' must be a non-negative"),
+        (lambda m: m["robot"]["foot_imus"]["frames"].update(left="left_toe_imu"),
+         r"'robot\.foot_imus\.frames\.left': frame 'left_toe_imu' not found in digit_like\.urdf"),
+    ]
+    for edit, message in cases:
+        m = json.loads(json.dumps(meta))
+        edit(m)
+        (folder / "metadata.json").write_text(json.dumps(m))
+        with pytest.raises(LogFormatError, match=message):
+            read_log(folder)
+    (folder / "metadata.json").write_text(json.dumps(meta))
+    (folder / "surface.csv").unlink()
+    (folder / "foot_imu.csv").unlink()
+    with pytest.raises(LogFormatError, match=r"surface\.csv: required file missing \(only a log with foot_imu\.csv"):
+        read_log(folder)

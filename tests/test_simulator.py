@@ -22,12 +22,15 @@ def clean_log(request):
 
 def _integrate_imu(log):
     """RK4 strapdown integration of the noise-free IMU, cubic-spline interpolated between samples."""
-    t = log.imu.t
-    gyro, accel = CubicSpline(t, log.imu.gyro_base), CubicSpline(t, log.imu.accel_base)
-    g = log.metadata.gravity
     gt = log.groundtruth
-    R = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
-    v, p = gt.v_world_base[0].copy(), gt.p_world_base[0].copy()
+    return _strapdown(log.imu.t, log.imu.gyro_base, log.imu.accel_base, log.metadata.gravity,
+                      quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0]), gt.v_world_base[0], gt.p_world_base[0])
+
+
+def _strapdown(t, gyro_s, accel_s, g, R, v, p):
+    """Positions (N, 3) and the final rotation of an IMU integrated from (R, v, p) at t[0]."""
+    gyro, accel = CubicSpline(t, gyro_s), CubicSpline(t, accel_s)
+    v, p = np.array(v, float), np.array(p, float)
     P = np.empty((len(t), 3))
     P[0] = p
 
@@ -203,3 +206,36 @@ def test_platform_and_deck_walks_are_far_from_the_rotation_centre():
         assert np.allclose(pivot[:, :2], 0.0, atol=1e-12)              # the pivot only heaves
     deck = make_surface("deck").motion.state(np.linspace(0, 30, 3001))
     assert 0.5 < np.abs(deck.a).max() < 3.0
+
+
+def test_foot_imus_integrate_to_the_feet_of_the_joints():
+    """foot_imu.csv (noise-free, on the joints' clock here): each foot IMU strapdown-integrated from its
+    true initial state follows that IMU frame's pose from Pinocchio's kinematics of the simulated joints
+    and the base's truth (the URDF mount, rotated and offset from the sole), through swing and stance,
+    on a tilting platform; in stance its gyro is the surface's angular velocity."""
+    from drs_smoother.sim.sensors import FootImuConfig
+    from drs_smoother.sim.simulate import FEET, foot_imu_motion
+    cfg = SimConfig(scenario="platform", duration_s=6.0, seed=2, sensors=NOISE_FREE,
+                    foot_imu=FootImuConfig(rate_hz=500.0, offset_s=SensorConfig().offsets_s[1], gyro=0.0, accel=0.0))
+    log, _ = simulate(cfg)
+    fi, robot = log.foot_imu, log.robot_model()
+    np.testing.assert_allclose(fi.t, log.joints.t, atol=1e-12)
+    truth = evaluate_truth(make_surface("platform"), cfg.gait, fi.t)
+    motion = foot_imu_motion(make_surface("platform"), cfg.gait, robot, cfg.feet,
+                             log.metadata.robot.foot_imus.frames, fi.t)
+    for f, foot in enumerate(FEET):
+        frame = log.metadata.robot.foot_imus.frames[foot]
+        poses = [robot.frame_pose_in_imu(frame, q) for q in log.joints.q]
+        R_fk = truth.base.R @ np.stack([R for R, _ in poses])
+        p_fk = truth.base.p + np.einsum("nij,nj->ni", truth.base.R, np.stack([p for _, p in poses]))
+        P, R_end = _strapdown(fi.t, fi.gyro[:, f], fi.accel[:, f], log.metadata.gravity, R_fk[0], motion[f].v[0],
+                              p_fk[0])
+        # the strapdown integrator's own error at the swings' jerk discontinuities: about 1.7 mm over
+        # 6 s (a wrong mount, frame or gravity sign is centimetres within a second)
+        assert np.abs(P - p_fk).max() < 0.005
+        early = fi.t < fi.t[0] + 0.3
+        assert np.abs(P[early] - p_fk[early]).max() < 1e-4
+        assert np.linalg.norm(R_fk[-1].T @ R_end - np.eye(3)) < 1e-6
+        stance = truth.in_contact[:, f]
+        w_surface_in_imu = np.einsum("nji,nj->ni", R_fk, truth.surface.w)
+        assert np.abs(fi.gyro[stance, f] - w_surface_in_imu[stance]).max() < 1e-6

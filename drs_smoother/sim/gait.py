@@ -88,9 +88,16 @@ class Gait:
 
     def sole_positions(self, t: np.ndarray, belt_velocity_surface: np.ndarray) -> np.ndarray:
         """(N, 2, 3) sole-frame origins in surface coordinates (soles parallel to the surface)."""
+        return self.sole_motion(t, belt_velocity_surface)[0]
+
+    def sole_motion(self, t: np.ndarray, belt_velocity_surface: np.ndarray):
+        """(position, velocity, acceleration), each (N, 2, 3), of the sole-frame origins in surface
+        coordinates: minimum-jerk swings between footprints (s = swing fraction) with a
+        64 s^3 (1 - s)^3 apex, carried by the belt; analytic derivatives."""
         t = np.asarray(t, dtype=float)
         k, s = self._phase(t)
-        out = np.empty((len(t), 2, 3))
+        T = self.single_support_s
+        pos, vel, acc = (np.empty((len(t), 2, 3)) for _ in range(3))
         for f in range(2):
             # last step index with this foot (even = left), at or before k
             own = k - ((k - f) % 2)
@@ -99,7 +106,20 @@ class Gait:
             swing = (own == k) & (k >= 0) & (s < 1.0)
             sc = np.clip(s, 0.0, 1.0)
             mj = 10 * sc**3 - 15 * sc**4 + 6 * sc**5
-            pos = np.where(swing[:, None], previous + (landed - previous) * mj[:, None], landed)
-            pos[:, 2] = np.where(swing, self.swing_apex_m * 64 * sc**3 * (1 - sc) ** 3, 0.0)
-            out[:, f] = pos
-        return out + np.asarray(belt_velocity_surface, dtype=float)[None, None, :] * t[:, None, None]
+            dmj = (30 * sc**2 - 60 * sc**3 + 30 * sc**4) / T
+            ddmj = (60 * sc - 180 * sc**2 + 120 * sc**3) / T**2
+            u = 1.0 - sc
+            apex = self.swing_apex_m * 64
+            z = apex * sc**3 * u**3
+            dz = apex * (3 * sc**2 * u**3 - 3 * sc**3 * u**2) / T
+            ddz = apex * (6 * sc * u**3 - 18 * sc**2 * u**2 + 6 * sc**3 * u) / T**2
+            step = landed - previous
+            w = swing[:, None]
+            pos[:, f] = np.where(w, previous + step * mj[:, None], landed)
+            vel[:, f] = np.where(w, step * dmj[:, None], 0.0)
+            acc[:, f] = np.where(w, step * ddmj[:, None], 0.0)
+            pos[:, f, 2] = np.where(swing, z, 0.0)
+            vel[:, f, 2] = np.where(swing, dz, 0.0)
+            acc[:, f, 2] = np.where(swing, ddz, 0.0)
+        u_belt = np.asarray(belt_velocity_surface, dtype=float)[None, None, :]
+        return pos + u_belt * t[:, None, None], vel + u_belt, acc

@@ -43,6 +43,18 @@ class SensorConfig:
         return out
 
 
+@dataclass(frozen=True)
+class FootImuConfig:
+    """An IMU on each foot (`simulate --foot-imu`): its own clock (rate, offset from the base IMU's)
+    and white-noise densities; frames: the URDF frame of each foot's IMU."""
+
+    rate_hz: float = 400.0
+    offset_s: float = 0.0009
+    gyro: float = 0.003
+    accel: float = 0.03
+    frames: tuple[tuple[str, str], ...] = (("left", "left_foot_imu"), ("right", "right_foot_imu"))
+
+
 def sample_times(duration_s: float, rate_hz: float, offset_s: float, jitter_s: float, rng) -> np.ndarray:
     """Strictly increasing stamps k/rate + offset (+ jitter, clipped to 40% of a period) within [0, duration]."""
     period = 1.0 / rate_hz

@@ -18,13 +18,14 @@ import numpy as np
 
 from ..errors import DrsError
 from ..lie import rotation_to_quat_wxyz, so3_exp
-from ..logs import (ContactStream, FootVelocityStream, FramesStream, GroundTruth, GroundTruthFeet, ImuStream,
-                    JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog, write_table)
+from ..logs import (ContactStream, FootImuSpec, FootImuStream, FootVelocityStream, FramesStream, GroundTruth,
+                    GroundTruthFeet, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog,
+                    write_table)
 from ..robot import RobotModel
 from .gait import FEET, Gait
 from .motion import MotionState, compose, point_velocity
 from .camera import CameraConfig, CameraFrames, MarkerRenderer, camera_poses_in_surface, marker_layout
-from .sensors import SensorConfig, bias_random_walk, sample_times, white
+from .sensors import FootImuConfig, SensorConfig, bias_random_walk, sample_times, white
 from .surface import Surface, make_surface
 
 DATA_DIR = Path(__file__).resolve().parents[2] / "data"
@@ -47,6 +48,7 @@ class SimConfig:
     feet: dict = field(default_factory=lambda: dict(DEFAULT_FEET))
     gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
     camera: CameraConfig | None = None      # render the head camera's marker frames
+    foot_imu: FootImuConfig | None = None   # write foot_imu.csv (an IMU on each foot)
     foot_velocity_csv: bool = True          # write the measured v~d (False: the camera replaces it)
 
 
@@ -162,6 +164,16 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     gt = GroundTruth(t_gt, tr_gt.base.p, rotation_to_quat_wxyz(tr_gt.base.R), tr_gt.base.v)
     gt_feet = GroundTruthFeet(t_gt, world_soles(tr_gt))
 
+    foot_imu, foot_imu_spec = None, None
+    if config.foot_imu is not None:
+        fi = config.foot_imu
+        t_fi = sample_times(T, fi.rate_hz, fi.offset_s, 0.0, rng)
+        frames_fi = dict(fi.frames)
+        gyro_f, accel_f = foot_imu_readings(surface, gait, robot, config.feet, frames_fi, t_fi, g)
+        foot_imu = FootImuStream(t_fi, gyro_f + white(rng, gyro_f.shape, fi.gyro * np.sqrt(fi.rate_hz)),
+                                 accel_f + white(rng, accel_f.shape, fi.accel * np.sqrt(fi.rate_hz)))
+        foot_imu_spec = FootImuSpec(frames_fi, fi.gyro, fi.accel)
+
     frames, camera_meta, marker_meta = None, None, None
     extra = {}
     if config.camera is not None:
@@ -175,20 +187,58 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
 
     meta = Metadata(
         foot_names=FEET,
-        robot=RobotSpec(Path(config.urdf).resolve(), config.imu_frame, dict(config.feet)),
+        robot=RobotSpec(Path(config.urdf).resolve(), config.imu_frame, dict(config.feet), foot_imu_spec),
         gravity=g, noise=noise, camera=camera_meta, markers=marker_meta,
         extra={"belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                "simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
                               "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                               "gait": asdict(gait), "sensors": asdict(sc),
-                              "camera": None if config.camera is None else asdict(config.camera)}})
+                              "camera": None if config.camera is None else asdict(config.camera),
+                              "foot_imu": None if config.foot_imu is None else asdict(config.foot_imu)}})
     log = WalkingLog(metadata=meta, imu=imu, contacts=contacts, surface=surf, joints=joints,
-                     foot_velocity=foot_velocity, groundtruth=gt, groundtruth_feet=gt_feet,
+                     foot_velocity=foot_velocity, foot_imu=foot_imu, groundtruth=gt, groundtruth_feet=gt_feet,
                      frames=None if frames is None else FramesStream(frames.t, frames.files))
     if sc.gyro_bias > 0 or sc.accel_bias > 0 or sc.initial_gyro_bias > 0 or sc.initial_accel_bias > 0:
         extra["groundtruth_bias.csv"] = (["bgx", "bgy", "bgz", "bax", "bay", "baz"], t_imu, np.hstack([bg, ba]))
     log._robot = robot
     return log, extra
+
+
+def foot_imu_motion(surface: Surface, gait: Gait, robot: RobotModel, feet: dict, imu_frames: dict,
+                    t: np.ndarray) -> list[MotionState]:
+    """World motion of each foot's IMU frame (FEET order): the sole's motion on the surface (parallel to
+    it) composed onto the surface's, then the IMU's fixed mount on the foot's link from the URDF."""
+    s = surface.motion.state(t)
+    p, v, a = gait.sole_motion(t, surface.belt_velocity_surface)
+    n = len(t)
+    eye, zero = np.broadcast_to(np.eye(3), (n, 3, 3)).copy(), np.zeros((n, 3))
+    out = []
+    for f, foot in enumerate(FEET):
+        mounts = []
+        for q in (np.zeros(robot.nq), np.full(robot.nq, 0.3)):
+            R_is, p_is = robot.frame_pose_in_imu(feet[foot], q)
+            R_ii, p_ii = robot.frame_pose_in_imu(imu_frames[foot], q)
+            mounts.append((R_is.T @ R_ii, R_is.T @ (p_ii - p_is)))
+        (R_m, p_m), (R_m2, p_m2) = mounts
+        if not (np.allclose(R_m, R_m2, atol=1e-9) and np.allclose(p_m, p_m2, atol=1e-9)):
+            raise DrsError(f"foot IMU frame '{imu_frames[foot]}' does not move with the sole '{feet[foot]}' "
+                           "(it must be fixed to the foot's link)")
+        sole = MotionState(eye, p[:, f], zero, v[:, f], zero, a[:, f])
+        mount = MotionState(np.broadcast_to(R_m, (n, 3, 3)).copy(), np.broadcast_to(p_m, (n, 3)).copy(),
+                            zero, zero, zero, zero)
+        out.append(compose(compose(s, sole), mount))
+    return out
+
+
+def foot_imu_readings(surface: Surface, gait: Gait, robot: RobotModel, feet: dict, imu_frames: dict,
+                      t: np.ndarray, g: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(gyro, specific force), each (N, F, 3), of each foot IMU in its own frame (noise-free)."""
+    gyro, accel = [], []
+    for m in foot_imu_motion(surface, gait, robot, feet, imu_frames, t):
+        R_t = np.swapaxes(m.R, -1, -2)
+        gyro.append(np.einsum("nij,nj->ni", R_t, m.w))
+        accel.append(np.einsum("nij,nj->ni", R_t, m.a - g))
+    return np.stack(gyro, axis=1), np.stack(accel, axis=1)
 
 
 def _camera_frames(config: SimConfig, surface: Surface, robot: RobotModel, rng) -> CameraFrames:
