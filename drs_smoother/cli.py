@@ -143,18 +143,17 @@ def cmd_filter(args) -> int:
     from .inekf import FilterConfig, run_filter
     from .inekf.filter import filter_estimate
     from .progress import Progress
-    from .sources import resolve_contact_velocity
     _check_estimate_outputs(args)
-    log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
-    config = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce,
+    config = FilterConfig(variant=_filter_variant(args.variant), contacts=args.contacts, debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
+    log, source, frame, init, config = _estimation_case(args, config)
     _warn_debounce(log, args.debounce)
     progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
-    result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), progress=progress)    # std columns only
+    result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), init, progress=progress)   # std columns
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
     _drop_old_sidecar(args.output)
-    _write_sidecar(args, "filter", est, source)
+    _write_sidecar(args, "filter", est, source, frame)
     msg = f": {len(est.t)} estimates -> {out}"
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
@@ -170,25 +169,24 @@ def cmd_smooth(args) -> int:
     from .smoother.batch import smooth_batch, smoother_estimate
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
-    from .sources import resolve_contact_velocity
     _check_estimate_outputs(args)
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
-    log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
     rate = args.keyframe_rate or SmootherConfig.keyframe_hz
-    config = SmootherConfig(keyframe_hz=rate,
-                            filter=FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce))
+    fcfg = FilterConfig(variant=_filter_variant(args.variant), contacts=args.contacts, debounce_s=args.debounce)
+    log, source, frame, init, fcfg = _estimation_case(args, fcfg)
+    config = SmootherConfig(keyframe_hz=rate, filter=fcfg)
     _warn_debounce(log, args.debounce)
     progress = Progress(f"smooth ({args.mode})")
     if args.mode == "batch":
-        result = smooth_batch(log, config, covariances=not args.no_cov, progress=progress)
+        result = smooth_batch(log, config, init, covariances=not args.no_cov, progress=progress)
     else:
-        result = smooth_fixed_lag(log, config, args.lag, covariances=not args.no_cov, progress=progress,
+        result = smooth_fixed_lag(log, config, args.lag, init, covariances=not args.no_cov, progress=progress,
                                   cov_every=args.cov_every, estimates=args.estimates)
     est = smoother_estimate(result)
     out = write_estimate_csv(est, args.output)
     _drop_old_sidecar(args.output)
-    _write_sidecar(args, f"smooth {args.mode}", est, source)
+    _write_sidecar(args, f"smooth {args.mode}", est, source, frame)
     s = result.stats
     if args.mode == "batch":
         work = (f"{s['iterations']} Levenberg-Marquardt iterations (error {s['initial_error']:.4g} -> "
@@ -242,12 +240,41 @@ def _drop_old_sidecar(output) -> None:
         side.unlink()
 
 
-def _write_sidecar(args, estimator: str, est, camera) -> None:
-    """EST.json beside EST.csv: the source log, the estimator, its options (the command's flags)."""
+def _write_sidecar(args, estimator: str, est, camera, frame=None) -> None:
+    """EST.json beside EST.csv: the source log, the estimator, its options (the command's flags), the
+    frame of a relative estimate (relative.RelativeFrame)."""
     from .provenance import write_sidecar
     options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command")}
-    options["contact_velocity"] = "camera" if camera is not None else "log"
+    options["camera"] = "base poses" if camera is not None else "none"
+    if frame is not None:
+        options["frame"] = frame.as_dict()
     write_sidecar(args.output, args.log, estimator, options, est.t)
+
+
+def _filter_variant(variant: str) -> str:
+    """The FilterConfig variant of a command's --variant (relative: the seed's, on the relative log)."""
+    return "proposed" if variant == "relative" else variant
+
+
+def _estimation_case(args, config):
+    """(log, camera source, relative frame, initial state, filter config) an estimator runs: the log
+    with its camera resolved, or for --variant relative the log in relative form (relative.py)."""
+    from .sources import resolve_contact_velocity
+    if args.variant != "relative":
+        log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
+        return log, source, None, None, config
+    from .log_checks import check_specific_force
+    from .logs import read_log
+    from .relative import relative_case
+    log = read_log(args.log, groundtruth=False)
+    check_specific_force(log)
+    if log.surface is not None or log.foot_velocity is not None or log.aruco is not None:
+        print("note: --variant relative uses no surface.csv, foot_velocity.csv or camera: they are ignored",
+              file=sys.stderr)
+    rel, frame, cfg, init = relative_case(log, config)
+    print(f"note: estimates relative to the surface, in the frame of the {frame.foot} sole at "
+          f"t = {frame.t0:.3f} s (origin at its point, heading along it; z: the surface normal)", file=sys.stderr)
+    return rel, None, frame, init, cfg
 
 
 def _warn_debounce(log, debounce_s: float) -> None:
@@ -311,6 +338,16 @@ def cmd_replay(args) -> int:
     return 0
 
 
+def _estimate_frame(estimate_csv) -> dict | None:
+    """The relative frame an estimate's sidecar records (None: a world-frame estimate, or no sidecar)."""
+    from .provenance import read_sidecar
+    record, _ = read_sidecar(estimate_csv)
+    frame = (record or {}).get("options", {}).get("frame") if isinstance(record, dict) else None
+    if isinstance(frame, dict) and frame.get("frame") == "surface-relative" and {"foot", "t0"} <= set(frame):
+        return frame
+    return None
+
+
 def cmd_evaluate(args) -> int:
     import json
     from .estimates import read_estimate_csv
@@ -327,10 +364,17 @@ def cmd_evaluate(args) -> int:
                        f"{est.t[0]:.2f}-{est.t[-1]:.2f} s; --align is counted from its start)")
     for warning in provenance_warnings(args.estimate, args.log, est.t, log.imu.t):
         print(f"warning: {warning}", file=sys.stderr)
-    err = estimate_errors(est, log.groundtruth, align_time_s=args.align)
+    frame = _estimate_frame(args.estimate)
+    truth = log.groundtruth
+    if frame is not None:                      # a relative estimate: the truth in its frame
+        from .relative import truth_stream_in_relative_frame
+        truth = truth_stream_in_relative_frame(log, frame)
+        print(f"note: a relative estimate: the ground truth is mapped into its frame (the {frame['foot']} sole at "
+              f"t = {float(frame['t0']):.3f} s, surface.csv)", file=sys.stderr)
+    err = estimate_errors(est, truth, align_time_s=args.align)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
-    traj = trajectory_metrics(est, log.groundtruth)
-    if log.surface is not None:
+    traj = trajectory_metrics(est, truth)
+    if log.surface is not None and frame is None:
         traj.update(surface_position_errors(est, groundtruth_at(log.groundtruth, est.t), log.surface, args.settle))
     if args.json:
         print(json.dumps({**summary.as_dict(), **traj}, indent=2))
@@ -454,9 +498,10 @@ def build_parser() -> argparse.ArgumentParser:
                                    "walking log and write the estimate CSV.")
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
-    p.add_argument("--variant", default="proposed", choices=VARIANTS,
+    p.add_argument("--variant", default="proposed", choices=VARIANTS + ("relative",),
                    help="proposed (default: DRS process + position + orientation), position-only, "
-                        "static-contact (Hartley et al.)")
+                        "static-contact (Hartley et al.), relative (relative to the surface from the foot "
+                        "IMUs, foot_imu.csv, without any surface data)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     _add_contact_flags(p)
     bias = p.add_mutually_exclusive_group()
@@ -481,7 +526,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keyframe-rate", type=_positive(float), default=None,
                    help="keyframes per second (default 50; for fixed-lag each update must finish within a "
                         "keyframe period)")
-    p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
+    p.add_argument("--variant", default="proposed", choices=VARIANTS + ("relative",),
+                   help="measurement model, as for filter")
     _add_contact_flags(p)
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
     p.add_argument("--cov-every", type=_positive(int), default=10, metavar="N",

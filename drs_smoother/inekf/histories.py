@@ -162,7 +162,10 @@ class SurfaceHistory:
     def __init__(self, gravity: np.ndarray):
         self.t, self.p, self.v, self.w = Growing(), Growing((3,)), Growing((3,)), Growing((3,))
         self.R, self.n_sum = Growing((3, 3)), Growing((3,))     # rotations, cumulative sums of normals
-        self.up = -np.asarray(gravity, float) / np.linalg.norm(gravity)
+        g = np.asarray(gravity, float)
+        n = float(np.linalg.norm(g))
+        # 'up' (against gravity); without gravity (the relative form: relative.py) the surface frame's z axis
+        self.up = -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
         self._cache = None
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:

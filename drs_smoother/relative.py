@@ -1,0 +1,230 @@
+"""Estimation relative to a surface nobody measures, from foot-mounted IMUs (docs/model.md,
+"Relative to the surface").
+
+The state is the base's pose and velocity in a frame S' fixed to the surface (R, v, p of the
+base, d the contact point: fixed in S' while the foot stands). In S' the stance foot's IMU
+(fixed to the surface) removes the surface's unknown motion: with w_f, f_f the foot IMU's
+gyro and specific force, (R_bF, p_bF) its pose in the base frame from the kinematics, the base
+IMU's w_b, f_b, and w = R_bF w_f, alpha = R_bF dw_f/dt (the surface's rates in the base frame),
+
+    dR/dt = R (w_b - w)^                                          (exact)
+    dv/dt = R [f_b - R_bF f_f + alpha x p_bF + w x (w x p_bF) + 2 w x (w_rel x p_bF + dp_bF/dt)]
+
+gravity and the surface's own acceleration cancel in the difference of the two specific
+forces, the Euler and centripetal terms act on the lever arm p_bF between the two IMUs, and the
+Coriolis term uses the base's velocity relative to the surface from the kinematics,
+R^T v = -(w_rel x p_bF + dp_bF/dt). So the relative state follows an IMU-driven model without
+gravity on a stationary floor: `relative_log` writes the log in that form (a virtual base IMU of
+those two inputs, gravity 0, a stationary surface whose normal is S's z axis), and the seed's
+filter and the smoothers run on it unchanged (the leg kinematics, the sole-normal measurement
+against the surface normal e3, the support switch). S' is the surface frame turned about its
+normal to the first support sole's heading and moved to its point at the start: position and
+heading in S' are a gauge, unobservable (the relative observability test), while the velocity
+relative to the surface and the tilt relative to it are observable. On a treadmill S' moves with the
+belt (the frame the stance foot is fixed in).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .errors import DrsError
+from .inekf.config import FilterConfig, InitialState, prior_covariance
+from .inekf.inputs import belt_velocity_surface, interp_columns, kinematics_from_log
+from .inekf.support import support_schedule
+from .logs import ImuStream, Metadata, SurfaceStream, WalkingLog
+
+SMOOTHING_S = 0.15        # window of the derivatives of the foot gyro and of the foot IMU's position
+
+
+@dataclass(frozen=True)
+class RelativeFrame:
+    """Where S' is: the surface frame turned to the heading of the support sole at t0 and moved to its
+    point (as the first kinematics sample sees them)."""
+
+    foot: str
+    t0: float
+
+    def as_dict(self) -> dict:
+        return {"frame": "surface-relative", "foot": self.foot, "t0": self.t0}
+
+
+def _derivative(t: np.ndarray, x: np.ndarray, window_s: float) -> np.ndarray:
+    """Centred local-linear slope of x (N, ...) over +-window_s/2 (Savitzky-Golay, order 1, by time)."""
+    half = window_s / 2
+    c = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), x]), axis=0)
+    ct = np.cumsum(np.concatenate([[0.0], t]))
+    ctt = np.cumsum(np.concatenate([[0.0], t * t]))
+    tx = t.reshape((-1,) + (1,) * (x.ndim - 1)) * x
+    ctx = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), tx]), axis=0)
+    lo = np.searchsorted(t, t - half, side="left")
+    hi = np.searchsorted(t, t + half, side="right")
+    n = (hi - lo).astype(float)
+    St, Stt = ct[hi] - ct[lo], ctt[hi] - ctt[lo]
+    Sx, Stx = c[hi] - c[lo], ctx[hi] - ctx[lo]
+    den = n * Stt - St * St
+    shape = (-1,) + (1,) * (x.ndim - 1)
+    slope = (n.reshape(shape) * Stx - St.reshape(shape) * Sx) / np.where(den > 0, den, np.inf).reshape(shape)
+    return slope
+
+
+def _foot_imu_kinematics(log: WalkingLog):
+    """(R_bF (J, F, 3, 3), p_bF (J, F, 3)) of each foot IMU frame in the base frame at the joints' samples."""
+    robot = log.robot_model()
+    frames = log.metadata.robot.foot_imus.frames
+    J, F = len(log.joints.t), len(log.foot_names)
+    R, p = np.empty((J, F, 3, 3)), np.empty((J, F, 3))
+    for j, q in enumerate(log.joints.q):
+        for f, foot in enumerate(log.foot_names):
+            R[j, f], p[j, f] = robot.frame_pose_in_imu(frames[foot], q)
+    return R, p
+
+
+def _rotations_at(t: np.ndarray, tp: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Rotations R (N, 3, 3) at tp interpolated at t (componentwise, re-orthonormalised)."""
+    M = interp_columns(t, tp, R.reshape(len(tp), 9)).reshape(len(t), 3, 3)
+    U, _, Vt = np.linalg.svd(M)
+    return U @ Vt
+
+
+def reference_feet(log: WalkingLog) -> np.ndarray:
+    """(N,) the foot whose IMU stands for the surface at each base IMU sample: the seed's support
+    policy's foot while its latest contact flag is down (the policy switches a debounce time after a
+    lift-off), else a foot whose flag is down, else the policy's."""
+    t = log.imu.t
+    sched = support_schedule(t, log.contacts.t, log.contacts.in_contact, FilterConfig().debounce_s)
+    foot = np.maximum(sched.support, 0)
+    row = np.clip(np.searchsorted(log.contacts.t, t, side="right") - 1, 0, len(log.contacts.t) - 1)
+    down = log.contacts.in_contact[row]
+    lifted = ~down[np.arange(len(t)), foot] & down.any(axis=1)
+    foot[lifted] = np.argmax(down[lifted], axis=1)
+    return foot
+
+
+def relative_inputs(log: WalkingLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(w_rel (N, 3), a_rel (N, 3), support foot (N,)) of the virtual base IMU at the base IMU's samples
+    (module docstring); the reference foot of reference_feet."""
+    if log.foot_imu is None:
+        raise DrsError("--variant relative: the log has no foot_imu.csv (an IMU on each foot)")
+    if log.joints is None or log.metadata.robot is None:
+        raise DrsError("--variant relative: needs joints.csv and the URDF (the foot IMUs' poses on the feet)")
+    t = log.imu.t
+    fi = log.foot_imu
+    if fi.t[0] > t[0] + 0.05 or fi.t[-1] < t[-1] - 0.05:
+        raise DrsError(f"foot_imu.csv: covers {fi.t[0]:.3f}-{fi.t[-1]:.3f} s, the IMU {t[0]:.3f}-{t[-1]:.3f} s "
+                       "(the relative estimator needs the stance foot's IMU all along)")
+    R_bF_j, p_bF_j = _foot_imu_kinematics(log)
+    tj = log.joints.t
+    foot = reference_feet(log)
+    F = len(log.foot_names)
+    w_rel, a_rel = np.empty((len(t), 3)), np.empty((len(t), 3))
+    for f in range(F):
+        sel = foot == f
+        if not sel.any():
+            continue
+        w_f = interp_columns(t, fi.t, fi.gyro[:, f])
+        f_f = interp_columns(t, fi.t, fi.accel[:, f])
+        dw_f = interp_columns(t, fi.t, _derivative(fi.t, fi.gyro[:, f], SMOOTHING_S))
+        R_bF = _rotations_at(t, tj, R_bF_j[:, f])
+        p_bF = interp_columns(t, tj, p_bF_j[:, f])
+        dp_bF = interp_columns(t, tj, _derivative(tj, p_bF_j[:, f], SMOOTHING_S))
+        w = np.einsum("nij,nj->ni", R_bF, w_f)
+        alpha = np.einsum("nij,nj->ni", R_bF, dw_f)
+        wr = log.imu.gyro_base - w
+        a = (log.imu.accel_base - np.einsum("nij,nj->ni", R_bF, f_f) + np.cross(alpha, p_bF)
+             + np.cross(w, np.cross(w, p_bF)) + 2 * np.cross(w, np.cross(wr, p_bF) + dp_bF))
+        w_rel[sel], a_rel[sel] = wr[sel], a[sel]
+    return w_rel, a_rel, foot
+
+
+def relative_log(log: WalkingLog) -> tuple[WalkingLog, RelativeFrame]:
+    """The log in the relative form (module docstring), and where its frame S' is."""
+    w_rel, a_rel, foot = relative_inputs(log)
+    t = log.imu.t
+    fi = log.metadata.robot.foot_imus
+    noise = dict(log.metadata.noise)
+    noise["gyro"] = float(np.hypot(noise.get("gyro", 0.002), fi.gyro))
+    noise["accel"] = float(np.sqrt(noise.get("accel", 0.04) ** 2 + fi.accel ** 2 + 0.02 ** 2))  # + the derivatives'
+    for key in ("foot_velocity", "surface_orientation"):
+        noise.pop(key, None)
+    extra = {**log.metadata.extra, "relative": {"foot": log.foot_names[int(foot[0])], "t0": float(t[0])}}
+    extra.pop("belt_velocity_surface", None)       # S' moves with the belt: the stance foot is fixed in it
+    meta = replace(log.metadata, gravity=np.zeros(3), noise=noise, camera=None, markers=None, extra=extra)
+    ends = np.array([min(t[0], log.contacts.t[0]), max(t[-1], log.contacts.t[-1])])
+    still = SurfaceStream(ends, np.zeros((2, 3)), np.tile([1.0, 0.0, 0.0, 0.0], (2, 1)), np.zeros((2, 3)),
+                          np.zeros((2, 3)))
+    rel = replace(log, metadata=meta, imu=ImuStream(t, w_rel, a_rel), surface=still, foot_velocity=None,
+                  frames=None, aruco=None, camera_pose=None, foot_imu=None, groundtruth=None,
+                  groundtruth_feet=None)
+    rel._robot = log._robot
+    return rel, RelativeFrame(log.foot_names[int(foot[0])], float(t[0]))
+
+
+def relative_initial_state(rel: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
+    """The start in S': the first support sole taken as flat on the surface, so R = its orientation in
+    the base frame transposed (its tilt error is the encoders', std 0.03 rad, corrected by the
+    sole-normal measurements), p = minus its position (the first kinematics sample), v = 0 (std
+    config.init_std['v']); heading and position are S''s gauge (std 1 mrad, 1 mm)."""
+    kin = kinematics_from_log(rel, 0.0)
+    f = rel.foot_names.index(rel.metadata.extra["relative"]["foot"])
+    robot = rel.robot_model()
+    _, R_b_sole = robot.sole_poses(rel.joints.q[0])
+    R0 = R_b_sole[f].T                                   # base in the sole frame
+    p0 = -R0 @ kin.p_base_sole[0, f]
+    cfg = replace(config, init_std={**config.init_std, "roll_pitch": 0.03, "yaw": 1e-3, "p": 1e-3})
+    P0 = prior_covariance(cfg, R0, with_bias, np.zeros(3), p0)
+    return InitialState(R0[None], np.zeros((1, 3)), p0[None], P0[None], np.zeros((1, 6)) if with_bias else None)
+
+
+def truth_in_relative_frame(log: WalkingLog, frame: RelativeFrame, t: np.ndarray):
+    """(R (N, 3, 3), p (N, 3), v (N, 3)) of the base in S' from the ground truth and surface.csv. S' is
+    the surface frame (moving with a treadmill's belt, metadata belt_velocity_surface) turned about its
+    normal to the heading of the first support sole and moved to that sole's point, both as the first
+    kinematics sample saw them on the true base pose (the estimator's gauge); v = the base's velocity
+    relative to it, in S'."""
+    from .evaluation import groundtruth_at, interpolate_pose
+    from .lie import quat_wxyz_to_rotation, so3_exp
+    if log.surface is None or log.groundtruth is None:
+        raise DrsError("evaluate: a relative estimate needs groundtruth.csv and surface.csv to map the truth")
+    s = log.surface
+    R_ws_samples = quat_wxyz_to_rotation(s.quat_world_surface_wxyz)
+    t_all = np.concatenate([[frame.t0], t])
+    R_ws, (p_ws, v_ws, w_ws) = interpolate_pose(s.t, R_ws_samples, (s.p_world_surface, s.v_world_surface,
+                                                                     s.w_world_surface), t_all)
+    tr = groundtruth_at(log.groundtruth, t_all)
+    R_sb = np.swapaxes(R_ws, -1, -2) @ tr.R
+    u = belt_velocity_surface(log)                 # a treadmill's belt: S' moves with it
+    p_sb = np.einsum("nji,nj->ni", R_ws, tr.p - p_ws) - u * (t_all - frame.t0)[:, None]
+    v_sb = np.einsum("nji,nj->ni", R_ws, tr.v - v_ws - np.cross(w_ws, tr.p - p_ws)) - u
+    f = log.foot_names.index(frame.foot)
+    j0 = int(np.searchsorted(log.joints.t, frame.t0, side="left"))
+    p_b_sole, R_b_sole = log.robot_model().sole_poses(log.joints.q[min(j0, len(log.joints.t) - 1)])
+    R_s_sole = R_sb[0] @ R_b_sole[f]
+    heading = float(np.arctan2(R_s_sole[1, 0], R_s_sole[0, 0]))
+    Rz = so3_exp(np.array([0.0, 0.0, heading]))
+    origin = p_sb[0] + R_sb[0] @ p_b_sole[f]
+    return (Rz.T[None] @ R_sb[1:], np.einsum("ji,nj->ni", Rz, p_sb[1:] - origin),
+            np.einsum("ji,nj->ni", Rz, v_sb[1:]))
+
+
+def relative_case(log: WalkingLog, config: FilterConfig) -> tuple[WalkingLog, RelativeFrame, FilterConfig, InitialState]:
+    """What `--variant relative` runs: the log in relative form, its frame, the seed's filter
+    configuration on it (variant proposed: leg kinematics and sole normals) and its start."""
+    from .inekf.config import estimates_bias
+    rel, frame = relative_log(log)
+    cfg = replace(config, variant="proposed")
+    return rel, frame, cfg, relative_initial_state(rel, cfg, estimates_bias(rel.metadata, cfg))
+
+
+def truth_stream_in_relative_frame(log: WalkingLog, frame_record: dict):
+    """The log's ground truth as a logs.GroundTruth in S' (frame_record: RelativeFrame.as_dict(), as an
+    estimate's sidecar keeps it), at the ground truth's own times within surface.csv's span."""
+    from .lie import rotation_to_quat_wxyz
+    from .logs import GroundTruth
+    frame = RelativeFrame(str(frame_record["foot"]), float(frame_record["t0"]))
+    if frame.foot not in log.foot_names:
+        raise DrsError(f"evaluate: the estimate's relative frame names foot '{frame.foot}', not in this log")
+    gt = log.groundtruth
+    R, p, v = truth_in_relative_frame(log, frame, gt.t)
+    return GroundTruth(gt.t, p, rotation_to_quat_wxyz(R), v)
