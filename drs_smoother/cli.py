@@ -130,8 +130,9 @@ def cmd_detect(args) -> int:
     if len(aruco.t):
         cam = camera_base_poses(replace(log, aruco=aruco))
         rot, pos = cam.std_summary()
-        print(f"note: {cam.report.summary()}; base pose std {math.degrees(rot):.3f} deg, {100 * pos:.2f} cm "
-              "(median)", file=sys.stderr)
+        std = (f"; base pose std {math.degrees(rot):.3f} deg, {100 * pos:.2f} cm (median)" if cam.report.poses
+               else "")
+        print(f"note: {cam.report.summary()}{std}", file=sys.stderr)
     if log.foot_velocity is not None:
         print("note: the log also has foot_velocity.csv: the estimators take v~d from it, the camera's base poses "
               "as measurements", file=sys.stderr)
@@ -158,7 +159,7 @@ def cmd_filter(args) -> int:
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
-    _report_stats(result.stats, source)
+    _report_stats(result.stats if frame is None else replace(result.stats, fallback_steps=0), source)
     return 0
 
 
@@ -203,7 +204,7 @@ def cmd_smooth(args) -> int:
     if args.mode == "batch" and not s["converged"]:
         print(f"note: Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
               f"(relative decrease still above {config.relative_tolerance:g})", file=sys.stderr)
-    _report_stats(s["front_end"], source)
+    _report_stats(s["front_end"] if frame is None else replace(s["front_end"], fallback_steps=0), source)
     return 0
 
 
@@ -245,7 +246,7 @@ def _write_sidecar(args, estimator: str, est, camera, frame=None) -> None:
     frame of a relative estimate (relative.RelativeFrame)."""
     from .provenance import write_sidecar
     options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command")}
-    options["camera"] = "base poses" if camera is not None else "none"
+    options["camera"] = "base poses" if camera is not None and not camera.skipped else "none"
     if frame is not None:
         options["frame"] = frame.as_dict()
     write_sidecar(args.output, args.log, estimator, options, est.t)

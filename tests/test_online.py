@@ -276,6 +276,13 @@ def test_streamed_camera_poses_give_the_log_path_estimates():
     # from the command line's start (p = 0, 30 m prior) the camera puts the robot where it is
     end = groundtruth_at(full.groundtruth, ref.t[-1:])
     assert np.linalg.norm(ref.p[0, -1] - end.p[0]) < 0.05 < np.linalg.norm(end.p[0])
+    # streamed without an initial state: the camera poses pending at initialisation widen the position prior
+    g = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
+    for tm, kind, r in _measurements(log):
+        _send(g, log, tm, kind, r)
+    g.flush()
+    assert np.linalg.norm(g.estimate().p[0] - end.p[0]) < 0.05
+    assert g.stats.nis_per_dof < 3.0
     with pytest.raises(DrsError, match="add_camera_pose: R_world_base is not a rotation"):
         f.add_camera_pose(3.1, 2 * np.eye(3), np.zeros(3), cov)
     with pytest.raises(DrsError, match="add_camera_pose: cov is not symmetric positive definite"):

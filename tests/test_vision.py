@@ -153,6 +153,10 @@ def test_missing_camera_metadata_is_a_one_line_error(short):
     broken = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, camera=None))
     with pytest.raises(LogFormatError, match="metadata.json: 'camera'"):
         resolve_contact_velocity(broken)
+    # with foot_velocity.csv the estimators need no camera: it is left out, with a note
+    kept, source = resolve_contact_velocity(replace(broken, foot_velocity=log.foot_velocity))
+    assert kept.aruco is None and kept.camera_pose is None
+    assert source.note().startswith("camera not used (v~d from foot_velocity.csv): metadata.json: 'camera'")
     bad_dict = replace(log.metadata, markers={**log.metadata.markers, "dictionary": "DICT_NOPE"})
     with pytest.raises(LogFormatError, match="markers.dictionary"):
         marker_map(bad_dict.markers)

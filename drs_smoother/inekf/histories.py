@@ -40,7 +40,7 @@ def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
 def surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
     """(R, p, v, w) of the surface at t with its velocities first-order: v and w interpolated linearly
     between the first n samples around t, or past the latest one extrapolated with the rate of change of
-    the last two (for at most their interval; held beyond, and with a single sample); p and R as surface_at
+    the last two (for at most twice their interval; held beyond, and with a single sample); p and R as surface_at
     (the position also with the acceleration). The contact point's v~d at an IMU step's own time: a
     held twist misses the surface's acceleration (10 m/s^2 on a platform: 5 mm/s per ms)."""
     R, p, v, w = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)

@@ -223,7 +223,8 @@ class OnlineFilter:
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
         self._start(self._init if self._init is not None else self._attitude_init(
-            imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s]), float(imu.t[0]))
+            imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s],
+            log.camera_pose is not None and len(log.camera_pose.t) > 0), float(imu.t[0]))
         s = log.surface
         self.surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
         if log.foot_velocity is not None:
@@ -385,16 +386,18 @@ class OnlineFilter:
             return False
         init = self._init
         if init is None:
-            init = self._attitude_init(np.array([e[4][1] for e in self.events.pending()
-                                                 if e[3] == IMU and e[0] <= t0 + window]))
+            pending = self.events.pending()
+            init = self._attitude_init(np.array([e[4][1] for e in pending if e[3] == IMU and e[0] <= t0 + window]),
+                                       any(e[3] == CAMERA_POSE for e in pending))
         self._start(init, t0)
         return True
 
-    def _attitude_init(self, accel_base: np.ndarray) -> InitialState:
+    def _attitude_init(self, accel_base: np.ndarray, camera: bool) -> InitialState:
         """The initial state without one given: roll and pitch from the mean specific force of the first
-        init_window_s of IMU samples (N, 3)."""
+        init_window_s of IMU samples (N, 3); with camera base poses coming (camera), the position prior
+        of not knowing where the robot stands (config.unknown_position_std_m; config.position_is_observed)."""
         return attitude_initial_state(attitude_from_specific_force(accel_base.mean(axis=0), self.g), self.config,
-                                      self.with_bias)
+                                      self.with_bias, self.config.unknown_position_std_m if camera else None)
 
     def _start(self, init: InitialState, t0: float) -> None:
         M = init.R.shape[0]

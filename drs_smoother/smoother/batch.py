@@ -15,7 +15,7 @@ import gtsam
 import numpy as np
 
 from ..errors import DrsError
-from ..inekf.config import FilterConfig
+from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
 from ..inekf.contacts import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
@@ -116,6 +116,8 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
+    if init is None:                  # the smoothers' foot motion takes v~d as given (position_is_observed)
+        init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter), by_twist=False)
     timing["kinematics_s"] = time.perf_counter() - t0
     front = run_filter(log, replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)

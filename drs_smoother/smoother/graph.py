@@ -10,7 +10,7 @@ support point D per keyframe (two at a switch: the old foot's and the new foot's
 constant IMU bias B. Factors: ImuFactor2 between keyframes (GTSAM preintegration),
 BetweenFactorPoint3 of the integrated contact velocity between a foot's D variables,
 leg kinematics on (X_k, D), support switching on (X_k, D_old, D_new), normal alignment
-on X_k, the camera's base poses on X_k (each frame on the keyframe after it), and priors on
+on X_k, the camera's base poses on X_k (each frame on the first keyframe after it), and priors on
 X_0 (from the InEKF) and B. The leg-kinematics and normal-alignment
 factors carry every reading since the previous keyframe, referred to t_k and averaged
 (kinematics_window.py), so the graph uses the same kinematics as the 500 Hz filter.
@@ -306,13 +306,15 @@ class GraphBuilder:
         return k
 
     def _camera_factors(self, k: int, R_k: np.ndarray) -> None:
-        """The camera's base poses of the window (t_{k-1}, t_k] (the first keyframe: within one keyframe
-        period before it), referred to t_k with the IMU's motion between the two times."""
+        """The camera's base poses of the window [t_{k-1}, t_k) (the first keyframe: within one keyframe
+        period before it), referred to t_k with the IMU's motion between the two times. (A frame stamped
+        t_k itself goes to the next keyframe: on equal stamps it comes after the kinematics, so the front
+        end's state at keyframe k, a fixed-lag window's prior, does not hold it.)"""
         cam = self.data.camera
         t_k = self.t_kf[k]
         t0 = self.t_kf[k - 1] if k > 0 else t_k - 1.0 / self.config.keyframe_hz
         ts = cam.t.a
-        idx = np.arange(int(np.searchsorted(ts, t0, side="right")), int(np.searchsorted(ts, t_k, side="right")))
+        idx = np.arange(int(np.searchsorted(ts, t0, side="left")), int(np.searchsorted(ts, t_k, side="left")))
         if not len(idx):
             return
         track = self._track(np.append(ts[idx], t_k))
