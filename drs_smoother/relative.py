@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .errors import DrsError
-from .inekf.config import FilterConfig, InitialState, prior_covariance
+from .inekf.config import FilterConfig, InitialState
 from .inekf.inputs import belt_velocity_surface, interp_columns, kinematics_from_log
 from .inekf.support import support_schedule
 from .logs import ImuStream, Metadata, SurfaceStream, WalkingLog
@@ -138,6 +138,18 @@ def relative_inputs(log: WalkingLog) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return w_rel, a_rel, foot
 
 
+def relative_accel_density(log: WalkingLog) -> float:
+    """White-noise density (m/s^2/sqrt(Hz)) of the virtual accelerometer: the base's and the foot's, and
+    the encoders' through R_bF(q) on the foot's specific force (|g| per radian, per kinematics sample).
+    The foot gyro's noise through its smoothed derivative on the lever arm (std s_g sqrt(12 / W^3)
+    |p_bF|, about 0.2 m/s^2) is left out: a derivative has no gain at low frequency, so it integrates to
+    a bounded velocity error (the ANEES test shows the velocity consistent without it)."""
+    noise, fi = log.metadata.noise, log.metadata.robot.foot_imus
+    rate = 1.0 / float(np.median(np.diff(log.joints.t))) if len(log.joints.t) > 1 else 500.0
+    encoders = noise.get("encoder", 0.0087) * np.sqrt(3.0) * 9.81 / np.sqrt(rate)
+    return float(np.sqrt(noise.get("accel", 0.04) ** 2 + fi.accel ** 2 + encoders ** 2))
+
+
 def relative_log(log: WalkingLog) -> tuple[WalkingLog, RelativeFrame]:
     """The log in the relative form (module docstring), and where its frame S' is."""
     w_rel, a_rel, foot = relative_inputs(log)
@@ -145,7 +157,7 @@ def relative_log(log: WalkingLog) -> tuple[WalkingLog, RelativeFrame]:
     fi = log.metadata.robot.foot_imus
     noise = dict(log.metadata.noise)
     noise["gyro"] = float(np.hypot(noise.get("gyro", 0.002), fi.gyro))
-    noise["accel"] = float(np.sqrt(noise.get("accel", 0.04) ** 2 + fi.accel ** 2 + 0.02 ** 2))  # + the derivatives'
+    noise["accel"] = relative_accel_density(log)
     for key in ("foot_velocity", "surface_orientation"):
         noise.pop(key, None)
     extra = {**log.metadata.extra, "relative": {"foot": log.foot_names[int(foot[0])], "t0": float(t[0])}}
@@ -172,9 +184,14 @@ def relative_initial_state(rel: WalkingLog, config: FilterConfig, with_bias: boo
     _, R_b_sole = robot.sole_poses(rel.joints.q[0])
     R0 = R_b_sole[f].T                                   # base in the sole frame
     p0 = -R0 @ kin.p_base_sole[0, f]
-    cfg = replace(config, init_std={**config.init_std, "roll_pitch": 0.03, "yaw": 1e-3, "p": 1e-3})
-    P0 = prior_covariance(cfg, R0, with_bias, np.zeros(3), p0)
-    return InitialState(R0[None], np.zeros((1, 3)), p0[None], P0[None], np.zeros((1, 6)) if with_bias else None)
+    # in the right-invariant error directly: a tilt error of the sole turns the base about its point
+    # (S''s origin), so it moves p with no xi_p
+    s = config.init_std
+    diag = [0.03 ** 2] * 2 + [1e-3 ** 2] + [s["v"] ** 2] * 3 + [1e-3 ** 2] * 3
+    if with_bias:
+        diag += [s["bg"] ** 2] * 3 + [s["ba"] ** 2] * 3
+    return InitialState(R0[None], np.zeros((1, 3)), p0[None], np.diag(diag)[None],
+                        np.zeros((1, 6)) if with_bias else None)
 
 
 def truth_in_relative_frame(log: WalkingLog, frame: RelativeFrame, t: np.ndarray):
