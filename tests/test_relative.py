@@ -190,3 +190,32 @@ def test_the_seeds_filter_given_the_true_surface_motion_beside_it(runs):
         from filter_helpers import errors
         t, dv, _ = errors(log, seed_filter)
         assert rms(dv[t >= 10.0]) < 0.05, scenario
+
+
+def test_the_command_line_without_surface_csv(tmp_path, capsys):
+    """simulate --foot-imu, surface.csv and foot_velocity.csv removed, filter and smooth --variant
+    relative, then evaluate against the full log: the truth is mapped into the estimate's frame."""
+    import json
+    import shutil
+
+    from drs_smoother.cli import main
+    full, blind = tmp_path / "full", tmp_path / "blind"
+    assert main(["simulate", str(full), "--scenario", "ship", "--duration", "4", "--foot-imu", "--seed", "4"]) == 0
+    shutil.copytree(full, blind)
+    (blind / "surface.csv").unlink()
+    (blind / "foot_velocity.csv").unlink()
+    capsys.readouterr()
+    assert main(["filter", str(blind), "-o", str(blind / "est.csv")]) != 0        # the seed's needs the surface
+    assert "surface.csv: missing" in capsys.readouterr().err
+    for command in (["filter"], ["smooth", "--mode", "batch"]):
+        out = tmp_path / f"{command[0]}.csv"
+        assert main(command[:1] + [str(blind), "-o", str(out), "--variant", "relative"] + command[1:]) == 0
+        err = capsys.readouterr().err
+        assert "estimates relative to the surface, in the frame of the left sole" in err
+        assert "used the surface twist" not in err
+        frame = json.loads(out.with_suffix(".json").read_text())["options"]["frame"]
+        assert frame["frame"] == "surface-relative" and frame["foot"] == "left"
+        assert main(["evaluate", str(full), str(out), "--json", "--settle", "2"]) == 0
+        res = capsys.readouterr()
+        assert "mapped into its frame" in res.err
+        assert json.loads(res.out)["rmse_v_m_s"] < 0.06
