@@ -33,7 +33,7 @@ from .errors import DrsError
 from .inekf.config import FilterConfig, InitialState
 from .inekf.inputs import belt_velocity_surface, interp_columns, kinematics_from_log
 from .inekf.support import support_schedule
-from .logs import ImuStream, Metadata, SurfaceStream, WalkingLog
+from .logs import ImuStream, SurfaceStream, WalkingLog
 
 SMOOTHING_S = 0.15        # window of the derivatives of the foot gyro and of the foot IMU's position
 
