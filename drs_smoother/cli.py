@@ -145,11 +145,11 @@ def cmd_filter(args) -> int:
     from .inekf.filter import filter_estimate
     from .progress import Progress
     _check_estimate_outputs(args)
-    config = FilterConfig(variant=_filter_variant(args.variant), contacts=args.contacts, debounce_s=args.debounce,
+    config = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce,
                           estimate_bias=True if args.bias else (False if args.no_bias else None))
     log, source, frame, init, config = _estimation_case(args, config)
     _warn_debounce(log, args.debounce)
-    progress = Progress(f"filter ({args.variant}, contacts: {args.contacts})")
+    progress = Progress(f"filter ({args.variant}, contacts: {config.contacts})")
     result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), init, progress=progress)   # std columns
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
@@ -174,7 +174,7 @@ def cmd_smooth(args) -> int:
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
     rate = args.keyframe_rate or SmootherConfig.keyframe_hz
-    fcfg = FilterConfig(variant=_filter_variant(args.variant), contacts=args.contacts, debounce_s=args.debounce)
+    fcfg = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce)
     log, source, frame, init, fcfg = _estimation_case(args, fcfg)
     config = SmootherConfig(keyframe_hz=rate, filter=fcfg)
     _warn_debounce(log, args.debounce)
@@ -252,6 +252,16 @@ def _write_sidecar(args, estimator: str, est, camera, frame=None) -> None:
     write_sidecar(args.output, args.log, estimator, options, est.t)
 
 
+def _contact_policy(args, log) -> str:
+    """--contacts, or its default for the log: all with more than two feet (said in a note), else support."""
+    if args.contacts is None:
+        args.contacts = "all" if len(log.foot_names) > 2 else "support"      # (the sidecar records it)
+        if args.contacts == "all":
+            print(f"note: {len(log.foot_names)} feet: --contacts all (one contact column per foot on the ground; "
+                  "--contacts support for the seed's single support foot)", file=sys.stderr)
+    return args.contacts
+
+
 def _filter_variant(variant: str) -> str:
     """The FilterConfig variant of a command's --variant (relative: the seed's, on the relative log)."""
     return "proposed" if variant == "relative" else variant
@@ -263,7 +273,7 @@ def _estimation_case(args, config):
     from .sources import resolve_contact_velocity
     if args.variant != "relative":
         log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
-        return log, source, None, None, config
+        return log, source, None, None, replace(config, contacts=_contact_policy(args, log))
     from .log_checks import check_specific_force
     from .logs import read_log
     from .relative import relative_case
@@ -272,7 +282,7 @@ def _estimation_case(args, config):
     if log.surface is not None or log.foot_velocity is not None or log.aruco is not None:
         print("note: --variant relative uses no surface.csv, foot_velocity.csv or camera: they are ignored",
               file=sys.stderr)
-    rel, frame, cfg, init = relative_case(log, config)
+    rel, frame, cfg, init = relative_case(log, replace(config, contacts=_contact_policy(args, log)))
     print(f"note: estimates relative to the surface, in the frame of the {frame.foot} sole at "
           f"t = {frame.t0:.3f} s (origin at its point, heading along it; z: the surface normal)", file=sys.stderr)
     return rel, None, frame, init, cfg
@@ -328,7 +338,7 @@ def cmd_replay(args) -> int:
     from .replay import replay
     from .smoother.graph import SmootherConfig
     log = _estimation_log(args.log, args.variant)
-    fcfg = FilterConfig(variant=args.variant, contacts=args.contacts, debounce_s=args.debounce)
+    fcfg = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce)
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
     rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress)
@@ -454,9 +464,10 @@ def _add_contact_flags(p) -> None:
     """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph)."""
     from .inekf.config import POLICIES
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
-    p.add_argument("--contacts", default="support", choices=POLICIES,
-                   help="contact columns: support (default, the seed's: one support foot, jump at a switch) or "
-                        "all (one column per foot on the ground, added at touchdown, removed at lift-off)")
+    p.add_argument("--contacts", default=None, choices=POLICIES,
+                   help="contact columns: support (the seed's: one support foot, jump at a switch; the default "
+                        "with one or two feet) or all (one column per foot on the ground, added at touchdown, "
+                        "removed at lift-off; the default with more than two feet)")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,5 @@
 """`drs-smoother import gtsam-legged` on GTSAM's staircase log, feet.csv's missing-foot rule, malformed sources."""
+import json
 import shutil
 from pathlib import Path
 
@@ -54,6 +55,12 @@ def test_import_and_filter_from_the_command_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "2399 IMU samples, 269 contact events" in err and "--body-p-imu" in err   # the frame note
     assert main(["filter", str(tmp_path / "log"), "-o", str(tmp_path / "est.csv"), "--variant", "static-contact"]) == 0
+    err = capsys.readouterr().err          # four feet: one contact column each, by default, said in a note
+    assert "note: 4 feet: --contacts all" in err and "contacts: all" in err and "touchdowns" in err
+    assert json.loads((tmp_path / "est.json").read_text())["options"]["contacts"] == "all"
+    assert main(["filter", str(tmp_path / "log"), "-o", str(tmp_path / "one.csv"), "--variant", "static-contact",
+                 "--contacts", "support"]) == 0
+    assert "4 feet" not in capsys.readouterr().err
     assert main(["filter", str(tmp_path / "log"), "-o", str(tmp_path / "all.csv"), "--variant", "static-contact",
                  "--contacts", "all", "--debounce", "0", "--tum"]) == 0
     err = capsys.readouterr().err
