@@ -32,6 +32,10 @@ def check_log(log: WalkingLog, uses_surface: bool = True) -> list[str]:
     if uses_surface:
         check_surface_covers(log)
     notes = []
+    if log.joints is not None and log.joints.fixed_at_zero:
+        fixed = log.joints.fixed_at_zero
+        notes.append(f"joints.csv: {len(fixed)} URDF joints not logged, none between the IMU and a sole, taken as "
+                     f"fixed at their URDF zero ({', '.join(fixed[:6])}{', ...' if len(fixed) > 6 else ''})")
     spans = stream_spans_note(log)
     if spans:
         notes.append(spans)

@@ -99,12 +99,14 @@ class ImuStream:
 
 @dataclass(frozen=True)
 class JointStream:
-    """joints.csv: one column per URDF joint (rad or m), in `names` order."""
+    """joints.csv: one column per URDF joint (rad or m), in `names` order (the URDF's); joints the file
+    leaves out, none of them between the IMU and a sole, are at their URDF zero (`fixed_at_zero`)."""
 
     FILE: ClassVar[str] = "joints.csv"
     t: np.ndarray
     names: tuple[str, ...]
     q: np.ndarray  # (N, nq)
+    fixed_at_zero: tuple[str, ...] = ()
 
     @staticmethod
     def columns(meta):
@@ -115,6 +117,9 @@ class JointStream:
         return cls(t, tuple(meta["joint_names"]), a)
 
     def to_array(self, meta):
+        if self.fixed_at_zero:          # written as read: the logged joints only
+            keep = [i for i, n in enumerate(self.names) if n not in self.fixed_at_zero]
+            return self.q[:, keep]
         return self.q
 
 
@@ -648,6 +653,16 @@ def _get(d: dict, key: str, kind, src="metadata.json", where=""):
     return d[key]
 
 
+def _full_joints(joints: JointStream, robot, fixed_at_zero: tuple[str, ...]) -> JointStream:
+    """The logged joints in the URDF's full order, the others at zero."""
+    if not fixed_at_zero:
+        return joints
+    q = np.zeros((len(joints.t), len(robot.joint_names)))
+    idx = [robot.joint_names.index(n) for n in joints.names]
+    q[:, idx] = joints.q
+    return JointStream(joints.t, tuple(robot.joint_names), q, fixed_at_zero)
+
+
 def _foot_imus(raw, feet: dict) -> FootImuSpec:
     """robot.foot_imus of metadata.json, validated."""
     if not isinstance(raw, dict):
@@ -742,10 +757,22 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
         meta = replace(meta, foot_names=names)
     ctx: dict = {"feet": list(meta.foot_names)}
     log_robot = None
+    fixed_at_zero: tuple[str, ...] = ()
     if meta.robot is not None:
         from .robot import RobotModel
         log_robot = RobotModel(meta.robot.urdf, meta.robot.imu_frame, meta.robot.feet)
         ctx["joint_names"] = log_robot.joint_names
+        if has_joints:
+            header = set(read_csv_header(folder / "joints.csv"))
+            missing = [n for n in log_robot.joint_names if n not in header]
+            needed = set(log_robot.chain_joint_names())
+            lost = [n for n in missing if n in needed]
+            if lost:
+                _fail("joints.csv", f"missing column (joint '{lost[0]}' is between the IMU frame and a sole)",
+                      col=lost[0])
+            if missing:                 # off the IMU-sole chains: at their URDF zero
+                fixed_at_zero = tuple(missing)
+                ctx["joint_names"] = [n for n in log_robot.joint_names if n not in missing]
     if has_feet:
         header = read_csv_header(folder / "feet.csv")
         ctx["feet_quat"] = any(c.endswith("_qw") for c in header)
@@ -763,7 +790,7 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
         imu=_read_stream(folder, ImuStream, ctx),
         contacts=_read_stream(folder, ContactStream, ctx),
         surface=opt(SurfaceStream),
-        joints=opt(JointStream) if has_joints else None,
+        joints=_full_joints(opt(JointStream), log_robot, fixed_at_zero) if has_joints else None,
         feet=opt(FeetStream) if has_feet else None,
         foot_velocity=opt(FootVelocityStream),
         frames=_read_frames(folder) if (folder / FramesStream.FILE).is_file() else None,
@@ -838,7 +865,7 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
         fh.write(json.dumps(_metadata_json(meta, urdf_name), indent=2) + "\n")
     ctx: dict = {"feet": list(meta.foot_names)}
     if log.joints is not None:
-        ctx["joint_names"] = list(log.joints.names)
+        ctx["joint_names"] = [n for n in log.joints.names if n not in log.joints.fixed_at_zero]
     if log.feet is not None:
         ctx["feet_quat"] = log.feet.quat_base_sole_wxyz is not None
     for s in (log.imu, log.contacts, log.surface, log.joints, log.feet, log.foot_velocity,

@@ -72,6 +72,21 @@ class RobotModel:
         self._sole_frames = (np.array([s[0] for s in soles], np.int64), np.array([s[1] for s in soles]),
                              np.array([s[2] for s in soles]))
 
+    def chain_joint_names(self) -> list[str]:
+        """The joints between the IMU frame and the soles (URDF order): the ones the kinematics depend on
+        (a joint above both the IMU and a sole moves them together)."""
+        def ancestors(frame_id: int) -> set[int]:
+            out, j = set(), self.model.frames[frame_id].parentJoint
+            while j > 0:
+                out.add(int(j))
+                j = self.model.parents[j]
+            return out
+        imu = ancestors(self._imu_id)
+        chain = set()
+        for fid in self._sole_ids:
+            chain |= imu ^ ancestors(fid)
+        return [n for i, n in enumerate(self.model.names[1:], start=1) if i in chain]
+
     # ------------------------------------------------------------------ forward kinematics
 
     def frame_pose_in_imu(self, frame: str, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -239,3 +239,50 @@ def test_foot_imu_errors_are_named(foot_imu_log, tmp_path, capsys):
     (folder / "foot_imu.csv").unlink()
     with pytest.raises(LogFormatError, match=r"surface\.csv: required file missing \(only a log with foot_imu\.csv"):
         read_log(folder)
+
+
+def _urdf_with(log_dir, extra: str, imu_parent: str | None = None) -> None:
+    """Add links and joints to the log's URDF (and move the IMU onto another link)."""
+    path = log_dir / "digit_like.urdf"
+    text = path.read_text().replace("</robot>", extra + "\n</robot>")
+    if imu_parent is not None:
+        text = text.replace('<joint name="imu_joint" type="fixed"><parent link="base_link"/>',
+                            f'<joint name="imu_joint" type="fixed"><parent link="{imu_parent}"/>')
+    path.write_text(text)
+
+
+ARM = ('<joint name="left_shoulder" type="revolute"><parent link="base_link"/><child link="left_arm"/>'
+       '<origin xyz="0 0.2 0.3"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+       '<link name="left_arm"/>'
+       '<joint name="left_elbow" type="revolute"><parent link="left_arm"/><child link="left_forearm"/>'
+       '<origin xyz="0 0 -0.3"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>'
+       '<link name="left_forearm"/>')
+
+
+def test_joints_off_the_imu_sole_chains_may_be_left_out(sim_log, log_dir, tmp_path, capsys):
+    """A URDF with more joints than the log records (arms): joints.csv needs only those between the IMU
+    frame and the soles; the others are fixed at their URDF zero, and the run says which."""
+    from drs_smoother.cli import main
+    from drs_smoother.inekf.inputs import kinematics_from_log
+    _urdf_with(log_dir, ARM)
+    log = read_log(log_dir)
+    assert log.joints.fixed_at_zero == ("left_shoulder", "left_elbow")
+    assert log.joints.q.shape[1] == len(sim_log[0].joints.names) + 2
+    np.testing.assert_array_equal(kinematics_from_log(log, 0.0).p_base_sole,
+                                  kinematics_from_log(sim_log[0], 0.0).p_base_sole)
+    again = read_log(write_log(log, tmp_path / "again"))           # written as read: the logged joints
+    assert again.joints.fixed_at_zero == log.joints.fixed_at_zero
+    capsys.readouterr()
+    assert main(["filter", str(log_dir), "-o", str(tmp_path / "est.csv")]) == 0
+    assert "2 URDF joints not logged, none between the IMU and a sole, taken as fixed at their URDF zero " \
+           "(left_shoulder, left_elbow)" in capsys.readouterr().err
+
+
+def test_a_joint_between_the_imu_and_the_soles_must_be_logged(log_dir):
+    torso = ('<joint name="torso_yaw" type="revolute"><parent link="base_link"/><child link="torso"/>'
+             '<origin xyz="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/>'
+             '</joint><link name="torso"/>')
+    _urdf_with(log_dir, torso, imu_parent="torso")
+    with pytest.raises(LogFormatError, match=r"joints\.csv: column 'torso_yaw': missing column \(joint 'torso_yaw' "
+                                             r"is between the IMU frame and a sole\)"):
+        read_log(log_dir)
