@@ -208,12 +208,24 @@ def cmd_smooth(args) -> int:
     return 0
 
 
-def _estimation_log(path, variant: str):
-    """The log an estimator runs on, without its ground truth: refused in one line when no estimate
-    of it could be right (log_checks), with a note on what the estimate will not cover."""
+def _with_noise(log, text: str | None):
+    """The log with --noise's entries over its metadata's noise."""
+    if not text:
+        return log
+    from .importers.common import parse_noise
+    meta = replace(log.metadata, noise={**log.metadata.noise, **parse_noise(text)})
+    out = replace(log, metadata=meta)
+    out._robot = log._robot
+    return out
+
+
+def _estimation_log(path, variant: str, noise: str | None = None):
+    """The log an estimator runs on, without its ground truth (and with --noise over its noise): refused
+    in one line when no estimate of it could be right (log_checks), with a note on what the estimate
+    will not cover."""
     from .log_checks import check_log
     from .logs import read_log
-    log = read_log(path, groundtruth=False)
+    log = _with_noise(read_log(path, groundtruth=False), noise)
     for note in check_log(log, uses_surface=variant != "static-contact"):
         print(f"note: {note}", file=sys.stderr)
     return log
@@ -272,12 +284,12 @@ def _estimation_case(args, config):
     with its camera resolved, or for --variant relative the log in relative form (relative.py)."""
     from .sources import resolve_contact_velocity
     if args.variant != "relative":
-        log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant))
+        log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
         return log, source, None, None, replace(config, contacts=_contact_policy(args, log))
     from .log_checks import check_specific_force
     from .logs import read_log
     from .relative import relative_case
-    log = read_log(args.log, groundtruth=False)
+    log = _with_noise(read_log(args.log, groundtruth=False), args.noise)
     check_specific_force(log)
     if log.surface is not None or log.foot_velocity is not None or log.aruco is not None:
         print("note: --variant relative uses no surface.csv, foot_velocity.csv or camera: they are ignored",
@@ -337,7 +349,7 @@ def cmd_replay(args) -> int:
     from .progress import Progress
     from .replay import replay
     from .smoother.graph import SmootherConfig
-    log = _estimation_log(args.log, args.variant)
+    log = _estimation_log(args.log, args.variant, args.noise)
     fcfg = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce)
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
@@ -464,6 +476,10 @@ def _add_contact_flags(p) -> None:
     """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph)."""
     from .inekf.config import POLICIES
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    p.add_argument("--noise", default=None, metavar="KEY=VALUE,...",
+                   help="override metadata.json's noise entries for this run (keys as there: gyro, accel, "
+                        "gyro_bias, accel_bias, encoder, foot_velocity, surface_orientation, ...; densities per "
+                        "sqrt(Hz), stds per sample)")
     p.add_argument("--contacts", default=None, choices=POLICIES,
                    help="contact columns: support (the seed's: one support foot, jump at a switch; the default "
                         "with one or two feet) or all (one column per foot on the ground, added at touchdown, "

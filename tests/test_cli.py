@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from drs_smoother.cli import main
-from cli_helpers import run_fail
+from cli_helpers import fail_line, run_fail
 from drs_smoother.estimates import read_estimate_csv
 from drs_smoother.logs import read_log
 
@@ -658,3 +658,18 @@ def test_filter_on_a_log_without_any_contact_says_so(tmp_path, capsys):
         cmd = ["filter"] if not mode else ["smooth", *mode]
         _, err = run(capsys, *cmd, tmp_path / "log", "-o", tmp_path / "est.csv")
         assert "no leg-kinematics update at all" in err, cmd
+
+
+def test_noise_overrides_the_metadata_for_one_run(logs, filtered, tmp_path, capsys):
+    """--noise KEY=VALUE,... on filter (and smooth, replay): the run uses it, the sidecar records it,
+    and a bad entry is one line naming the flag."""
+    import json
+    out = tmp_path / "noisy.csv"
+    run(capsys, "filter", logs["main"].folder, "-o", out, "--noise", "gyro=0.05,accel=0.4")
+    a, b = np.loadtxt(filtered, delimiter=",", skiprows=1), np.loadtxt(out, delimiter=",", skiprows=1)
+    assert a.shape == b.shape and np.abs(a[:, 1:4] - b[:, 1:4]).max() > 1e-4
+    assert json.loads(out.with_suffix(".json").read_text())["options"]["noise"] == "gyro=0.05,accel=0.4"
+    for bad, message in (("gyro=fast", "'gyro=fast' is not key=number"), ("wind=1", "unknown noise key 'wind'"),
+                         ("gyro=1_0", "'gyro=1_0' is not key=number"), ("gyro=-1", "'gyro' must be a non-negative")):
+        line = fail_line(capsys, "filter", logs["main"].folder, "-o", tmp_path / "x.csv", "--noise", bad)
+        assert "--noise" in line and message in line

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import DrsError, LogFormatError
 from ..lie import quat_wxyz_to_rotation
-from ..logs import NOISE_KEYS, SurfaceStream, read_csv_text
+from ..logs import NOISE_KEYS, SurfaceStream, plain_number_text, read_csv_text
 
 
 @dataclass
@@ -94,6 +94,8 @@ def parse_noise(text: str | None, flag: str = "--noise") -> dict:
         if key not in NOISE_KEYS:
             raise DrsError(f"{flag}: unknown noise key '{key}' (known: {', '.join(NOISE_KEYS)})")
         try:
+            if not plain_number_text(value.strip()):
+                raise ValueError
             out[key] = float(value)
         except ValueError:
             raise DrsError(f"{flag}: '{item}' is not key=number") from None
