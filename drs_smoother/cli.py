@@ -285,7 +285,15 @@ def _estimation_case(args, config):
     from .sources import resolve_contact_velocity
     if args.variant != "relative":
         log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
-        return log, source, None, None, replace(config, contacts=_contact_policy(args, log))
+        config = replace(config, contacts=_contact_policy(args, log))
+        init = None
+        if args.init:
+            from .inekf.config import estimates_bias
+            from .initial import initial_state
+            init = initial_state(args.init, args.log, log, config, estimates_bias(log.metadata, config))
+        return log, source, None, init, config
+    if args.init:
+        raise DrsError("--init: not with --variant relative (it starts from the first support sole, its frame)")
     from .log_checks import check_specific_force
     from .logs import read_log
     from .relative import relative_case
@@ -472,6 +480,13 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _add_init_flag(p) -> None:
+    p.add_argument("--init", default=None, metavar="SPEC",
+                   help="where to start instead of roll/pitch from the accelerometer, yaw 0, v = 0, p = 0: "
+                        "groundtruth (groundtruth.csv at the first IMU sample), estimate:EST.csv (that "
+                        "estimate's row there, its std columns as the prior), or yaw=DEG[,x=M,y=M,z=M]")
+
+
 def _add_contact_flags(p) -> None:
     """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph)."""
     from .inekf.config import POLICIES
@@ -531,6 +546,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "static-contact (Hartley et al.), relative (relative to the surface from the foot "
                         "IMUs, foot_imu.csv, without any surface data)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
+    _add_init_flag(p)
     _add_contact_flags(p)
     bias = p.add_mutually_exclusive_group()
     bias.add_argument("--bias", action="store_true", help="estimate IMU biases (default: when metadata has bias noise)")
@@ -562,6 +578,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 10: "
                         "5 Hz at 50 Hz keyframes; each costs 7-20 ms)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
+    _add_init_flag(p)
     p.set_defaults(func=cmd_smooth)
 
     p = sub.add_parser("replay", help="stream a log through the online API in real time; latency table",

@@ -673,3 +673,23 @@ def test_noise_overrides_the_metadata_for_one_run(logs, filtered, tmp_path, caps
                          ("gyro=1_0", "'gyro=1_0' is not key=number"), ("gyro=-1", "'gyro' must be a non-negative")):
         line = fail_line(capsys, "filter", logs["main"].folder, "-o", tmp_path / "x.csv", "--noise", bad)
         assert "--noise" in line and message in line
+
+
+def test_init_from_the_groundtruth_an_estimate_or_a_given_heading(logs, filtered, tmp_path, capsys):
+    """--init groundtruth starts converged; estimate:EST.csv takes that estimate's first row; yaw=DEG
+    sets the heading; a malformed SPEC is one line."""
+    log = logs["main"]
+    rows = {}
+    for name, spec in (("gt", "groundtruth"), ("est", f"estimate:{filtered}"), ("yaw", "yaw=30,x=1,y=2")):
+        out = tmp_path / f"{name}.csv"
+        run(capsys, "filter", log.folder, "-o", out, "--init", spec)
+        rows[name] = np.loadtxt(out, delimiter=",", skiprows=1)
+    gt = log.groundtruth
+    np.testing.assert_allclose(rows["gt"][0, 1:4], gt.p_world_base[0], atol=1e-3)
+    first = np.loadtxt(filtered, delimiter=",", skiprows=1)[0]
+    np.testing.assert_allclose(rows["est"][0, 1:4], first[1:4], atol=1e-3)
+    np.testing.assert_allclose(rows["yaw"][0, 1:3], [1.0, 2.0], atol=1e-3)
+    assert abs(rmse_v_after(tmp_path / "gt.csv", log, 0.0)) < 0.06          # no transient at all
+    for bad, message in (("yaw=north", "'yaw=north' is not key=number"), ("pitch=3", "expected yaw=DEG"),
+                         ("estimate:/nonexistent.csv", "estimate file not found")):
+        assert message in fail_line(capsys, "filter", log.folder, "-o", tmp_path / "x.csv", "--init", bad)
