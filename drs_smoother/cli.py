@@ -127,7 +127,10 @@ def cmd_detect(args) -> int:
     if report.unreadable:
         for name, reason in report.unreadable[:5]:
             print(f"note: {name}: {reason} (frame skipped)", file=sys.stderr)
-    if len(aruco.t):
+    if len(aruco.t) and log.surface is None:
+        print("note: no surface.csv: the camera's base poses (on the surface, in the world) are not computed",
+              file=sys.stderr)
+    elif len(aruco.t):
         cam = camera_base_poses(replace(log, aruco=aruco))
         rot, pos = cam.std_summary()
         std = (f"; base pose std {math.degrees(rot):.3f} deg, {100 * pos:.2f} cm (median)" if cam.report.poses

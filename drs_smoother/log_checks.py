@@ -26,8 +26,8 @@ def check_log(log: WalkingLog, uses_surface: bool = True) -> list[str]:
     (one short sentence each) on what the estimate will not cover.
     uses_surface: the variant reads surface.csv (all but static-contact)."""
     if log.surface is None:
-        raise LogFormatError("surface.csv: missing: the estimators need the surface's motion in the world "
-                             "(foot_imu.csv does not replace it for them)")
+        raise LogFormatError("surface.csv: missing: this estimator needs the surface's motion in the world "
+                             "(with foot_imu.csv and no surface data: --variant relative)")
     check_specific_force(log)
     if uses_surface:
         check_surface_covers(log)

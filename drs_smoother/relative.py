@@ -31,8 +31,7 @@ import numpy as np
 
 from .errors import DrsError
 from .inekf.config import FilterConfig, InitialState
-from .inekf.inputs import belt_velocity_surface, interp_columns, kinematics_from_log
-from .inekf.support import support_schedule
+from .inekf.inputs import belt_velocity_surface, interp_columns
 from .logs import ImuStream, SurfaceStream, WalkingLog
 
 SMOOTHING_S = 0.15        # window of the derivatives of the foot gyro and of the foot IMU's position
@@ -81,6 +80,14 @@ def _foot_imu_kinematics(log: WalkingLog):
     return R, p
 
 
+def _interp_finite(t: np.ndarray, tp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """interp_columns over the finite rows of fp only (0 where there are none)."""
+    ok = np.isfinite(fp).all(axis=1)
+    if ok.sum() < 2:
+        return np.zeros((len(t), fp.shape[1]))
+    return interp_columns(t, tp[ok], fp[ok])
+
+
 def _rotations_at(t: np.ndarray, tp: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Rotations R (N, 3, 3) at tp interpolated at t (componentwise, re-orthonormalised)."""
     M = interp_columns(t, tp, R.reshape(len(tp), 9)).reshape(len(t), 3, 3)
@@ -88,18 +95,53 @@ def _rotations_at(t: np.ndarray, tp: np.ndarray, R: np.ndarray) -> np.ndarray:
     return U @ Vt
 
 
-def reference_feet(log: WalkingLog) -> np.ndarray:
-    """(N,) the foot whose IMU stands for the surface at each base IMU sample: the seed's support
-    policy's foot while its latest contact flag is down (the policy switches a debounce time after a
-    lift-off), else a foot whose flag is down, else the policy's."""
+def stance_intervals(log: WalkingLog) -> list[list[tuple[float, float]]]:
+    """Per foot, its contact intervals [touchdown, lift-off) from contacts.csv's flags (the last one
+    open to the log's end)."""
+    t, flags = log.contacts.t, log.contacts.in_contact
+    out = []
+    for f in range(flags.shape[1]):
+        x = flags[:, f].astype(int)
+        starts = list(t[1:][np.diff(x) == 1]) + ([t[0]] if x[0] else [])
+        ends = list(t[1:][np.diff(x) == -1])
+        starts.sort()
+        spans = []
+        for a in starts:
+            later = [b for b in ends if b > a]
+            spans.append((float(a), float(later[0]) if later else np.inf))
+        out.append(spans)
+    return out
+
+
+def reference_feet(log: WalkingLog, intervals=None) -> np.ndarray:
+    """(N,) the foot whose IMU stands for the surface at each base IMU sample: of the feet whose flag
+    is down, the one farthest from the ends of its contact (the log is offline: its lift-off is known),
+    so that contact flags late by less than half the double support never pick a lifting foot; with no
+    foot down, the last one."""
     t = log.imu.t
-    sched = support_schedule(t, log.contacts.t, log.contacts.in_contact, FilterConfig().debounce_s)
-    foot = np.maximum(sched.support, 0)
-    row = np.clip(np.searchsorted(log.contacts.t, t, side="right") - 1, 0, len(log.contacts.t) - 1)
-    down = log.contacts.in_contact[row]
-    lifted = ~down[np.arange(len(t)), foot] & down.any(axis=1)
-    foot[lifted] = np.argmax(down[lifted], axis=1)
+    intervals = stance_intervals(log) if intervals is None else intervals
+    score = np.full((len(t), len(intervals)), -np.inf)
+    for f, spans in enumerate(intervals):
+        for a, b in spans:
+            inside = (t >= a) & (t < b)
+            # (on a tie, half-way through a double support, the foot that came down last)
+            score[inside, f] = np.minimum(t[inside] - a, b - t[inside]) - 1e-6 * (t[inside] - a)
+    foot = np.argmax(score, axis=1)
+    none = ~np.isfinite(score.max(axis=1))
+    for i in np.flatnonzero(none):
+        foot[i] = foot[i - 1] if i > 0 else 0
     return foot
+
+
+def _segment_derivative(t: np.ndarray, x: np.ndarray, spans: list[tuple[float, float]]) -> np.ndarray:
+    """_derivative within each contact span separately (one-sided at its ends: a window never reaches
+    across a touchdown or a lift-off), NaN outside the spans."""
+    out = np.full(x.shape, np.nan)
+    for a, b in spans:
+        sel = (t >= a) & (t < b)
+        if sel.sum() >= 2:
+            out[sel] = _derivative(t[sel], x[sel], SMOOTHING_S)
+    return out
 
 
 def relative_inputs(log: WalkingLog) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -116,7 +158,8 @@ def relative_inputs(log: WalkingLog) -> tuple[np.ndarray, np.ndarray, np.ndarray
                        "(the relative estimator needs the stance foot's IMU all along)")
     R_bF_j, p_bF_j = _foot_imu_kinematics(log)
     tj = log.joints.t
-    foot = reference_feet(log)
+    intervals = stance_intervals(log)
+    foot = reference_feet(log, intervals)
     F = len(log.foot_names)
     w_rel, a_rel = np.empty((len(t), 3)), np.empty((len(t), 3))
     for f in range(F):
@@ -125,10 +168,10 @@ def relative_inputs(log: WalkingLog) -> tuple[np.ndarray, np.ndarray, np.ndarray
             continue
         w_f = interp_columns(t, fi.t, fi.gyro[:, f])
         f_f = interp_columns(t, fi.t, fi.accel[:, f])
-        dw_f = interp_columns(t, fi.t, _derivative(fi.t, fi.gyro[:, f], SMOOTHING_S))
+        dw_f = _interp_finite(t, fi.t, _segment_derivative(fi.t, fi.gyro[:, f], intervals[f]))
         R_bF = _rotations_at(t, tj, R_bF_j[:, f])
         p_bF = interp_columns(t, tj, p_bF_j[:, f])
-        dp_bF = interp_columns(t, tj, _derivative(tj, p_bF_j[:, f], SMOOTHING_S))
+        dp_bF = _interp_finite(t, tj, _segment_derivative(tj, p_bF_j[:, f], intervals[f]))
         w = np.einsum("nij,nj->ni", R_bF, w_f)
         alpha = np.einsum("nij,nj->ni", R_bF, dw_f)
         wr = log.imu.gyro_base - w
@@ -173,17 +216,21 @@ def relative_log(log: WalkingLog) -> tuple[WalkingLog, RelativeFrame]:
     return rel, RelativeFrame(log.foot_names[int(foot[0])], float(t[0]))
 
 
+def first_joints_sample(log: WalkingLog) -> int:
+    """The joints sample S' is defined by: the first at or after the first IMU sample (the filter's first
+    kinematics)."""
+    return min(int(np.searchsorted(log.joints.t, log.imu.t[0], side="left")), len(log.joints.t) - 1)
+
+
 def relative_initial_state(rel: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
     """The start in S': the first support sole taken as flat on the surface, so R = its orientation in
     the base frame transposed (its tilt error is the encoders', std 0.03 rad, corrected by the
     sole-normal measurements), p = minus its position (the first kinematics sample), v = 0 (std
     config.init_std['v']); heading and position are S''s gauge (std 1 mrad, 1 mm)."""
-    kin = kinematics_from_log(rel, 0.0)
     f = rel.foot_names.index(rel.metadata.extra["relative"]["foot"])
-    robot = rel.robot_model()
-    _, R_b_sole = robot.sole_poses(rel.joints.q[0])
+    p_b_sole, R_b_sole = rel.robot_model().sole_poses(rel.joints.q[first_joints_sample(rel)])
     R0 = R_b_sole[f].T                                   # base in the sole frame
-    p0 = -R0 @ kin.p_base_sole[0, f]
+    p0 = -R0 @ p_b_sole[f]
     # in the right-invariant error directly: a tilt error of the sole turns the base about its point
     # (S''s origin), so it moves p with no xi_p
     s = config.init_std
@@ -215,8 +262,7 @@ def truth_in_relative_frame(log: WalkingLog, frame: RelativeFrame, t: np.ndarray
     p_sb = np.einsum("nji,nj->ni", R_ws, tr.p - p_ws) - u * (t_all - frame.t0)[:, None]
     v_sb = np.einsum("nji,nj->ni", R_ws, tr.v - v_ws - np.cross(w_ws, tr.p - p_ws)) - u
     f = log.foot_names.index(frame.foot)
-    j0 = int(np.searchsorted(log.joints.t, frame.t0, side="left"))
-    p_b_sole, R_b_sole = log.robot_model().sole_poses(log.joints.q[min(j0, len(log.joints.t) - 1)])
+    p_b_sole, R_b_sole = log.robot_model().sole_poses(log.joints.q[first_joints_sample(log)])
     R_s_sole = R_sb[0] @ R_b_sole[f]
     heading = float(np.arctan2(R_s_sole[1, 0], R_s_sole[0, 0]))
     Rz = so3_exp(np.array([0.0, 0.0, heading]))

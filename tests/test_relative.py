@@ -55,8 +55,8 @@ def test_the_virtual_imu_integrates_to_the_motion_relative_to_the_surface(scenar
     # measured over 3 s: deck 2 mm/s and 3 mm, platform 17 mm/s and 11 mm (its angular acceleration
     # of about 1 rad/s^2 seen through the 150 ms derivative of the foot gyro)
     assert worst_v < 0.03 and worst_p < 0.03 and worst_R < 2e-3
-    # without the Coriolis and Euler terms the velocity drifts at the surface's rates
-    assert rel.metadata.gravity.tolist() == [0.0, 0.0, 0.0] and rel.surface.w_world_surface.max() == 0.0
+    # the relative log: no gravity, a still surface (the estimators then see no surface motion at all)
+    assert rel.metadata.gravity.tolist() == [0.0, 0.0, 0.0] and not rel.surface.w_world_surface.any()
 
 
 @pytest.fixture(scope="module")
@@ -170,9 +170,10 @@ def _relative_unobservable(scenario: str) -> int:
 @pytest.mark.parametrize("scenario", ["flat", "deck"])
 def test_relative_observability_with_and_without_surface_rotation(scenario):
     """Relative to the surface the model has no gravity and is the same whether or not the surface
-    rotates (the foot IMU removes its motion exactly): heading about the surface normal and position
-    in S' (4 directions) are unobservable, the gauge its start fixes; velocity relative to the surface,
-    tilt relative to it and the leg (d - p) are observable."""
+    rotates (the foot IMU removes its motion exactly; A without gravity and v~d does not depend on the
+    trajectory, so this holds by structure, here along two of them): heading about the surface normal
+    and position in S' (4 directions) are unobservable, the gauge its start fixes; velocity relative to
+    the surface, tilt relative to it and the leg (d - p) are observable."""
     assert _relative_unobservable(scenario) == 4
 
 
@@ -219,3 +220,18 @@ def test_the_command_line_without_surface_csv(tmp_path, capsys):
         res = capsys.readouterr()
         assert "mapped into its frame" in res.err
         assert json.loads(res.out)["rmse_v_m_s"] < 0.06
+
+
+def test_late_contact_flags_never_pick_a_lifting_foot():
+    """Contact flags 40 ms late (the simulator's contact delay; its double support lasts 0.1 s): the
+    reference foot is the one farthest from the ends of its contact, never one the truth has lifted
+    (a lag of up to half the double support is tolerated)."""
+    from drs_smoother.relative import reference_feet
+    from drs_smoother.sim.simulate import evaluate_truth
+    from drs_smoother.sim.surface import make_surface
+    sens = replace(NOISE_FREE, contact_delay_s=0.04)
+    cfg = SimConfig(scenario="deck", duration_s=3.0, seed=1, sensors=sens, foot_imu=FootImuConfig(gyro=0.0, accel=0.0))
+    log = simulate(cfg)[0]
+    foot = reference_feet(log)
+    truth = evaluate_truth(make_surface("deck"), cfg.gait, log.imu.t)
+    assert truth.in_contact[np.arange(len(foot)), foot].all()

@@ -52,6 +52,8 @@ def camera_base_poses(log: WalkingLog) -> CameraBasePoses:
         raise LogFormatError("aruco.csv: not found (run `drs-smoother detect LOG` on the camera frames)")
     if log.metadata.robot is None:
         raise LogFormatError("metadata.json: robot (URDF) is needed for the camera extrinsics")
+    if log.surface is None:
+        raise LogFormatError("surface.csv: missing: the camera's base pose in the world needs the surface's pose")
     camera = camera_model(log.metadata.camera)
     poses, report = estimate_camera_poses(log.aruco, camera, marker_map(log.metadata.markers))
     robot = log.robot_model()
