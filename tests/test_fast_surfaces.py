@@ -2,11 +2,11 @@
 whose walk ends about 10 m from its rotation axis, and a ship deck whose roll and pitch centre is
 about 19 m from the walk, 14 s each from the seed's initial errors (the filter starts at the true
 position). v~d from surface.csv alone (its twist at the estimated contact point, at every IMU
-step), or the rendered camera frames' base poses as measurements.
+step), or the rendered camera frames' base poses as measurements (15 Hz here, for the test's time).
 
 Measured (velocity RMSE after 10 s; base position on the surface after 10 s with the camera):
-platform 0.029 m/s from surface.csv alone, 0.022 m/s and 2 mm with the camera; deck 0.028 m/s,
-0.022 m/s and 2 mm (the v~d held between 30 Hz foot_velocity.csv samples gave 0.106 and 0.034 m/s)."""
+platform 0.029 m/s from surface.csv alone, 0.021 m/s and 2 mm with the camera; deck 0.028 m/s,
+0.021 m/s and 2 mm (the v~d held between 30 Hz foot_velocity.csv samples gave 0.106 and 0.034 m/s)."""
 from dataclasses import replace
 
 import numpy as np
@@ -33,7 +33,8 @@ def logs():
     out = {}
     aruco = None
     for scenario in ("platform", "deck"):
-        log, extra = simulate(SimConfig(scenario=scenario, duration_s=DURATION_S, seed=1, camera=CameraConfig()))
+        log, extra = simulate(SimConfig(scenario=scenario, duration_s=DURATION_S, seed=1,
+                                        camera=CameraConfig(rate_hz=15.0)))          # 15 Hz: the test's time
         frames = extra["frames"]
         if aruco is None:
             aruco, first = detect_frames(frames.t, (frames[i] for i in range(len(frames))),

@@ -350,7 +350,7 @@ def test_fixed_lag_log_runner_equals_streaming_the_log(contacts, bias, foot_velo
     from drs_smoother.inekf.filter import feed_log
     from drs_smoother.inekf.inputs import kinematics_from_log
     from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
-    log = simulate(SimConfig(scenario="ship", duration_s=4.0, seed=6))[0]
+    log = simulate(SimConfig(scenario="ship", duration_s=3.0, seed=6))[0]
     if not foot_velocity:                       # and the camera's base poses (the ground truth's, noisy)
         log = dc_replace(log, foot_velocity=None, camera_pose=truth_camera_poses(log))
     cfg = SmootherConfig(filter=FilterConfig(contacts=contacts, estimate_bias=bias))
@@ -361,7 +361,7 @@ def test_fixed_lag_log_runner_equals_streaming_the_log(contacts, bias, foot_velo
     streamed.flush()
     for output, ours in (("online", streamed.keyframes), ("lagged", streamed.lagged)):
         offline = smooth_fixed_lag(log, cfg, 0.5, init, covariances=False, estimates=output)
-        assert len(offline.t) == len(ours) > 150
+        assert len(offline.t) == len(ours) > 100
         np.testing.assert_array_equal(offline.t, [e.t for e in ours])
         np.testing.assert_array_equal(offline.R, [e.R for e in ours])
         np.testing.assert_array_equal(offline.v, [e.v for e in ours])
@@ -377,10 +377,10 @@ def test_the_smoothers_run_on_a_rotating_surface_without_foot_velocity_or_camera
     from drs_smoother.inekf import FilterConfig
     from drs_smoother.inekf.config import default_initial_state, position_is_observed
     from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
-    log = dc_replace(simulate(SimConfig(scenario="deck", duration_s=4.0, seed=2))[0], foot_velocity=None)
+    log = dc_replace(simulate(SimConfig(scenario="deck", duration_s=3.0, seed=2))[0], foot_velocity=None)
     assert position_is_observed(log, FilterConfig()) and not position_is_observed(log, FilterConfig(), False)
     assert not position_is_observed(log, FilterConfig(vd_model="input"))
     assert default_initial_state(log, FilterConfig(), False).P0[0, 6, 6] == pytest.approx(30.0 ** 2)
     res = smooth_batch(log, SmootherConfig(), covariances=False)
-    assert res.stats["converged"] and len(res.t) > 150
-    assert len(smooth_fixed_lag(log, SmootherConfig(), 1.0, covariances=False).t) > 150
+    assert res.stats["converged"] and len(res.t) > 100
+    assert len(smooth_fixed_lag(log, SmootherConfig(), 1.0, covariances=False).t) > 100

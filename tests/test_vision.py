@@ -164,10 +164,10 @@ def test_missing_camera_metadata_is_a_one_line_error(short):
 
 def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
     """Same log, v~d from foot_velocity.csv, or the rendered frames' base poses as measurements with
-    v~d from the surface twist. Measured with the camera (seed 1, 15 s): v after 5 s 0.019 m/s, yaw
-    after 10 s 0.027 deg (bounds ~1.5-2x); with foot_velocity.csv and no camera 0.033 m/s and 0.39 deg:
-    the camera makes yaw observable directly."""
-    log, extra = simulate(SimConfig(duration_s=15.0, seed=1, camera=CameraConfig()))
+    v~d from the surface twist. Measured with the camera at 15 Hz (seed 1, 15 s): v after 5 s 0.021 m/s,
+    yaw after 10 s 0.032 deg (bounds ~1.5x; 0.019 and 0.027 at 30 Hz); with foot_velocity.csv and no
+    camera 0.033 m/s and 0.39 deg: the camera makes yaw observable directly."""
+    log, extra = simulate(SimConfig(duration_s=15.0, seed=1, camera=CameraConfig(rate_hz=15.0)))   # (test time)
     # the camera changes nothing else in the log: the foot_velocity.csv run is the shared one
     assert np.array_equal(log.imu.gyro_base, seed_runs.log(1).imu.gyro_base)
     frames = extra["frames"]
