@@ -457,7 +457,21 @@ def cmd_study(args) -> int:
                          errors=InitialErrorSpec(args.roll_pitch_deg, args.yaw_deg, args.velocity, args.position),
                          estimators=estimators, lag_s=args.lag, settle_s=args.settle)
     progress = Progress("study")
-    log, _ = simulate(SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed), progress=progress)
+    if args.log is None:
+        log, _ = simulate(SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed),
+                          progress=progress)
+    else:                       # a recording with ground truth: the initial errors drawn around its first state
+        from .log_checks import check_log
+        from .logs import read_log
+        from .sources import resolve_contact_velocity
+        log = read_log(args.log)
+        if log.groundtruth is None:
+            raise DrsError(f"--log: {args.log} has no groundtruth.csv: the study draws its initial errors around it")
+        for note in check_log(log):
+            print(f"note: {note}", file=sys.stderr)
+        log, _ = resolve_contact_velocity(log)
+        config = replace(config, scenario=f"log {Path(args.log).name}",
+                         duration_s=float(log.imu.t[-1] - log.imu.t[0]))
     study = run_study(log, config, workers=args.workers, scheduler=args.scheduler, progress=progress)
     paths = write_study(study, Path(args.out))
     progress.done(f": {args.trials} trials x {len(estimators)} estimators in {study.wall_s:.0f} s on {study.workers}")
@@ -666,6 +680,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default="rocking-treadmill", choices=list(SCENARIOS), help="surface motion, as for simulate")
     p.add_argument("--duration", type=_positive(float), default=30.0, help="log length in s (default 30)")
     p.add_argument("--seed", type=_natural, default=0, help="seed of the log and of the draws (default 0)")
+    p.add_argument("--log", default=None, metavar="LOG",
+                   help="a recorded log with groundtruth.csv (e.g. motion capture) instead of a simulated one: "
+                        "the initial errors are drawn around its ground truth's first state (--scenario and "
+                        "--duration then do not apply)")
     p.add_argument("--out", default="study_out", help="output folder (default: study_out)")
     p.add_argument("--estimators", default=None, metavar="A,B,...",
                    help=f"comma-separated subset of {','.join(ESTIMATORS)} (default: all)")

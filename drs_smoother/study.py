@@ -27,7 +27,7 @@ from .estimators import ESTIMATORS
 from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
-from .lie import quat_wxyz_to_rotation, so3_exp
+from .lie import so3_exp
 from .logs import WalkingLog
 from .peers import FALLBACK_NOTE
 
@@ -91,12 +91,12 @@ class TrialResult:
 def initial_states(log: WalkingLog, config: StudyConfig) -> InitialState:
     """The N trials' initial estimates and priors (same draws for every estimator; trial m's
     draw depends on the seed and m only, not on N)."""
-    gt = log.groundtruth
-    R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
+    first = groundtruth_at(log.groundtruth, log.imu.t[:1])     # the truth where the estimators start
+    R0 = first.R[0]
     rot, dv, dp = (np.array(x) for x in zip(*[config.errors.draw(np.random.default_rng([config.seed, 1, m]))
                                               for m in range(config.trials)]))
     R = so3_exp(rot) @ R0
-    v, p = gt.v_world_base[0] + dv, gt.p_world_base[0] + dp
+    v, p = first.v[0] + dv, first.p[0] + dp
     fcfg = config.errors.filter_config()
     P0 = np.stack([prior_covariance(fcfg, R[m], False, v[m], p[m]) for m in range(config.trials)])
     return InitialState(R, v, p, P0)

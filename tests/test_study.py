@@ -84,3 +84,35 @@ def test_a_failing_estimator_is_recorded_not_hidden():
         (r,) = run_task(log, cfg, "batch", [0])
     assert r.note == "failed: Indeterminate system"
     assert np.isnan(r.summary["rmse_yaw_deg"]) and np.all(np.isnan(r.curves))
+
+
+def test_study_on_a_recorded_log(tmp_path, capsys):
+    """study --log: a recording with groundtruth.csv (here a simulated one on disk, its clock starting at
+    1000 s) instead of a simulated log; the initial errors are drawn around its ground truth where the
+    estimators start; a log without ground truth is one line."""
+    import csv
+    import shutil
+
+    from drs_smoother.cli import main
+    folder = tmp_path / "rec"
+    assert main(["simulate", str(folder), "--scenario", "ship", "--duration", "7", "--seed", "5"]) == 0
+    for path in folder.glob("*.csv"):            # a recording's clock: shifted by 1000 s
+        rows = list(csv.reader(path.open()))
+        with path.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(rows[0])
+            w.writerows([[repr(float(r[0]) + 1000.0)] + r[1:] for r in rows[1:]])
+    out = tmp_path / "out"
+    capsys.readouterr()
+    assert main(["study", "--log", str(folder), "--trials", "3", "--estimators", "proposed,batch", "--workers", "1",
+                 "--out", str(out)]) == 0
+    table = (out / "results.md").read_text()
+    assert table.startswith("3 trials, log rec, 7 s")
+    row = table.split("| velocity RMSE after settling [m/s] |")[1].split("\n")[0]
+    means = [float(cell.split("+-")[0]) for cell in row.split("|") if cell.strip()]
+    assert len(means) == 2 and max(means) < 0.1          # converged from the drawn errors around the truth
+    shutil.rmtree(out)
+    (folder / "groundtruth.csv").unlink()
+    capsys.readouterr()
+    assert main(["study", "--log", str(folder), "--trials", "2", "--out", str(out)]) != 0
+    assert "--log: " in capsys.readouterr().err and not out.exists()
