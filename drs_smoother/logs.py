@@ -803,10 +803,15 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
     if log.feet is not None:
         _check_missing_in_contact(log.feet, log.contacts, list(meta.foot_names))
     if log.foot_imu is not None and log_robot is not None:
+        model = log_robot.model
         for name, frame in meta.robot.foot_imus.frames.items():
-            if not log_robot.model.existFrame(frame):
+            if not model.existFrame(frame):
                 _fail("metadata.json", f"key 'robot.foot_imus.frames.{name}': frame '{frame}' not found in "
                       f"{meta.robot.urdf.name}")
+            sole = meta.robot.feet[name]
+            if model.frames[model.getFrameId(frame)].parentJoint != model.frames[model.getFrameId(sole)].parentJoint:
+                _fail("metadata.json", f"key 'robot.foot_imus.frames.{name}': frame '{frame}' is not fixed to the "
+                      f"link of the sole '{sole}' (a joint moves one against the other)")
     log._robot = log_robot
     return log
 

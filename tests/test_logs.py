@@ -227,6 +227,8 @@ def test_foot_imu_errors_are_named(foot_imu_log, tmp_path, capsys):
         (lambda m: m["robot"]["foot_imus"].update(gyro="fast"), r"'robot\.foot_imus\.gyro' must be a non-negative"),
         (lambda m: m["robot"]["foot_imus"]["frames"].update(left="left_toe_imu"),
          r"'robot\.foot_imus\.frames\.left': frame 'left_toe_imu' not found in digit_like\.urdf"),
+        (lambda m: m["robot"]["foot_imus"]["frames"].update(left="left_knee_link"),
+         r"frame 'left_knee_link' is not fixed to the link of the sole 'left_sole'"),
     ]
     for edit, message in cases:
         m = json.loads(json.dumps(meta))
