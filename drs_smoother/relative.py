@@ -250,7 +250,7 @@ def truth_in_relative_frame(log: WalkingLog, frame: RelativeFrame, t: np.ndarray
     from .evaluation import groundtruth_at, interpolate_pose
     from .lie import quat_wxyz_to_rotation, so3_exp
     if log.surface is None or log.groundtruth is None:
-        raise DrsError("evaluate: a relative estimate needs groundtruth.csv and surface.csv to map the truth")
+        raise DrsError("a relative estimate: groundtruth.csv and surface.csv are needed to map the truth into its frame")
     s = log.surface
     R_ws_samples = quat_wxyz_to_rotation(s.quat_world_surface_wxyz)
     t_all = np.concatenate([[frame.t0], t])
@@ -287,7 +287,7 @@ def truth_stream_in_relative_frame(log: WalkingLog, frame_record: dict):
     from .logs import GroundTruth
     frame = RelativeFrame(str(frame_record["foot"]), float(frame_record["t0"]))
     if frame.foot not in log.foot_names:
-        raise DrsError(f"evaluate: the estimate's relative frame names foot '{frame.foot}', not in this log")
+        raise DrsError(f"the estimate's relative frame names foot '{frame.foot}', not in this log")
     gt = log.groundtruth
     R, p, v = truth_in_relative_frame(log, frame, gt.t)
     return GroundTruth(gt.t, p, rotation_to_quat_wxyz(R), v)
