@@ -292,8 +292,12 @@ def _estimation_case(args, config):
         init = None
         if args.init:
             from .inekf.config import estimates_bias
-            from .initial import initial_state
-            init = initial_state(args.init, args.log, log, config, estimates_bias(log.metadata, config))
+            from .initial import initial_state, log_from, start_time
+            spec, t_start = start_time(args.init)
+            if t_start is not None:
+                log = log_from(log, t_start)
+                print(f"note: --init {args.init}: the run starts at t = {log.imu.t[0]:.3f} s", file=sys.stderr)
+            init = initial_state(spec, args.log, log, config, estimates_bias(log.metadata, config))
         return log, source, None, init, config
     if args.init:
         raise DrsError("--init: not with --variant relative (it starts from the first support sole, its frame)")
@@ -501,7 +505,8 @@ def _add_init_flag(p) -> None:
     p.add_argument("--init", default=None, metavar="SPEC",
                    help="where to start instead of roll/pitch from the accelerometer, yaw 0, v = 0, p = 0: "
                         "groundtruth (groundtruth.csv at the first IMU sample), estimate:EST.csv (that "
-                        "estimate's row there, its std columns as the prior), or yaw=DEG[,x=M,y=M,z=M]")
+                        "estimate's row there, its std columns as the prior), either with @T to start the run "
+                        "at T s, or yaw=DEG[,x=M,y=M,z=M]")
 
 
 def _add_contact_flags(p) -> None:

@@ -1,9 +1,10 @@
 """The command line's `--init`: where an estimator starts, instead of roll and pitch from the
 accelerometer, yaw 0, v = 0 and p = 0.
 
-- `groundtruth`: the log's groundtruth.csv at the first IMU sample (a motion-capture start);
-- `estimate:EST.csv`: an estimate's row at the first IMU sample (e.g. a previous run), with its
+- `groundtruth[@T]`: the log's groundtruth.csv at the first IMU sample (a motion-capture start);
+- `estimate:EST.csv[@T]`: an estimate's row at the first IMU sample (e.g. a previous run), with its
   std columns as the prior where it has them;
+  with `@T` the run starts at T s instead (every stream from there: `log_from`);
 - `yaw=DEG[,x=M,y=M,z=M]`: roll and pitch from the accelerometer, the given heading and position.
 
 The prior is config.init_std with the given quantities' stds replaced by KNOWN_STD (or the
@@ -33,9 +34,57 @@ def _state_at(t_s: float, t: np.ndarray, R: np.ndarray, v: np.ndarray, p: np.nda
     return R[i], v[i], p[i], i
 
 
+def start_time(spec: str) -> tuple[str, float | None]:
+    """(the SPEC without its '@T', T or None)."""
+    if spec.startswith(("groundtruth", "estimate:")) and "@" in spec:
+        head, _, tail = spec.rpartition("@")
+        try:
+            if not plain_number_text(tail.strip()):
+                raise ValueError
+            t = float(tail)
+        except ValueError:
+            raise DrsError(f"--init: '{spec}': the time after '@' must be a number of seconds") from None
+        if not np.isfinite(t):
+            raise DrsError(f"--init: '{spec}': the start time must be finite")
+        return head, t
+    return spec, None
+
+
+def log_from(log: WalkingLog, t0: float) -> WalkingLog:
+    """The log from t0 on: every stream's rows at or after t0, and for the held streams (contacts, the
+    surface, foot velocity) also the last row before it (they hold until their next sample). The
+    ground truth is kept whole."""
+    from dataclasses import fields
+    imu = log.imu
+    if not imu.t[0] <= t0 < imu.t[-1]:
+        raise DrsError(f"--init: start time {t0:g} s outside imu.csv's span ({imu.t[0]:.3f}-{imu.t[-1]:.3f} s)")
+    held = {"contacts", "surface", "foot_velocity"}
+
+    def cut(stream, name):
+        if stream is None:
+            return None
+        first = int(np.searchsorted(stream.t, t0, side="left"))
+        if name in held:
+            first = max(first - 1, 0) if first == len(stream.t) or stream.t[first] > t0 else first
+        n = len(stream.t)
+        values = {}
+        for f in fields(stream):
+            x = getattr(stream, f.name)
+            values[f.name] = x[first:] if isinstance(x, np.ndarray) and len(x) == n else (
+                tuple(x[first:]) if isinstance(x, tuple) and len(x) == n else x)
+        return type(stream)(**values)
+
+    names = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "frames", "aruco", "foot_imu",
+             "camera_pose")
+    out = replace(log, **{n: cut(getattr(log, n), n) for n in names})
+    out._robot = log._robot
+    return out
+
+
 def initial_state(spec: str, log_folder: str | Path, log: WalkingLog, config: FilterConfig,
                   with_bias: bool) -> InitialState:
-    """The InitialState of an --init SPEC (module docstring) for `log` (read from log_folder)."""
+    """The InitialState of an --init SPEC (module docstring, without its '@T': the caller starts `log` at
+    T with log_from) for `log` (read from log_folder)."""
     t0 = float(log.imu.t[0])
     std = dict(config.init_std)
     if spec == "groundtruth":

@@ -690,6 +690,15 @@ def test_init_from_the_groundtruth_an_estimate_or_a_given_heading(logs, filtered
     np.testing.assert_allclose(rows["est"][0, 1:4], first[1:4], atol=1e-3)
     np.testing.assert_allclose(rows["yaw"][0, 1:3], [1.0, 2.0], atol=1e-3)
     assert abs(rmse_v_after(tmp_path / "gt.csv", log, 0.0)) < 0.06          # no transient at all
+    # @T: the run starts at T from the truth there (every stream from T; the contacts, the surface and
+    # v~d from their last sample before it)
+    later = tmp_path / "later.csv"
+    run(capsys, "filter", log.folder, "-o", later, "--init", "groundtruth@1.5")
+    rows_later = np.loadtxt(later, delimiter=",", skiprows=1)
+    assert abs(rows_later[0, 0] - 1.5) < 0.003
+    i = np.searchsorted(gt.t, rows_later[0, 0])
+    np.testing.assert_allclose(rows_later[0, 1:4], gt.p_world_base[i], atol=2e-3)
     for bad, message in (("yaw=north", "'yaw=north' is not key=number"), ("pitch=3", "expected yaw=DEG"),
-                         ("estimate:/nonexistent.csv", "estimate file not found")):
+                         ("estimate:/nonexistent.csv", "estimate file not found"),
+                         ("groundtruth@1e9", "outside imu.csv's span"), ("groundtruth@soon", "after '@'")):
         assert message in fail_line(capsys, "filter", log.folder, "-o", tmp_path / "x.csv", "--init", bad)
