@@ -9,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from .errors import DrsError
+from .messages import clear, note, said, warning
 
 
 class _Parser(argparse.ArgumentParser):
@@ -126,19 +127,18 @@ def cmd_detect(args) -> int:
     progress.done(f": {report.summary()} -> {out}")
     if report.unreadable:
         for name, reason in report.unreadable[:5]:
-            print(f"note: {name}: {reason} (frame skipped)", file=sys.stderr)
+            note(f"{name}: {reason} (frame skipped)")
     if len(aruco.t) and log.surface is None:
-        print("note: no surface.csv: the camera's base poses (on the surface, in the world) are not computed",
-              file=sys.stderr)
+        note("no surface.csv: the camera's base poses (on the surface, in the world) are not computed")
     elif len(aruco.t):
         cam = camera_base_poses(replace(log, aruco=aruco))
         rot, pos = cam.std_summary()
         std = (f"; base pose std {math.degrees(rot):.3f} deg, {100 * pos:.2f} cm (median)" if cam.report.poses
                else "")
-        print(f"note: {cam.report.summary()}{std}", file=sys.stderr)
+        note(f"{cam.report.summary()}{std}")
     if log.foot_velocity is not None:
-        print("note: the log also has foot_velocity.csv: the estimators take v~d from it, the camera's base poses "
-              "as measurements", file=sys.stderr)
+        note("the log also has foot_velocity.csv: the estimators take v~d from it, the camera's base poses "
+              "as measurements")
     return 0
 
 
@@ -157,12 +157,12 @@ def cmd_filter(args) -> int:
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
     _drop_old_sidecar(args.output)
-    _write_sidecar(args, "filter", est, source, frame)
     msg = f": {len(est.t)} estimates -> {out}"
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
     _report_stats(result.stats if frame is None else replace(result.stats, fallback_steps=0), source)
+    _write_sidecar(args, "filter", est, source, frame)
     return 0
 
 
@@ -190,7 +190,6 @@ def cmd_smooth(args) -> int:
     est = smoother_estimate(result)
     out = write_estimate_csv(est, args.output)
     _drop_old_sidecar(args.output)
-    _write_sidecar(args, f"smooth {args.mode}", est, source, frame)
     s = result.stats
     if args.mode == "batch":
         work = (f"{s['iterations']} Levenberg-Marquardt iterations (error {s['initial_error']:.4g} -> "
@@ -205,9 +204,10 @@ def cmd_smooth(args) -> int:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
     if args.mode == "batch" and not s["converged"]:
-        print(f"note: Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
-              f"(relative decrease still above {config.relative_tolerance:g})", file=sys.stderr)
+        note(f"Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
+              f"(relative decrease still above {config.relative_tolerance:g})")
     _report_stats(s["front_end"] if frame is None else replace(s["front_end"], fallback_steps=0), source)
+    _write_sidecar(args, f"smooth {args.mode}", est, source, frame)
     return 0
 
 
@@ -229,8 +229,8 @@ def _estimation_log(path, variant: str, noise: str | None = None):
     from .log_checks import check_log
     from .logs import read_log
     log = _with_noise(read_log(path, groundtruth=False), noise)
-    for note in check_log(log, uses_surface=variant != "static-contact"):
-        print(f"note: {note}", file=sys.stderr)
+    for line in check_log(log, uses_surface=variant != "static-contact"):
+        note(line)
     return log
 
 
@@ -258,13 +258,13 @@ def _drop_old_sidecar(output) -> None:
 
 def _write_sidecar(args, estimator: str, est, camera, frame=None) -> None:
     """EST.json beside EST.csv: the source log, the estimator, its options (the command's flags), the
-    frame of a relative estimate (relative.RelativeFrame)."""
+    frame of a relative estimate (relative.RelativeFrame), the notes and warnings the run printed."""
     from .provenance import write_sidecar
     options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command")}
     options["camera"] = "base poses" if camera is not None and not camera.skipped else "none"
     if frame is not None:
         options["frame"] = frame.as_dict()
-    write_sidecar(args.output, args.log, estimator, options, est.t)
+    write_sidecar(args.output, args.log, estimator, options, est.t, messages=said())
 
 
 def _contact_policy(args, log) -> str:
@@ -272,8 +272,8 @@ def _contact_policy(args, log) -> str:
     if args.contacts is None:
         args.contacts = "all" if len(log.foot_names) > 2 else "support"      # (the sidecar records it)
         if args.contacts == "all":
-            print(f"note: {len(log.foot_names)} feet: --contacts all (one contact column per foot on the ground; "
-                  "--contacts support for the seed's single support foot)", file=sys.stderr)
+            note(f"{len(log.foot_names)} feet: --contacts all (one contact column per foot on the ground; "
+                  "--contacts support for the seed's single support foot)")
     return args.contacts
 
 
@@ -296,7 +296,7 @@ def _estimation_case(args, config):
             spec, t_start = start_time(args.init)
             if t_start is not None:
                 log = log_from(log, t_start)
-                print(f"note: --init {args.init}: the run starts at t = {log.imu.t[0]:.3f} s", file=sys.stderr)
+                note(f"--init {args.init}: the run starts at t = {log.imu.t[0]:.3f} s")
             init = initial_state(spec, args.log, log, config, estimates_bias(log.metadata, config))
         return log, source, None, init, config
     if args.init:
@@ -307,11 +307,10 @@ def _estimation_case(args, config):
     log = _with_noise(read_log(args.log, groundtruth=False), args.noise)
     check_specific_force(log)
     if log.surface is not None or log.foot_velocity is not None or log.aruco is not None:
-        print("note: --variant relative uses no surface.csv, foot_velocity.csv or camera: they are ignored",
-              file=sys.stderr)
+        note("--variant relative uses no surface.csv, foot_velocity.csv or camera: they are ignored")
     rel, frame, cfg, init = relative_case(log, replace(config, contacts=_contact_policy(args, log)))
-    print(f"note: estimates relative to the surface, in the frame of the {frame.foot} sole at "
-          f"t = {frame.t0:.3f} s (origin at its point, heading along it; z: the surface normal)", file=sys.stderr)
+    note(f"estimates relative to the surface, in the frame of the {frame.foot} sole at "
+          f"t = {frame.t0:.3f} s (origin at its point, heading along it; z: the surface normal)")
     return rel, None, frame, init, cfg
 
 
@@ -321,9 +320,8 @@ def _warn_debounce(log, debounce_s: float) -> None:
     t = log.contacts.t
     period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     if debounce_s > 0 and period > debounce_s:
-        print(f"note: contacts.csv has one sample every {period:.3f} s, longer than --debounce {debounce_s:g} s: "
-              "each contact change is confirmed one sample late; use --debounce 0 for event-rate contacts",
-              file=sys.stderr)
+        note(f"contacts.csv has one sample every {period:.3f} s, longer than --debounce {debounce_s:g} s: "
+              "each contact change is confirmed one sample late; use --debounce 0 for event-rate contacts")
 
 
 def _report_stats(stats, camera) -> None:
@@ -331,9 +329,9 @@ def _report_stats(stats, camera) -> None:
     camera path's figures when it gave the v~d (sources.CameraSource)."""
     notes = stats.notes()
     if notes:
-        print("note: " + "; ".join(notes), file=sys.stderr)
+        note("; ".join(notes))
     if camera is not None:
-        print(f"note: {camera.note()}", file=sys.stderr)
+        note(camera.note())
 
 
 def cmd_import(args) -> int:
@@ -353,8 +351,8 @@ def cmd_import(args) -> int:
         flags["noise"] = noise or None
         report = import_rosbag(args.src, args.out, load_mapping(args.topics, flags))
     print(f"import {args.format}: {report.summary()} -> {report.out}", file=sys.stderr)
-    for note in report.notes:
-        print(f"note: {note}", file=sys.stderr)
+    for line in report.notes:
+        note(line)
     return 0
 
 
@@ -370,20 +368,10 @@ def cmd_replay(args) -> int:
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
     rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress)
     progress.done("")
-    for w in rep.warnings:
-        print(f"warning: {w}", file=sys.stderr)
+    for line in rep.warnings:
+        warning(line)
     print(json.dumps(rep.as_dict(), indent=2) if args.json else rep.table())
     return 0
-
-
-def _estimate_frame(estimate_csv) -> dict | None:
-    """The relative frame an estimate's sidecar records (None: a world-frame estimate, or no sidecar)."""
-    from .provenance import read_sidecar
-    record, _ = read_sidecar(estimate_csv)
-    frame = (record or {}).get("options", {}).get("frame") if isinstance(record, dict) else None
-    if isinstance(frame, dict) and frame.get("frame") == "surface-relative" and {"foot", "t0"} <= set(frame):
-        return frame
-    return None
 
 
 def cmd_evaluate(args) -> int:
@@ -392,7 +380,7 @@ def cmd_evaluate(args) -> int:
     from .evaluation import (estimate_errors, groundtruth_at, nees_from_std, summarize, surface_position_errors,
                              trajectory_metrics)
     from .logs import read_log
-    from .provenance import provenance_warnings
+    from .provenance import estimate_frame, provenance_warnings
     log = read_log(args.log)
     if log.groundtruth is None:
         raise DrsError(f"{args.log}: groundtruth.csv missing: nothing to evaluate against")
@@ -400,15 +388,15 @@ def cmd_evaluate(args) -> int:
     if not est.t[0] + args.align <= est.t[-1]:
         raise DrsError(f"--align {args.align:g}: after the estimate's end ({args.estimate} covers "
                        f"{est.t[0]:.2f}-{est.t[-1]:.2f} s; --align is counted from its start)")
-    for warning in provenance_warnings(args.estimate, args.log, est.t, log.imu.t):
-        print(f"warning: {warning}", file=sys.stderr)
-    frame = _estimate_frame(args.estimate)
+    for line in provenance_warnings(args.estimate, args.log, est.t, log.imu.t):
+        warning(line)
+    frame = estimate_frame(args.estimate)
     truth = log.groundtruth
     if frame is not None:                      # a relative estimate: the truth in its frame
         from .relative import truth_stream_in_relative_frame
         truth = truth_stream_in_relative_frame(log, frame)
-        print(f"note: a relative estimate: the ground truth is mapped into its frame (the {frame['foot']} sole at "
-              f"t = {float(frame['t0']):.3f} s, surface.csv)", file=sys.stderr)
+        note(f"a relative estimate: the ground truth is mapped into its frame (the {frame['foot']} sole at "
+              f"t = {float(frame['t0']):.3f} s, surface.csv)")
     err = estimate_errors(est, truth, align_time_s=args.align)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
     traj = trajectory_metrics(est, truth)
@@ -451,6 +439,22 @@ def format_summary(s, name: str, traj: dict | None = None) -> str:
     return "\n".join([head] + [f"  {k:<{w}}  {v}" for k, v in rows])
 
 
+def cmd_report(args) -> int:
+    from .atomic import check_outputs
+    from .log_checks import check_log
+    from .logs import read_log
+    from .report import build_report, load_runs, write_report
+    check_outputs({"-o": args.output}, inputs=[args.log, *args.estimates])
+    log = read_log(args.log)
+    runs = load_runs(log, args.log, args.estimates)
+    title = args.title or f"drs-smoother report: {Path(args.log).resolve().name}"
+    page = build_report(log, runs, title, log_notes=check_log(log), settle_s=args.settle)
+    out = write_report(args.output, page)
+    extra = "" if log.groundtruth is not None else " (no groundtruth.csv: trajectories, contacts and notes only)"
+    print(f"report: {len(runs)} estimate{'s' if len(runs) != 1 else ''} -> {out}{extra}", file=sys.stderr)
+    return 0
+
+
 def cmd_study(args) -> int:
     from .progress import Progress
     from .sim import SimConfig, simulate
@@ -471,19 +475,19 @@ def cmd_study(args) -> int:
         log = read_log(args.log)
         if log.groundtruth is None:
             raise DrsError(f"--log: {args.log} has no groundtruth.csv: the study draws its initial errors around it")
-        for note in check_log(log):
-            print(f"note: {note}", file=sys.stderr)
+        for line in check_log(log):
+            note(line)
         log, _ = resolve_contact_velocity(log)
         config = replace(config, scenario=f"log {Path(args.log).name}",
                          duration_s=float(log.imu.t[-1] - log.imu.t[0]))
     study = run_study(log, config, workers=args.workers, scheduler=args.scheduler, progress=progress)
-    paths = write_study(study, Path(args.out))
+    paths = write_study(study, Path(args.out), log)
     progress.done(f": {args.trials} trials x {len(estimators)} estimators in {study.wall_s:.0f} s on {study.workers}")
     print(markdown_table(study))
     print("\n" + "\n".join(f"{k}: {v}" for k, v in paths.items()))
     notes = sorted({r.note for r in study.results if r.note})
-    for n in notes[:5]:
-        print(f"note: {n}", file=sys.stderr)
+    for line in notes[:5]:
+        note(line)
     return 0
 
 
@@ -673,6 +677,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--align", type=_nonnegative, default=0.0, help="position drift after alignment at this time in s (default 0)")
     p.set_defaults(func=cmd_evaluate)
 
+    p = sub.add_parser("report", help="one self-contained HTML page of a run: errors, trajectories, NEES, contacts",
+                       description="Write one HTML file (plotly.js inline: it opens without a network) with, per "
+                                   "estimate, the errors against time (zoom, hide a trace), the trajectories with "
+                                   "the surface's motion, NEES against its chi-square band, the contact timeline, "
+                                   "the run's notes and warnings and the estimator options from each sidecar. "
+                                   "Without groundtruth.csv: trajectories, contacts and notes.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder")
+    p.add_argument("estimates", metavar="EST.csv", nargs="+", help="estimate CSVs (each with its EST.json if any)")
+    p.add_argument("-o", "--output", required=True, metavar="REPORT.html", help="the HTML file to write")
+    p.add_argument("--settle", type=_nonnegative, default=5.0, help="summary RMSE after this many seconds (default 5)")
+    p.add_argument("--title", default=None, help="the page's title (default: the log folder's name)")
+    p.set_defaults(func=cmd_report)
+
     from .estimators import ESTIMATORS
     p = sub.add_parser("study", help="Monte Carlo study: every estimator from N random initial errors",
                        description="Simulate one log, draw N initial errors (rotation vector components "
@@ -717,6 +734,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    clear()
     try:
         code = args.func(args)
         sys.stdout.flush()          # a reader gone away (`| head`) is found here, not at exit

@@ -52,7 +52,7 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
         res = run_filter(log, cfg, seed_initial_errors(log, cfg),
                          progress=lambda s, f, v=variant: progress(f"filter {v}", f))
         est = filter_estimate(res)
-        write_estimate_csv(est, out / f"est_{variant}.csv")
+        _write(est, out, variant, "filter", {"variant": variant})
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
     init = seed_initial_errors(log, FilterConfig())
@@ -61,7 +61,8 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
                       ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
                                                               progress=lambda _, f: progress("batch smoother", f)))):
         est = smoother_estimate(run())
-        write_estimate_csv(est, out / f"est_{name}.csv")
+        _write(est, out, name, "smooth " + ("batch" if name == "batch-smoother" else "fixed-lag"),
+               {"lag": 1.0} if name == "fixed-lag" else {})
         errors[name] = estimate_errors(est, log.groundtruth)
         summaries[name] = summarize(errors[name], settle_s=5.0)
     notes = _run_peers(log, init, out, errors, summaries, progress)
@@ -71,6 +72,7 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
     ours = {k: errors[k] for k in ("proposed", "fixed-lag", "batch-smoother")}
     fig_zoom = plot_errors(ours, out / "errors_drs.png", zoom_after_s=1.0,
                            title="The DRS estimators only: filter, fixed-lag (online) and batch smoother")
+    report = _write_report(out, list(summaries), duration_s)
     progress.done()
     rows = [("velocity RMSE after 5 s [m/s]", "rmse_v_m_s", "{:.3f}"),
             ("roll RMSE after 5 s [deg]", "rmse_roll_deg", "{:.2f}"),
@@ -89,10 +91,28 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
         print(f"{label:<{w}}  " + "  ".join(f"{c:>{cw}}" for c in cells), file=stream)
     for name, why in notes.items():
         print(f"note: {name}: {why}", file=stream)
-    print(f"\nlog: {out / 'log'}\nestimates: {out}/est_<estimator>.csv\nfigures: {fig}, {fig_zoom}\n"
+    print(f"\nlog: {out / 'log'}\nestimates: {out}/est_<estimator>.csv\nfigures: {fig}, {fig_zoom}\nreport: {report}\n"
           f"({time.perf_counter() - t0:.0f} s; the smoothers' estimates are at their 50 Hz keyframes, the GTSAM "
           f"peers' at their contact updates)", file=stream)
     return summaries
+
+
+def _write(est, out: Path, name: str, estimator: str, options: dict, messages=()) -> None:
+    """est_NAME.csv and its sidecar (the demo's options: the seed's initial errors)."""
+    from .provenance import write_sidecar
+    path = write_estimate_csv(est, out / f"est_{name}.csv")
+    write_sidecar(path, out / "log", estimator, {**options, "init": "the seed's initial errors"}, est.t,
+                  messages=messages)
+
+
+def _write_report(out: Path, names: list[str], duration_s: float) -> Path:
+    """report.html of every estimate the demo wrote."""
+    from .logs import read_log
+    from .report import build_report, load_runs, write_report
+    log = read_log(out / "log")
+    runs = load_runs(log, out / "log", [out / f"est_{n}.csv" for n in names])
+    title = f"drs-smoother demo: rocking treadmill, {duration_s:g} s, from the seed's initial errors"
+    return write_report(out / "report.html", build_report(log, runs, title))
 
 
 def _run_peers(log, init: InitialState, out: Path, errors: dict, summaries: dict, progress) -> dict[str, str]:
@@ -115,7 +135,7 @@ def _run_peers(log, init: InitialState, out: Path, errors: dict, summaries: dict
         if note:
             notes[kind] = note
         est = estimate_from_arrays(res.t, res.R, res.v, res.p)
-        write_estimate_csv(est, out / f"est_{kind}.csv")
+        _write(est, out, kind, kind, {}, [f"note: {note}"] if note else [])
         errors[kind] = estimate_errors(est, log.groundtruth)
         summaries[kind] = summarize(errors[kind], settle_s=5.0)
     return notes

@@ -41,8 +41,9 @@ def log_fingerprint(log_folder: str | Path) -> str:
 
 
 def write_sidecar(estimate_csv: str | Path, log_folder: str | Path, estimator: str, options: dict,
-                  t_s: np.ndarray) -> Path | None:
-    """Write EST.json beside EST.csv (not for an estimate written to a device such as /dev/stdout)."""
+                  t_s: np.ndarray, messages: list[str] = ()) -> Path | None:
+    """Write EST.json beside EST.csv (not for an estimate written to a device such as /dev/stdout);
+    messages: the notes and warnings the run printed."""
     est = Path(estimate_csv)
     if est.exists() and not est.is_file():
         return None
@@ -50,7 +51,7 @@ def write_sidecar(estimate_csv: str | Path, log_folder: str | Path, estimator: s
               "log": str(Path(log_folder).resolve()), "log_sha256": log_fingerprint(log_folder),
               "estimator": estimator, "options": options,
               "span_s": [float(t_s[0]), float(t_s[-1])] if len(t_s) else None, "rows": int(len(t_s)),
-              "drs_smoother": _version()}
+              "messages": list(messages), "drs_smoother": _version()}
     path = sidecar_path(est)
     with atomic_open(path) as fh:
         json.dump(record, fh, indent=2, default=str)
@@ -70,6 +71,16 @@ def read_sidecar(estimate_csv: str | Path) -> tuple[dict | None, str | None]:
     if not isinstance(record, dict) or record.get("format") != SIDECAR_FORMAT:
         return None, f"{path.name}: not an estimate sidecar: the estimate's source is not checked"
     return record, None
+
+
+def estimate_frame(estimate_csv: str | Path) -> dict | None:
+    """The relative frame an estimate's sidecar records (None: a world-frame estimate, or no sidecar)."""
+    record, _ = read_sidecar(estimate_csv)
+    options = (record or {}).get("options")
+    frame = options.get("frame") if isinstance(options, dict) else None
+    if isinstance(frame, dict) and frame.get("frame") == "surface-relative" and {"foot", "t0"} <= set(frame):
+        return frame
+    return None
 
 
 def provenance_warnings(estimate_csv: str | Path, log_folder: str | Path, est_t_s: np.ndarray,

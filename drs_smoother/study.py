@@ -291,8 +291,10 @@ def markdown_table(study: StudyResult) -> str:
     return "\n".join(lines)
 
 
-def write_study(study: StudyResult, out: Path) -> dict[str, Path]:
-    """results.csv (every metric's statistics), results.md, trials.csv (every trial), curves.npz, study.png."""
+def write_study(study: StudyResult, out: Path, log: WalkingLog | None = None) -> dict[str, Path]:
+    """results.csv (every metric's statistics), results.md, trials.csv (every trial), curves.npz, study.png
+    and, given the study's log, report.html (report.py: the errors over the trials, the log's trajectory
+    and contacts)."""
     import csv
 
     from .plots import plot_study
@@ -324,4 +326,12 @@ def write_study(study: StudyResult, out: Path) -> dict[str, Path]:
     paths["figure"] = plot_study({LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs},
                                  study.t_grid - study.t_grid[0], out / "study.png", title=header.split(";")[0],
                                  align_s=cfg.settle_s)
+    if log is not None:
+        from .report import build_report, study_section, write_report
+        curves = {LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs}
+        section = study_section(curves, study.t_grid, markdown_table(study))
+        notes = sorted({f"{LABELS[r.estimator]}: {r.note}" for r in study.results if r.note})
+        paths["report"] = write_report(out / "report.html", build_report(
+            log, [], f"drs-smoother study: {header.split(';')[0]}", log_notes=[header] + notes,
+            extra_sections=[section]))
     return paths
