@@ -149,7 +149,7 @@ def cmd_filter(args) -> int:
     from .progress import Progress
     _check_estimate_outputs(args)
     config = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce,
-                          estimate_bias=True if args.bias else (False if args.no_bias else None))
+                          estimate_bias=_estimate_bias(args))
     log, source, frame, init, config = _estimation_case(args, config)
     _warn_debounce(log, args.debounce)
     progress = Progress(f"filter ({args.variant}, contacts: {config.contacts})")
@@ -177,7 +177,8 @@ def cmd_smooth(args) -> int:
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
     rate = args.keyframe_rate or SmootherConfig.keyframe_hz
-    fcfg = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce)
+    fcfg = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce,
+                        estimate_bias=_estimate_bias(args))
     log, source, frame, init, fcfg = _estimation_case(args, fcfg)
     config = SmootherConfig(keyframe_hz=rate, filter=fcfg)
     _warn_debounce(log, args.debounce)
@@ -277,6 +278,14 @@ def _contact_policy(args, log) -> str:
     return args.contacts
 
 
+def _estimate_bias(args) -> bool:
+    """IMU biases are estimated unless --no-bias (with --variant relative: only with --bias; the foot IMUs'
+    biases are not modelled, and the virtual IMU's would turn with the joints)."""
+    if args.variant == "relative":
+        return bool(args.bias)
+    return not args.no_bias
+
+
 def _filter_variant(variant: str) -> str:
     """The FilterConfig variant of a command's --variant (relative: the seed's, on the relative log)."""
     return "proposed" if variant == "relative" else variant
@@ -363,7 +372,8 @@ def cmd_replay(args) -> int:
     from .replay import replay
     from .smoother.graph import SmootherConfig
     log = _estimation_log(args.log, args.variant, args.noise)
-    fcfg = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce)
+    fcfg = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
+                        estimate_bias=_estimate_bias(args))
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
     rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress)
@@ -514,8 +524,15 @@ def _add_init_flag(p) -> None:
 
 
 def _add_contact_flags(p) -> None:
-    """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph)."""
+    """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph); --noise;
+    --bias / --no-bias."""
     from .inekf.config import POLICIES
+    bias = p.add_mutually_exclusive_group()
+    bias.add_argument("--bias", action="store_true",
+                      help="estimate the IMU's gyro and accelerometer biases (the default, but with --variant "
+                           "relative), random walks from metadata.json's gyro_bias/accel_bias or 1e-4 rad/s/sqrt(Hz) "
+                           "and 1e-3 m/s^2/sqrt(Hz)")
+    bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases (the seed's state)")
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
     p.add_argument("--noise", default=None, metavar="KEY=VALUE,...",
                    help="override metadata.json's noise entries for this run (keys as there: gyro, accel, "
@@ -574,9 +591,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     _add_init_flag(p)
     _add_contact_flags(p)
-    bias = p.add_mutually_exclusive_group()
-    bias.add_argument("--bias", action="store_true", help="estimate IMU biases (default: when metadata has bias noise)")
-    bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases")
     p.set_defaults(func=cmd_filter)
 
     p = sub.add_parser("smooth", help="run the GTSAM factor-graph smoother over a walking log",

@@ -109,10 +109,10 @@ HELP_FLAGS = {
                     "--contact-delay", "--imu-bias", "--noise-free", "--camera", "--keep-foot-velocity",
                     "--camera-rate", "--exposure", "--pixel-noise", "rocking-treadmill", "flat", "ship"],
     ("detect",): ["LOG", "aruco.csv"],
-    ("filter",): ["LOG", "--output", "--variant", "--tum", "--debounce", "--contacts", "--bias", "--no-bias",
+    ("filter",): ["LOG", "--output", "--variant", "--tum", "--debounce", "--contacts", "--bias", "--no-bias", "--noise",
                   "proposed", "position-only", "static-contact"],
     ("smooth",): ["LOG", "--output", "--mode", "batch", "fixed-lag", "--lag", "--keyframe-rate", "--variant",
-                  "--debounce", "--contacts", "--no-cov", "--cov-every", "--tum"],
+                  "--debounce", "--contacts", "--no-cov", "--cov-every", "--tum", "--no-bias"],
     ("replay",): ["LOG", "--estimator", "--speed", "--deadline", "--tolerance", "--lag", "--keyframe-rate",
                   "--variant", "--debounce", "--contacts", "--json"],
     ("import",): ["FORMAT", "gtsam-legged", "rosbag"],
@@ -123,8 +123,9 @@ HELP_FLAGS = {
     ("study",): ["--trials", "--scenario", "--duration", "--seed", "--out", "--estimators", "--workers",
                  "--scheduler", "--yaw-deg", "--roll-pitch-deg", "--velocity", "--position", "--lag", "--settle"],
     ("demo",): ["--out", "--duration"],
+    ("report",): ["LOG", "EST.csv", "--output", "--settle", "--title"],
 }
-COMMANDS = ["simulate", "detect", "filter", "smooth", "replay", "import", "evaluate", "study", "demo"]
+COMMANDS = ["simulate", "detect", "filter", "smooth", "replay", "import", "evaluate", "report", "study", "demo"]
 
 
 @pytest.mark.parametrize("cmd", list(HELP_FLAGS), ids=" ".join)
@@ -327,7 +328,7 @@ def test_filter_default_estimate_and_tum(logs, filtered):
     log = logs["main"]
     names = header(filtered)
     assert names[:11] == ["t", "px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz"]
-    assert not set(BIAS_COLUMNS) & set(names)                     # no bias noise in the metadata: no biases
+    assert set(BIAS_COLUMNS) <= set(names)                        # biases estimated by default (--no-bias: not)
     est = read_estimate_csv(filtered)
     assert np.array_equal(est.t, log.imu.t)
     assert rmse_v_after(filtered, log, 1.5) < 0.06
@@ -378,7 +379,7 @@ def test_filter_debounce_delays_the_support_switch(logs, filtered, capsys):
 
 def test_filter_bias_flags(logs, capsys):
     main_log, bias_log, root = logs["main"], logs["bias"], logs["root"]
-    run(capsys, "filter", main_log.folder, "-o", root / "b_on.csv", "--bias")       # no bias noise in metadata
+    run(capsys, "filter", main_log.folder, "-o", root / "b_on.csv")                 # no bias noise in metadata
     run(capsys, "filter", bias_log.folder, "-o", root / "b_default.csv")           # bias noise in metadata
     run(capsys, "filter", bias_log.folder, "-o", root / "b_off.csv", "--no-bias")
     std_bias = [f"std_{c}" for c in BIAS_COLUMNS]
@@ -390,6 +391,9 @@ def test_filter_bias_flags(logs, capsys):
         assert np.all(np.ptp(est.bias, axis=0) > 0)                 # estimated, not carried
         assert np.all(est.std["bax"] > 0) and est.std["bgx"][-1] < est.std["bgx"][0]
     assert not set(BIAS_COLUMNS + std_bias) & set(header(root / "b_off.csv"))
+    run(capsys, "smooth", main_log.folder, "-o", root / "s_off.csv", "--no-bias", "--no-cov")
+    run(capsys, "smooth", main_log.folder, "-o", root / "s_on.csv", "--no-cov")
+    assert not set(BIAS_COLUMNS) & set(header(root / "s_off.csv")) and set(BIAS_COLUMNS) <= set(header(root / "s_on.csv"))
     assert len(read_estimate_csv(root / "b_off.csv").t) == len(bias_log.imu.t)
 
 

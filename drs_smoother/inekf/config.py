@@ -38,7 +38,8 @@ class FilterConfig:
     # twist at the step's start) held, a known input
     vd_model: str = "state"
     surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
-    estimate_bias: bool | None = None          # None: on when metadata has gyro_bias/accel_bias
+    # None: on when the metadata's noise has gyro_bias/accel_bias (the command line's default is on: --no-bias)
+    estimate_bias: bool | None = None
     cov_every: int = 1                         # keep the full covariance every n-th IMU sample
     std_every: int | None = None               # keep the world-frame std every n-th IMU sample (None: cov_every)
     init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,
@@ -95,10 +96,23 @@ def contact_velocity_density(config: FilterConfig, noise: dict, foot_velocity_ra
 
 def estimates_bias(metadata, config: FilterConfig) -> bool:
     """Whether the filter estimates IMU biases: config.estimate_bias, else when the metadata's noise has
-    gyro_bias or accel_bias."""
+    gyro_bias or accel_bias (their random walks; DEFAULT_NOISE's when only one is given)."""
     if config.estimate_bias is not None:
         return config.estimate_bias
     return "gyro_bias" in metadata.noise or "accel_bias" in metadata.noise
+
+
+def with_bias_prior(init: InitialState, config: FilterConfig) -> InitialState:
+    """An initial state without biases (9 x 9 prior) given to a filter that estimates them: zero biases,
+    independent of the rest, with config.init_std's bg and ba; an initial state with biases unchanged."""
+    if init.P0.shape[-1] != 9:
+        return init
+    M = init.P0.shape[0]
+    P0 = np.zeros((M, 15, 15))
+    P0[:, :9, :9] = init.P0
+    P0[:, 9:12, 9:12] = np.eye(3) * config.init_std["bg"] ** 2
+    P0[:, 12:15, 12:15] = np.eye(3) * config.init_std["ba"] ** 2
+    return replace(init, P0=P0, bias=np.zeros((M, 6)))
 
 
 def attitude_initial_state(R0: np.ndarray, config: FilterConfig, with_bias: bool,

@@ -41,7 +41,8 @@ import numpy as np
 
 from ..logs import WalkingLog
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
-                     default_initial_state, estimates_bias, prior_covariance, resolve_noise)
+                     default_initial_state, estimates_bias, prior_covariance, resolve_noise,
+                     with_bias_prior)
 from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
 from .inputs import JointsKinematics, kinematics_from_log, require_contact_velocity_source
 from .registers import FilterOutputs
@@ -96,6 +97,8 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     with_bias = estimates_bias(log.metadata, config)
     if init is None:
         init = default_initial_state(log, config, with_bias)
+    elif with_bias:
+        init = with_bias_prior(init, config)
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
     outputs = FilterOutputs(N, J, M, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names),
                             config.cov_every if config.std_every is None else config.std_every)

@@ -39,7 +39,8 @@ import numpy as np
 from ..errors import DrsError
 from ..logs import Metadata
 from . import engine
-from .config import FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise
+from .config import (FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
+                     with_bias_prior)
 from .contacts import CONTACT_MODELS
 from . import registers as rg
 from .registers import EngineRegisters, FilterOutputs, engine_config
@@ -98,8 +99,11 @@ class OnlineFilter:
         self.meta, self.config, self.robot, self.tolerance_s, self.recorder = metadata, config, robot, tolerance_s, recorder
         self.noise = resolve_noise(metadata, config)
         self.with_bias = estimates_bias(metadata, config)
+        if init is not None and self.with_bias:
+            init = with_bias_prior(init, config)
         if init is not None and (init.P0.shape[-1] == 15) != self.with_bias:
-            raise DrsError("initial covariance size does not match the bias setting (9 without, 15 with biases)")
+            raise DrsError("initial covariance size does not match the bias setting (9 without biases: "
+                           "FilterConfig(estimate_bias=False), --no-bias)")
         self.F = F = len(metadata.foot_names)
         self.g = np.asarray(metadata.gravity, float)
         u = metadata.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
