@@ -449,6 +449,29 @@ def format_summary(s, name: str, traj: dict | None = None) -> str:
     return "\n".join([head] + [f"  {k:<{w}}  {v}" for k, v in rows])
 
 
+def cmd_tune(args) -> int:
+    import json
+    from .inekf import FilterConfig
+    from .progress import Progress
+    from .sources import resolve_contact_velocity
+    from .tuning import format_result, tune
+    log, _ = resolve_contact_velocity(_estimation_log(args.log, args.variant))
+    config = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
+                          estimate_bias=not args.no_bias)
+    progress = Progress("tune")
+    res = tune(log, config, check=not args.no_check, progress=progress)
+    progress.done(f": {res.evaluations} filter runs")
+    if args.json:
+        print(json.dumps({"noise": res.noise_block(), "before": res.before, "how": res.how,
+                          "nis_before": res.nis_before, "nis_after": res.nis_after,
+                          "loglik_before": res.loglik_before, "loglik_after": res.loglik_after,
+                          "checks": {k: list(v) for k, v in res.checks.items()}}, indent=2))
+    else:
+        print(format_result(res))
+        print("\nmetadata.json:\n" + json.dumps({"noise": res.noise_block()}, indent=2))
+    return 0
+
+
 def cmd_report(args) -> int:
     from .atomic import check_outputs
     from .log_checks import check_log
@@ -690,6 +713,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=_nonnegative, default=5.0, help="RMSE after this many seconds (default 5)")
     p.add_argument("--align", type=_nonnegative, default=0.0, help="position drift after alignment at this time in s (default 0)")
     p.set_defaults(func=cmd_evaluate)
+
+    from .estimators import FILTER_VARIANTS
+    p = sub.add_parser("tune", help="estimate a log's noise values (for metadata.json's noise block)",
+                       description="Estimate the noise values of a log: the sensors' white noise (gyro, accel, "
+                                   "encoder or foot_position, foot_velocity, surface_orientation) from each "
+                                   "stream's noise floor, the contact point's slip density by maximising the "
+                                   "filter's innovation likelihood; print them with the NIS per measurement "
+                                   "before and after, and the noise block for metadata.json.")
+    p.add_argument("log", metavar="LOG", help="walking-log folder")
+    p.add_argument("--variant", default="proposed", choices=FILTER_VARIANTS,
+                   help="the filter variant the values are for (default proposed)")
+    p.add_argument("--contacts", default=None, choices=("support", "all"),
+                   help="contact policy (default: support with two feet, all with more)")
+    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
+    p.add_argument("--no-bias", action="store_true", help="run the filter without bias states (about 2x faster)")
+    p.add_argument("--no-check", action="store_true",
+                   help="skip the likelihood check of each sensor value (x0.8 and x1.25; two filter runs per value)")
+    p.add_argument("--json", action="store_true", help="print everything as one JSON object")
+    p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("report", help="one self-contained HTML page of a run: errors, trajectories, NEES, contacts",
                        description="Write one HTML file (plotly.js inline: it opens without a network) with, per "

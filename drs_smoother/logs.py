@@ -30,7 +30,7 @@ QUAT_NORM_TOL = 1e-3
 DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
 # docs/formats.md's keys, foot_position included (m, per-axis std of feet.csv positions; this project's extension)
 NOISE_KEYS = ("gyro", "accel", "gyro_bias", "accel_bias", "encoder", "foot_velocity", "surface_orientation",
-              "foot_position")
+              "foot_position", "contact")
 XYZ = ("x", "y", "z")
 WXYZ = ("w", "x", "y", "z")
 

@@ -124,8 +124,10 @@ HELP_FLAGS = {
                  "--scheduler", "--yaw-deg", "--roll-pitch-deg", "--velocity", "--position", "--lag", "--settle"],
     ("demo",): ["--out", "--duration"],
     ("report",): ["LOG", "EST.csv", "--output", "--settle", "--title"],
+    ("tune",): ["LOG", "--variant", "--contacts", "--debounce", "--no-bias", "--no-check", "--json"],
 }
-COMMANDS = ["simulate", "detect", "filter", "smooth", "replay", "import", "evaluate", "report", "study", "demo"]
+COMMANDS = ["simulate", "detect", "filter", "smooth", "replay", "import", "evaluate", "tune", "report", "study",
+            "demo"]
 
 
 @pytest.mark.parametrize("cmd", list(HELP_FLAGS), ids=" ".join)

@@ -71,9 +71,10 @@ class InitialState:
 
 
 def resolve_noise(source, config: FilterConfig) -> dict:
-    """Noise values: DEFAULT_NOISE, then the metadata's (source: a WalkingLog or its Metadata), then config's."""
+    """Noise values: DEFAULT_NOISE (and 'contact', the contact point's slip density, from
+    config.contact_velocity_floor), then the metadata's (source: a WalkingLog or its Metadata), then config's."""
     meta = getattr(source, "metadata", source)
-    noise = dict(DEFAULT_NOISE)
+    noise = dict(DEFAULT_NOISE, contact=config.contact_velocity_floor)    # contact: the slip density
     noise.update(meta.noise)
     noise.update(config.noise)
     return noise
@@ -90,7 +91,8 @@ def density_of(floor, foot_velocity_std, rate_hz, static):
 
 def contact_velocity_density(config: FilterConfig, noise: dict, foot_velocity_rate_hz: float | None) -> float:
     """density_of with the filter's settings (foot_velocity_rate_hz None: no rate yet)."""
-    return float(density_of(config.contact_velocity_floor, noise["foot_velocity"], foot_velocity_rate_hz or 0.0,
+    return float(density_of(noise.get("contact", config.contact_velocity_floor), noise["foot_velocity"],
+                            foot_velocity_rate_hz or 0.0,
                             config.variant == "static-contact"))
 
 

@@ -27,12 +27,32 @@ from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCO
                         I_FALLBACK, I_FLICKERS, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_IMU_GAPS,
                         I_KIN_BEFORE, I_KIN_MISSING, I_MAX_COLS, I_NIS_DOF, I_N_FV, I_N_IMU, I_N_INTERVALS,
                         I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_ORI_BEFORE, I_UPD_CAMERA,
-                        I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_UPD_ORI, I_UPD_POS)
+                        I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_UPD_ORI, I_UPD_POS, F_NIS_KIND, F_LOGDET_KIND,
+                        I_DOF_KIND, KIND_CAMERA, KIND_ORIENTATION, KIND_POSITION)
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, smoothed_normal, surface_at, surface_motion_at
 from .measurements import plane_basis_of
 from .state import reported_covariance, world_std
 from .support import REINIT, SWITCH, debounce_update, support_step
+
+
+@njit(cache=True)
+def _count_innovations(sf, si, w2, logd, rows_per_column, kind):
+    """Add an update's per-row NIS and log det S terms (kernel.update_rows, the trials' mean) to the
+    registers of their kind: camera rows all KIND_CAMERA, a contact column's first 3 rows position, the
+    rest orientation."""
+    M, k = w2.shape
+    for a in range(k):
+        row_kind = kind if kind == KIND_CAMERA else (KIND_POSITION if a % rows_per_column < 3 else KIND_ORIENTATION)
+        nis, ld = 0.0, 0.0
+        for m in range(M):
+            nis += w2[m, a]
+            ld += logd[m, a]
+        sf[F_NIS_SUM] += nis / M
+        sf[F_NIS_KIND + row_kind] += nis / M
+        sf[F_LOGDET_KIND + row_kind] += ld / M
+        si[I_NIS_DOF] += 1
+        si[I_DOF_KIND + row_kind] += 1
 
 
 @njit(cache=True)
@@ -177,9 +197,8 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
                        True, multi, columns, surf_t, surf_R, surf_p, surf_v, surf_w, fv_t, fv_v)
         sf[F_T_CUR] = max(sf[F_T_CUR], t)
         if kind == EV_CAMERA_POSE:
-            nis = kernel.pose_update(R, v, p, d, bias, P, cam_R[r], cam_p[r], cam_cov[r])
-            sf[F_NIS_SUM] += nis.mean()
-            si[I_NIS_DOF] += 6
+            w2, logd = kernel.pose_update(R, v, p, d, bias, P, cam_R[r], cam_p[r], cam_cov[r])
+            _count_innovations(sf, si, w2, logd, 6, KIND_CAMERA)
             si[I_UPD_CAMERA] += 1
             continue
         if kind == EV_IMU:
@@ -316,11 +335,10 @@ def apply_events(n_events, times, kinds, rows, R, v, p, d, bias, P, si, sf, cfg,
                 n_lin = smoothed_normal(surf_t, surf_nsum, si[I_N_SURF], t, cfg[C_SMOOTHING], cfg[C_SURF_STD], up)
                 B = plane_basis_of(n_lin)
                 si[I_UPD_ORI] += L
-            nis, dim = kernel.contact_update(R, v, p, d, bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
+            w2, logd = kernel.contact_update(R, v, p, d, bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
                                              B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR])
             si[I_UPD_POS] += L
-            sf[F_NIS_SUM] += nis.mean()
-            si[I_NIS_DOF] += dim
+            _count_innovations(sf, si, w2, logd, 5 if use_orientation else 3, KIND_POSITION)
         j = si[I_N_KIN] - base_kin
         if j < kin_R.shape[1]:                  # the states at the kinematics samples are kept
             kin_R[:, j], kin_v[:, j], kin_pp[:, j] = R, v, p

@@ -428,11 +428,21 @@ def _times_h_transpose(X, H, nz, n_nz, out):
 
 @njit(cache=True)
 def update(R, v, p, d, bias, P, z, H, N):
+    """update_rows; returns the NIS z^T S^-1 z per trial."""
+    w2, _ = update_rows(R, v, p, d, bias, P, z, H, N)
+    return w2.sum(axis=1)
+
+
+@njit(cache=True)
+def update_rows(R, v, p, d, bias, P, z, H, N):
     """Right-invariant EKF update of every trial in place, z (M, k), H (M, k, n), N (M, k, k):
     S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- P - K S K^T (symmetric by construction:
-    P H^T L^-T (P H^T L^-T)^T with S = L L^T). Returns the NIS z^T S^-1 z per trial."""
+    P H^T L^-T (P H^T L^-T)^T with S = L L^T). Returns per trial and innovation row a the squared
+    whitened innovation (L^-1 z)_a^2 and log L_aa^2: row a's term of the NIS and of log det S, the
+    innovation taken row after row (a's given the rows before it; their sums are the NIS and log det S)."""
     M, n, k = P.shape[0], P.shape[1], z.shape[1]
-    nis = np.empty(M)
+    w2 = np.empty((M, k))
+    logd = np.empty((M, k))
     PHt = np.empty((n, k))
     S = np.empty((k, k))
     L = np.empty((k, k))
@@ -463,10 +473,9 @@ def update(R, v, p, d, bias, P, z, H, N):
                 B[a, i] = PHt[i, a]
             B[a, n] = z[m, a]
         _forward(L, B)                          # B = L^-1 [(P H^T)^T | z]
-        nis_m = 0.0
         for a in range(k):
-            nis_m += B[a, n] * B[a, n]
-        nis[m] = nis_m
+            w2[m, a] = B[a, n] * B[a, n]
+            logd[m, a] = 2.0 * np.log(L[a, a])
         for i in range(n):                      # delta = P H^T S^-1 z = (L^-1 PHt^T)^T (L^-1 z)
             acc = 0.0
             for a in range(k):
@@ -481,7 +490,7 @@ def update(R, v, p, d, bias, P, z, H, N):
                 Pm[i, j] = x
                 Pm[j, i] = x
         retract(R, v, p, d, bias, m, delta)
-    return nis
+    return w2, logd
 
 
 @njit(cache=True)
@@ -529,10 +538,10 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
 @njit(cache=True)
 def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
                    n_world_surface, n_linearize, B, surface_var, tilt_var):
-    """contact_models, then update; returns the NIS per trial and the innovation size."""
+    """contact_models, then update_rows (per column 3 position rows, then 2 orientation rows with use_orientation)."""
     z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
                              n_world_surface, n_linearize, B, surface_var, tilt_var)
-    return update(R, v, p, d, bias, P, z, H, N), z.shape[1]
+    return update_rows(R, v, p, d, bias, P, z, H, N)
 
 
 @njit(cache=True)
@@ -656,10 +665,10 @@ def pose_models(R, p, n, R_meas, p_meas):
 @njit(cache=True)
 def pose_update(R, v, p, d, bias, P, R_meas, p_meas, cov):
     """pose_models, then update with the measurement's covariance cov (6, 6) of [rotation (world, left:
-    R_meas = Exp(n_R) R), position]; returns the NIS per trial."""
+    R_meas = Exp(n_R) R), position]; returns update_rows's per-row terms."""
     M = R.shape[0]
     z, H = pose_models(R, p, P.shape[1], R_meas, p_meas)
     N = np.empty((M, 6, 6))
     for m in range(M):
         N[m] = cov
-    return update(R, v, p, d, bias, P, z, H, N)
+    return update_rows(R, v, p, d, bias, P, z, H, N)

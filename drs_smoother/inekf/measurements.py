@@ -93,10 +93,10 @@ def contact_update(state: FilterState, columns, p_base_sole: np.ndarray, cov_bas
     cov_rot_base (L, 3, 3), n_world_surface, n_linearize, B, surface variance, extra variance), its
     sole/surface-normal rows."""
     use, args = _orientation_args(orientation, len(columns))
-    nis, m = kernel.contact_update(state.R, state.v, state.p, state.d, state.bias_array, state.P,
-                                   np.asarray(columns, np.int64), np.ascontiguousarray(p_base_sole, dtype=float),
-                                   np.ascontiguousarray(cov_base, dtype=float), use, *args)
-    return Update(nis, m)
+    w2, _ = kernel.contact_update(state.R, state.v, state.p, state.d, state.bias_array, state.P,
+                                  np.asarray(columns, np.int64), np.ascontiguousarray(p_base_sole, dtype=float),
+                                  np.ascontiguousarray(cov_base, dtype=float), use, *args)
+    return Update(w2.sum(axis=1), w2.shape[1])
 
 
 def _orientation_args(orientation, L: int):

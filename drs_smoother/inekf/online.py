@@ -349,7 +349,9 @@ class OnlineFilter:
                            int(si[rg.I_KIN_MISSING]), int(si[rg.I_FALLBACK]), int(si[rg.I_UPD_POS]),
                            int(si[rg.I_UPD_ORI]), int(si[rg.I_ORI_BEFORE]), float(sf[rg.F_NIS_SUM]),
                            int(si[rg.I_NIS_DOF]), dict(self.events.late_rejected), int(si[rg.I_FLICKERS]),
-                           self.contacts.counts(reg), int(si[rg.I_UPD_CAMERA]), int(si[rg.I_CAMERA_BEFORE]))
+                           self.contacts.counts(reg), int(si[rg.I_UPD_CAMERA]), int(si[rg.I_CAMERA_BEFORE]),
+                           {name: (float(sf[rg.F_NIS_KIND + k]), float(sf[rg.F_LOGDET_KIND + k]),
+                                   int(si[rg.I_DOF_KIND + k])) for k, name in enumerate(rg.KIND_NAMES)})
 
     @property
     def nis_per_dof(self) -> float:

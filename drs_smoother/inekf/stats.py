@@ -41,11 +41,22 @@ class FilterStats:
     contacts: SupportCounts | ColumnCounts | None = None
     updates_camera: int = 0                 # camera base-pose measurements applied
     camera_before_imu: int = 0              # camera base poses before the first IMU sample (skipped)
+    # per innovation kind (registers.KIND_NAMES): (NIS sum, log det S sum, rows), the trials' mean
+    innovations: dict = field(default_factory=dict)
 
     @property
     def nis_per_dof(self) -> float:
         """Normalised innovation squared per innovation dimension (about 1 when the noise model fits)."""
         return self.nis_sum / self.nis_dof if self.nis_dof else float("nan")
+
+    def nis_by_kind(self) -> dict[str, float]:
+        """NIS per innovation row for each measurement kind that had updates (about 1 when its noise fits)."""
+        return {k: nis / rows for k, (nis, _, rows) in self.innovations.items() if rows}
+
+    def innovation_log_likelihood(self) -> float:
+        """The Gaussian log-likelihood of every innovation, -1/2 sum (NIS + log det S + rows log 2 pi)."""
+        import math
+        return -0.5 * sum(nis + logdet + rows * math.log(2 * math.pi) for nis, logdet, rows in self.innovations.values())
 
     @property
     def late_rejected_total(self) -> int:

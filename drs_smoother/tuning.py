@@ -1,0 +1,173 @@
+"""`drs-smoother tune`: the noise values of a log, for its metadata.json.
+
+Two sources, each used where it can tell:
+- the sensors' white noise from each stream's noise floor: the third difference of a smooth
+  signal sampled fast is its noise (variance 20 sigma^2 per sample; the motion's share, h^3
+  times the third derivative, is orders smaller), taken robustly (1.4826 MAD: impacts and
+  contact switches do not move it): gyro and accel densities (imu.csv), encoder (joints.csv,
+  the chain joints) or foot_position (feet.csv), foot_velocity (foot_velocity.csv),
+  surface_orientation (surface.csv's rotation increments);
+- the filter's slip density `contact` (no stream shows it) by maximising the filter's innovation
+  log-likelihood over the log, the sensors at their floors.
+
+The innovation likelihood also checks each sensor value: its change when the value is scaled by
+0.8 and 1.25. On simulated logs it confirms the encoder and accelerometer floors; it is flat in
+surface_orientation (the sole tilt and the encoder noise dominate the orientation rows) and it
+prefers a larger gyro density than the IMU's (the filter's discretisation and model terms), which
+is why the floors, not the likelihood, give the sensors' values.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from .errors import DrsError
+from .logs import WalkingLog
+
+MAD_TO_STD = 1.4826
+THIRD_DIFFERENCE_GAIN = math.sqrt(20.0)      # std of the third difference of white noise / its std
+CONTACT_BOUNDS = (1e-4, 0.05)                # m/s/sqrt(Hz), the slip density's search interval
+CHECK_FACTORS = (0.8, 1.25)
+
+
+@dataclass
+class TuneResult:
+    """Noise values before (the log's metadata, else the defaults) and after, with the evidence."""
+
+    own: dict                                     # the log's metadata.json noise entries
+    before: dict                                  # the values the filter used (own, else the defaults)
+    tuned: dict                                   # every key the log can tell
+    how: dict                                     # key -> how it was found
+    nis_before: dict                              # measurement kind -> NIS per innovation row
+    nis_after: dict
+    loglik_before: float
+    loglik_after: float
+    checks: dict = field(default_factory=dict)    # key -> (log-likelihood change at x0.8, at x1.25)
+    evaluations: int = 0
+
+    def noise_block(self) -> dict:
+        """metadata.json's 'noise': the log's own entries with the tuned values over them (4 digits)."""
+        return {**self.own, **{k: float(f"{v:.4g}") for k, v in self.tuned.items()}}
+
+
+def noise_floor(x: np.ndarray, axis: int = 0) -> float:
+    """The white noise std per sample of smooth signals x (samples along axis; every other axis pooled)."""
+    d3 = np.diff(np.asarray(x, float), n=3, axis=axis)
+    d3 = d3[np.isfinite(d3)]
+    if d3.size < 20:
+        return float("nan")
+    return float(MAD_TO_STD * np.median(np.abs(d3 - np.median(d3))) / THIRD_DIFFERENCE_GAIN)
+
+
+def rate_hz(t: np.ndarray) -> float:
+    return 1.0 / float(np.median(np.diff(t)))
+
+
+def stream_floors(log: WalkingLog) -> tuple[dict, dict]:
+    """(key -> value, key -> how) for every sensor noise the log's streams show."""
+    from .lie import quat_wxyz_to_rotation, so3_log
+    values, how = {}, {}
+    r = rate_hz(log.imu.t)
+    values["gyro"] = noise_floor(log.imu.gyro_base) / math.sqrt(r)
+    values["accel"] = noise_floor(log.imu.accel_base) / math.sqrt(r)
+    how["gyro"] = how["accel"] = f"imu.csv noise floor ({len(log.imu.t)} samples at {r:.0f} Hz)"
+    if log.joints is not None:
+        chain = [k for k, name in enumerate(log.joints.names) if name not in log.joints.fixed_at_zero]
+        values["encoder"] = noise_floor(log.joints.q[:, chain])
+        how["encoder"] = f"joints.csv noise floor ({len(chain)} joints)"
+    elif log.feet is not None:
+        values["foot_position"] = noise_floor(log.feet.p_base_sole)
+        how["foot_position"] = "feet.csv noise floor (sole positions)"
+    if log.foot_velocity is not None:
+        values["foot_velocity"] = noise_floor(log.foot_velocity.v_world)
+        how["foot_velocity"] = f"foot_velocity.csv noise floor ({len(log.foot_velocity.t)} samples)"
+    if log.surface is not None and len(log.surface.t) > 30:
+        R = quat_wxyz_to_rotation(log.surface.quat_world_surface_wxyz)
+        steps = so3_log(np.swapaxes(R[:-1], -1, -2) @ R[1:])       # the rotation increments (surface frame)
+        # a world-frame orientation noise n_k shows in the increments as n_k - n_{k-1}: its second difference
+        # is the third difference of n
+        values["surface_orientation"] = noise_floor(np.cumsum(steps, axis=0))
+        how["surface_orientation"] = "surface.csv noise floor (rotation increments)"
+    bad = [k for k, v in values.items() if not np.isfinite(v)]
+    for k in bad:
+        del values[k]
+        how.pop(k)
+    return values, how
+
+
+class _Likelihood:
+    """The filter's innovation log-likelihood over the log for given noise values (kinematics computed once)."""
+
+    def __init__(self, log: WalkingLog, config, progress=None):
+        from .inekf.config import resolve_noise
+        from .inekf.inputs import kinematics_from_log
+        self.log, self.progress = log, progress
+        self.config = replace(config, cov_every=10 ** 9, std_every=10 ** 9)
+        self.base = resolve_noise(log, config)
+        self.kin_unit = kinematics_from_log(log, 1.0, 1.0)          # covariances for unit encoder noise
+        self.evaluations = 0
+
+    def __call__(self, noise: dict):
+        from .inekf import run_filter
+        s2 = noise["encoder"] ** 2 if self.log.joints is not None else noise.get("foot_position", 0.0) ** 2
+        k = self.kin_unit
+        kin = replace(k, cov_pos=k.cov_pos * s2, cov_rot=None if k.cov_rot is None else k.cov_rot * s2)
+        result = run_filter(self.log, replace(self.config, noise=noise), kinematics=kin)
+        self.evaluations += 1
+        return result.stats.innovation_log_likelihood(), result.stats.nis_by_kind()
+
+
+def tune(log: WalkingLog, config, check: bool = True, progress=None) -> TuneResult:
+    """The noise values of a log: the sensors from their floors, the slip density by maximising the
+    innovation likelihood (config: the filter settings the values are for)."""
+    from scipy.optimize import minimize_scalar
+    if log.groundtruth is not None:
+        log = log.without_groundtruth()
+    like = _Likelihood(log, config)
+    before = {k: float(v) for k, v in like.base.items()}
+    ll0, nis0 = like(before)
+    floors, how = stream_floors(log)
+    noise = {**before, **floors}
+
+    def at_contact(x):
+        return -like({**noise, "contact": math.exp(x)})[0]
+
+    if progress:
+        progress("tune", 0.3)
+    lo, hi = (math.log(b) for b in CONTACT_BOUNDS)
+    best = minimize_scalar(at_contact, bounds=(lo, hi), method="bounded", options={"xatol": 0.05})
+    noise["contact"] = float(math.exp(best.x))
+    at_bound = min(abs(best.x - lo), abs(best.x - hi)) < 0.1
+    how["contact"] = ("innovation likelihood" + (" (at its search bound: the log shows "
+                                                  f"{'no slip' if best.x - lo < 0.1 else 'more slip than this'})"
+                                                  if at_bound else ""))
+    ll1, nis1 = like(noise)
+    checks = {}
+    if check:
+        for i, key in enumerate(k for k in floors if k in noise):
+            if progress:
+                progress("tune", 0.5 + 0.5 * i / len(floors))
+            checks[key] = tuple(like({**noise, key: noise[key] * f})[0] - ll1 for f in CHECK_FACTORS)
+    tuned = {k: noise[k] for k in list(floors) + ["contact"]}
+    if not floors:
+        raise DrsError("tune: no stream of the log shows its noise")
+    return TuneResult(dict(log.metadata.noise), before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations)
+
+
+def format_result(res: TuneResult) -> str:
+    """The table `tune` prints: each value before and after, how it was found, the likelihood check; the NIS."""
+    lines = [f"{'key':<20} {'before':>10} {'tuned':>10}  how (likelihood change at x0.8 / x1.25)"]
+    for k, v in res.tuned.items():
+        chk = res.checks.get(k)
+        extra = f"  ({chk[0]:+.1f} / {chk[1]:+.1f})" if chk else ""
+        lines.append(f"{k:<20} {res.before.get(k, float('nan')):>10.4g} {v:>10.4g}  {res.how[k]}{extra}")
+    lines.append("")
+    lines.append(f"{'NIS per innovation row (1 if consistent)':<42} {'before':>8} {'after':>8}")
+    for kind in sorted(set(res.nis_before) | set(res.nis_after)):
+        lines.append(f"{kind:<42} {res.nis_before.get(kind, float('nan')):>8.3f} "
+                     f"{res.nis_after.get(kind, float('nan')):>8.3f}")
+    lines.append(f"{'innovation log-likelihood':<42} {res.loglik_before:>8.5g} {res.loglik_after:>8.5g}")
+    lines.append(f"({res.evaluations} filter runs)")
+    return "\n".join(lines)

@@ -1,0 +1,72 @@
+"""`drs-smoother tune`: the noise floors against known noise, the slip density by the innovation likelihood."""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from drs_smoother.cli import main
+from drs_smoother.inekf import FilterConfig
+from drs_smoother.sim import SimConfig, simulate, write_simulation
+from drs_smoother.sim.sensors import SensorConfig
+from drs_smoother.tuning import noise_floor, tune
+
+# not the simulator's defaults: every noise changed, the IMU at 400 Hz and the encoders at 250 Hz
+TRUE_NOISE = {"gyro": 0.004, "accel": 0.025, "encoder": 0.005, "foot_velocity": 0.035, "surface_orientation": 0.001}
+
+
+def test_noise_floor_of_white_noise_on_a_smooth_signal():
+    rng = np.random.default_rng(0)
+    t = np.arange(0, 20, 0.002)
+    x = np.column_stack([np.sin(2 * np.pi * 1.3 * t), 3 * np.cos(2 * np.pi * 0.4 * t)]) + rng.normal(0, 0.01, (len(t), 2))
+    x[::500] += 1.0                                   # sparse spikes (impacts) do not move it
+    assert noise_floor(x) == pytest.approx(0.01, rel=0.03)
+    assert np.isnan(noise_floor(x[:10]))
+
+
+def test_tune_recovers_the_simulators_noise_from_a_60_s_log():
+    sens = SensorConfig(imu_hz=400.0, joints_hz=250.0, **TRUE_NOISE)
+    log = simulate(SimConfig(scenario="ship", duration_s=60.0, seed=8, sensors=sens))[0]
+    log = replace(log, metadata=replace(log.metadata, noise={}))          # the log does not say
+    res = tune(log, FilterConfig(estimate_bias=False), check=False)
+    for key, value in TRUE_NOISE.items():
+        assert res.tuned[key] == pytest.approx(value, rel=0.2), key
+        assert res.before[key] != pytest.approx(value, rel=0.2), key      # the defaults were off
+    # measured (seed 8): each within 1.5 %; NIS per row 0.31 -> 0.73 (position), 0.35 -> 0.97 (orientation)
+    for key, value in TRUE_NOISE.items():
+        assert res.tuned[key] == pytest.approx(value, rel=0.05), key
+    for kind in ("kinematics position", "sole orientation"):
+        assert abs(res.nis_after[kind] - 1) < abs(res.nis_before[kind] - 1), kind
+    assert res.loglik_after > res.loglik_before
+    assert "no slip" in res.how["contact"] and res.tuned["contact"] < 2e-4            # the simulator has none
+    assert set(res.noise_block()) == set(res.tuned)
+
+
+def test_tune_command_prints_the_noise_block(tmp_path, capsys):
+    sens = SensorConfig(gyro=0.003)
+    log, extra = simulate(SimConfig(scenario="platform", duration_s=8.0, seed=3, sensors=sens))
+    write_simulation(log, extra, tmp_path / "log")
+    assert main(["tune", str(tmp_path / "log"), "--no-bias", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["noise"]["gyro"] == pytest.approx(0.003, rel=0.1)
+    assert set(out["checks"]) == {"gyro", "accel", "encoder", "foot_velocity", "surface_orientation"}
+    assert out["nis_before"].keys() == out["nis_after"].keys() == {"kinematics position", "sole orientation"}
+    # the block goes into metadata.json as it is: the filter then runs on it
+    meta = json.loads((tmp_path / "log" / "metadata.json").read_text())
+    meta["noise"] = out["noise"]
+    (tmp_path / "log" / "metadata.json").write_text(json.dumps(meta))
+    assert main(["filter", str(tmp_path / "log"), "-o", str(tmp_path / "est.csv"), "--no-bias"]) == 0
+    assert main(["tune", str(tmp_path / "log"), "--no-bias", "--no-check"]) == 0
+    text = capsys.readouterr().out
+    assert "NIS per innovation row" in text and '"noise": {' in text
+
+
+def test_tune_refuses_bad_input_in_one_line(tmp_path, capsys):
+    assert main(["tune", str(tmp_path / "nothing")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("drs-smoother tune: error: ") and "nothing" in err[0]
+    with pytest.raises(SystemExit) as exc:
+        main(["tune", str(tmp_path), "--variant", "relative"])
+    assert exc.value.code == 2
