@@ -162,6 +162,7 @@ def cmd_filter(args) -> int:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
     _report_stats(result.stats if frame is None else replace(result.stats, fallback_steps=0), source)
+    _write_rerun(args, est, "filter", frame)
     _write_sidecar(args, "filter", est, source, frame)
     return 0
 
@@ -208,6 +209,7 @@ def cmd_smooth(args) -> int:
         note(f"Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
               f"(relative decrease still above {config.relative_tolerance:g})")
     _report_stats(s["front_end"] if frame is None else replace(s["front_end"], fallback_steps=0), source)
+    _write_rerun(args, est, f"smooth-{args.mode}", frame)
     _write_sidecar(args, f"smooth {args.mode}", est, source, frame)
     return 0
 
@@ -244,7 +246,26 @@ def _check_estimate_outputs(args) -> None:
         outputs["the estimate's sidecar"] = sidecar_path(args.output)
     if args.tum:
         outputs["--tum"] = Path(args.output).with_suffix(".tum")
+    if args.rerun:
+        from .rerun_export import require_rerun
+        require_rerun()
+        outputs["--rerun"] = args.rerun
     check_outputs(outputs, inputs=[args.log])
+
+
+def _write_rerun(args, est, name: str, frame=None) -> None:
+    """--rerun OUT.rrd: the estimate with the log's ground truth (in a relative estimate's frame) and surface."""
+    if not args.rerun:
+        return
+    from .logs import read_log
+    from .rerun_export import write_rrd
+    log = read_log(args.log)
+    truth = None
+    if frame is not None:
+        from .relative import truth_stream_in_relative_frame
+        truth = truth_stream_in_relative_frame(log, frame.as_dict()) if log.groundtruth is not None else None
+        log = replace(log, surface=None, groundtruth=None, groundtruth_feet=None)
+    note(f"--rerun: {write_rrd(args.rerun, log, est, name, truth)} (open it with `rerun {args.rerun}`)")
 
 
 def _drop_old_sidecar(output) -> None:
@@ -375,12 +396,22 @@ def cmd_replay(args) -> int:
     fcfg = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
                         estimate_bias=_estimate_bias(args))
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
+    if args.rerun:
+        from .atomic import check_outputs
+        from .rerun_export import require_rerun
+        require_rerun()
+        check_outputs({"--rerun": args.rerun}, inputs=[args.log])
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
-    rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress)
+    rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress,
+                 keep_estimates=bool(args.rerun))
     progress.done("")
     for line in rep.warnings:
         warning(line)
     print(json.dumps(rep.as_dict(), indent=2) if args.json else rep.table())
+    if args.rerun:
+        if rep.estimates is None:
+            raise DrsError("--rerun: the estimator gave no estimate (no recording written)")
+        _write_rerun(args, rep.estimates, f"replay-{args.estimator}")
     return 0
 
 
@@ -538,6 +569,12 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def _add_rerun_flag(p) -> None:
+    p.add_argument("--rerun", default=None, metavar="OUT.rrd",
+                   help="also write a Rerun recording: base, feet, surface, estimated and true trajectories over "
+                        "time (needs rerun-sdk: pip install 'drs-smoother[rerun]')")
+
+
 def _add_init_flag(p) -> None:
     p.add_argument("--init", default=None, metavar="SPEC",
                    help="where to start instead of roll/pitch from the accelerometer, yaw 0, v = 0, p = 0: "
@@ -613,6 +650,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "IMUs, foot_imu.csv, without any surface data)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     _add_init_flag(p)
+    _add_rerun_flag(p)
     _add_contact_flags(p)
     p.set_defaults(func=cmd_filter)
 
@@ -642,6 +680,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "5 Hz at 50 Hz keyframes; each costs 7-20 ms)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     _add_init_flag(p)
+    _add_rerun_flag(p)
     p.set_defaults(func=cmd_smooth)
 
     p = sub.add_parser("replay", help="stream a log through the online API in real time; latency table",
@@ -662,6 +701,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
     _add_contact_flags(p)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
+    _add_rerun_flag(p)
     p.set_defaults(func=cmd_replay)
 
     p = sub.add_parser("import", help="convert a recording (GTSAM legged CSV, ROS bag) into a walking log",

@@ -60,6 +60,7 @@ class ReplayReport:
     warnings: list[str] = field(default_factory=list)
     max_behind_s: float = 0.0
     final: object = None                 # the last estimate
+    estimates: object = None             # with keep_estimates: every online estimate (estimates.Estimate)
     warmup_s: float = 0.0                # log time until the estimator had initialised and caught up
     warmup_n: int = 0                    # measurements in the warm-up (not in `streams`)
     warmup: Latencies | None = None
@@ -111,8 +112,11 @@ def make_estimator(log: WalkingLog, estimator: str, config=None, tolerance_s: fl
 
 
 def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadline_s: float | None = None,
-           tolerance_s: float = 0.0, config=None, lag_s: float = 1.0, progress=None) -> ReplayReport:
-    """Stream the log through the online estimator at `speed` x real time; latency per measurement."""
+           tolerance_s: float = 0.0, config=None, lag_s: float = 1.0, progress=None,
+           keep_estimates: bool = False) -> ReplayReport:
+    """Stream the log through the online estimator at `speed` x real time; latency per measurement.
+    keep_estimates: rep.estimates, an estimates.Estimate of what the estimator gave online (the filter's
+    after each IMU sample, the fixed-lag smoother's at each keyframe)."""
     from .sources import resolve_contact_velocity
     if speed < 0:
         raise DrsError(f"--speed: must be >= 0 (0: as fast as possible), got {speed}")
@@ -128,6 +132,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     t0_log = float(times[0])
     step = max(1, len(times) // 40)
     e_ready = None                     # index of the measurement at which the filter initialised
+    kept = []
     w0 = time.perf_counter()
     for e, (t, kind, r) in enumerate(zip(times.tolist(), kinds.tolist(), rows.tolist())):
         arrival = w0 + (t - t0_log) / speed if speed > 0 else time.perf_counter()
@@ -141,7 +146,9 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
             behind_at[e] = time.perf_counter() - arrival
         send(f, log, t, kind, r)                 # joints through add_joints: kinematics online
         if kind == IMU:
-            est.estimate()
+            out = est.estimate()
+            if keep_estimates and estimator == "filter" and out is not None:
+                kept.append((out.t, out.R[0], out.v[0], out.p[0], out.d[0]))
         else:
             f.apply_pending()                    # each measurement pays for its own update
         lat[e] = time.perf_counter() - arrival
@@ -172,4 +179,11 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     rep.late_rejected = f.stats.late_rejected_total
     rep.warnings = list(f.warnings)
     rep.final = est.estimate()
+    if keep_estimates:
+        from .estimates import estimate_from_arrays
+        if estimator != "filter":
+            kept = [(k.t, k.R, k.v, k.p, k.d) for k in est.keyframes]
+        if kept:
+            t_k, R_k, v_k, p_k, d_k = (np.array(x) for x in zip(*kept))
+            rep.estimates = estimate_from_arrays(t_k, R_k, v_k, p_k, d_k)
     return rep
