@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """Benchmark the InEKF against gtsam.LeggedInvariantEKF on the same log, in the same process.
 
-For each log length: our filter over the log (one trial, and M trials batched), our filter
+For each log length: our filter over the log (one trial without and with bias states, and M
+trials batched), our filter
 through the streaming API (add_imu / add_joints ... per sample, as a robot calls it), and
 GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU sample,
 contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
@@ -90,6 +91,10 @@ def main() -> None:
         rows.append(("first run (load/compile)", first, 1))
         rows.append(("ours, log, 1 trial", timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng),
                                                                      kinematics=kin))[0], 1))
+        cfgB = FilterConfig(estimate_bias=True)            # the command line's default: with bias states
+        timed(lambda: run_filter(log, cfgB, initial_states(log, cfgB, 1, rng), kinematics=kin))   # its load
+        rows.append(("ours, log, with biases", timed(lambda: run_filter(log, cfgB, initial_states(log, cfgB, 1, rng),
+                                                                         kinematics=kin))[0], 1))
         if not args.no_stream:
             rows.append(("ours, streaming API", timed(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng)))[0], 1))
         M = args.trials

@@ -130,3 +130,26 @@ def test_growing_takes_an_array_without_copy_and_never_writes_to_it():
     g.extend(np.ones((2, 2)))
     np.testing.assert_array_equal(src, np.arange(6.0).reshape(3, 2))
     np.testing.assert_array_equal(g.a, [[7.0, 7.0], [1.0, 1.0], [1.0, 1.0]])
+
+
+@pytest.mark.parametrize("M, K, moving", [(1, 1, False), (3, 2, False), (2, 2, True)])
+def test_the_structured_biased_propagation_equals_the_dense_one(M, K, moving):
+    """propagate_biased (the loop's path with biases: Phi by its blocks, the bias coupling in closed form)
+    against propagate_general (Phi = expm(A dt) to A^3, dense): equal while no contact point moves with a
+    rotating surface, to O(dt^3) when one does (the blocks' series of the (d_k, d_k) part)."""
+    rng = np.random.default_rng(7 * M + K + moving)
+    s = _state(rng, M, K, True)
+    o = s.copy()
+    gyro, accel = rng.normal(size=3), rng.normal(size=3) * 3
+    vd, vl, dt = rng.normal(size=(M, K, 3)), rng.normal(size=(M, K, 3)), 0.0025
+    wl = rng.normal(size=(M, K, 3)) * 0.3 if moving else np.zeros((M, K, 3))
+    sg, sa, sd, sgb, sab = 0.002, 0.04, 0.01, 1e-4, 1e-3
+    n = s.P.shape[1]
+    qc = np.zeros(n)
+    qc[0:3], qc[3:6], qc[9:9 + 3 * K], qc[n - 6:n - 3], qc[n - 3:] = sg ** 2, sa ** 2, sd ** 2, sgb ** 2, sab ** 2
+    kernel.propagate_general(s.R, s.v, s.p, s.d, s.bias_array, s.P, gyro, accel, vd, vl, wl, dt, G, qc)
+    kernel.propagate_biased(o.R, o.v, o.p, o.d, o.bias_array, o.P, gyro, accel, vd, vl, wl, dt, G, sg, sa, sd,
+                            sgb, sab)
+    _assert_equal(s, o, tol=1e-12 if not moving else 1e-8)
+    if moving:
+        assert np.abs(s.P - o.P).max() > 1e-13          # a different series there, not the same code

@@ -131,14 +131,8 @@ def _propagate(R, v, p, d, bias, P, si, sf, cfg, g, u_belt, gyro, accel, dt, cou
             vl[:] = vd
     density = _density(si, sf, cfg, fv_t)
     if bias.shape[1] == 6:
-        n = P.shape[1]
-        qc = np.zeros(n)
-        qc[0:3] = cfg[C_GYRO] ** 2
-        qc[3:6] = cfg[C_ACCEL] ** 2
-        qc[9:9 + 3 * K] = density ** 2
-        qc[n - 6:n - 3] = cfg[C_GYRO_BIAS] ** 2
-        qc[n - 3:n] = cfg[C_ACCEL_BIAS] ** 2
-        kernel.propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, qc)
+        kernel.propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, cfg[C_GYRO], cfg[C_ACCEL],
+                                density, cfg[C_GYRO_BIAS], cfg[C_ACCEL_BIAS])
     else:
         kernel.propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, cfg[C_GYRO], cfg[C_ACCEL], density)
 

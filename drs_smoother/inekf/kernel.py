@@ -150,65 +150,158 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s
     G0, G1, G2 = _so3_series(phi)
     U1 = small_matvec(G1, accel) * dt
     U2 = small_matvec(G2, accel) * (dt * dt)
-    gx = np.empty((3, 3))
-    _hat(g, gx)
     A = np.empty((2 + K, 3, 3))         # the (v, R), (p, R), (d_k, R) blocks of Phi
-    Dd = np.zeros((K, 3, 3))            # the (d_k, d_k) blocks of Phi - I
-    for i in range(3):
-        for j in range(3):
-            A[0, i, j] = dt * gx[i, j]
-            A[1, i, j] = 0.5 * dt * dt * gx[i, j]
-    C = np.empty((3 * (2 + K), 3))
-    W = np.empty((3, 3))
-    Wd = np.empty((3, 3))
-    Ww = np.empty((3, 3))
     X = np.empty((n, n))
-    moving = False
-    sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
     for m in range(M):
-        _hat(v[m], W)
-        C[0:3] = W
-        _hat(p[m], W)
-        C[3:6] = W
-        for k in range(K):
-            _hat(d[m, k], Wd)
-            C[6 + 3 * k:9 + 3 * k] = Wd
-            _hat(vl[m, k], W)
-            if wl[m, k, 0] != 0.0 or wl[m, k, 1] != 0.0 or wl[m, k, 2] != 0.0:
-                moving = True
-                _hat(wl[m, k], Ww)
-                Bk = W - small_matmul(Ww, Wd)
-                WB = small_matmul(Ww, Bk)
-                WW = small_matmul(Ww, Ww)
-                for i in range(3):
-                    for j in range(3):
-                        A[2 + k, i, j] = dt * Bk[i, j] + 0.5 * dt * dt * WB[i, j]
-                        Dd[k, i, j] = dt * Ww[i, j] + 0.5 * dt * dt * WW[i, j]
-            else:
-                for i in range(3):
-                    for j in range(3):
-                        A[2 + k, i, j] = dt * W[i, j]
-                        Dd[k, i, j] = 0.0
         X[:] = P[m]
-        for i in range(3):
-            X[i, i] += sg2 * dt
-        for i in range(n - 3):
-            for j in range(3):
-                q = sg2 * dt * C[i, j]
-                X[3 + i, j] += q
-                X[j, 3 + i] += q
-            for j in range(n - 3):
-                X[3 + i, 3 + j] += sg2 * dt * (C[i, 0] * C[j, 0] + C[i, 1] * C[j, 1] + C[i, 2] * C[j, 2])
-        for i in range(3, 6):
-            X[i, i] += sa2 * dt
-        for i in range(9, n):
-            X[i, i] += sd2 * dt
-        if moving:
-            _contact_blocks(X, Dd, K)
+        _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_contact, n, A)
         _transition_rows(X, A, dt, K)
         _transition_columns(X, A, dt, K)
         P[m] = X
         _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g)
+
+
+@njit(cache=True)
+def propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s_accel, s_contact,
+                     s_gyro_bias, s_accel_bias):
+    """propagate_isotropic with the gyro and accelerometer biases [bg, ba] as the last 6 states, in
+    place: P = Phi (P + Q dt) Phi^T with Phi = [[Phi_g, Phi_gb], [0, I]] (Phi_g: propagate_isotropic's,
+    by its blocks) and Phi_gb = -(dt I + dt^2/2 A_g + dt^3/6 A_g^2) Ad_X^[:, (R, v)], the coupling of
+    the group error to the biases (error_dynamics' bias columns, Phi's series to A^3 as
+    propagate_general); Q adds s_bg^2, s_ba^2 on the biases. The mean with each trial's
+    bias-corrected inputs."""
+    if dt <= 0.0:
+        return
+    M, K, n = R.shape[0], d.shape[1], P.shape[1]
+    ng = n - 6
+    A = np.empty((2 + K, 3, 3))
+    X = np.empty((n, n))
+    Pgb = np.empty((ng, 6))
+    T = np.empty((ng, n))
+    for m in range(M):
+        X[:] = P[m]
+        for i in range(3):
+            X[ng + i, ng + i] += s_gyro_bias * s_gyro_bias * dt
+            X[ng + 3 + i, ng + 3 + i] += s_accel_bias * s_accel_bias * dt
+        _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_contact, ng, A)
+        _bias_coupling(R, v, p, d, vl, wl, m, dt, g, ng, Pgb)
+        for i in range(ng):                       # rows: Phi_g X_g. (blocks) + Phi_gb X_b.
+            for j in range(n):
+                acc = 0.0
+                for c in range(6):
+                    acc += Pgb[i, c] * X[ng + c, j]
+                T[i, j] = acc
+        _transition_rows(X, A, dt, K)
+        X[:ng, :] += T
+        for i in range(ng):                       # columns: X_.g Phi_g^T (blocks) + X_.b Phi_gb^T
+            for j in range(n):
+                acc = 0.0
+                for c in range(6):
+                    acc += X[j, ng + c] * Pgb[i, c]
+                T[i, j] = acc
+        _transition_columns(X, A, dt, K)
+        X[:, :ng] += T.T
+        P[m] = X
+        _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g)
+
+
+@njit(cache=True)
+def _bias_coupling(R, v, p, d, vl, wl, m, dt, g, ng, out):
+    """out (ng, 6) = -(dt I + dt^2/2 A_g + dt^3/6 A_g^2) [Ad_X^[:, R], Ad_X^[:, v]] on the group rows, by
+    blocks (A_g: g^ in (v, R), I in (p, v), B_k = v~d_lin^ - W d_k^ in (d_k, R), W = wl_k^ in (d_k, d_k);
+    A_g^3 terms vanish on these columns but the d_k rows'). Gyro-bias columns, rows R, v, p, d_k:
+    -dt R; -dt v^R - dt^2/2 g^R; -dt p^R - dt^2/2 v^R - dt^3/6 g^R;
+    -dt d^R - dt^2/2 (B R + W d^R) - dt^3/6 W (B R + W d^R). Accelerometer-bias columns: 0; -dt R;
+    -dt^2/2 R; 0."""
+    K = d.shape[1]
+    Rm = R[m]
+    H = np.empty((3, 3))
+    _hat(v[m], H)
+    vR = small_matmul(H, Rm)
+    _hat(p[m], H)
+    pR = small_matmul(H, Rm)
+    _hat(g, H)
+    gR = small_matmul(H, Rm)
+    out[:] = 0.0
+    h2, h3 = 0.5 * dt * dt, dt * dt * dt / 6.0
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = -dt * Rm[i, j]
+            out[3 + i, j] = -dt * vR[i, j] - h2 * gR[i, j]
+            out[6 + i, j] = -dt * pR[i, j] - h2 * vR[i, j] - h3 * gR[i, j]
+            out[3 + i, 3 + j] = -dt * Rm[i, j]
+            out[6 + i, 3 + j] = -h2 * Rm[i, j]
+    Wv, Ww, Wd = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for k in range(K):
+        o = 9 + 3 * k
+        _hat(d[m, k], Wd)
+        dR = small_matmul(Wd, Rm)
+        _hat(vl[m, k], Wv)
+        _hat(wl[m, k], Ww)
+        BR = small_matmul(Wv - small_matmul(Ww, Wd), Rm) + small_matmul(Ww, dR)       # B R + W d^R
+        WBR = small_matmul(Ww, BR)
+        for i in range(3):
+            for j in range(3):
+                out[o + i, j] = -dt * dR[i, j] - h2 * BR[i, j] - h3 * WBR[i, j]
+
+
+@njit(cache=True)
+def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_contact, ng, A):
+    """Trial m's step on the group block (the first ng states) of X in place: X += Q dt there
+    (propagate_isotropic's Q), then the (d_k, d_k) blocks of Phi when a contact point moves with a
+    rotating surface (_contact_blocks, on every column); fills A with the (v, R), (p, R), (d_k, R)
+    blocks of Phi."""
+    K = d.shape[1]
+    gx = np.empty((3, 3))
+    _hat(g, gx)
+    for i in range(3):
+        for j in range(3):
+            A[0, i, j] = dt * gx[i, j]
+            A[1, i, j] = 0.5 * dt * dt * gx[i, j]
+    Dd = np.zeros((K, 3, 3))            # the (d_k, d_k) blocks of Phi - I
+    C = np.empty((3 * (2 + K), 3))
+    W = np.empty((3, 3))
+    Wd = np.empty((3, 3))
+    Ww = np.empty((3, 3))
+    moving = False
+    sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
+    _hat(v[m], W)
+    C[0:3] = W
+    _hat(p[m], W)
+    C[3:6] = W
+    for k in range(K):
+        _hat(d[m, k], Wd)
+        C[6 + 3 * k:9 + 3 * k] = Wd
+        _hat(vl[m, k], W)
+        if wl[m, k, 0] != 0.0 or wl[m, k, 1] != 0.0 or wl[m, k, 2] != 0.0:
+            moving = True
+            _hat(wl[m, k], Ww)
+            Bk = W - small_matmul(Ww, Wd)
+            WB = small_matmul(Ww, Bk)
+            WW = small_matmul(Ww, Ww)
+            for i in range(3):
+                for j in range(3):
+                    A[2 + k, i, j] = dt * Bk[i, j] + 0.5 * dt * dt * WB[i, j]
+                    Dd[k, i, j] = dt * Ww[i, j] + 0.5 * dt * dt * WW[i, j]
+        else:
+            for i in range(3):
+                for j in range(3):
+                    A[2 + k, i, j] = dt * W[i, j]
+    for i in range(3):
+        X[i, i] += sg2 * dt
+    for i in range(ng - 3):
+        for j in range(3):
+            q = sg2 * dt * C[i, j]
+            X[3 + i, j] += q
+            X[j, 3 + i] += q
+        for j in range(ng - 3):
+            X[3 + i, 3 + j] += sg2 * dt * (C[i, 0] * C[j, 0] + C[i, 1] * C[j, 1] + C[i, 2] * C[j, 2])
+    for i in range(3, 6):
+        X[i, i] += sa2 * dt
+    for i in range(9, ng):
+        X[i, i] += sd2 * dt
+    if moving:
+        _contact_blocks(X, Dd, K)
 
 
 @njit(cache=True)
