@@ -162,8 +162,8 @@ def cmd_filter(args) -> int:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
     _report_stats(result.stats if frame is None else replace(result.stats, fallback_steps=0), source)
-    _write_rerun(args, est, "filter", frame)
     _write_sidecar(args, "filter", est, source, frame)
+    _write_rerun(args, est, "filter", frame)
     return 0
 
 
@@ -209,8 +209,8 @@ def cmd_smooth(args) -> int:
         note(f"Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
               f"(relative decrease still above {config.relative_tolerance:g})")
     _report_stats(s["front_end"] if frame is None else replace(s["front_end"], fallback_steps=0), source)
-    _write_rerun(args, est, f"smooth-{args.mode}", frame)
     _write_sidecar(args, f"smooth {args.mode}", est, source, frame)
+    _write_rerun(args, est, f"smooth-{args.mode}", frame)
     return 0
 
 
@@ -246,11 +246,16 @@ def _check_estimate_outputs(args) -> None:
         outputs["the estimate's sidecar"] = sidecar_path(args.output)
     if args.tum:
         outputs["--tum"] = Path(args.output).with_suffix(".tum")
-    if args.rerun:
-        from .rerun_export import require_rerun
-        require_rerun()
-        outputs["--rerun"] = args.rerun
-    check_outputs(outputs, inputs=[args.log])
+    check_outputs({**outputs, **_rerun_output(args)}, inputs=[args.log])
+
+
+def _rerun_output(args) -> dict:
+    """{'--rerun': OUT.rrd} to check before the work (rerun-sdk must be there), or {} without the flag."""
+    if not args.rerun:
+        return {}
+    from .rerun_export import require_rerun
+    require_rerun()
+    return {"--rerun": args.rerun}
 
 
 def _write_rerun(args, est, name: str, frame=None) -> None:
@@ -263,7 +268,8 @@ def _write_rerun(args, est, name: str, frame=None) -> None:
     truth = None
     if frame is not None:
         from .relative import truth_stream_in_relative_frame
-        truth = truth_stream_in_relative_frame(log, frame.as_dict()) if log.groundtruth is not None else None
+        has_truth = log.groundtruth is not None and log.surface is not None      # S' is placed with surface.csv
+        truth = truth_stream_in_relative_frame(log, frame.as_dict()) if has_truth else None
         log = replace(log, surface=None, groundtruth=None, groundtruth_feet=None)
     note(f"--rerun: {write_rrd(args.rerun, log, est, name, truth)} (open it with `rerun {args.rerun}`)")
 
@@ -398,9 +404,7 @@ def cmd_replay(args) -> int:
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)
     if args.rerun:
         from .atomic import check_outputs
-        from .rerun_export import require_rerun
-        require_rerun()
-        check_outputs({"--rerun": args.rerun}, inputs=[args.log])
+        check_outputs(_rerun_output(args), inputs=[args.log])
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
     rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress,
                  keep_estimates=bool(args.rerun))
@@ -486,7 +490,7 @@ def cmd_tune(args) -> int:
     from .progress import Progress
     from .sources import resolve_contact_velocity
     from .tuning import format_result, tune
-    log, _ = resolve_contact_velocity(_estimation_log(args.log, args.variant))
+    log, _ = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
     config = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
                           estimate_bias=not args.no_bias)
     progress = Progress("tune")
@@ -512,7 +516,11 @@ def cmd_report(args) -> int:
     log = read_log(args.log)
     runs = load_runs(log, args.log, args.estimates)
     title = args.title or f"drs-smoother report: {Path(args.log).resolve().name}"
-    page = build_report(log, runs, title, log_notes=check_log(log), settle_s=args.settle)
+    try:
+        log_notes = check_log(log)
+    except DrsError as exc:                 # the page still shows the log: the reason is one of its notes
+        log_notes = [f"no estimator of the world frame can run on this log as it stands: {exc}"]
+    page = build_report(log, runs, title, log_notes=log_notes, settle_s=args.settle)
     out = write_report(args.output, page)
     extra = "" if log.groundtruth is not None else " (no groundtruth.csv: trajectories, contacts and notes only)"
     print(f"report: {len(runs)} estimate{'s' if len(runs) != 1 else ''} -> {out}{extra}", file=sys.stderr)
@@ -764,10 +772,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("--variant", default="proposed", choices=FILTER_VARIANTS,
                    help="the filter variant the values are for (default proposed)")
-    p.add_argument("--contacts", default=None, choices=("support", "all"),
-                   help="contact policy (default: support with two feet, all with more)")
-    p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
-    p.add_argument("--no-bias", action="store_true", help="run the filter without bias states (about 2x faster)")
+    _add_contact_flags(p)                  # --contacts, --debounce, --noise (the values before), --bias/--no-bias
     p.add_argument("--no-check", action="store_true",
                    help="skip the likelihood check of each sensor value (x0.8 and x1.25; two filter runs per value)")
     p.add_argument("--json", action="store_true", help="print everything as one JSON object")

@@ -53,7 +53,11 @@ def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str 
         truth = log.groundtruth
         frame = estimate_frame(path)
         warnings = provenance_warnings(path, log_folder, est.t, log.imu.t)
-        if frame is not None and truth is not None:
+        if frame is not None and truth is not None and log.surface is None:
+            truth = None
+            warnings.append("a relative estimate: the log has no surface.csv to map the truth into its frame: "
+                            "no errors shown")
+        elif frame is not None and truth is not None:
             from .relative import truth_stream_in_relative_frame
             truth = truth_stream_in_relative_frame(log, frame)
             warnings.append(f"a relative estimate: its truth is mapped into its frame (the {frame['foot']} sole "
@@ -382,6 +386,8 @@ def _rgba(hex_color: str, alpha: float) -> str:
 # Errors in the page are kept (and shown) so that a test, or a user, sees them.
 _ERROR_TRAP = """window.__reportErrors = [];
 window.addEventListener('error', function (e) { window.__reportErrors.push(String(e.message || e)); });
+window.addEventListener('unhandledrejection', function (e) { window.__reportErrors.push('unhandled rejection: ' +
+  String(e.reason)); });
 (function () { var ce = console.error; console.error = function () {
   window.__reportErrors.push(Array.prototype.join.call(arguments, ' ')); return ce.apply(console, arguments); }; })();"""
 _DONE_SCRIPT = """window.addEventListener('load', function () {

@@ -54,7 +54,7 @@ def write_rrd(path: str | Path, log: WalkingLog, est: Estimate, name: str, truth
         _scalars(rec, rr, "plots/speed/estimate", est.t, np.linalg.norm(est.v_world_base, axis=1))
         _scalars(rec, rr, "plots/yaw_deg/estimate", est.t,
                  np.degrees(euler_zyx(quat_wxyz_to_rotation(est.quat_world_base_wxyz))[:, 2]))
-        feet = _feet_world(log, est)
+        feet = feet_world(log, est)
         if feet is not None:
             t_kin, p_feet = feet
             rec.send_columns("world/estimate/feet", indexes=[rr.TimeColumn(TIMELINE, duration=t_kin)],
@@ -84,7 +84,7 @@ def write_rrd(path: str | Path, log: WalkingLog, est: Estimate, name: str, truth
     return path
 
 
-def _feet_world(log: WalkingLog, est: Estimate):
+def feet_world(log: WalkingLog, est: Estimate):
     """(t, (J, F, 3)) the soles in the world at the kinematics samples inside the estimate's span: the
     log's leg kinematics at the latest estimated base pose (None without joints.csv or feet.csv)."""
     from .inekf.inputs import kinematics_from_log

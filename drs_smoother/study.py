@@ -320,15 +320,14 @@ def write_study(study: StudyResult, out: Path, log: WalkingLog | None = None) ->
     with atomic_open(paths["markdown"], "w") as fh:
         fh.write(f"{header}\n\n{markdown_table(study)}\n")
     groups = study.by_estimator()
+    curves = {LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs}
     with atomic_open(paths["curves"], "wb") as fh:
         np.savez_compressed(fh, t=study.t_grid, names=np.array(CURVES),
                             **{e: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs})
-    paths["figure"] = plot_study({LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs},
-                                 study.t_grid - study.t_grid[0], out / "study.png", title=header.split(";")[0],
-                                 align_s=cfg.settle_s)
+    paths["figure"] = plot_study(curves, study.t_grid - study.t_grid[0], out / "study.png",
+                                 title=header.split(";")[0], align_s=cfg.settle_s)
     if log is not None:
         from .report import build_report, study_section, write_report
-        curves = {LABELS[e]: np.stack([r.curves for r in rs]) for e, rs in groups.items() if rs}
         section = study_section(curves, study.t_grid, markdown_table(study))
         notes = sorted({f"{LABELS[r.estimator]}: {r.note}" for r in study.results if r.note})
         paths["report"] = write_report(out / "report.html", build_report(

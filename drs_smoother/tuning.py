@@ -30,6 +30,7 @@ MAD_TO_STD = 1.4826
 THIRD_DIFFERENCE_GAIN = math.sqrt(20.0)      # std of the third difference of white noise / its std
 CONTACT_BOUNDS = (1e-4, 0.05)                # m/s/sqrt(Hz), the slip density's search interval
 CHECK_FACTORS = (0.8, 1.25)
+FEET_POSITION_STD_M = 0.005                  # kinematics_from_log's default for feet.csv
 
 
 @dataclass
@@ -46,6 +47,7 @@ class TuneResult:
     loglik_after: float
     checks: dict = field(default_factory=dict)    # key -> (log-likelihood change at x0.8, at x1.25)
     evaluations: int = 0
+    contact_likelihood: float = float("nan")      # the slip density where the likelihood peaked
 
     def noise_block(self) -> dict:
         """metadata.json's 'noise': the log's own entries with the tuned values over them (4 digits)."""
@@ -106,14 +108,19 @@ class _Likelihood:
         self.log, self.progress = log, progress
         self.config = replace(config, cov_every=10 ** 9, std_every=10 ** 9)
         self.base = resolve_noise(log, config)
-        self.kin_unit = kinematics_from_log(log, 1.0, 1.0)          # covariances for unit encoder noise
+        # covariances for unit encoder noise (joints.csv: position and orientation scale with it) or unit
+        # sole-position noise (feet.csv: the position only)
+        self.kin_unit = kinematics_from_log(log, 1.0, 1.0)
         self.evaluations = 0
 
     def __call__(self, noise: dict):
         from .inekf import run_filter
-        s2 = noise["encoder"] ** 2 if self.log.joints is not None else noise.get("foot_position", 0.0) ** 2
         k = self.kin_unit
-        kin = replace(k, cov_pos=k.cov_pos * s2, cov_rot=None if k.cov_rot is None else k.cov_rot * s2)
+        if self.log.joints is not None:
+            s2 = noise["encoder"] ** 2
+            kin = replace(k, cov_pos=k.cov_pos * s2, cov_rot=None if k.cov_rot is None else k.cov_rot * s2)
+        else:
+            kin = replace(k, cov_pos=k.cov_pos * noise.get("foot_position", FEET_POSITION_STD_M) ** 2)
         result = run_filter(self.log, replace(self.config, noise=noise), kinematics=kin)
         self.evaluations += 1
         return result.stats.innovation_log_likelihood(), result.stats.nis_by_kind()
@@ -138,11 +145,16 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None) -> TuneResu
         progress("tune", 0.3)
     lo, hi = (math.log(b) for b in CONTACT_BOUNDS)
     best = minimize_scalar(at_contact, bounds=(lo, hi), method="bounded", options={"xatol": 0.05})
-    noise["contact"] = float(math.exp(best.x))
     at_bound = min(abs(best.x - lo), abs(best.x - hi)) < 0.1
-    how["contact"] = ("innovation likelihood" + (" (at its search bound: the log shows "
-                                                  f"{'no slip' if best.x - lo < 0.1 else 'more slip than this'})"
-                                                  if at_bound else ""))
+    found = float(math.exp(best.x))
+    if at_bound:        # not a value to write: the default stays, the bound is said
+        how["contact"] = (f"innovation likelihood at its search bound {found:.2g} (the log shows "
+                          f"{'no slip' if best.x - lo < 0.1 else 'more slip than the bound'}): kept at "
+                          f"{noise['contact']:.2g}, not in the block")
+    else:
+        noise["contact"] = found
+        how["contact"] = "innovation likelihood"
+    contact_found = found
     ll1, nis1 = like(noise)
     checks = {}
     if check:
@@ -150,19 +162,21 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None) -> TuneResu
             if progress:
                 progress("tune", 0.5 + 0.5 * i / len(floors))
             checks[key] = tuple(like({**noise, key: noise[key] * f})[0] - ll1 for f in CHECK_FACTORS)
-    tuned = {k: noise[k] for k in list(floors) + ["contact"]}
+    tuned = {k: noise[k] for k in list(floors) + ([] if at_bound else ["contact"])}
     if not floors:
         raise DrsError("tune: no stream of the log shows its noise")
-    return TuneResult(dict(log.metadata.noise), before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations)
+    return TuneResult(dict(log.metadata.noise), before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations,
+                      contact_found)
 
 
 def format_result(res: TuneResult) -> str:
     """The table `tune` prints: each value before and after, how it was found, the likelihood check; the NIS."""
     lines = [f"{'key':<20} {'before':>10} {'tuned':>10}  how (likelihood change at x0.8 / x1.25)"]
-    for k, v in res.tuned.items():
+    for k, how in res.how.items():
         chk = res.checks.get(k)
         extra = f"  ({chk[0]:+.1f} / {chk[1]:+.1f})" if chk else ""
-        lines.append(f"{k:<20} {res.before.get(k, float('nan')):>10.4g} {v:>10.4g}  {res.how[k]}{extra}")
+        v = res.tuned.get(k, res.before.get(k, float("nan")))
+        lines.append(f"{k:<20} {res.before.get(k, float('nan')):>10.4g} {v:>10.4g}  {how}{extra}")
     lines.append("")
     lines.append(f"{'NIS per innovation row (1 if consistent)':<42} {'before':>8} {'after':>8}")
     for kind in sorted(set(res.nis_before) | set(res.nis_after)):

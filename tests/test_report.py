@@ -58,6 +58,7 @@ def test_the_report_is_one_file_that_needs_no_network(run_dir):
         assert f"id='sec-{section}'" in page, section
     # the run's notes (the sidecar's messages) and the options of each estimate
     side = json.loads((run_dir / "filter.json").read_text())
+    assert side["messages"]                                  # (the platform log's run says something)
     for line in side["messages"]:
         assert json.dumps(line)[1:-1] in page or line.replace("'", "&#x27;") in page
     assert "encoder=0.004" in page and "fixed-lag" in page

@@ -59,10 +59,10 @@ def test_replay_writes_what_the_estimator_gave_online(deck_log):
 
 def test_the_feet_are_the_leg_kinematics_at_the_base_pose(deck_log):
     """With the true base pose as the estimate, the drawn soles are the true soles (within the encoders' noise)."""
-    from drs_smoother.rerun_export import _feet_world
+    from drs_smoother.rerun_export import feet_world
     log = read_log(deck_log / "log")
     gt = log.groundtruth
-    t, feet = _feet_world(log, Estimate(gt.t, gt.p_world_base, gt.quat_world_base_wxyz, gt.v_world_base))
+    t, feet = feet_world(log, Estimate(gt.t, gt.p_world_base, gt.quat_world_base_wxyz, gt.v_world_base))
     gf = log.groundtruth_feet
     i = np.searchsorted(gf.t, t)
     i = np.clip(i, 0, len(gf.t) - 1)

@@ -40,7 +40,9 @@ def test_tune_recovers_the_simulators_noise_from_a_60_s_log():
     for kind in ("kinematics position", "sole orientation"):
         assert abs(res.nis_after[kind] - 1) < abs(res.nis_before[kind] - 1), kind
     assert res.loglik_after > res.loglik_before
-    assert "no slip" in res.how["contact"] and res.tuned["contact"] < 2e-4            # the simulator has none
+    # the simulator has no slip: the likelihood's optimum is at the search's lower bound, and that is no value
+    # to write: the block keeps the default
+    assert "no slip" in res.how["contact"] and res.contact_likelihood < 2e-4 and "contact" not in res.tuned
     assert set(res.noise_block()) == set(res.tuned)
 
 

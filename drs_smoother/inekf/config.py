@@ -16,7 +16,7 @@ from .inputs import initial_attitude
 VARIANTS = FILTER_VARIANTS
 POLICIES = ("support", "all")          # contact models: the seed's support foot, one column per foot (contacts.py)
 DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
-                 "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3}
+                 "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3, "contact": 0.003}
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,8 @@ class FilterConfig:
     contacts: str = "support"                  # contact policy: "support" (the seed's) or "all" (contacts.py)
     noise: dict = field(default_factory=dict)  # overrides of metadata.json 'noise' keys
     contact_std_m: float = 0.001               # S_c: sole compliance / contact-point uncertainty (m)
-    contact_velocity_floor: float = 0.003      # m/s/sqrt(Hz) added to the d process noise (slip)
+    # m/s/sqrt(Hz) added to the d process noise (slip); None: the noise key 'contact' (metadata, else 0.003)
+    contact_velocity_floor: float | None = None
     sole_tilt_std_rad: float = 0.001           # added to the orientation measurement (sole/floor flatness)
     debounce_s: float = 0.02
     foot_velocity_max_gap_s: float = 0.2
@@ -71,12 +72,14 @@ class InitialState:
 
 
 def resolve_noise(source, config: FilterConfig) -> dict:
-    """Noise values: DEFAULT_NOISE (and 'contact', the contact point's slip density, from
-    config.contact_velocity_floor), then the metadata's (source: a WalkingLog or its Metadata), then config's."""
+    """Noise values: DEFAULT_NOISE, then the metadata's (source: a WalkingLog or its Metadata), then
+    config.noise, then config.contact_velocity_floor as 'contact' (the contact point's slip density) if set."""
     meta = getattr(source, "metadata", source)
-    noise = dict(DEFAULT_NOISE, contact=config.contact_velocity_floor)    # contact: the slip density
+    noise = dict(DEFAULT_NOISE)
     noise.update(meta.noise)
     noise.update(config.noise)
+    if config.contact_velocity_floor is not None:          # set in code: it wins
+        noise["contact"] = config.contact_velocity_floor
     return noise
 
 
@@ -91,8 +94,7 @@ def density_of(floor, foot_velocity_std, rate_hz, static):
 
 def contact_velocity_density(config: FilterConfig, noise: dict, foot_velocity_rate_hz: float | None) -> float:
     """density_of with the filter's settings (foot_velocity_rate_hz None: no rate yet)."""
-    return float(density_of(noise.get("contact", config.contact_velocity_floor), noise["foot_velocity"],
-                            foot_velocity_rate_hz or 0.0,
+    return float(density_of(noise["contact"], noise["foot_velocity"], foot_velocity_rate_hz or 0.0,
                             config.variant == "static-contact"))
 
 

@@ -166,10 +166,10 @@ def propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, s_gyro
                      s_gyro_bias, s_accel_bias):
     """propagate_isotropic with the gyro and accelerometer biases [bg, ba] as the last 6 states, in
     place: P = Phi (P + Q dt) Phi^T with Phi = [[Phi_g, Phi_gb], [0, I]] (Phi_g: propagate_isotropic's,
-    by its blocks) and Phi_gb = -(dt I + dt^2/2 A_g + dt^3/6 A_g^2) Ad_X^[:, (R, v)], the coupling of
-    the group error to the biases (error_dynamics' bias columns, Phi's series to A^3 as
-    propagate_general); Q adds s_bg^2, s_ba^2 on the biases. The mean with each trial's
-    bias-corrected inputs."""
+    by its blocks, to A^2: exact while no contact point moves with a rotating surface, O(dt^3) from
+    propagate_general's A^3 series in the d rows when one does) and Phi_gb = -(dt I + dt^2/2 A_g +
+    dt^3/6 A_g^2) Ad_X^[:, (R, v)], the coupling of the group error to the biases (error_dynamics' bias
+    columns); Q adds s_bg^2, s_ba^2 on the biases. The mean with each trial's bias-corrected inputs."""
     if dt <= 0.0:
         return
     M, K, n = R.shape[0], d.shape[1], P.shape[1]

@@ -15,14 +15,14 @@ EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS, EV_CAMERA_POSE
  I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_FLICKERS, I_N_INTERVALS,
  I_IMU_GAPS, I_KIN_BEFORE, I_FALLBACK, I_UPD_POS, I_UPD_ORI, I_KIN_MISSING, I_NIS_DOF, I_ORI_BEFORE,
  I_DENSITY_N, I_UPD_CAMERA, I_CAMERA_BEFORE, I_DOF_KIND) = range(30)
-N_INT = 30 + 2                 # I_DOF_KIND: 3 registers, one per innovation kind (KIND_*)
 # float registers
-(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY, F_NIS_KIND) = range(8)
-F_LOGDET_KIND = F_NIS_KIND + 3
-N_FLOAT = F_LOGDET_KIND + 3    # per innovation kind: the NIS and log det S terms (update_rows), trials' mean
 # innovation kinds: leg-kinematics position rows, sole/surface-normal rows, camera base pose rows
 KIND_POSITION, KIND_ORIENTATION, KIND_CAMERA = 0, 1, 2
 KIND_NAMES = ("kinematics position", "sole orientation", "camera pose")
+N_INT = I_DOF_KIND + len(KIND_NAMES)          # I_DOF_KIND: one register per innovation kind
+(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY, F_NIS_KIND) = range(8)
+F_LOGDET_KIND = F_NIS_KIND + len(KIND_NAMES)
+N_FLOAT = F_LOGDET_KIND + len(KIND_NAMES)     # per innovation kind: the NIS and log det S terms, trials' mean
 # configuration (floats), with_bias etc. as flags
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
@@ -60,7 +60,7 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_GYRO], c[C_ACCEL] = noise["gyro"], noise["accel"]
     c[C_GYRO_BIAS], c[C_ACCEL_BIAS] = noise["gyro_bias"], noise["accel_bias"]
     c[C_ENCODER], c[C_FV_NOISE], c[C_SURF_STD] = noise["encoder"], noise["foot_velocity"], noise["surface_orientation"]
-    c[C_VD_FLOOR], c[C_CONTACT_VAR] = noise.get("contact", config.contact_velocity_floor), config.contact_std_m ** 2
+    c[C_VD_FLOOR], c[C_CONTACT_VAR] = noise["contact"], config.contact_std_m ** 2
     c[C_TILT_VAR], c[C_DEBOUNCE] = config.sole_tilt_std_rad ** 2, config.debounce_s
     c[C_FV_GAP], c[C_SMOOTHING] = config.foot_velocity_max_gap_s, config.surface_smoothing_s
     c[C_MULTI], c[C_USE_ORIENT] = config.contacts == "all", use_orientation
