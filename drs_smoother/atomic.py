@@ -42,10 +42,14 @@ def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ())
     """Before a run: every output (flag -> path) is a writable file path, none is an input of the run
     (a file, or a file inside an input folder) or another output; one DrsError line otherwise."""
     from .errors import DrsError
+    from .logs import LOG_FILES
     taken: dict[Path, str] = {}
     protected = set()
+    folders = set()
     for src in inputs:
         src = Path(src)
+        if src.is_dir():
+            folders.add(src.resolve())
         protected |= {p.resolve() for p in src.iterdir() if p.is_file()} if src.is_dir() else {src.resolve()}
     for flag, path in outputs.items():
         path = Path(path)
@@ -56,6 +60,8 @@ def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ())
             continue
         if real in protected:
             raise DrsError(f"{flag}: {path} is an input of this run (it would be overwritten)")
+        if real.parent in folders and real.name in LOG_FILES:
+            raise DrsError(f"{flag}: {path} would become the log's own {real.name} (give another name)")
         if real in taken:
             raise DrsError(f"{flag}: {path} is also the output of {taken[real]}")
         taken[real] = flag

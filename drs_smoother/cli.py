@@ -148,6 +148,7 @@ def cmd_filter(args) -> int:
     from .inekf.filter import filter_estimate
     from .progress import Progress
     _check_estimate_outputs(args)
+    rerun_log = _rerun_log(args)
     config = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce,
                           estimate_bias=_estimate_bias(args))
     log, source, frame, init, config = _estimation_case(args, config)
@@ -163,7 +164,7 @@ def cmd_filter(args) -> int:
     progress.done(msg)
     _report_stats(result.stats if frame is None else replace(result.stats, fallback_steps=0), source)
     _write_sidecar(args, "filter", est, source, frame)
-    _write_rerun(args, est, "filter", frame)
+    _write_rerun(args, rerun_log, est, "filter", frame)
     return 0
 
 
@@ -175,6 +176,7 @@ def cmd_smooth(args) -> int:
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     _check_estimate_outputs(args)
+    rerun_log = _rerun_log(args)
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
     rate = args.keyframe_rate or SmootherConfig.keyframe_hz
@@ -210,7 +212,7 @@ def cmd_smooth(args) -> int:
               f"(relative decrease still above {config.relative_tolerance:g})")
     _report_stats(s["front_end"] if frame is None else replace(s["front_end"], fallback_steps=0), source)
     _write_sidecar(args, f"smooth {args.mode}", est, source, frame)
-    _write_rerun(args, est, f"smooth-{args.mode}", frame)
+    _write_rerun(args, rerun_log, est, f"smooth-{args.mode}", frame)
     return 0
 
 
@@ -225,14 +227,14 @@ def _with_noise(log, text: str | None):
     return out
 
 
-def _estimation_log(path, variant: str, noise: str | None = None):
+def _estimation_log(path, variant: str, noise: str | None = None, relative_hint: bool = True):
     """The log an estimator runs on, without its ground truth (and with --noise over its noise): refused
     in one line when no estimate of it could be right (log_checks), with a note on what the estimate
     will not cover."""
     from .log_checks import check_log
     from .logs import read_log
     log = _with_noise(read_log(path, groundtruth=False), noise)
-    for line in check_log(log, uses_surface=variant != "static-contact"):
+    for line in check_log(log, uses_surface=variant != "static-contact", relative_hint=relative_hint):
         note(line)
     return log
 
@@ -246,7 +248,9 @@ def _check_estimate_outputs(args) -> None:
         outputs["the estimate's sidecar"] = sidecar_path(args.output)
     if args.tum:
         outputs["--tum"] = Path(args.output).with_suffix(".tum")
-    check_outputs({**outputs, **_rerun_output(args)}, inputs=[args.log])
+    from .initial import init_input
+    extra = [p for p in [init_input(args.init)] if p is not None and p.is_file()]
+    check_outputs({**outputs, **_rerun_output(args)}, inputs=[args.log, *extra])
 
 
 def _rerun_output(args) -> dict:
@@ -258,18 +262,27 @@ def _rerun_output(args) -> dict:
     return {"--rerun": args.rerun}
 
 
-def _write_rerun(args, est, name: str, frame=None) -> None:
-    """--rerun OUT.rrd: the estimate with the log's ground truth (in a relative estimate's frame) and surface."""
+def _rerun_log(args):
+    """For --rerun, the log with its ground truth, read before the work (a fault in it stops the run before
+    any output is written); None without the flag."""
     if not args.rerun:
-        return
+        return None
     from .logs import read_log
+    return read_log(args.log)
+
+
+def _write_rerun(args, log, est, name: str, frame=None) -> None:
+    """--rerun OUT.rrd: the estimate with the log's ground truth (in a relative estimate's frame) and surface."""
+    if log is None:
+        return
     from .rerun_export import write_rrd
-    log = read_log(args.log)
     truth = None
     if frame is not None:
         from .relative import truth_stream_in_relative_frame
         has_truth = log.groundtruth is not None and log.surface is not None      # S' is placed with surface.csv
         truth = truth_stream_in_relative_frame(log, frame.as_dict()) if has_truth else None
+        if log.groundtruth is not None and not has_truth:
+            note("--rerun: no surface.csv to map groundtruth.csv into the relative frame: the truth is not drawn")
         log = replace(log, surface=None, groundtruth=None, groundtruth_feet=None)
     note(f"--rerun: {write_rrd(args.rerun, log, est, name, truth)} (open it with `rerun {args.rerun}`)")
 
@@ -405,6 +418,7 @@ def cmd_replay(args) -> int:
     if args.rerun:
         from .atomic import check_outputs
         check_outputs(_rerun_output(args), inputs=[args.log])
+    rerun_log = _rerun_log(args)
     progress = Progress(f"replay ({args.estimator}, speed {args.speed:g})")
     rep = replay(log, args.estimator, args.speed, args.deadline, args.tolerance, config, args.lag, progress=progress,
                  keep_estimates=bool(args.rerun))
@@ -415,7 +429,7 @@ def cmd_replay(args) -> int:
     if args.rerun:
         if rep.estimates is None:
             raise DrsError("--rerun: the estimator gave no estimate (no recording written)")
-        _write_rerun(args, rep.estimates, f"replay-{args.estimator}")
+        _write_rerun(args, rerun_log, rep.estimates, f"replay-{args.estimator}")
     return 0
 
 
@@ -490,11 +504,13 @@ def cmd_tune(args) -> int:
     from .progress import Progress
     from .sources import resolve_contact_velocity
     from .tuning import format_result, tune
-    log, _ = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
+    log, _ = resolve_contact_velocity(_estimation_log(args.log, args.variant, relative_hint=False))
+    own = dict(log.metadata.noise)              # the block is the log's own noise with the tuned values
+    log = _with_noise(log, args.noise)
     config = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
                           estimate_bias=not args.no_bias)
     progress = Progress("tune")
-    res = tune(log, config, check=not args.no_check, progress=progress)
+    res = tune(log, config, check=not args.no_check, progress=progress, own_noise=own)
     progress.done(f": {res.evaluations} filter runs")
     if args.json:
         print(json.dumps({"noise": res.noise_block(), "before": res.before, "how": res.how,
@@ -512,7 +528,9 @@ def cmd_report(args) -> int:
     from .log_checks import check_log
     from .logs import read_log
     from .report import build_report, load_runs, write_report
-    check_outputs({"-o": args.output}, inputs=[args.log, *args.estimates])
+    from .provenance import sidecar_path
+    sidecars = [sidecar_path(e) for e in args.estimates if sidecar_path(e).is_file()]
+    check_outputs({"-o": args.output}, inputs=[args.log, *args.estimates, *sidecars])
     log = read_log(args.log)
     runs = load_runs(log, args.log, args.estimates)
     title = args.title or f"drs-smoother report: {Path(args.log).resolve().name}"
@@ -520,6 +538,10 @@ def cmd_report(args) -> int:
         log_notes = check_log(log)
     except DrsError as exc:                 # the page still shows the log: the reason is one of its notes
         log_notes = [f"no estimator of the world frame can run on this log as it stands: {exc}"]
+        warning(log_notes[0])
+    for run in runs:
+        for line in run.warnings:
+            warning(f"{run.name}: {line}")
     page = build_report(log, runs, title, log_notes=log_notes, settle_s=args.settle)
     out = write_report(args.output, page)
     extra = "" if log.groundtruth is not None else " (no groundtruth.csv: trajectories, contacts and notes only)"

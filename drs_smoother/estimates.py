@@ -95,6 +95,11 @@ def read_estimate_csv(path: str | Path) -> Estimate:
         raise LogFormatError(f"{path.name}: row {bad[0] + 1} (line {bad[0] + 2}), column 'qw,qx,qy,qz': "
                              f"quaternion norm {n[bad[0]]:.6f} is not 1")
     std = {name: col[f"std_{name}"] for name in STD_ORDER if f"std_{name}" in col} or None
+    for name, s in (std or {}).items():
+        neg = np.flatnonzero(s < 0)
+        if len(neg):
+            raise LogFormatError(f"{path.name}: row {neg[0] + 1} (line {neg[0] + 2}), column 'std_{name}': "
+                                 f"a standard deviation cannot be negative ({s[neg[0]]:g})")
     return Estimate(t, take(["px", "py", "pz"]), q / n[:, None], take(["vx", "vy", "vz"]),
                     take(["dx", "dy", "dz"]), take(["bgx", "bgy", "bgz", "bax", "bay", "baz"]), std)
 

@@ -145,7 +145,8 @@ def nees_from_std(err: TrajectoryErrors, est: Estimate) -> np.ndarray | None:
         return None
     s = np.stack([est.std[k] for k in ("rx", "ry", "rz", "vx", "vy", "vz")], axis=1)
     e = np.hstack([err.rotvec_world, err.dv])
-    return np.sum((e / s) ** 2, axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):      # a zero std: an infinite NEES, said as such
+        return np.sum((e / s) ** 2, axis=1)
 
 
 @dataclass

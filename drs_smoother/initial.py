@@ -34,6 +34,13 @@ def _state_at(t_s: float, t: np.ndarray, R: np.ndarray, v: np.ndarray, p: np.nda
     return R[i], v[i], p[i], i
 
 
+def init_input(spec: str | None) -> Path | None:
+    """The file an --init SPEC reads besides the log (estimate:EST.csv[@T]), or None."""
+    if not spec or not spec.startswith("estimate:"):
+        return None
+    return Path(start_time(spec)[0].split(":", 1)[1])
+
+
 def start_time(spec: str) -> tuple[str, float | None]:
     """(the SPEC without its '@T', T or None)."""
     if spec.startswith(("groundtruth", "estimate:")) and "@" in spec:

@@ -21,13 +21,15 @@ LEGS_MOVING_RAD = 0.2                   # a joint's range over the log
 LEGS_MOVING_M = 0.05                    # a foot's range in the base frame
 
 
-def check_log(log: WalkingLog, uses_surface: bool = True) -> list[str]:
+def check_log(log: WalkingLog, uses_surface: bool = True, relative_hint: bool = True) -> list[str]:
     """Raise LogFormatError for a log no estimator can use as it stands; return the notes
     (one short sentence each) on what the estimate will not cover.
-    uses_surface: the variant reads surface.csv (all but static-contact)."""
+    uses_surface: the variant reads surface.csv (all but static-contact); relative_hint: a log without
+    surface.csv is pointed at --variant relative (for the commands that have it)."""
     if log.surface is None:
-        raise LogFormatError("surface.csv: missing: this estimator needs the surface's motion in the world "
-                             "(with foot_imu.csv and no surface data: --variant relative)")
+        raise LogFormatError("surface.csv: missing: this estimator needs the surface's motion in the world"
+                             + (" (with foot_imu.csv and no surface data: --variant relative)" if relative_hint
+                                else ""))
     check_specific_force(log)
     if uses_surface:
         check_surface_covers(log)

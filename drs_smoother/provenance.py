@@ -78,9 +78,14 @@ def estimate_frame(estimate_csv: str | Path) -> dict | None:
     record, _ = read_sidecar(estimate_csv)
     options = (record or {}).get("options")
     frame = options.get("frame") if isinstance(options, dict) else None
-    if isinstance(frame, dict) and frame.get("frame") == "surface-relative" and {"foot", "t0"} <= set(frame):
-        return frame
-    return None
+    if not (isinstance(frame, dict) and frame.get("frame") == "surface-relative"):
+        return None
+    t0 = frame.get("t0")
+    if not (isinstance(frame.get("foot"), str) and isinstance(t0, (int, float)) and np.isfinite(t0)):
+        from .errors import DrsError
+        raise DrsError(f"{sidecar_path(estimate_csv).name}: 'options.frame' is not a relative frame (a foot name "
+                       "and a time t0 in s): the estimate's frame is unknown")
+    return frame
 
 
 def provenance_warnings(estimate_csv: str | Path, log_folder: str | Path, est_t_s: np.ndarray,

@@ -280,6 +280,9 @@ def relative_case(log: WalkingLog, config: FilterConfig) -> tuple[WalkingLog, Re
     return rel, frame, cfg, relative_initial_state(rel, cfg, estimates_bias(rel.metadata, cfg))
 
 
+SPAN_SLACK_S = 0.5      # a frame's t0 may lie this far outside surface.csv's samples (the streams' offsets)
+
+
 def truth_stream_in_relative_frame(log: WalkingLog, frame_record: dict):
     """The log's ground truth as a logs.GroundTruth in S' (frame_record: RelativeFrame.as_dict(), as an
     estimate's sidecar keeps it), at the ground truth's own times within surface.csv's span."""
@@ -288,6 +291,10 @@ def truth_stream_in_relative_frame(log: WalkingLog, frame_record: dict):
     frame = RelativeFrame(str(frame_record["foot"]), float(frame_record["t0"]))
     if frame.foot not in log.foot_names:
         raise DrsError(f"the estimate's relative frame names foot '{frame.foot}', not in this log")
+    s = log.surface
+    if s is None or not s.t[0] - SPAN_SLACK_S <= frame.t0 <= s.t[-1] + SPAN_SLACK_S:
+        raise DrsError(f"the estimate's relative frame starts at t0 = {frame.t0:g} s, outside surface.csv's span"
+                       + ("" if s is None else f" ({s.t[0]:.3f}-{s.t[-1]:.3f} s)") + ": it cannot be placed")
     gt = log.groundtruth
     R, p, v = truth_in_relative_frame(log, frame, gt.t)
     return GroundTruth(gt.t, p, rotation_to_quat_wxyz(R), v)

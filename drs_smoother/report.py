@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_open
+from .errors import DrsError
 from .estimates import Estimate, read_estimate_csv
 from .evaluation import (TrajectoryErrors, chi2_band, estimate_errors, euler_zyx, nees_from_std, summarize,
                          trajectory_metrics)
@@ -46,13 +47,15 @@ def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str 
     for path in estimate_paths:
         est = read_estimate_csv(path)
         record, _ = read_sidecar(path)
-        name = Path(path).stem
-        while name in names:                              # two EST.csv from different folders
-            name = f"{Path(path).parent.name}/{name}"
+        name, k = Path(path).stem, 1
+        while name in names:                              # two EST.csv of the same name
+            k += 1
+            name = f"{Path(path).stem} ({k})"
         names.add(name)
         truth = log.groundtruth
         frame = estimate_frame(path)
         warnings = provenance_warnings(path, log_folder, est.t, log.imu.t)
+        record = _usable_sidecar(record, est, Path(path), warnings)
         if frame is not None and truth is not None and log.surface is None:
             truth = None
             warnings.append("a relative estimate: the log has no surface.csv to map the truth into its frame: "
@@ -66,11 +69,40 @@ def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str 
     return runs
 
 
+def _usable_sidecar(record: dict | None, est: Estimate, path: Path, warnings: list[str]) -> dict | None:
+    """The sidecar's parts the page shows, each checked: its messages a list of lines, its options a mapping,
+    its rows those of the CSV (else a warning says what is not shown, or that it may describe another
+    estimate)."""
+    if record is None:
+        return None
+    name = path.with_suffix(".json").name
+    record = dict(record)
+    messages = record.get("messages", [])
+    if not (isinstance(messages, list) and all(isinstance(m, str) for m in messages)):
+        warnings.append(f"{name}: 'messages' is not a list of lines: the run's notes are not shown")
+        record["messages"] = []
+    if not isinstance(record.get("options", {}), dict):
+        warnings.append(f"{name}: 'options' is not a mapping: the estimator's options are not shown")
+        record["options"] = {}
+    rows = record.get("rows")
+    if rows is not None and rows != len(est.t):
+        warnings.append(f"{name} says {rows} rows, {path.name} has {len(est.t)}: it may describe another estimate")
+    return record
+
+
+def _named(run: "ReportRun", f):
+    """f(), its one-line error naming the estimate."""
+    try:
+        return f()
+    except DrsError as exc:
+        raise DrsError(f"{run.name}: {exc}") from None
+
+
 def build_report(log: WalkingLog, runs: list[ReportRun], title: str, log_notes: list[str] = (),
                  extra_sections: list[str] = (), settle_s: float = 5.0) -> str:
     """The page's HTML text."""
     from plotly.offline import get_plotlyjs
-    errors = {r.name: estimate_errors(r.est, r.truth) for r in runs if r.truth is not None}
+    errors = {r.name: _named(r, lambda r=r: estimate_errors(r.est, r.truth)) for r in runs if r.truth is not None}
     body = [f"<h1>{html.escape(title)}</h1>", _overview(log, runs)]
     body += list(extra_sections)
     if runs:
@@ -157,13 +189,14 @@ def _summary_section(runs, errors: dict[str, TrajectoryErrors], settle_s: float)
             ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.2f}"),
             ("mean NEES, rotation + velocity (6 if consistent)", "mean_nees_6dof", "{:.2f}"),
             ("ATE [m]", "ate_m", "{:.3f}")]
-    settle = min(settle_s, 0.5 * min(e.t[-1] - e.t[0] for e in errors.values()))
+    settle = settle_s
     figures = {}
     for r in runs:
         if r.name in errors:
             err = errors[r.name]
-            figures[r.name] = {**summarize(err, settle_s=settle, nees_values=nees_from_std(err, r.est)).as_dict(),
-                               **trajectory_metrics(r.est, r.truth)}
+            figures[r.name] = _named(r, lambda r=r, err=err: {
+                **summarize(err, settle_s=settle, nees_values=nees_from_std(err, r.est)).as_dict(),
+                **trajectory_metrics(r.est, r.truth)})
     head = "<tr><th></th>" + "".join(f"<th>{html.escape(n)}</th>" for n in figures) + "</tr>"
     lines = []
     for label, key, fmt in rows:
@@ -327,7 +360,8 @@ def _options_section(runs) -> str:
     for r in runs:
         rec = r.sidecar
         if rec is None:
-            parts.append(f"<h3>{html.escape(r.name)}</h3><p>No sidecar (EST.json): its options are not known.</p>")
+            parts.append(f"<h3>{html.escape(r.name)}</h3><p>No usable sidecar (EST.json; see the notes): its options "
+                         "are not known.</p>")
             continue
         opts = rec.get("options") if isinstance(rec.get("options"), dict) else {}
         items = [("estimator", rec.get("estimator")), ("drs-smoother", rec.get("drs_smoother")),

@@ -30,6 +30,7 @@ MAD_TO_STD = 1.4826
 THIRD_DIFFERENCE_GAIN = math.sqrt(20.0)      # std of the third difference of white noise / its std
 CONTACT_BOUNDS = (1e-4, 0.05)                # m/s/sqrt(Hz), the slip density's search interval
 CHECK_FACTORS = (0.8, 1.25)
+MIN_SAMPLES = 200                            # a stream's samples below which its noise floor is not told
 FEET_POSITION_STD_M = 0.005                  # kinematics_from_log's default for feet.csv
 
 
@@ -68,8 +69,11 @@ def rate_hz(t: np.ndarray) -> float:
 
 
 def stream_floors(log: WalkingLog) -> tuple[dict, dict]:
-    """(key -> value, key -> how) for every sensor noise the log's streams show."""
+    """(key -> value, key -> how) for every sensor noise the log's streams show; a stream with too few
+    samples is named in `how` (kept) and has no value."""
     from .lie import quat_wxyz_to_rotation, so3_log
+    if len(log.imu.t) < MIN_SAMPLES:
+        raise DrsError(f"imu.csv has {len(log.imu.t)} samples, too few to tell its noise (at least {MIN_SAMPLES})")
     values, how = {}, {}
     r = rate_hz(log.imu.t)
     values["gyro"] = noise_floor(log.imu.gyro_base) / math.sqrt(r)
@@ -92,10 +96,17 @@ def stream_floors(log: WalkingLog) -> tuple[dict, dict]:
         # is the third difference of n
         values["surface_orientation"] = noise_floor(np.cumsum(steps, axis=0))
         how["surface_orientation"] = "surface.csv noise floor (rotation increments)"
-    bad = [k for k, v in values.items() if not np.isfinite(v)]
-    for k in bad:
+    counts = {"encoder": None if log.joints is None else len(log.joints.t),
+              "foot_position": None if log.feet is None else len(log.feet.t),
+              "foot_velocity": None if log.foot_velocity is None else len(log.foot_velocity.t),
+              "surface_orientation": None if log.surface is None else len(log.surface.t)}
+    for k, n in counts.items():
+        if n is not None and n < MIN_SAMPLES:
+            values.pop(k, None)
+            how[k] = f"{n} samples, too few to tell its noise (at least {MIN_SAMPLES}): kept"
+    for k in [k for k, v in values.items() if not np.isfinite(v)]:
         del values[k]
-        how.pop(k)
+        how[k] = "no noise floor (the stream's samples are not finite where it would be read): kept"
     return values, how
 
 
@@ -126,14 +137,17 @@ class _Likelihood:
         return result.stats.innovation_log_likelihood(), result.stats.nis_by_kind()
 
 
-def tune(log: WalkingLog, config, check: bool = True, progress=None) -> TuneResult:
+def tune(log: WalkingLog, config, check: bool = True, progress=None, own_noise: dict | None = None) -> TuneResult:
     """The noise values of a log: the sensors from their floors, the slip density by maximising the
-    innovation likelihood (config: the filter settings the values are for)."""
+    innovation likelihood (config: the filter settings the values are for; own_noise: the noise entries of
+    the log's metadata.json the block keeps, by default the log's)."""
     from scipy.optimize import minimize_scalar
     if log.groundtruth is not None:
         log = log.without_groundtruth()
     like = _Likelihood(log, config)
     before = {k: float(v) for k, v in like.base.items()}
+    if log.joints is None and log.feet is not None:
+        before.setdefault("foot_position", FEET_POSITION_STD_M)
     ll0, nis0 = like(before)
     floors, how = stream_floors(log)
     noise = {**before, **floors}
@@ -164,8 +178,9 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None) -> TuneResu
             checks[key] = tuple(like({**noise, key: noise[key] * f})[0] - ll1 for f in CHECK_FACTORS)
     tuned = {k: noise[k] for k in list(floors) + ([] if at_bound else ["contact"])}
     if not floors:
-        raise DrsError("tune: no stream of the log shows its noise")
-    return TuneResult(dict(log.metadata.noise), before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations,
+        raise DrsError("no stream of the log shows its noise")
+    own = dict(log.metadata.noise if own_noise is None else own_noise)
+    return TuneResult(own, before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations,
                       contact_found)
 
 
@@ -183,5 +198,8 @@ def format_result(res: TuneResult) -> str:
         lines.append(f"{kind:<42} {res.nis_before.get(kind, float('nan')):>8.3f} "
                      f"{res.nis_after.get(kind, float('nan')):>8.3f}")
     lines.append(f"{'innovation log-likelihood':<42} {res.loglik_before:>8.5g} {res.loglik_after:>8.5g}")
+    if res.loglik_after < res.loglik_before:
+        lines.append("note: the tuned values lower the filter's innovation likelihood: its model does not take this "
+                     "log's noise as the streams show it (the check column says which values it would move)")
     lines.append(f"({res.evaluations} filter runs)")
     return "\n".join(lines)
