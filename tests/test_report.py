@@ -4,6 +4,7 @@ The browser test needs Debian's `chromium` (`.ci/run` installs it when missing a
 DRS_REQUIRE_CHROMIUM=1, so that in CI a missing browser fails instead of skipping)."""
 from __future__ import annotations
 
+import html
 import json
 import os
 import re
@@ -111,14 +112,33 @@ def test_an_estimate_of_another_log_is_flagged(run_dir, tmp_path):
 @pytest.mark.parametrize("case, why", [
     ("missing", "missing.csv: estimate file not found"),
     ("input", "-o: "),
+    ("sidecar", "-o: "),                              # the estimate's sidecar is an input too
+    ("logfile", "would become the log's own aruco.csv"),
     ("nolog", "nolog"),
+    ("settle", "filter: --settle: 100.0 s is longer than the estimate"),
 ])
 def test_bad_report_input_is_one_line(run_dir, tmp_path, capsys, case, why):
     args = {"missing": [str(run_dir / "log"), str(tmp_path / "missing.csv"), "-o", str(tmp_path / "r.html")],
             "input": [str(run_dir / "log"), str(run_dir / "filter.csv"), "-o", str(run_dir / "filter.csv")],
+            "sidecar": [str(run_dir / "log"), str(run_dir / "filter.csv"), "-o", str(run_dir / "filter.json")],
+            "logfile": [str(run_dir / "log"), str(run_dir / "filter.csv"), "-o", str(run_dir / "log" / "aruco.csv")],
+            "settle": [str(run_dir / "log"), str(run_dir / "filter.csv"), "-o", str(tmp_path / "r.html"),
+                       "--settle", "100"],
             "nolog": [str(tmp_path / "nolog"), str(run_dir / "filter.csv"), "-o", str(tmp_path / "r.html")]}[case]
-    before = (run_dir / "filter.csv").read_bytes()
+    before = (run_dir / "filter.csv").read_bytes(), (run_dir / "filter.json").read_bytes()
     assert main(["report", *args]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("drs-smoother report: error: ") and why in err[0], err
-    assert not (tmp_path / "r.html").exists() and (run_dir / "filter.csv").read_bytes() == before
+    assert not (tmp_path / "r.html").exists() and not (run_dir / "log" / "aruco.csv").exists()
+    assert ((run_dir / "filter.csv").read_bytes(), (run_dir / "filter.json").read_bytes()) == before
+
+
+def test_a_sidecar_with_wrong_parts_is_said_not_trusted(run_dir, tmp_path, capsys):
+    shutil.copy(run_dir / "filter.csv", tmp_path / "e.csv")
+    side = json.loads((run_dir / "filter.json").read_text())
+    side.update(messages=5, options="x", rows=3)
+    (tmp_path / "e.json").write_text(json.dumps(side))
+    assert main(["report", str(run_dir / "log"), str(tmp_path / "e.csv"), "-o", str(tmp_path / "r.html")]) == 0
+    err = capsys.readouterr().err
+    for why in ("'messages' is not a list of lines", "'options' is not a mapping", "e.json says 3 rows"):
+        assert "warning: e: e.json" in err and why in err and html.escape(why) in (tmp_path / "r.html").read_text()

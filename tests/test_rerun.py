@@ -70,6 +70,16 @@ def test_the_feet_are_the_leg_kinematics_at_the_base_pose(deck_log):
     assert np.median(err) < 0.01 and err.max() < 0.05, (np.median(err), err.max())
 
 
+def test_the_init_estimate_is_an_input_the_recording_may_not_overwrite(deck_log, tmp_path, capsys):
+    d = deck_log
+    assert main(["filter", str(d / "log"), "-o", str(tmp_path / "a.csv"), "--no-bias"]) == 0
+    before = (tmp_path / "a.csv").read_bytes()
+    assert main(["filter", str(d / "log"), "-o", str(tmp_path / "b.csv"), "--no-bias", "--init",
+                 f"estimate:{tmp_path / 'a.csv'}", "--rerun", str(tmp_path / "a.csv")]) == 1
+    assert "--rerun: " in capsys.readouterr().err and (tmp_path / "a.csv").read_bytes() == before
+    assert not (tmp_path / "b.csv").exists()
+
+
 def test_without_rerun_sdk_one_line_and_nothing_written(deck_log, tmp_path, capsys, monkeypatch):
     monkeypatch.setitem(sys.modules, "rerun", None)          # as if not installed
     assert main(["filter", str(deck_log / "log"), "-o", str(tmp_path / "e.csv"), "--rerun", str(tmp_path / "e.rrd")]) == 1

@@ -69,6 +69,11 @@ def test_tune_refuses_bad_input_in_one_line(tmp_path, capsys):
     assert main(["tune", str(tmp_path / "nothing")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("drs-smoother tune: error: ") and "nothing" in err[0]
+    log = simulate(SimConfig(scenario="flat", duration_s=1.0, seed=1))[0]
+    log = replace(log, imu=replace(log.imu, t=log.imu.t[:150], gyro_base=log.imu.gyro_base[:150],
+                                   accel_base=log.imu.accel_base[:150]))
+    with pytest.raises(Exception, match="imu.csv has 150 samples, too few to tell its noise"):
+        tune(log, FilterConfig(estimate_bias=False))
     with pytest.raises(SystemExit) as exc:
         main(["tune", str(tmp_path), "--variant", "relative"])
     assert exc.value.code == 2
