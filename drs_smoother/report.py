@@ -224,7 +224,7 @@ def _errors_section(runs, errors: dict[str, TrajectoryErrors]) -> str:
         rpy = np.degrees(err.rpy)
         series = [np.linalg.norm(err.dv, axis=1), rpy[:, 0], rpy[:, 1], rpy[:, 2],
                   np.linalg.norm(err.dp_drift, axis=1)]
-        i = _thin(len(err.t))
+        i = thin_indices(len(err.t))
         for k, y in enumerate(series):
             fig.add_trace(go.Scatter(x=err.t[i], y=y[i], name=r.name, legendgroup=r.name, showlegend=k == 0,
                                      line={"color": COLORS[c % len(COLORS)], "width": 1.2}), row=k + 1, col=1)
@@ -244,7 +244,7 @@ def _trajectory_section(log: WalkingLog, runs) -> str:
     fig = make_subplots(rows=1, cols=2, horizontal_spacing=0.08)
 
     def add(name, p, color, dash=None, group=None):
-        i = _thin(len(p))
+        i = thin_indices(len(p))
         for col, (a, b) in enumerate(((0, 1), (0, 2))):
             fig.add_trace(go.Scatter(x=p[i, a], y=p[i, b], name=name, legendgroup=group or name,
                                      showlegend=col == 0, line={"color": color, "width": 1.3, "dash": dash}),
@@ -273,7 +273,7 @@ def _trajectory_section(log: WalkingLog, runs) -> str:
         s = log.surface
         rpy = np.degrees(euler_zyx(quat_wxyz_to_rotation(s.quat_world_surface_wxyz)))
         sm = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.06)
-        i = _thin(len(s.t))
+        i = thin_indices(len(s.t))
         for k, name in enumerate(("roll", "pitch", "yaw")):
             sm.add_trace(go.Scatter(x=s.t[i], y=rpy[i, k], name=f"surface {name} [deg]",
                                     line={"color": COLORS[k], "width": 1.2}), row=1, col=1)
@@ -305,7 +305,7 @@ def _nees_section(runs, errors) -> str:
     for c, r in enumerate(runs):
         if r.name in values:
             t, n = values[r.name]
-            i = _thin(len(t))
+            i = thin_indices(len(t))
             fig.add_trace(go.Scatter(x=t[i], y=np.maximum(n[i], 1e-3), name=r.name,
                                      line={"color": COLORS[c % len(COLORS)], "width": 1.0}))
     for y, name in ((lo, "chi-square(6) 2.5 %"), (hi, "chi-square(6) 97.5 %")):
@@ -377,11 +377,11 @@ def _options_section(runs) -> str:
 
 # ---- helpers --------------------------------------------------------------------------------------
 
-def _thin(n: int) -> np.ndarray:
-    """At most MAX_POINTS evenly spaced indices of n samples, the last one included."""
-    if n <= MAX_POINTS:
+def thin_indices(n: int, max_points: int = MAX_POINTS) -> np.ndarray:
+    """At most max_points evenly spaced indices of n samples, the first and the last included."""
+    if n <= max_points:
         return np.arange(n)
-    return np.unique(np.linspace(0, n - 1, MAX_POINTS).round().astype(int))
+    return np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
 
 
 def _figure(fig, div_id: str) -> str:

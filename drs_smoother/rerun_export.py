@@ -105,7 +105,8 @@ def _pose(rec, rr, entity, t, p, q_wxyz) -> None:
 
 
 def _path(rec, rr, entity, p, color) -> None:
-    i = np.unique(np.linspace(0, len(p) - 1, min(len(p), PATH_POINTS)).round().astype(int))
+    from .report import thin_indices
+    i = thin_indices(len(p), PATH_POINTS)
     rec.log(entity, rr.LineStrips3D([p[i]], colors=[color], radii=[0.005]), static=True)
 
 
