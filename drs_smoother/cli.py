@@ -279,10 +279,12 @@ def _write_rerun(args, log, est, name: str, frame=None) -> None:
     truth = None
     if frame is not None:
         from .relative import truth_stream_in_relative_frame
-        has_truth = log.groundtruth is not None and log.surface is not None      # S' is placed with surface.csv
-        truth = truth_stream_in_relative_frame(log, frame.as_dict()) if has_truth else None
-        if log.groundtruth is not None and not has_truth:
-            note("--rerun: no surface.csv to map groundtruth.csv into the relative frame: the truth is not drawn")
+        truth = None
+        if log.groundtruth is not None:
+            try:
+                truth = truth_stream_in_relative_frame(log, frame.as_dict())      # S' is placed with surface.csv
+            except DrsError as exc:
+                note(f"--rerun: the truth is not drawn ({exc})")
         log = replace(log, surface=None, groundtruth=None, groundtruth_feet=None)
     note(f"--rerun: {write_rrd(args.rerun, log, est, name, truth)} (open it with `rerun {args.rerun}`)")
 
@@ -527,7 +529,7 @@ def cmd_report(args) -> int:
     from .atomic import check_outputs
     from .log_checks import check_log
     from .logs import read_log
-    from .report import build_report, load_runs, write_report
+    from .report import DEFAULT_SETTLE_S, build_report, default_settle_s, load_runs, write_report
     from .provenance import sidecar_path
     sidecars = [sidecar_path(e) for e in args.estimates if sidecar_path(e).is_file()]
     check_outputs({"-o": args.output}, inputs=[args.log, *args.estimates, *sidecars])
@@ -542,7 +544,12 @@ def cmd_report(args) -> int:
     for run in runs:
         for line in run.warnings:
             warning(f"{run.name}: {line}")
-    page = build_report(log, runs, title, log_notes=log_notes, settle_s=args.settle)
+    settle = args.settle
+    if settle is None:
+        settle = default_settle_s(runs)
+        if settle < DEFAULT_SETTLE_S:
+            note(f"--settle: {settle:g} s, half the shortest estimate (5 s unless an estimate is shorter than 10 s)")
+    page = build_report(log, runs, title, log_notes=log_notes, settle_s=settle)
     out = write_report(args.output, page)
     extra = "" if log.groundtruth is not None else " (no groundtruth.csv: trajectories, contacts and notes only)"
     print(f"report: {len(runs)} estimate{'s' if len(runs) != 1 else ''} -> {out}{extra}", file=sys.stderr)
@@ -809,7 +816,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("estimates", metavar="EST.csv", nargs="+", help="estimate CSVs (each with its EST.json if any)")
     p.add_argument("-o", "--output", required=True, metavar="REPORT.html", help="the HTML file to write")
-    p.add_argument("--settle", type=_nonnegative, default=5.0, help="summary RMSE after this many seconds (default 5)")
+    p.add_argument("--settle", type=_nonnegative, default=None,
+                   help="summary RMSE after this many seconds (default 5, or half the shortest estimate)")
     p.add_argument("--title", default=None, help="the page's title (default: the log folder's name)")
     p.set_defaults(func=cmd_report)
 

@@ -81,7 +81,8 @@ def estimate_frame(estimate_csv: str | Path) -> dict | None:
     if not (isinstance(frame, dict) and frame.get("frame") == "surface-relative"):
         return None
     t0 = frame.get("t0")
-    if not (isinstance(frame.get("foot"), str) and isinstance(t0, (int, float)) and np.isfinite(t0)):
+    if not (isinstance(frame.get("foot"), str) and isinstance(t0, (int, float)) and not isinstance(t0, bool)
+            and np.isfinite(t0)):
         from .errors import DrsError
         raise DrsError(f"{sidecar_path(estimate_csv).name}: 'options.frame' is not a relative frame (a foot name "
                        "and a time t0 in s): the estimate's frame is unknown")

@@ -292,9 +292,11 @@ def truth_stream_in_relative_frame(log: WalkingLog, frame_record: dict):
     if frame.foot not in log.foot_names:
         raise DrsError(f"the estimate's relative frame names foot '{frame.foot}', not in this log")
     s = log.surface
-    if s is None or not s.t[0] - SPAN_SLACK_S <= frame.t0 <= s.t[-1] + SPAN_SLACK_S:
-        raise DrsError(f"the estimate's relative frame starts at t0 = {frame.t0:g} s, outside surface.csv's span"
-                       + ("" if s is None else f" ({s.t[0]:.3f}-{s.t[-1]:.3f} s)") + ": it cannot be placed")
+    if s is None:
+        raise DrsError("surface.csv: missing: the ground truth cannot be placed in a relative estimate's frame")
+    if not s.t[0] - SPAN_SLACK_S <= frame.t0 <= s.t[-1] + SPAN_SLACK_S:
+        raise DrsError(f"the estimate's relative frame starts at t0 = {frame.t0:g} s, outside surface.csv's span "
+                       f"({s.t[0]:.3f}-{s.t[-1]:.3f} s): it cannot be placed")
     gt = log.groundtruth
     R, p, v = truth_in_relative_frame(log, frame, gt.t)
     return GroundTruth(gt.t, p, rotation_to_quat_wxyz(R), v)

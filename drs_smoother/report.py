@@ -23,6 +23,7 @@ from .evaluation import (TrajectoryErrors, chi2_band, estimate_errors, euler_zyx
 from .lie import quat_wxyz_to_rotation
 from .logs import GroundTruth, WalkingLog
 
+DEFAULT_SETTLE_S = 5.0
 MAX_POINTS = 4000          # samples drawn per trace (evenly thinned; the page stays responsive)
 COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 PLOT_CONFIG = {"displaylogo": False, "responsive": True, "scrollZoom": True}
@@ -41,32 +42,41 @@ class ReportRun:
 
 
 def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str | Path]) -> list[ReportRun]:
-    """Each estimate CSV with its sidecar and its truth (a relative estimate's mapped into its frame)."""
-    from .provenance import estimate_frame, provenance_warnings, read_sidecar
+    """Each estimate CSV with its sidecar and its truth (a relative estimate's mapped into its frame); an
+    error names the estimate."""
     runs, names = [], set()
     for path in estimate_paths:
-        est = read_estimate_csv(path)
-        record, _ = read_sidecar(path)
         name, k = Path(path).stem, 1
         while name in names:                              # two EST.csv of the same name
             k += 1
             name = f"{Path(path).stem} ({k})"
         names.add(name)
-        truth = log.groundtruth
-        frame = estimate_frame(path)
-        warnings = provenance_warnings(path, log_folder, est.t, log.imu.t)
-        record = _usable_sidecar(record, est, Path(path), warnings)
-        if frame is not None and truth is not None and log.surface is None:
-            truth = None
-            warnings.append("a relative estimate: the log has no surface.csv to map the truth into its frame: "
-                            "no errors shown")
-        elif frame is not None and truth is not None:
-            from .relative import truth_stream_in_relative_frame
-            truth = truth_stream_in_relative_frame(log, frame)
-            warnings.append(f"a relative estimate: its truth is mapped into its frame (the {frame['foot']} sole "
-                            f"at t = {float(frame['t0']):.3f} s)")
-        runs.append(ReportRun(name, est, truth, record, warnings))
+        try:
+            runs.append(_load_run(log, log_folder, Path(path), name))
+        except DrsError as exc:
+            raise DrsError(f"{Path(path).name}: {exc}" if not str(exc).startswith(Path(path).name) else str(exc)) \
+                from None
     return runs
+
+
+def _load_run(log: WalkingLog, log_folder, path: Path, name: str) -> ReportRun:
+    from .provenance import estimate_frame, provenance_warnings, read_sidecar
+    est = read_estimate_csv(path)
+    record, _ = read_sidecar(path)
+    truth = log.groundtruth
+    frame = estimate_frame(path)
+    warnings = provenance_warnings(path, log_folder, est.t, log.imu.t)
+    record = _usable_sidecar(record, est, path, warnings)
+    if frame is not None and truth is not None and log.surface is None:
+        truth = None
+        warnings.append("a relative estimate: the log has no surface.csv to map the truth into its frame: "
+                        "no errors shown")
+    elif frame is not None and truth is not None:
+        from .relative import truth_stream_in_relative_frame
+        truth = truth_stream_in_relative_frame(log, frame)
+        warnings.append(f"a relative estimate: its truth is mapped into its frame (the {frame['foot']} sole "
+                        f"at t = {float(frame['t0']):.3f} s)")
+    return ReportRun(name, est, truth, record, warnings)
 
 
 def _usable_sidecar(record: dict | None, est: Estimate, path: Path, warnings: list[str]) -> dict | None:
@@ -96,6 +106,12 @@ def _named(run: "ReportRun", f):
         return f()
     except DrsError as exc:
         raise DrsError(f"{run.name}: {exc}") from None
+
+
+def default_settle_s(runs: list[ReportRun]) -> float:
+    """The summary's settling time when none is given: 5 s, or half the shortest estimate with a truth."""
+    spans = [r.est.t[-1] - r.est.t[0] for r in runs if r.truth is not None]
+    return min([DEFAULT_SETTLE_S] + [0.5 * s for s in spans])
 
 
 def build_report(log: WalkingLog, runs: list[ReportRun], title: str, log_notes: list[str] = (),

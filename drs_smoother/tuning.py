@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from .errors import DrsError
+from .inekf.config import DEFAULT_NOISE
 from .logs import WalkingLog
 
 MAD_TO_STD = 1.4826
@@ -163,8 +164,8 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None, own_noise: 
     found = float(math.exp(best.x))
     if at_bound:        # not a value to write: the default stays, the bound is said
         how["contact"] = (f"innovation likelihood at its search bound {found:.2g} (the log shows "
-                          f"{'no slip' if best.x - lo < 0.1 else 'more slip than the bound'}): kept at "
-                          f"{noise['contact']:.2g}, not in the block")
+                          f"{'no slip' if best.x - lo < 0.1 else 'more slip than the bound'}): not in the block "
+                          f"(the log's own value stays, else the default {DEFAULT_NOISE['contact']:g})")
     else:
         noise["contact"] = found
         how["contact"] = "innovation likelihood"

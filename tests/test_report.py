@@ -142,3 +142,12 @@ def test_a_sidecar_with_wrong_parts_is_said_not_trusted(run_dir, tmp_path, capsy
     err = capsys.readouterr().err
     for why in ("'messages' is not a list of lines", "'options' is not a mapping", "e.json says 3 rows"):
         assert "warning: e: e.json" in err and why in err and html.escape(why) in (tmp_path / "r.html").read_text()
+
+
+def test_a_short_log_gets_half_its_span_as_the_settling_time(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path / "log"), "--scenario", "deck", "--duration", "4", "--seed", "2"]) == 0
+    assert main(["filter", str(tmp_path / "log"), "-o", str(tmp_path / "e.csv"), "--no-bias"]) == 0
+    capsys.readouterr()
+    assert main(["report", str(tmp_path / "log"), str(tmp_path / "e.csv"), "-o", str(tmp_path / "r.html")]) == 0
+    assert "note: --settle: 2 s, half the shortest estimate" in capsys.readouterr().err
+    assert "Settling time 2 s" in (tmp_path / "r.html").read_text()
