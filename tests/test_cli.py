@@ -546,7 +546,7 @@ def test_study_outputs(tmp_path, capsys):
     out_dir = tmp_path / "study"
     out, err = run(capsys, "study", "--trials", 2, "--duration", 3, "--workers", 1, "--settle", 1,
                    "--estimators", "proposed,static-contact", "--out", out_dir)
-    for name in ("results.csv", "results.md", "trials.csv", "study.png", "curves.npz"):
+    for name in ("results.csv", "results.md", "trials.csv", "study.png", "curves.npz", "report.html"):
         assert (out_dir / name).is_file(), name
         assert f"{out_dir / name}" in out
     assert (out_dir / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -594,6 +594,10 @@ def test_demo_runs_every_estimator(tmp_path, capsys):
     for peer in ("gtsam-legged-iekf", "gtsam-legged-fls"):
         assert peer in head or f"note: {peer}: failed" in out + err
     assert f"figures: {out_dir / 'errors.png'}" in out
+    assert f"report: {out_dir / 'report.html'}" in out
+    page = (out_dir / "report.html").read_text()
+    for e in estimators:                                  # every estimate on the page, with its sidecar
+        assert f"<th>est_{e}</th>" in page and (out_dir / f"est_{e}.json").is_file(), e
 
 
 # --------------------------------------------------------------------------- bad flags

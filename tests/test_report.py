@@ -151,3 +151,16 @@ def test_a_short_log_gets_half_its_span_as_the_settling_time(tmp_path, capsys):
     assert main(["report", str(tmp_path / "log"), str(tmp_path / "e.csv"), "-o", str(tmp_path / "r.html")]) == 0
     assert "note: --settle: 2 s, half the shortest estimate" in capsys.readouterr().err
     assert "Settling time 2 s" in (tmp_path / "r.html").read_text()
+
+
+def test_the_studys_report_loads_in_chromium(tmp_path):
+    out = tmp_path / "study"
+    assert main(["study", "--trials", "2", "--duration", "3", "--workers", "1", "--settle", "1",
+                 "--estimators", "proposed,static-contact", "--out", str(out)]) == 0
+    page = (out / "report.html").read_text()
+    assert "id='sec-study'" in page and "DRS InEKF, proposed (seed) (n=2)" in page
+    dom = rendered_dom(out / "report.html", tmp_path)
+    attrs = dict(re.findall(r'data-([\w-]+)="([^"]*)"', re.search(r"<body([^>]*)>", dom).group(1)))
+    assert json.loads(attrs["errors"].replace("&quot;", '"')) == []
+    # the study's errors over the trials, the true trajectory, the surface, the contacts
+    assert attrs["plots"] == attrs["plots-drawn"] == "4", attrs
