@@ -29,11 +29,14 @@ def chromium() -> str:
 
 
 def rendered_dom(page, tmp_path) -> str:
-    """The page's DOM after its scripts ran, as headless Chromium leaves it."""
+    """The page's DOM after its scripts ran, as headless Chromium leaves it; the browser's own console
+    log (--enable-logging) must be empty: the page writes nothing to the console, an error least of all."""
     out = subprocess.run([chromium(), *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / 'chromium-profile'}",
-                          "--virtual-time-budget=15000", "--dump-dom", page.resolve().as_uri()],
-                         capture_output=True, text=True, timeout=120)
+                          "--enable-logging=stderr", "--v=0", "--virtual-time-budget=15000", "--dump-dom",
+                          page.resolve().as_uri()], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-2000:]
+    console = [line for line in out.stderr.splitlines() if ":CONSOLE" in line]
+    assert console == [], console
     return out.stdout
 
 
