@@ -522,7 +522,22 @@ def cmd_tune(args) -> int:
     else:
         print(format_result(res))
         print("\nmetadata.json:\n" + json.dumps({"noise": res.noise_block()}, indent=2))
+    if args.write:
+        note(f"--write: {_write_noise_block(Path(args.log) / 'metadata.json', res.noise_block())}: its noise block "
+             "replaced (everything else kept)")
     return 0
+
+
+def _write_noise_block(path: Path, noise: dict) -> Path:
+    """metadata.json with its 'noise' replaced, written whole (a temporary file renamed over it)."""
+    import json
+    from .atomic import atomic_open
+    meta = json.loads(path.read_text())
+    meta["noise"] = noise
+    with atomic_open(path, "w") as fh:
+        json.dump(meta, fh, indent=2)
+        fh.write("\n")
+    return path
 
 
 def cmd_report(args) -> int:
@@ -805,6 +820,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-check", action="store_true",
                    help="skip the likelihood check of each sensor value (x0.8 and x1.25; two filter runs per value)")
     p.add_argument("--json", action="store_true", help="print everything as one JSON object")
+    p.add_argument("--write", action="store_true",
+                   help="also put the noise block into LOG/metadata.json (the rest of the file kept)")
     p.set_defaults(func=cmd_tune)
 
     p = sub.add_parser("report", help="one self-contained HTML page of a run: errors, trajectories, NEES, contacts",

@@ -124,7 +124,7 @@ HELP_FLAGS = {
                  "--scheduler", "--yaw-deg", "--roll-pitch-deg", "--velocity", "--position", "--lag", "--settle"],
     ("demo",): ["--out", "--duration"],
     ("report",): ["LOG", "EST.csv", "--output", "--settle", "--title"],
-    ("tune",): ["LOG", "--variant", "--contacts", "--debounce", "--no-bias", "--no-check", "--json"],
+    ("tune",): ["LOG", "--variant", "--contacts", "--debounce", "--no-bias", "--no-check", "--json", "--write"],
 }
 COMMANDS = ["simulate", "detect", "filter", "smooth", "replay", "import", "evaluate", "tune", "report", "study",
             "demo"]

@@ -55,14 +55,15 @@ def test_tune_command_prints_the_noise_block(tmp_path, capsys):
     assert out["noise"]["gyro"] == pytest.approx(0.003, rel=0.1)
     assert set(out["checks"]) == {"gyro", "accel", "encoder", "foot_velocity", "surface_orientation"}
     assert out["nis_before"].keys() == out["nis_after"].keys() == {"kinematics position", "sole orientation"}
-    # the block goes into metadata.json as it is: the filter then runs on it
-    meta = json.loads((tmp_path / "log" / "metadata.json").read_text())
-    meta["noise"] = out["noise"]
-    (tmp_path / "log" / "metadata.json").write_text(json.dumps(meta))
+    # --write puts the block into metadata.json, the rest kept: the filter then runs on it
+    before = json.loads((tmp_path / "log" / "metadata.json").read_text())
+    assert main(["tune", str(tmp_path / "log"), "--no-bias", "--no-check", "--write"]) == 0
+    text = capsys.readouterr()
+    assert "NIS per innovation row" in text.out and '"noise": {' in text.out and "note: --write: " in text.err
+    after = json.loads((tmp_path / "log" / "metadata.json").read_text())
+    assert after["noise"]["gyro"] == pytest.approx(0.003, rel=0.1)
+    assert {k: v for k, v in after.items() if k != "noise"} == {k: v for k, v in before.items() if k != "noise"}
     assert main(["filter", str(tmp_path / "log"), "-o", str(tmp_path / "est.csv"), "--no-bias"]) == 0
-    assert main(["tune", str(tmp_path / "log"), "--no-bias", "--no-check"]) == 0
-    text = capsys.readouterr().out
-    assert "NIS per innovation row" in text and '"noise": {' in text
 
 
 def test_tune_refuses_bad_input_in_one_line(tmp_path, capsys):
