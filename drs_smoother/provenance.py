@@ -90,15 +90,16 @@ def estimate_frame(estimate_csv: str | Path) -> dict | None:
 
 
 def provenance_warnings(estimate_csv: str | Path, log_folder: str | Path, est_t_s: np.ndarray,
-                        log_t_s: np.ndarray) -> list[str]:
+                        log_t_s: np.ndarray, fingerprint: str | None = None) -> list[str]:
     """One line per reason the figures of this estimate against this log may mean little: another
-    source log (by content), or an estimate covering only part of the log's IMU span."""
+    source log (by content), or an estimate covering only part of the log's IMU span (fingerprint: the
+    log's log_fingerprint when the caller has it)."""
     name = Path(estimate_csv).name
     out = []
     record, problem = read_sidecar(estimate_csv)
     if problem:
         out.append(problem)
-    elif record is not None and record.get("log_sha256") != log_fingerprint(log_folder):
+    elif record is not None and record.get("log_sha256") != (fingerprint or log_fingerprint(log_folder)):
         out.append(f"{name} was made from {record.get('log')} ({record.get('estimator')}), whose input streams "
                    f"differ from {log_folder}'s: the figures compare it with another log")
     if len(est_t_s) and len(log_t_s):

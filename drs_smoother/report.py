@@ -44,6 +44,8 @@ class ReportRun:
 def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str | Path]) -> list[ReportRun]:
     """Each estimate CSV with its sidecar and its truth (a relative estimate's mapped into its frame); an
     error names the estimate."""
+    from .provenance import log_fingerprint
+    fingerprint = log_fingerprint(log_folder)             # one hash of the log for every estimate
     runs, names = [], set()
     for path in estimate_paths:
         name, k = Path(path).stem, 1
@@ -52,20 +54,20 @@ def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str 
             name = f"{Path(path).stem} ({k})"
         names.add(name)
         try:
-            runs.append(_load_run(log, log_folder, Path(path), name))
+            runs.append(_load_run(log, log_folder, Path(path), name, fingerprint))
         except DrsError as exc:
             raise DrsError(f"{Path(path).name}: {exc}" if not str(exc).startswith(Path(path).name) else str(exc)) \
                 from None
     return runs
 
 
-def _load_run(log: WalkingLog, log_folder, path: Path, name: str) -> ReportRun:
+def _load_run(log: WalkingLog, log_folder, path: Path, name: str, fingerprint: str) -> ReportRun:
     from .provenance import estimate_frame, provenance_warnings, read_sidecar
     est = read_estimate_csv(path)
     record, _ = read_sidecar(path)
     truth = log.groundtruth
     frame = estimate_frame(path)
-    warnings = provenance_warnings(path, log_folder, est.t, log.imu.t)
+    warnings = provenance_warnings(path, log_folder, est.t, log.imu.t, fingerprint)
     record = _usable_sidecar(record, est, path, warnings)
     if frame is not None and truth is not None and log.surface is None:
         truth = None
@@ -205,13 +207,12 @@ def _summary_section(runs, errors: dict[str, TrajectoryErrors], settle_s: float)
             ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.2f}"),
             ("mean NEES, rotation + velocity (6 if consistent)", "mean_nees_6dof", "{:.2f}"),
             ("ATE [m]", "ate_m", "{:.3f}")]
-    settle = settle_s
     figures = {}
     for r in runs:
         if r.name in errors:
             err = errors[r.name]
             figures[r.name] = _named(r, lambda r=r, err=err: {
-                **summarize(err, settle_s=settle, nees_values=nees_from_std(err, r.est)).as_dict(),
+                **summarize(err, settle_s=settle_s, nees_values=nees_from_std(err, r.est)).as_dict(),
                 **trajectory_metrics(r.est, r.truth)})
     head = "<tr><th></th>" + "".join(f"<th>{html.escape(n)}</th>" for n in figures) + "</tr>"
     lines = []
@@ -221,7 +222,7 @@ def _summary_section(runs, errors: dict[str, TrajectoryErrors], settle_s: float)
             vals = [f.get(k) for k in (key if isinstance(key, tuple) else (key,))]
             cells.append(" / ".join("-" if v is None or not np.isfinite(v) else fmt.format(v) for v in vals))
         lines.append(f"<tr><th>{label}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
-    return _section("summary", "Summary", f"Settling time {settle:g} s (as `drs-smoother evaluate --settle`).",
+    return _section("summary", "Summary", f"Settling time {settle_s:g} s (as `drs-smoother evaluate --settle`).",
                     f"<table class='grid'>{head}{''.join(lines)}</table>")
 
 

@@ -169,7 +169,6 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None, own_noise: 
     else:
         noise["contact"] = found
         how["contact"] = "innovation likelihood"
-    contact_found = found
     ll1, nis1 = like(noise)
     checks = {}
     if check:
@@ -182,7 +181,7 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None, own_noise: 
         raise DrsError("no stream of the log shows its noise")
     own = dict(log.metadata.noise if own_noise is None else own_noise)
     return TuneResult(own, before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations,
-                      contact_found)
+                      found)
 
 
 def format_result(res: TuneResult) -> str:
