@@ -71,7 +71,7 @@ def _sim_config(args):
         sens = replace(sens, gyro=0.0, accel=0.0, encoder=0.0, foot_velocity=0.0, surface_orientation=0.0,
                        gyro_bias=0.0, accel_bias=0.0, initial_gyro_bias=0.0, initial_accel_bias=0.0)
     return SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed,
-                     belt_speed_m_s=args.belt_speed, sensors=sens)
+                     belt_speed_m_s=args.belt_speed, sensors=sens, heading_deg=args.heading)
 
 
 def _add_sim_flags(p):
@@ -85,6 +85,9 @@ def _add_sim_flags(p):
     p.add_argument("--jitter", type=_nonnegative, default=2e-4, help="time-stamp jitter std in s of non-IMU streams (default 2e-4)")
     p.add_argument("--contact-delay", type=_nonnegative, default=0.0, help="contact detection delay in s (default 0)")
     p.add_argument("--imu-bias", action="store_true", help="add IMU biases with a random walk")
+    p.add_argument("--heading", type=_finite, default=0.0,
+                   help="turn the surface and the walk about the world's vertical by this many degrees (default 0: "
+                        "the estimators' start, yaw 0, is then near the truth's)")
     p.add_argument("--noise-free", action="store_true", help="no sensor noise at all (for checks)")
 
 

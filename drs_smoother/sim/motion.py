@@ -62,8 +62,19 @@ class RigidMotion:
     rotations: tuple[tuple[tuple[float, float, float], Signal], ...] = ()
     translation: tuple[Signal, Signal, Signal] = (Signal(), Signal(), Signal())
     offset: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the frame's origin in the rotating frame (m)
+    # a constant turn of the whole motion about the world's vertical (rad): the same surface placed at another
+    # heading (gravity along z: an IMU on it reads the same)
+    heading_rad: float = 0.0
 
     def state(self, t: np.ndarray) -> MotionState:
+        s = self._state(t)
+        if self.heading_rad == 0.0:
+            return s
+        Rz = so3_exp(np.array([0.0, 0.0, self.heading_rad]))
+        turn = lambda x: x @ Rz.T      # noqa: E731  (N, 3) world vectors
+        return MotionState(Rz @ s.R, turn(s.p), turn(s.w), turn(s.v), turn(s.alpha), turn(s.a))
+
+    def _state(self, t: np.ndarray) -> MotionState:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         n = len(t)
         P = np.broadcast_to(np.eye(3), (n, 3, 3)).copy()

@@ -10,7 +10,7 @@ forward kinematics reproduces the sole poses; sensors add noise
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
 
@@ -50,6 +50,7 @@ class SimConfig:
     camera: CameraConfig | None = None      # render the head camera's marker frames
     foot_imu: FootImuConfig | None = None   # write foot_imu.csv (an IMU on each foot)
     foot_velocity_csv: bool = True          # write the measured v~d (False: the camera replaces it)
+    heading_deg: float = 0.0                # the surface (and the walk on it) turned about the world's vertical
 
 
 @dataclass
@@ -112,12 +113,20 @@ def solve_joint_angles(robot: RobotModel, truth: Truth, progress: Callable[[floa
     return Q
 
 
+def scenario_surface(config: SimConfig) -> Surface:
+    """The scenario's surface, turned by config.heading_deg about the world's vertical."""
+    surface = make_surface(config.scenario, config.belt_speed_m_s)
+    if config.heading_deg:
+        surface = replace(surface, motion=replace(surface.motion, heading_rad=float(np.radians(config.heading_deg))))
+    return surface
+
+
 def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = None) -> tuple[WalkingLog, dict]:
     """Simulate a walking log; returns the log and extra truth tables (biases) for writing beside it."""
     if config.duration_s <= 0:
         raise DrsError(f"--duration: must be positive, got {config.duration_s}")
     rng = np.random.default_rng(config.seed)
-    surface = make_surface(config.scenario, config.belt_speed_m_s)
+    surface = scenario_surface(config)
     gait = config.gait
     sc = config.sensors
     robot = RobotModel(config.urdf, config.imu_frame, config.feet)
@@ -191,6 +200,7 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
         gravity=g, noise=noise, camera=camera_meta, markers=marker_meta,
         extra={"belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                "simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
+                              "heading_deg": config.heading_deg,
                               "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                               "gait": asdict(gait), "sensors": asdict(sc),
                               "camera": None if config.camera is None else asdict(config.camera),
