@@ -8,13 +8,17 @@ runs both filters and keeps the model the data favour:
 1. A still start (still_start.py) gives the biases it can tell: both models start from them (the
    bias-free model runs on the IMU with them subtracted, the bias model takes them as its prior
    with their std).
-2. The bias-free model runs first. Its attitude std tells when the attitude has converged
-   (`release_time`); the bias model's states are held until then (FilterConfig.bias_release_s),
-   so a large initial attitude error is corrected as the seed's filter corrects it, not absorbed
-   as a bias.
-3. Each filter's innovation log-likelihood over the log is the marginal likelihood of the data
+2. Each filter's innovation log-likelihood over the log is the marginal likelihood of the data
    under its model (the bias prior integrated out: the extra states pay for themselves). The bias
    model is kept when it is higher by more than log(20) (a Bayes factor of 20, "strong" evidence).
+
+Measured against holding the bias states until the bias-free filter's attitude std has converged
+(tilt and yaw std below 2 deg, then released with their prior): on four 30 s logs with constant
+biases (ship, ship 120 deg off, platform) holding gave yaw RMSE after 10 s of 0.79/0.44/0.85/0.27
+deg, estimating from the start 0.69/0.58/0.65/0.27 deg (bias-free filter: 1.27/1.22/1.39/1.21);
+on bias-free logs the choice keeps the bias-free model either way. Not holding is the simpler
+and, on the whole, the better; the likelihood, not the hold, keeps a large initial error from
+costing accuracy on a bias-free log.
 """
 from __future__ import annotations
 
@@ -28,9 +32,6 @@ from .logs import WalkingLog
 from .still_start import StillStart, find_still_start
 
 LOG_BAYES_FACTOR = math.log(20.0)
-TILT_CONVERGED_RAD = math.radians(2.0)      # the attitude has converged: tilt std below this, and
-YAW_CONVERGED_RAD = math.radians(2.0)       # yaw std below this or no longer falling
-YAW_STILL_FALLING = 0.9                     # ... (falling: below this fraction of its value 1 s before)
 
 
 @dataclass
@@ -39,12 +40,11 @@ class BiasChoice:
 
     estimate_bias: bool
     log: WalkingLog                 # the log the estimators run on (bias-free: the still start's biases subtracted)
-    config: FilterConfig            # estimate_bias and bias_release_s set
+    config: FilterConfig            # estimate_bias set
     init: InitialState | None       # the initial state (the bias model: the still start's biases and prior)
     result: object                  # the kept model's filter.FilterResult
     loglik_no_bias: float
     loglik_bias: float
-    release_s: float | None
     still: StillStart | None
     still_note: str
 
@@ -53,33 +53,28 @@ class BiasChoice:
         kept = ("IMU biases estimated" if self.estimate_bias else "no bias states")
         why = (f"the bias model's innovation log-likelihood {d:+.1f} against the bias-free model's "
                f"(kept above {LOG_BAYES_FACTOR:+.1f})")
-        held = (f"; bias states held until the attitude converged at {self.release_s:.2f} s"
-                if self.estimate_bias and self.release_s is not None else "")
-        return f"{kept}: {why}{held}; {self.still_note} (--bias or --no-bias to choose)"
+        return f"{kept}: {why}; {self.still_note} (--bias or --no-bias to choose)"
 
 
 def choose_bias_model(log: WalkingLog, config: FilterConfig, init: InitialState | None = None,
                       progress=None) -> BiasChoice:
     """Run the bias-free and the bias filter on `log` (one trial; init: the caller's initial state
     without biases, None for the command line's start) and keep the one the data favour (module
-    docstring). config's estimate_bias is ignored; its cov_every and std_every are the runs' (the std at
-    least every 10 ms, for the release time)."""
+    docstring). config's estimate_bias is ignored; its other settings are both runs'."""
     from .inekf.filter import run_filter
     noise = resolve_noise(log, config)
     still, still_note = find_still_start(log, noise["gyro_bias"], noise["accel_bias"], config.init_std["ba"])
     free_log = log if still is None else corrected_log(log, still)
-    free_cfg = replace(config, estimate_bias=False, bias_release_s=None)
-    every = min(config.cov_every if config.std_every is None else config.std_every, _std_every(log))
-    free = run_filter(free_log, replace(free_cfg, std_every=every), init, progress=_stage(progress, "bias-free model"))
-    release = None if still is not None else release_time(free.t_std, free.std_world[0])
-    bias_cfg = replace(config, estimate_bias=True, bias_release_s=release)
+    free_cfg = replace(config, estimate_bias=False)
+    free = run_filter(free_log, free_cfg, init, progress=_stage(progress, "bias-free model"))
+    bias_cfg = replace(config, estimate_bias=True)
     bias_init = bias_initial_state(log, bias_cfg, init, still)
-    biased = run_filter(log, replace(bias_cfg, std_every=every), bias_init, progress=_stage(progress, "bias model"))
+    biased = run_filter(log, bias_cfg, bias_init, progress=_stage(progress, "bias model"))
     ll_free, ll_bias = free.stats.innovation_log_likelihood(), biased.stats.innovation_log_likelihood()
     keep = bool(ll_bias - ll_free > LOG_BAYES_FACTOR)
     if keep:
-        return BiasChoice(True, log, bias_cfg, bias_init, biased, ll_free, ll_bias, release, still, still_note)
-    return BiasChoice(False, free_log, free_cfg, init, free, ll_free, ll_bias, release, still, still_note)
+        return BiasChoice(True, log, bias_cfg, bias_init, biased, ll_free, ll_bias, still, still_note)
+    return BiasChoice(False, free_log, free_cfg, init, free, ll_free, ll_bias, still, still_note)
 
 
 def corrected_log(log: WalkingLog, still: StillStart) -> WalkingLog:
@@ -104,25 +99,6 @@ def bias_initial_state(log: WalkingLog, config: FilterConfig, init: InitialState
         P0[:, 12:15, 12:15] = still.accel_bias_cov
         out = replace(out, P0=P0, bias=np.broadcast_to(np.r_[still.gyro_bias, still.accel_bias], (P0.shape[0], 6)).copy())
     return out
-
-
-def release_time(t_std: np.ndarray, std_world: np.ndarray) -> float:
-    """The first time at which a filter's attitude has converged (module constants): tilt std below
-    TILT_CONVERGED_RAD and yaw std below YAW_CONVERGED_RAD or no longer falling (on a static floor it
-    never converges). std_world: (S, >= 3) world-frame std of [dtheta, ...] at t_std; the log's end
-    when it never converges."""
-    tilt, yaw = np.maximum(std_world[:, 0], std_world[:, 1]), std_world[:, 2]
-    before = np.interp(t_std - 1.0, t_std, yaw, left=np.inf)
-    ok = (tilt < TILT_CONVERGED_RAD) & ((yaw < YAW_CONVERGED_RAD) | ((t_std - t_std[0] >= 1.0)
-                                                                     & (yaw > YAW_STILL_FALLING * before)))
-    hit = np.flatnonzero(ok)
-    return float(t_std[hit[0]] if len(hit) else t_std[-1])
-
-
-def _std_every(log: WalkingLog) -> int:
-    """The std kept about every 10 ms."""
-    rate = 1.0 / max(float(np.median(np.diff(log.imu.t))), 1e-6) if len(log.imu.t) > 1 else 100.0
-    return max(1, int(rate / 100))
 
 
 def _stage(progress, name: str):

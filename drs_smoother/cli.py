@@ -151,13 +151,21 @@ def cmd_filter(args) -> int:
     from .inekf.filter import filter_estimate
     from .progress import Progress
     _check_estimate_outputs(args)
+    _resolve_variant(args)
     rerun_log = _rerun_log(args)
     config = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce,
                           estimate_bias=_estimate_bias(args))
     log, source, frame, init, config = _estimation_case(args, config)
     _warn_debounce(log, args.debounce)
     progress = Progress(f"filter ({args.variant}, contacts: {config.contacts})")
-    result = run_filter(log, replace(config, cov_every=10 ** 9, std_every=1), init, progress=progress)   # std columns
+    run_config = replace(config, cov_every=10 ** 9, std_every=1)                 # std columns
+    if config.estimate_bias is None:
+        from .bias_choice import choose_bias_model
+        choice = choose_bias_model(log, run_config, init, progress=progress)
+        result = choice.result
+        note(choice.note())
+    else:
+        result = run_filter(log, run_config, init, progress=progress)
     est = filter_estimate(result)
     out = write_estimate_csv(est, args.output)
     _drop_old_sidecar(args.output)
@@ -179,6 +187,7 @@ def cmd_smooth(args) -> int:
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     _check_estimate_outputs(args)
+    _resolve_variant(args)
     rerun_log = _rerun_log(args)
     if args.mode == "batch" and args.estimates != "online":
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
@@ -186,9 +195,14 @@ def cmd_smooth(args) -> int:
     fcfg = FilterConfig(variant=_filter_variant(args.variant), debounce_s=args.debounce,
                         estimate_bias=_estimate_bias(args))
     log, source, frame, init, fcfg = _estimation_case(args, fcfg)
-    config = SmootherConfig(keyframe_hz=rate, filter=fcfg)
     _warn_debounce(log, args.debounce)
     progress = Progress(f"smooth ({args.mode})")
+    if fcfg.estimate_bias is None:
+        from .bias_choice import choose_bias_model
+        choice = choose_bias_model(log, replace(fcfg, cov_every=10 ** 9, std_every=10 ** 9), init, progress=progress)
+        log, fcfg, init = choice.log, choice.config, choice.init
+        note(choice.note())
+    config = SmootherConfig(keyframe_hz=rate, filter=fcfg)
     if args.mode == "batch":
         result = smooth_batch(log, config, init, covariances=not args.no_cov, progress=progress)
     else:
@@ -323,12 +337,24 @@ def _contact_policy(args, log) -> str:
     return args.contacts
 
 
-def _estimate_bias(args) -> bool:
-    """IMU biases are estimated unless --no-bias (with --variant relative: only with --bias; the foot IMUs'
-    biases are not modelled, and the virtual IMU's would turn with the joints)."""
+def _resolve_variant(args) -> str:
+    """--variant, or the richest the log supports (estimators.variant_for_log, said in a note)."""
+    if args.variant is None and not Path(args.log).is_dir():
+        args.variant = "proposed"                # (reading the log says what is wrong with it)
+    if args.variant is None:
+        from .estimators import variant_for_log
+        args.variant, why = variant_for_log(args.log)          # (the sidecar records it)
+        note(f"--variant {args.variant} ({why})")
+    return args.variant
+
+
+def _estimate_bias(args) -> bool | None:
+    """True with --bias, False with --no-bias, else None: the log's data decide (bias_choice.py). With
+    --variant relative only --bias estimates them (the foot IMUs' biases are not modelled, and the
+    virtual IMU's would turn with the joints)."""
     if args.variant == "relative":
         return bool(args.bias)
-    return not args.no_bias
+    return True if args.bias else False if args.no_bias else None
 
 
 def _filter_variant(variant: str) -> str:
@@ -345,13 +371,13 @@ def _estimation_case(args, config):
         config = replace(config, contacts=_contact_policy(args, log))
         init = None
         if args.init:
-            from .inekf.config import estimates_bias
             from .initial import initial_state, log_from, start_time
             spec, t_start = start_time(args.init)
             if t_start is not None:
                 log = log_from(log, t_start)
                 note(f"--init {args.init}: the run starts at t = {log.imu.t[0]:.3f} s")
-            init = initial_state(spec, args.log, log, config, estimates_bias(log.metadata, config))
+            with_bias = bool(config.estimate_bias) if config.estimate_bias is not None else False   # (bias_choice)
+            init = initial_state(spec, args.log, log, config, with_bias)
         return log, source, None, init, config
     if args.init:
         raise DrsError("--init: not with --variant relative (it starts from the first support sole, its frame)")
@@ -411,6 +437,7 @@ def cmd_import(args) -> int:
 
 
 def cmd_replay(args) -> int:
+    _resolve_variant(args)
     import json
     from .inekf import FilterConfig
     from .progress import Progress
@@ -504,6 +531,7 @@ def format_summary(s, name: str, traj: dict | None = None) -> str:
 
 
 def cmd_tune(args) -> int:
+    _resolve_variant(args)
     import json
     from .inekf import FilterConfig
     from .progress import Progress
@@ -699,10 +727,11 @@ def build_parser() -> argparse.ArgumentParser:
                                    "walking log and write the estimate CSV.")
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
-    p.add_argument("--variant", default="proposed", choices=VARIANTS + ("relative",),
-                   help="proposed (default: DRS process + position + orientation), position-only, "
+    p.add_argument("--variant", default=None, choices=VARIANTS + ("relative",),
+                   help="proposed (DRS process + position + orientation), position-only, "
                         "static-contact (Hartley et al.), relative (relative to the surface from the foot "
-                        "IMUs, foot_imu.csv, without any surface data)")
+                        "IMUs, foot_imu.csv, without any surface data); default: proposed when the log's kinematics "
+                        "give sole orientations, else position-only (said in a note)")
     p.add_argument("--tum", action="store_true", help="also write the TUM trajectory (EST.tum)")
     _add_init_flag(p)
     _add_rerun_flag(p)
@@ -726,7 +755,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--keyframe-rate", type=_positive(float), default=None,
                    help="keyframes per second (default 50; for fixed-lag each update must finish within a "
                         "keyframe period)")
-    p.add_argument("--variant", default="proposed", choices=VARIANTS + ("relative",),
+    p.add_argument("--variant", default=None, choices=VARIANTS + ("relative",),
                    help="measurement model, as for filter")
     _add_contact_flags(p)
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
@@ -753,7 +782,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--lag", type=_positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
     p.add_argument("--keyframe-rate", type=_positive(float), default=50.0,
                    help="fixed-lag keyframes per second (default 50, as for smooth --mode fixed-lag)")
-    p.add_argument("--variant", default="proposed", choices=VARIANTS, help="measurement model, as for filter")
+    p.add_argument("--variant", default=None, choices=VARIANTS, help="measurement model, as for filter")
     _add_contact_flags(p)
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     _add_rerun_flag(p)
@@ -817,8 +846,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "filter's innovation likelihood; print them with the NIS per measurement "
                                    "before and after, and the noise block for metadata.json.")
     p.add_argument("log", metavar="LOG", help="walking-log folder")
-    p.add_argument("--variant", default="proposed", choices=FILTER_VARIANTS,
-                   help="the filter variant the values are for (default proposed)")
+    p.add_argument("--variant", default=None, choices=FILTER_VARIANTS,
+                   help="the filter variant the values are for (default: as for filter)")
     _add_contact_flags(p)                  # --contacts, --debounce, --noise (the values before), --bias/--no-bias
     p.add_argument("--no-check", action="store_true",
                    help="skip the likelihood check of each sensor value (x0.8 and x1.25; two filter runs per value)")

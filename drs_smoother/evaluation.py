@@ -232,3 +232,43 @@ def trajectory_metrics(est: Estimate, gt: GroundTruth, max_dt_s: float = 0.01) -
     return {"ate_m": ate_rmse(est.p_world_base[i], gt.p_world_base[j]),
             "rpe_m": rpe_rmse(est.R_world_base[i], est.p_world_base[i], R_ref, gt.p_world_base[j]),
             "pairs": int(len(i))}
+
+
+def tilt_errors(R_est: np.ndarray, R_true: np.ndarray) -> np.ndarray:
+    """(N,) the angle (rad) between the estimated and true gravity directions seen from the base (the
+    world's z in the base frame): independent of the heading and of how the IMU is mounted."""
+    up_e, up_t = R_est[..., 2, :], R_true[..., 2, :]
+    return np.arccos(np.clip(np.sum(up_e * up_t, axis=-1), -1.0, 1.0))
+
+
+def first_pose_aligned_errors(R_est: np.ndarray, p_est: np.ndarray, R_true: np.ndarray,
+                              p_true: np.ndarray) -> np.ndarray:
+    """(N,) position errors (m) after turning the estimate's world about the vertical and shifting it so that
+    its first pose matches the truth's in yaw and position (an estimator's own world on a static floor)."""
+    yaw = lambda R: np.arctan2(R[1, 0], R[0, 0])           # noqa: E731
+    Rz = so3_exp(np.array([0.0, 0.0, yaw(R_true[0]) - yaw(R_est[0])]))
+    aligned = (p_est - p_est[0]) @ Rz.T + p_true[0]
+    return np.linalg.norm(aligned - p_true, axis=1)
+
+
+def umeyama_ate(p_est: np.ndarray, p_true: np.ndarray) -> float:
+    """RMSE (m) of the positions after the least-squares rigid (SE(3), no scale) alignment of the estimate."""
+    mu_e, mu_t = p_est.mean(axis=0), p_true.mean(axis=0)
+    U, _, Vt = np.linalg.svd((p_est - mu_e).T @ (p_true - mu_t))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
+    R = Vt.T @ D @ U.T
+    return float(rmse(np.linalg.norm((p_est - mu_e) @ R.T + mu_t - p_true, axis=1)))
+
+
+def static_floor_scores(est: Estimate, gt: GroundTruth) -> dict:
+    """A walk on a static floor scored where the estimator's world is its own (yaw and position unobservable):
+    tilt RMSE (deg), the final and largest position error after aligning the first pose in yaw and position
+    (m), and the SE(3)-aligned ATE (m), over the ground truth's samples inside the estimate's span."""
+    t = gt.t[(gt.t >= est.t[0]) & (gt.t <= est.t[-1])]
+    if len(t) < 2:
+        raise DrsError("groundtruth.csv has fewer than two samples inside the estimate's span")
+    truth = groundtruth_at(gt, t)
+    R_e, (p_e,) = interpolate_pose(est.t, est.R_world_base, (est.p_world_base,), t)
+    drift = first_pose_aligned_errors(R_e, p_e, truth.R, truth.p)
+    return {"tilt_rmse_deg": float(np.degrees(rmse(tilt_errors(R_e, truth.R)))), "final_error_m": float(drift[-1]),
+            "max_error_m": float(drift.max()), "ate_se3_m": umeyama_ate(p_e, truth.p), "samples": int(len(t))}

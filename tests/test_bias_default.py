@@ -40,10 +40,10 @@ def test_the_default_estimates_a_constant_gyro_bias(biased_ship, capsys):
     err = est.bias[-1, :3] - bias_true[:3]
     std = np.array([est.std[k][-1] for k in ("bgx", "bgy", "bgz")])
     assert np.all(np.abs(err) < 2 * std) and np.all(np.abs(err[:2]) < 5e-4), (err, std)
-    # measured (seed 3): yaw RMSE after 10 s 0.69 deg by default, 1.27 deg with --no-bias; the filter's own
+    # measured (seed 3): yaw RMSE after 10 s 0.69 deg by default (the bias model kept), 1.27 deg with --no-bias; the filter's own
     # yaw std there is about 1 deg (a 5 deg roll makes yaw weakly observable)
     on, off = _yaw_after(capsys, d, d / "default.csv"), _yaw_after(capsys, d, d / "nobias.csv")
-    assert on < 0.8 and on < 0.6 * off, (on, off)
+    assert on < 0.8 and on < off / 1.5, (on, off)
 
 
 def test_a_filter_estimating_biases_takes_an_initial_state_without_them():

@@ -330,7 +330,10 @@ def test_filter_default_estimate_and_tum(logs, filtered):
     log = logs["main"]
     names = header(filtered)
     assert names[:11] == ["t", "px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz"]
-    assert set(BIAS_COLUMNS) <= set(names)                        # biases estimated by default (--no-bias: not)
+    # a bias-free log: the default keeps the bias-free model (bias_choice), so no bias columns
+    assert not set(BIAS_COLUMNS) & set(names)
+    side = json.loads(filtered.with_suffix(".json").read_text())
+    assert any("no bias states: the bias model's innovation log-likelihood" in m for m in side["messages"])
     est = read_estimate_csv(filtered)
     assert np.array_equal(est.t, log.imu.t)
     assert rmse_v_after(filtered, log, 1.5) < 0.06
@@ -381,8 +384,8 @@ def test_filter_debounce_delays_the_support_switch(logs, filtered, capsys):
 
 def test_filter_bias_flags(logs, capsys):
     main_log, bias_log, root = logs["main"], logs["bias"], logs["root"]
-    run(capsys, "filter", main_log.folder, "-o", root / "b_on.csv")                 # no bias noise in metadata
-    run(capsys, "filter", bias_log.folder, "-o", root / "b_default.csv")           # bias noise in metadata
+    run(capsys, "filter", main_log.folder, "-o", root / "b_on.csv", "--bias")       # a bias-free log, --bias
+    run(capsys, "filter", bias_log.folder, "-o", root / "b_default.csv", "--bias")  # bias noise in metadata
     run(capsys, "filter", bias_log.folder, "-o", root / "b_off.csv", "--no-bias")
     std_bias = [f"std_{c}" for c in BIAS_COLUMNS]
     for name in ("b_on", "b_default"):
@@ -394,7 +397,7 @@ def test_filter_bias_flags(logs, capsys):
         assert np.all(est.std["bax"] > 0) and est.std["bgx"][-1] < est.std["bgx"][0]
     assert not set(BIAS_COLUMNS + std_bias) & set(header(root / "b_off.csv"))
     run(capsys, "smooth", main_log.folder, "-o", root / "s_off.csv", "--no-bias", "--no-cov")
-    run(capsys, "smooth", main_log.folder, "-o", root / "s_on.csv", "--no-cov")
+    run(capsys, "smooth", main_log.folder, "-o", root / "s_on.csv", "--no-cov", "--bias")
     assert not set(BIAS_COLUMNS) & set(header(root / "s_off.csv")) and set(BIAS_COLUMNS) <= set(header(root / "s_on.csv"))
     assert len(read_estimate_csv(root / "b_off.csv").t) == len(bias_log.imu.t)
 

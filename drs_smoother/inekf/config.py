@@ -15,7 +15,6 @@ from .inputs import initial_attitude
 
 VARIANTS = FILTER_VARIANTS
 POLICIES = ("support", "all")          # contact models: the seed's support foot, one column per foot (contacts.py)
-BIAS_HOLD = 1e-6     # the std factor of held bias states (FilterConfig.bias_release_s)
 DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
                  "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3, "contact": 0.003}
 
@@ -42,10 +41,6 @@ class FilterConfig:
     surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
     # None: on when the metadata's noise has gyro_bias/accel_bias (the command line's default is on: --no-bias)
     estimate_bias: bool | None = None
-    # with biases: hold the bias states (their prior scaled by BIAS_HOLD) until this time (s, the log's clock), then
-    # release them with the initial state's bias prior (bias_choice: once the attitude has converged, so that a large
-    # initial attitude error is not absorbed as a bias); None: estimated from the start
-    bias_release_s: float | None = None
     cov_every: int = 1                         # keep the full covariance every n-th IMU sample
     std_every: int | None = None               # keep the world-frame std every n-th IMU sample (None: cov_every)
     init_std: dict = field(default_factory=lambda: {"roll_pitch": 0.2, "yaw": 0.6, "v": 0.5, "p": 0.01,

@@ -39,7 +39,7 @@ import numpy as np
 from ..errors import DrsError
 from ..logs import Metadata
 from . import engine
-from .config import (BIAS_HOLD, FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
+from .config import (FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
                      with_bias_prior)
 from .contacts import CONTACT_MODELS
 from . import registers as rg
@@ -119,7 +119,6 @@ class OnlineFilter:
         self._init = init
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
         self._state: FilterState | None = None
-        self._bias_prior = None                 # the held bias states' prior (config.bias_release_s)
         self._registers: EngineRegisters | None = None
         self._batch = EventBatch()              # released events not yet through the loop
         self._batch_flags = Growing((F,), 16, np.bool_)     # their contact flags and kinematics
@@ -416,54 +415,12 @@ class OnlineFilter:
         self.initial_state = init
         self._state = self.contacts.initial_state(init, self.with_bias)
         self._registers = EngineRegisters.start(self.F, t0)
-        self._bias_prior = None
-        release = self.config.bias_release_s
-        if self.with_bias and release is not None and release > t0:
-            self._hold_biases()
-
-    def _hold_biases(self) -> None:
-        """Scale the bias states' prior by BIAS_HOLD (kept for the release at config.bias_release_s)."""
-        st = self._state
-        b = st.sl_bias
-        self._bias_prior = st.P[:, b, b].copy()
-        st.P[:, b, :] *= BIAS_HOLD
-        st.P[:, :, b] *= BIAS_HOLD
-
-    def _release_biases(self) -> None:
-        """The held bias states get their prior back, independent of the rest of the state."""
-        st = self._state
-        b = st.sl_bias
-        st.P[:, b, :] = 0.0
-        st.P[:, :, b] = 0.0
-        st.P[:, b, b] = self._bias_prior
-        self._bias_prior = None
-
-    @property
-    def biases_held(self) -> bool:
-        """Whether the bias states are still held (FilterConfig.bias_release_s)."""
-        return self._bias_prior is not None
 
     def _histories(self):
         s, fv = self.surface, self.fv
         return s.t.a, s.R.a, s.p.a, s.v.a, s.w.a, fv.t.a, fv.v.a
 
     def _run(self, n_events, times, kinds, rows, contact_flags, kin_arrays, outputs, n_imu=0, n_kin=0) -> None:
-        """_run_events, with held bias states released at config.bias_release_s: before the first event at
-        or after it (the log runner, outputs given), else after the batch that reaches it (streaming)."""
-        if self._bias_prior is None or n_events == 0:
-            return self._run_events(n_events, times, kinds, rows, contact_flags, kin_arrays, outputs, n_imu, n_kin)
-        release = self.config.bias_release_s
-        k = int(np.searchsorted(np.asarray(times[:n_events]), release, side="left")) if outputs is not None else \
-            (n_events if float(times[n_events - 1]) >= release else n_events + 1)
-        if k > 0:
-            self._run_events(min(k, n_events), times, kinds, rows, contact_flags, kin_arrays, outputs, n_imu, n_kin)
-        if k <= n_events:
-            self._release_biases()
-            if k < n_events:
-                self._run_events(n_events - k, times[k:], kinds[k:], rows[k:], contact_flags, kin_arrays, outputs)
-
-    def _run_events(self, n_events, times, kinds, rows, contact_flags, kin_arrays, outputs, n_imu=0,
-                    n_kin=0) -> None:
         """engine.apply_events over the first n_events events; outputs: rows from the run's start, else
         (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs.
         kin_arrays: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J) of _kinematics_arrays."""

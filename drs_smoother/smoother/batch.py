@@ -169,7 +169,7 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
     data = graph_data(log, kin, front, config.filter)
     with_bias = front.bias is not None
     builder = GraphBuilder(data, config, noise, log.metadata.gravity, belt_velocity_surface(log),
-                           config.filter.contacts == "all", with_bias, front.P0[0][:9, :9],
+                           config.filter.contacts == "all", with_bias, front.P0[0],
                            front.bias[0, 0] if with_bias else None)
     for j, _ in keyframe_decisions(kin.t, log.imu.t[0], front.steps, config.keyframe_hz):
         builder.add_keyframe(j)

@@ -259,7 +259,7 @@ class OnlineFixedLag:
     def _keyframe(self, j: int) -> None:
         f = self.filter
         if self.builder is None:
-            P0 = f.initial_state.P0[0][:9, :9]
+            P0 = f.initial_state.P0[0]
             b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
             self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all",
                                         f.with_bias, P0, b0)

@@ -40,6 +40,7 @@ X = lambda k: gtsam.symbol("x", k)  # noqa: E731
 D = lambda k: gtsam.symbol("d", k)  # noqa: E731
 B = gtsam.symbol("b", 0)
 FIXED_BIAS_STD = 1e-6    # the bias prior when it is not estimated
+DEFAULT_BIAS_PRIOR_STD = (0.01, 0.1)   # gyro rad/s, accel m/s^2: estimated, an initial covariance without biases
 
 
 @dataclass(frozen=True)
@@ -48,7 +49,6 @@ class SmootherConfig:
 
     keyframe_hz: float = 50.0      # batch and fixed-lag (iSAM2 update mean 3.6 ms, p99 7.6 ms at 50 Hz: within the period)
     filter: FilterConfig = field(default_factory=FilterConfig)
-    bias_prior_std: tuple[float, float] = (0.01, 0.1)    # gyro rad/s, accel m/s^2 (when estimated)
     max_iterations: int = 30                              # batch Levenberg-Marquardt (converged runs stop earlier)
     fixed_lag_iterations: int = 2                         # at most, per fixed-lag update (bounds its latency)
     fixed_lag_relinearize_rad: float = 0.005              # iterate again while the newest attitude moves more
@@ -187,7 +187,8 @@ class GraphData:
 class GraphBuilder:
     """Adds one keyframe at a time to the DRS graph (see the module docstring).
 
-    prior: (R0, v0, p0, P0) of the first keyframe's state (P0: right-invariant 9x9);
+    prior: (R0, v0, p0, P0) of the first keyframe's state (P0: the filter's initial covariance, right-invariant
+    9x9, or 15x15 with the biases' prior [bg, ba] after it: the bias key's prior);
     b0: the initial bias [bg, ba] (or None without bias estimation)."""
 
     def __init__(self, data: GraphData, config: SmootherConfig, noise: dict, gravity: np.ndarray,
@@ -198,16 +199,21 @@ class GraphBuilder:
         self.use_vd = fcfg.variant != "static-contact"
         self.g = np.asarray(gravity, float)
         self.u_belt = u_belt
-        self.P0 = P0
+        P0 = np.asarray(P0, float)
+        self.P0 = P0[:9, :9]
         self.params = preintegration_params(gravity, noise["gyro"], noise["accel"])
         self.b_init = np.zeros(6) if b0 is None else np.asarray(b0, float)
         self.b0 = gtsam.imuBias.ConstantBias(self.b_init[3:], self.b_init[:3])
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
         self.values.insert(B, self.b0)
-        sg, sa = config.bias_prior_std if with_bias else (FIXED_BIAS_STD, FIXED_BIAS_STD)
-        self.graph.add(gtsam.PriorFactorConstantBias(B, self.b0, gtsam.noiseModel.Diagonal.Sigmas(
-            np.r_[[sa] * 3, [sg] * 3])))
+        if with_bias and P0.shape[0] == 15:
+            order = np.r_[12:15, 9:12]                  # gtsam's ConstantBias vector: [accelerometer, gyroscope]
+            bias_model = gtsam.noiseModel.Gaussian.Covariance(P0[np.ix_(order, order)])
+        else:
+            s = DEFAULT_BIAS_PRIOR_STD if with_bias else (FIXED_BIAS_STD, FIXED_BIAS_STD)
+            bias_model = gtsam.noiseModel.Diagonal.Sigmas(np.r_[[s[1]] * 3, [s[0]] * 3])
+        self.graph.add(gtsam.PriorFactorConstantBias(B, self.b0, bias_model))
         self.s2c = fcfg.contact_std_m ** 2 * np.eye(3)
         self.tilt2 = fcfg.sole_tilt_std_rad ** 2
         self.counts = {"keyframes": 0, "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,

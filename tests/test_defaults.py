@@ -1,0 +1,160 @@
+"""The command line's defaults against its explicit choices, from its own start (no ground truth, heading
+unknown): a default is a claim about every log.
+
+- The bias model: the bias-free and the bias filter compared by innovation likelihood (bias_choice.py).
+  On bias-free logs of every surface family, started 100 deg off in heading, the default must keep the
+  bias-free model (so its estimate is --no-bias's); on logs with constant biases it must keep the bias
+  model and its yaw must beat --no-bias's by 1.5x.
+- The real iCub walk (data/icub-walk-1m, Vicon, BSD-3): default filter and batch smoother against the
+  truth; its still start's biases.
+- The variant: proposed where the kinematics give sole orientations, else position-only.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drs_smoother.bias_choice import choose_bias_model
+from drs_smoother.cli import main
+from drs_smoother.estimates import read_estimate_csv
+from drs_smoother.evaluation import groundtruth_at, static_floor_scores, tilt_errors
+from drs_smoother.inekf import FilterConfig, run_filter
+from drs_smoother.inekf.filter import filter_estimate
+from drs_smoother.logs import read_log
+from drs_smoother.sim import SimConfig, simulate
+from drs_smoother.sim.sensors import SensorConfig
+from drs_smoother.still_start import find_still_start
+
+ICUB = Path(__file__).resolve().parents[1] / "data" / "icub-walk-1m"
+QUIET = dict(cov_every=10 ** 9, std_every=10 ** 9)
+
+
+def _errors_after(log, est, settle_s=10.0) -> dict:
+    """Tilt, yaw (deg) and velocity (m/s) RMSE after settle_s against the simulator's truth."""
+    truth = groundtruth_at(log.groundtruth, est.t)
+    k = est.t >= est.t[0] + settle_s
+    yaw = lambda R: np.arctan2(R[:, 1, 0], R[:, 0, 0])          # noqa: E731
+    dyaw = np.angle(np.exp(1j * (yaw(est.R_world_base) - yaw(truth.R))))
+    rms = lambda x: float(np.degrees(np.sqrt(np.mean(x[k] ** 2))))  # noqa: E731
+    return {"tilt": rms(tilt_errors(est.R_world_base, truth.R)), "yaw": rms(dyaw),
+            "v": float(np.sqrt(np.mean(np.sum((est.v_world_base - truth.v)[k] ** 2, axis=1))))}
+
+
+def _estimation_view(log):
+    """The log as the estimators see it (no ground truth)."""
+    out = replace(log, groundtruth=None, groundtruth_feet=None)
+    out._robot = log._robot
+    return out
+
+
+@pytest.mark.parametrize("scenario,seed", [("ship", 0), ("ship", 1), ("ship", 2), ("platform", 0), ("platform", 1),
+                                           ("platform", 2), ("deck", 0), ("deck", 1), ("deck", 2),
+                                           ("rocking-treadmill", 0), ("rocking-treadmill", 1),
+                                           ("rocking-treadmill", 2), ("flat", 0), ("flat", 1), ("flat", 2)])
+def test_the_default_keeps_the_bias_free_model_on_a_bias_free_log(scenario, seed):
+    """The truth 100 deg from the command line's start (yaw 0, p = 0): the bias model would absorb the heading
+    correction; the likelihood keeps the bias-free model, whose estimate is then the default's."""
+    log = simulate(SimConfig(scenario=scenario, duration_s=12.0, seed=seed, heading_deg=100.0))[0]
+    choice = choose_bias_model(_estimation_view(log), FilterConfig(**QUIET))
+    assert not choice.estimate_bias, (choice.loglik_bias - choice.loglik_no_bias)
+    assert choice.still is None and choice.log.imu is log.imu        # no still start: the IMU untouched
+
+
+@pytest.mark.parametrize("scenario,seed", [("ship", 3), ("platform", 3), ("rocking-treadmill", 3)])
+def test_the_default_keeps_the_bias_model_on_a_log_with_constant_biases(scenario, seed):
+    """Constant biases of 0.005 rad/s and 0.05 m/s^2 std per axis: the bias model kept, yaw after 10 s at least
+    1.5x lower than the bias-free filter's, tilt and velocity no worse."""
+    log = simulate(SimConfig(scenario=scenario, duration_s=20.0, seed=seed,
+                             sensors=SensorConfig(initial_gyro_bias=0.005, initial_accel_bias=0.05)))[0]
+    view = _estimation_view(log)
+    choice = choose_bias_model(view, FilterConfig(cov_every=10 ** 9, std_every=1))
+    assert choice.estimate_bias
+    on = _errors_after(log, filter_estimate(choice.result))
+    off = _errors_after(log, filter_estimate(run_filter(view, FilterConfig(estimate_bias=False, **QUIET))))
+    assert on["yaw"] < off["yaw"] / 1.5 and on["tilt"] < off["tilt"] and on["v"] < 1.05 * off["v"], (on, off)
+
+
+def test_the_icub_walk_starts_still_and_its_gyro_bias_is_read_off():
+    """5.5 s in double support: the still start ends before the first weight shift; the gyro's mean there
+    about the vertical (0.32 deg/s while Vicon's yaw changes by 0.003 deg) is its bias."""
+    log = read_log(ICUB, groundtruth=False)
+    still, text = find_still_start(log, 1e-4, 1e-3, 0.1)
+    assert still is not None and 4.5 < still.t1 < 5.5 and still.ended_by == "joint motion", text
+    k = log.imu.t <= still.t1
+    assert np.allclose(still.gyro_bias, log.imu.gyro_base[k].mean(axis=0))
+    up = -log.imu.accel_base[k].mean(axis=0)
+    up /= np.linalg.norm(up)
+    assert abs(still.gyro_bias @ up - (-0.0055)) < 0.001      # about the vertical (the IMU is mounted turned)
+    assert 2e-4 <= still.gyro_bias_std[0] < 1e-3
+
+
+def test_a_log_that_starts_walking_has_no_still_start():
+    log = simulate(SimConfig(scenario="flat", duration_s=3.0, seed=1))[0]
+    still, text = find_still_start(log, 1e-4, 1e-3, 0.1)
+    assert still is None and "no still start" in text
+
+
+def test_a_still_start_on_a_rotating_surface_fits_the_mounting_and_the_bias():
+    """Standing on a surface that turns about two axes: the gyro reads R_bs w_S + b; the fit recovers b."""
+    log = simulate(SimConfig(scenario="ship", duration_s=4.0, seed=4))[0]
+    from drs_smoother.lie import quat_wxyz_to_rotation, so3_exp
+    s = log.surface
+    t = log.imu.t
+    i = np.clip(np.searchsorted(s.t, t, side="right") - 1, 0, len(s.t) - 1)
+    w_S = np.einsum("nji,nj->ni", quat_wxyz_to_rotation(s.quat_world_surface_wxyz)[i], s.w_world_surface[i])
+    R_bs, b = so3_exp(np.array([0.3, -0.2, 2.0])), np.array([0.004, -0.006, 0.003])
+    rng = np.random.default_rng(0)
+    gyro = w_S @ R_bs.T + b + rng.normal(0, 0.002, w_S.shape)
+    still_log = replace(log, imu=replace(log.imu, gyro_base=gyro),
+                        joints=replace(log.joints, q=np.broadcast_to(log.joints.q[0], log.joints.q.shape).copy()),
+                        contacts=replace(log.contacts, in_contact=np.ones_like(log.contacts.in_contact)))
+    still_log._robot = log._robot
+    still, text = find_still_start(still_log, 1e-4, 1e-3, 0.1)
+    assert still is not None and still.ended_by == "end of log", text
+    assert np.all(np.abs(still.gyro_bias - b) < 3e-4), (still.gyro_bias, b)
+    assert np.allclose(still.accel_bias, 0)          # a moving surface: the accelerometer's is not told
+
+
+@pytest.fixture(scope="module")
+def icub_runs(tmp_path_factory):
+    d = tmp_path_factory.mktemp("icub")
+    gt = read_log(ICUB).groundtruth
+    out = {}
+    for name, args in (("filter", ["filter"]), ("batch", ["smooth"]), ("filter-nobias", ["filter", "--no-bias"])):
+        path = d / f"{name}.csv"
+        assert main([args[0], str(ICUB), "-o", str(path), *args[1:]]) == 0
+        out[name] = static_floor_scores(read_estimate_csv(path), gt)
+        out[name]["messages"] = json.loads(path.with_suffix(".json").read_text())["messages"]
+    return out
+
+
+def test_the_default_filter_and_smoother_on_the_real_icub_walk(icub_runs):
+    """Default flags, the command line's start; scored against Vicon with the first pose aligned in yaw and
+    position (the estimator's world is its own on a static floor). Measured: filter 0.038 m, batch 0.035 m,
+    tilt 0.84 / 0.75 deg; --no-bias 0.080 m; the previous default (biases from zero, wide prior) 0.163 m."""
+    f, b, nb = icub_runs["filter"], icub_runs["batch"], icub_runs["filter-nobias"]
+    assert f["tilt_rmse_deg"] < 1.0 and b["tilt_rmse_deg"] < 1.0, (f, b)
+    assert f["final_error_m"] <= 0.045 and b["final_error_m"] <= 0.040, (f, b)
+    assert b["final_error_m"] <= f["final_error_m"] and b["ate_se3_m"] <= f["ate_se3_m"], (f, b)
+    assert f["final_error_m"] < nb["final_error_m"] and f["ate_se3_m"] <= 1.05 * nb["ate_se3_m"], (f, nb)
+    assert any("still start 0.00-" in m for m in f["messages"]), f["messages"]
+
+
+def test_the_default_variant_fits_the_log(tmp_path, capsys):
+    """feet.csv without sole orientations: position-only, said in a note; joints.csv: proposed."""
+    from drs_smoother.estimators import variant_for_log
+    from drs_smoother.logs import write_log
+    log = simulate(SimConfig(scenario="flat", duration_s=2.0, seed=1))[0]
+    assert variant_for_log(ICUB)[0] == "proposed"
+    from drs_smoother.inekf.inputs import kinematics_from_log
+    from drs_smoother.logs import FeetStream
+    kin = kinematics_from_log(log, 0.0)
+    feet_log = replace(log, joints=None, feet=FeetStream(kin.t, kin.p_base_sole, None))
+    folder = write_log(feet_log, tmp_path / "feet")
+    assert variant_for_log(folder)[0] == "position-only"
+    assert main(["filter", str(folder), "-o", str(tmp_path / "e.csv"), "--no-bias"]) == 0
+    assert "--variant position-only (feet.csv has sole positions but no orientations)" in capsys.readouterr().err
