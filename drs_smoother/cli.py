@@ -541,15 +541,20 @@ def cmd_tune(args) -> int:
     own = dict(log.metadata.noise)              # the block is the log's own noise with the tuned values
     log = _with_noise(log, args.noise)
     config = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
-                          estimate_bias=not args.no_bias)
+                          estimate_bias=_estimate_bias(args))
     progress = Progress("tune")
+    if config.estimate_bias is None:          # the values are for the model the filter's default keeps
+        from .bias_choice import choose_bias_model
+        choice = choose_bias_model(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9))
+        log, config = choice.log, choice.config
+        note(choice.note())
     res = tune(log, config, check=not args.no_check, progress=progress, own_noise=own)
     progress.done(f": {res.evaluations} filter runs")
     if args.json:
         print(json.dumps({"noise": res.noise_block(), "before": res.before, "how": res.how,
                           "nis_before": res.nis_before, "nis_after": res.nis_after,
                           "loglik_before": res.loglik_before, "loglik_after": res.loglik_after,
-                          "checks": {k: list(v) for k, v in res.checks.items()}}, indent=2))
+                          "checks": {k: list(v) for k, v in res.checks.items()}, "kept": res.kept}, indent=2))
     else:
         print(format_result(res))
         print("\nmetadata.json:\n" + json.dumps({"noise": res.noise_block()}, indent=2))

@@ -33,6 +33,13 @@ CONTACT_BOUNDS = (1e-4, 0.05)                # m/s/sqrt(Hz), the slip density's 
 CHECK_FACTORS = (0.8, 1.25)
 MIN_SAMPLES = 200                            # a stream's samples below which its noise floor is not told
 FEET_POSITION_STD_M = 0.005                  # kinematics_from_log's default for feet.csv
+# the smallest value tune proposes per key: below it a noise floor says more about the stream (filtered,
+# quantised, made noise-free by a simulator) than about the sensor. gyro 5e-5 rad/s/sqrt(Hz) (0.17 deg/sqrt(h),
+# the best MEMS gyroscopes), accel 2e-4 m/s^2/sqrt(Hz) (20 ug/sqrt(Hz)), a motion reference unit's 1e-4 rad,
+# 1 mm/s of foot velocity, 0.1 mm of sole position; encoder: its resolution's quantisation std, at least 1e-5 rad
+PHYSICAL_FLOORS = {"gyro": 5e-5, "accel": 2e-4, "surface_orientation": 1e-4, "foot_velocity": 1e-3,
+                   "foot_position": 1e-4, "encoder": 1e-5}
+MOVE_TOLERANCE = math.log(20.0)              # a check change above this: the likelihood would move the value
 
 
 @dataclass
@@ -50,6 +57,7 @@ class TuneResult:
     checks: dict = field(default_factory=dict)    # key -> (log-likelihood change at x0.8, at x1.25)
     evaluations: int = 0
     contact_likelihood: float = float("nan")      # the slip density where the likelihood peaked
+    kept: dict = field(default_factory=dict)      # key -> why its stream's value is not in the block
 
     def noise_block(self) -> dict:
         """metadata.json's 'noise': the log's own entries with the tuned values over them (4 digits)."""
@@ -108,7 +116,22 @@ def stream_floors(log: WalkingLog) -> tuple[dict, dict]:
     for k in [k for k, v in values.items() if not np.isfinite(v)]:
         del values[k]
         how[k] = "no noise floor (the stream's samples are not finite where it would be read): kept"
+    floors = dict(PHYSICAL_FLOORS)
+    if log.joints is not None:
+        floors["encoder"] = max(floors["encoder"], encoder_resolution(log.joints.q[:, chain]) / math.sqrt(12.0))
+    for k in list(values):
+        if values[k] < floors[k]:
+            how[k] += f", {values[k]:.2g} raised to its floor {floors[k]:.2g}" + (
+                " (the encoders' resolution / sqrt(12))" if k == "encoder" and floors[k] > PHYSICAL_FLOORS[k] else "")
+            values[k] = floors[k]
     return values, how
+
+
+def encoder_resolution(q: np.ndarray) -> float:
+    """The encoders' resolution (rad): the median over joints of each joint's smallest nonzero step."""
+    steps = np.abs(np.diff(q, axis=0))
+    smallest = [float(np.min(c[c > 1e-12])) for c in steps.T if np.any(c > 1e-12)]
+    return float(np.median(smallest)) if smallest else 0.0
 
 
 class _Likelihood:
@@ -169,19 +192,42 @@ def tune(log: WalkingLog, config, check: bool = True, progress=None, own_noise: 
     else:
         noise["contact"] = found
         how["contact"] = "innovation likelihood"
-    ll1, nis1 = like(noise)
-    checks = {}
-    if check:
-        for i, key in enumerate(k for k in floors if k in noise):
-            if progress:
-                progress("tune", 0.5 + 0.5 * i / len(floors))
-            checks[key] = tuple(like({**noise, key: noise[key] * f})[0] - ll1 for f in CHECK_FACTORS)
-    tuned = {k: noise[k] for k in list(floors) + ([] if at_bound else ["contact"])}
     if not floors:
         raise DrsError("no stream of the log shows its noise")
+    # the likelihood decides: each value joins only if it does not lower the innovation likelihood (in the
+    # order of floors, then the slip density), and with check, leaves again if scaling it back toward the value
+    # before (x1.25 for a smaller value, x0.8 for a larger) raises the likelihood by more than MOVE_TOLERANCE
+    candidates = {k: noise[k] for k in list(floors) + ([] if at_bound else ["contact"])}
+    accepted, kept = dict(before), {}
+    ll_acc, nis_acc = ll0, nis0
+    for i, (key, value) in enumerate(candidates.items()):
+        if progress:
+            progress("tune", 0.4 + 0.2 * i / len(candidates))
+        ll, nis = like({**accepted, key: value})
+        if ll >= ll_acc:
+            accepted[key], ll_acc, nis_acc = value, ll, nis
+        else:
+            kept[key] = f"lowers the innovation likelihood by {ll_acc - ll:.1f}: kept at {before.get(key, value):.4g}"
+    checks = {}
+    if check:
+        for i, key in enumerate(k for k in candidates if k not in kept):
+            if progress:
+                progress("tune", 0.6 + 0.4 * i / len(candidates))
+            checks[key] = tuple(like({**accepted, key: accepted[key] * f})[0] - ll_acc for f in CHECK_FACTORS)
+        back = {k: (c[1] if accepted[k] < before[k] else c[0]) for k, c in checks.items()}   # toward `before`
+        moved = {k: b for k, b in back.items() if b > MOVE_TOLERANCE}
+        for key, rise in moved.items():
+            f = CHECK_FACTORS[1] if accepted[key] < before[key] else CHECK_FACTORS[0]
+            kept[key] = (f"the likelihood would move it back (+{rise:.1f} at x{f:g}): kept at "
+                         f"{before.get(key, 0):.4g}")
+            accepted[key] = before[key]
+        if moved:
+            ll_acc, nis_acc = like(accepted)
+    tuned = {k: v for k, v in candidates.items() if k not in kept}
+    ll1, nis1 = ll_acc, nis_acc
     own = dict(log.metadata.noise if own_noise is None else own_noise)
     return TuneResult(own, before, tuned, how, nis0, nis1, ll0, ll1, checks, like.evaluations,
-                      found)
+                      found, kept)
 
 
 def format_result(res: TuneResult) -> str:
@@ -191,15 +237,13 @@ def format_result(res: TuneResult) -> str:
         chk = res.checks.get(k)
         extra = f"  ({chk[0]:+.1f} / {chk[1]:+.1f})" if chk else ""
         v = res.tuned.get(k, res.before.get(k, float("nan")))
-        lines.append(f"{k:<20} {res.before.get(k, float('nan')):>10.4g} {v:>10.4g}  {how}{extra}")
+        why = f"; not written: {res.kept[k]}" if k in res.kept else ""
+        lines.append(f"{k:<20} {res.before.get(k, float('nan')):>10.4g} {v:>10.4g}  {how}{extra}{why}")
     lines.append("")
     lines.append(f"{'NIS per innovation row (1 if consistent)':<42} {'before':>8} {'after':>8}")
     for kind in sorted(set(res.nis_before) | set(res.nis_after)):
         lines.append(f"{kind:<42} {res.nis_before.get(kind, float('nan')):>8.3f} "
                      f"{res.nis_after.get(kind, float('nan')):>8.3f}")
     lines.append(f"{'innovation log-likelihood':<42} {res.loglik_before:>8.5g} {res.loglik_after:>8.5g}")
-    if res.loglik_after < res.loglik_before:
-        lines.append("note: the tuned values lower the filter's innovation likelihood: its model does not take this "
-                     "log's noise as the streams show it (the check column says which values it would move)")
     lines.append(f"({res.evaluations} filter runs)")
     return "\n".join(lines)

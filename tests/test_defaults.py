@@ -158,3 +158,22 @@ def test_the_default_variant_fits_the_log(tmp_path, capsys):
     assert variant_for_log(folder)[0] == "position-only"
     assert main(["filter", str(folder), "-o", str(tmp_path / "e.csv"), "--no-bias"]) == 0
     assert "--variant position-only (feet.csv has sole positions but no orientations)" in capsys.readouterr().err
+
+
+def test_tune_write_does_not_make_the_real_walk_worse(icub_runs, tmp_path):
+    """tune --write on the iCub walk (no noise block of its own), then the default filter: never worse than the
+    untuned run. Measured: every stream's floor lowers the likelihood there, so nothing is written."""
+    import shutil
+    log = tmp_path / "icub"
+    shutil.copytree(ICUB, log)
+    assert main(["tune", str(log), "--write"]) == 0
+    assert main(["filter", str(log), "-o", str(tmp_path / "e.csv")]) == 0
+    tuned = static_floor_scores(read_estimate_csv(tmp_path / "e.csv"), read_log(log).groundtruth)
+    base = icub_runs["filter"]
+    assert tuned["final_error_m"] <= base["final_error_m"] + 1e-4 and tuned["ate_se3_m"] <= base["ate_se3_m"] + 1e-4
+
+
+def test_an_encoder_floor_is_its_resolution():
+    from drs_smoother.tuning import encoder_resolution
+    q = np.round(np.cumsum(np.random.default_rng(0).normal(0, 0.01, (500, 3)), axis=0) / 0.0015) * 0.0015
+    assert encoder_resolution(q) == pytest.approx(0.0015, rel=1e-6)

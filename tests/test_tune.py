@@ -30,13 +30,18 @@ def test_tune_recovers_the_simulators_noise_from_a_60_s_log():
     sens = SensorConfig(imu_hz=400.0, joints_hz=250.0, **TRUE_NOISE)
     log = simulate(SimConfig(scenario="ship", duration_s=60.0, seed=8, sensors=sens))[0]
     log = replace(log, metadata=replace(log.metadata, noise={}))          # the log does not say
-    res = tune(log, FilterConfig(estimate_bias=False), check=False)
-    for key, value in TRUE_NOISE.items():
-        assert res.tuned[key] == pytest.approx(value, rel=0.2), key
-        assert res.before[key] != pytest.approx(value, rel=0.2), key      # the defaults were off
-    # measured (seed 8): each within 1.5 %; NIS per row 0.31 -> 0.73 (position), 0.35 -> 0.97 (orientation)
-    for key, value in TRUE_NOISE.items():
-        assert res.tuned[key] == pytest.approx(value, rel=0.05), key
+    res = tune(log, FilterConfig(estimate_bias=False), check=True)
+    # the likelihood decides what is written (measured, seed 8): gyro and encoder within 1.5 % of the truth; the
+    # accelerometer's floor (0.025) kept out (x1.25 toward the default raises the likelihood by 6.7), foot
+    # velocity and surface orientation too (each lowers it: the filter's model absorbs part of them)
+    for key in ("gyro", "encoder"):
+        assert res.tuned[key] == pytest.approx(TRUE_NOISE[key], rel=0.05), key
+        assert res.before[key] != pytest.approx(TRUE_NOISE[key], rel=0.2), key      # the defaults were off
+    assert set(res.kept) == {"accel", "foot_velocity", "surface_orientation"}, res.kept
+    assert "lowers the innovation likelihood" in res.kept["foot_velocity"]
+    assert "would move it back (+" in res.kept["accel"] and "at x1.25" in res.kept["accel"]
+    for key in res.kept:
+        assert key not in res.tuned and key not in res.noise_block()
     for kind in ("kinematics position", "sole orientation"):
         assert abs(res.nis_after[kind] - 1) < abs(res.nis_before[kind] - 1), kind
     assert res.loglik_after > res.loglik_before
@@ -53,7 +58,7 @@ def test_tune_command_prints_the_noise_block(tmp_path, capsys):
     assert main(["tune", str(tmp_path / "log"), "--no-bias", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["noise"]["gyro"] == pytest.approx(0.003, rel=0.1)
-    assert set(out["checks"]) == {"gyro", "accel", "encoder", "foot_velocity", "surface_orientation"}
+    assert set(out["checks"]) | set(out["kept"]) == {"gyro", "accel", "encoder", "foot_velocity", "surface_orientation"}
     assert out["nis_before"].keys() == out["nis_after"].keys() == {"kinematics position", "sole orientation"}
     # --write puts the block into metadata.json, the rest kept: the filter then runs on it
     before = json.loads((tmp_path / "log" / "metadata.json").read_text())
