@@ -677,9 +677,11 @@ def _add_contact_flags(p) -> None:
     from .inekf.config import POLICIES
     bias = p.add_mutually_exclusive_group()
     bias.add_argument("--bias", action="store_true",
-                      help="estimate the IMU's gyro and accelerometer biases (the default, but with --variant "
-                           "relative), random walks from metadata.json's gyro_bias/accel_bias or 1e-4 rad/s/sqrt(Hz) "
-                           "and 1e-3 m/s^2/sqrt(Hz)")
+                      help="estimate the IMU's gyro and accelerometer biases, random walks from metadata.json's "
+                           "gyro_bias/accel_bias or 1e-4 rad/s/sqrt(Hz) and 1e-3 m/s^2/sqrt(Hz) (default without "
+                           "--bias/--no-bias: the bias-free and the bias filter both run, a still start's biases "
+                           "read off, and the model the log's innovation likelihood favours is kept, said in a note; "
+                           "with --variant relative: none without --bias)")
     bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases (the seed's state)")
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
     p.add_argument("--noise", default=None, metavar="KEY=VALUE,...",
