@@ -58,7 +58,8 @@ def _estimation_view(log):
 def test_the_default_keeps_the_bias_free_model_on_a_bias_free_log(scenario, seed):
     """The truth 100 deg from the command line's start (yaw 0, p = 0): the bias model would absorb the heading
     correction; the likelihood keeps the bias-free model, whose estimate is then the default's."""
-    log = simulate(SimConfig(scenario=scenario, duration_s=12.0, seed=seed, heading_deg=100.0))[0]
+    sens = SensorConfig(imu_hz=250.0, joints_hz=125.0, contacts_hz=125.0)     # not the simulator's 500 Hz
+    log = simulate(SimConfig(scenario=scenario, duration_s=12.0, seed=seed, heading_deg=100.0, sensors=sens))[0]
     choice = choose_bias_model(_estimation_view(log), FilterConfig(**QUIET))
     assert not choice.estimate_bias, (choice.loglik_bias - choice.loglik_no_bias)
     assert choice.still is None and choice.log.imu is log.imu        # no still start: the IMU untouched

@@ -45,13 +45,8 @@ def test_propagation_equals_the_numpy_reference(M, K, with_bias):
     _assert_equal(s, o)
 
 
-@pytest.mark.parametrize("M, K, with_bias", CASES)
-def test_contact_update_equals_the_numpy_reference(M, K, with_bias):
-    """Position and orientation rows of one or two columns stacked, the update (the kernel's symmetric form
-    P - K S K^T against the oracle's Joseph form), the retraction, the NIS."""
-    rng = np.random.default_rng(100 + M + 10 * K + with_bias)
-    s = _state(rng, M, K, with_bias)
-    o = s.copy()
+def _contact_inputs(rng, K):
+    """(columns, sole positions, their covariances, the sole-orientation inputs) of a contact update."""
     cols = [0, K - 1] if K > 1 else [0]
     h = rng.normal(size=(len(cols), 3)) * 0.5
     cov_h = np.stack([np.eye(3) * 1e-4 * (i + 1) for i in range(len(cols))])
@@ -60,14 +55,64 @@ def test_contact_update_equals_the_numpy_reference(M, K, with_bias):
     cov_r = np.stack([np.diag([1e-5, 2e-5, 3e-5])] * len(cols))
     n_s, n_lin = np.array([0.05, 0.02, 1.0]), np.array([0.04, 0.02, 1.0])
     n_s, n_lin = n_s / np.linalg.norm(n_s), n_lin / np.linalg.norm(n_lin)
-    B = plane_basis(n_lin)
-    upd = contact_update(s, cols, h, cov_h, (n_b, cov_r, n_s, n_lin, B, 0.0005 ** 2, 0.001 ** 2))
+    return cols, h, cov_h, (n_b, cov_r, n_s, n_lin, plane_basis(n_lin), 0.0005 ** 2, 0.001 ** 2)
+
+
+def _reference_models(o, cols, h, cov_h, sole):
+    """The oracle's models of the same update, stacked per column: 3 position rows, then 2 orientation rows."""
+    n_b, cov_r, n_s, n_lin, B, _, tilt_var = sole
     models = []
     for l, k in enumerate(cols):
         models.append(ref.position_model(o, k, h[l], cov_h[l]))
         z2, H2, N2 = ref.orientation_model(o, n_b[l], cov_r[l], n_s, 0.0005, B, n_lin)
-        models.append((z2, H2, N2 + 0.001 ** 2 * np.eye(2)))
-    z, S = ref.update(o, *ref._stack(models, M))
+        models.append((z2, H2, N2 + tilt_var * np.eye(2)))
+    return models
+
+
+@pytest.mark.parametrize("M, K", [(1, 1), (2, 2), (3, 3)])
+def test_the_nis_per_kind_equals_a_recomputation_from_the_stacked_update(M, K):
+    """tune's NIS per measurement kind: the kernel's per-row terms are the rows of L^-1 z (S = L L^T of the
+    stacked update, the oracle's z and S), and the engine's counters give each kind its own rows (position:
+    the first 3 of each column's 5) with the right row counts."""
+    from drs_smoother.inekf import engine
+    from drs_smoother.inekf import registers as rg
+    rng = np.random.default_rng(300 + M + 10 * K)
+    s = _state(rng, M, K, False)
+    o = s.copy()
+    cols, h, cov_h, sole = _contact_inputs(rng, K)
+    n_b, cov_r, n_s, n_lin, B, surface_var, tilt_var = sole
+    w2, logd = kernel.contact_update(s.R, s.v, s.p, s.d, s.bias_array, s.P, np.asarray(cols, np.int64), h, cov_h,
+                                     True, n_b, cov_r, n_s, n_lin, B, surface_var, tilt_var)
+    z, H, N = ref._stack(_reference_models(o, cols, h, cov_h, sole), M)
+    S = H @ o.P @ np.swapaxes(H, -1, -2) + N
+    L = np.linalg.cholesky(S)
+    white = np.linalg.solve(L, z[..., None])[..., 0]
+    np.testing.assert_allclose(w2, white ** 2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(logd, np.log(np.diagonal(L, axis1=1, axis2=2) ** 2), rtol=1e-9, atol=1e-12)
+    si, sf = np.zeros(rg.N_INT, np.int64), np.zeros(rg.N_FLOAT)
+    engine._count_innovations(sf, si, w2, logd, 5, rg.KIND_POSITION)
+    position = np.r_[[np.arange(5 * c, 5 * c + 3) for c in range(len(cols))]].ravel()
+    orientation = np.setdiff1d(np.arange(5 * len(cols)), position)
+    for kind, rows in ((rg.KIND_POSITION, position), (rg.KIND_ORIENTATION, orientation)):
+        assert si[rg.I_DOF_KIND + kind] == len(rows) == (3 if kind == rg.KIND_POSITION else 2) * len(cols)
+        assert sf[rg.F_NIS_KIND + kind] == pytest.approx(np.mean(np.sum(white[:, rows] ** 2, axis=1)), rel=1e-9)
+        assert sf[rg.F_LOGDET_KIND + kind] == pytest.approx(np.mean(np.sum(logd[:, rows], axis=1)), rel=1e-9)
+    assert si[rg.I_DOF_KIND + rg.KIND_CAMERA] == 0
+    # the total is the stacked update's NIS, z^T S^-1 z
+    assert sf[rg.F_NIS_SUM] == pytest.approx(np.mean(np.sum(z * np.linalg.solve(S, z[..., None])[..., 0], -1)),
+                                             rel=1e-9)
+
+
+@pytest.mark.parametrize("M, K, with_bias", CASES)
+def test_contact_update_equals_the_numpy_reference(M, K, with_bias):
+    """Position and orientation rows of one or two columns stacked, the update (the kernel's symmetric form
+    P - K S K^T against the oracle's Joseph form), the retraction, the NIS."""
+    rng = np.random.default_rng(100 + M + 10 * K + with_bias)
+    s = _state(rng, M, K, with_bias)
+    o = s.copy()
+    cols, h, cov_h, sole = _contact_inputs(rng, K)
+    upd = contact_update(s, cols, h, cov_h, sole)
+    z, S = ref.update(o, *ref._stack(_reference_models(o, cols, h, cov_h, sole), M))
     _assert_equal(s, o, 1e-11)
     assert upd.dim == z.shape[1] == 5 * len(cols)
     np.testing.assert_allclose(upd.nis, np.sum(z * np.linalg.solve(S, z[..., None])[..., 0], axis=-1), rtol=1e-10)
