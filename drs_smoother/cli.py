@@ -199,6 +199,9 @@ def cmd_smooth(args) -> int:
     progress = Progress(f"smooth ({args.mode})")
     if fcfg.estimate_bias is None:
         from .bias_choice import choose_bias_model
+        from .inekf.config import default_initial_state
+        if init is None:                # the smoothers' start (their foot motion takes v~d as given: by_twist)
+            init = default_initial_state(log, fcfg, False, by_twist=False)
         choice = choose_bias_model(log, replace(fcfg, cov_every=10 ** 9, std_every=10 ** 9), init, progress=progress)
         log, fcfg, init = choice.log, choice.config, choice.init
         note(choice.note())
@@ -370,6 +373,13 @@ def _estimation_case(args, config):
         log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
         config = replace(config, contacts=_contact_policy(args, log))
         init = None
+        if not args.init and args.command == "filter":
+            # (not the smoothers': their graph cannot use the wide position prior the search starts with; on a
+            # rotating surface without foot_velocity.csv they stay at the narrow one, docs/tuning.md)
+            from .heading_search import searched_start
+            init, found = searched_start(log, config)
+            if found is not None:
+                note(found.note())
         if args.init:
             from .initial import initial_state, log_from, start_time
             spec, t_start = start_time(args.init)

@@ -61,7 +61,7 @@ def log_from(log: WalkingLog, t0: float) -> WalkingLog:
     """The log from t0 on: every stream's rows at or after t0, and for the held streams (contacts, the
     surface, foot velocity) also the last row before it (they hold until their next sample). The
     ground truth is kept whole."""
-    from dataclasses import fields
+    from .logs import STREAM_NAMES, stream_rows
     imu = log.imu
     if not imu.t[0] <= t0 < imu.t[-1]:
         raise DrsError(f"--init: start time {t0:g} s outside imu.csv's span ({imu.t[0]:.3f}-{imu.t[-1]:.3f} s)")
@@ -73,17 +73,9 @@ def log_from(log: WalkingLog, t0: float) -> WalkingLog:
         first = int(np.searchsorted(stream.t, t0, side="left"))
         if name in held:
             first = max(first - 1, 0) if first == len(stream.t) or stream.t[first] > t0 else first
-        n = len(stream.t)
-        values = {}
-        for f in fields(stream):
-            x = getattr(stream, f.name)
-            values[f.name] = x[first:] if isinstance(x, np.ndarray) and len(x) == n else (
-                tuple(x[first:]) if isinstance(x, tuple) and len(x) == n else x)
-        return type(stream)(**values)
+        return stream_rows(stream, first, len(stream.t))
 
-    names = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "frames", "aruco", "foot_imu",
-             "camera_pose")
-    out = replace(log, **{n: cut(getattr(log, n), n) for n in names})
+    out = replace(log, **{n: cut(getattr(log, n), n) for n in STREAM_NAMES})
     out._robot = log._robot
     return out
 

@@ -390,6 +390,24 @@ class WalkingLog:
 
 # --------------------------------------------------------------------------- reading
 
+def stream_rows(stream, first: int, last: int):
+    """A stream's rows first .. last - 1 (every per-row array or tuple cut, the rest kept); None stays None."""
+    if stream is None:
+        return None
+    from dataclasses import fields
+    n = len(stream.t)
+    values = {}
+    for f in fields(stream):
+        x = getattr(stream, f.name)
+        values[f.name] = x[first:last] if isinstance(x, np.ndarray) and len(x) == n else (
+            tuple(x[first:last]) if isinstance(x, tuple) and len(x) == n else x)
+    return type(stream)(**values)
+
+
+STREAM_NAMES = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "frames", "aruco", "foot_imu",
+                "camera_pose")      # a WalkingLog's time-stamped streams (the ground truth apart)
+
+
 def _fail(src: str, msg: str, row: int | None = None, col: str | None = None):
     where = "".join([f": row {row + 1} (line {row + 2})" if row is not None else "",
                      f", column '{col}'" if col is not None and row is not None else
