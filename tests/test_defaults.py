@@ -178,3 +178,58 @@ def test_an_encoder_floor_is_its_resolution():
     from drs_smoother.tuning import encoder_resolution
     q = np.round(np.cumsum(np.random.default_rng(0).normal(0, 0.01, (500, 3)), axis=0) / 0.0015) * 0.0015
     assert encoder_resolution(q) == pytest.approx(0.0015, rel=1e-6)
+
+
+@pytest.fixture(scope="module")
+def platform_turned():
+    """A platform pitching 4 deg at 0.6 Hz about a point 4 m away, no foot_velocity.csv (the position observed
+    through the surface twist: the command line's start has the wide position prior), the truth 88 deg and
+    4.3 m from the start."""
+    return simulate(SimConfig(scenario="platform", duration_s=14.0, seed=1, heading_deg=88.0,
+                              foot_velocity_csv=False))[0]
+
+
+def test_the_heading_search_finds_the_heading_and_the_filter_converges_as_from_the_truth(platform_turned):
+    """Measured (30 s, seed 1): velocity RMSE after 10 s 0.22 m/s from the plain start, 0.0257 after the search
+    (kept 90 deg, the truth 86 deg), 0.0252 from the truth."""
+    from drs_smoother.heading_search import needs_heading_search, search_heading, turned_start
+    from drs_smoother.initial import KNOWN_STD
+    from drs_smoother.lie import quat_wxyz_to_rotation
+    log = platform_turned
+    view = _estimation_view(log)
+    cfg = FilterConfig(estimate_bias=False, **QUIET)
+    assert needs_heading_search(view, cfg)
+    found = search_heading(view, cfg, False)
+    R0 = quat_wxyz_to_rotation(log.groundtruth.quat_world_base_wxyz[0])
+    true_yaw = np.arctan2(R0[1, 0], R0[0, 0])
+    assert abs(np.angle(np.exp(1j * (found.yaw_rad - true_yaw)))) < np.radians(22.5), found
+    searched = _errors_after(log, filter_estimate(run_filter(view, cfg, turned_start(view, cfg, False, found.yaw_rad))),
+                             8.0)
+    plain = _errors_after(log, filter_estimate(run_filter(view, cfg)), 8.0)
+    from drs_smoother.inekf.config import prior_covariance
+    from drs_smoother.inekf.config import InitialState
+    c = replace(cfg, init_std={**cfg.init_std, **KNOWN_STD})
+    truth = InitialState(R0[None], log.groundtruth.v_world_base[:1], log.groundtruth.p_world_base[:1],
+                         prior_covariance(c, R0, False, log.groundtruth.v_world_base[0],
+                                          log.groundtruth.p_world_base[0])[None])
+    best = _errors_after(log, filter_estimate(run_filter(view, cfg, truth)), 8.0)
+    assert searched["v"] < 1.3 * best["v"] and searched["yaw"] < 2.0, (searched, best)
+    assert plain["v"] > 3 * searched["v"], (plain, searched)       # what the search is for
+
+
+def test_the_filter_command_says_the_heading_search(platform_turned, tmp_path, capsys):
+    from drs_smoother.logs import write_log
+    folder = write_log(platform_turned, tmp_path / "log")
+    assert main(["filter", str(folder), "-o", str(tmp_path / "e.csv"), "--no-bias"]) == 0
+    err = capsys.readouterr().err
+    assert "heading unknown and the position observed: 8 heading hypotheses 45 deg apart over the first 3 s" in err
+
+
+def test_log_until_keeps_the_rows_up_to_its_time():
+    from drs_smoother.heading_search import log_until
+    log = simulate(SimConfig(scenario="flat", duration_s=2.0, seed=1))[0]
+    head = log_until(log, 1.0)
+    for name in ("imu", "contacts", "joints", "surface"):
+        a, b = getattr(log, name), getattr(head, name)
+        assert b.t[-1] <= 1.0 and len(b.t) == int(np.sum(a.t <= 1.0)), name
+    assert np.array_equal(head.joints.q, log.joints.q[:len(head.joints.t)]) and head.groundtruth is log.groundtruth
