@@ -71,7 +71,22 @@ def _sim_config(args):
         sens = replace(sens, gyro=0.0, accel=0.0, encoder=0.0, foot_velocity=0.0, surface_orientation=0.0,
                        gyro_bias=0.0, accel_bias=0.0, initial_gyro_bias=0.0, initial_accel_bias=0.0)
     return SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed,
-                     belt_speed_m_s=args.belt_speed, sensors=sens, heading_deg=args.heading)
+                     belt_speed_m_s=args.belt_speed, sensors=sens, heading_deg=args.heading,
+                     imu_mount=_imu_mount(args.imu_mount))
+
+
+def _imu_mount(text: str | None):
+    """--imu-mount R,P,Y[,X,Y,Z] (deg, m) -> a 6-tuple, or None."""
+    if text is None:
+        return None
+    parts = text.split(",")
+    try:
+        if len(parts) not in (3, 6):
+            raise ValueError
+        values = [_finite(x) for x in parts]
+    except (ValueError, argparse.ArgumentTypeError):
+        raise DrsError(f"--imu-mount: expected ROLL,PITCH,YAW[,X,Y,Z] (deg, m), got '{text}'") from None
+    return tuple(values + [0.0] * (6 - len(values)))
 
 
 def _add_sim_flags(p):
@@ -85,6 +100,9 @@ def _add_sim_flags(p):
     p.add_argument("--jitter", type=_nonnegative, default=2e-4, help="time-stamp jitter std in s of non-IMU streams (default 2e-4)")
     p.add_argument("--contact-delay", type=_nonnegative, default=0.0, help="contact detection delay in s (default 0)")
     p.add_argument("--imu-bias", action="store_true", help="add IMU biases with a random walk")
+    p.add_argument("--imu-mount", default=None, metavar="R,P,Y[,X,Y,Z]",
+                   help="mount the IMU rotated (roll, pitch, yaw in deg, the URDF's rpy) and offset (m) from the "
+                        "URDF's imu frame: a frame imu_mounted added to a copy of the URDF, the log's imu_frame")
     p.add_argument("--heading", type=_finite, default=0.0,
                    help="turn the surface and the walk about the world's vertical by this many degrees (default 0: "
                         "the estimators' start, yaw 0, is then near the truth's)")

@@ -37,20 +37,21 @@ def test_camera_pose_jacobians(trial):
     nav = _nav()
     R_m = gtsam.Rot3.Expmap(RNG.normal(size=3)).matrix()
     dR = gtsam.Rot3.Expmap(RNG.normal(0, 0.05, 3)).matrix()
-    p_m, c = RNG.normal(size=3), RNG.normal(0, 0.01, 3)
+    p_m, b = RNG.normal(size=3), RNG.normal(0, 0.01, 3)
+    g = np.array([0.0, 0.0, -9.81])
     tau = -0.004 * trial
     J = [None]
-    e = camera_pose_error(nav, R_m, p_m, dR, c, tau, J)
-    num = numerical_jacobians(lambda x: camera_pose_error(x, R_m, p_m, dR, c, tau), [nav])
+    e = camera_pose_error(nav, R_m, p_m, dR, b, g, tau, J)
+    num = numerical_jacobians(lambda x: camera_pose_error(x, R_m, p_m, dR, b, g, tau), [nav])
     np.testing.assert_allclose(J[0], num[0], atol=1e-8)
-    # at the truth the error vanishes: the measurement of the state itself, referred back by dR, c, tau
+    # at the truth the error vanishes: the measurement of the state itself, referred back by dR, b, tau
     R_k, p_k, v_k = nav.attitude().matrix(), nav.position(), nav.velocity()
-    e0 = camera_pose_error(nav, R_k @ dR, p_k + tau * v_k + c, dR, c, tau)
+    e0 = camera_pose_error(nav, R_k @ dR, p_k + tau * v_k + 0.5 * tau * tau * g + R_k @ b, dR, b, g, tau)
     np.testing.assert_allclose(e0, np.zeros(6), atol=1e-12)
     values = gtsam.Values()
     values.insert(X, nav)
     cov = np.diag([1e-4, 2e-4, 3e-4, 1e-4, 4e-4, 9e-4])
-    f = camera_pose_factor(X, R_m, p_m, cov, dR, c, tau, R_k)
+    f = camera_pose_factor(X, R_m, p_m, cov, dR, b, g, tau, R_k)
     T = np.zeros((6, 6))
     T[:3, :3], T[3:, 3:] = R_m.T, R_k.T
     S = T @ cov @ T.T

@@ -10,6 +10,7 @@ forward kinematics reproduces the sole poses; sensors add noise
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Callable
@@ -51,6 +52,9 @@ class SimConfig:
     foot_imu: FootImuConfig | None = None   # write foot_imu.csv (an IMU on each foot)
     foot_velocity_csv: bool = True          # write the measured v~d (False: the camera replaces it)
     heading_deg: float = 0.0                # the surface (and the walk on it) turned about the world's vertical
+    # the IMU mounted rotated and offset from the URDF's imu_frame: (roll, pitch, yaw deg, x, y, z m) of a new frame
+    # fixed to it (written into a copy of the URDF, named in metadata.json); None: the IMU is imu_frame itself
+    imu_mount: tuple[float, float, float, float, float, float] | None = None
 
 
 @dataclass
@@ -134,12 +138,13 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     T = config.duration_s
     o_imu, o_joint, o_contact, o_fv, o_surf = sc.offsets_s
 
-    # IMU: analytic body rate and specific force, plus noise and bias.
+    # IMU: analytic body rate and specific force (of the mounted frame), plus noise and bias.
     t_imu = sample_times(T, sc.imu_hz, o_imu, 0.0, rng)
     tr = evaluate_truth(surface, gait, t_imu)
-    R_bw = np.swapaxes(tr.base.R, -1, -2)
-    gyro_true = np.einsum("nij,nj->ni", R_bw, tr.base.w)
-    accel_true = np.einsum("nij,nj->ni", R_bw, tr.base.a - g)
+    imu_motion = mounted(tr.base, config.imu_mount)
+    R_bw = np.swapaxes(imu_motion.R, -1, -2)
+    gyro_true = np.einsum("nij,nj->ni", R_bw, imu_motion.w)
+    accel_true = np.einsum("nij,nj->ni", R_bw, imu_motion.a - g)
     bg = bias_random_walk(rng, t_imu, sc.gyro_bias, sc.initial_gyro_bias)
     ba = bias_random_walk(rng, t_imu, sc.accel_bias, sc.initial_accel_bias)
     imu = ImuStream(t_imu, gyro_true + bg + white(rng, (len(t_imu), 3), sc.gyro * np.sqrt(sc.imu_hz)),
@@ -170,7 +175,8 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     # Ground truth (motion capture) at its own clock.
     t_gt = t_imu if sc.groundtruth_hz == sc.imu_hz else sample_times(T, sc.groundtruth_hz, 0.0, 0.0, rng)
     tr_gt = tr if t_gt is t_imu else evaluate_truth(surface, gait, t_gt)
-    gt = GroundTruth(t_gt, tr_gt.base.p, rotation_to_quat_wxyz(tr_gt.base.R), tr_gt.base.v)
+    gt_imu = mounted(tr_gt.base, config.imu_mount)
+    gt = GroundTruth(t_gt, gt_imu.p, rotation_to_quat_wxyz(gt_imu.R), gt_imu.v)
     gt_feet = GroundTruthFeet(t_gt, world_soles(tr_gt))
 
     foot_imu, foot_imu_spec = None, None
@@ -194,13 +200,16 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
         foot_velocity = None
         noise.pop("foot_velocity")
 
+    urdf, imu_frame = Path(config.urdf).resolve(), config.imu_frame
+    if config.imu_mount is not None:
+        urdf, imu_frame = mounted_urdf(urdf, config.imu_frame, config.imu_mount)
     meta = Metadata(
         foot_names=FEET,
-        robot=RobotSpec(Path(config.urdf).resolve(), config.imu_frame, dict(config.feet), foot_imu_spec),
+        robot=RobotSpec(urdf, imu_frame, dict(config.feet), foot_imu_spec),
         gravity=g, noise=noise, camera=camera_meta, markers=marker_meta,
         extra={"belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                "simulation": {"scenario": config.scenario, "duration_s": T, "seed": config.seed,
-                              "heading_deg": config.heading_deg,
+                              "heading_deg": config.heading_deg, "imu_mount": config.imu_mount,
                               "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                               "gait": asdict(gait), "sensors": asdict(sc),
                               "camera": None if config.camera is None else asdict(config.camera),
@@ -210,8 +219,54 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
                      frames=None if frames is None else FramesStream(frames.t, frames.files))
     if sc.gyro_bias > 0 or sc.accel_bias > 0 or sc.initial_gyro_bias > 0 or sc.initial_accel_bias > 0:
         extra["groundtruth_bias.csv"] = (["bgx", "bgy", "bgz", "bax", "bay", "baz"], t_imu, np.hstack([bg, ba]))
-    log._robot = robot
+    log._robot = robot if config.imu_mount is None else RobotModel(urdf, imu_frame, config.feet)
     return log, extra
+
+
+MOUNTED_IMU_FRAME = "imu_mounted"
+
+
+def mounted(base: MotionState, mount) -> MotionState:
+    """The motion of a frame fixed to `base` at mount (roll, pitch, yaw deg, x, y, z m; None: base itself)."""
+    if mount is None:
+        return base
+    n = len(base.p)
+    zero = np.zeros((n, 3))
+    R_m = rpy_matrix(np.radians(mount[:3]))
+    fixed = MotionState(np.broadcast_to(R_m, (n, 3, 3)).copy(), np.broadcast_to(np.asarray(mount[3:], float), (n, 3)).copy(),
+                        zero, zero, zero, zero)
+    return compose(base, fixed)
+
+
+def rpy_matrix(rpy: np.ndarray) -> np.ndarray:
+    """URDF's rpy: R = Rz(yaw) Ry(pitch) Rx(roll)."""
+    r, p, y = rpy
+    return so3_exp(np.array([0.0, 0.0, y])) @ so3_exp(np.array([0.0, p, 0.0])) @ so3_exp(np.array([r, 0.0, 0.0]))
+
+
+def mounted_urdf(urdf: Path, imu_frame: str, mount) -> tuple[Path, str]:
+    """A copy of the URDF with a frame MOUNTED_IMU_FRAME fixed to imu_frame at mount (in a cache folder of the
+    system's temporary directory, named by its content), and that frame's name."""
+    import hashlib
+    import tempfile
+    text = urdf.read_text()
+    rpy = " ".join(f"{math.radians(a):.12g}" for a in mount[:3])
+    xyz = " ".join(f"{float(x):.12g}" for x in mount[3:])
+    joint = (f'  <joint name="{MOUNTED_IMU_FRAME}_joint" type="fixed"><parent link="{imu_frame}"/>'
+             f'<child link="{MOUNTED_IMU_FRAME}"/><origin xyz="{xyz}" rpy="{rpy}"/></joint>\n'
+             f'  <link name="{MOUNTED_IMU_FRAME}"/>\n')
+    if "</robot>" not in text:
+        raise DrsError(f"{urdf}: no </robot> tag to add the mounted IMU frame before")
+    out_text = text.replace("</robot>", joint + "</robot>", 1)
+    folder = Path(tempfile.gettempdir()) / "drs_smoother_urdf" / hashlib.sha256(out_text.encode()).hexdigest()[:16]
+    folder.mkdir(parents=True, exist_ok=True)
+    out = folder / f"{urdf.stem}_imu_mounted.urdf"
+    if not out.is_file():                 # written whole (another process may read it at once)
+        import os
+        part = out.with_suffix(f".{os.getpid()}.part")
+        part.write_text(out_text)
+        os.replace(part, out)
+    return out, MOUNTED_IMU_FRAME
 
 
 def foot_imu_motion(surface: Surface, gait: Gait, robot: RobotModel, feet: dict, imu_frames: dict,

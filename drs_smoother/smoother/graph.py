@@ -329,8 +329,8 @@ class GraphBuilder:
             tau = float(ts[i] - t_k)
             dR = Rk_t.T @ track.R[n]                                  # R_k^T R(t_f)
             beyond = Rk_t.T @ (track.p[n] - pk_t - vk_t * tau)         # base frame at t_k, without gravity
-            c = R_k @ beyond + 0.5 * self.g * tau * tau
-            self.graph.add(camera_pose_factor(X(k), cam.R.a[i], cam.p.a[i], cam.cov.a[i], dR, c, tau, R_k))
+            self.graph.add(camera_pose_factor(X(k), cam.R.a[i], cam.p.a[i], cam.cov.a[i], dR, beyond, self.g, tau,
+                                              R_k))
             self.counts["camera"] += 1
 
     def _multi(self, k, j, window, R_k, p_k) -> int:
