@@ -63,21 +63,30 @@ def camera_base_poses(log: WalkingLog) -> CameraBasePoses:
     s_surf = float(log.metadata.noise.get("surface_orientation", 0.0))
     R_sb, p_sb = np.empty((N, 3, 3)), np.empty((N, 3))
     R_wb, p_wb, cov = np.empty((N, 3, 3)), np.empty((N, 3)), np.empty((N, 6, 6))
-    eps = 1e-6
     for n in range(N):
         R_sb[n], p_sb[n] = _base_in_surface(poses.rvec[n], poses.t_camera_surface[n], R_bc, p_bc)
-        R_wb[n], p_wb[n] = surf.R[n] @ R_sb[n], surf.p[n] + surf.R[n] @ p_sb[n]
-        J = np.empty((6, 6))
-        x0 = np.concatenate([poses.rvec[n], poses.t_camera_surface[n]])
-        for k in range(6):
-            out = []
-            for sign in (1.0, -1.0):
-                x = x0.copy()
-                x[k] += sign * eps
-                R, p = _base_in_surface(x[:3], x[3:], R_bc, p_bc)
-                out.append(np.concatenate([so3_log(surf.R[n] @ R @ R_wb[n].T), surf.R[n] @ p]))
-            J[:, k] = (out[0] - out[1]) / (2 * eps)
-        G = np.vstack([np.eye(3), -hat(surf.R[n] @ p_sb[n])])
-        C = J @ poses.cov[n] @ J.T + s_surf ** 2 * G @ G.T
-        cov[n] = 0.5 * (C + C.T)
+        R_wb[n], p_wb[n], cov[n] = base_pose_in_world(poses.rvec[n], poses.t_camera_surface[n], poses.cov[n],
+                                                      surf.R[n], surf.p[n], R_bc, p_bc, s_surf)
     return CameraBasePoses(BasePoseStream(poses.t.copy(), R_wb, p_wb, cov), p_sb, R_sb, report)
+
+
+def base_pose_in_world(rvec, t_cs, cov_pnp, R_ws, p_ws, R_bc, p_bc, surface_std_rad: float):
+    """(R_wb, p_wb, cov) of one camera pose [rvec, t_cs] with its PnP covariance (6, 6), the surface's pose
+    and its orientation noise std: cov over [n_R (world), position], the PnP part through a central-difference
+    Jacobian, the surface's through [I; -(R_ws p_sb)^] (module docstring)."""
+    R_sb, p_sb = _base_in_surface(rvec, t_cs, R_bc, p_bc)
+    R_wb, p_wb = R_ws @ R_sb, p_ws + R_ws @ p_sb
+    J = np.empty((6, 6))
+    x0 = np.concatenate([rvec, t_cs])
+    eps = 1e-6
+    for k in range(6):
+        out = []
+        for sign in (1.0, -1.0):
+            x = x0.copy()
+            x[k] += sign * eps
+            R, p = _base_in_surface(x[:3], x[3:], R_bc, p_bc)
+            out.append(np.concatenate([so3_log(R_ws @ R @ R_wb.T), R_ws @ p]))
+        J[:, k] = (out[0] - out[1]) / (2 * eps)
+    G = np.vstack([np.eye(3), -hat(R_ws @ p_sb)])
+    C = J @ np.asarray(cov_pnp, float) @ J.T + surface_std_rad ** 2 * G @ G.T
+    return R_wb, p_wb, 0.5 * (C + C.T)
