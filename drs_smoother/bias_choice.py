@@ -9,8 +9,14 @@ runs both filters and keeps the model the data favour:
    bias-free model runs on the IMU with them subtracted, the bias model takes them as its prior
    with their std).
 2. Each filter's innovation log-likelihood over the log is the marginal likelihood of the data
-   under its model (the bias prior integrated out: the extra states pay for themselves). The bias
-   model is kept when it is higher by more than log(20) (a Bayes factor of 20, "strong" evidence).
+   under its model, the bias prior integrated out, if the model is right. On a real log it is not
+   (kinematic and timing errors make the innovations correlated), and six bias states that random-walk
+   fit such errors: on GTSAM's staircase (no still start) the bias model is +12.8 ahead and ends
+   1.23 m from gtsam.LeggedInvariantEKF's displacement, the bias-free one 0.24 m. So the bias model
+   must also pay the BIC's price of its parameters, (6/2) ln(n) for n IMU samples (21-24 on 12 s
+   logs; never below log(20), a Bayes factor of 20). Measured leads: bias-free simulated logs -30 to
+   -3; the iCub walk (still start) +41, kept; simulated constant biases of 0.005 rad/s, 0.05 m/s^2
+   about +630.
 
 Measured against holding the bias states until the bias-free filter's attitude std has converged
 (tilt and yaw std below 2 deg, then released with their prior): on four 30 s logs with constant
@@ -32,6 +38,13 @@ from .logs import WalkingLog
 from .still_start import StillStart, find_still_start
 
 LOG_BAYES_FACTOR = math.log(20.0)
+N_BIAS_PARAMS = 6
+
+
+def keep_threshold(n_imu: int) -> float:
+    """The bias model's log-likelihood lead needed to keep it: the BIC's (k/2) ln(n), k = 6 bias
+    parameters, n IMU samples, never below log(20) (module docstring)."""
+    return max(LOG_BAYES_FACTOR, 0.5 * N_BIAS_PARAMS * math.log(max(n_imu, 1)))
 
 
 @dataclass
@@ -47,12 +60,13 @@ class BiasChoice:
     loglik_bias: float
     still: StillStart | None
     still_note: str
+    threshold: float                # the lead kept above (keep_threshold)
 
     def note(self) -> str:
         d = self.loglik_bias - self.loglik_no_bias
         kept = ("IMU biases estimated" if self.estimate_bias else "no bias states")
         why = (f"the bias model's innovation log-likelihood {d:+.1f} against the bias-free model's "
-               f"(kept above {LOG_BAYES_FACTOR:+.1f})")
+               f"(kept above {self.threshold:+.1f})")
         return f"{kept}: {why}; {self.still_note} (--bias or --no-bias to choose)"
 
 
@@ -71,10 +85,10 @@ def choose_bias_model(log: WalkingLog, config: FilterConfig, init: InitialState 
     bias_init = bias_initial_state(log, bias_cfg, init, still)
     biased = run_filter(log, bias_cfg, bias_init, progress=_stage(progress, "bias model"))
     ll_free, ll_bias = free.stats.innovation_log_likelihood(), biased.stats.innovation_log_likelihood()
-    keep = bool(ll_bias - ll_free > LOG_BAYES_FACTOR)
-    if keep:
-        return BiasChoice(True, log, bias_cfg, bias_init, biased, ll_free, ll_bias, still, still_note)
-    return BiasChoice(False, free_log, free_cfg, init, free, ll_free, ll_bias, still, still_note)
+    threshold = keep_threshold(len(log.imu.t))
+    if ll_bias - ll_free > threshold:
+        return BiasChoice(True, log, bias_cfg, bias_init, biased, ll_free, ll_bias, still, still_note, threshold)
+    return BiasChoice(False, free_log, free_cfg, init, free, ll_free, ll_bias, still, still_note, threshold)
 
 
 def corrected_log(log: WalkingLog, still: StillStart) -> WalkingLog:

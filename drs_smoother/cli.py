@@ -391,11 +391,11 @@ def _estimation_case(args, config):
         log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
         config = replace(config, contacts=_contact_policy(args, log))
         init = None
-        if not args.init and args.command == "filter":
-            # (not the smoothers': their graph cannot use the wide position prior the search starts with; on a
-            # rotating surface without foot_velocity.csv they stay at the narrow one, docs/tuning.md)
+        if not args.init and args.command in ("filter", "smooth"):
+            # (the smoothers search only where the camera observes the position: their foot motion takes v~d as
+            # given, so on a rotating surface without foot_velocity.csv they stay at the narrow prior, docs/tuning.md)
             from .heading_search import searched_start
-            init, found = searched_start(log, config)
+            init, found = searched_start(log, config, by_twist=args.command == "filter")
             if found is not None:
                 note(found.note())
         if args.init:

@@ -122,7 +122,8 @@ def _first_motion(log: WalkingLog) -> float | None:
         dev, t, tol = np.abs(q[:, chain] - q[0, chain]).max(axis=1), log.joints.t, JOINT_TOL_RAD
     elif log.feet is not None:
         p = log.feet.p_base_sole
-        dev = np.nanmax(np.linalg.norm(p - p[0], axis=-1), axis=1)
+        step = np.linalg.norm(p - p[0], axis=-1)
+        dev = np.where(np.isnan(step).all(axis=1), np.nan, np.nanmax(np.nan_to_num(step, nan=-1.0), axis=1))
         t, tol = log.feet.t, FEET_TOL_M
     else:
         return None

@@ -1,7 +1,10 @@
 """The staircase cross-check (issue 7): our estimators against GTSAM's legged estimators on recorded data."""
+import numpy as np
 import pytest
 
-from drs_smoother.crosscheck import LABELS, import_staircase, markdown, run_crosscheck
+from drs_smoother.cli import main
+from drs_smoother.crosscheck import LABELS, first_full_contact, import_staircase, markdown, run_crosscheck, staircase_source
+from drs_smoother.estimates import read_estimate_csv
 from drs_smoother.logs import read_log
 from drs_smoother.plots import plot_crosscheck
 
@@ -47,3 +50,21 @@ def test_report_and_plot(crosscheck, tmp_path):
         assert label in text
     png = plot_crosscheck(crosscheck, tmp_path / "cc.png")
     assert png.stat().st_size > 20_000
+
+
+@pytest.mark.parametrize("command", ["filter", "smooth"])
+def test_the_command_lines_defaults_end_within_a_metre_of_gtsam_legged_invariant_ekf(crosscheck, command, tmp_path,
+                                                                                    capsys):
+    """The staircase as a user imports and runs it (the bias model chosen by the data, the command line's
+    start): no still start, the bias model ahead by +12.8 but below its price (bias_choice.keep_threshold).
+    Measured: filter 0.24 m, batch smoother 0.90 m from GTSAM's IEKF (the bias model: 1.23 m, 4.0 m)."""
+    log = tmp_path / "log"
+    assert main(["import", "gtsam-legged", str(staircase_source()), str(log), "--body-p-imu", "0.30,0,0.15"]) == 0
+    assert main([command, str(log), "-o", str(tmp_path / "e.csv"), "--variant", "static-contact",
+                 "--contacts", "all"]) == 0
+    assert "no bias states" in capsys.readouterr().err
+    est, grid = read_estimate_csv(tmp_path / "e.csv"), crosscheck.t_grid
+    assert abs(first_full_contact(read_log(log)) - crosscheck.t_align) < 1e-9
+    p = np.stack([np.interp(grid, est.t, est.p_world_base[:, c]) for c in range(3)], axis=1)
+    gap = np.linalg.norm((p[-1] - p[0]) - crosscheck.displacement["gtsam-legged-iekf"][-1])
+    assert gap < (0.4 if command == "filter" else 1.0), gap

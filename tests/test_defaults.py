@@ -233,3 +233,64 @@ def test_log_until_keeps_the_rows_up_to_its_time():
         a, b = getattr(log, name), getattr(head, name)
         assert b.t[-1] <= 1.0 and len(b.t) == int(np.sum(a.t <= 1.0)), name
     assert np.array_equal(head.joints.q, log.joints.q[:len(head.joints.t)]) and head.groundtruth is log.groundtruth
+
+
+def _camera_case(scenario: str, seed: int):
+    """A camera log as a user has it (the IMU mounted rotated and offset, streams with clock jitter, the truth
+    120 deg from the command line's start, no foot_velocity.csv): base poses from the truth with their stated
+    noise (truth_camera_poses; rendering the frames is tests/test_vision.py's)."""
+    from filter_helpers import truth_camera_poses
+    log = simulate(SimConfig(scenario=scenario, duration_s=16.0, seed=seed, heading_deg=120.0, foot_velocity_csv=False,
+                             imu_mount=(30.0, -20.0, 45.0, 0.05, 0.02, 0.1), sensors=SensorConfig(jitter_s=1e-3)))[0]
+    view = replace(_estimation_view(log), camera_pose=truth_camera_poses(log, rot_std=0.001, pos_std=0.003, seed=seed))
+    view._robot = log._robot
+    return log, view
+
+
+def _surface_position_rms(log, est, settle_s: float) -> float:
+    """RMS (m) after settle_s of the base's position error in the surface's frame (what the camera observes)."""
+    from drs_smoother.inekf.inputs import surface_at
+    truth, s = groundtruth_at(log.groundtruth, est.t), surface_at(log, est.t)
+    err = np.einsum("nji,nj->ni", s.R, est.p_world_base - truth.p)
+    k = est.t >= est.t[0] + settle_s
+    return float(np.sqrt(np.mean(np.sum(err[k] ** 2, axis=1))))
+
+
+@pytest.mark.parametrize("scenario,seed", [("deck", 1), ("platform", 2)])
+def test_with_a_camera_the_batch_smoother_does_not_lose_to_the_filter(scenario, seed):
+    """The command line's pipeline from its own start (heading search, bias choice): the batch smoother's velocity,
+    tilt and surface position after 8 s at most the filter's, and both keep the bias-free model on a bias-free log.
+    (Before: the smoothers' start had no heading search and their foot motion held the surface's twist and
+    foot_velocity.csv's samples, 17 ms late at 30 Hz.)"""
+    from drs_smoother.heading_search import searched_start
+    from drs_smoother.inekf.config import default_initial_state
+    from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
+    from drs_smoother.smoother.graph import SmootherConfig
+    log, view = _camera_case(scenario, seed)
+    cfg = FilterConfig(cov_every=10 ** 9, std_every=1)
+    init, found = searched_start(view, cfg)
+    assert found is not None
+    front = choose_bias_model(view, cfg, init)
+    init_s = searched_start(view, cfg, by_twist=False)[0] or default_initial_state(view, cfg, False, by_twist=False)
+    back = choose_bias_model(view, replace(cfg, std_every=10 ** 9), init_s)
+    assert not front.estimate_bias and not back.estimate_bias
+    sm = smooth_batch(back.log, SmootherConfig(filter=back.config), back.init, covariances=False)
+    f_est, s_est = filter_estimate(front.result), smoother_estimate(sm)
+    f, s = _errors_after(log, f_est, 8.0), _errors_after(log, s_est, 8.0)
+    pf, ps = _surface_position_rms(log, f_est, 8.0), _surface_position_rms(log, s_est, 8.0)
+    assert s["v"] <= f["v"] and s["tilt"] <= f["tilt"] and ps <= pf, (s, f, ps, pf)
+
+
+def test_on_a_fast_platform_with_foot_velocity_the_batch_smoother_does_not_lose_to_the_filter():
+    """foot_velocity.csv at 30 Hz on a platform pitching 4 deg at 0.6 Hz about a point 4 m away (the surface under
+    the foot moves at up to 1 m/s): the smoother's foot motion carries each sample with the surface's motion, as
+    the filter's v~d does. Measured (30 s, after 10 s, from the truth): filter 0.029 m/s, batch 0.020 (it was 0.120
+    with the samples held: its velocity 13 ms late)."""
+    from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
+    from drs_smoother.smoother.graph import SmootherConfig
+    log = simulate(SimConfig(scenario="platform", duration_s=16.0, seed=2))[0]
+    view = _estimation_view(log)
+    cfg = FilterConfig(estimate_bias=False, **QUIET)
+    f = _errors_after(log, filter_estimate(run_filter(view, cfg)), 8.0)
+    s = _errors_after(log, smoother_estimate(smooth_batch(view, SmootherConfig(filter=cfg), covariances=False)), 8.0)
+    assert s["v"] <= f["v"] and s["tilt"] <= f["tilt"], (s, f)

@@ -116,6 +116,22 @@ def test_foot_motion_is_the_integrated_contact_velocity():
     np.testing.assert_allclose(f.noiseModel().covariance(), np.eye(3) * 0.01**2 * 0.6, atol=1e-15)
 
 
+def test_foot_motion_carries_each_sample_with_the_surfaces_motion():
+    """Samples of a velocity that changes linearly (a surface accelerating): carried with the surface's motion
+    since each sample the integral is exact (the trapezoid of a line); held, it lags by half the sample period."""
+    from drs_smoother.inekf.histories import FootVelocityHistory
+    a, b = np.array([0.3, -0.1, 0.8]), np.array([2.0, 1.0, -4.0])          # m/s, m/s^2
+    s = lambda t: a + b * t                                                   # noqa: E731
+    t = np.arange(0.0, 1.0, 1 / 30)
+    hist = FootVelocityHistory(1, 1.0)
+    hist.extend(t, np.stack([s(x) for x in t])[:, None, :])
+    t0, t1 = 0.21, 0.62
+    exact = a * (t1 - t0) + 0.5 * b * (t1 ** 2 - t0 ** 2)
+    np.testing.assert_allclose(hist.carried_integral(t0, t1, 0, s), exact, atol=1e-12)
+    held = hist.integral(t0, t1, 0)
+    assert np.linalg.norm(held - exact) > 0.3 * np.linalg.norm(b) * (t1 - t0) / 60   # about b T h / 2 behind
+
+
 def test_normal_alignment_is_the_seeds_orientation_measurement():
     nav = _nav()
     n_b = np.array([0.1, -0.2, 0.97])

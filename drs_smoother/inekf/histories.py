@@ -209,8 +209,10 @@ class SurfaceHistory:
         return smoothed_normal(self.t.a, self.n_sum.a, self.t.n, t, window_s, noise_std_rad, self.up)
 
     def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
-        """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt."""
-        R, p, v, w = self.at(t)
+        """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt, the
+        twist first-order between samples (surface_motion_at, as the filter's v~d: a held twist lags by half
+        the stream's period)."""
+        R, p, v, w = surface_motion_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
         return v + cross(w, np.asarray(x_world, float) - p) + R @ u_belt_surface
 
 
@@ -244,6 +246,25 @@ class FootVelocityHistory:
         i1 = int(np.searchsorted(ts, t1, side="right"))
         edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
         return np.sum(self.v.a[i0:i1, foot] * np.diff(edges)[:, None], axis=0) if i1 > i0 else np.zeros(3)
+
+    def carried_integral(self, t0: float, t1: float, foot: int, surface_velocity) -> np.ndarray:
+        """Integral over [t0, t1] of the held samples of one foot, each carried to its time with the surface's
+        motion since the sample (the filter's v~d, vd_model "state"): surface_velocity(t) is the world velocity
+        of the surface point under the foot at t. A piece [a, b] held from sample i adds
+        (v_i - s(t_i)) (b - a) + (s(a) + s(b)) (b - a) / 2: without the carry a held sample lags by half the
+        stream's period (17 ms at 30 Hz)."""
+        ts = self.t.a
+        i0 = max(int(np.searchsorted(ts, t0, side="right")) - 1, 0)
+        i1 = int(np.searchsorted(ts, t1, side="right"))
+        if i1 <= i0:
+            return np.zeros(3)
+        edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
+        out = np.zeros(3)
+        for n, i in enumerate(range(i0, i1)):
+            a, b = edges[n], edges[n + 1]
+            if b > a:
+                out += (self.v.a[i, foot] - surface_velocity(ts[i]) + 0.5 * (surface_velocity(a) + surface_velocity(b))) * (b - a)
+        return out
 
     def rate_hz(self, recent: int = 50) -> float | None:
         """1 / the median interval of the latest samples (None before two samples)."""

@@ -239,8 +239,11 @@ class GraphBuilder:
         data = self.data
         if not self.use_vd:
             disp = np.zeros(3)
-        elif data.has_fv:
+        elif data.has_fv and (self.config.filter.vd_model != "state" or not len(data.surface)):
             disp = data.fv.integral(t0, t1, foot)
+        elif data.has_fv:
+            x = self.values.atPoint3(key)
+            disp = data.fv.carried_integral(t0, t1, foot, lambda t: data.surface.point_velocity(t, x, self.u_belt))
         else:
             x = self.values.atPoint3(key)
             disp = 0.5 * (data.surface.point_velocity(t0, x, self.u_belt)
