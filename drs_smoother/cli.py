@@ -218,8 +218,8 @@ def cmd_smooth(args) -> int:
     if fcfg.estimate_bias is None:
         from .bias_choice import choose_bias_model
         from .inekf.config import default_initial_state
-        if init is None:                # the smoothers' start (their foot motion takes v~d as given: by_twist)
-            init = default_initial_state(log, fcfg, False, by_twist=False)
+        if init is None:
+            init = default_initial_state(log, fcfg, False)
         choice = choose_bias_model(log, replace(fcfg, cov_every=10 ** 9, std_every=10 ** 9), init, progress=progress)
         log, fcfg, init = choice.log, choice.config, choice.init
         note(choice.note())
@@ -245,6 +245,10 @@ def cmd_smooth(args) -> int:
     if args.tum:
         msg += f", TUM -> {write_tum(est, Path(args.output).with_suffix('.tum'))}"
     progress.done(msg)
+    if s.get("passes") == 2:
+        note(f"the start's position prior is wide (the log observes the position): solved twice, the second time with "
+             f"the front end restarted from the first solve's start (final error {s['first_final_error']:.4g} -> "
+             f"{s['final_error']:.4g})")
     if args.mode == "batch" and not s["converged"]:
         note(f"Levenberg-Marquardt stopped at its {s['iterations']}-iteration cap before converging "
               f"(relative decrease still above {config.relative_tolerance:g})")
@@ -392,10 +396,8 @@ def _estimation_case(args, config):
         config = replace(config, contacts=_contact_policy(args, log))
         init = None
         if not args.init and args.command in ("filter", "smooth"):
-            # (the smoothers search only where the camera observes the position: their foot motion takes v~d as
-            # given, so on a rotating surface without foot_velocity.csv they stay at the narrow prior, docs/tuning.md)
             from .heading_search import searched_start
-            init, found = searched_start(log, config, by_twist=args.command == "filter")
+            init, found = searched_start(log, config)
             if found is not None:
                 note(found.note())
         if args.init:

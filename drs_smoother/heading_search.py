@@ -44,11 +44,10 @@ class HeadingSearch:
                 f"{math.degrees(self.yaw_rad):+.0f} deg (innovation log-likelihood {lead:.1f} above the next)")
 
 
-def needs_heading_search(log: WalkingLog, config: FilterConfig, by_twist: bool = True) -> bool:
+def needs_heading_search(log: WalkingLog, config: FilterConfig) -> bool:
     """Whether the command line's start needs the search: the log observes the position (config.
-    position_is_observed; by_twist False for the smoothers, whose start has the wide prior only with a
-    camera), so the start has the wide position prior."""
-    return position_is_observed(log, config, by_twist)
+    position_is_observed), so the start has the wide position prior."""
+    return position_is_observed(log, config)
 
 
 def search_heading(log: WalkingLog, config: FilterConfig, with_bias: bool) -> HeadingSearch:
@@ -90,12 +89,10 @@ def log_until(log: WalkingLog, t1: float) -> WalkingLog:
     return out
 
 
-def searched_start(log: WalkingLog, config: FilterConfig,
-                   by_twist: bool = True) -> tuple[InitialState | None, HeadingSearch | None]:
+def searched_start(log: WalkingLog, config: FilterConfig) -> tuple[InitialState | None, HeadingSearch | None]:
     """The command line's start for a log (no --init): None (the default start) where a single filter finds
-    the heading, else the start turned to the searched heading (bias-free: bias_choice adds the biases).
-    by_twist: as in needs_heading_search (False for the smoothers)."""
-    if not needs_heading_search(log, config, by_twist):
+    the heading, else the start turned to the searched heading (bias-free: bias_choice adds the biases)."""
+    if not needs_heading_search(log, config):
         return None, None
     found = search_heading(log, config, with_bias=False)
     return turned_start(log, config, False, found.yaw_rad), found

@@ -4,6 +4,7 @@
 |---|---|---|---|
 | preintegrated IMU | X_k, X_k+1, B | imu.py | ImuFactor2 (built in) |
 | contact-velocity foot motion | D_k, D_k+1 | foot_motion.py | BetweenFactorPoint3 (built in) |
+| surface-carried foot motion | D_k, D_k+1 | foot_motion.py | CustomFactor |
 | support-foot switching | X_k, D_old, D_new | support_switch.py | CustomFactor |
 | leg kinematics | X_k, D_k | leg_kinematics.py | CustomFactor |
 | foot/surface normal alignment | X_k | normal_alignment.py | AttitudeFactorNavState (built in) |

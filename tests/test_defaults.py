@@ -271,7 +271,7 @@ def test_with_a_camera_the_batch_smoother_does_not_lose_to_the_filter(scenario, 
     init, found = searched_start(view, cfg)
     assert found is not None
     front = choose_bias_model(view, cfg, init)
-    init_s = searched_start(view, cfg, by_twist=False)[0] or default_initial_state(view, cfg, False, by_twist=False)
+    init_s = init or default_initial_state(view, cfg, False)
     back = choose_bias_model(view, replace(cfg, std_every=10 ** 9), init_s)
     assert not front.estimate_bias and not back.estimate_bias
     sm = smooth_batch(back.log, SmootherConfig(filter=back.config), back.init, covariances=False)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from drs_smoother.factors.camera_pose import camera_pose_error, camera_pose_factor
-from drs_smoother.factors.foot_motion import foot_motion_factor
+from drs_smoother.factors.foot_motion import foot_motion_factor, surface_foot_motion_error, surface_foot_motion_factor
 from drs_smoother.factors.imu import imu_factor, preintegrate, preintegration_params
 from drs_smoother.factors.leg_kinematics import leg_kinematics_error, leg_kinematics_factor
 from drs_smoother.factors.normal_alignment import normal_alignment_factor
@@ -130,6 +130,40 @@ def test_foot_motion_carries_each_sample_with_the_surfaces_motion():
     np.testing.assert_allclose(hist.carried_integral(t0, t1, 0, s), exact, atol=1e-12)
     held = hist.integral(t0, t1, 0)
     assert np.linalg.norm(held - exact) > 0.3 * np.linalg.norm(b) * (t1 - t0) / 60   # about b T h / 2 behind
+
+
+def test_the_surface_carried_foot_motion_is_the_rigid_motion_of_a_surface_point():
+    """A surface turning at a constant rate about a fixed axis through p_s: over a short interval the factor is
+    zero at the material point's true displacement (to second order in dt), its Jacobians the numerical ones,
+    and GTSAM's linearisation of the CustomFactor matches them."""
+    from drs_smoother.inekf.histories import SurfaceHistory
+    from drs_smoother.lie import so3_exp
+    w, p_s, dt = np.array([0.05, -0.26, 0.02]), np.array([4.0, -1.0, 0.5]), 0.02
+    t = np.arange(0.0, 0.2, 0.005)
+    R = np.stack([so3_exp(w * x) for x in t])
+    q = np.stack([gtsam.Rot3(r).toQuaternion().coeffs()[[3, 0, 1, 2]] for r in R])
+    hist = SurfaceHistory(np.array([0.0, 0.0, -9.81]))
+    hist.extend(t, np.repeat(p_s[None], len(t), 0), q, np.zeros((len(t), 3)), np.repeat(w[None], len(t), 0))   # origin at p_s
+    t0, t1 = 0.051, 0.051 + dt
+    (a0, W0), (a1, W1) = hist.velocity_field(t0, np.zeros(3)), hist.velocity_field(t1, np.zeros(3))
+    offset, rate = 0.5 * (a0 + a1) * dt, 0.5 * (W0 + W1) * dt
+    x0 = np.array([0.3, 0.2, 0.0])
+    x1 = p_s + so3_exp(w * dt) @ (x0 - p_s)                       # the material point, rigidly carried
+    assert np.linalg.norm(surface_foot_motion_error(x0, x1, offset, rate)) < 2 * np.linalg.norm(w) ** 2 * 4.5 * dt ** 2
+    J = [None, None]
+    d_a, d_b = RNG.normal(size=3), RNG.normal(size=3)
+    e = surface_foot_motion_error(d_a, d_b, offset, rate, J)
+    num = numerical_jacobians(lambda a, b: surface_foot_motion_error(a, b, offset, rate), [d_a, d_b])
+    np.testing.assert_allclose(J[0], num[0], atol=1e-9)
+    np.testing.assert_allclose(J[1], num[1], atol=1e-9)
+    f = surface_foot_motion_factor(D, gtsam.symbol("d", 1), offset, rate, dt, 0.01)
+    values = gtsam.Values()
+    values.insert(D, d_a)
+    values.insert(gtsam.symbol("d", 1), d_b)
+    sigma = 0.01 * np.sqrt(dt)
+    A, b = f.linearize(values).jacobian()
+    np.testing.assert_allclose(A, np.hstack(J) / sigma, atol=1e-6)
+    np.testing.assert_allclose(b, -e / sigma, atol=1e-6)
 
 
 def test_normal_alignment_is_the_seeds_orientation_measurement():

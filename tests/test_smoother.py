@@ -370,17 +370,17 @@ def test_fixed_lag_log_runner_equals_streaming_the_log(contacts, bias, foot_velo
 
 
 def test_the_smoothers_run_on_a_rotating_surface_without_foot_velocity_or_camera():
-    """Their foot-motion factors take v~d as given: from the command line's start they keep the narrow
-    position prior (the filter alone widens it: inekf.config.position_is_observed), and solve."""
+    """v~d is the surface's twist at D (surface_foot_motion_factor), so the position is observed: from the
+    command line's start (the wide position prior) both solve, the batch smoother twice (restart_start)."""
     from dataclasses import replace as dc_replace
 
     from drs_smoother.inekf import FilterConfig
     from drs_smoother.inekf.config import default_initial_state, position_is_observed
     from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
     log = dc_replace(simulate(SimConfig(scenario="deck", duration_s=3.0, seed=2))[0], foot_velocity=None)
-    assert position_is_observed(log, FilterConfig()) and not position_is_observed(log, FilterConfig(), False)
+    assert position_is_observed(log, FilterConfig())
     assert not position_is_observed(log, FilterConfig(vd_model="input"))
     assert default_initial_state(log, FilterConfig(), False).P0[0, 6, 6] == pytest.approx(30.0 ** 2)
     res = smooth_batch(log, SmootherConfig(), covariances=False)
-    assert res.stats["converged"] and len(res.t) > 100
+    assert res.stats["converged"] and len(res.t) > 100 and res.stats["passes"] == 2
     assert len(smooth_fixed_lag(log, SmootherConfig(), 1.0, covariances=False).t) > 100

@@ -129,27 +129,25 @@ def attitude_initial_state(R0: np.ndarray, config: FilterConfig, with_bias: bool
                         np.zeros((1, 6)) if with_bias else None)
 
 
-def position_is_observed(log: WalkingLog, config: FilterConfig, by_twist: bool = True) -> bool:
-    """Whether the log observes the base's position in the world: camera base poses, or (by_twist, the
-    filter) v~d from the twist of a surface that rotates (w_s x (d - p_s) depends on where the foot
-    stands: vd_model "state", no foot_velocity.csv, the surface's RMS angular rate over 1 mrad/s). The
-    smoothers' foot-motion factors take v~d as given, so for them only the camera observes it."""
+def position_is_observed(log: WalkingLog, config: FilterConfig) -> bool:
+    """Whether the log observes the base's position in the world: camera base poses, or v~d from the twist
+    of a surface that rotates (w_s x (d - p_s) depends on where the foot stands: vd_model "state", no
+    foot_velocity.csv, the surface's RMS angular rate over 1 mrad/s; the smoothers' foot motion is then
+    factors.foot_motion.surface_foot_motion_factor, a function of D)."""
     if log.camera_pose is not None and len(log.camera_pose.t):
         return True
-    if not by_twist or config.vd_model != "state" or log.foot_velocity is not None or log.surface is None:
+    if config.vd_model != "state" or log.foot_velocity is not None or log.surface is None:
         return False
     w = log.surface.w_world_surface
     return bool(len(w) and np.sqrt(np.mean(np.sum(w * w, axis=1))) > 1e-3)
 
 
-def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool,
-                          by_twist: bool = True) -> InitialState:
+def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:
     """The initialisation of the command line: roll/pitch from the accelerometer over the first
     init_window_s, yaw 0, v = 0, p = 0 (std config.init_std['p'], or unknown_position_std_m when
     the log observes the position: position_is_observed)."""
     return attitude_initial_state(initial_attitude(log, config.init_window_s), config, with_bias,
-                                  config.unknown_position_std_m if position_is_observed(log, config, by_twist)
-                                  else None)
+                                  config.unknown_position_std_m if position_is_observed(log, config) else None)
 
 
 def prior_covariance(config: FilterConfig, R0: np.ndarray, with_bias: bool,

@@ -208,6 +208,13 @@ class SurfaceHistory:
         """The trailing-window mean normal at t (the module function smoothed_normal)."""
         return smoothed_normal(self.t.a, self.n_sum.a, self.t.n, t, window_s, noise_std_rad, self.up)
 
+    def velocity_field(self, t: float, u_belt_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(a, W): the surface's material velocity at world point x is a + W x (W = w_s^, a = v_s - w_s x p_s +
+        R_s u_belt), the twist as point_velocity's."""
+        R, p, v, w = surface_motion_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
+        W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+        return v - W @ p + R @ u_belt_surface, W
+
     def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
         """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt, the
         twist first-order between samples (surface_motion_at, as the filter's v~d: a held twist lags by half

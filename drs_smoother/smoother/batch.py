@@ -106,9 +106,10 @@ def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
 
 
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
-            progress: Callable[[str, float], None] | None = None):
+            progress: Callable[[str, float], None] | None = None, prior_P0: np.ndarray | None = None):
     """Kinematics, the InEKF front end (its contact schedule and states at the kinematics samples)
-    and the whole-log graph, built keyframe by keyframe by the online builder."""
+    and the whole-log graph, built keyframe by keyframe by the online builder. prior_P0: the first
+    keyframe's prior covariance (init's form) when it is not the front end's (restart_start)."""
     if init is not None and init.R.shape[0] != 1:
         raise DrsError("the smoother runs one trial at a time")
     timing = {}
@@ -116,14 +117,14 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
     kin = kinematics_from_log(log, noise["encoder"])
-    if init is None:                  # the smoothers' foot motion takes v~d as given (position_is_observed)
-        init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter), by_twist=False)
+    if init is None:
+        init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     timing["kinematics_s"] = time.perf_counter() - t0
     front = run_filter(log, replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
                        progress=(lambda s, f: progress("front end", f)) if progress else None)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     t1 = time.perf_counter()
-    kg = build_graph(log, kin, front, config, noise)
+    kg = build_graph(log, kin, front, config, noise, prior_P0)
     timing["graph_s"] = time.perf_counter() - t1
     return kg, front, timing
 
@@ -161,7 +162,8 @@ def keyframe_decisions(kin_t: np.ndarray, t_imu0: float, steps: list, keyframe_h
     return out + [(jk, -1) for jk in selector.flush(len(kin_t) - 1, float(kin_t[-1]))]
 
 
-def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict) -> KeyframeGraph:
+def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict,
+                prior_P0: np.ndarray | None = None) -> KeyframeGraph:
     """The whole-log graph: every kinematics sample through the KeyframeSelector, each keyframe through
     the GraphBuilder (the online fixed-lag smoother runs the same two as the data arrive)."""
     if len(kin.t) < 2:
@@ -169,7 +171,7 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
     data = graph_data(log, kin, front, config.filter)
     with_bias = front.bias is not None
     builder = GraphBuilder(data, config, noise, log.metadata.gravity, belt_velocity_surface(log),
-                           config.filter.contacts == "all", with_bias, front.P0[0],
+                           config.filter.contacts == "all", with_bias, front.P0[0] if prior_P0 is None else prior_P0,
                            front.bias[0, 0] if with_bias else None)
     for j, _ in keyframe_decisions(kin.t, log.imu.t[0], front.steps, config.keyframe_hz):
         builder.add_keyframe(j)
@@ -182,16 +184,67 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
 
 def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
                  covariances: bool = True, progress: Callable[[str, float], None] | None = None) -> SmootherResult:
-    """Smooth a whole log: the InEKF front end, the graph, Levenberg-Marquardt, marginal covariances."""
+    """Smooth a whole log: the InEKF front end, the graph, Levenberg-Marquardt, marginal covariances.
+    From a start whose position prior is wider than RESTART_POSITION_STD_M (the command line's on a log
+    that observes the position) it solves twice (restart_start)."""
+    if init is None:
+        init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
+    if not _wide_position_prior(init):
+        return _solve_once(log, config, init, covariances, progress)
+    first = _solve_once(log, config, init, True, None if progress is None else
+                        (lambda s, f: progress(f"first solve: {s}", f)))
+    result = _solve_once(log, config, restart_start(first, init, config.filter), covariances, progress, init.P0[0])
+    result.stats["passes"] = 2
+    result.stats["first_final_error"] = first.stats["final_error"]
+    result.stats["total_s"] += first.stats["total_s"]
+    return result
+
+
+RESTART_POSITION_STD_M = 1.0
+
+
+def _wide_position_prior(init: InitialState) -> bool:
+    return bool(np.sqrt(np.max(np.linalg.eigvalsh(init.P0[0, 6:9, 6:9]))) > RESTART_POSITION_STD_M)
+
+
+def restart_start(first: SmootherResult, init: InitialState, config: FilterConfig) -> InitialState:
+    """The front end's start for the second solve: the first solve's first keyframe, with its marginal std
+    as the prior of the attitude and velocity (at least 1 mrad, 0.01 m/s) and RESTART_POSITION_STD_M for the
+    position (the front end only gives the initial values: a moderate prior keeps its gain from throwing
+    the first second off); biases: the first solve's, init's bias prior. The graph's prior stays init's
+    (the data are not counted twice).
+
+    Why: from the wide position prior the front end's first second is metres off (its gain on a 30 m
+    prior), and Levenberg-Marquardt from there ends in a worse minimum. Measured on a platform pitching
+    4 deg at 0.6 Hz about a point 4 m away, no foot_velocity.csv, the truth 88 deg and 4.3 m from the
+    start: final error 5246, velocity RMSE after 10 s 0.049 m/s, position on the surface 0.29 m; the
+    second solve 3156, 0.016 m/s, 0.041 m (from the truth's start: 3157, 0.016 m/s; the filter 0.026 m/s)."""
+    from ..inekf.config import prior_covariance
+    s = config.init_std
+    w = first.std_world[0] if first.std_world is not None else np.full(12, np.nan)
+    pick = lambda sl, floor: float(np.nanmax(np.r_[w[sl], floor]))        # noqa: E731
+    std = {**s, "roll_pitch": pick(slice(0, 2), 1e-3), "yaw": pick(slice(2, 3), 1e-3), "v": pick(slice(3, 6), 0.01),
+           "p": RESTART_POSITION_STD_M}
+    with_bias = init.P0.shape[-1] == 15
+    P0 = prior_covariance(replace(config, init_std=std), first.R[0], with_bias, first.v[0], first.p[0])
+    if with_bias:
+        P0[9:, 9:] = init.P0[0, 9:, 9:]
+    bias = None if init.bias is None else (np.asarray(first.bias, float).reshape(1, 6) if first.bias is not None
+                                           else init.bias)
+    return InitialState(first.R[:1].copy(), first.v[:1].copy(), first.p[:1].copy(), P0[None], bias)
+
+
+def _solve_once(log: WalkingLog, config: SmootherConfig, init: InitialState, covariances: bool,
+                progress, prior_P0: np.ndarray | None = None) -> SmootherResult:
     t0 = time.perf_counter()
-    kg, front, timing = prepare(log, config, init, progress)
+    kg, front, timing = prepare(log, config, init, progress, prior_P0)
     t2 = time.perf_counter()
     values, info = levenberg_marquardt(kg.graph, kg.values, config.max_iterations, config.relative_tolerance)
     timing["optimize_s"] = time.perf_counter() - t2
     result = _collect(kg, values, covariances)
     timing["covariance_s"] = time.perf_counter() - t2 - timing["optimize_s"]
     timing["total_s"] = time.perf_counter() - t0
-    result.stats = {**kg.counts, **info, **timing, "front_end": front.stats}
+    result.stats = {**kg.counts, **info, **timing, "front_end": front.stats, "passes": 1}
     result.front = front
     return result
 

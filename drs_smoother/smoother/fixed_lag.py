@@ -492,7 +492,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     with_bias = estimates_bias(log.metadata, config.filter)
     if init is None:
         from ..inekf.config import default_initial_state
-        init = default_initial_state(log, config.filter, with_bias, by_twist=False)   # (position_is_observed)
+        init = default_initial_state(log, config.filter, with_bias)
     quiet = replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9)
     front = run_filter(log, quiet, init, kinematics=kin, states_at_kinematics=True)
     fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=estimates if covariances else None,

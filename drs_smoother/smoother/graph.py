@@ -23,7 +23,7 @@ import gtsam
 import numpy as np
 
 from ..factors.camera_pose import camera_pose_factor
-from ..factors.foot_motion import foot_motion_factor
+from ..factors.foot_motion import foot_motion_factor, surface_foot_motion_factor
 from ..factors.imu import imu_factor, preintegrate, preintegration_params
 from ..factors.leg_kinematics import leg_kinematics_factor
 from ..factors.normal_alignment import normal_alignment_factor
@@ -244,13 +244,16 @@ class GraphBuilder:
         elif data.has_fv:
             x = self.values.atPoint3(key)
             disp = data.fv.carried_integral(t0, t1, foot, lambda t: data.surface.point_velocity(t, x, self.u_belt))
-        else:
-            x = self.values.atPoint3(key)
-            disp = 0.5 * (data.surface.point_velocity(t0, x, self.u_belt)
-                          + data.surface.point_velocity(t1, x, self.u_belt)) * (t1 - t0)
+        else:                         # the surface's twist at D: a function of D (surface_foot_motion_factor)
+            (a0, W0), (a1, W1) = data.surface.velocity_field(t0, self.u_belt), data.surface.velocity_field(t1, self.u_belt)
+            offset, rate = 0.5 * (a0 + a1) * (t1 - t0), 0.5 * (W0 + W1) * (t1 - t0)
+            disp = offset + rate @ self.values.atPoint3(key)
         new = self._new_d(self.values.atPoint3(key) + disp)
         density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
-        self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density))
+        if self.use_vd and not data.has_fv and self.config.filter.vd_model == "state":
+            self.graph.add(surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density))
+        else:
+            self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density))
         self.counts["foot_motion"] += 1
         return new, disp / (t1 - t0)
 
