@@ -497,18 +497,20 @@ def cmd_replay(args) -> int:
 
 def cmd_evaluate(args) -> int:
     import json
+    from .alignment import default_alignment
     from .estimates import read_estimate_csv
-    from .evaluation import (estimate_errors, groundtruth_at, nees_from_std, summarize, surface_position_errors,
-                             trajectory_metrics)
+    from .evaluation import (estimate_errors, groundtruth_at, nees_from_std, reference_velocity, summarize,
+                             surface_position_errors, trajectory_metrics, truth_overlap)
     from .logs import read_log
-    from .provenance import estimate_frame, provenance_warnings
+    from .provenance import estimate_frame, estimate_start, provenance_warnings
     log = read_log(args.log)
     if log.groundtruth is None:
         raise DrsError(f"{args.log}: groundtruth.csv missing: nothing to evaluate against")
     est = read_estimate_csv(args.estimate)
-    if not est.t[0] + args.align <= est.t[-1]:
-        raise DrsError(f"--align {args.align:g}: after the estimate's end ({args.estimate} covers "
-                       f"{est.t[0]:.2f}-{est.t[-1]:.2f} s; --align is counted from its start)")
+    kind, at_s = _alignment_choice(args.align, args.align_at)
+    if not est.t[0] + at_s <= est.t[-1]:
+        raise DrsError(f"--align-at {at_s:g}: after the estimate's end ({args.estimate} covers "
+                       f"{est.t[0]:.2f}-{est.t[-1]:.2f} s; it is counted from its start)")
     for line in provenance_warnings(args.estimate, args.log, est.t, log.imu.t):
         warning(line)
     frame = estimate_frame(args.estimate)
@@ -518,11 +520,25 @@ def cmd_evaluate(args) -> int:
         truth = truth_stream_in_relative_frame(log, frame)
         note(f"a relative estimate: the ground truth is mapped into its frame (the {frame['foot']} sole at "
               f"t = {float(frame['t0']):.3f} s, surface.csv)")
-    err = estimate_errors(est, truth, align_time_s=args.align)
+    est, left_out = truth_overlap(est, truth)
+    if left_out:
+        note(left_out)
+    truth, smoothed = reference_velocity(truth)
+    if smoothed:
+        note(smoothed)
+    if kind == "auto":
+        start = estimate_start(args.estimate)
+        kind, why = ("none", "a relative estimate (its frame is the truth's sole)") if frame is not None else \
+            default_alignment(log, bool(start) and start.startswith("groundtruth"))
+        if start is None:
+            why += f" ({Path(args.estimate).name} has no sidecar: its start is taken as the command line's)"
+        note(f"--align {kind}: {why} (--align none|position|first|se3 to choose)")
+    err = estimate_errors(est, truth, align_time_s=at_s, align=kind)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
-    traj = trajectory_metrics(est, truth)
+    traj = trajectory_metrics(est, truth, align=err.alignment)
     if log.surface is not None and frame is None:
-        traj.update(surface_position_errors(est, groundtruth_at(log.groundtruth, est.t), log.surface, args.settle))
+        aligned = replace(est, p_world_base=err.alignment.apply(est.R_world_base, est.v_world_base, est.p_world_base)[2])
+        traj.update(surface_position_errors(aligned, groundtruth_at(log.groundtruth, est.t), log.surface, args.settle))
     if args.json:
         print(json.dumps({**summary.as_dict(), **traj}, indent=2))
     else:
@@ -530,33 +546,48 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def _alignment_choice(align: str, align_at: float | None) -> tuple[str, float]:
+    """(kind, time in s from the estimate's start) of evaluate's --align and --align-at; a number given to --align
+    (the earlier form: the position aligned at that time) is --align position --align-at NUMBER."""
+    from .alignment import KINDS
+    try:
+        at = float(align)
+    except ValueError:
+        if align not in KINDS + ("auto",):
+            raise DrsError(f"--align {align}: one of auto, {', '.join(KINDS)} (or a time in s)") from None
+        return align, 0.0 if align_at is None else align_at
+    if not math.isfinite(at) or at < 0:
+        raise DrsError(f"--align {align}: a time must be finite and non-negative")
+    return "position", at
+
+
 def format_summary(s, name: str, traj: dict | None = None) -> str:
     """A human-readable table of a Summary (and of evaluation.trajectory_metrics)."""
     rows = [
         ("velocity RMSE after settling", f"{s.rmse_v_m_s:.4f} m/s"),
-        ("roll RMSE after settling", f"{s.rmse_roll_deg:.3f} deg"),
-        ("pitch RMSE after settling", f"{s.rmse_pitch_deg:.3f} deg"),
-        ("yaw RMSE after settling", f"{s.rmse_yaw_deg:.3f} deg"),
+        ("tilt RMSE after settling", f"{s.rmse_tilt_deg:.3f} deg"),
+        ("roll / pitch RMSE after settling (world-frame error)", f"{s.rmse_roll_deg:.3f} / {s.rmse_pitch_deg:.3f} deg"),
+        ("heading RMSE after settling", f"{s.rmse_yaw_deg:.3f} deg"),
         ("velocity RMSE, whole log", f"{s.rmse_v_all_m_s:.4f} m/s"),
-        ("yaw RMSE, whole log", f"{s.rmse_yaw_all_deg:.3f} deg"),
-        ("final yaw error", f"{s.final_yaw_error_deg:.3f} deg"),
-        ("final position drift", f"{s.final_position_drift_m:.3f} m"),
+        ("heading RMSE, whole log", f"{s.rmse_yaw_all_deg:.3f} deg"),
+        ("final heading error", f"{s.final_yaw_error_deg:.3f} deg"),
+        ("final position error", f"{s.final_position_drift_m:.3f} m"),
         ("convergence: velocity < 0.1 m/s", f"{s.convergence_v_s:.2f} s"),
-        ("convergence: roll/pitch < 1 deg", f"{s.convergence_roll_pitch_s:.2f} s"),
-        ("convergence: yaw < 2 deg", f"{s.convergence_yaw_s:.2f} s"),
+        ("convergence: tilt < 1 deg", f"{s.convergence_roll_pitch_s:.2f} s"),
+        ("convergence: heading < 2 deg", f"{s.convergence_yaw_s:.2f} s"),
     ]
     if s.mean_nees_6dof is not None:
-        rows += [("mean NEES (rotation+velocity, 6 DOF)", f"{s.mean_nees_6dof:.2f} (6 if consistent)"),
+        rows += [("mean NEES (rotation+velocity, world frame, 6 DOF)", f"{s.mean_nees_6dof:.2f} (6 if consistent)"),
                  ("NEES samples within 95% bound", f"{100 * s.nees_within_95_fraction:.1f} %")]
     if traj is not None:
-        rows += [("ATE (translation RMSE, no alignment)", f"{traj['ate_m']:.3f} m"),
+        rows += [("ATE (translation RMSE, aligned as above)", f"{traj['ate_m']:.3f} m"),
                  ("RPE (translation RMSE, 1 frame)", f"{1e3 * traj['rpe_m']:.3f} mm")]
         if "rmse_p_surface_m" in traj:
             x, y, z = traj["rmse_p_surface_xyz_m"]
             rows.append(("position on the surface, RMSE after settling",
                          f"{traj['rmse_p_surface_m']:.3f} m (surface x/y/z {x:.3f}/{y:.3f}/{z:.3f})"))
     w = max(len(r[0]) for r in rows)
-    head = f"{name}: {s.duration_s:.1f} s, settled after {s.settle_s:g} s"
+    head = f"{name}: {s.duration_s:.1f} s, settled after {s.settle_s:g} s, aligned: {s.alignment}"
     return "\n".join([head] + [f"  {k:<{w}}  {v}" for k, v in rows])
 
 
@@ -660,8 +691,19 @@ def cmd_study(args) -> int:
         for line in check_log(log):
             note(line)
         log, _ = resolve_contact_velocity(log)
+        from .evaluation import reference_velocity
+        gt, smoothed = reference_velocity(log.groundtruth)
+        if smoothed:
+            note(smoothed)
+            robot, log = log._robot, replace(log, groundtruth=gt)
+            log._robot = robot
         config = replace(config, scenario=f"log {Path(args.log).name}",
                          duration_s=float(log.imu.t[-1] - log.imu.t[0]))
+    from .alignment import default_alignment
+    kind, why = default_alignment(log, False)
+    note(f"errors after aligning each estimate's world: {kind} ({why}; the trials start around the truth with "
+         "random errors)")
+    config = replace(config, align=kind)
     study = run_study(log, config, workers=args.workers, scheduler=args.scheduler, progress=progress)
     paths = write_study(study, Path(args.out), log)
     progress.done(f": {args.trials} trials x {len(estimators)} estimators in {study.wall_s:.0f} s on {study.workers}")
@@ -872,7 +914,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("estimate", metavar="EST.csv", help="estimate CSV")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--settle", type=_nonnegative, default=5.0, help="RMSE after this many seconds (default 5)")
-    p.add_argument("--align", type=_nonnegative, default=0.0, help="position drift after alignment at this time in s (default 0)")
+    p.add_argument("--align", default="auto",
+                   help="align the estimate's world to the truth's before scoring: none, position (shift at the "
+                        "--align-at time), first (yaw and position of the pose at that time), se3 (Umeyama, as "
+                        "evo_ape -a); default auto: what the log leaves unobservable (none from the truth or where "
+                        "the log observes heading and position, position on a rotating surface, first otherwise)")
+    p.add_argument("--align-at", type=_nonnegative, default=None, metavar="S",
+                   help="the time (s from the estimate's start) of the pose that position and first align (default 0)")
     p.set_defaults(func=cmd_evaluate)
 
     from .estimators import FILTER_VARIANTS

@@ -1,13 +1,15 @@
 """Errors of an estimate against ground truth: on the group, RMSE, convergence, NEES.
 
-Conventions (estimate minus truth):
-- rotation error as a world-frame rotation vector dtheta = Log(R_est R_true^T),
-  and roll/pitch/yaw as the ZYX Euler angles of R_true^T R_est (body frame);
-- velocity error v_est - v_true (world, m/s);
-- position drift dp(t) - dp(t_align), dp = p_est - p_true (position is not
-  observable: only its drift after alignment at t_align means something);
-- NEES on the right-invariant error xi = Log(X_est X_true^-1) of (R, v, p)
-  against the filter's covariance (Hartley's check), 9 DOF.
+Conventions (estimate minus truth, after aligning the estimate's world: alignment.py):
+- attitude errors of the world-frame error E = R_est R_true^T, so that they do not depend on how
+  the IMU is mounted: the rotation vector dtheta = Log(E); the tilt, the angle between the true and
+  the estimated gravity directions seen from the base; roll and pitch, the ZYX Euler angles of E;
+  and the heading error, E's rotation about the world's vertical (its twist about z);
+- velocity error v_est - v_true (world, m/s), against a smoothed derivative of the positions where
+  the ground truth's own velocity is noise (reference_velocity);
+- position error dp = p_est - p_true after the alignment ("position": a shift at t_align, the
+  estimator's position being its own);
+- NEES of (dtheta, dv) in the world frame against the std columns (world axes), 6 DOF.
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ from scipy.stats import chi2
 
 from .errors import DrsError
 from .estimates import Estimate
+from .alignment import Alignment, alignment, first_pose_alignment, se3_alignment
 from .lie import quat_wxyz_to_rotation, sek3_log, sek3_make, so3_exp, so3_log
 from .logs import GroundTruth
 
@@ -84,25 +87,85 @@ def surface_position_errors(est: Estimate, truth: TruthAt, surface, settle_s: fl
 @dataclass
 class TrajectoryErrors:
     t: np.ndarray
-    rotvec_world: np.ndarray   # (N, 3) rad
-    rpy: np.ndarray            # (N, 3) rad, of R_true^T R_est
+    rotvec_world: np.ndarray   # (N, 3) rad, Log(R_est R_true^T)
+    rpy: np.ndarray            # (N, 3) rad: roll, pitch (ZYX) of R_est R_true^T and the heading error about the vertical
     dv: np.ndarray             # (N, 3) m/s
-    dp_drift: np.ndarray       # (N, 3) m, after alignment at align_time_s
+    dp_drift: np.ndarray       # (N, 3) m, after the alignment
     align_time_s: float
+    tilt: np.ndarray | None = None      # (N,) rad, between the true and estimated gravity directions
+    alignment: Alignment | None = None
 
 
-def trajectory_errors(R_est, v_est, p_est, truth: TruthAt, align_time_s: float = 0.0) -> TrajectoryErrors:
-    """Errors of arrays (N, ...) against truth at the same times."""
-    rotvec = so3_log(R_est @ np.swapaxes(truth.R, -1, -2))
-    rpy = euler_zyx(np.swapaxes(truth.R, -1, -2) @ R_est)
-    dp = p_est - truth.p
-    k = int(np.clip(np.searchsorted(truth.t, truth.t[0] + align_time_s), 0, len(truth.t) - 1))
-    return TrajectoryErrors(truth.t, rotvec, rpy, v_est - truth.v, dp - dp[k], align_time_s)
+def attitude_errors(R_est: np.ndarray, R_true: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(rotvec (N, 3), [roll, pitch, heading] (N, 3), tilt (N,)) of the world-frame error E = R_est R_true^T
+    (rad): none of them depends on the frame the IMU is mounted in."""
+    E = R_est @ np.swapaxes(R_true, -1, -2)
+    rpy = euler_zyx(E)
+    rpy[..., 2] = np.arctan2(E[..., 1, 0] - E[..., 0, 1], E[..., 0, 0] + E[..., 1, 1])     # twist about z
+    return so3_log(E), rpy, tilt_errors(R_est, R_true)
 
 
-def estimate_errors(est: Estimate, gt: GroundTruth, align_time_s: float = 0.0) -> TrajectoryErrors:
+def trajectory_errors(R_est, v_est, p_est, truth: TruthAt, align_time_s: float = 0.0,
+                      align: str = "position") -> TrajectoryErrors:
+    """Errors of arrays (N, ...) against truth at the same times, after aligning the estimate's world by
+    `align` (alignment.KINDS; "position" and "first" at align_time_s)."""
+    a = alignment(align, R_est, p_est, truth.R, truth.p, truth.t, align_time_s)
+    R_est, v_est, p_est = a.apply(R_est, v_est, p_est)
+    rotvec, rpy, tilt = attitude_errors(R_est, truth.R)
+    return TrajectoryErrors(truth.t, rotvec, rpy, v_est - truth.v, p_est - truth.p, align_time_s, tilt, a)
+
+
+def estimate_errors(est: Estimate, gt: GroundTruth, align_time_s: float = 0.0, align: str = "position") -> TrajectoryErrors:
     return trajectory_errors(est.R_world_base, est.v_world_base, est.p_world_base,
-                             groundtruth_at(gt, est.t), align_time_s)
+                             groundtruth_at(gt, est.t), align_time_s, align)
+
+
+def reference_velocity(gt: GroundTruth, window_s: float = 0.1, noise_m_s: float = 0.05) -> tuple[GroundTruth, str | None]:
+    """The ground truth with a velocity worth scoring against: where its own velocity differs from a smoothed
+    derivative of its positions (a local quadratic over window_s) by more than noise_m_s RMS (motion capture's
+    finite difference of jittery stamps), that derivative replaces it, and a note says so; else unchanged."""
+    from scipy.signal import savgol_filter
+    t, p = gt.t, gt.p_world_base
+    if len(t) < 7:
+        return gt, None
+    dt = float(np.median(np.diff(t)))
+    n = max(int(round(window_s / dt)) | 1, 5)
+    if n >= len(t):
+        return gt, None
+    grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    p_grid = np.stack([np.interp(grid, t, p[:, c]) for c in range(3)], axis=1)
+    v_grid = savgol_filter(p_grid, n, 2, deriv=1, delta=dt, axis=0, mode="interp")
+    v = np.stack([np.interp(t, grid, v_grid[:, c]) for c in range(3)], axis=1)
+    gap = float(rmse(np.linalg.norm(gt.v_world_base - v, axis=1)))
+    if gap <= noise_m_s:
+        return gt, None
+    from dataclasses import replace
+    return replace(gt, v_world_base=v), (
+        f"groundtruth.csv's velocity differs from its positions' derivative by {gap:.3f} m/s RMS (a finite "
+        f"difference of jittery stamps?): velocity is scored against the positions' derivative, a local "
+        f"quadratic over {n * dt:.3f} s")
+
+
+def truth_overlap(est: Estimate, gt: GroundTruth, min_share: float = 0.5) -> tuple[Estimate, str | None]:
+    """The estimate's rows inside the ground truth's span, and a note of what was left out (None: nothing).
+    Refused when the overlap is less than min_share of the estimate's span."""
+    inside = (est.t >= gt.t[0] - 1e-9) & (est.t <= gt.t[-1] + 1e-9)
+    if inside.all():
+        return est, None
+    span = float(est.t[-1] - est.t[0])
+    kept = float(est.t[inside][-1] - est.t[inside][0]) if inside.sum() > 1 else 0.0
+    if kept < min_share * span:
+        raise DrsError(f"groundtruth.csv covers [{gt.t[0]:.3f}, {gt.t[-1]:.3f}] s, the estimate [{est.t[0]:.3f}, "
+                       f"{est.t[-1]:.3f}] s: they overlap over {kept:.3f} s, less than {100 * min_share:.0f} % of the "
+                       "estimate (is it an estimate of another log?)")
+    from dataclasses import replace
+    cut = {k: v[inside] for k, v in est.std.items()} if est.std else est.std
+    out = replace(est, t=est.t[inside], p_world_base=est.p_world_base[inside],
+                  quat_world_base_wxyz=est.quat_world_base_wxyz[inside], v_world_base=est.v_world_base[inside],
+                  d_world=None if est.d_world is None else est.d_world[inside],
+                  bias=None if est.bias is None else est.bias[inside], std=cut)
+    return out, (f"the ground truth covers [{gt.t[0]:.3f}, {gt.t[-1]:.3f}] s: {int((~inside).sum())} of "
+                 f"{len(est.t)} estimates ({span - kept:.3f} s) outside it are left out of the scores")
 
 
 def rmse(x: np.ndarray, axis=0) -> np.ndarray:
@@ -156,9 +219,10 @@ class Summary:
     duration_s: float
     settle_s: float
     rmse_v_m_s: float
-    rmse_roll_deg: float
+    rmse_tilt_deg: float                   # the angle between the true and estimated gravity directions
+    rmse_roll_deg: float                   # roll, pitch: of the world-frame error R_est R_true^T
     rmse_pitch_deg: float
-    rmse_yaw_deg: float
+    rmse_yaw_deg: float                    # the heading error: R_est R_true^T's rotation about the vertical
     rmse_v_all_m_s: float
     rmse_yaw_all_deg: float
     final_yaw_error_deg: float
@@ -168,6 +232,7 @@ class Summary:
     convergence_yaw_s: float
     mean_nees_6dof: float | None           # from the std columns (diagonal), after settling
     nees_within_95_fraction: float | None  # share of samples with NEES <= chi2_6(0.95) = 12.59
+    alignment: str = "position"            # how the estimate's world was aligned (alignment.Alignment.describe)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -181,10 +246,10 @@ def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0
         raise DrsError(f"--settle: {settle_s} s is longer than the estimate ({t[-1] - t[0]:.2f} s)")
     dv = np.linalg.norm(err.dv, axis=1)
     rpy = np.degrees(err.rpy)
-    rp = np.max(np.abs(rpy[:, :2]), axis=1)
+    rp = np.degrees(err.tilt) if err.tilt is not None else np.max(np.abs(rpy[:, :2]), axis=1)
     return Summary(
         duration_s=float(t[-1] - t[0]), settle_s=settle_s,
-        rmse_v_m_s=float(rmse(dv[after])), rmse_roll_deg=float(rmse(rpy[after, 0])),
+        rmse_v_m_s=float(rmse(dv[after])), rmse_tilt_deg=float(rmse(rp[after])), rmse_roll_deg=float(rmse(rpy[after, 0])),
         rmse_pitch_deg=float(rmse(rpy[after, 1])), rmse_yaw_deg=float(rmse(rpy[after, 2])),
         rmse_v_all_m_s=float(rmse(dv)), rmse_yaw_all_deg=float(rmse(rpy[:, 2])),
         final_yaw_error_deg=float(rpy[-1, 2]), final_position_drift_m=float(np.linalg.norm(err.dp_drift[-1])),
@@ -194,6 +259,7 @@ def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0
         mean_nees_6dof=None if nees_values is None else float(np.mean(nees_values[after])),
         nees_within_95_fraction=None if nees_values is None else
         float(np.mean(nees_values[after] <= chi2.ppf(0.95, 6))),
+        alignment="position" if err.alignment is None else err.alignment.describe(),
     )
 
 
@@ -223,14 +289,18 @@ def rpe_rmse(R_est, p_est, R_ref, p_ref, delta: int = 1) -> float:
     return float(rmse(np.linalg.norm(t_err, axis=1)))
 
 
-def trajectory_metrics(est: Estimate, gt: GroundTruth, max_dt_s: float = 0.01) -> dict:
-    """ATE and RPE (translation, m) of an estimate against groundtruth.csv, evo's defaults."""
+def trajectory_metrics(est: Estimate, gt: GroundTruth, max_dt_s: float = 0.01, align: Alignment | None = None) -> dict:
+    """ATE and RPE (translation, m) of an estimate against groundtruth.csv, evo's defaults; the ATE after
+    `align` (the estimate's world aligned as for the other errors; evo_ape's -a is align "se3")."""
     i, j = associate(est.t, gt.t, max_dt_s)
     if len(i) < 2:
         raise DrsError(f"no estimate within {max_dt_s} s of a ground-truth stamp: cannot compute ATE/RPE")
     R_ref = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[j])
-    return {"ate_m": ate_rmse(est.p_world_base[i], gt.p_world_base[j]),
-            "rpe_m": rpe_rmse(est.R_world_base[i], est.p_world_base[i], R_ref, gt.p_world_base[j]),
+    R_e, p_e = est.R_world_base[i], est.p_world_base[i]
+    if align is not None:
+        R_e, _, p_e = align.apply(R_e, np.zeros_like(p_e), p_e)
+    return {"ate_m": ate_rmse(p_e, gt.p_world_base[j]),
+            "rpe_m": rpe_rmse(R_e, p_e, R_ref, gt.p_world_base[j]),
             "pairs": int(len(i))}
 
 
@@ -245,19 +315,14 @@ def first_pose_aligned_errors(R_est: np.ndarray, p_est: np.ndarray, R_true: np.n
                               p_true: np.ndarray) -> np.ndarray:
     """(N,) position errors (m) after turning the estimate's world about the vertical and shifting it so that
     its first pose matches the truth's in yaw and position (an estimator's own world on a static floor)."""
-    yaw = lambda R: np.arctan2(R[1, 0], R[0, 0])           # noqa: E731
-    Rz = so3_exp(np.array([0.0, 0.0, yaw(R_true[0]) - yaw(R_est[0])]))
-    aligned = (p_est - p_est[0]) @ Rz.T + p_true[0]
-    return np.linalg.norm(aligned - p_true, axis=1)
+    a = first_pose_alignment(R_est, p_est, R_true, p_true)
+    return np.linalg.norm(p_est @ a.R_truth_est.T + a.t_truth_est - p_true, axis=1)
 
 
 def umeyama_ate(p_est: np.ndarray, p_true: np.ndarray) -> float:
     """RMSE (m) of the positions after the least-squares rigid (SE(3), no scale) alignment of the estimate."""
-    mu_e, mu_t = p_est.mean(axis=0), p_true.mean(axis=0)
-    U, _, Vt = np.linalg.svd((p_est - mu_e).T @ (p_true - mu_t))
-    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
-    R = Vt.T @ D @ U.T
-    return float(rmse(np.linalg.norm((p_est - mu_e) @ R.T + mu_t - p_true, axis=1)))
+    a = se3_alignment(p_est, p_true)
+    return float(rmse(np.linalg.norm(p_est @ a.R_truth_est.T + a.t_truth_est - p_true, axis=1)))
 
 
 def static_floor_scores(est: Estimate, gt: GroundTruth) -> dict:

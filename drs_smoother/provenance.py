@@ -73,6 +73,16 @@ def read_sidecar(estimate_csv: str | Path) -> tuple[dict | None, str | None]:
     return record, None
 
 
+def estimate_start(estimate_csv: str | Path) -> str | None:
+    """The --init an estimate's sidecar records ("" for the command line's own start; None: no sidecar)."""
+    record, _ = read_sidecar(estimate_csv)
+    options = (record or {}).get("options") if isinstance(record, dict) else None
+    if not isinstance(options, dict):
+        return None
+    init = options.get("init")
+    return init if isinstance(init, str) else ""
+
+
 def estimate_frame(estimate_csv: str | Path) -> dict | None:
     """The relative frame an estimate's sidecar records (None: a world-frame estimate, or no sidecar)."""
     record, _ = read_sidecar(estimate_csv)

@@ -32,7 +32,7 @@ from .logs import WalkingLog
 from .peers import FALLBACK_NOTE
 
 CURVES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "position")
-METRICS = ("rmse_v_m_s", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg", "rmse_v_all_m_s", "rmse_yaw_all_deg",
+METRICS = ("rmse_v_m_s", "rmse_tilt_deg", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg", "rmse_v_all_m_s", "rmse_yaw_all_deg",
            "final_yaw_error_deg", "final_position_drift_m", "convergence_yaw_s")
 
 
@@ -67,6 +67,7 @@ class StudyConfig:
     estimators: tuple[str, ...] = ESTIMATORS
     grid_hz: float = 10.0        # error curves sampled (held) on this grid
     settle_s: float = 5.0
+    align: str = "position"      # the estimates' world aligned to the truth's at settle_s (alignment.KINDS)
     lag_s: float = 1.0
     filter_chunk: int = 25       # trials per batched filter task
 
@@ -117,7 +118,7 @@ def _curves(err: TrajectoryErrors, t_grid: np.ndarray) -> np.ndarray:
 
 
 def _result(estimator, trial, t, R, v, p, log, config, t_grid, seconds) -> TrialResult:
-    err = trajectory_errors(R, v, p, groundtruth_at(log.groundtruth, t), config.settle_s)
+    err = trajectory_errors(R, v, p, groundtruth_at(log.groundtruth, t), config.settle_s, config.align)
     return TrialResult(estimator, int(trial), _curves(err, t_grid),
                        asdict(summarize(err, settle_s=config.settle_s)), seconds)
 
@@ -259,13 +260,14 @@ LABELS = {"static-contact": "static-contact InEKF (Hartley)", "position-only": "
           "batch": "batch smoother", "gtsam-legged-iekf": "gtsam.LeggedInvariantEKF",
           "gtsam-legged-fls": "gtsam.LeggedFixedLagSmoother"}
 TABLE_ROWS = [("velocity RMSE after settling [m/s]", "rmse_v_m_s", "{:.3f}"),
-              ("roll RMSE after settling [deg]", "rmse_roll_deg", "{:.2f}"),
-              ("pitch RMSE after settling [deg]", "rmse_pitch_deg", "{:.2f}"),
-              ("yaw RMSE after settling [deg]", "rmse_yaw_deg", "{:.2f}"),
-              ("yaw RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
+              ("tilt RMSE after settling [deg]", "rmse_tilt_deg", "{:.2f}"),
+              ("roll RMSE after settling (world-frame error) [deg]", "rmse_roll_deg", "{:.2f}"),
+              ("pitch RMSE after settling (world-frame error) [deg]", "rmse_pitch_deg", "{:.2f}"),
+              ("heading RMSE after settling [deg]", "rmse_yaw_deg", "{:.2f}"),
+              ("heading RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
               ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.3f}"),
-              ("final position drift [m]", "final_position_drift_m", "{:.2f}"),
-              ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
+              ("final position error [m]", "final_position_drift_m", "{:.2f}"),
+              ("heading converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
               ("wall time per trial [s]", "seconds", "{:.2f}"),
               ("failed trials", "failed", "{:.0f}"),
               ("trials run with the peers' fallback prior (see notes)", "fallback", "{:.0f}")]
@@ -277,6 +279,8 @@ def markdown_table(study: StudyResult) -> str:
     ests = list(study.config.estimators)
     lines = ["| | " + " | ".join(LABELS[e] for e in ests) + " |", "|---|" + "---:|" * len(ests)]
     for label, metric, fmt in TABLE_ROWS:
+        if not any((e, metric) in rows for e in ests):
+            continue
         cells = []
         for e in ests:
             r = rows[(e, metric)]
@@ -288,6 +292,8 @@ def markdown_table(study: StudyResult) -> str:
             else:
                 cells.append(f"{fmt.format(r['mean'])} +- {fmt.format(r['std'])}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    lines += ["", f"Errors after aligning each estimate's world to the truth's: {study.config.align} "
+                  f"(alignment.py), at {study.config.settle_s:g} s."]
     return "\n".join(lines)
 
 
