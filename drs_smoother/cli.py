@@ -497,19 +497,18 @@ def cmd_replay(args) -> int:
 
 def cmd_evaluate(args) -> int:
     import json
-    from .alignment import default_alignment
     from .estimates import read_estimate_csv
-    from .evaluation import (estimate_errors, groundtruth_at, nees_from_std, reference_velocity, summarize,
-                             surface_position_errors, trajectory_metrics, truth_overlap)
+    from .evaluation import (estimate_errors, groundtruth_at, nees_from_std, scoring_case, summarize,
+                             surface_position_errors, trajectory_metrics)
     from .logs import read_log
-    from .provenance import estimate_frame, estimate_start, provenance_warnings
+    from .provenance import estimate_frame, provenance_warnings
     log = read_log(args.log)
     if log.groundtruth is None:
         raise DrsError(f"{args.log}: groundtruth.csv missing: nothing to evaluate against")
     est = read_estimate_csv(args.estimate)
-    kind, at_s = _alignment_choice(args.align, args.align_at)
+    kind, at_s, flag = _alignment_choice(args.align, args.align_at)
     if not est.t[0] + at_s <= est.t[-1]:
-        raise DrsError(f"--align-at {at_s:g}: after the estimate's end ({args.estimate} covers "
+        raise DrsError(f"{flag} {at_s:g}: after the estimate's end ({args.estimate} covers "
                        f"{est.t[0]:.2f}-{est.t[-1]:.2f} s; it is counted from its start)")
     for line in provenance_warnings(args.estimate, args.log, est.t, log.imu.t):
         warning(line)
@@ -520,19 +519,9 @@ def cmd_evaluate(args) -> int:
         truth = truth_stream_in_relative_frame(log, frame)
         note(f"a relative estimate: the ground truth is mapped into its frame (the {frame['foot']} sole at "
               f"t = {float(frame['t0']):.3f} s, surface.csv)")
-    est, left_out = truth_overlap(est, truth)
-    if left_out:
-        note(left_out)
-    truth, smoothed = reference_velocity(truth)
-    if smoothed:
-        note(smoothed)
-    if kind == "auto":
-        start = estimate_start(args.estimate)
-        kind, why = ("none", "a relative estimate (its frame is the truth's sole)") if frame is not None else \
-            default_alignment(log, bool(start) and start.startswith("groundtruth"))
-        if start is None:
-            why += f" ({Path(args.estimate).name} has no sidecar: its start is taken as the command line's)"
-        note(f"--align {kind}: {why} (--align none|position|first|se3 to choose)")
+    est, truth, kind, notes = scoring_case(log, est, truth, args.estimate, frame is not None, kind)
+    for line in notes:
+        note(line + (" (--align none|position|first|se3 to choose)" if "aligned to the truth's" in line else ""))
     err = estimate_errors(est, truth, align_time_s=at_s, align=kind)
     summary = summarize(err, settle_s=args.settle, nees_values=nees_from_std(err, est))
     traj = trajectory_metrics(est, truth, align=err.alignment)
@@ -546,19 +535,23 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
-def _alignment_choice(align: str, align_at: float | None) -> tuple[str, float]:
-    """(kind, time in s from the estimate's start) of evaluate's --align and --align-at; a number given to --align
-    (the earlier form: the position aligned at that time) is --align position --align-at NUMBER."""
+def _alignment_choice(align, align_at: float | None) -> tuple[str, float, str]:
+    """(kind, time in s from the estimate's start, the flag that gave it) of evaluate's --align and --align-at; a
+    number given to --align (the earlier form: the position aligned at that time) is --align position at it."""
+    if isinstance(align, str):
+        return align, 0.0 if align_at is None else align_at, "--align-at"
+    return "position", float(align), "--align"
+
+
+def _align_value(text: str):
+    """evaluate --align: auto, an alignment.KINDS name, or (the earlier form) a time in s."""
     from .alignment import KINDS
+    if text in KINDS + ("auto",):
+        return text
     try:
-        at = float(align)
-    except ValueError:
-        if align not in KINDS + ("auto",):
-            raise DrsError(f"--align {align}: one of auto, {', '.join(KINDS)} (or a time in s)") from None
-        return align, 0.0 if align_at is None else align_at
-    if not math.isfinite(at) or at < 0:
-        raise DrsError(f"--align {align}: a time must be finite and non-negative")
-    return "position", at
+        return _nonnegative(text)
+    except argparse.ArgumentTypeError as exc:
+        raise argparse.ArgumentTypeError(f"one of auto, {', '.join(KINDS)}, or a time in s ({exc})") from None
 
 
 def format_summary(s, name: str, traj: dict | None = None) -> str:
@@ -914,7 +907,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("estimate", metavar="EST.csv", help="estimate CSV")
     p.add_argument("--json", action="store_true", help="print the figures as JSON")
     p.add_argument("--settle", type=_nonnegative, default=5.0, help="RMSE after this many seconds (default 5)")
-    p.add_argument("--align", default="auto",
+    p.add_argument("--align", default="auto", type=_align_value,
                    help="align the estimate's world to the truth's before scoring: none, position (shift at the "
                         "--align-at time), first (yaw and position of the pose at that time), se3 (Umeyama, as "
                         "evo_ape -a); default auto: what the log leaves unobservable (none from the truth or where "

@@ -337,3 +337,27 @@ def static_floor_scores(est: Estimate, gt: GroundTruth) -> dict:
     drift = first_pose_aligned_errors(R_e, p_e, truth.R, truth.p)
     return {"tilt_rmse_deg": float(np.degrees(rmse(tilt_errors(R_e, truth.R)))), "final_error_m": float(drift[-1]),
             "max_error_m": float(drift.max()), "ate_se3_m": umeyama_ate(p_e, truth.p), "samples": int(len(t))}
+
+
+def scoring_case(log, est: Estimate, truth: GroundTruth, estimate_csv=None, relative: bool = False,
+                 align: str = "auto") -> tuple[Estimate, GroundTruth, str, list[str]]:
+    """(estimate, truth, alignment kind, notes) as `evaluate` and `report` score an estimate of `log`: its rows
+    inside the truth's span (truth_overlap), the truth's velocity checked (reference_velocity), and with align
+    "auto" the alignment of what the log leaves unobservable (alignment.default_alignment; the start from the
+    estimate's sidecar at estimate_csv; a relative estimate: none)."""
+    from .alignment import default_alignment
+    notes = []
+    est, left_out = truth_overlap(est, truth)
+    truth, smoothed = reference_velocity(truth)
+    notes += [n for n in (left_out, smoothed) if n]
+    if align == "auto":
+        from .provenance import estimate_start
+        start = estimate_start(estimate_csv) if estimate_csv is not None else None
+        if relative:
+            align, why = "none", "a relative estimate (its frame is the truth's sole)"
+        else:
+            align, why = default_alignment(log, bool(start) and start.startswith("groundtruth"))
+            if start is None:
+                why += " (no sidecar: the start taken as the command line's)"
+        notes.append(f"the estimate's world aligned to the truth's by '{align}': {why}")
+    return est, truth, align, notes

@@ -39,6 +39,7 @@ class ReportRun:
     truth: GroundTruth | None
     sidecar: dict | None = None
     warnings: list[str] = field(default_factory=list)
+    align: str = "position"          # how its world is aligned to the truth's (evaluation.scoring_case)
 
 
 def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str | Path]) -> list[ReportRun]:
@@ -78,7 +79,12 @@ def _load_run(log: WalkingLog, log_folder, path: Path, name: str, fingerprint: s
         truth = truth_stream_in_relative_frame(log, frame)
         warnings.append(f"a relative estimate: its truth is mapped into its frame (the {frame['foot']} sole "
                         f"at t = {float(frame['t0']):.3f} s)")
-    return ReportRun(name, est, truth, record, warnings)
+    align = "position"
+    if truth is not None:
+        from .evaluation import scoring_case
+        est, truth, align, notes = scoring_case(log, est, truth, path, frame is not None)
+        warnings += [n for n in notes if "left out" in n]          # rows not scored (the alignment is in the summary)
+    return ReportRun(name, est, truth, record, warnings, align)
 
 
 def _usable_sidecar(record: dict | None, est: Estimate, path: Path, warnings: list[str]) -> dict | None:
@@ -120,7 +126,8 @@ def build_report(log: WalkingLog, runs: list[ReportRun], title: str, log_notes: 
                  extra_sections: list[str] = (), settle_s: float = 5.0) -> str:
     """The page's HTML text."""
     from plotly.offline import get_plotlyjs
-    errors = {r.name: _named(r, lambda r=r: estimate_errors(r.est, r.truth)) for r in runs if r.truth is not None}
+    errors = {r.name: _named(r, lambda r=r: estimate_errors(r.est, r.truth, align=r.align))
+              for r in runs if r.truth is not None}
     body = [f"<h1>{html.escape(title)}</h1>", _overview(log, runs)]
     body += list(extra_sections)
     if runs:

@@ -129,7 +129,7 @@ def test_evaluate_on_the_icub_walk_agrees_with_an_independent_computation(icub_f
     assert main(["evaluate", str(ICUB), str(icub_filtered), "--json"]) == 0
     out = capsys.readouterr()
     got = json.loads(out.out)
-    assert "--align first" in out.err and "positions' derivative" in out.err
+    assert "aligned to the truth's by 'first'" in out.err and "positions' derivative" in out.err
     est, gt = read_estimate_csv(icub_filtered), read_log(ICUB).groundtruth
     R_t = Slerp(gt.t, Rotation.from_quat(gt.quat_world_base_wxyz[:, [1, 2, 3, 0]]))(est.t).as_matrix()
     p_t = np.stack([np.interp(est.t, gt.t, gt.p_world_base[:, c]) for c in range(3)], axis=1)

@@ -142,7 +142,7 @@ def test_evaluate_an_estimate_outside_the_ground_truth_names_both_spans(log2, tm
     shifted = [rows[0]] + [f"{float(r.split(',')[0]) + 100.0!r}," + r.split(",", 1)[1] for r in rows[1:]]
     est.write_text("\n".join(shifted) + "\n")
     err = fail_line(capsys, "evaluate", log2, est)
-    assert "groundtruth.csv covers" in err and "inside the ground truth's span" in err and "--start" not in err
+    assert "groundtruth.csv covers" in err and "the estimate [100." in err and "overlap" in err and "--start" not in err
 
 
 def test_a_full_disk_or_a_read_only_folder_gives_one_line_and_keeps_the_previous_output(log2, tmp_path, capsys,
