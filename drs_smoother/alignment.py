@@ -83,20 +83,14 @@ def alignment(kind: str, R_est, p_est, R_true, p_true, t: np.ndarray, at_s: floa
     raise DrsError(f"--align {kind}: one of {', '.join(KINDS)}")
 
 
-def surface_tilts(log) -> bool:
-    """Whether surface.csv's surface rotates (RMS angular rate over 1 mrad/s): the heading is then observable."""
-    s = log.surface
-    return bool(s is not None and len(s.t) and np.sqrt(np.mean(np.sum(s.w_world_surface ** 2, axis=1))) > 1e-3)
-
-
 def default_alignment(log, started_from_truth: bool) -> tuple[str, str]:
     """(kind, why) for an estimate of `log`: what the estimator could not observe is aligned, nothing else."""
-    from .inekf.config import FilterConfig, position_is_observed
+    from .inekf.config import FilterConfig, position_is_observed, surface_rotates
     if started_from_truth:
         return "none", "the estimate started from the ground truth"
     if position_is_observed(log, FilterConfig()):
         return "none", ("the log observes heading and position (camera base poses, or a rotating surface's "
                         "known motion without foot_velocity.csv)")
-    if surface_tilts(log):
+    if surface_rotates(log):                  # the heading is then observable
         return "position", "the rotating surface makes the heading observable, not the position"
     return "first", "heading and position are the estimator's own on this log (a floor that does not turn)"

@@ -95,9 +95,7 @@ def corrected_log(log: WalkingLog, still: StillStart) -> WalkingLog:
     """The log with the still start's biases subtracted from every IMU sample."""
     imu = replace(log.imu, gyro_base=log.imu.gyro_base - still.gyro_bias,
                   accel_base=log.imu.accel_base - still.accel_bias)
-    out = replace(log, imu=imu)
-    out._robot = log._robot
-    return out
+    return replace(log, imu=imu)
 
 
 def bias_initial_state(log: WalkingLog, config: FilterConfig, init: InitialState | None,

@@ -264,9 +264,7 @@ def _with_noise(log, text: str | None):
         return log
     from .importers.common import parse_noise
     meta = replace(log.metadata, noise={**log.metadata.noise, **parse_noise(text)})
-    out = replace(log, metadata=meta)
-    out._robot = log._robot
-    return out
+    return replace(log, metadata=meta)
 
 
 def _estimation_log(path, variant: str, noise: str | None = None, relative_hint: bool = True):
@@ -688,8 +686,7 @@ def cmd_study(args) -> int:
         gt, smoothed = reference_velocity(log.groundtruth)
         if smoothed:
             note(smoothed)
-            robot, log = log._robot, replace(log, groundtruth=gt)
-            log._robot = robot
+            log = replace(log, groundtruth=gt)
         config = replace(config, scenario=f"log {Path(args.log).name}",
                          duration_s=float(log.imu.t[-1] - log.imu.t[0]))
     from .alignment import default_alignment

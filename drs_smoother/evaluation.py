@@ -13,7 +13,7 @@ Conventions (estimate minus truth, after aligning the estimate's world: alignmen
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from scipy.stats import chi2
@@ -139,7 +139,6 @@ def reference_velocity(gt: GroundTruth, window_s: float = 0.1, noise_m_s: float 
     gap = float(rmse(np.linalg.norm(gt.v_world_base - v, axis=1)))
     if gap <= noise_m_s:
         return gt, None
-    from dataclasses import replace
     return replace(gt, v_world_base=v), (
         f"groundtruth.csv's velocity differs from its positions' derivative by {gap:.3f} m/s RMS (a finite "
         f"difference of jittery stamps?): velocity is scored against the positions' derivative, a local "
@@ -158,7 +157,6 @@ def truth_overlap(est: Estimate, gt: GroundTruth, min_share: float = 0.5) -> tup
         raise DrsError(f"groundtruth.csv covers [{gt.t[0]:.3f}, {gt.t[-1]:.3f}] s, the estimate [{est.t[0]:.3f}, "
                        f"{est.t[-1]:.3f}] s: they overlap over {kept:.3f} s, less than {100 * min_share:.0f} % of the "
                        "estimate (is it an estimate of another log?)")
-    from dataclasses import replace
     cut = {k: v[inside] for k, v in est.std.items()} if est.std else est.std
     out = replace(est, t=est.t[inside], p_world_base=est.p_world_base[inside],
                   quat_world_base_wxyz=est.quat_world_base_wxyz[inside], v_world_base=est.v_world_base[inside],

@@ -83,10 +83,8 @@ def log_until(log: WalkingLog, t1: float) -> WalkingLog:
     """The log's streams up to t1 (s): every row at or before it (the ground truth kept whole)."""
     from .logs import STREAM_NAMES, stream_rows
     cut = {n: getattr(log, n) for n in STREAM_NAMES}
-    out = replace(log, **{n: None if x is None else stream_rows(x, 0, int(np.searchsorted(x.t, t1, side="right")))
-                          for n, x in cut.items()})
-    out._robot = log._robot
-    return out
+    return replace(log, **{n: None if x is None else stream_rows(x, 0, int(np.searchsorted(x.t, t1, side="right")))
+                           for n, x in cut.items()})
 
 
 def searched_start(log: WalkingLog, config: FilterConfig) -> tuple[InitialState | None, HeadingSearch | None]:

@@ -75,9 +75,7 @@ def log_from(log: WalkingLog, t0: float) -> WalkingLog:
             first = max(first - 1, 0) if first == len(stream.t) or stream.t[first] > t0 else first
         return stream_rows(stream, first, len(stream.t))
 
-    out = replace(log, **{n: cut(getattr(log, n), n) for n in STREAM_NAMES})
-    out._robot = log._robot
-    return out
+    return replace(log, **{n: cut(getattr(log, n), n) for n in STREAM_NAMES})
 
 
 def initial_state(spec: str, log_folder: str | Path, log: WalkingLog, config: FilterConfig,

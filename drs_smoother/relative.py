@@ -212,7 +212,6 @@ def relative_log(log: WalkingLog) -> tuple[WalkingLog, RelativeFrame]:
     rel = replace(log, metadata=meta, imu=ImuStream(t, w_rel, a_rel), surface=still, foot_velocity=None,
                   frames=None, aruco=None, camera_pose=None, foot_imu=None, groundtruth=None,
                   groundtruth_feet=None)
-    rel._robot = log._robot
     return rel, RelativeFrame(log.foot_names[int(foot[0])], float(t[0]))
 
 

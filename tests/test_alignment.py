@@ -151,8 +151,7 @@ def test_the_study_on_the_icub_walk_scores_every_estimator_under_a_degree_and_a_
     from drs_smoother.sources import resolve_contact_velocity
     log, _ = resolve_contact_velocity(read_log(ICUB))
     gt, _ = reference_velocity(log.groundtruth)
-    robot, log = log._robot, replace(log, groundtruth=gt)
-    log._robot = robot
+    log = replace(log, groundtruth=gt)
     kind, _ = default_alignment(log, False)
     study = run_study(log, StudyConfig(scenario="icub", duration_s=12.0, trials=2, align=kind), workers=1)
     tilts = {}

@@ -38,7 +38,6 @@ def test_every_camera_factor_is_zero_at_the_true_state(mount):
     cov = np.diag([1e-6] * 3 + [1e-6] * 3)
     view = replace(log, groundtruth=None, groundtruth_feet=None,
                    camera_pose=BasePoseStream(t_f, R_f, p_f, np.broadcast_to(cov, (len(t_f), 6, 6)).copy()))
-    view._robot = log._robot
     kg, _, _ = prepare(view, SmootherConfig(filter=FilterConfig(estimate_bias=False)), None)
     assert kg.counts["camera"] == len(t_f)
     values = gtsam.Values(kg.values)

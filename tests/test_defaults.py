@@ -46,9 +46,7 @@ def _errors_after(log, est, settle_s=10.0) -> dict:
 
 def _estimation_view(log):
     """The log as the estimators see it (no ground truth)."""
-    out = replace(log, groundtruth=None, groundtruth_feet=None)
-    out._robot = log._robot
-    return out
+    return log.without_groundtruth()
 
 
 @pytest.mark.parametrize("scenario,seed", [("ship", 0), ("ship", 1), ("ship", 2), ("platform", 0), ("platform", 1),
@@ -113,7 +111,6 @@ def test_a_still_start_on_a_rotating_surface_fits_the_mounting_and_the_bias():
     still_log = replace(log, imu=replace(log.imu, gyro_base=gyro),
                         joints=replace(log.joints, q=np.broadcast_to(log.joints.q[0], log.joints.q.shape).copy()),
                         contacts=replace(log.contacts, in_contact=np.ones_like(log.contacts.in_contact)))
-    still_log._robot = log._robot
     still, text = find_still_start(still_log, 1e-4, 1e-3, 0.1)
     assert still is not None and still.ended_by == "end of log", text
     assert np.all(np.abs(still.gyro_bias - b) < 3e-4), (still.gyro_bias, b)
@@ -243,7 +240,6 @@ def _camera_case(scenario: str, seed: int):
     log = simulate(SimConfig(scenario=scenario, duration_s=16.0, seed=seed, heading_deg=120.0, foot_velocity_csv=False,
                              imu_mount=(30.0, -20.0, 45.0, 0.05, 0.02, 0.1), sensors=SensorConfig(jitter_s=1e-3)))[0]
     view = replace(_estimation_view(log), camera_pose=truth_camera_poses(log, rot_std=0.001, pos_std=0.003, seed=seed))
-    view._robot = log._robot
     return log, view
 
 

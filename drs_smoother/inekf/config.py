@@ -136,10 +136,15 @@ def position_is_observed(log: WalkingLog, config: FilterConfig) -> bool:
     factors.foot_motion.surface_foot_motion_factor, a function of D)."""
     if log.camera_pose is not None and len(log.camera_pose.t):
         return True
-    if config.vd_model != "state" or log.foot_velocity is not None or log.surface is None:
+    if config.vd_model != "state" or log.foot_velocity is not None:
         return False
-    w = log.surface.w_world_surface
-    return bool(len(w) and np.sqrt(np.mean(np.sum(w * w, axis=1))) > 1e-3)
+    return surface_rotates(log)
+
+
+def surface_rotates(log: WalkingLog) -> bool:
+    """Whether surface.csv's surface rotates: its RMS angular rate over 1 mrad/s."""
+    s = log.surface
+    return bool(s is not None and len(s.t) and np.sqrt(np.mean(np.sum(s.w_world_surface ** 2, axis=1))) > 1e-3)
 
 
 def default_initial_state(log: WalkingLog, config: FilterConfig, with_bias: bool) -> InitialState:

@@ -15,7 +15,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..lie import cross, quat_wxyz_to_rotation
+from ..lie import hat, quat_wxyz_to_rotation
 from .kernel import small_matmul, small_matvec, so3_exp
 
 
@@ -212,15 +212,15 @@ class SurfaceHistory:
         """(a, W): the surface's material velocity at world point x is a + W x (W = w_s^, a = v_s - w_s x p_s +
         R_s u_belt), the twist as point_velocity's."""
         R, p, v, w = surface_motion_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
-        W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+        W = hat(w)
         return v - W @ p + R @ u_belt_surface, W
 
     def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
         """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt, the
         twist first-order between samples (surface_motion_at, as the filter's v~d: a held twist lags by half
         the stream's period)."""
-        R, p, v, w = surface_motion_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
-        return v + cross(w, np.asarray(x_world, float) - p) + R @ u_belt_surface
+        a, W = self.velocity_field(t, u_belt_surface)
+        return a + W @ np.asarray(x_world, float)
 
 
 class FootVelocityHistory:
@@ -246,13 +246,17 @@ class FootVelocityHistory:
         i, valid = foot_velocity_at(self.t.a, self.t.n, t, self.max_gap_s)
         return (None, False) if i < 0 else (self.v.a[i], bool(valid))
 
-    def integral(self, t0: float, t1: float, foot: int) -> np.ndarray:
-        """Integral of the held samples of one foot over [t0, t1] (samples at or before t1 only)."""
+    def _held(self, t0: float, t1: float) -> tuple[range, np.ndarray]:
+        """The samples held over [t0, t1] (at or before t1 only) and the edges of the piece each holds."""
         ts = self.t.a
         i0 = max(int(np.searchsorted(ts, t0, side="right")) - 1, 0)
         i1 = int(np.searchsorted(ts, t1, side="right"))
-        edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
-        return np.sum(self.v.a[i0:i1, foot] * np.diff(edges)[:, None], axis=0) if i1 > i0 else np.zeros(3)
+        return range(i0, i1), np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
+
+    def integral(self, t0: float, t1: float, foot: int) -> np.ndarray:
+        """Integral of the held samples of one foot over [t0, t1] (samples at or before t1 only)."""
+        held, edges = self._held(t0, t1)
+        return np.sum(self.v.a[held, foot] * np.diff(edges)[:, None], axis=0) if len(held) else np.zeros(3)
 
     def carried_integral(self, t0: float, t1: float, foot: int, surface_velocity) -> np.ndarray:
         """Integral over [t0, t1] of the held samples of one foot, each carried to its time with the surface's
@@ -260,17 +264,13 @@ class FootVelocityHistory:
         of the surface point under the foot at t. A piece [a, b] held from sample i adds
         (v_i - s(t_i)) (b - a) + (s(a) + s(b)) (b - a) / 2: without the carry a held sample lags by half the
         stream's period (17 ms at 30 Hz)."""
-        ts = self.t.a
-        i0 = max(int(np.searchsorted(ts, t0, side="right")) - 1, 0)
-        i1 = int(np.searchsorted(ts, t1, side="right"))
-        if i1 <= i0:
-            return np.zeros(3)
-        edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
+        held, edges = self._held(t0, t1)
         out = np.zeros(3)
-        for n, i in enumerate(range(i0, i1)):
+        for n, i in enumerate(held):
             a, b = edges[n], edges[n + 1]
             if b > a:
-                out += (self.v.a[i, foot] - surface_velocity(ts[i]) + 0.5 * (surface_velocity(a) + surface_velocity(b))) * (b - a)
+                out += (self.v.a[i, foot] - surface_velocity(self.t.a[i])
+                        + 0.5 * (surface_velocity(a) + surface_velocity(b))) * (b - a)
         return out
 
     def rate_hz(self, recent: int = 50) -> float | None:

@@ -237,23 +237,23 @@ class GraphBuilder:
         factor); returns it and the contact-point velocity over the window."""
         t0, t1 = self.t_kf[k - 1], self.t_kf[k]
         data = self.data
+        state = self.config.filter.vd_model == "state"
+        x = self.values.atPoint3(key)
+        rate = None                   # set where the displacement depends on D (surface_foot_motion_factor)
         if not self.use_vd:
             disp = np.zeros(3)
-        elif data.has_fv and (self.config.filter.vd_model != "state" or not len(data.surface)):
+        elif data.has_fv and (not state or not len(data.surface)):
             disp = data.fv.integral(t0, t1, foot)
         elif data.has_fv:
-            x = self.values.atPoint3(key)
             disp = data.fv.carried_integral(t0, t1, foot, lambda t: data.surface.point_velocity(t, x, self.u_belt))
-        else:                         # the surface's twist at D: a function of D (surface_foot_motion_factor)
+        else:                         # the surface's twist at D, trapezoid over the interval
             (a0, W0), (a1, W1) = data.surface.velocity_field(t0, self.u_belt), data.surface.velocity_field(t1, self.u_belt)
-            offset, rate = 0.5 * (a0 + a1) * (t1 - t0), 0.5 * (W0 + W1) * (t1 - t0)
-            disp = offset + rate @ self.values.atPoint3(key)
-        new = self._new_d(self.values.atPoint3(key) + disp)
+            offset, W = 0.5 * (a0 + a1) * (t1 - t0), 0.5 * (W0 + W1) * (t1 - t0)
+            disp, rate = offset + W @ x, W if state else None
+        new = self._new_d(x + disp)
         density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
-        if self.use_vd and not data.has_fv and self.config.filter.vd_model == "state":
-            self.graph.add(surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density))
-        else:
-            self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density))
+        self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density) if rate is None else
+                       surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density))
         self.counts["foot_motion"] += 1
         return new, disp / (t1 - t0)
 
