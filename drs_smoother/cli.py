@@ -637,7 +637,7 @@ def cmd_report(args) -> int:
     sidecars = [sidecar_path(e) for e in args.estimates if sidecar_path(e).is_file()]
     check_outputs({"-o": args.output}, inputs=[args.log, *args.estimates, *sidecars])
     log = read_log(args.log)
-    runs = load_runs(log, args.log, args.estimates)
+    runs = load_runs(log, args.log, args.estimates, args.align)
     title = args.title or f"drs-smoother report: {Path(args.log).resolve().name}"
     try:
         log_notes = check_log(log)
@@ -943,6 +943,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=_nonnegative, default=None,
                    help="summary RMSE after this many seconds (default 5, or half the shortest estimate)")
     p.add_argument("--title", default=None, help="the page's title (default: the log folder's name)")
+    from .alignment import KINDS
+    p.add_argument("--align", default="auto", choices=("auto",) + KINDS,
+                   help="align each estimate's world to the truth's before scoring (as evaluate's --align; default "
+                        "auto: what the log leaves unobservable)")
     p.set_defaults(func=cmd_report)
 
     from .estimators import ESTIMATORS

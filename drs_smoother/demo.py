@@ -75,13 +75,14 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
     report = _write_report(out, list(summaries), duration_s)
     progress.done()
     rows = [("velocity RMSE after 5 s [m/s]", "rmse_v_m_s", "{:.3f}"),
-            ("roll RMSE after 5 s [deg]", "rmse_roll_deg", "{:.2f}"),
-            ("pitch RMSE after 5 s [deg]", "rmse_pitch_deg", "{:.2f}"),
-            ("yaw RMSE after 5 s [deg]", "rmse_yaw_deg", "{:.2f}"),
+            ("tilt RMSE after 5 s [deg]", "rmse_tilt_deg", "{:.2f}"),
+            ("roll RMSE after 5 s, world-frame error [deg]", "rmse_roll_deg", "{:.2f}"),
+            ("pitch RMSE after 5 s, world-frame error [deg]", "rmse_pitch_deg", "{:.2f}"),
+            ("heading RMSE after 5 s [deg]", "rmse_yaw_deg", "{:.2f}"),
             ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.3f}"),
-            ("yaw RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
-            ("final yaw error [deg]", "final_yaw_error_deg", "{:.2f}"),
-            ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
+            ("heading RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
+            ("final heading error [deg]", "final_yaw_error_deg", "{:.2f}"),
+            ("heading converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
             ("final position drift [m]", "final_position_drift_m", "{:.3f}")]
     w = max(len(r[0]) for r in rows)
     cw = max(15, max(len(v) for v in names))

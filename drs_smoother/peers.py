@@ -32,10 +32,12 @@ class PeerResult:
 
 
 PEERS = ("gtsam-legged-iekf", "gtsam-legged-fls")
+CONTACT_HZ = 50.0               # contacts processed (the smoother's keyframes) at this rate by default
+MIN_IMU_PER_KEYFRAME = 4        # legged_peer_or_fallback's last step
 
 
 def legged_fixed_lag_smoother(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, lag_s: float = 1.0,
-                              contact_hz: float = 50.0) -> PeerResult:
+                              contact_hz: float = CONTACT_HZ) -> PeerResult:
     """Run gtsam.LeggedFixedLagSmoother over the log from nav0 (covariance cov0, GTSAM NavState tangent)."""
     return legged_peer(log, nav0, cov0, "gtsam-legged-fls", lag_s, contact_hz)
 
@@ -58,7 +60,7 @@ def peer_params(log: WalkingLog, integration_std: float = 1e-4) -> gtsam.LeggedE
 
 
 def legged_peer(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndarray, kind: str, lag_s: float = 1.0,
-                contact_hz: float = 50.0, foot_std_m: float = 0.01, params: gtsam.LeggedEstimatorParams | None = None,
+                contact_hz: float = CONTACT_HZ, foot_std_m: float = 0.01, params: gtsam.LeggedEstimatorParams | None = None,
                 at_kinematics: bool = False, feet0: np.ndarray | None = None) -> PeerResult:
     """Run one of PEERS over the log from nav0 (covariance cov0 of the 9-D navigation state;
     the invariant EKF's footholds get foot_std_m).
@@ -144,9 +146,28 @@ def legged_peer_or_fallback(log: WalkingLog, nav0: gtsam.NavState, cov0: np.ndar
                             lag_s: float = 1.0) -> tuple[PeerResult, str]:
     """legged_peer with the caller's prior; if GTSAM reports an indeterminate system (its legged
     smoother does with loose, correlated priors and large initial errors), once more with
-    FALLBACK_PRIOR. Returns the result and a note ('' if none); a second failure raises."""
+    FALLBACK_PRIOR; if still, with contacts (its keyframes) at most every MIN_IMU_PER_KEYFRAME IMU
+    samples. Returns the result and a note ('' if none); a last failure raises.
+
+    The last step, measured on the iCub walk (100 Hz IMU, 1 s lag, from the truth's first state with
+    FALLBACK_PRIOR): indeterminate with a keyframe every IMU sample (near its foothold f1) or every two
+    (50 Hz contacts: near x443, 0.17 s after a 20 ms double support); it runs at 33 and 25 Hz, and at 50 Hz
+    with a 2 s lag: short CombinedImuFactors between keyframes leave its marginals near-singular."""
     try:
         return legged_peer(log, nav0, cov0, kind, lag_s), ""
     except RuntimeError as exc:
-        note = f"{FALLBACK_NOTE} after: {str(exc).strip().splitlines()[0]}"
+        note = f"{FALLBACK_NOTE} after: {_first_line(exc)}"
+    try:
         return legged_peer(log, nav0, FALLBACK_PRIOR.copy(), kind, lag_s), note
+    except RuntimeError as exc:
+        imu_hz = 1.0 / float(np.median(np.diff(log.imu.t)))
+        contact_hz = imu_hz / MIN_IMU_PER_KEYFRAME
+        if contact_hz >= CONTACT_HZ:
+            raise
+        res = legged_peer(log, nav0, FALLBACK_PRIOR.copy(), kind, lag_s, contact_hz)
+        return res, (f"{note}; again ({_first_line(exc)}) with a keyframe every {imu_hz / CONTACT_HZ:.0f} IMU "
+                     f"samples ({CONTACT_HZ:g} Hz contacts, a {imu_hz:.0f} Hz IMU): contacts at {contact_hz:.0f} Hz")
+
+
+def _first_line(exc: Exception) -> str:
+    return " ".join(str(exc).strip().splitlines()[:2])

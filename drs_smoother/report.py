@@ -42,9 +42,10 @@ class ReportRun:
     align: str = "position"          # how its world is aligned to the truth's (evaluation.scoring_case)
 
 
-def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str | Path]) -> list[ReportRun]:
-    """Each estimate CSV with its sidecar and its truth (a relative estimate's mapped into its frame); an
-    error names the estimate."""
+def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str | Path],
+              align: str = "auto") -> list[ReportRun]:
+    """Each estimate CSV with its sidecar and its truth (a relative estimate's mapped into its frame), its
+    world aligned by `align` (evaluation.scoring_case: "auto", or alignment.KINDS); an error names the estimate."""
     from .provenance import log_fingerprint
     fingerprint = log_fingerprint(log_folder)             # one hash of the log for every estimate
     runs, names = [], set()
@@ -55,14 +56,14 @@ def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str 
             name = f"{Path(path).stem} ({k})"
         names.add(name)
         try:
-            runs.append(_load_run(log, log_folder, Path(path), name, fingerprint))
+            runs.append(_load_run(log, log_folder, Path(path), name, fingerprint, align))
         except DrsError as exc:
             raise DrsError(f"{Path(path).name}: {exc}" if not str(exc).startswith(Path(path).name) else str(exc)) \
                 from None
     return runs
 
 
-def _load_run(log: WalkingLog, log_folder, path: Path, name: str, fingerprint: str) -> ReportRun:
+def _load_run(log: WalkingLog, log_folder, path: Path, name: str, fingerprint: str, align: str) -> ReportRun:
     from .provenance import estimate_frame, provenance_warnings, read_sidecar
     est = read_estimate_csv(path)
     record, _ = read_sidecar(path)
@@ -79,10 +80,9 @@ def _load_run(log: WalkingLog, log_folder, path: Path, name: str, fingerprint: s
         truth = truth_stream_in_relative_frame(log, frame)
         warnings.append(f"a relative estimate: its truth is mapped into its frame (the {frame['foot']} sole "
                         f"at t = {float(frame['t0']):.3f} s)")
-    align = "position"
     if truth is not None:
         from .evaluation import scoring_case
-        est, truth, align, notes = scoring_case(log, est, truth, path, frame is not None)
+        est, truth, align, notes = scoring_case(log, est, truth, path, frame is not None, align)
         warnings += [n for n in notes if "left out" in n]          # rows not scored (the alignment is in the summary)
     return ReportRun(name, est, truth, record, warnings, align)
 
@@ -206,28 +206,31 @@ def _summary_section(runs, errors: dict[str, TrajectoryErrors], settle_s: float)
     if not errors:
         return _section("summary", "Summary", "The log has no groundtruth.csv: no errors to show.", "")
     rows = [("velocity RMSE after settling [m/s]", "rmse_v_m_s", "{:.4f}"),
-            ("roll / pitch RMSE after settling [deg]", ("rmse_roll_deg", "rmse_pitch_deg"), "{:.3f}"),
-            ("yaw RMSE after settling [deg]", "rmse_yaw_deg", "{:.3f}"),
+            ("tilt RMSE after settling [deg]", "rmse_tilt_deg", "{:.3f}"),
+            ("roll / pitch RMSE after settling, world-frame error [deg]", ("rmse_roll_deg", "rmse_pitch_deg"), "{:.3f}"),
+            ("heading RMSE after settling [deg]", "rmse_yaw_deg", "{:.3f}"),
             ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.4f}"),
-            ("yaw RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.3f}"),
-            ("final position drift [m]", "final_position_drift_m", "{:.3f}"),
-            ("yaw converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.2f}"),
-            ("mean NEES, rotation + velocity (6 if consistent)", "mean_nees_6dof", "{:.2f}"),
-            ("ATE [m]", "ate_m", "{:.3f}")]
+            ("heading RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.3f}"),
+            ("final position error [m]", "final_position_drift_m", "{:.3f}"),
+            ("heading converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.2f}"),
+            ("mean NEES, rotation + velocity, world frame (6 if consistent)", "mean_nees_6dof", "{:.2f}"),
+            ("ATE, aligned [m]", "ate_m", "{:.3f}"),
+            ("the estimate's world aligned to the truth's", "alignment", "{}")]
     figures = {}
     for r in runs:
         if r.name in errors:
             err = errors[r.name]
             figures[r.name] = _named(r, lambda r=r, err=err: {
                 **summarize(err, settle_s=settle_s, nees_values=nees_from_std(err, r.est)).as_dict(),
-                **trajectory_metrics(r.est, r.truth)})
+                **trajectory_metrics(r.est, r.truth, align=err.alignment)})
     head = "<tr><th></th>" + "".join(f"<th>{html.escape(n)}</th>" for n in figures) + "</tr>"
     lines = []
     for label, key, fmt in rows:
         cells = []
         for f in figures.values():
             vals = [f.get(k) for k in (key if isinstance(key, tuple) else (key,))]
-            cells.append(" / ".join("-" if v is None or not np.isfinite(v) else fmt.format(v) for v in vals))
+            cells.append(" / ".join("-" if v is None or (not isinstance(v, str) and not np.isfinite(v))
+                                    else html.escape(fmt.format(v)) for v in vals))
         lines.append(f"<tr><th>{label}</th>" + "".join(f"<td>{c}</td>" for c in cells) + "</tr>")
     return _section("summary", "Summary", f"Settling time {settle_s:g} s (as `drs-smoother evaluate --settle`).",
                     f"<table class='grid'>{head}{''.join(lines)}</table>")

@@ -146,7 +146,7 @@ def test_evaluate_on_the_icub_walk_agrees_with_an_independent_computation(icub_f
     assert got["rmse_v_m_s"] < 0.15 and got["ate_m"] < 0.05                   # against the positions' derivative
 
 
-def test_the_study_on_the_icub_walk_scores_every_estimator_under_a_degree_and_a_half_of_tilt():
+def test_the_study_on_the_icub_walk_runs_every_estimator_under_a_degree_and_a_half_of_tilt():
     from drs_smoother.study import StudyConfig, run_study
     from drs_smoother.sources import resolve_contact_velocity
     log, _ = resolve_contact_velocity(read_log(ICUB))
@@ -156,8 +156,18 @@ def test_the_study_on_the_icub_walk_scores_every_estimator_under_a_degree_and_a_
     study = run_study(log, StudyConfig(scenario="icub", duration_s=12.0, trials=2, align=kind), workers=1)
     tilts = {}
     for r in study.results:
-        if r.note.startswith("failed"):
-            assert r.estimator == "gtsam-legged-fls", r.note              # the one failure, said in the tables
-            continue
+        assert not r.note.startswith("failed"), (r.estimator, r.note)
         tilts[r.estimator] = max(tilts.get(r.estimator, 0.0), r.summary["rmse_tilt_deg"])
-    assert len(tilts) >= 6 and max(tilts.values()) < 1.5, tilts
+        if r.estimator == "gtsam-legged-fls":     # indeterminate with a keyframe every 2 IMU samples: said, and run at 25 Hz
+            assert "with a keyframe every 2 IMU samples" in r.note and "contacts at 25 Hz" in r.note, r.note
+    assert len(tilts) == 7 and max(tilts.values()) < 1.5, tilts
+
+
+def test_report_aligns_as_evaluate_does(icub_filtered, tmp_path, capsys):
+    """`report --align se3` scores the estimate as `evaluate --align se3`: the alignment said, the same ATE."""
+    assert main(["evaluate", str(ICUB), str(icub_filtered), "--json", "--align", "se3"]) == 0
+    ate = json.loads(capsys.readouterr().out)["ate_m"]
+    assert main(["report", str(ICUB), str(icub_filtered), "-o", str(tmp_path / "r.html"), "--align", "se3"]) == 0
+    page = (tmp_path / "r.html").read_text()
+    assert "aligned to the truth's</th><td>se3 (turned" in page and f"<td>{ate:.3f}</td>" in page
+    assert ate < 0.02                                         # score_real.py's SE(3) ATE: 0.010 m

@@ -590,7 +590,7 @@ def test_demo_runs_every_estimator(tmp_path, capsys):
     cells = [float(x) for x in row.split("]", 1)[1].split()]
     assert len(cells) == len(head.split())
     assert cells[0] < 0.1 < 0.3 < cells[2]                                # proposed vs static-contact
-    yaw = next(line for line in lines if line.startswith("yaw RMSE after 5 s [deg]"))
+    yaw = next(line for line in lines if line.startswith("heading RMSE after 5 s [deg]"))
     cells = [float(x) for x in yaw.split("]", 1)[1].split()]
     assert cells[0] < 5.0 < cells[2]
     # GTSAM's peers ran or their failure is printed
