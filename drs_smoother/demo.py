@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .estimates import write_estimate_csv
-from .evaluation import estimate_errors, summarize
+from .evaluation import estimate_errors, summarize, summary_rows
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import filter_estimate, prior_covariance
 from .lie import quat_wxyz_to_rotation, so3_exp
@@ -74,16 +74,10 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
                            title="The DRS estimators only: filter, fixed-lag (online) and batch smoother")
     report = _write_report(out, list(summaries), duration_s)
     progress.done()
-    rows = [("velocity RMSE after 5 s [m/s]", "rmse_v_m_s", "{:.3f}"),
-            ("tilt RMSE after 5 s [deg]", "rmse_tilt_deg", "{:.2f}"),
-            ("roll RMSE after 5 s, world-frame error [deg]", "rmse_roll_deg", "{:.2f}"),
-            ("pitch RMSE after 5 s, world-frame error [deg]", "rmse_pitch_deg", "{:.2f}"),
-            ("heading RMSE after 5 s [deg]", "rmse_yaw_deg", "{:.2f}"),
-            ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.3f}"),
-            ("heading RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
-            ("final heading error [deg]", "final_yaw_error_deg", "{:.2f}"),
-            ("heading converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
-            ("final position drift [m]", "final_position_drift_m", "{:.3f}")]
+    rows = summary_rows([("rmse_v_m_s", "{:.3f}"), ("rmse_tilt_deg", "{:.2f}"), ("rmse_roll_deg", "{:.2f}"),
+                         ("rmse_pitch_deg", "{:.2f}"), ("rmse_yaw_deg", "{:.2f}"), ("rmse_v_all_m_s", "{:.3f}"),
+                         ("rmse_yaw_all_deg", "{:.2f}"), ("final_yaw_error_deg", "{:.2f}"),
+                         ("convergence_yaw_s", "{:.1f}"), ("final_position_drift_m", "{:.3f}")], when="after 5 s")
     w = max(len(r[0]) for r in rows)
     cw = max(15, max(len(v) for v in names))
     print(f"\n{'':<{w}}  " + "  ".join(f"{v:>{cw}}" for v in names), file=stream)

@@ -210,6 +210,25 @@ def nees_from_std(err: TrajectoryErrors, est: Estimate) -> np.ndarray | None:
         return np.sum((e / s) ** 2, axis=1)
 
 
+SUMMARY_LABELS = {                          # Summary field -> its row label in the tables; {when}: the settling
+    "rmse_v_m_s": "velocity RMSE {when} [m/s]",
+    "rmse_tilt_deg": "tilt RMSE {when} [deg]",
+    "rmse_roll_deg": "roll RMSE {when}, world-frame error [deg]",
+    "rmse_pitch_deg": "pitch RMSE {when}, world-frame error [deg]",
+    "rmse_yaw_deg": "heading RMSE {when} [deg]",
+    "rmse_v_all_m_s": "velocity RMSE, whole log [m/s]",
+    "rmse_yaw_all_deg": "heading RMSE, whole log [deg]",
+    "final_yaw_error_deg": "final heading error [deg]",
+    "final_position_drift_m": "final position error [m]",
+    "convergence_yaw_s": "heading converged (< 2 deg) after [s]",
+}
+
+
+def summary_rows(keys_and_formats, when: str = "after settling") -> list[tuple[str, str, str]]:
+    """(label, Summary field, format) rows of the tables (demo, study, report) from (field, format) pairs."""
+    return [(SUMMARY_LABELS[k].format(when=when), k, fmt) for k, fmt in keys_and_formats]
+
+
 @dataclass
 class Summary:
     """The figures `evaluate` prints (degrees, m/s, m, s)."""

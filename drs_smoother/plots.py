@@ -14,7 +14,7 @@ from .atomic import atomic_path  # noqa: E402
 from .evaluation import TrajectoryErrors  # noqa: E402
 
 PANELS = [("v_x error", "m/s"), ("v_y error", "m/s"), ("v_z error", "m/s"),
-          ("roll error", "deg"), ("pitch error", "deg"), ("yaw error", "deg"), ("position drift", "m")]
+          ("roll error", "deg"), ("pitch error", "deg"), ("heading error", "deg"), ("position error", "m")]
 
 
 def _series(err: TrajectoryErrors):

@@ -19,7 +19,7 @@ from .atomic import atomic_open
 from .errors import DrsError
 from .estimates import Estimate, read_estimate_csv
 from .evaluation import (TrajectoryErrors, chi2_band, estimate_errors, euler_zyx, nees_from_std, summarize,
-                         trajectory_metrics)
+                         summary_rows, trajectory_metrics)
 from .lie import quat_wxyz_to_rotation
 from .logs import GroundTruth, WalkingLog
 
@@ -205,14 +205,10 @@ def _overview(log: WalkingLog, runs: list[ReportRun]) -> str:
 def _summary_section(runs, errors: dict[str, TrajectoryErrors], settle_s: float) -> str:
     if not errors:
         return _section("summary", "Summary", "The log has no groundtruth.csv: no errors to show.", "")
-    rows = [("velocity RMSE after settling [m/s]", "rmse_v_m_s", "{:.4f}"),
-            ("tilt RMSE after settling [deg]", "rmse_tilt_deg", "{:.3f}"),
-            ("roll / pitch RMSE after settling, world-frame error [deg]", ("rmse_roll_deg", "rmse_pitch_deg"), "{:.3f}"),
-            ("heading RMSE after settling [deg]", "rmse_yaw_deg", "{:.3f}"),
-            ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.4f}"),
-            ("heading RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.3f}"),
-            ("final position error [m]", "final_position_drift_m", "{:.3f}"),
-            ("heading converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.2f}"),
+    rows = summary_rows([("rmse_v_m_s", "{:.4f}"), ("rmse_tilt_deg", "{:.3f}")]) + [
+            ("roll / pitch RMSE after settling, world-frame error [deg]", ("rmse_roll_deg", "rmse_pitch_deg"), "{:.3f}")
+    ] + summary_rows([("rmse_yaw_deg", "{:.3f}"), ("rmse_v_all_m_s", "{:.4f}"), ("rmse_yaw_all_deg", "{:.3f}"),
+                      ("final_position_drift_m", "{:.3f}"), ("convergence_yaw_s", "{:.2f}")]) + [
             ("mean NEES, rotation + velocity, world frame (6 if consistent)", "mean_nees_6dof", "{:.2f}"),
             ("ATE, aligned [m]", "ate_m", "{:.3f}"),
             ("the estimate's world aligned to the truth's", "alignment", "{}")]
@@ -241,8 +237,8 @@ def _errors_section(runs, errors: dict[str, TrajectoryErrors]) -> str:
         return ""
     import plotly.graph_objects as go
     from plotly.subplots import make_subplots
-    panels = ["|velocity error| [m/s]", "roll error [deg]", "pitch error [deg]", "yaw error [deg]",
-              "position drift [m]"]
+    panels = ["|velocity error| [m/s]", "roll error [deg]", "pitch error [deg]", "heading error [deg]",
+              "position error [m]"]
     fig = make_subplots(rows=len(panels), cols=1, shared_xaxes=True, vertical_spacing=0.02)
     for c, r in enumerate(runs):
         if r.name not in errors:

@@ -24,7 +24,7 @@ import numpy as np
 from .atomic import atomic_open
 from .errors import DrsError
 from .estimators import ESTIMATORS
-from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, trajectory_errors
+from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, summary_rows, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
 from .lie import so3_exp
@@ -259,15 +259,10 @@ LABELS = {"static-contact": "static-contact InEKF (Hartley)", "position-only": "
           "proposed": "DRS InEKF, proposed (seed)", "fixed-lag": "fixed-lag smoother (1 s)",
           "batch": "batch smoother", "gtsam-legged-iekf": "gtsam.LeggedInvariantEKF",
           "gtsam-legged-fls": "gtsam.LeggedFixedLagSmoother"}
-TABLE_ROWS = [("velocity RMSE after settling [m/s]", "rmse_v_m_s", "{:.3f}"),
-              ("tilt RMSE after settling [deg]", "rmse_tilt_deg", "{:.2f}"),
-              ("roll RMSE after settling (world-frame error) [deg]", "rmse_roll_deg", "{:.2f}"),
-              ("pitch RMSE after settling (world-frame error) [deg]", "rmse_pitch_deg", "{:.2f}"),
-              ("heading RMSE after settling [deg]", "rmse_yaw_deg", "{:.2f}"),
-              ("heading RMSE, whole log [deg]", "rmse_yaw_all_deg", "{:.2f}"),
-              ("velocity RMSE, whole log [m/s]", "rmse_v_all_m_s", "{:.3f}"),
-              ("final position error [m]", "final_position_drift_m", "{:.2f}"),
-              ("heading converged (< 2 deg) after [s]", "convergence_yaw_s", "{:.1f}"),
+TABLE_ROWS = summary_rows([("rmse_v_m_s", "{:.3f}"), ("rmse_tilt_deg", "{:.2f}"), ("rmse_roll_deg", "{:.2f}"),
+                           ("rmse_pitch_deg", "{:.2f}"), ("rmse_yaw_deg", "{:.2f}"), ("rmse_yaw_all_deg", "{:.2f}"),
+                           ("rmse_v_all_m_s", "{:.3f}"), ("final_position_drift_m", "{:.2f}"),
+                           ("convergence_yaw_s", "{:.1f}")]) + [
               ("wall time per trial [s]", "seconds", "{:.2f}"),
               ("failed trials", "failed", "{:.0f}"),
               ("trials run with the peers' fallback prior (see notes)", "fallback", "{:.0f}")]
