@@ -356,7 +356,7 @@ def _contact_policy(args, log) -> str:
         args.contacts = "all" if len(log.foot_names) > 2 else "support"      # (the sidecar records it)
         if args.contacts == "all":
             note(f"{len(log.foot_names)} feet: --contacts all (one contact column per foot on the ground; "
-                  "--contacts support for the seed's single support foot)")
+                  "--contacts support for a single support foot, Gao & Gu's contact model)")
     return args.contacts
 
 
@@ -381,7 +381,7 @@ def _estimate_bias(args) -> bool | None:
 
 
 def _filter_variant(variant: str) -> str:
-    """The FilterConfig variant of a command's --variant (relative: the seed's, on the relative log)."""
+    """The FilterConfig variant of a command's --variant (relative: proposed, on the relative log)."""
     return "proposed" if variant == "relative" else variant
 
 
@@ -744,15 +744,15 @@ def _add_contact_flags(p) -> None:
                            "--bias/--no-bias: the bias-free and the bias filter both run, a still start's biases "
                            "read off, and the model the log's innovation likelihood favours is kept, said in a note; "
                            "with --variant relative: none without --bias)")
-    bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases (the seed's state)")
+    bias.add_argument("--no-bias", action="store_true", help="do not estimate IMU biases (the state of Gao & Gu's DRS filter)")
     p.add_argument("--debounce", type=_nonnegative, default=0.02, help="contact debounce time in s (default 0.02)")
     p.add_argument("--noise", default=None, metavar="KEY=VALUE,...",
                    help="override metadata.json's noise entries for this run (keys as there: gyro, accel, "
                         "gyro_bias, accel_bias, encoder, foot_velocity, surface_orientation, ...; densities per "
                         "sqrt(Hz), stds per sample)")
     p.add_argument("--contacts", default=None, choices=POLICIES,
-                   help="contact columns: support (the seed's: one support foot, jump at a switch; the default "
-                        "with one or two feet) or all (one column per foot on the ground, added at touchdown, "
+                   help="contact columns: support (Gao & Gu's single-support-foot model: one support foot, a jump "
+                        "at a switch; the default with one or two feet) or all (one column per foot on the ground, added at touchdown, "
                         "removed at lift-off; the default with more than two feet)")
 
 
@@ -792,7 +792,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .inekf import VARIANTS
     p = sub.add_parser("filter", help="run the invariant EKF over a walking log",
-                       description="Run the right-invariant EKF (the seed's DRS filter or a baseline) over a "
+                       description="Run the right-invariant EKF (Gao & Gu's DRS filter or a baseline) over a "
                                    "walking log and write the estimate CSV.")
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
@@ -955,7 +955,7 @@ def build_parser() -> argparse.ArgumentParser:
                                    "uniform in +-roll/pitch and +-yaw, velocity of fixed magnitude in a random "
                                    "direction, position uniform per axis), run every estimator from each, and "
                                    "write results.csv / results.md (mean and spread per metric), trials.csv, "
-                                   "curves.npz and study.png (the seed's Fig. 2 layout).")
+                                   "curves.npz and study.png (the layout of Gao & Gu's Fig. 2).")
     p.add_argument("--trials", type=_positive(int), default=100, help="number of trials (default 100)")
     from .sim.surface import SCENARIOS
     p.add_argument("--scenario", default="rocking-treadmill", choices=list(SCENARIOS), help="surface motion, as for simulate")
@@ -980,8 +980,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--settle", type=_nonnegative, default=5.0, help="settling time in s for the RMSE (default 5)")
     p.set_defaults(func=cmd_study)
 
-    p = sub.add_parser("demo", help="the main job: simulate the seed's rocking treadmill and evaluate",
-                       description="Simulate the seed's rocking-treadmill walk, run the estimators, print the "
+    p = sub.add_parser("demo", help="the main job: simulate Gao & Gu's rocking treadmill and evaluate",
+                       description="Simulate Gao & Gu's rocking-treadmill walk (3 deg sin(1.5 pi t)), run the estimators, print the "
                                    "comparison and write the results.")
     p.add_argument("--out", default="demo_out", help="output folder (default: demo_out)")
     p.add_argument("--duration", type=_demo_duration, default=30.0,

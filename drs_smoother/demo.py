@@ -96,7 +96,7 @@ def _write(est, out: Path, name: str, estimator: str, options: dict, messages=()
     """est_NAME.csv and its sidecar (the demo's options: the seed's initial errors)."""
     from .provenance import write_sidecar
     path = write_estimate_csv(est, out / f"est_{name}.csv")
-    write_sidecar(path, out / "log", estimator, {**options, "init": "the seed's initial errors"}, est.t,
+    write_sidecar(path, out / "log", estimator, {**options, "init": "Gao & Gu's initial errors"}, est.t,
                   messages=messages)
 
 
@@ -106,7 +106,7 @@ def _write_report(out: Path, names: list[str], duration_s: float) -> Path:
     from .report import build_report, load_runs, write_report
     log = read_log(out / "log")
     runs = load_runs(log, out / "log", [out / f"est_{n}.csv" for n in names])
-    title = f"drs-smoother demo: rocking treadmill, {duration_s:g} s, from the seed's initial errors"
+    title = f"drs-smoother demo: rocking treadmill, {duration_s:g} s, from Gao & Gu's initial errors"
     return write_report(out / "report.html", build_report(log, runs, title))
 
 

@@ -18,7 +18,8 @@ Taylor series below SMALL_ANGLE so that nothing divides by a tiny angle.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from .numba_cache import njit
 
 SMALL_ANGLE = 0.1  # rad; below it the trigonometric coefficients use 8th-order series
 

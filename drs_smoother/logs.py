@@ -363,7 +363,7 @@ class WalkingLog:
     frames: FramesStream | None = None
     aruco: ArucoStream | None = None
     foot_imu: FootImuStream | None = None
-    camera_pose: BasePoseStream | None = None     # set by sources.resolve_contact_velocity, never read
+    camera_pose: BasePoseStream | None = None     # camera base poses (sources.resolve_contact_velocity)
     groundtruth: GroundTruth | None = None
     groundtruth_feet: GroundTruthFeet | None = None
     folder: Path | None = None

@@ -2,9 +2,11 @@
 
 numba (`cache=True`) checks a cached function against its own file's time stamp only, not against
 the compiled functions it calls from other files: after an edit of inekf/kernel.py, the event loop
-of engine.py would still load its cached copy with the old kernel inlined. So at import the
-package hashes the sources of every module with compiled functions and, when the hash differs from
-the one recorded beside the cache, removes the package's cache files (the next run recompiles).
+of engine.py would still load its cached copy with the old kernel inlined. So before the first
+compiled function is defined (the package's modules take `njit` from here) the sources of every
+module with compiled functions are hashed and, when the hash differs from the one recorded beside
+the cache, the package's cache files are removed (the next run recompiles). `import drs_smoother`
+itself does nothing of this.
 """
 from __future__ import annotations
 
@@ -41,3 +43,17 @@ def invalidate_if_sources_changed() -> bool:
     except OSError:
         return False
     return True
+
+
+_checked = False
+
+
+def njit(*args, **kwargs):
+    """numba.njit, after invalidate_if_sources_changed (once per process, before the first compiled function
+    is defined: numba loads a cached function when it is first called)."""
+    global _checked
+    if not _checked:
+        _checked = True
+        invalidate_if_sources_changed()
+    from numba import njit as numba_njit
+    return numba_njit(*args, **kwargs)

@@ -1,4 +1,4 @@
-"""GTSAM factors of the DRS smoother (docs/model.md, the factor table). Imports GTSAM and NumPy only.
+"""GTSAM factors of the DRS smoother (docs/model.md, the factor table). Imports GTSAM, NumPy and drs_smoother.lie.
 
 | factor | variables | module | GTSAM class |
 |---|---|---|---|

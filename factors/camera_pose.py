@@ -19,7 +19,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from ._linalg import hat, so3_log, so3_right_jacobian_inverse
+from ..lie import hat, so3_log, so3_right_jacobian_inverse
 
 
 def camera_pose_error(nav: gtsam.NavState, R_meas: np.ndarray, p_meas: np.ndarray, dR: np.ndarray,

@@ -14,7 +14,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from ._linalg import hat
+from ..lie import hat
 
 
 def support_switch_error(nav: gtsam.NavState, d_old: np.ndarray, d_new: np.ndarray, h_d_base: np.ndarray,

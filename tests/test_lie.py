@@ -127,3 +127,21 @@ def test_batched_calls_equal_single_calls():
             np.testing.assert_allclose(X[i, j], lie.sek3_exp(xis[i, j]), atol=0)
             np.testing.assert_allclose(lie.sek3_left_jacobian(xis)[i, j], lie.sek3_left_jacobian(xis[i, j]), atol=0)
             np.testing.assert_allclose(lie.sek3_log(X)[i, j], lie.sek3_log(X[i, j]), atol=0)
+
+
+def test_the_compiled_kernels_lie_functions_equal_the_python_ones():
+    """inekf/kernel.py keeps its own hat, Exp and Log for the compiled loop: equal to lie.py's, near 0, generic and
+    near pi."""
+    from drs_smoother.inekf import kernel
+    rng = np.random.default_rng(7)
+    phis = [np.zeros(3), np.array([1e-9, -2e-9, 5e-10])] + [rng.normal(size=3) for _ in range(20)]
+    axis = rng.normal(size=3)
+    phis += [axis / np.linalg.norm(axis) * (np.pi - 1e-6)]
+    for phi in phis:
+        W = np.empty((3, 3))
+        kernel._hat(phi, W)
+        np.testing.assert_array_equal(W, lie.hat(phi))
+        np.testing.assert_allclose(kernel.so3_exp(phi), lie.so3_exp(phi), atol=1e-14)
+        R = lie.so3_exp(phi)
+        np.testing.assert_allclose(lie.so3_exp(kernel.so3_log(R)), R, atol=1e-12)
+        np.testing.assert_allclose(kernel.so3_log(R), lie.so3_log(R), atol=1e-8)

@@ -8,7 +8,8 @@ README = (ROOT / "README.md").read_text()
 
 def test_the_streaming_example_runs(capsys):
     block = README.split("## Streaming, from Python", 1)[1].split("```python", 1)[1].split("```", 1)[0]
-    assert 8 <= len([line for line in block.splitlines() if line.strip()]) <= 12
+    assert 6 <= len([line for line in block.splitlines() if line.strip()]) <= 12      # short: one import line
+    assert block.strip() in (ROOT / "examples" / "stream_filter.py").read_text()       # and examples/ has it
     exec(compile(block, "README.md", "exec"), {})
     out = capsys.readouterr().out
     found = re.search(r"t = ([0-9.]+) s, v = \[", out)

@@ -5,12 +5,12 @@ import math
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numba import njit
 
 from ..errors import DrsError
 from ..estimators import FILTER_VARIANTS
 from ..lie import hat
 from ..logs import WalkingLog
+from ..numba_cache import njit
 from .inputs import initial_attitude
 
 VARIANTS = FILTER_VARIANTS

@@ -19,9 +19,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from . import registers as rg
+from ..numba_cache import njit
 from .config import POLICIES  # noqa: F401  (re-exported: the policies' names)
 from .state import reported_covariance
 from .stats import ColumnCounts

@@ -15,9 +15,9 @@ outputs). The contact columns change the sizes of d and P: the function returns 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
 from . import kernel
+from ..numba_cache import njit
 from .contacts import columns_step
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_CONTACT_VAR, C_DEBOUNCE, C_ENCODER, C_FV_GAP, C_FV_NOISE,
                         C_GYRO, C_GYRO_BIAS, C_HAS_J, C_HAS_N, C_LIN_MEASURED, C_MULTI, C_SMOOTHING,

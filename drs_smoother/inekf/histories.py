@@ -13,9 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..lie import hat, quat_wxyz_to_rotation
+from ..numba_cache import njit
 from .kernel import small_matmul, small_matvec, so3_exp
 
 

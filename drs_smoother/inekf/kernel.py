@@ -12,9 +12,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
 from ..lie import SERIES, SMALL_ANGLE
+from ..numba_cache import njit
 
 _SERIES4 = np.ascontiguousarray(SERIES[:4])
 _SMALL = float(SMALL_ANGLE)

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from numba import njit
 
 from . import kernel
+from ..numba_cache import njit
 from .state import FilterState
 
 

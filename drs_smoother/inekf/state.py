@@ -10,10 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from numba import njit
 
 from ..lie import hat
 from . import kernel
+from ..numba_cache import njit
 
 SL_R, SL_V, SL_P = slice(0, 3), slice(3, 6), slice(6, 9)
 

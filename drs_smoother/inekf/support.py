@@ -22,9 +22,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from . import registers as rg
+from ..numba_cache import njit
 from .stats import SupportCounts
 
 NONE, SWITCH, REINIT = 0, 1, 2

@@ -46,8 +46,8 @@ def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
     every variable's tangent), accepts the step when the nonlinear error does not grow (lambda / 10,
     down to 0: a plain Gauss-Newton step while those succeed) and otherwise retries from the same
     linearisation with lambda x 10 (from 1e-5). Converged when an accepted step lowers the error by
-    less than relative_tolerance of it, or when no step lowers it; returns the values and the
-    iteration figures."""
+    less than relative_tolerance of it; when no step lowers it (damping up to 1e10) it stops, not
+    converged; returns the values and the iteration figures."""
     err = graph.error(values)
     if not np.isfinite(err):
         raise DrsError(f"smoother: the graph's error at the initial values is {err} (a non-finite input?)")

@@ -21,9 +21,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from ..inekf.kernel import small_matmul, small_matmul_t, small_matvec, so3_exp
+from ..numba_cache import njit
 
 
 @dataclass(frozen=True)
