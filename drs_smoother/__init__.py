@@ -23,7 +23,7 @@ _EXPORTS = {
     # the filter, on a log and streaming
     "FilterConfig": "inekf", "InitialState": "inekf", "FilterResult": "inekf", "run_filter": "inekf",
     "filter_estimate": "inekf.filter",
-    "OnlineFilter": "inekf", "OnlineEstimate": "inekf", "log_events": "inekf.events", "send": "inekf.filter",
+    "OnlineFilter": "inekf", "OnlineEstimate": "inekf", "SensorSetup": "inekf.setup", "log_events": "inekf.events", "send": "inekf.filter",
     # the smoothers
     "SmootherConfig": "smoother.graph", "smooth_batch": "smoother.batch", "SmootherResult": "smoother.batch",
     "smoother_estimate": "smoother.batch",

@@ -69,6 +69,15 @@ class Metadata:
     markers: dict | None = None
     extra: dict = field(default_factory=dict)
 
+    def setup(self):
+        """The streaming estimators' inekf.setup.SensorSetup of this log (feet, gravity, noise, belt velocity)."""
+        from .inekf.setup import SensorSetup
+        u = self.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
+        if not (isinstance(u, list) and len(u) == 3):
+            raise LogFormatError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
+        return SensorSetup(tuple(self.foot_names), np.asarray(self.gravity, float), dict(self.noise),
+                           np.asarray(u, dtype=float))
+
 
 # --------------------------------------------------------------------------- streams
 

@@ -102,11 +102,11 @@ def make_estimator(log: WalkingLog, estimator: str, config=None, tolerance_s: fl
     from .inekf.online import OnlineFilter
     robot = log.robot_model() if log.joints is not None else None
     if estimator == "filter":
-        return OnlineFilter(log.metadata, config or FilterConfig(), robot=robot, tolerance_s=tolerance_s)
+        return OnlineFilter(log.metadata.setup(), config or FilterConfig(), robot=robot, tolerance_s=tolerance_s)
     if estimator == "fixed-lag":
         from .smoother.fixed_lag import OnlineFixedLag
         from .smoother.graph import SmootherConfig
-        return OnlineFixedLag(log.metadata, config or SmootherConfig(), lag_s, robot=robot, tolerance_s=tolerance_s,
+        return OnlineFixedLag(log.metadata.setup(), config or SmootherConfig(), lag_s, robot=robot, tolerance_s=tolerance_s,
                               covariances=None)
     raise DrsError(f"--estimator: unknown estimator '{estimator}' (choose from {', '.join(ESTIMATORS)})")
 

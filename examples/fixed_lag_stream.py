@@ -2,7 +2,7 @@
 from drs_smoother import OnlineFixedLag, SimConfig, SmootherConfig, log_events, send, simulate
 
 log = simulate(SimConfig(scenario="deck", duration_s=4.0, seed=1))[0]
-fl = OnlineFixedLag(log.metadata, SmootherConfig(), lag_s=1.0, robot=log.robot_model())
+fl = OnlineFixedLag(log.metadata.setup(), SmootherConfig(), lag_s=1.0, robot=log.robot_model())
 for t, kind, row in zip(*log_events(log, log.joints.t)):
     send(fl, log, t, kind, row)
 online, lagged = fl.estimate(), fl.lagged_estimate()

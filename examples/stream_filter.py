@@ -2,7 +2,7 @@
 from drs_smoother import FilterConfig, OnlineFilter, SimConfig, log_events, send, simulate
 
 log = simulate(SimConfig(scenario="ship", duration_s=3.0))[0]   # or drs_smoother.read_log("log/")
-f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+f = OnlineFilter(log.metadata.setup(), FilterConfig(), robot=log.robot_model())
 for t, kind, row in zip(*log_events(log, log.joints.t)):        # the measurements in arrival order
     send(f, log, t, kind, row)          # f.add_imu / add_joints / add_contacts / add_surface / ...
 est = f.estimate()                      # R, v, p, d, covariance P and est.std_world, newest time

@@ -52,7 +52,7 @@ def timed(f):
 def stream(log, cfg, init) -> None:
     """The log through the streaming API, one call per measurement (kinematics computed online by
     add_joints), the estimate read after every IMU sample, as a robot's control loop would."""
-    f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model() if log.joints is not None else None)
+    f = OnlineFilter(log.metadata.setup(), cfg, init, robot=log.robot_model() if log.joints is not None else None)
     kin_t = log.joints.t if log.joints is not None else log.feet.t
     times, kinds, rows = log_events(log, kin_t)
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):

@@ -287,3 +287,24 @@ def test_streamed_camera_poses_give_the_log_path_estimates():
         f.add_camera_pose(3.1, 2 * np.eye(3), np.zeros(3), cov)
     with pytest.raises(DrsError, match="add_camera_pose: cov is not symmetric positive definite"):
         f.add_camera_pose(3.1, np.eye(3), np.zeros(3), -cov)
+
+
+def test_the_streaming_filter_takes_a_setup_built_without_a_log():
+    """SensorSetup is all the streaming filter needs of the robot and its sensors: one built by hand runs the same
+    as the log's own (log.metadata.setup(); a Metadata passed as it is gives its setup)."""
+    from drs_smoother.inekf.events import log_events
+    from drs_smoother.inekf.filter import send
+    from drs_smoother.inekf.setup import SensorSetup
+    log = simulate(SimConfig(scenario="rocking-treadmill", duration_s=2.0, seed=3))[0]
+    mine = SensorSetup(tuple(log.foot_names), np.array([0.0, 0.0, -9.81]), dict(log.metadata.noise),
+                       np.array(log.metadata.extra["belt_velocity_surface"], float))
+    runs = []
+    for setup in (mine, log.metadata.setup(), log.metadata):
+        f = OnlineFilter(setup, FilterConfig(), robot=log.robot_model())
+        for t, kind, row in zip(*log_events(log, log.joints.t)):
+            send(f, log, t, kind, row)
+        runs.append(f.estimate())
+    for est in runs[1:]:
+        np.testing.assert_array_equal(est.v, runs[0].v)
+        np.testing.assert_array_equal(est.R, runs[0].R)
+    assert np.linalg.norm(mine.belt_velocity_surface) > 0.1             # the treadmill's belt is in it

@@ -102,7 +102,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
     outputs = FilterOutputs(N, J, M, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names),
                             config.cov_every if config.std_every is None else config.std_every)
-    f = OnlineFilter(log.metadata, config, init, outputs=outputs)
+    f = OnlineFilter(log.metadata.setup(), config, init, outputs=outputs)
     f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
     return filter_result(log, outputs, f, init)
 

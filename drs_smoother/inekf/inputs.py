@@ -148,10 +148,7 @@ def require_contact_velocity_source(log: WalkingLog) -> None:
 
 def belt_velocity_surface(log: WalkingLog) -> np.ndarray:
     """Belt velocity in the surface frame from metadata 'belt_velocity_surface' (default none)."""
-    u = log.metadata.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
-    if not (isinstance(u, list) and len(u) == 3):
-        raise DrsError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
-    return np.asarray(u, dtype=float)
+    return log.metadata.setup().belt_velocity_surface
 
 
 def initial_attitude(log: WalkingLog, window_s: float) -> np.ndarray:

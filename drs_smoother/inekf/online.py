@@ -1,6 +1,6 @@
 """The InEKF as a streaming estimator: measurements in as they arrive, the latest estimate out.
 
-    f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+    f = OnlineFilter(log.metadata.setup(), FilterConfig(), robot=log.robot_model())
     f.add_imu(t, gyro_base, accel_base)          # rad/s, m/s^2, IMU frame
     f.add_joints(t, q)                           # URDF joint order (or add_feet / add_kinematics)
     f.add_contacts(t, flags)                     # one bool per foot
@@ -37,7 +37,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import DrsError
-from ..logs import Metadata
+from .setup import SensorSetup, sensor_setup
 from . import engine
 from .config import (FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
                      with_bias_prior)
@@ -92,24 +92,22 @@ class OnlineFilter:
     kinematics(j, t, filter) methods, called after each IMU and kinematics event; outputs: a
     FilterOutputs that keeps the state after every IMU and kinematics sample (the log runner's)."""
 
-    def __init__(self, metadata: Metadata, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
+    def __init__(self, setup: SensorSetup, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
                  robot=None, tolerance_s: float = 0.0, recorder=None, use_sole_orientation: bool = True,
                  outputs: "FilterOutputs | None" = None):
         self.events = EventQueue(tolerance_s)
-        self.meta, self.config, self.robot, self.tolerance_s, self.recorder = metadata, config, robot, tolerance_s, recorder
-        self.noise = resolve_noise(metadata, config)
-        self.with_bias = estimates_bias(metadata, config)
+        self.setup = setup = sensor_setup(setup)           # (a log's Metadata gives its own)
+        self.config, self.robot, self.tolerance_s, self.recorder = config, robot, tolerance_s, recorder
+        self.noise = resolve_noise(setup, config)
+        self.with_bias = estimates_bias(setup, config)
         if init is not None and self.with_bias:
             init = with_bias_prior(init, config)
         if init is not None and (init.P0.shape[-1] == 15) != self.with_bias:
             raise DrsError("initial covariance size does not match the bias setting (9 without biases: "
                            "FilterConfig(estimate_bias=False), --no-bias)")
-        self.F = F = len(metadata.foot_names)
-        self.g = np.asarray(metadata.gravity, float)
-        u = metadata.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
-        if not (isinstance(u, list) and len(u) == 3):
-            raise DrsError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
-        self.u_belt = np.asarray(u, float)
+        self.F = F = len(setup.foot_names)
+        self.g = np.asarray(setup.gravity, float)
+        self.u_belt = np.asarray(setup.belt_velocity_surface, float)
         self.use_orientation = config.variant == "proposed" and use_sole_orientation
         self.surface = SurfaceHistory(self.g)
         self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
@@ -157,7 +155,7 @@ class OnlineFilter:
             norm = np.linalg.norm(q, axis=1)
             bad = np.flatnonzero(np.isfinite(norm) & (np.abs(norm - 1.0) > 1e-3))
             if len(bad):
-                raise DrsError(f"add_feet: quat of foot {self.meta.foot_names[bad[0]]}: norm {norm[bad[0]]:.6f} is not 1")
+                raise DrsError(f"add_feet: quat of foot {self.setup.foot_names[bad[0]]}: norm {norm[bad[0]]:.6f} is not 1")
             n = quat_wxyz_to_rotation(q)[..., 2]
             cov_r = np.broadcast_to(np.eye(3) * rot_std_rad ** 2, (self.F, 3, 3))
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
@@ -172,7 +170,7 @@ class OnlineFilter:
             x = getattr(sample, name)
             if x is not None and np.shape(x) != shape:
                 raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
-                               f"{', '.join(self.meta.foot_names)}), got {np.shape(x)}")
+                               f"{', '.join(self.setup.foot_names)}), got {np.shape(x)}")
         # copied: the sample may be applied later (tolerance, batching) than the caller reuses its arrays
         self._push(t, KINEMATICS, KinematicsSample(*(None if x is None else np.array(x, dtype=float) for x in (
             sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos))))
@@ -180,7 +178,7 @@ class OnlineFilter:
     def add_contacts(self, t: float, flags) -> None:
         f = np.asarray(flags)
         if f.shape != (self.F,):
-            raise DrsError(f"add_contacts: expected {self.F} flags (feet {', '.join(self.meta.foot_names)}), "
+            raise DrsError(f"add_contacts: expected {self.F} flags (feet {', '.join(self.setup.foot_names)}), "
                            f"got shape {f.shape}")
         self._push(t, CONTACTS, f.astype(bool))
 

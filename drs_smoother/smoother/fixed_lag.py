@@ -42,7 +42,8 @@ from ..inekf.registers import FilterOutputs
 from ..inekf.filter import run_filter
 from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
-from ..logs import Metadata, WalkingLog
+from ..inekf.setup import SensorSetup
+from ..logs import WalkingLog
 from .batch import SmootherResult, world_std
 from ..inekf.state import FilterState, sl_d
 from ..lie import hat
@@ -76,7 +77,7 @@ class KeyframeEstimate:
 class OnlineFixedLag:
     """The streaming fixed-lag smoother (module docstring); the add_* methods are the online filter's."""
 
-    def __init__(self, metadata: Metadata, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
+    def __init__(self, setup: SensorSetup, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                  init: InitialState | None = None, robot=None, tolerance_s: float = 0.0, covariances: str | None = "online",
                  cov_every: int = 10, front_outputs: FilterOutputs | None = None):
         if init is not None and init.R.shape[0] != 1:
@@ -88,10 +89,10 @@ class OnlineFixedLag:
         if covariances not in ("online", "lagged", None):
             raise DrsError(f"covariances: 'online', 'lagged' or None, got {covariances!r}")
         self.config, self.lag_s, self.covariances, self.cov_every = config, lag_s, covariances, cov_every
-        self.filter = f = OnlineFilter(metadata, config.filter, init, robot, tolerance_s, recorder=self,
+        self.filter = f = OnlineFilter(setup, config.filter, init, robot, tolerance_s, recorder=self,
                                        outputs=front_outputs)
-        self.noise = resolve_noise(metadata, config.filter)
-        self.data = GraphData(f.F, metadata.gravity, config.filter.foot_velocity_max_gap_s)
+        self.noise = resolve_noise(f.setup, config.filter)
+        self.data = GraphData(f.F, f.setup.gravity, config.filter.foot_velocity_max_gap_s)
         self.data.surface, self.data.fv, self.data.camera = f.surface, f.fv, f.camera   # the front end's histories
         self.selector = KeyframeSelector(config.keyframe_hz)
         self.builder: GraphBuilder | None = None
@@ -495,7 +496,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         init = default_initial_state(log, config.filter, with_bias)
     quiet = replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9)
     front = run_filter(log, quiet, init, kinematics=kin, states_at_kinematics=True)
-    fl = OnlineFixedLag(log.metadata, config, lag_s, init, covariances=estimates if covariances else None,
+    fl = OnlineFixedLag(log.metadata.setup(), config, lag_s, init, covariances=estimates if covariances else None,
                         cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
                                                                          10 ** 9, False, len(log.foot_names), 10 ** 9))
     if progress:
