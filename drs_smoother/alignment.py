@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import DrsError
+from .errors import SettingError
 from .lie import so3_exp
 
 KINDS = ("none", "position", "first", "se3")
@@ -61,7 +61,7 @@ def first_pose_alignment(R_est: np.ndarray, p_est: np.ndarray, R_true: np.ndarra
 def se3_alignment(p_est: np.ndarray, p_true: np.ndarray) -> Alignment:
     """Umeyama's least-squares rotation and translation (no scale) of p_est onto p_true."""
     if len(p_est) < 3:
-        raise DrsError("--align se3: fewer than three poses to fit")
+        raise SettingError("align", "fewer than three poses to fit", "se3")
     mu_e, mu_t = p_est.mean(axis=0), p_true.mean(axis=0)
     U, _, Vt = np.linalg.svd((p_est - mu_e).T @ (p_true - mu_t))
     D = np.diag([1.0, 1.0, np.sign(np.linalg.det(Vt.T @ U.T))])
@@ -80,7 +80,7 @@ def alignment(kind: str, R_est, p_est, R_true, p_true, t: np.ndarray, at_s: floa
         return first_pose_alignment(R_est, p_est, R_true, p_true, k, float(t[k]))
     if kind == "se3":
         return se3_alignment(p_est, p_true)
-    raise DrsError(f"--align {kind}: one of {', '.join(KINDS)}")
+    raise SettingError("align", value=kind, message=f"one of {', '.join(KINDS)}")
 
 
 def default_alignment(log, started_from_truth: bool) -> tuple[str, str]:

@@ -8,7 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from .errors import DrsError
+from .errors import DrsError, SettingError
 from .messages import clear, note, said, warning
 
 
@@ -990,6 +990,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+FLAG_OF = {                     # errors.SettingError's settings -> the flags that set them
+    "FilterConfig.contacts": "--contacts", "FilterConfig.variant": "--variant", "variant": "--variant",
+    "SimConfig.duration_s": "--duration", "SimConfig.scenario": "--scenario", "SimConfig.belt_speed_m_s": "--belt-speed",
+    "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "replay.estimator": "--estimator",
+    "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
+    "init": "--init",
+}
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -999,7 +1008,8 @@ def main(argv: list[str] | None = None) -> int:
         sys.stdout.flush()          # a reader gone away (`| head`) is found here, not at exit
         return code
     except DrsError as exc:
-        print(f"drs-smoother {args.command}: error: {exc}", file=sys.stderr)
+        text = exc.named(FLAG_OF.get(exc.setting, exc.setting)) if isinstance(exc, SettingError) else str(exc)
+        print(f"drs-smoother {args.command}: error: {text}", file=sys.stderr)
         return 1
     except BrokenPipeError:     # the reader of stdout went away (`| head`): nothing to say to it
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # (Python's own flush at exit too)

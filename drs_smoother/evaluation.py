@@ -18,7 +18,7 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from scipy.stats import chi2
 
-from .errors import DrsError
+from .errors import DrsError, SettingError
 from .estimates import Estimate
 from .alignment import Alignment, alignment, first_pose_alignment, se3_alignment
 from .lie import quat_wxyz_to_rotation, sek3_log, sek3_make, so3_exp, so3_log
@@ -260,7 +260,7 @@ def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0
     t = err.t
     after = t >= t[0] + settle_s
     if not after.any():
-        raise DrsError(f"--settle: {settle_s} s is longer than the estimate ({t[-1] - t[0]:.2f} s)")
+        raise SettingError("settle_s", f"{settle_s} s is longer than the estimate ({t[-1] - t[0]:.2f} s)")
     dv = np.linalg.norm(err.dv, axis=1)
     rpy = np.degrees(err.rpy)
     rp = np.degrees(err.tilt) if err.tilt is not None else np.max(np.abs(rpy[:, :2]), axis=1)

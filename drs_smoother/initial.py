@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DrsError
+from .errors import SettingError
 from .inekf.config import FilterConfig, InitialState, initial_attitude, prior_covariance
 from .lie import so3_exp
 from .logs import WalkingLog, plain_number_text
@@ -29,7 +29,7 @@ def _state_at(t_s: float, t: np.ndarray, R: np.ndarray, v: np.ndarray, p: np.nda
     """(R, v, p) at t_s from samples (slerp-free: the nearest sample at or before, within 0.05 s)."""
     i = int(np.searchsorted(t, t_s + 1e-9, side="right")) - 1
     if i < 0 or t_s - t[i] > 0.05:
-        raise DrsError(f"--init: {what} has no sample within 0.05 s before the log's first IMU sample "
+        raise SettingError("init", f"{what} has no sample within 0.05 s before the log's first IMU sample "
                        f"(t = {t_s:.3f} s; it starts at {t[0]:.3f} s)")
     return R[i], v[i], p[i], i
 
@@ -50,9 +50,9 @@ def start_time(spec: str) -> tuple[str, float | None]:
                 raise ValueError
             t = float(tail)
         except ValueError:
-            raise DrsError(f"--init: '{spec}': the time after '@' must be a number of seconds") from None
+            raise SettingError("init", f"'{spec}': the time after '@' must be a number of seconds") from None
         if not np.isfinite(t):
-            raise DrsError(f"--init: '{spec}': the start time must be finite")
+            raise SettingError("init", f"'{spec}': the start time must be finite")
         return head, t
     return spec, None
 
@@ -64,7 +64,7 @@ def log_from(log: WalkingLog, t0: float) -> WalkingLog:
     from .logs import STREAM_NAMES, stream_rows
     imu = log.imu
     if not imu.t[0] <= t0 < imu.t[-1]:
-        raise DrsError(f"--init: start time {t0:g} s outside imu.csv's span ({imu.t[0]:.3f}-{imu.t[-1]:.3f} s)")
+        raise SettingError("init", f"start time {t0:g} s outside imu.csv's span ({imu.t[0]:.3f}-{imu.t[-1]:.3f} s)")
     held = {"contacts", "surface", "foot_velocity"}
 
     def cut(stream, name):
@@ -88,7 +88,7 @@ def initial_state(spec: str, log_folder: str | Path, log: WalkingLog, config: Fi
         from .logs import read_log
         gt = read_log(log_folder).groundtruth
         if gt is None:
-            raise DrsError(f"--init groundtruth: {log_folder} has no groundtruth.csv")
+            raise SettingError("init", value="groundtruth", message=f"{log_folder} has no groundtruth.csv")
         from .lie import quat_wxyz_to_rotation
         R0, v0, p0, _ = _state_at(t0, gt.t, quat_wxyz_to_rotation(gt.quat_world_base_wxyz), gt.v_world_base,
                                   gt.p_world_base, "groundtruth.csv")
@@ -108,7 +108,7 @@ def initial_state(spec: str, log_folder: str | Path, log: WalkingLog, config: Fi
     else:
         given = _given(spec)
         if "yaw" not in given:
-            raise DrsError(f"--init: '{spec}': give groundtruth, estimate:EST.csv or yaw=DEG[,x=M,y=M,z=M]")
+            raise SettingError("init", f"'{spec}': give groundtruth, estimate:EST.csv or yaw=DEG[,x=M,y=M,z=M]")
         tilt = initial_attitude(log, config.init_window_s)
         R0 = so3_exp(np.array([0.0, 0.0, np.radians(given["yaw"])])) @ tilt      # tilt's yaw is 0
         v0 = np.zeros(3)
@@ -129,13 +129,13 @@ def _given(spec: str) -> dict:
         key, sep, value = item.partition("=")
         key, value = key.strip(), value.strip()
         if not sep or key not in ("yaw", "x", "y", "z"):
-            raise DrsError(f"--init: '{item}': expected yaw=DEG, x=M, y=M or z=M")
+            raise SettingError("init", f"'{item}': expected yaw=DEG, x=M, y=M or z=M")
         try:
             if not plain_number_text(value):
                 raise ValueError
             out[key] = float(value)
         except ValueError:
-            raise DrsError(f"--init: '{item}' is not key=number") from None
+            raise SettingError("init", f"'{item}' is not key=number") from None
         if not np.isfinite(out[key]):
-            raise DrsError(f"--init: '{item}' must be finite")
+            raise SettingError("init", f"'{item}' must be finite")
     return out

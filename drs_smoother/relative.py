@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .errors import DrsError
+from .errors import DrsError, SettingError
 from .inekf.config import FilterConfig, InitialState
 from .inekf.inputs import belt_velocity_surface, interp_columns
 from .logs import ImuStream, SurfaceStream, WalkingLog
@@ -148,9 +148,9 @@ def relative_inputs(log: WalkingLog) -> tuple[np.ndarray, np.ndarray, np.ndarray
     """(w_rel (N, 3), a_rel (N, 3), support foot (N,)) of the virtual base IMU at the base IMU's samples
     (module docstring); the reference foot of reference_feet."""
     if log.foot_imu is None:
-        raise DrsError("--variant relative: the log has no foot_imu.csv (an IMU on each foot)")
+        raise SettingError("variant", value="relative", message="the log has no foot_imu.csv (an IMU on each foot)")
     if log.joints is None or log.metadata.robot is None:
-        raise DrsError("--variant relative: needs joints.csv and the URDF (the foot IMUs' poses on the feet)")
+        raise SettingError("variant", value="relative", message="needs joints.csv and the URDF (the foot IMUs' poses on the feet)")
     t = log.imu.t
     fi = log.foot_imu
     if fi.t[0] > t[0] + 0.05 or fi.t[-1] < t[-1] - 0.05:

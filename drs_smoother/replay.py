@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import DrsError
+from .errors import SettingError
 from .inekf.filter import log_events, send
 from .inekf.events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
 from .logs import WalkingLog
@@ -108,7 +108,7 @@ def make_estimator(log: WalkingLog, estimator: str, config=None, tolerance_s: fl
         from .smoother.graph import SmootherConfig
         return OnlineFixedLag(log.metadata.setup(), config or SmootherConfig(), lag_s, robot=robot, tolerance_s=tolerance_s,
                               covariances=None)
-    raise DrsError(f"--estimator: unknown estimator '{estimator}' (choose from {', '.join(ESTIMATORS)})")
+    raise SettingError("replay.estimator", f"unknown estimator '{estimator}' (choose from {', '.join(ESTIMATORS)})")
 
 
 def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadline_s: float | None = None,
@@ -119,7 +119,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     after each IMU sample, the fixed-lag smoother's at each keyframe)."""
     from .sources import resolve_contact_velocity
     if speed < 0:
-        raise DrsError(f"--speed: must be >= 0 (0: as fast as possible), got {speed}")
+        raise SettingError("replay.speed", f"must be >= 0 (0: as fast as possible), got {speed}")
     log, _ = resolve_contact_velocity(log)
     est = make_estimator(log, estimator, config, tolerance_s, lag_s)
     f = est if estimator == "filter" else est.filter

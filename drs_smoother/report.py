@@ -58,8 +58,7 @@ def load_runs(log: WalkingLog, log_folder: str | Path, estimate_paths: list[str 
         try:
             runs.append(_load_run(log, log_folder, Path(path), name, fingerprint, align))
         except DrsError as exc:
-            raise DrsError(f"{Path(path).name}: {exc}" if not str(exc).startswith(Path(path).name) else str(exc)) \
-                from None
+            raise (exc.within(Path(path).name) if not str(exc).startswith(Path(path).name) else exc) from None
     return runs
 
 
@@ -113,7 +112,7 @@ def _named(run: "ReportRun", f):
     try:
         return f()
     except DrsError as exc:
-        raise DrsError(f"{run.name}: {exc}") from None
+        raise exc.within(run.name) from None
 
 
 def default_settle_s(runs: list[ReportRun]) -> float:

@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from .atomic import atomic_open
-from .errors import DrsError
+from .errors import SettingError
 from .estimators import ESTIMATORS
 from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, summary_rows, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
@@ -74,9 +74,9 @@ class StudyConfig:
     def __post_init__(self):
         bad = [e for e in self.estimators if e not in ESTIMATORS]
         if bad:
-            raise DrsError(f"--estimators: unknown '{bad[0]}' (choose from {', '.join(ESTIMATORS)})")
+            raise SettingError("StudyConfig.estimators", f"unknown '{bad[0]}' (choose from {', '.join(ESTIMATORS)})")
         if self.trials < 1:
-            raise DrsError(f"--trials: at least 1, got {self.trials}")
+            raise SettingError("StudyConfig.trials", f"at least 1, got {self.trials}")
 
 
 @dataclass

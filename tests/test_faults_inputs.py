@@ -217,3 +217,23 @@ def test_every_number_flag_takes_plain_finite_numbers_only(tmp_path, capsys, arg
              "replay": ["LOG"], "evaluate": ["LOG", "EST.csv"], "simulate": [tmp_path / "new"]}[command]
     msg = fail_line(capsys, command, *where, flag, value)
     assert f"argument {flag}:" in msg and not (tmp_path / "e.csv").exists()
+
+
+def test_library_errors_name_their_setting_and_the_command_line_its_flag(log2, tmp_path, capsys):
+    """A setting the library refuses is named as the library names it (SimConfig.duration_s, init); a refusal
+    from the command line names the flag (--init), and every setting the library raises has one."""
+    import re
+    from drs_smoother.cli import FLAG_OF
+    from drs_smoother.errors import SettingError
+    from drs_smoother.sim import SimConfig, simulate
+    with pytest.raises(SettingError, match=r"^SimConfig\.duration_s: must be positive"):
+        simulate(SimConfig(duration_s=-1.0))
+    from drs_smoother.initial import start_time
+    with pytest.raises(SettingError, match=r"^init: 'groundtruth@x': the time after '@' must be a number"):
+        start_time("groundtruth@x")
+    line = fail_line(capsys, "filter", log2, "-o", tmp_path / "e.csv", "--init", "groundtruth@x")
+    assert "error: --init: 'groundtruth@x': the time after '@' must be a number" in line
+    from pathlib import Path
+    root = Path(__file__).resolve().parents[1] / "drs_smoother"
+    raised = {m for p in root.rglob("*.py") for m in re.findall(r'SettingError\("([\w.]+)"', p.read_text())}
+    assert raised and raised <= set(FLAG_OF), raised - set(FLAG_OF)

@@ -110,7 +110,10 @@ def test_smoother_with_the_multi_contact_graph(seed_runs):
 
 
 def test_contact_policy_is_checked():
-    from drs_smoother.errors import DrsError
-    with pytest.raises(DrsError, match="--contacts"):
+    """The library names its setting; the command line names the flag that sets it (cli.FLAG_OF)."""
+    from drs_smoother.cli import FLAG_OF
+    from drs_smoother.errors import SettingError
+    with pytest.raises(SettingError, match="FilterConfig.contacts: unknown policy 'some'") as caught:
         FilterConfig(contacts="some")
+    assert caught.value.named(FLAG_OF[caught.value.setting]).startswith("--contacts: unknown policy 'some'")
 

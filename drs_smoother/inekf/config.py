@@ -6,7 +6,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import DrsError, SettingError
 from ..estimators import FILTER_VARIANTS
 from ..lie import hat
 from ..logs import WalkingLog
@@ -55,9 +55,9 @@ class FilterConfig:
         if self.vd_model not in ("state", "input"):
             raise DrsError(f"vd_model: 'state' or 'input', got '{self.vd_model}'")
         if self.contacts not in POLICIES:
-            raise DrsError(f"--contacts: unknown policy '{self.contacts}' (choose from {', '.join(POLICIES)})")
+            raise SettingError("FilterConfig.contacts", f"unknown policy '{self.contacts}' (choose from {', '.join(POLICIES)})")
         if self.variant not in VARIANTS:
-            raise DrsError(f"--variant: unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
+            raise SettingError("FilterConfig.variant", f"unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
 
 
 @dataclass

@@ -17,7 +17,7 @@ from typing import Callable
 
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import DrsError, SettingError
 from ..lie import rotation_to_quat_wxyz, so3_exp
 from ..logs import (ContactStream, FootImuSpec, FootImuStream, FootVelocityStream, FramesStream, GroundTruth,
                     GroundTruthFeet, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog,
@@ -128,7 +128,7 @@ def scenario_surface(config: SimConfig) -> Surface:
 def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = None) -> tuple[WalkingLog, dict]:
     """Simulate a walking log; returns the log and extra truth tables (biases) for writing beside it."""
     if config.duration_s <= 0:
-        raise DrsError(f"--duration: must be positive, got {config.duration_s}")
+        raise SettingError("SimConfig.duration_s", f"must be positive, got {config.duration_s}")
     rng = np.random.default_rng(config.seed)
     surface = scenario_surface(config)
     gait = config.gait

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import SettingError
 from .motion import RigidMotion, Signal
 
 DEG = np.pi / 180.0
@@ -82,9 +82,9 @@ SCENARIOS = {"rocking-treadmill": rocking_treadmill, "flat": flat, "ship": ship,
 def make_surface(name: str, belt_speed_m_s: float | None = None) -> Surface:
     """Surface of a named scenario; belt speed applies to the treadmill only."""
     if name not in SCENARIOS:
-        raise DrsError(f"--scenario: unknown scenario '{name}' (choose from {', '.join(SCENARIOS)})")
+        raise SettingError("SimConfig.scenario", f"unknown scenario '{name}' (choose from {', '.join(SCENARIOS)})")
     if name == "rocking-treadmill" and belt_speed_m_s is not None:
         return rocking_treadmill(belt_speed_m_s)
     if belt_speed_m_s not in (None, 0.0) and name != "rocking-treadmill":
-        raise DrsError(f"--belt-speed: scenario '{name}' has no belt")
+        raise SettingError("SimConfig.belt_speed_m_s", f"scenario '{name}' has no belt")
     return SCENARIOS[name]()

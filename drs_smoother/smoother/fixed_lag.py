@@ -35,7 +35,7 @@ from typing import Callable
 import gtsam
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import DrsError, SettingError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contacts import STEP_TYPES
 from ..inekf.registers import FilterOutputs
@@ -483,7 +483,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     newest, or "lagged", each when it left the window), the log streamed through OnlineFixedLag with
     window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     if estimates not in ("online", "lagged"):
-        raise DrsError(f"--estimates: 'online' or 'lagged', got '{estimates}'")
+        raise SettingError("smooth_fixed_lag.estimates", f"'online' or 'lagged', got '{estimates}'")
     t_start = time.perf_counter()
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
