@@ -388,9 +388,9 @@ def _filter_variant(variant: str) -> str:
 def _estimation_case(args, config):
     """(log, camera source, relative frame, initial state, filter config) an estimator runs: the log
     with its camera resolved, or for --variant relative the log in relative form (relative.py)."""
-    from .sources import resolve_contact_velocity
+    from .sources import resolve_camera
     if args.variant != "relative":
-        log, source = resolve_contact_velocity(_estimation_log(args.log, args.variant, args.noise))
+        log, source = resolve_camera(_estimation_log(args.log, args.variant, args.noise))
         config = replace(config, contacts=_contact_policy(args, log))
         init = None
         if not args.init and args.command in ("filter", "smooth"):
@@ -587,9 +587,9 @@ def cmd_tune(args) -> int:
     import json
     from .inekf import FilterConfig
     from .progress import Progress
-    from .sources import resolve_contact_velocity
+    from .sources import resolve_camera
     from .tuning import format_result, tune
-    log, _ = resolve_contact_velocity(_estimation_log(args.log, args.variant, relative_hint=False))
+    log, _ = resolve_camera(_estimation_log(args.log, args.variant, relative_hint=False))
     own = dict(log.metadata.noise)              # the block is the log's own noise with the tuned values
     log = _with_noise(log, args.noise)
     config = FilterConfig(variant=args.variant, contacts=_contact_policy(args, log), debounce_s=args.debounce,
@@ -675,13 +675,13 @@ def cmd_study(args) -> int:
     else:                       # a recording with ground truth: the initial errors drawn around its first state
         from .log_checks import check_log
         from .logs import read_log
-        from .sources import resolve_contact_velocity
+        from .sources import resolve_camera
         log = read_log(args.log)
         if log.groundtruth is None:
             raise DrsError(f"--log: {args.log} has no groundtruth.csv: the study draws its initial errors around it")
         for line in check_log(log):
             note(line)
-        log, _ = resolve_contact_velocity(log)
+        log, _ = resolve_camera(log)
         from .evaluation import reference_velocity
         gt, smoothed = reference_velocity(log.groundtruth)
         if smoothed:

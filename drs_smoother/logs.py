@@ -372,7 +372,7 @@ class WalkingLog:
     frames: FramesStream | None = None
     aruco: ArucoStream | None = None
     foot_imu: FootImuStream | None = None
-    camera_pose: BasePoseStream | None = None     # camera base poses (sources.resolve_contact_velocity)
+    camera_pose: BasePoseStream | None = None     # camera base poses (sources.resolve_camera)
     groundtruth: GroundTruth | None = None
     groundtruth_feet: GroundTruthFeet | None = None
     folder: Path | None = None

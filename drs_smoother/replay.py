@@ -117,10 +117,10 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     """Stream the log through the online estimator at `speed` x real time; latency per measurement.
     keep_estimates: rep.estimates, an estimates.Estimate of what the estimator gave online (the filter's
     after each IMU sample, the fixed-lag smoother's at each keyframe)."""
-    from .sources import resolve_contact_velocity
+    from .sources import resolve_camera
     if speed < 0:
         raise SettingError("replay.speed", f"must be >= 0 (0: as fast as possible), got {speed}")
-    log, _ = resolve_contact_velocity(log)
+    log, _ = resolve_camera(log)
     est = make_estimator(log, estimator, config, tolerance_s, lag_s)
     f = est if estimator == "filter" else est.filter
     if deadline_s is None:

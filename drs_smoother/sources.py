@@ -33,7 +33,7 @@ class CameraSource:
                 f"{self.report}")
 
 
-def resolve_contact_velocity(log: WalkingLog) -> tuple[WalkingLog, CameraSource | None]:
+def resolve_camera(log: WalkingLog) -> tuple[WalkingLog, CameraSource | None]:
     """(the log the estimators read: with its camera base poses when it has aruco.csv, the camera's
     figures: None without a camera). A camera that cannot be used (no URDF, camera metadata missing)
     is an error, unless foot_velocity.csv gives v~d: then it is left out with a note."""

@@ -148,8 +148,8 @@ def test_evaluate_on_the_icub_walk_agrees_with_an_independent_computation(icub_f
 
 def test_the_study_on_the_icub_walk_runs_every_estimator_under_a_degree_and_a_half_of_tilt():
     from drs_smoother.study import StudyConfig, run_study
-    from drs_smoother.sources import resolve_contact_velocity
-    log, _ = resolve_contact_velocity(read_log(ICUB))
+    from drs_smoother.sources import resolve_camera
+    log, _ = resolve_camera(read_log(ICUB))
     gt, _ = reference_velocity(log.groundtruth)
     log = replace(log, groundtruth=gt)
     kind, _ = default_alignment(log, False)

@@ -17,7 +17,7 @@ from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.sim.camera import CameraConfig
 from drs_smoother.smoother.batch import smooth_batch
 from drs_smoother.smoother.graph import SmootherConfig
-from drs_smoother.sources import resolve_contact_velocity
+from drs_smoother.sources import resolve_camera
 from drs_smoother.vision.detect import detect_frames
 from drs_smoother.vision.markers import marker_map
 from filter_helpers import errors, rms, run_seed_case, seed_initial_state
@@ -61,7 +61,7 @@ def test_surface_csv_alone_gives_the_velocity_at_imu_rate(logs, scenario):
 @pytest.mark.parametrize("scenario", ["platform", "deck"])
 def test_the_camera_base_pose_puts_the_robot_on_the_surface(logs, scenario):
     log, camera_log = logs[scenario]
-    resolved, source = resolve_contact_velocity(camera_log)
+    resolved, source = resolve_camera(camera_log)
     assert source.poses == source.frames == len(resolved.camera_pose.t)
     res = run_seed_case(resolved, "proposed")
     assert res.stats.updates_camera == source.poses

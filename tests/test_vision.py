@@ -12,7 +12,7 @@ from drs_smoother.sim import SimConfig, simulate, write_simulation
 from drs_smoother.sim.camera import CameraConfig
 from drs_smoother.sim.simulate import contact_point_velocity, evaluate_truth
 from drs_smoother.sim.surface import make_surface
-from drs_smoother.sources import resolve_contact_velocity
+from drs_smoother.sources import resolve_camera
 from drs_smoother.vision.contact_velocity import camera_foot_velocity
 from drs_smoother.vision.detect import detect_frames, detect_log
 from drs_smoother.vision.markers import camera_model, marker_map
@@ -152,9 +152,9 @@ def test_missing_camera_metadata_is_a_one_line_error(short):
     log, _, _, aruco, _ = short
     broken = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, camera=None))
     with pytest.raises(LogFormatError, match="metadata.json: 'camera'"):
-        resolve_contact_velocity(broken)
+        resolve_camera(broken)
     # with foot_velocity.csv the estimators need no camera: it is left out, with a note
-    kept, source = resolve_contact_velocity(replace(broken, foot_velocity=log.foot_velocity))
+    kept, source = resolve_camera(replace(broken, foot_velocity=log.foot_velocity))
     assert kept.aruco is None and kept.camera_pose is None
     assert source.note().startswith("camera not used (v~d from foot_velocity.csv): metadata.json: 'camera'")
     bad_dict = replace(log.metadata, markers={**log.metadata.markers, "dictionary": "DICT_NOPE"})
@@ -176,7 +176,7 @@ def test_filter_fed_by_the_camera_meets_the_filter_thresholds(seed_runs):
     camera_log = replace(log, foot_velocity=None, aruco=aruco, metadata=replace(log.metadata, noise=noise))
     with pytest.raises(DrsError, match="aruco.csv: the camera's base poses have not been resolved"):
         run_seed_case(camera_log, "proposed")               # the estimators do not guess the camera's poses
-    resolved, source = resolve_contact_velocity(camera_log)
+    resolved, source = resolve_camera(camera_log)
     res_cam, res_fv = run_seed_case(resolved, "proposed"), seed_runs.filter(1)
     assert source.poses == len(frames) == res_cam.stats.updates_camera
     (t, dv_c, rpy_c), (_, dv_f, rpy_f) = errors(log, res_cam), errors(log, res_fv)

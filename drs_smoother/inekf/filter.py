@@ -80,7 +80,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
 
     kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it);
     states_at_kinematics: also keep the state after each kinematics sample (the smoother's keyframes).
-    A log with aruco.csv must have had its v~d source chosen (sources.resolve_contact_velocity)."""
+    A log with aruco.csv must have had its v~d source chosen (sources.resolve_camera)."""
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config)
     if kinematics is not None:

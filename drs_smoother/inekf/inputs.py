@@ -137,13 +137,13 @@ def surface_at(log: WalkingLog, t: np.ndarray) -> SurfaceAt:
 
 def require_contact_velocity_source(log: WalkingLog) -> None:
     """A log with aruco.csv must have had its camera base poses resolved
-    (sources.resolve_contact_velocity): the estimators do not guess them; and it has surface.csv."""
+    (sources.resolve_camera): the estimators do not guess them; and it has surface.csv."""
     if log.surface is None:
         raise DrsError("surface.csv: missing: the estimators need the surface's motion (for a log with foot IMUs "
                        "and no surface data: --variant relative, drs_smoother.relative.relative_case)")
     if log.aruco is not None and log.camera_pose is None:
         raise DrsError("aruco.csv: the camera's base poses have not been resolved; pass the log through "
-                       "drs_smoother.sources.resolve_contact_velocity first")
+                       "drs_smoother.sources.resolve_camera first")
 
 
 def belt_velocity_surface(log: WalkingLog) -> np.ndarray:
