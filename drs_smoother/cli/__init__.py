@@ -1,0 +1,46 @@
+"""drs-smoother: thin subcommands that parse, call the library and print (the README's command table).
+
+One module per command (cmd_NAME), the parser (parser.py), the flags they share (args.py) and the
+estimation steps `filter`, `smooth`, `replay` and `tune` share (estimation.py); `main` maps the
+package's errors to one line and an exit status."""
+from __future__ import annotations
+
+import os
+import sys
+
+from ..errors import DrsError, SettingError
+from ..messages import clear
+from .parser import build_parser
+
+
+FLAG_OF = {                     # errors.SettingError's settings -> the flags that set them
+    "FilterConfig.contacts": "--contacts", "FilterConfig.variant": "--variant", "variant": "--variant",
+    "SimConfig.duration_s": "--duration", "SimConfig.scenario": "--scenario", "SimConfig.belt_speed_m_s": "--belt-speed",
+    "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "replay.estimator": "--estimator",
+    "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
+    "init": "--init",
+}
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    clear()
+    try:
+        code = args.func(args)
+        sys.stdout.flush()          # a reader gone away (`| head`) is found here, not at exit
+        return code
+    except DrsError as exc:
+        text = exc.named(FLAG_OF.get(exc.setting, exc.setting)) if isinstance(exc, SettingError) else str(exc)
+        print(f"drs-smoother {args.command}: error: {text}", file=sys.stderr)
+        return 1
+    except BrokenPipeError:     # the reader of stdout went away (`| head`): nothing to say to it
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())   # (Python's own flush at exit too)
+        return 1
+    except OSError as exc:      # a full disk, a folder without write permission: that file is left as it was
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"drs-smoother {args.command}: error: {where}{exc.strerror or exc} (that file left as it was)",
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("drs-smoother: interrupted", file=sys.stderr)
+        return 130

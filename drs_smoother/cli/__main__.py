@@ -1,0 +1,6 @@
+"""python -m drs_smoother.cli"""
+import sys
+
+from . import main
+
+sys.exit(main())
