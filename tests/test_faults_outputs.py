@@ -185,3 +185,52 @@ def test_a_closed_stdout_pipe_is_not_reported_as_an_error():
     proc.stdout.close()                                  # as `head -1` does
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 1 and err == "", err
+
+
+def test_an_output_through_proc_or_dev_is_written_directly_never_renamed_over(log2, tmp_path):
+    """-o /dev/stdout > out.csv: /dev/stdout is a symlink to the process's own descriptor. Renaming over it
+    replaced the system's link (run as root) and left out.csv empty. Here a link of the same kind in tmp_path
+    (a regression renames over it, not over the system's): the rows reach the descriptor, the link stays a link,
+    and no sidecar is written beside it."""
+    import subprocess
+    import sys
+    link = tmp_path / "stdout"
+    link.symlink_to("/proc/self/fd/1")
+    with open(tmp_path / "out.csv", "w") as fh:
+        run = subprocess.run([sys.executable, "-m", "drs_smoother.cli", "filter", str(log2), "-o", str(link)],
+                             stdout=fh, stderr=subprocess.PIPE, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    rows = (tmp_path / "out.csv").read_text().splitlines()
+    assert rows[0].startswith("t,px,py,pz") and len(rows) > 900
+    assert link.is_symlink() and not (tmp_path / "stdout.json").exists()
+
+
+def test_dash_is_standard_output(log2, capsys):
+    assert main(["filter", str(log2), "-o", "-"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].startswith("t,px,py,pz") and len(out) > 900
+
+
+def test_a_named_pipe_without_a_reader_is_refused_and_with_one_is_written(log2, tmp_path, capsys):
+    import os
+    import threading
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    assert "a named pipe with no reader" in fail_line(capsys, "filter", log2, "-o", fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo).read()))
+    reader.start()
+    import time
+    time.sleep(0.2)                       # the reader opens the pipe first
+    assert main(["filter", str(log2), "-o", str(fifo)]) == 0
+    reader.join(60)
+    assert got and got[0].startswith("t,px,py,pz") and not (tmp_path / "fifo.json").exists()
+
+
+def test_a_symlink_loop_is_one_line(log2, tmp_path, capsys):
+    (tmp_path / "a").symlink_to(tmp_path / "b")
+    (tmp_path / "b").symlink_to(tmp_path / "a")
+    assert fail_line(capsys, "filter", tmp_path / "a", "-o", tmp_path / "e.csv").endswith("a: a symlink loop")
+    assert fail_line(capsys, "filter", log2, "-o", tmp_path / "a").endswith("-o: " + str(tmp_path / "a") +
+                                                                            ": a symlink loop")
+    assert "--tum: not with -o -" in fail_line(capsys, "filter", log2, "-o", "-", "--tum")

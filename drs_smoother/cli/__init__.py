@@ -21,6 +21,7 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "init": "--init",
 }
 
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)

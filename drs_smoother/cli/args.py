@@ -20,14 +20,17 @@ def _number(kind, text):
         raise argparse.ArgumentTypeError(f"must be finite, got {text}")
     return v
 
+
 def _finite(text):
     return _number(float, text)
+
 
 def natural(text):
     v = _number(int, text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return v
+
 
 def positive(kind):
     def parse(text):
@@ -37,11 +40,13 @@ def positive(kind):
         return v
     return parse
 
+
 def nonnegative(text):
     v = _number(float, text)
     if v < 0:
         raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
     return v
+
 
 def imu_mount(text: str | None):
     """--imu-mount R,P,Y[,X,Y,Z] (deg, m) -> a 6-tuple, or None."""
@@ -56,6 +61,7 @@ def imu_mount(text: str | None):
         raise DrsError(f"--imu-mount: expected ROLL,PITCH,YAW[,X,Y,Z] (deg, m), got '{text}'") from None
     return tuple(values + [0.0] * (6 - len(values)))
 
+
 def align_value(text: str):
     """evaluate --align: auto, an alignment.KINDS name, or (the earlier form) a time in s."""
     from ..alignment import KINDS
@@ -66,12 +72,14 @@ def align_value(text: str):
     except argparse.ArgumentTypeError as exc:
         raise argparse.ArgumentTypeError(f"one of auto, {', '.join(KINDS)}, or a time in s ({exc})") from None
 
+
 def demo_duration(text):
     """The demo's table gives RMSE after 5 s: a log must be longer than that."""
     v = _number(float, text)
     if v <= 5.0:
         raise argparse.ArgumentTypeError(f"must be longer than the table's 5 s settling time, got {text}")
     return v
+
 
 def add_sim_flags(p):
     from ..sim.surface import SCENARIOS
@@ -92,10 +100,12 @@ def add_sim_flags(p):
                         "the estimators' start, yaw 0, is then near the truth's)")
     p.add_argument("--noise-free", action="store_true", help="no sensor noise at all (for checks)")
 
+
 def add_rerun_flag(p) -> None:
     p.add_argument("--rerun", default=None, metavar="OUT.rrd",
                    help="also write a Rerun recording: base, feet, surface, estimated and true trajectories over "
                         "time (needs rerun-sdk: pip install 'drs-smoother[rerun]')")
+
 
 def add_init_flag(p) -> None:
     p.add_argument("--init", default=None, metavar="SPEC",
@@ -103,6 +113,7 @@ def add_init_flag(p) -> None:
                         "groundtruth (groundtruth.csv at the first IMU sample), estimate:EST.csv (that "
                         "estimate's row there, its std columns as the prior), either with @T to start the run "
                         "at T s, or yaw=DEG[,x=M,y=M,z=M]")
+
 
 def add_contact_flags(p) -> None:
     """--contacts and --debounce: the contact policy of the filter (and of a smoother's graph); --noise;
@@ -125,6 +136,7 @@ def add_contact_flags(p) -> None:
                    help="contact columns: support (Gao & Gu's single-support-foot model: one support foot, a jump "
                         "at a switch; the default with one or two feet) or all (one column per foot on the ground, added at touchdown, "
                         "removed at lift-off; the default with more than two feet)")
+
 
 class Parser(argparse.ArgumentParser):
     """argparse with one-line errors (the flag and the problem), exit code 2."""

@@ -17,6 +17,7 @@ def with_noise(log, text: str | None):
     meta = replace(log.metadata, noise={**log.metadata.noise, **parse_noise(text)})
     return replace(log, metadata=meta)
 
+
 def estimation_log(path, variant: str, noise: str | None = None, relative_hint: bool = True):
     """The log an estimator runs on, without its ground truth (and with --noise over its noise): refused
     in one line when no estimate of it could be right (log_checks), with a note on what the estimate
@@ -28,18 +29,23 @@ def estimation_log(path, variant: str, noise: str | None = None, relative_hint: 
         note(line)
     return log
 
+
 def check_estimate_outputs(args) -> None:
     """-o (and the TUM file beside it) must be new files or files of no input of the run: checked before the work."""
-    from ..atomic import check_outputs
+    from ..atomic import check_outputs, is_direct
     from ..provenance import sidecar_path
     outputs = {"-o": args.output}
-    if Path(args.output).is_file() or not Path(args.output).exists():
+    direct = is_direct(args.output)
+    if not direct:
         outputs["the estimate's sidecar"] = sidecar_path(args.output)
     if args.tum:
+        if direct:
+            raise DrsError(f"--tum: not with -o {args.output} (the TUM file goes beside the estimate file)")
         outputs["--tum"] = Path(args.output).with_suffix(".tum")
     from ..initial import init_input
     extra = [p for p in [init_input(args.init)] if p is not None and p.is_file()]
     check_outputs({**outputs, **rerun_output(args)}, inputs=[args.log, *extra])
+
 
 def rerun_output(args) -> dict:
     """{'--rerun': OUT.rrd} to check before the work (rerun-sdk must be there), or {} without the flag."""
@@ -49,6 +55,7 @@ def rerun_output(args) -> dict:
     require_rerun()
     return {"--rerun": args.rerun}
 
+
 def recording_log(args):
     """For --rerun, the log with its ground truth, read before the work (a fault in it stops the run before
     any output is written); None without the flag."""
@@ -56,6 +63,7 @@ def recording_log(args):
         return None
     from ..logs import read_log
     return read_log(args.log)
+
 
 def write_rerun(args, log, est, name: str, frame=None) -> None:
     """--rerun OUT.rrd: the estimate with the log's ground truth (in a relative estimate's frame) and surface."""
@@ -74,24 +82,33 @@ def write_rerun(args, log, est, name: str, frame=None) -> None:
         log = replace(log, surface=None, groundtruth=None, groundtruth_feet=None)
     note(f"--rerun: {write_rrd(args.rerun, log, est, name, truth)} (open it with `rerun {args.rerun}`)")
 
+
 def drop_old_sidecar(output) -> None:
     """A previous run's EST.json goes once the new EST.csv is in place: if the new sidecar cannot be
     written, none is left to describe an estimate it does not belong to (a failed CSV write leaves
     both old files)."""
+    from ..atomic import is_direct
     from ..provenance import sidecar_path
+    if is_direct(output):                   # a device or a pipe has no sidecar
+        return
     side = sidecar_path(output)
-    if side.is_file() and (Path(output).is_file() or not Path(output).exists()):
+    if side.is_file():
         side.unlink()
+
 
 def write_sidecar(args, estimator: str, est, camera, frame=None) -> None:
     """EST.json beside EST.csv: the source log, the estimator, its options (the command's flags), the
     frame of a relative estimate (relative.RelativeFrame), the notes and warnings the run printed."""
+    from ..atomic import is_direct
     from ..provenance import write_sidecar
+    if is_direct(args.output):              # no EST.json beside a device or a pipe
+        return
     options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command")}
     options["camera"] = "base poses" if camera is not None and not camera.skipped else "none"
     if frame is not None:
         options["frame"] = frame.as_dict()
     write_sidecar(args.output, args.log, estimator, options, est.t, messages=said())
+
 
 def contact_policy(args, log) -> str:
     """--contacts, or its default for the log: all with more than two feet (said in a note), else support."""
@@ -101,6 +118,7 @@ def contact_policy(args, log) -> str:
             note(f"{len(log.foot_names)} feet: --contacts all (one contact column per foot on the ground; "
                   "--contacts support for a single support foot, Gao & Gu's contact model)")
     return args.contacts
+
 
 def resolve_variant(args) -> str:
     """--variant, or the richest the log supports (estimators.variant_for_log, said in a note)."""
@@ -112,6 +130,7 @@ def resolve_variant(args) -> str:
         note(f"--variant {args.variant} ({why})")
     return args.variant
 
+
 def estimate_bias(args) -> bool | None:
     """True with --bias, False with --no-bias, else None: the log's data decide (bias_choice.py). With
     --variant relative only --bias estimates them (the foot IMUs' biases are not modelled, and the
@@ -120,9 +139,11 @@ def estimate_bias(args) -> bool | None:
         return bool(args.bias)
     return True if args.bias else False if args.no_bias else None
 
+
 def filter_variant(variant: str) -> str:
     """The FilterConfig variant of a command's --variant (relative: proposed, on the relative log)."""
     return "proposed" if variant == "relative" else variant
+
 
 def estimation_case(args, config):
     """(log, camera source, relative frame, initial state, filter config) an estimator runs: the log
@@ -160,6 +181,7 @@ def estimation_case(args, config):
           f"t = {frame.t0:.3f} s (origin at its point, heading along it; z: the surface normal)")
     return rel, None, frame, init, cfg
 
+
 def warn_debounce(log, debounce_s: float) -> None:
     """A debounce shorter than the contact period delays every confirmed change by one sample."""
     import numpy as np
@@ -168,6 +190,7 @@ def warn_debounce(log, debounce_s: float) -> None:
     if debounce_s > 0 and period > debounce_s:
         note(f"contacts.csv has one sample every {period:.3f} s, longer than --debounce {debounce_s:g} s: "
               "each contact change is confirmed one sample late; use --debounce 0 for event-rate contacts")
+
 
 def report_stats(stats, camera) -> None:
     """Data faults the estimator handled (stats.FilterStats), one line on stderr (never hidden); the

@@ -47,12 +47,14 @@ def cmd_evaluate(args) -> int:
         print(format_summary(summary, Path(args.estimate).name, traj))
     return 0
 
+
 def _alignment_choice(align, align_at: float | None) -> tuple[str, float, str]:
     """(kind, time in s from the estimate's start, the flag that gave it) of evaluate's --align and --align-at; a
     number given to --align (the earlier form: the position aligned at that time) is --align position at it."""
     if isinstance(align, str):
         return align, 0.0 if align_at is None else align_at, "--align-at"
     return "position", float(align), "--align"
+
 
 def format_summary(s, name: str, traj: dict | None = None) -> str:
     """A human-readable table of a Summary (and of evaluation.trajectory_metrics)."""

@@ -21,6 +21,7 @@ def _sim_config(args):
                      belt_speed_m_s=args.belt_speed, sensors=sens, heading_deg=args.heading,
                      imu_mount=imu_mount(args.imu_mount))
 
+
 def cmd_simulate(args) -> int:
     from ..logs import read_log
     from ..progress import Progress

@@ -41,6 +41,7 @@ def cmd_tune(args) -> int:
              "replaced (everything else kept)")
     return 0
 
+
 def _write_noise_block(path: Path, noise: dict) -> Path:
     """metadata.json with its 'noise' replaced, written whole (a temporary file renamed over it)."""
     import json
