@@ -854,7 +854,8 @@ def write_table(path: Path, header: list[str], t: np.ndarray, data, int_cols: in
     first int_cols columns as integers. Floats are written with repr() so that reading back is exact;
     the file is replaced whole (atomic.py)."""
     t = np.asarray(t, dtype=float)
-    blocks = [np.asarray(b, dtype=float).reshape(len(t), -1) for b in (data if isinstance(data, list) else [data])]
+    blocks = [np.asarray(b, dtype=float).reshape(len(t), len(header) if len(t) == 0 and not isinstance(data, list)
+                                                 else -1) for b in (data if isinstance(data, list) else [data])]
     C = sum(b.shape[1] for b in blocks)
     row_format = ",".join(["%r"] + ["%d"] * int_cols + ["%r"] * (C - int_cols)) + "\n"
     with atomic_open(path, "w", newline="") as fh:

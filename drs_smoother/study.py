@@ -232,7 +232,11 @@ def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, 
 
     if scheduler is not None:
         from distributed import Client, as_completed as dask_completed
-        client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        try:
+            client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+        except (ValueError, TypeError) as exc:
+            raise SettingError("scheduler", f"'{scheduler}': not a Dask scheduler address ({exc}; e.g. "
+                                            "tcp://127.0.0.1:8786)") from None
         log_future = client.scatter(shipped, broadcast=True)
         futures = [client.submit(run_task, log_future, config, e, tr, pure=False) for e, tr in todo]
         for i, fut in enumerate(dask_completed(futures)):

@@ -237,3 +237,15 @@ def test_library_errors_name_their_setting_and_the_command_line_its_flag(log2, t
     root = Path(__file__).resolve().parents[1] / "drs_smoother"
     raised = {m for p in root.rglob("*.py") for m in re.findall(r'SettingError\("([\w.]+)"', p.read_text())}
     assert raised and raised <= set(FLAG_OF), raised - set(FLAG_OF)
+
+
+def test_a_zero_imu_noise_and_a_bad_scheduler_address_are_one_line(log2, tmp_path, capsys):
+    """smooth --noise accel=0 made GTSAM's IMU factors singular (its traceback); a scheduler address that is not one
+    was a ValueError traceback from Dask's parser."""
+    for mode in ("batch", "fixed-lag"):
+        line = fail_line(capsys, "smooth", log2, "-o", tmp_path / "s.csv", "--mode", mode, "--noise", "accel=0")
+        assert "error: --noise: 'accel' is 0" in line and "positive" in line and not (tmp_path / "s.csv").exists()
+    for address in ("not-an-address", "http://127.0.0.1"):
+        line = fail_line(capsys, "study", "--trials", "1", "--duration", "2", "--estimators", "proposed",
+                         "--scheduler", address, "--out", tmp_path / "st")
+        assert f"error: --scheduler: '{address}': not a Dask scheduler address" in line

@@ -361,3 +361,27 @@ def test_multi_marker_pose_in_wide_views_with_small_markers_and_an_outlier():
     assert got >= 0.98 * n, got
     assert np.percentile(errors_m[False], 90) < 0.04 and np.percentile(errors_m[True], 90) < 0.065
     assert exact_rejections >= 0.98 * n, exact_rejections
+
+
+def test_detect_validates_before_it_writes_and_refuses_a_log_without_one_readable_image(tmp_path, capsys):
+    """camera.K's focal lengths 0: refused, and the aruco.csv already there is left as it was (it was replaced
+    before the check); every image empty (0 bytes): one line naming the first, no traceback, nothing written."""
+    import json
+    from cli_helpers import fail_line
+    from drs_smoother.cli import main
+    log, extra = simulate(SimConfig(duration_s=0.5, seed=4, camera=CameraConfig(), foot_velocity_csv=False))
+    folder = write_simulation(log, extra, tmp_path / "log")
+    assert main(["detect", str(folder)]) == 0
+    rows = (folder / "aruco.csv").read_text().splitlines()
+    (folder / "aruco.csv").write_text("\n".join(rows[:-1]) + "\n")      # not what detect would write again
+    before = (folder / "aruco.csv").read_bytes()
+    meta = json.loads((folder / "metadata.json").read_text())
+    meta["camera"]["K"][0][0] = 0.0
+    (folder / "metadata.json").write_text(json.dumps(meta))
+    assert "focal lengths must be positive" in fail_line(capsys, "detect", folder)
+    assert (folder / "aruco.csv").read_bytes() == before
+    empty = write_simulation(log, extra, tmp_path / "empty")
+    for name in log.frames.files:
+        (empty / name).write_bytes(b"")
+    line = fail_line(capsys, "detect", empty)
+    assert "none of its" in line and "images is readable" in line and not (empty / "aruco.csv").exists()

@@ -18,7 +18,7 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "SimConfig.duration_s": "--duration", "SimConfig.scenario": "--scenario", "SimConfig.belt_speed_m_s": "--belt-speed",
     "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "replay.estimator": "--estimator",
     "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
-    "init": "--init",
+    "init": "--init", "noise": "--noise", "scheduler": "--scheduler",
 }
 
 

@@ -14,7 +14,7 @@ from typing import Callable
 import gtsam
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import DrsError, SettingError
 from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
 from ..inekf.contacts import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
@@ -129,6 +129,16 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     return kg, front, timing
 
 
+def check_imu_noise(noise: dict) -> None:
+    """The smoothers need positive gyro and accelerometer noise to solve (a zero makes their IMU factors'
+    covariance singular: GTSAM's "indeterminate system"); the filter runs with zero, and a graph can be
+    built with it (prepare: factors evaluated on a noise-free log)."""
+    for key in ("gyro", "accel"):
+        if not noise[key] > 0:
+            raise SettingError("noise", f"'{key}' is {noise[key]:g} (metadata.json or --noise): the smoothers' IMU "
+                                        "factors need a positive value")
+
+
 def graph_data(log: WalkingLog, kin, front, filter_config: FilterConfig) -> GraphData:
     """The builder's data for a whole log: its streams, the front end's states and contact schedule."""
     F = len(log.foot_names)
@@ -187,6 +197,7 @@ def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), ini
     """Smooth a whole log: the InEKF front end, the graph, Levenberg-Marquardt, marginal covariances.
     From a start whose position prior is wider than RESTART_POSITION_STD_M (the command line's on a log
     that observes the position) it solves twice (restart_start)."""
+    check_imu_noise(resolve_noise(log, config.filter))
     if init is None:
         init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     if not _wide_position_prior(init):

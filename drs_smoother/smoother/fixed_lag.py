@@ -44,7 +44,7 @@ from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
 from ..logs import WalkingLog
-from .batch import SmootherResult, world_std
+from .batch import SmootherResult, check_imu_noise, world_std
 from ..inekf.state import FilterState, sl_d
 from ..lie import hat
 from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
@@ -92,6 +92,7 @@ class OnlineFixedLag:
         self.filter = f = OnlineFilter(setup, config.filter, init, robot, tolerance_s, recorder=self,
                                        outputs=front_outputs)
         self.noise = resolve_noise(f.setup, config.filter)
+        check_imu_noise(self.noise)
         self.data = GraphData(f.F, f.setup.gravity, config.filter.foot_velocity_max_gap_s)
         self.data.surface, self.data.fv, self.data.camera = f.surface, f.fv, f.camera   # the front end's histories
         self.selector = KeyframeSelector(config.keyframe_hz)
