@@ -299,11 +299,33 @@ def markdown_table(study: StudyResult) -> str:
 def write_study(study: StudyResult, out: Path, log: WalkingLog | None = None) -> dict[str, Path]:
     """results.csv (every metric's statistics), results.md, trials.csv (every trial), curves.npz, study.png
     and, given the study's log, report.html (report.py: the errors over the trials, the log's trajectory
-    and contacts)."""
+    and contacts), replaced as a set: written into a hidden folder beside them, then moved in with the
+    interrupting signals held (an earlier study's files are never mixed with this one's)."""
+    import shutil
+    import signal
+    import tempfile
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".part", dir=out))
+    try:
+        staged = _write_study_files(study, stage, log)
+        held = {signal.SIGINT, signal.SIGTERM}
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            for p in staged.values():
+                os.replace(p, out / p.name)
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
+    return {k: out / p.name for k, p in staged.items()}
+
+
+def _write_study_files(study: StudyResult, out: Path, log: WalkingLog | None) -> dict[str, Path]:
+    """write_study's files, into `out`."""
     import csv
 
     from .plots import plot_study
-    out.mkdir(parents=True, exist_ok=True)
     paths = {"table": out / "results.csv", "markdown": out / "results.md", "trials": out / "trials.csv",
              "curves": out / "curves.npz"}
     table = study.table()

@@ -234,3 +234,32 @@ def test_a_symlink_loop_is_one_line(log2, tmp_path, capsys):
     assert fail_line(capsys, "filter", log2, "-o", tmp_path / "a").endswith("-o: " + str(tmp_path / "a") +
                                                                             ": a symlink loop")
     assert "--tum: not with -o -" in fail_line(capsys, "filter", log2, "-o", "-", "--tum")
+
+
+def test_a_study_is_replaced_as_a_set_or_not_at_all_when_terminated(tmp_path):
+    """SIGTERM during a study over an earlier one: the folder holds the earlier study's files or the new one's,
+    never a mix, and no temporary file (they were: new tables beside the old figure, a .study.png.*.part)."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "study"
+    cmd = [sys.executable, "-m", "drs_smoother.cli", "study", "--trials", "2", "--duration", "3", "--settle", "1", "--estimators",
+           "proposed,position-only", "--workers", "1", "--out", str(out)]
+    assert subprocess.run(cmd + ["--seed", "0"], capture_output=True, timeout=300).returncode == 0
+    old = {p.name: p.read_bytes() for p in out.iterdir()}
+    outcomes = set()
+    for delay in (1.0, 2.5, 4.0, 6.0):
+        run = subprocess.Popen(cmd + ["--seed", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        time.sleep(delay)
+        run.send_signal(signal.SIGTERM)
+        run.wait(120)
+        now = {p.name: p.read_bytes() for p in out.iterdir()}
+        assert set(now) == set(old), sorted(set(now) ^ set(old))             # no temporary file left
+        same = [now[n] == old[n] for n in ("results.md", "trials.csv", "results.csv", "curves.npz")]
+        assert all(same) or not any(same), (delay, same)                   # one study's files
+        outcomes.add("old" if all(same) else "new")
+        if not all(same):                                                  # a finished new study: the next
+            out_files = {p.name: p.read_bytes() for p in out.iterdir()}    # run replaces it again
+            old = out_files
+    assert outcomes                                                        # (which one depends on the timing)

@@ -6,7 +6,9 @@ package's errors to one line and an exit status."""
 from __future__ import annotations
 
 import os
+import signal
 import sys
+import threading
 
 from ..errors import DrsError, SettingError
 from ..messages import clear
@@ -22,10 +24,20 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
 }
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised where the command is, so that what it was writing is removed as after Ctrl-C."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     clear()
+    in_main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGTERM, _terminate) if in_main else None
     try:
         code = args.func(args)
         sys.stdout.flush()          # a reader gone away (`| head`) is found here, not at exit
@@ -45,3 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("drs-smoother: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("drs-smoother: terminated", file=sys.stderr)
+        return 143
+    finally:
+        if in_main:
+            signal.signal(signal.SIGTERM, previous)
