@@ -44,6 +44,7 @@ def check_log(log: WalkingLog, uses_surface: bool = True, relative_hint: bool = 
     contacts = frozen_contacts_note(log)
     if contacts:
         notes.append(contacts)
+    notes += stream_gap_notes(log)
     return notes
 
 
@@ -102,6 +103,32 @@ def stream_spans_note(log: WalkingLog) -> str | None:
         return None
     listed = ", ".join(f"{name} {a:.2f}-{b:.2f} s" for name, (a, b) in spans.items())
     return f"the streams cover different spans ({listed}): estimates cover imu.csv's only"
+
+
+GAP_FACTOR = 20.0                       # an interval this many times a stream's median one ...
+GAP_MIN_S = 0.25                        # ... and at least this long is a hole in the stream
+
+
+def stream_gap_notes(log: WalkingLog) -> list[str]:
+    """One line per sampled stream with holes in the middle of the log (intervals over GAP_FACTOR times its
+    median and GAP_MIN_S): the estimates across a hole rest on the other streams (the smoothers have no
+    keyframe in a hole of joints.csv or feet.csv). contacts.csv's flags hold between rows (a log may write
+    its changes only) and aruco.csv has rows only where a marker was seen: neither is checked."""
+    notes = []
+    for name, t in _stream_times(log):
+        if name in ("contacts.csv", "aruco.csv") or len(t) < 3:
+            continue
+        dt = np.diff(t)
+        median = float(np.median(dt))
+        holes = np.flatnonzero(dt > max(GAP_FACTOR * median, GAP_MIN_S))
+        if not len(holes):
+            continue
+        k = holes[np.argmax(dt[holes])]
+        more = f" (and {len(holes) - 1} more)" if len(holes) > 1 else ""
+        notes.append(f"{name}: a hole in the middle of the stream, {dt[k]:.2f} s at {t[k]:.2f}-{t[k + 1]:.2f} s{more} "
+                     f"({dt[k] / median:.0f}x its {median:.3g} s interval): the estimates across it rest on the other "
+                     "streams")
+    return notes
 
 
 def frozen_contacts_note(log: WalkingLog) -> str | None:

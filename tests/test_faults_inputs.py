@@ -2,6 +2,7 @@
 or run with a note; an estimate's provenance (its sidecar) checked by evaluate; the log reader
 under random corruptions (hypothesis): the project's format error naming a file, or the data."""
 import json
+import re
 import shutil
 
 import numpy as np
@@ -249,3 +250,19 @@ def test_a_zero_imu_noise_and_a_bad_scheduler_address_are_one_line(log2, tmp_pat
         line = fail_line(capsys, "study", "--trials", "1", "--duration", "2", "--estimators", "proposed",
                          "--scheduler", address, "--out", tmp_path / "st")
         assert f"error: --scheduler: '{address}': not a Dask scheduler address" in line
+
+
+def test_a_hole_in_the_middle_of_a_stream_is_said(log2, tmp_path, capsys):
+    """Half a second missing from joints.csv and from surface.csv: one note each, naming the file and the interval
+    (they ran with no word); the unmodified log has none."""
+    shutil.copytree(log2, tmp_path / "log")
+    for name in ("joints.csv", "surface.csv"):
+        rows = (tmp_path / "log" / name).read_text().splitlines()
+        kept = [rows[0]] + [r for r in rows[1:] if not 0.8 <= float(r.split(",")[0]) < 1.3]
+        (tmp_path / "log" / name).write_text("\n".join(kept) + "\n")
+    code, err = run_fail(capsys, "filter", tmp_path / "log", "-o", tmp_path / "e.csv")
+    assert code == 0
+    for name in ("joints.csv", "surface.csv"):
+        assert re.search(rf"note: {name}: a hole in the middle of the stream, 0\.5\d s at 0\.[78]\d-1\.3\d s", err), err
+    code, err = run_fail(capsys, "filter", log2, "-o", tmp_path / "f.csv")
+    assert code == 0 and "a hole" not in err
