@@ -72,6 +72,11 @@ class StudyConfig:
     filter_chunk: int = 25       # trials per batched filter task
 
     def __post_init__(self):
+        if not self.estimators:
+            raise SettingError("StudyConfig.estimators", "none given (choose from " + ", ".join(ESTIMATORS) + ")")
+        twice = sorted({e for e in self.estimators if self.estimators.count(e) > 1})
+        if twice:
+            raise SettingError("StudyConfig.estimators", f"'{twice[0]}' given twice")
         bad = [e for e in self.estimators if e not in ESTIMATORS]
         if bad:
             raise SettingError("StudyConfig.estimators", f"unknown '{bad[0]}' (choose from {', '.join(ESTIMATORS)})")
@@ -245,7 +250,7 @@ def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, 
         if client is not scheduler:
             client.close()
     else:
-        n = workers or os.cpu_count() or 1
+        n = min(workers or os.cpu_count() or 1, len(todo))      # no more processes than tasks (how says it)
         if n == 1:
             for i, (e, tr) in enumerate(todo):
                 collect(run_task(log, config, e, tr), i)

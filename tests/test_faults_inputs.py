@@ -266,3 +266,16 @@ def test_a_hole_in_the_middle_of_a_stream_is_said(log2, tmp_path, capsys):
         assert re.search(rf"note: {name}: a hole in the middle of the stream, 0\.5\d s at 0\.[78]\d-1\.3\d s", err), err
     code, err = run_fail(capsys, "filter", log2, "-o", tmp_path / "f.csv")
     assert code == 0 and "a hole" not in err
+
+
+def test_flags_that_were_silently_taken_are_refused_or_said(log2, tmp_path, capsys):
+    """--estimators "" ran all seven, proposed,proposed two identical columns; --noise gyro=..,gyro=.. kept the last;
+    --init "" was ignored; --workers 500 started 500 processes for 2 trials (now: no more than the tasks)."""
+    study = ["study", "--trials", "2", "--duration", "2", "--settle", "1", "--out", tmp_path / "st"]
+    assert "--estimators: unknown ''" in fail_line(capsys, *study, "--estimators", "")
+    assert "--estimators: 'proposed' given twice" in fail_line(capsys, *study, "--estimators", "proposed,proposed")
+    assert "--noise: 'gyro' given twice" in fail_line(capsys, "filter", log2, "-o", tmp_path / "e.csv", "--noise",
+                                                    "gyro=0.002,gyro=0.5")
+    assert "argument --init: empty" in fail_line(capsys, "filter", log2, "-o", tmp_path / "e.csv", "--init", "")
+    code, err = run_fail(capsys, *study, "--estimators", "proposed", "--workers", "500")
+    assert code == 0 and "on 1 local process" in err

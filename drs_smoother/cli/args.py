@@ -107,8 +107,15 @@ def add_rerun_flag(p) -> None:
                         "time (needs rerun-sdk: pip install 'drs-smoother[rerun]')")
 
 
+def _init_spec(text: str) -> str:
+    """--init's SPEC: not empty (an empty one was ignored: the run started where it would without it)."""
+    if not text.strip():
+        raise argparse.ArgumentTypeError("empty (give groundtruth, estimate:EST.csv or yaw=DEG[,x=M,y=M,z=M])")
+    return text
+
+
 def add_init_flag(p) -> None:
-    p.add_argument("--init", default=None, metavar="SPEC",
+    p.add_argument("--init", default=None, metavar="SPEC", type=_init_spec,
                    help="where to start instead of roll/pitch from the accelerometer, yaw 0, v = 0, p = 0: "
                         "groundtruth (groundtruth.csv at the first IMU sample), estimate:EST.csv (that "
                         "estimate's row there, its std columns as the prior), either with @T to start the run "

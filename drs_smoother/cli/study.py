@@ -13,7 +13,7 @@ def cmd_study(args) -> int:
     from ..sim import SimConfig, simulate
     from ..study import InitialErrorSpec, StudyConfig, markdown_table, run_study, write_study
     from ..estimators import ESTIMATORS
-    estimators = tuple(args.estimators.split(",")) if args.estimators else ESTIMATORS
+    estimators = tuple(e.strip() for e in args.estimators.split(",")) if args.estimators is not None else ESTIMATORS
     config = StudyConfig(scenario=args.scenario, duration_s=args.duration, trials=args.trials, seed=args.seed,
                          errors=InitialErrorSpec(args.roll_pitch_deg, args.yaw_deg, args.velocity, args.position),
                          estimators=estimators, lag_s=args.lag, settle_s=args.settle)

@@ -91,6 +91,8 @@ def parse_noise(text: str | None, flag: str = "--noise") -> dict:
     for item in text.split(","):
         key, _, value = item.partition("=")
         key = key.strip()
+        if key in out:
+            raise DrsError(f"{flag}: '{key}' given twice")
         if key not in NOISE_KEYS:
             raise DrsError(f"{flag}: unknown noise key '{key}' (known: {', '.join(NOISE_KEYS)})")
         try:
