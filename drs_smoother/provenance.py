@@ -41,14 +41,16 @@ def log_fingerprint(log_folder: str | Path) -> str:
 
 
 def write_sidecar(estimate_csv: str | Path, log_folder: str | Path, estimator: str, options: dict,
-                  t_s: np.ndarray, messages: list[str] = ()) -> Path | None:
+                  t_s: np.ndarray, messages: list[str] = (), fingerprint: str | None = None) -> Path | None:
     """Write EST.json beside EST.csv (not for an estimate written to a device such as /dev/stdout);
-    messages: the notes and warnings the run printed."""
+    messages: the notes and warnings the run printed; fingerprint: the log's log_fingerprint as the run read
+    it (taken before it was read; default: now)."""
     est = Path(estimate_csv)
     if est.exists() and not est.is_file():
         return None
     record = {"format": SIDECAR_FORMAT, "version": SIDECAR_VERSION,
-              "log": str(Path(log_folder).resolve()), "log_sha256": log_fingerprint(log_folder),
+              "log": str(Path(log_folder).resolve()),
+              "log_sha256": fingerprint if fingerprint is not None else log_fingerprint(log_folder),
               "estimator": estimator, "options": options,
               "span_s": [float(t_s[0]), float(t_s[-1])] if len(t_s) else None, "rows": int(len(t_s)),
               "messages": list(messages), "drs_smoother": _version()}

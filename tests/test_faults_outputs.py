@@ -263,3 +263,25 @@ def test_a_study_is_replaced_as_a_set_or_not_at_all_when_terminated(tmp_path):
             out_files = {p.name: p.read_bytes() for p in out.iterdir()}    # run replaces it again
             old = out_files
     assert outcomes                                                        # (which one depends on the timing)
+
+
+def test_the_sidecar_vouches_for_the_log_as_it_was_read(log2, tmp_path, capsys, monkeypatch):
+    """metadata.json edited while the run goes: the sidecar's hash is the log's as read at the start (it was the
+    edited one's, taken at the end), and a warning says the log changed."""
+    import json
+    import shutil
+    from drs_smoother import estimates
+    from drs_smoother.provenance import log_fingerprint
+    log = tmp_path / "log"
+    shutil.copytree(log2, log)
+    before = log_fingerprint(log)
+    write = estimates.write_estimate_csv
+
+    def edit_then_write(est, path):
+        (log / "metadata.json").write_text((log / "metadata.json").read_text() + " ")
+        return write(est, path)
+    monkeypatch.setattr(estimates, "write_estimate_csv", edit_then_write)
+    assert main(["filter", str(log), "-o", str(tmp_path / "e.csv")]) == 0
+    assert "changed during the run" in capsys.readouterr().err
+    record = json.loads((tmp_path / "e.json").read_text())
+    assert record["log_sha256"] == before != log_fingerprint(log) and "log_sha256" not in record["options"]

@@ -6,7 +6,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..errors import DrsError
-from ..messages import note, said
+from ..messages import note, said, warning
 
 
 def with_noise(log, text: str | None):
@@ -45,6 +45,9 @@ def check_estimate_outputs(args) -> None:
     from ..initial import init_input
     extra = [p for p in [init_input(args.init)] if p is not None and p.is_file()]
     check_outputs({**outputs, **rerun_output(args)}, inputs=[args.log, *extra])
+    if not direct:                          # the log as this run reads it (before it is read), for the sidecar
+        from ..provenance import log_fingerprint
+        args.log_sha256 = log_fingerprint(args.log)
 
 
 def rerun_output(args) -> dict:
@@ -103,11 +106,15 @@ def write_sidecar(args, estimator: str, est, camera, frame=None) -> None:
     from ..provenance import write_sidecar
     if is_direct(args.output):              # no EST.json beside a device or a pipe
         return
-    options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command")}
+    from ..provenance import log_fingerprint
+    read = getattr(args, "log_sha256", None)
+    if read is not None and log_fingerprint(args.log) != read:
+        warning(f"{args.log} changed during the run: the sidecar vouches for the log as it was read at the start")
+    options = {k: v for k, v in vars(args).items() if k not in ("func", "log", "output", "command", "log_sha256")}
     options["camera"] = "base poses" if camera is not None and not camera.skipped else "none"
     if frame is not None:
         options["frame"] = frame.as_dict()
-    write_sidecar(args.output, args.log, estimator, options, est.t, messages=said())
+    write_sidecar(args.output, args.log, estimator, options, est.t, messages=said(), fingerprint=read)
 
 
 def contact_policy(args, log) -> str:
