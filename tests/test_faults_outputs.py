@@ -236,33 +236,62 @@ def test_a_symlink_loop_is_one_line(log2, tmp_path, capsys):
     assert "--tum: not with -o -" in fail_line(capsys, "filter", log2, "-o", "-", "--tum")
 
 
-def test_a_study_is_replaced_as_a_set_or_not_at_all_when_terminated(tmp_path):
-    """SIGTERM during a study over an earlier one: the folder holds the earlier study's files or the new one's,
-    never a mix, and no temporary file (they were: new tables beside the old figure, a .study.png.*.part)."""
-    import signal
-    import subprocess
-    import sys
-    import time
+@pytest.fixture(scope="module")
+def small_study():
+    from drs_smoother.sim import SimConfig, simulate
+    from drs_smoother.study import StudyConfig, run_study
+    log = simulate(SimConfig(duration_s=2.0, seed=1))[0]
+    runs = [run_study(log, StudyConfig(trials=2, duration_s=2.0, seed=seed, settle_s=1.0,
+                                       estimators=("proposed", "position-only")), workers=1) for seed in (0, 1)]
+    return log, runs
+
+
+def test_a_study_is_replaced_as_a_set_or_not_at_all(small_study, tmp_path, monkeypatch):
+    """An interrupt (Ctrl-C, or SIGTERM, which the command line raises where the command is) while a study is
+    written over an earlier one: the folder keeps the earlier study's files, whole, and no temporary file (it
+    held new tables beside the old figure, and a .study.png.*.part); a finished write replaces them all."""
+    from drs_smoother import plots, study as study_module
+    from drs_smoother.cli import Terminated
+    log, (old, new) = small_study
     out = tmp_path / "study"
-    cmd = [sys.executable, "-m", "drs_smoother.cli", "study", "--trials", "2", "--duration", "3", "--settle", "1", "--estimators",
-           "proposed,position-only", "--workers", "1", "--out", str(out)]
-    assert subprocess.run(cmd + ["--seed", "0"], capture_output=True, timeout=300).returncode == 0
-    old = {p.name: p.read_bytes() for p in out.iterdir()}
-    outcomes = set()
-    for delay in (1.0, 2.5, 4.0, 6.0):
-        run = subprocess.Popen(cmd + ["--seed", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        time.sleep(delay)
-        run.send_signal(signal.SIGTERM)
-        run.wait(120)
-        now = {p.name: p.read_bytes() for p in out.iterdir()}
-        assert set(now) == set(old), sorted(set(now) ^ set(old))             # no temporary file left
-        same = [now[n] == old[n] for n in ("results.md", "trials.csv", "results.csv", "curves.npz")]
-        assert all(same) or not any(same), (delay, same)                   # one study's files
-        outcomes.add("old" if all(same) else "new")
-        if not all(same):                                                  # a finished new study: the next
-            out_files = {p.name: p.read_bytes() for p in out.iterdir()}    # run replaces it again
-            old = out_files
-    assert outcomes                                                        # (which one depends on the timing)
+    study_module.write_study(old, out, log)
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    plot = plots.plot_study
+    for stop in (KeyboardInterrupt, Terminated):
+        def stopped(*args, stop=stop, **kwargs):
+            plot(*args, **kwargs)                     # the figure written, then the signal arrives
+            raise stop
+        monkeypatch.setattr(plots, "plot_study", stopped)
+        with pytest.raises(stop):
+            study_module.write_study(new, out, log)
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    monkeypatch.setattr(plots, "plot_study", plot)
+    study_module.write_study(new, out, log)
+    after = {p.name: p.read_bytes() for p in out.iterdir()}
+    assert set(after) == set(before) and all(after[n] != before[n] for n in ("results.md", "trials.csv"))
+
+
+def test_sigterm_is_raised_where_the_command_is_and_exits_143(monkeypatch, capsys):
+    """main() turns SIGTERM into an exception in the running command (so atomic writes clean up), says it, and
+    puts the previous handler back."""
+    import signal
+    from drs_smoother.cli import Terminated, _terminate
+    with pytest.raises(Terminated):
+        _terminate(signal.SIGTERM, None)
+    seen = {}
+
+    def command(args):
+        seen["handler"] = signal.getsignal(signal.SIGTERM)
+        raise Terminated
+    import argparse
+
+    class Parser:
+        def parse_args(self, argv):
+            return argparse.Namespace(func=command, command="demo")
+    monkeypatch.setattr("drs_smoother.cli.build_parser", Parser)
+    previous = signal.getsignal(signal.SIGTERM)
+    assert main(["demo"]) == 143 and "terminated" in capsys.readouterr().err
+    assert seen["handler"] is _terminate and signal.getsignal(signal.SIGTERM) is previous
 
 
 def test_the_sidecar_vouches_for_the_log_as_it_was_read(log2, tmp_path, capsys, monkeypatch):
