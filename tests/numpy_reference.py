@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 
-from drs_smoother.inekf.process import IsotropicNoise
+from numpy_process import IsotropicNoise
 from drs_smoother.inekf.state import SL_P, SL_R, SL_V, FilterState, sl_d
-from drs_smoother.inekf.measurements import plane_basis
+from numpy_measurements import plane_basis
 from drs_smoother.lie import I3, SERIES, SMALL_ANGLE, hat
 
 

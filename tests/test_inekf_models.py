@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from drs_smoother.inekf.measurements import orientation_model, plane_basis, position_model, update
-from drs_smoother.inekf.process import error_dynamics, propagate, propagate_mean, transition
+from numpy_measurements import orientation_model, plane_basis, position_model, update
+from numpy_process import error_dynamics, propagate, propagate_mean, transition
 from drs_smoother.inekf.state import FilterState
 from drs_smoother.lie import hat, sek3_exp, sek3_log, sek3_make, sek3_split, so3_exp
 from helpers import numerical_jacobian
@@ -187,7 +187,7 @@ def test_jump_is_identity_on_the_right_invariant_error():
 
 @pytest.mark.parametrize("M", [1, 3])
 def test_isotropic_propagation_equals_the_general_one(M):
-    from drs_smoother.inekf.process import IsotropicNoise, propagate_isotropic
+    from numpy_process import IsotropicNoise, propagate_isotropic
     s = _random_state(M=M)
     s.P[:] = np.eye(12) * 0.02 + 0.001
     noise = IsotropicNoise(0.01, 0.2, 0.03)
@@ -323,7 +323,7 @@ def test_error_dynamics_of_the_surface_twist_at_the_estimated_contact_point():
 @pytest.mark.parametrize("M,K", [(1, 1), (3, 2)])
 def test_isotropic_propagation_equals_the_general_one_with_a_rotating_surface(M, K):
     """The isotropic kernel's blockwise Phi (the (d, d) blocks applied first) equals the general one."""
-    from drs_smoother.inekf.process import IsotropicNoise, propagate_isotropic
+    from numpy_process import IsotropicNoise, propagate_isotropic
     R = so3_exp(RNG.normal(size=(M, 3)))
     n = 9 + 3 * K
     P = np.broadcast_to(np.eye(n) * 0.02 + 0.001, (M, n, n)).copy()

@@ -5,8 +5,8 @@ import pytest
 
 import numpy_reference as ref
 from drs_smoother.inekf import kernel
-from drs_smoother.inekf.measurements import contact_update, plane_basis
-from drs_smoother.inekf.process import IsotropicNoise, propagate, propagate_isotropic
+from numpy_measurements import contact_update, plane_basis
+from numpy_process import IsotropicNoise, propagate, propagate_isotropic
 from drs_smoother.inekf.state import FilterState, add_contact, remove_contact
 from drs_smoother.lie import so3_exp
 
@@ -74,8 +74,9 @@ def test_the_nis_per_kind_equals_a_recomputation_from_the_stacked_update(M, K):
     """tune's NIS per measurement kind: the kernel's per-row terms are the rows of L^-1 z (S = L L^T of the
     stacked update, the oracle's z and S), and the engine's counters give each kind its own rows (position:
     the first 3 of each column's 5) with the right row counts."""
-    from drs_smoother.inekf import engine
     from drs_smoother.inekf import registers as rg
+    from drs_smoother.inekf.kinds import REGISTRY, camera_pose, kinematics
+    from drs_smoother.inekf.kinds.counting import count_innovations
     rng = np.random.default_rng(300 + M + 10 * K)
     s = _state(rng, M, K, False)
     o = s.copy()
@@ -89,15 +90,18 @@ def test_the_nis_per_kind_equals_a_recomputation_from_the_stacked_update(M, K):
     white = np.linalg.solve(L, z[..., None])[..., 0]
     np.testing.assert_allclose(w2, white ** 2, rtol=1e-9, atol=1e-12)
     np.testing.assert_allclose(logd, np.log(np.diagonal(L, axis1=1, axis2=2) ** 2), rtol=1e-9, atol=1e-12)
-    si, sf = np.zeros(rg.N_INT, np.int64), np.zeros(rg.N_FLOAT)
-    engine._count_innovations(sf, si, w2, logd, 5, rg.KIND_POSITION)
+    reg = rg.EngineRegisters.start(2, 0.0, len(REGISTRY))
+    si, sf, innov = reg.si, reg.sf, reg.innovations
+    count_innovations(reg.loop(np.zeros(rg.N_CONFIG), np.zeros(3), np.zeros(3), np.zeros(3), 0, 0), kinematics.CODE,
+                      w2, logd, 5, 3)
     position = np.r_[[np.arange(5 * c, 5 * c + 3) for c in range(len(cols))]].ravel()
     orientation = np.setdiff1d(np.arange(5 * len(cols)), position)
-    for kind, rows in ((rg.KIND_POSITION, position), (rg.KIND_ORIENTATION, orientation)):
-        assert si[rg.I_DOF_KIND + kind] == len(rows) == (3 if kind == rg.KIND_POSITION else 2) * len(cols)
-        assert sf[rg.F_NIS_KIND + kind] == pytest.approx(np.mean(np.sum(white[:, rows] ** 2, axis=1)), rel=1e-9)
-        assert sf[rg.F_LOGDET_KIND + kind] == pytest.approx(np.mean(np.sum(logd[:, rows], axis=1)), rel=1e-9)
-    assert si[rg.I_DOF_KIND + rg.KIND_CAMERA] == 0
+    for slot, rows in ((0, position), (1, orientation)):
+        assert innov[kinematics.CODE, slot, 2] == len(rows) == (3 if slot == 0 else 2) * len(cols)
+        assert innov[kinematics.CODE, slot, 0] == pytest.approx(np.mean(np.sum(white[:, rows] ** 2, axis=1)), rel=1e-9)
+        assert innov[kinematics.CODE, slot, 1] == pytest.approx(np.mean(np.sum(logd[:, rows], axis=1)), rel=1e-9)
+    assert kinematics.INNOVATIONS == ("kinematics position", "sole orientation")
+    assert not innov[camera_pose.CODE].any()
     # the total is the stacked update's NIS, z^T S^-1 z
     assert sf[rg.F_NIS_SUM] == pytest.approx(np.mean(np.sum(z * np.linalg.solve(S, z[..., None])[..., 0], -1)),
                                              rel=1e-9)

@@ -4,7 +4,7 @@ import pytest
 
 from drs_smoother.evaluation import groundtruth_at
 from drs_smoother.inekf.inputs import kinematics_from_log, surface_at
-from drs_smoother.inekf.support import support_schedule
+from drs_smoother.inekf.contact_models.support_foot import support_schedule
 from drs_smoother.lie import so3_log
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.sim.sensors import SensorConfig

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from drs_smoother.inekf import FilterConfig, run_filter
-from drs_smoother.inekf.contacts import contact_schedule
+from drs_smoother.inekf.contact_models.columns import contact_schedule
 from drs_smoother.inekf.state import FilterState, add_contact, remove_contact, sl_d
 from drs_smoother.lie import so3_exp
 from drs_smoother.smoother.batch import smooth_batch

@@ -6,9 +6,9 @@ jump. Unobservable directions = 12 - rank(O)."""
 import numpy as np
 import pytest
 
-from drs_smoother.inekf.process import error_dynamics, transition
+from numpy_process import error_dynamics, transition
 from drs_smoother.inekf.state import SL_P, SL_R, FilterState
-from drs_smoother.inekf.support import support_schedule
+from drs_smoother.inekf.contact_models.support_foot import support_schedule
 from drs_smoother.lie import hat
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.sim.sensors import SensorConfig

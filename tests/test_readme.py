@@ -25,3 +25,12 @@ def test_the_readme_is_short_and_its_links_resolve():
             if target.startswith("http"):
                 continue
             assert (page.parent / target).exists(), f"{page.name}: link to {target} does not resolve"
+
+
+def test_pyproject_installs_every_package_folder():
+    """A fresh `pip install .` (not the editable one) gets every subpackage: each folder with an __init__.py
+    is listed in pyproject's packages."""
+    import tomllib
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    folders = {".".join(p.parent.relative_to(ROOT).parts) for p in (ROOT / "drs_smoother").rglob("__init__.py")}
+    assert folders - listed == set()

@@ -12,7 +12,7 @@ import pytest
 
 from drs_smoother.evaluation import chi2_band, euler_zyx, nees, right_invariant_error
 from drs_smoother.inekf import FilterConfig, InitialState, run_filter
-from drs_smoother.inekf.process import error_dynamics, transition
+from numpy_process import error_dynamics, transition
 from drs_smoother.inekf.state import FilterState
 from drs_smoother.lie import hat, so3_exp
 from drs_smoother.relative import relative_case, relative_log, truth_in_relative_frame
@@ -145,7 +145,7 @@ def test_nees_over_20_trials_is_inside_the_chi2_band():
 def _relative_unobservable(scenario: str) -> int:
     """Unobservable directions of the relative model over 2 s along the truth: A without gravity, H of
     the leg kinematics and of the sole normal against S''s z axis, the identity jump."""
-    from drs_smoother.inekf.support import support_schedule
+    from drs_smoother.inekf.contact_models.support_foot import support_schedule
     cfg = SimConfig(scenario=scenario, duration_s=2.0, seed=0, sensors=NOISE_FREE, foot_imu=FootImuConfig(gyro=0.0, accel=0.0))
     log = simulate(cfg)[0]
     rel, frame = relative_log(_without_surface(log))

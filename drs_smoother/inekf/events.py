@@ -10,47 +10,26 @@ from __future__ import annotations
 
 import heapq
 import math
-from enum import IntEnum
 
 import numpy as np
 
 from ..errors import DrsError
+from .kinds import REGISTRY, Stream  # noqa: F401  (the stream kinds, derived from the registry)
 
-
-class Stream(IntEnum):
-    """A measurement stream of the online filter."""
-
-    CONTACTS = 0
-    SURFACE = 1
-    FOOT_VELOCITY = 2
-    IMU = 3
-    KINEMATICS = 4
-    CAMERA_POSE = 5
-
-    @property
-    def label(self) -> str:
-        return self.name.lower()
-
-    @property
-    def priority(self) -> int:
-        """Order on equal time stamps (lower first)."""
-        return PRIORITY[self]
-
-
-PRIORITY = {Stream.CONTACTS: 0, Stream.SURFACE: 0, Stream.FOOT_VELOCITY: 0, Stream.IMU: 1, Stream.KINEMATICS: 2,
-            Stream.CAMERA_POSE: 2}
+PRIORITY = {s: REGISTRY.priority[s] for s in Stream}
 CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS, CAMERA_POSE = (
     Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY, Stream.IMU, Stream.KINEMATICS, Stream.CAMERA_POSE)
-STREAMS = {s: s.label for s in Stream}
+STREAMS = {s: s.name.lower() for s in Stream}
 
 
 class EventQueue:
     """Events in time order (then priority, then arrival), released up to a horizon."""
 
-    def __init__(self, tolerance_s: float = 0.0):
+    def __init__(self, tolerance_s: float = 0.0, kinds=REGISTRY):
         if tolerance_s < 0:
             raise DrsError(f"tolerance: must be >= 0 s, got {tolerance_s}")
         self.tolerance_s = tolerance_s
+        self._priority, self._labels = kinds.priority, kinds.labels
         self._heap: list = []
         self._seq = 0
         self.done = (-np.inf, -1)          # (t, priority) of the latest released event
@@ -63,7 +42,7 @@ class EventQueue:
         t = float(t)
         if not self._admitted(t, kind):
             return False
-        heapq.heappush(self._heap, (t, PRIORITY[kind], self._seq, kind, payload))
+        heapq.heappush(self._heap, (t, self._priority[kind], self._seq, kind, payload))
         self._seq += 1
         self.newest = max(self.newest, t)
         return True
@@ -73,7 +52,7 @@ class EventQueue:
         one step; False (and counted) when it is older than what was released."""
         if not self._admitted(t, kind):
             return False
-        self.done = (t, PRIORITY[kind])
+        self.done = (t, self._priority[kind])
         if t > self.newest:
             self.newest = t
         return True
@@ -81,10 +60,10 @@ class EventQueue:
     def _admitted(self, t: float, kind: Stream) -> bool:
         """A finite time stamp not older than what was released (else counted and reported)."""
         if not math.isfinite(t):
-            raise DrsError(f"{STREAMS[kind]}: time stamp {t} is not finite")
-        if (t, PRIORITY[kind]) >= self.done:
+            raise DrsError(f"{self._labels[kind]}: time stamp {t} is not finite")
+        if (t, self._priority[kind]) >= self.done:
             return True
-        name = STREAMS[kind]
+        name = self._labels[kind]
         n = self.late_rejected[name] = self.late_rejected.get(name, 0) + 1
         if n <= 3:
             self.warnings.append(f"{name}: measurement at t = {t:.6f} s arrived after t = {self.done[0]:.6f} s "
@@ -108,10 +87,11 @@ class EventBatch:
     """Released events not yet through the loop, in release order: time, kind and row (into the
     stream's history, or for contacts and kinematics into this batch's own rows, `row_of`)."""
 
-    def __init__(self, capacity: int = 64):
+    def __init__(self, n_kinds: int = len(REGISTRY), capacity: int = 64):
         self.t, self.kind, self.row = np.empty(capacity), np.empty(capacity, np.int64), np.empty(capacity, np.int64)
         self.n = 0
-        self.count = [0] * len(Stream)      # events of each kind in the batch
+        self.n_kinds = n_kinds
+        self.count = [0] * n_kinds      # events of each kind in the batch
 
     def add(self, t: float, kind: int, row: int) -> None:
         n = self.n
@@ -127,24 +107,20 @@ class EventBatch:
 
     def clear(self) -> None:
         self.n = 0
-        self.count = [0] * len(Stream)
+        self.count = [0] * self.n_kinds
 
 
-def log_events(log, kin_t: np.ndarray, t_from: float = -np.inf, t_to: float = np.inf
+def log_events(log, kin_t: np.ndarray, t_from: float = -np.inf, t_to: float = np.inf, kinds=REGISTRY
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(times, kinds, row indices) of every measurement of a log with t_from <= t < t_to in the online
-    filter's order (time, then contacts / surface / foot velocity, IMU, kinematics): consecutive windows
-    give the whole log's order piece by piece."""
-    parts = [(log.imu.t, IMU), (kin_t, KINEMATICS), (log.contacts.t, CONTACTS), (log.surface.t, SURFACE)]
-    if log.foot_velocity is not None:
-        parts.append((log.foot_velocity.t, FOOT_VELOCITY))
-    if log.camera_pose is not None:
-        parts.append((log.camera_pose.t, CAMERA_POSE))
+    filter's order (time, then each kind's priority: contacts / surface / foot velocity, IMU, kinematics
+    and camera; then the kinds' order): consecutive windows give the whole log's order piece by piece."""
+    parts = [(t, m.CODE) for m in kinds.modules if (t := m.log_times(log, kin_t)) is not None]
     spans = [(int(np.searchsorted(t, t_from, side="left")), int(np.searchsorted(t, t_to, side="left")))
              for t, _ in parts]
     times = np.concatenate([t[a:b] for (t, _), (a, b) in zip(parts, spans)])
-    kinds = np.concatenate([np.full(b - a, int(k), np.int64) for (_, k), (a, b) in zip(parts, spans)])
+    codes = np.concatenate([np.full(b - a, int(k), np.int64) for (_, k), (a, b) in zip(parts, spans)])
     rows = np.concatenate([np.arange(a, b) for a, b in spans])
-    prio = np.array([PRIORITY[k] for k in sorted(PRIORITY)])[kinds]
-    order = np.lexsort((kinds, prio, times))
-    return times[order], kinds[order], rows[order]
+    prio = np.array(kinds.priority)[codes]
+    order = np.lexsort((codes, prio, times))
+    return times[order], codes[order], rows[order]

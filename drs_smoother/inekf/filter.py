@@ -45,8 +45,9 @@ from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contac
                      with_bias_prior)
 from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
 from .inputs import JointsKinematics, kinematics_from_log, require_contact_velocity_source
+from .kinds.kinematics import KinematicsSample, sample_of
 from .registers import FilterOutputs
-from .online import KinematicsSample, OnlineFilter
+from .online import OnlineFilter
 from .stats import FilterStats
 
 
@@ -119,42 +120,20 @@ def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: In
 
 def feed_log(f: OnlineFilter, log: WalkingLog, kin) -> None:
     """Stream a log's measurements into an OnlineFilter in time order (kin: the log's Kinematics)."""
-    times, kinds, rows = log_events(log, kin.t)
+    times, kinds, rows = log_events(log, kin.t, kinds=f.kinds)
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
         send(f, log, t, kind, r, kin)
 
 
 def send(f: OnlineFilter, log: WalkingLog, t: float, kind: int, r: int, kin=None) -> None:
-    """Hand row r of one of the log's streams to the online filter. Kinematics: row r of the
-    precomputed `kin`, or (kin None) the joints / feet reading, the kinematics computed online."""
-    if kind == IMU:
-        f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
-    elif kind == KINEMATICS:
-        if kin is not None:
-            f.add_kinematics(t, kinematics_sample(kin, r))
-        elif log.joints is not None:
-            f.add_joints(t, log.joints.q[r])
-        else:
-            q = log.feet.quat_base_sole_wxyz
-            f.add_feet(t, log.feet.p_base_sole[r], None if q is None else q[r])
-    elif kind == CONTACTS:
-        f.add_contacts(t, log.contacts.in_contact[r])
-    elif kind == SURFACE:
-        s = log.surface
-        f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r],
-                      s.w_world_surface[r])
-    elif kind == CAMERA_POSE:
-        c = log.camera_pose
-        f.add_camera_pose(t, c.R_world_base[r], c.p_world_base[r], c.cov[r])
-    else:
-        f.add_foot_velocity(t, log.foot_velocity.v_world[r])
+    """Hand row r of one of the log's streams to the online filter (its kind's module: kinds/). Kinematics:
+    row r of the precomputed `kin`, or (kin None) the joints / feet reading, the kinematics computed online."""
+    f.kinds.modules[kind].send(f, log, t, r, kin)
 
 
 def kinematics_sample(kin, j: int) -> KinematicsSample:
     """Row j of an inputs.Kinematics as the online filter's KinematicsSample."""
-    return KinematicsSample(kin.p_base_sole[j], None if kin.n_base_sole is None else kin.n_base_sole[j],
-                            kin.cov_pos[j], None if kin.cov_rot is None else kin.cov_rot[j],
-                            None if kin.J_pos is None else kin.J_pos[j])
+    return sample_of(kin, j)
 
 
 def filter_estimate(result: FilterResult, trial: int = 0):

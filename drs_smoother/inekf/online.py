@@ -41,29 +41,16 @@ from .setup import SensorSetup, sensor_setup
 from . import engine
 from .config import (FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
                      with_bias_prior)
-from .contacts import CONTACT_MODELS
+from .contact_models import CONTACT_MODELS
 from . import registers as rg
-from .registers import EngineRegisters, FilterOutputs, engine_config
+from .registers import EngineRegisters, FilterOutputs, LoopState, engine_config
 from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
-from .histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory
 from .inputs import attitude_from_specific_force, joint_kinematics
+from .kinds import REGISTRY
+from .kinds.kinematics import KinematicsSample  # noqa: F401  (re-exported: the streaming API's sample)
+from .kinds.validation import vector
 from .state import FilterState, world_std
 from .stats import FilterStats
-
-
-@dataclass(frozen=True)
-class KinematicsSample:
-    """One kinematics reading, base (IMU) frame, per foot f."""
-
-    p_base_sole: np.ndarray            # (F, 3) sole positions (NaN rows: foot without kinematics)
-    n_base_sole: np.ndarray | None     # (F, 3) sole normals bR_f e3
-    cov_pos: np.ndarray                # (F, 3, 3)
-    cov_rot: np.ndarray | None         # (F, 3, 3)
-    J_pos: np.ndarray | None           # (F, 3, nq) for the jump's covariance
-
-    @property
-    def finite(self) -> np.ndarray:
-        return np.isfinite(self.p_base_sole).all(axis=-1)
 
 
 @dataclass
@@ -94,8 +81,9 @@ class OnlineFilter:
 
     def __init__(self, setup: SensorSetup, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
                  robot=None, tolerance_s: float = 0.0, recorder=None, use_sole_orientation: bool = True,
-                 outputs: "FilterOutputs | None" = None):
-        self.events = EventQueue(tolerance_s)
+                 outputs: "FilterOutputs | None" = None, kinds=REGISTRY):
+        self.kinds = kinds                                   # the measurement kinds (kinds.MeasurementKinds)
+        self.events = EventQueue(tolerance_s, kinds)
         self.setup = setup = sensor_setup(setup)           # (a log's Metadata gives its own)
         self.config, self.robot, self.tolerance_s, self.recorder = config, robot, tolerance_s, recorder
         self.noise = resolve_noise(setup, config)
@@ -109,35 +97,50 @@ class OnlineFilter:
         self.g = np.asarray(setup.gravity, float)
         self.u_belt = np.asarray(setup.belt_velocity_surface, float)
         self.use_orientation = config.variant == "proposed" and use_sole_orientation
-        self.surface = SurfaceHistory(self.g)
-        self.fv = FootVelocityHistory(F, config.foot_velocity_max_gap_s)
-        self.camera = CameraPoseHistory()
-        self.imu_gyro, self.imu_accel = Growing((3,)), Growing((3,))
+        self.histories = [m.History(self) for m in kinds.modules]     # one per kind, by code
         self.contacts = CONTACT_MODELS[config.contacts](F)
         self._init = init
         self.initial_state: InitialState | None = None     # the one used (after initialisation)
         self._state: FilterState | None = None
         self._registers: EngineRegisters | None = None
-        self._batch = EventBatch()              # released events not yet through the loop
-        self._batch_flags = Growing((F,), 16, np.bool_)     # their contact flags and kinematics
-        self._batch_kinematics = KinematicsBatch(F)
+        self._batch = EventBatch(len(kinds))     # released events not yet through the loop
+        self._loop = engine.loop_for(kinds)
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
-        self._last_kinematics: KinematicsSample | None = None
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
 
+    @property
+    def surface(self):
+        """The surface samples so far (histories.SurfaceHistory)."""
+        return self.histories[SURFACE]
+
+    @property
+    def fv(self):
+        """The foot-velocity samples so far (histories.FootVelocityHistory)."""
+        return self.histories[FOOT_VELOCITY]
+
+    @property
+    def camera(self):
+        """The camera base poses so far (histories.CameraPoseHistory)."""
+        return self.histories[CAMERA_POSE]
+
     # ------------------------------------------------------------------ measurements in
+    def add(self, kind: str, t: float, *args) -> None:
+        """A measurement of any registered kind by its label (kinds/: its module's payload takes args)."""
+        code = self.kinds.code(kind)
+        self._push(t, code, self.kinds.modules[code].payload(self, *args))
+
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
-        self._push(t, IMU, (_array(gyro_base, (3,), "add_imu: gyro"), _array(accel_base, (3,), "add_imu: accel")))
+        self.add("imu", t, gyro_base, accel_base)
 
     def add_joints(self, t: float, q) -> None:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
         if self.robot is None:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
-        p, n, cov_pos, cov_rot, J_pos = joint_kinematics(self.robot, _array(q, (self.robot.nq,), "add_joints: q"),
+        p, n, cov_pos, cov_rot, J_pos = joint_kinematics(self.robot, vector(q, (self.robot.nq,), "add_joints: q"),
                                                          self.noise["encoder"])
         # the arrays are this call's own (no copy) and of the model's shapes (no check)
         self._push(t, KINEMATICS, KinematicsSample(p, n, cov_pos, cov_rot, J_pos))
@@ -146,12 +149,12 @@ class OnlineFilter:
                  rot_std_rad: float = 0.01) -> None:
         """Sole positions (F, 3) and optional orientations (F, 4) in the base frame (NaN: foot without)."""
         from ..lie import quat_wxyz_to_rotation
-        p = _array(p_base_sole, (self.F, 3), "add_feet: p_base_sole", nan_ok=True)
+        p = vector(p_base_sole, (self.F, 3), "add_feet: p_base_sole", nan_ok=True)
         s = float(self.noise.get("foot_position", 0.005)) if pos_std_m is None else pos_std_m
         cov = np.broadcast_to(np.eye(3) * s * s, (self.F, 3, 3))
         n = cov_r = None
         if quat_base_sole_wxyz is not None:
-            q = _array(quat_base_sole_wxyz, (self.F, 4), "add_feet: quat", nan_ok=True)
+            q = vector(quat_base_sole_wxyz, (self.F, 4), "add_feet: quat", nan_ok=True)
             norm = np.linalg.norm(q, axis=1)
             bad = np.flatnonzero(np.isfinite(norm) & (np.abs(norm - 1.0) > 1e-3))
             if len(bad):
@@ -161,48 +164,21 @@ class OnlineFilter:
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
 
     def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
-        if self.use_orientation and sample.n_base_sole is None:
-            raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
-                           "quat_base_sole_wxyz); use the position-only variant")
-        F = self.F
-        for name, shape in (("p_base_sole", (F, 3)), ("n_base_sole", (F, 3)), ("cov_pos", (F, 3, 3)),
-                            ("cov_rot", (F, 3, 3))):
-            x = getattr(sample, name)
-            if x is not None and np.shape(x) != shape:
-                raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
-                               f"{', '.join(self.setup.foot_names)}), got {np.shape(x)}")
-        # copied: the sample may be applied later (tolerance, batching) than the caller reuses its arrays
-        self._push(t, KINEMATICS, KinematicsSample(*(None if x is None else np.array(x, dtype=float) for x in (
-            sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos))))
+        self.add("kinematics", t, sample)
 
     def add_contacts(self, t: float, flags) -> None:
-        f = np.asarray(flags)
-        if f.shape != (self.F,):
-            raise DrsError(f"add_contacts: expected {self.F} flags (feet {', '.join(self.setup.foot_names)}), "
-                           f"got shape {f.shape}")
-        self._push(t, CONTACTS, f.astype(bool))
+        self.add("contacts", t, flags)
 
     def add_foot_velocity(self, t: float, v_world) -> None:
-        self._push(t, FOOT_VELOCITY, _array(v_world, (self.F, 3), "add_foot_velocity: v_world"))
+        self.add("foot_velocity", t, v_world)
 
     def add_camera_pose(self, t: float, R_world_base, p_world_base, cov) -> None:
         """The base's world pose measured by the camera at t (vision.base_pose): cov (6, 6) over
         [rotation error (world, R_meas = Exp(n) R), position]."""
-        R = _array(R_world_base, (3, 3), "add_camera_pose: R_world_base")
-        if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-            raise DrsError("add_camera_pose: R_world_base is not a rotation")
-        C = _array(cov, (6, 6), "add_camera_pose: cov")
-        if np.abs(C - C.T).max() > 1e-9 * max(1.0, np.abs(C).max()) or np.linalg.eigvalsh(C).min() <= 0:
-            raise DrsError("add_camera_pose: cov is not symmetric positive definite")
-        self._push(t, CAMERA_POSE, (R, _array(p_world_base, (3,), "add_camera_pose: p_world_base"), C))
+        self.add("camera_pose", t, R_world_base, p_world_base, cov)
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
-        q = _array(q_wxyz, (4,), "add_surface: q_wxyz")
-        norm = math.sqrt(sum(x * x for x in q.tolist()))
-        if abs(norm - 1.0) > 1e-3:
-            raise DrsError(f"add_surface: quaternion norm {norm:.6f} is not 1")
-        self._push(t, SURFACE, (_array(p, (3,), "add_surface: p"), q, _array(v, (3,), "add_surface: v"),
-                                _array(w, (3,), "add_surface: w")))
+        self.add("surface", t, p, q_wxyz, v, w)
 
     def flush(self) -> None:
         """Apply everything buffered (the end of a stream)."""
@@ -227,26 +203,18 @@ class OnlineFilter:
         self._start(self._init if self._init is not None else self._attitude_init(
             imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s],
             log.camera_pose is not None and len(log.camera_pose.t) > 0), float(imu.t[0]))
-        s = log.surface
-        self.surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
-        if log.foot_velocity is not None:
-            self.fv.extend(log.foot_velocity.t, log.foot_velocity.v_world)
-        if log.camera_pose is not None:
-            self.camera.extend(log.camera_pose)
-        self.imu_gyro.extend(imu.gyro_base)
-        self.imu_accel.extend(imu.accel_base)
-        t_first = min(float(t[0]) for t in (imu.t, kin.t, log.contacts.t, s.t) if len(t))
-        t_last = max(float(t[-1]) for t in (imu.t, kin.t, log.contacts.t, s.t) if len(t))
-        for extra in (log.foot_velocity, log.camera_pose):
-            if extra is not None and len(extra.t):
-                t_first, t_last = min(t_first, float(extra.t[0])), max(t_last, float(extra.t[-1]))
+        for h in self.histories:
+            h.begin_log(log, kin)
+        stamps = [t for m in self.kinds.modules if (t := m.log_times(log, kin.t)) is not None and len(t)]
+        t_first, t_last = min(float(t[0]) for t in stamps), max(float(t[-1]) for t in stamps)
         edges = np.linspace(t_first, t_last, 41)
         edges[-1] = np.inf
+        kinematics = self.histories[KINEMATICS]
         for w, (t_from, t_to) in enumerate(zip(edges[:-1], edges[1:])):       # 40 windows of time
-            times, kinds, rows = log_events(log, kin.t, t_from, t_to)
+            times, kinds, rows = log_events(log, kin.t, t_from, t_to, self.kinds)
             at_kin = kinds == int(KINEMATICS)
             j0, j1 = (int(rows[at_kin].min()), int(rows[at_kin].max()) + 1) if at_kin.any() else (0, 1)
-            kin_arrays = _kinematics_arrays(kin.rows(j0, j1), self.F)
+            kinematics.use_rows(kin.rows(j0, j1))
             cuts, stop_rows = [], []
             if stops is not None:
                 stop_at = at_kin & np.isin(rows, stops)
@@ -255,13 +223,13 @@ class OnlineFilter:
             a = 0
             for b, j in zip(cuts + [len(times)], stop_rows + [None]):
                 if b > a:
-                    self._run(b - a, times[a:b], kinds[a:b], rows[a:b], log.contacts.in_contact, kin_arrays,
-                              self.outputs)
+                    self._run(b - a, times[a:b], kinds[a:b], rows[a:b], self.outputs)
                 if j is not None:
                     on_stop(j)
                 a = b
             if progress is not None:
                 progress((w + 1) / 40)
+        kinematics.use_rows(None)
         self.events.done = (t_last, 2)
 
     # ------------------------------------------------------------------ estimate out
@@ -275,7 +243,7 @@ class OnlineFilter:
     def last_kinematics(self) -> KinematicsSample | None:
         """The latest applied kinematics sample."""
         self._process_pending()
-        return self._last_kinematics
+        return self.histories[KINEMATICS].last
 
     @property
     def last_step(self):
@@ -305,8 +273,8 @@ class OnlineFilter:
             held = self.held_imu
             st = self.state.copy()
             reg = self.registers.copy()
-            engine.predict(st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, self._config_array, self.g,
-                           self.u_belt, held[0], held[1], t - self.t_cur, reg.columns, *self._histories())
+            engine.predict(st.d, st.P, LoopState(st.R, st.v, st.p, st.bias_array), self._loop_registers(reg, 0, 0),
+                           self._streams(), held[0], held[1], t - self.t_cur)
             t_est = t
         n_std = 12 + (6 if self.with_bias else 0)
         d, foot = self.contacts.reported(st, self.registers)
@@ -333,8 +301,7 @@ class OnlineFilter:
         reg = self.registers
         if reg is None or not reg.si[rg.I_HELD]:
             return None
-        r = int(reg.si[rg.I_HELD_ROW])
-        return self.imu_gyro.a[r], self.imu_accel.a[r]
+        return self.histories[IMU].sample(int(reg.si[rg.I_HELD_ROW]))
 
     @property
     def stats(self) -> FilterStats:
@@ -342,14 +309,21 @@ class OnlineFilter:
         reg = self.registers
         if reg is None:
             return FilterStats(late_rejected=dict(self.events.late_rejected))
+        fields, innovations, extra = {}, {}, {}
+        for m in self.kinds.modules:
+            for i, name in enumerate(m.COUNTERS):
+                fields[name] = int(reg.counts[m.CODE, i])
+            for i, name in enumerate(m.FLOAT_COUNTERS):
+                fields[name] = float(reg.fcounts[m.CODE, i])
+            for i, name in enumerate(m.INNOVATIONS):
+                nis, logdet, rows = reg.innovations[m.CODE, i]
+                innovations[name] = (float(nis), float(logdet), int(rows))
+        for name in [k for k in fields if k not in FilterStats.__dataclass_fields__]:
+            extra[name] = fields.pop(name)          # a kind's counters that FilterStats has no field for
         si, sf = reg.si, reg.sf
-        return FilterStats(int(si[rg.I_IMU_GAPS]), float(sf[rg.F_MAX_GAP]), int(si[rg.I_KIN_BEFORE]),
-                           int(si[rg.I_KIN_MISSING]), int(si[rg.I_FALLBACK]), int(si[rg.I_UPD_POS]),
-                           int(si[rg.I_UPD_ORI]), int(si[rg.I_ORI_BEFORE]), float(sf[rg.F_NIS_SUM]),
-                           int(si[rg.I_NIS_DOF]), dict(self.events.late_rejected), int(si[rg.I_FLICKERS]),
-                           self.contacts.counts(reg), int(si[rg.I_UPD_CAMERA]), int(si[rg.I_CAMERA_BEFORE]),
-                           {name: (float(sf[rg.F_NIS_KIND + k]), float(sf[rg.F_LOGDET_KIND + k]),
-                                   int(si[rg.I_DOF_KIND + k])) for k, name in enumerate(rg.KIND_NAMES)})
+        return FilterStats(**fields, fallback_steps=int(si[rg.I_FALLBACK]), nis_sum=float(sf[rg.F_NIS_SUM]),
+                           nis_dof=int(si[rg.I_NIS_DOF]), late_rejected=dict(self.events.late_rejected),
+                           contacts=self.contacts.counts(reg), innovations=innovations, extra=extra)
 
     @property
     def nis_per_dof(self) -> float:
@@ -412,38 +386,28 @@ class OnlineFilter:
                            "metadata's bias noise)")
         self.initial_state = init
         self._state = self.contacts.initial_state(init, self.with_bias)
-        self._registers = EngineRegisters.start(self.F, t0)
+        self._registers = EngineRegisters.start(self.F, t0, len(self.kinds))
 
-    def _histories(self):
-        s, fv = self.surface, self.fv
-        return s.t.a, s.R.a, s.p.a, s.v.a, s.w.a, fv.t.a, fv.v.a
+    def _streams(self) -> tuple:
+        """Each kind's arrays as the compiled functions read them (streams[code])."""
+        return tuple(h.arrays() for h in self.histories)
 
-    def _run(self, n_events, times, kinds, rows, contact_flags, kin_arrays, outputs, n_imu=0, n_kin=0) -> None:
-        """engine.apply_events over the first n_events events; outputs: rows from the run's start, else
-        (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs.
-        kin_arrays: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J) of _kinematics_arrays."""
-        st, reg, s, fv, cam = self._state, self._registers, self.surface, self.fv, self.camera
+    def _loop_registers(self, reg: EngineRegisters, base_imu: int, base_kin: int):
+        return reg.loop(self._config_array, self.g, self.u_belt, self.surface.up, base_imu, base_kin)
+
+    def _run(self, n_events, times, kinds, rows, outputs, n_imu=0, n_kin=0) -> None:
+        """The compiled loop over the first n_events events; outputs: rows from the run's start, else
+        (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs."""
+        st, reg = self._state, self._registers
         if outputs is not None:
             base_imu = base_kin = 0
             out = outputs
         else:
-            si = reg.si
-            base_imu, base_kin = int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])
+            base_imu, base_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
             out = self._scratch_outputs(n_imu, n_kin)
-        kin_p, kin_n, kin_cp, kin_cr, kin_J, has_n, has_J = kin_arrays
-        cfg = self._config_array
-        cfg[rg.C_HAS_J], cfg[rg.C_HAS_N] = has_J, has_n
         try:
-            st.d, st.P = engine.apply_events(
-                n_events, times, kinds, rows, st.R, st.v, st.p, st.d, st.bias_array, st.P, reg.si, reg.sf, cfg,
-                self.g, self.u_belt, s.up, reg.stable, reg.raw, reg.since, reg.was_down, reg.has_column, reg.columns,
-                reg.intervals, self.imu_gyro.buffer, self.imu_accel.buffer, contact_flags, s.t.buffer, s.R.buffer,
-                s.p.buffer, s.v.buffer, s.w.buffer, s.n_sum.buffer, fv.t.buffer, fv.v.buffer,
-                cam.R.buffer, cam.p.buffer, cam.cov.buffer, kin_p, kin_n, kin_cp, kin_cr, kin_J,
-                base_imu, base_kin, out.cov_slot, out.R, out.v, out.p, out.d, out.support, out.b_array, out.P,
-                out.std_slot, out.std,
-                out.kin_R, out.kin_v, out.kin_p,
-                out.st_foot, out.st_action, out.st_previous, out.st_measure, out.st_has, out.st_measure_f)
+            st.d, st.P = self._loop(n_events, times, kinds, rows, st.d, st.P, LoopState(st.R, st.v, st.p, st.bias_array),
+                                    self._loop_registers(reg, base_imu, base_kin), self._streams(), out.loop())
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
             raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[-1]:.6f} s") from None
 
@@ -457,44 +421,18 @@ class OnlineFilter:
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:
-        """A released measurement: into its history (contacts and kinematics: into the batch's rows),
+        """A released measurement: into its kind's history (contacts and kinematics: the batch's rows),
         then through the loop, at once with a recorder (it is called after each IMU and kinematics
         sample), else with the next state query."""
-        batch = self._batch
-        if kind == IMU:
-            self.imu_gyro.append(payload[0])
-            self.imu_accel.append(payload[1])
-            row = self.imu_gyro.n - 1
-        elif kind == KINEMATICS:
-            row = batch.row_of(KINEMATICS)
-            self._batch_kinematics.add(payload)
-            self._last_kinematics = payload
-        elif kind == CONTACTS:
-            row = batch.row_of(CONTACTS)
-            self._batch_flags.append(payload)
-        elif kind == SURFACE:
-            self.surface.append(t, *payload)
-            row = len(self.surface) - 1
-        elif kind == CAMERA_POSE:
-            self.camera.append(t, *payload)
-            row = len(self.camera) - 1
-        else:
-            self.fv.append(t, payload)
-            row = len(self.fv) - 1
-        batch.add(t, int(kind), row)
+        self._batch.add(t, int(kind), self.histories[kind].append(t, payload))
         if self.recorder is not None:
             self._process_pending()
 
     def _compact_imu(self) -> None:
         """Streaming: keep only the held IMU sample once every released event went through the loop."""
-        reg = self._registers
-        if self.outputs is None and self.imu_gyro.n > 1024 and reg.si[rg.I_HELD]:
-            r = int(reg.si[rg.I_HELD_ROW])
-            g, a = self.imu_gyro.a[r].copy(), self.imu_accel.a[r].copy()
-            self.imu_gyro, self.imu_accel = Growing((3,)), Growing((3,))
-            self.imu_gyro.append(g)
-            self.imu_accel.append(a)
-            reg.si[rg.I_HELD_ROW] = 0
+        reg, imu = self._registers, self.histories[IMU]
+        if self.outputs is None and imu.gyro.n > 1024 and reg.si[rg.I_HELD]:
+            reg.si[rg.I_HELD_ROW] = imu.compact(int(reg.si[rg.I_HELD_ROW]))
 
     def _process_pending(self) -> None:
         """The batch of released events through the loop in one call."""
@@ -508,12 +446,12 @@ class OnlineFilter:
         first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         out = self.outputs
         try:
-            self._run(n, batch.t, batch.kind, batch.row, self._batch_flags.buffer, self._batch_kinematics.arrays(),
-                      out, batch.count[IMU], n_kin_batch)
+            self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
         finally:
             batch.clear()
-            self._batch_flags.n = 0
-            self._batch_kinematics.clear()
+            for h in self.histories:
+                if h.per_batch:
+                    h.clear()
         if n_kin_batch:
             j = n_kin + n_kin_batch - 1
             self._last_step = self.contacts.recorded_step(out if out is not None else self._scratch,
@@ -524,80 +462,3 @@ class OnlineFilter:
                 self.recorder.imu(n_imu, first_t, self)
             elif first_kind == KINEMATICS and reg.si[rg.I_N_KIN] > n_kin:
                 self.recorder.kinematics(n_kin, first_t, self)
-
-
-class KinematicsBatch:
-    """The kinematics samples of a batch of released events, stacked as the loop reads them."""
-
-    def __init__(self, n_feet: int):
-        self.F = n_feet
-        self.p, self.cov_pos = Growing((n_feet, 3), 16), Growing((n_feet, 3, 3), 16)
-        self.n, self.cov_rot = Growing((n_feet, 3), 16), Growing((n_feet, 3, 3), 16)
-        self.J: Growing | None = None
-        self.present = (False, False, False)        # n_base_sole, cov_rot, J_pos of the batch's samples
-
-    def add(self, sample: KinematicsSample) -> None:
-        present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None)
-        if self.p.n == 0:
-            self.present = present
-            if present[2] and (self.J is None or self.J.buffer.shape[1:] != sample.J_pos.shape):
-                self.J = Growing(sample.J_pos.shape, 16)
-        elif present != self.present:
-            name = ("n_base_sole", "cov_rot", "J_pos")[[a != b for a, b in zip(present, self.present)].index(True)]
-            raise DrsError(f"kinematics: {name} given for some samples and not for others")
-        self.p.append(sample.p_base_sole)
-        self.cov_pos.append(sample.cov_pos)
-        if present[0]:
-            self.n.append(sample.n_base_sole)
-        if present[1]:
-            self.cov_rot.append(sample.cov_rot)
-        if present[2]:
-            self.J.append(sample.J_pos)
-
-    def arrays(self):
-        """(p, n, cov_pos, cov_rot, J_pos, has_n, has_J) of the batch (_kinematics_arrays' layout): the
-        whole buffers (the loop reads the batch's rows), zeros where the samples have none."""
-        cap, F = len(self.p.buffer), self.F
-        has_n, has_r, has_J = self.present if self.p.n else (False, False, False)
-        return (self.p.buffer, self.n.buffer if has_n else _zeros((cap, F, 3)), self.cov_pos.buffer,
-                self.cov_rot.buffer if has_r else _zeros((cap, F, 3, 3)),
-                self.J.buffer if has_J else _zeros((cap, F, 3, 0)), has_n, has_J)
-
-    def clear(self) -> None:
-        for g in (self.p, self.cov_pos, self.n, self.cov_rot):
-            g.n = 0
-        if self.J is not None:
-            self.J.n = 0
-
-
-_ZEROS: dict = {}
-
-
-def _zeros(shape: tuple) -> np.ndarray:
-    """An array of zeros (the loop's stand-in for an input a stream does not have; never written), cached
-    for the small batches of the streaming calls."""
-    if shape[0] > 256:
-        return np.zeros(shape)
-    if shape not in _ZEROS:
-        _ZEROS[shape] = np.zeros(shape)
-    return _ZEROS[shape]
-
-
-def _kinematics_arrays(kin, F: int):
-    """inputs.Kinematics as the loop reads it: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J), zeros where
-    it has none."""
-    J = len(kin.p_base_sole)
-    return (kin.p_base_sole, kin.n_base_sole if kin.n_base_sole is not None else _zeros((J, F, 3)), kin.cov_pos,
-            kin.cov_rot if kin.cov_rot is not None else _zeros((J, F, 3, 3)),
-            kin.J_pos if kin.J_pos is not None else _zeros((J, F, 3, 0)),
-            kin.n_base_sole is not None, kin.J_pos is not None)
-
-
-def _array(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
-    """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
-    a = np.asarray(x, dtype=float)
-    if a.shape != shape:
-        raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
-    if not math.isfinite(sum(a.ravel().tolist())) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
-        raise DrsError(f"{what}: not finite ({a.tolist()})")
-    return a

@@ -1,33 +1,41 @@
-"""The compiled event loop's data layout (engine.py): the indices of its integer and float registers
-and of its configuration array, the registers' Python holder, and the outputs it writes."""
+"""The compiled event loop's data layout (engine.py): the indices of its own integer and float
+registers and of its configuration array, the registers' Python holder, the outputs it writes, and
+the groups its functions take (LoopRegisters, LoopOutputs: numba reads named tuples as typed records).
+
+The loop's own registers hold what every measurement kind shares (time, the held IMU sample, the
+contact model, the NIS total); each kind's counters and innovation sums are rows of `counts`,
+`fcounts` and `innovations`, indexed by the kind's code (kinds/: one module per kind)."""
 from __future__ import annotations
+
+from collections import namedtuple
 
 import numpy as np
 
-from .events import Stream
-
-# event kinds as the loop reads them (events.Stream)
-EV_CONTACTS, EV_SURFACE, EV_FOOT_VELOCITY, EV_IMU, EV_KINEMATICS, EV_CAMERA_POSE = (int(s) for s in (
-    Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY, Stream.IMU, Stream.KINEMATICS, Stream.CAMERA_POSE))
-
 # integer registers
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
- I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_FLICKERS, I_N_INTERVALS,
- I_IMU_GAPS, I_KIN_BEFORE, I_FALLBACK, I_UPD_POS, I_UPD_ORI, I_KIN_MISSING, I_NIS_DOF, I_ORI_BEFORE,
- I_DENSITY_N, I_UPD_CAMERA, I_CAMERA_BEFORE, I_DOF_KIND) = range(30)
+ I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_N_INTERVALS, I_FALLBACK, I_NIS_DOF,
+ I_DENSITY_N) = range(20)
+N_INT = 20
 # float registers
-# innovation kinds: leg-kinematics position rows, sole/surface-normal rows, camera base pose rows
-KIND_POSITION, KIND_ORIENTATION, KIND_CAMERA = 0, 1, 2
-KIND_NAMES = ("kinematics position", "sole orientation", "camera pose")
-N_INT = I_DOF_KIND + len(KIND_NAMES)          # I_DOF_KIND: one register per innovation kind
-(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_MAX_GAP, F_NIS_SUM, F_DENSITY, F_NIS_KIND) = range(8)
-F_LOGDET_KIND = F_NIS_KIND + len(KIND_NAMES)
-N_FLOAT = F_LOGDET_KIND + len(KIND_NAMES)     # per innovation kind: the NIS and log det S terms, trials' mean
+(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY) = range(6)
+N_FLOAT = 6
+# per measurement kind: up to MAX_COUNTERS integer and float counters, MAX_INNOVATIONS innovation kinds
+# (each: NIS sum, log det S sum, rows; the trials' mean)
+MAX_COUNTERS, MAX_INNOVATIONS = 8, 2
 # configuration (floats), with_bias etc. as flags
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
- C_HAS_N, C_HAS_J, C_VD_STATE) = range(20)
-N_CONFIG = 20
+ C_VD_STATE) = range(18)
+N_CONFIG = 18
+
+# the groups the compiled functions take
+LoopRegisters = namedtuple("LoopRegisters", [
+    "si", "sf", "cfg", "counts", "fcounts", "innovations", "g", "u_belt", "up", "stable", "raw", "since",
+    "was_down", "has_column", "columns", "intervals", "base_imu", "base_kin"])
+LoopState = namedtuple("LoopState", ["R", "v", "p", "bias"])
+LoopOutputs = namedtuple("LoopOutputs", [
+    "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
+    "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f"])
 
 
 class EngineRegisters:
@@ -35,23 +43,35 @@ class EngineRegisters:
     registers, the debouncer's per-foot flags, the contact model's per-foot arrays, the first IMU
     intervals."""
 
-    def __init__(self, si, sf, stable, raw, since, was_down, has_column, columns, intervals):
-        self.si, self.sf, self.stable, self.raw, self.since = si, sf, stable, raw, since
+    FIELDS = ("si", "sf", "counts", "fcounts", "innovations", "stable", "raw", "since", "was_down", "has_column",
+              "columns", "intervals")
+
+    def __init__(self, si, sf, counts, fcounts, innovations, stable, raw, since, was_down, has_column, columns,
+                 intervals):
+        self.si, self.sf, self.counts, self.fcounts, self.innovations = si, sf, counts, fcounts, innovations
+        self.stable, self.raw, self.since = stable, raw, since
         self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
 
     @classmethod
-    def start(cls, n_feet: int, t0: float) -> "EngineRegisters":
+    def start(cls, n_feet: int, t0: float, n_kinds: int) -> "EngineRegisters":
         si = np.zeros(N_INT, np.int64)
         si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N] = -1, 1, -1, -1
         sf = np.zeros(N_FLOAT)
         sf[F_T_CUR], sf[F_T_IMU_LAST], sf[F_T_IMU0] = t0, np.nan, t0
         F = n_feet
-        return cls(si, sf, np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.full(F, np.nan), np.zeros(F, np.bool_),
-                   np.zeros(F, np.bool_), np.zeros(F, np.int64), np.zeros(50))
+        return cls(si, sf, np.zeros((n_kinds, MAX_COUNTERS), np.int64), np.zeros((n_kinds, MAX_COUNTERS)),
+                   np.zeros((n_kinds, MAX_INNOVATIONS, 3)), np.zeros(F, np.bool_), np.zeros(F, np.bool_),
+                   np.full(F, np.nan), np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.zeros(F, np.int64),
+                   np.zeros(50))
 
     def copy(self) -> "EngineRegisters":
-        return EngineRegisters(*(a.copy() for a in (self.si, self.sf, self.stable, self.raw, self.since,
-                                                     self.was_down, self.has_column, self.columns, self.intervals)))
+        return EngineRegisters(*(getattr(self, k).copy() for k in self.FIELDS))
+
+    def loop(self, cfg, g, u_belt, up, base_imu: int, base_kin: int) -> LoopRegisters:
+        """The registers as the compiled functions take them, with the run's configuration."""
+        return LoopRegisters(self.si, self.sf, cfg, self.counts, self.fcounts, self.innovations, g, u_belt, up,
+                             self.stable, self.raw, self.since, self.was_down, self.has_column, self.columns,
+                             self.intervals, base_imu, base_kin)
 
 
 def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:
@@ -98,3 +118,9 @@ class FilterOutputs:
         self.st_action, self.st_previous = np.zeros(J, np.int64), np.zeros(J, np.int64)
         self.st_measure = np.zeros(J, np.bool_)
         self.st_has, self.st_measure_f = np.zeros((J, n_feet), np.bool_), np.zeros((J, n_feet), np.bool_)
+
+    def loop(self) -> LoopOutputs:
+        """The outputs as the compiled functions take them."""
+        return LoopOutputs(self.cov_slot, self.R, self.v, self.p, self.d, self.support, self.b_array, self.P,
+                           self.std_slot, self.std, self.kin_R, self.kin_v, self.kin_p, self.st_foot, self.st_action,
+                           self.st_previous, self.st_measure, self.st_has, self.st_measure_f)

@@ -41,8 +41,9 @@ class FilterStats:
     contacts: SupportCounts | ColumnCounts | None = None
     updates_camera: int = 0                 # camera base-pose measurements applied
     camera_before_imu: int = 0              # camera base poses before the first IMU sample (skipped)
-    # per innovation kind (registers.KIND_NAMES): (NIS sum, log det S sum, rows), the trials' mean
+    # per innovation kind (the kinds' INNOVATIONS): (NIS sum, log det S sum, rows), the trials' mean
     innovations: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)   # counters of kinds that have no field here, by name
 
     @property
     def nis_per_dof(self) -> float:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import DrsError, SettingError
 from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
-from ..inekf.contacts import STEP_TYPES
+from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
 from ..logs import WalkingLog

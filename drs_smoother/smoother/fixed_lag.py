@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import DrsError, SettingError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
-from ..inekf.contacts import STEP_TYPES
+from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.registers import FilterOutputs
 from ..inekf.filter import run_filter
 from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
@@ -134,6 +134,11 @@ class OnlineFixedLag:
 
     def add_foot_velocity(self, t: float, v_world) -> None:
         self.filter.add_foot_velocity(t, v_world)
+
+    @property
+    def kinds(self):
+        """The measurement kinds its front end takes (inekf.kinds.MeasurementKinds)."""
+        return self.filter.kinds
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
         self.filter.add_surface(t, p, q_wxyz, v, w)

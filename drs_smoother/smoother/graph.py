@@ -31,8 +31,8 @@ from ..factors.support_switch import support_switch_factor
 
 from ..inekf.config import FilterConfig, contact_velocity_density
 from ..inekf.histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory
-from ..inekf.contacts import ColumnsStep
-from ..inekf.support import REINIT, SWITCH, SupportStep
+from ..inekf.contact_models.columns import ColumnsStep
+from ..inekf.contact_models.support_foot import REINIT, SWITCH, SupportStep
 from ..lie import hat
 from .kinematics_window import imu_track, window_measurement
 

@@ -26,8 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernel
-from .state import FilterState
+from drs_smoother.inekf import kernel
+from drs_smoother.inekf.state import FilterState
 
 
 def _vd(state: FilterState, v_d_world) -> np.ndarray:

@@ -1,7 +1,7 @@
 """The multi-contact policy (Hartley et al.'s augmentation): one contact column per foot on the ground.
 
 `--contacts all` (FilterConfig.contacts = "all"), beside the seed's single support
-column (`support`, inekf/support.py, the biped DRS default). At each kinematics
+column (`support`, contact_models/support_foot.py, the biped DRS default). At each kinematics
 sample, in time order:
 - a foot whose debounced flag is down and whose kinematics are usable (raw flag 1,
   finite values) and that has no column gets one: d = p + R h_p, its
@@ -20,12 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import registers as rg
-from ..numba_cache import njit
-from .config import POLICIES  # noqa: F401  (re-exported: the policies' names)
-from .state import reported_covariance
-from .stats import ColumnCounts
-from .support import SupportContacts, SupportStep, contact_at, debounce, usable_kinematics
+from .. import registers as rg
+from ...numba_cache import njit
+from ..config import POLICIES  # noqa: F401  (re-exported: the policies' names)
+from ..state import reported_covariance
+from ..stats import ColumnCounts
+from .support_foot import SupportContacts, SupportStep, contact_at, debounce, usable_kinematics
 
 @dataclass(frozen=True)
 class ColumnsStep:
@@ -114,7 +114,7 @@ class ColumnContacts:
     """Hartley et al.'s contact model for the filter: one contact column per foot on the ground, added at
     touchdown (d = p + R h) and marginalised at lift-off (module docstring). Columns are kept in the
     order they were added; column 0 is reported as the estimate's contact point. Its rules run in the
-    compiled event loop (engine.py); this describes its state and steps."""
+    compiled event loop (kinds/kinematics.py); this describes its state and steps."""
 
     name = "all"
 
@@ -123,7 +123,7 @@ class ColumnContacts:
 
     def initial_state(self, init, with_bias: bool):
         """The filter state at initialisation: no contact column until the first touchdown."""
-        from .state import FilterState
+        from ..state import FilterState
         M = init.R.shape[0]
         bias = None if init.bias is None else init.bias.copy()
         return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), np.zeros((M, 0, 3)), bias, init.P0.copy())

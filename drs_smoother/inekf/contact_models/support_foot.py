@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import registers as rg
-from ..numba_cache import njit
-from .stats import SupportCounts
+from .. import registers as rg
+from ...numba_cache import njit
+from ..stats import SupportCounts
 
 NONE, SWITCH, REINIT = 0, 1, 2
 
@@ -212,7 +212,7 @@ def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
 class SupportContacts:
     """The seed's contact model for the filter: one contact column, the support foot's, carried over a
     support switch by the jump and re-initialised from the base when it is lost (module docstring).
-    Its rules run in the compiled event loop (engine.py); this describes its state and steps."""
+    Its rules run in the compiled event loop (kinds/kinematics.py); this describes its state and steps."""
 
     name = "support"
 
@@ -221,8 +221,8 @@ class SupportContacts:
 
     def initial_state(self, init, with_bias: bool):
         """The filter state at initialisation: one column at the base (filled at the first support)."""
-        from .config import expand_prior
-        from .state import FilterState
+        from ..config import expand_prior
+        from ..state import FilterState
         bias = None if init.bias is None else init.bias.copy()
         return FilterState(init.R.copy(), init.v.copy(), init.p.copy(), init.p.copy()[:, None, :], bias,
                            expand_prior(init.P0, with_bias))

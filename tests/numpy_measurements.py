@@ -12,7 +12,8 @@ n_s = R_s e3 (surface normal, world):
                   N = R^ n_b^ J_r S_q J_r^T n_b^T R^T + s_s^2 n_s^ n_s^T.
 H and N have rank 2 (rotation about n_s is not seen), so the update uses
 z, H, N projected on an orthonormal basis B of the plane normal to n_s.
-The arithmetic is compiled (kernel.py); these are the entry points on a FilterState.
+The filter's NumPy form of these models, on a FilterState: the oracle the tests hold the compiled
+kernel (kernel.py, kinds/kinematics.py) to.
 """
 from __future__ import annotations
 
@@ -21,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 
 
-from . import kernel
-from ..numba_cache import njit
-from .state import FilterState
+from drs_smoother.inekf import kernel
+from drs_smoother.inekf.kinds.kinematics import plane_basis_of
+from drs_smoother.inekf.state import FilterState
 
 
 @dataclass
@@ -48,18 +49,6 @@ def position_model(state: FilterState, k: int, p_base_sole: np.ndarray, cov_base
     """(z, H, N) of the leg-kinematics measurement of column k; cov_base (3, 3) in the base frame."""
     z, H, N = _models(state, [k], p_base_sole[None], np.asarray(cov_base, float)[None])
     return z, H[0], N
-
-
-@njit(cache=True)
-def plane_basis_of(n):
-    """(3, 2) orthonormal basis of the plane normal to one unit vector n (3,)."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    b1 = np.cross(n, helper)
-    b1 /= np.linalg.norm(b1)
-    b2 = np.cross(n, b1)
-    B = np.empty((3, 2))
-    B[:, 0], B[:, 1] = b1, b2
-    return B
 
 
 def plane_basis(n: np.ndarray) -> np.ndarray:

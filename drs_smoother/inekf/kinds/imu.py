@@ -1,0 +1,120 @@
+"""The IMU: gyro and accelerometer samples in the IMU (base) frame, held until the next one.
+
+Each sample is held for the propagation to the next event (engine._propagate: the process model);
+applying it records the state after it in the outputs (row n_imu, the reported covariance and its
+world-frame std where asked) and counts gaps over 5x the nominal period (the median of the first 50
+intervals)."""
+from __future__ import annotations
+
+import numpy as np
+
+from ...numba_cache import njit
+from ..histories import Growing
+from ..registers import F_NOMINAL_DT, F_T_IMU_LAST, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_IMU, I_N_INTERVALS, \
+    I_SUP_CUR, C_MULTI
+from ..state import reported_covariance, world_std
+from .counting import skip_nothing
+from .validation import vector
+
+LABEL = "imu"
+CODE = 3
+PRIORITY = 1
+PROPAGATES = True
+COUNTERS = ("imu_gaps",)
+FLOAT_COUNTERS = ("max_imu_gap_s",)
+INNOVATIONS = ()
+N_GAPS, X_MAX_GAP = 0, 0
+skip = skip_nothing
+
+
+def payload(f, gyro_base, accel_base):
+    """(gyro rad/s, accel m/s^2), IMU frame."""
+    return vector(gyro_base, (3,), "add_imu: gyro"), vector(accel_base, (3,), "add_imu: accel")
+
+
+class History:
+    """Every IMU sample so far (the streaming filter keeps only the held one once applied: compact)."""
+
+    per_batch = False
+
+    def __init__(self, f):
+        self.gyro, self.accel = Growing((3,)), Growing((3,))
+
+    def append(self, t: float, payload) -> int:
+        self.gyro.append(payload[0])
+        self.accel.append(payload[1])
+        return self.gyro.n - 1
+
+    def begin_log(self, log, kin) -> None:
+        self.gyro.extend(log.imu.gyro_base)
+        self.accel.extend(log.imu.accel_base)
+
+    def arrays(self):
+        return self.gyro.buffer, self.accel.buffer
+
+    def sample(self, r: int):
+        """(gyro, accel) of row r."""
+        return self.gyro.a[r], self.accel.a[r]
+
+    def compact(self, held_row: int) -> int:
+        """Keep only row held_row; returns its new row (0)."""
+        g, a = self.gyro.a[held_row].copy(), self.accel.a[held_row].copy()
+        self.gyro, self.accel = Growing((3,)), Growing((3,))
+        self.gyro.append(g)
+        self.accel.append(a)
+        return 0
+
+
+def log_times(log, kin_t):
+    return log.imu.t
+
+
+def send(f, log, t, r, kin) -> None:
+    f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
+
+
+@njit(cache=True)
+def apply(t, r, d, P, x, reg, streams, out):
+    si, sf, counts, fcounts = reg.si, reg.sf, reg.counts, reg.fcounts
+    if not np.isnan(sf[F_T_IMU_LAST]):
+        gap = t - sf[F_T_IMU_LAST]
+        if si[I_N_INTERVALS] < 50:
+            reg.intervals[si[I_N_INTERVALS]] = gap
+            si[I_N_INTERVALS] += 1
+            sf[F_NOMINAL_DT] = np.median(reg.intervals[:si[I_N_INTERVALS]])
+        if gap > 5 * sf[F_NOMINAL_DT]:
+            counts[CODE, N_GAPS] += 1
+            fcounts[CODE, X_MAX_GAP] = max(fcounts[CODE, X_MAX_GAP], gap)
+    sf[F_T_IMU_LAST] = t
+    si[I_HELD], si[I_HELD_ROW] = 1, r
+    i = si[I_N_IMU] - reg.base_imu
+    if i < out.R.shape[1]:
+        _record(i, d, P, x, reg, out)
+    si[I_N_IMU] += 1
+    return d, P
+
+
+@njit(cache=True)
+def _record(i, d, P, x, reg, out):
+    """The state after IMU sample i into row i of the outputs."""
+    M = x.R.shape[0]
+    multi = reg.cfg[C_MULTI] != 0.0
+    with_bias = x.bias.shape[1] == 6
+    n_std = 12 + (6 if with_bias else 0)
+    out.R[:, i], out.v[:, i], out.p[:, i] = x.R, x.v, x.p
+    K = d.shape[1]
+    reported = (K > 0) if multi else reg.si[I_HAS_SUPPORT] != 0
+    for m in range(M):
+        if reported:
+            out.d[m, i] = d[m, 0]
+        else:
+            out.d[m, i] = np.nan
+    out.support[i] = (reg.columns[0] if multi else reg.si[I_SUP_CUR]) if reported else -1
+    if with_bias:
+        out.b[:, i] = x.bias
+    if out.cov_slot[i] >= 0 or out.std_slot[i] >= 0:
+        P_rep = reported_covariance(P, K, n_std) if multi else P
+        if out.cov_slot[i] >= 0:
+            out.P[:, out.cov_slot[i]] = P_rep
+        if out.std_slot[i] >= 0:
+            world_std(P_rep, x.v, x.p, out.d[:, i], out.std[:, out.std_slot[i]])

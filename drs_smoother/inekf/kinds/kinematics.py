@@ -1,0 +1,327 @@
+"""Leg kinematics: each foot's sole position (and normal) in the base frame, from the joints through the
+robot model or given directly (feet.csv), with their covariances.
+
+At each sample the contact model takes its step (contact_models/: the single support foot with its
+jump, or one column per foot on the ground), then every measured column is updated with the sole
+position and, in the proposed variant, the sole/surface-normal alignment (kernel.contact_update).
+The state after the sample and the contact model's step are recorded (row n_kinematics)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ...errors import DrsError
+from ...numba_cache import njit
+from .. import kernel
+from ..contact_models.columns import columns_step
+from ..contact_models.support_foot import REINIT, SWITCH, support_step
+from ..histories import Growing, smoothed_normal, surface_at
+from ..registers import (C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
+                         I_DEB_STARTED, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
+                         I_N_SWITCH, I_N_TOUCH, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL)
+from . import surface
+from .counting import count_innovations
+
+LABEL = "kinematics"
+CODE = 4
+PRIORITY = 2
+PROPAGATES = True
+COUNTERS = ("kinematics_before_imu", "kinematics_missing", "updates_position", "updates_orientation",
+            "orientation_before_surface")
+FLOAT_COUNTERS = ()
+INNOVATIONS = ("kinematics position", "sole orientation")
+N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE = range(5)
+
+
+@dataclass(frozen=True)
+class KinematicsSample:
+    """One kinematics reading, base (IMU) frame, per foot f."""
+
+    p_base_sole: np.ndarray            # (F, 3) sole positions (NaN rows: foot without kinematics)
+    n_base_sole: np.ndarray | None     # (F, 3) sole normals bR_f e3
+    cov_pos: np.ndarray                # (F, 3, 3)
+    cov_rot: np.ndarray | None         # (F, 3, 3)
+    J_pos: np.ndarray | None           # (F, 3, nq) for the jump's covariance
+
+    @property
+    def finite(self) -> np.ndarray:
+        return np.isfinite(self.p_base_sole).all(axis=-1)
+
+
+def payload(f, sample: KinematicsSample) -> KinematicsSample:
+    """The sample checked against the feet and the variant, copied (it may be applied later than the
+    caller reuses its arrays)."""
+    if f.use_orientation and sample.n_base_sole is None:
+        raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
+                       "quat_base_sole_wxyz); use the position-only variant")
+    F = f.F
+    for name, shape in (("p_base_sole", (F, 3)), ("n_base_sole", (F, 3)), ("cov_pos", (F, 3, 3)),
+                        ("cov_rot", (F, 3, 3))):
+        a = getattr(sample, name)
+        if a is not None and np.shape(a) != shape:
+            raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
+                           f"{', '.join(f.setup.foot_names)}), got {np.shape(a)}")
+    return KinematicsSample(*(None if a is None else np.array(a, dtype=float) for a in (
+        sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)))
+
+
+class History:
+    """The kinematics samples of the current batch of released events, stacked as the loop reads them
+    (a log: one window of rows at a time, `use_rows`)."""
+
+    per_batch = True
+
+    def __init__(self, f):
+        self.F = F = f.F
+        self.p, self.cov_pos = Growing((F, 3), 16), Growing((F, 3, 3), 16)
+        self.n, self.cov_rot = Growing((F, 3), 16), Growing((F, 3, 3), 16)
+        self.J: Growing | None = None
+        self.present = (False, False, False)        # n_base_sole, cov_rot, J_pos of the batch's samples
+        self.last: KinematicsSample | None = None   # the latest sample appended
+        self._rows = None                           # a log's window (use_rows)
+
+    def append(self, t: float, sample: KinematicsSample) -> int:
+        present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None)
+        if self.p.n == 0:
+            self.present = present
+            if present[2] and (self.J is None or self.J.buffer.shape[1:] != sample.J_pos.shape):
+                self.J = Growing(sample.J_pos.shape, 16)
+        elif present != self.present:
+            name = ("n_base_sole", "cov_rot", "J_pos")[[a != b for a, b in zip(present, self.present)].index(True)]
+            raise DrsError(f"kinematics: {name} given for some samples and not for others")
+        self.p.append(sample.p_base_sole)
+        self.cov_pos.append(sample.cov_pos)
+        if present[0]:
+            self.n.append(sample.n_base_sole)
+        if present[1]:
+            self.cov_rot.append(sample.cov_rot)
+        if present[2]:
+            self.J.append(sample.J_pos)
+        self.last = sample
+        return self.p.n - 1
+
+    def begin_log(self, log, kin) -> None:
+        return              # a log's kinematics go window by window (use_rows)
+
+    def use_rows(self, kin) -> None:
+        """A log's rows (inputs.Kinematics.rows) as the arrays of the next loop calls (None: the batch's again)."""
+        self._rows = None if kin is None else rows_arrays(kin, self.F)
+
+    def arrays(self):
+        """(p, n, cov_pos, cov_rot, J_pos, has_n, has_J): the whole buffers (the loop reads the batch's
+        rows), zeros where the samples have none."""
+        if self._rows is not None:
+            return self._rows
+        cap, F = len(self.p.buffer), self.F
+        has_n, has_r, has_J = self.present if self.p.n else (False, False, False)
+        return (self.p.buffer, self.n.buffer if has_n else _zeros((cap, F, 3)), self.cov_pos.buffer,
+                self.cov_rot.buffer if has_r else _zeros((cap, F, 3, 3)),
+                self.J.buffer if has_J else _zeros((cap, F, 3, 0)), has_n, has_J)
+
+    def clear(self) -> None:
+        for g in (self.p, self.cov_pos, self.n, self.cov_rot):
+            g.n = 0
+        if self.J is not None:
+            self.J.n = 0
+
+
+_ZEROS: dict = {}
+
+
+def _zeros(shape: tuple) -> np.ndarray:
+    """An array of zeros (the loop's stand-in for an input a stream does not have; never written), cached
+    for the small batches of the streaming calls."""
+    if shape[0] > 256:
+        return np.zeros(shape)
+    if shape not in _ZEROS:
+        _ZEROS[shape] = np.zeros(shape)
+    return _ZEROS[shape]
+
+
+def rows_arrays(kin, F: int):
+    """inputs.Kinematics as the loop reads it: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J), zeros where
+    it has none."""
+    J = len(kin.p_base_sole)
+    return (kin.p_base_sole, kin.n_base_sole if kin.n_base_sole is not None else _zeros((J, F, 3)), kin.cov_pos,
+            kin.cov_rot if kin.cov_rot is not None else _zeros((J, F, 3, 3)),
+            kin.J_pos if kin.J_pos is not None else _zeros((J, F, 3, 0)),
+            kin.n_base_sole is not None, kin.J_pos is not None)
+
+
+def sample_of(kin, j: int) -> KinematicsSample:
+    """Row j of an inputs.Kinematics as a KinematicsSample."""
+    return KinematicsSample(kin.p_base_sole[j], None if kin.n_base_sole is None else kin.n_base_sole[j],
+                            kin.cov_pos[j], None if kin.cov_rot is None else kin.cov_rot[j],
+                            None if kin.J_pos is None else kin.J_pos[j])
+
+
+def log_times(log, kin_t):
+    return kin_t
+
+
+def send(f, log, t, r, kin) -> None:
+    """Row r of the precomputed `kin`, or (kin None) the joints / feet reading, computed online."""
+    if kin is not None:
+        f.add_kinematics(t, sample_of(kin, r))
+    elif log.joints is not None:
+        f.add_joints(t, log.joints.q[r])
+    else:
+        q = log.feet.quat_base_sole_wxyz
+        f.add_feet(t, log.feet.p_base_sole[r], None if q is None else q[r])
+
+
+@njit(cache=True)
+def skip(t, r, reg, streams, out):
+    """A sample before the first IMU sample: counted, its step recorded as skipped (-2)."""
+    si = reg.si
+    reg.counts[CODE, N_BEFORE] += 1
+    if si[I_N_KIN] - reg.base_kin < out.st_foot.shape[0]:
+        out.st_foot[si[I_N_KIN] - reg.base_kin] = -2
+    si[I_N_KIN] += 1
+
+
+@njit(cache=True)
+def plane_basis_of(n):
+    """(3, 2) orthonormal basis of the plane normal to one unit vector n (3,)."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = np.cross(n, helper)
+    b1 /= np.linalg.norm(b1)
+    b2 = np.cross(n, b1)
+    B = np.empty((3, 2))
+    B[:, 0], B[:, 1] = b1, b2
+    return B
+
+
+@njit(cache=True)
+def apply(t, r, d, P, x, reg, streams, out):
+    R, v, p, bias = x.R, x.v, x.p, x.bias
+    si, cfg, counts = reg.si, reg.cfg, reg.counts
+    kin_p, kin_n, kin_cp, kin_cr, kin_J = (streams[CODE][0], streams[CODE][1], streams[CODE][2], streams[CODE][3],
+                                           streams[CODE][4])
+    has_J = streams[CODE][6]
+    deb_stable, deb_raw, has_col, columns = reg.stable, reg.raw, reg.has_column, reg.columns
+    F = deb_stable.shape[0]
+    multi = cfg[C_MULTI] != 0.0
+    S_c = cfg[C_CONTACT_VAR] * np.eye(3)
+    finite = np.ones(F, np.bool_)
+    for f in range(F):
+        for c in range(3):
+            if not np.isfinite(kin_p[r, f, c]):
+                finite[f] = False
+        if not finite[f]:
+            counts[CODE, N_MISSING] += 1
+    started = si[I_DEB_STARTED] != 0
+    use = np.zeros(F, np.bool_)
+    if started:
+        for f in range(F):
+            use[f] = deb_raw[f] and finite[f]
+    down = deb_stable.copy()
+    meas_cols = np.empty(F, np.int64)
+    meas_feet = np.empty(F, np.int64)
+    L = 0
+    if multi:
+        K = d.shape[1]
+        touchdowns, liftoffs = columns_step(down, started, use, has_col)
+        si[I_N_TOUCH] += touchdowns
+        si[I_N_LIFT] += liftoffs
+        # lift-offs, then touchdowns (columns keep the order they were added in)
+        k = 0
+        while k < K:
+            if not has_col[columns[k]]:
+                d, P = kernel.remove_contact(d, P, k)
+                for j in range(k, K - 1):
+                    columns[j] = columns[j + 1]
+                K -= 1
+            else:
+                k += 1
+        for f in range(F):
+            if has_col[f]:
+                present = False
+                for j in range(K):
+                    if columns[j] == f:
+                        present = True
+                if not present:
+                    d, P = kernel.add_contact(R, p, d, P, kin_p[r, f].copy(), kin_cp[r, f] + S_c)
+                    columns[K] = f
+                    K += 1
+        si[I_MAX_COLS] = max(si[I_MAX_COLS], K)
+        for k in range(K):
+            if has_col[columns[k]] and use[columns[k]]:
+                meas_cols[L], meas_feet[L] = k, columns[k]
+                L += 1
+        j = si[I_N_KIN] - reg.base_kin
+        if j < out.st_has.shape[0]:
+            out.st_foot[j] = -1
+            for f in range(F):
+                out.st_has[j, f] = has_col[f]
+                out.st_measure_f[j, f] = has_col[f] and use[f]
+    else:
+        foot, action, previous, measure = support_step(si[I_SUP_CUR], si[I_SUP_FIRST] != 0, si[I_SUP_INITIAL],
+                                                       down, started, use, reg.was_down)
+        si[I_SUP_CUR], si[I_SUP_FIRST] = foot, 0
+        si[I_N_SWITCH] += action == SWITCH
+        si[I_N_REINIT] += action == REINIT
+        if action == SWITCH and si[I_HAS_SUPPORT]:
+            hd = kin_p[r, foot] - kin_p[r, previous]
+            if has_J:
+                Jh = kin_J[r, foot] - kin_J[r, previous]
+                cov_h = cfg[C_ENCODER] ** 2 * kernel.small_matmul_t(Jh, Jh)
+            else:
+                cov_h = kin_cp[r, foot] + kin_cp[r, previous]
+            kernel.jump(R, d, P, hd, cov_h)
+        elif action == REINIT or (action == SWITCH and not si[I_HAS_SUPPORT]):
+            kernel.reinit_contact(R, p, d, P, kin_p[r, foot].copy(), kin_cp[r, foot] + S_c)
+            si[I_HAS_SUPPORT] = 1
+        si[I_HAS_SUPPORT] = 1 if (si[I_HAS_SUPPORT] and foot >= 0) else 0
+        if measure and si[I_HAS_SUPPORT]:
+            meas_cols[0], meas_feet[0] = 0, foot
+            L = 1
+        j = si[I_N_KIN] - reg.base_kin
+        if j < out.st_foot.shape[0]:
+            out.st_foot[j], out.st_action[j], out.st_previous[j], out.st_measure[j] = foot, action, previous, measure
+    if L > 0:
+        d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L], S_c)
+    j = si[I_N_KIN] - reg.base_kin
+    if j < out.kin_R.shape[1]:                  # the states at the kinematics samples are kept
+        out.kin_R[:, j], out.kin_v[:, j], out.kin_p[:, j] = R, v, p
+    si[I_N_KIN] += 1
+    return d, P
+
+
+@njit(cache=True)
+def _update(t, r, d, P, x, reg, streams, cols, feet, S_c):
+    """The stacked update of the measured columns cols (their feet): sole positions, and with the
+    sole orientation the normal alignment against the surface's (smoothed for the linearisation)."""
+    si, cfg, counts = reg.si, reg.cfg, reg.counts
+    kin_p, kin_n, kin_cp, kin_cr = streams[CODE][0], streams[CODE][1], streams[CODE][2], streams[CODE][3]
+    has_n = streams[CODE][5]
+    surf = streams[surface.CODE]
+    L = len(cols)
+    use_orientation = cfg[C_USE_ORIENT] != 0.0 and has_n and si[I_N_SURF] > 0
+    if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:
+        counts[CODE, N_ORIENTATION_BEFORE] += 1
+    hp = np.empty((L, 3))
+    cp = np.empty((L, 3, 3))
+    nb = np.zeros((L, 3))
+    cr = np.zeros((L, 3, 3))
+    for l in range(L):
+        hp[l] = kin_p[r, feet[l]]
+        cp[l] = kin_cp[r, feet[l]] + S_c
+        if use_orientation:
+            nb[l] = kin_n[r, feet[l]]
+            cr[l] = kin_cr[r, feet[l]]
+    n_s = np.zeros(3)
+    n_lin = reg.up.copy()
+    B = np.zeros((3, 2))
+    if use_orientation:
+        R_s, _, _, _ = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
+        n_s = R_s[:, 2].copy()
+        n_lin = smoothed_normal(surf[0], surf[5], si[I_N_SURF], t, cfg[C_SMOOTHING], cfg[C_SURF_STD], reg.up)
+        B = plane_basis_of(n_lin)
+        counts[CODE, N_ORIENTATION] += L
+    w2, logd = kernel.contact_update(x.R, x.v, x.p, d, x.bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
+                                     B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR])
+    counts[CODE, N_POSITION] += L
+    count_innovations(reg, CODE, w2, logd, 5 if use_orientation else 3, 3)
+    return d, P

@@ -1,0 +1,66 @@
+"""The surface's pose and twist in the world (surface.csv): the process model's v~d where no foot
+velocity is measured, the surface normal of the sole-orientation measurement (histories.SurfaceHistory)."""
+from __future__ import annotations
+
+import math
+
+from ...errors import DrsError
+from ...numba_cache import njit
+from ..histories import SurfaceHistory
+from ..registers import I_N_SURF
+from .counting import skip_nothing
+from .validation import vector
+
+LABEL = "surface"
+CODE = 1
+PRIORITY = 0
+PROPAGATES = False
+COUNTERS = ()
+FLOAT_COUNTERS = ()
+INNOVATIONS = ()
+skip = skip_nothing
+
+
+def payload(f, p, q_wxyz, v, w):
+    """Position (m), orientation (unit quaternion w, x, y, z), velocity (m/s), angular velocity (rad/s), world."""
+    q = vector(q_wxyz, (4,), "add_surface: q_wxyz")
+    norm = math.sqrt(sum(c * c for c in q.tolist()))
+    if abs(norm - 1.0) > 1e-3:
+        raise DrsError(f"add_surface: quaternion norm {norm:.6f} is not 1")
+    return (vector(p, (3,), "add_surface: p"), q, vector(v, (3,), "add_surface: v"), vector(w, (3,), "add_surface: w"))
+
+
+class History(SurfaceHistory):
+    """Every surface sample so far."""
+
+    per_batch = False
+
+    def __init__(self, f):
+        super().__init__(f.g)
+
+    def append(self, t: float, payload) -> int:
+        super().append(t, *payload)
+        return len(self) - 1
+
+    def begin_log(self, log, kin) -> None:
+        s = log.surface
+        self.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
+
+    def arrays(self):
+        """(t, R, p, v, w, cumulative normal sums): the layout engine._point_velocities and kinematics read."""
+        return self.t.buffer, self.R.buffer, self.p.buffer, self.v.buffer, self.w.buffer, self.n_sum.buffer
+
+
+def log_times(log, kin_t):
+    return log.surface.t
+
+
+def send(f, log, t, r, kin) -> None:
+    s = log.surface
+    f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r], s.w_world_surface[r])
+
+
+@njit(cache=True)
+def apply(t, r, d, P, x, reg, streams, out):
+    reg.si[I_N_SURF] += 1
+    return d, P

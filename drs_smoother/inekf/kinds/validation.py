@@ -1,0 +1,18 @@
+"""Checks of the values handed to the online filter's add calls: one line naming the call and argument."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ...errors import DrsError
+
+
+def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
+    """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
+    a = np.asarray(x, dtype=float)
+    if a.shape != shape:
+        raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
+    if not math.isfinite(sum(a.ravel().tolist())) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
+        raise DrsError(f"{what}: not finite ({a.tolist()})")
+    return a
