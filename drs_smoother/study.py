@@ -222,6 +222,23 @@ class StudyResult:
         return rows
 
 
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def check_scheduler_address(address: str) -> None:
+    """A Dask scheduler address as `protocol://host:port` (or `host:port`, TCP), with a protocol Dask has;
+    else a SettingError naming it (checked before any work)."""
+    from distributed.comm import parse_address, parse_host_port
+    from distributed.comm.registry import get_backend
+    try:
+        protocol, location = parse_address(str(address))
+        get_backend(protocol)
+        parse_host_port(location)
+    except (ValueError, TypeError) as exc:
+        raise SettingError("scheduler", f"'{address}': not a Dask scheduler address ({exc}; e.g. "
+                                        "tcp://127.0.0.1:8786)") from None
+
+
 def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, scheduler=None,
               progress: Callable[[str, float], None] | None = None) -> StudyResult:
     """Run every task; workers=None uses every local core."""
@@ -237,11 +254,16 @@ def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, 
 
     if scheduler is not None:
         from distributed import Client, as_completed as dask_completed
+        if not isinstance(scheduler, Client):
+            check_scheduler_address(scheduler)
         try:
-            client = scheduler if isinstance(scheduler, Client) else Client(scheduler)
+            client = scheduler if isinstance(scheduler, Client) else Client(scheduler, timeout=SCHEDULER_TIMEOUT_S)
         except (ValueError, TypeError) as exc:
             raise SettingError("scheduler", f"'{scheduler}': not a Dask scheduler address ({exc}; e.g. "
                                             "tcp://127.0.0.1:8786)") from None
+        except (OSError, TimeoutError):
+            raise SettingError("scheduler", f"'{scheduler}': no Dask scheduler answered within {SCHEDULER_TIMEOUT_S:g} s "
+                                            "(is `dask scheduler` running there?)") from None
         log_future = client.scatter(shipped, broadcast=True)
         futures = [client.submit(run_task, log_future, config, e, tr, pure=False) for e, tr in todo]
         for i, fut in enumerate(dask_completed(futures)):

@@ -240,9 +240,11 @@ def test_library_errors_name_their_setting_and_the_command_line_its_flag(log2, t
     assert raised and raised <= set(FLAG_OF), raised - set(FLAG_OF)
 
 
-def test_a_zero_imu_noise_and_a_bad_scheduler_address_are_one_line(log2, tmp_path, capsys):
+def test_a_zero_imu_noise_and_a_bad_scheduler_address_are_one_line(log2, tmp_path, capsys, monkeypatch):
     """smooth --noise accel=0 made GTSAM's IMU factors singular (its traceback); a scheduler address that is not one
-    was a ValueError traceback from Dask's parser."""
+    was a ValueError traceback from Dask's parser (after the study's log was simulated); one where nothing
+    listens failed after 33 s with a message about a file."""
+    from drs_smoother import study
     for mode in ("batch", "fixed-lag"):
         line = fail_line(capsys, "smooth", log2, "-o", tmp_path / "s.csv", "--mode", mode, "--noise", "accel=0")
         assert "error: --noise: 'accel' is 0" in line and "positive" in line and not (tmp_path / "s.csv").exists()
@@ -250,6 +252,11 @@ def test_a_zero_imu_noise_and_a_bad_scheduler_address_are_one_line(log2, tmp_pat
         line = fail_line(capsys, "study", "--trials", "1", "--duration", "2", "--estimators", "proposed",
                          "--scheduler", address, "--out", tmp_path / "st")
         assert f"error: --scheduler: '{address}': not a Dask scheduler address" in line
+    monkeypatch.setattr(study, "SCHEDULER_TIMEOUT_S", 1.0)
+    line = fail_line(capsys, "study", "--trials", "1", "--duration", "2", "--settle", "1", "--estimators", "proposed",
+                     "--scheduler", "tcp://127.0.0.1:1", "--out", tmp_path / "st")
+    assert line.endswith("error: --scheduler: 'tcp://127.0.0.1:1': no Dask scheduler answered within 1 s "
+                         "(is `dask scheduler` running there?)") and not (tmp_path / "st").exists()
 
 
 def test_a_hole_in_the_middle_of_a_stream_is_said(log2, tmp_path, capsys):

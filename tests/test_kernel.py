@@ -92,7 +92,8 @@ def test_the_nis_per_kind_equals_a_recomputation_from_the_stacked_update(M, K):
     np.testing.assert_allclose(logd, np.log(np.diagonal(L, axis1=1, axis2=2) ** 2), rtol=1e-9, atol=1e-12)
     reg = rg.EngineRegisters.start(2, 0.0, len(REGISTRY))
     si, sf, innov = reg.si, reg.sf, reg.innovations
-    count_innovations(reg.loop(np.zeros(rg.N_CONFIG), np.zeros(3), np.zeros(3), np.zeros(3), 0, 0), kinematics.CODE,
+    count_innovations(rg.named_registers(reg.loop(np.zeros(rg.N_CONFIG), np.zeros(3), np.zeros(3), np.zeros(3))),
+                      kinematics.CODE,
                       w2, logd, 5, 3)
     position = np.r_[[np.arange(5 * c, 5 * c + 3) for c in range(len(cols))]].ravel()
     orientation = np.setdiff1d(np.arange(5 * len(cols)), position)

@@ -17,7 +17,9 @@ def short_log():
 def test_the_enum_and_the_order_come_from_the_registry():
     assert [s.name for s in Stream] == ["CONTACTS", "SURFACE", "FOOT_VELOCITY", "IMU", "KINEMATICS", "CAMERA_POSE"]
     assert [PRIORITY[s] for s in Stream] == [0, 0, 0, 1, 2, 2]
-    assert [entry[0] for entry in REGISTRY.dispatch] == list(range(len(REGISTRY)))
+    from drs_smoother.inekf import engine
+    assert [entry[0] for entry in engine.DISPATCH] == list(range(len(REGISTRY)))
+    assert [entry[1] for entry in engine.DISPATCH] == [False, False, False, True, True, True]
     with pytest.raises(TypeError, match="CODE 3, but it is entry 0"):
         MeasurementKinds((imu,))
     with pytest.raises(KeyError, match="no measurement kind 'sonar'"):

@@ -4,7 +4,7 @@ from __future__ import annotations
 from dataclasses import replace
 from pathlib import Path
 
-from ..errors import DrsError
+from ..errors import DrsError, SettingError
 from ..messages import note
 
 
@@ -17,6 +17,11 @@ def cmd_study(args) -> int:
     config = StudyConfig(scenario=args.scenario, duration_s=args.duration, trials=args.trials, seed=args.seed,
                          errors=InitialErrorSpec(args.roll_pitch_deg, args.yaw_deg, args.velocity, args.position),
                          estimators=estimators, lag_s=args.lag, settle_s=args.settle)
+    if args.scheduler is not None:         # the flags checked before any work
+        from ..study import check_scheduler_address
+        check_scheduler_address(args.scheduler)
+    if args.log is None:
+        _check_settle(args.settle, args.duration)
     progress = Progress("study")
     if args.log is None:
         log, _ = simulate(SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed),
@@ -38,6 +43,7 @@ def cmd_study(args) -> int:
             log = replace(log, groundtruth=gt)
         config = replace(config, scenario=f"log {Path(args.log).name}",
                          duration_s=float(log.imu.t[-1] - log.imu.t[0]))
+        _check_settle(args.settle, config.duration_s)
     from ..alignment import default_alignment
     kind, why = default_alignment(log, False)
     note(f"errors after aligning each estimate's world: {kind} ({why}; the trials start around the truth with "
@@ -52,3 +58,9 @@ def cmd_study(args) -> int:
     for line in notes[:5]:
         note(line)
     return 0
+
+
+def _check_settle(settle_s: float, duration_s: float) -> None:
+    """The errors are scored after settle_s: it must be shorter than the estimate."""
+    if settle_s >= duration_s:
+        raise SettingError("settle_s", f"{settle_s:g} s is longer than the estimate ({duration_s:.2f} s)")

@@ -13,6 +13,8 @@ registers (registers.py). The contact columns change the sizes of d and P: every
 """
 from __future__ import annotations
 
+import hashlib
+import inspect
 import types
 import warnings
 
@@ -24,13 +26,14 @@ from ..numba_cache import njit
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, surface_at, surface_motion_at
 from .kinds import REGISTRY, foot_velocity, imu, surface
+from .registers import named_outputs, named_registers, named_state
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_FV_GAP, C_FV_NOISE, C_GYRO, C_GYRO_BIAS, C_LIN_MEASURED, C_MULTI,
                         C_USE_VD, C_VD_FLOOR, C_VD_STATE, F_DENSITY, F_T_CUR, F_T_IMU0, I_DENSITY_N, I_FALLBACK,
                         I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_FV, I_N_SURF, I_SUP_CUR)
 
 # the registry's kinds are called through a tuple of compiled functions (numba's first-class functions;
-# each call is resolved at compile time)
-warnings.filterwarnings("ignore", message="First-class function type feature is experimental")
+# unrolled, each call is resolved at compile time)
+warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental")
 
 
 @njit(cache=True)
@@ -66,12 +69,11 @@ def _point_velocities(surf, n, t, d, u_belt, out, first_order):
 
 
 @njit(cache=True)
-def _propagate(d, P, x, reg, streams, gyro, accel, dt, count):
-    """One step of dt from t_cur with the IMU sample (gyro, accel), v~d and the surface known at t_cur."""
+def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
+    """One step of dt from t_cur with the IMU sample (gyro, accel), v~d (fv_t, fv_v: the foot velocity's
+    arrays) and the surface (surf: its arrays) known at t_cur."""
     R, v, p, bias = x.R, x.v, x.p, x.bias
     si, sf, cfg, u_belt = reg.si, reg.sf, reg.cfg, reg.u_belt
-    surf = streams[surface.CODE]
-    fv_t, fv_v = streams[foot_velocity.CODE][0], streams[foot_velocity.CODE][1]
     M, K = R.shape[0], d.shape[1]
     if cfg[C_MULTI] != 0.0:
         feet = reg.columns[:K]
@@ -120,20 +122,24 @@ def _propagate(d, P, x, reg, streams, gyro, accel, dt, count):
 
 
 @njit(cache=True)
-def predict(d, P, x, reg, streams, gyro, accel, dt):
-    """The state predicted by dt with the IMU sample (gyro, accel) and no measurement, in place (counts nothing)."""
-    _propagate(d, P, x, reg, streams, gyro, accel, dt, False)
+def predict(d, P, state, registers, streams, gyro, accel, dt):
+    """The state predicted by dt with the IMU sample (gyro, accel) and no measurement, in place (counts nothing).
+    state, registers: the fields of LoopState and LoopRegisters."""
+    fv = streams[foot_velocity.CODE]
+    _propagate(d, P, named_state(state), named_registers(registers), streams[surface.CODE], fv[0], fv[1], gyro, accel,
+               dt, False)
 
 
-def _apply_events(n_events, times, kinds, rows, d, P, x, reg, streams, out):
+def _apply_events(n_events, times, kinds, rows, d, P, state, registers, streams, outputs):
     """Apply the first n_events events (times, kinds: the registry's codes, rows into each kind's arrays)
-    in order; returns (d, P), whose sizes change with the contact columns. What each kind writes to
-    the outputs: its module."""
+    in order; returns (d, P), whose sizes change with the contact columns. state, registers, outputs: the
+    fields of LoopState, LoopRegisters and LoopOutputs. What each kind writes to the outputs: its module."""
+    x, reg, out = named_state(state), named_registers(registers), named_outputs(outputs)
     si, sf = reg.si, reg.sf
-    imu_arrays = streams[imu.CODE]
+    imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):
         t, kind, r = times[e], kinds[e], rows[e]
-        for entry in literal_unroll(DISPATCH):
+        for entry in literal_unroll(DISPATCH):          # the kind's entry: a direct call of its functions
             if entry[0] == kind:
                 if entry[1] and t < sf[F_T_IMU0]:
                     entry[3](t, r, reg, streams, out)
@@ -141,29 +147,39 @@ def _apply_events(n_events, times, kinds, rows, d, P, x, reg, streams, out):
                     if entry[1]:
                         if t > sf[F_T_CUR] and si[I_HELD]:
                             h = si[I_HELD_ROW]
-                            _propagate(d, P, x, reg, streams, imu_arrays[0][h], imu_arrays[1][h], t - sf[F_T_CUR],
-                                       True)
+                            _propagate(d, P, x, reg, surf, fv[0], fv[1], imu_arrays[0][h], imu_arrays[1][h],
+                                       t - sf[F_T_CUR], True)
                         sf[F_T_CUR] = max(sf[F_T_CUR], t)
                     d, P = entry[2](t, r, d, P, x, reg, streams, out)
     return d, P
 
 
-# the registry's kinds as the loop calls them: (code, propagated first, apply, skip)
-DISPATCH = REGISTRY.dispatch
+def dispatch_table(registry) -> tuple:
+    """The loop's entry per kind, in code order: (code, propagated to first, apply, skip)."""
+    return tuple((m.CODE, m.PROPAGATES, m.apply, m.skip) for m in registry.modules)
+
+
+DISPATCH = dispatch_table(REGISTRY)
 apply_events = njit(cache=True)(_apply_events)
 
 
 def loop_for(registry):
-    """The compiled loop of a registry of kinds: the package's own (cached on disk), or for another
-    registry (a kind added at run time: kinds.MeasurementKinds.extended) one compiled for it in this process."""
+    """The compiled loop of a registry of kinds: the package's own, or for another registry (a kind added at
+    run time: kinds.MeasurementKinds.extended) one named after the kinds' labels and sources, so that numba's
+    cache keeps it apart (and a kind's edited source gets a new one). Both are cached on disk."""
     if registry is REGISTRY:
         return apply_events
-    cached = _LOOPS.get(registry.dispatch)
-    if cached is None:
-        fn = types.FunctionType(_apply_events.__code__, {**_apply_events.__globals__, "DISPATCH": registry.dispatch},
-                                "apply_events")
-        cached = _LOOPS[registry.dispatch] = njit(fn)
-    return cached
+    key = registry.labels
+    if key not in _LOOPS:
+        h = hashlib.sha1("\0".join(registry.labels).encode())
+        for m in registry.modules:
+            h.update(inspect.getsource(m).encode())
+        name = f"apply_events_{h.hexdigest()[:12]}"
+        fn = types.FunctionType(_apply_events.__code__,
+                                {**_apply_events.__globals__, "DISPATCH": dispatch_table(registry)}, name)
+        fn.__qualname__ = name
+        _LOOPS[key] = njit(cache=True)(fn)
+    return _LOOPS[key]
 
 
 _LOOPS: dict = {}

@@ -43,7 +43,7 @@ from .config import (FilterConfig, InitialState, attitude_initial_state, estimat
                      with_bias_prior)
 from .contact_models import CONTACT_MODELS
 from . import registers as rg
-from .registers import EngineRegisters, FilterOutputs, LoopState, engine_config
+from .registers import EngineRegisters, FilterOutputs, engine_config
 from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .kinds import REGISTRY
@@ -273,8 +273,9 @@ class OnlineFilter:
             held = self.held_imu
             st = self.state.copy()
             reg = self.registers.copy()
-            engine.predict(st.d, st.P, LoopState(st.R, st.v, st.p, st.bias_array), self._loop_registers(reg, 0, 0),
-                           self._streams(), held[0], held[1], t - self.t_cur)
+            engine.predict(st.d, st.P, (st.R, st.v, st.p, st.bias_array),
+                           reg.loop(self._config_array, self.g, self.u_belt, self.surface.up), self._streams(),
+                           held[0], held[1], t - self.t_cur)
             t_est = t
         n_std = 12 + (6 if self.with_bias else 0)
         d, foot = self.contacts.reported(st, self.registers)
@@ -385,29 +386,30 @@ class OnlineFilter:
             raise DrsError("initial state: biases given but not estimated (FilterConfig.estimate_bias or the "
                            "metadata's bias noise)")
         self.initial_state = init
-        self._state = self.contacts.initial_state(init, self.with_bias)
-        self._registers = EngineRegisters.start(self.F, t0, len(self.kinds))
+        self._state = st = self.contacts.initial_state(init, self.with_bias)
+        self._registers = reg = EngineRegisters.start(self.F, t0, len(self.kinds))
+        # as the compiled loop takes them (the arrays are updated in place; d and P go apart: they change size)
+        self._grouped_state = (st.R, st.v, st.p, st.bias_array)      # registers.LoopState's fields
+        self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)
 
     def _streams(self) -> tuple:
         """Each kind's arrays as the compiled functions read them (streams[code])."""
         return tuple(h.arrays() for h in self.histories)
 
-    def _loop_registers(self, reg: EngineRegisters, base_imu: int, base_kin: int):
-        return reg.loop(self._config_array, self.g, self.u_belt, self.surface.up, base_imu, base_kin)
-
     def _run(self, n_events, times, kinds, rows, outputs, n_imu=0, n_kin=0) -> None:
         """The compiled loop over the first n_events events; outputs: rows from the run's start, else
         (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs."""
         st, reg = self._state, self._registers
+        si = reg.si
         if outputs is not None:
-            base_imu = base_kin = 0
+            si[rg.I_BASE_IMU] = si[rg.I_BASE_KIN] = 0
             out = outputs
         else:
-            base_imu, base_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
+            si[rg.I_BASE_IMU], si[rg.I_BASE_KIN] = si[rg.I_N_IMU], si[rg.I_N_KIN]
             out = self._scratch_outputs(n_imu, n_kin)
         try:
-            st.d, st.P = self._loop(n_events, times, kinds, rows, st.d, st.P, LoopState(st.R, st.v, st.p, st.bias_array),
-                                    self._loop_registers(reg, base_imu, base_kin), self._streams(), out.loop())
+            st.d, st.P = self._loop(n_events, times, kinds, rows, st.d, st.P, self._grouped_state,
+                                    self._grouped_registers, self._streams(), out.loop())
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
             raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[-1]:.6f} s") from None
 

@@ -11,11 +11,13 @@ from collections import namedtuple
 
 import numpy as np
 
+from ..numba_cache import njit
+
 # integer registers
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
  I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_N_INTERVALS, I_FALLBACK, I_NIS_DOF,
- I_DENSITY_N) = range(20)
-N_INT = 20
+ I_DENSITY_N, I_BASE_IMU, I_BASE_KIN) = range(22)
+N_INT = 22          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first IMU and kinematics samples
 # float registers
 (F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY) = range(6)
 N_FLOAT = 6
@@ -31,11 +33,30 @@ N_CONFIG = 18
 # the groups the compiled functions take
 LoopRegisters = namedtuple("LoopRegisters", [
     "si", "sf", "cfg", "counts", "fcounts", "innovations", "g", "u_belt", "up", "stable", "raw", "since",
-    "was_down", "has_column", "columns", "intervals", "base_imu", "base_kin"])
+    "was_down", "has_column", "columns", "intervals"])
 LoopState = namedtuple("LoopState", ["R", "v", "p", "bias"])
 LoopOutputs = namedtuple("LoopOutputs", [
     "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
     "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f"])
+
+
+# Python hands the groups over as plain tuples (numba types a plain tuple of arrays faster than a named
+# one, on every call); the compiled code names them again
+@njit(cache=True)
+def named_state(t):
+    return LoopState(t[0], t[1], t[2], t[3])
+
+
+@njit(cache=True)
+def named_registers(t):
+    return LoopRegisters(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
+                         t[14], t[15])
+
+
+@njit(cache=True)
+def named_outputs(t):
+    return LoopOutputs(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
+                       t[14], t[15], t[16], t[17], t[18])
 
 
 class EngineRegisters:
@@ -67,11 +88,11 @@ class EngineRegisters:
     def copy(self) -> "EngineRegisters":
         return EngineRegisters(*(getattr(self, k).copy() for k in self.FIELDS))
 
-    def loop(self, cfg, g, u_belt, up, base_imu: int, base_kin: int) -> LoopRegisters:
-        """The registers as the compiled functions take them, with the run's configuration."""
-        return LoopRegisters(self.si, self.sf, cfg, self.counts, self.fcounts, self.innovations, g, u_belt, up,
+    def loop(self, cfg, g, u_belt, up) -> tuple:
+        """The registers as the compiled loop takes them (LoopRegisters' fields), with the run's configuration."""
+        return (self.si, self.sf, cfg, self.counts, self.fcounts, self.innovations, g, u_belt, up,
                              self.stable, self.raw, self.since, self.was_down, self.has_column, self.columns,
-                             self.intervals, base_imu, base_kin)
+                             self.intervals)
 
 
 def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:
@@ -118,9 +139,16 @@ class FilterOutputs:
         self.st_action, self.st_previous = np.zeros(J, np.int64), np.zeros(J, np.int64)
         self.st_measure = np.zeros(J, np.bool_)
         self.st_has, self.st_measure_f = np.zeros((J, n_feet), np.bool_), np.zeros((J, n_feet), np.bool_)
+        self._loop: tuple | None = None
 
-    def loop(self) -> LoopOutputs:
-        """The outputs as the compiled functions take them."""
-        return LoopOutputs(self.cov_slot, self.R, self.v, self.p, self.d, self.support, self.b_array, self.P,
+    def loop(self) -> tuple:
+        """The outputs as the compiled loop takes them (LoopOutputs' fields; built once: the arrays are never
+        replaced)."""
+        if self._loop is None:
+            self._loop = self._grouped()
+        return self._loop
+
+    def _grouped(self) -> tuple:
+        return (self.cov_slot, self.R, self.v, self.p, self.d, self.support, self.b_array, self.P,
                            self.std_slot, self.std, self.kin_R, self.kin_v, self.kin_p, self.st_foot, self.st_action,
                            self.st_previous, self.st_measure, self.st_has, self.st_measure_f)

@@ -35,7 +35,7 @@ _PROTOCOL = ("LABEL", "CODE", "PRIORITY", "PROPAGATES", "COUNTERS", "FLOAT_COUNT
 
 class MeasurementKinds:
     """An ordered registry of kind modules (their CODE is their position): the stream enum, the order on
-    equal stamps, the labels and the loop's dispatch tuple derived from it."""
+    equal stamps and the labels derived from it (the loop's tables of compiled functions: engine._tables)."""
 
     def __init__(self, modules: tuple):
         from .. import registers
@@ -55,7 +55,6 @@ class MeasurementKinds:
             raise TypeError(f"measurement kinds: a label twice in {self.labels}")
         self.stream = IntEnum("Stream", [(m.LABEL.upper(), m.CODE) for m in modules], module=__name__)
         self.priority = tuple(m.PRIORITY for m in modules)
-        self.dispatch = tuple((m.CODE, m.PROPAGATES, m.apply, m.skip) for m in modules)
 
     def __len__(self) -> int:
         return len(self.modules)

@@ -28,3 +28,4 @@ def count_innovations(reg, code, w2, logd, rows_per_column, first_rows):
 def skip_nothing(t, r, reg, streams, out):
     """The skip of a kind that counts nothing before the first IMU sample."""
     return
+

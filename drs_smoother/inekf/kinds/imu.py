@@ -10,7 +10,7 @@ import numpy as np
 
 from ...numba_cache import njit
 from ..histories import Growing
-from ..registers import F_NOMINAL_DT, F_T_IMU_LAST, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_IMU, I_N_INTERVALS, \
+from ..registers import I_BASE_IMU, F_NOMINAL_DT, F_T_IMU_LAST, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_IMU, I_N_INTERVALS, \
     I_SUP_CUR, C_MULTI
 from ..state import reported_covariance, world_std
 from .counting import skip_nothing
@@ -73,7 +73,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     si, sf, counts, fcounts = reg.si, reg.sf, reg.counts, reg.fcounts
     if not np.isnan(sf[F_T_IMU_LAST]):
@@ -87,7 +87,7 @@ def apply(t, r, d, P, x, reg, streams, out):
             fcounts[CODE, X_MAX_GAP] = max(fcounts[CODE, X_MAX_GAP], gap)
     sf[F_T_IMU_LAST] = t
     si[I_HELD], si[I_HELD_ROW] = 1, r
-    i = si[I_N_IMU] - reg.base_imu
+    i = si[I_N_IMU] - si[I_BASE_IMU]
     if i < out.R.shape[1]:
         _record(i, d, P, x, reg, out)
     si[I_N_IMU] += 1

@@ -17,7 +17,7 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..histories import Growing, smoothed_normal, surface_at
-from ..registers import (C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
+from ..registers import (I_BASE_KIN, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
                          I_DEB_STARTED, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
                          I_N_SWITCH, I_N_TOUCH, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL)
 from . import surface
@@ -176,8 +176,8 @@ def skip(t, r, reg, streams, out):
     """A sample before the first IMU sample: counted, its step recorded as skipped (-2)."""
     si = reg.si
     reg.counts[CODE, N_BEFORE] += 1
-    if si[I_N_KIN] - reg.base_kin < out.st_foot.shape[0]:
-        out.st_foot[si[I_N_KIN] - reg.base_kin] = -2
+    if si[I_N_KIN] - si[I_BASE_KIN] < out.st_foot.shape[0]:
+        out.st_foot[si[I_N_KIN] - si[I_BASE_KIN]] = -2
     si[I_N_KIN] += 1
 
 
@@ -194,6 +194,15 @@ def plane_basis_of(n):
 
 
 @njit(cache=True)
+def _with_contact_var(cov, cfg):
+    """cov (3, 3) + the contact point's own variance (FilterConfig.contact_std_m^2) on the diagonal."""
+    out = cov.copy()
+    for i in range(3):
+        out[i, i] += cfg[C_CONTACT_VAR]
+    return out
+
+
+@njit(cache=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     R, v, p, bias = x.R, x.v, x.p, x.bias
     si, cfg, counts = reg.si, reg.cfg, reg.counts
@@ -203,7 +212,6 @@ def apply(t, r, d, P, x, reg, streams, out):
     deb_stable, deb_raw, has_col, columns = reg.stable, reg.raw, reg.has_column, reg.columns
     F = deb_stable.shape[0]
     multi = cfg[C_MULTI] != 0.0
-    S_c = cfg[C_CONTACT_VAR] * np.eye(3)
     finite = np.ones(F, np.bool_)
     for f in range(F):
         for c in range(3):
@@ -242,7 +250,7 @@ def apply(t, r, d, P, x, reg, streams, out):
                     if columns[j] == f:
                         present = True
                 if not present:
-                    d, P = kernel.add_contact(R, p, d, P, kin_p[r, f].copy(), kin_cp[r, f] + S_c)
+                    d, P = kernel.add_contact(R, p, d, P, kin_p[r, f].copy(), _with_contact_var(kin_cp[r, f], cfg))
                     columns[K] = f
                     K += 1
         si[I_MAX_COLS] = max(si[I_MAX_COLS], K)
@@ -250,7 +258,7 @@ def apply(t, r, d, P, x, reg, streams, out):
             if has_col[columns[k]] and use[columns[k]]:
                 meas_cols[L], meas_feet[L] = k, columns[k]
                 L += 1
-        j = si[I_N_KIN] - reg.base_kin
+        j = si[I_N_KIN] - si[I_BASE_KIN]
         if j < out.st_has.shape[0]:
             out.st_foot[j] = -1
             for f in range(F):
@@ -271,18 +279,18 @@ def apply(t, r, d, P, x, reg, streams, out):
                 cov_h = kin_cp[r, foot] + kin_cp[r, previous]
             kernel.jump(R, d, P, hd, cov_h)
         elif action == REINIT or (action == SWITCH and not si[I_HAS_SUPPORT]):
-            kernel.reinit_contact(R, p, d, P, kin_p[r, foot].copy(), kin_cp[r, foot] + S_c)
+            kernel.reinit_contact(R, p, d, P, kin_p[r, foot].copy(), _with_contact_var(kin_cp[r, foot], cfg))
             si[I_HAS_SUPPORT] = 1
         si[I_HAS_SUPPORT] = 1 if (si[I_HAS_SUPPORT] and foot >= 0) else 0
         if measure and si[I_HAS_SUPPORT]:
             meas_cols[0], meas_feet[0] = 0, foot
             L = 1
-        j = si[I_N_KIN] - reg.base_kin
+        j = si[I_N_KIN] - si[I_BASE_KIN]
         if j < out.st_foot.shape[0]:
             out.st_foot[j], out.st_action[j], out.st_previous[j], out.st_measure[j] = foot, action, previous, measure
     if L > 0:
-        d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L], S_c)
-    j = si[I_N_KIN] - reg.base_kin
+        d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L])
+    j = si[I_N_KIN] - si[I_BASE_KIN]
     if j < out.kin_R.shape[1]:                  # the states at the kinematics samples are kept
         out.kin_R[:, j], out.kin_v[:, j], out.kin_p[:, j] = R, v, p
     si[I_N_KIN] += 1
@@ -290,7 +298,7 @@ def apply(t, r, d, P, x, reg, streams, out):
 
 
 @njit(cache=True)
-def _update(t, r, d, P, x, reg, streams, cols, feet, S_c):
+def _update(t, r, d, P, x, reg, streams, cols, feet):
     """The stacked update of the measured columns cols (their feet): sole positions, and with the
     sole orientation the normal alignment against the surface's (smoothed for the linearisation)."""
     si, cfg, counts = reg.si, reg.cfg, reg.counts
@@ -307,7 +315,7 @@ def _update(t, r, d, P, x, reg, streams, cols, feet, S_c):
     cr = np.zeros((L, 3, 3))
     for l in range(L):
         hp[l] = kin_p[r, feet[l]]
-        cp[l] = kin_cp[r, feet[l]] + S_c
+        cp[l] = _with_contact_var(kin_cp[r, feet[l]], cfg)
         if use_orientation:
             nb[l] = kin_n[r, feet[l]]
             cr[l] = kin_cr[r, feet[l]]
