@@ -4,6 +4,9 @@ wrong answer is refused in one line, what the estimators handle is returned as a
 - refused: an accelerometer whose mean specific force over the first second is far from |g|
   (swapped gyro/accelerometer columns, or readings in g); a moving surface's stream that cannot
   cover the IMU's span (one row, or more than SPAN_TOLERANCE_S of the IMU's span outside it);
+- refused: streams that contradict each other or the model (check_consistency: gravity that does not
+  point down or is not in m/s^2, joint angles outside the URDF's limits, the feet in contact above the IMU
+  at rest, a surface pose that jumps against its own twist);
 - noted: streams whose time spans differ by more than SPAN_TOLERANCE_S (the estimates cover the
   IMU's span only); contact flags that never change while the legs move.
 """
@@ -30,9 +33,13 @@ def check_log(log: WalkingLog, uses_surface: bool = True, relative_hint: bool = 
         raise LogFormatError("surface.csv: missing: this estimator needs the surface's motion in the world"
                              + (" (with foot_imu.csv and no surface data: --variant relative)" if relative_hint
                                 else ""))
+    check_gravity(log)
     check_specific_force(log)
     if uses_surface:
         check_surface_covers(log)
+    check_joint_limits(log)
+    check_feet_below_imu(log)
+    check_surface_motion(log)
     notes = []
     if log.joints is not None and log.joints.fixed_at_zero:
         fixed = log.joints.fixed_at_zero
@@ -172,3 +179,127 @@ def _stream_times(log: WalkingLog):
 
 def _span(t: np.ndarray) -> str:
     return f"{t[0]:.2f}-{t[-1]:.2f} s"
+
+
+# the streams against each other and the model (docs/formats.md, "Consistency checks")
+GRAVITY_DOWN_COS = 0.5                  # gravity . (-z) / |g| at least this (world z is up)
+EARTH_G = 9.81
+GRAVITY_TOLERANCE = 0.1                 # |g| within 10 % of EARTH_G when the accelerometer says Earth's
+JOINT_LIMIT_MARGIN_RAD = 0.1            # beyond the URDF's limits by more than this ...
+JOINT_LIMIT_ROWS = 0.05                 # ... in more than this fraction of the rows: refused
+FEET_ABOVE_IMU_M = 0.05                 # the feet in contact at the start above the IMU by more than this
+SURFACE_JUMP_M = 0.05                   # a surface.csv step its own velocity does not explain by more than this
+SURFACE_JUMP_RAD = 0.1                  # ... or its angular velocity, in rotation
+
+
+def check_consistency(log: WalkingLog) -> None:
+    """The streams against each other and the model; refuse in one line naming the file and what disagrees."""
+    check_gravity(log)
+    check_specific_force(log)
+    check_joint_limits(log)
+    check_feet_below_imu(log)
+    check_surface_motion(log)
+
+
+def check_gravity(log: WalkingLog) -> None:
+    """metadata.json's gravity points down the world's z axis (z is up) and, when the accelerometer at rest
+    reads Earth's gravity, has its size."""
+    g = np.asarray(log.metadata.gravity, float)
+    n = float(np.linalg.norm(g))
+    if n == 0.0:
+        return
+    if -g[2] / n < GRAVITY_DOWN_COS:
+        raise LogFormatError(f"metadata.json: gravity {_vec(g)} does not point down: the world's z axis is up, "
+                             f"so gravity is about [0, 0, -{EARTH_G}]")
+    accel = _rest_specific_force(log)
+    if accel is not None and abs(accel - EARTH_G) <= SPECIFIC_FORCE_TOLERANCE * EARTH_G \
+            and abs(n - EARTH_G) > GRAVITY_TOLERANCE * EARTH_G:
+        raise LogFormatError(f"metadata.json: gravity {_vec(g)}: |g| = {n:.2f} m/s^2 while imu.csv's specific force "
+                             f"averages {accel:.2f} m/s^2 over the first {STANDING_WINDOW_S:g} s: gravity is in "
+                             f"m/s^2 ([0, 0, -{EARTH_G}])")
+
+
+def check_joint_limits(log: WalkingLog) -> None:
+    """joints.csv's angles inside the URDF's limits (by JOINT_LIMIT_MARGIN_RAD, in all but
+    JOINT_LIMIT_ROWS of the rows): angles in degrees, or columns that are not those joints, are refused."""
+    if log.joints is None or len(log.joints.t) == 0:
+        return
+    model = log.robot_model().model
+    lo, hi = np.asarray(model.lowerPositionLimit, float), np.asarray(model.upperPositionLimit, float)
+    q = log.joints.q
+    for j, name in enumerate(log.joints.names):
+        if j >= len(lo) or name in log.joints.fixed_at_zero or not (0.0 < hi[j] - lo[j] < 4 * np.pi):
+            continue
+        outside = (q[:, j] < lo[j] - JOINT_LIMIT_MARGIN_RAD) | (q[:, j] > hi[j] + JOINT_LIMIT_MARGIN_RAD)
+        if outside.mean() > JOINT_LIMIT_ROWS:
+            r = int(np.flatnonzero(outside)[0])
+            raise LogFormatError(f"joints.csv: column {name}: {outside.mean():.0%} of the rows outside the URDF's limits "
+                                 f"[{lo[j]:.2f}, {hi[j]:.2f}] rad (row {r + 1}: {q[r, j]:.2f}): angles in radians "
+                                 "expected (degrees?)")
+
+
+def check_feet_below_imu(log: WalkingLog) -> None:
+    """At the start (STANDING_WINDOW_S) the feet in contact are below the IMU along the specific force at rest
+    (it points up): feet above it mean an IMU mounted otherwise than imu_frame says (upside down), or sign-flipped
+    accelerometer axes."""
+    t = log.imu.t
+    if len(t) == 0 or len(log.contacts.t) == 0:
+        return
+    first = t <= t[0] + STANDING_WINDOW_S
+    a = log.imu.accel_base[first].mean(axis=0)
+    if np.linalg.norm(a) < 1.0:
+        return
+    up = a / np.linalg.norm(a)
+    if log.joints is not None:
+        rows = np.flatnonzero(log.joints.t <= t[0] + STANDING_WINDOW_S)[:50]
+        kin_t, p = log.joints.t[rows], log.robot_model().sole_poses_batch(log.joints.q[rows])[0]
+    elif log.feet is not None:
+        rows = np.flatnonzero(log.feet.t <= t[0] + STANDING_WINDOW_S)[:50]
+        kin_t, p = log.feet.t[rows], log.feet.p_base_sole[rows]
+    else:
+        return
+    c = log.contacts
+    idx = np.clip(np.searchsorted(c.t, kin_t, side="right") - 1, 0, len(c.t) - 1)
+    down = c.in_contact[idx] & np.isfinite(p).all(axis=-1)
+    if not down.any():
+        return
+    height = float((p[down] @ up).mean())
+    if height > FEET_ABOVE_IMU_M:
+        raise LogFormatError(f"imu.csv against the leg kinematics: the feet in contact over the first "
+                             f"{STANDING_WINDOW_S:g} s are {height:.2f} m above the IMU along its specific force at "
+                             "rest (which points up): is the IMU mounted otherwise than metadata.json's imu_frame "
+                             "says (upside down?), or are accelerometer axes negated?")
+
+
+def check_surface_motion(log: WalkingLog) -> None:
+    """Each step of surface.csv's pose is what its own twist predicts (trapezoid) to SURFACE_JUMP_M and
+    SURFACE_JUMP_RAD: a jump in the pose is refused, naming the rows."""
+    from .lie import quat_wxyz_to_rotation, so3_log
+    s = log.surface
+    if s is None or len(s.t) < 2:
+        return
+    dt = np.diff(s.t)[:, None]
+    moved = np.diff(s.p_world_surface, axis=0) - 0.5 * (s.v_world_surface[:-1] + s.v_world_surface[1:]) * dt
+    off_m = np.linalg.norm(moved, axis=1)
+    R = quat_wxyz_to_rotation(s.quat_world_surface_wxyz)
+    turned = so3_log(R[1:] @ np.swapaxes(R[:-1], -1, -2)) - 0.5 * (s.w_world_surface[:-1] + s.w_world_surface[1:]) * dt
+    off_rad = np.linalg.norm(turned, axis=1)
+    bad = np.flatnonzero((off_m > SURFACE_JUMP_M) | (off_rad > SURFACE_JUMP_RAD))
+    if len(bad):
+        i = int(bad[0])
+        raise LogFormatError(f"surface.csv: rows {i + 1}-{i + 2} (t = {s.t[i]:.3f}-{s.t[i + 1]:.3f} s): the pose "
+                             f"moves {off_m[i]:.3f} m and turns {off_rad[i]:.3f} rad more than its own velocities say "
+                             f"({len(bad)} such steps; over {SURFACE_JUMP_M:g} m or {SURFACE_JUMP_RAD:g} rad): a jump "
+                             "in the stream")
+
+
+def _rest_specific_force(log: WalkingLog) -> float | None:
+    t = log.imu.t
+    if len(t) == 0:
+        return None
+    first = t <= t[0] + STANDING_WINDOW_S
+    return float(np.linalg.norm(log.imu.accel_base[first], axis=1).mean())
+
+
+def _vec(x) -> str:
+    return "[" + ", ".join(f"{float(c):g}" for c in x) + "]"

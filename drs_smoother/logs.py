@@ -712,6 +712,17 @@ def _foot_imus(raw, feet: dict) -> FootImuSpec:
     return FootImuSpec(dict(frames), dens["gyro"], dens["accel"])
 
 
+def _unique_keys(pairs: list) -> dict:
+    """A JSON object whose keys are all different (json keeps the last of a repeated key, silently)."""
+    out = {}
+    for key, value in pairs:
+        if key in out:
+            raise LogFormatError(f"metadata.json: key '{key}' given twice in one object (json would keep the "
+                                 "last one)")
+        out[key] = value
+    return out
+
+
 def _read_metadata(folder: Path) -> Metadata:
     path = folder / "metadata.json"
     if not folder.is_dir():
@@ -719,7 +730,7 @@ def _read_metadata(folder: Path) -> Metadata:
     if not path.is_file():
         _fail(str(path), "required file missing")
     try:
-        raw = json.loads(path.read_text())
+        raw = json.loads(path.read_text(), object_pairs_hook=_unique_keys)
     except json.JSONDecodeError as exc:
         raise LogFormatError(f"metadata.json: line {exc.lineno}, column {exc.colno}: invalid JSON ({exc.msg})") from None
     if not isinstance(raw, dict):

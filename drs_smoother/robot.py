@@ -55,6 +55,15 @@ class RobotModel:
         for frame in [imu_frame, *feet.values()]:
             if not self.model.existFrame(frame):
                 raise DrsError(f"{urdf_path}: frame '{frame}' not found in the URDF")
+        names = list(feet)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                if feet[a] == feet[b]:
+                    raise DrsError(f"metadata.json: feet {a} and {b} both name the frame '{feet[a]}': each foot "
+                                   "needs its own sole frame")
+            if feet[a] == imu_frame:
+                raise DrsError(f"metadata.json: imu_frame '{imu_frame}' is the sole frame of foot {a}: imu_frame is "
+                               "the frame the IMU is mounted in")
         bad = [n for j, n in zip(self.model.joints[1:], self.model.names[1:]) if j.nq != 1]
         if bad:
             raise DrsError(f"{urdf_path}: joint '{bad[0]}' has {self.model.joints[self.model.getJointId(bad[0])].nq} "
