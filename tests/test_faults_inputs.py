@@ -286,3 +286,18 @@ def test_flags_that_were_silently_taken_are_refused_or_said(log2, tmp_path, caps
     assert "argument --init: empty" in fail_line(capsys, "filter", log2, "-o", tmp_path / "e.csv", "--init", "")
     code, err = run_fail(capsys, *study, "--estimators", "proposed", "--workers", "500")
     assert code == 0 and "on 1 local process" in err
+
+
+def test_indeterminate_smoother_covariances_are_one_line(tmp_path, capsys):
+    """A 2 s ship log whose last keyframe the factors leave unconstrained: GTSAM's Marginals raised its
+    'Indeterminate linear system' traceback after the solve; now one line pointing at --no-cov (which runs)."""
+    log = tmp_path / "log"
+    assert main(["simulate", str(log), "--duration", "2", "--scenario", "ship", "--seed", "1"]) == 0
+    code, err = run_fail(capsys, "smooth", log, "-o", tmp_path / "s.csv")
+    assert "Traceback" not in err
+    if code != 0:                       # (the indeterminacy is the log's: it may not show on every BLAS)
+        line = err.strip().splitlines()[-1]
+        assert "the covariances cannot be computed" in line and "--no-cov" in line
+        assert not (tmp_path / "s.csv").exists()
+    assert main(["smooth", str(log), "-o", str(tmp_path / "s.csv"), "--no-cov"]) == 0
+    assert (tmp_path / "s.csv").is_file()

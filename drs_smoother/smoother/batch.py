@@ -7,6 +7,8 @@ GTSAM's (a sqrt(lambda) I prior on every variable added to the linearised graph)
 """
 from __future__ import annotations
 
+import re
+
 import time
 from dataclasses import dataclass, replace
 from typing import Callable
@@ -296,7 +298,14 @@ def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> Smoo
     bias = np.concatenate([b.gyroscope(), b.accelerometer()]) if kg.with_bias else None
     cov_nav = std = None
     if covariances:
-        marg = gtsam.Marginals(kg.graph, values)
+        try:
+            marg = gtsam.Marginals(kg.graph, values)
+        except RuntimeError as exc:          # GTSAM's IndeterminateLinearSystemException
+            near = re.search(r"Symbol: (\w+)", str(exc))
+            raise DrsError("smoother: the covariances cannot be computed: GTSAM's marginals are indeterminate"
+                           + (f" near {near.group(1)}" if near else "") + " (a variable the factors leave "
+                           "unconstrained, as at the end of a short log); the estimate without them: "
+                           "covariances=False (smooth --no-cov)") from None
         cov_nav = np.stack([marg.marginalCovariance(X(k)) for k in range(K)])
         std = world_std(R, cov_nav)
         for k in range(K):
