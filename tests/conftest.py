@@ -7,26 +7,6 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-# Test modules that do not run the compiled filter (the first run on a fresh clone compiles it for about
-# a minute and a half, in every worker that needs it at once). With pytest-xdist's load scheduling the first
-# worker gets the first 1/4 of its share of the tests and the second the next: the order below gives the
-# first worker tests that compile the filter and the second these, so that the second does not compile the
-# same code at the same time (it finds it in numba's cache later). It changes only the order.
-NOT_COMPILING_THE_FILTER = ("test_lie", "test_factors", "test_logs", "test_import_gtsam_legged", "test_evaluation",
-                            "test_import_rosbag", "test_robot", "test_chain", "test_stats", "test_numba_cache",
-                            "test_simulator", "test_trajectory_metrics")
-
-
-def pytest_collection_modifyitems(config, items):
-    workers = config.getoption("numprocesses", None) if config.pluginmanager.hasplugin("xdist") else None
-    if not workers or not isinstance(workers, int) or workers < 2:
-        return
-    light = [i for i in items if i.path.stem in NOT_COMPILING_THE_FILTER]
-    heavy = [i for i in items if i.path.stem not in NOT_COMPILING_THE_FILTER]
-    first = max(len(items) // workers // 4, 2)          # xdist's first chunk per worker
-    items[:] = heavy[:first] + light + heavy[first:]
-
-
 # seeds of the accuracy tests: figures that depend on the noise are bounded over all of them
 SEEDS = (1, 2, 3)
 ROCKING_DURATION_S = 15.0
