@@ -35,6 +35,7 @@ def check_log(log: WalkingLog, uses_surface: bool = True, relative_hint: bool = 
                                 else ""))
     check_gravity(log)
     check_specific_force(log)
+    check_imu_holes(log)
     if uses_surface:
         check_surface_covers(log)
     check_joint_limits(log)
@@ -114,6 +115,21 @@ def stream_spans_note(log: WalkingLog) -> str | None:
 
 GAP_FACTOR = 20.0                       # an interval this many times a stream's median one ...
 GAP_MIN_S = 0.25                        # ... and at least this long is a hole in the stream
+IMU_GAP_LIMIT_S = 1.0                   # a hole in imu.csv longer than this is refused: dead reckoning with the
+                                        # last sample held cannot bridge it (the estimate after it is not the robot's)
+
+
+def check_imu_holes(log: WalkingLog) -> None:
+    """imu.csv without a sample for more than IMU_GAP_LIMIT_S inside the log: refused, naming the interval."""
+    t = log.imu.t
+    if len(t) < 2:
+        return
+    dt = np.diff(t)
+    k = int(np.argmax(dt))
+    if dt[k] > IMU_GAP_LIMIT_S:
+        raise LogFormatError(f"imu.csv: no sample for {dt[k]:.2f} s ({t[k]:.2f}-{t[k + 1]:.2f} s): the filter "
+                             f"propagates with the last sample held, which cannot bridge more than "
+                             f"{IMU_GAP_LIMIT_S:g} s; split the log at the hole")
 
 
 def stream_gap_notes(log: WalkingLog) -> list[str]:

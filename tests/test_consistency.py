@@ -100,3 +100,17 @@ def test_metadata_contradictions_are_one_line(folder, tmp_path, capsys):
     line = fail_line(capsys, "filter", sole, "-o", tmp_path / "e.csv")
     assert f"metadata.json: imu_frame '{feet[left]}' is the sole frame of foot {left}" in line
     assert not (tmp_path / "e.csv").exists()
+
+
+def test_an_imu_hole_past_the_limit_is_refused_and_a_shorter_one_noted(folder):
+    """A 5 s gap in imu.csv ran with a note, then a yaw std of 0.017 rad beside a 45-52 deg yaw error: past
+    IMU_GAP_LIMIT_S (1 s) the log is refused naming the interval; a 0.5 s hole is noted."""
+    log = read_log(folder)
+    imu = log.imu
+    for gap, refused in ((1.2, True), (0.5, False)):
+        keep = (imu.t < 0.6) | (imu.t > 0.6 + gap)
+        holed = replace(log, imu=ImuStream(imu.t[keep], imu.gyro_base[keep], imu.accel_base[keep]))
+        if refused:
+            _refused(holed, r"imu.csv: no sample for 1\.2\d s \(0\.60-1\.8\d s\): .* cannot bridge more than 1 s")
+        else:
+            assert any(n.startswith("imu.csv: a hole in the middle of the stream, 0.5") for n in check_log(holed))
