@@ -33,14 +33,9 @@ def check_log(log: WalkingLog, uses_surface: bool = True, relative_hint: bool = 
         raise LogFormatError("surface.csv: missing: this estimator needs the surface's motion in the world"
                              + (" (with foot_imu.csv and no surface data: --variant relative)" if relative_hint
                                 else ""))
-    check_gravity(log)
-    check_specific_force(log)
-    check_imu_holes(log)
+    check_consistency(log)
     if uses_surface:
         check_surface_covers(log)
-    check_joint_limits(log)
-    check_feet_below_imu(log)
-    check_surface_motion(log)
     notes = []
     if log.joints is not None and log.joints.fixed_at_zero:
         fixed = log.joints.fixed_at_zero
@@ -60,13 +55,11 @@ def check_specific_force(log: WalkingLog) -> None:
     """The mean specific force over the first second is |g| within 30 % (the robot is
     upright at the start and does not accelerate on average); else name the columns."""
     g = float(np.linalg.norm(log.metadata.gravity))
+    accel = _rest_specific_force(log)
+    if g < 1.0 or accel is None or abs(accel - g) <= SPECIFIC_FORCE_TOLERANCE * g:
+        return
     t = log.imu.t
-    if g < 1.0 or len(t) == 0:
-        return
     first = t <= t[0] + STANDING_WINDOW_S
-    accel = float(np.linalg.norm(log.imu.accel_base[first], axis=1).mean())
-    if abs(accel - g) <= SPECIFIC_FORCE_TOLERANCE * g:
-        return
     gyro = float(np.linalg.norm(log.imu.gyro_base[first], axis=1).mean())
     if abs(gyro - g) <= SPECIFIC_FORCE_TOLERANCE * g:
         hint = f"the gyro columns gx, gy, gz average {gyro:.2f}: are the two column triples swapped?"
@@ -197,7 +190,7 @@ def _span(t: np.ndarray) -> str:
     return f"{t[0]:.2f}-{t[-1]:.2f} s"
 
 
-# the streams against each other and the model (docs/formats.md, "Consistency checks")
+# the streams against each other and the model (docs/formats.md, "Checks before estimating")
 GRAVITY_DOWN_COS = 0.5                  # gravity . (-z) / |g| at least this (world z is up)
 EARTH_G = 9.81
 GRAVITY_TOLERANCE = 0.1                 # |g| within 10 % of EARTH_G when the accelerometer says Earth's
@@ -212,6 +205,7 @@ def check_consistency(log: WalkingLog) -> None:
     """The streams against each other and the model; refuse in one line naming the file and what disagrees."""
     check_gravity(log)
     check_specific_force(log)
+    check_imu_holes(log)
     check_joint_limits(log)
     check_feet_below_imu(log)
     check_surface_motion(log)

@@ -20,10 +20,9 @@ def cmd_study(args) -> int:
     if args.scheduler is not None:         # the flags checked before any work
         from ..study import check_scheduler_address
         check_scheduler_address(args.scheduler)
-    if args.log is None:
-        _check_settle(args.settle, args.duration)
     progress = Progress("study")
     if args.log is None:
+        _check_settle(args.settle, args.duration)
         log, _ = simulate(SimConfig(scenario=args.scenario, duration_s=args.duration, seed=args.seed),
                           progress=progress)
     else:                       # a recording with ground truth: the initial errors drawn around its first state

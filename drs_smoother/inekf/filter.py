@@ -45,7 +45,7 @@ from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contac
                      with_bias_prior)
 from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, log_events  # noqa: F401
 from .inputs import JointsKinematics, kinematics_from_log, require_contact_velocity_source
-from .kinds.kinematics import KinematicsSample, sample_of
+from .kinds.kinematics import KinematicsSample  # noqa: F401  (re-exported)
 from .registers import FilterOutputs
 from .online import OnlineFilter
 from .stats import FilterStats
@@ -129,11 +129,6 @@ def send(f: OnlineFilter, log: WalkingLog, t: float, kind: int, r: int, kin=None
     """Hand row r of one of the log's streams to the online filter (its kind's module: kinds/). Kinematics:
     row r of the precomputed `kin`, or (kin None) the joints / feet reading, the kinematics computed online."""
     f.kinds.modules[kind].send(f, log, t, r, kin)
-
-
-def kinematics_sample(kin, j: int) -> KinematicsSample:
-    """Row j of an inputs.Kinematics as the online filter's KinematicsSample."""
-    return sample_of(kin, j)
 
 
 def filter_estimate(result: FilterResult, trial: int = 0):
