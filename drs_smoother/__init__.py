@@ -2,7 +2,7 @@
 
 The public API, imported on first use (`import drs_smoother` loads neither GTSAM nor the compiled core)::
 
-    from drs_smoother import read_log, FilterConfig, run_filter, smooth_batch, SmootherConfig
+    from drs_smoother import read_log, FilterConfig, run_filter, smooth_batch, SmootherConfig, run_estimation
 
 docs/api.md describes each name.
 """
@@ -22,12 +22,14 @@ _EXPORTS = {
     "SimConfig": "sim", "simulate": "sim",
     # the filter, on a log and streaming
     "FilterConfig": "inekf", "InitialState": "inekf", "FilterResult": "inekf", "run_filter": "inekf",
-    "filter_estimate": "inekf.filter",
     "OnlineFilter": "inekf", "OnlineEstimate": "inekf", "SensorSetup": "inekf.setup", "log_events": "inekf.events", "send": "inekf.filter",
     # the smoothers
     "SmootherConfig": "smoother.graph", "smooth_batch": "smoother.batch", "SmootherResult": "smoother.batch",
-    "smoother_estimate": "smoother.batch",
     "smooth_fixed_lag": "smoother.fixed_lag", "OnlineFixedLag": "smoother.fixed_lag",
+    # a case end to end (read, check, estimate, write the CSV and its sidecar) and the options
+    "EstimationCase": "pipeline", "EstimationRun": "pipeline", "run_estimation": "pipeline",
+    "Variant": "options", "ContactPolicy": "options", "SmootherMode": "options", "EstimatesOutput": "options",
+    "Covariances": "options", "BatchStats": "smoother.stats", "FixedLagStats": "smoother.stats",
     # estimates and their scores
     "Estimate": "estimates", "read_estimate_csv": "estimates", "write_estimate_csv": "estimates",
     "estimate_errors": "evaluation", "summarize": "evaluation", "trajectory_metrics": "evaluation",

@@ -89,9 +89,9 @@ def atomic_open(path: str | Path, mode: str = "w", **kwargs):
 
 
 def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ()) -> None:
-    """Before a run: every output (flag -> path) is a writable file path, none is an input of the run
-    (a file, or a file inside an input folder) or another output; one DrsError line otherwise."""
-    from .errors import DrsError
+    """Before a run: every output (its setting or flag -> path) is a writable file path, none is an input of the run
+    (a file, or a file inside an input folder) or another output; one SettingError naming it otherwise."""
+    from .errors import DrsError, SettingError
     from .logs import LOG_FILES
     taken: dict[Path, str] = {}
     protected = set()
@@ -112,16 +112,16 @@ def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ())
         try:
             real = path.resolve(strict=False)
         except (RuntimeError, OSError):                   # (Python < 3.13: RuntimeError on a loop)
-            raise DrsError(f"{flag}: {path}: a symlink loop") from None
+            raise SettingError(flag, f"{path}: a symlink loop") from None
         if path.is_dir():
-            raise DrsError(f"{flag}: {path} is a directory (give a file path)")
+            raise SettingError(flag, f"{path} is a directory (give a file path)")
         if real in protected:
-            raise DrsError(f"{flag}: {path} is an input of this run (it would be overwritten)")
+            raise SettingError(flag, f"{path} is an input of this run (it would be overwritten)")
         if real.parent in folders and real.name in LOG_FILES:
-            raise DrsError(f"{flag}: {path} would become the log's own {real.name} (give another name)")
+            raise SettingError(flag, f"{path} would become the log's own {real.name} (give another name)")
         if real in taken:
-            raise DrsError(f"{flag}: {path} is also the output of {taken[real]}")
+            raise SettingError(flag, f"{path} is also the output of {taken[real]}")
         taken[real] = flag
         folder = next((p for p in [real.parent, *real.parent.parents] if p.exists()), None)
         if folder is None or not folder.is_dir() or not os.access(folder, os.W_OK):
-            raise DrsError(f"{flag}: cannot write into {folder or real.parent}")
+            raise SettingError(flag, f"cannot write into {folder or real.parent}")

@@ -1,8 +1,8 @@
-"""The demo: simulate the seed's rocking-treadmill walk, run every estimator, compare, plot.
+"""The demo: simulate Gao & Gu's rocking-treadmill walk, run every estimator, compare, plot.
 
 Every estimator (the three filter variants, the fixed-lag and batch smoothers through
 their InEKF front end, GTSAM's LeggedInvariantEKF and LeggedFixedLagSmoother) starts
-from the seed's large initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s
+from Gao & Gu's large initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s
 velocity), applied to the true initial state, with the same prior.
 """
 from __future__ import annotations
@@ -16,12 +16,12 @@ import numpy as np
 from .estimates import write_estimate_csv
 from .evaluation import estimate_errors, summarize, summary_rows
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
-from .inekf.filter import filter_estimate, prior_covariance
+from .inekf.filter import prior_covariance
 from .lie import quat_wxyz_to_rotation, so3_exp
 from .plots import plot_errors
 from .progress import Progress
 from .sim import SimConfig, simulate, write_simulation
-from .smoother.batch import smooth_batch, smoother_estimate
+from .smoother.batch import smooth_batch
 from .smoother.fixed_lag import smooth_fixed_lag
 from .smoother.graph import SmootherConfig, navstate_covariance
 
@@ -30,7 +30,7 @@ INITIAL_VELOCITY_ERROR = 0.5 * np.ones(3) / np.sqrt(3.0)    # 0.5 m/s
 
 
 def seed_initial_errors(log, config: FilterConfig) -> InitialState:
-    """The true initial state perturbed by the seed experiment's initial errors."""
+    """The true initial state perturbed by Gao & Gu's experiment's initial errors."""
     gt = log.groundtruth
     R0 = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])
     return InitialState((so3_exp(INITIAL_ROTATION_ERROR) @ R0)[None],
@@ -51,7 +51,7 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
         cfg = FilterConfig(variant=variant)
         res = run_filter(log, cfg, seed_initial_errors(log, cfg),
                          progress=lambda s, f, v=variant: progress(f"filter {v}", f))
-        est = filter_estimate(res)
+        est = res.estimate()
         _write(est, out, variant, "filter", {"variant": variant})
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
@@ -60,7 +60,7 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
                                                              progress=lambda _, f: progress("fixed-lag smoother", f))),
                       ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
                                                               progress=lambda _, f: progress("batch smoother", f)))):
-        est = smoother_estimate(run())
+        est = run().estimate()
         _write(est, out, name, "smooth " + ("batch" if name == "batch-smoother" else "fixed-lag"),
                {"lag": 1.0} if name == "fixed-lag" else {})
         errors[name] = estimate_errors(est, log.groundtruth)
@@ -93,7 +93,7 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
 
 
 def _write(est, out: Path, name: str, estimator: str, options: dict, messages=()) -> None:
-    """est_NAME.csv and its sidecar (the demo's options: the seed's initial errors)."""
+    """est_NAME.csv and its sidecar (the demo's options: Gao & Gu's initial errors)."""
     from .provenance import write_sidecar
     path = write_estimate_csv(est, out / f"est_{name}.csv")
     write_sidecar(path, out / "log", estimator, {**options, "init": "Gao & Gu's initial errors"}, est.t,
@@ -115,7 +115,6 @@ def _run_peers(log, init: InitialState, out: Path, errors: dict, summaries: dict
     returned (printed), not hidden."""
     import gtsam
 
-    from .estimates import estimate_from_arrays
     from .peers import PEERS, legged_peer_or_fallback
     nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
     cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
@@ -129,7 +128,7 @@ def _run_peers(log, init: InitialState, out: Path, errors: dict, summaries: dict
             continue
         if note:
             notes[kind] = note
-        est = estimate_from_arrays(res.t, res.R, res.v, res.p)
+        est = res.estimate()
         _write(est, out, kind, kind, {}, [f"note: {note}"] if note else [])
         errors[kind] = estimate_errors(est, log.groundtruth)
         summaries[kind] = summarize(errors[kind], settle_s=5.0)

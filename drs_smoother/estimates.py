@@ -42,6 +42,29 @@ class Estimate:
         return quat_wxyz_to_rotation(self.quat_world_base_wxyz)
 
 
+class TrajectoryResult:
+    """What the estimators' results share (FilterResult, SmootherResult, peers.PeerResult): the base's
+    trajectory as arrays t, R (R_world_base), v, p (world, m/s, m) and, where the estimator has them, d
+    (support contact point, world), bias [bg, ba] and std_world (STD_ORDER, at t_std or at t with NaN rows
+    where no covariance was kept); TRIAL_AXIS: a leading axis of trials (the filter's M). `estimate()` is
+    the one conversion to an Estimate."""
+
+    TRIAL_AXIS = False
+
+    def estimate(self, trial: int = 0) -> "Estimate":
+        """One trial as an Estimate (std columns where the covariance was kept, held between)."""
+        pick = (lambda a: None if a is None else a[trial]) if self.TRIAL_AXIS else (lambda a: a)  # noqa: E731
+        std, t_std = pick(getattr(self, "std_world", None)), getattr(self, "t_std", None)
+        if std is not None and t_std is None:
+            have = np.isfinite(std[:, 0])
+            std, t_std = std[have], self.t[have]
+        bias = pick(getattr(self, "bias", None))
+        if bias is not None and bias.ndim == 1:                # one constant bias (the batch smoother's)
+            bias = np.broadcast_to(bias, (len(self.t), 6))
+        return estimate_from_arrays(self.t, pick(self.R), pick(self.v), pick(self.p), pick(getattr(self, "d", None)),
+                                    bias, std, t_std)
+
+
 def estimate_from_arrays(t, R, v, p, d=None, bias=None, std_world=None, t_std=None) -> Estimate:
     """Build an Estimate from arrays; std_world (C, 12 or 18) in STD_ORDER at t_std (held to the nearest earlier)."""
     std = None

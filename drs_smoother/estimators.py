@@ -2,8 +2,10 @@
 GTSAM peers (a light module: the command line lists them without importing the estimators)."""
 from __future__ import annotations
 
-FILTER_VARIANTS = ("proposed", "position-only", "static-contact")
-SMOOTHERS = ("fixed-lag", "batch")
+from .options import SmootherMode, Variant
+
+FILTER_VARIANTS = Variant.names()
+SMOOTHERS = (SmootherMode.FIXED_LAG.value, SmootherMode.BATCH.value)
 PEERS = ("gtsam-legged-iekf", "gtsam-legged-fls")
 ESTIMATORS = FILTER_VARIANTS + SMOOTHERS + PEERS
 

@@ -15,13 +15,16 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from .estimates import TrajectoryResult
 from .inekf.filter import resolve_noise, FilterConfig
 from .inekf.inputs import kinematics_from_log
 from .logs import WalkingLog
 
 
 @dataclass
-class PeerResult:
+class PeerResult(TrajectoryResult):
+    """A GTSAM legged estimator's trajectory (no contact point, no std columns)."""
+
     t: np.ndarray        # (N,) times of the estimates (contact updates)
     R: np.ndarray        # (N, 3, 3)
     p: np.ndarray        # (N, 3)

@@ -1,4 +1,4 @@
-"""Figures: estimation errors against time, one panel per quantity (the seed's Fig. 2 layout)."""
+"""Figures: estimation errors against time, one panel per quantity (Gao & Gu's Fig. 2 layout)."""
 from __future__ import annotations
 
 import warnings
@@ -59,7 +59,7 @@ def plot_errors(errors: dict[str, TrajectoryErrors], path: str | Path, title: st
 
 def plot_study(curves: dict[str, np.ndarray], t: np.ndarray, path: str | Path, title: str = "",
                align_s: float | None = None) -> Path:
-    """A Monte Carlo study in the seed's Fig. 2 layout, one panel per quantity: per estimator the
+    """A Monte Carlo study in Gao & Gu's Fig. 2 layout, one panel per quantity: per estimator the
     RMS over the trials of the error at each time (line, log scale) and the 10-90 % range of
     |error| over the trials (band). curves maps a legend label to (trials, G, 7) errors on the
     grid t (s)."""

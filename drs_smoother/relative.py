@@ -15,7 +15,7 @@ forces, the Euler and centripetal terms act on the lever arm p_bF between the tw
 Coriolis term uses the base's velocity relative to the surface from the kinematics,
 R^T v = -(w_rel x p_bF + dp_bF/dt). So the relative state follows an IMU-driven model without
 gravity on a stationary floor: `relative_log` writes the log in that form (a virtual base IMU of
-those two inputs, gravity 0, a stationary surface whose normal is S's z axis), and the seed's
+those two inputs, gravity 0, a stationary surface whose normal is S's z axis), and Gao & Gu's
 filter and the smoothers run on it unchanged (the leg kinematics, the sole-normal measurement
 against the surface normal e3, the support switch). S' is the surface frame turned about its
 normal to the first support sole's heading and moved to its point at the start: position and
@@ -271,7 +271,7 @@ def truth_in_relative_frame(log: WalkingLog, frame: RelativeFrame, t: np.ndarray
 
 
 def relative_case(log: WalkingLog, config: FilterConfig) -> tuple[WalkingLog, RelativeFrame, FilterConfig, InitialState]:
-    """What `--variant relative` runs: the log in relative form, its frame, the seed's filter
+    """What `--variant relative` runs: the log in relative form, its frame, Gao & Gu's filter
     configuration on it (variant proposed: leg kinematics and sole normals) and its start."""
     from .inekf.config import estimates_bias
     rel, frame = relative_log(log)

@@ -1,4 +1,4 @@
-"""The Monte Carlo study (the seed's Fig. 2): every estimator on the same simulated log from
+"""The Monte Carlo study (Gao & Gu's Fig. 2): every estimator on the same simulated log from
 N random initial errors.
 
 Initial errors (world frame, applied to the true initial state): rotation vector with
@@ -96,7 +96,7 @@ class TrialResult:
 
 def initial_states(log: WalkingLog, config: StudyConfig) -> InitialState:
     """The N trials' initial estimates and priors (same draws for every estimator; trial m's
-    draw depends on the seed and m only, not on N)."""
+    draw depends on the random seed and m only, not on N)."""
     first = groundtruth_at(log.groundtruth, log.imu.t[:1])     # the truth where the estimators start
     R0 = first.R[0]
     rot, dv, dp = (np.array(x) for x in zip(*[config.errors.draw(np.random.default_rng([config.seed, 1, m]))

@@ -3,8 +3,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-from drs_smoother import (FilterConfig, SimConfig, SmootherConfig, estimate_errors, filter_estimate, read_log,
-                          run_filter, simulate, smooth_batch, smoother_estimate, summarize, write_estimate_csv, write_log)
+from drs_smoother import (FilterConfig, SimConfig, SmootherConfig, estimate_errors, read_log,
+                          run_filter, simulate, smooth_batch, summarize, write_estimate_csv, write_log)
 from drs_smoother.report import build_report, load_runs, write_report
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp())
@@ -12,8 +12,8 @@ folder = write_log(simulate(SimConfig(scenario="platform", duration_s=8.0, seed=
 log = read_log(folder)
 view = log.without_groundtruth()                        # what an estimator may see
 config = FilterConfig(estimate_bias=False)
-estimates = {"filter": filter_estimate(run_filter(view, config)),
-             "batch": smoother_estimate(smooth_batch(view, SmootherConfig(filter=config)))}
+estimates = {"filter": run_filter(view, config).estimate(),
+             "batch": smooth_batch(view, SmootherConfig(filter=config)).estimate()}
 paths = [write_estimate_csv(est, out / f"{name}.csv") for name, est in estimates.items()]
 for name, est in estimates.items():
     s = summarize(estimate_errors(est, log.groundtruth))

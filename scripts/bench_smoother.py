@@ -59,7 +59,7 @@ def main() -> None:
         for name, wall, extra in (("gtsam.LeggedFixedLagSmoother", peer.seconds, ""),
                                   ("batch (incl. InEKF front end)", t_batch, ""),
                                   ("fixed-lag 1 s (incl. front end)", t_fl,
-                                   f"{1e3 * fl.stats['update_mean_s']:.1f} / {1e3 * fl.stats['update_p99_s']:.1f}")):
+                                   f"{1e3 * fl.stats.update_mean_s:.1f} / {1e3 * fl.stats.update_p99_s:.1f}")):
             print(f"{T:8.0f} {name:>28} {wall:9.2f} {wall / n * 1e6:8.0f} {wall / peer.seconds:8.2f} {extra:>21}",
                   flush=True)
         del batch

@@ -39,7 +39,7 @@ def test_every_camera_factor_is_zero_at_the_true_state(mount):
     view = replace(log, groundtruth=None, groundtruth_feet=None,
                    camera_pose=BasePoseStream(t_f, R_f, p_f, np.broadcast_to(cov, (len(t_f), 6, 6)).copy()))
     kg, _, _ = prepare(view, SmootherConfig(filter=FilterConfig(estimate_bias=False)), None)
-    assert kg.counts["camera"] == len(t_f)
+    assert kg.counts.camera == len(t_f)
     values = gtsam.Values(kg.values)
     R_k, p_k, v_k = _truth(cfg, np.asarray(kg.t))
     for k in range(len(kg.t)):

@@ -23,7 +23,6 @@ from drs_smoother.cli import main
 from drs_smoother.estimates import read_estimate_csv
 from drs_smoother.evaluation import groundtruth_at, static_floor_scores, tilt_errors
 from drs_smoother.inekf import FilterConfig, run_filter
-from drs_smoother.inekf.filter import filter_estimate
 from drs_smoother.logs import read_log
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.sim.sensors import SensorConfig
@@ -72,8 +71,8 @@ def test_the_default_keeps_the_bias_model_on_a_log_with_constant_biases(scenario
     view = _estimation_view(log)
     choice = choose_bias_model(view, FilterConfig(cov_every=10 ** 9, std_every=1))
     assert choice.estimate_bias
-    on = _errors_after(log, filter_estimate(choice.result))
-    off = _errors_after(log, filter_estimate(run_filter(view, FilterConfig(estimate_bias=False, **QUIET))))
+    on = _errors_after(log, choice.result.estimate())
+    off = _errors_after(log, run_filter(view, FilterConfig(estimate_bias=False, **QUIET)).estimate())
     assert on["yaw"] < off["yaw"] / 1.5 and on["tilt"] < off["tilt"] and on["v"] < 1.05 * off["v"], (on, off)
 
 
@@ -200,16 +199,16 @@ def test_the_heading_search_finds_the_heading_and_the_filter_converges_as_from_t
     R0 = quat_wxyz_to_rotation(log.groundtruth.quat_world_base_wxyz[0])
     true_yaw = np.arctan2(R0[1, 0], R0[0, 0])
     assert abs(np.angle(np.exp(1j * (found.yaw_rad - true_yaw)))) < np.radians(22.5), found
-    searched = _errors_after(log, filter_estimate(run_filter(view, cfg, turned_start(view, cfg, False, found.yaw_rad))),
+    searched = _errors_after(log, run_filter(view, cfg, turned_start(view, cfg, False, found.yaw_rad)).estimate(),
                              8.0)
-    plain = _errors_after(log, filter_estimate(run_filter(view, cfg)), 8.0)
+    plain = _errors_after(log, run_filter(view, cfg).estimate(), 8.0)
     from drs_smoother.inekf.config import prior_covariance
     from drs_smoother.inekf.config import InitialState
     c = replace(cfg, init_std={**cfg.init_std, **KNOWN_STD})
     truth = InitialState(R0[None], log.groundtruth.v_world_base[:1], log.groundtruth.p_world_base[:1],
                          prior_covariance(c, R0, False, log.groundtruth.v_world_base[0],
                                           log.groundtruth.p_world_base[0])[None])
-    best = _errors_after(log, filter_estimate(run_filter(view, cfg, truth)), 8.0)
+    best = _errors_after(log, run_filter(view, cfg, truth).estimate(), 8.0)
     assert searched["v"] < 1.3 * best["v"] and searched["yaw"] < 2.0, (searched, best)
     assert plain["v"] > 3 * searched["v"], (plain, searched)       # what the search is for
 
@@ -260,7 +259,7 @@ def test_with_a_camera_the_batch_smoother_does_not_lose_to_the_filter(scenario, 
     foot_velocity.csv's samples, 17 ms late at 30 Hz.)"""
     from drs_smoother.heading_search import searched_start
     from drs_smoother.inekf.config import default_initial_state
-    from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
+    from drs_smoother.smoother.batch import smooth_batch
     from drs_smoother.smoother.graph import SmootherConfig
     log, view = _camera_case(scenario, seed)
     cfg = FilterConfig(cov_every=10 ** 9, std_every=1)
@@ -271,7 +270,7 @@ def test_with_a_camera_the_batch_smoother_does_not_lose_to_the_filter(scenario, 
     back = choose_bias_model(view, replace(cfg, std_every=10 ** 9), init_s)
     assert not front.estimate_bias and not back.estimate_bias
     sm = smooth_batch(back.log, SmootherConfig(filter=back.config), back.init, covariances=False)
-    f_est, s_est = filter_estimate(front.result), smoother_estimate(sm)
+    f_est, s_est = front.result.estimate(), sm.estimate()
     f, s = _errors_after(log, f_est, 8.0), _errors_after(log, s_est, 8.0)
     pf, ps = _surface_position_rms(log, f_est, 8.0), _surface_position_rms(log, s_est, 8.0)
     assert s["v"] <= f["v"] and s["tilt"] <= f["tilt"] and ps <= pf, (s, f, ps, pf)
@@ -282,11 +281,11 @@ def test_on_a_fast_platform_with_foot_velocity_the_batch_smoother_does_not_lose_
     the foot moves at up to 1 m/s): the smoother's foot motion carries each sample with the surface's motion, as
     the filter's v~d does. Measured (30 s, after 10 s, from the truth): filter 0.029 m/s, batch 0.020 (it was 0.120
     with the samples held: its velocity 13 ms late)."""
-    from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
+    from drs_smoother.smoother.batch import smooth_batch
     from drs_smoother.smoother.graph import SmootherConfig
     log = simulate(SimConfig(scenario="platform", duration_s=16.0, seed=2))[0]
     view = _estimation_view(log)
     cfg = FilterConfig(estimate_bias=False, **QUIET)
-    f = _errors_after(log, filter_estimate(run_filter(view, cfg)), 8.0)
-    s = _errors_after(log, smoother_estimate(smooth_batch(view, SmootherConfig(filter=cfg), covariances=False)), 8.0)
+    f = _errors_after(log, run_filter(view, cfg).estimate(), 8.0)
+    s = _errors_after(log, smooth_batch(view, SmootherConfig(filter=cfg), covariances=False).estimate(), 8.0)
     assert s["v"] <= f["v"] and s["tilt"] <= f["tilt"], (s, f)

@@ -76,6 +76,6 @@ def test_the_camera_base_pose_puts_the_robot_on_the_surface(logs, scenario):
     sm = smooth_batch(resolved, cfg, seed_initial_state(resolved, cfg.filter), covariances=False)
     truth = groundtruth_at(log.groundtruth, sm.t)
     late_s = sm.t >= 10.0
-    assert sm.stats["camera"] == source.poses
+    assert sm.stats.camera == source.poses
     assert rms(np.linalg.norm(sm.v - truth.v, axis=1)[late_s]) < 0.03
     assert rms(np.linalg.norm(sm.p - truth.p, axis=1)[late_s]) < 0.05

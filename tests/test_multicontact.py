@@ -105,8 +105,8 @@ def test_smoother_with_the_multi_contact_graph(seed_runs):
     after = res.t >= 5.0
     v = rms(np.linalg.norm(res.v - truth_v, axis=1)[after])
     assert v < 0.03, v
-    assert res.stats["switch"] == 0 and res.stats["kinematics_readings"] > 0.9 * res.stats["foot_motion"]
-    assert res.stats["converged"]
+    assert res.stats.switch == 0 and res.stats.kinematics_readings > 0.9 * res.stats.foot_motion
+    assert res.stats.converged
 
 
 def test_contact_policy_is_checked():

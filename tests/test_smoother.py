@@ -6,7 +6,7 @@ from scipy.stats import chi2
 
 from drs_smoother.evaluation import euler_zyx, groundtruth_at
 from drs_smoother.sim import SimConfig, simulate
-from drs_smoother.smoother.batch import smooth_batch, smoother_estimate
+from drs_smoother.smoother.batch import smooth_batch
 from drs_smoother.smoother.graph import SmootherConfig, navstate_covariance
 from conftest import SEEDS
 from filter_helpers import errors, rms, seed_initial_state, truth_camera_poses
@@ -37,7 +37,7 @@ def test_batch_smoother_beats_the_filter_over_the_whole_log(seed_runs):
         ratio = batch / _whole_log(dv_f, rpy_f)
         assert np.all(ratio < [0.55, 0.45, 0.4, 0.35]), (seed, ratio)
         own.append(batch)
-        assert res.stats["switch"] > 25 and res.stats["orientation"] > 500 and res.stats["converged"]
+        assert res.stats.switch > 25 and res.stats.orientation > 500 and res.stats.converged
     pooled = np.sqrt(np.mean(np.square(own), axis=0))
     assert np.all(pooled < [0.026, 0.063, 0.076, 0.68]), pooled
 
@@ -58,7 +58,7 @@ def test_batch_smoother_covariance_is_honest(seed_runs):
 
 def test_smoother_estimate_has_std_columns(seed_runs):
     res = seed_runs.batch(1)
-    est = smoother_estimate(res)
+    est = res.estimate()
     assert est.std is not None and np.all(np.isfinite(est.std["rz"])) and len(est.t) == len(res.t)
 
 
@@ -104,7 +104,7 @@ def test_fixed_lag_output_is_the_online_estimate(tmp_path):
     # (1e-5, not 0: noise densities use the median sample rate of the whole stream)
     np.testing.assert_allclose(part.R[old], full.R[: len(part.t)][old], atol=1e-5)
     np.testing.assert_allclose(part.v[old], full.v[: len(part.t)][old], atol=1e-5)
-    assert full.stats["update_p99_s"] > 0 and len(full.t) == full.stats["keyframes"]
+    assert full.stats.update_p99_s > 0 and len(full.t) == full.stats.keyframes
     # and it estimates: velocity and tilt errors after the transient are small
     truth = groundtruth_at(log.groundtruth, full.t)
     late = full.t > 2.0
@@ -151,7 +151,7 @@ def test_fixed_lag_online_is_never_worse_than_the_filter(seed_runs, ship_runs):
     for log, online in runs:
         mine, theirs = _online_and_filter(log, online)
         assert np.all(mine <= 1.05 * theirs), (mine / theirs)
-        assert online.stats["kinematics_readings"] > 9 * online.stats["kinematics"]   # the windows are used
+        assert online.stats.kinematics_readings > 9 * online.stats.kinematics   # the windows are used
 
 
 def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
@@ -176,7 +176,7 @@ def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs, ship_runs
     start too (0.3 deg), a 1 s lag cannot (asserted: lagged yaw below the filter's)."""
     for seed in (1, 2):
         log, lagged, batch = seed_runs.log(seed), seed_runs.fixed_lag(seed, "lagged"), seed_runs.batch(seed)
-        assert np.array_equal(lagged.t, batch.t) and lagged.stats["estimates"] == "lagged"
+        assert np.array_equal(lagged.t, batch.t) and lagged.stats.estimates == "lagged"
         lag_err = _whole_log(*_keyframe_errors(log, lagged))
         batch_err = _whole_log(*_keyframe_errors(log, batch))
         assert lag_err[0] < 1.3 * batch_err[0] and lag_err[3] < 1.3 * batch_err[3], (seed, lag_err, batch_err)
@@ -306,8 +306,8 @@ def test_levenberg_marquardt_damps_steps_that_increase_the_error():
 def test_batch_converges_on_the_test_logs_within_15_iterations(seed_runs):
     for seed in (1, 2, 3):
         s = seed_runs.batch(seed).stats
-        assert s["method"] == "Levenberg-Marquardt" and s["converged"] and s["iterations"] <= 15, (seed, s)
-        assert s["final_error"] < s["initial_error"]
+        assert s.method == "Levenberg-Marquardt" and s.converged and s.iterations <= 15, (seed, s)
+        assert s.final_error < s.initial_error
 
 
 def test_batch_converges_on_gtsams_staircase_with_an_offset_imu(tmp_path):
@@ -320,7 +320,7 @@ def test_batch_converges_on_gtsams_staircase_with_an_offset_imu(tmp_path):
     import_gtsam_legged(staircase_source(), tmp_path / "stair", np.eye(3), np.array([0.30, 0.0, 0.15]))
     res = smooth_batch(read_log(tmp_path / "stair"),
                        SmootherConfig(filter=FilterConfig(variant="static-contact", contacts="all")), covariances=False)
-    assert res.stats["converged"] and res.stats["iterations"] <= 15, res.stats["iterations"]
+    assert res.stats.converged and res.stats.iterations <= 15, res.stats.iterations
 
 
 def test_fixed_lag_windows_anchor_the_support_points_in_multi_contact_mode():
@@ -382,5 +382,5 @@ def test_the_smoothers_run_on_a_rotating_surface_without_foot_velocity_or_camera
     assert not position_is_observed(log, FilterConfig(vd_model="input"))
     assert default_initial_state(log, FilterConfig(), False).P0[0, 6, 6] == pytest.approx(30.0 ** 2)
     res = smooth_batch(log, SmootherConfig(), covariances=False)
-    assert res.stats["converged"] and len(res.t) > 100 and res.stats["passes"] == 2
+    assert res.stats.converged and len(res.t) > 100 and res.stats.passes == 2
     assert len(smooth_fixed_lag(log, SmootherConfig(), 1.0, covariances=False).t) > 100

@@ -17,9 +17,8 @@ from scipy.spatial.transform import Rotation
 
 from drs_smoother.estimates import STD_ORDER, read_estimate_csv, write_estimate_csv
 from drs_smoother.inekf import FilterConfig, run_filter
-from drs_smoother.inekf.filter import filter_estimate
 from drs_smoother.sim import SimConfig, simulate
-from drs_smoother.smoother.batch import levenberg_marquardt, prepare, smooth_batch, smoother_estimate
+from drs_smoother.smoother.batch import levenberg_marquardt, prepare, smooth_batch
 from drs_smoother.smoother.graph import X as XKEY
 from drs_smoother.smoother.graph import SmootherConfig
 from helpers import numerical_jacobian
@@ -65,7 +64,7 @@ def test_filter_std_columns_match_a_monte_carlo_of_the_error_map(log3, tmp_path,
     n = 18 if with_bias else 12
     assert res.P_xi.shape[-1] == n and np.array_equal(res.t_cov, res.t)
     # the std columns as the CSV holds them
-    est = read_estimate_csv(write_estimate_csv(filter_estimate(res), tmp_path / "est.csv"))
+    est = read_estimate_csv(write_estimate_csv(res.estimate(), tmp_path / "est.csv"))
     names = STD_ORDER[:n]
     assert set(est.std) == set(names)
     rng = np.random.default_rng(19 + with_bias)
@@ -100,7 +99,7 @@ def test_smoother_std_columns_are_the_gtsam_marginals(log3, tmp_path):
     NavState.retract (the chart the marginals are stated in)."""
     cfg = SmootherConfig()
     res = smooth_batch(log3, cfg)
-    est = read_estimate_csv(write_estimate_csv(smoother_estimate(res), tmp_path / "est.csv"))
+    est = read_estimate_csv(write_estimate_csv(res.estimate(), tmp_path / "est.csv"))
     kg, _, _ = prepare(log3, cfg, None)
     values, _ = levenberg_marquardt(kg.graph, kg.values, cfg.max_iterations, cfg.relative_tolerance)
     marginals = gtsam.Marginals(kg.graph, values)

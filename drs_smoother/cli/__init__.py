@@ -1,7 +1,8 @@
 """drs-smoother: thin subcommands that parse, call the library and print (the README's command table).
 
 One module per command (cmd_NAME), the parser (parser.py), the flags they share (args.py) and the
-estimation steps `filter`, `smooth`, `replay` and `tune` share (estimation.py); `main` maps the
+flags of `filter`, `smooth`, `replay` and `tune` as the library's settings (estimation.py: the
+pipeline itself is drs_smoother.pipeline); `main` maps the
 package's errors to one line and an exit status."""
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "SimConfig.duration_s": "--duration", "SimConfig.scenario": "--scenario", "SimConfig.belt_speed_m_s": "--belt-speed",
     "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "replay.estimator": "--estimator",
     "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
-    "init": "--init", "noise": "--noise", "scheduler": "--scheduler",
+    "init": "--init", "noise": "--noise", "scheduler": "--scheduler", "output": "-o", "tum": "--tum",
+    "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov",
 }
 
 

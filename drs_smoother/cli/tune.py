@@ -5,21 +5,22 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..messages import note
-from .estimation import contact_policy, estimate_bias, estimation_log, resolve_variant, with_noise
+from .estimation import bias_of, noise_of, variant_of
 
 
 def cmd_tune(args) -> int:
-    resolve_variant(args)
+    variant_of(args)
     import json
     from ..inekf import FilterConfig
+    from ..pipeline import contact_policy, estimate_bias, estimation_log, with_noise
     from ..progress import Progress
     from ..sources import resolve_camera
     from ..tuning import format_result, tune
     log, _ = resolve_camera(estimation_log(args.log, args.variant, relative_hint=False))
     own = dict(log.metadata.noise)              # the block is the log's own noise with the tuned values
-    log = with_noise(log, args.noise)
-    config = FilterConfig(variant=args.variant, contacts=contact_policy(args, log), debounce_s=args.debounce,
-                          estimate_bias=estimate_bias(args))
+    log = with_noise(log, noise_of(args))
+    config = FilterConfig(variant=args.variant, contacts=contact_policy(args.contacts, log), debounce_s=args.debounce,
+                          estimate_bias=estimate_bias(args.variant, bias_of(args)))
     progress = Progress("tune")
     if config.estimate_bias is None:          # the values are for the model the filter's default keeps
         from ..bias_choice import choose_bias_model

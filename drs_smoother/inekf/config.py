@@ -3,18 +3,22 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import DrsError, SettingError
+from ..errors import DrsError
 from ..estimators import FILTER_VARIANTS
+from ..options import ContactPolicy, Variant
 from ..lie import hat
-from ..logs import WalkingLog
 from ..numba_cache import njit
 from .inputs import initial_attitude
 
+if TYPE_CHECKING:                       # the estimation core reads a log only through its attributes
+    from ..logs import WalkingLog
+
 VARIANTS = FILTER_VARIANTS
-POLICIES = ("support", "all")          # contact models: the seed's support foot, one column per foot (contacts.py)
+POLICIES = ContactPolicy.names()       # contact models: Gao & Gu's single support foot, one column per foot
 DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity": 0.02,
                  "surface_orientation": 0.0005, "gyro_bias": 1e-4, "accel_bias": 1e-3, "contact": 0.003}
 
@@ -23,8 +27,8 @@ DEFAULT_NOISE = {"gyro": 0.002, "accel": 0.04, "encoder": 0.0087, "foot_velocity
 class FilterConfig:
     """Filter settings; noise values left None come from the log's metadata, then DEFAULT_NOISE."""
 
-    variant: str = "proposed"
-    contacts: str = "support"                  # contact policy: "support" (the seed's) or "all" (contacts.py)
+    variant: Variant = Variant.PROPOSED        # a Variant or its name
+    contacts: ContactPolicy = ContactPolicy.SUPPORT   # Gao & Gu's single support foot, or ALL (a column per foot)
     noise: dict = field(default_factory=dict)  # overrides of metadata.json 'noise' keys
     contact_std_m: float = 0.001               # S_c: sole compliance / contact-point uncertainty (m)
     # m/s/sqrt(Hz) added to the d process noise (slip); None: the noise key 'contact' (metadata, else 0.003)
@@ -35,7 +39,7 @@ class FilterConfig:
     init_window_s: float = 1.0
     linearize_vd: str = "surface"              # v~d in A: "surface" twist at d^ (default) or "measured"
     # v~d: "state" (default): the surface's motion at each step's midpoint, a function of d in A (a
-    # foot_velocity.csv sample carried with it); "input": the seed's, the latest sample (or the surface
+    # foot_velocity.csv sample carried with it); "input": Gao & Gu's, the latest sample (or the surface
     # twist at the step's start) held, a known input
     vd_model: str = "state"
     surface_smoothing_s: float = 0.2           # window of the surface normal that H is linearised about
@@ -54,10 +58,8 @@ class FilterConfig:
             raise DrsError(f"linearize_vd: 'surface' or 'measured', got '{self.linearize_vd}'")
         if self.vd_model not in ("state", "input"):
             raise DrsError(f"vd_model: 'state' or 'input', got '{self.vd_model}'")
-        if self.contacts not in POLICIES:
-            raise SettingError("FilterConfig.contacts", f"unknown policy '{self.contacts}' (choose from {', '.join(POLICIES)})")
-        if self.variant not in VARIANTS:
-            raise SettingError("FilterConfig.variant", f"unknown variant '{self.variant}' (choose from {', '.join(VARIANTS)})")
+        object.__setattr__(self, "contacts", ContactPolicy.of(self.contacts, "FilterConfig.contacts"))
+        object.__setattr__(self, "variant", Variant.of(self.variant, "FilterConfig.variant"))
 
 
 @dataclass

@@ -88,7 +88,7 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
     t_cur = sf[F_T_CUR]
     state = cfg[C_VD_STATE] != 0.0
     if cfg[C_USE_VD] and len(feet) > 0 and si[I_N_SURF] > 0:
-        # the surface twist at each contact point estimate, at the step's midpoint (the seed's: its start)
+        # the surface twist at each contact point estimate, at the step's midpoint (Gao & Gu's: its start)
         w_s = _point_velocities(surf, si[I_N_SURF], t_cur + 0.5 * dt if state else t_cur, d, u_belt, vl, state)
         vd[:] = vl
         i, valid = foot_velocity_at(fv_t, si[I_N_FV], t_cur, cfg[C_FV_GAP])

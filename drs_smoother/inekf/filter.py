@@ -25,7 +25,7 @@ Variants (the README's command table): `proposed` = DRS process model + position
 `position-only` = DRS process model + position; `static-contact` = Hartley
 et al.'s filter (v~d = 0, position only).
 
-Contact policies (`contacts`): `support` (the default, the seed's) keeps one
+Contact policies (`contacts`): `support` (the default, Gao & Gu's) keeps one
 column for the support foot with the identity jump at a switch (support.py);
 `all` keeps one column per foot on the ground, added at touchdown and
 marginalised at lift-off (Hartley et al.'s augmentation, contacts.py), for
@@ -35,11 +35,11 @@ each column's v~d from its own foot.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 
-from ..logs import WalkingLog
+from ..estimates import TrajectoryResult
 from .config import (DEFAULT_NOISE, VARIANTS, FilterConfig, InitialState, contact_velocity_density,  # noqa: F401
                      default_initial_state, estimates_bias, prior_covariance, resolve_noise,
                      with_bias_prior)
@@ -50,10 +50,15 @@ from .registers import FilterOutputs
 from .online import OnlineFilter
 from .stats import FilterStats
 
+if TYPE_CHECKING:                       # the estimation core reads a log only through its attributes
+    from ..logs import WalkingLog
+
 
 @dataclass
-class FilterResult:
-    """Estimates at the IMU time stamps, for M trials."""
+class FilterResult(TrajectoryResult):
+    """Estimates at the IMU time stamps, for M trials (`estimate(trial)`: one trial as an Estimate)."""
+
+    TRIAL_AXIS = True
 
     t: np.ndarray            # (N,)
     R: np.ndarray            # (M, N, 3, 3) R_world_base
@@ -129,11 +134,3 @@ def send(f: OnlineFilter, log: WalkingLog, t: float, kind: int, r: int, kin=None
     """Hand row r of one of the log's streams to the online filter (its kind's module: kinds/). Kinematics:
     row r of the precomputed `kin`, or (kin None) the joints / feet reading, the kinematics computed online."""
     f.kinds.modules[kind].send(f, log, t, r, kin)
-
-
-def filter_estimate(result: FilterResult, trial: int = 0):
-    """One trial of a FilterResult as an Estimate (std columns where the covariance was kept)."""
-    from ..estimates import estimate_from_arrays
-    return estimate_from_arrays(result.t, result.R[trial], result.v[trial], result.p[trial], result.d[trial],
-                                None if result.bias is None else result.bias[trial],
-                                result.std_world[trial], result.t_std)

@@ -8,12 +8,15 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import DrsError
 from ..lie import quat_wxyz_to_rotation, so3_exp, so3_log
-from ..logs import WalkingLog
+
+if TYPE_CHECKING:                       # the estimation core reads a log only through its attributes
+    from ..logs import WalkingLog
 
 
 @dataclass(frozen=True)

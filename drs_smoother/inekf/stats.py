@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 @dataclass(frozen=True)
 class SupportCounts:
-    """The seed's support-foot model: jumps at support switches, re-initialisations of the point."""
+    """Gao & Gu's single-support-foot model: jumps at support switches, re-initialisations of the point."""
 
     switches: int
     reinit: int

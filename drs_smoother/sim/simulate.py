@@ -36,7 +36,7 @@ DEFAULT_FEET = {"left": "left_sole", "right": "right_sole"}
 
 @dataclass(frozen=True)
 class SimConfig:
-    """Everything that defines a simulated log (with the seed, it is reproducible)."""
+    """Everything that defines a simulated log (with its random seed, it is reproducible)."""
 
     scenario: str = "rocking-treadmill"
     duration_s: float = 30.0

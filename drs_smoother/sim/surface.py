@@ -28,7 +28,7 @@ class Surface:
 
 
 def rocking_treadmill(belt_speed_m_s: float = 0.4, amplitude_deg: float = 3.0, omega_rad_s: float = 1.5 * np.pi) -> Surface:
-    """The seed's experiment: pitch amplitude * sin(1.5 pi t) about the horizontal y axis; belt runs backwards."""
+    """Gao & Gu's experiment: pitch amplitude * sin(1.5 pi t) about the horizontal y axis; belt runs backwards."""
     return Surface("rocking-treadmill",
                    RigidMotion(rotations=(((0.0, 1.0, 0.0), Signal(sines=((amplitude_deg * DEG, omega_rad_s, 0.0),))),)),
                    np.array([-belt_speed_m_s, 0.0, 0.0]))

@@ -17,17 +17,21 @@ import gtsam
 import numpy as np
 
 from ..errors import DrsError, SettingError
+from ..estimates import TrajectoryResult
 from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
 from ..logs import WalkingLog
+from ..options import Covariances
+from .stats import BatchStats, SmootherStats
 from .graph import B, X, GraphBuilder, GraphData, KeyframeGraph, KeyframeSelector, SmootherConfig, is_event
 
 
 @dataclass
-class SmootherResult:
-    """Smoothed keyframes (world frame) and their marginal covariances."""
+class SmootherResult(TrajectoryResult):
+    """Smoothed keyframes (world frame) and their marginal covariances (`estimate()`: as an Estimate, the
+    std columns from the marginals, held between the keyframes that have them)."""
 
     t: np.ndarray               # (K,)
     R: np.ndarray               # (K, 3, 3)
@@ -37,7 +41,7 @@ class SmootherResult:
     bias: np.ndarray | None     # (6,) [bg, ba] constant bias
     cov_nav: np.ndarray | None  # (K, 9, 9) NavState tangent [dR, dp, dv] (body)
     std_world: np.ndarray | None  # (K, 12) std of [dtheta, dv, dp, dd] in world axes
-    stats: dict
+    stats: SmootherStats        # BatchStats or FixedLagStats
     front: object = None        # the front-end FilterResult
 
 
@@ -53,7 +57,7 @@ def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
     err = graph.error(values)
     if not np.isfinite(err):
         raise DrsError(f"smoother: the graph's error at the initial values is {err} (a non-finite input?)")
-    info = {"initial_error": err, "iterations": 0, "converged": False, "method": "Levenberg-Marquardt"}
+    info = {"initial_error": err, "iterations": 0, "converged": False}
     zero = values.zeroVectors()
     dims = {k: zero.at(k).shape[0] for k in values.keys()}        # tangent sizes
     lam = 0.0
@@ -188,18 +192,20 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
     for j, _ in keyframe_decisions(kin.t, log.imu.t[0], front.steps, config.keyframe_hz):
         builder.add_keyframe(j)
     kg = builder.keyframe_graph()
-    if kg.counts["kinematics"] == 0:
+    if kg.counts.kinematics == 0:
         raise DrsError("contacts.csv: no foot is in contact with kinematics at any keyframe: without a leg-kinematics "
                        "factor the smoother has nothing to anchor the base's position and velocity")
     return kg
 
 
 def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
-                 covariances: bool = True, progress: Callable[[str, float], None] | None = None) -> SmootherResult:
+                 covariances: Covariances | bool = Covariances.MARGINALS,
+                 progress: Callable[[str, float], None] | None = None) -> SmootherResult:
     """Smooth a whole log: the InEKF front end, the graph, Levenberg-Marquardt, marginal covariances.
     From a start whose position prior is wider than RESTART_POSITION_STD_M (the command line's on a log
     that observes the position) it solves twice (restart_start)."""
     check_imu_noise(resolve_noise(log, config.filter))
+    covariances = Covariances.of(covariances) == Covariances.MARGINALS
     if init is None:
         init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     if not _wide_position_prior(init):
@@ -207,9 +213,9 @@ def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), ini
     first = _solve_once(log, config, init, True, None if progress is None else
                         (lambda s, f: progress(f"first solve: {s}", f)))
     result = _solve_once(log, config, restart_start(first, init, config.filter), covariances, progress, init.P0[0])
-    result.stats["passes"] = 2
-    result.stats["first_final_error"] = first.stats["final_error"]
-    result.stats["total_s"] += first.stats["total_s"]
+    result.stats.passes = 2
+    result.stats.first_final_error = first.stats.final_error
+    result.stats.total_s += first.stats.total_s
     return result
 
 
@@ -257,22 +263,10 @@ def _solve_once(log: WalkingLog, config: SmootherConfig, init: InitialState, cov
     result = _collect(kg, values, covariances)
     timing["covariance_s"] = time.perf_counter() - t2 - timing["optimize_s"]
     timing["total_s"] = time.perf_counter() - t0
-    result.stats = {**kg.counts, **info, **timing, "front_end": front.stats, "passes": 1}
+    result.stats = BatchStats(**vars(kg.counts), **info, **timing, front_end=front.stats,
+                              relative_tolerance=config.relative_tolerance, max_iterations=config.max_iterations)
     result.front = front
     return result
-
-
-def smoother_estimate(result: SmootherResult):
-    """The smoothed keyframes as an Estimate (std columns from the marginals, held between the
-    keyframes that have them)."""
-    from ..estimates import estimate_from_arrays
-    std = t_std = None
-    if result.std_world is not None:
-        have = np.isfinite(result.std_world[:, 0])
-        std, t_std = result.std_world[have], result.t[have]
-    return estimate_from_arrays(result.t, result.R, result.v, result.p, result.d,
-                                None if result.bias is None else np.broadcast_to(result.bias, (len(result.t), 6)),
-                                std, t_std)
 
 
 def world_std(R: np.ndarray, cov_nav: np.ndarray) -> np.ndarray:
@@ -311,6 +305,4 @@ def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> Smoo
         for k in range(K):
             if kg.d_key_of[k] >= 0:
                 std[k, 9:12] = np.sqrt(np.diag(marg.marginalCovariance(int(kg.d_key_of[k]))))
-    return SmootherResult(kg.t, R, v, p, d, bias, cov_nav, std, {})
-
-
+    return SmootherResult(kg.t, R, v, p, d, bias, cov_nav, std, None)

@@ -35,7 +35,7 @@ from typing import Callable
 import gtsam
 import numpy as np
 
-from ..errors import DrsError, SettingError
+from ..errors import DrsError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.registers import FilterOutputs
@@ -44,10 +44,12 @@ from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
 from ..logs import WalkingLog
+from ..options import Covariances, EstimatesOutput
 from .batch import SmootherResult, check_imu_noise, world_std
 from ..inekf.state import FilterState, sl_d
 from ..lie import hat
 from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
+from .stats import FixedLagStats
 
 
 def _value_of(values: gtsam.Values, key: int):
@@ -78,7 +80,8 @@ class OnlineFixedLag:
     """The streaming fixed-lag smoother (module docstring); the add_* methods are the online filter's."""
 
     def __init__(self, setup: SensorSetup, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
-                 init: InitialState | None = None, robot=None, tolerance_s: float = 0.0, covariances: str | None = "online",
+                 init: InitialState | None = None, robot=None, tolerance_s: float = 0.0,
+                 covariances: EstimatesOutput | str | None = EstimatesOutput.ONLINE,
                  cov_every: int = 10, front_outputs: FilterOutputs | None = None):
         if init is not None and init.R.shape[0] != 1:
             raise DrsError("the smoother runs one trial at a time")
@@ -86,8 +89,8 @@ class OnlineFixedLag:
             raise DrsError("fixed-lag: restart_chunk must be at least 2 keyframes (else the next window never "
                            f"catches up) and restart_every_s >= 0, got {config.fixed_lag_restart_chunk} and "
                            f"{config.fixed_lag_restart_every_s}")
-        if covariances not in ("online", "lagged", None):
-            raise DrsError(f"covariances: 'online', 'lagged' or None, got {covariances!r}")
+        if covariances is not None:             # the output whose keyframes get marginal covariances
+            covariances = EstimatesOutput.of(covariances, "OnlineFixedLag.covariances")
         self.config, self.lag_s, self.covariances, self.cov_every = config, lag_s, covariances, cov_every
         self.filter = f = OnlineFilter(setup, config.filter, init, robot, tolerance_s, recorder=self,
                                        outputs=front_outputs)
@@ -238,7 +241,7 @@ class OnlineFixedLag:
     def _lag_out_window(self) -> None:
         """At the end: the window's keyframes, in their final state, as lagged estimates."""
         for k in range(len(self.lagged), len(self.keyframes)):
-            self.lagged.append(self._estimate_of(k, 0, "lagged"))
+            self.lagged.append(self._estimate_of(k, 0, EstimatesOutput.LAGGED))
 
     def estimate(self) -> KeyframeEstimate | None:
         """The newest keyframe's online estimate (None before the first keyframe)."""
@@ -296,8 +299,8 @@ class OnlineFixedLag:
             iterations += 1
         t_kf = b.t_kf
         while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
-            self.lagged.append(self._estimate_of(len(self.lagged), 0, "lagged"))
-        out = self._estimate_of(k, iterations, "online")
+            self.lagged.append(self._estimate_of(len(self.lagged), 0, EstimatesOutput.LAGGED))
+        out = self._estimate_of(k, iterations, EstimatesOutput.ONLINE)
         if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
             self.shadow = self._start_shadow(k)
         if self.shadow is not None:
@@ -482,14 +485,14 @@ def window_priors(prior: FrontPrior, key_x: int, key_b: int | None, d_keys: dict
 
 
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
-                     init: InitialState | None = None, covariances: bool = True,
+                     init: InitialState | None = None, covariances: Covariances | bool = Covariances.MARGINALS,
                      progress: Callable[[str, float], None] | None = None, cov_every: int = 10,
-                     estimates: str = "online") -> SmootherResult:
+                     estimates: EstimatesOutput | str = EstimatesOutput.ONLINE) -> SmootherResult:
     """The fixed-lag smoother's estimates at every keyframe (estimates: "online", each when it was the
     newest, or "lagged", each when it left the window), the log streamed through OnlineFixedLag with
     window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
-    if estimates not in ("online", "lagged"):
-        raise SettingError("smooth_fixed_lag.estimates", f"'online' or 'lagged', got '{estimates}'")
+    estimates = EstimatesOutput.of(estimates, "smooth_fixed_lag.estimates")
+    covariances = Covariances.of(covariances) == Covariances.MARGINALS
     t_start = time.perf_counter()
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
@@ -509,7 +512,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
     fl.run_log(log, kin, front)
     timed = fl.keyframes
-    ks = fl.keyframes if estimates == "online" else fl.lagged
+    ks = fl.keyframes if estimates == EstimatesOutput.ONLINE else fl.lagged
     K = len(ks)
     R = np.array([e.R for e in ks])
     v, p, d = np.array([e.v for e in ks]), np.array([e.p for e in ks]), np.array([e.d for e in ks])
@@ -519,11 +522,10 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     iterations = np.array([e.iterations for e in timed])
     std = world_std(R, cov_nav) if covariances else None
     total = time.perf_counter() - t_start
-    stats = {**fl.builder.counts, "fixed_lag_s": float(update_s.sum()), "total_s": total, "lag_s": lag_s,
-             "estimates": estimates,
-             "update_mean_s": float(update_s.mean()), "update_p99_s": float(np.percentile(update_s, 99)),
-             "update_max_s": float(update_s.max()), "iterations_mean": float(iterations.mean()),
-             "iterations_max": int(iterations.max()), "front_end_s": total - float(update_s.sum()),
-             "graph_s": 0.0, "front_end": fl.filter.stats}
+    stats = FixedLagStats(**vars(fl.builder.counts), fixed_lag_s=float(update_s.sum()), total_s=total, lag_s=lag_s,
+                          estimates=estimates, update_mean_s=float(update_s.mean()),
+                          update_p99_s=float(np.percentile(update_s, 99)), update_max_s=float(update_s.max()),
+                          iterations_mean=float(iterations.mean()), iterations_max=int(iterations.max()),
+                          front_end_s=total - float(update_s.sum()), graph_s=0.0, front_end=fl.filter.stats)
     return SmootherResult(np.array([e.t for e in ks]), R, v, p, d, ks[-1].bias if K else None, cov_nav, std, stats,
                           front)

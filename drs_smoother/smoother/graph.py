@@ -17,7 +17,7 @@ factors carry every reading since the previous keyframe, referred to t_k and ave
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import gtsam
 import numpy as np
@@ -35,6 +35,7 @@ from ..inekf.contact_models.columns import ColumnsStep
 from ..inekf.contact_models.support_foot import REINIT, SWITCH, SupportStep
 from ..lie import hat
 from .kinematics_window import imu_track, window_measurement
+from .stats import GraphCounts
 
 X = lambda k: gtsam.symbol("x", k)  # noqa: E731
 D = lambda k: gtsam.symbol("d", k)  # noqa: E731
@@ -69,7 +70,7 @@ class KeyframeGraph:
     kin_index: np.ndarray    # (K,) kinematics sample of each keyframe
     d_key_of: np.ndarray     # (K,) the D key in force after each keyframe (-1: no support)
     with_bias: bool
-    counts: dict
+    counts: GraphCounts
 
 
 class KeyframeSelector:
@@ -216,8 +217,7 @@ class GraphBuilder:
         self.graph.add(gtsam.PriorFactorConstantBias(B, self.b0, bias_model))
         self.s2c = fcfg.contact_std_m ** 2 * np.eye(3)
         self.tilt2 = fcfg.sole_tilt_std_rad ** 2
-        self.counts = {"keyframes": 0, "imu": 0, "kinematics": 0, "kinematics_readings": 0, "kinematics_unused": 0,
-                       "orientation": 0, "switch": 0, "foot_motion": 0, "camera": 0}
+        self.counts = GraphCounts()
         self.kf: list[int] = []
         self.t_kf: list[float] = []
         self.d_key_of: list[int] = []
@@ -254,7 +254,7 @@ class GraphBuilder:
         density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
         self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density) if rate is None else
                        surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density))
-        self.counts["foot_motion"] += 1
+        self.counts.foot_motion += 1
         return new, disp / (t1 - t0)
 
     def _kinematics_factors(self, k: int, j: int, idx: np.ndarray, foot: int, key: int, R_k: np.ndarray,
@@ -275,12 +275,12 @@ class GraphBuilder:
                                None if data.cov_rot is None else
                                np.trace(data.cov_rot.a[idx, foot], axis1=1, axis2=2) / 3 + self.tilt2)
         self.graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s))
-        self.counts["kinematics"] += 1
-        self.counts["kinematics_readings"] += w.n
+        self.counts.kinematics += 1
+        self.counts.kinematics_readings += w.n
         if w.n_base_sole is not None:
             sigma = np.sqrt(w.rot_var + self.noise["surface_orientation"] ** 2)
             self.graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
-            self.counts["orientation"] += 1
+            self.counts.orientation += 1
 
     def _track(self, t_query: np.ndarray):
         """The bias-corrected IMU dead-reckoned over the IMU samples around t_query (relative motion only)."""
@@ -297,7 +297,7 @@ class GraphBuilder:
         k = len(self.kf)
         self.kf.append(j)
         self.t_kf.append(float(data.kin_t.a[j]))
-        self.counts["keyframes"] += 1
+        self.counts.keyframes += 1
         R_k, v_k, p_k = data.front_R.a[j], data.front_v.a[j], data.front_p.a[j]
         nav_k = _nav(R_k, p_k, v_k)
         self.values.insert(X(k), nav_k)
@@ -309,7 +309,7 @@ class GraphBuilder:
             pim = preintegrate(self.params, self.b0, data.imu_t.a, data.gyro.a, data.accel.a, self.t_kf[k - 1],
                                self.t_kf[k])
             self.graph.add(imu_factor(X(k - 1), X(k), B, pim))
-            self.counts["imu"] += 1
+            self.counts.imu += 1
         window = np.arange(self.kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
         self.d_key_of.append(self._multi(k, j, window, R_k, p_k) if self.multi else
                              self._support(k, j, R_k, p_k))
@@ -337,7 +337,7 @@ class GraphBuilder:
             beyond = Rk_t.T @ (track.p[n] - pk_t - vk_t * tau)         # base frame at t_k, without gravity
             self.graph.add(camera_pose_factor(X(k), cam.R.a[i], cam.p.a[i], cam.cov.a[i], dR, beyond, self.g, tau,
                                               R_k))
-            self.counts["camera"] += 1
+            self.counts.camera += 1
 
     def _multi(self, k, j, window, R_k, p_k) -> int:
         data = self.data
@@ -379,7 +379,7 @@ class GraphBuilder:
         idx = np.arange(lo, j) if k > 0 and not fresh else np.arange(0)
         ok = (measure[idx] != 0) & (support[idx] == before)
         if fresh and k > 0:
-            self.counts["kinematics_unused"] += int(np.count_nonzero(measure[lo:j]))
+            self.counts.kinematics_unused += int(np.count_nonzero(measure[lo:j]))
         idx = idx[ok]
         if measure[j] or act == SWITCH or fresh:
             idx = np.append(idx, j)
@@ -393,14 +393,14 @@ class GraphBuilder:
                 cov_h = data.cov_pos.a[j, foot] + data.cov_pos.a[j, before] + self.s2c
             new = self._new_d(self.values.atPoint3(self.cur_key) + R_k @ h)
             self.graph.add(support_switch_factor(X(k), self.cur_key, new, h, cov_h))
-            self.counts["switch"] += 1
+            self.counts.switch += 1
             self.cur_key = new
         self.cur_foot = foot
         return self.cur_key
 
     def keyframe_graph(self) -> KeyframeGraph:
         return KeyframeGraph(self.graph, self.values, np.asarray(self.t_kf), np.asarray(self.kf, dtype=int),
-                             np.asarray(self.d_key_of, dtype=int), self.with_bias, dict(self.counts))
+                             np.asarray(self.d_key_of, dtype=int), self.with_bias, replace(self.counts))
 
     def factors_since(self, start: int) -> gtsam.NonlinearFactorGraph:
         out = gtsam.NonlinearFactorGraph()

@@ -1,6 +1,6 @@
 """The multi-contact policy (Hartley et al.'s augmentation): one contact column per foot on the ground.
 
-`--contacts all` (FilterConfig.contacts = "all"), beside the seed's single support
+`--contacts all` (FilterConfig.contacts = "all"), beside Gao & Gu's single support
 column (`support`, contact_models/support_foot.py, the biped DRS default). At each kinematics
 sample, in time order:
 - a foot whose debounced flag is down and whose kinematics are usable (raw flag 1,

@@ -1,4 +1,4 @@
-"""The support-foot policy of the biped filter (one contact column, the seed's).
+"""The support-foot policy of the biped filter (one contact column, Gao & Gu's).
 
 Contact flags are debounced: a foot counts as touched down once its flag has
 been 1 for `debounce_s` without a break, and as lifted once it has been 0 for
@@ -210,7 +210,7 @@ def support_schedule(t_kin: np.ndarray, t_contact: np.ndarray, flags: np.ndarray
 
 
 class SupportContacts:
-    """The seed's contact model for the filter: one contact column, the support foot's, carried over a
+    """Gao & Gu's single-support-foot contact model for the filter: one contact column, the support foot's, carried over a
     support switch by the jump and re-initialised from the base when it is lost (module docstring).
     Its rules run in the compiled event loop (kinds/kinematics.py); this describes its state and steps."""
 
