@@ -34,7 +34,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from .inekf.config import FilterConfig, InitialState, default_initial_state, resolve_noise
-from .logs import WalkingLog
+from .streams import WalkingLog
 from .still_start import StillStart, find_still_start
 
 LOG_BAYES_FACTOR = math.log(20.0)

@@ -33,7 +33,7 @@ import numpy as np
 
 from .inekf import FilterConfig, run_filter
 from .inekf.filter import InitialState, prior_covariance
-from .logs import WalkingLog
+from .streams import WalkingLog
 from .peers import legged_peer, peer_params
 
 STAIRCASE_BODY_P_IMU = np.array([0.30, 0.0, 0.15])

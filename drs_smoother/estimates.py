@@ -18,7 +18,7 @@ import numpy as np
 from .atomic import atomic_path
 from .errors import LogFormatError
 from .lie import quat_wxyz_to_rotation, rotation_to_quat_wxyz
-from .logs import read_numeric, check_time, write_table
+from .tables import read_numeric, check_time, write_table
 
 BASE_COLUMNS = ["px", "py", "pz", "qw", "qx", "qy", "qz", "vx", "vy", "vz"]
 STD_ORDER = ["rx", "ry", "rz", "vx", "vy", "vz", "px", "py", "pz", "dx", "dy", "dz",

@@ -15,7 +15,7 @@ def variant_for_log(folder) -> tuple[str, str]:
     orientations (joints.csv through the URDF, or feet.csv with F_qw..F_qz), else `position-only`
     (`static-contact` and `relative` are never chosen for the user). Reads only the files' headers."""
     from pathlib import Path
-    from .logs import read_csv_header
+    from .tables import read_csv_header
     folder = Path(folder)
     if (folder / "joints.csv").is_file():
         return "proposed", "joints.csv gives the sole orientations"

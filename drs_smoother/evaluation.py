@@ -22,7 +22,7 @@ from .errors import DrsError, SettingError
 from .estimates import Estimate
 from .alignment import Alignment, alignment, first_pose_alignment, se3_alignment
 from .lie import quat_wxyz_to_rotation, sek3_log, sek3_make, so3_exp, so3_log
-from .logs import GroundTruth
+from .streams import GroundTruth
 
 
 def euler_zyx(R: np.ndarray) -> np.ndarray:

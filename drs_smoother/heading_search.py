@@ -20,7 +20,7 @@ import numpy as np
 
 from .inekf.config import FilterConfig, InitialState, attitude_initial_state, initial_attitude, position_is_observed
 from .lie import so3_exp
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 N_HEADINGS = 8
 SPACING_RAD = 2 * math.pi / N_HEADINGS
@@ -81,7 +81,7 @@ def turned_start(log: WalkingLog, config: FilterConfig, with_bias: bool, yaw_rad
 
 def log_until(log: WalkingLog, t1: float) -> WalkingLog:
     """The log's streams up to t1 (s): every row at or before it (the ground truth kept whole)."""
-    from .logs import STREAM_NAMES, stream_rows
+    from .streams import STREAM_NAMES, stream_rows
     cut = {n: getattr(log, n) for n in STREAM_NAMES}
     return replace(log, **{n: None if x is None else stream_rows(x, 0, int(np.searchsorted(x.t, t1, side="right")))
                            for n, x in cut.items()})

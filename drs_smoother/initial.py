@@ -20,7 +20,8 @@ import numpy as np
 from .errors import SettingError
 from .inekf.config import FilterConfig, InitialState, initial_attitude, prior_covariance
 from .lie import so3_exp
-from .logs import WalkingLog, plain_number_text
+from .streams import WalkingLog
+from .tables import plain_number_text
 
 KNOWN_STD = {"roll_pitch": 0.01, "yaw": 0.02, "v": 0.05, "p": 0.01}     # rad, rad, m/s, m
 
@@ -61,7 +62,7 @@ def log_from(log: WalkingLog, t0: float) -> WalkingLog:
     """The log from t0 on: every stream's rows at or after t0, and for the held streams (contacts, the
     surface, foot velocity) also the last row before it (they hold until their next sample). The
     ground truth is kept whole."""
-    from .logs import STREAM_NAMES, stream_rows
+    from .streams import STREAM_NAMES, stream_rows
     imu = log.imu
     if not imu.t[0] <= t0 < imu.t[-1]:
         raise SettingError("init", f"start time {t0:g} s outside imu.csv's span ({imu.t[0]:.3f}-{imu.t[-1]:.3f} s)")

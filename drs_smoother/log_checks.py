@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import LogFormatError
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 SPAN_TOLERANCE_S = 1.0
 STANDING_WINDOW_S = 1.0

@@ -18,7 +18,7 @@ import numpy as np
 from .estimates import TrajectoryResult
 from .inekf.filter import resolve_noise, FilterConfig
 from .inekf.inputs import kinematics_from_log
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 
 @dataclass

@@ -32,7 +32,7 @@ import numpy as np
 from .errors import DrsError, SettingError
 from .inekf.config import FilterConfig, InitialState
 from .inekf.inputs import belt_velocity_surface, interp_columns
-from .logs import ImuStream, SurfaceStream, WalkingLog
+from .streams import ImuStream, SurfaceStream, WalkingLog
 
 SMOOTHING_S = 0.15        # window of the derivatives of the foot gyro and of the foot IMU's position
 
@@ -286,7 +286,7 @@ def truth_stream_in_relative_frame(log: WalkingLog, frame_record: dict):
     """The log's ground truth as a logs.GroundTruth in S' (frame_record: RelativeFrame.as_dict(), as an
     estimate's sidecar keeps it), at the ground truth's own times within surface.csv's span."""
     from .lie import rotation_to_quat_wxyz
-    from .logs import GroundTruth
+    from .streams import GroundTruth
     frame = RelativeFrame(str(frame_record["foot"]), float(frame_record["t0"]))
     if frame.foot not in log.foot_names:
         raise DrsError(f"the estimate's relative frame names foot '{frame.foot}', not in this log")

@@ -20,7 +20,7 @@ import numpy as np
 from .errors import SettingError
 from .inekf.filter import log_events, send
 from .inekf.events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 ESTIMATORS = ("filter", "fixed-lag")
 

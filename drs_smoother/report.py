@@ -21,7 +21,7 @@ from .estimates import Estimate, read_estimate_csv
 from .evaluation import (TrajectoryErrors, chi2_band, estimate_errors, euler_zyx, nees_from_std, summarize,
                          summary_rows, trajectory_metrics)
 from .lie import quat_wxyz_to_rotation
-from .logs import GroundTruth, WalkingLog
+from .streams import GroundTruth, WalkingLog
 
 DEFAULT_SETTLE_S = 5.0
 MAX_POINTS = 4000          # samples drawn per trace (evenly thinned; the page stays responsive)

@@ -17,7 +17,7 @@ from .errors import DrsError
 from .estimates import Estimate
 from .evaluation import euler_zyx
 from .lie import quat_wxyz_to_rotation
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 TIMELINE = "time"
 SURFACE_PLATE_M = (4.0, 4.0, 0.01)

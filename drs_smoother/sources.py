@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .lie import quat_wxyz_to_rotation
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 MIN_DURATION_S = 1.0          # a shorter still start tells too little
 MARGIN_S = 0.25               # dropped before the first motion (a weight shift starts before lift-off)

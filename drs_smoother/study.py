@@ -28,7 +28,7 @@ from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, su
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
 from .lie import so3_exp
-from .logs import WalkingLog
+from .streams import WalkingLog
 from .peers import FALLBACK_NOTE
 
 CURVES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "position")

@@ -25,7 +25,7 @@ import numpy as np
 
 from .errors import DrsError
 from .inekf.config import DEFAULT_NOISE
-from .logs import WalkingLog
+from .streams import WalkingLog
 
 MAD_TO_STD = 1.4826
 THIRD_DIFFERENCE_GAIN = math.sqrt(20.0)      # std of the third difference of white noise / its std

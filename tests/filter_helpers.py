@@ -39,7 +39,7 @@ def run_seed_case(log, variant):
 def truth_camera_poses(log, rate_hz: float = 30.0, rot_std: float = 0.002, pos_std: float = 0.01, seed: int = 3):
     """A BasePoseStream of the log's ground truth at rate_hz with noise of its stated covariance
     (a stand-in for the camera's base poses where rendering frames is not the point)."""
-    from drs_smoother.logs import BasePoseStream
+    from drs_smoother.streams import BasePoseStream
     rng = np.random.default_rng(seed)
     t = np.arange(log.imu.t[0] + 0.013, log.imu.t[-1], 1 / rate_hz)
     truth = groundtruth_at(log.groundtruth, t)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from drs_smoother.inekf import FilterConfig
-from drs_smoother.logs import BasePoseStream
+from drs_smoother.streams import BasePoseStream
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.sim.sensors import SensorConfig
 from drs_smoother.sim.simulate import evaluate_truth, mounted, scenario_surface

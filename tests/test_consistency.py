@@ -13,7 +13,8 @@ from cli_helpers import fail_line
 from drs_smoother.cli import main
 from drs_smoother.errors import LogFormatError
 from drs_smoother.log_checks import check_consistency, check_log
-from drs_smoother.logs import ImuStream, JointStream, SurfaceStream, read_log
+from drs_smoother.streams import ImuStream, JointStream, SurfaceStream
+from drs_smoother.logs import read_log
 from drs_smoother.sim import SimConfig, simulate
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "icub-walk-1m"

@@ -148,7 +148,7 @@ def test_the_default_variant_fits_the_log(tmp_path, capsys):
     log = simulate(SimConfig(scenario="flat", duration_s=2.0, seed=1))[0]
     assert variant_for_log(ICUB)[0] == "proposed"
     from drs_smoother.inekf.inputs import kinematics_from_log
-    from drs_smoother.logs import FeetStream
+    from drs_smoother.streams import FeetStream
     kin = kinematics_from_log(log, 0.0)
     feet_log = replace(log, joints=None, feet=FeetStream(kin.t, kin.p_base_sole, None))
     folder = write_log(feet_log, tmp_path / "feet")

@@ -5,7 +5,7 @@ from scipy.spatial.transform import Rotation, Slerp
 
 from drs_smoother.errors import DrsError
 from drs_smoother.evaluation import euler_zyx, groundtruth_at
-from drs_smoother.logs import GroundTruth
+from drs_smoother.streams import GroundTruth
 
 
 def _angle_between(Ra, Rb):

@@ -8,7 +8,7 @@ import pytest
 
 from drs_smoother.cli import main
 from cli_helpers import fail_line
-from drs_smoother.logs import write_table
+from drs_smoother.tables import write_table
 
 
 @pytest.fixture(scope="module")

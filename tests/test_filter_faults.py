@@ -9,7 +9,7 @@ import pytest
 from drs_smoother.cli import main
 from drs_smoother.estimates import read_estimate_csv
 from drs_smoother.inekf import FilterConfig, run_filter
-from drs_smoother.logs import ContactStream, FootVelocityStream, ImuStream
+from drs_smoother.streams import ContactStream, FootVelocityStream, ImuStream
 from drs_smoother.sim import SimConfig, simulate, write_simulation
 from filter_helpers import errors, rms, seed_initial_state
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from drs_smoother.errors import DrsError, LogFormatError
-from drs_smoother.logs import FeetStream, read_log, write_log
+from drs_smoother.streams import FeetStream
+from drs_smoother.logs import read_log, write_log
 from drs_smoother.sim import SimConfig, simulate, write_simulation
 
 

@@ -5,7 +5,7 @@ import pytest
 from drs_smoother.estimates import estimate_from_arrays, write_tum
 from drs_smoother.evaluation import associate, trajectory_metrics
 from drs_smoother.lie import quat_wxyz_to_rotation, rotation_to_quat_wxyz, so3_exp
-from drs_smoother.logs import GroundTruth
+from drs_smoother.streams import GroundTruth
 
 
 def _trajectories():

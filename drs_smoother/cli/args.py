@@ -9,7 +9,7 @@ from ..errors import DrsError
 
 def _number(kind, text):
     """A finite number of the given kind, written plainly (no '1_000': Python's int and float accept it)."""
-    from ..logs import plain_number_text
+    from ..tables import plain_number_text
     try:
         if not plain_number_text(text):
             raise ValueError

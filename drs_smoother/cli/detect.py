@@ -10,7 +10,9 @@ from ..messages import note
 
 
 def cmd_detect(args) -> int:
-    from ..logs import ArucoStream, read_log, write_table
+    from ..streams import ArucoStream
+    from ..tables import write_table
+    from ..logs import read_log
     from ..progress import Progress
     from ..vision.base_pose import camera_base_poses
     from ..vision.detect import detect_log

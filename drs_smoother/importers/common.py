@@ -8,7 +8,8 @@ import numpy as np
 
 from ..errors import DrsError, LogFormatError
 from ..lie import quat_wxyz_to_rotation
-from ..logs import NOISE_KEYS, SurfaceStream, plain_number_text, read_csv_text
+from ..streams import NOISE_KEYS, SurfaceStream
+from ..tables import plain_number_text, read_csv_text
 
 
 @dataclass

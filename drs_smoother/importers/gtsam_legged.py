@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import LogFormatError
-from ..logs import ContactStream, FeetStream, ImuStream, Metadata, WalkingLog, write_log
+from ..streams import ContactStream, FeetStream, ImuStream, Metadata, WalkingLog
+from ..logs import write_log
 from .common import ImportReport, check_increasing, imu_frame_points, read_columns, static_floor
 
 IMU_COLUMNS = ["timestamp_s", "omega_x", "omega_y", "omega_z", "acc_x", "acc_y", "acc_z"]

@@ -34,8 +34,8 @@ import numpy as np
 
 from ..errors import DrsError, LogFormatError
 from ..lie import quat_wxyz_to_rotation, so3_log
-from ..logs import (ContactStream, GroundTruth, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream,
-                    WalkingLog, read_log, write_log)
+from ..streams import ContactStream, GroundTruth, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog
+from ..logs import read_log, write_log
 from .common import ImportReport, static_floor
 
 TOPIC_KEYS = ("imu", "joints", "contacts", "groundtruth", "surface")

@@ -15,7 +15,7 @@ from ..numba_cache import njit
 from .inputs import initial_attitude
 
 if TYPE_CHECKING:                       # the estimation core reads a log only through its attributes
-    from ..logs import WalkingLog
+    from ..streams import WalkingLog
 
 VARIANTS = FILTER_VARIANTS
 POLICIES = ContactPolicy.names()       # contact models: Gao & Gu's single support foot, one column per foot

@@ -51,7 +51,7 @@ from .online import OnlineFilter
 from .stats import FilterStats
 
 if TYPE_CHECKING:                       # the estimation core reads a log only through its attributes
-    from ..logs import WalkingLog
+    from ..streams import WalkingLog
 
 
 @dataclass

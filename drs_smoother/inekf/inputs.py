@@ -16,7 +16,7 @@ from ..errors import DrsError
 from ..lie import quat_wxyz_to_rotation, so3_exp, so3_log
 
 if TYPE_CHECKING:                       # the estimation core reads a log only through its attributes
-    from ..logs import WalkingLog
+    from ..streams import WalkingLog
 
 
 @dataclass(frozen=True)

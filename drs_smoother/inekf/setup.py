@@ -1,6 +1,6 @@
 """What the streaming estimators know of the robot and its sensors, apart from the file format.
 
-A log builds it in one place (logs.Metadata.setup: metadata.json's feet, gravity, noise and the
+A log builds it in one place (streams.Metadata.setup: metadata.json's feet, gravity, noise and the
 treadmill's belt velocity); a robot that streams builds it directly.
 """
 from __future__ import annotations

@@ -19,9 +19,8 @@ import numpy as np
 
 from ..errors import DrsError, SettingError
 from ..lie import rotation_to_quat_wxyz, so3_exp
-from ..logs import (ContactStream, FootImuSpec, FootImuStream, FootVelocityStream, FramesStream, GroundTruth,
-                    GroundTruthFeet, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog,
-                    write_table)
+from ..streams import ContactStream, FootImuSpec, FootImuStream, FootVelocityStream, FramesStream, GroundTruth, GroundTruthFeet, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog
+from ..tables import write_table
 from ..robot import RobotModel
 from .gait import FEET, Gait
 from .motion import MotionState, compose, point_velocity

@@ -22,7 +22,7 @@ from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
-from ..logs import WalkingLog
+from ..streams import WalkingLog
 from ..options import Covariances
 from .stats import BatchStats, SmootherStats
 from .graph import B, X, GraphBuilder, GraphData, KeyframeGraph, KeyframeSelector, SmootherConfig, is_event

@@ -43,7 +43,7 @@ from ..inekf.filter import run_filter
 from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
-from ..logs import WalkingLog
+from ..streams import WalkingLog
 from ..options import Covariances, EstimatesOutput
 from .batch import SmootherResult, check_imu_noise, world_std
 from ..inekf.state import FilterState, sl_d

@@ -17,7 +17,7 @@ import numpy as np
 
 from ..errors import LogFormatError
 from ..lie import hat, so3_log
-from ..logs import BasePoseStream, WalkingLog
+from ..streams import BasePoseStream, WalkingLog
 from .markers import camera_model, marker_map
 from .pose import PoseReport, estimate_camera_poses
 

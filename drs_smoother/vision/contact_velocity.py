@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import LogFormatError
 from ..lie import hat
-from ..logs import FootVelocityStream, WalkingLog
+from ..streams import FootVelocityStream, WalkingLog
 from .markers import camera_model, marker_map
 from .pose import CameraPoses, PoseReport, estimate_camera_poses
 

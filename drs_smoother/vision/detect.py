@@ -13,7 +13,7 @@ from typing import Callable, Iterable
 import numpy as np
 
 from ..errors import LogFormatError
-from ..logs import ArucoStream, WalkingLog
+from ..streams import ArucoStream, WalkingLog
 from .markers import MarkerMap, marker_map
 
 

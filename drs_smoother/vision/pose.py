@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..logs import ArucoStream
+from ..streams import ArucoStream
 from .markers import CameraModel, MarkerMap, marker_corners_local
 
 
