@@ -79,6 +79,17 @@ def log_from(log: WalkingLog, t0: float) -> WalkingLog:
     return replace(log, **{n: cut(getattr(log, n), n) for n in STREAM_NAMES})
 
 
+def _check_source(estimate_csv: str, log_folder) -> None:
+    """A warning when the estimate's sidecar says it was made from another log (by content): its state at
+    this log's first sample is then another recording's (a log cut from the same one is another log too)."""
+    from .messages import warning
+    from .provenance import log_fingerprint, read_sidecar
+    record, _ = read_sidecar(estimate_csv)
+    if record is not None and record.get("log_sha256") != log_fingerprint(log_folder):
+        warning(f"--init estimate:{estimate_csv}: it was made from {record.get('log')} ({record.get('estimator')}), "
+                f"whose input streams differ from {log_folder}'s: the start is another log's estimate")
+
+
 def initial_state(spec: str, log_folder: str | Path, log: WalkingLog, config: FilterConfig,
                   with_bias: bool) -> InitialState:
     """The InitialState of an --init SPEC (module docstring, without its '@T': the caller starts `log` at
@@ -98,6 +109,7 @@ def initial_state(spec: str, log_folder: str | Path, log: WalkingLog, config: Fi
         from .estimates import read_estimate_csv
         path = spec.split(":", 1)[1]
         est = read_estimate_csv(path)
+        _check_source(path, log_folder)
         R0, v0, p0, i = _state_at(t0, est.t, est.R_world_base, est.v_world_base, est.p_world_base, path)
         std.update(KNOWN_STD)
         s = est.std or {}

@@ -6,7 +6,8 @@ wrong answer is refused in one line, what the estimators handle is returned as a
   cover the IMU's span (one row, or more than SPAN_TOLERANCE_S of the IMU's span outside it);
 - refused: streams that contradict each other or the model (check_consistency: gravity that does not
   point down or is not in m/s^2, joint angles outside the URDF's limits, the feet in contact above the IMU
-  at rest, a surface pose that jumps against its own twist);
+  at rest, the foot flagged in contact above the other in single support, a surface pose that jumps
+  against its own twist);
 - noted: streams whose time spans differ by more than SPAN_TOLERANCE_S (the estimates cover the
   IMU's span only); contact flags that never change while the legs move.
 """
@@ -199,6 +200,10 @@ JOINT_LIMIT_ROWS = 0.05                 # ... in more than this fraction of the 
 FEET_ABOVE_IMU_M = 0.05                 # the feet in contact at the start above the IMU by more than this
 SURFACE_JUMP_M = 0.05                   # a surface.csv step its own velocity does not explain by more than this
 SURFACE_JUMP_RAD = 0.1                  # ... or its angular velocity, in rotation
+KINEMATICS_OVERLAP = 0.5                # joints.csv / feet.csv over at least this share of imu.csv's span
+SWAP_MARGIN_M = 0.01                    # in single support the flagged foot higher than the other by this ...
+SWAP_ROWS = 0.2                         # ... in at least this fraction of the rows, and twice as often as lower:
+SWAP_MIN_ROWS = 100                     # refused (given this many single-support rows)
 
 
 def check_consistency(log: WalkingLog) -> None:
@@ -206,8 +211,10 @@ def check_consistency(log: WalkingLog) -> None:
     check_gravity(log)
     check_specific_force(log)
     check_imu_holes(log)
+    check_clocks(log)
     check_joint_limits(log)
     check_feet_below_imu(log)
+    check_contact_feet(log)
     check_surface_motion(log)
 
 
@@ -227,6 +234,28 @@ def check_gravity(log: WalkingLog) -> None:
         raise LogFormatError(f"metadata.json: gravity {_vec(g)}: |g| = {n:.2f} m/s^2 while imu.csv's specific force "
                              f"averages {accel:.2f} m/s^2 over the first {STANDING_WINDOW_S:g} s: gravity is in "
                              f"m/s^2 ([0, 0, -{EARTH_G}])")
+
+
+def check_clocks(log: WalkingLog) -> None:
+    """The kinematics (joints.csv or feet.csv) cover KINEMATICS_OVERLAP of imu.csv's span and contacts.csv
+    starts before it ends: streams on different clocks (an offset) ran with the legs never measured."""
+    t = log.imu.t
+    if len(t) < 2:
+        return
+    span = float(t[-1] - t[0])
+    for name, stream in (("joints.csv", log.joints), ("feet.csv", log.feet)):
+        if stream is None or len(stream.t) == 0:
+            continue
+        overlap = max(0.0, min(float(stream.t[-1]), float(t[-1])) - max(float(stream.t[0]), float(t[0])))
+        if span > 0 and overlap < KINEMATICS_OVERLAP * span:
+            raise LogFormatError(f"{name} covers {_span(stream.t)} and imu.csv {_span(t)}: they overlap "
+                                 f"{100 * overlap / span:.0f} % of the IMU's span (under {100 * KINEMATICS_OVERLAP:.0f} "
+                                 f"%; an offset of {float(stream.t[0] - t[0]):+.2f} s between their clocks? every "
+                                 "stream's t must be on one clock)")
+    c = log.contacts
+    if len(c.t) and c.t[0] > t[-1]:
+        raise LogFormatError(f"contacts.csv starts at {c.t[0]:.2f} s, after imu.csv ends ({_span(t)}): an offset "
+                             "between their clocks? every stream's t must be on one clock")
 
 
 def check_joint_limits(log: WalkingLog) -> None:
@@ -279,6 +308,55 @@ def check_feet_below_imu(log: WalkingLog) -> None:
                              f"{STANDING_WINDOW_S:g} s are {height:.2f} m above the IMU along its specific force at "
                              "rest (which points up): is the IMU mounted otherwise than metadata.json's imu_frame "
                              "says (upside down?), or are accelerometer axes negated?")
+
+
+def check_contact_feet(log: WalkingLog) -> None:
+    """With two feet, in single support (one flag up) the foot flagged in contact is the lower one along
+    the up direction (the specific force averaged over 1 s): flagged feet above the other foot by
+    SWAP_MARGIN_M in SWAP_ROWS of the rows, and twice as often as below, mean feet swapped between
+    metadata.json's feet and the URDF's soles or contacts.csv's columns. Measured (rows higher / lower by
+    1 cm): a simulated walk 0.02 / 0.76, the real iCub walk 0.07 / 0.30; with their flags swapped the
+    reverse."""
+    c = log.contacts
+    if len(log.foot_names) != 2 or len(c.t) == 0 or len(log.imu.t) == 0:
+        return
+    kin_t, p = _kinematics_sample(log, 2000)
+    if kin_t is None:
+        return
+    t, a = log.imu.t, log.imu.accel_base
+    sums = np.vstack([np.zeros(3), np.cumsum(a, axis=0)])
+    lo = np.minimum(np.searchsorted(t, kin_t - 0.5), len(t) - 1)
+    hi = np.clip(np.searchsorted(t, kin_t + 0.5), lo + 1, len(t))
+    up = (sums[hi] - sums[lo]) / (hi - lo)[:, None]
+    up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-9)
+    height = np.einsum("nfk,nk->nf", p, up)
+    flags = c.in_contact[np.clip(np.searchsorted(c.t, kin_t, side="right") - 1, 0, len(c.t) - 1)]
+    single = (flags.sum(axis=1) == 1) & np.isfinite(height).all(axis=1)
+    if single.sum() < SWAP_MIN_ROWS:
+        return
+    foot = np.argmax(flags[single], axis=1)
+    h = height[single]
+    rows = np.arange(len(foot))
+    above = h[rows, foot] - h[rows, 1 - foot]
+    higher, lower = float((above > SWAP_MARGIN_M).mean()), float((above < -SWAP_MARGIN_M).mean())
+    if higher >= SWAP_ROWS and higher > 2.0 * lower:
+        names = " and ".join(log.foot_names)
+        raise LogFormatError(f"contacts.csv against the leg kinematics: in {100 * higher:.0f} % of the single-support "
+                             f"rows the foot flagged in contact is more than {100 * SWAP_MARGIN_M:g} cm above the other "
+                             f"one (below it in {100 * lower:.0f} %): are the feet {names} swapped (metadata.json's "
+                             "feet against the URDF's soles, or contacts.csv's columns), or are contacts.csv and the "
+                             "kinematics on clocks offset by a step?")
+
+
+def _kinematics_sample(log: WalkingLog, n: int):
+    """(times, sole positions in the IMU frame (N, F, 3)) at up to n kinematics rows spread over the log."""
+    if log.joints is not None and len(log.joints.t):
+        rows = np.unique(np.linspace(0, len(log.joints.t) - 1, min(n, len(log.joints.t))).astype(int))
+        return log.joints.t[rows], log.robot_model().sole_poses_batch(log.joints.q[rows])[0]
+    if log.feet is not None and len(log.feet.t):
+        rows = np.unique(np.linspace(0, len(log.feet.t) - 1, min(n, len(log.feet.t))).astype(int))
+        return log.feet.t[rows], log.feet.p_base_sole[rows]
+    return None, None
 
 
 def check_surface_motion(log: WalkingLog) -> None:

@@ -257,6 +257,11 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
     """Read and validate a walking-log folder; raises LogFormatError on any violation. groundtruth=False
     leaves the ground-truth files unread (an estimator's run: less memory and time on long logs)."""
     folder = Path(folder)
+    if folder.is_dir():
+        for name in LOG_FILES:
+            if (folder / name).exists() and not (folder / name).is_file():
+                fail_at(name, f"{folder / name} is not a regular file (a FIFO, a device or a folder): the log's "
+                              "files are read whole")
     meta = _read_metadata(folder)
     has_foot_imu = (folder / FootImuStream.FILE).is_file()
     for name in ("imu.csv", "contacts.csv") + (() if has_foot_imu else ("surface.csv",)):

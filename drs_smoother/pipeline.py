@@ -346,13 +346,35 @@ def estimation_inputs(case: EstimationCase, variant: str, config):
 
 
 def warn_debounce(log, debounce_s: float) -> None:
-    """A debounce shorter than the contact period delays every confirmed change by one sample."""
+    """A debounce shorter than the contact period delays every confirmed change by one sample; one longer
+    than contact phases (a stance or a swing between two changes) never confirms them."""
     import numpy as np
     t = log.contacts.t
     period = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
     if debounce_s > 0 and period > debounce_s:
         note(f"contacts.csv has one sample every {period:.3f} s, longer than --debounce {debounce_s:g} s: "
              "each contact change is confirmed one sample late; use --debounce 0 for event-rate contacts")
+    phases = contact_phases_s(t, log.contacts.in_contact)
+    phases = phases[phases >= PHASE_MIN_S]                  # (shorter ones are the flickers a debounce is for)
+    short = phases[phases < debounce_s]
+    if len(short):
+        note(f"--debounce {debounce_s:g} s is longer than {len(short)} of contacts.csv's {len(phases)} stances and "
+             f"swings (the shortest {short.min():.3f} s): their changes are never confirmed (the feet are taken as "
+             "they were)")
+
+
+PHASE_MIN_S = 0.1               # a stance or a swing at least this long (shorter: a flicker)
+
+
+def contact_phases_s(t, in_contact):
+    """The durations (s) of every foot's phases between two flag changes (the first and last phase, cut by
+    the log's ends, left out)."""
+    import numpy as np
+    out = []
+    for f in range(in_contact.shape[1]):
+        change = np.flatnonzero(np.diff(in_contact[:, f].astype(np.int8))) + 1
+        out.append(np.diff(t[change]))
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 def report_stats(stats, camera) -> None:

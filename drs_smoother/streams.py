@@ -281,7 +281,14 @@ class ArucoStream:
         if len(bad):
             raise LogFormatError(f"{src}: row {bad[0] + 1} (line {bad[0] + 2}), column 'id': "
                                  f"marker id must be an integer, got {a[bad[0], 0]:g}")
-        return cls(t, a[:, 0].astype(int), a[:, 1:9].reshape(len(t), 4, 2))
+        ids = a[:, 0].astype(int)
+        order = np.lexsort((ids, t))                     # (t non-decreasing: a marker twice in a frame is adjacent)
+        twice = np.flatnonzero((np.diff(t[order]) == 0) & (np.diff(ids[order]) == 0))
+        if len(twice):
+            r0, r1 = sorted(order[twice[0]:twice[0] + 2])
+            raise LogFormatError(f"{src}: rows {r0 + 1} and {r1 + 1} (lines {r0 + 2}, {r1 + 2}): marker {ids[r0]} twice "
+                                 f"at t = {t[r0]!r} (one row per marker per frame; {len(twice)} such rows)")
+        return cls(t, ids, a[:, 1:9].reshape(len(t), 4, 2))
 
     def to_array(self, meta):
         return np.hstack([self.ids[:, None], self.corners_px.reshape(len(self.t), 8)])

@@ -22,7 +22,9 @@ def fail_at(src: str, msg: str, row: int | None = None, col: str | None = None):
 
 
 def read_csv_text(path: Path):
-    """Header list and data rows (list of lists of str) of a CSV file."""
+    """Header list and data rows (list of lists of str) of a CSV file (a regular file: a FIFO would block
+    the read until something writes it, a device never ends)."""
+    _require_regular(path)
     try:
         text = path.read_text()
     except UnicodeDecodeError:
@@ -36,8 +38,15 @@ def read_csv_text(path: Path):
     return header, data
 
 
+def _require_regular(path: Path) -> None:
+    """A FIFO would block the read until something writes it, a device never ends: refused in one line."""
+    if path.exists() and not path.is_file():
+        fail_at(path.name, f"{path} is not a regular file (a FIFO, a device or a folder): give the file itself")
+
+
 def read_csv_header(path: Path) -> list[str]:
     """The header row of a CSV file, checked as read_csv_text checks it, without reading the rest."""
+    _require_regular(path)
     try:
         with open(path, encoding="utf-8", newline="") as fh:
             first = fh.readline()

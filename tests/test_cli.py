@@ -688,6 +688,16 @@ def test_noise_overrides_the_metadata_for_one_run(logs, filtered, tmp_path, caps
         assert "--noise" in line and message in line
 
 
+def test_init_from_another_logs_estimate_is_said(logs, filtered, tmp_path, capsys):
+    """--init estimate:EST.csv of another log (its sidecar says which) ran silently from that log's state."""
+    out = tmp_path / "other.csv"
+    main(["filter", str(logs["bias"].folder), "-o", str(out), "--init", f"estimate:{filtered}"])
+    err = capsys.readouterr().err
+    assert f"warning: --init estimate:{filtered}: it was made from {logs['main'].folder.resolve()} (filter)" in err, err
+    _, err = run(capsys, "filter", logs["main"].folder, "-o", tmp_path / "same.csv", "--init", f"estimate:{filtered}")
+    assert "it was made from" not in err
+
+
 def test_init_from_the_groundtruth_an_estimate_or_a_given_heading(logs, filtered, tmp_path, capsys):
     """--init groundtruth starts converged; estimate:EST.csv takes that estimate's first row; yaw=DEG
     sets the heading; a malformed SPEC is one line."""

@@ -115,3 +115,40 @@ def test_an_imu_hole_past_the_limit_is_refused_and_a_shorter_one_noted(folder):
             _refused(holed, r"imu.csv: no sample for 1\.2\d s \(0\.60-1\.8\d s\): .* cannot bridge more than 1 s")
         else:
             assert any(n.startswith("imu.csv: a hole in the middle of the stream, 0.5") for n in check_log(holed))
+
+
+def _swapped_flags(log):
+    c = log.contacts
+    return replace(log, contacts=replace(c, in_contact=c.in_contact[:, ::-1].copy()))
+
+
+def test_feet_swapped_in_the_metadata_or_the_contact_columns(folder, tmp_path, capsys):
+    """Feet swapped in metadata.json ran to exit 0 with the flags applied to the swinging foot; the flagged
+    foot above the other in single support is refused, on a simulated walk and on the real iCub walk."""
+    meta = json.loads((folder / "metadata.json").read_text())
+    feet = meta["robot"]["feet"]
+    left, right = list(feet)
+    swap = _edited_metadata(folder, tmp_path, lambda t: t.replace(f'"{feet[left]}"', '"@"')
+                            .replace(f'"{feet[right]}"', f'"{feet[left]}"').replace('"@"', f'"{feet[right]}"'))
+    line = fail_line(capsys, "filter", swap, "-o", tmp_path / "e.csv")
+    assert (f"contacts.csv against the leg kinematics: in " in line and f"are the feet {left} and {right} swapped"
+            in line), line
+    _refused(_swapped_flags(read_log(folder)), r"the foot flagged in contact is more than 1 cm above the other one")
+    if REAL.is_dir():
+        _refused(_swapped_flags(read_log(REAL)), r"the foot flagged in contact is more than 1 cm above the other one")
+
+
+def test_streams_on_another_clock_are_refused(folder):
+    """joints.csv 100 s later than imu.csv ran to exit 0 with the legs never measured; an offset of a
+    quarter of the span (0.5 s, a step) passes the overlap and is found by the flags against the legs."""
+    log = read_log(folder)
+    j = log.joints
+    span = float(log.imu.t[-1] - log.imu.t[0])
+    _refused(replace(log, joints=JointStream(j.t + 100.0, j.names, j.q, j.fixed_at_zero)),
+             r"joints.csv covers 100\.\d\d-10\d\.\d\d s and imu.csv \d\.\d\d-\d\.\d\d s: they overlap 0 % .* an offset "
+             r"of \+100\.00 s between their clocks\?")
+    _refused(replace(log, joints=JointStream(j.t + 0.25 * span, j.names, j.q, j.fixed_at_zero)),
+             r"the foot flagged in contact is more than 1 cm above .* or are contacts.csv and the kinematics on clocks "
+             r"offset by a step\?")
+    c = log.contacts
+    _refused(replace(log, contacts=replace(c, t=c.t + 100.0)), r"contacts.csv starts at 10\d\.\d\d s, after imu.csv ends")

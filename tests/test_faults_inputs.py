@@ -301,3 +301,25 @@ def test_indeterminate_smoother_covariances_are_one_line(tmp_path, capsys):
         assert not (tmp_path / "s.csv").exists()
     assert main(["smooth", str(log), "-o", str(tmp_path / "s.csv"), "--no-cov"]) == 0
     assert (tmp_path / "s.csv").is_file()
+
+
+def test_unclear_messages_name_the_fault(log2, tmp_path, capsys):
+    """imu.csv a FIFO said 'required file missing' (and a reader of it would block); a debounce longer than the
+    stances ran with every change unconfirmed; rosbag --feet left=..,left=.. kept the last."""
+    import os
+    fifo = tmp_path / "fifo"
+    shutil.copytree(log2, fifo)
+    (fifo / "imu.csv").unlink()
+    os.mkfifo(fifo / "imu.csv")
+    line = fail_line(capsys, "filter", fifo, "-o", tmp_path / "e.csv")
+    assert f"imu.csv: {fifo / 'imu.csv'} is not a regular file (a FIFO" in line, line
+    code, err = run_fail(capsys, "filter", log2, "-o", tmp_path / "d.csv", "--debounce", "1.0", "--no-bias")
+    assert code == 0 and re.search(r"note: --debounce 1 s is longer than \d+ of contacts.csv's \d+ stances and swings "
+                                   r"\(the shortest 0\.\d+ s\): their changes are never confirmed", err), err
+    _, err = run_fail(capsys, "filter", log2, "-o", tmp_path / "d.csv", "--no-bias")
+    assert "stances and swings" not in err
+    from drs_smoother.errors import DrsError
+    from drs_smoother.importers.rosbag import REQUIRED, load_mapping
+    given = {**{k: f"/{k}" for k in REQUIRED}, "urdf": "u.urdf", "imu_frame": "imu", "feet": "left=a,left=b"}
+    with pytest.raises(DrsError, match="--feet: foot left given twice in 'left=a,left=b'"):
+        load_mapping(None, given)

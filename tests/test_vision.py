@@ -385,3 +385,30 @@ def test_detect_validates_before_it_writes_and_refuses_a_log_without_one_readabl
         (empty / name).write_bytes(b"")
     line = fail_line(capsys, "detect", empty)
     assert "none of its" in line and "images is readable" in line and not (empty / "aruco.csv").exists()
+
+
+def test_detect_refuses_images_of_another_size_than_the_camera(tmp_path, capsys):
+    """Frames of another size than metadata.json's camera gave poses 2.75 m off: one line naming the image."""
+    import cv2
+    from cli_helpers import fail_line
+    log, extra = simulate(SimConfig(duration_s=0.3, seed=4, camera=CameraConfig(), foot_velocity_csv=False))
+    folder = write_simulation(log, extra, tmp_path / "log")
+    name = log.frames.files[2]
+    image = cv2.imread(str(folder / name), cv2.IMREAD_GRAYSCALE)
+    h, w = image.shape
+    cv2.imwrite(str(folder / name), cv2.resize(image, (w // 2, h // 2)))
+    line = fail_line(capsys, "detect", folder)
+    assert f"{name}: {w // 2} x {h // 2} pixels, but metadata.json's camera is {w} x {h}" in line, line
+    assert not (folder / "aruco.csv").exists()
+
+
+def test_a_marker_twice_in_one_frame_of_aruco_csv_is_refused(tmp_path):
+    """Duplicated aruco.csv rows counted one marker twice in the PnP: the two rows are named."""
+    from drs_smoother.cli import main
+    log, extra = simulate(SimConfig(duration_s=0.3, seed=4, camera=CameraConfig(), foot_velocity_csv=False))
+    folder = write_simulation(log, extra, tmp_path / "log")
+    assert main(["detect", str(folder)]) == 0
+    lines = (folder / "aruco.csv").read_text().splitlines()
+    (folder / "aruco.csv").write_text("\n".join(lines[:6] + [lines[5]] + lines[6:]) + "\n")
+    with pytest.raises(LogFormatError, match=r"aruco.csv: rows 5 and 6 \(lines 6, 7\): marker \d+ twice at t = "):
+        read_log(folder)

@@ -86,7 +86,13 @@ def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
             raise DrsError(f"rosbag import: no '{key}' given (flag --{key.replace('_', '-')} or the --topics YAML)")
     feet = raw["feet"]
     if isinstance(feet, str):
-        feet = dict(item.split("=", 1) for item in feet.split(",") if "=" in item)
+        items = [item.split("=", 1) for item in feet.split(",") if "=" in item]
+        names = [name for name, _ in items]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise DrsError(f"--feet: foot {twice[0]} given twice in '{feet}' (one NAME=FRAME per foot, in the "
+                           "contact array's order)")
+        feet = dict(items)
     if not isinstance(feet, dict) or not feet:
         raise DrsError("--feet: expected NAME=FRAME[,NAME=FRAME...]")
     stamp = raw.get("stamp", "header")

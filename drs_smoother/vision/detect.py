@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import LogFormatError
 from ..streams import ArucoStream, WalkingLog
-from .markers import MarkerMap, marker_map
+from .markers import CameraModel, MarkerMap, camera_model, marker_map
 
 
 @dataclass
@@ -110,6 +110,16 @@ def detect_log(log: WalkingLog, progress: Callable[[str, float], None] | None = 
         raise LogFormatError(f"{log.folder / 'frames.csv' if log.folder else 'frames.csv'}: not found "
                              "(detect needs the camera frames)")
     markers = marker_map(log.metadata.markers)
+    camera = camera_model(log.metadata.camera)
     folder = log.folder
-    images = (read_frame(folder / f) for f in log.frames.files)
+    images = (_of_camera_size(read_frame(folder / f), f, camera) for f in log.frames.files)
     return detect_frames(log.frames.t, images, markers, log.frames.files, progress)
+
+
+def _of_camera_size(image, name: str, camera: CameraModel):
+    """The image, refused when its size is not the camera's (K and dist are for camera.width x height: the
+    corners of another size's image give wrong poses)."""
+    if isinstance(image, np.ndarray) and image.shape[:2] != (camera.height, camera.width):
+        raise LogFormatError(f"{name}: {image.shape[1]} x {image.shape[0]} pixels, but metadata.json's camera is "
+                             f"{camera.width} x {camera.height} (its K and dist are for that size)")
+    return image
