@@ -92,7 +92,7 @@ def check_outputs(outputs: dict[str, str | Path], inputs: list[str | Path] = ())
     """Before a run: every output (its setting or flag -> path) is a writable file path, none is an input of the run
     (a file, or a file inside an input folder) or another output; one SettingError naming it otherwise."""
     from .errors import DrsError, SettingError
-    from .logs import LOG_FILES
+    from .streams import LOG_FILES
     taken: dict[Path, str] = {}
     protected = set()
     folders = set()

@@ -21,7 +21,7 @@ from .atomic import atomic_open
 from .errors import LogFormatError
 from .streams import (FootImuSpec, RobotSpec, Metadata, ImuStream, JointStream, FeetStream, ContactStream,
                       SurfaceStream, FootVelocityStream, FootImuStream, ArucoStream, GroundTruth,
-                      GroundTruthFeet, FramesStream, WalkingLog, FORMAT_NAME, FORMAT_VERSION, QUAT_NORM_TOL,
+                      GroundTruthFeet, FramesStream, WalkingLog, LOG_FILES, FORMAT_NAME, FORMAT_VERSION, QUAT_NORM_TOL,
                       DEFAULT_GRAVITY, NOISE_KEYS, WXYZ)
 from .tables import (fail_at, read_csv_text, read_csv_header, read_numeric, check_time, write_table)
 
@@ -395,9 +395,6 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
     return folder
 
 
-LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
-             FootVelocityStream.FILE, ArucoStream.FILE, FootImuStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE,
-             FramesStream.FILE, "groundtruth_bias.csv")
 
 
 def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT", inputs: tuple = ()) -> Path:

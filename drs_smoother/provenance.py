@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from .atomic import atomic_open
-from .logs import LOG_FILES
+from .streams import LOG_FILES
 
 SIDECAR_FORMAT = "drs-smoother-estimate"
 SIDECAR_VERSION = 1

@@ -392,3 +392,9 @@ def stream_rows(stream, first: int, last: int):
 
 STREAM_NAMES = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "frames", "aruco", "foot_imu",
                 "camera_pose")      # a WalkingLog's time-stamped streams (the ground truth apart)
+
+
+# the files of a log folder (an output must never become one of them)
+LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
+             FootVelocityStream.FILE, ArucoStream.FILE, FootImuStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE,
+             FramesStream.FILE, "groundtruth_bias.csv")
