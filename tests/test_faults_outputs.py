@@ -314,3 +314,39 @@ def test_the_sidecar_vouches_for_the_log_as_it_was_read(log2, tmp_path, capsys, 
     assert "changed during the run" in capsys.readouterr().err
     record = json.loads((tmp_path / "e.json").read_text())
     assert record["log_sha256"] == before != log_fingerprint(log) and "log_sha256" not in record["options"]
+
+
+def test_ctrl_c_while_modules_load_is_one_line(monkeypatch, capsys, tmp_path):
+    """Ctrl-C in the first 0.6 s of a command gave a KeyboardInterrupt traceback (the command line's import), or
+    gtsam's 'ImportError: initialization failed' (its C extension loading) with exit 1: both are exit 130."""
+    import signal
+    import sys
+    from drs_smoother import entry
+    from drs_smoother.cli import main, parser
+
+    def loading_gtsam(args):
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except KeyboardInterrupt:
+            raise ImportError("initialization failed") from None
+
+    monkeypatch.setattr(parser, "cmd_filter", loading_gtsam)
+    assert main(["filter", str(tmp_path), "-o", str(tmp_path / "e.csv")]) == 130
+    assert capsys.readouterr().err.strip() == "drs-smoother: interrupted"
+
+    def broken(args):
+        raise ImportError("a missing module")
+
+    monkeypatch.setattr(parser, "cmd_filter", broken)
+    with pytest.raises(ImportError, match="a missing module"):         # not an interrupt: not hidden
+        main(["filter", str(tmp_path), "-o", str(tmp_path / "e.csv")])
+
+    class Interrupting:
+        def find_spec(self, name, path=None, target=None):
+            if name == "drs_smoother.cli":
+                raise KeyboardInterrupt
+            return None
+
+    monkeypatch.delitem(sys.modules, "drs_smoother.cli")
+    monkeypatch.setattr(sys, "meta_path", [Interrupting(), *sys.meta_path])
+    assert entry.main() == 130 and capsys.readouterr().err.strip() == "drs-smoother: interrupted"

@@ -34,12 +34,26 @@ def _terminate(signum, frame):
     raise Terminated
 
 
+_interrupted = False
+
+
+def _interrupt(signum, frame):
+    """Ctrl-C: KeyboardInterrupt, as Python's own handler, remembered: a C extension that is loading (gtsam)
+    turns it into an ImportError ('initialization failed'), which is then an interrupt too."""
+    global _interrupted
+    _interrupted = True
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    global _interrupted
+    _interrupted = False
     parser = build_parser()
     args = parser.parse_args(argv)
     clear()
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _terminate) if in_main else None
+    previous_int = signal.signal(signal.SIGINT, _interrupt) if in_main else None
     try:
         code = args.func(args)
         sys.stdout.flush()          # a reader gone away (`| head`) is found here, not at exit
@@ -59,9 +73,15 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("drs-smoother: interrupted", file=sys.stderr)
         return 130
+    except ImportError:
+        if not _interrupted:
+            raise
+        print("drs-smoother: interrupted", file=sys.stderr)
+        return 130
     except Terminated:
         print("drs-smoother: terminated", file=sys.stderr)
         return 143
     finally:
         if in_main:
             signal.signal(signal.SIGTERM, previous)
+            signal.signal(signal.SIGINT, previous_int)
