@@ -108,3 +108,30 @@ def test_cli_errors_are_one_line(tmp_path):
     full = write_simulation(log, extra, tmp_path / "gt")
     r = run("evaluate", str(full), str(tmp_path / "e.csv"))
     assert r.returncode == 1 and "e.csv: column 'py': missing column" in r.stderr
+
+
+def _attitude_nees(log, hole_s, config):
+    """(mean NEES of the world attitude error over the 0.7 s after a hole of hole_s at 4 s, the yaw std (rad)
+    just before and just after it)."""
+    from drs_smoother.evaluation import estimate_errors
+    imu = log.imu
+    keep = ~((imu.t > 4.0) & (imu.t < 4.0 + hole_s))
+    holed = replace(log, imu=ImuStream(imu.t[keep], imu.gyro_base[keep], imu.accel_base[keep]))
+    est = run_filter(holed.without_groundtruth(), config).estimate()
+    dr = estimate_errors(est, log.groundtruth).rotvec_world
+    s = np.stack([est.std["rx"], est.std["ry"], est.std["rz"]], 1)
+    after = (est.t > 4.0 + hole_s) & (est.t < 4.7 + hole_s)
+    i0, i1 = np.searchsorted(est.t, [3.99, 4.0 + hole_s + 1e-3])
+    return float(np.mean(np.sum((dr[after] / s[after]) ** 2, 1))), s[i0, 2], s[i1, 2]
+
+
+def test_the_covariance_grows_through_an_imu_hole():
+    """A 0.8 s hole in imu.csv (under the 1 s limit): the held sample's 26 deg of yaw error came with an
+    unchanged std (attitude NEES 8063 after it); the covariance now grows by the motion the held sample
+    did not measure (kernel.inflate_for_hole). Measured: NEES 26.9, the yaw std 0.6 -> 22.6 deg."""
+    log = simulate(SimConfig(duration_s=6.0, seed=2))[0]
+    cfg = FilterConfig(estimate_bias=False, cov_every=10 ** 9, std_every=1)
+    nees, before, after = _attitude_nees(log, 0.8, cfg)
+    assert nees < 60 and after > 10 * before, (nees, before, after)
+    frozen, _, _ = _attitude_nees(log, 0.8, replace(cfg, imu_hole_gyro_std_rad_s=0.0, imu_hole_accel_std_m_s2=0.0))
+    assert frozen > 1000, frozen                      # what the old filter said: the check can fail

@@ -10,7 +10,8 @@ def test_notes_name_every_fault_and_nothing_else():
     s = FilterStats(updates_position=5, imu_gaps=2, max_imu_gap_s=0.2, kinematics_before_imu=4, kinematics_missing=7, fallback_steps=9,
                     orientation_before_surface=5, late_rejected={"imu": 1, "kinematics": 2}, contact_flickers_ignored=6,
                     contacts=ColumnCounts(11, 10, 2))
-    assert s.notes() == ["2 IMU gaps (longest 0.200 s, propagated through)",
+    assert s.notes() == ["2 IMU gaps (longest 0.200 s: propagated through with the held sample, the covariance grown by "
+                         "the motion it did not measure)",
                          "6 contact flickers shorter than the debounce ignored",
                          "9 steps without a foot-velocity sample used the surface twist",
                          "4 kinematics samples before the first IMU sample skipped",

@@ -52,6 +52,11 @@ class FilterConfig:
     # the position prior of the command line's start (p = 0) when the log observes the position in the
     # world: camera base poses, or v~d from a rotating surface's twist (default_initial_state)
     unknown_position_std_m: float = 30.0
+    # an IMU hole (an interval over 5x the nominal one): the robot's angular velocity and acceleration
+    # during it, unmeasured, differ from the held sample by about this much (world axes, std), added to the
+    # covariance (kernel.inflate_for_hole)
+    imu_hole_gyro_std_rad_s: float = 0.5
+    imu_hole_accel_std_m_s2: float = 2.0
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):

@@ -352,6 +352,43 @@ def _transition_columns(X, A, dt, K):
 
 
 @njit(cache=True)
+def inflate_for_hole(R, v, p, d, P, accel_held, T, s_w, s_a):
+    """P += the covariance of an IMU hole of T s: the angular velocity and acceleration, unmeasured, differ
+    from the held sample by constant w ~ N(0, s_w^2 I) and a ~ N(0, s_a^2 I) (world axes), so that
+    dtheta = T w, dv = T a - T^2/2 [f]x w, dp = T^2/2 a - T^3/6 [f]x w (f = R accel_held, the world
+    specific force: a tilt error turns it), mapped to the right-invariant errors (xi_v = dv + [v]x dtheta,
+    xi_p = dp + [p]x dtheta, xi_d = [d]x dtheta: the contact points do not move)."""
+    M, K = R.shape[0], d.shape[1]
+    n = P.shape[1]
+    F = np.empty((3, 3))
+    W = np.empty((3, 3))
+    for m in range(M):
+        _hat(small_matvec(R[m], accel_held), F)
+        A = np.zeros((9, 6))
+        for i in range(3):
+            A[i, i] = T
+            A[3 + i, 3 + i] = T
+            A[6 + i, 3 + i] = 0.5 * T * T
+            for j in range(3):
+                A[3 + i, j] = -0.5 * T * T * F[i, j]
+                A[6 + i, j] = -T * T * T / 6.0 * F[i, j]
+        J = np.zeros((n, 9))
+        for i in range(9):
+            J[i, i] = 1.0
+        for c in range(2 + K):
+            _hat(v[m] if c == 0 else (p[m] if c == 1 else d[m, c - 2]), W)
+            s = 3 + 3 * c
+            J[s:s + 3, 0:3] = W
+        G = J @ A                                       # (n, 6)
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for k in range(3):
+                    acc += s_w * s_w * G[i, k] * G[j, k] + s_a * s_a * G[i, 3 + k] * G[j, 3 + k]
+                P[m, i, j] += acc
+
+
+@njit(cache=True)
 def adjoint(R, v, p, d, m, n, with_bias):
     """(n, n) Ad_X^ of trial m on the group part, identity on the biases."""
     K = d.shape[1]

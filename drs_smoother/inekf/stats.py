@@ -70,7 +70,7 @@ class FilterStats:
             notes.append("no leg-kinematics update at all (contacts.csv never has a foot in contact, or no kinematics): "
                          "position and velocity are the IMU's dead reckoning and grow without bound")
         if self.imu_gaps:
-            notes.append(f"{self.imu_gaps} IMU gaps (longest {self.max_imu_gap_s:.3f} s, propagated through)")
+            notes.append(f"{self.imu_gaps} IMU gaps (longest {self.max_imu_gap_s:.3f} s: propagated through with the held sample, the covariance grown by the motion it did not measure)")
         if self.contact_flickers_ignored:
             notes.append(f"{self.contact_flickers_ignored} contact flickers shorter than the debounce ignored")
         if self.fallback_steps:

@@ -3,15 +3,17 @@
 Each sample is held for the propagation to the next event (engine._propagate: the process model);
 applying it records the state after it in the outputs (row n_imu, the reported covariance and its
 world-frame std where asked) and counts gaps over 5x the nominal period (the median of the first 50
-intervals)."""
+intervals); through such a hole the covariance grows by the motion the held sample did not measure
+(kernel.inflate_for_hole)."""
 from __future__ import annotations
 
 import numpy as np
 
 from ...numba_cache import njit
+from .. import kernel
 from ..histories import Growing
 from ..registers import I_BASE_IMU, F_NOMINAL_DT, F_T_IMU_LAST, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_IMU, I_N_INTERVALS, \
-    I_SUP_CUR, C_MULTI
+    I_SUP_CUR, C_MULTI, C_HOLE_ACCEL, C_HOLE_GYRO
 from ..state import reported_covariance, world_std
 from .counting import skip_nothing
 from .validation import vector
@@ -85,6 +87,9 @@ def apply(t, r, d, P, x, reg, streams, out):
         if gap > 5 * sf[F_NOMINAL_DT]:
             counts[CODE, N_GAPS] += 1
             fcounts[CODE, X_MAX_GAP] = max(fcounts[CODE, X_MAX_GAP], gap)
+            if si[I_HELD]:                      # the held sample stood for the robot's motion through the hole
+                kernel.inflate_for_hole(x.R, x.v, x.p, d, P, streams[CODE][1][si[I_HELD_ROW]],
+                                        gap - sf[F_NOMINAL_DT], reg.cfg[C_HOLE_GYRO], reg.cfg[C_HOLE_ACCEL])
     sf[F_T_IMU_LAST] = t
     si[I_HELD], si[I_HELD_ROW] = 1, r
     i = si[I_N_IMU] - si[I_BASE_IMU]
