@@ -203,3 +203,35 @@ def test_the_structured_biased_propagation_equals_the_dense_one(M, K, moving):
     _assert_equal(s, o, tol=1e-12 if not moving else 1e-8)
     if moving:
         assert np.abs(s.P - o.P).max() > 1e-13          # a different series there, not the same code
+
+
+def test_the_imu_hole_covariance_is_the_monte_carlo_of_its_model():
+    """kernel.inflate_for_hole against a Monte Carlo: the true motion departs from the held sample by a
+    constant world angular velocity w and acceleration a over T; the right-invariant error after T (exact
+    integration in fine steps) has the covariance the kernel adds, to first order in (w, a)."""
+    from drs_smoother.lie import hat, so3_log
+    rng = np.random.default_rng(3)
+    R0 = so3_exp(np.array([0.2, -0.1, 0.7]))
+    v0, p0, d0 = np.array([0.4, -0.1, 0.05]), np.array([1.0, 2.0, 0.9]), np.array([1.1, 2.2, 0.0])
+    f_body = np.array([0.3, -0.2, 9.7])                 # the held specific force (IMU frame)
+    g = np.array([0.0, 0.0, -9.81])
+    T, s_w, s_a, N, steps = 0.4, 0.03, 0.1, 20000, 200
+    w, a = rng.normal(0, s_w, (N, 3)), rng.normal(0, s_a, (N, 3))
+    dt = T / steps
+    R_hat, v_hat, p_hat = R0.copy(), v0.copy(), p0.copy()
+    R = np.broadcast_to(R0, (N, 3, 3)).copy()
+    v, p = np.tile(v0, (N, 1)), np.tile(p0, (N, 1))
+    for _ in range(steps):                              # the estimate (held sample) and the truth (deviated)
+        acc_hat = R_hat @ f_body + g
+        p_hat, v_hat = p_hat + v_hat * dt + 0.5 * acc_hat * dt ** 2, v_hat + acc_hat * dt
+        acc = np.einsum("nij,j->ni", R, f_body) + a + g
+        p, v = p + v * dt + 0.5 * acc * dt ** 2, v + acc * dt
+        R = so3_exp(w * dt) @ R
+    E = R @ R_hat.T                                     # right-invariant error
+    xi = np.hstack([so3_log(E), v - E @ v_hat, p - E @ p_hat, np.tile(d0, (N, 1)) - E @ d0])
+    P = np.zeros((1, 12, 12))
+    kernel.inflate_for_hole(R_hat[None], v_hat[None], p_hat[None], d0[None, None], P, f_body, T, s_w, s_a)
+    C = np.cov(xi.T)
+    scale = np.sqrt(np.outer(np.diag(P[0]), np.diag(P[0])))
+    assert np.max(np.abs(C - P[0]) / scale) < 0.05, np.max(np.abs(C - P[0]) / scale)
+    assert np.abs(P[0][3:6, 0:3]).max() > 0.1 * np.sqrt(P[0][3, 3] * P[0][0, 0])   # the tilt coupling is there
