@@ -221,19 +221,26 @@ def check_consistency(log: WalkingLog) -> None:
 def check_gravity(log: WalkingLog) -> None:
     """metadata.json's gravity points down the world's z axis (z is up) and, when the accelerometer at rest
     reads Earth's gravity, has its size."""
-    g = np.asarray(log.metadata.gravity, float)
+    problem = gravity_problem(log.metadata.gravity, _rest_specific_force(log))
+    if problem:
+        raise LogFormatError(f"metadata.json: {problem}")
+
+
+def gravity_problem(gravity, rest_specific_force: float | None, imu: str = "imu.csv") -> str | None:
+    """What is wrong with gravity (world, m/s^2) against the mean |specific force| over the first
+    STANDING_WINDOW_S (None: unknown), or None."""
+    g = np.asarray(gravity, float)
     n = float(np.linalg.norm(g))
     if n == 0.0:
-        return
+        return None
     if -g[2] / n < GRAVITY_DOWN_COS:
-        raise LogFormatError(f"metadata.json: gravity {_vec(g)} does not point down: the world's z axis is up, "
-                             f"so gravity is about [0, 0, -{EARTH_G}]")
-    accel = _rest_specific_force(log)
+        return f"gravity {_vec(g)} does not point down: the world's z axis is up, so gravity is about [0, 0, -{EARTH_G}]"
+    accel = rest_specific_force
     if accel is not None and abs(accel - EARTH_G) <= SPECIFIC_FORCE_TOLERANCE * EARTH_G \
             and abs(n - EARTH_G) > GRAVITY_TOLERANCE * EARTH_G:
-        raise LogFormatError(f"metadata.json: gravity {_vec(g)}: |g| = {n:.2f} m/s^2 while imu.csv's specific force "
-                             f"averages {accel:.2f} m/s^2 over the first {STANDING_WINDOW_S:g} s: gravity is in "
-                             f"m/s^2 ([0, 0, -{EARTH_G}])")
+        return (f"gravity {_vec(g)}: |g| = {n:.2f} m/s^2 while {imu}'s specific force averages {accel:.2f} m/s^2 "
+                f"over the first {STANDING_WINDOW_S:g} s: gravity is in m/s^2 ([0, 0, -{EARTH_G}])")
+    return None
 
 
 def check_clocks(log: WalkingLog) -> None:
@@ -286,9 +293,6 @@ def check_feet_below_imu(log: WalkingLog) -> None:
         return
     first = t <= t[0] + STANDING_WINDOW_S
     a = log.imu.accel_base[first].mean(axis=0)
-    if np.linalg.norm(a) < 1.0:
-        return
-    up = a / np.linalg.norm(a)
     if log.joints is not None:
         rows = np.flatnonzero(log.joints.t <= t[0] + STANDING_WINDOW_S)[:50]
         kin_t, p = log.joints.t[rows], log.robot_model().sole_poses_batch(log.joints.q[rows])[0]
@@ -299,15 +303,28 @@ def check_feet_below_imu(log: WalkingLog) -> None:
         return
     c = log.contacts
     idx = np.clip(np.searchsorted(c.t, kin_t, side="right") - 1, 0, len(c.t) - 1)
-    down = c.in_contact[idx] & np.isfinite(p).all(axis=-1)
+    problem = feet_above_imu_problem(a, p, c.in_contact[idx])
+    if problem:
+        raise LogFormatError(f"imu.csv against the leg kinematics: {problem}")
+
+
+def feet_above_imu_problem(mean_specific_force, p_imu_sole, in_contact) -> str | None:
+    """The feet in contact (in_contact (J, F)) over the first STANDING_WINDOW_S, their sole positions in the
+    IMU frame p_imu_sole (J, F, 3), more than FEET_ABOVE_IMU_M above the IMU along the mean specific force
+    (which points up at rest): what that says, or None."""
+    a = np.asarray(mean_specific_force, float)
+    if np.linalg.norm(a) < 1.0:
+        return None
+    up = a / np.linalg.norm(a)
+    down = np.asarray(in_contact, bool) & np.isfinite(p_imu_sole).all(axis=-1)
     if not down.any():
-        return
-    height = float((p[down] @ up).mean())
-    if height > FEET_ABOVE_IMU_M:
-        raise LogFormatError(f"imu.csv against the leg kinematics: the feet in contact over the first "
-                             f"{STANDING_WINDOW_S:g} s are {height:.2f} m above the IMU along its specific force at "
-                             "rest (which points up): is the IMU mounted otherwise than metadata.json's imu_frame "
-                             "says (upside down?), or are accelerometer axes negated?")
+        return None
+    height = float((p_imu_sole[down] @ up).mean())
+    if height <= FEET_ABOVE_IMU_M:
+        return None
+    return (f"the feet in contact over the first {STANDING_WINDOW_S:g} s are {height:.2f} m above the IMU along its "
+            "specific force at rest (which points up): is the IMU mounted otherwise than imu_frame says (upside "
+            "down?), or are accelerometer axes negated?")
 
 
 def check_contact_feet(log: WalkingLog) -> None:

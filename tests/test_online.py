@@ -308,3 +308,28 @@ def test_the_streaming_filter_takes_a_setup_built_without_a_log():
         np.testing.assert_array_equal(est.v, runs[0].v)
         np.testing.assert_array_equal(est.R, runs[0].R)
     assert np.linalg.norm(mine.belt_velocity_surface) > 0.1             # the treadmill's belt is in it
+
+
+def test_the_first_second_of_a_stream_is_checked_as_a_log_is(log):
+    """A streaming filter with gravity pointing up, or fed an IMU mounted upside down, ran on silently; the
+    first init_window_s is now checked against the setup and the kinematics (log_checks), one DrsError."""
+    from dataclasses import replace
+    from drs_smoother.errors import DrsError
+    from drs_smoother.streams import ImuStream
+
+    def stream(setup, log_):
+        f = OnlineFilter(setup, FilterConfig(), robot=log_.robot_model())
+        for t, kind, r in _measurements(log_):
+            _send(f, log_, t, kind, r)
+        f.flush()
+        return f
+
+    up = replace(log.metadata.setup(), gravity=np.array([0.0, 0.0, 9.81]))
+    with pytest.raises(DrsError, match=r"SensorSetup: gravity \[0, 0, 9.81\] does not point down"):
+        stream(up, log)
+    flip = np.array([1.0, -1.0, -1.0])
+    imu = log.imu
+    upside_down = replace(log, imu=ImuStream(imu.t, imu.gyro_base * flip, imu.accel_base * flip))
+    with pytest.raises(DrsError, match=r"add_imu against add_kinematics: the feet in contact .* above the IMU"):
+        stream(log.metadata.setup(), upside_down)
+    assert stream(log.metadata.setup(), log).state is not None          # the log as it is: no complaint

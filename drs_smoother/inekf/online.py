@@ -19,8 +19,10 @@ order: an event is applied once a measurement at least `tolerance_s` newer has a
 (so the estimate lags the newest measurement by the tolerance; 0 applies at once). A
 measurement older than what was already applied is rejected, counted per stream in
 `stats.late_rejected` and reported in `warnings`, never applied out of order.
-Without an initial state the filter waits for `init_window_s` of IMU data and
-initialises roll and pitch from it (yaw 0, v = 0, p = 0), as the log runner does.
+Without an initial state the filter waits for `init_window_s` of IMU data, checks it against the
+setup and the kinematics as a log is checked (log_checks: gravity against the specific force, the
+feet in contact below the IMU; a DrsError otherwise) and initialises roll and pitch from it (yaw 0,
+v = 0, p = 0), as the log runner does.
 
 The rules run in the compiled event loop (engine.py): the streaming calls hand it the
 events released since the last state query (each one at once when a recorder is attached),
@@ -365,11 +367,35 @@ class OnlineFilter:
             return False
         init = self._init
         if init is None:
-            pending = self.events.pending()
-            init = self._attitude_init(np.array([e[4][1] for e in pending if e[3] == IMU and e[0] <= t0 + window]),
-                                       any(e[3] == CAMERA_POSE for e in pending))
+            pending = sorted(self.events.pending(), key=lambda e: e[0])
+            accel = np.array([e[4][1] for e in pending if e[3] == IMU and e[0] <= t0 + window])
+            self._check_start(pending, accel, t0 + window)
+            init = self._attitude_init(accel, any(e[3] == CAMERA_POSE for e in pending))
         self._start(init, t0)
         return True
+
+    def _check_start(self, pending: list, accel_base: np.ndarray, t_end: float) -> None:
+        """The first init_window_s of the streams against each other and the setup, as a log is checked
+        before estimating (log_checks): gravity against the specific force, the feet in contact below the
+        IMU. A DrsError naming what disagrees (the streaming filter would run on, wrong)."""
+        from ..log_checks import feet_above_imu_problem, gravity_problem
+        if len(accel_base) == 0:
+            return
+        problem = gravity_problem(self.g, float(np.linalg.norm(accel_base, axis=1).mean()), "add_imu")
+        if problem:
+            raise DrsError(f"SensorSetup: {problem}")
+        flags, p, down = None, [], []
+        for e in pending:
+            if e[0] > t_end:
+                break
+            if e[3] == CONTACTS:
+                flags = e[4]
+            elif e[3] == KINEMATICS and flags is not None:
+                p.append(e[4].p_base_sole)
+                down.append(flags)
+        problem = feet_above_imu_problem(accel_base.mean(axis=0), np.array(p), np.array(down)) if p else None
+        if problem:
+            raise DrsError(f"add_imu against add_kinematics: {problem}")
 
     def _attitude_init(self, accel_base: np.ndarray, camera: bool) -> InitialState:
         """The initial state without one given: roll and pitch from the mean specific force of the first
