@@ -77,7 +77,8 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
     rows = summary_rows([("rmse_v_m_s", "{:.3f}"), ("rmse_tilt_deg", "{:.2f}"), ("rmse_roll_deg", "{:.2f}"),
                          ("rmse_pitch_deg", "{:.2f}"), ("rmse_yaw_deg", "{:.2f}"), ("rmse_v_all_m_s", "{:.3f}"),
                          ("rmse_yaw_all_deg", "{:.2f}"), ("final_yaw_error_deg", "{:.2f}"),
-                         ("convergence_yaw_s", "{:.1f}"), ("final_position_drift_m", "{:.3f}")], when="after 5 s")
+                         ("convergence_yaw_s", "{:.1f}"), ("final_position_drift_m", "{:.3f}"),
+                         ("final_height_error_m", "{:+.3f}")], when="after 5 s")
     w = max(len(r[0]) for r in rows)
     cw = max(15, max(len(v) for v in names))
     print(f"\n{'':<{w}}  " + "  ".join(f"{v:>{cw}}" for v in names), file=stream)

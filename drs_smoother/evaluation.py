@@ -220,6 +220,7 @@ SUMMARY_LABELS = {                          # Summary field -> its row label in 
     "rmse_yaw_all_deg": "heading RMSE, whole log [deg]",
     "final_yaw_error_deg": "final heading error [deg]",
     "final_position_drift_m": "final position error [m]",
+    "final_height_error_m": "final height error [m]",
     "convergence_yaw_s": "heading converged (< 2 deg) after [s]",
 }
 
@@ -244,6 +245,7 @@ class Summary:
     rmse_yaw_all_deg: float
     final_yaw_error_deg: float
     final_position_drift_m: float
+    final_height_error_m: float            # the final position error along the world's vertical (signed: + above)
     convergence_v_s: float
     convergence_roll_pitch_s: float
     convergence_yaw_s: float
@@ -270,6 +272,7 @@ def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0
         rmse_pitch_deg=float(rmse(rpy[after, 1])), rmse_yaw_deg=float(rmse(rpy[after, 2])),
         rmse_v_all_m_s=float(rmse(dv)), rmse_yaw_all_deg=float(rmse(rpy[:, 2])),
         final_yaw_error_deg=float(rpy[-1, 2]), final_position_drift_m=float(np.linalg.norm(err.dp_drift[-1])),
+        final_height_error_m=float(err.dp_drift[-1][2]),
         convergence_v_s=convergence_time(t, dv, tol_v_m_s) - t[0],
         convergence_roll_pitch_s=convergence_time(t, rp, tol_rp_deg) - t[0],
         convergence_yaw_s=convergence_time(t, np.abs(rpy[:, 2]), tol_yaw_deg) - t[0],

@@ -37,7 +37,7 @@ def check_log(log: WalkingLog, uses_surface: bool = True, relative_hint: bool = 
     check_consistency(log)
     if uses_surface:
         check_surface_covers(log)
-    notes = []
+    notes = [log.contact_trigger.describe()] if log.contact_trigger is not None else []
     if log.joints is not None and log.joints.fixed_at_zero:
         fixed = log.joints.fixed_at_zero
         notes.append(f"joints.csv: {len(fixed)} URDF joints not logged, none between the IMU and a sole, taken as "

@@ -21,7 +21,7 @@ from .atomic import atomic_open
 from .errors import LogFormatError
 from .streams import (FootImuSpec, RobotSpec, Metadata, ImuStream, JointStream, FeetStream, ContactStream,
                       SurfaceStream, FootVelocityStream, FootImuStream, ArucoStream, GroundTruth,
-                      GroundTruthFeet, FramesStream, WalkingLog, LOG_FILES, FORMAT_NAME, FORMAT_VERSION, QUAT_NORM_TOL,
+                      GroundTruthFeet, FramesStream, FootForceStream, WalkingLog, LOG_FILES, FORMAT_NAME, FORMAT_VERSION, QUAT_NORM_TOL,
                       DEFAULT_GRAVITY, NOISE_KEYS, WXYZ)
 from .tables import (fail_at, read_csv_text, read_csv_header, read_numeric, check_time, write_table)
 
@@ -264,10 +264,13 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
                               "files are read whole")
     meta = _read_metadata(folder)
     has_foot_imu = (folder / FootImuStream.FILE).is_file()
-    for name in ("imu.csv", "contacts.csv") + (() if has_foot_imu else ("surface.csv",)):
+    has_forces = (folder / FootForceStream.FILE).is_file()
+    flags_file = ContactStream.FILE if (folder / ContactStream.FILE).is_file() or not has_forces else FootForceStream.FILE
+    for name in ("imu.csv", flags_file) + (() if has_foot_imu else ("surface.csv",)):
         if not (folder / name).is_file():
-            fail_at(name, "required file missing" if name != "surface.csv" else
-                  "required file missing (only a log with foot_imu.csv may leave it out)")
+            fail_at(name, "required file missing" if name not in ("surface.csv", "contacts.csv") else
+                  "required file missing (only a log with foot_imu.csv may leave it out)" if name == "surface.csv"
+                  else "required file missing (or foot_force.csv, to make the flags from)")
     if has_foot_imu and (meta.robot is None or meta.robot.foot_imus is None):
         fail_at("metadata.json", "foot_imu.csv needs 'robot.foot_imus' (each foot IMU's URDF frame and noise)")
     has_joints, has_feet = (folder / "joints.csv").is_file(), (folder / "feet.csv").is_file()
@@ -277,11 +280,11 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
         fail_at("metadata.json", "joints.csv needs a 'robot' section (URDF, IMU frame, feet)")
 
     if meta.robot is None:
-        # No robot section: the feet are the columns of contacts.csv.
-        header = read_csv_header(folder / "contacts.csv")
+        # No robot section: the feet are the columns of contacts.csv (or foot_force.csv).
+        header = read_csv_header(folder / flags_file)
         names = tuple(c for c in header if c != "t")
         if not names:
-            fail_at("contacts.csv", "no foot columns")
+            fail_at(flags_file, "no foot columns")
         meta = replace(meta, foot_names=names)
     ctx: dict = {"feet": list(meta.foot_names)}
     log_robot = None
@@ -305,18 +308,29 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
         header = read_csv_header(folder / "feet.csv")
         ctx["feet_quat"] = any(c.endswith("_qw") for c in header)
 
-    contacts_header = read_csv_header(folder / "contacts.csv")
-    for c in contacts_header:
-        if c != "t" and c not in meta.foot_names:
-            fail_at("contacts.csv", f"unknown foot name '{c}' (feet: {', '.join(meta.foot_names)})", col=c)
+    for name in (ContactStream.FILE, FootForceStream.FILE):
+        if not (folder / name).is_file():
+            continue
+        for c in read_csv_header(folder / name):
+            if c != "t" and c not in meta.foot_names:
+                fail_at(name, f"unknown foot name '{c}' (feet: {', '.join(meta.foot_names)})", col=c)
 
     def opt(cls):
         return _read_stream(folder, cls, ctx) if (folder / cls.FILE).is_file() else None
 
+    forces, trigger = opt(FootForceStream), None
+    if flags_file == ContactStream.FILE:
+        contacts = _read_stream(folder, ContactStream, ctx)
+    else:
+        from .contact_forces import contacts_from_forces, force_trigger
+        trigger = force_trigger(forces, meta.extra.get("contact_force"))
+        contacts = contacts_from_forces(forces, trigger)
     log = WalkingLog(
         metadata=meta,
         imu=_read_stream(folder, ImuStream, ctx),
-        contacts=_read_stream(folder, ContactStream, ctx),
+        contacts=contacts,
+        foot_force=forces,
+        contact_trigger=trigger,
         surface=opt(SurfaceStream),
         joints=_full_joints(opt(JointStream), log_robot, fixed_at_zero) if has_joints else None,
         feet=opt(FeetStream) if has_feet else None,
@@ -382,7 +396,7 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
     if log.feet is not None:
         ctx["feet_quat"] = log.feet.quat_base_sole_wxyz is not None
     for s in (log.imu, log.contacts, log.surface, log.joints, log.feet, log.foot_velocity,
-              log.aruco, log.foot_imu, log.groundtruth, log.groundtruth_feet):
+              log.aruco, log.foot_imu, log.foot_force, log.groundtruth, log.groundtruth_feet):
         if s is not None:
             int_cols = {ContactStream: len(meta.foot_names), ArucoStream: 1}.get(type(s), 0)
             write_table(folder / s.FILE, s.columns(ctx), s.t, s.to_array(ctx), int_cols=int_cols)

@@ -207,7 +207,8 @@ def _summary_section(runs, errors: dict[str, TrajectoryErrors], settle_s: float)
     rows = summary_rows([("rmse_v_m_s", "{:.4f}"), ("rmse_tilt_deg", "{:.3f}")]) + [
             ("roll / pitch RMSE after settling, world-frame error [deg]", ("rmse_roll_deg", "rmse_pitch_deg"), "{:.3f}")
     ] + summary_rows([("rmse_yaw_deg", "{:.3f}"), ("rmse_v_all_m_s", "{:.4f}"), ("rmse_yaw_all_deg", "{:.3f}"),
-                      ("final_position_drift_m", "{:.3f}"), ("convergence_yaw_s", "{:.2f}")]) + [
+                      ("final_position_drift_m", "{:.3f}"), ("final_height_error_m", "{:+.3f}"),
+                      ("convergence_yaw_s", "{:.2f}")]) + [
             ("mean NEES, rotation + velocity, world frame (6 if consistent)", "mean_nees_6dof", "{:.2f}"),
             ("ATE, aligned [m]", "ate_m", "{:.3f}"),
             ("the estimate's world aligned to the truth's", "alignment", "{}")]

@@ -151,6 +151,27 @@ class FeetStream:
 
 
 @dataclass(frozen=True)
+class FootForceStream:
+    """foot_force.csv: each foot's normal force (N, + pressing on the ground), feet in metadata order; without
+    contacts.csv the flags come from it (contact_forces.py)."""
+
+    FILE: ClassVar[str] = "foot_force.csv"
+    t: np.ndarray
+    force_n: np.ndarray     # (N, F)
+
+    @staticmethod
+    def columns(meta):
+        return list(meta["feet"])
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a)
+
+    def to_array(self, meta):
+        return self.force_n
+
+
+@dataclass(frozen=True)
 class ContactStream:
     """contacts.csv: 1 where the foot is in contact."""
 
@@ -351,6 +372,8 @@ class WalkingLog:
     aruco: ArucoStream | None = None
     foot_imu: FootImuStream | None = None
     camera_pose: BasePoseStream | None = None     # camera base poses (sources.resolve_camera)
+    foot_force: FootForceStream | None = None
+    contact_trigger: object = None      # contact_forces.ForceTrigger when contacts.csv was made from foot_force.csv
     groundtruth: GroundTruth | None = None
     groundtruth_feet: GroundTruthFeet | None = None
     folder: Path | None = None
@@ -391,10 +414,10 @@ def stream_rows(stream, first: int, last: int):
 
 
 STREAM_NAMES = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "frames", "aruco", "foot_imu",
-                "camera_pose")      # a WalkingLog's time-stamped streams (the ground truth apart)
+                "camera_pose", "foot_force")      # a WalkingLog's time-stamped streams (the ground truth apart)
 
 
 # the files of a log folder (an output must never become one of them)
 LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
              FootVelocityStream.FILE, ArucoStream.FILE, FootImuStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE,
-             FramesStream.FILE, "groundtruth_bias.csv")
+             FramesStream.FILE, FootForceStream.FILE, "groundtruth_bias.csv")

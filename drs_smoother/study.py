@@ -33,7 +33,7 @@ from .peers import FALLBACK_NOTE
 
 CURVES = ("vx", "vy", "vz", "roll", "pitch", "yaw", "position")
 METRICS = ("rmse_v_m_s", "rmse_tilt_deg", "rmse_roll_deg", "rmse_pitch_deg", "rmse_yaw_deg", "rmse_v_all_m_s", "rmse_yaw_all_deg",
-           "final_yaw_error_deg", "final_position_drift_m", "convergence_yaw_s")
+           "final_yaw_error_deg", "final_position_drift_m", "final_height_error_m", "convergence_yaw_s")
 
 
 @dataclass(frozen=True)
@@ -287,13 +287,13 @@ def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, 
 
 
 LABELS = {"static-contact": "static-contact InEKF (Hartley)", "position-only": "DRS InEKF, position only",
-          "proposed": "DRS InEKF, proposed (seed)", "fixed-lag": "fixed-lag smoother (1 s)",
+          "proposed": "DRS InEKF, proposed (Gao & Gu)", "fixed-lag": "fixed-lag smoother (1 s)",
           "batch": "batch smoother", "gtsam-legged-iekf": "gtsam.LeggedInvariantEKF",
           "gtsam-legged-fls": "gtsam.LeggedFixedLagSmoother"}
 TABLE_ROWS = summary_rows([("rmse_v_m_s", "{:.3f}"), ("rmse_tilt_deg", "{:.2f}"), ("rmse_roll_deg", "{:.2f}"),
                            ("rmse_pitch_deg", "{:.2f}"), ("rmse_yaw_deg", "{:.2f}"), ("rmse_yaw_all_deg", "{:.2f}"),
                            ("rmse_v_all_m_s", "{:.3f}"), ("final_position_drift_m", "{:.2f}"),
-                           ("convergence_yaw_s", "{:.1f}")]) + [
+                           ("final_height_error_m", "{:+.3f}"), ("convergence_yaw_s", "{:.1f}")]) + [
               ("wall time per trial [s]", "seconds", "{:.2f}"),
               ("failed trials", "failed", "{:.0f}"),
               ("trials run with the peers' fallback prior (see notes)", "fallback", "{:.0f}")]

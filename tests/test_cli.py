@@ -535,6 +535,9 @@ def test_evaluate_settle_and_align(logs, filtered, capsys):
     assert late["final_position_drift_m"] == pytest.approx(np.linalg.norm(dp[-1] - dp[0]), rel=1e-9)
     assert aligned["final_position_drift_m"] == pytest.approx(np.linalg.norm(dp[-1] - dp[k]), rel=1e-9)
     assert aligned["final_position_drift_m"] != pytest.approx(late["final_position_drift_m"], rel=0.05)
+    # the vertical part of it, signed (height drift: what false contacts and slips show first)
+    assert late["final_height_error_m"] == pytest.approx(dp[-1, 2] - dp[0, 2], rel=1e-9, abs=1e-12)
+    assert aligned["final_height_error_m"] == pytest.approx(dp[-1, 2] - dp[k, 2], rel=1e-9, abs=1e-12)
     assert aligned["rmse_v_m_s"] == late["rmse_v_m_s"]               # --align moves the drift only
     assert late["mean_nees_6dof"] is not None and 1 < late["mean_nees_6dof"] < 20   # std columns used
     # the table prints the same figures

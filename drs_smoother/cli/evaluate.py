@@ -67,6 +67,7 @@ def format_summary(s, name: str, traj: dict | None = None) -> str:
         ("heading RMSE, whole log", f"{s.rmse_yaw_all_deg:.3f} deg"),
         ("final heading error", f"{s.final_yaw_error_deg:.3f} deg"),
         ("final position error", f"{s.final_position_drift_m:.3f} m"),
+        ("final height error (vertical, + above)", f"{s.final_height_error_m:+.3f} m"),
         ("convergence: velocity < 0.1 m/s", f"{s.convergence_v_s:.2f} s"),
         ("convergence: tilt < 1 deg", f"{s.convergence_roll_pitch_s:.2f} s"),
         ("convergence: heading < 2 deg", f"{s.convergence_yaw_s:.2f} s"),
