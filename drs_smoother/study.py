@@ -316,7 +316,7 @@ def markdown_table(study: StudyResult) -> str:
                 cells.append(f"{fmt.format(r['median'])} ({r['finite']}/{r['n']})" if r["finite"] else
                              f"never (0/{r['n']})")
             else:
-                cells.append(f"{fmt.format(r['mean'])} +- {fmt.format(r['std'])}")
+                cells.append(f"{fmt.format(r['mean'])} +- {fmt.replace('+', '').format(r['std'])}")
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     lines += ["", f"Errors after aligning each estimate's world to the truth's: {study.config.align} "
                   f"(alignment.py), at {study.config.settle_s:g} s."]
