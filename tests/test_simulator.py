@@ -239,3 +239,29 @@ def test_foot_imus_integrate_to_the_feet_of_the_joints():
         stance = truth.in_contact[:, f]
         w_surface_in_imu = np.einsum("nji,nj->ni", R_fk, truth.surface.w)
         assert np.abs(fi.gyro[stance, f] - w_surface_in_imu[stance]).max() < 1e-6
+
+
+def test_a_slip_slides_the_stance_foot_with_its_flag_up(tmp_path):
+    """--slip: the stance foot slides its drawn distance on the surface within the stance (the truth's
+    world sole against the same log without slips), the flags and the IMU are the same, the joints absorb
+    it, and groundtruth_slips.csv lists every slip."""
+    from drs_smoother.sim import SlipConfig, write_simulation
+    from drs_smoother.cli import main
+    plain = simulate(SimConfig(duration_s=6.0, seed=4))[0]
+    log, extra = simulate(SimConfig(duration_s=6.0, seed=4, slips=SlipConfig(count=3, distance_m=(0.04, 0.08))))
+    header, t0, rows = extra["groundtruth_slips.csv"]
+    assert len(t0) == 3 and header[0] == "foot"
+    assert np.array_equal(plain.contacts.in_contact, log.contacts.in_contact)
+    assert np.array_equal(plain.imu.accel_base, log.imu.accel_base)
+    gt, gp = log.groundtruth_feet, plain.groundtruth_feet
+    s = plain.surface
+    for start, (foot, end, dist, ux, uy) in zip(t0, rows):
+        i = np.searchsorted(gt.t, end + 0.01)
+        moved = gt.p_world_sole[i, int(foot)] - gp.p_world_sole[i, int(foot)]
+        R_s = quat_wxyz_to_rotation(s.quat_world_surface_wxyz[np.searchsorted(s.t, gt.t[i])])
+        np.testing.assert_allclose(moved, R_s @ (dist * np.array([ux, uy, 0.0])), atol=2e-3)
+        j = np.searchsorted(log.contacts.t, 0.5 * (start + end))
+        assert log.contacts.in_contact[j, int(foot)]                     # the flag says: still
+    assert not np.allclose(plain.joints.q, log.joints.q)
+    assert main(["simulate", str(tmp_path / "s"), "--duration", "6", "--slip", "2", "--slip-distance", "2,15"]) == 0
+    assert (tmp_path / "s" / "groundtruth_slips.csv").read_text().startswith("t,foot,t_end,distance_m")

@@ -43,6 +43,13 @@ def build_parser() -> argparse.ArgumentParser:
                         "robot.foot_imus), on its own clock")
     p.add_argument("--foot-imu-rate", type=positive(float), default=400.0,
                    help="with --foot-imu: its rate in Hz (default 400)")
+    p.add_argument("--slip", type=natural, default=0, metavar="N",
+                   help="N stance feet slide on the surface, flags up (default 0; each in its own stance; "
+                        "groundtruth_slips.csv lists them)")
+    p.add_argument("--slip-distance", default="3,10", metavar="MIN,MAX",
+                   help="with --slip: each slide's length in cm, drawn in MIN-MAX (default 3,10)")
+    p.add_argument("--slip-duration", type=positive(float), default=0.1,
+                   help="with --slip: each slide's duration in s (default 0.1)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("detect", help="detect the ArUco markers in a log's camera frames (writes aruco.csv)",

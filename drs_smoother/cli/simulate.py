@@ -22,6 +22,17 @@ def _sim_config(args):
                      imu_mount=imu_mount(args.imu_mount))
 
 
+def _cm_range(text: str) -> tuple[float, float]:
+    """--slip-distance MIN,MAX (cm) -> (min, max) in m."""
+    try:
+        lo, hi = (float(x) for x in text.split(","))
+        if not (0 < lo <= hi < 1e3):
+            raise ValueError
+    except ValueError:
+        raise DrsError(f"--slip-distance: expected MIN,MAX in cm with 0 < MIN <= MAX, got '{text}'") from None
+    return lo / 100.0, hi / 100.0
+
+
 def cmd_simulate(args) -> int:
     from ..logs import read_log
     from ..progress import Progress
@@ -40,6 +51,9 @@ def cmd_simulate(args) -> int:
     if args.foot_imu:
         from ..sim.sensors import FootImuConfig
         config = replace(config, foot_imu=FootImuConfig(rate_hz=args.foot_imu_rate))
+    if args.slip:
+        from ..sim import SlipConfig
+        config = replace(config, slips=SlipConfig(args.slip, _cm_range(args.slip_distance), args.slip_duration))
     log, extra = simulate(config, progress=progress)
     out = write_simulation(log, extra, args.out, progress=progress)
     read_log(out)  # the written log must read back

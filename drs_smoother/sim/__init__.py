@@ -1,2 +1,3 @@
 """The DRS walking simulator: surface motions, gait, sensors, simulate()."""
 from .simulate import SimConfig, simulate, write_simulation  # noqa: F401
+from .slips import SlipConfig  # noqa: F401

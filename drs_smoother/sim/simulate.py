@@ -26,6 +26,7 @@ from .gait import FEET, Gait
 from .motion import MotionState, compose, point_velocity
 from .camera import CameraConfig, CameraFrames, MarkerRenderer, camera_poses_in_surface, marker_layout
 from .sensors import FootImuConfig, SensorConfig, bias_random_walk, sample_times, white
+from .slips import SlipConfig
 from .surface import Surface, make_surface
 
 DATA_DIR = Path(__file__).resolve().parents[2] / "data"
@@ -51,6 +52,7 @@ class SimConfig:
     foot_imu: FootImuConfig | None = None   # write foot_imu.csv (an IMU on each foot)
     foot_velocity_csv: bool = True          # write the measured v~d (False: the camera replaces it)
     heading_deg: float = 0.0                # the surface (and the walk on it) turned about the world's vertical
+    slips: SlipConfig | None = None         # stance feet sliding on the surface (slips.py), flags up throughout
     # the IMU mounted rotated and offset from the URDF's imu_frame: (roll, pitch, yaw deg, x, y, z m) of a new frame
     # fixed to it (written into a copy of the URDF, named in metadata.json); None: the IMU is imu_frame itself
     imu_mount: tuple[float, float, float, float, float, float] | None = None
@@ -66,11 +68,15 @@ class Truth:
     in_contact: np.ndarray      # (N, 2)
 
 
-def evaluate_truth(surface: Surface, gait: Gait, t: np.ndarray) -> Truth:
-    """Surface and base (IMU) motion in world and sole positions at times t."""
+def evaluate_truth(surface: Surface, gait: Gait, t: np.ndarray, slips: list | None = None) -> Truth:
+    """Surface and base (IMU) motion in world and sole positions at times t (displaced by slips, slips.py)."""
     s = surface.motion.state(t)
     base = compose(s, gait.base_motion(surface.belt_velocity_surface).state(t))
-    return Truth(s, base, gait.sole_positions(t, surface.belt_velocity_surface), gait.in_contact(t))
+    soles = gait.sole_positions(t, surface.belt_velocity_surface)
+    if slips:
+        from .slips import slip_offsets
+        soles = soles + slip_offsets(slips, gait, t)
+    return Truth(s, base, soles, gait.in_contact(t))
 
 
 def world_soles(truth: Truth) -> np.ndarray:
@@ -136,6 +142,12 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     g = np.asarray(config.gravity, dtype=float)
     T = config.duration_s
     o_imu, o_joint, o_contact, o_fv, o_surf = sc.offsets_s
+    slips = []
+    if config.slips is not None:
+        if config.foot_imu is not None:
+            raise SettingError("SimConfig.slips", "not with foot IMUs (their motion does not slide yet)")
+        from .slips import draw_slips
+        slips = draw_slips(config.slips, gait, T, np.random.default_rng([config.seed, 7]))
 
     # IMU: analytic body rate and specific force (of the mounted frame), plus noise and bias.
     t_imu = sample_times(T, sc.imu_hz, o_imu, 0.0, rng)
@@ -151,7 +163,7 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
 
     # Joints by inverse kinematics at the encoder clock.
     t_joint = sample_times(T, sc.joints_hz, o_joint, sc.jitter_s, rng)
-    tr_j = evaluate_truth(surface, gait, t_joint)
+    tr_j = evaluate_truth(surface, gait, t_joint, slips)
     Q = solve_joint_angles(robot, tr_j, (lambda f: progress("inverse kinematics", f)) if progress else None)
     joints = JointStream(t_joint, tuple(robot.joint_names), Q + white(rng, Q.shape, sc.encoder))
 
@@ -168,12 +180,12 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
 
     # Contact-point velocity (the filter's v~d) at the camera clock.
     t_fv = sample_times(T, sc.foot_velocity_hz, o_fv, sc.jitter_s, rng)
-    v_fv = contact_point_velocity(surface, evaluate_truth(surface, gait, t_fv))
+    v_fv = contact_point_velocity(surface, evaluate_truth(surface, gait, t_fv, slips))
     foot_velocity = FootVelocityStream(t_fv, v_fv + white(rng, v_fv.shape, sc.foot_velocity))
 
     # Ground truth (motion capture) at its own clock.
     t_gt = t_imu if sc.groundtruth_hz == sc.imu_hz else sample_times(T, sc.groundtruth_hz, 0.0, 0.0, rng)
-    tr_gt = tr if t_gt is t_imu else evaluate_truth(surface, gait, t_gt)
+    tr_gt = evaluate_truth(surface, gait, t_gt, slips) if slips or t_gt is not t_imu else tr
     gt_imu = mounted(tr_gt.base, config.imu_mount)
     gt = GroundTruth(t_gt, gt_imu.p, rotation_to_quat_wxyz(gt_imu.R), gt_imu.v)
     gt_feet = GroundTruthFeet(t_gt, world_soles(tr_gt))
@@ -212,12 +224,16 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
                               "belt_velocity_surface": surface.belt_velocity_surface.tolist(),
                               "gait": asdict(gait), "sensors": asdict(sc),
                               "camera": None if config.camera is None else asdict(config.camera),
-                              "foot_imu": None if config.foot_imu is None else asdict(config.foot_imu)}})
+                              "foot_imu": None if config.foot_imu is None else asdict(config.foot_imu),
+                              "slips": None if config.slips is None else asdict(config.slips)}})
     log = WalkingLog(metadata=meta, imu=imu, contacts=contacts, surface=surf, joints=joints,
                      foot_velocity=foot_velocity, foot_imu=foot_imu, groundtruth=gt, groundtruth_feet=gt_feet,
                      frames=None if frames is None else FramesStream(frames.t, frames.files))
     if sc.gyro_bias > 0 or sc.accel_bias > 0 or sc.initial_gyro_bias > 0 or sc.initial_accel_bias > 0:
         extra["groundtruth_bias.csv"] = (["bgx", "bgy", "bgz", "bax", "bay", "baz"], t_imu, np.hstack([bg, ba]))
+    if slips:
+        from .slips import slips_table
+        extra["groundtruth_slips.csv"] = slips_table(slips)
     log._robot = robot if config.imu_mount is None else RobotModel(urdf, imu_frame, config.feet)
     return log, extra
 
