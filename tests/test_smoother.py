@@ -384,3 +384,17 @@ def test_the_smoothers_run_on_a_rotating_surface_without_foot_velocity_or_camera
     res = smooth_batch(log, SmootherConfig(), covariances=False)
     assert res.stats.converged and len(res.t) > 100 and res.stats.passes == 2
     assert len(smooth_fixed_lag(log, SmootherConfig(), 1.0, covariances=False).t) > 100
+
+
+def test_no_keyframe_closes_the_log_within_half_a_period_of_the_last():
+    """The last kinematics sample 1.7 ms after the last keyframe gave an IMU factor whose whitened Jacobian
+    was 60x the others' and GTSAM's marginals indeterminate (smooth failed on a plain 30 s log, seed 3):
+    it is a keyframe only half a period or more after the last one."""
+    from drs_smoother.smoother.graph import KeyframeSelector
+    sel = KeyframeSelector(50.0)
+    kept = [k for j, t in enumerate(np.arange(0.0, 1.0, 0.01)) for k in sel.push(j, t, False)]
+    assert sel.flush(100, 0.98 + 0.0017) == [] and kept[-1] == 98
+    sel = KeyframeSelector(50.0)
+    for j, t in enumerate(np.arange(0.0, 1.0, 0.01)):
+        sel.push(j, t, False)
+    assert sel.flush(100, 0.98 + 0.011) == [100]

@@ -107,13 +107,15 @@ class KeyframeSelector:
         return out
 
     def flush(self, j_last: int, t_last: float) -> list[int]:
-        """At the end of the stream: the pending keyframe, and the last sample."""
+        """At the end of the stream: the pending keyframe, and the last sample unless it is within half a
+        period of the last keyframe (an IMU factor of 1.7 ms at the end of a 30 s log made GTSAM's
+        marginals indeterminate: the estimates then end at that keyframe)."""
         out = []
         if self.pending is not None:
             out.append(self.pending[0])
             self.last = self.pending[1]
             self.pending = None
-        if t_last > self.last:
+        if t_last - self.last >= self.min_gap:
             out.append(j_last)
             self.last = t_last
         return out
