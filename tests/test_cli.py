@@ -571,8 +571,8 @@ def test_study_outputs(tmp_path, capsys):
     mean_v = {r["estimator"]: float(r["mean"]) for r in rows if r["metric"] == "rmse_v_m_s"}
     assert mean_v["proposed"] == pytest.approx(np.mean(v["proposed"]))
     md = (out_dir / "results.md").read_text()
-    assert md.startswith("2 trials, rocking-treadmill, 3 s") and "| DRS InEKF, proposed (seed) |" in md
-    assert "DRS InEKF, proposed (seed)" in out and "static-contact" in out
+    assert md.startswith("2 trials, rocking-treadmill, 3 s") and "| DRS InEKF, proposed (Gao & Gu) |" in md
+    assert "DRS InEKF, proposed (Gao & Gu)" in out and "static-contact" in out
 
 
 def test_demo_runs_every_estimator(tmp_path, capsys):

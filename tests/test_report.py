@@ -161,7 +161,7 @@ def test_the_studys_report_loads_in_chromium(tmp_path):
     assert main(["study", "--trials", "2", "--duration", "3", "--workers", "1", "--settle", "1",
                  "--estimators", "proposed,static-contact", "--out", str(out)]) == 0
     page = (out / "report.html").read_text()
-    assert "id='sec-study'" in page and "DRS InEKF, proposed (seed) (n=2)" in page
+    assert "id='sec-study'" in page and "DRS InEKF, proposed (Gao & Gu) (n=2)" in page
     dom = rendered_dom(out / "report.html", tmp_path)
     attrs = dict(re.findall(r'data-([\w-]+)="([^"]*)"', re.search(r"<body([^>]*)>", dom).group(1)))
     assert json.loads(attrs["errors"].replace("&quot;", '"')) == []

@@ -51,7 +51,7 @@ def test_study_outputs(study, tmp_path):
     paths = write_study(study, tmp_path)
     assert all(p.is_file() for p in paths.values())
     md = paths["markdown"].read_text()
-    assert "DRS InEKF, proposed (seed)" in md and "3 trials" in md
+    assert "DRS InEKF, proposed (Gao & Gu)" in md and "3 trials" in md
     assert "+-" in markdown_table(study)
     curves = np.load(paths["curves"])
     assert curves["proposed"].shape == (CASE.trials, len(curves["t"]), 7)
