@@ -135,3 +135,24 @@ def test_the_covariance_grows_through_an_imu_hole():
     assert nees < 60 and after > 10 * before, (nees, before, after)
     frozen, _, _ = _attitude_nees(log, 0.8, replace(cfg, imu_hole_gyro_std_rad_s=0.0, imu_hole_accel_std_m_s2=0.0))
     assert frozen > 1000, frozen                      # what the old filter said: the check can fail
+
+
+def test_the_contact_gate_rejects_slips_and_nothing_on_a_clean_walk():
+    """8 s, 3 slips of 4-8 cm with the flags up: the gate (FilterConfig.contact_gate_nis = 40; off by default) rejects
+    updates and re-anchors the contact point, the velocity error after 3 s falls below the ungated filter's;
+    on the same walk without slips it rejects nothing (the estimate is the ungated one)."""
+    from drs_smoother.evaluation import estimate_errors, summarize
+    from drs_smoother.sim import SlipConfig
+    plain = simulate(SimConfig(duration_s=8.0, seed=3))[0]
+    slipped = simulate(SimConfig(duration_s=8.0, seed=3, slips=SlipConfig(count=3, distance_m=(0.04, 0.08))))[0]
+    out = {}
+    for name, log in (("plain", plain), ("slips", slipped)):
+        for gate in (None, 40.0):
+            res = run_filter(log.without_groundtruth(), FilterConfig(estimate_bias=False, contact_gate_nis=gate,
+                                                                     cov_every=10 ** 9, std_every=10 ** 9))
+            s = summarize(estimate_errors(res.estimate(), log.groundtruth), settle_s=3.0)
+            out[name, gate] = (s.rmse_v_m_s, res.stats.contacts_rejected, res.stats.notes())
+    assert out["plain", 40.0][:2] == (out["plain", None][0], 0)
+    assert out["slips", 40.0][1] > 0 and out["slips", None][1] == 0
+    assert out["slips", 40.0][0] < 0.85 * out["slips", None][0], out
+    assert any("rejected by the contact gate" in n for n in out["slips", 40.0][2])

@@ -235,3 +235,22 @@ def test_the_imu_hole_covariance_is_the_monte_carlo_of_its_model():
     scale = np.sqrt(np.outer(np.diag(P[0]), np.diag(P[0])))
     assert np.max(np.abs(C - P[0]) / scale) < 0.05, np.max(np.abs(C - P[0]) / scale)
     assert np.abs(P[0][3:6, 0:3]).max() > 0.1 * np.sqrt(P[0][3, 3] * P[0][0, 0])   # the tilt coupling is there
+
+
+def test_the_contact_gates_nis_is_the_updates_own_innovation():
+    """kernel.position_nis (the gate) against the stacked model the update uses (contact_models' z, H, N:
+    z^T (H P H^T + N)^-1 z), for a second column of a multi-contact state."""
+    rng = np.random.default_rng(5)
+    M, K = 2, 2
+    R = np.stack([so3_exp(rng.normal(0, 0.3, 3)) for _ in range(M)])
+    v, p, d = rng.normal(0, 1, (M, 3)), rng.normal(0, 1, (M, 3)), rng.normal(0, 1, (M, K, 3))
+    n = 9 + 3 * K
+    A = rng.normal(0, 0.05, (M, n, n))
+    P = A @ np.swapaxes(A, 1, 2) + 1e-4 * np.eye(n)
+    h = rng.normal(0, 0.5, 3)
+    cov = np.diag([1e-4, 2e-4, 3e-4])
+    z, H, N = kernel.contact_models(R, v, p, d, n, np.array([1]), h[None], cov[None], False, np.zeros((1, 3)),
+                                    np.zeros((1, 3, 3)), np.zeros(3), np.array([0.0, 0.0, 1.0]), np.zeros((3, 2)),
+                                    0.0, 0.0)
+    want = np.mean([z[m] @ np.linalg.solve(H[m] @ P[m] @ H[m].T + N[m], z[m]) for m in range(M)])
+    assert kernel.position_nis(R, p, d, P, 1, h, cov) == pytest.approx(want, rel=1e-10)

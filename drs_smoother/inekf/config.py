@@ -57,6 +57,10 @@ class FilterConfig:
     # covariance (kernel.inflate_for_hole)
     imu_hole_gyro_std_rad_s: float = 0.5
     imu_hole_accel_std_m_s2: float = 2.0
+    # a contact's leg-kinematics position innovation with a NIS above this (3 DOF; 40: p = 1e-8 for a foot that
+    # stays) is a slip or a false contact: not applied, the contact point re-anchored from the kinematics.
+    # None (the default until it is measured on every surface family): every update applied
+    contact_gate_nis: float | None = None
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):

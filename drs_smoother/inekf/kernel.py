@@ -688,12 +688,32 @@ def jump(R, d, P, h_base, cov_h_base):
 def reinit_contact(R, p, d, P, h_base, cov_base):
     """Column 0 re-initialised from the base: d = p + R^ h, xi_d = xi_p (+ R^ cov R^T): the d rows and
     columns copy the position's."""
+    reinit_column(R, p, d, P, 0, h_base, cov_base)
+
+
+@njit(cache=True)
+def reinit_column(R, p, d, P, k, h_base, cov_base):
+    """Column k re-initialised from the base (reinit_contact's rule for any column)."""
+    s = 9 + 3 * k
     for m in range(R.shape[0]):
         Rm = R[m]
-        d[m, 0] = p[m] + small_matvec(Rm, h_base)
-        P[m, 9:12, :] = P[m, 6:9, :]
-        P[m, :, 9:12] = P[m, :, 6:9]
-        P[m, 9:12, 9:12] = P[m, 6:9, 6:9] + _sandwich(Rm, cov_base)
+        d[m, k] = p[m] + small_matvec(Rm, h_base)
+        P[m, s:s + 3, :] = P[m, 6:9, :]
+        P[m, :, s:s + 3] = P[m, :, 6:9]
+        P[m, s:s + 3, s:s + 3] = P[m, 6:9, 6:9] + _sandwich(Rm, cov_base)
+
+
+@njit(cache=True)
+def position_nis(R, p, d, P, k, h_base, cov_base):
+    """The trials' mean NIS of column k's leg-kinematics position measurement before it is applied: the
+    innovation R^ h + p^ - d^_k with S = P_pp + P_dd - P_pd - P_dp + R^ cov R^T (contact_models' rows)."""
+    s = 9 + 3 * k
+    total = 0.0
+    for m in range(R.shape[0]):
+        z = small_matvec(R[m], h_base) + p[m] - d[m, k]
+        S = P[m, 6:9, 6:9] + P[m, s:s + 3, s:s + 3] - P[m, 6:9, s:s + 3] - P[m, s:s + 3, 6:9] + _sandwich(R[m], cov_base)
+        total += z @ np.linalg.solve(S, z)
+    return total / R.shape[0]
 
 
 @njit(cache=True)

@@ -27,8 +27,8 @@ MAX_COUNTERS, MAX_INNOVATIONS = 8, 2
 # configuration (floats), with_bias etc. as flags
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
- C_VD_STATE, C_HOLE_GYRO, C_HOLE_ACCEL) = range(20)
-N_CONFIG = 20
+ C_VD_STATE, C_HOLE_GYRO, C_HOLE_ACCEL, C_CONTACT_GATE) = range(21)
+N_CONFIG = 21
 
 # the groups the compiled functions take
 LoopRegisters = namedtuple("LoopRegisters", [
@@ -108,6 +108,7 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_USE_VD], c[C_LIN_MEASURED] = config.variant != "static-contact", config.linearize_vd == "measured"
     c[C_VD_STATE] = config.vd_model == "state"
     c[C_HOLE_GYRO], c[C_HOLE_ACCEL] = config.imu_hole_gyro_std_rad_s, config.imu_hole_accel_std_m_s2
+    c[C_CONTACT_GATE] = config.contact_gate_nis if config.contact_gate_nis is not None else 0.0
     return c
 
 

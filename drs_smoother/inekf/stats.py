@@ -41,6 +41,7 @@ class FilterStats:
     contacts: SupportCounts | ColumnCounts | None = None
     updates_camera: int = 0                 # camera base-pose measurements applied
     camera_before_imu: int = 0              # camera base poses before the first IMU sample (skipped)
+    contacts_rejected: int = 0              # leg-kinematics updates the contact gate rejected (contact_gate_nis)
     # per innovation kind (the kinds' INNOVATIONS): (NIS sum, log det S sum, rows), the trials' mean
     innovations: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)   # counters of kinds that have no field here, by name
@@ -84,6 +85,9 @@ class FilterStats:
         if self.orientation_before_surface:
             notes.append(f"{self.orientation_before_surface} orientation measurements before the first surface "
                          "sample skipped")
+        if self.contacts_rejected:
+            notes.append(f"{self.contacts_rejected} leg-kinematics updates rejected by the contact gate (a slip or a false contact: "
+                         "the contact point re-anchored from the kinematics)")
         if self.late_rejected_total:
             notes.append(f"{self.late_rejected_total} measurements arrived too late and were rejected")
         c = self.contacts

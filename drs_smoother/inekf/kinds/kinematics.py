@@ -17,7 +17,7 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..histories import Growing, smoothed_normal, surface_at
-from ..registers import (I_BASE_KIN, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
+from ..registers import (I_BASE_KIN, C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
                          I_DEB_STARTED, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
                          I_N_SWITCH, I_N_TOUCH, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL)
 from . import surface
@@ -28,10 +28,10 @@ CODE = 4
 PRIORITY = 2
 PROPAGATES = True
 COUNTERS = ("kinematics_before_imu", "kinematics_missing", "updates_position", "updates_orientation",
-            "orientation_before_surface")
+            "orientation_before_surface", "contacts_rejected")
 FLOAT_COUNTERS = ()
 INNOVATIONS = ("kinematics position", "sole orientation")
-N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE = range(5)
+N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE, N_REJECTED = range(6)
 
 
 @dataclass(frozen=True)
@@ -288,6 +288,18 @@ def apply(t, r, d, P, x, reg, streams, out):
         j = si[I_N_KIN] - si[I_BASE_KIN]
         if j < out.st_foot.shape[0]:
             out.st_foot[j], out.st_action[j], out.st_previous[j], out.st_measure[j] = foot, action, previous, measure
+    if L > 0 and cfg[C_CONTACT_GATE] > 0.0:      # the consistency gate: a slip or a false contact
+        kept = 0
+        for l in range(L):
+            cov = _with_contact_var(kin_cp[r, meas_feet[l]], cfg)
+            h = kin_p[r, meas_feet[l]].copy()
+            if kernel.position_nis(R, p, d, P, meas_cols[l], h, cov) > cfg[C_CONTACT_GATE]:
+                kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
+                counts[CODE, N_REJECTED] += 1
+            else:
+                meas_cols[kept], meas_feet[kept] = meas_cols[l], meas_feet[l]
+                kept += 1
+        L = kept
     if L > 0:
         d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L])
     j = si[I_N_KIN] - si[I_BASE_KIN]
