@@ -10,13 +10,16 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from .robust import robust
+
 
 def foot_motion_factor(key_a: int, key_b: int, displacement_world: np.ndarray, dt_s: float,
-                       density_m_s: float) -> gtsam.BetweenFactorPoint3:
-    """BetweenFactorPoint3(D_a, D_b, displacement) with covariance density^2 dt I."""
+                       density_m_s: float, huber_k: float | None = None) -> gtsam.BetweenFactorPoint3:
+    """BetweenFactorPoint3(D_a, D_b, displacement) with covariance density^2 dt I (under a Huber loss of
+    threshold huber_k when given)."""
     sigma = density_m_s * np.sqrt(max(dt_s, 1e-9))
     return gtsam.BetweenFactorPoint3(key_a, key_b, np.asarray(displacement_world, float),
-                                     gtsam.noiseModel.Isotropic.Sigma(3, sigma))
+                                     robust(gtsam.noiseModel.Isotropic.Sigma(3, sigma), huber_k))
 
 
 def surface_foot_motion_error(d_a: np.ndarray, d_b: np.ndarray, offset_world: np.ndarray, rate: np.ndarray,
@@ -29,7 +32,7 @@ def surface_foot_motion_error(d_a: np.ndarray, d_b: np.ndarray, offset_world: np
 
 
 def surface_foot_motion_factor(key_a: int, key_b: int, offset_world: np.ndarray, rate: np.ndarray, dt_s: float,
-                               density_m_s: float) -> gtsam.CustomFactor:
+                               density_m_s: float, huber_k: float | None = None) -> gtsam.CustomFactor:
     """A support point carried by a moving surface whose velocity at the point depends on where it is (no
     foot_velocity.csv: v~d is the surface's twist at D, the filter's vd_model "state"): over [t_a, t_b] the
     trapezoid of v_s + w_s x (D_a - p_s) + R_s u_belt is offset + rate D_a (rate = dt (w_a^ + w_b^) / 2), so
@@ -44,4 +47,4 @@ def surface_foot_motion_factor(key_a: int, key_b: int, offset_world: np.ndarray,
         return surface_foot_motion_error(values.atPoint3(k[0]), values.atPoint3(k[1]), off, W, jacobians)
 
     sigma = density_m_s * np.sqrt(max(dt_s, 1e-9))
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, sigma), [key_a, key_b], error)
+    return gtsam.CustomFactor(robust(gtsam.noiseModel.Isotropic.Sigma(3, sigma), huber_k), [key_a, key_b], error)

@@ -18,6 +18,8 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
+from .robust import robust
+
 
 
 def leg_kinematics_error(nav: gtsam.NavState, d_world: np.ndarray, p_base_sole: np.ndarray,
@@ -37,11 +39,13 @@ def leg_kinematics_error(nav: gtsam.NavState, d_world: np.ndarray, p_base_sole: 
 
 
 def leg_kinematics_factor(key_x: int, key_d: int, p_base_sole: np.ndarray, cov_base: np.ndarray,
-                          tau_s: float = 0.0) -> gtsam.CustomFactor:
-    """CustomFactor on (NavState key_x, Point3 key_d) with base-frame covariance cov_base (3x3)."""
+                          tau_s: float = 0.0, huber_k: float | None = None) -> gtsam.CustomFactor:
+    """CustomFactor on (NavState key_x, Point3 key_d) with base-frame covariance cov_base (3x3), under a Huber
+    loss of threshold huber_k when given (robust.py)."""
     h = np.asarray(p_base_sole, dtype=float).copy()
     tau = float(tau_s)
 
     def error(this, values, jacobians):
         return leg_kinematics_error(values.atNavState(key_x), values.atPoint3(key_d), h, jacobians, tau)
-    return gtsam.CustomFactor(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov_base, float)), [key_x, key_d], error)
+    model = robust(gtsam.noiseModel.Gaussian.Covariance(np.asarray(cov_base, float)), huber_k)
+    return gtsam.CustomFactor(model, [key_x, key_d], error)

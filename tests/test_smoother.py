@@ -398,3 +398,22 @@ def test_no_keyframe_closes_the_log_within_half_a_period_of_the_last():
     for j, t in enumerate(np.arange(0.0, 1.0, 0.01)):
         sel.push(j, t, False)
     assert sel.flush(100, 0.98 + 0.011) == [100]
+
+
+def test_huber_contact_factors_resist_slips_and_cost_nothing_on_a_clean_walk():
+    """SmootherConfig.contact_huber_k (opt-in): the leg-kinematics and foot-motion factors under a Huber loss.
+    On an 8 s walk with 3 slips of 4-8 cm (flags up) the batch smoother's velocity error after 3 s falls
+    well below the Gaussian factors'; on the same walk without slips it stays within 5 %."""
+    from drs_smoother.evaluation import estimate_errors, summarize
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.sim import SimConfig, SlipConfig, simulate
+    plain = simulate(SimConfig(duration_s=8.0, seed=3))[0]
+    slipped = simulate(SimConfig(duration_s=8.0, seed=3, slips=SlipConfig(count=3, distance_m=(0.04, 0.08))))[0]
+    v = {}
+    for name, log in (("plain", plain), ("slips", slipped)):
+        for k in (None, 1.345):
+            cfg = SmootherConfig(filter=FilterConfig(estimate_bias=False), contact_huber_k=k)
+            res = smooth_batch(log.without_groundtruth(), cfg, covariances=False)
+            v[name, k] = summarize(estimate_errors(res.estimate(), log.groundtruth), settle_s=3.0).rmse_v_m_s
+    assert v["slips", 1.345] < 0.7 * v["slips", None], v
+    assert abs(v["plain", 1.345] - v["plain", None]) <= 0.05 * v["plain", None], v

@@ -58,6 +58,9 @@ class SmootherConfig:
     fixed_lag_restart_every_s: float = 0.5                # fixed-lag: a new window starts once one spans lag_s + this
     fixed_lag_restart_chunk: int = 10                     # ... built over several updates, this many keyframes each
     relative_tolerance: float = 1e-6                      # batch: stop when a step lowers the error less
+    # leg-kinematics and foot-motion factors under a Huber loss of this threshold (whitened std; a slip or a
+    # false contact weighs linearly): None, plain Gaussians (the default until measured on every family)
+    contact_huber_k: float | None = None
 
 
 @dataclass
@@ -254,8 +257,9 @@ class GraphBuilder:
             disp, rate = offset + W @ x, W if state else None
         new = self._new_d(x + disp)
         density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
-        self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density) if rate is None else
-                       surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density))
+        k_h = self.config.contact_huber_k
+        self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density, k_h) if rate is None else
+                       surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density, k_h))
         self.counts.foot_motion += 1
         return new, disp / (t1 - t0)
 
@@ -276,7 +280,7 @@ class GraphBuilder:
                                data.n_base_sole.a[idx, foot] if use_n else None, n_s,
                                None if data.cov_rot is None else
                                np.trace(data.cov_rot.a[idx, foot], axis1=1, axis2=2) / 3 + self.tilt2)
-        self.graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s))
+        self.graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s, self.config.contact_huber_k))
         self.counts.kinematics += 1
         self.counts.kinematics_readings += w.n
         if w.n_base_sole is not None:
