@@ -420,4 +420,5 @@ STREAM_NAMES = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity",
 # the files of a log folder (an output must never become one of them)
 LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
              FootVelocityStream.FILE, ArucoStream.FILE, FootImuStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE,
-             FramesStream.FILE, FootForceStream.FILE, "groundtruth_bias.csv", "groundtruth_slips.csv")
+             FramesStream.FILE, FootForceStream.FILE, "groundtruth_bias.csv", "groundtruth_slips.csv",
+             "groundtruth_false_contacts.csv")

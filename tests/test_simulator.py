@@ -265,3 +265,23 @@ def test_a_slip_slides_the_stance_foot_with_its_flag_up(tmp_path):
     assert not np.allclose(plain.joints.q, log.joints.q)
     assert main(["simulate", str(tmp_path / "s"), "--duration", "6", "--slip", "2", "--slip-distance", "2,15"]) == 0
     assert (tmp_path / "s" / "groundtruth_slips.csv").read_text().startswith("t,foot,t_end,distance_m")
+
+
+def test_false_contacts_lie_only_where_their_truth_says():
+    """--false-contacts SHARE: the flags differ from the gait's contact state exactly inside the listed
+    bursts (raised in a swing, dropped in a stance), about SHARE of the swing time raised."""
+    from drs_smoother.sim import FalseContactConfig
+    log, extra = simulate(SimConfig(duration_s=10.0, seed=2, false_contacts=FalseContactConfig(share=0.05)))
+    header, t0, rows = extra["groundtruth_false_contacts.csv"]
+    events = np.column_stack([t0, rows])
+    c = log.contacts
+    truth = SimConfig().gait.in_contact(c.t)
+    inside = np.zeros_like(truth)
+    for start, end, foot, raised in events:
+        w = (c.t >= start) & (c.t < end)
+        inside[w, int(foot)] = True
+        assert (c.in_contact[w, int(foot)] == bool(raised)).all() and (truth[w, int(foot)] != bool(raised)).all()
+    assert np.array_equal(c.in_contact[~inside], truth[~inside])
+    swing = ~truth
+    raised_share = (c.in_contact & swing).sum() / swing.sum()
+    assert 0.03 < raised_share < 0.07, raised_share

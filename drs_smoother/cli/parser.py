@@ -50,6 +50,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --slip: each slide's length in cm, drawn in MIN-MAX (default 3,10)")
     p.add_argument("--slip-duration", type=positive(float), default=0.1,
                    help="with --slip: each slide's duration in s (default 0.1)")
+    p.add_argument("--false-contacts", type=nonnegative, default=0.0, metavar="SHARE",
+                   help="contact flags that lie: SHARE of each swing under a raised flag and as much of the stances "
+                        "under a dropped one, in 20-60 ms bursts (default 0; at most 0.5; "
+                        "groundtruth_false_contacts.csv lists them; late touchdowns: --contact-delay)")
     p.set_defaults(func=cmd_simulate)
 
     p = sub.add_parser("detect", help="detect the ArUco markers in a log's camera frames (writes aruco.csv)",

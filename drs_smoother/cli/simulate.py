@@ -51,6 +51,9 @@ def cmd_simulate(args) -> int:
     if args.foot_imu:
         from ..sim.sensors import FootImuConfig
         config = replace(config, foot_imu=FootImuConfig(rate_hz=args.foot_imu_rate))
+    if args.false_contacts:
+        from ..sim import FalseContactConfig
+        config = replace(config, false_contacts=FalseContactConfig(args.false_contacts))
     if args.slip:
         from ..sim import SlipConfig
         config = replace(config, slips=SlipConfig(args.slip, _cm_range(args.slip_distance), args.slip_duration))

@@ -26,6 +26,7 @@ from .gait import FEET, Gait
 from .motion import MotionState, compose, point_velocity
 from .camera import CameraConfig, CameraFrames, MarkerRenderer, camera_poses_in_surface, marker_layout
 from .sensors import FootImuConfig, SensorConfig, bias_random_walk, sample_times, white
+from .false_contacts import FalseContactConfig
 from .slips import SlipConfig
 from .surface import Surface, make_surface
 
@@ -53,6 +54,7 @@ class SimConfig:
     foot_velocity_csv: bool = True          # write the measured v~d (False: the camera replaces it)
     heading_deg: float = 0.0                # the surface (and the walk on it) turned about the world's vertical
     slips: SlipConfig | None = None         # stance feet sliding on the surface (slips.py), flags up throughout
+    false_contacts: FalseContactConfig | None = None   # flags raised in swing, dropped in stance (false_contacts.py)
     # the IMU mounted rotated and offset from the URDF's imu_frame: (roll, pitch, yaw deg, x, y, z m) of a new frame
     # fixed to it (written into a copy of the URDF, named in metadata.json); None: the IMU is imu_frame itself
     imu_mount: tuple[float, float, float, float, float, float] | None = None
@@ -170,6 +172,11 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     # Contact flags, optionally detected late.
     t_contact = sample_times(T, sc.contacts_hz, o_contact, sc.jitter_s, rng)
     flags = gait.in_contact(np.maximum(t_contact - sc.contact_delay_s, 0.0))
+    false_events = None
+    if config.false_contacts is not None:
+        from .false_contacts import apply_false_contacts, draw_false_contacts
+        false_events = draw_false_contacts(config.false_contacts, gait, T, np.random.default_rng([config.seed, 11]))
+        flags = apply_false_contacts(false_events, t_contact, flags)
     contacts = ContactStream(t_contact, flags)
 
     # Surface pose and twist from its motion-monitoring system.
@@ -225,7 +232,9 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
                               "gait": asdict(gait), "sensors": asdict(sc),
                               "camera": None if config.camera is None else asdict(config.camera),
                               "foot_imu": None if config.foot_imu is None else asdict(config.foot_imu),
-                              "slips": None if config.slips is None else asdict(config.slips)}})
+                              "slips": None if config.slips is None else asdict(config.slips),
+                              "false_contacts": None if config.false_contacts is None else
+                              asdict(config.false_contacts)}})
     log = WalkingLog(metadata=meta, imu=imu, contacts=contacts, surface=surf, joints=joints,
                      foot_velocity=foot_velocity, foot_imu=foot_imu, groundtruth=gt, groundtruth_feet=gt_feet,
                      frames=None if frames is None else FramesStream(frames.t, frames.files))
@@ -234,6 +243,8 @@ def simulate(config: SimConfig, progress: Callable[[str, float], None] | None = 
     if slips:
         from .slips import slips_table
         extra["groundtruth_slips.csv"] = slips_table(slips)
+    if false_events is not None:
+        extra["groundtruth_false_contacts.csv"] = (["t_end", "foot", "raised"], false_events[:, 0], false_events[:, 1:])
     log._robot = robot if config.imu_mount is None else RobotModel(urdf, imu_frame, config.feet)
     return log, extra
 
