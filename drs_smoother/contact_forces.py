@@ -65,17 +65,19 @@ def contacts_from_forces(force: FootForceStream, trigger: ForceTrigger) -> Conta
     t, f = force.t, force.force_n
     N, F = f.shape
     flags = np.zeros((N, F), bool)
+    times = t.tolist()
     for k in range(F):
-        state = bool(f[0, k] > trigger.off_n) if np.isfinite(f[0, k]) else False   # (standing at the start: in)
+        above, below = (f[:, k] > trigger.on_n).tolist(), (f[:, k] < trigger.off_n).tolist()   # (NaN: neither)
+        state = bool(f[0, k] > trigger.off_n)   # standing at the start: in contact (a missing force: out)
         since = None                            # when the force first crossed towards the other state
+        column = [False] * N
         for i in range(N):
-            x = f[i, k]
-            crossing = np.isfinite(x) and ((x < trigger.off_n) if state else (x > trigger.on_n))
-            if not crossing:
+            if not (below[i] if state else above[i]):
                 since = None
             else:
-                since = t[i] if since is None else since
-                if t[i] - since >= trigger.dwell_s:
+                since = times[i] if since is None else since
+                if times[i] - since >= trigger.dwell_s:
                     state, since = not state, None
-            flags[i, k] = state
+            column[i] = state
+        flags[:, k] = column
     return ContactStream(t.copy(), flags)

@@ -293,17 +293,10 @@ def check_feet_below_imu(log: WalkingLog) -> None:
         return
     first = t <= t[0] + STANDING_WINDOW_S
     a = log.imu.accel_base[first].mean(axis=0)
-    if log.joints is not None:
-        rows = np.flatnonzero(log.joints.t <= t[0] + STANDING_WINDOW_S)[:50]
-        kin_t, p = log.joints.t[rows], log.robot_model().sole_poses_batch(log.joints.q[rows])[0]
-    elif log.feet is not None:
-        rows = np.flatnonzero(log.feet.t <= t[0] + STANDING_WINDOW_S)[:50]
-        kin_t, p = log.feet.t[rows], log.feet.p_base_sole[rows]
-    else:
+    _, p, flags = _soles_and_flags(log, lambda kt: np.flatnonzero(kt <= t[0] + STANDING_WINDOW_S)[:50])
+    if p is None:
         return
-    c = log.contacts
-    idx = np.clip(np.searchsorted(c.t, kin_t, side="right") - 1, 0, len(c.t) - 1)
-    problem = feet_above_imu_problem(a, p, c.in_contact[idx])
+    problem = feet_above_imu_problem(a, p, flags)
     if problem:
         raise LogFormatError(f"imu.csv against the leg kinematics: {problem}")
 
@@ -337,7 +330,8 @@ def check_contact_feet(log: WalkingLog) -> None:
     c = log.contacts
     if len(log.foot_names) != 2 or len(c.t) == 0 or len(log.imu.t) == 0:
         return
-    kin_t, p = _kinematics_sample(log, 2000)
+    kin_t, p, flags = _soles_and_flags(log, lambda kt: np.unique(np.linspace(0, len(kt) - 1, min(2000, len(kt)))
+                                                                  .astype(int)))
     if kin_t is None:
         return
     t, a = log.imu.t, log.imu.accel_base
@@ -347,7 +341,6 @@ def check_contact_feet(log: WalkingLog) -> None:
     up = (sums[hi] - sums[lo]) / (hi - lo)[:, None]
     up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-9)
     height = np.einsum("nfk,nk->nf", p, up)
-    flags = c.in_contact[np.clip(np.searchsorted(c.t, kin_t, side="right") - 1, 0, len(c.t) - 1)]
     single = (flags.sum(axis=1) == 1) & np.isfinite(height).all(axis=1)
     if single.sum() < SWAP_MIN_ROWS:
         return
@@ -365,15 +358,19 @@ def check_contact_feet(log: WalkingLog) -> None:
                              "kinematics on clocks offset by a step?")
 
 
-def _kinematics_sample(log: WalkingLog, n: int):
-    """(times, sole positions in the IMU frame (N, F, 3)) at up to n kinematics rows spread over the log."""
-    if log.joints is not None and len(log.joints.t):
-        rows = np.unique(np.linspace(0, len(log.joints.t) - 1, min(n, len(log.joints.t))).astype(int))
-        return log.joints.t[rows], log.robot_model().sole_poses_batch(log.joints.q[rows])[0]
-    if log.feet is not None and len(log.feet.t):
-        rows = np.unique(np.linspace(0, len(log.feet.t) - 1, min(n, len(log.feet.t))).astype(int))
-        return log.feet.t[rows], log.feet.p_base_sole[rows]
-    return None, None
+def _soles_and_flags(log: WalkingLog, pick):
+    """(times, sole positions in the IMU frame (J, F, 3), contacts.csv's flags then (J, F)) at the kinematics
+    rows pick(times) chooses (joints.csv through the URDF, else feet.csv); (None, None, None) without any."""
+    stream = log.joints if log.joints is not None else log.feet
+    if stream is None or len(log.contacts.t) == 0:
+        return None, None, None
+    rows = pick(stream.t)
+    if len(rows) == 0:
+        return None, None, None
+    p = log.robot_model().sole_poses_batch(stream.q[rows])[0] if stream is log.joints else stream.p_base_sole[rows]
+    c = log.contacts
+    flags = c.in_contact[np.clip(np.searchsorted(c.t, stream.t[rows], side="right") - 1, 0, len(c.t) - 1)]
+    return stream.t[rows], p, flags
 
 
 def check_surface_motion(log: WalkingLog) -> None:

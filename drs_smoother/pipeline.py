@@ -11,7 +11,7 @@ from pathlib import Path
 
 from .errors import DrsError, SettingError
 from .messages import note, said, warning
-from .options import ContactPolicy, Covariances, EstimatesOutput, SmootherMode, Variant
+from .options import ContactPolicy, Covariances, EstimatesOutput, Option, SmootherMode, Variant
 
 RELATIVE = "relative"           # the case's variant for estimation relative to the surface (relative.py)
 
@@ -162,8 +162,7 @@ def _run_smoother(case, log, config, init, bar):
 def _case_options(case: EstimationCase) -> dict:
     """The case's settings as the sidecar records them (no paths: the sidecar has the log's)."""
     skip = ("log", "output", "options", "rerun")
-    out = {k: (str(v) if isinstance(v, (SmootherMode, Covariances, EstimatesOutput, ContactPolicy, Variant)) else v)
-           for k, v in vars(case).items() if k not in skip}
+    out = {k: (str(v) if isinstance(v, Option) else v) for k, v in vars(case).items() if k not in skip}
     out["rerun"] = None if case.rerun is None else str(case.rerun)
     return out
 
