@@ -23,6 +23,7 @@ import numpy as np
 from numba import literal_unroll
 
 from . import kernel
+from .borrowed import borrowed
 from ..numba_cache import njit
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, surface_at, surface_motion_at
@@ -135,7 +136,8 @@ def _apply_events(n_events, times, kinds, rows, d, P, state, registers, streams,
     """Apply the first n_events events (times, kinds: the registry's codes, rows into each kind's arrays)
     in order; returns (d, P), whose sizes change with the contact columns. state, registers, outputs: the
     fields of LoopState, LoopRegisters and LoopOutputs. What each kind writes to the outputs: its module."""
-    x, reg, out = named_state(state), named_registers(registers), named_outputs(outputs)
+    x, reg, out = named_state(borrowed(state)), named_registers(borrowed(registers)), named_outputs(borrowed(outputs))
+    streams = borrowed(streams)
     si, sf = reg.si, reg.sf
     imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):
@@ -158,7 +160,8 @@ def _apply_events(n_events, times, kinds, rows, d, P, state, registers, streams,
 def _apply_events_builtin(n_events, times, kinds, rows, d, P, state, registers, streams, outputs):
     """_apply_events for the package's own kinds (BUILTIN), each called by name: their code is inlined into
     the loop, which compiles in two thirds of the time and runs 3 % faster than the generic loop."""
-    x, reg, out = named_state(state), named_registers(registers), named_outputs(outputs)
+    x, reg, out = named_state(borrowed(state)), named_registers(borrowed(registers)), named_outputs(borrowed(outputs))
+    streams = borrowed(streams)
     si, sf = reg.si, reg.sf
     imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):

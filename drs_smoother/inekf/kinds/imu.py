@@ -99,7 +99,7 @@ def apply(t, r, d, P, x, reg, streams, out):
     return d, P
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _record(i, d, P, x, reg, out):
     """The state after IMU sample i into row i of the outputs."""
     M = x.R.shape[0]

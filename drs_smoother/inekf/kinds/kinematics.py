@@ -309,7 +309,7 @@ def apply(t, r, d, P, x, reg, streams, out):
     return d, P
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _update(t, r, d, P, x, reg, streams, cols, feet):
     """The stacked update of the measured columns cols (their feet): sole positions, and with the
     sole orientation the normal alignment against the surface's (smoothed for the linearisation)."""

@@ -1,0 +1,44 @@
+"""Arrays the compiled loop borrows from its caller for one call, without reference counting.
+
+numba counts references to every array it holds: each time an array is taken out of a group (a named
+tuple such as LoopRegisters) or passed to a compiled function that is not inlined, an atomic increment,
+and a decrement when it is dropped. The event loop takes its arrays in groups (registers.py) and hands
+them on per event, so on a log this counting was a tenth of the filter's time. `borrowed(group)` gives the
+same arrays (same data, shape and strides) with no owner: numba skips the counting of an array without
+one. The caller keeps the originals alive for the call (they are the Python objects it passed in), and a
+borrowed array must not outlive the call: the loop never returns or stores one.
+"""
+from __future__ import annotations
+
+from numba import types
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+
+def _borrow(context, builder, ty, value):
+    """value (of numba type ty) with every array in it re-made without its owner (meminfo, parent)."""
+    if isinstance(ty, types.Array):
+        src = context.make_array(ty)(context, builder, value=value)
+        dst = context.make_array(ty)(context, builder)
+        for field in ("data", "shape", "strides", "itemsize", "nitems"):
+            setattr(dst, field, getattr(src, field))
+        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
+        dst.parent = cgutils.get_null_value(dst.parent.type)
+        return dst._getvalue()
+    if isinstance(ty, types.BaseTuple):
+        out = cgutils.get_null_value(context.get_value_type(ty))
+        for i, item_ty in enumerate(ty):
+            item = builder.extract_value(value, i)
+            out = builder.insert_value(out, _borrow(context, builder, item_ty, item), i)
+        return out
+    context.nrt.incref(builder, ty, value)      # anything else is returned as itself (a new reference)
+    return value
+
+
+@intrinsic
+def borrowed(typingctx, group):
+    """group (an array, or a tuple of arrays, scalars and such tuples) with its arrays borrowed (module
+    docstring). Compiled code only."""
+    def codegen(context, builder, signature, args):
+        return _borrow(context, builder, signature.args[0], args[0])
+    return group(group), codegen
