@@ -42,6 +42,8 @@ class EstimationCase:
     tum: bool = False
     rerun: Path | None = None
     options: dict | None = None
+    contact_gate_nis: float | None = None         # FilterConfig.contact_gate_nis (the filter, a smoother's front end)
+    contact_huber_k: float | None = None          # SmootherConfig.contact_huber_k
 
     def __post_init__(self):
         object.__setattr__(self, "log", Path(self.log))
@@ -95,7 +97,7 @@ def run_estimation(case: EstimationCase, progress: bool = True) -> EstimationRun
     variant = resolve_variant(case.log, case.variant)
     recording = read_recording(case)
     config = FilterConfig(variant=filter_variant(variant), debounce_s=case.debounce_s,
-                          estimate_bias=estimate_bias(variant, case.bias))
+                          estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis)
     log, source, frame, init, config = estimation_inputs(case, variant, config)
     warn_debounce(log, case.debounce_s)
     bar = Progress(f"filter ({variant}, contacts: {config.contacts})" if case.smoother is None
@@ -150,7 +152,8 @@ def _run_smoother(case, log, config, init, bar):
         choice = choose_bias_model(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, progress=bar)
         log, config, init = choice.log, choice.config, choice.init
         note(choice.note())
-    smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config)
+    smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config,
+                                     contact_huber_k=case.contact_huber_k)
     if case.smoother == SmootherMode.BATCH:
         result = smooth_batch(log, smoother_config, init, covariances=case.covariances, progress=bar)
     else:

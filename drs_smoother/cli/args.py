@@ -145,6 +145,17 @@ def add_contact_flags(p) -> None:
                         "removed at lift-off; the default with more than two feet)")
 
 
+def add_robust_contact_flags(p, smoother: bool) -> None:
+    """--contact-gate (the filter's, and a smoother's front end's) and, for a smoother, --robust-contacts."""
+    p.add_argument("--contact-gate", type=positive(float), default=None, metavar="NIS",
+                   help="reject a leg-kinematics position update whose NIS exceeds NIS (a slip or a false contact: "
+                        "the contact point re-anchored, counted in the notes; default: off)")
+    if smoother:
+        p.add_argument("--robust-contacts", type=positive(float), default=None, metavar="K",
+                       help="the leg-kinematics and foot-motion factors under GTSAM's Huber loss with threshold K "
+                            "(whitened standard deviations, e.g. 1.345; default: Gaussian)")
+
+
 class Parser(argparse.ArgumentParser):
     """argparse with one-line errors (the flag and the problem), exit code 2."""
 

@@ -3,8 +3,8 @@ from __future__ import annotations
 
 import argparse
 
-from .args import (Parser, add_contact_flags, add_init_flag, add_rerun_flag, add_sim_flags, align_value, demo_duration,
-                   natural, nonnegative, positive)
+from .args import (Parser, add_contact_flags, add_init_flag, add_rerun_flag, add_robust_contact_flags, add_sim_flags,
+                   align_value, demo_duration, natural, nonnegative, positive)
 from .demo import cmd_demo
 from .detect import cmd_detect
 from .evaluate import cmd_evaluate
@@ -78,6 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_init_flag(p)
     add_rerun_flag(p)
     add_contact_flags(p)
+    add_robust_contact_flags(p, smoother=False)
     p.set_defaults(func=cmd_filter)
 
     p = sub.add_parser("smooth", help="run the GTSAM factor-graph smoother over a walking log",
@@ -100,6 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--variant", default=None, choices=VARIANTS + ("relative",),
                    help="measurement model, as for filter")
     add_contact_flags(p)
+    add_robust_contact_flags(p, smoother=True)
     p.add_argument("--no-cov", action="store_true", help="skip the marginal covariances (no std columns)")
     p.add_argument("--cov-every", type=positive(int), default=10, metavar="N",
                    help="fixed-lag: marginal covariance at every N-th keyframe, held between (default 10: "

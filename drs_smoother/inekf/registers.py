@@ -16,8 +16,9 @@ from ..numba_cache import njit
 # integer registers
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
  I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_N_INTERVALS, I_FALLBACK, I_NIS_DOF,
- I_DENSITY_N, I_BASE_IMU, I_BASE_KIN) = range(22)
-N_INT = 22          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first IMU and kinematics samples
+ I_DENSITY_N, I_BASE_IMU, I_BASE_KIN, I_GATED) = range(23)
+N_INT = 23          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first IMU and kinematics samples;
+#                     I_GATED: the support foot's latest update was rejected by the contact gate
 # float registers
 (F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY) = range(6)
 N_FLOAT = 6

@@ -42,6 +42,7 @@ class FilterStats:
     updates_camera: int = 0                 # camera base-pose measurements applied
     camera_before_imu: int = 0              # camera base poses before the first IMU sample (skipped)
     contacts_rejected: int = 0              # leg-kinematics updates the contact gate rejected (contact_gate_nis)
+    contacts_suspect: int = 0               # applied ones with a position NIS over kinematics.SUSPECT_NIS (40)
     # per innovation kind (the kinds' INNOVATIONS): (NIS sum, log det S sum, rows), the trials' mean
     innovations: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)   # counters of kinds that have no field here, by name
@@ -88,6 +89,10 @@ class FilterStats:
         if self.contacts_rejected:
             notes.append(f"{self.contacts_rejected} leg-kinematics updates rejected by the contact gate (a slip or a false contact: "
                          "the contact point re-anchored from the kinematics)")
+        if self.contacts_suspect:
+            notes.append(f"{self.contacts_suspect} leg-kinematics updates applied far outside their covariance (position "
+                         "NIS over 40): slips or false contact flags? the contact gate (contact_gate_nis, --contact-gate "
+                         "11.3) rejects such updates")
         if self.late_rejected_total:
             notes.append(f"{self.late_rejected_total} measurements arrived too late and were rejected")
         c = self.contacts

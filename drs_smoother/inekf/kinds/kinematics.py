@@ -18,7 +18,7 @@ from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..histories import Growing, smoothed_normal, surface_at
 from ..registers import (I_BASE_KIN, C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
-                         I_DEB_STARTED, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
+                         I_DEB_STARTED, I_GATED, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
                          I_N_SWITCH, I_N_TOUCH, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL)
 from . import surface
 from .counting import count_innovations
@@ -28,10 +28,13 @@ CODE = 4
 PRIORITY = 2
 PROPAGATES = True
 COUNTERS = ("kinematics_before_imu", "kinematics_missing", "updates_position", "updates_orientation",
-            "orientation_before_surface", "contacts_rejected")
+            "orientation_before_surface", "contacts_rejected", "contacts_suspect")
 FLOAT_COUNTERS = ()
 INNOVATIONS = ("kinematics position", "sole orientation")
-N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE, N_REJECTED = range(6)
+N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE, N_REJECTED, N_SUSPECT = range(7)
+# an applied position update whose NIS (3 rows) exceeds this is counted as suspect (a slip or a false contact
+# the gate, when off, let through): chi-square(3) exceeds it with probability 1e-8
+SUSPECT_NIS = 40.0
 
 
 @dataclass(frozen=True)
@@ -299,6 +302,16 @@ def apply(t, r, d, P, x, reg, streams, out):
             else:
                 meas_cols[kept], meas_feet[kept] = meas_cols[l], meas_feet[l]
                 kept += 1
+        if not multi:
+            # for the smoothers (the recorded steps): a rejected sample is not measured, and the first one
+            # accepted after rejections starts a new support point (no foot motion across the slip)
+            j = si[I_N_KIN] - si[I_BASE_KIN]
+            if j < out.st_action.shape[0]:
+                if kept == 0:
+                    out.st_measure[j] = False
+                elif si[I_GATED]:
+                    out.st_action[j] = REINIT
+            si[I_GATED] = kept == 0
         L = kept
     if L > 0:
         d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L])
@@ -343,5 +356,13 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
     w2, logd = kernel.contact_update(x.R, x.v, x.p, d, x.bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
                                      B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR])
     counts[CODE, N_POSITION] += L
-    count_innovations(reg, CODE, w2, logd, 5 if use_orientation else 3, 3)
+    rows = 5 if use_orientation else 3
+    count_innovations(reg, CODE, w2, logd, rows, 3)
+    M = w2.shape[0]
+    for l in range(L):          # a column's first 3 whitened rows: its position NIS given the columns before
+        nis = 0.0
+        for m in range(M):
+            nis += w2[m, l * rows] + w2[m, l * rows + 1] + w2[m, l * rows + 2]
+        if nis / M > SUSPECT_NIS:
+            counts[CODE, N_SUSPECT] += 1
     return d, P

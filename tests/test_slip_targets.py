@@ -1,0 +1,50 @@
+"""Issue targets for slips, from the command line's start (scripts/contact_faults.py runs three seeds and the
+false contact flags): on a 30 s walk with 8 slips of 3-10 cm, with the contact gate (--contact-gate 11.3) the
+filter, the batch and the fixed-lag smoother keep their velocity RMSE after 10 s within 1.2x of the same walk
+without slips and their final position error within +2 cm of it; unprotected, each loses far more, and the
+filter's notes say so."""
+import contextlib
+import io
+import json
+
+import pytest
+
+from drs_smoother.cli import main
+
+
+def _run(argv):
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        assert main(argv) == 0, err.getvalue()
+    return out.getvalue(), err.getvalue()
+
+
+@pytest.fixture(scope="module")
+def walks(tmp_path_factory):
+    root = tmp_path_factory.mktemp("slips")
+    for name, flags in (("plain", []), ("slips", ["--slip", "8"])):
+        _run(["simulate", str(root / name), "--duration", "30", "--seed", "1", *flags])
+    return root
+
+
+def _scores(root, log, command, flags):
+    est = root / f"{log}_{'_'.join(command + flags).replace('-', '')}.csv"
+    _, err = _run([command[0], str(root / log), "-o", str(est), *command[1:], *flags])
+    s = json.loads(_run(["evaluate", str(root / log), str(est), "--settle", "10", "--json"])[0])
+    return s["rmse_v_m_s"], s["final_position_drift_m"], err
+
+
+@pytest.mark.parametrize("command", [["filter"], ["smooth", "--mode", "batch", "--no-cov"],
+                                     ["smooth", "--mode", "fixed-lag", "--no-cov"]], ids=["filter", "batch", "fixed-lag"])
+def test_the_contact_gate_meets_the_slip_targets(walks, command):
+    gate = ["--contact-gate", "11.3"]
+    plain = _scores(walks, "plain", command, gate)
+    slips = _scores(walks, "slips", command, gate)
+    assert slips[0] <= 1.2 * plain[0], (plain, slips)
+    assert slips[1] <= plain[1] + 0.02, (plain, slips)
+    unprotected = _scores(walks, "slips", command, [])
+    assert unprotected[0] > 2.0 * plain[0] and unprotected[1] > plain[1] + 0.1, (plain, unprotected)
+    if command == ["filter"]:
+        assert "rejected by the contact gate" in slips[2]
+        assert "far outside their covariance" in unprotected[2]        # never silently accepted
+        assert "far outside" not in _scores(walks, "plain", command, [])[2]
