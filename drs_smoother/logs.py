@@ -395,7 +395,9 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
         ctx["joint_names"] = [n for n in log.joints.names if n not in log.joints.fixed_at_zero]
     if log.feet is not None:
         ctx["feet_quat"] = log.feet.quat_base_sole_wxyz is not None
-    for s in (log.imu, log.contacts, log.surface, log.joints, log.feet, log.foot_velocity,
+    # flags made from foot_force.csv (log.contact_trigger) stay made from it: no contacts.csv is written
+    contacts = log.contacts if log.contact_trigger is None else None
+    for s in (log.imu, contacts, log.surface, log.joints, log.feet, log.foot_velocity,
               log.aruco, log.foot_imu, log.foot_force, log.groundtruth, log.groundtruth_feet):
         if s is not None:
             int_cols = {ContactStream: len(meta.foot_names), ArucoStream: 1}.get(type(s), 0)

@@ -202,3 +202,65 @@ def test_unreadable_bag_files(tmp_path, sim, capsys, content):
 def test_missing_required_mapping(tmp_path, capsys):
     assert main(["import", "rosbag", str(tmp_path / "x.bag"), str(tmp_path / "log"), "--imu", "/imu"]) == 1
     assert "no 'joints' given" in _err(capsys)
+
+
+def _wrench_messages(ts, log, ros1: bool):
+    """Each foot's WrenchStamped at its own rate (left every contact sample, right every other): the standing
+    weight of 300 N shared by the feet in contact, force.z in the sole frame."""
+    ty = ts.types
+    Time, Vector3 = ty["builtin_interfaces/msg/Time"], ty["geometry_msgs/msg/Vector3"]
+    down = log.contacts.in_contact
+    share = np.where(down, 300.0 / np.maximum(down.sum(axis=1, keepdims=True), 1), 0.0)
+    out = []
+    for f, (name, step) in enumerate((("left", 1), ("right", 2))):
+        msgs = []
+        for t, fz in zip(log.contacts.t[::step], share[::step, f]):
+            ns = _ns(t) + 1000 * f                      # the feet's stamps differ
+            stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+            header = ty["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=f"{name}_sole") if ros1 else \
+                ty["std_msgs/msg/Header"](stamp=stamp, frame_id=f"{name}_sole")
+            wrench = ty["geometry_msgs/msg/Wrench"](force=Vector3(x=0.0, y=0.0, z=float(fz)),
+                                                    torque=Vector3(x=0.0, y=0.0, z=0.0))
+            msgs.append((ns, ty["geometry_msgs/msg/WrenchStamped"](header=header, wrench=wrench)))
+        out.append((f"/{name}_foot/wrench", msgs))
+    return out
+
+
+def test_wrench_topics_give_foot_forces_and_the_flags_without_a_contacts_topic(tmp_path, sim, capsys):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    bag = tmp_path / "b"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        for topic, typ, msgs in _messages(ts, sim, False, skip=("contacts",)):
+            conn = writer.add_connection(topic, typ, typestore=ts)
+            for stamp, msg in msgs:
+                writer.write(conn, stamp, ts.serialize_cdr(msg, typ))
+        for topic, msgs in _wrench_messages(ts, sim, False):
+            conn = writer.add_connection(topic, "geometry_msgs/msg/WrenchStamped", typestore=ts)
+            for stamp, msg in msgs:
+                writer.write(conn, stamp, ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped"))
+    flags = _flags(sim.metadata.robot.urdf)
+    i = flags.index("--contacts")
+    del flags[i:i + 2]
+    assert main(["import", "rosbag", str(bag), str(tmp_path / "log"), *flags,
+                 "--wrenches", "right=/right_foot/wrench,left=/left_foot/wrench"]) == 0
+    assert "wrench topics merged on the union of their stamps" in capsys.readouterr().err
+    assert (tmp_path / "log" / "foot_force.csv").is_file() and not (tmp_path / "log" / "contacts.csv").exists()
+    log = read_log(tmp_path / "log")
+    assert log.metadata.foot_names == ("left", "right") and log.contact_trigger.on_n == 135.0   # 0.45 x 300 N
+    # the union of the stamps, but the first (left's, before right has any)
+    assert len(log.foot_force.t) == len(sim.contacts.t) + len(sim.contacts.t[::2]) - 1
+    # the flags from the forces: every transition of the simulator's within the dwell and one sample
+    shift = min(_ns(t[0]) for t in (sim.imu.t, sim.joints.t, sim.contacts.t, sim.groundtruth.t, sim.surface.t)) - T0_NS
+    for f in range(2):
+        ours = log.contacts.t[np.flatnonzero(np.diff(log.contacts.in_contact[:, f].astype(int))) + 1] + shift * 1e-9
+        truth = sim.contacts.t[np.flatnonzero(np.diff(sim.contacts.in_contact[:, f].astype(int))) + 1]
+        assert len(ours) == len(truth) and np.all(np.abs(ours - truth) <= 0.02), (ours, truth)
+
+
+def test_wrench_topics_must_name_every_foot(tmp_path, sim, capsys):
+    bag = write_bag(tmp_path / "b.bag", sim, "ros1")
+    assert main(["import", "rosbag", str(bag), str(tmp_path / "log"), *_flags(sim.metadata.robot.urdf),
+                 "--wrenches", "left=/left_foot/wrench"]) == 1
+    assert "--wrenches: one topic per foot expected (left, right), got left" in _err(capsys)

@@ -19,7 +19,7 @@ def cmd_import(args) -> int:
     else:
         from ..importers.rosbag import import_rosbag, load_mapping
         flags = {k: getattr(args, k) for k in ("imu", "joints", "contacts", "groundtruth", "surface", "urdf",
-                                               "imu_frame", "feet", "stamp", "belt_velocity")}
+                                               "imu_frame", "feet", "stamp", "belt_velocity", "wrenches")}
         flags["noise"] = noise or None
         report = import_rosbag(args.src, args.out, load_mapping(args.topics, flags))
     print(f"import {args.format}: {report.summary()} -> {report.out}", file=sys.stderr)

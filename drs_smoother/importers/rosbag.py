@@ -7,7 +7,8 @@ Topics (flags, or keys of a YAML mapping given with `--topics`; flags win):
 |---|---|---|
 | `imu` (required) | `sensor_msgs/Imu` | `imu.csv`: angular_velocity, linear_acceleration (IMU frame) |
 | `joints` (required) | `sensor_msgs/JointState` | `joints.csv`: position of every URDF joint, by name |
-| `contacts` (required) | `std_msgs/{UInt8,Int8,...,Float64}MultiArray` | `contacts.csv`: one 0/1 per foot, in `feet` order |
+| `contacts` (required without `wrenches`) | `std_msgs/{UInt8,Int8,...,Float64}MultiArray` | `contacts.csv`: one 0/1 per foot, in `feet` order |
+| `wrenches` (foot name -> topic) | `geometry_msgs/WrenchStamped` | `foot_force.csv`: each foot's `wrench.force.z` (N; the message's frame: the sole's, z from the ground into the foot, so + pressing); without `contacts` the flags are made from it (docs/formats.md) |
 | `groundtruth` | `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` | `groundtruth.csv` |
 | `surface` | `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` | `surface.csv` (else a static floor) |
 
@@ -22,7 +23,9 @@ one (kept in metadata.json as `source.time_offset_ns`). Odometry twists are in t
 child frame (ROS convention) and are rotated into the world; for PoseStamped the
 velocities are central differences of the poses (one-sided at the ends), which the
 report states. The world frame of ground truth and surface is the poses' parent frame.
-Any missing topic, wrong type, empty topic, non-increasing stamp or malformed
+The feet's wrench topics are merged on the union of their stamps, each foot's latest force held until its
+next message (from the first time every foot has one; the report says how many rows that is). Any missing
+topic, wrong type, empty topic, non-increasing stamp or malformed
 array is a one-line error naming the bag, the topic and the message.
 """
 from __future__ import annotations
@@ -34,18 +37,18 @@ import numpy as np
 
 from ..errors import DrsError, LogFormatError
 from ..lie import quat_wxyz_to_rotation, so3_log
-from ..streams import ContactStream, GroundTruth, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog
+from ..streams import ContactStream, FootForceStream, GroundTruth, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog
 from ..logs import read_log, write_log
 from .common import ImportReport, static_floor
 
 TOPIC_KEYS = ("imu", "joints", "contacts", "groundtruth", "surface")
-REQUIRED = ("imu", "joints", "contacts")
+REQUIRED = ("imu", "joints")          # and contacts or wrenches
 POSE_TYPES = ("geometry_msgs/msg/PoseStamped", "nav_msgs/msg/Odometry")
 ARRAY_TYPES = tuple(f"std_msgs/msg/{k}MultiArray" for k in
                     ("UInt8", "Int8", "UInt16", "Int16", "UInt32", "Int32", "UInt64", "Int64", "Float32", "Float64",
                      "Byte"))
 EXPECTED = {"imu": ("sensor_msgs/msg/Imu",), "joints": ("sensor_msgs/msg/JointState",), "contacts": ARRAY_TYPES,
-            "groundtruth": POSE_TYPES, "surface": POSE_TYPES}
+            "groundtruth": POSE_TYPES, "surface": POSE_TYPES, "wrench": ("geometry_msgs/msg/WrenchStamped",)}
 
 
 @dataclass
@@ -59,6 +62,7 @@ class BagMapping:
     stamp: str = "header"
     noise: dict | None = None
     belt_velocity: list | None = None   # m/s in the surface frame (metadata belt_velocity_surface)
+    wrenches: dict | None = None        # foot name -> geometry_msgs/WrenchStamped topic (foot_force.csv)
 
 
 def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
@@ -76,7 +80,8 @@ def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
             raise DrsError(f"{path}: invalid YAML" + (f" at line {line + 1}" if line is not None else "")) from None
         if not isinstance(raw, dict):
             raise DrsError(f"{path}: the mapping must be a YAML dictionary")
-        unknown = set(raw) - set(TOPIC_KEYS) - {"urdf", "imu_frame", "feet", "stamp", "noise", "belt_velocity"}
+        unknown = set(raw) - set(TOPIC_KEYS) - {"urdf", "imu_frame", "feet", "stamp", "noise", "belt_velocity",
+                                                "wrenches"}
         if unknown:
             raise DrsError(f"{path}: unknown key '{sorted(unknown)[0]}'")
     raw.update({k: v for k, v in overrides.items() if v is not None})
@@ -84,17 +89,13 @@ def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
     for key in REQUIRED + ("urdf", "imu_frame", "feet"):
         if not raw.get(key):
             raise DrsError(f"rosbag import: no '{key}' given (flag --{key.replace('_', '-')} or the --topics YAML)")
-    feet = raw["feet"]
-    if isinstance(feet, str):
-        items = [item.split("=", 1) for item in feet.split(",") if "=" in item]
-        names = [name for name, _ in items]
-        twice = sorted({n for n in names if names.count(n) > 1})
-        if twice:
-            raise DrsError(f"--feet: foot {twice[0]} given twice in '{feet}' (one NAME=FRAME per foot, in the "
-                           "contact array's order)")
-        feet = dict(items)
-    if not isinstance(feet, dict) or not feet:
-        raise DrsError("--feet: expected NAME=FRAME[,NAME=FRAME...]")
+    wrenches = _name_map(raw.get("wrenches"), "--wrenches", "NAME=TOPIC") if raw.get("wrenches") else None
+    if not raw.get("contacts") and not wrenches:
+        raise DrsError("rosbag import: no 'contacts' given (flag --contacts, --wrenches for foot forces, or the "
+                       "--topics YAML)")
+    feet = _name_map(raw["feet"], "--feet", "NAME=FRAME")
+    if wrenches is not None and set(wrenches) != set(feet):
+        raise DrsError(f"--wrenches: one topic per foot expected ({', '.join(feet)}), got {', '.join(wrenches)}")
     stamp = raw.get("stamp", "header")
     if stamp not in ("header", "bag"):
         raise DrsError(f"--stamp: 'header' or 'bag', got '{stamp}'")
@@ -111,7 +112,23 @@ def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
         raise DrsError("belt_velocity: expected 3 numbers (m/s, surface frame)")
     return BagMapping({k: raw[k] for k in TOPIC_KEYS if raw.get(k)}, urdf, str(raw["imu_frame"]),
                       {str(k): str(v) for k, v in feet.items()}, stamp, raw.get("noise"),
-                      None if belt is None else [float(x) for x in belt])
+                      None if belt is None else [float(x) for x in belt],
+                      None if wrenches is None else {name: wrenches[name] for name in feet})
+
+
+def _name_map(value, flag: str, form: str) -> dict:
+    """NAME=VALUE,... (a flag) or a YAML dictionary as {name: value}, in the given order; a name twice is an error."""
+    if isinstance(value, str):
+        items = [item.split("=", 1) for item in value.split(",") if "=" in item]
+        names = [name for name, _ in items]
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise DrsError(f"{flag}: foot {twice[0]} given twice in '{value}' (one {form} per foot"
+                           + (", in the contact array's order)" if flag == "--feet" else ")"))
+        value = dict(items)
+    if not isinstance(value, dict) or not value:
+        raise DrsError(f"{flag}: expected {form}[,{form}...]")
+    return {str(k): str(v) for k, v in value.items()}
 
 
 def _open(bag: Path):
@@ -220,9 +237,11 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
     reader = _open(bag)
     try:
         data = {k: _messages(reader, bag, k, topic, mapping.stamp) for k, topic in mapping.topics.items()}
+        wrench = {name: _messages(reader, bag, "wrench", topic, mapping.stamp)
+                  for name, topic in (mapping.wrenches or {}).items()}
     finally:
         reader.close()
-    t0 = min(int(s[0]) for s, _, _ in data.values())
+    t0 = min(int(s[0]) for s, _, _ in [*data.values(), *wrench.values()])
     sec = {k: (s - t0).astype(float) * 1e-9 for k, (s, _, _) in data.items()}
 
     _, imu_msgs, _ = data["imu"]
@@ -249,20 +268,8 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
         report.notes.append(f"{topic}: {len(extra_names)} joints not in the URDF ignored "
                             f"({', '.join(sorted(extra_names)[:4])}{'...' if len(extra_names) > 4 else ''})")
 
-    topic = mapping.topics["contacts"]
-    flags = np.empty((len(sec["contacts"]), len(names)), dtype=bool)
-    for k, m in enumerate(data["contacts"][1]):
-        vals = np.frombuffer(m.data, dtype=np.uint8) if isinstance(m.data, (bytes, bytearray)) \
-            else np.asarray(m.data, dtype=float)
-        if vals.shape != (len(names),):
-            raise DrsError(f"{bag}: topic '{topic}': message {k + 1} has {vals.size} values, expected one per "
-                           f"foot ({', '.join(names)})")
-        if not np.all((vals == 0) | (vals == 1)):
-            raise DrsError(f"{bag}: topic '{topic}': message {k + 1}: contact values must be 0 or 1, got "
-                           f"{vals.tolist()}")
-        flags[k] = vals == 1
-    if mapping.stamp == "header":
-        report.notes.append(f"{topic}: MultiArray messages have no header; their receive times are used")
+    contacts = _contacts(data, sec, mapping, bag, names, report) if "contacts" in data else None
+    forces = _foot_forces(wrench, t0, names, report) if wrench else None
 
     gt = surface = None
     if "groundtruth" in data:
@@ -282,14 +289,60 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
                                                              dict(mapping.feet)),
                     noise=dict(mapping.noise or {}),
                     extra={"source": {"format": "rosbag", "bag": str(bag.resolve()), "time_offset_ns": t0,
-                                      "topics": dict(mapping.topics), "stamp": mapping.stamp},
+                                      "topics": dict(mapping.topics), "stamp": mapping.stamp,
+                                      **({"wrenches": dict(mapping.wrenches)} if mapping.wrenches else {})},
                            **({"belt_velocity_surface": mapping.belt_velocity} if mapping.belt_velocity else {})})
-    log = WalkingLog(meta, imu, ContactStream(sec["contacts"], flags), surface,
-                     joints=JointStream(sec["joints"], tuple(robot.joint_names), q), groundtruth=gt)
+    trigger = None
+    if contacts is None:                 # the flags from the forces, as read_log makes them
+        from ..contact_forces import contacts_from_forces, force_trigger
+        trigger = force_trigger(forces)
+        contacts = contacts_from_forces(forces, trigger)
+    log = WalkingLog(meta, imu, contacts, surface, joints=JointStream(sec["joints"], tuple(robot.joint_names), q),
+                     groundtruth=gt, foot_force=forces, contact_trigger=trigger)
     write_log(log, out)
     try:
         read_log(out)
     except LogFormatError as exc:
         raise DrsError(f"the converted log does not validate: {exc}") from None
     report.counts = {f"{k} messages": len(v[1]) for k, v in data.items()}
+    report.counts.update({f"{name} wrench messages": len(v[1]) for name, v in wrench.items()})
     return report
+
+
+def _contacts(data, sec, mapping: BagMapping, bag: Path, names: list, report: ImportReport) -> ContactStream:
+    """contacts.csv from the contacts topic's arrays (one 0/1 per foot)."""
+    topic = mapping.topics["contacts"]
+    flags = np.empty((len(sec["contacts"]), len(names)), dtype=bool)
+    for k, m in enumerate(data["contacts"][1]):
+        vals = np.frombuffer(m.data, dtype=np.uint8) if isinstance(m.data, (bytes, bytearray)) \
+            else np.asarray(m.data, dtype=float)
+        if vals.shape != (len(names),):
+            raise DrsError(f"{bag}: topic '{topic}': message {k + 1} has {vals.size} values, expected one per "
+                           f"foot ({', '.join(names)})")
+        if not np.all((vals == 0) | (vals == 1)):
+            raise DrsError(f"{bag}: topic '{topic}': message {k + 1}: contact values must be 0 or 1, got "
+                           f"{vals.tolist()}")
+        flags[k] = vals == 1
+    if mapping.stamp == "header":
+        report.notes.append(f"{topic}: MultiArray messages have no header; their receive times are used")
+
+    return ContactStream(sec["contacts"], flags)
+
+
+def _foot_forces(wrench: dict, t0: int, names: list, report: ImportReport) -> FootForceStream:
+    """foot_force.csv from each foot's WrenchStamped topic (force.z): on the union of the stamps, each foot's
+    latest force held, from the first stamp at which every foot has one."""
+    stamps = {name: s for name, (s, _, _) in wrench.items()}
+    fz = {name: np.array([float(m.wrench.force.z) for m in msgs]) for name, (_, msgs, _) in wrench.items()}
+    start = max(int(s[0]) for s in stamps.values())
+    union = np.unique(np.concatenate(list(stamps.values())))
+    t = union[union >= start]
+    force = np.column_stack([fz[name][np.searchsorted(stamps[name], t, side="right") - 1] for name in names])
+    bad = ~np.isfinite(force).all(axis=1)
+    if bad.any():
+        raise DrsError(f"wrench topics: a force is not finite at stamp {_sec(int(t[np.flatnonzero(bad)[0]]))} s")
+    report.notes.append(f"foot_force.csv: the {len(names)} wrench topics merged on the union of their stamps "
+                        f"({len(t)} rows), each foot's latest force held until its next message"
+                        + (f"; {len(union) - len(t)} stamps before every foot had one not written"
+                           if len(union) > len(t) else ""))
+    return FootForceStream((t - t0).astype(float) * 1e-9, force)
