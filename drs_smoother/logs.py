@@ -21,7 +21,7 @@ from .atomic import atomic_open
 from .errors import LogFormatError
 from .streams import (FootImuSpec, RobotSpec, Metadata, ImuStream, JointStream, FeetStream, ContactStream,
                       SurfaceStream, FootVelocityStream, FootImuStream, ArucoStream, GroundTruth,
-                      GroundTruthFeet, FramesStream, FootForceStream, WalkingLog, LOG_FILES, FORMAT_NAME, FORMAT_VERSION, QUAT_NORM_TOL,
+                      GroundTruthFeet, FramesStream, FootForceStream, FootWrenchStream, WalkingLog, LOG_FILES, FORMAT_NAME, FORMAT_VERSION, QUAT_NORM_TOL,
                       DEFAULT_GRAVITY, NOISE_KEYS, WXYZ)
 from .tables import (fail_at, read_csv_text, read_csv_header, read_numeric, check_time, write_table)
 
@@ -38,6 +38,7 @@ _NON_DECREASING = {ArucoStream}
 # streams whose column names carry foot names: regex for 'FOOT_suffix' columns
 _FOOT_COLUMN_RE = {
     FeetStream: re.compile(r"^(.+)_(px|py|pz|qw|qx|qy|qz)$"),
+    FootWrenchStream: re.compile(r"^(.+)_(fx|fy|fz|tx|ty|tz)$"),
     FootVelocityStream: re.compile(r"^(.+)_(vx|vy|vz)$"),
     GroundTruthFeet: re.compile(r"^(.+)_(px|py|pz)$"),
 }
@@ -264,13 +265,13 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
                               "files are read whole")
     meta = _read_metadata(folder)
     has_foot_imu = (folder / FootImuStream.FILE).is_file()
-    has_forces = (folder / FootForceStream.FILE).is_file()
-    flags_file = ContactStream.FILE if (folder / ContactStream.FILE).is_file() or not has_forces else FootForceStream.FILE
+    force_file = next((c.FILE for c in (FootForceStream, FootWrenchStream) if (folder / c.FILE).is_file()), None)
+    flags_file = ContactStream.FILE if (folder / ContactStream.FILE).is_file() or force_file is None else force_file
     for name in ("imu.csv", flags_file) + (() if has_foot_imu else ("surface.csv",)):
         if not (folder / name).is_file():
             fail_at(name, "required file missing" if name not in ("surface.csv", "contacts.csv") else
                   "required file missing (only a log with foot_imu.csv may leave it out)" if name == "surface.csv"
-                  else "required file missing (or foot_force.csv, to make the flags from)")
+                  else "required file missing (or foot_force.csv or foot_wrench.csv, to make the flags from)")
     if has_foot_imu and (meta.robot is None or meta.robot.foot_imus is None):
         fail_at("metadata.json", "foot_imu.csv needs 'robot.foot_imus' (each foot IMU's URDF frame and noise)")
     has_joints, has_feet = (folder / "joints.csv").is_file(), (folder / "feet.csv").is_file()
@@ -318,7 +319,10 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
     def opt(cls):
         return _read_stream(folder, cls, ctx) if (folder / cls.FILE).is_file() else None
 
+    wrench = opt(FootWrenchStream)
     forces, trigger = opt(FootForceStream), None
+    if forces is None and wrench is not None:           # the normal forces are the wrenches' force z
+        forces = wrench.normal_force()
     if flags_file == ContactStream.FILE:
         contacts = _read_stream(folder, ContactStream, ctx)
     else:
@@ -330,6 +334,7 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
         imu=_read_stream(folder, ImuStream, ctx),
         contacts=contacts,
         foot_force=forces,
+        foot_wrench=wrench,
         contact_trigger=trigger,
         surface=opt(SurfaceStream),
         joints=_full_joints(opt(JointStream), log_robot, fixed_at_zero) if has_joints else None,
@@ -397,8 +402,12 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
         ctx["feet_quat"] = log.feet.quat_base_sole_wxyz is not None
     # flags made from foot_force.csv (log.contact_trigger) stay made from it: no contacts.csv is written
     contacts = log.contacts if log.contact_trigger is None else None
+    # normal forces that are the wrenches' force z stay derived from foot_wrench.csv
+    forces = log.foot_force
+    if forces is not None and log.foot_wrench is not None and _same_forces(forces, log.foot_wrench.normal_force()):
+        forces = None
     for s in (log.imu, contacts, log.surface, log.joints, log.feet, log.foot_velocity,
-              log.aruco, log.foot_imu, log.foot_force, log.groundtruth, log.groundtruth_feet):
+              log.aruco, log.foot_imu, forces, log.foot_wrench, log.groundtruth, log.groundtruth_feet):
         if s is not None:
             int_cols = {ContactStream: len(meta.foot_names), ArucoStream: 1}.get(type(s), 0)
             write_table(folder / s.FILE, s.columns(ctx), s.t, s.to_array(ctx), int_cols=int_cols)
@@ -411,6 +420,10 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
     return folder
 
 
+
+
+def _same_forces(a: FootForceStream, b: FootForceStream) -> bool:
+    return a.t.shape == b.t.shape and np.array_equal(a.t, b.t) and np.array_equal(a.force_n, b.force_n)
 
 
 def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT", inputs: tuple = ()) -> Path:

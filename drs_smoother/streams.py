@@ -172,6 +172,32 @@ class FootForceStream:
 
 
 @dataclass(frozen=True)
+class FootWrenchStream:
+    """foot_wrench.csv: each foot's contact wrench in its sole frame (z from the ground into the foot): force
+    (N) and torque (N m) per foot, feet in metadata order. Without foot_force.csv its force z is the feet's
+    normal force (FootForceStream), and so the flags without contacts.csv."""
+
+    FILE: ClassVar[str] = "foot_wrench.csv"
+    AXES: ClassVar[tuple] = ("fx", "fy", "fz", "tx", "ty", "tz")
+    t: np.ndarray
+    wrench: np.ndarray      # (N, F, 6): fx, fy, fz, tx, ty, tz
+
+    @classmethod
+    def columns(cls, meta):
+        return [f"{f}_{a}" for f in meta["feet"] for a in cls.AXES]
+
+    @classmethod
+    def from_array(cls, t, a, meta, src):
+        return cls(t, a.reshape(len(t), len(meta["feet"]), 6))
+
+    def to_array(self, meta):
+        return self.wrench.reshape(len(self.t), -1)
+
+    def normal_force(self) -> FootForceStream:
+        return FootForceStream(self.t, self.wrench[:, :, 2].copy())
+
+
+@dataclass(frozen=True)
 class ContactStream:
     """contacts.csv: 1 where the foot is in contact."""
 
@@ -373,6 +399,7 @@ class WalkingLog:
     foot_imu: FootImuStream | None = None
     camera_pose: BasePoseStream | None = None     # camera base poses (sources.resolve_camera)
     foot_force: FootForceStream | None = None
+    foot_wrench: FootWrenchStream | None = None
     contact_trigger: object = None      # contact_forces.ForceTrigger when contacts.csv was made from foot_force.csv
     groundtruth: GroundTruth | None = None
     groundtruth_feet: GroundTruthFeet | None = None
@@ -414,11 +441,11 @@ def stream_rows(stream, first: int, last: int):
 
 
 STREAM_NAMES = ("imu", "contacts", "surface", "joints", "feet", "foot_velocity", "frames", "aruco", "foot_imu",
-                "camera_pose", "foot_force")      # a WalkingLog's time-stamped streams (the ground truth apart)
+                "camera_pose", "foot_force", "foot_wrench")      # a WalkingLog's time-stamped streams (the ground truth apart)
 
 
 # the files of a log folder (an output must never become one of them)
 LOG_FILES = ("metadata.json", ImuStream.FILE, JointStream.FILE, FeetStream.FILE, ContactStream.FILE, SurfaceStream.FILE,
              FootVelocityStream.FILE, ArucoStream.FILE, FootImuStream.FILE, GroundTruth.FILE, GroundTruthFeet.FILE,
-             FramesStream.FILE, FootForceStream.FILE, "groundtruth_bias.csv", "groundtruth_slips.csv",
+             FramesStream.FILE, FootForceStream.FILE, FootWrenchStream.FILE, "groundtruth_bias.csv", "groundtruth_slips.csv",
              "groundtruth_false_contacts.csv")

@@ -71,3 +71,37 @@ def test_foot_force_csv_round_trips_and_metadata_sets_the_thresholds(tmp_path):
     again = read_log(out)
     assert again.contact_trigger == ForceTrigger(200.0, 100.0, 0.0, None)
     assert "metadata.json's \"contact_force\"" in again.contact_trigger.describe()
+
+
+def test_foot_wrench_csv_gives_the_normal_forces_and_the_flags(tmp_path):
+    """foot_wrench.csv alone (force z = the normal force) gives the same flags as foot_force.csv; written
+    back, the forces stay derived; beside foot_force.csv, foot_force.csv is the normal force; a foot
+    column renamed is an error naming it."""
+    from drs_smoother.streams import FootWrenchStream
+    log = read_log(ICUB)
+    F = log.foot_force.force_n
+    wrench = np.zeros(F.shape + (6,))
+    wrench[:, :, 2] = F
+    wrench[:, :, 3] = 0.01 * F                 # a torque about the sole's x
+    out = write_log(log, tmp_path / "w")
+    (out / "contacts.csv").unlink()
+    (out / "foot_force.csv").unlink()
+    from drs_smoother.tables import write_table
+    ctx = {"feet": list(log.metadata.foot_names)}
+    write_table(out / FootWrenchStream.FILE, FootWrenchStream.columns(ctx), log.foot_force.t,
+                FootWrenchStream(log.foot_force.t, wrench).to_array(ctx))
+    got = read_log(out)
+    np.testing.assert_array_equal(got.foot_force.force_n, F)
+    np.testing.assert_array_equal(got.foot_wrench.wrench[:, :, 3], 0.01 * F)
+    np.testing.assert_array_equal(got.contacts.in_contact, log.contacts.in_contact)
+    again = write_log(got, tmp_path / "again")
+    assert (again / "foot_wrench.csv").is_file() and not (again / "foot_force.csv").exists()
+    assert not (again / "contacts.csv").exists()
+    shutil.copy(ICUB / "foot_force.csv", out / "foot_force.csv")
+    wrench_only = read_log(out)
+    np.testing.assert_array_equal(wrench_only.foot_force.force_n, read_log(ICUB).foot_force.force_n)
+    text = (out / "foot_wrench.csv").read_text().splitlines()
+    text[0] = text[0].replace(f"{log.metadata.foot_names[0]}_fx", "hand_fx")
+    (out / "foot_wrench.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(LogFormatError, match=f"foot_wrench.csv: column '{log.metadata.foot_names[0]}_fx': missing column"):
+        read_log(out)

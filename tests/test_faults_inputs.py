@@ -320,6 +320,6 @@ def test_unclear_messages_name_the_fault(log2, tmp_path, capsys):
     assert "stances and swings" not in err
     from drs_smoother.errors import DrsError
     from drs_smoother.importers.rosbag import REQUIRED, load_mapping
-    given = {**{k: f"/{k}" for k in REQUIRED}, "urdf": "u.urdf", "imu_frame": "imu", "feet": "left=a,left=b"}
+    given = {**{k: f"/{k}" for k in REQUIRED + ("contacts",)}, "urdf": "u.urdf", "imu_frame": "imu", "feet": "left=a,left=b"}
     with pytest.raises(DrsError, match="--feet: foot left given twice in 'left=a,left=b'"):
         load_mapping(None, given)

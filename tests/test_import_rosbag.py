@@ -219,8 +219,8 @@ def _wrench_messages(ts, log, ros1: bool):
             stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
             header = ty["std_msgs/msg/Header"](seq=0, stamp=stamp, frame_id=f"{name}_sole") if ros1 else \
                 ty["std_msgs/msg/Header"](stamp=stamp, frame_id=f"{name}_sole")
-            wrench = ty["geometry_msgs/msg/Wrench"](force=Vector3(x=0.0, y=0.0, z=float(fz)),
-                                                    torque=Vector3(x=0.0, y=0.0, z=0.0))
+            wrench = ty["geometry_msgs/msg/Wrench"](force=Vector3(x=0.1 * f, y=-2.0, z=float(fz)),
+                                                    torque=Vector3(x=0.5, y=float(f), z=-0.25))
             msgs.append((ns, ty["geometry_msgs/msg/WrenchStamped"](header=header, wrench=wrench)))
         out.append((f"/{name}_foot/wrench", msgs))
     return out
@@ -245,9 +245,12 @@ def test_wrench_topics_give_foot_forces_and_the_flags_without_a_contacts_topic(t
     del flags[i:i + 2]
     assert main(["import", "rosbag", str(bag), str(tmp_path / "log"), *flags,
                  "--wrenches", "right=/right_foot/wrench,left=/left_foot/wrench"]) == 0
-    assert "wrench topics merged on the union of their stamps" in capsys.readouterr().err
-    assert (tmp_path / "log" / "foot_force.csv").is_file() and not (tmp_path / "log" / "contacts.csv").exists()
+    assert "foot_wrench.csv: the 2 wrench topics merged on the union of their stamps" in capsys.readouterr().err
+    for name, present in (("foot_wrench.csv", True), ("foot_force.csv", False), ("contacts.csv", False)):
+        assert (tmp_path / "log" / name).exists() == present, name
     log = read_log(tmp_path / "log")
+    np.testing.assert_array_equal(log.foot_force.force_n, log.foot_wrench.wrench[:, :, 2])   # force z
+    np.testing.assert_array_equal(log.foot_wrench.wrench[5, 1, [1, 3, 4, 5]], [-2.0, 0.5, 1.0, -0.25])
     assert log.metadata.foot_names == ("left", "right") and log.contact_trigger.on_n == 135.0   # 0.45 x 300 N
     # the union of the stamps, but the first (left's, before right has any)
     assert len(log.foot_force.t) == len(sim.contacts.t) + len(sim.contacts.t[::2]) - 1

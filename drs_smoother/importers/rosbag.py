@@ -8,7 +8,7 @@ Topics (flags, or keys of a YAML mapping given with `--topics`; flags win):
 | `imu` (required) | `sensor_msgs/Imu` | `imu.csv`: angular_velocity, linear_acceleration (IMU frame) |
 | `joints` (required) | `sensor_msgs/JointState` | `joints.csv`: position of every URDF joint, by name |
 | `contacts` (required without `wrenches`) | `std_msgs/{UInt8,Int8,...,Float64}MultiArray` | `contacts.csv`: one 0/1 per foot, in `feet` order |
-| `wrenches` (foot name -> topic) | `geometry_msgs/WrenchStamped` | `foot_force.csv`: each foot's `wrench.force.z` (N; the message's frame: the sole's, z from the ground into the foot, so + pressing); without `contacts` the flags are made from it (docs/formats.md) |
+| `wrenches` (foot name -> topic) | `geometry_msgs/WrenchStamped` | `foot_wrench.csv`: each foot's force and torque (the message's frame: the sole's, z from the ground into the foot, so force z + pressing: the normal force); without `contacts` the flags are made from it (docs/formats.md) |
 | `groundtruth` | `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` | `groundtruth.csv` |
 | `surface` | `geometry_msgs/PoseStamped` or `nav_msgs/Odometry` | `surface.csv` (else a static floor) |
 
@@ -37,7 +37,7 @@ import numpy as np
 
 from ..errors import DrsError, LogFormatError
 from ..lie import quat_wxyz_to_rotation, so3_log
-from ..streams import ContactStream, FootForceStream, GroundTruth, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog
+from ..streams import ContactStream, FootWrenchStream, GroundTruth, ImuStream, JointStream, Metadata, RobotSpec, SurfaceStream, WalkingLog
 from ..logs import read_log, write_log
 from .common import ImportReport, static_floor
 
@@ -269,7 +269,8 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
                             f"({', '.join(sorted(extra_names)[:4])}{'...' if len(extra_names) > 4 else ''})")
 
     contacts = _contacts(data, sec, mapping, bag, names, report) if "contacts" in data else None
-    forces = _foot_forces(wrench, t0, names, report) if wrench else None
+    wrenches = _foot_wrenches(wrench, t0, names, report) if wrench else None
+    forces = None if wrenches is None else wrenches.normal_force()
 
     gt = surface = None
     if "groundtruth" in data:
@@ -298,7 +299,7 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
         trigger = force_trigger(forces)
         contacts = contacts_from_forces(forces, trigger)
     log = WalkingLog(meta, imu, contacts, surface, joints=JointStream(sec["joints"], tuple(robot.joint_names), q),
-                     groundtruth=gt, foot_force=forces, contact_trigger=trigger)
+                     groundtruth=gt, foot_force=forces, foot_wrench=wrenches, contact_trigger=trigger)
     write_log(log, out)
     try:
         read_log(out)
@@ -329,20 +330,22 @@ def _contacts(data, sec, mapping: BagMapping, bag: Path, names: list, report: Im
     return ContactStream(sec["contacts"], flags)
 
 
-def _foot_forces(wrench: dict, t0: int, names: list, report: ImportReport) -> FootForceStream:
-    """foot_force.csv from each foot's WrenchStamped topic (force.z): on the union of the stamps, each foot's
-    latest force held, from the first stamp at which every foot has one."""
+def _foot_wrenches(wrench: dict, t0: int, names: list, report: ImportReport) -> FootWrenchStream:
+    """foot_wrench.csv from each foot's WrenchStamped topic: on the union of the stamps, each foot's latest
+    wrench held, from the first stamp at which every foot has one."""
     stamps = {name: s for name, (s, _, _) in wrench.items()}
-    fz = {name: np.array([float(m.wrench.force.z) for m in msgs]) for name, (_, msgs, _) in wrench.items()}
+    w6 = {name: np.array([[m.wrench.force.x, m.wrench.force.y, m.wrench.force.z,
+                           m.wrench.torque.x, m.wrench.torque.y, m.wrench.torque.z] for m in msgs], dtype=float)
+          for name, (_, msgs, _) in wrench.items()}
     start = max(int(s[0]) for s in stamps.values())
     union = np.unique(np.concatenate(list(stamps.values())))
     t = union[union >= start]
-    force = np.column_stack([fz[name][np.searchsorted(stamps[name], t, side="right") - 1] for name in names])
-    bad = ~np.isfinite(force).all(axis=1)
+    values = np.stack([w6[name][np.searchsorted(stamps[name], t, side="right") - 1] for name in names], axis=1)
+    bad = ~np.isfinite(values).all(axis=(1, 2))
     if bad.any():
-        raise DrsError(f"wrench topics: a force is not finite at stamp {_sec(int(t[np.flatnonzero(bad)[0]]))} s")
-    report.notes.append(f"foot_force.csv: the {len(names)} wrench topics merged on the union of their stamps "
-                        f"({len(t)} rows), each foot's latest force held until its next message"
+        raise DrsError(f"wrench topics: a value is not finite at stamp {_sec(int(t[np.flatnonzero(bad)[0]]))} s")
+    report.notes.append(f"foot_wrench.csv: the {len(names)} wrench topics merged on the union of their stamps "
+                        f"({len(t)} rows), each foot's latest wrench held until its next message"
                         + (f"; {len(union) - len(t)} stamps before every foot had one not written"
                            if len(union) > len(t) else ""))
-    return FootForceStream((t - t0).astype(float) * 1e-9, force)
+    return FootWrenchStream((t - t0).astype(float) * 1e-9, values)
