@@ -23,7 +23,7 @@ import numpy as np
 
 from .atomic import atomic_open
 from .errors import SettingError
-from .estimators import ESTIMATORS
+from .estimators import ESTIMATORS, PEERS
 from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, summary_rows, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
@@ -70,6 +70,7 @@ class StudyConfig:
     align: str = "position"      # the estimates' world aligned to the truth's at settle_s (alignment.KINDS)
     lag_s: float = 1.0
     filter_chunk: int = 25       # trials per batched filter task
+    peer_trials: int | None = 20  # GTSAM's legged estimators (references) run on the first N trials; None: all
 
     def __post_init__(self):
         if not self.estimators:
@@ -82,6 +83,14 @@ class StudyConfig:
             raise SettingError("StudyConfig.estimators", f"unknown '{bad[0]}' (choose from {', '.join(ESTIMATORS)})")
         if self.trials < 1:
             raise SettingError("StudyConfig.trials", f"at least 1, got {self.trials}")
+        if self.peer_trials is not None and self.peer_trials < 1:
+            raise SettingError("StudyConfig.peer_trials", f"at least 1 (or all), got {self.peer_trials}")
+
+    def trials_of(self, estimator: str) -> int:
+        """How many trials an estimator runs: all, GTSAM's peers the first peer_trials."""
+        if estimator in PEERS and self.peer_trials is not None:
+            return min(self.peer_trials, self.trials)
+        return self.trials
 
 
 @dataclass
@@ -171,7 +180,7 @@ def tasks(config: StudyConfig) -> list[tuple[str, list[int]]]:
             out += [(est, list(range(a, min(a + config.filter_chunk, config.trials))))
                     for a in range(0, config.trials, config.filter_chunk)]
         else:
-            out += [(est, [m]) for m in range(config.trials)]
+            out += [(est, [m]) for m in range(config.trials_of(est))]
     # the slow ones first, so that parallel workers finish together
     cost = {"fixed-lag": 0, "batch": 1, "gtsam-legged-fls": 2}
     return sorted(out, key=lambda t: cost.get(t[0], 3))
@@ -303,7 +312,8 @@ def markdown_table(study: StudyResult) -> str:
     """Mean +- std over trials (yaw convergence: median and the share of trials that converged)."""
     rows = {(r["estimator"], r["metric"]): r for r in study.table()}
     ests = list(study.config.estimators)
-    lines = ["| | " + " | ".join(LABELS[e] for e in ests) + " |", "|---|" + "---:|" * len(ests)]
+    lines = ["| | " + " | ".join(LABELS[e] for e in ests) + " |", "|---|" + "---:|" * len(ests),
+             "| trials | " + " | ".join(str(study.config.trials_of(e)) for e in ests) + " |"]
     for label, metric, fmt in TABLE_ROWS:
         if not any((e, metric) in rows for e in ests):
             continue
@@ -367,7 +377,9 @@ def _write_study_files(study: StudyResult, out: Path, log: WalkingLog | None) ->
             w.writerow([r.estimator, r.trial, f"{r.seconds:.4f}"] + [repr(float(r.summary[m])) for m in METRICS]
                        + [r.note])
     cfg = study.config
-    header = (f"{cfg.trials} trials, {cfg.scenario}, {cfg.duration_s:g} s, seed {cfg.seed}; initial errors "
+    peers = [e for e in cfg.estimators if cfg.trials_of(e) < cfg.trials]
+    header = (f"{cfg.trials} trials" + (f" (GTSAM's legged estimators, the references: the first {cfg.peer_trials})"
+                                        if peers else "") + f", {cfg.scenario}, {cfg.duration_s:g} s, seed {cfg.seed}; initial errors "
               f"roll/pitch +-{cfg.errors.roll_pitch_deg:g} deg, yaw +-{cfg.errors.yaw_deg:g} deg, velocity "
               f"{cfg.errors.velocity_m_s:g} m/s, position +-{cfg.errors.position_m:g} m; settling {cfg.settle_s:g} s; "
               f"{study.wall_s:.0f} s on {study.workers}")

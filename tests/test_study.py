@@ -116,3 +116,15 @@ def test_study_on_a_recorded_log(tmp_path, capsys):
     capsys.readouterr()
     assert main(["study", "--log", str(folder), "--trials", "2", "--out", str(out)]) != 0
     assert "--log: " in capsys.readouterr().err and not out.exists()
+
+
+def test_the_peers_run_on_the_first_peer_trials(log):
+    """GTSAM's legged estimators are references: StudyConfig.peer_trials (the command line's --peer-trials,
+    default 20) of them; the table's first row says how many trials each estimator ran."""
+    small = StudyConfig(duration_s=CASE.duration_s, trials=3, seed=CASE.seed, settle_s=4.0, peer_trials=1,
+                        estimators=("proposed", "gtsam-legged-iekf"))
+    res = run_study(log, small, workers=1)
+    ran = {e: sorted(r.trial for r in rs) for e, rs in res.by_estimator().items()}
+    assert ran == {"proposed": [0, 1, 2], "gtsam-legged-iekf": [0]}
+    assert "| trials | 3 | 1 |" in markdown_table(res)
+    assert StudyConfig().peer_trials == 20 and StudyConfig(peer_trials=None).trials_of("gtsam-legged-fls") == 100

@@ -20,7 +20,7 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "FilterConfig.contacts": "--contacts", "FilterConfig.variant": "--variant", "variant": "--variant",
     "SimConfig.duration_s": "--duration", "SimConfig.scenario": "--scenario", "SimConfig.belt_speed_m_s": "--belt-speed",
     "SimConfig.slips": "--slip", "SimConfig.false_contacts": "--false-contacts",
-    "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "replay.estimator": "--estimator",
+    "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "StudyConfig.peer_trials": "--peer-trials", "replay.estimator": "--estimator",
     "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
     "init": "--init", "noise": "--noise", "scheduler": "--scheduler", "output": "-o", "tum": "--tum",
     "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov",

@@ -145,6 +145,19 @@ def add_contact_flags(p) -> None:
                         "removed at lift-off; the default with more than two feet)")
 
 
+def peer_trials(text: str) -> int | None:
+    """--peer-trials: a positive count, or 'all' (None)."""
+    if text == "all":
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"a positive number of trials or 'all' expected, got '{text}'")
+    return n
+
+
 def add_robust_contact_flags(p, smoother: bool) -> None:
     """--contact-gate (the filter's, and a smoother's front end's) and, for a smoother, --robust-contacts."""
     p.add_argument("--contact-gate", type=positive(float), default=None, metavar="NIS",

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 
 from .args import (Parser, add_contact_flags, add_init_flag, add_rerun_flag, add_robust_contact_flags, add_sim_flags,
-                   align_value, demo_duration, natural, nonnegative, positive)
+                   align_value, demo_duration, natural, nonnegative, peer_trials, positive)
 from .demo import cmd_demo
 from .detect import cmd_detect
 from .evaluate import cmd_evaluate
@@ -255,6 +255,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--roll-pitch-deg", type=nonnegative, default=10.0, help="roll/pitch range +-deg (default 10)")
     p.add_argument("--velocity", type=nonnegative, default=0.5, help="initial velocity error in m/s (default 0.5)")
     p.add_argument("--position", type=nonnegative, default=0.3, help="position error range +-m per axis (default 0.3)")
+    p.add_argument("--peer-trials", type=peer_trials, default=20, metavar="N|all",
+                   help="GTSAM's legged estimators (the references) run on the first N trials only (default 20; "
+                        "all: every trial); the tables and figures say on how many")
     p.add_argument("--lag", type=positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
     p.add_argument("--settle", type=nonnegative, default=5.0, help="settling time in s for the RMSE (default 5)")
     p.set_defaults(func=cmd_study)

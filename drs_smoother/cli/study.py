@@ -16,7 +16,8 @@ def cmd_study(args) -> int:
     estimators = tuple(e.strip() for e in args.estimators.split(",")) if args.estimators is not None else ESTIMATORS
     config = StudyConfig(scenario=args.scenario, duration_s=args.duration, trials=args.trials, seed=args.seed,
                          errors=InitialErrorSpec(args.roll_pitch_deg, args.yaw_deg, args.velocity, args.position),
-                         estimators=estimators, lag_s=args.lag, settle_s=args.settle)
+                         estimators=estimators, lag_s=args.lag, settle_s=args.settle,
+                         peer_trials=args.peer_trials)
     if args.scheduler is not None:         # the flags checked before any work
         from ..study import check_scheduler_address
         check_scheduler_address(args.scheduler)
@@ -50,7 +51,10 @@ def cmd_study(args) -> int:
     config = replace(config, align=kind)
     study = run_study(log, config, workers=args.workers, scheduler=args.scheduler, progress=progress)
     paths = write_study(study, Path(args.out), log)
-    progress.done(f": {args.trials} trials x {len(estimators)} estimators in {study.wall_s:.0f} s on {study.workers}")
+    peers = [e for e in estimators if config.trials_of(e) < config.trials]
+    progress.done(f": {args.trials} trials x {len(estimators)} estimators"
+                  + (f" ({', '.join(peers)}: the first {config.peer_trials})" if peers else "")
+                  + f" in {study.wall_s:.0f} s on {study.workers}")
     print(markdown_table(study))
     print("\n" + "\n".join(f"{k}: {v}" for k, v in paths.items()))
     notes = sorted({r.note for r in study.results if r.note})
