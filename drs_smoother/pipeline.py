@@ -98,6 +98,8 @@ def run_estimation(case: EstimationCase, progress: bool = True) -> EstimationRun
     recording = read_recording(case)
     config = FilterConfig(variant=filter_variant(variant), debounce_s=case.debounce_s,
                           estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis)
+    if progress:
+        say_if_compiling()
     log, source, frame, init, config = estimation_inputs(case, variant, config)
     warn_debounce(log, case.debounce_s)
     bar = Progress(f"filter ({variant}, contacts: {config.contacts})" if case.smoother is None
@@ -160,6 +162,14 @@ def _run_smoother(case, log, config, init, bar):
         result = smooth_fixed_lag(log, smoother_config, case.lag_s, init, covariances=case.covariances,
                                   progress=bar, cov_every=case.cov_every, estimates=case.estimates)
     return result, result.estimate()
+
+
+def say_if_compiling() -> None:
+    """A note before the first run of a fresh install: the compiled filter core is built then (engine.compile_notice)."""
+    from .inekf.engine import compile_notice
+    line = compile_notice()
+    if line:
+        note(line)
 
 
 def _case_options(case: EstimationCase) -> dict:

@@ -21,6 +21,8 @@ def cmd_study(args) -> int:
     if args.scheduler is not None:         # the flags checked before any work
         from ..study import check_scheduler_address
         check_scheduler_address(args.scheduler)
+    from ..pipeline import say_if_compiling
+    say_if_compiling()
     progress = Progress("study")
     if args.log is None:
         _check_settle(args.settle, args.duration)

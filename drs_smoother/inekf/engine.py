@@ -223,3 +223,15 @@ def loop_for(registry):
 
 
 _LOOPS: dict = {}
+
+
+def compile_notice() -> str | None:
+    """A line for the user when the compiled loop is not in numba's cache yet (a fresh install, or its sources
+    changed): the first call then compiles it, for a minute or two; None when it is cached (or numba's cache
+    cannot be asked)."""
+    try:
+        cached = bool(apply_events._cache._cache_file._load_index())     # numba's index of cached signatures
+    except Exception:           # noqa: BLE001 (a numba without this layout: say nothing)
+        return None
+    return None if cached else ("compiling the filter core, once (numba; about 1-2 minutes on 2 cores, then "
+                                "loaded from its cache in about a second)")
