@@ -44,6 +44,7 @@ class EstimationCase:
     options: dict | None = None
     contact_gate_nis: float | None = None         # FilterConfig.contact_gate_nis (the filter, a smoother's front end)
     contact_huber_k: float | None = None          # SmootherConfig.contact_huber_k
+    flat_feet: bool = False                       # SmootherConfig.flat_feet (the batch smoother)
 
     def __post_init__(self):
         object.__setattr__(self, "log", Path(self.log))
@@ -155,7 +156,7 @@ def _run_smoother(case, log, config, init, bar):
         log, config, init = choice.log, choice.config, choice.init
         note(choice.note())
     smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config,
-                                     contact_huber_k=case.contact_huber_k)
+                                     contact_huber_k=case.contact_huber_k, flat_feet=case.flat_feet)
     if case.smoother == SmootherMode.BATCH:
         result = smooth_batch(log, smoother_config, init, covariances=case.covariances, progress=bar)
     else:

@@ -211,3 +211,26 @@ def test_imu_factor_on_simulated_noise_free_imu():
         err = f.unwhitenedError(values)
         assert np.abs(err[:3]).max() < 5e-6      # rad (midpoint rule over 2 ms steps)
         assert np.abs(err[3:]).max() < 2e-4      # m, m/s (a wrong gravity or frame convention gives metres)
+
+
+@pytest.mark.parametrize("trial", range(5))
+def test_sole_orientation_jacobians(trial):
+    """The flat-foot factor's analytic Jacobians against central differences on NavState's and Rot3's
+    retractions, away from the solution (error up to ~1 rad); zero error at the solution; the factor's
+    error is the whitened one."""
+    from drs_smoother.factors.sole_orientation import (sole_orientation_error, sole_orientation_factor,
+                                                       sole_orientation_in_surface)
+    nav, o = _nav(), gtsam.Rot3.Expmap(RNG.normal(size=3))
+    Rs, Rb = gtsam.Rot3.Expmap(RNG.normal(size=3)).matrix(), gtsam.Rot3.Expmap(RNG.normal(size=3)).matrix()
+    J = [None, None]
+    e = sole_orientation_error(nav, o, Rs, Rb, J)
+    num = numerical_jacobians(lambda x, y: sole_orientation_error(x, y, Rs, Rb), [nav, o])
+    np.testing.assert_allclose(J[0], num[0], atol=1e-8)
+    np.testing.assert_allclose(J[1], num[1], atol=1e-8)
+    o_true = sole_orientation_in_surface(Rs, nav.attitude().matrix(), Rb)
+    np.testing.assert_allclose(sole_orientation_error(nav, o_true, Rs, Rb), np.zeros(3), atol=1e-12)
+    values = gtsam.Values()
+    values.insert(X, nav)
+    values.insert(D, o)
+    f = sole_orientation_factor(X, D, Rs, Rb, 0.02)
+    assert f.error(values) == pytest.approx(0.5 * e @ e / 0.02 ** 2, rel=1e-9)

@@ -417,3 +417,29 @@ def test_huber_contact_factors_resist_slips_and_cost_nothing_on_a_clean_walk():
             v[name, k] = summarize(estimate_errors(res.estimate(), log.groundtruth), settle_s=3.0).rmse_v_m_s
     assert v["slips", 1.345] < 0.7 * v["slips", None], v
     assert abs(v["plain", 1.345] - v["plain", None]) <= 0.05 * v["plain", None], v
+
+
+def test_flat_feet_hold_each_support_phases_sole_orientation():
+    """SmootherConfig.flat_feet: one sole-orientation factor per keyframe with a support foot (two at a switch),
+    one orientation key per support phase; on a walk whose soles do not turn on the surface the estimate
+    stays as good (measured: 8 s, seed 5, heading RMS after 2 s 0.47 vs 0.49 deg; 399 factors at 384 keyframes, 15 switches); the fixed-lag smoother and the all-feet policy
+    refuse it with a SettingError naming the setting."""
+    from drs_smoother.errors import SettingError
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    log = simulate(SimConfig(duration_s=8.0, seed=5))[0]
+    cfg = SmootherConfig(filter=FilterConfig(estimate_bias=False))
+    plain = smooth_batch(log, cfg, covariances=False)
+    flat = smooth_batch(log, SmootherConfig(filter=cfg.filter, flat_feet=True), covariances=False)
+    c = flat.stats
+    assert c.flat_foot >= c.keyframes - 5 and c.flat_foot <= c.keyframes + c.switch, (c.flat_foot, c.keyframes)
+    assert plain.stats.flat_foot == 0
+    yaw = {}
+    for name, res in (("plain", plain), ("flat", flat)):
+        _, rpy = _keyframe_errors(log, res)
+        yaw[name] = rms(rpy[res.t > res.t[0] + 2.0, 2])
+    assert yaw["flat"] < 1.3 * yaw["plain"] + 0.05, yaw
+    with pytest.raises(SettingError, match="the batch smoother only"):
+        smooth_fixed_lag(log, SmootherConfig(flat_feet=True))
+    with pytest.raises(SettingError, match="support policy only"):
+        smooth_batch(log, SmootherConfig(filter=FilterConfig(contacts="all"), flat_feet=True), covariances=False)

@@ -42,5 +42,6 @@ def case_of(args) -> EstimationCase:
     return EstimationCase(Path(args.log), Path(args.output), smoother,
                           args.variant, args.contacts, bias_of(args), args.debounce, noise_of(args), args.init,
                           tum=args.tum, rerun=args.rerun, options=options, contact_gate_nis=args.contact_gate,
-                          contact_huber_k=getattr(args, "robust_contacts", None), **extra)
+                          contact_huber_k=getattr(args, "robust_contacts", None),
+                          flat_feet=getattr(args, "flat_feet", False), **extra)
 

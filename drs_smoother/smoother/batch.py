@@ -22,6 +22,7 @@ from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
+from ..lie import quat_wxyz_to_rotation
 from ..streams import WalkingLog
 from ..options import Covariances
 from .stats import BatchStats, SmootherStats
@@ -178,6 +179,21 @@ def keyframe_decisions(kin_t: np.ndarray, t_imu0: float, steps: list, keyframe_h
     return out + [(jk, -1) for jk in selector.flush(len(kin_t) - 1, float(kin_t[-1]))]
 
 
+def sole_rotations_of(log: WalkingLog, config: SmootherConfig) -> Callable[[int, int], np.ndarray]:
+    """(kinematics sample j, foot) -> the sole's rotation in the base frame: from joints.csv through the URDF
+    (compiled chain, one sample at a time), or feet.csv's quaternions; the flat feet need one of them."""
+    if config.filter.contacts == "all":
+        raise SettingError("SmootherConfig.flat_feet", "with the support policy only (one support foot)")
+    if log.joints is not None:
+        robot, Q = log.robot_model(), log.joints.q
+        return lambda j, f: robot.sole_kinematics_batch(Q[j:j + 1])[1][0, f]
+    if log.feet is not None and log.feet.quat_base_sole_wxyz is not None:
+        q = log.feet.quat_base_sole_wxyz
+        return lambda j, f: quat_wxyz_to_rotation(q[j, f])
+    raise SettingError("SmootherConfig.flat_feet", "needs the soles' orientations (joints.csv with a URDF, or "
+                                                   "feet.csv with F_qw..F_qz)")
+
+
 def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict,
                 prior_P0: np.ndarray | None = None) -> KeyframeGraph:
     """The whole-log graph: every kinematics sample through the KeyframeSelector, each keyframe through
@@ -189,6 +205,8 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
     builder = GraphBuilder(data, config, noise, log.metadata.gravity, belt_velocity_surface(log),
                            config.filter.contacts == "all", with_bias, front.P0[0] if prior_P0 is None else prior_P0,
                            front.bias[0, 0] if with_bias else None)
+    if config.flat_feet:
+        builder.sole_rotation = sole_rotations_of(log, config)
     for j, _ in keyframe_decisions(kin.t, log.imu.t[0], front.steps, config.keyframe_hz):
         builder.add_keyframe(j)
     kg = builder.keyframe_graph()

@@ -35,7 +35,7 @@ from typing import Callable
 import gtsam
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import SettingError, DrsError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.registers import FilterOutputs
@@ -492,6 +492,9 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     newest, or "lagged", each when it left the window), the log streamed through OnlineFixedLag with
     window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     estimates = EstimatesOutput.of(estimates, "smooth_fixed_lag.estimates")
+    if config.flat_feet:
+        raise SettingError("SmootherConfig.flat_feet", "the batch smoother only (the fixed-lag window does not keep "
+                                                       "a support phase's sole orientation yet)")
     covariances = Covariances.of(covariances) == Covariances.MARGINALS
     t_start = time.perf_counter()
     require_contact_velocity_source(log)

@@ -18,6 +18,7 @@ factors carry every reading since the previous keyframe, referred to t_k and ave
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from typing import Callable
 
 import gtsam
 import numpy as np
@@ -27,10 +28,11 @@ from ..factors.foot_motion import foot_motion_factor, surface_foot_motion_factor
 from ..factors.imu import imu_factor, preintegrate, preintegration_params
 from ..factors.leg_kinematics import leg_kinematics_factor
 from ..factors.normal_alignment import normal_alignment_factor
+from ..factors.sole_orientation import sole_orientation_factor, sole_orientation_in_surface
 from ..factors.support_switch import support_switch_factor
 
 from ..inekf.config import FilterConfig, contact_velocity_density
-from ..inekf.histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory
+from ..inekf.histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory, surface_motion_at
 from ..inekf.contact_models.columns import ColumnsStep
 from ..inekf.contact_models.support_foot import REINIT, SWITCH, SupportStep
 from ..lie import hat
@@ -40,6 +42,7 @@ from .stats import GraphCounts
 X = lambda k: gtsam.symbol("x", k)  # noqa: E731
 D = lambda k: gtsam.symbol("d", k)  # noqa: E731
 B = gtsam.symbol("b", 0)
+O = lambda k: gtsam.symbol("o", k)  # noqa: E731  (a support phase's sole orientation in the surface frame)
 FIXED_BIAS_STD = 1e-6    # the bias prior when it is not estimated
 DEFAULT_BIAS_PRIOR_STD = (0.01, 0.1)   # gyro rad/s, accel m/s^2: estimated, an initial covariance without biases
 
@@ -61,6 +64,9 @@ class SmootherConfig:
     # leg-kinematics and foot-motion factors under a Huber loss of this threshold (whitened std; a slip or a
     # false contact weighs linearly): None, plain Gaussians (the default until measured on every family)
     contact_huber_k: float | None = None
+    # the flat foot (batch smoother, support policy): the support sole's full orientation relative to the
+    # surface held constant through each support phase (factors/sole_orientation.py); off by default
+    flat_feet: bool = False
 
 
 @dataclass
@@ -228,6 +234,9 @@ class GraphBuilder:
         self.d_key_of: list[int] = []
         self.n_d = 0
         self.cur_key, self.cur_foot = -1, -1          # support policy: the support point chain
+        self.cur_o, self.n_o = -1, 0                  # flat feet: the support phase's sole orientation key
+        # flat feet: (kinematics sample j, foot) -> the sole's rotation in the base frame (the caller sets it)
+        self.sole_rotation: Callable[[int, int], np.ndarray] | None = None
         self.chains: dict[int, int] = {}              # multi-contact: foot -> its current D key
 
     # -------------------------------------------------------------- helpers
@@ -378,7 +387,7 @@ class GraphBuilder:
             self.cur_key = self._new_d(p_k + R_k @ data.p_base_sole.a[j, before])
             fresh = True
         else:
-            self.cur_key, self.cur_foot = -1, -1
+            self.cur_key, self.cur_foot, self.cur_o = -1, -1, -1
             return -1
         # the kinematics of the window (t_{k-1}, t_k], referred to t_k and averaged
         lo = self.kf[k - 1] + 1 if k > 0 else j
@@ -390,6 +399,8 @@ class GraphBuilder:
         if measure[j] or act == SWITCH or fresh:
             idx = np.append(idx, j)
         self._kinematics_factors(k, j, idx, before, self.cur_key, R_k, v_contact)
+        if self.config.flat_feet:
+            self._flat_foot(k, j, before, R_k, fresh or self.cur_o < 0)
         if act == SWITCH:
             h = data.p_base_sole.a[j, foot] - data.p_base_sole.a[j, before]
             if data.J_pos is not None:
@@ -401,8 +412,24 @@ class GraphBuilder:
             self.graph.add(support_switch_factor(X(k), self.cur_key, new, h, cov_h))
             self.counts.switch += 1
             self.cur_key = new
+            if self.config.flat_feet:
+                self._flat_foot(k, j, foot, R_k, True)
         self.cur_foot = foot
         return self.cur_key
+
+    def _flat_foot(self, k: int, j: int, foot: int, R_k: np.ndarray, new_phase: bool) -> None:
+        """The flat-foot factor of keyframe k for the support foot (a new orientation key when its support
+        phase starts here), with the sole's rotation at sample j and the surface's at t_k."""
+        s = self.data.surface
+        R_s = surface_motion_at(s.t.a, s.R.a, s.p.a, s.v.a, s.w.a, s.t.n, self.t_kf[k])[0]
+        R_bf = self.sole_rotation(j, foot)
+        if new_phase:
+            self.cur_o = O(self.n_o)
+            self.n_o += 1
+            self.values.insert(self.cur_o, sole_orientation_in_surface(R_s, R_k, R_bf))
+        rot_var = 0.0 if self.data.cov_rot is None else float(np.trace(self.data.cov_rot.a[j, foot])) / 3
+        self.graph.add(sole_orientation_factor(X(k), self.cur_o, R_s, R_bf, float(np.sqrt(rot_var + self.tilt2))))
+        self.counts.flat_foot += 1
 
     def keyframe_graph(self) -> KeyframeGraph:
         return KeyframeGraph(self.graph, self.values, np.asarray(self.t_kf), np.asarray(self.kf, dtype=int),

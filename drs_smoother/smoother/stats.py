@@ -21,6 +21,7 @@ class GraphCounts:
     switch: int = 0
     foot_motion: int = 0
     camera: int = 0
+    flat_foot: int = 0          # sole-orientation (flat-foot) factors (SmootherConfig.flat_feet)
 
 
 @dataclass
