@@ -1,0 +1,71 @@
+#!/usr/bin/env python3
+"""The first run of a fresh install: wall time and peak memory of the commands a new user types first, with
+numba's cache empty (a temporary NUMBA_CACHE_DIR), and the same commands again with the cache filled.
+
+Runs, each in its own process: `drs-smoother filter LOG -o EST.csv` on a 2 s simulated log, then `smooth`
+on it (the filter core is cached by then: what `smooth` adds), then both again warm; and, with a second empty
+cache, `drs-smoother demo` (the README's main job; --demo-duration to shorten it, 0 to skip).
+Targets (issue 31): the first filter <= 15 s, the first smooth <= 15 s, install and demo <= 90 s.
+Usage: python scripts/bench_first_run.py [--demo-duration 30] [--keep DIR]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def timed(argv: list[str], env: dict) -> tuple[float, float, str]:
+    """(wall s, peak RSS MB, the last stderr line) of one command in its own process."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    err = proc.stderr.read()
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    proc.returncode = os.waitstatus_to_exitcode(status)
+    if proc.returncode != 0:
+        raise SystemExit(f"{' '.join(argv)}: exit {proc.returncode}: {err.strip().splitlines()[-1:]}")
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    return wall, usage.ru_maxrss / 1024.0, next((ln for ln in lines if "compiling" in ln), lines[-1] if lines else "")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--demo-duration", type=float, default=30.0, help="the demo's log length in s (0: skip it)")
+    ap.add_argument("--keep", default=None, help="work folder to keep (default: a temporary one, removed)")
+    args = ap.parse_args()
+    work = Path(args.keep or tempfile.mkdtemp(prefix="first_run_"))
+    work.mkdir(parents=True, exist_ok=True)
+    exe = [sys.executable, "-m", "drs_smoother.cli"]
+    log = work / "log2"
+    subprocess.run(exe + ["simulate", str(log), "--duration", "2", "--seed", "1", "--force"], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    rows = []
+    cache = work / "cache"
+    shutil.rmtree(cache, ignore_errors=True)
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    for state in ("empty cache", "cached"):
+        for cmd in (["filter", str(log), "-o", str(work / "f.csv")],
+                    ["smooth", str(log), "-o", str(work / "s.csv"), "--no-cov"]):
+            wall, rss, line = timed(exe + cmd, env)
+            rows.append((f"{cmd[0]} (2 s log)", state, wall, rss, line))
+    if args.demo_duration > 0:
+        shutil.rmtree(cache, ignore_errors=True)
+        for state in ("empty cache", "cached"):
+            wall, rss, line = timed(exe + ["demo", "--out", str(work / "demo"), "--duration", f"{args.demo_duration:g}"],
+                                    env)
+            rows.append((f"demo ({args.demo_duration:g} s log)", state, wall, rss, line))
+    print(f"{'command':22s} {'numba cache':12s} {'wall [s]':>9s} {'peak RSS [MB]':>14s}  what it said")
+    for name, state, wall, rss, line in rows:
+        print(f"{name:22s} {state:12s} {wall:9.1f} {rss:14.0f}  {line[:90]}")
+    if args.keep is None:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    main()
