@@ -60,6 +60,12 @@ def force_trigger(force: FootForceStream, given: dict | None = None) -> ForceTri
     return ForceTrigger(float(round(ON_SHARE * weight)), float(round(OFF_SHARE * weight)), DWELL_S, weight)
 
 
+def flags_from_forces(force: FootForceStream, given: dict | None = None) -> tuple[ContactStream, ForceTrigger]:
+    """The contact flags of a log without contacts.csv and the trigger that made them (force_trigger's)."""
+    trigger = force_trigger(force, given)
+    return contacts_from_forces(force, trigger), trigger
+
+
 def contacts_from_forces(force: FootForceStream, trigger: ForceTrigger) -> ContactStream:
     """The flags at foot_force.csv's stamps (a missing force holds the foot's state)."""
     t, f = force.t, force.force_n

@@ -326,9 +326,8 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
     if flags_file == ContactStream.FILE:
         contacts = _read_stream(folder, ContactStream, ctx)
     else:
-        from .contact_forces import contacts_from_forces, force_trigger
-        trigger = force_trigger(forces, meta.extra.get("contact_force"))
-        contacts = contacts_from_forces(forces, trigger)
+        from .contact_forces import flags_from_forces
+        contacts, trigger = flags_from_forces(forces, meta.extra.get("contact_force"))
     log = WalkingLog(
         metadata=meta,
         imu=_read_stream(folder, ImuStream, ctx),
@@ -423,7 +422,7 @@ def write_log(log: WalkingLog, folder: str | Path) -> Path:
 
 
 def _same_forces(a: FootForceStream, b: FootForceStream) -> bool:
-    return a.t.shape == b.t.shape and np.array_equal(a.t, b.t) and np.array_equal(a.force_n, b.force_n)
+    return np.array_equal(a.t, b.t) and np.array_equal(a.force_n, b.force_n)
 
 
 def prepare_log_folder(folder: str | Path, force: bool, flag: str = "OUT", inputs: tuple = ()) -> Path:

@@ -92,6 +92,10 @@ class StudyConfig:
             return min(self.peer_trials, self.trials)
         return self.trials
 
+    def reduced(self) -> list[str]:
+        """The estimators that run fewer than all trials (GTSAM's peers, by peer_trials)."""
+        return [e for e in self.estimators if self.trials_of(e) < self.trials]
+
 
 @dataclass
 class TrialResult:
@@ -377,9 +381,8 @@ def _write_study_files(study: StudyResult, out: Path, log: WalkingLog | None) ->
             w.writerow([r.estimator, r.trial, f"{r.seconds:.4f}"] + [repr(float(r.summary[m])) for m in METRICS]
                        + [r.note])
     cfg = study.config
-    peers = [e for e in cfg.estimators if cfg.trials_of(e) < cfg.trials]
     header = (f"{cfg.trials} trials" + (f" (GTSAM's legged estimators, the references: the first {cfg.peer_trials})"
-                                        if peers else "") + f", {cfg.scenario}, {cfg.duration_s:g} s, seed {cfg.seed}; initial errors "
+                                        if cfg.reduced() else "") + f", {cfg.scenario}, {cfg.duration_s:g} s, seed {cfg.seed}; initial errors "
               f"roll/pitch +-{cfg.errors.roll_pitch_deg:g} deg, yaw +-{cfg.errors.yaw_deg:g} deg, velocity "
               f"{cfg.errors.velocity_m_s:g} m/s, position +-{cfg.errors.position_m:g} m; settling {cfg.settle_s:g} s; "
               f"{study.wall_s:.0f} s on {study.workers}")

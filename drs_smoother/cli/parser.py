@@ -159,8 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--joints", metavar="TOPIC", help="sensor_msgs/JointState topic")
     r.add_argument("--contacts", metavar="TOPIC", help="std_msgs *MultiArray topic: one 0/1 per foot, in --feet order")
     r.add_argument("--wrenches", metavar="NAME=TOPIC,...", default=None,
-                   help="geometry_msgs/WrenchStamped topic per foot (force.z, sole frame): foot_force.csv; without "
-                        "--contacts the contact flags are made from it")
+                   help="geometry_msgs/WrenchStamped topic per foot (sole frame): foot_wrench.csv, its force z the "
+                        "normal force; without --contacts the contact flags are made from it")
     r.add_argument("--groundtruth", metavar="TOPIC", help="geometry_msgs/PoseStamped or nav_msgs/Odometry of the base")
     r.add_argument("--surface", metavar="TOPIC", help="PoseStamped or Odometry of the surface (default: static floor)")
     r.add_argument("--urdf", metavar="FILE", help="robot URDF (copied into the log)")

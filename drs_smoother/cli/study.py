@@ -53,7 +53,7 @@ def cmd_study(args) -> int:
     config = replace(config, align=kind)
     study = run_study(log, config, workers=args.workers, scheduler=args.scheduler, progress=progress)
     paths = write_study(study, Path(args.out), log)
-    peers = [e for e in estimators if config.trials_of(e) < config.trials]
+    peers = config.reduced()
     progress.done(f": {args.trials} trials x {len(estimators)} estimators"
                   + (f" ({', '.join(peers)}: the first {config.peer_trials})" if peers else "")
                   + f" in {study.wall_s:.0f} s on {study.workers}")

@@ -23,7 +23,7 @@ one (kept in metadata.json as `source.time_offset_ns`). Odometry twists are in t
 child frame (ROS convention) and are rotated into the world; for PoseStamped the
 velocities are central differences of the poses (one-sided at the ends), which the
 report states. The world frame of ground truth and surface is the poses' parent frame.
-The feet's wrench topics are merged on the union of their stamps, each foot's latest force held until its
+The feet's wrench topics are merged on the union of their stamps, each foot's latest wrench held until its
 next message (from the first time every foot has one; the report says how many rows that is). Any missing
 topic, wrong type, empty topic, non-increasing stamp or malformed
 array is a one-line error naming the bag, the topic and the message.
@@ -62,7 +62,7 @@ class BagMapping:
     stamp: str = "header"
     noise: dict | None = None
     belt_velocity: list | None = None   # m/s in the surface frame (metadata belt_velocity_surface)
-    wrenches: dict | None = None        # foot name -> geometry_msgs/WrenchStamped topic (foot_force.csv)
+    wrenches: dict | None = None        # foot name -> geometry_msgs/WrenchStamped topic (foot_wrench.csv)
 
 
 def load_mapping(path: str | Path | None, overrides: dict) -> BagMapping:
@@ -295,9 +295,8 @@ def import_rosbag(bag: str | Path, out: str | Path, mapping: BagMapping) -> Impo
                            **({"belt_velocity_surface": mapping.belt_velocity} if mapping.belt_velocity else {})})
     trigger = None
     if contacts is None:                 # the flags from the forces, as read_log makes them
-        from ..contact_forces import contacts_from_forces, force_trigger
-        trigger = force_trigger(forces)
-        contacts = contacts_from_forces(forces, trigger)
+        from ..contact_forces import flags_from_forces
+        contacts, trigger = flags_from_forces(forces)
     log = WalkingLog(meta, imu, contacts, surface, joints=JointStream(sec["joints"], tuple(robot.joint_names), q),
                      groundtruth=gt, foot_force=forces, foot_wrench=wrenches, contact_trigger=trigger)
     write_log(log, out)

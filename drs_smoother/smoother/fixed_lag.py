@@ -35,7 +35,7 @@ from typing import Callable
 import gtsam
 import numpy as np
 
-from ..errors import SettingError, DrsError
+from ..errors import DrsError, SettingError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.registers import FilterOutputs
