@@ -43,6 +43,8 @@ class EstimationCase:
     rerun: Path | None = None
     options: dict | None = None
     contact_gate_nis: float | None = None         # FilterConfig.contact_gate_nis (the filter, a smoother's front end)
+    contact_gate_reanchor: int = 1                # FilterConfig.contact_gate_reanchor
+    touchdown_speed_m_s: float | None = None      # FilterConfig.touchdown_speed_m_s
     contact_huber_k: float | None = None          # SmootherConfig.contact_huber_k
     flat_feet: bool = False                       # SmootherConfig.flat_feet (the batch smoother)
 
@@ -98,7 +100,8 @@ def run_estimation(case: EstimationCase, progress: bool = True) -> EstimationRun
     variant = resolve_variant(case.log, case.variant)
     recording = read_recording(case)
     config = FilterConfig(variant=filter_variant(variant), debounce_s=case.debounce_s,
-                          estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis)
+                          estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis,
+                          contact_gate_reanchor=case.contact_gate_reanchor, touchdown_speed_m_s=case.touchdown_speed_m_s)
     if progress:
         say_if_compiling()
     log, source, frame, init, config = estimation_inputs(case, variant, config)

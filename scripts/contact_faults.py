@@ -3,11 +3,13 @@
 
 For each seed: a 30 s rocking-treadmill walk simulated plain, with 8 slips of 3-10 cm (`simulate --slip 8`)
 and with 5 % false contact flags (`simulate --false-contacts 0.05`); the filter, the batch and the fixed-lag
-smoother run on each as `drs-smoother filter/smooth LOG` does (no ground truth, heading unknown), unprotected
-and with the contact gate (`--contact-gate 11.3`); `evaluate --settle 10` scores them. Printed per estimator
+smoother run on each as `drs-smoother filter/smooth LOG` does (no ground truth, heading unknown), unprotected,
+with the contact gate (`--contact-gate 11.3`) and with it touchdowns confirmed by the sole's speed
+(`--touchdown-speed 0.3`); `evaluate --settle 10` scores them. Printed per estimator
 and seed: velocity RMSE after 10 s and final position error, plain -> faulty, and whether the faulty log
 meets the targets (velocity RMSE within 1.2x of the plain log's, final error within +2 cm of it).
-Usage: python scripts/contact_faults.py [--seeds 1,2,3] [--out DIR] [--duration 30]
+Usage: python scripts/contact_faults.py [--seeds 1,2,3] [--estimators filter,batch,fixed-lag]
+       [--protections 'unprotected,gate 11.3,gate+td 0.3'] [--out DIR] [--duration 30]
 """
 from __future__ import annotations
 
@@ -22,7 +24,8 @@ from drs_smoother.cli import main
 
 ESTIMATORS = {"filter": ["filter"], "batch": ["smooth", "--mode", "batch", "--no-cov"],
               "fixed-lag": ["smooth", "--mode", "fixed-lag", "--no-cov"]}
-PROTECTIONS = {"unprotected": [], "gate 11.3": ["--contact-gate", "11.3"]}
+PROTECTIONS = {"unprotected": [], "gate 11.3": ["--contact-gate", "11.3"],
+               "gate+td 0.3": ["--contact-gate", "11.3", "--touchdown-speed", "0.3"]}
 FAULTS = {"8 slips": ["--slip", "8"], "5 % false flags": ["--false-contacts", "0.05"]}
 
 
@@ -51,6 +54,8 @@ def main_(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1,2,3")
     ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--estimators", default=",".join(ESTIMATORS), help="comma-separated, of: " + ", ".join(ESTIMATORS))
+    ap.add_argument("--protections", default=",".join(PROTECTIONS), help="comma-separated, of: " + ", ".join(PROTECTIONS))
     ap.add_argument("--out", default=None, help="folder for the logs and estimates (default: a temporary one)")
     args = ap.parse_args(argv)
     work = Path(args.out or tempfile.mkdtemp(prefix="contact_faults_"))
@@ -61,8 +66,9 @@ def main_(argv=None) -> None:
             logs[name] = work / f"{name.replace(' ', '_').replace('%', 'pc')}_{seed}"
             if not (logs[name] / "imu.csv").is_file():
                 quiet(["simulate", str(logs[name]), "--duration", str(args.duration), "--seed", str(seed), *flags])
-        for estimator in ESTIMATORS:
-            for protection, pflags in PROTECTIONS.items():
+        for estimator in args.estimators.split(","):
+            for protection in args.protections.split(","):
+                pflags = PROTECTIONS[protection]
                 tag = f"{estimator}_{protection.replace(' ', '')}"
                 plain = scores(logs["plain"], estimator, pflags, work / f"{tag}_plain_{seed}.csv")
                 for fault in FAULTS:

@@ -156,3 +156,85 @@ def test_the_contact_gate_rejects_slips_and_nothing_on_a_clean_walk():
     assert out["slips", 40.0][1] > 0 and out["slips", None][1] == 0
     assert out["slips", 40.0][0] < 0.85 * out["slips", None][0], out
     assert any("rejected by the contact gate" in n for n in out["slips", 40.0][2])
+
+
+def _flags_dropped(log, spans):
+    """The log with each (foot, t0, t1) span's contact flag set to 0 (a flag dropped in stance)."""
+    flags = log.contacts.in_contact.copy()
+    for foot, t0, t1 in spans:
+        flags[(log.contacts.t >= t0) & (log.contacts.t <= t1), int(foot)] = False
+    return replace(log, contacts=replace(log.contacts, in_contact=flags))
+
+
+def test_a_support_flag_dropped_in_stance_is_held_and_checked_when_it_returns():
+    """The support foot's flag dropped for 60 ms in single support (no other foot down): the foot is held (its
+    point moves with the surface, unmeasured) and its point is kept when the flag returns; the same dropouts over
+    slips (the foot slides 4-8 cm unflagged) fail the check when the flag returns: the point is re-initialised,
+    counted and noted (FilterStats.contacts_held, contacts_landed_elsewhere). Dropped flags cost the estimate little (velocity RMSE within 1.1x of the walk's)."""
+    from drs_smoother.evaluation import estimate_errors, summarize
+    from drs_smoother.sim import SlipConfig
+    cfg = FilterConfig(estimate_bias=False, cov_every=10 ** 9, std_every=10 ** 9)
+    sim = SimConfig(duration_s=8.0, seed=3, slips=SlipConfig(count=3, distance_m=(0.04, 0.08)))
+    slipped, extra = simulate(sim)
+    header, t_start, rows = extra["groundtruth_slips.csv"]
+    spans = [(row[0], t0 - 0.01, row[1] + 0.01) for t0, row in zip(t_start, rows)]
+    plain = simulate(replace(sim, slips=None))[0]
+    out = {}
+    for name, log in (("plain", plain), ("dropped", _flags_dropped(plain, spans)),
+                      ("slid unflagged", _flags_dropped(slipped, spans))):
+        res = run_filter(log.without_groundtruth(), cfg)
+        out[name] = (summarize(estimate_errors(res.estimate(), log.groundtruth), settle_s=3.0).rmse_v_m_s, res.stats)
+    dropped, slid = out["dropped"][1], out["slid unflagged"][1]
+    assert dropped.contacts_held == len(spans) and dropped.contacts_landed_elsewhere == 0
+    assert dropped.contacts.reinit == out["plain"][1].contacts.reinit          # no support point lost
+    assert out["dropped"][0] < 1.1 * out["plain"][0], out
+    # measured: 2 of the 3 (the third slide is within the held point's 3-sigma: absorbed by the update)
+    assert slid.contacts_held == len(spans) and slid.contacts_landed_elsewhere >= len(spans) - 1
+    assert any("landed elsewhere" in n for n in slid.notes())
+
+
+def test_the_gate_re_anchors_after_rejections_in_a_row():
+    """contact_gate_reanchor N: an update over the gate is not applied; the contact point is re-anchored after N
+    rejections of the foot in a row (1: at each; N = 3 on a clean walk: chance excursions are skipped, not
+    re-anchored), counted in FilterStats.contacts_reanchored."""
+    log = simulate(SimConfig(duration_s=8.0, seed=3))[0].without_groundtruth()
+    stats = {n: run_filter(log, FilterConfig(estimate_bias=False, contact_gate_nis=7.8, contact_gate_reanchor=n,
+                                             cov_every=10 ** 9, std_every=10 ** 9)).stats for n in (1, 3)}
+    assert stats[1].contacts_rejected > 0 and stats[1].contacts_reanchored == stats[1].contacts_rejected
+    assert stats[3].contacts_reanchored < stats[3].contacts_rejected / 2, stats[3]
+    with pytest.raises(Exception, match="contact_gate_reanchor"):
+        FilterConfig(contact_gate_reanchor=0)
+
+
+def test_the_support_policy_holds_a_dropped_support_foot_and_waits_for_a_still_touchdown():
+    """support_step: the support foot's flag dropped with no other foot down keeps it (held, not down) and its
+    return continues it (no action); a foot whose flag rises while it is not still stays a pending touchdown
+    and takes support (the jump) at the first sample where it is still."""
+    from drs_smoother.inekf.contact_models.support_foot import NONE, SWITCH, support_step
+    was_down = np.array([True, False])
+    yes, both = np.array([True, True]), np.array([True, True])
+
+    def step(cur, down, still=both):
+        return support_step(cur, False, -1, np.array(down), True, np.array(down) | np.array([cur == 0, cur == 1]),
+                            was_down, np.array(still))
+
+    assert step(0, [False, False])[:2] == (0, NONE)                  # held
+    assert step(0, [True, False])[:2] == (0, NONE)                   # back: the same point
+    assert step(0, [True, True], [True, False])[:2] == (0, NONE)     # a moving foot's flag: waits
+    assert not was_down[1]
+    assert step(0, [True, True], yes)[:2] == (1, SWITCH)             # still: the jump
+    assert was_down[1]
+
+
+def test_touchdowns_wait_for_a_still_sole_on_false_flags():
+    """FilterConfig.touchdown_speed_m_s 0.3 on a walk with 5 % false flags (bursts raised in swings): flags raised
+    on a moving foot are counted and noted, and the support point is lost fewer than half as often."""
+    from drs_smoother.sim.false_contacts import FalseContactConfig
+    log = simulate(SimConfig(duration_s=10.0, seed=1, false_contacts=FalseContactConfig(0.05)))[0].without_groundtruth()
+    cfg = FilterConfig(estimate_bias=False, contact_gate_nis=11.3, cov_every=10 ** 9, std_every=10 ** 9)
+    off, on = (run_filter(log, replace(cfg, touchdown_speed_m_s=v)).stats for v in (None, 0.3))
+    assert off.touchdowns_deferred == 0 and on.touchdowns_deferred > 0
+    assert on.contacts.reinit - 1 < (off.contacts.reinit - 1) / 2, (on.contacts, off.contacts)
+    assert any("touchdown speed" in n for n in on.notes())
+    with pytest.raises(Exception, match="touchdown_speed_m_s"):
+        FilterConfig(touchdown_speed_m_s=0.0)

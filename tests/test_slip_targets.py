@@ -1,8 +1,9 @@
-"""Issue targets for slips, from the command line's start (scripts/contact_faults.py runs three seeds and the
-false contact flags): on a 30 s walk with 8 slips of 3-10 cm, with the contact gate (--contact-gate 11.3) the
-filter, the batch and the fixed-lag smoother keep their velocity RMSE after 10 s within 1.2x of the same walk
-without slips and their final position error within +2 cm of it; the unprotected filter loses far more (the
-smoothers too: docs/model.md), and its notes say so."""
+"""Issue targets for slips and false contact flags, from the command line's start (scripts/contact_faults.py runs
+three seeds): on a 30 s walk with 8 slips of 3-10 cm, and on one with 5 % false flags, with the contact gate
+(--contact-gate 11.3) and touchdowns confirmed by the sole's speed (--touchdown-speed 0.3) the filter, the batch
+and the fixed-lag smoother keep their velocity RMSE after 10 s within 1.2x of the same walk without faults and
+their final position error within +2 cm of it; the unprotected filter loses far more on slips (the smoothers
+too: docs/model.md), and its notes say so."""
 import contextlib
 import io
 import json
@@ -22,7 +23,7 @@ def _run(argv):
 @pytest.fixture(scope="module")
 def walks(tmp_path_factory):
     root = tmp_path_factory.mktemp("slips")
-    for name, flags in (("plain", []), ("slips", ["--slip", "8"])):
+    for name, flags in (("plain", []), ("slips", ["--slip", "8"]), ("false", ["--false-contacts", "0.05"])):
         _run(["simulate", str(root / name), "--duration", "30", "--seed", "1", *flags])
     return root
 
@@ -36,12 +37,14 @@ def _scores(root, log, command, flags):
 
 @pytest.mark.parametrize("command", [["filter"], ["smooth", "--mode", "batch", "--no-cov"],
                                      ["smooth", "--mode", "fixed-lag", "--no-cov"]], ids=["filter", "batch", "fixed-lag"])
-def test_the_contact_gate_meets_the_slip_targets(walks, command):
-    gate = ["--contact-gate", "11.3"]
+def test_the_contact_gate_meets_the_slip_and_false_flag_targets(walks, command):
+    gate = ["--contact-gate", "11.3", "--touchdown-speed", "0.3"]
     plain = _scores(walks, "plain", command, gate)
-    slips = _scores(walks, "slips", command, gate)
-    assert slips[0] <= 1.2 * plain[0], (plain, slips)
-    assert slips[1] <= plain[1] + 0.02, (plain, slips)
+    got = {fault: _scores(walks, fault, command, gate) for fault in ("slips", "false")}
+    for fault, (v, final, _) in got.items():
+        assert v <= 1.2 * plain[0], (fault, plain, got[fault])
+        assert final <= plain[1] + 0.02, (fault, plain, got[fault])
+    slips = got["slips"]
     if command == ["filter"]:           # unprotected it loses far more (the smoothers' figures: contact_faults.py)
         unprotected = _scores(walks, "slips", command, [])
         assert unprotected[0] > 2.0 * plain[0] and unprotected[1] > plain[1] + 0.1, (plain, unprotected)

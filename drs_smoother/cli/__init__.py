@@ -24,6 +24,7 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
     "init": "--init", "noise": "--noise", "scheduler": "--scheduler", "output": "-o", "tum": "--tum",
     "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov", "SmootherConfig.flat_feet": "--flat-feet",
+    "FilterConfig.contact_gate_reanchor": "--contact-gate-reanchor", "FilterConfig.touchdown_speed_m_s": "--touchdown-speed",
 }
 
 

@@ -162,7 +162,13 @@ def add_robust_contact_flags(p, smoother: bool) -> None:
     """--contact-gate (the filter's, and a smoother's front end's) and, for a smoother, --robust-contacts."""
     p.add_argument("--contact-gate", type=positive(float), default=None, metavar="NIS",
                    help="reject a leg-kinematics position update whose NIS exceeds NIS (a slip or a false contact: "
-                        "the contact point re-anchored, counted in the notes; default: off)")
+                        "not applied, counted in the notes; default: off)")
+    p.add_argument("--contact-gate-reanchor", type=positive(int), default=1, metavar="N",
+                   help="with --contact-gate: after N rejections of a foot in a row (or one with NIS over 40) its "
+                        "contact point is re-anchored from the kinematics (default: 1)")
+    p.add_argument("--touchdown-speed", type=positive(float), default=None, metavar="M_S",
+                   help="a foot whose flag rises while the support foot is down takes support only once its sole "
+                        "moves slower than M_S relative to the support sole (e.g. 0.25; default: at once)")
     if smoother:
         p.add_argument("--robust-contacts", type=positive(float), default=None, metavar="K",
                        help="the leg-kinematics and foot-motion factors under GTSAM's Huber loss with threshold K "

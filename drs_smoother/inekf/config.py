@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ..errors import DrsError
+from ..errors import DrsError, SettingError
 from ..estimators import FILTER_VARIANTS
 from ..options import ContactPolicy, Variant
 from ..lie import hat
@@ -58,15 +58,25 @@ class FilterConfig:
     imu_hole_gyro_std_rad_s: float = 0.5
     imu_hole_accel_std_m_s2: float = 2.0
     # a contact's leg-kinematics position innovation with a NIS above this (3 DOF; 40: p = 1e-8 for a foot that
-    # stays) is a slip or a false contact: not applied, the contact point re-anchored from the kinematics.
+    # stays) is a slip or a false contact: not applied; after contact_gate_reanchor rejections in a row (a
+    # slip persists, an outlier does not) the contact point is re-anchored from the kinematics.
     # None (the default until it is measured on every surface family): every update applied
     contact_gate_nis: float | None = None
+    contact_gate_reanchor: int = 1
+    # single support: a foot whose flag rises while the support foot is down takes support only once its sole
+    # moves slower than this relative to the support sole (m/s; base frame, from the kinematics and the gyro,
+    # smoothed over 20 ms): a flag raised in swing is not a touchdown. None: at once (Gao & Gu's)
+    touchdown_speed_m_s: float | None = None
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
             raise DrsError(f"linearize_vd: 'surface' or 'measured', got '{self.linearize_vd}'")
         if self.vd_model not in ("state", "input"):
             raise DrsError(f"vd_model: 'state' or 'input', got '{self.vd_model}'")
+        if self.touchdown_speed_m_s is not None and not self.touchdown_speed_m_s > 0:
+            raise SettingError("FilterConfig.touchdown_speed_m_s", f"positive, got {self.touchdown_speed_m_s}")
+        if self.contact_gate_reanchor < 1:
+            raise SettingError("FilterConfig.contact_gate_reanchor", f"at least 1, got {self.contact_gate_reanchor}")
         object.__setattr__(self, "contacts", ContactPolicy.of(self.contacts, "FilterConfig.contacts"))
         object.__setattr__(self, "variant", Variant.of(self.variant, "FilterConfig.variant"))
 

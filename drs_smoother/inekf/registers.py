@@ -16,25 +16,26 @@ from ..numba_cache import njit
 # integer registers
 (I_N_IMU, I_N_KIN, I_N_SURF, I_N_FV, I_HELD, I_HELD_ROW, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL, I_HAS_SUPPORT,
  I_N_SWITCH, I_N_REINIT, I_N_TOUCH, I_N_LIFT, I_MAX_COLS, I_DEB_STARTED, I_N_INTERVALS, I_FALLBACK, I_NIS_DOF,
- I_DENSITY_N, I_BASE_IMU, I_BASE_KIN, I_GATED) = range(23)
-N_INT = 23          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first IMU and kinematics samples;
-#                     I_GATED: the support foot's latest update was rejected by the contact gate
+ I_DENSITY_N, I_BASE_IMU, I_BASE_KIN, I_REANCHORED, I_SUP_HELD) = range(24)
+N_INT = 24          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first IMU and kinematics samples;
+#                     I_REANCHORED: the support column was re-anchored (the smoothers' next support point starts
+#                     at the next accepted sample); I_SUP_HELD: the support foot is held through a dropped flag
 # float registers
-(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY) = range(6)
-N_FLOAT = 6
+(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY, F_T_KIN_PREV) = range(7)
+N_FLOAT = 7         # F_T_KIN_PREV: the previous kinematics sample's time (the feet's rates)
 # per measurement kind: up to MAX_COUNTERS integer and float counters, MAX_INNOVATIONS innovation kinds
 # (each: NIS sum, log det S sum, rows; the trials' mean)
-MAX_COUNTERS, MAX_INNOVATIONS = 8, 2
+MAX_COUNTERS, MAX_INNOVATIONS = 12, 2
 # configuration (floats), with_bias etc. as flags
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
- C_VD_STATE, C_HOLE_GYRO, C_HOLE_ACCEL, C_CONTACT_GATE) = range(21)
-N_CONFIG = 21
+ C_VD_STATE, C_HOLE_GYRO, C_HOLE_ACCEL, C_CONTACT_GATE, C_REANCHOR, C_TOUCH_SPEED) = range(23)
+N_CONFIG = 23
 
 # the groups the compiled functions take
 LoopRegisters = namedtuple("LoopRegisters", [
     "si", "sf", "cfg", "counts", "fcounts", "innovations", "g", "u_belt", "up", "stable", "raw", "since",
-    "was_down", "has_column", "columns", "intervals"])
+    "was_down", "has_column", "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred"])
 LoopState = namedtuple("LoopState", ["R", "v", "p", "bias"])
 LoopOutputs = namedtuple("LoopOutputs", [
     "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
@@ -51,7 +52,7 @@ def named_state(t):
 @njit(cache=True)
 def named_registers(t):
     return LoopRegisters(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
-                         t[14], t[15])
+                         t[14], t[15], t[16], t[17], t[18], t[19])
 
 
 @njit(cache=True)
@@ -63,28 +64,31 @@ def named_outputs(t):
 class EngineRegisters:
     """The event loop's state besides the filter state (the module docstring): integer and float
     registers, the debouncer's per-foot flags, the contact model's per-foot arrays, the first IMU
-    intervals."""
+    intervals, each foot's run of updates the contact gate rejected, each sole's previous position and smoothed rate
+    in the base frame and whether its touchdown waits for it to be still (kinds/kinematics.py)."""
 
     FIELDS = ("si", "sf", "counts", "fcounts", "innovations", "stable", "raw", "since", "was_down", "has_column",
-              "columns", "intervals")
+              "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred")
 
     def __init__(self, si, sf, counts, fcounts, innovations, stable, raw, since, was_down, has_column, columns,
-                 intervals):
+                 intervals, rejected, h_prev, h_rate, deferred):
         self.si, self.sf, self.counts, self.fcounts, self.innovations = si, sf, counts, fcounts, innovations
         self.stable, self.raw, self.since = stable, raw, since
         self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
+        self.rejected, self.h_prev, self.h_rate, self.deferred = rejected, h_prev, h_rate, deferred
 
     @classmethod
     def start(cls, n_feet: int, t0: float, n_kinds: int) -> "EngineRegisters":
         si = np.zeros(N_INT, np.int64)
         si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N] = -1, 1, -1, -1
         sf = np.zeros(N_FLOAT)
-        sf[F_T_CUR], sf[F_T_IMU_LAST], sf[F_T_IMU0] = t0, np.nan, t0
+        sf[F_T_CUR], sf[F_T_IMU_LAST], sf[F_T_IMU0], sf[F_T_KIN_PREV] = t0, np.nan, t0, np.nan
         F = n_feet
         return cls(si, sf, np.zeros((n_kinds, MAX_COUNTERS), np.int64), np.zeros((n_kinds, MAX_COUNTERS)),
                    np.zeros((n_kinds, MAX_INNOVATIONS, 3)), np.zeros(F, np.bool_), np.zeros(F, np.bool_),
                    np.full(F, np.nan), np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.zeros(F, np.int64),
-                   np.zeros(50))
+                   np.zeros(50), np.zeros(F, np.int64), np.full((F, 3), np.nan), np.full((F, 3), np.nan),
+                   np.zeros(F, np.bool_))
 
     def copy(self) -> "EngineRegisters":
         return EngineRegisters(*(getattr(self, k).copy() for k in self.FIELDS))
@@ -93,7 +97,7 @@ class EngineRegisters:
         """The registers as the compiled loop takes them (LoopRegisters' fields), with the run's configuration."""
         return (self.si, self.sf, cfg, self.counts, self.fcounts, self.innovations, g, u_belt, up,
                              self.stable, self.raw, self.since, self.was_down, self.has_column, self.columns,
-                             self.intervals)
+                             self.intervals, self.rejected, self.h_prev, self.h_rate, self.deferred)
 
 
 def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:
@@ -110,6 +114,8 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_VD_STATE] = config.vd_model == "state"
     c[C_HOLE_GYRO], c[C_HOLE_ACCEL] = config.imu_hole_gyro_std_rad_s, config.imu_hole_accel_std_m_s2
     c[C_CONTACT_GATE] = config.contact_gate_nis if config.contact_gate_nis is not None else 0.0
+    c[C_REANCHOR] = config.contact_gate_reanchor
+    c[C_TOUCH_SPEED] = config.touchdown_speed_m_s if config.touchdown_speed_m_s is not None else 0.0
     return c
 
 

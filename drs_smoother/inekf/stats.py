@@ -43,6 +43,10 @@ class FilterStats:
     camera_before_imu: int = 0              # camera base poses before the first IMU sample (skipped)
     contacts_rejected: int = 0              # leg-kinematics updates the contact gate rejected (contact_gate_nis)
     contacts_suspect: int = 0               # applied ones with a position NIS over kinematics.SUSPECT_NIS (40)
+    contacts_reanchored: int = 0            # contact points re-anchored after contact_gate_reanchor rejections in a row
+    contacts_held: int = 0                  # support feet held through a dropped flag (no other foot down)
+    contacts_landed_elsewhere: int = 0      # held feet whose first update failed the check: re-initialised
+    touchdowns_deferred: int = 0            # flags raised on a moving foot (touchdown_speed_m_s): support waited
     # per innovation kind (the kinds' INNOVATIONS): (NIS sum, log det S sum, rows), the trials' mean
     innovations: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)   # counters of kinds that have no field here, by name
@@ -87,12 +91,20 @@ class FilterStats:
             notes.append(f"{self.orientation_before_surface} orientation measurements before the first surface "
                          "sample skipped")
         if self.contacts_rejected:
-            notes.append(f"{self.contacts_rejected} leg-kinematics updates rejected by the contact gate (a slip or a false contact: "
-                         "the contact point re-anchored from the kinematics)")
+            notes.append(f"{self.contacts_rejected} leg-kinematics updates rejected by the contact gate (a slip or a false "
+                         f"contact; {self.contacts_reanchored} contact points re-anchored from the kinematics after "
+                         "rejections in a row)")
         if self.contacts_suspect:
             notes.append(f"{self.contacts_suspect} leg-kinematics updates applied far outside their covariance (position "
                          "NIS over 40): slips or false contact flags? the contact gate (contact_gate_nis, --contact-gate "
                          "11.3) rejects such updates")
+        if self.contacts_held:
+            notes.append(f"{self.contacts_held} support-foot flags dropped with no other foot down: the foot held, its "
+                         f"point checked when the flag returned ({self.contacts_landed_elsewhere} landed elsewhere: "
+                         "re-initialised)")
+        if self.touchdowns_deferred:
+            notes.append(f"{self.touchdowns_deferred} contact flags raised on a foot moving faster than the touchdown "
+                         "speed: it took support only once still, if at all")
         if self.late_rejected_total:
             notes.append(f"{self.late_rejected_total} measurements arrived too late and were rejected")
         c = self.contacts

@@ -6,10 +6,17 @@ been 1 for `debounce_s` without a break, and as lifted once it has been 0 for
 sample (in time order):
 - a foot that touches down while the support foot is still down becomes the
   support foot through the jump d+ = d + R h_d (double support: the newest
-  foot supports);
+  foot supports; with FilterConfig.touchdown_speed_m_s once its sole is still
+  relative to the support sole, kinds/kinematics.py: a flag raised in swing
+  is no touchdown);
 - if the support foot lifts off with another foot down, or a foot touches
   down with none supporting, the column is re-initialised from the base:
   d = p + R h_p (its right-invariant error equals xi_p, so P_dd = P_pp);
+- if the support foot lifts off with no other foot down (a flag dropped in
+  stance, or a flight phase), it stays the support foot, held: its point
+  moves with the surface, unmeasured, and when its flag returns the filter
+  checks the first update against the held point (a failed check
+  re-initialises it: the foot landed elsewhere; kinds/kinematics.py);
 - measurements use the support foot only while its raw flag is 1.
 Kinematics may be missing (NaN) for a foot out of contact (feet.csv, docs/formats.md):
 an action that needs a foot's kinematics waits for a sample where they are
@@ -55,11 +62,12 @@ def debounce_update(t, raw, stable, raw_now, since, started, hold_s):
 
 
 @njit(cache=True)
-def support_step(cur, first, initial, down, started, use, was_down):
+def support_step(cur, first, initial, down, started, use, was_down, still):
     """The support policy at one kinematics sample (module docstring), was_down updated in place.
     cur: the support foot before (-1 none); first: no sample seen yet; initial: the foot to start on
     (-1: any); down: debounced flags, started: whether any contact sample was seen; use: usable
-    kinematics. Returns (foot, action, previous, measure)."""
+    kinematics; still: the feet that may take support from a support foot (FilterConfig.touchdown_speed_m_s; a
+    touchdown of a foot that is not still waits). Returns (foot, action, previous, measure); a foot returned that is not down is held."""
     previous, action = cur, NONE
     F = use.shape[0]
     if not started:
@@ -75,7 +83,7 @@ def support_step(cur, first, initial, down, started, use, was_down):
     else:
         new = -1
         for f in range(F):
-            if down[f] and not was_down[f] and use[f] and f != cur:
+            if down[f] and not was_down[f] and use[f] and still[f] and f != cur:
                 new = f
                 break
         if down[cur] and new >= 0 and use[cur]:
@@ -90,11 +98,10 @@ def support_step(cur, first, initial, down, started, use, was_down):
                     break
             if found >= 0:
                 cur, action = found, REINIT
-            else:
-                cur = -1
-    # a touchdown whose kinematics are missing stays 'new' until a usable sample
+            # else: no foot down, the support foot is held (the module docstring)
+    # a touchdown whose kinematics are missing, or (with a support foot) that is not still, stays 'new'
     for f in range(F):
-        was_down[f] = down[f] and (use[f] or was_down[f])
+        was_down[f] = down[f] and ((use[f] and (still[f] or cur < 0 or f == cur)) or was_down[f])
     return cur, action, previous, cur >= 0 and use[cur]
 
 
@@ -187,7 +194,8 @@ class SupportPolicy:
         started = down is not None
         down = np.zeros_like(self.was_down) if down is None else np.asarray(down, dtype=bool)
         foot, action, previous, measure = support_step(self.cur, self.first, -1 if self.initial is None else self.initial,
-                                                       down, started, np.asarray(usable, dtype=bool), self.was_down)
+                                                       down, started, np.asarray(usable, dtype=bool), self.was_down,
+                                                       np.ones_like(self.was_down))
         self.cur, self.first = int(foot), False
         self.n_switches += action == SWITCH
         self.n_reinit += action == REINIT

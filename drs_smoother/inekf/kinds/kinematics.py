@@ -17,10 +17,10 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..histories import Growing, smoothed_normal, surface_at
-from ..registers import (I_BASE_KIN, C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_SMOOTHING, C_SURF_STD, C_TILT_VAR, C_USE_ORIENT,
-                         I_DEB_STARTED, I_GATED, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
+from ..registers import (I_BASE_KIN, C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_REANCHOR, C_SMOOTHING,
+                         C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_T_KIN_PREV, I_HELD, I_HELD_ROW, I_DEB_STARTED, I_REANCHORED, I_SUP_HELD, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
                          I_N_SWITCH, I_N_TOUCH, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL)
-from . import surface
+from . import imu, surface
 from .counting import count_innovations
 
 LABEL = "kinematics"
@@ -28,13 +28,16 @@ CODE = 4
 PRIORITY = 2
 PROPAGATES = True
 COUNTERS = ("kinematics_before_imu", "kinematics_missing", "updates_position", "updates_orientation",
-            "orientation_before_surface", "contacts_rejected", "contacts_suspect")
+            "orientation_before_surface", "contacts_rejected", "contacts_suspect", "contacts_reanchored",
+            "contacts_held", "contacts_landed_elsewhere", "touchdowns_deferred")
 FLOAT_COUNTERS = ()
 INNOVATIONS = ("kinematics position", "sole orientation")
-N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE, N_REJECTED, N_SUSPECT = range(7)
+(N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE, N_REJECTED, N_SUSPECT, N_REANCHORED, N_HELD,
+ N_LANDED_ELSEWHERE, N_DEFERRED) = range(11)
 # an applied position update whose NIS (3 rows) exceeds this is counted as suspect (a slip or a false contact
 # the gate, when off, let through): chi-square(3) exceeds it with probability 1e-8
 SUSPECT_NIS = 40.0
+TOUCH_TAU_S = 0.02          # the soles' rates (touchdown_speed_m_s) smoothed over this time constant
 
 
 @dataclass(frozen=True)
@@ -236,6 +239,9 @@ def apply(t, r, d, P, x, reg, streams, out):
         touchdowns, liftoffs = columns_step(down, started, use, has_col)
         si[I_N_TOUCH] += touchdowns
         si[I_N_LIFT] += liftoffs
+        for f in range(F):
+            if not has_col[f]:
+                reg.rejected[f] = 0     # the contact gate's runs end with the contact
         # lift-offs, then touchdowns (columns keep the order they were added in)
         k = 0
         while k < K:
@@ -268,11 +274,19 @@ def apply(t, r, d, P, x, reg, streams, out):
                 out.st_has[j, f] = has_col[f]
                 out.st_measure_f[j, f] = has_col[f] and use[f]
     else:
+        still = _still_feet(t, r, reg, streams, finite)
+        for f in range(F):          # touchdowns waiting for the sole to be still, counted once each
+            waiting = down[f] and use[f] and not still[f] and not reg.was_down[f] and f != si[I_SUP_CUR]
+            if waiting and not reg.deferred[f]:
+                counts[CODE, N_DEFERRED] += 1
+            reg.deferred[f] = waiting
         foot, action, previous, measure = support_step(si[I_SUP_CUR], si[I_SUP_FIRST] != 0, si[I_SUP_INITIAL],
-                                                       down, started, use, reg.was_down)
+                                                       down, started, use, reg.was_down, still)
         si[I_SUP_CUR], si[I_SUP_FIRST] = foot, 0
         si[I_N_SWITCH] += action == SWITCH
         si[I_N_REINIT] += action == REINIT
+        if action != 0:
+            reg.rejected[:] = 0         # a new support point: the contact gate's runs start again
         if action == SWITCH and si[I_HAS_SUPPORT]:
             hd = kin_p[r, foot] - kin_p[r, previous]
             if has_J:
@@ -291,28 +305,16 @@ def apply(t, r, d, P, x, reg, streams, out):
         j = si[I_N_KIN] - si[I_BASE_KIN]
         if j < out.st_foot.shape[0]:
             out.st_foot[j], out.st_action[j], out.st_previous[j], out.st_measure[j] = foot, action, previous, measure
-    if L > 0 and cfg[C_CONTACT_GATE] > 0.0:      # the consistency gate: a slip or a false contact
-        kept = 0
-        for l in range(L):
-            cov = _with_contact_var(kin_cp[r, meas_feet[l]], cfg)
-            h = kin_p[r, meas_feet[l]].copy()
-            if kernel.position_nis(R, p, d, P, meas_cols[l], h, cov) > cfg[C_CONTACT_GATE]:
-                kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
-                counts[CODE, N_REJECTED] += 1
-            else:
-                meas_cols[kept], meas_feet[kept] = meas_cols[l], meas_feet[l]
-                kept += 1
-        if not multi:
-            # for the smoothers (the recorded steps): a rejected sample is not measured, and the first one
-            # accepted after rejections starts a new support point (no foot motion across the slip)
-            j = si[I_N_KIN] - si[I_BASE_KIN]
-            if j < out.st_action.shape[0]:
-                if kept == 0:
-                    out.st_measure[j] = False
-                elif si[I_GATED]:
-                    out.st_action[j] = REINIT
-            si[I_GATED] = kept == 0
-        L = kept
+        # held (support_step): the support foot's flag dropped with no other foot down; its first update when
+        # the flag returns is checked (_gate)
+        if action != 0:
+            si[I_SUP_HELD] = 0
+        elif foot >= 0 and not down[foot] and not use[foot] and not si[I_SUP_HELD]:
+            counts[CODE, N_HELD] += 1
+            si[I_SUP_HELD] = 1
+    resume = not multi and si[I_SUP_HELD] != 0 and L > 0
+    if L > 0 and (cfg[C_CONTACT_GATE] > 0.0 or resume):
+        L = _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
     if L > 0:
         d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L])
     j = si[I_N_KIN] - si[I_BASE_KIN]
@@ -320,6 +322,101 @@ def apply(t, r, d, P, x, reg, streams, out):
         out.kin_R[:, j], out.kin_v[:, j], out.kin_p[:, j] = R, v, p
     si[I_N_KIN] += 1
     return d, P
+
+
+@njit(cache=True)
+def _still_feet(t, r, reg, streams, finite):
+    """(F,) the feet that may take support from the support foot (support_step's still): with C_TOUCH_SPEED
+    > 0, those whose sole moves slower than it relative to the support sole, |h_rate_f - h_rate_s + w x (h_f -
+    h_s)| (base frame; h_rate: the soles' rates smoothed over TOUCH_TAU_S, w: the held gyro sample; the
+    surface's rotation between the two points neglected, w_s x step length: a few cm/s). Updates the rates."""
+    si, sf, cfg = reg.si, reg.sf, reg.cfg
+    kin_p = streams[CODE][0]
+    h_prev, h_rate = reg.h_prev, reg.h_rate
+    F = finite.shape[0]
+    still = np.ones(F, np.bool_)
+    if cfg[C_TOUCH_SPEED] <= 0.0:
+        return still
+    dt = t - sf[F_T_KIN_PREV]
+    for f in range(F):
+        if finite[f] and np.isfinite(h_prev[f, 0]) and dt > 0.0:
+            fresh = np.isnan(h_rate[f, 0])
+            a = 1.0 if fresh else dt / (dt + TOUCH_TAU_S)
+            for c in range(3):
+                rate = (kin_p[r, f, c] - h_prev[f, c]) / dt
+                h_rate[f, c] = rate if fresh else h_rate[f, c] + a * (rate - h_rate[f, c])
+        elif not finite[f]:
+            h_rate[f, :] = np.nan
+        if finite[f]:
+            h_prev[f] = kin_p[r, f]
+        else:
+            h_prev[f, :] = np.nan
+    sf[F_T_KIN_PREV] = t
+    s = si[I_SUP_CUR]
+    if s < 0 or not finite[s] or np.isnan(h_rate[s, 0]):
+        return still
+    w = streams[imu.CODE][0][si[I_HELD_ROW]] if si[I_HELD] else np.zeros(3)
+    for f in range(F):
+        if f == s or not finite[f] or np.isnan(h_rate[f, 0]):
+            continue
+        dh = kin_p[r, f] - kin_p[r, s]
+        u0 = h_rate[f, 0] - h_rate[s, 0] + w[1] * dh[2] - w[2] * dh[1]
+        u1 = h_rate[f, 1] - h_rate[s, 1] + w[2] * dh[0] - w[0] * dh[2]
+        u2 = h_rate[f, 2] - h_rate[s, 2] + w[0] * dh[1] - w[1] * dh[0]
+        still[f] = u0 * u0 + u1 * u1 + u2 * u2 <= cfg[C_TOUCH_SPEED] ** 2
+    return still
+
+
+@njit(cache=True, inline="always")
+def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume):
+    """The consistency check of the measured columns' position updates (a slip or a false contact); returns how
+    many are kept (meas_cols, meas_feet compacted in place).
+    - The contact gate (cfg C_CONTACT_GATE > 0): an update whose NIS exceeds it is not applied; after C_REANCHOR
+      rejections of a foot in a row, or at once over SUSPECT_NIS (not a chance excursion), the column is
+      re-anchored from the kinematics (a slip), and from then until the foot's contact ends at every rejection.
+    - resume (the support foot held through a dropped flag measured again): the held point is checked once,
+      against the gate or SUSPECT_NIS; over it the foot landed elsewhere and the column is re-initialised.
+    For the smoothers (the recorded steps): a rejected sample is not measured, and the first one accepted after
+    a re-anchoring starts a new support point (no foot motion across the slip)."""
+    R, p = x.R, x.p
+    si, cfg, counts, rejected = reg.si, reg.cfg, reg.counts, reg.rejected
+    kin_p, kin_cp = streams[CODE][0], streams[CODE][2]
+    gate = cfg[C_CONTACT_GATE]
+    kept = 0
+    for l in range(L):
+        f = meas_feet[l]
+        cov = _with_contact_var(kin_cp[r, f], cfg)
+        h = kin_p[r, f].copy()
+        nis = kernel.position_nis(R, p, d, P, meas_cols[l], h, cov)
+        if resume and nis > (gate if gate > 0.0 else SUSPECT_NIS):
+            kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
+            counts[CODE, N_LANDED_ELSEWHERE] += 1
+            si[I_REANCHORED] = 1
+        elif gate > 0.0 and nis > gate:
+            counts[CODE, N_REJECTED] += 1
+            rejected[f] += 1
+            if rejected[f] >= cfg[C_REANCHOR] or nis > SUSPECT_NIS:
+                kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
+                counts[CODE, N_REANCHORED] += 1
+                rejected[f] = max(rejected[f], cfg[C_REANCHOR])     # slipping: until its contact ends
+                si[I_REANCHORED] = 1
+        else:
+            if rejected[f] < cfg[C_REANCHOR]:
+                rejected[f] = 0
+            meas_cols[kept], meas_feet[kept] = meas_cols[l], f
+            kept += 1
+    if resume:
+        si[I_SUP_HELD] = 0
+    if not multi:
+        j = si[I_N_KIN] - si[I_BASE_KIN]
+        if j < out.st_action.shape[0]:
+            if kept == 0:
+                out.st_measure[j] = False
+            elif si[I_REANCHORED]:
+                out.st_action[j] = REINIT
+        if kept > 0:
+            si[I_REANCHORED] = 0
+    return kept
 
 
 @njit(cache=True, inline="always")
