@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .numba_cache import njit
+from .numba_cache import interpreted, njit
 
 
 @dataclass(frozen=True)
@@ -92,6 +92,12 @@ def _compose(Ra, pa, Rb, pb, R, p):
                 s += Ra[i, k] * Rb[k, j]
             R[i, j] = s
         p[i] = acc
+
+
+if interpreted():       # the interpreted core (numba_cache.interpret_uncompiled): NumPy's products, not loops
+    def _compose(Ra, pa, Rb, pb, R, p):     # noqa: F811
+        R[:] = Ra @ Rb
+        p[:] = pa + Ra @ pb
 
 
 @njit(cache=True)

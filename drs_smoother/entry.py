@@ -10,4 +10,4 @@ def main() -> int:
     except KeyboardInterrupt:
         print("drs-smoother: interrupted", file=sys.stderr)
         return 130
-    return run()
+    return run(first_run=True)

@@ -2,9 +2,11 @@
 """The first run of a fresh install: wall time and peak memory of the commands a new user types first, with
 numba's cache empty (a temporary NUMBA_CACHE_DIR), and the same commands again with the cache filled.
 
-Runs, each in its own process: `drs-smoother filter LOG -o EST.csv` on a 2 s simulated log, then `smooth`
-on it (the filter core is cached by then: what `smooth` adds), then both again warm; and, with a second empty
-cache, `drs-smoother demo` (the README's main job; --demo-duration to shorten it, 0 to skip).
+Runs, each in its own process: `drs-smoother filter LOG -o EST.csv` on a 2 s simulated log (a fresh install's
+first run: the core interpreted while the background warm-up compiles it, drs_smoother/warmup.py), then `smooth`
+on it at once (the warm-up still running), then the wait for the warm-up to finish (its time since the first
+command), then both again warm; and, with a second empty cache, `drs-smoother demo` (the README's main job, a
+30 s log: compiled in the foreground; --demo-duration to shorten it, 0 to skip).
 Targets (issue 31): the first filter <= 15 s, the first smooth <= 15 s, install and demo <= 90 s.
 Usage: python scripts/bench_first_run.py [--demo-duration 30] [--keep DIR]
 """
@@ -31,7 +33,8 @@ def timed(argv: list[str], env: dict) -> tuple[float, float, str]:
     if proc.returncode != 0:
         raise SystemExit(f"{' '.join(argv)}: exit {proc.returncode}: {err.strip().splitlines()[-1:]}")
     lines = [ln for ln in err.splitlines() if ln.strip()]
-    return wall, usage.ru_maxrss / 1024.0, next((ln for ln in lines if "compiling" in ln), lines[-1] if lines else "")
+    return wall, usage.ru_maxrss / 1024.0, next((ln for ln in lines if "compiling" in ln or "interprets" in ln),
+                                                 lines[-1] if lines else "")
 
 
 def main() -> None:
@@ -48,12 +51,20 @@ def main() -> None:
     rows = []
     cache = work / "cache"
     shutil.rmtree(cache, ignore_errors=True)
-    env = {**os.environ, "NUMBA_CACHE_DIR": str(cache)}
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DRS_SMOOTHER_")}
+    env["NUMBA_CACHE_DIR"] = str(cache)
+    from drs_smoother import warmup
+    t_first = time.perf_counter()
     for state in ("empty cache", "cached"):
         for cmd in (["filter", str(log), "-o", str(work / "f.csv")],
                     ["smooth", str(log), "-o", str(work / "s.csv"), "--no-cov"]):
             wall, rss, line = timed(exe + cmd, env)
             rows.append((f"{cmd[0]} (2 s log)", state, wall, rss, line))
+        if state == "empty cache":
+            while warmup.running() is not None:
+                time.sleep(0.5)
+            rows.append(("background warm-up", "done", time.perf_counter() - t_first, float("nan"),
+                         "compiled since the first command started"))
     if args.demo_duration > 0:
         shutil.rmtree(cache, ignore_errors=True)
         for state in ("empty cache", "cached"):

@@ -1,4 +1,5 @@
 """Shared, session-scoped logs and estimator runs: built once, on first use, for the whole suite."""
+import os
 import sys
 from functools import lru_cache
 from pathlib import Path
@@ -6,6 +7,10 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
+# the commands the tests start compile the core as a library call does (no interpreted first run, no warm-up in
+# the background: tests/test_compile_notice.py sets these itself)
+os.environ.setdefault("DRS_SMOOTHER_INTERPRET", "never")
+os.environ.setdefault("DRS_SMOOTHER_NO_WARMUP", "1")
 
 # seeds of the accuracy tests: figures that depend on the noise are bounded over all of them
 SEEDS = (1, 2, 3)

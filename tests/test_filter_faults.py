@@ -185,6 +185,7 @@ def test_a_support_flag_dropped_in_stance_is_held_and_checked_when_it_returns():
         res = run_filter(log.without_groundtruth(), cfg)
         out[name] = (summarize(estimate_errors(res.estimate(), log.groundtruth), settle_s=3.0).rmse_v_m_s, res.stats)
     dropped, slid = out["dropped"][1], out["slid unflagged"][1]
+    assert out["plain"][1].contacts_held == 0                              # a clean walk holds nothing
     assert dropped.contacts_held == len(spans) and dropped.contacts_landed_elsewhere == 0
     assert dropped.contacts.reinit == out["plain"][1].contacts.reinit          # no support point lost
     assert out["dropped"][0] < 1.1 * out["plain"][0], out

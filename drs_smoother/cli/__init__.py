@@ -47,9 +47,40 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def main(argv: list[str] | None = None) -> int:
+# a first run (numba's cache without the core) of `filter` or `smooth` on a log of at most this many IMU rows
+# interprets the core (about 10 s at 500 Hz: some 5 ms per IMU row with both bias models, against 1.5-2 minutes
+# of compiling) while warmup.py compiles it in the background
+INTERPRET_MAX_IMU_ROWS = 5000
+
+
+def _interpret_first_run(argv: list[str]) -> None:
+    """The core interpreted for this process when it is not compiled yet and the log is short (above);
+    DRS_SMOOTHER_INTERPRET=never keeps the compile in the foreground. Decided from argv before the parser is
+    built (building it imports the compiled modules): the log is the first argument naming a folder with an
+    imu.csv."""
+    if not argv or argv[0] not in ("filter", "smooth") or os.environ.get("DRS_SMOOTHER_INTERPRET") == "never":
+        return
+    imu = next((os.path.join(a, "imu.csv") for a in argv[1:] if os.path.isfile(os.path.join(a, "imu.csv"))), None)
+    if imu is None:
+        return                  # the command says what is wrong with the log
+    try:
+        with open(imu, "rb") as f:
+            rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
+    except OSError:
+        return
+    from .. import numba_cache
+    if rows <= INTERPRET_MAX_IMU_ROWS and not numba_cache.core_is_cached() and numba_cache.interpret_uncompiled():
+        from .. import warmup
+        warmup.start()
+
+
+def main(argv: list[str] | None = None, first_run: bool = False) -> int:
+    """The command line (argv: sys.argv[1:] when None). first_run: the console script's process, which may
+    interpret the core on a fresh install (_interpret_first_run); never for a call inside a program."""
     global _interrupted
     _interrupted = False
+    if first_run:
+        _interpret_first_run(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
     clear()

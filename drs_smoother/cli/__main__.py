@@ -3,4 +3,4 @@ import sys
 
 from . import main
 
-sys.exit(main())
+sys.exit(main(first_run=True))

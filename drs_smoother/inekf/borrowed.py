@@ -14,6 +14,8 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic
 
+from ..numba_cache import interpreted
+
 
 def _borrow(context, builder, ty, value):
     """value (of numba type ty) with every array in it re-made without its owner (meminfo, parent)."""
@@ -42,3 +44,9 @@ def borrowed(typingctx, group):
     def codegen(context, builder, signature, args):
         return _borrow(context, builder, signature.args[0], args[0])
     return group(group), codegen
+
+
+if interpreted():                   # plain Python (numba_cache.interpret_uncompiled): nothing is counted
+    def borrowed(group):            # noqa: F811
+        """group itself (the interpreted core keeps Python's references)."""
+        return group

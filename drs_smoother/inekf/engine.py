@@ -229,6 +229,12 @@ def compile_notice() -> str | None:
     """A line for the user when the compiled loop is not in numba's cache yet (a fresh install, or its sources
     changed): the first call then compiles it, for a minute or two; None when it is cached (or numba's cache
     cannot be asked)."""
+    from ..numba_cache import interpreted
+    if interpreted():
+        from ..warmup import STARTED
+        return ("the filter core is not compiled yet: this run interprets it (a short log: seconds)" +
+                (f", while a background process (pid {STARTED[0]}) compiles it into numba's cache, once (about 2 "
+                 "minutes)" if STARTED else ""))
     try:
         cached = bool(apply_events._cache._cache_file._load_index())     # numba's index of cached signatures
     except Exception:           # noqa: BLE001 (a numba without this layout: say nothing)

@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from ..lie import SERIES, SMALL_ANGLE
-from ..numba_cache import njit
+from ..numba_cache import interpreted, njit
 
 _SERIES4 = np.ascontiguousarray(SERIES[:4])
 _SMALL = float(SMALL_ANGLE)
@@ -106,6 +106,17 @@ def small_matvec(A, x):
             acc += A[i, k] * x[k]
         out[i] = acc
     return out
+
+
+if interpreted():       # the interpreted core (numba_cache.interpret_uncompiled): NumPy's products, not loops
+    def small_matmul(A, B):         # noqa: F811
+        return A @ B
+
+    def small_matmul_t(A, B):       # noqa: F811
+        return A @ B.T
+
+    def small_matvec(A, x):         # noqa: F811
+        return A @ x
 
 
 @njit(cache=True)

@@ -1,0 +1,71 @@
+"""The compiled core built in the background, once: `python -m drs_smoother.warmup`.
+
+A first run on a short log interprets the core (numba_cache.interpret_uncompiled) and starts this in a process
+of its own, at low priority (`start`): it runs `filter` (both bias models) and the batch `smooth` on a 2 s
+simulated walk in a temporary folder, which compiles into numba's cache what those commands use, so that the
+next command loads it in about a second. A lock file beside the temporary files keeps it to one at a time.
+"""
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+STARTED: list[int] = []          # the pid of the warm-up this process started (start)
+LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-warmup-{os.getuid() if hasattr(os, 'getuid') else 0}.pid"
+
+
+def running() -> int | None:
+    """The pid of a warm-up that is running (its lock file names a live process), else None."""
+    try:
+        pid = int(LOCK.read_text().strip())
+        os.kill(pid, 0)
+        return pid
+    except (OSError, ValueError):
+        return None
+
+
+def start() -> int | None:
+    """Start the warm-up in the background (detached, nice 10, output discarded) unless one is running or
+    DRS_SMOOTHER_NO_WARMUP is set; returns its pid (or the running one's), None when not started."""
+    if os.environ.get("DRS_SMOOTHER_NO_WARMUP"):
+        return None
+    pid = running()
+    if pid is not None:
+        return pid
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    proc = subprocess.Popen([sys.executable, "-m", "drs_smoother.warmup"], env=env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=(lambda: os.nice(10)) if hasattr(os, "nice") else None)
+    STARTED.append(proc.pid)
+    return proc.pid
+
+
+def main() -> int:
+    """Compile by running the commands (module docstring); the lock file held meanwhile."""
+    if running() not in (None, os.getpid()):
+        return 0
+    LOCK.write_text(f"{os.getpid()}\n")
+    try:
+        from .cli import main as cli
+        with tempfile.TemporaryDirectory(prefix="drs-smoother-warmup-") as tmp, \
+                contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            log = Path(tmp) / "walk"
+            for argv in (["simulate", str(log), "--duration", "2", "--seed", "1"],
+                         ["filter", str(log), "-o", str(Path(tmp) / "f.csv")],
+                         ["smooth", str(log), "-o", str(Path(tmp) / "s.csv"), "--mode", "batch", "--no-cov"]):
+                if cli(argv) != 0:
+                    return 1
+        return 0
+    finally:
+        with contextlib.suppress(OSError):
+            if running() == os.getpid():
+                LOCK.unlink()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
