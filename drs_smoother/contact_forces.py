@@ -6,7 +6,7 @@ the newton (the thresholds said are the ones used), unless
 metadata.json's "contact_force" gives them: {"on_n": N, "off_n": N, "dwell_s": s}."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -26,12 +26,13 @@ class ForceTrigger:
     off_n: float
     dwell_s: float
     weight_n: float | None             # None: the thresholds were given
+    source: str = "foot_force.csv"     # the file of the normal forces (foot_wrench.csv: its force z)
 
     def describe(self) -> str:
         how = (f"{ON_SHARE:g} and {OFF_SHARE:g} of the weight {self.weight_n:.0f} N (the summed normal forces' "
                f"median over the first {STANDING_S:g} s; metadata.json \"contact_force\" sets them)"
                if self.weight_n is not None else "metadata.json's \"contact_force\"")
-        return (f"contacts from foot_force.csv: made above {self.on_n:.0f} N, broken below {self.off_n:.0f} N, "
+        return (f"contacts from {self.source}: made above {self.on_n:.0f} N, broken below {self.off_n:.0f} N, "
                 f"{1e3 * self.dwell_s:g} ms dwell ({how})")
 
 
@@ -60,9 +61,11 @@ def force_trigger(force: FootForceStream, given: dict | None = None) -> ForceTri
     return ForceTrigger(float(round(ON_SHARE * weight)), float(round(OFF_SHARE * weight)), DWELL_S, weight)
 
 
-def flags_from_forces(force: FootForceStream, given: dict | None = None) -> tuple[ContactStream, ForceTrigger]:
-    """The contact flags of a log without contacts.csv and the trigger that made them (force_trigger's)."""
-    trigger = force_trigger(force, given)
+def flags_from_forces(force: FootForceStream, given: dict | None = None,
+                      source: str = "foot_force.csv") -> tuple[ContactStream, ForceTrigger]:
+    """The contact flags of a log without contacts.csv and the trigger that made them (force_trigger's; source:
+    the file the normal forces came from, as describe() says it)."""
+    trigger = replace(force_trigger(force, given), source=source)
     return contacts_from_forces(force, trigger), trigger
 
 

@@ -321,13 +321,14 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
 
     wrench = opt(FootWrenchStream)
     forces, trigger = opt(FootForceStream), None
+    forces_file = FootForceStream.FILE
     if forces is None and wrench is not None:           # the normal forces are the wrenches' force z
-        forces = wrench.normal_force()
+        forces, forces_file = wrench.normal_force(), FootWrenchStream.FILE
     if flags_file == ContactStream.FILE:
         contacts = _read_stream(folder, ContactStream, ctx)
     else:
         from .contact_forces import flags_from_forces
-        contacts, trigger = flags_from_forces(forces, meta.extra.get("contact_force"))
+        contacts, trigger = flags_from_forces(forces, meta.extra.get("contact_force"), forces_file)
     log = WalkingLog(
         metadata=meta,
         imu=_read_stream(folder, ImuStream, ctx),

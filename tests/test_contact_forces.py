@@ -93,6 +93,7 @@ def test_foot_wrench_csv_gives_the_normal_forces_and_the_flags(tmp_path):
     got = read_log(out)
     np.testing.assert_array_equal(got.foot_force.force_n, F)
     np.testing.assert_array_equal(got.foot_wrench.wrench[:, :, 3], 0.01 * F)
+    assert got.contact_trigger.describe().startswith("contacts from foot_wrench.csv")
     np.testing.assert_array_equal(got.contacts.in_contact, log.contacts.in_contact)
     again = write_log(got, tmp_path / "again")
     assert (again / "foot_wrench.csv").is_file() and not (again / "foot_force.csv").exists()
