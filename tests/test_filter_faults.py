@@ -213,7 +213,7 @@ def test_the_support_policy_holds_a_dropped_support_foot_and_waits_for_a_still_t
     and takes support (the jump) at the first sample where it is still."""
     from drs_smoother.inekf.contact_models.support_foot import NONE, SWITCH, support_step
     was_down = np.array([True, False])
-    yes, both = np.array([True, True]), np.array([True, True])
+    both = np.array([True, True])
 
     def step(cur, down, still=both):
         return support_step(cur, False, -1, np.array(down), True, np.array(down) | np.array([cur == 0, cur == 1]),
@@ -223,7 +223,7 @@ def test_the_support_policy_holds_a_dropped_support_foot_and_waits_for_a_still_t
     assert step(0, [True, False])[:2] == (0, NONE)                   # back: the same point
     assert step(0, [True, True], [True, False])[:2] == (0, NONE)     # a moving foot's flag: waits
     assert not was_down[1]
-    assert step(0, [True, True], yes)[:2] == (1, SWITCH)             # still: the jump
+    assert step(0, [True, True], both)[:2] == (1, SWITCH)            # still: the jump
     assert was_down[1]
 
 

@@ -63,13 +63,17 @@ def _interpret_first_run(argv: list[str]) -> None:
     imu = next((os.path.join(a, "imu.csv") for a in argv[1:] if os.path.isfile(os.path.join(a, "imu.csv"))), None)
     if imu is None:
         return                  # the command says what is wrong with the log
+    rows = 0
     try:
         with open(imu, "rb") as f:
-            rows = sum(chunk.count(b"\n") for chunk in iter(lambda: f.read(1 << 20), b""))
+            for chunk in iter(lambda: f.read(1 << 20), b""):      # counted until the log is long
+                rows += chunk.count(b"\n")
+                if rows > INTERPRET_MAX_IMU_ROWS:
+                    return
     except OSError:
         return
     from .. import numba_cache
-    if rows <= INTERPRET_MAX_IMU_ROWS and not numba_cache.core_is_cached() and numba_cache.interpret_uncompiled():
+    if not numba_cache.core_is_cached() and numba_cache.interpret_uncompiled():
         from .. import warmup
         warmup.start()
 

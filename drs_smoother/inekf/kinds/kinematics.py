@@ -17,9 +17,10 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..histories import Growing, smoothed_normal, surface_at
-from ..registers import (I_BASE_KIN, C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_REANCHOR, C_SMOOTHING,
-                         C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_T_KIN_PREV, I_HELD, I_HELD_ROW, I_DEB_STARTED, I_REANCHORED, I_SUP_HELD, I_HAS_SUPPORT, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
-                         I_N_SWITCH, I_N_TOUCH, I_SUP_CUR, I_SUP_FIRST, I_SUP_INITIAL)
+from ..registers import (C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_REANCHOR, C_SMOOTHING, C_SURF_STD,
+                         C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED,
+                         I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
+                         I_N_SWITCH, I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD, I_SUP_INITIAL)
 from . import imu, surface
 from .counting import count_innovations
 
@@ -312,7 +313,7 @@ def apply(t, r, d, P, x, reg, streams, out):
         elif foot >= 0 and not down[foot] and not use[foot] and not si[I_SUP_HELD]:
             counts[CODE, N_HELD] += 1
             si[I_SUP_HELD] = 1
-    resume = not multi and si[I_SUP_HELD] != 0 and L > 0
+    resume = not multi and si[I_SUP_HELD] != 0
     if L > 0 and (cfg[C_CONTACT_GATE] > 0.0 or resume):
         L = _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
     if L > 0:
@@ -339,18 +340,17 @@ def _still_feet(t, r, reg, streams, finite):
         return still
     dt = t - sf[F_T_KIN_PREV]
     for f in range(F):
-        if finite[f] and np.isfinite(h_prev[f, 0]) and dt > 0.0:
+        if not finite[f]:                   # no kinematics: the rate starts again at the next sample
+            h_rate[f, :] = np.nan
+            h_prev[f, :] = np.nan
+            continue
+        if np.isfinite(h_prev[f, 0]) and dt > 0.0:
             fresh = np.isnan(h_rate[f, 0])
-            a = 1.0 if fresh else dt / (dt + TOUCH_TAU_S)
+            a = dt / (dt + TOUCH_TAU_S)
             for c in range(3):
                 rate = (kin_p[r, f, c] - h_prev[f, c]) / dt
                 h_rate[f, c] = rate if fresh else h_rate[f, c] + a * (rate - h_rate[f, c])
-        elif not finite[f]:
-            h_rate[f, :] = np.nan
-        if finite[f]:
-            h_prev[f] = kin_p[r, f]
-        else:
-            h_prev[f, :] = np.nan
+        h_prev[f] = kin_p[r, f]
     sf[F_T_KIN_PREV] = t
     s = si[I_SUP_CUR]
     if s < 0 or not finite[s] or np.isnan(h_rate[s, 0]):
