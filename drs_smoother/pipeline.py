@@ -46,7 +46,7 @@ class EstimationCase:
     contact_gate_reanchor: int = 1                # FilterConfig.contact_gate_reanchor
     touchdown_speed_m_s: float | None = None      # FilterConfig.touchdown_speed_m_s
     contact_huber_k: float | None = None          # SmootherConfig.contact_huber_k
-    flat_feet: bool = False                       # SmootherConfig.flat_feet (the batch smoother)
+    flat_feet: bool = False                       # SmootherConfig.flat_feet (both smoothers)
 
     def __post_init__(self):
         object.__setattr__(self, "log", Path(self.log))

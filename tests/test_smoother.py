@@ -1,4 +1,6 @@
 """The batch factor-graph smoother against the filter on the seed's experiment."""
+from dataclasses import replace
+
 import gtsam
 import numpy as np
 import pytest
@@ -422,24 +424,39 @@ def test_huber_contact_factors_resist_slips_and_cost_nothing_on_a_clean_walk():
 def test_flat_feet_hold_each_support_phases_sole_orientation():
     """SmootherConfig.flat_feet: one sole-orientation factor per keyframe with a support foot (two at a switch),
     one orientation key per support phase; on a walk whose soles do not turn on the surface the estimate
-    stays as good (measured: 8 s, seed 5, heading RMS after 2 s 0.47 vs 0.49 deg; 399 factors at 384 keyframes, 15 switches); the fixed-lag smoother and the all-feet policy
-    refuse it with a SettingError naming the setting."""
+    stays as good (measured: 8 s, seed 5, heading RMS after 2 s 0.47 vs 0.49 deg; 399 factors at 384 keyframes,
+    15 switches), in the batch and in the fixed-lag smoother (whose restarted windows keep the orientation key
+    in force at their first keyframe: lag 1 s, a restart every 0.25 s); the streamed fixed-lag smoother
+    and the all-feet policy refuse it with a SettingError naming the setting."""
     from drs_smoother.errors import SettingError
     from drs_smoother.inekf import FilterConfig
-    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    from drs_smoother.inekf.events import log_events
+    from drs_smoother.inekf.filter import send
+    from drs_smoother.inekf.inputs import kinematics_from_log
+    from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
     log = simulate(SimConfig(duration_s=8.0, seed=5))[0]
     cfg = SmootherConfig(filter=FilterConfig(estimate_bias=False))
-    plain = smooth_batch(log, cfg, covariances=False)
-    flat = smooth_batch(log, SmootherConfig(filter=cfg.filter, flat_feet=True), covariances=False)
-    c = flat.stats
-    assert c.flat_foot >= c.keyframes - 5 and c.flat_foot <= c.keyframes + c.switch, (c.flat_foot, c.keyframes)
-    assert plain.stats.flat_foot == 0
+    flat_cfg = replace(cfg, flat_feet=True)
+    window = dict(fixed_lag_restart_every_s=0.25)
+    runs = {("batch", "plain"): smooth_batch(log, cfg, covariances=False),
+            ("batch", "flat"): smooth_batch(log, flat_cfg, covariances=False),
+            ("fixed-lag", "plain"): smooth_fixed_lag(log, replace(cfg, **window), covariances=False),
+            ("fixed-lag", "flat"): smooth_fixed_lag(log, replace(flat_cfg, **window), covariances=False)}
     yaw = {}
-    for name, res in (("plain", plain), ("flat", flat)):
+    for (mode, name), res in runs.items():
+        c = res.stats
+        if name == "flat":
+            assert c.flat_foot >= c.keyframes - 5 and c.flat_foot <= c.keyframes + c.switch, (mode, c.flat_foot)
+        else:
+            assert c.flat_foot == 0
         _, rpy = _keyframe_errors(log, res)
-        yaw[name] = rms(rpy[res.t > res.t[0] + 2.0, 2])
-    assert yaw["flat"] < 1.3 * yaw["plain"] + 0.05, yaw
-    with pytest.raises(SettingError, match="the batch smoother only"):
-        smooth_fixed_lag(log, SmootherConfig(flat_feet=True))
+        yaw[mode, name] = rms(rpy[res.t > res.t[0] + 2.0, 2])
+    for mode in ("batch", "fixed-lag"):
+        assert yaw[mode, "flat"] < 1.3 * yaw[mode, "plain"] + 0.05, yaw
+    fl = OnlineFixedLag(log.metadata, flat_cfg, 1.0, robot=log.robot_model())
+    kin = kinematics_from_log(log, log.metadata.noise.get("encoder", 0.0))
+    with pytest.raises(SettingError, match="a whole log only"):
+        for t, kind, r in zip(*(a.tolist() for a in log_events(log, kin.t))):
+            send(fl.filter, log, t, kind, r, kin)
     with pytest.raises(SettingError, match="support policy only"):
         smooth_batch(log, SmootherConfig(filter=FilterConfig(contacts="all"), flat_feet=True), covariances=False)

@@ -174,8 +174,9 @@ def add_robust_contact_flags(p, smoother: bool) -> None:
                        help="the leg-kinematics and foot-motion factors under GTSAM's Huber loss with threshold K "
                             "(whitened standard deviations, e.g. 1.345; default: Gaussian)")
         p.add_argument("--flat-feet", action="store_true",
-                       help="batch: the support sole's full orientation held constant on the surface through each "
-                            "support phase (the heading too, which the normal alignment leaves out)")
+                       help="the support sole's full orientation held constant on the surface through each support "
+                            "phase (the heading too, which the normal alignment leaves out; off: it loses on the "
+                            "real iCub walk, docs/model.md)")
 
 
 class Parser(argparse.ArgumentParser):

@@ -48,7 +48,7 @@ from ..options import Covariances, EstimatesOutput
 from .batch import SmootherResult, check_imu_noise, world_std
 from ..inekf.state import FilterState, sl_d
 from ..lie import hat
-from .graph import B, D, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
+from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
 from .stats import FixedLagStats
 
 
@@ -58,6 +58,8 @@ def _value_of(values: gtsam.Values, key: int):
         return values.atNavState(key)
     if ch == ord("d"):
         return values.atPoint3(key)
+    if ch == ord("o"):
+        return values.atRot3(key)
     return values.atConstantBias(key)
 
 
@@ -113,6 +115,9 @@ class OnlineFixedLag:
         self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
         self._d_start: list[int] = []                     # keyframe -> its first D index
+        self._o_start: list[int] = []                     # flat feet: keyframe -> its first O index
+        self._o_in_force: dict[int, int] = {}              # flat feet: keyframe in the window -> its O key (-1)
+        self._sole_rotation = None                        # flat feet: (j, foot) -> bR_f (run_log)
         self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
         self.keyframes: list[KeyframeEstimate] = []      # online: each keyframe when it was the newest
         self.lagged: list[KeyframeEstimate] = []         # lagged: each keyframe once it is lag_s old
@@ -185,9 +190,11 @@ class OnlineFixedLag:
         front: run_filter over the log with states_at_kinematics (the contact schedule and states at
         the kinematics samples); the front end's full state at each keyframe comes from a run of this
         smoother's own front end that stops there."""
-        from .batch import graph_data, keyframe_decisions
+        from .batch import graph_data, keyframe_decisions, sole_rotations_of
         if self.builder is not None or self.data.kin_t.n:
             raise DrsError("run_log: the fixed-lag smoother has already received measurements")
+        if self.config.flat_feet:
+            self._sole_rotation = sole_rotations_of(log, self.config)
         self.data = data = graph_data(log, kin, front, self.config.filter)
         decisions = keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz)
         keyframes = [j for j, _ in decisions]
@@ -273,16 +280,24 @@ class OnlineFixedLag:
             b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
             self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all",
                                         f.with_bias, P0, b0)
+            if self.config.flat_feet:
+                if self._sole_rotation is None:
+                    raise SettingError("SmootherConfig.flat_feet", "a whole log only (smooth_fixed_lag, run_log): the "
+                                                                   "streamed kinematics carry the soles' normals only")
+                self.builder.sole_rotation = self._sole_rotation
         b = self.builder
-        start, n_d = (b.graph.size() if b.kf else 0), b.n_d
+        start, n_d, n_o = (b.graph.size() if b.kf else 0), b.n_d, b.n_o
         self._factor_start.append(start)
         self._d_start.append(n_d)
+        self._o_start.append(n_o)
         k = b.add_keyframe(j)
         self._prior_of[k] = front_prior(*self._front_state.pop(j))
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
+        self._o_in_force[k] = b.cur_o
         t0 = time.perf_counter()
         new = gtsam.Values()
-        for key in [X(k)] + [D(n) for n in range(n_d, b.n_d)] + ([B] if k == 0 else []):
+        for key in ([X(k)] + [D(n) for n in range(n_d, b.n_d)] + [O(n) for n in range(n_o, b.n_o)]
+                    + ([B] if k == 0 else [])):
             new.insert(key, _value_of(b.values, key))
         _update(self.isam, b.t_kf[k], b.factors_since(start), new)
         nav = self.isam.calculateEstimateNavState(X(k))
@@ -318,6 +333,10 @@ class OnlineFixedLag:
         """The D indices created at keyframes m .. end - 1 (k: the newest keyframe)."""
         return range(self._d_start[m], self._d_start[end] if end <= k else self.builder.n_d)
 
+    def _o_range(self, first: int, end: int, k: int) -> range:
+        """The O indices from first to those created before keyframe end (k: the newest keyframe)."""
+        return range(first, self._o_start[end] if end <= k else self.builder.n_o)
+
     def _start_shadow(self, k: int) -> "_Shadow":
         """The next window, from the first keyframe no older than lag_s at keyframe k: a new ISAM2 with
         the front end's prior on that keyframe (module docstring), its keyframes added by _grow_shadow."""
@@ -331,6 +350,8 @@ class OnlineFixedLag:
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
+        o_force = self._o_in_force[k0]             # flat feet: the sole orientation in force stays, without prior
+        o_min = gtsam.Symbol(o_force).index() if o_force >= 0 else self._o_start[k0]
         in_force = self._d_in_force[k0]
         prior_keys = {X(k0)} | {in_force[f] for f in self._prior_of[k0].feet if f in in_force}
         # support points created at k0 that no later factor uses (the old foot's at a switch, a foot
@@ -343,10 +364,10 @@ class OnlineFixedLag:
             keys = set(factor.keys())
             if keys <= prior_keys | dead:
                 continue                                 # its readings are in the front end's prior
-            if all(_kept(key, k0, d_min) for key in keys):
+            if all(_kept(key, k0, d_min, o_min) for key in keys):
                 graph.add(factor)
                 used |= keys
-        return _Shadow(gtsam.ISAM2(self.params), k0, k0, graph, dead - used)
+        return _Shadow(gtsam.ISAM2(self.params), k0, k0, graph, dead - used, o_min)
 
     def _grow_shadow(self, k: int) -> None:
         """Add the next keyframes (at most restart_chunk per update) to the shadow window, from the
@@ -363,6 +384,8 @@ class OnlineFixedLag:
         for n in self._d_range(sh.next_k, last, k):
             if D(n) not in sh.unused:
                 values.insert(D(n), current.atPoint3(D(n)))
+        for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k):
+            values.insert(O(n), current.atRot3(O(n)))
         if sh.next_k == sh.k0:
             values.insert(B, current.atConstantBias(B))
         _update(sh.isam, b.t_kf[k], sh.pending, values)
@@ -372,6 +395,7 @@ class OnlineFixedLag:
             for m in range(self.k0, sh.k0):
                 self._prior_of.pop(m, None)
                 self._d_in_force.pop(m, None)
+                self._o_in_force.pop(m, None)
             self.isam, self.k0, self.shadow = sh.isam, sh.k0, None
             self.restarts += 1
 
@@ -391,6 +415,7 @@ class _Shadow:
     next_k: int
     pending: gtsam.NonlinearFactorGraph
     unused: set            # D keys of keyframe k0 without a factor in the window (not inserted)
+    o_min: int             # flat feet: the first O index in the window (the one in force at k0)
 
 
 def _update(isam: gtsam.ISAM2, t_s: float, *args) -> None:
@@ -402,10 +427,11 @@ def _update(isam: gtsam.ISAM2, t_s: float, *args) -> None:
                        f"({str(exc).strip().splitlines()[0]})") from None
 
 
-def _kept(key: int, k0: int, d_min: int) -> bool:
-    """Whether a variable is in a window that starts at keyframe k0 (and D index d_min)."""
+def _kept(key: int, k0: int, d_min: int, o_min: int) -> bool:
+    """Whether a variable is in a window that starts at keyframe k0 (and D index d_min, O index o_min)."""
     sym = gtsam.Symbol(key)
-    return key == B or (sym.chr() == ord("x") and sym.index() >= k0) or (sym.chr() == ord("d") and sym.index() >= d_min)
+    first = {ord("x"): k0, ord("d"): d_min, ord("o"): o_min}.get(sym.chr())
+    return key == B or (first is not None and sym.index() >= first)
 
 
 @dataclass
@@ -492,9 +518,6 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     newest, or "lagged", each when it left the window), the log streamed through OnlineFixedLag with
     window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
     estimates = EstimatesOutput.of(estimates, "smooth_fixed_lag.estimates")
-    if config.flat_feet:
-        raise SettingError("SmootherConfig.flat_feet", "the batch smoother only (the fixed-lag window does not keep "
-                                                       "a support phase's sole orientation yet)")
     covariances = Covariances.of(covariances) == Covariances.MARGINALS
     t_start = time.perf_counter()
     require_contact_velocity_source(log)
