@@ -71,19 +71,22 @@ class BiasChoice:
 
 
 def choose_bias_model(log: WalkingLog, config: FilterConfig, init: InitialState | None = None,
-                      progress=None) -> BiasChoice:
+                      progress=None, states_at_kinematics: bool = False) -> BiasChoice:
     """Run the bias-free and the bias filter on `log` (one trial; init: the caller's initial state
     without biases, None for the command line's start) and keep the one the data favour (module
-    docstring). config's estimate_bias is ignored; its other settings are both runs'."""
+    docstring). config's estimate_bias is ignored; its other settings are both runs'.
+    states_at_kinematics: both runs keep them (the kept run is then a smoother's front end)."""
     from .inekf.filter import run_filter
     noise = resolve_noise(log, config)
     still, still_note = find_still_start(log, noise["gyro_bias"], noise["accel_bias"], config.init_std["ba"])
     free_log = log if still is None else corrected_log(log, still)
     free_cfg = replace(config, estimate_bias=False)
-    free = run_filter(free_log, free_cfg, init, progress=_stage(progress, "bias-free model"))
+    free = run_filter(free_log, free_cfg, init, progress=_stage(progress, "bias-free model"),
+                      states_at_kinematics=states_at_kinematics)
     bias_cfg = replace(config, estimate_bias=True)
     bias_init = bias_initial_state(log, bias_cfg, init, still)
-    biased = run_filter(log, bias_cfg, bias_init, progress=_stage(progress, "bias model"))
+    biased = run_filter(log, bias_cfg, bias_init, progress=_stage(progress, "bias model"),
+                        states_at_kinematics=states_at_kinematics)
     ll_free, ll_bias = free.stats.innovation_log_likelihood(), biased.stats.innovation_log_likelihood()
     threshold = keep_threshold(len(log.imu.t))
     if ll_bias - ll_free > threshold:

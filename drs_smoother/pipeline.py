@@ -150,21 +150,23 @@ def _run_smoother(case, log, config, init, bar):
     from .smoother.batch import smooth_batch
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
+    front = None
     if config.estimate_bias is None:
         from .bias_choice import choose_bias_model
         from .inekf.config import default_initial_state
         if init is None:
             init = default_initial_state(log, config, False)
-        choice = choose_bias_model(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, progress=bar)
-        log, config, init = choice.log, choice.config, choice.init
+        choice = choose_bias_model(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, progress=bar,
+                                   states_at_kinematics=True)
+        log, config, init, front = choice.log, choice.config, choice.init, choice.result    # the kept run: the front end
         note(choice.note())
     smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config,
                                      contact_huber_k=case.contact_huber_k, flat_feet=case.flat_feet)
     if case.smoother == SmootherMode.BATCH:
-        result = smooth_batch(log, smoother_config, init, covariances=case.covariances, progress=bar)
+        result = smooth_batch(log, smoother_config, init, covariances=case.covariances, progress=bar, front=front)
     else:
         result = smooth_fixed_lag(log, smoother_config, case.lag_s, init, covariances=case.covariances,
-                                  progress=bar, cov_every=case.cov_every, estimates=case.estimates)
+                                  progress=bar, cov_every=case.cov_every, estimates=case.estimates, front=front)
     return result, result.estimate()
 
 

@@ -113,10 +113,12 @@ def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
 
 
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
-            progress: Callable[[str, float], None] | None = None, prior_P0: np.ndarray | None = None):
+            progress: Callable[[str, float], None] | None = None, prior_P0: np.ndarray | None = None,
+            front=None):
     """Kinematics, the InEKF front end (its contact schedule and states at the kinematics samples)
     and the whole-log graph, built keyframe by keyframe by the online builder. prior_P0: the first
-    keyframe's prior covariance (init's form) when it is not the front end's (restart_start)."""
+    keyframe's prior covariance (init's form) when it is not the front end's (restart_start); front:
+    the front end's run when the caller has it (front_end_run), else it is run here."""
     if init is not None and init.R.shape[0] != 1:
         raise DrsError("the smoother runs one trial at a time")
     timing = {}
@@ -127,13 +129,26 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     if init is None:
         init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     timing["kinematics_s"] = time.perf_counter() - t0
-    front = run_filter(log, replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kin, states_at_kinematics=True,
-                       progress=(lambda s, f: progress("front end", f)) if progress else None)
+    front = front_end_run(log, config.filter, init, kin, progress, given=front)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     t1 = time.perf_counter()
     kg = build_graph(log, kin, front, config, noise, prior_P0)
     timing["graph_s"] = time.perf_counter() - t1
     return kg, front, timing
+
+
+def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | None, kinematics=None,
+                  progress: Callable[[str, float], None] | None = None, given=None):
+    """The smoothers' InEKF front end over a log: without covariance outputs, with the states and the
+    contact schedule at the kinematics samples. given: the caller's run of it (bias_choice runs its two
+    models so, and the smoother takes the kept one's run instead of running it again), checked."""
+    if given is not None:
+        if given.at_kinematics is None or (kinematics is not None and len(given.steps) != len(kinematics.t)):
+            raise DrsError("smoother: the given front end was not run with states_at_kinematics on this log")
+        return given
+    return run_filter(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kinematics,
+                      states_at_kinematics=True,
+                      progress=(lambda s, f: progress("front end", f)) if progress else None)
 
 
 def check_imu_noise(noise: dict) -> None:
@@ -218,8 +233,10 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
 
 def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), init: InitialState | None = None,
                  covariances: Covariances | bool = Covariances.MARGINALS,
-                 progress: Callable[[str, float], None] | None = None) -> SmootherResult:
+                 progress: Callable[[str, float], None] | None = None, front=None) -> SmootherResult:
     """Smooth a whole log: the InEKF front end, the graph, Levenberg-Marquardt, marginal covariances.
+    front: the front end's run of this log from init (front_end_run; bias_choice's kept model), else
+    it is run here.
     From a start whose position prior is wider than RESTART_POSITION_STD_M (the command line's on a log
     that observes the position) it solves twice (restart_start)."""
     check_imu_noise(resolve_noise(log, config.filter))
@@ -227,9 +244,9 @@ def smooth_batch(log: WalkingLog, config: SmootherConfig = SmootherConfig(), ini
     if init is None:
         init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     if not _wide_position_prior(init):
-        return _solve_once(log, config, init, covariances, progress)
+        return _solve_once(log, config, init, covariances, progress, front=front)
     first = _solve_once(log, config, init, True, None if progress is None else
-                        (lambda s, f: progress(f"first solve: {s}", f)))
+                        (lambda s, f: progress(f"first solve: {s}", f)), front=front)
     result = _solve_once(log, config, restart_start(first, init, config.filter), covariances, progress, init.P0[0])
     result.stats.passes = 2
     result.stats.first_final_error = first.stats.final_error
@@ -272,9 +289,9 @@ def restart_start(first: SmootherResult, init: InitialState, config: FilterConfi
 
 
 def _solve_once(log: WalkingLog, config: SmootherConfig, init: InitialState, covariances: bool,
-                progress, prior_P0: np.ndarray | None = None) -> SmootherResult:
+                progress, prior_P0: np.ndarray | None = None, front=None) -> SmootherResult:
     t0 = time.perf_counter()
-    kg, front, timing = prepare(log, config, init, progress, prior_P0)
+    kg, front, timing = prepare(log, config, init, progress, prior_P0, front)
     t2 = time.perf_counter()
     values, info = levenberg_marquardt(kg.graph, kg.values, config.max_iterations, config.relative_tolerance)
     timing["optimize_s"] = time.perf_counter() - t2

@@ -29,7 +29,7 @@ Covariances: ISAM2's marginal of X_k, for the output that is written.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Callable
 
 import gtsam
@@ -39,13 +39,12 @@ from ..errors import DrsError, SettingError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.registers import FilterOutputs
-from ..inekf.filter import run_filter
 from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
 from ..streams import WalkingLog
 from ..options import Covariances, EstimatesOutput
-from .batch import SmootherResult, check_imu_noise, world_std
+from .batch import SmootherResult, check_imu_noise, front_end_run, world_std
 from ..inekf.state import FilterState, sl_d
 from ..lie import hat
 from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
@@ -513,10 +512,11 @@ def window_priors(prior: FrontPrior, key_x: int, key_b: int | None, d_keys: dict
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                      init: InitialState | None = None, covariances: Covariances | bool = Covariances.MARGINALS,
                      progress: Callable[[str, float], None] | None = None, cov_every: int = 10,
-                     estimates: EstimatesOutput | str = EstimatesOutput.ONLINE) -> SmootherResult:
+                     estimates: EstimatesOutput | str = EstimatesOutput.ONLINE, front=None) -> SmootherResult:
     """The fixed-lag smoother's estimates at every keyframe (estimates: "online", each when it was the
     newest, or "lagged", each when it left the window), the log streamed through OnlineFixedLag with
-    window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between)."""
+    window lag_s; the marginal covariance of every cov_every-th keyframe's X (NaN between).
+    front: the front end's run of this log from init (batch.front_end_run), else it is run here."""
     estimates = EstimatesOutput.of(estimates, "smooth_fixed_lag.estimates")
     covariances = Covariances.of(covariances) == Covariances.MARGINALS
     t_start = time.perf_counter()
@@ -529,8 +529,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     if init is None:
         from ..inekf.config import default_initial_state
         init = default_initial_state(log, config.filter, with_bias)
-    quiet = replace(config.filter, cov_every=10 ** 9, std_every=10 ** 9)
-    front = run_filter(log, quiet, init, kinematics=kin, states_at_kinematics=True)
+    front = front_end_run(log, config.filter, init, kin, given=front)
     fl = OnlineFixedLag(log.metadata.setup(), config, lag_s, init, covariances=estimates if covariances else None,
                         cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
                                                                          10 ** 9, False, len(log.foot_names), 10 ** 9))
