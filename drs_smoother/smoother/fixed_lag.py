@@ -51,15 +51,18 @@ from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, Smooth
 from .stats import FixedLagStats
 
 
-def _value_of(values: gtsam.Values, key: int):
+def copy_value(src: gtsam.Values, dst: gtsam.Values, key: int) -> None:
+    """dst.insert(key, src's value), typed by the key's symbol (the keyword picks the insert's overload: without
+    it pybind11 tries some 40 overloads before NavState's, 60 us an insert instead of 10)."""
     ch = gtsam.Symbol(key).chr()
     if ch == ord("x"):
-        return values.atNavState(key)
-    if ch == ord("d"):
-        return values.atPoint3(key)
-    if ch == ord("o"):
-        return values.atRot3(key)
-    return values.atConstantBias(key)
+        dst.insert(key, nav_state=src.atNavState(key))
+    elif ch == ord("d"):
+        dst.insert(key, src.atPoint3(key))            # (an array: GTSAM's Vector, as the builder inserts it)
+    elif ch == ord("o"):
+        dst.insert(key, rot3=src.atRot3(key))
+    else:
+        dst.insert(key, constant_bias=src.atConstantBias(key))
 
 
 @dataclass
@@ -110,7 +113,7 @@ class OnlineFixedLag:
         self.restarts = 0
         self.shadow: _Shadow | None = None               # the next window while it is built
         self._front_state: dict[int, tuple] = {}          # undecided kinematics sample -> (front end's state, feet)
-        self._prior_of: dict[int, FrontPrior] = {}        # keyframe in the window -> the same
+        self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same (front_prior's input)
         self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
         self._d_start: list[int] = []                     # keyframe -> its first D index
@@ -257,11 +260,12 @@ class OnlineFixedLag:
         """The newest lagged estimate: of the latest keyframe that is lag_s old (None before one is)."""
         return self.lagged[-1] if self.lagged else None
 
-    def _estimate_of(self, k: int, iterations: int, output: str) -> KeyframeEstimate:
+    def _estimate_of(self, k: int, iterations: int, output: str, nav: gtsam.NavState | None = None) -> KeyframeEstimate:
         """The smoother's current estimate of keyframe k (in the window) for one output ("online" or
-        "lagged"), with its covariance on every cov_every-th keyframe when that output carries them."""
+        "lagged"), with its covariance on every cov_every-th keyframe when that output carries them
+        (nav: X_k's, when the caller has just computed it)."""
         b, sm = self.builder, self.isam
-        nav = sm.calculateEstimateNavState(X(k))
+        nav = sm.calculateEstimateNavState(X(k)) if nav is None else nav
         d_key = b.d_key_of[k]
         d = sm.calculateEstimatePoint3(int(d_key)) if d_key >= 0 else np.full(3, np.nan)
         bias = None
@@ -290,14 +294,14 @@ class OnlineFixedLag:
         self._d_start.append(n_d)
         self._o_start.append(n_o)
         k = b.add_keyframe(j)
-        self._prior_of[k] = front_prior(*self._front_state.pop(j))
+        self._prior_of[k] = self._front_state.pop(j)      # mapped to a FrontPrior if a window starts there
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         self._o_in_force[k] = b.cur_o
         t0 = time.perf_counter()
         new = gtsam.Values()
         for key in ([X(k)] + [D(n) for n in range(n_d, b.n_d)] + [O(n) for n in range(n_o, b.n_o)]
                     + ([B] if k == 0 else [])):
-            new.insert(key, _value_of(b.values, key))
+            copy_value(b.values, new, key)
         _update(self.isam, b.t_kf[k], b.factors_since(start), new)
         nav = self.isam.calculateEstimateNavState(X(k))
         moved = b.values.atNavState(X(k)).localCoordinates(nav)
@@ -314,7 +318,7 @@ class OnlineFixedLag:
         t_kf = b.t_kf
         while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
             self.lagged.append(self._estimate_of(len(self.lagged), 0, EstimatesOutput.LAGGED))
-        out = self._estimate_of(k, iterations, EstimatesOutput.ONLINE)
+        out = self._estimate_of(k, iterations, EstimatesOutput.ONLINE, nav)
         if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
             self.shadow = self._start_shadow(k)
         if self.shadow is not None:
@@ -344,7 +348,8 @@ class OnlineFixedLag:
         while b.t_kf[k0] < b.t_kf[k] - self.lag_s:
             k0 += 1
         graph = gtsam.NonlinearFactorGraph()
-        for factor in window_priors(self._prior_of[k0], X(k0), B if b.with_bias else None, self._d_in_force[k0]):
+        prior = front_prior(*self._prior_of[k0])
+        for factor in window_priors(prior, X(k0), B if b.with_bias else None, self._d_in_force[k0]):
             graph.add(factor)
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
@@ -352,7 +357,7 @@ class OnlineFixedLag:
         o_force = self._o_in_force[k0]             # flat feet: the sole orientation in force stays, without prior
         o_min = gtsam.Symbol(o_force).index() if o_force >= 0 else self._o_start[k0]
         in_force = self._d_in_force[k0]
-        prior_keys = {X(k0)} | {in_force[f] for f in self._prior_of[k0].feet if f in in_force}
+        prior_keys = {X(k0)} | {in_force[f] for f in prior.feet if f in in_force}
         # support points created at k0 that no later factor uses (the old foot's at a switch, a foot
         # lifting off): their readings, too, are in the front end's estimate at k0
         created = {D(n) for n in self._d_range(k0, k0 + 1, k)}
@@ -376,17 +381,17 @@ class OnlineFixedLag:
         current = self.isam.calculateEstimate()
         values = gtsam.Values()
         for m in range(sh.next_k, last):
-            values.insert(X(m), current.atNavState(X(m)))
+            copy_value(current, values, X(m))
             if m > sh.k0:
                 for i in self._factor_range(m, k):
                     sh.pending.add(b.graph.at(i))
         for n in self._d_range(sh.next_k, last, k):
             if D(n) not in sh.unused:
-                values.insert(D(n), current.atPoint3(D(n)))
+                copy_value(current, values, D(n))
         for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k):
-            values.insert(O(n), current.atRot3(O(n)))
+            copy_value(current, values, O(n))
         if sh.next_k == sh.k0:
-            values.insert(B, current.atConstantBias(B))
+            copy_value(current, values, B)
         _update(sh.isam, b.t_kf[k], sh.pending, values)
         sh.pending = gtsam.NonlinearFactorGraph()
         sh.next_k = last
@@ -483,11 +488,11 @@ def window_priors(prior: FrontPrior, key_x: int, key_b: int | None, d_keys: dict
     C = 0.5 * (prior.cov + prior.cov.T)
     C_yy = C[np.ix_(y, y)] + 1e-12 * np.eye(len(y))
     lin = gtsam.Values()
-    lin.insert(key_x, prior.nav)
+    lin.insert(key_x, nav_state=prior.nav)
     if key_b is None:
         out = [gtsam.PriorFactorNavState(key_x, prior.nav, gtsam.noiseModel.Gaussian.Covariance(C_yy))]
     else:
-        lin.insert(key_b, prior.bias)
+        lin.insert(key_b, constant_bias=prior.bias)
         A = np.linalg.inv(np.linalg.cholesky(C_yy))          # whitened: |A dy|^2 = dy^T C_yy^-1 dy
         out = [gtsam.LinearContainerFactor(gtsam.JacobianFactor(key_x, A[:, :9], key_b, A[:, 9:], np.zeros(15),
                                                                 gtsam.noiseModel.Unit.Create(15)), lin)]

@@ -218,7 +218,7 @@ class GraphBuilder:
         self.b0 = gtsam.imuBias.ConstantBias(self.b_init[3:], self.b_init[:3])
         self.graph = gtsam.NonlinearFactorGraph()
         self.values = gtsam.Values()
-        self.values.insert(B, self.b0)
+        self.values.insert(B, constant_bias=self.b0)       # (the keyword: pybind11 skips the other overloads)
         if with_bias and P0.shape[0] == 15:
             order = np.r_[12:15, 9:12]                  # gtsam's ConstantBias vector: [accelerometer, gyroscope]
             bias_model = gtsam.noiseModel.Gaussian.Covariance(P0[np.ix_(order, order)])
@@ -315,7 +315,7 @@ class GraphBuilder:
         self.counts.keyframes += 1
         R_k, v_k, p_k = data.front_R.a[j], data.front_v.a[j], data.front_p.a[j]
         nav_k = _nav(R_k, p_k, v_k)
-        self.values.insert(X(k), nav_k)
+        self.values.insert(X(k), nav_state=nav_k)
         if k == 0:
             cov = navstate_covariance(R_k, v_k, p_k, self.P0)
             self.graph.add(gtsam.PriorFactorNavState(X(0), nav_k, gtsam.noiseModel.Gaussian.Covariance(
@@ -426,7 +426,7 @@ class GraphBuilder:
         if new_phase:
             self.cur_o = O(self.n_o)
             self.n_o += 1
-            self.values.insert(self.cur_o, sole_orientation_in_surface(R_s, R_k, R_bf))
+            self.values.insert(self.cur_o, rot3=sole_orientation_in_surface(R_s, R_k, R_bf))
         rot_var = 0.0 if self.data.cov_rot is None else float(np.trace(self.data.cov_rot.a[j, foot])) / 3
         self.graph.add(sole_orientation_factor(X(k), self.cur_o, R_s, R_bf, float(np.sqrt(rot_var + self.tilt2))))
         self.counts.flat_foot += 1
