@@ -32,17 +32,18 @@ from drs_smoother.logs import read_log
 from drs_smoother.streams import ContactStream
 
 
-def sole_point_kinematics(p, R, J_pos, J_rot, offsets_sole_m, encoder_std_rad: float):
-    """Per sample and (foot, point), foot-major: positions (N, F Q, 3), sole normals, encoder covariances
-    of the position and the rotation, and J_pos of the points, from the soles' p (N, F, 3), R (N, F, 3, 3),
-    J_pos, J_rot (N, F, 3, nq) (robot.sole_kinematics_batch) and sole-frame offsets (Q, 3)."""
+def sole_point_kinematics(p_imu_sole, R_imu_sole, J_pos, J_rot, offsets_sole_m, encoder_std_rad: float):
+    """Per sample and (foot, point), foot-major, in the IMU (base) frame: positions (N, F Q, 3), sole
+    normals, encoder covariances of the position and the rotation, and J_pos of the points, from the soles'
+    p_imu_sole (N, F, 3), R_imu_sole (N, F, 3, 3), J_pos, J_rot (N, F, 3, nq) (robot.sole_kinematics_batch)
+    and the points' offsets in the sole frame (Q, 3, metres)."""
     o = np.asarray(offsets_sole_m, float)
-    r = np.einsum("nfab,qb->nfqa", R, o)                                 # bR_f o_q (N, F, Q, 3)
-    pts = p[:, :, None] + r
+    r = np.einsum("nfab,qb->nfqa", R_imu_sole, o)                        # bR_f o_q (N, F, Q, 3)
+    pts = p_imu_sole[:, :, None] + r
     Jq = J_pos[:, :, None] - hat(r) @ J_rot[:, :, None]                  # (N, F, Q, 3, nq)
     N, F, Q = r.shape[:3]
     flat = lambda a: a.reshape((N, F * Q) + a.shape[3:])                 # noqa: E731
-    n = np.broadcast_to(R[:, :, None, :, 2], (N, F, Q, 3))
+    n = np.broadcast_to(R_imu_sole[:, :, None, :, 2], (N, F, Q, 3))
     s2 = encoder_std_rad ** 2
     Jr = np.broadcast_to(J_rot[:, :, None], Jq.shape)
     return (flat(pts), flat(np.ascontiguousarray(n)), flat(s2 * Jq @ np.swapaxes(Jq, -1, -2)),

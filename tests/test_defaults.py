@@ -76,19 +76,21 @@ def test_the_default_keeps_the_bias_model_on_a_log_with_constant_biases(scenario
     assert on["yaw"] < off["yaw"] / 1.5 and on["tilt"] < off["tilt"] and on["v"] < 1.05 * off["v"], (on, off)
 
 
-def test_the_smoothers_take_the_kept_models_run_as_their_front_end():
+@pytest.mark.parametrize("bias,kept", [(0.005, True), (0.0, False)])
+def test_the_smoothers_take_the_kept_models_run_as_their_front_end(bias, kept):
     """The bias choice's kept run (with states_at_kinematics) is the smoothers' front end: the same estimates
-    as running it again (the command line's `smooth` runs the filter twice, not three times); a run without
-    the states at the kinematics samples is refused."""
+    as running it again (the command line's `smooth` runs the filter twice, not three times), with either
+    model kept; a run without the states at the kinematics samples, or of the other model, is refused."""
     from drs_smoother.errors import DrsError
     from drs_smoother.inekf.config import default_initial_state
     from drs_smoother.smoother.batch import smooth_batch
     from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
     from drs_smoother.smoother.graph import SmootherConfig
-    log = _estimation_view(simulate(SimConfig(scenario="ship", duration_s=4.0, seed=4,
-                                              sensors=SensorConfig(initial_gyro_bias=0.005)))[0])
+    sensors = SensorConfig(initial_gyro_bias=bias, initial_accel_bias=10 * bias)     # rad/s, m/s^2
+    log = _estimation_view(simulate(SimConfig(scenario="ship", duration_s=10.0, seed=3, sensors=sensors))[0])
     init = default_initial_state(log, FilterConfig(), False)
     choice = choose_bias_model(log, FilterConfig(**QUIET), init, states_at_kinematics=True)
+    assert choice.estimate_bias == kept
     cfg = SmootherConfig(filter=choice.config)
     for smooth in (lambda **kw: smooth_batch(choice.log, cfg, choice.init, covariances=False, **kw),
                    lambda **kw: smooth_fixed_lag(choice.log, cfg, 1.0, choice.init, covariances=False, **kw)):
@@ -96,8 +98,11 @@ def test_the_smoothers_take_the_kept_models_run_as_their_front_end():
         assert np.array_equal(again.p, reused.p) and np.array_equal(again.R, reused.R)
         assert reused.front is choice.result
     plain = run_filter(choice.log, choice.config, choice.init)
-    with pytest.raises(DrsError, match="states_at_kinematics"):
+    with pytest.raises(DrsError, match="without states_at_kinematics"):
         smooth_batch(choice.log, cfg, choice.init, covariances=False, front=plain)
+    other = run_filter(choice.log, replace(choice.config, estimate_bias=not kept), init, states_at_kinematics=True)
+    with pytest.raises(DrsError, match="estimates (no )?biases and this configuration"):
+        smooth_fixed_lag(choice.log, cfg, 1.0, choice.init, covariances=False, front=other)
 
 
 def test_the_icub_walk_starts_still_and_its_gyro_bias_is_read_off():

@@ -445,6 +445,8 @@ def test_flat_feet_hold_each_support_phases_sole_orientation():
     yaw = {}
     for (mode, name), res in runs.items():
         c = res.stats
+        if mode == "fixed-lag":
+            assert c.restarts >= 20, c.restarts              # the O in force carried across every restart
         if name == "flat":
             assert c.flat_foot >= c.keyframes - 5 and c.flat_foot <= c.keyframes + c.switch, (mode, c.flat_foot)
         else:

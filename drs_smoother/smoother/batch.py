@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import DrsError, SettingError
 from ..estimates import TrajectoryResult
-from ..inekf.config import FilterConfig, default_initial_state, estimates_bias
+from ..inekf.config import FilterConfig, default_initial_state, estimates_bias, with_bias_prior
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
 from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
@@ -129,6 +129,7 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     if init is None:
         init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     timing["kinematics_s"] = time.perf_counter() - t0
+    timing["front_end_given"] = front is not None
     front = front_end_run(log, config.filter, init, kin, progress, given=front)
     timing["front_end_s"] = time.perf_counter() - t0 - timing["kinematics_s"]
     t1 = time.perf_counter()
@@ -143,12 +144,34 @@ def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | No
     contact schedule at the kinematics samples. given: the caller's run of it (bias_choice runs its two
     models so, and the smoother takes the kept one's run instead of running it again), checked."""
     if given is not None:
-        if given.at_kinematics is None or (kinematics is not None and len(given.steps) != len(kinematics.t)):
-            raise DrsError("smoother: the given front end was not run with states_at_kinematics on this log")
+        problem = _front_end_mismatch(given, log, config, init, kinematics)
+        if problem:
+            raise DrsError(f"smoother: the given front end {problem} (front_end_run of this log, configuration and "
+                           "start)")
         return given
     return run_filter(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kinematics,
                       states_at_kinematics=True,
                       progress=(lambda s, f: progress("front end", f)) if progress else None)
+
+
+def _front_end_mismatch(given, log: WalkingLog, config: FilterConfig, init: InitialState | None,
+                        kinematics) -> str | None:
+    """What shows that a given filter run is not front_end_run(log, config, init, kinematics), None when
+    nothing does (the log's values themselves are the caller's word)."""
+    with_bias = estimates_bias(log.metadata, config)
+    start = init if init is None or not with_bias else with_bias_prior(init, config)
+    if given.at_kinematics is None:
+        return "was run without states_at_kinematics"
+    if kinematics is not None and len(given.steps) != len(kinematics.t):
+        return f"has {len(given.steps)} kinematics samples, this log {len(kinematics.t)}"
+    if len(given.t) != len(log.imu.t):
+        return f"has {len(given.t)} IMU samples, this log {len(log.imu.t)}"
+    if (given.bias is not None) != with_bias:
+        return ("estimates biases and this configuration does not" if given.bias is not None else
+                "estimates no biases and this configuration does")
+    if start is not None and not np.array_equal(given.P0, start.P0):
+        return "started from another initial covariance"
+    return None
 
 
 def check_imu_noise(noise: dict) -> None:

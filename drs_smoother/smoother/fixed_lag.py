@@ -16,7 +16,9 @@ starts at the first keyframe k0 no older than lag_s (a new ISAM2, filled with th
 the kept keyframes restart_chunk keyframes per update, then swapped in) and holds, as the
 prior of X_k0 (and of the bias B when it is estimated) and of its support points, the front
 end's estimate and covariance at t_k0, which summarise every measurement up to t_k0 (so
-keyframe k0's own leg-kinematics and normal factors are left out). Why not GTSAM's
+keyframe k0's own leg-kinematics and normal factors are left out); with flat feet the sole
+orientation in force at k0 stays in the window without a prior (the front end has none), held by
+the flat-foot factors from k0 on. Why not GTSAM's
 IncrementalFixedLagSmoother: it marginalises one keyframe per update, which re-eliminates the
 whole window every time (3.6 ms an update at 50 Hz keyframes), and its marginal factors stay
 linearised at the estimates of the moment they were made, in NavState's body-frame chart,
@@ -61,8 +63,10 @@ def copy_value(src: gtsam.Values, dst: gtsam.Values, key: int) -> None:
         dst.insert(key, src.atPoint3(key))            # (an array: GTSAM's Vector, as the builder inserts it)
     elif ch == ord("o"):
         dst.insert(key, rot3=src.atRot3(key))
-    else:
+    elif ch == ord("b"):
         dst.insert(key, constant_bias=src.atConstantBias(key))
+    else:
+        raise DrsError(f"fixed-lag smoother: no value type for the key {gtsam.Symbol(key).string()}")
 
 
 @dataclass
@@ -279,15 +283,14 @@ class OnlineFixedLag:
     def _keyframe(self, j: int) -> None:
         f = self.filter
         if self.builder is None:
+            if self.config.flat_feet and self._sole_rotation is None:
+                raise SettingError("SmootherConfig.flat_feet", "a whole log only (smooth_fixed_lag, run_log): the "
+                                                               "streamed kinematics carry the soles' normals only")
             P0 = f.initial_state.P0[0]
             b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
             self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all",
                                         f.with_bias, P0, b0)
-            if self.config.flat_feet:
-                if self._sole_rotation is None:
-                    raise SettingError("SmootherConfig.flat_feet", "a whole log only (smooth_fixed_lag, run_log): the "
-                                                                   "streamed kinematics carry the soles' normals only")
-                self.builder.sole_rotation = self._sole_rotation
+            self.builder.sole_rotation = self._sole_rotation
         b = self.builder
         start, n_d, n_o = (b.graph.size() if b.kf else 0), b.n_d, b.n_o
         self._factor_start.append(start)
@@ -354,8 +357,8 @@ class OnlineFixedLag:
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
-        o_force = self._o_in_force[k0]             # flat feet: the sole orientation in force stays, without prior
-        o_min = gtsam.Symbol(o_force).index() if o_force >= 0 else self._o_start[k0]
+        o_key_in_force = self._o_in_force[k0]      # flat feet: the sole orientation in force stays, without prior
+        o_min = gtsam.Symbol(o_key_in_force).index() if o_key_in_force >= 0 else self._o_start[k0]
         in_force = self._d_in_force[k0]
         prior_keys = {X(k0)} | {in_force[f] for f in prior.feet if f in in_force}
         # support points created at k0 that no later factor uses (the old foot's at a switch, a foot
@@ -534,6 +537,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     if init is None:
         from ..inekf.config import default_initial_state
         init = default_initial_state(log, config.filter, with_bias)
+    front_end_given = front is not None
     front = front_end_run(log, config.filter, init, kin, given=front)
     fl = OnlineFixedLag(log.metadata.setup(), config, lag_s, init, covariances=estimates if covariances else None,
                         cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
@@ -556,6 +560,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
                           estimates=estimates, update_mean_s=float(update_s.mean()),
                           update_p99_s=float(np.percentile(update_s, 99)), update_max_s=float(update_s.max()),
                           iterations_mean=float(iterations.mean()), iterations_max=int(iterations.max()),
-                          front_end_s=total - float(update_s.sum()), graph_s=0.0, front_end=fl.filter.stats)
+                          front_end_s=total - float(update_s.sum()), graph_s=0.0, front_end=fl.filter.stats,
+                          front_end_given=front_end_given, restarts=fl.restarts)
     return SmootherResult(np.array([e.t for e in ks]), R, v, p, d, ks[-1].bias if K else None, cov_nav, std, stats,
                           front)

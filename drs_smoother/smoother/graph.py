@@ -64,7 +64,7 @@ class SmootherConfig:
     # leg-kinematics and foot-motion factors under a Huber loss of this threshold (whitened std; a slip or a
     # false contact weighs linearly): None, plain Gaussians (the default until measured on every family)
     contact_huber_k: float | None = None
-    # the flat foot (batch smoother, support policy): the support sole's full orientation relative to the
+    # the flat foot (both smoothers, support policy): the support sole's full orientation relative to the
     # surface held constant through each support phase (factors/sole_orientation.py); off by default
     flat_feet: bool = False
 

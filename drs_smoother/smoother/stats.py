@@ -33,9 +33,11 @@ class SmootherStats(GraphCounts):
     front_end_s: float = 0.0
     graph_s: float = 0.0
     total_s: float = 0.0
+    front_end_given: bool = False       # the front end's run was the caller's (the bias choice's kept run)
 
     def summary(self) -> str:
-        return (f"{self.keyframes} keyframes, front end {self.front_end_s:.1f} s, graph {self.graph_s:.1f} s, "
+        front = "the bias choice's run, " if self.front_end_given else ""
+        return (f"{self.keyframes} keyframes, front end {front}{self.front_end_s:.1f} s, graph {self.graph_s:.1f} s, "
                 f"{self._work()}")
 
     def notes(self) -> list[str]:
@@ -87,7 +89,8 @@ class BatchStats(SmootherStats):
 @dataclass
 class FixedLagStats(SmootherStats):
     """The fixed-lag smoother: its lag, which estimate it reports (options.EstimatesOutput), the time of
-    its window updates (sum, mean, 99th percentile, max) and iSAM2 iterations per update."""
+    its window updates (sum, mean, 99th percentile, max), iSAM2 iterations per update and how many
+    times the window restarted on the front end's prior."""
 
     lag_s: float = 0.0
     estimates: str = "online"
@@ -97,8 +100,9 @@ class FixedLagStats(SmootherStats):
     update_max_s: float = 0.0
     iterations_mean: float = 0.0
     iterations_max: int = 0
+    restarts: int = 0
 
     def _work(self) -> str:
-        return (f"lag {self.lag_s:g} s, update mean {1e3 * self.update_mean_s:.1f} ms, "
+        return (f"lag {self.lag_s:g} s, {self.restarts} window restarts, update mean {1e3 * self.update_mean_s:.1f} ms, "
                 f"p99 {1e3 * self.update_p99_s:.1f} ms, max {1e3 * self.update_max_s:.1f} ms, "
                 f"{self.iterations_mean:.2f} iterations per update")
