@@ -5,8 +5,10 @@ the compiled functions it calls from other files: after an edit of inekf/kernel.
 of engine.py would still load its cached copy with the old kernel inlined. So before the first
 compiled function is defined (the package's modules take `njit` from here) the sources of every
 module with compiled functions are hashed and, when the hash differs from the one recorded beside
-the cache, the package's cache files are removed (the next run recompiles). `import drs_smoother`
-itself does nothing of this.
+the cache, the package's cache files are removed (the next run recompiles). The cache is where numba
+puts it: beside the sources (`__pycache__`), or, under NUMBA_CACHE_DIR or for a read-only install in
+numba's user-wide folder, one folder per source folder named as numba names it (`<folder>_<SHA-1 of its
+path>`), each location with its own record of the hash. `import drs_smoother` itself does nothing of this.
 
 A process may instead run the compiled core as plain Python (`interpret_uncompiled`, before the first compiled
 function is defined: `njit` then returns the function itself): the command line does so for the first run on a
@@ -23,28 +25,61 @@ STAMP = PACKAGE / "__pycache__" / "numba-sources.sha1"
 
 
 def sources_digest() -> str:
-    """SHA-1 of the package's modules that define compiled (njit) functions and of every module of
-    inekf/ (the loop's data layout, registers.py and events.py, is frozen into the compiled code)."""
+    """SHA-1 of the compiled core's modules (_compiled)."""
     h = hashlib.sha1()
     for path in sorted(PACKAGE.rglob("*.py")):
-        text = path.read_bytes()
-        if b"@njit" in text or path.parent.name == "inekf":
-            h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0" + text)
+        if _compiled(path):
+            h.update(path.relative_to(PACKAGE).as_posix().encode() + b"\0" + path.read_bytes())
     return h.hexdigest()
 
 
+def _compiled(path: Path) -> bool:
+    """Whether a module's source is part of the compiled core: it defines compiled functions, or it is in
+    inekf/ (the loop's data layout, registers.py and events.py, is frozen into the compiled code)."""
+    return path.parent.name == "inekf" or b"@njit" in path.read_bytes()
+
+
+def _external_root() -> Path | None:
+    """The folder numba caches the package's functions under when not beside their sources: NUMBA_CACHE_DIR, or
+    for a package folder it cannot write, its user-wide cache folder; None: beside the sources (__pycache__)."""
+    import os
+    if os.environ.get("NUMBA_CACHE_DIR"):
+        return Path(os.environ["NUMBA_CACHE_DIR"])
+    pycache = PACKAGE / "__pycache__"
+    if os.access(pycache if pycache.is_dir() else PACKAGE, os.W_OK):
+        return None
+    from numba.misc.appdirs import AppDirs
+    return Path(AppDirs(appname="numba", appauthor=False).user_cache_dir)
+
+
+def external_folder(root: Path, source_dir: Path) -> Path:
+    """The folder under root where numba caches the functions of source_dir's modules (numba's
+    _CacheLocator.get_suitable_cache_subpath: the folder's name and the SHA-1 of its path)."""
+    return root / f"{source_dir.name}_{hashlib.sha1(str(source_dir).encode()).hexdigest()}"
+
+
+def cache_locations() -> tuple[list[Path], Path]:
+    """(the folders that hold the package's cache files, the file recording the sources' hash for them)."""
+    root = _external_root()
+    if root is None:
+        return [d / "__pycache__" for d in sorted({p.parent for p in PACKAGE.rglob("*.py")})], STAMP
+    folders = [external_folder(root, d) for d in sorted({p.parent for p in PACKAGE.rglob("*.py") if _compiled(p)})]
+    return folders, external_folder(root, PACKAGE) / STAMP.name
+
+
 def invalidate_if_sources_changed() -> bool:
-    """Remove the package's numba cache files when the compiled sources changed since they were
-    written; True when it did. Silent when the package folder is read-only (numba then caches
-    elsewhere or not at all)."""
+    """Remove the package's numba cache files (cache_locations) when the compiled sources changed since they
+    were written; True when it did. Silent when the cache folder cannot be written (numba then does not cache)."""
     digest = sources_digest()
+    folders, stamp = cache_locations()
     try:
-        if STAMP.is_file() and STAMP.read_text().strip() == digest:
+        if stamp.is_file() and stamp.read_text().strip() == digest:
             return False
-        for f in [*PACKAGE.rglob("*.nbi"), *PACKAGE.rglob("*.nbc")]:
-            f.unlink(missing_ok=True)
-        STAMP.parent.mkdir(exist_ok=True)
-        STAMP.write_text(digest + "\n")
+        for folder in folders:
+            for f in [*folder.glob("*.nbi"), *folder.glob("*.nbc")]:
+                f.unlink(missing_ok=True)
+        stamp.parent.mkdir(parents=True, exist_ok=True)
+        stamp.write_text(digest + "\n")
     except OSError:
         return False
     return True
@@ -71,16 +106,6 @@ def interpreted() -> bool:
     return _interpreted
 
 
-def _cache_dirs() -> list[Path]:
-    """Where numba looks for the core's cache files: NUMBA_CACHE_DIR when set, else beside the sources (or, for
-    a read-only install, the user-wide cache folder)."""
-    import os
-    if os.environ.get("NUMBA_CACHE_DIR"):
-        return [Path(os.environ["NUMBA_CACHE_DIR"])]
-    home = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "numba"
-    return [PACKAGE / CORE[0] / "__pycache__", home]
-
-
 def core_is_cached() -> bool:
     """Whether numba's cache holds the event loop for the current sources (its index file, named by numba after
     the function's module, name, first line and Python version), without defining any compiled function."""
@@ -94,7 +119,9 @@ def core_is_cached() -> bool:
         return False
     line = source.count("\n", 0, match.start()) + 1
     name = f"{Path(CORE[1]).stem}.{CORE[2]}-{line}.py{sys.version_info[0]}{sys.version_info[1]}.nbi"
-    return any(next(d.rglob(name), None) is not None for d in _cache_dirs() if d.is_dir())
+    root = _external_root()
+    folder = PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0])
+    return (folder / name).is_file()
 
 
 def njit(*args, **kwargs):

@@ -19,3 +19,37 @@ def test_cache_files_are_removed_when_a_compiled_source_changes(tmp_path, monkey
     assert not numba_cache.invalidate_if_sources_changed() and cached.exists()
     (pkg / "kernel.py").write_text("@njit\ndef f():\n    return 2\n")
     assert numba_cache.invalidate_if_sources_changed() and not cached.exists()
+
+
+def test_a_numba_cache_dir_is_dropped_too_in_numbas_own_folders(tmp_path, monkeypatch):
+    """Under NUMBA_CACHE_DIR numba caches each source folder's functions in a folder it names itself (its
+    _CacheLocator.get_suitable_cache_subpath, the outside reference here); those are dropped when the compiled
+    sources change, with the hash recorded there, and a module without compiled functions changes nothing."""
+    import os
+
+    from numba.core.caching import _CacheLocator
+    pkg, root = tmp_path / "pkg", tmp_path / "numba-cache"
+    (pkg / "inner").mkdir(parents=True)
+    (pkg / "kernel.py").write_text("@njit\ndef f():\n    return 1\n")
+    (pkg / "inner" / "loop.py").write_text("@njit\ndef g():\n    return 1\n")
+    (pkg / "plain.py").write_text("x = 1\n")
+    monkeypatch.setattr(numba_cache, "PACKAGE", pkg.resolve())
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(root))
+    folders, stamp = numba_cache.cache_locations()
+    expected = {root / _CacheLocator.get_suitable_cache_subpath(str(pkg.resolve() / name))
+                for name in ("kernel.py", "inner/loop.py")}
+    assert set(folders) == expected
+    cached = [f / "loop.g-1.py311.nbi" for f in folders]
+    for f in cached:
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text("old")
+    assert numba_cache.invalidate_if_sources_changed() and not any(f.exists() for f in cached)
+    assert stamp.is_file() and stamp.parent.parent == root
+    for f in cached:
+        f.write_text("new")
+    assert not numba_cache.invalidate_if_sources_changed() and all(f.exists() for f in cached)
+    (pkg / "plain.py").write_text("x = 2\n")
+    assert not numba_cache.invalidate_if_sources_changed()
+    (pkg / "inner" / "loop.py").write_text("@njit\ndef g():\n    return 2\n")
+    assert numba_cache.invalidate_if_sources_changed() and not any(f.exists() for f in cached)
+    assert not (pkg / "__pycache__").exists() and os.environ["NUMBA_CACHE_DIR"] == str(root)
