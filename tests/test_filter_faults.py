@@ -108,6 +108,9 @@ def test_cli_errors_are_one_line(tmp_path):
     full = write_simulation(log, extra, tmp_path / "gt")
     r = run("evaluate", str(full), str(tmp_path / "e.csv"))
     assert r.returncode == 1 and "e.csv: column 'py': missing column" in r.stderr
+    r = run("smooth", str(full), "-o", str(tmp_path / "s.csv"), "--flat-feet", "--contacts", "all")
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "--flat-feet: with --contacts support" in r.stderr
+    assert not (tmp_path / "s.csv").exists()
 
 
 def _attitude_nees(log, hole_s, config):

@@ -36,6 +36,8 @@ def case_of(args) -> EstimationCase:
     from ..atomic import is_direct
     if args.tum and is_direct(args.output):
         raise DrsError(f"--tum: not with -o {args.output} (the TUM file goes beside the estimate file)")
+    if getattr(args, "flat_feet", False) and args.contacts == "all":
+        raise DrsError("--flat-feet: with --contacts support only (one support foot's orientation per phase)")
     if smoother is not None:
         extra = dict(keyframe_hz=args.keyframe_rate, lag_s=args.lag, covariances=not args.no_cov,
                      cov_every=args.cov_every, estimates=args.estimates)
