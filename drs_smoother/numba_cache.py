@@ -39,11 +39,22 @@ def _compiled(path: Path) -> bool:
     return path.parent.name == "inekf" or b"@njit" in path.read_bytes()
 
 
-def _external_root() -> Path | None:
-    """The folder numba caches the package's functions under when not beside their sources: NUMBA_CACHE_DIR, or
-    for a package folder it cannot write, its user-wide cache folder; None: beside the sources (__pycache__)."""
+def _writable_folder(path: Path) -> bool:
+    """Whether numba can cache in path (it creates it, then needs to write there)."""
     import os
-    if os.environ.get("NUMBA_CACHE_DIR"):
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return False
+    return path.is_dir() and os.access(path, os.W_OK)
+
+
+def _external_root() -> Path | None:
+    """The folder numba caches the package's functions under when not beside their sources: NUMBA_CACHE_DIR (when
+    numba can write there: else it falls back as without it), or for a package folder it cannot write, its
+    user-wide cache folder; None: beside the sources (__pycache__)."""
+    import os
+    if os.environ.get("NUMBA_CACHE_DIR") and _writable_folder(Path(os.environ["NUMBA_CACHE_DIR"])):
         return Path(os.environ["NUMBA_CACHE_DIR"])
     pycache = PACKAGE / "__pycache__"
     if os.access(pycache if pycache.is_dir() else PACKAGE, os.W_OK):

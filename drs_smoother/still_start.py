@@ -119,6 +119,8 @@ def _first_motion(log: WalkingLog) -> float | None:
     if log.joints is not None:
         q = log.joints.q
         chain = [k for k, name in enumerate(log.joints.names) if name not in log.joints.fixed_at_zero]
+        if not len(q):
+            return None
         dev, t, tol = np.abs(q[:, chain] - q[0, chain]).max(axis=1), log.joints.t, JOINT_TOL_RAD
     elif log.feet is not None:
         p = log.feet.p_base_sole

@@ -111,6 +111,12 @@ def test_cli_errors_are_one_line(tmp_path):
     r = run("smooth", str(full), "-o", str(tmp_path / "s.csv"), "--flat-feet", "--contacts", "all")
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "--flat-feet: with --contacts support" in r.stderr
     assert not (tmp_path / "s.csv").exists()
+    r = run("smooth", str(full), "-o", str(tmp_path / "s.csv"), "--lag", "0.2")
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "--lag: only with --mode fixed-lag" in r.stderr
+    # a start at the log's end: the bias choice's still-start search sees no joints (it raised IndexError)
+    r = run("smooth", str(full), "-o", str(tmp_path / "s.csv"), "--init", "groundtruth@0.997")
+    assert r.returncode == 1 and r.stderr.strip().endswith("at least two kinematics samples are needed to smooth")
+    assert "Traceback" not in r.stderr and not (tmp_path / "s.csv").exists()
 
 
 def _attitude_nees(log, hole_s, config):

@@ -53,3 +53,19 @@ def test_a_numba_cache_dir_is_dropped_too_in_numbas_own_folders(tmp_path, monkey
     (pkg / "inner" / "loop.py").write_text("@njit\ndef g():\n    return 2\n")
     assert numba_cache.invalidate_if_sources_changed() and not any(f.exists() for f in cached)
     assert not (pkg / "__pycache__").exists() and os.environ["NUMBA_CACHE_DIR"] == str(root)
+
+
+def test_an_unusable_numba_cache_dir_falls_back_beside_the_sources_as_numba_does(tmp_path, monkeypatch):
+    """NUMBA_CACHE_DIR naming a regular file: numba cannot cache there and caches beside the sources, so the
+    package keeps (and checks) its record there too (a first run would otherwise be interpreted every time)."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "kernel.py").write_text("@njit\ndef f():\n    return 1\n")
+    monkeypatch.setattr(numba_cache, "PACKAGE", pkg)
+    monkeypatch.setattr(numba_cache, "STAMP", pkg / "__pycache__" / "numba-sources.sha1")
+    (tmp_path / "a-file").write_text("")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "a-file"))
+    assert numba_cache.cache_locations() == ([pkg / "__pycache__"], pkg / "__pycache__" / "numba-sources.sha1")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "new-folder"))
+    folders, stamp = numba_cache.cache_locations()
+    assert stamp.parent.parent == tmp_path / "new-folder" and (tmp_path / "new-folder").is_dir()

@@ -33,14 +33,16 @@ def case_of(args) -> EstimationCase:
     extra = {}
     if smoother == "batch" and args.estimates != "online":          # (the case refuses it too, by its names)
         raise DrsError("--estimates: only with --mode fixed-lag (the batch smoother has one estimate per keyframe)")
+    if smoother == "batch" and args.lag is not None:
+        raise DrsError("--lag: only with --mode fixed-lag (the batch smoother uses the whole log)")
     from ..atomic import is_direct
     if args.tum and is_direct(args.output):
         raise DrsError(f"--tum: not with -o {args.output} (the TUM file goes beside the estimate file)")
     if getattr(args, "flat_feet", False) and args.contacts == "all":
         raise DrsError("--flat-feet: with --contacts support only (one support foot's orientation per phase)")
     if smoother is not None:
-        extra = dict(keyframe_hz=args.keyframe_rate, lag_s=args.lag, covariances=not args.no_cov,
-                     cov_every=args.cov_every, estimates=args.estimates)
+        extra = dict(keyframe_hz=args.keyframe_rate, lag_s=1.0 if args.lag is None else args.lag,
+                     covariances=not args.no_cov, cov_every=args.cov_every, estimates=args.estimates)
     return EstimationCase(Path(args.log), Path(args.output), smoother,
                           args.variant, args.contacts, bias_of(args), args.debounce, noise_of(args), args.init,
                           tum=args.tum, rerun=args.rerun, options=options, contact_gate_nis=args.contact_gate,

@@ -88,13 +88,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("log", metavar="LOG", help="walking-log folder")
     p.add_argument("-o", "--output", required=True, metavar="EST.csv", help="estimate CSV to write")
     p.add_argument("--mode", default="batch", choices=["batch", "fixed-lag"],
-                   help="batch (default: the whole log) or fixed-lag (GTSAM's IncrementalFixedLagSmoother, iSAM2; "
-                        "see --estimates)")
+                   help="batch (default: the whole log) or fixed-lag (iSAM2 over a window of --lag seconds, "
+                        "restarted on the InEKF's prior; see --estimates)")
     p.add_argument("--estimates", default="online", choices=["online", "lagged"],
                    help="fixed-lag output: online (default: each keyframe's estimate when it is the newest, as a "
                         "robot has it at that time) or lagged (each keyframe's estimate when it leaves the window: "
                         "smoothed, available --lag seconds later)")
-    p.add_argument("--lag", type=positive(float), default=1.0, help="fixed-lag window in s (default 1.0)")
+    p.add_argument("--lag", type=positive(float), default=None,
+                   help="fixed-lag window in s (default 1.0; with --mode fixed-lag only)")
     p.add_argument("--keyframe-rate", type=positive(float), default=None,
                    help="keyframes per second (default 50; for fixed-lag each update must finish within a "
                         "keyframe period)")

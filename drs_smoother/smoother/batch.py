@@ -101,15 +101,23 @@ def _damped(lin: gtsam.GaussianFactorGraph, dims: dict, lam: float) -> gtsam.Gau
 
 def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
     """Multifrontal Cholesky (COLAMD); on a numerically indeterminate elimination (a weakly
-    anchored graph: large position priors) once more with a METIS ordering."""
+    anchored graph: large position priors) once more with a METIS ordering, then by QR (slower,
+    but it does not square the condition number: the flat feet's 1 mrad factors beside a 30 m
+    position prior)."""
     try:
         return lin.optimize()
     except RuntimeError:
-        try:
-            return lin.optimize(gtsam.Ordering.MetisGaussianFactorGraph(lin))
-        except RuntimeError as exc:
-            raise DrsError("smoother: the linearised graph is indeterminate (some variables are not constrained "
-                           f"by any measurement; GTSAM: {str(exc).splitlines()[0]})") from None
+        pass
+    try:
+        return lin.optimize(gtsam.Ordering.MetisGaussianFactorGraph(lin))
+    except RuntimeError:
+        pass
+    try:
+        return lin.eliminateMultifrontal(function=gtsam.EliminateQR).optimize()
+    except RuntimeError as exc:
+        near = re.search(r"Symbol: (\w+)", str(exc))
+        raise DrsError("smoother: the linearised graph is indeterminate (some variables are not constrained by any "
+                       "measurement" + (f"; GTSAM: near {near.group(1)}" if near else "") + ")") from None
 
 
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
@@ -327,6 +335,15 @@ def _solve_once(log: WalkingLog, config: SmootherConfig, init: InitialState, cov
     return result
 
 
+def _marginals(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values):
+    """gtsam.Marginals (Cholesky); where its elimination is numerically indeterminate, the QR Bayes tree of
+    the linearised graph, whose marginalCovariance(key) is the same quantity (see _solve)."""
+    try:
+        return gtsam.Marginals(graph, values)
+    except RuntimeError:
+        return graph.linearize(values).eliminateMultifrontal(function=gtsam.EliminateQR)
+
+
 def world_std(R: np.ndarray, cov_nav: np.ndarray) -> np.ndarray:
     """(K, 12) std of [dtheta, dv, dp, dd] (world axes; dd NaN) from NavState covariances [dR, dp, dv] (body):
     dtheta = R dR, dv = R dv_body, dp = R dp_body."""
@@ -351,7 +368,7 @@ def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> Smoo
     cov_nav = std = None
     if covariances:
         try:
-            marg = gtsam.Marginals(kg.graph, values)
+            marg = _marginals(kg.graph, values)
         except RuntimeError as exc:          # GTSAM's IndeterminateLinearSystemException
             near = re.search(r"Symbol: (\w+)", str(exc))
             raise DrsError("smoother: the covariances cannot be computed: GTSAM's marginals are indeterminate"

@@ -423,6 +423,10 @@ class GraphBuilder:
         s = self.data.surface
         R_s = surface_motion_at(s.t.a, s.R.a, s.p.a, s.v.a, s.w.a, s.t.n, self.t_kf[k])[0]
         R_bf = self.sole_rotation(j, foot)
+        if not np.isfinite(R_bf).all():         # feet.csv without this foot's sole here: no factor
+            if new_phase:
+                self.cur_o = -1                 # the phase's orientation starts at its next reading
+            return
         if new_phase:
             self.cur_o = O(self.n_o)
             self.n_o += 1
