@@ -76,9 +76,11 @@ def _check_missing_feet(a: np.ndarray, cols: list[str], feet: list[str], src: st
         part = np.flatnonzero(miss.any(axis=1) & ~miss.all(axis=1))
         if len(part):
             r = part[0]
-            col = cols[j[int(np.flatnonzero(~miss[r])[0])]]
-            fail_at(src, f"foot '{f}' has missing values in other columns of this row; a foot out of contact "
-                       "leaves all its columns empty", row=r, col=col)
+            odd_empty = miss[r].sum() <= (~miss[r]).sum()     # name the cell that differs from most of the foot's
+            col = cols[j[int(np.flatnonzero(miss[r] if odd_empty else ~miss[r])[0])]]
+            what = "empty while foot '{}' has values in" if odd_empty else "foot '{}' has missing values in"
+            fail_at(src, what.format(f) + " other columns of this row; a foot out of contact leaves all its columns "
+                    "empty", row=r, col=col)
 
 
 def _check_missing_in_contact(feet: "FeetStream", contacts: "ContactStream", names: list[str]) -> None:
@@ -307,7 +309,8 @@ def read_log(folder: str | Path, groundtruth: bool = True) -> WalkingLog:
                 ctx["joint_names"] = [n for n in log_robot.joint_names if n not in missing]
     if has_feet:
         header = read_csv_header(folder / "feet.csv")
-        ctx["feet_quat"] = any(c.endswith("_qw") for c in header)
+        # any orientation column asks for all four (a missing one is then named)
+        ctx["feet_quat"] = any(c.endswith(("_qw", "_qx", "_qy", "_qz")) for c in header)
 
     for name in (ContactStream.FILE, FootForceStream.FILE):
         if not (folder / name).is_file():

@@ -62,6 +62,18 @@ def test_feet_csv_log_without_robot(sim_log, tmp_path):
     no_quat = replace(no_robot, feet=FeetStream(feet.t, p, None))
     back2 = read_log(write_log(no_quat, tmp_path / "feet2"))
     assert back2.feet.quat_base_sole_wxyz is None
+    # a quaternion without its qw columns is not read as position-only: the missing column is named
+    d = tmp_path / "feet"
+    rows = [line.split(",") for line in (d / "feet.csv").read_text().splitlines()]
+    keep = [k for k, c in enumerate(rows[0]) if not c.endswith("_qw")]
+    (d / "feet.csv").write_text("\n".join(",".join(r[k] for k in keep) for r in rows) + "\n")
+    with pytest.raises(LogFormatError, match=r"feet\.csv: column 'left_qw': missing column"):
+        read_log(d)
+    # a foot's single empty cell is named itself (not one of its filled columns)
+    write_log(no_robot, tmp_path / "feet3")
+    _edit_cell(tmp_path / "feet3" / "feet.csv", 100, "left_qx", "")
+    with pytest.raises(LogFormatError, match=r"row 101 \(line 102\), column 'left_qx': empty while foot 'left'"):
+        read_log(tmp_path / "feet3")
 
 
 def _edit_cell(path, row, col, value):
