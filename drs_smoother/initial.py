@@ -27,11 +27,15 @@ KNOWN_STD = {"roll_pitch": 0.01, "yaw": 0.02, "v": 0.05, "p": 0.01}     # rad, r
 
 
 def _state_at(t_s: float, t: np.ndarray, R: np.ndarray, v: np.ndarray, p: np.ndarray, what: str):
-    """(R, v, p) at t_s from samples (slerp-free: the nearest sample at or before, within 0.05 s)."""
+    """(R, v, p) at t_s from samples (slerp-free): the latest sample at or before t_s within 0.05 s, else the
+    first after it within 0.05 s (a smoother's estimate starts at the first kinematics sample, after the
+    first IMU sample)."""
     i = int(np.searchsorted(t, t_s + 1e-9, side="right")) - 1
     if i < 0 or t_s - t[i] > 0.05:
-        raise SettingError("init", f"{what} has no sample within 0.05 s before the log's first IMU sample "
-                       f"(t = {t_s:.3f} s; it starts at {t[0]:.3f} s)")
+        i += 1
+        if i >= len(t) or t[i] - t_s > 0.05:
+            raise SettingError("init", f"{what} has no sample within 0.05 s of the log's first IMU sample "
+                               f"(t = {t_s:.3f} s; it starts at {t[0]:.3f} s)")
     return R[i], v[i], p[i], i
 
 

@@ -724,6 +724,20 @@ def test_init_from_the_groundtruth_an_estimate_or_a_given_heading(logs, filtered
     assert abs(rows_later[0, 0] - 1.5) < 0.003
     i = np.searchsorted(gt.t, rows_later[0, 0])
     np.testing.assert_allclose(rows_later[0, 1:4], gt.p_world_base[i], atol=2e-3)
+    # a smoother's estimate (its first row at the first kinematics sample, after the first IMU sample) seeds
+    # the start too; one that starts over 0.05 s after the log does not
+    smoothed = tmp_path / "smoothed.csv"
+    run(capsys, "smooth", log.folder, "-o", smoothed, "--no-cov")
+    first_s = np.loadtxt(smoothed, delimiter=",", skiprows=1)[0]
+    assert first_s[0] > log.imu.t[0]
+    run(capsys, "filter", log.folder, "-o", tmp_path / "from-smoothed.csv", "--init", f"estimate:{smoothed}")
+    np.testing.assert_allclose(np.loadtxt(tmp_path / "from-smoothed.csv", delimiter=",", skiprows=1)[0, 1:4],
+                               first_s[1:4], atol=1e-3)
+    lines = filtered.read_text().splitlines()
+    late = tmp_path / "late.csv"
+    late.write_text("\n".join([lines[0]] + [r for r in lines[1:] if float(r.split(",")[0]) > 0.2]) + "\n")
+    assert "no sample within 0.05 s of the log's first IMU sample" in fail_line(
+        capsys, "filter", log.folder, "-o", tmp_path / "x.csv", "--init", f"estimate:{late}")
     for bad, message in (("yaw=north", "'yaw=north' is not key=number"), ("pitch=3", "expected yaw=DEG"),
                          ("estimate:/nonexistent.csv", "estimate file not found"),
                          ("groundtruth@1e9", "outside imu.csv's span"), ("groundtruth@soon", "after '@'")):
