@@ -151,6 +151,9 @@ def _run_smoother(case, log, config, init, bar):
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     front = None
+    if case.flat_feet:              # the soles' orientations checked before any filter runs
+        from .smoother.batch import sole_rotations_of
+        sole_rotations_of(log, SmootherConfig(filter=config, flat_feet=True))
     if config.estimate_bias is None:
         from .bias_choice import choose_bias_model
         from .inekf.config import default_initial_state

@@ -113,6 +113,16 @@ def test_cli_errors_are_one_line(tmp_path):
     assert not (tmp_path / "s.csv").exists()
     r = run("smooth", str(full), "-o", str(tmp_path / "s.csv"), "--lag", "0.2")
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "--lag: only with --mode fixed-lag" in r.stderr
+    # position-only feet.csv: the flat feet refused before the bias choice runs its two filters
+    from drs_smoother.logs import write_log
+    from drs_smoother.streams import FeetStream
+    p_sole = log.robot_model().sole_poses_batch(log.joints.q)[0]
+    feet_log = replace(log, joints=None, feet=FeetStream(log.joints.t, p_sole, None),
+                       metadata=replace(log.metadata, robot=None), _robot=None, groundtruth=None, groundtruth_feet=None)
+    folder = write_log(feet_log, tmp_path / "feet")
+    r = run("smooth", str(folder), "-o", str(tmp_path / "s.csv"), "--flat-feet")
+    assert r.returncode == 1 and "--flat-feet: needs the soles' orientations" in r.stderr, r.stderr
+    assert "bias" not in r.stderr and "Traceback" not in r.stderr
     # a start at the log's end: the bias choice's still-start search sees no joints (it raised IndexError)
     r = run("smooth", str(full), "-o", str(tmp_path / "s.csv"), "--init", "groundtruth@0.997")
     assert r.returncode == 1 and r.stderr.strip().endswith("at least two kinematics samples are needed to smooth")
