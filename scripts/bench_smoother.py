@@ -38,8 +38,8 @@ def main() -> None:
         total = time.perf_counter() - t0
         s = res.stats
         rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-        print(f"{T:8.0f} {s['keyframes']:9d} {total:9.2f} {s['front_end_s'] + s['kinematics_s']:9.2f} "
-              f"{s['graph_s']:6.2f} {s['optimize_s']:6.2f} {s['covariance_s']:9.2f} {s['iterations']:8d} "
+        print(f"{T:8.0f} {s.keyframes:9d} {total:9.2f} {s.front_end_s + s.kinematics_s:9.2f} "
+              f"{s.graph_s:6.2f} {s.optimize_s:6.2f} {s.covariance_s:9.2f} {s.iterations:8d} "
               f"{total / T:11.3f} {rss:13.0f}", flush=True)
         if T <= args.peer_max:
             rows.append((T, log))
