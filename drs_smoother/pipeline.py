@@ -102,9 +102,8 @@ def run_estimation(case: EstimationCase, progress: bool = True) -> EstimationRun
     config = FilterConfig(variant=filter_variant(variant), debounce_s=case.debounce_s,
                           estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis,
                           contact_gate_reanchor=case.contact_gate_reanchor, touchdown_speed_m_s=case.touchdown_speed_m_s)
-    if progress:
-        say_if_compiling()
-    log, source, frame, init, config = estimation_inputs(case, variant, config)
+    log, source, frame, init, config = estimation_inputs(case, variant, config,
+                                                         on_read=say_if_compiling if progress else None)
     warn_debounce(log, case.debounce_s)
     bar = Progress(f"filter ({variant}, contacts: {config.contacts})" if case.smoother is None
                    else f"smooth ({case.smoother})") if progress else None
@@ -329,12 +328,17 @@ def filter_variant(variant: str) -> Variant:
     return Variant.PROPOSED if variant == RELATIVE else Variant(variant)
 
 
-def estimation_inputs(case: EstimationCase, variant: str, config):
+def estimation_inputs(case: EstimationCase, variant: str, config, on_read=None):
     """(log, camera source, relative frame, initial state, filter config) an estimator runs: the log
-    with its camera resolved, or relative to the surface the log in relative form (relative.py)."""
+    with its camera resolved, or relative to the surface the log in relative form (relative.py).
+    on_read(): called once the log is read and checked, before any estimator runs (the compile notice: a
+    log that cannot be read is one line, without it)."""
     from .sources import resolve_camera
     if variant != RELATIVE:
-        log, source = resolve_camera(estimation_log(case.log, variant, case.noise))
+        log = estimation_log(case.log, variant, case.noise)
+        if on_read is not None:
+            on_read()
+        log, source = resolve_camera(log)
         config = replace(config, contacts=contact_policy(case.contacts, log))
         init = None
         if not case.init:
@@ -358,6 +362,8 @@ def estimation_inputs(case: EstimationCase, variant: str, config):
     from .relative import relative_case
     log = with_noise(read_log(case.log, groundtruth=False), case.noise)
     check_specific_force(log)
+    if on_read is not None:
+        on_read()
     if log.surface is not None or log.foot_velocity is not None or log.aruco is not None:
         note("--variant relative uses no surface.csv, foot_velocity.csv or camera: they are ignored")
     rel, frame, cfg, init = relative_case(log, replace(config, contacts=contact_policy(case.contacts, log)))

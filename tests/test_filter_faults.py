@@ -1,4 +1,5 @@
 """Faults in the data are handled and reported: missing foot velocity, flicker, sensor gaps; and the CLI."""
+import os
 import subprocess
 import sys
 from dataclasses import replace
@@ -98,6 +99,11 @@ def test_cli_errors_are_one_line(tmp_path):
 
     r = run("filter", str(tmp_path / "missing"), "-o", str(tmp_path / "e.csv"))
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "log folder not found" in r.stderr
+    # with the core not compiled yet: the log's fault first, without the compile notice before it
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty-cache"), "DRS_SMOOTHER_INTERPRET": "never"}
+    r = subprocess.run([sys.executable, "-m", "drs_smoother.cli", "smooth", str(tmp_path / "missing"), "-o",
+                        str(tmp_path / "e.csv")], capture_output=True, text=True, env=env)
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "log folder not found" in r.stderr, r.stderr
     r = run("filter", str(tmp_path), "-o", "e.csv", "--variant", "fancy")
     assert r.returncode == 2 and "--variant" in r.stderr and r.stderr.count("\n") == 1
     log, extra = simulate(SimConfig(duration_s=1.0, seed=2))
