@@ -36,18 +36,19 @@ def is_direct(path: str | Path) -> bool:
         return False
 
 
-def _check_reader(path: Path) -> None:
-    """A pipe with no reader would block the run forever: refuse it in one line."""
+def _check_reader(path: Path) -> int | None:
+    """A pipe with no reader would block the run forever: refuse it in one line. Returns the probe's write
+    end (None: not a pipe), for the caller to close only once its own writer has opened the pipe: closing it
+    first would give the reader its end of file before the output (it then leaves, and the writer waits)."""
     from .errors import DrsError
     try:
         if not stat.S_ISFIFO(os.stat(path).st_mode):
-            return
-        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)
+            return None
+        return os.open(path, os.O_WRONLY | os.O_NONBLOCK)
     except OSError as exc:
         if exc.errno == errno.ENXIO:
             raise DrsError(f"{path}: a named pipe with no reader (start the reader first)") from None
-        return
-    os.close(fd)
+        return None
 
 
 @contextlib.contextmanager
@@ -57,8 +58,12 @@ def atomic_path(path: str | Path):
     yielded as it is ("-": /dev/stdout)."""
     if is_direct(path):
         path = Path("/dev/stdout") if str(path) == STDOUT else Path(path)
-        _check_reader(path)
-        yield path
+        probe = _check_reader(path)
+        try:
+            yield path
+        finally:
+            if probe is not None:
+                os.close(probe)
         return
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -350,3 +350,27 @@ def test_ctrl_c_while_modules_load_is_one_line(monkeypatch, capsys, tmp_path):
     monkeypatch.delitem(sys.modules, "drs_smoother.cli")
     monkeypatch.setattr(sys, "meta_path", [Interrupting(), *sys.meta_path])
     assert entry.main() == 130 and capsys.readouterr().err.strip() == "drs-smoother: interrupted"
+
+
+def test_the_pipe_probe_keeps_the_reader_until_the_output_is_written(tmp_path):
+    """atomic_path's check that a named pipe has a reader opens it for writing; closing that probe before the
+    output's own open gave the reader its end of file first (it left, and the output then waited for a reader
+    forever: a suite run hung so). The probe now stays open until the output is written."""
+    import os
+    import threading
+    import time
+
+    from drs_smoother.atomic import atomic_path
+    fifo = tmp_path / "pipe.csv"
+    os.mkfifo(fifo)
+    got = []
+    reader = threading.Thread(target=lambda: got.append(open(fifo).read()))
+    reader.start()
+    time.sleep(0.2)
+    with atomic_path(fifo) as path:
+        time.sleep(0.3)                 # the reader had its end of file by now if the probe were closed
+        fd = os.open(path, os.O_WRONLY | os.O_NONBLOCK)      # ENXIO once the reader left
+        os.write(fd, b"t,px\n")
+        os.close(fd)
+    reader.join(10)
+    assert got == ["t,px\n"]
