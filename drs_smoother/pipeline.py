@@ -146,7 +146,7 @@ def _run_filter(case, log, config, init, bar):
 
 
 def _run_smoother(case, log, config, init, bar):
-    from .smoother.batch import smooth_batch
+    from .smoother.batch import front_end_config, smooth_batch
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     front = None
@@ -158,8 +158,7 @@ def _run_smoother(case, log, config, init, bar):
         from .inekf.config import default_initial_state
         if init is None:
             init = default_initial_state(log, config, False)
-        choice = choose_bias_model(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, progress=bar,
-                                   states_at_kinematics=True)
+        choice = choose_bias_model(log, front_end_config(config), init, progress=bar, states_at_kinematics=True)
         log, config, init, front = choice.log, choice.config, choice.init, choice.result    # the kept run: the front end
         note(choice.note())
     smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config,

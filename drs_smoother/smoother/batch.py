@@ -115,9 +115,15 @@ def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
     try:
         return lin.eliminateMultifrontal(function=gtsam.EliminateQR).optimize()
     except RuntimeError as exc:
-        near = re.search(r"Symbol: (\w+)", str(exc))
+        near = _near(exc)
         raise DrsError("smoother: the linearised graph is indeterminate (some variables are not constrained by any "
-                       "measurement" + (f"; GTSAM: near {near.group(1)}" if near else "") + ")") from None
+                       "measurement" + (f"; GTSAM: near {near}" if near else "") + ")") from None
+
+
+def _near(exc: RuntimeError) -> str | None:
+    """The variable GTSAM's indeterminate-system message names ("Symbol: x5"), None when it names none."""
+    near = re.search(r"Symbol: (\w+)", str(exc))
+    return near.group(1) if near else None
 
 
 def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
@@ -157,9 +163,13 @@ def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | No
             raise DrsError(f"smoother: the given front end {problem} (front_end_run of this log, configuration and "
                            "start)")
         return given
-    return run_filter(log, replace(config, cov_every=10 ** 9, std_every=10 ** 9), init, kinematics=kinematics,
-                      states_at_kinematics=True,
+    return run_filter(log, front_end_config(config), init, kinematics=kinematics, states_at_kinematics=True,
                       progress=(lambda s, f: progress("front end", f)) if progress else None)
+
+
+def front_end_config(config: FilterConfig) -> FilterConfig:
+    """The front end's FilterConfig: no covariance or std outputs (the smoothers read its states only)."""
+    return replace(config, cov_every=10 ** 9, std_every=10 ** 9)
 
 
 def _front_end_mismatch(given, log: WalkingLog, config: FilterConfig, init: InitialState | None,
@@ -370,9 +380,9 @@ def _collect(kg: KeyframeGraph, values: gtsam.Values, covariances: bool) -> Smoo
         try:
             marg = _marginals(kg.graph, values)
         except RuntimeError as exc:          # GTSAM's IndeterminateLinearSystemException
-            near = re.search(r"Symbol: (\w+)", str(exc))
+            near = _near(exc)
             raise DrsError("smoother: the covariances cannot be computed: GTSAM's marginals are indeterminate"
-                           + (f" near {near.group(1)}" if near else "") + " (a variable the factors leave "
+                           + (f" near {near}" if near else "") + " (a variable the factors leave "
                            "unconstrained, as at the end of a short log); the estimate without them: "
                            "covariances=False (smooth --no-cov)") from None
         cov_nav = np.stack([marg.marginalCovariance(X(k)) for k in range(K)])
