@@ -45,6 +45,7 @@ class EstimationCase:
     contact_gate_nis: float | None = None         # FilterConfig.contact_gate_nis (the filter, a smoother's front end)
     contact_gate_reanchor: int = 1                # FilterConfig.contact_gate_reanchor
     touchdown_speed_m_s: float | None = None      # FilterConfig.touchdown_speed_m_s
+    contact_probability: bool = False             # FilterConfig.contact_probability
     contact_huber_k: float | None = None          # SmootherConfig.contact_huber_k
     flat_feet: bool = False                       # SmootherConfig.flat_feet (both smoothers)
 
@@ -101,7 +102,8 @@ def run_estimation(case: EstimationCase, progress: bool = True) -> EstimationRun
     recording = read_recording(case)
     config = FilterConfig(variant=filter_variant(variant), debounce_s=case.debounce_s,
                           estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis,
-                          contact_gate_reanchor=case.contact_gate_reanchor, touchdown_speed_m_s=case.touchdown_speed_m_s)
+                          contact_gate_reanchor=case.contact_gate_reanchor, touchdown_speed_m_s=case.touchdown_speed_m_s,
+                          contact_probability=case.contact_probability)
     log, source, frame, init, config = estimation_inputs(case, variant, config,
                                                          on_read=say_if_compiling if progress else None)
     warn_debounce(log, case.debounce_s)

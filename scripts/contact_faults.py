@@ -5,7 +5,8 @@ For each seed: a 30 s rocking-treadmill walk simulated plain, with 8 slips of 3-
 and with 5 % false contact flags (`simulate --false-contacts 0.05`); the filter, the batch and the fixed-lag
 smoother run on each as `drs-smoother filter/smooth LOG` does (no ground truth, heading unknown), unprotected,
 with the contact gate (`--contact-gate 11.3`) and with it touchdowns confirmed by the sole's speed
-(`--touchdown-speed 0.3`); `evaluate --settle 10` scores them. Printed per estimator
+(`--touchdown-speed 0.3`), or with the contact probability (`--contact-probability`); `evaluate --settle 10`
+scores them. Printed per estimator
 and seed: velocity RMSE after 10 s and final position error, plain -> faulty, and whether the faulty log
 meets the targets (velocity RMSE within 1.2x of the plain log's, final error within +2 cm of it).
 Usage: python scripts/contact_faults.py [--seeds 1,2,3] [--estimators filter,batch,fixed-lag]
@@ -25,7 +26,8 @@ from drs_smoother.cli import main
 ESTIMATORS = {"filter": ["filter"], "batch": ["smooth", "--mode", "batch", "--no-cov"],
               "fixed-lag": ["smooth", "--mode", "fixed-lag", "--no-cov"]}
 PROTECTIONS = {"unprotected": [], "gate 11.3": ["--contact-gate", "11.3"],
-               "gate+td 0.3": ["--contact-gate", "11.3", "--touchdown-speed", "0.3"]}
+               "gate+td 0.3": ["--contact-gate", "11.3", "--touchdown-speed", "0.3"],
+               "probability": ["--contact-probability"]}
 FAULTS = {"8 slips": ["--slip", "8"], "5 % false flags": ["--false-contacts", "0.05"]}
 
 

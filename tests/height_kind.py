@@ -10,7 +10,7 @@ from drs_smoother.inekf.kinds.counting import count_innovations, skip_nothing
 from drs_smoother.numba_cache import njit
 
 LABEL = "base_height"
-CODE = 6
+CODE = 7
 PRIORITY = 2
 PROPAGATES = True
 COUNTERS = ("updates_height",)

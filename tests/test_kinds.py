@@ -15,11 +15,12 @@ def short_log():
 
 
 def test_the_enum_and_the_order_come_from_the_registry():
-    assert [s.name for s in Stream] == ["CONTACTS", "SURFACE", "FOOT_VELOCITY", "IMU", "KINEMATICS", "CAMERA_POSE"]
-    assert [PRIORITY[s] for s in Stream] == [0, 0, 0, 1, 2, 2]
+    assert [s.name for s in Stream] == ["CONTACTS", "SURFACE", "FOOT_VELOCITY", "IMU", "KINEMATICS", "CAMERA_POSE",
+                                       "FOOT_FORCE"]
+    assert [PRIORITY[s] for s in Stream] == [0, 0, 0, 1, 2, 2, 0]
     from drs_smoother.inekf import engine
     assert [entry[0] for entry in engine.DISPATCH] == list(range(len(REGISTRY)))
-    assert [entry[1] for entry in engine.DISPATCH] == [False, False, False, True, True, True]
+    assert [entry[1] for entry in engine.DISPATCH] == [False, False, False, True, True, True, False]
     with pytest.raises(TypeError, match="CODE 3, but it is entry 0"):
         MeasurementKinds((imu,))
     with pytest.raises(KeyError, match="no measurement kind 'sonar'"):
@@ -45,7 +46,7 @@ def _stream(log, kinds, height_every=None, height_std=0.01):
 
 def test_a_new_kind_is_one_module_and_one_registry_line(short_log):
     kinds = REGISTRY.extended(height_kind)
-    assert kinds.labels[-1] == "base_height" and kinds.stream.BASE_HEIGHT == 6
+    assert kinds.labels[-1] == "base_height" and kinds.stream.BASE_HEIGHT == 7
     plain, unused = _stream(short_log, REGISTRY), _stream(short_log, kinds)
     # registered but never measured: the same filter
     np.testing.assert_array_equal(plain.estimate().p, unused.estimate().p)

@@ -51,3 +51,17 @@ def test_the_contact_gate_meets_the_slip_and_false_flag_targets(walks, command):
         assert "rejected by the contact gate" in slips[2]
         assert "far outside their covariance" in unprotected[2]        # never silently accepted
         assert "far outside" not in _scores(walks, "plain", command, [])[2]
+
+
+def test_the_contact_probability_meets_the_targets_on_seed_1(walks):
+    """--contact-probability (the soft protection: a doubted contact's point given a slip's process noise) meets
+    both targets on this seed (5 of 6 runs over seeds 1-3: contact_faults.py, docs/model.md); the notes count the
+    doubted contacts. It stays off: on the plain walk it loses velocity accuracy (as on every family, docs/model.md)."""
+    flags = ["--contact-probability"]
+    plain = _scores(walks, "plain", ["filter"], flags)
+    assert plain[0] > 1.05 * _scores(walks, "plain", ["filter"], [])[0]
+    for fault in ("slips", "false"):
+        v, final, err = _scores(walks, fault, ["filter"], flags)
+        assert v <= 1.2 * plain[0] and final <= plain[1] + 0.02, (fault, plain, v, final)
+        if fault == "slips":
+            assert "contacts doubted" in err or "of a contact doubted" in err

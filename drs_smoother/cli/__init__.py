@@ -25,6 +25,7 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "init": "--init", "noise": "--noise", "scheduler": "--scheduler", "output": "-o", "tum": "--tum",
     "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov", "SmootherConfig.flat_feet": "--flat-feet",
     "FilterConfig.contact_gate_reanchor": "--contact-gate-reanchor", "FilterConfig.touchdown_speed_m_s": "--touchdown-speed",
+    "FilterConfig.contact_probability": "--contact-probability",
 }
 
 

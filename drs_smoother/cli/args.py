@@ -169,6 +169,10 @@ def add_robust_contact_flags(p, smoother: bool) -> None:
     p.add_argument("--touchdown-speed", type=positive(float), default=None, metavar="M_S",
                    help="a foot whose flag rises while the support foot is down takes support only once its sole "
                         "moves slower than M_S relative to the support sole (e.g. 0.25; default: at once)")
+    p.add_argument("--contact-probability", action="store_true",
+                   help="the support contact's probability at each kinematics sample, from its sole's speed relative "
+                        "to the surface and the foot's force (foot_force.csv), a doubted contact's point given a "
+                        "slip's process noise (default: off; docs/model.md)")
     if smoother:
         p.add_argument("--robust-contacts", type=positive(float), default=None, metavar="K",
                        help="the leg-kinematics and foot-motion factors under GTSAM's Huber loss with threshold K "

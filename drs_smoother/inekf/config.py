@@ -67,6 +67,19 @@ class FilterConfig:
     # moves slower than this relative to the support sole (m/s; base frame, from the kinematics and the gyro,
     # smoothed over 20 ms): a flag raised in swing is not a touchdown. None: at once (Gao & Gu's)
     touchdown_speed_m_s: float | None = None
+    # the support contact's probability at each kinematics sample (off by default: it measured no better):
+    # Bayes' rule between a foot that stays (its sole's velocity relative to the surface ~ N(0, s^2 I), from the
+    # state and the kinematics; s^2 the running mean of the measured soles' speeds per axis, at least
+    # stance_speed_std_m_s^2, plus the velocity estimate's variance) and one that slips (~ N(0, (s^2 + slip^2) I)),
+    # with the prior contact_prior, times a logistic of the foot's normal force between the contact thresholds
+    # with one (contact_force_off_n .. contact_force_on_n, N; None: from the log's foot_force.csv as its contact
+    # trigger's, else no force). A doubted contact's point gets the slip's process noise, (1 - p) slip^2 dt.
+    contact_probability: bool = False
+    stance_speed_std_m_s: float = 0.05
+    slip_speed_std_m_s: float = 1.0
+    contact_prior: float = 0.9999
+    contact_force_on_n: float | None = None
+    contact_force_off_n: float | None = None
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
@@ -77,6 +90,15 @@ class FilterConfig:
             raise SettingError("FilterConfig.touchdown_speed_m_s", f"positive, got {self.touchdown_speed_m_s}")
         if self.contact_gate_reanchor < 1:
             raise SettingError("FilterConfig.contact_gate_reanchor", f"at least 1, got {self.contact_gate_reanchor}")
+        for name in ("stance_speed_std_m_s", "slip_speed_std_m_s"):
+            if not getattr(self, name) > 0:
+                raise SettingError(f"FilterConfig.{name}", f"positive, got {getattr(self, name)}")
+        if not 0.0 < self.contact_prior < 1.0:
+            raise SettingError("FilterConfig.contact_prior", f"between 0 and 1 (exclusive), got {self.contact_prior}")
+        on, off = self.contact_force_on_n, self.contact_force_off_n
+        if (on is None) != (off is None) or (on is not None and not (math.isfinite(on) and on > off >= 0)):
+            raise SettingError("FilterConfig.contact_force_on_n", f"with contact_force_off_n, on > off >= 0 (N), got "
+                                                                  f"{on} and {off}")
         object.__setattr__(self, "contacts", ContactPolicy.of(self.contacts, "FilterConfig.contacts"))
         object.__setattr__(self, "variant", Variant.of(self.variant, "FilterConfig.variant"))
 

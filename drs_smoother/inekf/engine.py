@@ -27,7 +27,7 @@ from .borrowed import borrowed
 from ..numba_cache import njit
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, surface_at, surface_motion_at
-from .kinds import REGISTRY, camera_pose, contacts, foot_velocity, imu, kinematics, surface
+from .kinds import REGISTRY, camera_pose, contacts, foot_force, foot_velocity, imu, kinematics, surface
 from .registers import named_outputs, named_registers, named_state
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_FV_GAP, C_FV_NOISE, C_GYRO, C_GYRO_BIAS, C_LIN_MEASURED, C_MULTI,
                         C_USE_VD, C_VD_FLOOR, C_VD_STATE, F_DENSITY, F_T_CUR, F_T_IMU0, I_DENSITY_N, I_FALLBACK,
@@ -172,6 +172,8 @@ def _apply_events_builtin(n_events, times, kinds, rows, d, P, state, registers, 
             d, P = surface.apply(t, r, d, P, x, reg, streams, out)
         elif kind == foot_velocity.CODE:
             d, P = foot_velocity.apply(t, r, d, P, x, reg, streams, out)
+        elif kind == foot_force.CODE:
+            d, P = foot_force.apply(t, r, d, P, x, reg, streams, out)
         else:
             if t < sf[F_T_IMU0]:
                 if kind == kinematics.CODE:
@@ -198,7 +200,7 @@ def dispatch_table(registry) -> tuple:
 
 
 # the kinds _apply_events_builtin calls by name; a registry of other kinds gets the generic loop
-BUILTIN = (contacts, surface, foot_velocity, imu, kinematics, camera_pose)
+BUILTIN = (contacts, surface, foot_velocity, imu, kinematics, camera_pose, foot_force)
 DISPATCH = dispatch_table(REGISTRY)
 apply_events = njit(cache=True)(_apply_events_builtin if REGISTRY.modules == BUILTIN else _apply_events)
 

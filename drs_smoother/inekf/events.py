@@ -17,8 +17,9 @@ from ..errors import DrsError
 from .kinds import REGISTRY, Stream  # noqa: F401  (the stream kinds, derived from the registry)
 
 PRIORITY = {s: REGISTRY.priority[s] for s in Stream}
-CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS, CAMERA_POSE = (
-    Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY, Stream.IMU, Stream.KINEMATICS, Stream.CAMERA_POSE)
+CONTACTS, SURFACE, FOOT_VELOCITY, IMU, KINEMATICS, CAMERA_POSE, FOOT_FORCE = (
+    Stream.CONTACTS, Stream.SURFACE, Stream.FOOT_VELOCITY, Stream.IMU, Stream.KINEMATICS, Stream.CAMERA_POSE,
+    Stream.FOOT_FORCE)
 STREAMS = {s: s.name.lower() for s in Stream}
 
 

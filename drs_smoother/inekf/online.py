@@ -7,6 +7,7 @@
     f.add_foot_velocity(t, v_world)              # (F, 3) v~d per foot, world frame
     f.add_surface(t, p, q_wxyz, v, w)            # surface pose and twist in the world
     f.add_camera_pose(t, R, p, cov)              # the base's world pose from the camera (6x6 cov)
+    f.add_foot_force(t, force_n)                 # (F,) normal forces, N (FilterConfig.contact_probability)
     est = f.estimate()                           # state and covariance after the latest event
     est = f.estimate(t_now)                      # ... predicted to t_now with the held IMU sample
 
@@ -111,6 +112,7 @@ class OnlineFilter:
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
+        self._last_p = np.ones(F)   # the measured contacts' probability there (FilterConfig.contact_probability)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
 
@@ -182,6 +184,11 @@ class OnlineFilter:
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
         self.add("surface", t, p, q_wxyz, v, w)
 
+    def add_foot_force(self, t: float, force_n) -> None:
+        """Each foot's normal force (F,) in N (NaN: no reading): the contact probability's prior (with
+        FilterConfig.contact_probability and its force thresholds; read and unused otherwise)."""
+        self.add("foot_force", t, force_n)
+
     def flush(self) -> None:
         """Apply everything buffered (the end of a stream)."""
         self._advance(np.inf)
@@ -200,6 +207,7 @@ class OnlineFilter:
             raise DrsError("run_log: the proposed variant needs sole orientations; use the position-only variant")
         if kin.n_feet != self.F:
             raise DrsError(f"run_log: kinematics for {kin.n_feet} feet, the metadata names {self.F}")
+        self._force_thresholds_of(log)
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
         self._start(self._init if self._init is not None else self._attitude_init(
@@ -234,6 +242,15 @@ class OnlineFilter:
         kinematics.use_rows(None)
         self.events.done = (t_last, 2)
 
+    def _force_thresholds_of(self, log) -> None:
+        """The contact probability's force thresholds, when the config leaves them to the log: its contact
+        trigger's (contact_forces.force_trigger: metadata.json's "contact_force", else the standing weight's)."""
+        if not self.config.contact_probability or self.config.contact_force_on_n is not None or log.foot_force is None:
+            return
+        from ..contact_forces import force_trigger
+        trigger = log.contact_trigger or force_trigger(log.foot_force, log.metadata.extra.get("contact_force"))
+        self._config_array[rg.C_FORCE_ON], self._config_array[rg.C_FORCE_OFF] = trigger.on_n, trigger.off_n
+
     # ------------------------------------------------------------------ estimate out
     @property
     def state(self) -> FilterState | None:
@@ -253,6 +270,13 @@ class OnlineFilter:
         kinematics sample (None: skipped, before the first IMU sample)."""
         self._process_pending()
         return self._last_step
+
+    @property
+    def last_contact_probability(self) -> np.ndarray:
+        """(F,) the measured contacts' probability at the latest applied kinematics sample (1: not computed,
+        FilterConfig.contact_probability off, or the foot not measured)."""
+        self._process_pending()
+        return self._last_p
 
     def apply_pending(self) -> None:
         """Apply the released measurements now (a state query does it too)."""
@@ -481,9 +505,10 @@ class OnlineFilter:
                 if h.per_batch:
                     h.clear()
         if n_kin_batch:
-            j = n_kin + n_kin_batch - 1
-            self._last_step = self.contacts.recorded_step(out if out is not None else self._scratch,
-                                                          j if out is not None else n_kin_batch - 1)
+            j = n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1
+            kept = out if out is not None else self._scratch
+            self._last_step = self.contacts.recorded_step(kept, j)
+            self._last_p = kept.st_p[j].copy()
         self._compact_imu()
         if self.recorder is not None:           # one event
             if first_kind == IMU and reg.si[rg.I_N_IMU] > n_imu:

@@ -47,6 +47,7 @@ class FilterStats:
     contacts_held: int = 0                  # support feet held through a dropped flag (no other foot down)
     contacts_landed_elsewhere: int = 0      # held feet whose first update failed the check: re-initialised
     touchdowns_deferred: int = 0            # flags raised on a moving foot (touchdown_speed_m_s): support waited
+    contacts_doubted: int = 0               # measured contacts of probability below 0.5 (contact_probability)
     # per innovation kind (the kinds' INNOVATIONS): (NIS sum, log det S sum, rows), the trials' mean
     innovations: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)   # counters of kinds that have no field here, by name
@@ -105,6 +106,10 @@ class FilterStats:
         if self.touchdowns_deferred:
             notes.append(f"{self.touchdowns_deferred} contact flags raised on a foot moving faster than the touchdown "
                          "speed: it took support only once still, if at all")
+        if self.contacts_doubted:
+            notes.append(f"{self.contacts_doubted} leg-kinematics updates of a contact doubted (probability below 0.5 from "
+                         "the sole's speed relative to the surface and the foot's force): its point given a slip's "
+                         "process noise")
         if self.late_rejected_total:
             notes.append(f"{self.late_rejected_total} measurements arrived too late and were rejected")
         c = self.contacts

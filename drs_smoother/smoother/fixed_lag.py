@@ -177,10 +177,10 @@ class OnlineFixedLag:
         self.data.add_kinematics(t, kin.p_base_sole, kin.cov_pos, kin.n_base_sole, kin.cov_rot, kin.J_pos)
         step = f.last_step
         if step is None:                                  # before the first IMU sample: not a keyframe
-            self.data.add_schedule(STEP_TYPES[f.config.contacts].skipped(f.F))
+            self.data.add_schedule(STEP_TYPES[f.config.contacts].skipped(f.F), np.ones(f.F))
             self.data.add_front(np.full((3, 3), np.nan), np.full(3, np.nan), np.full(3, np.nan))
             return
-        self.data.add_schedule(step)
+        self.data.add_schedule(step, f.last_contact_probability)
         st = f.state
         self.data.add_front(st.R[0], st.v[0], st.p[0])
         self._front_state[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))   # mapped if a keyframe

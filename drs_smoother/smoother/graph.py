@@ -141,6 +141,7 @@ class GraphData:
         self.n_base_sole, self.cov_rot, self.J_pos = None, None, None
         self.support, self.action, self.previous, self.measure1 = Growing(), Growing(), Growing(), Growing()
         self.has_column, self.measure = Growing((n_feet,)), Growing((n_feet,))
+        self.p_contact = Growing((n_feet,))      # the front end's contact probability (1: not computed)
         self.front_R, self.front_v, self.front_p = Growing((3, 3)), Growing((3,)), Growing((3,))
         self.surface = SurfaceHistory(gravity)
         self.fv = FootVelocityHistory(n_feet, fv_max_gap_s)
@@ -157,8 +158,10 @@ class GraphData:
                     setattr(self, name, Growing(np.shape(x)))
                 getattr(self, name).append(x)
 
-    def add_schedule(self, step: SupportStep | ColumnsStep) -> None:
-        """The contact model's step at this sample (the support policy's or the multi-contact one's)."""
+    def add_schedule(self, step: SupportStep | ColumnsStep, p_contact) -> None:
+        """The contact model's step at this sample (the support policy's or the multi-contact one's) and the
+        measured contacts' probability (F,)."""
+        self.p_contact.append(p_contact)
         if isinstance(step, SupportStep):
             self.support.append(step.foot)
             self.action.append(step.action)
@@ -173,10 +176,13 @@ class GraphData:
         self.front_v.append(v)
         self.front_p.append(p)
 
-    def extend(self, kin, steps: list, front_R: np.ndarray, front_v: np.ndarray, front_p: np.ndarray) -> None:
+    def extend(self, kin, steps: list, front_R: np.ndarray, front_v: np.ndarray, front_p: np.ndarray,
+               p_contact: np.ndarray) -> None:
         """A whole log at once (the batch smoother): its inputs.Kinematics, the contact model's step at
-        every sample (all of one type) and the front end's states there, as add_* one by one would."""
+        every sample (all of one type), the contacts' probability (J, F) and the front end's states there, as
+        add_* one by one would."""
         self.kin_t.extend(kin.t)
+        self.p_contact.extend(p_contact)
         self.p_base_sole.extend(kin.p_base_sole)
         self.cov_pos.extend(kin.cov_pos)
         for name in ("n_base_sole", "cov_rot", "J_pos"):
@@ -266,11 +272,25 @@ class GraphBuilder:
             disp, rate = offset + W @ x, W if state else None
         new = self._new_d(x + disp)
         density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
+        if self.config.filter.contact_probability:
+            density = np.sqrt(density ** 2 + self._slip_variance(t0, t1, foot) / (t1 - t0))
         k_h = self.config.contact_huber_k
         self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density, k_h) if rate is None else
                        surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density, k_h))
         self.counts.foot_motion += 1
         return new, disp / (t1 - t0)
+
+    def _slip_variance(self, t0: float, t1: float, foot: int) -> float:
+        """The slip's variance per axis (m^2) a foot's point gets over (t0, t1] from the front end's contact
+        probability (FilterConfig.contact_probability): (1 - p_j) slip^2 dt_j over the kinematics samples there, as
+        the filter adds it."""
+        kin_t = self.data.kin_t.a
+        j0, j1 = np.searchsorted(kin_t, [t0, t1], side="right")
+        if j1 <= max(j0, 1):
+            return 0.0
+        j0 = max(j0, 1)
+        dt = kin_t[j0:j1] - kin_t[j0 - 1:j1 - 1]
+        return float(np.sum((1.0 - self.data.p_contact.a[j0:j1, foot]) * dt)) * self.config.filter.slip_speed_std_m_s ** 2
 
     def _kinematics_factors(self, k: int, j: int, idx: np.ndarray, foot: int, key: int, R_k: np.ndarray,
                             v_contact: np.ndarray) -> None:

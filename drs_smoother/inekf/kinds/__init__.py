@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-from . import camera_pose, contacts, foot_velocity, imu, kinematics, surface
+from . import camera_pose, contacts, foot_force, foot_velocity, imu, kinematics, surface
 
 _PROTOCOL = ("LABEL", "CODE", "PRIORITY", "PROPAGATES", "COUNTERS", "FLOAT_COUNTERS", "INNOVATIONS", "payload",
              "History", "log_times", "send", "apply", "skip")
@@ -79,5 +79,6 @@ REGISTRY = MeasurementKinds((
     imu,
     kinematics,
     camera_pose,
+    foot_force,
 ))
 Stream = REGISTRY.stream

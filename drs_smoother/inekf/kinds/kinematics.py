@@ -16,12 +16,13 @@ from ...numba_cache import njit
 from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
-from ..histories import Growing, smoothed_normal, surface_at
-from ..registers import (C_CONTACT_GATE, C_CONTACT_VAR, C_ENCODER, C_MULTI, C_REANCHOR, C_SMOOTHING, C_SURF_STD,
-                         C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED,
-                         I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
+from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at
+from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_OFF,
+                         C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_SPEED, C_SMOOTHING, C_STANCE_SPEED,
+                         C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_KIN_DT, F_STANCE_N, F_STANCE_VAR,
+                         F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED, I_N_FV, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
                          I_N_SWITCH, I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD, I_SUP_INITIAL)
-from . import imu, surface
+from . import foot_velocity, imu, surface
 from .counting import count_innovations
 
 LABEL = "kinematics"
@@ -30,15 +31,17 @@ PRIORITY = 2
 PROPAGATES = True
 COUNTERS = ("kinematics_before_imu", "kinematics_missing", "updates_position", "updates_orientation",
             "orientation_before_surface", "contacts_rejected", "contacts_suspect", "contacts_reanchored",
-            "contacts_held", "contacts_landed_elsewhere", "touchdowns_deferred")
+            "contacts_held", "contacts_landed_elsewhere", "touchdowns_deferred", "contacts_doubted")
 FLOAT_COUNTERS = ()
 INNOVATIONS = ("kinematics position", "sole orientation")
 (N_BEFORE, N_MISSING, N_POSITION, N_ORIENTATION, N_ORIENTATION_BEFORE, N_REJECTED, N_SUSPECT, N_REANCHORED, N_HELD,
- N_LANDED_ELSEWHERE, N_DEFERRED) = range(11)
+ N_LANDED_ELSEWHERE, N_DEFERRED, N_DOUBTED) = range(12)
 # an applied position update whose NIS (3 rows) exceeds this is counted as suspect (a slip or a false contact
 # the gate, when off, let through): chi-square(3) exceeds it with probability 1e-8
 SUSPECT_NIS = 40.0
-TOUCH_TAU_S = 0.02          # the soles' rates (touchdown_speed_m_s) smoothed over this time constant
+TOUCH_TAU_S = 0.02          # the soles' rates (touchdown speed, contact probability) smoothed over this time constant
+DOUBTED = 0.5               # a measured contact whose probability is below this is counted as doubted
+STANCE_TAU_S = 2.0          # the stance speed variance: a running mean over about this time
 
 
 @dataclass(frozen=True)
@@ -219,6 +222,9 @@ def apply(t, r, d, P, x, reg, streams, out):
     deb_stable, deb_raw, has_col, columns = reg.stable, reg.raw, reg.has_column, reg.columns
     F = deb_stable.shape[0]
     multi = cfg[C_MULTI] != 0.0
+    j_out = si[I_N_KIN] - si[I_BASE_KIN]
+    if j_out < out.st_p.shape[0]:
+        out.st_p[j_out, :] = 1.0                # (reused rows of the streaming calls' outputs)
     finite = np.ones(F, np.bool_)
     for f in range(F):
         for c in range(3):
@@ -226,6 +232,8 @@ def apply(t, r, d, P, x, reg, streams, out):
                 finite[f] = False
         if not finite[f]:
             counts[CODE, N_MISSING] += 1
+    if cfg[C_TOUCH_SPEED] > 0.0 or cfg[C_CONTACT_PROB] != 0.0:
+        _sole_rates(t, r, reg, streams, finite)
     started = si[I_DEB_STARTED] != 0
     use = np.zeros(F, np.bool_)
     if started:
@@ -275,7 +283,7 @@ def apply(t, r, d, P, x, reg, streams, out):
                 out.st_has[j, f] = has_col[f]
                 out.st_measure_f[j, f] = has_col[f] and use[f]
     else:
-        still = _still_feet(t, r, reg, streams, finite)
+        still = _still_feet(r, reg, streams, finite)
         for f in range(F):          # touchdowns waiting for the sole to be still, counted once each
             waiting = down[f] and use[f] and not still[f] and not reg.was_down[f] and f != si[I_SUP_CUR]
             if waiting and not reg.deferred[f]:
@@ -316,6 +324,8 @@ def apply(t, r, d, P, x, reg, streams, out):
     resume = not multi and si[I_SUP_HELD] != 0
     if L > 0 and (cfg[C_CONTACT_GATE] > 0.0 or resume):
         L = _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
+    if L > 0 and cfg[C_CONTACT_PROB] != 0.0:
+        _doubt(t, r, d, P, x, reg, streams, out, meas_cols, meas_feet, L)
     if L > 0:
         d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L])
     j = si[I_N_KIN] - si[I_BASE_KIN]
@@ -326,21 +336,17 @@ def apply(t, r, d, P, x, reg, streams, out):
 
 
 @njit(cache=True)
-def _still_feet(t, r, reg, streams, finite):
-    """(F,) the feet that may take support from the support foot (support_step's still): with C_TOUCH_SPEED
-    > 0, those whose sole moves slower than it relative to the support sole, |h_rate_f - h_rate_s + w x (h_f -
-    h_s)| (base frame; h_rate: the soles' rates smoothed over TOUCH_TAU_S, w: the held gyro sample; the
-    surface's rotation between the two points neglected, w_s x step length: a few cm/s). Updates the rates."""
-    si, sf, cfg = reg.si, reg.sf, reg.cfg
+def _sole_rates(t, r, reg, streams, finite):
+    """Each sole's rate in the base frame (reg.h_rate), its position differences smoothed over TOUCH_TAU_S (NaN
+    after a sample without kinematics: it starts again), and sf[F_KIN_DT], the interval since the previous
+    kinematics sample (0 at the first)."""
+    sf = reg.sf
     kin_p = streams[CODE][0]
     h_prev, h_rate = reg.h_prev, reg.h_rate
-    F = finite.shape[0]
-    still = np.ones(F, np.bool_)
-    if cfg[C_TOUCH_SPEED] <= 0.0:
-        return still
     dt = t - sf[F_T_KIN_PREV]
-    for f in range(F):
-        if not finite[f]:                   # no kinematics: the rate starts again at the next sample
+    sf[F_KIN_DT] = dt if dt > 0.0 else 0.0
+    for f in range(finite.shape[0]):
+        if not finite[f]:
             h_rate[f, :] = np.nan
             h_prev[f, :] = np.nan
             continue
@@ -352,6 +358,21 @@ def _still_feet(t, r, reg, streams, finite):
                 h_rate[f, c] = rate if fresh else h_rate[f, c] + a * (rate - h_rate[f, c])
         h_prev[f] = kin_p[r, f]
     sf[F_T_KIN_PREV] = t
+
+
+@njit(cache=True)
+def _still_feet(r, reg, streams, finite):
+    """(F,) the feet that may take support from the support foot (support_step's still): with C_TOUCH_SPEED
+    > 0, those whose sole moves slower than it relative to the support sole, |h_rate_f - h_rate_s + w x (h_f -
+    h_s)| (base frame; h_rate: the soles' rates, _sole_rates, w: the held gyro sample; the surface's rotation
+    between the two points neglected, w_s x step length: a few cm/s)."""
+    si, cfg = reg.si, reg.cfg
+    kin_p = streams[CODE][0]
+    h_rate = reg.h_rate
+    F = finite.shape[0]
+    still = np.ones(F, np.bool_)
+    if cfg[C_TOUCH_SPEED] <= 0.0:
+        return still
     s = si[I_SUP_CUR]
     if s < 0 or not finite[s] or np.isnan(h_rate[s, 0]):
         return still
@@ -365,6 +386,105 @@ def _still_feet(t, r, reg, streams, finite):
         u2 = h_rate[f, 2] - h_rate[s, 2] + w[0] * dh[1] - w[1] * dh[0]
         still[f] = u0 * u0 + u1 * u1 + u2 * u2 <= cfg[C_TOUCH_SPEED] ** 2
     return still
+
+
+@njit(cache=True)
+def contact_prior_of_force(force_n, on_n, off_n, prior):
+    """P(contact) of a foot before its sole's speed: `prior` (a foot that stays) times a logistic of its normal
+    force (N) centred between the contact thresholds, 0.88 at on_n and 0.12 at off_n, at least 0.01; `prior`
+    alone without a force (NaN) or thresholds (on_n 0)."""
+    if on_n <= 0.0 or not np.isfinite(force_n):
+        return prior
+    x = (force_n - 0.5 * (on_n + off_n)) / (0.25 * (on_n - off_n))
+    p = 1.0 / (1.0 + np.exp(-x)) if x > -700.0 else 0.0
+    return max(prior * p, 0.01)
+
+
+@njit(cache=True)
+def contact_probability(speed_sq, var_stance, var_slip, prior):
+    """P(the foot stays | its sole's squared speed relative to the surface, m^2/s^2) by Bayes' rule: the sole's
+    velocity ~ N(0, var_stance I) when it stays, N(0, (var_stance + var_slip) I) when it slips (3-D), `prior` the
+    probability of staying before the speed."""
+    v_slip = var_stance + var_slip
+    # log of the slip's likelihood over the stance's
+    log_ratio = 0.5 * speed_sq * (1.0 / var_stance - 1.0 / v_slip) - 1.5 * np.log(v_slip / var_stance)
+    if log_ratio > 700.0:
+        return 0.0
+    return prior / (prior + (1.0 - prior) * np.exp(log_ratio))
+
+
+@njit(cache=True)
+def _sole_speed_sq(t, r, m, f, x, reg, streams):
+    """Trial m's squared speed of foot f's sole relative to the surface's material point under it (m^2/s^2):
+    v + R (w x h + h_rate) (w: the held gyro sample, bias-corrected) against the surface's twist there (its belt
+    included), else the foot's v~d sample (foot_velocity.csv), else a static floor; NaN without a sole rate."""
+    si, cfg = reg.si, reg.cfg
+    h_rate = reg.h_rate[f]
+    if np.isnan(h_rate[0]):
+        return np.nan
+    h = streams[CODE][0][r, f]
+    R, v, p = x.R[m], x.v[m], x.p[m]
+    w = streams[imu.CODE][0][si[I_HELD_ROW]].copy() if si[I_HELD] else np.zeros(3)
+    if x.bias.shape[1] == 6:
+        w -= x.bias[m, :3]
+    u = np.cross(w, h) + h_rate
+    sole = p + kernel.small_matvec(R, h)
+    vel = v + kernel.small_matvec(R, u)
+    surf = streams[surface.CODE]
+    if si[I_N_SURF] > 0:
+        R_s, p_s, v_s, w_s = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
+        vel -= v_s + np.cross(w_s, sole - p_s) + kernel.small_matvec(R_s, reg.u_belt)
+    else:
+        fv = streams[foot_velocity.CODE]
+        i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
+        if valid:
+            vel -= fv[1][i, f]
+    return vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2]
+
+
+@njit(cache=True)
+def _doubt(t, r, d, P, x, reg, streams, out, meas_cols, meas_feet, L):
+    """FilterConfig.contact_probability: each measured column's contact probability (contact_probability: the
+    stance variance per axis the larger of C_STANCE_SPEED^2 and the running mean of the measured soles' speeds,
+    weighted by their probability, plus the velocity estimate's; the prior from the foot's latest force), and its
+    point's process noise for the interval since the previous sample raised by the slip's, (1 - p) slip^2 dt per
+    axis (world), in place. reg.p_contact and the outputs' st_p: the trials' mean per foot; below DOUBTED
+    counted."""
+    cfg, sf = reg.cfg, reg.sf
+    j = reg.si[I_N_KIN] - reg.si[I_BASE_KIN]
+    var_slip = cfg[C_SLIP_SPEED] ** 2
+    floor = cfg[C_STANCE_SPEED] ** 2
+    M = P.shape[0]
+    for l in range(L):
+        k, f = meas_cols[l], meas_feet[l]
+        prior = contact_prior_of_force(reg.force[f], cfg[C_FORCE_ON], cfg[C_FORCE_OFF], cfg[C_CONTACT_PRIOR])
+        var_stance = max(floor, sf[F_STANCE_VAR]) if sf[F_STANCE_N] > 0 else floor
+        o = 9 + 3 * k
+        mean, speed_mean, n = 0.0, 0.0, 0
+        for m in range(M):
+            speed_sq = _sole_speed_sq(t, r, m, f, x, reg, streams)
+            if np.isnan(speed_sq):          # no rate yet (a new run of kinematics): no evidence of a slip
+                mean += 1.0
+                continue
+            var_v = (P[m, 3, 3] + P[m, 4, 4] + P[m, 5, 5]) / 3.0
+            pc = contact_probability(speed_sq, var_stance + var_v, var_slip, prior)
+            q = (1.0 - pc) * var_slip * sf[F_KIN_DT]
+            for i in range(3):
+                P[m, o + i, o + i] += q
+            mean += pc
+            speed_mean += speed_sq / 3.0
+            n += 1
+        p_mean = mean / M
+        if n > 0:                           # the running stance variance, weighted by the probability
+            sf[F_STANCE_N] += 1.0
+            a = p_mean * max(sf[F_KIN_DT] / (sf[F_KIN_DT] + STANCE_TAU_S), 1.0 / sf[F_STANCE_N])
+            prev = sf[F_STANCE_VAR] if sf[F_STANCE_N] > 1.0 else speed_mean / n
+            sf[F_STANCE_VAR] = prev + a * (speed_mean / n - prev)
+        reg.p_contact[f] = p_mean
+        if j < out.st_p.shape[0]:
+            out.st_p[j, f] = p_mean
+        if p_mean < DOUBTED:
+            reg.counts[CODE, N_DOUBTED] += 1
 
 
 @njit(cache=True, inline="always")

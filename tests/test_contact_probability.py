@@ -1,0 +1,92 @@
+"""The contact probability (FilterConfig.contact_probability, `--contact-probability`): Bayes' rule between a
+foot that stays and one that slips, against a direct evaluation of the two Gaussian densities; the force prior
+at the trigger's thresholds; foot_force.csv read as a stream (the streaming call equals the log runner, and
+without the contact probability the forces change nothing)."""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drs_smoother.errors import DrsError, SettingError
+from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
+from drs_smoother.inekf.events import IMU
+from drs_smoother.inekf.filter import log_events, send
+from drs_smoother.inekf.kinds.kinematics import contact_prior_of_force, contact_probability
+from drs_smoother.logs import read_log
+
+ICUB = Path(__file__).resolve().parents[1] / "data" / "icub-walk-1m"
+
+
+def _gauss3(u_sq, var):
+    return np.exp(-0.5 * u_sq / var) / (2 * np.pi * var) ** 1.5
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.1, 0.3, 0.8, 2.0, 40.0])
+@pytest.mark.parametrize("prior", [0.05, 0.5, 0.9, 0.99])
+def test_the_probability_is_bayes_rule_over_two_gaussians(speed, prior):
+    var_stance, var_slip = 0.3 ** 2, 1.0 ** 2
+    u = np.array([speed, -0.5 * speed, 0.25 * speed])          # a 3-D velocity; only its norm matters
+    u_sq = float(u @ u)
+    stay, slip = prior * _gauss3(u_sq, var_stance), (1 - prior) * _gauss3(u_sq, var_stance + var_slip)
+    expected = stay / (stay + slip) if stay + slip > 0 else 0.0
+    assert contact_probability(u_sq, var_stance, var_slip, prior) == pytest.approx(expected, abs=1e-12)
+
+
+def test_the_force_prior_is_a_logistic_between_the_thresholds():
+    on, off, prior = 150.0, 120.0, 0.999
+    assert contact_prior_of_force(on, on, off, prior) == pytest.approx(prior / (1 + np.exp(-2)))      # 0.88
+    assert contact_prior_of_force(off, on, off, prior) == pytest.approx(prior / (1 + np.exp(2)))      # 0.12
+    assert contact_prior_of_force(135.0, on, off, prior) == pytest.approx(0.5 * prior)
+    assert contact_prior_of_force(333.0, on, off, prior) == pytest.approx(prior, rel=1e-8)
+    assert contact_prior_of_force(0.0, on, off, prior) == 0.01 and contact_prior_of_force(-1e6, on, off, prior) == 0.01
+    assert contact_prior_of_force(np.nan, on, off, 0.7) == 0.7          # no reading: the prior
+    assert contact_prior_of_force(333.0, 0.0, 0.0, 0.7) == 0.7          # no thresholds: the prior
+
+
+def test_settings_are_checked():
+    for kw in ({"stance_speed_std_m_s": 0.0}, {"slip_speed_std_m_s": -1.0}, {"contact_prior": 1.0},
+               {"contact_force_on_n": 100.0}, {"contact_force_on_n": 100.0, "contact_force_off_n": 120.0}):
+        with pytest.raises(SettingError):
+            FilterConfig(**kw)
+
+
+def _icub():
+    return read_log(ICUB).without_groundtruth()
+
+
+def test_without_the_probability_the_forces_change_nothing():
+    """The iCub walk with and without its foot_force.csv (read as a stream either way): the same estimate."""
+    log = _icub()
+    assert log.foot_force is not None
+    cfg = FilterConfig(estimate_bias=False)
+    a, b = run_filter(log, cfg), run_filter(replace(log, foot_force=None), cfg)
+    assert np.array_equal(a.p, b.p) and np.array_equal(a.R, b.R)
+
+
+def test_the_streaming_call_equals_the_log_runner_and_the_thresholds_come_from_the_log():
+    """add_foot_force as the log's rows arrive (joints through add_joints) gives the log runner's estimate, which
+    takes the thresholds from the log's contact trigger (the standing weight's 150 / 120 N on the iCub); the
+    forces move it."""
+    log = _icub()
+    cfg = FilterConfig(estimate_bias=False, contact_probability=True)
+    ref = run_filter(log, cfg)
+    assert ref.stats.contacts_doubted >= 0
+    given = replace(cfg, contact_force_on_n=150.0, contact_force_off_n=120.0)
+    f = OnlineFilter(log.metadata, given, robot=log.robot_model())
+    times, kinds, rows = log_events(log, log.joints.t)
+    seen_t, seen_p = [], []
+    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
+        send(f, log, t, kind, r)
+        if kind == IMU and f.state is not None:
+            est = f.estimate()
+            seen_t.append(est.t)
+            seen_p.append(est.p[0].copy())
+    f.flush()
+    assert len(seen_t) > 0.8 * len(ref.t)
+    np.testing.assert_allclose(np.array(seen_p), ref.p[0, np.searchsorted(ref.t, seen_t)], atol=1e-9)
+    assert f.stats.contacts_doubted == ref.stats.contacts_doubted
+    unforced = run_filter(replace(log, foot_force=None), cfg)
+    assert not np.allclose(unforced.p, ref.p, atol=1e-6)
+    with pytest.raises(DrsError, match="add_foot_force: force_n"):
+        f.add_foot_force(100.0, [1.0, 2.0, 3.0])
