@@ -90,7 +90,7 @@ class OnlineFixedLag:
     def __init__(self, setup: SensorSetup, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
                  init: InitialState | None = None, robot=None, tolerance_s: float = 0.0,
                  covariances: EstimatesOutput | str | None = EstimatesOutput.ONLINE,
-                 cov_every: int = 10, front_outputs: FilterOutputs | None = None):
+                 cov_every: int = 10, front_outputs: FilterOutputs | None = None, keep_lagged: bool = True):
         if init is not None and init.R.shape[0] != 1:
             raise DrsError("the smoother runs one trial at a time")
         if config.fixed_lag_restart_chunk < 2 or not config.fixed_lag_restart_every_s >= 0:
@@ -127,6 +127,7 @@ class OnlineFixedLag:
         self._ready: list[int] = []                      # keyframes waiting for the IMU sample after them
         self.keyframes: list[KeyframeEstimate] = []      # online: each keyframe when it was the newest
         self.lagged: list[KeyframeEstimate] = []         # lagged: each keyframe once it is lag_s old
+        self.keep_lagged = keep_lagged                   # False: the lagged output is not read (none kept)
         self.on_keyframe = None                          # optional callback(KeyframeEstimate)
         self.progress = None                             # (callback(stage, fraction), n_imu, every)
 
@@ -253,6 +254,8 @@ class OnlineFixedLag:
 
     def _lag_out_window(self) -> None:
         """At the end: the window's keyframes, in their final state, as lagged estimates."""
+        if not self.keep_lagged:
+            return
         for k in range(len(self.lagged), len(self.keyframes)):
             self.lagged.append(self._estimate_of(k, 0, EstimatesOutput.LAGGED))
 
@@ -261,7 +264,8 @@ class OnlineFixedLag:
         return self.keyframes[-1] if self.keyframes else None
 
     def lagged_estimate(self) -> KeyframeEstimate | None:
-        """The newest lagged estimate: of the latest keyframe that is lag_s old (None before one is)."""
+        """The newest lagged estimate: of the latest keyframe that is lag_s old (None before one is, or without
+        keep_lagged)."""
         return self.lagged[-1] if self.lagged else None
 
     def _estimate_of(self, k: int, iterations: int, output: str, nav: gtsam.NavState | None = None) -> KeyframeEstimate:
@@ -319,7 +323,7 @@ class OnlineFixedLag:
             nav = nav_new
             iterations += 1
         t_kf = b.t_kf
-        while len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
+        while self.keep_lagged and len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
             self.lagged.append(self._estimate_of(len(self.lagged), 0, EstimatesOutput.LAGGED))
         out = self._estimate_of(k, iterations, EstimatesOutput.ONLINE, nav)
         if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
@@ -541,7 +545,8 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     front = front_end_run(log, config.filter, init, kin, given=front)
     fl = OnlineFixedLag(log.metadata.setup(), config, lag_s, init, covariances=estimates if covariances else None,
                         cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
-                                                                         10 ** 9, False, len(log.foot_names), 10 ** 9))
+                                                                         10 ** 9, False, len(log.foot_names), 10 ** 9),
+                        keep_lagged=estimates == EstimatesOutput.LAGGED)
     if progress:
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
     fl.run_log(log, kin, front)
