@@ -19,7 +19,7 @@ import numpy as np
 
 from .errors import SettingError
 from .inekf.filter import log_events, send
-from .inekf.events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
+from .inekf.events import CAMERA_POSE, CONTACTS, FOOT_FORCE, FOOT_VELOCITY, IMU, KINEMATICS, STREAMS, SURFACE
 from .streams import WalkingLog
 
 ESTIMATORS = ("filter", "fixed-lag")
@@ -102,12 +102,16 @@ def make_estimator(log: WalkingLog, estimator: str, config=None, tolerance_s: fl
     from .inekf.online import OnlineFilter
     robot = log.robot_model() if log.joints is not None else None
     if estimator == "filter":
-        return OnlineFilter(log.metadata.setup(), config or FilterConfig(), robot=robot, tolerance_s=tolerance_s)
+        f = OnlineFilter(log.metadata.setup(), config or FilterConfig(), robot=robot, tolerance_s=tolerance_s)
+        f.use_force_thresholds_of(log)
+        return f
     if estimator == "fixed-lag":
         from .smoother.fixed_lag import OnlineFixedLag
         from .smoother.graph import SmootherConfig
-        return OnlineFixedLag(log.metadata.setup(), config or SmootherConfig(), lag_s, robot=robot, tolerance_s=tolerance_s,
-                              covariances=None)
+        fl = OnlineFixedLag(log.metadata.setup(), config or SmootherConfig(), lag_s, robot=robot,
+                            tolerance_s=tolerance_s, covariances=None)
+        fl.filter.use_force_thresholds_of(log)
+        return fl
     raise SettingError("replay.estimator", f"unknown estimator '{estimator}' (choose from {', '.join(ESTIMATORS)})")
 
 
@@ -166,7 +170,7 @@ def replay(log: WalkingLog, estimator: str = "filter", speed: float = 1.0, deadl
     ok = np.flatnonzero(after & (behind_at <= CAUGHT_UP_S))
     start = int(ok[0]) if len(ok) else len(times)
     rep.warmup_s, rep.warmup_n = float(times[min(start, len(times) - 1)] - t0_log), start
-    for kind in (IMU, KINEMATICS, CONTACTS, SURFACE, FOOT_VELOCITY, CAMERA_POSE):
+    for kind in (IMU, KINEMATICS, CONTACTS, SURFACE, FOOT_VELOCITY, CAMERA_POSE, FOOT_FORCE):
         sel = kinds[start:] == kind
         if sel.any():
             rep.streams[STREAMS[kind]] = Latencies.of(lat[start:][sel], deadline_s)

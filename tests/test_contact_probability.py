@@ -12,7 +12,8 @@ from drs_smoother.errors import DrsError, SettingError
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf.events import IMU
 from drs_smoother.inekf.filter import log_events, send
-from drs_smoother.inekf.kinds.kinematics import contact_prior_of_force, contact_probability
+from drs_smoother.inekf.contact_models.contact_probability import prior_of_force as contact_prior_of_force
+from drs_smoother.inekf.contact_models.contact_probability import probability as contact_probability
 from drs_smoother.logs import read_log
 
 ICUB = Path(__file__).resolve().parents[1] / "data" / "icub-walk-1m"
@@ -46,6 +47,7 @@ def test_the_force_prior_is_a_logistic_between_the_thresholds():
 
 def test_settings_are_checked():
     for kw in ({"stance_speed_std_m_s": 0.0}, {"slip_speed_std_m_s": -1.0}, {"contact_prior": 1.0},
+               {"slip_density_m_s_sqrt_hz": 0.0}, {"foot_force_max_gap_s": -0.1},
                {"contact_force_on_n": 100.0}, {"contact_force_on_n": 100.0, "contact_force_off_n": 120.0}):
         with pytest.raises(SettingError):
             FilterConfig(**kw)
@@ -90,3 +92,52 @@ def test_the_streaming_call_equals_the_log_runner_and_the_thresholds_come_from_t
     assert not np.allclose(unforced.p, ref.p, atol=1e-6)
     with pytest.raises(DrsError, match="add_foot_force: force_n"):
         f.add_foot_force(100.0, [1.0, 2.0, 3.0])
+
+
+def test_streaming_without_thresholds_is_refused_and_the_metadatas_are_taken():
+    """A streamed force needs the thresholds: refused in one line without them; metadata.json's "contact_force"
+    gives them (SensorSetup.contact_force); a log streamed by replay takes its trigger's."""
+    from drs_smoother.replay import make_estimator
+    log = _icub()
+    cfg = FilterConfig(estimate_bias=False, contact_probability=True)
+    f = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
+    with pytest.raises(SettingError, match="contact_force_on_n"):
+        f.add_foot_force(0.0, [300.0, 10.0])
+    meta = replace(log.metadata, extra={**log.metadata.extra, "contact_force": {"on_n": 90, "off_n": 60}})
+    g = OnlineFilter(meta, cfg, robot=log.robot_model())
+    assert (g.config.contact_force_on_n, g.config.contact_force_off_n) == (90.0, 60.0)
+    g.add_foot_force(0.0, [300.0, np.nan])
+    r = make_estimator(log, "filter", cfg)
+    assert (r.config.contact_force_on_n, r.config.contact_force_off_n) == (150.0, 120.0)
+
+
+def test_the_stance_variance_is_the_robots_own_and_a_plain_walk_is_seldom_doubted():
+    """On a plain simulated walk the running stance variance settles at the soles' own speed noise (its median
+    speed about 0.46 m/s: a per-axis variance of a few 0.01 m^2/s^2), not at a first raw difference, and under
+    1 % of the measured contacts are doubted."""
+    from drs_smoother.inekf.registers import F_STANCE_VAR
+    from drs_smoother.sim import SimConfig, simulate
+    log = simulate(SimConfig(duration_s=6.0, seed=3))[0].without_groundtruth()
+    f = OnlineFilter(log.metadata, FilterConfig(estimate_bias=False, contact_probability=True), robot=log.robot_model())
+    times, kinds, rows = log_events(log, log.joints.t)
+    early = None
+    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
+        send(f, log, t, kind, r)
+        if early is None and t > log.imu.t[0] + 1.0 and f.registers is not None:
+            early = float(f.registers.sf[F_STANCE_VAR])
+    f.flush()
+    final = float(f.registers.sf[F_STANCE_VAR])
+    assert 0.005 < final < 0.3 and 0.005 < early < 0.5, (early, final)
+    assert f.stats.contacts_doubted < 0.01 * f.stats.updates_position
+
+
+def test_the_smoothers_slip_variance_sums_the_filters_intervals():
+    """graph.slip_variance over (t0, t1]: (1 - p_j) slip_density^2 (t_j - t_{j-1}) for the samples t0 < t_j <= t1,
+    the filter's inflation at each of them (dt since the previous sample)."""
+    from drs_smoother.smoother.graph import slip_variance
+    t = np.array([0.0, 0.004, 0.009, 0.012, 0.020, 0.024])
+    p = np.array([[1, 1], [0.5, 1], [1, 0.2], [0.9, 1], [0.0, 1], [1, 1]], float)
+    expected = 4.0 * ((1 - 1.0) * 0.005 + (1 - 0.9) * 0.003 + (1 - 0.0) * 0.008)
+    assert slip_variance(t, p, 0.004, 0.020, 0, 2.0) == pytest.approx(expected)
+    assert slip_variance(t, p, 0.0, 0.004, 1, 2.0) == 0.0 and slip_variance(t, p, 0.009, 0.012, 1, 2.0) == 0.0
+    assert slip_variance(t, p, 0.004, 0.009, 1, 2.0) == pytest.approx(4.0 * 0.8 * 0.005)

@@ -64,4 +64,4 @@ def test_the_contact_probability_meets_the_targets_on_seed_1(walks):
         v, final, err = _scores(walks, fault, ["filter"], flags)
         assert v <= 1.2 * plain[0] and final <= plain[1] + 0.02, (fault, plain, v, final)
         if fault == "slips":
-            assert "contacts doubted" in err or "of a contact doubted" in err
+            assert "of a contact doubted" in err

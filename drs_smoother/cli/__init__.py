@@ -26,6 +26,8 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov", "SmootherConfig.flat_feet": "--flat-feet",
     "FilterConfig.contact_gate_reanchor": "--contact-gate-reanchor", "FilterConfig.touchdown_speed_m_s": "--touchdown-speed",
     "FilterConfig.contact_probability": "--contact-probability",
+    # settings of the contact probability the command line leaves at their defaults (the log gives the thresholds)
+    "FilterConfig.contact_prior": "--contact-probability", "FilterConfig.contact_force_on_n": "--contact-probability",
 }
 
 

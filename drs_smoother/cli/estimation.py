@@ -47,6 +47,6 @@ def case_of(args) -> EstimationCase:
                           args.variant, args.contacts, bias_of(args), args.debounce, noise_of(args), args.init,
                           tum=args.tum, rerun=args.rerun, options=options, contact_gate_nis=args.contact_gate,
                           contact_gate_reanchor=args.contact_gate_reanchor, touchdown_speed_m_s=args.touchdown_speed,
-                          contact_probability=args.contact_probability, contact_huber_k=getattr(args, "robust_contacts", None),
-                          flat_feet=getattr(args, "flat_feet", False), **extra)
+                          contact_probability=args.contact_probability,
+                          contact_huber_k=getattr(args, "robust_contacts", None), flat_feet=getattr(args, "flat_feet", False), **extra)
 

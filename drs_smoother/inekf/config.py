@@ -67,19 +67,21 @@ class FilterConfig:
     # moves slower than this relative to the support sole (m/s; base frame, from the kinematics and the gyro,
     # smoothed over 20 ms): a flag raised in swing is not a touchdown. None: at once (Gao & Gu's)
     touchdown_speed_m_s: float | None = None
-    # the support contact's probability at each kinematics sample (off by default: it measured no better):
-    # Bayes' rule between a foot that stays (its sole's velocity relative to the surface ~ N(0, s^2 I), from the
-    # state and the kinematics; s^2 the running mean of the measured soles' speeds per axis, at least
-    # stance_speed_std_m_s^2, plus the velocity estimate's variance) and one that slips (~ N(0, (s^2 + slip^2) I)),
-    # with the prior contact_prior, times a logistic of the foot's normal force between the contact thresholds
-    # with one (contact_force_off_n .. contact_force_on_n, N; None: from the log's foot_force.csv as its contact
-    # trigger's, else no force). A doubted contact's point gets the slip's process noise, (1 - p) slip^2 dt.
+    # the measured contacts' probability at each kinematics sample (off by default: it measured no better;
+    # contact_models/contact_probability.py): Bayes' rule between a foot that stays (its sole's velocity relative
+    # to the surface ~ N(0, s^2 I), s^2 the running mean of the robot's own, at least stance_speed_std_m_s^2) and
+    # one that slips (~ N(0, (s^2 + slip_speed_std_m_s^2) I)); the prior contact_prior, times a logistic of the
+    # foot's normal force between the contact thresholds with one no older than foot_force_max_gap_s
+    # (contact_force_off_n .. contact_force_on_n, N; None: the log's contact trigger's, or metadata.json's
+    # "contact_force"). A doubted point gets a slipping point's random walk, (1 - p) slip_density^2 dt per axis.
     contact_probability: bool = False
     stance_speed_std_m_s: float = 0.05
     slip_speed_std_m_s: float = 1.0
+    slip_density_m_s_sqrt_hz: float = 1.0
     contact_prior: float = 0.9999
     contact_force_on_n: float | None = None
     contact_force_off_n: float | None = None
+    foot_force_max_gap_s: float = 0.2
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
@@ -90,7 +92,7 @@ class FilterConfig:
             raise SettingError("FilterConfig.touchdown_speed_m_s", f"positive, got {self.touchdown_speed_m_s}")
         if self.contact_gate_reanchor < 1:
             raise SettingError("FilterConfig.contact_gate_reanchor", f"at least 1, got {self.contact_gate_reanchor}")
-        for name in ("stance_speed_std_m_s", "slip_speed_std_m_s"):
+        for name in ("stance_speed_std_m_s", "slip_speed_std_m_s", "slip_density_m_s_sqrt_hz", "foot_force_max_gap_s"):
             if not getattr(self, name) > 0:
                 raise SettingError(f"FilterConfig.{name}", f"positive, got {getattr(self, name)}")
         if not 0.0 < self.contact_prior < 1.0:

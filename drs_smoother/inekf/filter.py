@@ -77,7 +77,7 @@ class FilterResult(TrajectoryResult):
     steps: list | None = None   # with states_at_kinematics: the contact policy's output per kinematics sample
     P0: np.ndarray | None = None   # (M, n, n) the initial covariance (reported layout)
     # with states_at_kinematics: (J, F) the measured contacts' probability (FilterConfig.contact_probability; 1 else)
-    contact_p: np.ndarray | None = None
+    p_contact: np.ndarray | None = None
 
 
 def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
@@ -122,7 +122,7 @@ def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: In
     return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out.std, log.imu.t[out.std_idx],
                         log.imu.t[out.cov_idx], out.P,
                         out.support, f.stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
-                        init.P0, out.st_p if out.at_kinematics else None)
+                        init.P0, out.st_p_contact if out.at_kinematics else None)
 
 
 def feed_log(f: OnlineFilter, log: WalkingLog, kin) -> None:

@@ -34,12 +34,13 @@ initial state has M rows.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
 
-from ..errors import DrsError
+from ..contact_forces import force_trigger
+from ..errors import DrsError, SettingError
 from .setup import SensorSetup, sensor_setup
 from . import engine
 from .config import (FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
@@ -112,9 +113,13 @@ class OnlineFilter:
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
-        self._last_p = np.ones(F)   # the measured contacts' probability there (FilterConfig.contact_probability)
+        self._last_p_contact = np.ones(F)   # the measured contacts' probability there (contact_probability)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
+        given = setup.contact_force                         # a log's metadata.json "contact_force"
+        if config.contact_probability and config.contact_force_on_n is None and given:
+            self._set_config(replace(config, contact_force_on_n=float(given["on_n"]),
+                                     contact_force_off_n=float(given["off_n"])))
 
     @property
     def surface(self):
@@ -186,7 +191,12 @@ class OnlineFilter:
 
     def add_foot_force(self, t: float, force_n) -> None:
         """Each foot's normal force (F,) in N (NaN: no reading): the contact probability's prior (with
-        FilterConfig.contact_probability and its force thresholds; read and unused otherwise)."""
+        FilterConfig.contact_probability; read and unused otherwise). The contact probability needs the force
+        thresholds (FilterConfig.contact_force_on_n/off_n, or the setup's "contact_force"): refused without."""
+        if self.config.contact_probability and self.config.contact_force_on_n is None:
+            raise SettingError("FilterConfig.contact_force_on_n", "add_foot_force with the contact probability needs "
+                                                                  "the force thresholds (contact_force_on_n, "
+                                                                  "contact_force_off_n, N)")
         self.add("foot_force", t, force_n)
 
     def flush(self) -> None:
@@ -207,7 +217,7 @@ class OnlineFilter:
             raise DrsError("run_log: the proposed variant needs sole orientations; use the position-only variant")
         if kin.n_feet != self.F:
             raise DrsError(f"run_log: kinematics for {kin.n_feet} feet, the metadata names {self.F}")
-        self._force_thresholds_of(log)
+        self.use_force_thresholds_of(log)
         imu = log.imu
         self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
         self._start(self._init if self._init is not None else self._attitude_init(
@@ -242,14 +252,23 @@ class OnlineFilter:
         kinematics.use_rows(None)
         self.events.done = (t_last, 2)
 
-    def _force_thresholds_of(self, log) -> None:
+    def use_force_thresholds_of(self, log) -> None:
         """The contact probability's force thresholds, when the config leaves them to the log: its contact
-        trigger's (contact_forces.force_trigger: metadata.json's "contact_force", else the standing weight's)."""
+        trigger's (contact_forces.force_trigger: metadata.json's "contact_force", else the standing weight's).
+        The log runner takes them so; a caller streaming a log calls it before the first measurement."""
         if not self.config.contact_probability or self.config.contact_force_on_n is not None or log.foot_force is None:
             return
-        from ..contact_forces import force_trigger
-        trigger = log.contact_trigger or force_trigger(log.foot_force, log.metadata.extra.get("contact_force"))
-        self._config_array[rg.C_FORCE_ON], self._config_array[rg.C_FORCE_OFF] = trigger.on_n, trigger.off_n
+        if self._registers is not None:
+            raise DrsError("use_force_thresholds_of: before the first measurement only")
+        try:
+            trigger = log.contact_trigger or force_trigger(log.foot_force, log.metadata.extra.get("contact_force"))
+        except DrsError as exc:
+            raise SettingError("FilterConfig.contact_probability", f"its force thresholds: {exc}") from None
+        self._set_config(replace(self.config, contact_force_on_n=trigger.on_n, contact_force_off_n=trigger.off_n))
+
+    def _set_config(self, config: FilterConfig) -> None:
+        self.config = config
+        self._config_array = engine_config(config, self.noise, self.use_orientation, self.F)
 
     # ------------------------------------------------------------------ estimate out
     @property
@@ -272,11 +291,11 @@ class OnlineFilter:
         return self._last_step
 
     @property
-    def last_contact_probability(self) -> np.ndarray:
+    def last_p_contact(self) -> np.ndarray:
         """(F,) the measured contacts' probability at the latest applied kinematics sample (1: not computed,
         FilterConfig.contact_probability off, or the foot not measured)."""
         self._process_pending()
-        return self._last_p
+        return self._last_p_contact
 
     def apply_pending(self) -> None:
         """Apply the released measurements now (a state query does it too)."""
@@ -508,7 +527,7 @@ class OnlineFilter:
             j = n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1
             kept = out if out is not None else self._scratch
             self._last_step = self.contacts.recorded_step(kept, j)
-            self._last_p = kept.st_p[j].copy()
+            self._last_p_contact = kept.st_p_contact[j].copy()
         self._compact_imu()
         if self.recorder is not None:           # one event
             if first_kind == IMU and reg.si[rg.I_N_IMU] > n_imu:

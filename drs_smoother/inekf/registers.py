@@ -22,10 +22,10 @@ N_INT = 24          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first
 #                     at the next accepted sample); I_SUP_HELD: the support foot is held through a dropped flag
 # float registers
 (F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY, F_T_KIN_PREV, F_KIN_DT, F_STANCE_VAR,
- F_STANCE_N) = range(10)
+ F_STANCE_W) = range(10)
 N_FLOAT = 10        # F_T_KIN_PREV: the previous kinematics sample's time (the feet's rates); F_KIN_DT: the
-#                     interval to it at the latest sample (0 at the first); F_STANCE_VAR, F_STANCE_N: the measured
-#                     contacts' sole speed variance per axis (the contact probability's) and its sample count
+#                     interval to it at the latest sample (0 at the first); F_STANCE_VAR, F_STANCE_W: the measured
+#                     soles' speed variance per axis (the contact probability's, m^2/s^2) and its weights' sum
 # per measurement kind: up to MAX_COUNTERS integer and float counters, MAX_INNOVATIONS innovation kinds
 # (each: NIS sum, log det S sum, rows; the trials' mean)
 MAX_COUNTERS, MAX_INNOVATIONS = 12, 2
@@ -33,18 +33,18 @@ MAX_COUNTERS, MAX_INNOVATIONS = 12, 2
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
  C_VD_STATE, C_HOLE_GYRO, C_HOLE_ACCEL, C_CONTACT_GATE, C_REANCHOR, C_TOUCH_SPEED, C_CONTACT_PROB, C_STANCE_SPEED,
- C_SLIP_SPEED, C_CONTACT_PRIOR, C_FORCE_ON, C_FORCE_OFF) = range(29)
-N_CONFIG = 29
+ C_SLIP_SPEED, C_SLIP_DENSITY, C_CONTACT_PRIOR, C_FORCE_ON, C_FORCE_OFF, C_FORCE_GAP) = range(31)
+N_CONFIG = 31
 
 # the groups the compiled functions take
 LoopRegisters = namedtuple("LoopRegisters", [
     "si", "sf", "cfg", "counts", "fcounts", "innovations", "g", "u_belt", "up", "stable", "raw", "since",
-    "was_down", "has_column", "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "force",
-    "p_contact"])
+    "was_down", "has_column", "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "rate_since",
+    "force", "force_t"])
 LoopState = namedtuple("LoopState", ["R", "v", "p", "bias"])
 LoopOutputs = namedtuple("LoopOutputs", [
     "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
-    "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f", "st_p"])
+    "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f", "st_p_contact"])
 
 
 # Python hands the groups over as plain tuples (numba types a plain tuple of arrays faster than a named
@@ -57,7 +57,7 @@ def named_state(t):
 @njit(cache=True)
 def named_registers(t):
     return LoopRegisters(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
-                         t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21])
+                         t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22])
 
 
 @njit(cache=True)
@@ -70,19 +70,20 @@ class EngineRegisters:
     """The event loop's state besides the filter state (the module docstring): integer and float
     registers, the debouncer's per-foot flags, the contact model's per-foot arrays, the first IMU
     intervals, each foot's run of updates the contact gate rejected, each sole's previous position and smoothed rate
-    in the base frame and whether its touchdown waits for it to be still (kinds/kinematics.py), each foot's latest
-    normal force (N, NaN before one; kinds/foot_force.py) and contact probability (1 unless computed)."""
+    in the base frame (and since when the rate runs), whether its touchdown waits for it to be still
+    (kinds/kinematics.py), each foot's latest finite normal force (N) and its time (NaN before one;
+    kinds/foot_force.py)."""
 
     FIELDS = ("si", "sf", "counts", "fcounts", "innovations", "stable", "raw", "since", "was_down", "has_column",
-              "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "force", "p_contact")
+              "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "rate_since", "force", "force_t")
 
     def __init__(self, si, sf, counts, fcounts, innovations, stable, raw, since, was_down, has_column, columns,
-                 intervals, rejected, h_prev, h_rate, deferred, force, p_contact):
+                 intervals, rejected, h_prev, h_rate, deferred, rate_since, force, force_t):
         self.si, self.sf, self.counts, self.fcounts, self.innovations = si, sf, counts, fcounts, innovations
         self.stable, self.raw, self.since = stable, raw, since
         self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
         self.rejected, self.h_prev, self.h_rate, self.deferred = rejected, h_prev, h_rate, deferred
-        self.force, self.p_contact = force, p_contact
+        self.rate_since, self.force, self.force_t = rate_since, force, force_t
 
     @classmethod
     def start(cls, n_feet: int, t0: float, n_kinds: int) -> "EngineRegisters":
@@ -95,7 +96,7 @@ class EngineRegisters:
                    np.zeros((n_kinds, MAX_INNOVATIONS, 3)), np.zeros(F, np.bool_), np.zeros(F, np.bool_),
                    np.full(F, np.nan), np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.zeros(F, np.int64),
                    np.zeros(50), np.zeros(F, np.int64), np.full((F, 3), np.nan), np.full((F, 3), np.nan),
-                   np.zeros(F, np.bool_), np.full(F, np.nan), np.ones(F))
+                   np.zeros(F, np.bool_), np.full(F, np.nan), np.full(F, np.nan), np.full(F, np.nan))
 
     def copy(self) -> "EngineRegisters":
         return EngineRegisters(*(getattr(self, k).copy() for k in self.FIELDS))
@@ -104,8 +105,8 @@ class EngineRegisters:
         """The registers as the compiled loop takes them (LoopRegisters' fields), with the run's configuration."""
         return (self.si, self.sf, cfg, self.counts, self.fcounts, self.innovations, g, u_belt, up,
                              self.stable, self.raw, self.since, self.was_down, self.has_column, self.columns,
-                             self.intervals, self.rejected, self.h_prev, self.h_rate, self.deferred, self.force,
-                             self.p_contact)
+                             self.intervals, self.rejected, self.h_prev, self.h_rate, self.deferred,
+                             self.rate_since, self.force, self.force_t)
 
 
 def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:
@@ -126,7 +127,8 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_TOUCH_SPEED] = config.touchdown_speed_m_s if config.touchdown_speed_m_s is not None else 0.0
     c[C_CONTACT_PROB] = config.contact_probability
     c[C_STANCE_SPEED], c[C_SLIP_SPEED] = config.stance_speed_std_m_s, config.slip_speed_std_m_s
-    c[C_CONTACT_PRIOR] = config.contact_prior
+    c[C_SLIP_DENSITY], c[C_CONTACT_PRIOR] = config.slip_density_m_s_sqrt_hz, config.contact_prior
+    c[C_FORCE_GAP] = config.foot_force_max_gap_s
     if config.contact_force_on_n is not None:          # else 0: no force thresholds (the prior alone)
         c[C_FORCE_ON], c[C_FORCE_OFF] = config.contact_force_on_n, config.contact_force_off_n
     return c
@@ -162,7 +164,7 @@ class FilterOutputs:
         self.st_action, self.st_previous = np.zeros(J, np.int64), np.zeros(J, np.int64)
         self.st_measure = np.zeros(J, np.bool_)
         self.st_has, self.st_measure_f = np.zeros((J, n_feet), np.bool_), np.zeros((J, n_feet), np.bool_)
-        self.st_p = np.ones((J, n_feet))            # the measured contacts' probability (contact_probability)
+        self.st_p_contact = np.ones((J, n_feet))    # the measured contacts' probability (contact_probability)
         self._loop: tuple | None = None
 
     def loop(self) -> tuple:
@@ -175,4 +177,4 @@ class FilterOutputs:
     def _grouped(self) -> tuple:
         return (self.cov_slot, self.R, self.v, self.p, self.d, self.support, self.b_array, self.P,
                            self.std_slot, self.std, self.kin_R, self.kin_v, self.kin_p, self.st_foot, self.st_action,
-                           self.st_previous, self.st_measure, self.st_has, self.st_measure_f, self.st_p)
+                           self.st_previous, self.st_measure, self.st_has, self.st_measure_f, self.st_p_contact)

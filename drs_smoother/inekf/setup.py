@@ -14,12 +14,14 @@ import numpy as np
 class SensorSetup:
     """foot_names: the contact columns' feet, in order; gravity (m/s^2, world); noise: metadata.json's noise
     keys (missing ones: inekf.config.DEFAULT_NOISE); belt_velocity_surface: a treadmill belt's velocity in
-    the surface frame (m/s), added to the surface's motion under a foot."""
+    the surface frame (m/s), added to the surface's motion under a foot; contact_force: the feet's contact
+    thresholds {"on_n": N, "off_n": N} (the contact probability's force prior), None if not given."""
 
     foot_names: tuple[str, ...]
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))
     noise: dict = field(default_factory=dict)
     belt_velocity_surface: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    contact_force: dict | None = None
 
 
 def sensor_setup(source) -> SensorSetup:

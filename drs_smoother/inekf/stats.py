@@ -107,9 +107,9 @@ class FilterStats:
             notes.append(f"{self.touchdowns_deferred} contact flags raised on a foot moving faster than the touchdown "
                          "speed: it took support only once still, if at all")
         if self.contacts_doubted:
-            notes.append(f"{self.contacts_doubted} leg-kinematics updates of a contact doubted (probability below 0.5 from "
-                         "the sole's speed relative to the surface and the foot's force): its point given a slip's "
-                         "process noise")
+            notes.append(f"{self.contacts_doubted} leg-kinematics updates of a contact doubted (probability below 0.5 "
+                         "from the sole's speed relative to the surface and the foot's force): its point given a "
+                         "slip's process noise")
         if self.late_rejected_total:
             notes.append(f"{self.late_rejected_total} measurements arrived too late and were rejected")
         c = self.contacts

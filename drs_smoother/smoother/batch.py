@@ -218,7 +218,7 @@ def graph_data(log: WalkingLog, kin, front, filter_config: FilterConfig) -> Grap
         data.camera.extend(log.camera_pose)
     R, v, p = (a[0] for a in front.at_kinematics)
     skipped = STEP_TYPES[filter_config.contacts].skipped(F)
-    p_contact = front.contact_p if front.contact_p is not None else np.ones((len(kin.t), F))
+    p_contact = front.p_contact if front.p_contact is not None else np.ones((len(kin.t), F))
     data.extend(kin, [s if s is not None else skipped for s in front.steps], R, v, p, p_contact)
     return data
 

@@ -161,6 +161,9 @@ class OnlineFixedLag:
     def add_camera_pose(self, t: float, R_world_base, p_world_base, cov) -> None:
         self.filter.add_camera_pose(t, R_world_base, p_world_base, cov)
 
+    def add_foot_force(self, t: float, force_n) -> None:
+        self.filter.add_foot_force(t, force_n)
+
     # the front end's recorder ------------------------------------------------
     def imu(self, i: int, t: float, f: OnlineFilter) -> None:
         g, a = f.held_imu
@@ -181,7 +184,7 @@ class OnlineFixedLag:
             self.data.add_schedule(STEP_TYPES[f.config.contacts].skipped(f.F), np.ones(f.F))
             self.data.add_front(np.full((3, 3), np.nan), np.full(3, np.nan), np.full(3, np.nan))
             return
-        self.data.add_schedule(step, f.last_contact_probability)
+        self.data.add_schedule(step, f.last_p_contact)
         st = f.state
         self.data.add_front(st.R[0], st.v[0], st.p[0])
         self._front_state[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))   # mapped if a keyframe

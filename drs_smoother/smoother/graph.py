@@ -272,25 +272,15 @@ class GraphBuilder:
             disp, rate = offset + W @ x, W if state else None
         new = self._new_d(x + disp)
         density = contact_velocity_density(self.config.filter, self.noise, data.fv.rate_hz() if data.has_fv else None)
-        if self.config.filter.contact_probability:
-            density = np.sqrt(density ** 2 + self._slip_variance(t0, t1, foot) / (t1 - t0))
+        fc = self.config.filter
+        if fc.contact_probability:
+            slip = slip_variance(data.kin_t.a, data.p_contact.a, t0, t1, foot, fc.slip_density_m_s_sqrt_hz)
+            density = np.sqrt(density ** 2 + slip / (t1 - t0))
         k_h = self.config.contact_huber_k
         self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density, k_h) if rate is None else
                        surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density, k_h))
         self.counts.foot_motion += 1
         return new, disp / (t1 - t0)
-
-    def _slip_variance(self, t0: float, t1: float, foot: int) -> float:
-        """The slip's variance per axis (m^2) a foot's point gets over (t0, t1] from the front end's contact
-        probability (FilterConfig.contact_probability): (1 - p_j) slip^2 dt_j over the kinematics samples there, as
-        the filter adds it."""
-        kin_t = self.data.kin_t.a
-        j0, j1 = np.searchsorted(kin_t, [t0, t1], side="right")
-        if j1 <= max(j0, 1):
-            return 0.0
-        j0 = max(j0, 1)
-        dt = kin_t[j0:j1] - kin_t[j0 - 1:j1 - 1]
-        return float(np.sum((1.0 - self.data.p_contact.a[j0:j1, foot]) * dt)) * self.config.filter.slip_speed_std_m_s ** 2
 
     def _kinematics_factors(self, k: int, j: int, idx: np.ndarray, foot: int, key: int, R_k: np.ndarray,
                             v_contact: np.ndarray) -> None:
@@ -464,6 +454,19 @@ class GraphBuilder:
         for i in range(start, self.graph.size()):
             out.add(self.graph.at(i))
         return out
+
+
+def slip_variance(kin_t: np.ndarray, p_contact: np.ndarray, t0: float, t1: float, foot: int,
+                  slip_density_m_s_sqrt_hz: float) -> float:
+    """The slip's variance per axis (m^2) a foot's point gets over (t0, t1] from the front end's contact
+    probability p_contact (J, F) at the kinematics samples kin_t (FilterConfig.contact_probability):
+    (1 - p_j) slip_density^2 (t_j - t_{j-1}) summed over t0 < t_j <= t1, as the filter adds it at each sample."""
+    j0, j1 = np.searchsorted(kin_t, [t0, t1], side="right")
+    j0 = max(j0, 1)
+    if j1 <= j0:
+        return 0.0
+    dt = kin_t[j0:j1] - kin_t[j0 - 1:j1 - 1]
+    return float(np.sum((1.0 - p_contact[j0:j1, foot]) * dt)) * slip_density_m_s_sqrt_hz ** 2
 
 
 def is_event(step: SupportStep | ColumnsStep) -> bool:

@@ -1,8 +1,11 @@
 """Foot forces: each foot's normal force (N, + pressing on the ground; NaN: no reading), an input the
-contact probability reads (FilterConfig.contact_probability): the latest force of each foot is its prior of
-being in contact at the next kinematics sample (kinds/kinematics.py, contact_prior_of_force). Without the
-contact probability it is read and changes nothing."""
+contact probability reads (FilterConfig.contact_probability): each foot's latest finite force, while no older
+than FilterConfig.foot_force_max_gap_s, sets its prior of being in contact at a kinematics sample
+(contact_models/contact_probability.prior_of_force). Without the contact probability it is read and changes
+nothing."""
 from __future__ import annotations
+
+import numpy as np
 
 from ...numba_cache import njit
 from ..histories import Growing
@@ -58,5 +61,9 @@ def send(f, log, t, r, kin) -> None:
 
 @njit(cache=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
-    reg.force[:] = streams[CODE][0][r]
+    row = streams[CODE][0][r]
+    for f in range(row.shape[0]):
+        if np.isfinite(row[f]):             # a foot without a reading keeps its latest one (and its age)
+            reg.force[f] = row[f]
+            reg.force_t[f] = t
     return d, P

@@ -16,12 +16,14 @@ from ...numba_cache import njit
 from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
+from ..contact_models import contact_probability as cp
 from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at
-from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_OFF,
-                         C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_SPEED, C_SMOOTHING, C_STANCE_SPEED,
-                         C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_KIN_DT, F_STANCE_N, F_STANCE_VAR,
-                         F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED, I_N_FV, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF,
-                         I_N_SWITCH, I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD, I_SUP_INITIAL)
+from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
+                         C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
+                         C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_KIN_DT,
+                         F_STANCE_VAR, F_STANCE_W, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED, I_HAS_SUPPORT, I_HELD,
+                         I_HELD_ROW, I_MAX_COLS, I_N_FV, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH,
+                         I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD, I_SUP_INITIAL)
 from . import foot_velocity, imu, surface
 from .counting import count_innovations
 
@@ -40,8 +42,7 @@ INNOVATIONS = ("kinematics position", "sole orientation")
 # the gate, when off, let through): chi-square(3) exceeds it with probability 1e-8
 SUSPECT_NIS = 40.0
 TOUCH_TAU_S = 0.02          # the soles' rates (touchdown speed, contact probability) smoothed over this time constant
-DOUBTED = 0.5               # a measured contact whose probability is below this is counted as doubted
-STANCE_TAU_S = 2.0          # the stance speed variance: a running mean over about this time
+RATE_SETTLED_S = 3 * TOUCH_TAU_S    # a sole's rate is evidence of a slip once it has run this long
 
 
 @dataclass(frozen=True)
@@ -188,6 +189,7 @@ def skip(t, r, reg, streams, out):
     reg.counts[CODE, N_BEFORE] += 1
     if si[I_N_KIN] - si[I_BASE_KIN] < out.st_foot.shape[0]:
         out.st_foot[si[I_N_KIN] - si[I_BASE_KIN]] = -2
+        out.st_p_contact[si[I_N_KIN] - si[I_BASE_KIN], :] = 1.0
     si[I_N_KIN] += 1
 
 
@@ -223,8 +225,8 @@ def apply(t, r, d, P, x, reg, streams, out):
     F = deb_stable.shape[0]
     multi = cfg[C_MULTI] != 0.0
     j_out = si[I_N_KIN] - si[I_BASE_KIN]
-    if j_out < out.st_p.shape[0]:
-        out.st_p[j_out, :] = 1.0                # (reused rows of the streaming calls' outputs)
+    if j_out < out.st_p_contact.shape[0]:
+        out.st_p_contact[j_out, :] = 1.0        # (reused rows of the streaming calls' outputs)
     finite = np.ones(F, np.bool_)
     for f in range(F):
         for c in range(3):
@@ -325,7 +327,7 @@ def apply(t, r, d, P, x, reg, streams, out):
     if L > 0 and (cfg[C_CONTACT_GATE] > 0.0 or resume):
         L = _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
     if L > 0 and cfg[C_CONTACT_PROB] != 0.0:
-        _doubt(t, r, d, P, x, reg, streams, out, meas_cols, meas_feet, L)
+        _doubt(t, r, P, x, reg, streams, out, meas_cols, meas_feet, L)
     if L > 0:
         d, P = _update(t, r, d, P, x, reg, streams, meas_cols[:L].copy(), meas_feet[:L])
     j = si[I_N_KIN] - si[I_BASE_KIN]
@@ -338,8 +340,8 @@ def apply(t, r, d, P, x, reg, streams, out):
 @njit(cache=True)
 def _sole_rates(t, r, reg, streams, finite):
     """Each sole's rate in the base frame (reg.h_rate), its position differences smoothed over TOUCH_TAU_S (NaN
-    after a sample without kinematics: it starts again), and sf[F_KIN_DT], the interval since the previous
-    kinematics sample (0 at the first)."""
+    after a sample without kinematics: it starts again, at reg.rate_since), and sf[F_KIN_DT], the interval since
+    the previous kinematics sample (0 at the first)."""
     sf = reg.sf
     kin_p = streams[CODE][0]
     h_prev, h_rate = reg.h_prev, reg.h_rate
@@ -352,6 +354,8 @@ def _sole_rates(t, r, reg, streams, finite):
             continue
         if np.isfinite(h_prev[f, 0]) and dt > 0.0:
             fresh = np.isnan(h_rate[f, 0])
+            if fresh:
+                reg.rate_since[f] = t
             a = dt / (dt + TOUCH_TAU_S)
             for c in range(3):
                 rate = (kin_p[r, f, c] - h_prev[f, c]) / dt
@@ -389,101 +393,65 @@ def _still_feet(r, reg, streams, finite):
 
 
 @njit(cache=True)
-def contact_prior_of_force(force_n, on_n, off_n, prior):
-    """P(contact) of a foot before its sole's speed: `prior` (a foot that stays) times a logistic of its normal
-    force (N) centred between the contact thresholds, 0.88 at on_n and 0.12 at off_n, at least 0.01; `prior`
-    alone without a force (NaN) or thresholds (on_n 0)."""
-    if on_n <= 0.0 or not np.isfinite(force_n):
-        return prior
-    x = (force_n - 0.5 * (on_n + off_n)) / (0.25 * (on_n - off_n))
-    p = 1.0 / (1.0 + np.exp(-x)) if x > -700.0 else 0.0
-    return max(prior * p, 0.01)
-
-
-@njit(cache=True)
-def contact_probability(speed_sq, var_stance, var_slip, prior):
-    """P(the foot stays | its sole's squared speed relative to the surface, m^2/s^2) by Bayes' rule: the sole's
-    velocity ~ N(0, var_stance I) when it stays, N(0, (var_stance + var_slip) I) when it slips (3-D), `prior` the
-    probability of staying before the speed."""
-    v_slip = var_stance + var_slip
-    # log of the slip's likelihood over the stance's
-    log_ratio = 0.5 * speed_sq * (1.0 / var_stance - 1.0 / v_slip) - 1.5 * np.log(v_slip / var_stance)
-    if log_ratio > 700.0:
-        return 0.0
-    return prior / (prior + (1.0 - prior) * np.exp(log_ratio))
-
-
-@njit(cache=True)
-def _sole_speed_sq(t, r, m, f, x, reg, streams):
-    """Trial m's squared speed of foot f's sole relative to the surface's material point under it (m^2/s^2):
-    v + R (w x h + h_rate) (w: the held gyro sample, bias-corrected) against the surface's twist there (its belt
-    included), else the foot's v~d sample (foot_velocity.csv), else a static floor; NaN without a sole rate."""
+def _reference_velocity(t, f, reg, streams):
+    """(3, 4) [v0 | W]: the velocity v0 + W x of the surface's material point at x under foot f, as the
+    propagation takes v~d: a fresh foot_velocity.csv sample of the foot, else the surface's twist (its belt
+    included), else a static floor."""
     si, cfg = reg.si, reg.cfg
-    h_rate = reg.h_rate[f]
-    if np.isnan(h_rate[0]):
-        return np.nan
-    h = streams[CODE][0][r, f]
-    R, v, p = x.R[m], x.v[m], x.p[m]
-    w = streams[imu.CODE][0][si[I_HELD_ROW]].copy() if si[I_HELD] else np.zeros(3)
-    if x.bias.shape[1] == 6:
-        w -= x.bias[m, :3]
-    u = np.cross(w, h) + h_rate
-    sole = p + kernel.small_matvec(R, h)
-    vel = v + kernel.small_matvec(R, u)
-    surf = streams[surface.CODE]
-    if si[I_N_SURF] > 0:
+    out = np.zeros((3, 4))
+    fv = streams[foot_velocity.CODE]
+    i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
+    if valid:
+        out[:, 0] = fv[1][i, f]
+    elif si[I_N_SURF] > 0:
+        surf = streams[surface.CODE]
         R_s, p_s, v_s, w_s = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
-        vel -= v_s + np.cross(w_s, sole - p_s) + kernel.small_matvec(R_s, reg.u_belt)
-    else:
-        fv = streams[foot_velocity.CODE]
-        i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
-        if valid:
-            vel -= fv[1][i, f]
-    return vel[0] * vel[0] + vel[1] * vel[1] + vel[2] * vel[2]
+        belt = kernel.small_matvec(R_s, reg.u_belt)
+        W = np.array([[0.0, -w_s[2], w_s[1]], [w_s[2], 0.0, -w_s[0]], [-w_s[1], w_s[0], 0.0]])   # w_s x
+        for i in range(3):
+            out[i, 0] = v_s[i] - (W[i, 0] * p_s[0] + W[i, 1] * p_s[1] + W[i, 2] * p_s[2]) + belt[i]
+            out[i, 1:] = W[i]
+    return out
 
 
 @njit(cache=True)
-def _doubt(t, r, d, P, x, reg, streams, out, meas_cols, meas_feet, L):
-    """FilterConfig.contact_probability: each measured column's contact probability (contact_probability: the
-    stance variance per axis the larger of C_STANCE_SPEED^2 and the running mean of the measured soles' speeds,
-    weighted by their probability, plus the velocity estimate's; the prior from the foot's latest force), and its
-    point's process noise for the interval since the previous sample raised by the slip's, (1 - p) slip^2 dt per
-    axis (world), in place. reg.p_contact and the outputs' st_p: the trials' mean per foot; below DOUBTED
-    counted."""
-    cfg, sf = reg.cfg, reg.sf
-    j = reg.si[I_N_KIN] - reg.si[I_BASE_KIN]
-    var_slip = cfg[C_SLIP_SPEED] ** 2
-    floor = cfg[C_STANCE_SPEED] ** 2
+def _doubt(t, r, P, x, reg, streams, out, meas_cols, meas_feet, L):
+    """FilterConfig.contact_probability: each measured column's contact probability (contact_probability.py),
+    its point's process noise raised by (1 - p) slip_density^2 dt per axis (world; dt since the previous
+    sample), in place, and the running stance variance updated. No evidence (p = 1) until the sole's rate has
+    run RATE_SETTLED_S. The outputs' st_p_contact: the trials' mean per foot; below cp.DOUBTED counted."""
+    cfg, sf, si = reg.cfg, reg.sf, reg.si
+    j = si[I_N_KIN] - si[I_BASE_KIN]
+    var_slip, density2, dt = cfg[C_SLIP_SPEED] ** 2, cfg[C_SLIP_DENSITY] ** 2, sf[F_KIN_DT]
+    var_kin = max(cfg[C_STANCE_SPEED] ** 2, sf[F_STANCE_VAR]) if sf[F_STANCE_W] > 0.0 else cfg[C_STANCE_SPEED] ** 2
+    h_all = streams[CODE][0]
+    gyro = streams[imu.CODE][0][si[I_HELD_ROW]] if si[I_HELD] else np.zeros(3)
     M = P.shape[0]
     for l in range(L):
         k, f = meas_cols[l], meas_feet[l]
-        prior = contact_prior_of_force(reg.force[f], cfg[C_FORCE_ON], cfg[C_FORCE_OFF], cfg[C_CONTACT_PRIOR])
-        var_stance = max(floor, sf[F_STANCE_VAR]) if sf[F_STANCE_N] > 0 else floor
+        if np.isnan(reg.h_rate[f, 0]) or t - reg.rate_since[f] < RATE_SETTLED_S:
+            continue                        # a fresh rate (one raw difference): no evidence of a slip
+        force = reg.force[f] if t - reg.force_t[f] <= cfg[C_FORCE_GAP] else np.nan
+        prior = cp.prior_of_force(force, cfg[C_FORCE_ON], cfg[C_FORCE_OFF], cfg[C_CONTACT_PRIOR])
+        v_ref = _reference_velocity(t, f, reg, streams)
         o = 9 + 3 * k
-        mean, speed_mean, n = 0.0, 0.0, 0
+        p_sum, kin_var_sum = 0.0, 0.0
         for m in range(M):
-            speed_sq = _sole_speed_sq(t, r, m, f, x, reg, streams)
-            if np.isnan(speed_sq):          # no rate yet (a new run of kinematics): no evidence of a slip
-                mean += 1.0
-                continue
+            w = gyro - x.bias[m, :3] if x.bias.shape[1] == 6 else gyro
+            speed_sq = cp.sole_speed_sq(x.R[m], x.v[m], x.p[m], w, h_all[r, f], reg.h_rate[f], v_ref)
             var_v = (P[m, 3, 3] + P[m, 4, 4] + P[m, 5, 5]) / 3.0
-            pc = contact_probability(speed_sq, var_stance + var_v, var_slip, prior)
-            q = (1.0 - pc) * var_slip * sf[F_KIN_DT]
+            pc = cp.probability(speed_sq, var_kin + var_v, var_slip, prior)
             for i in range(3):
-                P[m, o + i, o + i] += q
-            mean += pc
-            speed_mean += speed_sq / 3.0
-            n += 1
-        p_mean = mean / M
-        if n > 0:                           # the running stance variance, weighted by the probability
-            sf[F_STANCE_N] += 1.0
-            a = p_mean * max(sf[F_KIN_DT] / (sf[F_KIN_DT] + STANCE_TAU_S), 1.0 / sf[F_STANCE_N])
-            prev = sf[F_STANCE_VAR] if sf[F_STANCE_N] > 1.0 else speed_mean / n
-            sf[F_STANCE_VAR] = prev + a * (speed_mean / n - prev)
-        reg.p_contact[f] = p_mean
-        if j < out.st_p.shape[0]:
-            out.st_p[j, f] = p_mean
-        if p_mean < DOUBTED:
+                P[m, o + i, o + i] += (1.0 - pc) * density2 * dt
+            p_sum += pc
+            kin_var_sum += max(speed_sq / 3.0 - var_v, 0.0)      # the kinematic part, per axis
+        p_mean = p_sum / M
+        sf[F_STANCE_W] += p_mean                                   # the running stance variance, weighted by p
+        a = p_mean * cp.stance_weight(dt, sf[F_STANCE_W])
+        sf[F_STANCE_VAR] += a * (kin_var_sum / M - sf[F_STANCE_VAR])
+        if j < out.st_p_contact.shape[0]:
+            out.st_p_contact[j, f] = p_mean
+        if p_mean < cp.DOUBTED:
             reg.counts[CODE, N_DOUBTED] += 1
 
 
