@@ -266,11 +266,15 @@ class FootVelocityHistory:
         stream's period (17 ms at 30 Hz)."""
         held, edges = self._held(t0, t1)
         out = np.zeros(3)
+        if not len(held):
+            return out
+        at_edges = [surface_velocity(e) for e in edges]       # each edge once (a piece's end is the next's start)
         for n, i in enumerate(held):
             a, b = edges[n], edges[n + 1]
             if b > a:
-                out += (self.v.a[i, foot] - surface_velocity(self.t.a[i])
-                        + 0.5 * (surface_velocity(a) + surface_velocity(b))) * (b - a)
+                # a piece after the first starts at its own sample (inside (t0, t1]): s(t_i) is its edge's
+                s_i = at_edges[n] if n > 0 else surface_velocity(self.t.a[i])
+                out += (self.v.a[i, foot] - s_i + 0.5 * (at_edges[n] + at_edges[n + 1])) * (b - a)
         return out
 
     def rate_hz(self, recent: int = 50) -> float | None:
