@@ -20,10 +20,11 @@ from ..contact_models import contact_probability as cp
 from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
-                         C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, F_KIN_DT,
-                         F_STANCE_VAR, F_STANCE_W, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED, I_HAS_SUPPORT, I_HELD,
-                         I_HELD_ROW, I_MAX_COLS, I_N_FV, I_N_KIN, I_N_LIFT, I_N_REINIT, I_N_SURF, I_N_SWITCH,
-                         I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD, I_SUP_INITIAL)
+                         C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
+                         F_KIN_DT, F_STANCE_VAR, F_STANCE_W, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED,
+                         I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_FV, I_N_KIN, I_N_LIFT, I_N_REINIT,
+                         I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD,
+                         I_SUP_INITIAL)
 from . import foot_velocity, imu, surface
 from .counting import count_innovations
 
@@ -396,9 +397,11 @@ def _still_feet(r, reg, streams, finite):
 def _reference_velocity(t, f, reg, streams):
     """(3, 4) [v0 | W]: the velocity v0 + W x of the surface's material point at x under foot f, as the
     propagation takes v~d: a fresh foot_velocity.csv sample of the foot, else the surface's twist (its belt
-    included), else a static floor."""
+    included), else a static floor; zero in the static-contact variant (its contact points do not move)."""
     si, cfg = reg.si, reg.cfg
     out = np.zeros((3, 4))
+    if cfg[C_USE_VD] == 0.0:
+        return out
     fv = streams[foot_velocity.CODE]
     i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
     if valid:
