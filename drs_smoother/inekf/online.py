@@ -310,20 +310,21 @@ class OnlineFilter:
     def estimate(self, t: float | None = None) -> OnlineEstimate | None:
         """The state after the latest applied event, or predicted to t (> that time) with the held
         IMU sample and no measurement (the covariance grows). None before initialisation."""
-        st = self.state
+        self._process_pending()                 # once: the state and registers below are then current
+        st, registers = self._state, self._registers
         if st is None:
             return None
-        t_est = self.t_cur
-        if t is not None and t > t_est and self.held_imu is not None:
-            held = self.held_imu
-            st = self.state.copy()
-            reg = self.registers.copy()
+        t_est = float(registers.sf[rg.F_T_CUR])
+        if t is not None and t > t_est and registers.si[rg.I_HELD]:
+            held = self.histories[IMU].sample(int(registers.si[rg.I_HELD_ROW]))
+            st = st.copy()
+            reg = registers.copy()
             engine.predict(st.d, st.P, (st.R, st.v, st.p, st.bias_array),
                            reg.loop(self._config_array, self.g, self.u_belt, self.surface.up), self._streams(),
-                           held[0], held[1], t - self.t_cur)
+                           held[0], held[1], t - t_est)
             t_est = t
         n_std = 12 + (6 if self.with_bias else 0)
-        d, foot = self.contacts.reported(st, self.registers)
+        d, foot = self.contacts.reported(st, registers)
         return OnlineEstimate(t_est, st.R.copy(), st.v.copy(), st.p.copy(), d.copy(),
                               None if st.bias is None else st.bias.copy(), self.contacts.reported_covariance(st, n_std),
                               foot)
