@@ -2,9 +2,11 @@
 robot model or given directly (feet.csv), with their covariances.
 
 At each sample the contact model takes its step (contact_models/: the single support foot with its
-jump, or one column per foot on the ground), then every measured column is updated with the sole
-position and, in the proposed variant, the sole/surface-normal alignment (kernel.contact_update).
-The state after the sample and the contact model's step are recorded (row n_kinematics)."""
+jump, or one column per foot on the ground), the contact gate checks the measured columns, with the
+contact probability a doubted column's point gets a slip's process noise (contact_models/contact_probability.py),
+then every measured column is updated with the sole position and, in the proposed variant, the
+sole/surface-normal alignment (kernel.contact_update). The state after the sample, the contact model's step and
+the contacts' probability are recorded (row n_kinematics)."""
 from __future__ import annotations
 
 from dataclasses import dataclass
