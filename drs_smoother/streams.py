@@ -59,18 +59,13 @@ class Metadata:
 
     def setup(self):
         """The streaming estimators' inekf.setup.SensorSetup of this log (feet, gravity, noise, belt velocity, the
-        contact force thresholds metadata.json gives, checked)."""
+        contact force thresholds metadata.json gives, checked where they are used)."""
         from .inekf.setup import SensorSetup
         u = self.extra.get("belt_velocity_surface", [0.0, 0.0, 0.0])
         if not (isinstance(u, list) and len(u) == 3):
             raise LogFormatError("metadata.json: key 'belt_velocity_surface' must be a list of 3 numbers")
-        given = self.extra.get("contact_force")
-        if given is not None:
-            from .contact_forces import force_trigger
-            trigger = force_trigger(None, given)
-            given = {"on_n": trigger.on_n, "off_n": trigger.off_n}
         return SensorSetup(tuple(self.foot_names), np.asarray(self.gravity, float), dict(self.noise),
-                           np.asarray(u, dtype=float), given)
+                           np.asarray(u, dtype=float), self.extra.get("contact_force"))
 
 
 # --------------------------------------------------------------------------- streams

@@ -107,6 +107,9 @@ def test_streaming_without_thresholds_is_refused_and_the_metadatas_are_taken():
     g = OnlineFilter(meta, cfg, robot=log.robot_model())
     assert (g.config.contact_force_on_n, g.config.contact_force_off_n) == (90.0, 60.0)
     g.add_foot_force(0.0, [300.0, np.nan])
+    from drs_smoother.inekf.setup import SensorSetup
+    with pytest.raises(DrsError, match="SensorSetup.contact_force: metadata.json: 'contact_force' must be"):
+        OnlineFilter(SensorSetup(("left", "right"), contact_force={"on": 90}), cfg)
     r = make_estimator(log, "filter", cfg)
     assert (r.config.contact_force_on_n, r.config.contact_force_off_n) == (150.0, 120.0)
 
@@ -115,7 +118,6 @@ def test_the_stance_variance_is_the_robots_own_and_a_plain_walk_is_seldom_doubte
     """On a plain simulated walk the running stance variance settles at the soles' own speed noise (its median
     speed about 0.46 m/s: a per-axis variance of a few 0.01 m^2/s^2), not at a first raw difference, and under
     1 % of the measured contacts are doubted."""
-    from drs_smoother.inekf.registers import F_STANCE_VAR
     from drs_smoother.sim import SimConfig, simulate
     log = simulate(SimConfig(duration_s=6.0, seed=3))[0].without_groundtruth()
     f = OnlineFilter(log.metadata, FilterConfig(estimate_bias=False, contact_probability=True), robot=log.robot_model())
@@ -124,9 +126,9 @@ def test_the_stance_variance_is_the_robots_own_and_a_plain_walk_is_seldom_doubte
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
         send(f, log, t, kind, r)
         if early is None and t > log.imu.t[0] + 1.0 and f.registers is not None:
-            early = float(f.registers.sf[F_STANCE_VAR])
+            early = float(f.registers.stance[0, 0])
     f.flush()
-    final = float(f.registers.sf[F_STANCE_VAR])
+    final = float(f.registers.stance[0, 0])
     assert 0.005 < final < 0.3 and 0.005 < early < 0.5, (early, final)
     assert f.stats.contacts_doubted < 0.01 * f.stats.updates_position
 
@@ -141,3 +143,19 @@ def test_the_smoothers_slip_variance_sums_the_filters_intervals():
     assert slip_variance(t, p, 0.004, 0.020, 0, 2.0) == pytest.approx(expected)
     assert slip_variance(t, p, 0.0, 0.004, 1, 2.0) == 0.0 and slip_variance(t, p, 0.009, 0.012, 1, 2.0) == 0.0
     assert slip_variance(t, p, 0.004, 0.009, 1, 2.0) == pytest.approx(4.0 * 0.8 * 0.005)
+
+
+def test_trials_in_lockstep_are_independent_runs():
+    """Two trials in lockstep (run_filter with M = 2) give each trial's single run: the stance variance is kept
+    per trial."""
+    from drs_smoother.inekf.config import InitialState, default_initial_state
+    from drs_smoother.sim import SimConfig, simulate
+    log = simulate(SimConfig(duration_s=4.0, seed=2))[0].without_groundtruth()
+    cfg = FilterConfig(estimate_bias=False, contact_probability=True)
+    one = default_initial_state(log, cfg, False)
+    two = InitialState(np.repeat(one.R, 2, 0), np.stack([one.v[0], one.v[0] + 0.3]), np.repeat(one.p, 2, 0),
+                       np.repeat(one.P0, 2, 0))
+    both = run_filter(log, cfg, two)
+    for m in range(2):
+        single = run_filter(log, cfg, InitialState(two.R[m:m + 1], two.v[m:m + 1], two.p[m:m + 1], two.P0[m:m + 1]))
+        np.testing.assert_allclose(both.p[m], single.p[0], atol=1e-12)

@@ -116,10 +116,12 @@ class OnlineFilter:
         self._last_p_contact = np.ones(F)   # the measured contacts' probability there (contact_probability)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
-        given = setup.contact_force                         # a log's metadata.json "contact_force"
-        if config.contact_probability and config.contact_force_on_n is None and given:
-            self._set_config(replace(config, contact_force_on_n=float(given["on_n"]),
-                                     contact_force_off_n=float(given["off_n"])))
+        if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
+            try:                                            # a log's metadata.json "contact_force"
+                trigger = force_trigger(None, setup.contact_force)
+            except DrsError as exc:
+                raise DrsError(f"SensorSetup.contact_force: {exc}") from None
+            self._set_config(replace(config, contact_force_on_n=trigger.on_n, contact_force_off_n=trigger.off_n))
 
     @property
     def surface(self):
@@ -255,11 +257,11 @@ class OnlineFilter:
     def use_force_thresholds_of(self, log) -> None:
         """The contact probability's force thresholds, when the config leaves them to the log: its contact
         trigger's (contact_forces.force_trigger: metadata.json's "contact_force", else the standing weight's).
-        The log runner takes them so; a caller streaming a log calls it before the first measurement."""
+        The log runner takes them so; a caller streaming a log calls it before the filter initialises."""
         if not self.config.contact_probability or self.config.contact_force_on_n is not None or log.foot_force is None:
             return
         if self._registers is not None:
-            raise DrsError("use_force_thresholds_of: before the first measurement only")
+            raise DrsError("use_force_thresholds_of: before the filter initialises only")
         try:
             trigger = log.contact_trigger or force_trigger(log.foot_force, log.metadata.extra.get("contact_force"))
         except DrsError as exc:
@@ -457,7 +459,7 @@ class OnlineFilter:
                            "metadata's bias noise)")
         self.initial_state = init
         self._state = st = self.contacts.initial_state(init, self.with_bias)
-        self._registers = reg = EngineRegisters.start(self.F, t0, len(self.kinds))
+        self._registers = reg = EngineRegisters.start(self.F, t0, len(self.kinds), M)
         # as the compiled loop takes them (the arrays are updated in place; d and P go apart: they change size)
         self._grouped_state = (st.R, st.v, st.p, st.bias_array)      # registers.LoopState's fields
         self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)

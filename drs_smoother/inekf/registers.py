@@ -21,11 +21,9 @@ N_INT = 24          # I_BASE_IMU, I_BASE_KIN: the output rows of the run's first
 #                     I_REANCHORED: the support column was re-anchored (the smoothers' next support point starts
 #                     at the next accepted sample); I_SUP_HELD: the support foot is held through a dropped flag
 # float registers
-(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY, F_T_KIN_PREV, F_KIN_DT, F_STANCE_VAR,
- F_STANCE_W) = range(10)
-N_FLOAT = 10        # F_T_KIN_PREV: the previous kinematics sample's time (the feet's rates); F_KIN_DT: the
-#                     interval to it at the latest sample (0 at the first); F_STANCE_VAR, F_STANCE_W: the measured
-#                     soles' speed variance per axis (the contact probability's, m^2/s^2) and its weights' sum
+(F_T_CUR, F_T_IMU_LAST, F_T_IMU0, F_NOMINAL_DT, F_NIS_SUM, F_DENSITY, F_T_KIN_PREV, F_KIN_DT) = range(8)
+N_FLOAT = 8         # F_T_KIN_PREV: the previous kinematics sample's time (the feet's rates); F_KIN_DT: the
+#                     interval to it at the latest sample (0 at the first)
 # per measurement kind: up to MAX_COUNTERS integer and float counters, MAX_INNOVATIONS innovation kinds
 # (each: NIS sum, log det S sum, rows; the trials' mean)
 MAX_COUNTERS, MAX_INNOVATIONS = 12, 2
@@ -40,7 +38,7 @@ N_CONFIG = 31
 LoopRegisters = namedtuple("LoopRegisters", [
     "si", "sf", "cfg", "counts", "fcounts", "innovations", "g", "u_belt", "up", "stable", "raw", "since",
     "was_down", "has_column", "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "rate_since",
-    "force", "force_t"])
+    "force", "force_t", "stance"])
 LoopState = namedtuple("LoopState", ["R", "v", "p", "bias"])
 LoopOutputs = namedtuple("LoopOutputs", [
     "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
@@ -57,7 +55,7 @@ def named_state(t):
 @njit(cache=True)
 def named_registers(t):
     return LoopRegisters(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
-                         t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22])
+                         t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22], t[23])
 
 
 @njit(cache=True)
@@ -72,21 +70,23 @@ class EngineRegisters:
     intervals, each foot's run of updates the contact gate rejected, each sole's previous position and smoothed rate
     in the base frame (and since when the rate runs), whether its touchdown waits for it to be still
     (kinds/kinematics.py), each foot's latest finite normal force (N) and its time (NaN before one;
-    kinds/foot_force.py)."""
+    kinds/foot_force.py), and per trial the contact probability's stance variance per axis (m^2/s^2) and its
+    weights' sum (stance (M, 2))."""
 
     FIELDS = ("si", "sf", "counts", "fcounts", "innovations", "stable", "raw", "since", "was_down", "has_column",
-              "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "rate_since", "force", "force_t")
+              "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "rate_since", "force", "force_t",
+              "stance")
 
     def __init__(self, si, sf, counts, fcounts, innovations, stable, raw, since, was_down, has_column, columns,
-                 intervals, rejected, h_prev, h_rate, deferred, rate_since, force, force_t):
+                 intervals, rejected, h_prev, h_rate, deferred, rate_since, force, force_t, stance):
         self.si, self.sf, self.counts, self.fcounts, self.innovations = si, sf, counts, fcounts, innovations
         self.stable, self.raw, self.since = stable, raw, since
         self.was_down, self.has_column, self.columns, self.intervals = was_down, has_column, columns, intervals
         self.rejected, self.h_prev, self.h_rate, self.deferred = rejected, h_prev, h_rate, deferred
-        self.rate_since, self.force, self.force_t = rate_since, force, force_t
+        self.rate_since, self.force, self.force_t, self.stance = rate_since, force, force_t, stance
 
     @classmethod
-    def start(cls, n_feet: int, t0: float, n_kinds: int) -> "EngineRegisters":
+    def start(cls, n_feet: int, t0: float, n_kinds: int, n_trials: int = 1) -> "EngineRegisters":
         si = np.zeros(N_INT, np.int64)
         si[I_SUP_CUR], si[I_SUP_FIRST], si[I_SUP_INITIAL], si[I_DENSITY_N] = -1, 1, -1, -1
         sf = np.zeros(N_FLOAT)
@@ -96,7 +96,8 @@ class EngineRegisters:
                    np.zeros((n_kinds, MAX_INNOVATIONS, 3)), np.zeros(F, np.bool_), np.zeros(F, np.bool_),
                    np.full(F, np.nan), np.zeros(F, np.bool_), np.zeros(F, np.bool_), np.zeros(F, np.int64),
                    np.zeros(50), np.zeros(F, np.int64), np.full((F, 3), np.nan), np.full((F, 3), np.nan),
-                   np.zeros(F, np.bool_), np.full(F, np.nan), np.full(F, np.nan), np.full(F, np.nan))
+                   np.zeros(F, np.bool_), np.full(F, np.nan), np.full(F, np.nan), np.full(F, np.nan),
+                   np.zeros((n_trials, 2)))
 
     def copy(self) -> "EngineRegisters":
         return EngineRegisters(*(getattr(self, k).copy() for k in self.FIELDS))
@@ -106,7 +107,7 @@ class EngineRegisters:
         return (self.si, self.sf, cfg, self.counts, self.fcounts, self.innovations, g, u_belt, up,
                              self.stable, self.raw, self.since, self.was_down, self.has_column, self.columns,
                              self.intervals, self.rejected, self.h_prev, self.h_rate, self.deferred,
-                             self.rate_since, self.force, self.force_t)
+                             self.rate_since, self.force, self.force_t, self.stance)
 
 
 def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np.ndarray:

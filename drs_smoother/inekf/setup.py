@@ -15,7 +15,8 @@ class SensorSetup:
     """foot_names: the contact columns' feet, in order; gravity (m/s^2, world); noise: metadata.json's noise
     keys (missing ones: inekf.config.DEFAULT_NOISE); belt_velocity_surface: a treadmill belt's velocity in
     the surface frame (m/s), added to the surface's motion under a foot; contact_force: the feet's contact
-    thresholds {"on_n": N, "off_n": N} (the contact probability's force prior), None if not given."""
+    thresholds {"on_n": N, "off_n": N} (metadata.json's "contact_force": the contact probability's force prior,
+    checked when it is used), None if not given."""
 
     foot_names: tuple[str, ...]
     gravity: np.ndarray = field(default_factory=lambda: np.array([0.0, 0.0, -9.81]))

@@ -19,11 +19,11 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..contact_models import contact_probability as cp
-from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at
+from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at, surface_motion_at
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
                          C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
-                         F_KIN_DT, F_STANCE_VAR, F_STANCE_W, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED,
+                         C_VD_STATE, F_KIN_DT, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED,
                          I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_FV, I_N_KIN, I_N_LIFT, I_N_REINIT,
                          I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD,
                          I_SUP_INITIAL)
@@ -396,26 +396,44 @@ def _still_feet(r, reg, streams, finite):
 
 
 @njit(cache=True)
+def _surface_field(t, reg, streams, first_order):
+    """(3, 4) [a | W]: the surface's material velocity a + W x at world point x at t (its belt included; the
+    twist first-order between samples, histories.surface_motion_at, or held, surface_at)."""
+    surf = streams[surface.CODE]
+    n = reg.si[I_N_SURF]
+    if first_order:
+        R_s, p_s, v_s, w_s = surface_motion_at(surf[0], surf[1], surf[2], surf[3], surf[4], n, t)
+    else:
+        R_s, p_s, v_s, w_s = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], n, t)
+    belt = kernel.small_matvec(R_s, reg.u_belt)
+    W = np.array([[0.0, -w_s[2], w_s[1]], [w_s[2], 0.0, -w_s[0]], [-w_s[1], w_s[0], 0.0]])   # w_s x
+    out = np.zeros((3, 4))
+    for i in range(3):
+        out[i, 0] = v_s[i] - (W[i, 0] * p_s[0] + W[i, 1] * p_s[1] + W[i, 2] * p_s[2]) + belt[i]
+        out[i, 1:] = W[i]
+    return out
+
+
+@njit(cache=True)
 def _reference_velocity(t, f, reg, streams):
     """(3, 4) [v0 | W]: the velocity v0 + W x of the surface's material point at x under foot f, as the
-    propagation takes v~d: a fresh foot_velocity.csv sample of the foot, else the surface's twist (its belt
-    included), else a static floor; zero in the static-contact variant (its contact points do not move)."""
+    propagation takes v~d (engine._propagate): with vd_model "state" the surface's first-order twist and a fresh
+    foot_velocity.csv sample carried to t with the surface's motion since it, with "input" the held twist or the
+    sample itself; zero before any surface sample and in the static-contact variant."""
     si, cfg = reg.si, reg.cfg
-    out = np.zeros((3, 4))
-    if cfg[C_USE_VD] == 0.0:
-        return out
+    if cfg[C_USE_VD] == 0.0 or si[I_N_SURF] == 0:
+        return np.zeros((3, 4))
+    state = cfg[C_VD_STATE] != 0.0
+    out = _surface_field(t, reg, streams, state)
     fv = streams[foot_velocity.CODE]
     i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
     if valid:
-        out[:, 0] = fv[1][i, f]
-    elif si[I_N_SURF] > 0:
-        surf = streams[surface.CODE]
-        R_s, p_s, v_s, w_s = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
-        belt = kernel.small_matvec(R_s, reg.u_belt)
-        W = np.array([[0.0, -w_s[2], w_s[1]], [w_s[2], 0.0, -w_s[0]], [-w_s[1], w_s[0], 0.0]])   # w_s x
-        for i in range(3):
-            out[i, 0] = v_s[i] - (W[i, 0] * p_s[0] + W[i, 1] * p_s[1] + W[i, 2] * p_s[2]) + belt[i]
-            out[i, 1:] = W[i]
+        if state:                   # v_i + s(t) - s(t_i): the field's change since the sample added to it
+            out -= _surface_field(fv[0][i], reg, streams, True)
+            out[:, 0] += fv[1][i, f]
+        else:
+            out[:, :] = 0.0
+            out[:, 0] = fv[1][i, f]
     return out
 
 
@@ -423,15 +441,18 @@ def _reference_velocity(t, f, reg, streams):
 def _doubt(t, r, P, x, reg, streams, out, meas_cols, meas_feet, L):
     """FilterConfig.contact_probability: each measured column's contact probability (contact_probability.py),
     its point's process noise raised by (1 - p) slip_density^2 dt per axis (world; dt since the previous
-    sample), in place, and the running stance variance updated. No evidence (p = 1) until the sole's rate has
-    run RATE_SETTLED_S. The outputs' st_p_contact: the trials' mean per foot; below cp.DOUBTED counted."""
+    sample), in place, and each trial's running stance variance (reg.stance) updated once per sample with its
+    measured feet's mean. No evidence (p = 1) until the sole's rate has run RATE_SETTLED_S. The outputs'
+    st_p_contact: the trials' mean per foot; below cp.DOUBTED counted."""
     cfg, sf, si = reg.cfg, reg.sf, reg.si
     j = si[I_N_KIN] - si[I_BASE_KIN]
     var_slip, density2, dt = cfg[C_SLIP_SPEED] ** 2, cfg[C_SLIP_DENSITY] ** 2, sf[F_KIN_DT]
-    var_kin = max(cfg[C_STANCE_SPEED] ** 2, sf[F_STANCE_VAR]) if sf[F_STANCE_W] > 0.0 else cfg[C_STANCE_SPEED] ** 2
+    floor = cfg[C_STANCE_SPEED] ** 2
     h_all = streams[CODE][0]
     gyro = streams[imu.CODE][0][si[I_HELD_ROW]] if si[I_HELD] else np.zeros(3)
     M = P.shape[0]
+    stance = reg.stance
+    p_sum_m, kin_sum_m, n_feet = np.zeros(M), np.zeros(M), 0     # this sample's, per trial, over its feet
     for l in range(L):
         k, f = meas_cols[l], meas_feet[l]
         if np.isnan(reg.h_rate[f, 0]) or t - reg.rate_since[f] < RATE_SETTLED_S:
@@ -440,24 +461,29 @@ def _doubt(t, r, P, x, reg, streams, out, meas_cols, meas_feet, L):
         prior = cp.prior_of_force(force, cfg[C_FORCE_ON], cfg[C_FORCE_OFF], cfg[C_CONTACT_PRIOR])
         v_ref = _reference_velocity(t, f, reg, streams)
         o = 9 + 3 * k
-        p_sum, kin_var_sum = 0.0, 0.0
+        p_mean = 0.0
         for m in range(M):
+            var_kin = max(floor, stance[m, 0]) if stance[m, 1] > 0.0 else floor
             w = gyro - x.bias[m, :3] if x.bias.shape[1] == 6 else gyro
             speed_sq = cp.sole_speed_sq(x.R[m], x.v[m], x.p[m], w, h_all[r, f], reg.h_rate[f], v_ref)
             var_v = (P[m, 3, 3] + P[m, 4, 4] + P[m, 5, 5]) / 3.0
             pc = cp.probability(speed_sq, var_kin + var_v, var_slip, prior)
             for i in range(3):
                 P[m, o + i, o + i] += (1.0 - pc) * density2 * dt
-            p_sum += pc
-            kin_var_sum += max(speed_sq / 3.0 - var_v, 0.0)      # the kinematic part, per axis
-        p_mean = p_sum / M
-        sf[F_STANCE_W] += p_mean                                   # the running stance variance, weighted by p
-        a = p_mean * cp.stance_weight(dt, sf[F_STANCE_W])
-        sf[F_STANCE_VAR] += a * (kin_var_sum / M - sf[F_STANCE_VAR])
+            p_sum_m[m] += pc
+            kin_sum_m[m] += speed_sq / 3.0 - var_v          # the kinematic part, per axis (clamped on reading)
+            p_mean += pc / M
+        n_feet += 1
         if j < out.st_p_contact.shape[0]:
             out.st_p_contact[j, f] = p_mean
         if p_mean < cp.DOUBTED:
             reg.counts[CODE, N_DOUBTED] += 1
+    if n_feet > 0:
+        for m in range(M):                  # the running stance variance, weighted by the probability
+            p_m = p_sum_m[m] / n_feet
+            stance[m, 1] += p_m
+            a = p_m * cp.stance_weight(dt, stance[m, 1])
+            stance[m, 0] += a * (kin_sum_m[m] / n_feet - stance[m, 0])
 
 
 @njit(cache=True, inline="always")
