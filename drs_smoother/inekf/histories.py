@@ -20,6 +20,24 @@ from .kernel import small_matmul, small_matvec, so3_exp
 
 
 @njit(cache=True)
+def surface_velocity_field(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, u_belt_surface, first_order):
+    """(3, 4) [a | W]: the surface's material velocity a + W x at world point x at t, from its first n samples:
+    W = w_s^, a = v_s - w_s x p_s + R_s u_belt (the twist first-order between samples, surface_motion_at, or held,
+    surface_at)."""
+    if first_order:
+        R_s, p_s, v_s, w_s = surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
+    else:
+        R_s, p_s, v_s, w_s = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
+    belt = small_matvec(R_s, u_belt_surface)
+    out = np.zeros((3, 4))
+    out[0, 2], out[0, 3], out[1, 3] = -w_s[2], w_s[1], -w_s[0]          # W = w_s x
+    out[1, 1], out[2, 1], out[2, 2] = w_s[2], -w_s[1], w_s[0]
+    for i in range(3):
+        out[i, 0] = v_s[i] - (out[i, 1] * p_s[0] + out[i, 2] * p_s[1] + out[i, 3] * p_s[2]) + belt[i]
+    return out
+
+
+@njit(cache=True)
 def latest_index(ts, n, t):
     """Index of the latest of the first n samples at or before t (-1: none)."""
     return np.searchsorted(ts[:n], t, side="right") - 1
@@ -210,7 +228,8 @@ class SurfaceHistory:
 
     def velocity_field(self, t: float, u_belt_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(a, W): the surface's material velocity at world point x is a + W x (W = w_s^, a = v_s - w_s x p_s +
-        R_s u_belt), the twist as point_velocity's."""
+        R_s u_belt), the twist as point_velocity's (surface_velocity_field's, in NumPy's arithmetic: the
+        smoothers' factors are built with it)."""
         R, p, v, w = surface_motion_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
         W = hat(w)
         return v - W @ p + R @ u_belt_surface, W

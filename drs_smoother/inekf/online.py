@@ -118,10 +118,9 @@ class OnlineFilter:
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
         if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
             try:                                            # a log's metadata.json "contact_force"
-                trigger = force_trigger(None, setup.contact_force)
+                self._use_trigger(force_trigger(None, setup.contact_force))
             except DrsError as exc:
                 raise DrsError(f"SensorSetup.contact_force: {exc}") from None
-            self._set_config(replace(config, contact_force_on_n=trigger.on_n, contact_force_off_n=trigger.off_n))
 
     @property
     def surface(self):
@@ -266,11 +265,13 @@ class OnlineFilter:
             trigger = log.contact_trigger or force_trigger(log.foot_force, log.metadata.extra.get("contact_force"))
         except DrsError as exc:
             raise SettingError("FilterConfig.contact_probability", f"its force thresholds: {exc}") from None
-        self._set_config(replace(self.config, contact_force_on_n=trigger.on_n, contact_force_off_n=trigger.off_n))
+        self._use_trigger(trigger)
 
-    def _set_config(self, config: FilterConfig) -> None:
-        self.config = config
-        self._config_array = engine_config(config, self.noise, self.use_orientation, self.F)
+    def _use_trigger(self, trigger) -> None:
+        """The contact probability's force thresholds from a contact_forces.ForceTrigger (the config and the
+        loop's configuration array)."""
+        self.config = replace(self.config, contact_force_on_n=trigger.on_n, contact_force_off_n=trigger.off_n)
+        self._config_array = engine_config(self.config, self.noise, self.use_orientation, self.F)
 
     # ------------------------------------------------------------------ estimate out
     @property

@@ -19,7 +19,7 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..contact_models import contact_probability as cp
-from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at, surface_motion_at
+from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at, surface_velocity_field
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
                          C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
@@ -396,25 +396,6 @@ def _still_feet(r, reg, streams, finite):
 
 
 @njit(cache=True)
-def _surface_field(t, reg, streams, first_order):
-    """(3, 4) [a | W]: the surface's material velocity a + W x at world point x at t (its belt included; the
-    twist first-order between samples, histories.surface_motion_at, or held, surface_at)."""
-    surf = streams[surface.CODE]
-    n = reg.si[I_N_SURF]
-    if first_order:
-        R_s, p_s, v_s, w_s = surface_motion_at(surf[0], surf[1], surf[2], surf[3], surf[4], n, t)
-    else:
-        R_s, p_s, v_s, w_s = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], n, t)
-    belt = kernel.small_matvec(R_s, reg.u_belt)
-    W = np.array([[0.0, -w_s[2], w_s[1]], [w_s[2], 0.0, -w_s[0]], [-w_s[1], w_s[0], 0.0]])   # w_s x
-    out = np.zeros((3, 4))
-    for i in range(3):
-        out[i, 0] = v_s[i] - (W[i, 0] * p_s[0] + W[i, 1] * p_s[1] + W[i, 2] * p_s[2]) + belt[i]
-        out[i, 1:] = W[i]
-    return out
-
-
-@njit(cache=True)
 def _reference_velocity(t, f, reg, streams):
     """(3, 4) [v0 | W]: the velocity v0 + W x of the surface's material point at x under foot f, as the
     propagation takes v~d (engine._propagate): with vd_model "state" the surface's first-order twist and a fresh
@@ -424,12 +405,14 @@ def _reference_velocity(t, f, reg, streams):
     if cfg[C_USE_VD] == 0.0 or si[I_N_SURF] == 0:
         return np.zeros((3, 4))
     state = cfg[C_VD_STATE] != 0.0
-    out = _surface_field(t, reg, streams, state)
+    surf = streams[surface.CODE]
+    n = si[I_N_SURF]
+    out = surface_velocity_field(surf[0], surf[1], surf[2], surf[3], surf[4], n, t, reg.u_belt, state)
     fv = streams[foot_velocity.CODE]
     i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
     if valid:
         if state:                   # v_i + s(t) - s(t_i): the field's change since the sample added to it
-            out -= _surface_field(fv[0][i], reg, streams, True)
+            out -= surface_velocity_field(surf[0], surf[1], surf[2], surf[3], surf[4], n, fv[0][i], reg.u_belt, True)
             out[:, 0] += fv[1][i, f]
         else:
             out[:, :] = 0.0
