@@ -189,17 +189,18 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
                             p_j_sole, var_q):
     """What the estimators take of each joints reading Q (N, nq), without keeping J_rot: p_imu_sole (N, F, 3),
     the sole normals R_imu_sole e3 (N, F, 3), the encoder-noise covariances var_q J J^T of the position and
-    rotation (N, F, 3, 3) and J_pos (N, F, 3, nq)."""
+    rotation (N, F, 3, 3), J_pos (N, F, 3, nq) and R_imu_sole (N, F, 3, 3)."""
     N, nq = Q.shape
     F = sole_joint.shape[0]
     p_out, n_out = np.empty((N, F, 3)), np.empty((N, F, 3))
     cov_p, cov_r = np.empty((N, F, 3, 3)), np.empty((N, F, 3, 3))
     Jp = np.empty((N, F, 3, nq))
-    R1, Jr = np.empty((F, 3, 3)), np.empty((F, 3, nq))
+    R_out, Jr = np.empty((N, F, 3, 3)), np.empty((F, 3, nq))
     work = _work(parent.shape[0], nq)
     for n in range(N):
         _sole_sample(Q[n], parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
-                     p_j_sole, work, p_out[n], R1, Jp[n], Jr)
+                     p_j_sole, work, p_out[n], R_out[n], Jp[n], Jr)
+        R1 = R_out[n]
         for f in range(F):
             for i in range(3):
                 n_out[n, f, i] = R1[f, i, 2]
@@ -209,4 +210,4 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
                         a += Jp[n, f, i, c] * Jp[n, f, j, c]
                         b += Jr[f, i, c] * Jr[f, j, c]
                     cov_p[n, f, i, j], cov_r[n, f, i, j] = var_q * a, var_q * b
-    return p_out, n_out, cov_p, cov_r, Jp
+    return p_out, n_out, cov_p, cov_r, Jp, R_out

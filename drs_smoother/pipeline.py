@@ -47,7 +47,7 @@ class EstimationCase:
     touchdown_speed_m_s: float | None = None      # FilterConfig.touchdown_speed_m_s
     contact_probability: bool = False             # FilterConfig.contact_probability
     contact_huber_k: float | None = None          # SmootherConfig.contact_huber_k
-    flat_feet: bool = False                       # SmootherConfig.flat_feet (both smoothers)
+    flat_feet: bool = False                       # the filter's FilterConfig.flat_feet, the smoothers' SmootherConfig's
 
     def __post_init__(self):
         object.__setattr__(self, "log", Path(self.log))
@@ -103,7 +103,8 @@ def run_estimation(case: EstimationCase, progress: bool = True) -> EstimationRun
     config = FilterConfig(variant=filter_variant(variant), debounce_s=case.debounce_s,
                           estimate_bias=estimate_bias(variant, case.bias), contact_gate_nis=case.contact_gate_nis,
                           contact_gate_reanchor=case.contact_gate_reanchor, touchdown_speed_m_s=case.touchdown_speed_m_s,
-                          contact_probability=case.contact_probability)
+                          contact_probability=case.contact_probability,
+                          flat_feet=case.flat_feet and case.smoother is None)
     log, source, frame, init, config = estimation_inputs(case, variant, config,
                                                          on_read=say_if_compiling if progress else None)
     warn_debounce(log, case.debounce_s)

@@ -128,7 +128,8 @@ class RobotModel:
 
     def sole_measurements_batch(self, Q: np.ndarray, encoder_std_rad: float):
         """(p_imu_sole, sole normals R_imu_sole e3 (N, F, 3), encoder-noise covariances s^2 J_pos J_pos^T and
-        s^2 J_rot J_rot^T (N, F, 3, 3), J_pos (N, F, 3, nq)) for Q (N, nq): what the estimators take."""
+        s^2 J_rot J_rot^T (N, F, 3, 3), J_pos (N, F, 3, nq), R_imu_sole (N, F, 3, 3)) for Q (N, nq): what the
+        estimators take."""
         return sole_measurements_batch(*self._chain_args(Q), float(encoder_std_rad) ** 2)
 
     def _chain_args(self, Q: np.ndarray) -> tuple:

@@ -61,7 +61,7 @@ def apply(t, r, d, P, x, reg, streams, out):
         H[m, 0, 0], H[m, 0, 1] = x.p[m, 1], -x.p[m, 0]          # row z of -p^
         H[m, 0, 8] = 1.0
         N[m, 0, 0] = streams[CODE][1][r]
-    w2, logd = kernel.update_rows(x.R, x.v, x.p, d, x.bias, P, z, H, N)
+    w2, logd = kernel.update_rows(x.R, x.v, x.p, d, x.bias, P, z, H, N, x.Rf)
     count_innovations(reg, CODE, w2, logd, 1, 1)
     reg.counts[CODE, N_UPDATES] += 1
     return d, P

@@ -27,10 +27,11 @@ def test_the_enum_and_the_order_come_from_the_registry():
         REGISTRY.code("sonar")
 
 
-def _stream(log, kinds, height_every=None, height_std=0.01):
+def _stream(log, kinds, height_every=None, height_std=0.01, flat_feet=False):
     """The log through an OnlineFilter with these kinds; with height_every, the true base height every that
     many IMU samples (noise of height_std)."""
-    f = OnlineFilter(log.metadata.setup(), FilterConfig(estimate_bias=False), robot=log.robot_model(), kinds=kinds)
+    f = OnlineFilter(log.metadata.setup(), FilterConfig(estimate_bias=False, flat_feet=flat_feet),
+                     robot=log.robot_model(), kinds=kinds)
     rng = np.random.default_rng(5)
     gt = log.groundtruth
     n_imu = 0
@@ -64,3 +65,7 @@ def test_a_new_kind_is_one_module_and_one_registry_line(short_log):
     assert rows == n and nis > 0
     with pytest.raises(Exception, match="finite and positive std"):
         measured.add("base_height", 10.0, 1.0, 0.0)
+    # with the flat foot in the state: its update passes the state's rotations (x.Rf; the loop refuses one that
+    # moves the flat foot's column), the height followed as well
+    flat = _stream(short_log, kinds, height_every=40, flat_feet=True)
+    assert abs(flat.estimate().p[0, 2] - z_true) < 0.03 and flat.stats.extra["updates_height"] == n

@@ -23,7 +23,7 @@ FLAG_OF = {                     # errors.SettingError's settings -> the flags th
     "StudyConfig.estimators": "--estimators", "StudyConfig.trials": "--trials", "StudyConfig.peer_trials": "--peer-trials", "replay.estimator": "--estimator",
     "replay.speed": "--speed", "smooth_fixed_lag.estimates": "--estimates", "settle_s": "--settle", "align": "--align",
     "init": "--init", "noise": "--noise", "scheduler": "--scheduler", "output": "-o", "tum": "--tum",
-    "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov", "SmootherConfig.flat_feet": "--flat-feet",
+    "rerun": "--rerun", "smoother": "--mode", "covariances": "--no-cov", "SmootherConfig.flat_feet": "--flat-feet", "FilterConfig.flat_feet": "--flat-feet",
     "FilterConfig.contact_gate_reanchor": "--contact-gate-reanchor", "FilterConfig.touchdown_speed_m_s": "--touchdown-speed",
     "FilterConfig.contact_probability": "--contact-probability",
     # settings of the contact probability the command line leaves at their defaults (the log gives the thresholds)

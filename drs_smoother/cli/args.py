@@ -177,10 +177,12 @@ def add_robust_contact_flags(p, smoother: bool) -> None:
         p.add_argument("--robust-contacts", type=positive(float), default=None, metavar="K",
                        help="the leg-kinematics and foot-motion factors under GTSAM's Huber loss with threshold K "
                             "(whitened standard deviations, e.g. 1.345; default: Gaussian)")
-        p.add_argument("--flat-feet", action="store_true",
-                       help="the support sole's full orientation held constant on the surface through each support "
-                            "phase (the heading too, which the normal alignment leaves out; off: it loses on the "
-                            "real iCub walk, docs/model.md)")
+    p.add_argument("--flat-feet", action="store_true",
+                   help="the support sole's full orientation held on the surface through each support phase (the "
+                        "heading too, which the normal alignment leaves out): " +
+                        ("a factor per keyframe in the smoother" if smoother else "the sole's rotation in the "
+                         "filter's state, measured by the kinematics") + " (off: it loses on the real iCub walk, "
+                        "docs/model.md)")
 
 
 class Parser(argparse.ArgumentParser):

@@ -82,6 +82,12 @@ class FilterConfig:
     contact_force_on_n: float | None = None
     contact_force_off_n: float | None = None
     foot_force_max_gap_s: float = 0.2
+    # the flat foot (off by default: docs/model.md, "Flat feet"): the support sole's world rotation in the state
+    # (state.py), measured at every kinematics sample by the sole's rotation from the kinematics (3 rows, noise:
+    # the kinematics' rotation noise plus sole_tilt_std_rad^2), the normal alignment then on it; while the foot
+    # stands it turns with the surface plus a random walk of foot_turn_std_rad_sqrt_s (rad/sqrt(s), per axis)
+    flat_feet: bool = False
+    foot_turn_std_rad_sqrt_s: float = 0.01
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):
@@ -92,7 +98,8 @@ class FilterConfig:
             raise SettingError("FilterConfig.touchdown_speed_m_s", f"positive, got {self.touchdown_speed_m_s}")
         if self.contact_gate_reanchor < 1:
             raise SettingError("FilterConfig.contact_gate_reanchor", f"at least 1, got {self.contact_gate_reanchor}")
-        for name in ("stance_speed_std_m_s", "slip_speed_std_m_s", "slip_density_m_s_sqrt_hz", "foot_force_max_gap_s"):
+        for name in ("stance_speed_std_m_s", "slip_speed_std_m_s", "slip_density_m_s_sqrt_hz", "foot_force_max_gap_s",
+                     "foot_turn_std_rad_sqrt_s"):
             if not getattr(self, name) > 0:
                 raise SettingError(f"FilterConfig.{name}", f"positive, got {getattr(self, name)}")
         if not 0.0 < self.contact_prior < 1.0:
@@ -103,6 +110,8 @@ class FilterConfig:
                                                                   f"{on} and {off}")
         object.__setattr__(self, "contacts", ContactPolicy.of(self.contacts, "FilterConfig.contacts"))
         object.__setattr__(self, "variant", Variant.of(self.variant, "FilterConfig.variant"))
+        if self.flat_feet and self.contacts != ContactPolicy.SUPPORT:
+            raise SettingError("FilterConfig.flat_feet", "with the support policy only (one support foot's rotation)")
 
 
 @dataclass

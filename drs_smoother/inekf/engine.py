@@ -30,7 +30,8 @@ from .histories import foot_velocity_at, median_rate_hz, surface_at, surface_mot
 from .kinds import REGISTRY, camera_pose, contacts, foot_force, foot_velocity, imu, kinematics, surface
 from .registers import named_outputs, named_registers, named_state
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_FV_GAP, C_FV_NOISE, C_GYRO, C_GYRO_BIAS, C_LIN_MEASURED, C_MULTI,
-                        C_USE_VD, C_VD_FLOOR, C_VD_STATE, F_DENSITY, F_T_CUR, F_T_IMU0, I_DENSITY_N, I_FALLBACK,
+                        C_USE_VD, C_VD_FLOOR, C_VD_STATE, C_FOOT_TURN,
+                        F_DENSITY, F_T_CUR, F_T_IMU0, I_DENSITY_N, I_FALLBACK,
                         I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_FV, I_N_SURF, I_SUP_CUR)
 
 # the registry's kinds are called through a tuple of compiled functions (numba's first-class functions;
@@ -115,12 +116,39 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
         if cfg[C_LIN_MEASURED]:
             vl[:] = vd
     density = _density(reg, fv_t)
+    w_f = np.zeros(3)
+    if x.Rf.shape[1] > 0:
+        w_f = _flat_foot_step(P, x.Rf, reg, surf, t_cur + 0.5 * dt if state else t_cur, dt, density, vd, vl, wl)
     if bias.shape[1] == 6:
         kernel.propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, reg.g, cfg[C_GYRO], cfg[C_ACCEL],
                                 density, cfg[C_GYRO_BIAS], cfg[C_ACCEL_BIAS])
     else:
         kernel.propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, reg.g, cfg[C_GYRO], cfg[C_ACCEL],
                                    density)
+    if x.Rf.shape[1] > 0:
+        E = kernel.so3_exp(w_f * dt)
+        for m in range(M):
+            x.Rf[m, 0] = kernel.small_matmul(E, x.Rf[m, 0])
+
+
+@njit(cache=True)
+def _flat_foot_step(P, Rf, reg, surf, t, dt, density, vd, vl, wl):
+    """The flat foot's column (the last) in the propagation's inputs: it stays at the origin (vd = vl = 0) and its
+    error turns with the surface (wl = w_s at t: the surface's first-order motion, zero without surface samples or
+    in the static-contact variant); its process noise the foot's turning density instead of the contact points'
+    (added before the kernel adds density^2 dt to every column). Returns w_s (the mean's rotation rate)."""
+    si, cfg = reg.si, reg.cfg
+    k = vd.shape[1] - 1
+    w_s = np.zeros(3)
+    if cfg[C_USE_VD] != 0.0 and si[I_N_SURF] > 0:
+        _, _, _, w_s = surface_motion_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
+    o = 9 + 3 * k
+    q = (cfg[C_FOOT_TURN] ** 2 - density * density) * dt
+    for m in range(P.shape[0]):
+        for c in range(3):
+            vd[m, k, c], vl[m, k, c], wl[m, k, c] = 0.0, 0.0, w_s[c]
+            P[m, o + c, o + c] += q
+    return w_s
 
 
 @njit(cache=True)
@@ -154,7 +182,20 @@ def _apply_events(n_events, times, kinds, rows, d, P, state, registers, streams,
                                        t - sf[F_T_CUR], True)
                         sf[F_T_CUR] = max(sf[F_T_CUR], t)
                     d, P = entry[2](t, r, d, P, x, reg, streams, out)
+        if x.Rf.shape[1] > 0 and _off_origin(d):
+            raise ValueError("a measurement kind's update moved the flat foot's column off the origin (its "
+                             "update_rows call must pass the state's x.Rf)")
     return d, P
+
+
+@njit(cache=True)
+def _off_origin(d):
+    """Whether the flat foot's column (the last) left the origin in any trial."""
+    for m in range(d.shape[0]):
+        for c in range(3):
+            if d[m, -1, c] != 0.0:
+                return True
+    return False
 
 
 def _apply_events_builtin(n_events, times, kinds, rows, d, P, state, registers, streams, outputs):

@@ -1,7 +1,7 @@
 """What the filter reads from a log, prepared once per log (shared by all trials).
 
-- kinematics at each joints.csv / feet.csv sample: sole positions and normals
-  in the base frame, their encoder-noise covariances (J S_q J^T) and J_pos;
+- kinematics at each joints.csv / feet.csv sample: sole positions, normals and
+  rotations in the base frame, their encoder-noise covariances (J S_q J^T) and J_pos;
 - the surface at any time, interpolated from surface.csv (the camera path and the
   tools; the estimators read the causal histories of histories.py instead).
 """
@@ -29,10 +29,15 @@ class Kinematics:
     cov_pos: np.ndarray      # (J, F, 3, 3) J_p S_q J_p^T (+ contact noise added by the filter)
     cov_rot: np.ndarray | None  # (J, F, 3, 3) J_r S_q J_r^T
     J_pos: np.ndarray | None  # (J, F, 3, nq) for the jump's h_d covariance (None for feet.csv)
+    R_base_sole: np.ndarray | None = None   # (J, F, 3, 3) sole rotations bR_f (the flat foot), None without
 
     @property
     def has_orientation(self) -> bool:
         return self.n_base_sole is not None
+
+    @property
+    def has_rotation(self) -> bool:
+        return self.R_base_sole is not None
 
     @property
     def n_feet(self) -> int:
@@ -43,7 +48,7 @@ class Kinematics:
         def cut(a):
             return None if a is None else a[j0:j1]
         return Kinematics(self.t[j0:j1], self.p_base_sole[j0:j1], cut(self.n_base_sole), self.cov_pos[j0:j1],
-                          cut(self.cov_rot), cut(self.J_pos))
+                          cut(self.cov_rot), cut(self.J_pos), cut(self.R_base_sole))
 
     @property
     def finite(self) -> np.ndarray | None:
@@ -67,9 +72,9 @@ def kinematics_from_log(log: WalkingLog, encoder_std_rad: float, feet_pos_std_m:
     cov_pos = np.broadcast_to(np.eye(3) * feet_pos_std_m**2, (J, F, 3, 3)).copy()
     if feet.quat_base_sole_wxyz is None:
         return Kinematics(feet.t, feet.p_base_sole, None, cov_pos, None, None)
-    n = quat_wxyz_to_rotation(feet.quat_base_sole_wxyz)[..., 2]
+    R = quat_wxyz_to_rotation(feet.quat_base_sole_wxyz)
     cov_rot = np.broadcast_to(np.eye(3) * feet_rot_std_rad**2, (J, F, 3, 3)).copy()
-    return Kinematics(feet.t, feet.p_base_sole, n, cov_pos, cov_rot, None)
+    return Kinematics(feet.t, feet.p_base_sole, np.ascontiguousarray(R[..., 2]), cov_pos, cov_rot, None, R)
 
 
 class JointsKinematics:
@@ -79,7 +84,7 @@ class JointsKinematics:
     def __init__(self, log: WalkingLog, encoder_std_rad: float):
         self.robot, self.q, self.t = log.robot_model(), log.joints.q, log.joints.t
         self.encoder_std_rad = encoder_std_rad
-        self.has_orientation, self.n_feet = True, len(log.foot_names)
+        self.has_orientation, self.has_rotation, self.n_feet = True, True, len(log.foot_names)
 
     def rows(self, j0: int, j1: int) -> Kinematics:
         return Kinematics(self.t[j0:j1], *joint_kinematics_batch(self.robot, self.q[j0:j1], self.encoder_std_rad))
@@ -87,15 +92,15 @@ class JointsKinematics:
 
 def joint_kinematics_batch(robot, Q: np.ndarray, encoder_std_rad: float):
     """Joints readings Q (N, nq) through the URDF (base = IMU frame), per sample and foot: sole positions
-    (N, F, 3), sole normals bR_f e3 (N, F, 3), their encoder-noise covariances J S_q J^T (N, F, 3, 3) and
-    J_pos (N, F, 3, nq) (compiled: robot.sole_measurements_batch)."""
+    (N, F, 3), sole normals bR_f e3 (N, F, 3), their encoder-noise covariances J S_q J^T (N, F, 3, 3), J_pos
+    (N, F, 3, nq) and the sole rotations bR_f (N, F, 3, 3) (compiled: robot.sole_measurements_batch)."""
     return robot.sole_measurements_batch(Q, encoder_std_rad)
 
 
 def joint_kinematics(robot, q: np.ndarray, encoder_std_rad: float):
     """One joints reading q (nq,): joint_kinematics_batch's arrays without the sample axis."""
-    p, n, cov_pos, cov_rot, Jp = joint_kinematics_batch(robot, np.asarray(q, dtype=float)[None], encoder_std_rad)
-    return p[0], n[0], cov_pos[0], cov_rot[0], Jp[0]
+    p, n, cov_pos, cov_rot, Jp, R = joint_kinematics_batch(robot, np.asarray(q, dtype=float)[None], encoder_std_rad)
+    return p[0], n[0], cov_pos[0], cov_rot[0], Jp[0], R[0]
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,9 @@
 
 Every function works in place on the batched state arrays of state.FilterState (M trials in
 lockstep): R (M, 3, 3), v (M, 3), p (M, 3), d (M, K, 3), bias (M, 6) (or (M, 0) without biases),
-P (M, n, n) with the tangent layout [xi_R, xi_v, xi_p, xi_d_0 .. xi_d_K-1, (bg, ba)].
+P (M, n, n) with the tangent layout [xi_R, xi_v, xi_p, xi_d_0 .. xi_d_K-1, (bg, ba)]. With the flat foot
+(FilterConfig.flat_feet) the last column is the support sole's rotation Rf (M, 1, 3, 3): its d column stays at
+the origin and its 3 states are the rotation's right-invariant error, Rf^ = Exp(xi_f) Rf (state.py).
 The formulas are those of process.py, measurements.py and state.py (module docstrings there);
 compiled once per machine (`cache=True`), so a second run pays no compile.
 Small matrices are handled with explicit loops: at these sizes they beat BLAS calls.
@@ -500,13 +502,22 @@ def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, qc_di
 
 
 @njit(cache=True)
-def retract(R, v, p, d, bias, m, delta):
-    """Trial m: X^ <- Exp(delta) X^ (columns c <- dR c + J_l rho), b^ <- b^ + delta_bias."""
-    K = d.shape[1]
+def retract(R, v, p, d, bias, m, delta, Rf):
+    """Trial m: X^ <- Exp(delta) X^ (columns c <- dR c + J_l rho), b^ <- b^ + delta_bias. With Rf (M, nf, 3, 3)
+    the last nf columns of d are rotations: Rf <- Exp(delta_c) Rf, their d column left at the origin."""
+    K, n_rot = d.shape[1], Rf.shape[1]
     dR, J, _ = _so3_series(delta[0:3])
     for c in range(2 + K):
-        col = v[m] if c == 0 else (p[m] if c == 1 else d[m, c - 2])     # a view: updated in place
         o = 3 + 3 * c
+        if c - 2 >= K - n_rot:
+            Rr = Rf[m, c - 2 - (K - n_rot)]
+            E = so3_exp(delta[o:o + 3])
+            for j in range(3):
+                r0, r1, r2 = Rr[0, j], Rr[1, j], Rr[2, j]
+                for i in range(3):
+                    Rr[i, j] = E[i, 0] * r0 + E[i, 1] * r1 + E[i, 2] * r2
+            continue
+        col = v[m] if c == 0 else (p[m] if c == 1 else d[m, c - 2])     # a view: updated in place
         x0, x1, x2 = col[0], col[1], col[2]
         for i in range(3):
             col[i] = (dR[i, 0] * x0 + dR[i, 1] * x1 + dR[i, 2] * x2
@@ -568,14 +579,23 @@ def _times_h_transpose(X, H, nz, n_nz, out):
 
 
 @njit(cache=True)
-def update(R, v, p, d, bias, P, z, H, N):
+def update(R, v, p, d, bias, P, z, H, N, Rf=None):
     """update_rows; returns the NIS z^T S^-1 z per trial."""
-    w2, _ = update_rows(R, v, p, d, bias, P, z, H, N)
+    w2, _ = update_rows(R, v, p, d, bias, P, z, H, N, Rf)
     return w2.sum(axis=1)
 
 
 @njit(cache=True)
-def update_rows(R, v, p, d, bias, P, z, H, N):
+def update_rows(R, v, p, d, bias, P, z, H, N, Rf=None):
+    """_update_rows; Rf: the flat foot's rotations (retract; a kind's update passes its state's, x.Rf), None:
+    none."""
+    if Rf is None:
+        return _update_rows(R, v, p, d, bias, P, z, H, N, np.empty((R.shape[0], 0, 3, 3)))
+    return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
+
+
+@njit(cache=True)
+def _update_rows(R, v, p, d, bias, P, z, H, N, Rf):
     """Right-invariant EKF update of every trial in place, z (M, k), H (M, k, n), N (M, k, k):
     S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- P - K S K^T (symmetric by construction:
     P H^T L^-T (P H^T L^-T)^T with S = L L^T). Returns per trial and innovation row a the squared
@@ -630,7 +650,7 @@ def update_rows(R, v, p, d, bias, P, z, H, N):
                 x = 0.5 * (Pm[i, j] + Pm[j, i]) - acc
                 Pm[i, j] = x
                 Pm[j, i] = x
-        retract(R, v, p, d, bias, m, delta)
+        retract(R, v, p, d, bias, m, delta, Rf)
     return w2, logd
 
 
@@ -678,11 +698,88 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
 
 @njit(cache=True)
 def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
-                   n_world_surface, n_linearize, B, surface_var, tilt_var):
-    """contact_models, then update_rows (per column 3 position rows, then 2 orientation rows with use_orientation)."""
-    z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
-                             n_world_surface, n_linearize, B, surface_var, tilt_var)
-    return update_rows(R, v, p, d, bias, P, z, H, N)
+                   n_world_surface, n_linearize, B, surface_var, tilt_var, Rf=None, R_base_sole=None):
+    """contact_models, then update_rows (per column 3 position rows, then 2 orientation rows with use_orientation).
+    With the flat foot (Rf (M, 1, 3, 3), one measured column: the support sole's, R_base_sole (L, 3, 3)) the
+    position rows, then flat_foot_models' rows (the normal alignment on the sole's rotation)."""
+    if Rf is None:
+        z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                                 n_world_surface, n_linearize, B, surface_var, tilt_var)
+        return _update_rows(R, v, p, d, bias, P, z, H, N, np.empty((R.shape[0], 0, 3, 3)))
+    if Rf.shape[1] == 0:
+        z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                                 n_world_surface, n_linearize, B, surface_var, tilt_var)
+        return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
+    z1, H1, N1 = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, False, n_base_sole, cov_rot,
+                                n_world_surface, n_linearize, B, surface_var, tilt_var)
+    z2, H2, N2 = flat_foot_models(R, Rf, P.shape[1], d.shape[1] - 1, R_base_sole[0], cov_rot[0], tilt_var,
+                                  use_orientation, n_world_surface, n_linearize, B, surface_var)
+    z, H, N = stacked(z1, H1, N1, z2, H2, N2)
+    return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
+
+
+@njit(cache=True)
+def flat_foot_models(R, Rf, n, k, R_base_sole, cov_rot, tilt_var, use_normal, n_world_surface, n_linearize, B,
+                     surface_var):
+    """(z, H, N) of the flat foot (Hartley's convention z = -H xi; k: the rotation's column):
+    the sole's rotation from the kinematics, z = Log(R^ bR_f Rf^^T) = xi_R - xi_f to first order, so
+    H = [-I at R, I at f] for every state (the invariant form), N = R^ cov_rot R^T + tilt_var I (cov_rot: the
+    kinematics' rotation noise, base frame, left); with use_normal the normal alignment on the sole's rotation,
+    z = B^T (Rf^ e3 - n_s), H = [B^T n_lin^ at f], N = s_s^2 B^T n_lin^ n_lin^T B + tilt_var I."""
+    M = R.shape[0]
+    rows = 5 if use_normal else 3
+    z, H, N = np.zeros((M, rows)), np.zeros((M, rows, n)), np.zeros((M, rows, rows))
+    o = 9 + 3 * k
+    Ns = np.empty((3, 3))
+    _hat(n_linearize, Ns)
+    BtNs = small_matmul(B.T, Ns)
+    Nsurf = surface_var * small_matmul_t(BtNs, BtNs)
+    for m in range(M):
+        Rm, Rr = R[m], Rf[m, 0]
+        zr = so3_log(small_matmul_t(small_matmul(Rm, R_base_sole), Rr))
+        Nr = _sandwich(Rm, cov_rot)
+        for i in range(3):
+            z[m, i] = zr[i]
+            H[m, i, i] = -1.0
+            H[m, i, o + i] = 1.0
+            for j in range(3):
+                N[m, i, j] = Nr[i, j]
+            N[m, i, i] += tilt_var
+        if use_normal:
+            z3 = Rr[:, 2] - n_world_surface
+            for i in range(2):
+                z[m, 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
+                for j in range(3):
+                    H[m, 3 + i, o + j] = BtNs[i, j]
+                for j in range(2):
+                    N[m, 3 + i, 3 + j] = Nsurf[i, j] + (tilt_var if i == j else 0.0)
+    return z, H, N
+
+
+@njit(cache=True)
+def stacked(z1, H1, N1, z2, H2, N2):
+    """Two independent measurements' (z, H, N) as one, rows of the first then the second."""
+    M, k1, k2, n = z1.shape[0], z1.shape[1], z2.shape[1], H1.shape[2]
+    z, H, N = np.zeros((M, k1 + k2)), np.empty((M, k1 + k2, n)), np.zeros((M, k1 + k2, k1 + k2))
+    z[:, :k1], z[:, k1:] = z1, z2
+    H[:, :k1], H[:, k1:] = H1, H2
+    N[:, :k1, :k1], N[:, k1:, k1:] = N1, N2
+    return z, H, N
+
+
+@njit(cache=True)
+def reset_rotation(R, Rf, P, k, R_base_sole, cov_rot, tilt_var):
+    """The flat foot's rotation (column k) taken from the base at a new support: Rf = R^ bR_f, xi_f = xi_R plus the
+    kinematics noise (R^ cov_rot R^T + tilt_var I): its rows and columns copy the base rotation's."""
+    s = 9 + 3 * k
+    for m in range(R.shape[0]):
+        Rm = R[m]
+        Rf[m, 0] = small_matmul(Rm, R_base_sole)
+        P[m, s:s + 3, :] = P[m, 0:3, :]
+        P[m, :, s:s + 3] = P[m, :, 0:3]
+        P[m, s:s + 3, s:s + 3] = P[m, 0:3, 0:3] + _sandwich(Rm, cov_rot)
+        for i in range(3):
+            P[m, s + i, s + i] += tilt_var
 
 
 @njit(cache=True)
@@ -824,7 +921,7 @@ def pose_models(R, p, n, R_meas, p_meas):
 
 
 @njit(cache=True)
-def pose_update(R, v, p, d, bias, P, R_meas, p_meas, cov):
+def pose_update(R, v, p, d, bias, P, R_meas, p_meas, cov, Rf=None):
     """pose_models, then update with the measurement's covariance cov (6, 6) of [rotation (world, left:
     R_meas = Exp(n_R) R), position]; returns update_rows's per-row terms."""
     M = R.shape[0]
@@ -832,4 +929,4 @@ def pose_update(R, v, p, d, bias, P, R_meas, p_meas, cov):
     N = np.empty((M, 6, 6))
     for m in range(M):
         N[m] = cov
-    return update_rows(R, v, p, d, bias, P, z, H, N)
+    return update_rows(R, v, p, d, bias, P, z, H, N, Rf)

@@ -53,7 +53,7 @@ from .inputs import attitude_from_specific_force, joint_kinematics
 from .kinds import REGISTRY
 from .kinds.kinematics import KinematicsSample  # noqa: F401  (re-exported: the streaming API's sample)
 from .kinds.validation import vector
-from .state import FilterState, world_std
+from .state import FilterState, with_flat_foot, world_std
 from .stats import FilterStats
 
 
@@ -150,10 +150,10 @@ class OnlineFilter:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
         if self.robot is None:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
-        p, n, cov_pos, cov_rot, J_pos = joint_kinematics(self.robot, vector(q, (self.robot.nq,), "add_joints: q"),
-                                                         self.noise["encoder"])
+        p, n, cov_pos, cov_rot, J_pos, R = joint_kinematics(self.robot, vector(q, (self.robot.nq,), "add_joints: q"),
+                                                            self.noise["encoder"])
         # the arrays are this call's own (no copy) and of the model's shapes (no check)
-        self._push(t, KINEMATICS, KinematicsSample(p, n, cov_pos, cov_rot, J_pos))
+        self._push(t, KINEMATICS, KinematicsSample(p, n, cov_pos, cov_rot, J_pos, R))
 
     def add_feet(self, t: float, p_base_sole, quat_base_sole_wxyz=None, pos_std_m: float | None = None,
                  rot_std_rad: float = 0.01) -> None:
@@ -162,16 +162,17 @@ class OnlineFilter:
         p = vector(p_base_sole, (self.F, 3), "add_feet: p_base_sole", nan_ok=True)
         s = float(self.noise.get("foot_position", 0.005)) if pos_std_m is None else pos_std_m
         cov = np.broadcast_to(np.eye(3) * s * s, (self.F, 3, 3))
-        n = cov_r = None
+        n = cov_r = R = None
         if quat_base_sole_wxyz is not None:
             q = vector(quat_base_sole_wxyz, (self.F, 4), "add_feet: quat", nan_ok=True)
             norm = np.linalg.norm(q, axis=1)
             bad = np.flatnonzero(np.isfinite(norm) & (np.abs(norm - 1.0) > 1e-3))
             if len(bad):
                 raise DrsError(f"add_feet: quat of foot {self.setup.foot_names[bad[0]]}: norm {norm[bad[0]]:.6f} is not 1")
-            n = quat_wxyz_to_rotation(q)[..., 2]
+            R = quat_wxyz_to_rotation(q)
+            n = R[..., 2]
             cov_r = np.broadcast_to(np.eye(3) * rot_std_rad ** 2, (self.F, 3, 3))
-        self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None))
+        self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None, R))
 
     def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
         self.add("kinematics", t, sample)
@@ -216,6 +217,9 @@ class OnlineFilter:
             raise DrsError("run_log: the filter has already received measurements")
         if self.use_orientation and not kin.has_orientation:
             raise DrsError("run_log: the proposed variant needs sole orientations; use the position-only variant")
+        if self.config.flat_feet and not getattr(kin, "has_rotation", False):
+            raise SettingError("FilterConfig.flat_feet", "needs the soles' orientations (joints.csv with a URDF, or "
+                                                         "feet.csv with F_qw..F_qz)")
         if kin.n_feet != self.F:
             raise DrsError(f"run_log: kinematics for {kin.n_feet} feet, the metadata names {self.F}")
         self.use_force_thresholds_of(log)
@@ -322,7 +326,7 @@ class OnlineFilter:
             held = self.histories[IMU].sample(int(registers.si[rg.I_HELD_ROW]))
             st = st.copy()
             reg = registers.copy()
-            engine.predict(st.d, st.P, (st.R, st.v, st.p, st.bias_array),
+            engine.predict(st.d, st.P, (st.R, st.v, st.p, st.bias_array, st.Rf),
                            reg.loop(self._config_array, self.g, self.u_belt, self.surface.up), self._streams(),
                            held[0], held[1], t - t_est)
             t_est = t
@@ -460,9 +464,11 @@ class OnlineFilter:
                            "metadata's bias noise)")
         self.initial_state = init
         self._state = st = self.contacts.initial_state(init, self.with_bias)
+        if self.config.flat_feet:
+            self._state = st = with_flat_foot(st)
         self._registers = reg = EngineRegisters.start(self.F, t0, len(self.kinds), M)
         # as the compiled loop takes them (the arrays are updated in place; d and P go apart: they change size)
-        self._grouped_state = (st.R, st.v, st.p, st.bias_array)      # registers.LoopState's fields
+        self._grouped_state = (st.R, st.v, st.p, st.bias_array, st.Rf)     # registers.LoopState's fields
         self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)
 
     def _streams(self) -> tuple:

@@ -31,15 +31,15 @@ MAX_COUNTERS, MAX_INNOVATIONS = 12, 2
 (C_GYRO, C_ACCEL, C_GYRO_BIAS, C_ACCEL_BIAS, C_ENCODER, C_FV_NOISE, C_SURF_STD, C_VD_FLOOR, C_CONTACT_VAR,
  C_TILT_VAR, C_DEBOUNCE, C_FV_GAP, C_SMOOTHING, C_MULTI, C_USE_ORIENT, C_USE_VD, C_LIN_MEASURED,
  C_VD_STATE, C_HOLE_GYRO, C_HOLE_ACCEL, C_CONTACT_GATE, C_REANCHOR, C_TOUCH_SPEED, C_CONTACT_PROB, C_STANCE_SPEED,
- C_SLIP_SPEED, C_SLIP_DENSITY, C_CONTACT_PRIOR, C_FORCE_ON, C_FORCE_OFF, C_FORCE_GAP) = range(31)
-N_CONFIG = 31
+ C_SLIP_SPEED, C_SLIP_DENSITY, C_CONTACT_PRIOR, C_FORCE_ON, C_FORCE_OFF, C_FORCE_GAP, C_FLAT, C_FOOT_TURN) = range(33)
+N_CONFIG = 33
 
 # the groups the compiled functions take
 LoopRegisters = namedtuple("LoopRegisters", [
     "si", "sf", "cfg", "counts", "fcounts", "innovations", "g", "u_belt", "up", "stable", "raw", "since",
     "was_down", "has_column", "columns", "intervals", "rejected", "h_prev", "h_rate", "deferred", "rate_since",
     "force", "force_t", "stance"])
-LoopState = namedtuple("LoopState", ["R", "v", "p", "bias"])
+LoopState = namedtuple("LoopState", ["R", "v", "p", "bias", "Rf"])     # Rf: the flat foot's (state.FilterState)
 LoopOutputs = namedtuple("LoopOutputs", [
     "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
     "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f", "st_p_contact"])
@@ -49,7 +49,7 @@ LoopOutputs = namedtuple("LoopOutputs", [
 # one, on every call); the compiled code names them again
 @njit(cache=True)
 def named_state(t):
-    return LoopState(t[0], t[1], t[2], t[3])
+    return LoopState(t[0], t[1], t[2], t[3], t[4])
 
 
 @njit(cache=True)
@@ -130,6 +130,7 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     c[C_STANCE_SPEED], c[C_SLIP_SPEED] = config.stance_speed_std_m_s, config.slip_speed_std_m_s
     c[C_SLIP_DENSITY], c[C_CONTACT_PRIOR] = config.slip_density_m_s_sqrt_hz, config.contact_prior
     c[C_FORCE_GAP] = config.foot_force_max_gap_s
+    c[C_FLAT], c[C_FOOT_TURN] = config.flat_feet, config.foot_turn_std_rad_sqrt_s
     if config.contact_force_on_n is not None:          # else 0: no force thresholds (the prior alone)
         c[C_FORCE_ON], c[C_FORCE_OFF] = config.contact_force_on_n, config.contact_force_off_n
     return c

@@ -3,6 +3,12 @@
 Tangent layout (Hartley's order): [xi_R 0:3, xi_v 3:6, xi_p 6:9, xi_d_k 9+3k:12+3k,
 then bg, ba when biases are estimated]. The error is right-invariant,
 X^ = Exp(xi) X, and for biases e_b = b^ - b (estimate minus truth).
+
+With the flat foot (FilterConfig.flat_feet) the state also holds the support sole's world rotation Rf, right-
+invariant, Rf^ = Exp(xi_f) Rf: its error is the last contact column's (xi_f at 9 + 3 (K - 1)), whose d stays at
+the origin. dRf/dt = w_s^ Rf (the foot turns with the surface; w_s its world angular velocity, known) is group
+affine, xi_f' = w_s^ xi_f: the linearised dynamics of a contact column at the origin with no velocity and
+v~d's rotation w_s (kernel's propagation, unchanged), plus its own random walk (the foot turning on the surface).
 """
 from __future__ import annotations
 
@@ -33,10 +39,13 @@ class FilterState:
     d: np.ndarray          # (M, K, 3) contact points in world (m)
     bias: np.ndarray | None  # (M, 6) [bg (rad/s), ba (m/s^2)] or None
     P: np.ndarray          # (M, n, n) covariance of [xi, e_b]
+    Rf: np.ndarray | None = None    # (M, nf, 3, 3) the flat foot's R_world_sole (nf = 1), the last nf columns of d
 
     def __post_init__(self):
+        if self.Rf is None:
+            self.Rf = np.empty((self.R.shape[0], 0, 3, 3))
         # the kernels update these arrays in place: C-contiguous float64
-        for name in ("R", "v", "p", "d", "bias", "P"):
+        for name in ("R", "v", "p", "d", "bias", "P", "Rf"):
             a = getattr(self, name)
             if a is not None:
                 setattr(self, name, np.ascontiguousarray(a, dtype=float))
@@ -47,7 +56,12 @@ class FilterState:
 
     @property
     def n_contacts(self) -> int:
-        return self.d.shape[1]
+        """The contact points (the columns of d less the flat foot's)."""
+        return self.d.shape[1] - self.Rf.shape[1]
+
+    @property
+    def n_rotations(self) -> int:
+        return self.Rf.shape[1]
 
     @property
     def dim(self) -> int:
@@ -55,12 +69,12 @@ class FilterState:
 
     @property
     def sl_bias(self) -> slice:
-        n = 9 + 3 * self.n_contacts
+        n = 9 + 3 * self.d.shape[1]
         return slice(n, n + 6)
 
     def copy(self) -> "FilterState":
         return FilterState(self.R.copy(), self.v.copy(), self.p.copy(), self.d.copy(),
-                           None if self.bias is None else self.bias.copy(), self.P.copy())
+                           None if self.bias is None else self.bias.copy(), self.P.copy(), self.Rf.copy())
 
     @property
     def bias_array(self) -> np.ndarray:
@@ -71,7 +85,7 @@ class FilterState:
         """X^ <- Exp(delta_group) X^, b^ <- b^ + delta_bias (the right-invariant correction), in place."""
         delta = np.ascontiguousarray(delta, dtype=float)
         for m in range(self.n_trials):
-            kernel.retract(self.R, self.v, self.p, self.d, self.bias_array, m, delta[m])
+            kernel.retract(self.R, self.v, self.p, self.d, self.bias_array, m, delta[m], self.Rf)
 
     def world_error_jacobian(self) -> np.ndarray:
         """(M, n, n) T with [dtheta, dv, dp, dd, db] = T [xi, e_b] to first order (estimate minus truth)."""
@@ -87,6 +101,17 @@ def world_error_jacobian(v: np.ndarray, p: np.ndarray, d: np.ndarray, dim: int) 
     for c in range(cols.shape[-2]):
         T[..., 3 + 3 * c:6 + 3 * c, SL_R] = H[..., c, :, :]
     return T
+
+
+def with_flat_foot(state: FilterState) -> FilterState:
+    """The state with the flat foot's rotation as its last column (before the biases): Rf = R, xi_f = xi_R (a
+    placeholder: the first support takes it from the kinematics, kernel.reset_rotation)."""
+    K, n = state.d.shape[1], state.dim
+    ng = 9 + 3 * K
+    idx = np.r_[np.arange(ng), np.arange(3), np.arange(ng, n)]      # each new state's source
+    d = np.concatenate([state.d, np.zeros((state.n_trials, 1, 3))], axis=1)
+    P = state.P[:, idx][:, :, idx]
+    return FilterState(state.R, state.v, state.p, d, state.bias, P, state.R.copy()[:, None])
 
 
 def add_contact(state: FilterState, p_base_sole: np.ndarray, cov_base: np.ndarray) -> None:

@@ -246,6 +246,9 @@ class SupportContacts:
         return np.full((state.n_trials, 3), np.nan), -1
 
     def reported_covariance(self, state, n_std: int) -> np.ndarray:
+        if state.n_rotations:           # the flat foot's rotation left out
+            from ..state import reported_covariance
+            return reported_covariance(state.P, state.d.shape[1], n_std)
         return state.P.copy()
 
     def recorded_step(self, outputs, j: int) -> SupportStep | None:

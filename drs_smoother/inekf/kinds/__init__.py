@@ -18,7 +18,9 @@ A kind's module holds everything about one stream (`imu.py` is the smallest comp
     send(f, log, t, r, kin) row r of the log's stream to the online filter
     apply, skip      compiled (numba): apply(t, r, d, P, x, reg, streams, out) -> (d, P) updates the
                      state and counters at its event (registers.LoopState x, LoopRegisters reg,
-                     LoopOutputs out); skip(t, r, reg, streams, out) counts a sample before the first IMU sample
+                     LoopOutputs out); skip(t, r, reg, streams, out) counts a sample before the first IMU sample;
+                     an update passes the state's flat-foot rotations to kernel.update_rows (x.Rf: the loop
+                     refuses an update that moved the flat foot's column, FilterConfig.flat_feet)
 
 A new kind is a new module and one entry in REGISTRY; `MeasurementKinds.extended` adds one at run
 time (the loop is then compiled for it in the process).

@@ -63,7 +63,7 @@ def send(f, log, t, r, kin) -> None:
 @njit(cache=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     R_meas, p_meas, cov = streams[CODE][0][r], streams[CODE][1][r], streams[CODE][2][r]
-    w2, logd = kernel.pose_update(x.R, x.v, x.p, d, x.bias, P, R_meas, p_meas, cov)
+    w2, logd = kernel.pose_update(x.R, x.v, x.p, d, x.bias, P, R_meas, p_meas, cov, x.Rf)
     count_innovations(reg, CODE, w2, logd, 6, 6)
     reg.counts[CODE, N_UPDATES] += 1
     return d, P

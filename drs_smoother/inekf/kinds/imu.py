@@ -118,7 +118,7 @@ def _record(i, d, P, x, reg, out):
     if with_bias:
         out.b[:, i] = x.bias
     if out.cov_slot[i] >= 0 or out.std_slot[i] >= 0:
-        P_rep = reported_covariance(P, K, n_std) if multi else P
+        P_rep = reported_covariance(P, K, n_std) if multi or K > 1 else P     # (K > 1: the flat foot's column)
         if out.cov_slot[i] >= 0:
             out.P[:, out.cov_slot[i]] = P_rep
         if out.std_slot[i] >= 0:

@@ -1,11 +1,12 @@
-"""Leg kinematics: each foot's sole position (and normal) in the base frame, from the joints through the
+"""Leg kinematics: each foot's sole position (and normal, rotation) in the base frame, from the joints through the
 robot model or given directly (feet.csv), with their covariances.
 
 At each sample the contact model takes its step (contact_models/: the single support foot with its
 jump, or one column per foot on the ground), the contact gate checks the measured columns, with the
 contact probability a doubted column's point gets a slip's process noise (contact_models/contact_probability.py),
 then every measured column is updated with the sole position and, in the proposed variant, the
-sole/surface-normal alignment (kernel.contact_update). The state after the sample, the contact model's step and
+sole/surface-normal alignment (kernel.contact_update); with the flat foot the support sole's rotation too, the
+normal alignment then on it, and its rotation taken from the base at each new support (kernel.reset_rotation). The state after the sample, the contact model's step and
 the contacts' probability are recorded (row n_kinematics)."""
 from __future__ import annotations
 
@@ -57,6 +58,7 @@ class KinematicsSample:
     cov_pos: np.ndarray                # (F, 3, 3)
     cov_rot: np.ndarray | None         # (F, 3, 3)
     J_pos: np.ndarray | None           # (F, 3, nq) for the jump's covariance
+    R_base_sole: np.ndarray | None = None   # (F, 3, 3) sole rotations bR_f (the flat foot)
 
     @property
     def finite(self) -> np.ndarray:
@@ -69,15 +71,18 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
     if f.use_orientation and sample.n_base_sole is None:
         raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
                        "quat_base_sole_wxyz); use the position-only variant")
+    if f.config.flat_feet and (sample.R_base_sole is None or sample.cov_rot is None):
+        raise DrsError("add_kinematics: FilterConfig.flat_feet needs the soles' rotations and their covariance "
+                       "(R_base_sole, cov_rot; add_feet: quat_base_sole_wxyz)")
     F = f.F
     for name, shape in (("p_base_sole", (F, 3)), ("n_base_sole", (F, 3)), ("cov_pos", (F, 3, 3)),
-                        ("cov_rot", (F, 3, 3))):
+                        ("cov_rot", (F, 3, 3)), ("R_base_sole", (F, 3, 3))):
         a = getattr(sample, name)
         if a is not None and np.shape(a) != shape:
             raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
                            f"{', '.join(f.setup.foot_names)}), got {np.shape(a)}")
     return KinematicsSample(*(None if a is None else np.array(a, dtype=float) for a in (
-        sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)))
+        sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos, sample.R_base_sole)))
 
 
 class History:
@@ -90,19 +95,21 @@ class History:
         self.F = F = f.F
         self.p, self.cov_pos = Growing((F, 3), 16), Growing((F, 3, 3), 16)
         self.n, self.cov_rot = Growing((F, 3), 16), Growing((F, 3, 3), 16)
+        self.rot = Growing((F, 3, 3), 16)
         self.J: Growing | None = None
-        self.present = (False, False, False)        # n_base_sole, cov_rot, J_pos of the batch's samples
+        self.present = (False, False, False, False)     # n_base_sole, cov_rot, J_pos, R_base_sole of the batch's
         self.last: KinematicsSample | None = None   # the latest sample appended
         self._rows = None                           # a log's window (use_rows)
 
     def append(self, t: float, sample: KinematicsSample) -> int:
-        present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None)
+        present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None,
+                   sample.R_base_sole is not None)
         if self.p.n == 0:
             self.present = present
             if present[2] and (self.J is None or self.J.buffer.shape[1:] != sample.J_pos.shape):
                 self.J = Growing(sample.J_pos.shape, 16)
         elif present != self.present:
-            name = ("n_base_sole", "cov_rot", "J_pos")[[a != b for a, b in zip(present, self.present)].index(True)]
+            name = ("n_base_sole", "cov_rot", "J_pos", "R_base_sole")[[a != b for a, b in zip(present, self.present)].index(True)]
             raise DrsError(f"kinematics: {name} given for some samples and not for others")
         self.p.append(sample.p_base_sole)
         self.cov_pos.append(sample.cov_pos)
@@ -112,6 +119,8 @@ class History:
             self.cov_rot.append(sample.cov_rot)
         if present[2]:
             self.J.append(sample.J_pos)
+        if present[3]:
+            self.rot.append(sample.R_base_sole)
         self.last = sample
         return self.p.n - 1
 
@@ -123,18 +132,19 @@ class History:
         self._rows = None if kin is None else rows_arrays(kin, self.F)
 
     def arrays(self):
-        """(p, n, cov_pos, cov_rot, J_pos, has_n, has_J): the whole buffers (the loop reads the batch's
-        rows), zeros where the samples have none."""
+        """(p, n, cov_pos, cov_rot, J_pos, has_n, has_J, R_base_sole, has_R): the whole buffers (the loop reads
+        the batch's rows), zeros where the samples have none."""
         if self._rows is not None:
             return self._rows
         cap, F = len(self.p.buffer), self.F
-        has_n, has_r, has_J = self.present if self.p.n else (False, False, False)
+        has_n, has_r, has_J, has_R = self.present if self.p.n else (False, False, False, False)
         return (self.p.buffer, self.n.buffer if has_n else _zeros((cap, F, 3)), self.cov_pos.buffer,
                 self.cov_rot.buffer if has_r else _zeros((cap, F, 3, 3)),
-                self.J.buffer if has_J else _zeros((cap, F, 3, 0)), has_n, has_J)
+                self.J.buffer if has_J else _zeros((cap, F, 3, 0)), has_n, has_J,
+                self.rot.buffer if has_R else _zeros((cap, F, 3, 3)), has_R)
 
     def clear(self) -> None:
-        for g in (self.p, self.cov_pos, self.n, self.cov_rot):
+        for g in (self.p, self.cov_pos, self.n, self.cov_rot, self.rot):
             g.n = 0
         if self.J is not None:
             self.J.n = 0
@@ -154,20 +164,22 @@ def _zeros(shape: tuple) -> np.ndarray:
 
 
 def rows_arrays(kin, F: int):
-    """inputs.Kinematics as the loop reads it: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J), zeros where
-    it has none."""
+    """inputs.Kinematics as the loop reads it: (p, n, cov_pos, cov_rot, J_pos, has_n, has_J, R_base_sole, has_R),
+    zeros where it has none."""
     J = len(kin.p_base_sole)
     return (kin.p_base_sole, kin.n_base_sole if kin.n_base_sole is not None else _zeros((J, F, 3)), kin.cov_pos,
             kin.cov_rot if kin.cov_rot is not None else _zeros((J, F, 3, 3)),
             kin.J_pos if kin.J_pos is not None else _zeros((J, F, 3, 0)),
-            kin.n_base_sole is not None, kin.J_pos is not None)
+            kin.n_base_sole is not None, kin.J_pos is not None,
+            kin.R_base_sole if kin.R_base_sole is not None else _zeros((J, F, 3, 3)), kin.R_base_sole is not None)
 
 
 def sample_of(kin, j: int) -> KinematicsSample:
     """Row j of an inputs.Kinematics as a KinematicsSample."""
     return KinematicsSample(kin.p_base_sole[j], None if kin.n_base_sole is None else kin.n_base_sole[j],
                             kin.cov_pos[j], None if kin.cov_rot is None else kin.cov_rot[j],
-                            None if kin.J_pos is None else kin.J_pos[j])
+                            None if kin.J_pos is None else kin.J_pos[j],
+                            None if kin.R_base_sole is None else kin.R_base_sole[j])
 
 
 def log_times(log, kin_t):
@@ -312,6 +324,8 @@ def apply(t, r, d, P, x, reg, streams, out):
         elif action == REINIT or (action == SWITCH and not si[I_HAS_SUPPORT]):
             kernel.reinit_contact(R, p, d, P, kin_p[r, foot].copy(), _with_contact_var(kin_cp[r, foot], cfg))
             si[I_HAS_SUPPORT] = 1
+        if action != 0 and x.Rf.shape[1] > 0:
+            _reset_flat_foot(r, foot, d, P, x, reg, streams)
         si[I_HAS_SUPPORT] = 1 if (si[I_HAS_SUPPORT] and foot >= 0) else 0
         if measure and si[I_HAS_SUPPORT]:
             meas_cols[0], meas_feet[0] = 0, foot
@@ -492,6 +506,8 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
         nis = kernel.position_nis(R, p, d, P, meas_cols[l], h, cov)
         if resume and nis > (gate if gate > 0.0 else SUSPECT_NIS):
             kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
+            if x.Rf.shape[1] > 0:
+                _reset_flat_foot(r, f, d, P, x, reg, streams)
             counts[CODE, N_LANDED_ELSEWHERE] += 1
             si[I_REANCHORED] = 1
         elif gate > 0.0 and nis > gate:
@@ -499,6 +515,8 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
             rejected[f] += 1
             if rejected[f] >= cfg[C_REANCHOR] or nis > SUSPECT_NIS:
                 kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
+                if x.Rf.shape[1] > 0:
+                    _reset_flat_foot(r, f, d, P, x, reg, streams)
                 counts[CODE, N_REANCHORED] += 1
                 rejected[f] = max(rejected[f], cfg[C_REANCHOR])     # slipping: until its contact ends
                 si[I_REANCHORED] = 1
@@ -521,10 +539,20 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
     return kept
 
 
+@njit(cache=True)
+def _reset_flat_foot(r, foot, d, P, x, reg, streams):
+    """The flat foot's rotation taken from the base and foot's kinematics at a new support point (a switch, a
+    re-initialisation, a re-anchoring), in place."""
+    kin_cr, kin_R = streams[CODE][3], streams[CODE][7]
+    kernel.reset_rotation(x.R, x.Rf, P, d.shape[1] - 1, kin_R[r, foot].copy(), kin_cr[r, foot].copy(),
+                          reg.cfg[C_TILT_VAR])
+
+
 @njit(cache=True, inline="always")
 def _update(t, r, d, P, x, reg, streams, cols, feet):
     """The stacked update of the measured columns cols (their feet): sole positions, and with the
-    sole orientation the normal alignment against the surface's (smoothed for the linearisation)."""
+    sole orientation the normal alignment against the surface's (smoothed for the linearisation); with the flat
+    foot the sole's rotation, the normal alignment on it (kernel.contact_update)."""
     si, cfg, counts = reg.si, reg.cfg, reg.counts
     kin_p, kin_n, kin_cp, kin_cr = streams[CODE][0], streams[CODE][1], streams[CODE][2], streams[CODE][3]
     has_n = streams[CODE][5]
@@ -533,16 +561,21 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
     use_orientation = cfg[C_USE_ORIENT] != 0.0 and has_n and si[I_N_SURF] > 0
     if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:
         counts[CODE, N_ORIENTATION_BEFORE] += 1
+    flat = x.Rf.shape[1] > 0
     hp = np.empty((L, 3))
     cp = np.empty((L, 3, 3))
     nb = np.zeros((L, 3))
     cr = np.zeros((L, 3, 3))
+    rb = np.zeros((L, 3, 3))
     for l in range(L):
         hp[l] = kin_p[r, feet[l]]
         cp[l] = _with_contact_var(kin_cp[r, feet[l]], cfg)
         if use_orientation:
             nb[l] = kin_n[r, feet[l]]
+        if use_orientation or flat:
             cr[l] = kin_cr[r, feet[l]]
+        if flat:
+            rb[l] = streams[CODE][7][r, feet[l]]
     n_s = np.zeros(3)
     n_lin = reg.up.copy()
     B = np.zeros((3, 2))
@@ -553,9 +586,11 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
         B = plane_basis_of(n_lin)
         counts[CODE, N_ORIENTATION] += L
     w2, logd = kernel.contact_update(x.R, x.v, x.p, d, x.bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
-                                     B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR])
+                                     B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR], x.Rf, rb)
     counts[CODE, N_POSITION] += L
-    rows = 5 if use_orientation else 3
+    if flat and not use_orientation:
+        counts[CODE, N_ORIENTATION] += L
+    rows = (5 if use_orientation else 3) + (3 if flat else 0)
     count_innovations(reg, CODE, w2, logd, rows, 3)
     M = w2.shape[0]
     for l in range(L):          # a column's first 3 whitened rows: its position NIS given the columns before

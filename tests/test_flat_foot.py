@@ -1,0 +1,242 @@
+"""The flat foot in the filter (FilterConfig.flat_feet, `filter --flat-feet`): the support sole's world rotation
+Rf in the state. Its measurement rows by central differences of the innovation on the right-invariant error,
+the invariant form (H the same for every state), the group-affine dynamics dRf/dt = w_s^ Rf and its
+log-linear error, the retraction, the reset at a new support, and whole runs: the rotation follows the truth,
+the streaming calls equal the log runner, the heading's variance is held through stances, settings refused."""
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from drs_smoother.errors import DrsError, SettingError
+from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
+from drs_smoother.inekf import kernel
+from drs_smoother.inekf.events import IMU
+from drs_smoother.inekf.filter import log_events, send
+from drs_smoother.lie import so3_exp, so3_log
+from drs_smoother.logs import read_log
+
+ICUB = Path(__file__).resolve().parents[1] / "data" / "icub-walk-1m"
+N_STATES = 15           # [R, v, p, d, f]: one contact column, then the flat foot's
+
+
+def _random_rotation(rng):
+    return so3_exp(rng.normal(size=3))
+
+
+def _rows(R_hat, Rf_hat, bR, cov_rot, use_normal, n_s, tilt_var=1e-6, surface_var=1e-6):
+    from drs_smoother.inekf.kinds.kinematics import plane_basis_of
+    B = plane_basis_of(n_s)
+    return kernel.flat_foot_models(R_hat[None], Rf_hat[None, None], N_STATES, 1, bR, cov_rot, tilt_var, use_normal,
+                                   n_s, n_s.copy(), B, surface_var)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("use_normal", [False, True])
+def test_the_rows_are_minus_h_times_the_error_by_central_differences(seed, use_normal):
+    """z(xi) for the estimate Exp(xi) X of a true state whose kinematics are exact (the sole flat on the surface):
+    dz/dxi at 0 is -H (Hartley's convention), in the base rotation's and the foot rotation's columns only."""
+    rng = np.random.default_rng(seed)
+    R, Rf = _random_rotation(rng), _random_rotation(rng)
+    bR = R.T @ Rf                               # the sole's rotation in the base frame
+    n_s = Rf[:, 2].copy()                       # the surface normal the sole lies on
+    cov = np.eye(3) * 1e-4
+    z0, H, _ = _rows(R, Rf, bR, cov, use_normal, n_s)
+    np.testing.assert_allclose(z0, 0.0, atol=1e-12)
+    eps = 1e-6
+    J = np.zeros((z0.shape[1], N_STATES))
+    for i in range(N_STATES):
+        zs = []
+        for s in (1.0, -1.0):
+            xi = np.zeros(N_STATES)
+            xi[i] = s * eps
+            zs.append(_rows(so3_exp(xi[0:3]) @ R, so3_exp(xi[12:15]) @ Rf, bR, cov, use_normal, n_s)[0][0])
+        J[:, i] = (zs[0] - zs[1]) / (2 * eps)
+    np.testing.assert_allclose(J, -H[0], atol=1e-8)
+    assert np.all(H[0][:, 3:12] == 0.0)
+
+
+def test_the_rotation_rows_are_invariant():
+    """H of the rotation rows is the same for every state ([-I at R, I at f]): the measurement is of the invariant
+    form, its linearisation exact at any estimate."""
+    rng = np.random.default_rng(5)
+    Hs = []
+    for _ in range(4):
+        R, Rf = _random_rotation(rng), _random_rotation(rng)
+        _, H, _ = _rows(R, Rf, _random_rotation(rng), np.eye(3) * 1e-4, False, np.array([0.0, 0.0, 1.0]))
+        Hs.append(H[0])
+    expected = np.zeros((3, N_STATES))
+    expected[:, 0:3], expected[:, 12:15] = -np.eye(3), np.eye(3)
+    for H in Hs:
+        np.testing.assert_array_equal(H, expected)
+
+
+def test_the_noise_is_the_kinematics_rotation_noise_in_the_world():
+    rng = np.random.default_rng(6)
+    R, Rf = _random_rotation(rng), _random_rotation(rng)
+    A = rng.normal(size=(3, 3))
+    cov = A @ A.T * 1e-4
+    _, _, N = _rows(R, Rf, R.T @ Rf, cov, False, np.array([0.0, 0.0, 1.0]), tilt_var=2e-6)
+    np.testing.assert_allclose(N[0], R @ cov @ R.T + 2e-6 * np.eye(3), atol=1e-15)
+
+
+def test_the_dynamics_are_group_affine_and_the_error_log_linear():
+    """f(Rf) = w^ Rf (the foot turning with the surface) satisfies f(ab) = f(a) b + a f(b) - a f(I) b, and the
+    error of Rf^ = Exp(xi) Rf after the exact step Exp(w dt) is Exp(Exp(w dt) xi), whatever Rf: xi' = w^ xi."""
+    from drs_smoother.lie import hat
+    rng = np.random.default_rng(7)
+    W = hat(rng.normal(size=3))
+    a, b = _random_rotation(rng), _random_rotation(rng)
+    f = lambda X: W @ X                                             # noqa: E731
+    np.testing.assert_allclose(f(a @ b), f(a) @ b + a @ f(b) - a @ f(np.eye(3)) @ b, atol=1e-12)
+    w, dt, xi = rng.normal(size=3), 0.01, rng.normal(size=3) * 0.1
+    E = so3_exp(w * dt)
+    for _ in range(3):
+        Rf = _random_rotation(rng)
+        err = so3_log((E @ so3_exp(xi) @ Rf) @ (E @ Rf).T)
+        np.testing.assert_allclose(err, E @ xi, atol=1e-12)
+
+
+def test_the_rotation_column_propagates_as_a_column_at_the_origin_turning_with_the_surface():
+    """The propagation kernel on the flat foot's column (d = 0, no velocity, wl = w_s): its block of Phi is
+    Exp(w_s dt) to O(dt^3), and it couples to nothing else (the covariance with the base rotation turns with it)."""
+    rng = np.random.default_rng(8)
+    R, v, p = _random_rotation(rng)[None], rng.normal(size=(1, 3)), rng.normal(size=(1, 3))
+    d = np.zeros((1, 2, 3))
+    d[0, 0] = rng.normal(size=3)
+    A = rng.normal(size=(N_STATES, N_STATES))
+    P0 = A @ A.T
+    P = P0.copy()[None]
+    w, dt = rng.normal(size=3), 1e-3
+    zeros = np.zeros((1, 2, 3))
+    wl = zeros.copy()
+    wl[0, 1] = w
+    kernel.propagate_isotropic(R, v, p, d, P, np.zeros(3), np.zeros(3), zeros, zeros, wl, dt, np.array([0, 0, -9.81]),
+                               0.0, 0.0, 0.0)
+    E = so3_exp(w * dt)
+    np.testing.assert_allclose(P[0, 12:15, 12:15], E @ P0[12:15, 12:15] @ E.T, atol=1e-8 * np.abs(P0).max())
+    np.testing.assert_allclose(P[0, 0:3, 12:15], P0[0:3, 12:15] @ E.T, atol=1e-8 * np.abs(P0).max())
+    np.testing.assert_array_equal(d[0, 1], 0.0)
+
+
+def test_the_retraction_turns_the_rotation_and_keeps_its_column_at_the_origin():
+    rng = np.random.default_rng(9)
+    R, v, p = _random_rotation(rng)[None], rng.normal(size=(1, 3)), rng.normal(size=(1, 3))
+    d = np.zeros((1, 2, 3))
+    d[0, 0] = rng.normal(size=3)
+    Rf = _random_rotation(rng)[None, None].copy()
+    delta = rng.normal(size=N_STATES) * 0.1
+    ref = [a.copy() for a in (R, v, p, d[:, :1])]
+    kernel.retract(ref[0], ref[1], ref[2], ref[3], np.empty((1, 0)), 0, delta[:12].copy(), np.empty((1, 0, 3, 3)))
+    Rf0 = Rf[0, 0].copy()
+    kernel.retract(R, v, p, d, np.empty((1, 0)), 0, delta, Rf)
+    np.testing.assert_allclose(Rf[0, 0], so3_exp(delta[12:15]) @ Rf0, atol=1e-14)
+    np.testing.assert_array_equal(d[0, 1], 0.0)
+    for a, b in zip((R, v, p, d[:, :1]), ref):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_new_support_takes_the_rotation_from_the_base():
+    """reset_rotation: Rf = R^ bR_f, its error xi_R plus the kinematics noise: P_ff = P_RR + R cov R^T + tilt I,
+    P_f. = P_R. (the identity of the error, as a re-initialised contact point's)."""
+    rng = np.random.default_rng(10)
+    R = _random_rotation(rng)[None]
+    A = rng.normal(size=(N_STATES, N_STATES))
+    P = (A @ A.T)[None].copy()
+    P0 = P[0].copy()
+    Rf = np.zeros((1, 1, 3, 3))
+    bR, cov = _random_rotation(rng), np.diag([1e-4, 2e-4, 3e-4])
+    kernel.reset_rotation(R, Rf, P, 1, bR, cov, 5e-6)
+    np.testing.assert_allclose(Rf[0, 0], R[0] @ bR, atol=1e-15)
+    np.testing.assert_allclose(P[0, 12:15, :12], P0[0:3, :12])
+    np.testing.assert_allclose(P[0, 12:15, 12:15], P0[0:3, 0:3] + R[0] @ cov @ R[0].T + 5e-6 * np.eye(3), atol=1e-14)
+    np.testing.assert_allclose(P[0], P[0].T)
+
+
+@pytest.fixture(scope="module")
+def rocking():
+    from drs_smoother.sim import SimConfig, simulate
+    log, _ = simulate(SimConfig(scenario="rocking-treadmill", duration_s=8.0, seed=11))
+    return log
+
+
+def test_the_rotation_follows_the_sole_on_a_rocking_surface(rocking):
+    """At the end of a rocking-treadmill walk the state's sole rotation lies on the true surface (its normal within
+    0.2 deg of the surface's: the simulated soles are flat on it) and agrees with the true base rotation times the
+    sole's measured kinematics within 3 std of both (the simulated encoders give the sole's rotation ~0.7 deg of
+    noise per sample)."""
+    from drs_smoother.inekf import registers as rg
+    from drs_smoother.inekf.inputs import kinematics_from_log, surface_at
+    from drs_smoother.lie import quat_wxyz_to_rotation
+    log = rocking
+    cfg = FilterConfig(estimate_bias=False, flat_feet=True)
+    f = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
+    kin = kinematics_from_log(log, f.noise["encoder"])
+    f.run_log(log.without_groundtruth(), kin)
+    st, si = f.state, f.registers.si
+    foot, j = int(si[rg.I_SUP_CUR]), len(kin.t) - 1
+    gt = log.groundtruth
+    R_true = quat_wxyz_to_rotation(gt.quat_world_base_wxyz[np.searchsorted(gt.t, kin.t[j])])
+    n_s = surface_at(log, kin.t[j:j + 1]).R[0][:, 2]
+    assert np.degrees(np.arccos(min(1.0, st.Rf[0, 0][:, 2] @ n_s))) < 0.2
+    err = so3_log(st.Rf[0, 0] @ (R_true @ kin.R_base_sole[j, foot]).T)
+    std = np.sqrt(np.diag(st.P[0, 12:15, 12:15]) + np.diag(R_true @ kin.cov_rot[j, foot] @ R_true.T))
+    assert np.all(np.abs(err) < 3 * std), (err, std)
+
+
+def test_the_heading_variance_is_held_through_stances(rocking):
+    """The sole's heading, measured by the kinematics and held on the surface, bounds the base's yaw variance
+    that the gyro's noise grows: smaller at the end of the walk with the flat foot than without."""
+    log = rocking.without_groundtruth()
+    base = FilterConfig(estimate_bias=False)
+    a, b = run_filter(log, base), run_filter(log, replace(base, flat_feet=True))
+    assert b.P_xi[0, -1, 2, 2] < 0.8 * a.P_xi[0, -1, 2, 2]
+    assert b.stats.updates_orientation >= a.stats.updates_orientation
+
+
+def test_the_streaming_calls_equal_the_log_runner():
+    """The iCub walk (joints through add_joints) streamed with the flat foot: every estimate at an IMU sample equals
+    the log runner's."""
+    log = read_log(ICUB).without_groundtruth()
+    cfg = FilterConfig(estimate_bias=False, flat_feet=True)
+    ref = run_filter(log, cfg)
+    f = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
+    times, kinds, rows = log_events(log, log.joints.t)
+    seen_t, seen_p, seen_R = [], [], []
+    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
+        send(f, log, t, kind, r)
+        if kind == IMU and f.state is not None:
+            est = f.estimate()
+            seen_t.append(est.t)
+            seen_p.append(est.p[0].copy())
+            seen_R.append(est.R[0].copy())
+    f.flush()
+    idx = np.searchsorted(ref.t, seen_t)
+    np.testing.assert_allclose(np.array(seen_p), ref.p[0, idx], atol=1e-9)
+    np.testing.assert_allclose(np.array(seen_R), ref.R[0, idx], atol=1e-9)
+    assert not np.allclose(run_filter(log, replace(cfg, flat_feet=False)).p, ref.p, atol=1e-6)
+
+
+def test_settings_and_missing_rotations_are_refused():
+    with pytest.raises(SettingError, match="FilterConfig.flat_feet"):
+        FilterConfig(flat_feet=True, contacts="all")
+    with pytest.raises(SettingError, match="foot_turn_std_rad_sqrt_s"):
+        FilterConfig(foot_turn_std_rad_sqrt_s=0.0)
+    log = read_log(ICUB)
+    f = OnlineFilter(log.metadata, FilterConfig(flat_feet=True, variant="position-only"))
+    with pytest.raises(DrsError, match="flat_feet needs the soles' rotations"):
+        f.add_feet(0.0, np.zeros((2, 3)))
+
+
+def test_the_command_line_runs_it(tmp_path):
+    """`filter --flat-feet` is the flat foot's filter (the sidecar records it); with --contacts all, one line."""
+    import json
+    from drs_smoother.cli import main
+    out = tmp_path / "e.csv"
+    assert main(["filter", str(ICUB), "-o", str(out), "--flat-feet", "--no-bias"]) == 0
+    side = json.loads((tmp_path / "e.json").read_text())
+    assert side["options"]["flat_feet"] is True
+    ref = run_filter(read_log(ICUB).without_groundtruth(), FilterConfig(estimate_bias=False, flat_feet=True))
+    from drs_smoother.estimates import read_estimate_csv
+    np.testing.assert_allclose(read_estimate_csv(out).p_world_base[-1], ref.p[0, -1], atol=1e-6)
