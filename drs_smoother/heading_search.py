@@ -57,7 +57,9 @@ def search_heading(log: WalkingLog, config: FilterConfig, with_bias: bool) -> He
     t0 = float(log.imu.t[0])
     span = min(SEARCH_S, float(log.imu.t[-1]) - t0)
     head = log_until(log, t0 + span)
-    quiet = replace(config, cov_every=10 ** 9, std_every=10 ** 9, estimate_bias=with_bias)
+    # scored without the flat foot (FilterConfig.flat_feet): its rows tie the base to the sole, whatever the heading,
+    # and their innovations' noise outweighs the hypotheses' differences (a camera walk: +45 deg kept with it)
+    quiet = replace(config, cov_every=10 ** 9, std_every=10 ** 9, estimate_bias=with_bias, flat_feet=False)
     headings = np.arange(N_HEADINGS) * SPACING_RAD
     logliks = np.full(N_HEADINGS, -np.inf)
     for i, yaw in enumerate(headings):

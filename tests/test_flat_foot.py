@@ -25,10 +25,11 @@ def _random_rotation(rng):
     return so3_exp(rng.normal(size=3))
 
 
-def _rows(R_hat, Rf_hat, bR, cov_rot, use_normal, n_s, tilt_var=1e-6, surface_var=1e-6):
+def _rows(R_hat, Rf_hat, bR, cov_rot, use_normal, n_s, tilt_var=1e-6, surface_var=1e-6, P=None):
     from drs_smoother.inekf.kinds.kinematics import plane_basis_of
     B = plane_basis_of(n_s)
-    return kernel.flat_foot_models(R_hat[None], Rf_hat[None, None], N_STATES, 1, bR, cov_rot, tilt_var, use_normal,
+    P = np.zeros((1, N_STATES, N_STATES)) if P is None else P[None]
+    return kernel.flat_foot_models(R_hat[None], Rf_hat[None, None], P, 1, bR, cov_rot, tilt_var, use_normal,
                                    n_s, n_s.copy(), B, surface_var)
 
 
@@ -55,6 +56,36 @@ def test_the_rows_are_minus_h_times_the_error_by_central_differences(seed, use_n
         J[:, i] = (zs[0] - zs[1]) / (2 * eps)
     np.testing.assert_allclose(J, -H[0], atol=1e-8)
     assert np.all(H[0][:, 3:12] == 0.0)
+
+
+@pytest.mark.parametrize("use_normal", [False, True])
+def test_the_innovation_is_unbiased_to_second_order_under_a_wide_heading(use_normal):
+    """The errors of an unknown heading (0.4 rad, the base's and the sole's nearly equal: a sole taken from the base
+    before the surface turned by 0.1 rad): the mean of the first-order innovation over samples of the error is
+    biased by their second order (a fifth of the heading's one-sigma signal, in every sample); less its second-order mean (the rows' z under
+    P) it is unbiased to a tenth of that."""
+    from drs_smoother.lie import hat
+    rng = np.random.default_rng(12)
+    R, Rf = _random_rotation(rng), so3_exp(np.array([0.05, -0.03, 0.8]))
+    n_s = Rf[:, 2].copy()
+    E = so3_exp(np.array([0.0, 0.1, 0.0]))                    # the surface's turn since the sole was taken
+    T = np.zeros((6, 3))
+    T[:3], T[3:] = np.eye(3), E                               # xi_f = E xi_R: the sole's error turned with it
+    cov = np.diag([0.02, 0.02, 0.4]) ** 2
+    Pg = T @ cov @ T.T + np.eye(6) * 1e-8
+    P = np.zeros((N_STATES, N_STATES))
+    P[np.ix_([0, 1, 2, 12, 13, 14], [0, 1, 2, 12, 13, 14])] = Pg
+    xs = rng.multivariate_normal(np.zeros(6), Pg, size=20000)
+    bR = R.T @ Rf
+    raw, corrected = [], []
+    for x in xs:
+        Rh, Rfh = so3_exp(x[:3]) @ R, so3_exp(x[3:]) @ Rf
+        raw.append(_rows(Rh, Rfh, bR, np.eye(3) * 1e-4, use_normal, n_s)[0][0])
+        corrected.append(_rows(Rh, Rfh, bR, np.eye(3) * 1e-4, use_normal, n_s, P=P)[0][0])
+    bias_raw, bias = np.mean(raw, axis=0), np.mean(corrected, axis=0)
+    signal = 0.4 * 0.1                                        # the heading's first-order signal, |xi| |turn|
+    assert np.abs(bias_raw[:3]).max() > 0.15 * signal         # the second order: a fifth of the signal, in every sample
+    assert np.abs(bias).max() < 0.1 * np.abs(bias_raw).max()
 
 
 def test_the_rotation_rows_are_invariant():
@@ -185,13 +216,24 @@ def test_the_rotation_follows_the_sole_on_a_rocking_surface(rocking):
     assert np.all(np.abs(err) < 3 * std), (err, std)
 
 
-def test_the_heading_variance_is_held_through_stances(rocking):
-    """The sole's heading, measured by the kinematics and held on the surface, bounds the base's yaw variance
-    that the gyro's noise grows: smaller at the end of the walk with the flat foot than without."""
-    log = rocking.without_groundtruth()
+def test_the_heading_variance_is_held_through_stances():
+    """On a flat floor the heading is unobservable and the gyro's noise grows its variance (0.002 rad/s/sqrt(Hz)
+    here); the sole's heading, measured by the kinematics and held on the floor with a turning density below the
+    gyro's, slows that growth (from a known heading: 0.6 deg)."""
+    from drs_smoother.inekf.config import InitialState
+    from drs_smoother.lie import quat_wxyz_to_rotation
+    from drs_smoother.sim import SimConfig, simulate
+    log, _ = simulate(SimConfig(scenario="flat", duration_s=8.0, seed=12))
+    gt, t0 = log.groundtruth, log.imu.t[0]
+    i0 = np.searchsorted(gt.t, t0)
+    P0 = np.diag([1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 1e-6, 1e-6, 1e-6])[None]
+    init = InitialState(quat_wxyz_to_rotation(gt.quat_world_base_wxyz[i0])[None], gt.v_world_base[i0][None],
+                        gt.p_world_base[i0][None], P0)
     base = FilterConfig(estimate_bias=False)
-    a, b = run_filter(log, base), run_filter(log, replace(base, flat_feet=True))
-    assert b.P_xi[0, -1, 2, 2] < 0.8 * a.P_xi[0, -1, 2, 2]
+    held = replace(base, flat_feet=True, foot_turn_std_rad_sqrt_s=0.0005)
+    a, b = (run_filter(log.without_groundtruth(), c, init) for c in (base, held))
+    grown_a, grown_b = a.P_xi[0, -1, 2, 2] - 1e-4, b.P_xi[0, -1, 2, 2] - 1e-4
+    assert 0 < grown_b < 0.8 * grown_a, (grown_a, grown_b)
     assert b.stats.updates_orientation >= a.stats.updates_orientation
 
 

@@ -87,7 +87,7 @@ class FilterConfig:
     # the kinematics' rotation noise plus sole_tilt_std_rad^2), the normal alignment then on it; while the foot
     # stands it turns with the surface plus a random walk of foot_turn_std_rad_sqrt_s (rad/sqrt(s), per axis)
     flat_feet: bool = False
-    foot_turn_std_rad_sqrt_s: float = 0.01
+    foot_turn_std_rad_sqrt_s: float = 0.03
 
     def __post_init__(self):
         if self.linearize_vd not in ("surface", "measured"):

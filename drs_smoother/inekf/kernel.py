@@ -712,21 +712,25 @@ def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_ba
         return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
     z1, H1, N1 = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, False, n_base_sole, cov_rot,
                                 n_world_surface, n_linearize, B, surface_var, tilt_var)
-    z2, H2, N2 = flat_foot_models(R, Rf, P.shape[1], d.shape[1] - 1, R_base_sole[0], cov_rot[0], tilt_var,
+    z2, H2, N2 = flat_foot_models(R, Rf, P, d.shape[1] - 1, R_base_sole[0], cov_rot[0], tilt_var,
                                   use_orientation, n_world_surface, n_linearize, B, surface_var)
     z, H, N = stacked(z1, H1, N1, z2, H2, N2)
     return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
 
 
 @njit(cache=True)
-def flat_foot_models(R, Rf, n, k, R_base_sole, cov_rot, tilt_var, use_normal, n_world_surface, n_linearize, B,
+def flat_foot_models(R, Rf, P, k, R_base_sole, cov_rot, tilt_var, use_normal, n_world_surface, n_linearize, B,
                      surface_var):
-    """(z, H, N) of the flat foot (Hartley's convention z = -H xi; k: the rotation's column):
+    """(z, H, N) of the flat foot (Hartley's convention z = -H xi; k: the rotation's column; P (M, n, n)):
     the sole's rotation from the kinematics, z = Log(R^ bR_f Rf^^T) = xi_R - xi_f to first order, so
     H = [-I at R, I at f] for every state (the invariant form), N = R^ cov_rot R^T + tilt_var I (cov_rot: the
     kinematics' rotation noise, base frame, left); with use_normal the normal alignment on the sole's rotation,
-    z = B^T (Rf^ e3 - n_s), H = [B^T n_lin^ at f], N = s_s^2 B^T n_lin^ n_lin^T B + tilt_var I."""
-    M = R.shape[0]
+    z = B^T (Rf^ e3 - n_s), H = [B^T n_lin^ at f], N = s_s^2 B^T n_lin^ n_lin^T B + tilt_var I.
+    Each z less its second-order mean under P (a second-order EKF's prediction): Log(Exp(a) Exp(-b)) = a - b -
+    1/2 a x b + ..., E[a x b] = eps : P_Rf; Exp(x) n = n + x x n + 1/2 x x (x x n), E = 1/2 (P_ff n - tr(P_ff) n).
+    They matter where the heading is unknown (tenths of a radian) and the surface turns: the two nearly equal
+    heading errors' difference is the heading's information, of their second order's size."""
+    M, n = R.shape[0], P.shape[1]
     rows = 5 if use_normal else 3
     z, H, N = np.zeros((M, rows)), np.zeros((M, rows, n)), np.zeros((M, rows, rows))
     o = 9 + 3 * k
@@ -737,6 +741,10 @@ def flat_foot_models(R, Rf, n, k, R_base_sole, cov_rot, tilt_var, use_normal, n_
     for m in range(M):
         Rm, Rr = R[m], Rf[m, 0]
         zr = so3_log(small_matmul_t(small_matmul(Rm, R_base_sole), Rr))
+        Pm = P[m]
+        zr[0] += 0.5 * (Pm[1, o + 2] - Pm[2, o + 1])      # + 1/2 eps : P_Rf (the mean of -1/2 a x b removed)
+        zr[1] += 0.5 * (Pm[2, o + 0] - Pm[0, o + 2])
+        zr[2] += 0.5 * (Pm[0, o + 1] - Pm[1, o + 0])
         Nr = _sandwich(Rm, cov_rot)
         for i in range(3):
             z[m, i] = zr[i]
@@ -746,7 +754,11 @@ def flat_foot_models(R, Rf, n, k, R_base_sole, cov_rot, tilt_var, use_normal, n_
                 N[m, i, j] = Nr[i, j]
             N[m, i, i] += tilt_var
         if use_normal:
-            z3 = Rr[:, 2] - n_world_surface
+            nf = Rr[:, 2].copy()
+            tr = Pm[o, o] + Pm[o + 1, o + 1] + Pm[o + 2, o + 2]
+            z3 = nf - n_world_surface
+            for i in range(3):                  # less 1/2 (P_ff n - tr(P_ff) n)
+                z3[i] -= 0.5 * (Pm[o + i, o] * nf[0] + Pm[o + i, o + 1] * nf[1] + Pm[o + i, o + 2] * nf[2] - tr * nf[i])
             for i in range(2):
                 z[m, 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
                 for j in range(3):
