@@ -46,3 +46,22 @@ def truth_camera_poses(log, rate_hz: float = 30.0, rot_std: float = 0.002, pos_s
     cov = np.diag([rot_std] * 3 + [pos_std] * 3) ** 2
     noise = rng.multivariate_normal(np.zeros(6), cov, len(t))
     return BasePoseStream(t, so3_exp(noise[:, :3]) @ truth.R, truth.p + noise[:, 3:], np.repeat(cov[None], len(t), 0))
+
+
+def streamed_estimates(f, log):
+    """The log's rows sent to the streaming filter f in time order (joints through add_joints); its estimates
+    (t (N,), p (N, 3), R (N, 3, 3) of trial 0) after each IMU sample once initialised, then flushed."""
+    import numpy as np
+    from drs_smoother.inekf.events import IMU
+    from drs_smoother.inekf.filter import log_events, send
+    seen_t, seen_p, seen_R = [], [], []
+    times, kinds, rows = log_events(log, log.joints.t)
+    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
+        send(f, log, t, kind, r)
+        if kind == IMU and f.state is not None:
+            est = f.estimate()
+            seen_t.append(est.t)
+            seen_p.append(est.p[0].copy())
+            seen_R.append(est.R[0].copy())
+    f.flush()
+    return np.array(seen_t), np.array(seen_p), np.array(seen_R)

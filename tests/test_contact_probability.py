@@ -10,11 +10,11 @@ import pytest
 
 from drs_smoother.errors import DrsError, SettingError
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
-from drs_smoother.inekf.events import IMU
 from drs_smoother.inekf.filter import log_events, send
 from drs_smoother.inekf.contact_models.contact_probability import prior_of_force as contact_prior_of_force
 from drs_smoother.inekf.contact_models.contact_probability import probability as contact_probability
 from drs_smoother.logs import read_log
+from filter_helpers import streamed_estimates
 
 ICUB = Path(__file__).resolve().parents[1] / "data" / "icub-walk-1m"
 
@@ -76,17 +76,9 @@ def test_the_streaming_call_equals_the_log_runner_and_the_thresholds_come_from_t
     assert ref.stats.contacts_doubted >= 0
     given = replace(cfg, contact_force_on_n=150.0, contact_force_off_n=120.0)
     f = OnlineFilter(log.metadata, given, robot=log.robot_model())
-    times, kinds, rows = log_events(log, log.joints.t)
-    seen_t, seen_p = [], []
-    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
-        send(f, log, t, kind, r)
-        if kind == IMU and f.state is not None:
-            est = f.estimate()
-            seen_t.append(est.t)
-            seen_p.append(est.p[0].copy())
-    f.flush()
+    seen_t, seen_p, _ = streamed_estimates(f, log)
     assert len(seen_t) > 0.8 * len(ref.t)
-    np.testing.assert_allclose(np.array(seen_p), ref.p[0, np.searchsorted(ref.t, seen_t)], atol=1e-9)
+    np.testing.assert_allclose(seen_p, ref.p[0, np.searchsorted(ref.t, seen_t)], atol=1e-9)
     assert f.stats.contacts_doubted == ref.stats.contacts_doubted
     unforced = run_filter(replace(log, foot_force=None), cfg)
     assert not np.allclose(unforced.p, ref.p, atol=1e-6)

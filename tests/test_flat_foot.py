@@ -12,10 +12,9 @@ import pytest
 from drs_smoother.errors import DrsError, SettingError
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf import kernel
-from drs_smoother.inekf.events import IMU
-from drs_smoother.inekf.filter import log_events, send
 from drs_smoother.lie import so3_exp, so3_log
 from drs_smoother.logs import read_log
+from filter_helpers import streamed_estimates
 
 ICUB = Path(__file__).resolve().parents[1] / "data" / "icub-walk-1m"
 N_STATES = 15           # [R, v, p, d, f]: one contact column, then the flat foot's
@@ -243,20 +242,10 @@ def test_the_streaming_calls_equal_the_log_runner():
     log = read_log(ICUB).without_groundtruth()
     cfg = FilterConfig(estimate_bias=False, flat_feet=True)
     ref = run_filter(log, cfg)
-    f = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
-    times, kinds, rows = log_events(log, log.joints.t)
-    seen_t, seen_p, seen_R = [], [], []
-    for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
-        send(f, log, t, kind, r)
-        if kind == IMU and f.state is not None:
-            est = f.estimate()
-            seen_t.append(est.t)
-            seen_p.append(est.p[0].copy())
-            seen_R.append(est.R[0].copy())
-    f.flush()
+    seen_t, seen_p, seen_R = streamed_estimates(OnlineFilter(log.metadata, cfg, robot=log.robot_model()), log)
     idx = np.searchsorted(ref.t, seen_t)
-    np.testing.assert_allclose(np.array(seen_p), ref.p[0, idx], atol=1e-9)
-    np.testing.assert_allclose(np.array(seen_R), ref.R[0, idx], atol=1e-9)
+    np.testing.assert_allclose(seen_p, ref.p[0, idx], atol=1e-9)
+    np.testing.assert_allclose(seen_R, ref.R[0, idx], atol=1e-9)
     assert not np.allclose(run_filter(log, replace(cfg, flat_feet=False)).p, ref.p, atol=1e-6)
 
 
