@@ -59,14 +59,12 @@ def test_the_rows_are_minus_h_times_the_error_by_central_differences(seed, use_n
 
 @pytest.mark.parametrize("use_normal", [False, True])
 def test_the_innovation_is_unbiased_to_second_order_under_a_wide_heading(use_normal):
-    """The errors of an unknown heading (0.4 rad, the base's and the sole's nearly equal: a sole taken from the base
-    before the surface turned by 0.1 rad): the mean of the first-order innovation over samples of the error is
-    biased by their second order (a fifth of the heading's one-sigma signal, in every sample); less its second-order mean (the rows' z under
-    P) it is unbiased to a tenth of that."""
-    from drs_smoother.lie import hat
+    """An unknown heading (0.4 rad; the base's and the sole's errors nearly equal: a sole taken from the base before
+    the surface turned by 0.1 rad), truths drawn around the estimate (X = Exp(-xi) X^, xi ~ N(0, P)): the mean of
+    the first-order innovation is biased by its second order (a fifth of the heading's one-sigma signal, in every
+    sample); less its second-order mean (the rows' z under P) it is unbiased to a tenth of that."""
     rng = np.random.default_rng(12)
-    R, Rf = _random_rotation(rng), so3_exp(np.array([0.05, -0.03, 0.8]))
-    n_s = Rf[:, 2].copy()
+    R_hat, Rf_hat = _random_rotation(rng), so3_exp(np.array([0.05, -0.03, 0.8]))
     E = so3_exp(np.array([0.0, 0.1, 0.0]))                    # the surface's turn since the sole was taken
     T = np.zeros((6, 3))
     T[:3], T[3:] = np.eye(3), E                               # xi_f = E xi_R: the sole's error turned with it
@@ -74,17 +72,16 @@ def test_the_innovation_is_unbiased_to_second_order_under_a_wide_heading(use_nor
     Pg = T @ cov @ T.T + np.eye(6) * 1e-8
     P = np.zeros((N_STATES, N_STATES))
     P[np.ix_([0, 1, 2, 12, 13, 14], [0, 1, 2, 12, 13, 14])] = Pg
-    xs = rng.multivariate_normal(np.zeros(6), Pg, size=20000)
-    bR = R.T @ Rf
     raw, corrected = [], []
-    for x in xs:
-        Rh, Rfh = so3_exp(x[:3]) @ R, so3_exp(x[3:]) @ Rf
-        raw.append(_rows(Rh, Rfh, bR, np.eye(3) * 1e-4, use_normal, n_s)[0][0])
-        corrected.append(_rows(Rh, Rfh, bR, np.eye(3) * 1e-4, use_normal, n_s, P=P)[0][0])
+    for x in rng.multivariate_normal(np.zeros(6), Pg, size=20000):
+        R, Rf = so3_exp(-x[:3]) @ R_hat, so3_exp(-x[3:]) @ Rf_hat       # a truth around the estimate
+        bR, n_s = R.T @ Rf, Rf[:, 2].copy()                             # its exact kinematics and surface
+        raw.append(_rows(R_hat, Rf_hat, bR, np.eye(3) * 1e-4, use_normal, n_s)[0][0])
+        corrected.append(_rows(R_hat, Rf_hat, bR, np.eye(3) * 1e-4, use_normal, n_s, P=P)[0][0])
     bias_raw, bias = np.mean(raw, axis=0), np.mean(corrected, axis=0)
     signal = 0.4 * 0.1                                        # the heading's first-order signal, |xi| |turn|
-    assert np.abs(bias_raw[:3]).max() > 0.15 * signal         # the second order: a fifth of the signal, in every sample
-    assert np.abs(bias).max() < 0.1 * np.abs(bias_raw).max()
+    assert np.abs(bias_raw).max() > 0.15 * signal             # the second order: a fifth of the signal
+    assert np.abs(bias).max() < 0.1 * np.abs(bias_raw).max(), (bias_raw, bias)
 
 
 def test_the_rotation_rows_are_invariant():
@@ -249,9 +246,37 @@ def test_the_streaming_calls_equal_the_log_runner():
     assert not np.allclose(run_filter(log, replace(cfg, flat_feet=False)).p, ref.p, atol=1e-6)
 
 
+def test_held_supports_take_the_rotation_again_when_they_resume():
+    """Flags dropped in stance (the support foot held, then measured again: it may have turned in the air): with
+    the flat foot the walk's sole rotation still lies on the surface at the end, and supports were held."""
+    from drs_smoother.inekf.inputs import kinematics_from_log, surface_at
+    from drs_smoother.sim import FalseContactConfig, SimConfig, simulate
+    log, _ = simulate(SimConfig(scenario="rocking-treadmill", duration_s=8.0, seed=13,
+                                 false_contacts=FalseContactConfig(share=0.05)))
+    f = OnlineFilter(log.metadata, FilterConfig(estimate_bias=False, flat_feet=True), robot=log.robot_model())
+    kin = kinematics_from_log(log, f.noise["encoder"])
+    f.run_log(log.without_groundtruth(), kin)
+    assert f.stats.contacts_held > 0
+    n_s = surface_at(log, kin.t[-1:]).R[0][:, 2]
+    assert np.degrees(np.arccos(min(1.0, f.state.Rf[0, 0][:, 2] @ n_s))) < 0.3
+
+
 def test_settings_and_missing_rotations_are_refused():
+    from drs_smoother.inekf.kinds.kinematics import KinematicsSample
+    from drs_smoother.smoother.graph import SmootherConfig
     with pytest.raises(SettingError, match="FilterConfig.flat_feet"):
         FilterConfig(flat_feet=True, contacts="all")
+    with pytest.raises(SettingError, match="FilterConfig.flat_feet.*smoother"):
+        SmootherConfig(filter=FilterConfig(flat_feet=True))
+    log = read_log(ICUB)
+    p, cov = np.zeros((2, 3)), np.broadcast_to(np.eye(3) * 1e-4, (2, 3, 3))
+    R = np.stack([np.eye(3), np.diag([1.0, 1.0, 1.01])])
+    flat = OnlineFilter(log.metadata, FilterConfig(flat_feet=True, variant="position-only"))
+    with pytest.raises(DrsError, match="R_base_sole of foot right: not a rotation"):
+        flat.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, R))
+    plain = OnlineFilter(log.metadata, FilterConfig(variant="position-only"))     # unused without it: not kept
+    plain.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, R))
+    plain.add_kinematics(0.01, KinematicsSample(p, None, cov, cov, None))
     with pytest.raises(SettingError, match="foot_turn_std_rad_sqrt_s"):
         FilterConfig(foot_turn_std_rad_sqrt_s=0.0)
     log = read_log(ICUB)

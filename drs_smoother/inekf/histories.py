@@ -137,17 +137,22 @@ def foot_velocity_at(fv_t, n, t, max_gap_s):
 class Growing:
     """An append-only (N, ...) float array with amortised O(1) appends; `.a` is the filled part. The
     first extend of an empty one takes the given array itself (no copy of a log's stream); it is
-    copied before anything is written to it."""
+    copied before anything is written to it. `Growing.epoch` counts the buffers made or replaced (every
+    Growing's): the streaming filter keeps the loop's tuple of stream arrays until it changes."""
+
+    epoch = 0
 
     def __init__(self, shape: tuple = (), capacity: int = 256, dtype=float):
         self._buf = np.empty((capacity,) + tuple(shape), dtype)
         self.n = 0
         self._shared = False        # _buf is the caller's array: copy before writing
+        Growing.epoch += 1
 
     def append(self, row) -> None:
         if self.n == len(self._buf) or self._shared:
             self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
             self._shared = False
+            Growing.epoch += 1
         self._buf[self.n] = row
         self.n += 1
 
@@ -155,12 +160,14 @@ class Growing:
         rows = np.asarray(rows, self._buf.dtype)
         if self.n == 0 and len(rows) and rows.shape[1:] == self._buf.shape[1:] and rows.flags.c_contiguous:
             self._buf, self.n, self._shared = rows, len(rows), True
+            Growing.epoch += 1
             return
         need = self.n + len(rows)
         if need > len(self._buf) or self._shared:
             grown = np.empty((max(need, 2 * len(self._buf)),) + self._buf.shape[1:], self._buf.dtype)
             grown[:self.n] = self._buf[:self.n]
             self._buf, self._shared = grown, False
+            Growing.epoch += 1
         self._buf[self.n:need] = rows
         self.n = need
 

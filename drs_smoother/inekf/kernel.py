@@ -726,8 +726,9 @@ def flat_foot_models(R, Rf, P, k, R_base_sole, cov_rot, tilt_var, use_normal, n_
     H = [-I at R, I at f] for every state (the invariant form), N = R^ cov_rot R^T + tilt_var I (cov_rot: the
     kinematics' rotation noise, base frame, left); with use_normal the normal alignment on the sole's rotation,
     z = B^T (Rf^ e3 - n_s), H = [B^T n_lin^ at f], N = s_s^2 B^T n_lin^ n_lin^T B + tilt_var I.
-    Each z less its second-order mean under P (a second-order EKF's prediction): Log(Exp(a) Exp(-b)) = a - b -
-    1/2 a x b + ..., E[a x b] = eps : P_Rf; Exp(x) n = n + x x n + 1/2 x x (x x n), E = 1/2 (P_ff n - tr(P_ff) n).
+    Each z less its second-order mean under P given the estimate (a second-order EKF's prediction; the truth
+    Exp(-xi) X^): Log(Exp(a) Exp(-b)) = a - b - 1/2 a x b + ..., E[a x b] = eps : P_Rf; the true normal
+    Exp(-x) n^ = n^ - x x n^ + 1/2 x x (x x n^), so E[z] = -1/2 B^T (P_ff n^ - tr(P_ff) n^).
     They matter where the heading is unknown (tenths of a radian) and the surface turns: the two nearly equal
     heading errors' difference is the heading's information, of their second order's size."""
     M, n = R.shape[0], P.shape[1]
@@ -757,8 +758,8 @@ def flat_foot_models(R, Rf, P, k, R_base_sole, cov_rot, tilt_var, use_normal, n_
             nf = Rr[:, 2].copy()
             tr = Pm[o, o] + Pm[o + 1, o + 1] + Pm[o + 2, o + 2]
             z3 = nf - n_world_surface
-            for i in range(3):                  # less 1/2 (P_ff n - tr(P_ff) n)
-                z3[i] -= 0.5 * (Pm[o + i, o] * nf[0] + Pm[o + i, o + 1] * nf[1] + Pm[o + i, o + 2] * nf[2] - tr * nf[i])
+            for i in range(3):                  # less its mean, -1/2 (P_ff n - tr(P_ff) n)
+                z3[i] += 0.5 * (Pm[o + i, o] * nf[0] + Pm[o + i, o + 1] * nf[1] + Pm[o + i, o + 2] * nf[2] - tr * nf[i])
             for i in range(2):
                 z[m, 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
                 for j in range(3):

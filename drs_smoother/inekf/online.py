@@ -53,6 +53,7 @@ from .inputs import attitude_from_specific_force, joint_kinematics
 from .kinds import REGISTRY
 from .kinds.kinematics import KinematicsSample  # noqa: F401  (re-exported: the streaming API's sample)
 from .kinds.validation import vector
+from .histories import Growing
 from .state import FilterState, with_flat_foot, world_std
 from .stats import FilterStats
 
@@ -108,6 +109,7 @@ class OnlineFilter:
         self._state: FilterState | None = None
         self._registers: EngineRegisters | None = None
         self._batch = EventBatch(len(kinds))     # released events not yet through the loop
+        self._streams_tuple, self._streams_epoch = (), -1     # _streams' kept tuple
         self._loop = engine.loop_for(kinds)
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
@@ -472,8 +474,15 @@ class OnlineFilter:
         self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)
 
     def _streams(self) -> tuple:
-        """Each kind's arrays as the compiled functions read them (streams[code])."""
-        return tuple(h.arrays() for h in self.histories)
+        """Each kind's arrays as the compiled functions read them (streams[code]). The package's kinds read
+        Growing buffers only: their tuple is kept until one is made or replaced (Growing.epoch); another
+        registry's is built at every call."""
+        if self.kinds is not REGISTRY:
+            return tuple(h.arrays() for h in self.histories)
+        if self._streams_epoch != Growing.epoch:
+            self._streams_tuple = tuple(h.arrays() for h in self.histories)
+            self._streams_epoch = Growing.epoch
+        return self._streams_tuple
 
     def _run(self, n_events, times, kinds, rows, outputs, n_imu=0, n_kin=0) -> None:
         """The compiled loop over the first n_events events; outputs: rows from the run's start, else

@@ -291,8 +291,8 @@ class OnlineFixedLag:
         f = self.filter
         if self.builder is None:
             if self.config.flat_feet and self._sole_rotation is None:
-                raise SettingError("SmootherConfig.flat_feet", "a whole log only (smooth_fixed_lag, run_log): the "
-                                                               "streamed kinematics carry the soles' normals only")
+                raise SettingError("SmootherConfig.flat_feet", "a whole log only (smooth_fixed_lag, run_log): its "
+                                                               "factors read the log's soles' rotations")
             P0 = f.initial_state.P0[0]
             b0 = None if f.initial_state.bias is None else f.initial_state.bias[0]
             self.builder = GraphBuilder(self.data, self.config, self.noise, f.g, f.u_belt, f.config.contacts == "all",

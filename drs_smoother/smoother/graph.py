@@ -31,6 +31,7 @@ from ..factors.normal_alignment import normal_alignment_factor
 from ..factors.sole_orientation import sole_orientation_factor, sole_orientation_in_surface
 from ..factors.support_switch import support_switch_factor
 
+from ..errors import SettingError
 from ..inekf.config import FilterConfig, contact_velocity_density
 from ..inekf.histories import CameraPoseHistory, FootVelocityHistory, Growing, SurfaceHistory, surface_motion_at
 from ..inekf.contact_models.columns import ColumnsStep
@@ -67,6 +68,11 @@ class SmootherConfig:
     # the flat foot (both smoothers, support policy): the support sole's full orientation relative to the
     # surface held constant through each support phase (factors/sole_orientation.py); off by default
     flat_feet: bool = False
+
+    def __post_init__(self):
+        if self.filter.flat_feet:
+            raise SettingError("FilterConfig.flat_feet", "not in a smoother's front end (the smoothers' flat foot: "
+                                                         "SmootherConfig.flat_feet)")
 
 
 @dataclass

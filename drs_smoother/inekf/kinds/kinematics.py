@@ -81,8 +81,17 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
         if a is not None and np.shape(a) != shape:
             raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
                            f"{', '.join(f.setup.foot_names)}), got {np.shape(a)}")
+    rot = None
+    if f.config.flat_feet:              # (unused without the flat foot: not kept)
+        rot = np.array(sample.R_base_sole, dtype=float)
+        at = np.isfinite(np.asarray(sample.p_base_sole, float)).all(axis=-1)
+        err = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-2, -1))
+        bad = np.flatnonzero(at & ~(err < 1e-6))
+        if len(bad):
+            raise DrsError(f"add_kinematics: R_base_sole of foot {f.setup.foot_names[bad[0]]}: not a rotation "
+                           f"(|R^T R - I| = {err[bad[0]]:.3g}) where its position is given")
     return KinematicsSample(*(None if a is None else np.array(a, dtype=float) for a in (
-        sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos, sample.R_base_sole)))
+        sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)), rot)
 
 
 class History:
@@ -105,6 +114,8 @@ class History:
         present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None,
                    sample.R_base_sole is not None)
         if self.p.n == 0:
+            if present != self.present:
+                Growing.epoch += 1          # arrays() changes with it
             self.present = present
             if present[2] and (self.J is None or self.J.buffer.shape[1:] != sample.J_pos.shape):
                 self.J = Growing(sample.J_pos.shape, 16)
@@ -130,6 +141,7 @@ class History:
     def use_rows(self, kin) -> None:
         """A log's rows (inputs.Kinematics.rows) as the arrays of the next loop calls (None: the batch's again)."""
         self._rows = None if kin is None else rows_arrays(kin, self.F)
+        Growing.epoch += 1
 
     def arrays(self):
         """(p, n, cov_pos, cov_rot, J_pos, has_n, has_J, R_base_sole, has_R): the whole buffers (the loop reads
@@ -504,10 +516,10 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
         cov = _with_contact_var(kin_cp[r, f], cfg)
         h = kin_p[r, f].copy()
         nis = kernel.position_nis(R, p, d, P, meas_cols[l], h, cov)
+        if resume and x.Rf.shape[1] > 0:
+            _reset_flat_foot(r, f, d, P, x, reg, streams)   # held in the air: it may have turned there
         if resume and nis > (gate if gate > 0.0 else SUSPECT_NIS):
             kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
-            if x.Rf.shape[1] > 0:
-                _reset_flat_foot(r, f, d, P, x, reg, streams)
             counts[CODE, N_LANDED_ELSEWHERE] += 1
             si[I_REANCHORED] = 1
         elif gate > 0.0 and nis > gate:
