@@ -69,6 +69,33 @@ def test_streaming_filter_gives_the_log_path_estimates(log):
     np.testing.assert_allclose(final.std_world[0], ref.std_world[0, -1], rtol=1e-7, atol=1e-12)
 
 
+def test_the_kept_stream_arrays_are_the_histories_own(log, monkeypatch):
+    """The streaming filter keeps the loop's tuple of stream arrays until a buffer is made or replaced: at every
+    loop call of a stream (IMU compaction, batches with and without kinematics, growing buffers) it holds the very
+    arrays and flags its histories give then."""
+    calls = []
+    kept = OnlineFilter._streams
+
+    def checked(self):
+        out = kept(self)
+        fresh = tuple(h.arrays() for h in self.histories)
+        for mine, theirs in zip(out, fresh):
+            for a, b in zip(mine, theirs):
+                same_zeros = isinstance(a, np.ndarray) and a.shape == b.shape and not a.any() and not b.any()
+                assert a is b or same_zeros or (isinstance(a, bool) and a == b)
+        calls.append(1)
+        return out
+
+    monkeypatch.setattr(OnlineFilter, "_streams", checked)
+    f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+    for t, kind, r in _measurements(log):
+        _send(f, log, t, kind, r)
+        if kind == IMU:
+            f.estimate()
+    f.flush()
+    assert len(calls) > 1000
+
+
 def test_shuffled_arrivals_within_the_tolerance_give_the_same_result(log):
     cfg = FilterConfig()
     init = default_initial_state(log, cfg, False)

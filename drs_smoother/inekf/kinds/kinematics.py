@@ -149,7 +149,7 @@ class History:
         if self._rows is not None:
             return self._rows
         cap, F = len(self.p.buffer), self.F
-        has_n, has_r, has_J, has_R = self.present if self.p.n else (False, False, False, False)
+        has_n, has_r, has_J, has_R = self.present      # (an empty batch's: the previous one's, unread)
         return (self.p.buffer, self.n.buffer if has_n else _zeros((cap, F, 3)), self.cov_pos.buffer,
                 self.cov_rot.buffer if has_r else _zeros((cap, F, 3, 3)),
                 self.J.buffer if has_J else _zeros((cap, F, 3, 0)), has_n, has_J,
