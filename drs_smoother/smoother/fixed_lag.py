@@ -47,7 +47,6 @@ from ..inekf.setup import SensorSetup
 from ..streams import WalkingLog
 from ..options import Covariances, EstimatesOutput
 from .batch import SmootherResult, check_imu_noise, front_end_run, world_std
-from ..inekf.filter import filter_result
 from ..inekf.state import FilterState, sl_d
 from ..lie import hat
 from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
@@ -195,33 +194,20 @@ class OnlineFixedLag:
             del self._front_state[next(iter(self._front_state))]
 
     # -------------------------------------------------------------------------
-    def run_log(self, log: WalkingLog, kin, front=None):
+    def run_log(self, log: WalkingLog, kin, front) -> None:
         """A whole log offline: the keyframes, factors and updates of streaming it (each keyframe's
-        update reads data only up to the IMU sample after it), without the per-sample streaming calls;
-        returns the front end's run (a FilterResult). front: run_filter over the log with
-        states_at_kinematics (the contact schedule and states at the kinematics samples), whose full state
-        at each keyframe then comes from a run of this smoother's own front end stopped there; None: that
-        run is the front end (its outputs keep the states at the kinematics samples: front_outputs with
-        at_kinematics), stopped at every kinematics sample, the keyframes decided as it goes."""
+        update reads data only up to the IMU sample after it), without the per-sample streaming calls.
+        front: run_filter over the log with states_at_kinematics (the contact schedule and states at
+        the kinematics samples); the front end's full state at each keyframe comes from a run of this
+        smoother's own front end that stops there."""
         from .batch import graph_data, keyframe_decisions, sole_rotations_of
         if self.builder is not None or self.data.kin_t.n:
             raise DrsError("run_log: the fixed-lag smoother has already received measurements")
         if self.config.flat_feet:
             self._sole_rotation = sole_rotations_of(log, self.config)
-        f, states = self.filter, {}
-        if front is None:
-            decisions = self._front_end_run(log, kin, states)
-            front = filter_result(log, f.outputs, f, f.initial_state)
-        else:
-            decisions = keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz)
-
-            def keep(j: int) -> None:
-                st = f.state
-                states[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))
-
-            f.run_log(log, kin, stops=np.asarray([j for j, _ in decisions]), on_stop=keep)
-        keyframes = [j for j, _ in decisions]
         self.data = data = graph_data(log, kin, front, self.config.filter)
+        decisions = keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz)
+        keyframes = [j for j, _ in decisions]
         # what streaming has received when it adds each keyframe: the IMU sample after the sample that
         # decided it, and every surface, foot-velocity and camera sample up to that time (the end: all)
         imu_t = log.imu.t
@@ -238,6 +224,13 @@ class OnlineFixedLag:
         imu_arrays = (data.imu_t, data.gyro, data.accel)
         surface_arrays = (data.surface.t, data.surface.p, data.surface.v, data.surface.w, data.surface.R,
                           data.surface.n_sum)
+        f, states = self.filter, {}
+
+        def keep(j: int) -> None:
+            st = f.state
+            states[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))
+
+        f.run_log(log, kin, stops=np.asarray(keyframes), on_stop=keep)
         every = max(1, len(keyframes) // 40)
         for n, j in enumerate(keyframes):
             _set_counts(imu_arrays, n_imu[n])
@@ -250,33 +243,6 @@ class OnlineFixedLag:
             if self.progress is not None and n % every == 0:
                 self.progress[0]("fixed-lag", n / len(keyframes))
         self._lag_out_window()
-        return front
-
-    def _front_end_run(self, log: WalkingLog, kin, states: dict) -> list[tuple[int, int]]:
-        """The front end's run over a log stopped at every kinematics sample: the keyframes decided as the
-        samples come (batch.keyframe_decisions' rule, from the step each sample took), the front end's full state
-        at each kept in states (a sample's until the KeyframeSelector has decided on it); returns the decisions."""
-        f, t_imu0 = self.filter, float(log.imu.t[0])
-        selector = KeyframeSelector(self.config.keyframe_hz)
-        decisions, recent = [], {}
-
-        def at_sample(j: int) -> None:
-            st = f.state
-            recent[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))
-            step = f.contacts.recorded_step(f.outputs, j)
-            if kin.t[j] >= t_imu0 and step is not None:
-                for jk in selector.push(j, float(kin.t[j]), is_event(step)):
-                    decisions.append((jk, j))
-                    states[jk] = recent[jk]
-            waiting = selector.pending[0] if selector.pending is not None else -1
-            for k in [k for k in recent if k not in (j, waiting)]:
-                del recent[k]
-
-        f.run_log(log, kin, stops=np.arange(len(kin.t)), on_stop=at_sample)
-        for jk in selector.flush(len(kin.t) - 1, float(kin.t[-1])):
-            decisions.append((jk, -1))
-            states[jk] = recent[jk]
-        return decisions
 
     def flush(self) -> None:
         """The end of the stream: apply everything buffered and add the last keyframes."""
@@ -579,17 +545,14 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         from ..inekf.config import default_initial_state
         init = default_initial_state(log, config.filter, with_bias)
     front_end_given = front is not None
-    if front_end_given:
-        front = front_end_run(log, config.filter, init, kin, given=front)        # (checked)
-    # without a given front end, the smoother's own is it: one run (kept at the kinematics samples)
+    front = front_end_run(log, config.filter, init, kin, given=front)
     fl = OnlineFixedLag(log.metadata.setup(), config, lag_s, init, covariances=estimates if covariances else None,
                         cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
-                                                                         10 ** 9, not front_end_given,
-                                                                         len(log.foot_names), 10 ** 9),
+                                                                         10 ** 9, False, len(log.foot_names), 10 ** 9),
                         keep_lagged=estimates == EstimatesOutput.LAGGED)
     if progress:
         fl.progress = (progress, len(log.imu.t), max(1, len(log.imu.t) // 40))
-    front = fl.run_log(log, kin, front)
+    fl.run_log(log, kin, front)
     timed = fl.keyframes
     ks = fl.keyframes if estimates == EstimatesOutput.ONLINE else fl.lagged
     K = len(ks)
