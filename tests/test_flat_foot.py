@@ -296,3 +296,26 @@ def test_the_command_line_runs_it(tmp_path):
     ref = run_filter(read_log(ICUB).without_groundtruth(), FilterConfig(estimate_bias=False, flat_feet=True))
     from drs_smoother.estimates import read_estimate_csv
     np.testing.assert_allclose(read_estimate_csv(out).p_world_base[-1], ref.p[0, -1], atol=1e-6)
+
+
+def test_a_feet_csv_log_gives_the_rotations_or_is_refused_in_one_line(rocking, tmp_path, capsys):
+    """feet.csv with the soles' quaternions runs the flat foot from them (finite, and not the estimate without it);
+    without them `filter --flat-feet` is refused in one line naming the flag, and nothing is written."""
+    from drs_smoother.cli import main
+    from drs_smoother.lie import rotation_to_quat_wxyz
+    from drs_smoother.logs import write_log
+    from drs_smoother.streams import FeetStream
+    log = rocking
+    p, R = log.robot_model().sole_poses_batch(log.joints.q)
+    with_quat = replace(log, joints=None, feet=FeetStream(log.joints.t, p, rotation_to_quat_wxyz(R)))
+    cfg = FilterConfig(estimate_bias=False, flat_feet=True)
+    a = run_filter(with_quat.without_groundtruth(), cfg)
+    assert np.all(np.isfinite(a.p)) and not np.allclose(a.p, run_filter(with_quat.without_groundtruth(),
+                                                                         replace(cfg, flat_feet=False)).p, atol=1e-6)
+    no_quat = replace(with_quat, feet=FeetStream(log.joints.t, p, None))
+    path = write_log(no_quat, tmp_path / "feet")
+    capsys.readouterr()
+    assert main(["filter", str(path), "-o", str(tmp_path / "e.csv"), "--flat-feet", "--variant", "position-only"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--flat-feet" in err[0] and "orientations" in err[0], err
+    assert not (tmp_path / "e.csv").exists()
