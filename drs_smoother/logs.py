@@ -94,7 +94,7 @@ def _check_missing_in_contact(feet: "FeetStream", contacts: "ContactStream", nam
     if len(bad):
         r, f = bad[0]
         fail_at(FeetStream.FILE, f"foot '{names[f]}' is missing while contacts.csv says it is in contact "
-                               f"(contacts.csv row {idx[r] + 1}, t = {contacts.t[idx[r]]!r})", row=r,
+                               f"(contacts.csv row {idx[r] + 1}, t = {float(contacts.t[idx[r]])!r})", row=r,
               col=f"{names[f]}_px")
 
 

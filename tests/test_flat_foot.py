@@ -274,6 +274,8 @@ def test_settings_and_missing_rotations_are_refused():
     flat = OnlineFilter(log.metadata, FilterConfig(flat_feet=True, variant="position-only"))
     with pytest.raises(DrsError, match="R_base_sole of foot right: not a rotation"):
         flat.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, R))
+    with pytest.raises(DrsError, match=r"R_base_sole of foot left: not a rotation .*det -1"):     # a reflection
+        flat.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, -np.stack([np.eye(3)] * 2)))
     plain = OnlineFilter(log.metadata, FilterConfig(variant="position-only"))     # unused without it: not kept
     plain.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, R))
     plain.add_kinematics(0.01, KinematicsSample(p, None, cov, cov, None))

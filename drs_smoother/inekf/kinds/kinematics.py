@@ -86,10 +86,11 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
         rot = np.array(sample.R_base_sole, dtype=float)
         at = np.isfinite(np.asarray(sample.p_base_sole, float)).all(axis=-1)
         err = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-2, -1))
-        bad = np.flatnonzero(at & ~(err < 1e-6))
+        det = np.linalg.det(np.where(np.isfinite(rot), rot, 0.0))
+        bad = np.flatnonzero(at & ~((err < 1e-6) & (det > 0)))          # (det < 0: a reflection)
         if len(bad):
             raise DrsError(f"add_kinematics: R_base_sole of foot {f.setup.foot_names[bad[0]]}: not a rotation "
-                           f"(|R^T R - I| = {err[bad[0]]:.3g}) where its position is given")
+                           f"(|R^T R - I| = {err[bad[0]]:.3g}, det {det[bad[0]]:.3g}) where its position is given")
     return KinematicsSample(*(None if a is None else np.array(a, dtype=float) for a in (
         sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)), rot)
 
