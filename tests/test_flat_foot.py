@@ -276,6 +276,10 @@ def test_settings_and_missing_rotations_are_refused():
         flat.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, R))
     with pytest.raises(DrsError, match=r"R_base_sole of foot left: not a rotation .*det -1"):     # a reflection
         flat.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, -np.stack([np.eye(3)] * 2)))
+    bad_cov = cov.copy()
+    bad_cov[1, 0, 0] = np.nan
+    with pytest.raises(DrsError, match="cov_rot of foot right: not a covariance"):
+        flat.add_kinematics(0.0, KinematicsSample(p, None, cov, bad_cov, None, np.stack([np.eye(3)] * 2)))
     plain = OnlineFilter(log.metadata, FilterConfig(variant="position-only"))     # unused without it: not kept
     plain.add_kinematics(0.0, KinematicsSample(p, None, cov, cov, None, R))
     plain.add_kinematics(0.01, KinematicsSample(p, None, cov, cov, None))

@@ -81,10 +81,20 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
         if a is not None and np.shape(a) != shape:
             raise DrsError(f"add_kinematics: {name}: expected shape {shape} (feet "
                            f"{', '.join(f.setup.foot_names)}), got {np.shape(a)}")
+    at = np.isfinite(np.asarray(sample.p_base_sole, float)).all(axis=-1)       # the feet with kinematics
+    for name in ("cov_pos", "cov_rot"):
+        c = getattr(sample, name)
+        if c is None:
+            continue
+        c = np.asarray(c, float)
+        ok = np.isfinite(c).all(axis=(-2, -1)) & (np.diagonal(c, axis1=-2, axis2=-1) >= 0).all(axis=-1)
+        bad = np.flatnonzero(at & ~ok)
+        if len(bad):
+            raise DrsError(f"add_kinematics: {name} of foot {f.setup.foot_names[bad[0]]}: not a covariance (a "
+                           f"non-finite or negative variance) where its position is given")
     rot = None
     if f.config.flat_feet:              # (unused without the flat foot: not kept)
         rot = np.array(sample.R_base_sole, dtype=float)
-        at = np.isfinite(np.asarray(sample.p_base_sole, float)).all(axis=-1)
         err = np.abs(np.swapaxes(rot, -1, -2) @ rot - np.eye(3)).max(axis=(-2, -1))
         det = np.linalg.det(np.where(np.isfinite(rot), rot, 0.0))
         bad = np.flatnonzero(at & ~((err < 1e-6) & (det > 0)))          # (det < 0: a reflection)
