@@ -116,19 +116,14 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
         if cfg[C_LIN_MEASURED]:
             vl[:] = vd
     density = _density(reg, fv_t)
-    w_f = np.zeros(3)
     if x.Rf.shape[1] > 0:
-        w_f = _flat_foot_step(P, x.Rf, reg, surf, t_cur + 0.5 * dt if state else t_cur, dt, density, vd, vl, wl)
+        _flat_foot_step(P, x.Rf, reg, surf, t_cur + 0.5 * dt if state else t_cur, dt, density, vd, vl, wl)
     if bias.shape[1] == 6:
         kernel.propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, reg.g, cfg[C_GYRO], cfg[C_ACCEL],
                                 density, cfg[C_GYRO_BIAS], cfg[C_ACCEL_BIAS])
     else:
         kernel.propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, reg.g, cfg[C_GYRO], cfg[C_ACCEL],
                                    density)
-    if x.Rf.shape[1] > 0:
-        E = kernel.so3_exp(w_f * dt)
-        for m in range(M):
-            x.Rf[m, 0] = kernel.small_matmul(E, x.Rf[m, 0])
 
 
 @njit(cache=True)
@@ -136,7 +131,8 @@ def _flat_foot_step(P, Rf, reg, surf, t, dt, density, vd, vl, wl):
     """The flat foot's column (the last) in the propagation's inputs: it stays at the origin (vd = vl = 0) and its
     error turns with the surface (wl = w_s at t: the surface's first-order motion, zero without surface samples or
     in the static-contact variant); its process noise the foot's turning density instead of the contact points'
-    (added before the kernel adds density^2 dt to every column). Returns w_s (the mean's rotation rate)."""
+    (added before the kernel adds density^2 dt to every column); the mean Rf <- Exp(w_s dt) Rf (the kernels do not
+    read Rf)."""
     si, cfg = reg.si, reg.cfg
     k = vd.shape[1] - 1
     w_s = np.zeros(3)
@@ -148,7 +144,9 @@ def _flat_foot_step(P, Rf, reg, surf, t, dt, density, vd, vl, wl):
         for c in range(3):
             vd[m, k, c], vl[m, k, c], wl[m, k, c] = 0.0, 0.0, w_s[c]
             P[m, o + c, o + c] += q
-    return w_s
+    E = kernel.so3_exp(w_s * dt)
+    for m in range(Rf.shape[0]):
+        Rf[m, 0] = kernel.small_matmul(E, Rf[m, 0])
 
 
 @njit(cache=True)

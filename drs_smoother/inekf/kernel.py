@@ -703,18 +703,23 @@ def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_ba
     With the flat foot (Rf (M, 1, 3, 3), one measured column: the support sole's, R_base_sole (L, 3, 3)) the
     position rows, then flat_foot_models' rows (the normal alignment on the sole's rotation)."""
     if Rf is None:
-        z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
-                                 n_world_surface, n_linearize, B, surface_var, tilt_var)
-        return _update_rows(R, v, p, d, bias, P, z, H, N, np.empty((R.shape[0], 0, 3, 3)))
-    if Rf.shape[1] == 0:
-        z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
-                                 n_world_surface, n_linearize, B, surface_var, tilt_var)
-        return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
-    z1, H1, N1 = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, False, n_base_sole, cov_rot,
-                                n_world_surface, n_linearize, B, surface_var, tilt_var)
-    z2, H2, N2 = flat_foot_models(R, Rf, P, d.shape[1] - 1, R_base_sole[0], cov_rot[0], tilt_var,
-                                  use_orientation, n_world_surface, n_linearize, B, surface_var)
-    z, H, N = stacked(z1, H1, N1, z2, H2, N2)
+        return _contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                               n_world_surface, n_linearize, B, surface_var, tilt_var, np.empty((R.shape[0], 0, 3, 3)),
+                               np.empty((0, 3, 3)))
+    return _contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                           n_world_surface, n_linearize, B, surface_var, tilt_var, Rf, R_base_sole)
+
+
+@njit(cache=True)
+def _contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
+                    n_world_surface, n_linearize, B, surface_var, tilt_var, Rf, R_base_sole):
+    flat = Rf.shape[1] > 0
+    z, H, N = contact_models(R, v, p, d, P.shape[1], columns, h, cov_h, use_orientation and not flat, n_base_sole,
+                             cov_rot, n_world_surface, n_linearize, B, surface_var, tilt_var)
+    if flat:
+        z2, H2, N2 = flat_foot_models(R, Rf, P, d.shape[1] - 1, R_base_sole[0], cov_rot[0], tilt_var,
+                                      use_orientation, n_world_surface, n_linearize, B, surface_var)
+        z, H, N = stacked(z, H, N, z2, H2, N2)
     return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
 
 

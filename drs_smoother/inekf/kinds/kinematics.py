@@ -347,7 +347,7 @@ def apply(t, r, d, P, x, reg, streams, out):
         elif action == REINIT or (action == SWITCH and not si[I_HAS_SUPPORT]):
             kernel.reinit_contact(R, p, d, P, kin_p[r, foot].copy(), _with_contact_var(kin_cp[r, foot], cfg))
             si[I_HAS_SUPPORT] = 1
-        if action != 0 and x.Rf.shape[1] > 0:
+        if action != 0:
             _reset_flat_foot(r, foot, d, P, x, reg, streams)
         si[I_HAS_SUPPORT] = 1 if (si[I_HAS_SUPPORT] and foot >= 0) else 0
         if measure and si[I_HAS_SUPPORT]:
@@ -527,7 +527,7 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
         cov = _with_contact_var(kin_cp[r, f], cfg)
         h = kin_p[r, f].copy()
         nis = kernel.position_nis(R, p, d, P, meas_cols[l], h, cov)
-        if resume and x.Rf.shape[1] > 0:
+        if resume:
             _reset_flat_foot(r, f, d, P, x, reg, streams)   # held in the air: it may have turned there
         if resume and nis > (gate if gate > 0.0 else SUSPECT_NIS):
             kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
@@ -538,8 +538,7 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
             rejected[f] += 1
             if rejected[f] >= cfg[C_REANCHOR] or nis > SUSPECT_NIS:
                 kernel.reinit_column(R, p, d, P, meas_cols[l], h, cov)
-                if x.Rf.shape[1] > 0:
-                    _reset_flat_foot(r, f, d, P, x, reg, streams)
+                _reset_flat_foot(r, f, d, P, x, reg, streams)
                 counts[CODE, N_REANCHORED] += 1
                 rejected[f] = max(rejected[f], cfg[C_REANCHOR])     # slipping: until its contact ends
                 si[I_REANCHORED] = 1
@@ -565,7 +564,9 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
 @njit(cache=True)
 def _reset_flat_foot(r, foot, d, P, x, reg, streams):
     """The flat foot's rotation taken from the base and foot's kinematics at a new support point (a switch, a
-    re-initialisation, a re-anchoring), in place."""
+    re-initialisation, a re-anchoring, a held support's return), in place; nothing without the flat foot."""
+    if x.Rf.shape[1] == 0:
+        return
     kin_cr, kin_R = streams[CODE][3], streams[CODE][7]
     kernel.reset_rotation(x.R, x.Rf, P, d.shape[1] - 1, kin_R[r, foot].copy(), kin_cr[r, foot].copy(),
                           reg.cfg[C_TILT_VAR])
