@@ -141,14 +141,18 @@ def _result(estimator, trial, t, R, v, p, log, config, t_grid, seconds) -> Trial
                        asdict(summarize(err, settle_s=config.settle_s)), seconds)
 
 
+SMOOTHERS = ("fixed-lag", "batch")
+BOTH_SMOOTHERS = "+".join(SMOOTHERS)      # one task: both smoothers of a trial on one run of their front end
+
+
 def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[int]) -> list[TrialResult]:
-    """One unit of work: a chunk of batched filter trials, or one smoother / peer trial."""
+    """One unit of work: a chunk of batched filter trials, one smoother / peer trial, or (BOTH_SMOOTHERS)
+    both smoothers of one trial, which share their front end's run (each one's seconds include it: what it
+    costs alone)."""
     import gtsam
 
     from .peers import legged_peer_or_fallback
-    from .smoother.batch import smooth_batch
-    from .smoother.fixed_lag import smooth_fixed_lag
-    from .smoother.graph import SmootherConfig, navstate_covariance
+    from .smoother.graph import navstate_covariance
     init = _subset(initial_states(log, config), trials)
     t_grid = np.arange(log.imu.t[0], log.imu.t[-1] + 1e-9, 1.0 / config.grid_hz)
     t0 = time.perf_counter()
@@ -157,36 +161,74 @@ def run_task(log: WalkingLog, config: StudyConfig, estimator: str, trials: list[
         sec = (time.perf_counter() - t0) / len(trials)
         return [_result(estimator, m, res.t, res.R[k], res.v[k], res.p[k], log, config, t_grid, sec)
                 for k, m in enumerate(trials)]
+    if estimator == BOTH_SMOOTHERS or estimator in SMOOTHERS:
+        return _smoother_trials(log, config, SMOOTHERS if estimator == BOTH_SMOOTHERS else (estimator,), trials,
+                                init, t_grid)
     (m,) = trials
-    note = ""
     try:
-        if estimator in ("batch", "fixed-lag"):
-            scfg = SmootherConfig(filter=config.errors.filter_config())
-            res = (smooth_batch(log, scfg, init, covariances=False) if estimator == "batch"
-                   else smooth_fixed_lag(log, scfg, config.lag_s, init, covariances=False))
-        else:
-            nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
-            cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
-            res, note = legged_peer_or_fallback(log, nav0, cov0, estimator, config.lag_s)
+        nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
+        cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
+        res, note = legged_peer_or_fallback(log, nav0, cov0, estimator, config.lag_s)
     except RuntimeError as exc:
-        nan = {f.name: float("nan") for f in fields(Summary)}
-        return [TrialResult(estimator, m, np.full((len(t_grid), len(CURVES)), np.nan), nan,
-                            time.perf_counter() - t0, f"failed: {str(exc).strip().splitlines()[0]}")]
+        return [_failed(estimator, m, t_grid, time.perf_counter() - t0, exc)]
     out = _result(estimator, m, res.t, res.R, res.v, res.p, log, config, t_grid, time.perf_counter() - t0)
     out.note = note
     return [out]
 
 
-def tasks(config: StudyConfig) -> list[tuple[str, list[int]]]:
+def _smoother_trials(log: WalkingLog, config: StudyConfig, which: tuple[str, ...], trials: list[int],
+                     init: InitialState, t_grid: np.ndarray) -> list[TrialResult]:
+    """One trial of the smoothers `which` (SMOOTHERS) on one run of their front end (the kinematics and the
+    InEKF, batch.front_end_run, as each would run it alone)."""
+    from .inekf.config import resolve_noise
+    from .inekf.inputs import kinematics_from_log
+    from .smoother.batch import front_end_run, smooth_batch
+    from .smoother.fixed_lag import smooth_fixed_lag
+    from .smoother.graph import SmootherConfig
+    (m,) = trials
+    scfg = SmootherConfig(filter=config.errors.filter_config())
+    t0 = time.perf_counter()
+    try:
+        front = front_end_run(log, scfg.filter, init, kinematics_from_log(log, resolve_noise(log, scfg.filter)["encoder"]))
+    except RuntimeError as exc:
+        return [_failed(est, m, t_grid, time.perf_counter() - t0, exc) for est in which]
+    shared_s = time.perf_counter() - t0
     out = []
+    for est in which:
+        t1 = time.perf_counter()
+        try:
+            res = (smooth_batch(log, scfg, init, covariances=False, front=front) if est == "batch"
+                   else smooth_fixed_lag(log, scfg, config.lag_s, init, covariances=False, front=front))
+        except RuntimeError as exc:
+            out.append(_failed(est, m, t_grid, shared_s + time.perf_counter() - t1, exc))
+            continue
+        out.append(_result(est, m, res.t, res.R, res.v, res.p, log, config, t_grid, shared_s + time.perf_counter() - t1))
+    return out
+
+
+def _failed(estimator: str, m: int, t_grid: np.ndarray, seconds: float, exc: Exception) -> TrialResult:
+    """A trial whose estimator stopped (NaN curves and statistics, its first line as the note)."""
+    nan = {f.name: float("nan") for f in fields(Summary)}
+    return TrialResult(estimator, m, np.full((len(t_grid), len(CURVES)), np.nan), nan, seconds,
+                       f"failed: {str(exc).strip().splitlines()[0]}")
+
+
+def tasks(config: StudyConfig) -> list[tuple[str, list[int]]]:
+    """(estimator, trials) units of work (run_task's); both smoothers, when both run, as one task per trial."""
+    out = []
+    both = all(e in config.estimators for e in SMOOTHERS)
+    if both:
+        out += [(BOTH_SMOOTHERS, [m]) for m in range(config.trials)]
     for est in config.estimators:
+        if both and est in SMOOTHERS:
+            continue
         if est in VARIANTS:
             out += [(est, list(range(a, min(a + config.filter_chunk, config.trials))))
                     for a in range(0, config.trials, config.filter_chunk)]
         else:
             out += [(est, [m]) for m in range(config.trials_of(est))]
     # the slow ones first, so that parallel workers finish together
-    cost = {"fixed-lag": 0, "batch": 1, "gtsam-legged-fls": 2}
+    cost = {BOTH_SMOOTHERS: 0, "fixed-lag": 0, "batch": 1, "gtsam-legged-fls": 2}
     return sorted(out, key=lambda t: cost.get(t[0], 3))
 
 

@@ -24,18 +24,21 @@ def preintegrate(params: gtsam.PreintegrationParams, bias: gtsam.imuBias.Constan
     """Preintegrate the IMU over [t0, t1] with the midpoint rule: between samples i and i+1 the
     mean of the two readings (second order; the last sample is held up to t1)."""
     pim = gtsam.PreintegratedImuMeasurements(params, bias)
+    n = len(t)
     i0 = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
+    i1 = min(max(int(np.searchsorted(t, t1, side="left")), i0 + 1), n)   # samples i0 .. i1 - 1 start a step
+    ts = t[i0:i1 + 1].tolist()                         # plain floats: the steps' times as the loop below adds them
+    j = np.minimum(np.arange(i0 + 1, i1 + 1), n - 1)   # each step's second reading (the last one held)
+    a_mid, w_mid = 0.5 * (accel[i0:i1] + accel[j]), 0.5 * (gyro[i0:i1] + gyro[j])
     tau = t0
-    i = i0
-    while tau < t1 - 1e-12:
-        nxt = t[i + 1] if i + 1 < len(t) else t1
+    for m in range(i1 - i0):
+        if tau >= t1 - 1e-12:
+            break
+        nxt = ts[m + 1] if i0 + m + 1 < n else t1
         dt = min(nxt, t1) - tau
         if dt > 0:
-            j = min(i + 1, len(t) - 1)
-            a, w = 0.5 * (accel[i] + accel[j]), 0.5 * (gyro[i] + gyro[j])
-            pim.integrateMeasurement(a, w, dt)   # GTSAM's order: acc, omega, dt
+            pim.integrateMeasurement(a_mid[m], w_mid[m], dt)   # GTSAM's order: acc, omega, dt
         tau += dt
-        i += 1
     return pim
 
 

@@ -86,6 +86,31 @@ def test_a_failing_estimator_is_recorded_not_hidden():
     assert np.isnan(r.summary["rmse_yaw_deg"]) and np.all(np.isnan(r.curves))
 
 
+def test_both_smoothers_share_their_front_end():
+    """The study runs both smoothers of a trial as one task on one front-end run: the same estimates as
+    each run alone; one failing leaves the other's trial, each named."""
+    from unittest import mock
+
+    from drs_smoother.study import BOTH_SMOOTHERS, run_task, tasks
+    log = simulate(SimConfig(duration_s=3.0, seed=0))[0]
+    cfg = StudyConfig(duration_s=3.0, trials=2, settle_s=1.0)
+    both = {r.estimator: r for r in run_task(log, cfg, BOTH_SMOOTHERS, [1])}
+    assert set(both) == {"batch", "fixed-lag"}
+    for est in ("batch", "fixed-lag"):
+        (alone,) = run_task(log, cfg, est, [1])
+        np.testing.assert_array_equal(both[est].curves, alone.curves)
+        assert both[est].summary == alone.summary and both[est].trial == 1
+    todo = tasks(cfg)
+    assert [t for t in todo if t[0] == BOTH_SMOOTHERS] == [(BOTH_SMOOTHERS, [0]), (BOTH_SMOOTHERS, [1])]
+    assert not [t for t in todo if t[0] in ("batch", "fixed-lag")]
+    only_batch = StudyConfig(duration_s=3.0, trials=2, settle_s=1.0, estimators=("proposed", "batch"))
+    assert [t for t in tasks(only_batch) if t[0] != "proposed"] == [("batch", [0]), ("batch", [1])]
+    with mock.patch("drs_smoother.smoother.batch.smooth_batch", side_effect=RuntimeError("Indeterminate system")):
+        out = {r.estimator: r for r in run_task(log, cfg, BOTH_SMOOTHERS, [0])}
+    assert out["batch"].note == "failed: Indeterminate system" and np.isnan(out["batch"].summary["rmse_yaw_deg"])
+    assert out["fixed-lag"].note == "" and np.isfinite(out["fixed-lag"].summary["rmse_yaw_deg"])
+
+
 def test_study_on_a_recorded_log(tmp_path, capsys):
     """study --log: a recording with groundtruth.csv (here a simulated one on disk, its clock starting at
     1000 s) instead of a simulated log; the initial errors are drawn around its ground truth where the

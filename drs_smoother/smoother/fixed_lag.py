@@ -230,7 +230,10 @@ class OnlineFixedLag:
             st = f.state
             states[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))
 
-        f.run_log(log, kin, stops=np.asarray(keyframes), on_stop=keep)
+        # the front end's full state is read only where a window starts (its prior): stop there only
+        starts = window_starts(kin.t[keyframes], self.lag_s, self.config.fixed_lag_restart_every_s,
+                               self.config.fixed_lag_restart_chunk)
+        f.run_log(log, kin, stops=np.asarray(keyframes, dtype=int)[starts], on_stop=keep)
         every = max(1, len(keyframes) // 40)
         for n, j in enumerate(keyframes):
             _set_counts(imu_arrays, n_imu[n])
@@ -238,7 +241,8 @@ class OnlineFixedLag:
             _set_counts((data.fv.t, data.fv.v), n_fv[n])
             _set_counts(camera_arrays, n_cam[n])
             data.has_fv = bool(n_fv[n])
-            self._front_state[j] = states.pop(j)
+            if j in states:
+                self._front_state[j] = states.pop(j)
             self._keyframe(j)
             if self.progress is not None and n % every == 0:
                 self.progress[0]("fixed-lag", n / len(keyframes))
@@ -304,7 +308,8 @@ class OnlineFixedLag:
         self._d_start.append(n_d)
         self._o_start.append(n_o)
         k = b.add_keyframe(j)
-        self._prior_of[k] = self._front_state.pop(j)      # mapped to a FrontPrior if a window starts there
+        if j in self._front_state:                         # (run_log keeps it only where a window starts)
+            self._prior_of[k] = self._front_state.pop(j)  # mapped to a FrontPrior if a window starts there
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         self._o_in_force[k] = b.cur_o
         t0 = time.perf_counter()
@@ -329,7 +334,7 @@ class OnlineFixedLag:
         while self.keep_lagged and len(self.lagged) < k and t_kf[len(self.lagged)] <= t_kf[k] - self.lag_s:
             self.lagged.append(self._estimate_of(len(self.lagged), 0, EstimatesOutput.LAGGED))
         out = self._estimate_of(k, iterations, EstimatesOutput.ONLINE, nav)
-        if self.shadow is None and t_kf[k] - t_kf[self.k0] > self.lag_s + self.config.fixed_lag_restart_every_s:
+        if self.shadow is None and _restart_due(t_kf, k, self.k0, self.lag_s, self.config.fixed_lag_restart_every_s):
             self.shadow = self._start_shadow(k)
         if self.shadow is not None:
             self._grow_shadow(k)
@@ -354,9 +359,7 @@ class OnlineFixedLag:
         """The next window, from the first keyframe no older than lag_s at keyframe k: a new ISAM2 with
         the front end's prior on that keyframe (module docstring), its keyframes added by _grow_shadow."""
         b = self.builder
-        k0 = self.k0
-        while b.t_kf[k0] < b.t_kf[k] - self.lag_s:
-            k0 += 1
+        k0 = _window_start(b.t_kf, k, self.k0, self.lag_s)
         graph = gtsam.NonlinearFactorGraph()
         prior = front_prior(*self._prior_of[k0])
         for factor in window_priors(prior, X(k0), B if b.with_bias else None, self._d_in_force[k0]):
@@ -387,7 +390,7 @@ class OnlineFixedLag:
         """Add the next keyframes (at most restart_chunk per update) to the shadow window, from the
         current window's estimates; once it holds keyframe k it becomes the window."""
         b, sh = self.builder, self.shadow
-        last = min(sh.next_k + self.config.fixed_lag_restart_chunk, k + 1)
+        last = _chunk_end(sh.next_k, k, self.config.fixed_lag_restart_chunk)
         current = self.isam.calculateEstimate()
         values = gtsam.Values()
         for m in range(sh.next_k, last):
@@ -412,6 +415,38 @@ class OnlineFixedLag:
                 self._o_in_force.pop(m, None)
             self.isam, self.k0, self.shadow = sh.isam, sh.k0, None
             self.restarts += 1
+
+
+def _restart_due(t_kf, k: int, k0: int, lag_s: float, every_s: float) -> bool:
+    """Whether the next window starts at keyframe k (the window starting at k0 spans lag_s + every_s)."""
+    return t_kf[k] - t_kf[k0] > lag_s + every_s
+
+
+def _window_start(t_kf, k: int, k0: int, lag_s: float) -> int:
+    """The next window's first keyframe, started at keyframe k: the first no older than lag_s."""
+    while t_kf[k0] < t_kf[k] - lag_s:
+        k0 += 1
+    return k0
+
+
+def _chunk_end(next_k: int, k: int, chunk: int) -> int:
+    """The keyframe after the last one the next window takes in at keyframe k (k + 1: it is complete)."""
+    return min(next_k + chunk, k + 1)
+
+
+def window_starts(t_kf: np.ndarray, lag_s: float, every_s: float, chunk: int) -> list[int]:
+    """The first keyframes of the windows that start while keyframes at times t_kf are added: the schedule
+    OnlineFixedLag._keyframe follows (it depends on the keyframes' times only)."""
+    k0, shadow, out = 0, None, []            # shadow: [its first keyframe, the next keyframe it takes]
+    for k in range(len(t_kf)):
+        if shadow is None and _restart_due(t_kf, k, k0, lag_s, every_s):
+            shadow = [_window_start(t_kf, k, k0, lag_s)] * 2
+            out.append(shadow[0])
+        if shadow is not None:
+            shadow[1] = _chunk_end(shadow[1], k, chunk)
+            if shadow[1] == k + 1:
+                k0, shadow = shadow[0], None
+    return out
 
 
 def _set_counts(arrays, n: int) -> None:
