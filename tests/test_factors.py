@@ -118,18 +118,46 @@ def test_foot_motion_is_the_integrated_contact_velocity():
 
 def test_foot_motion_carries_each_sample_with_the_surfaces_motion():
     """Samples of a velocity that changes linearly (a surface accelerating): carried with the surface's motion
-    since each sample the integral is exact (the trapezoid of a line); held, it lags by half the sample period."""
-    from drs_smoother.inekf.histories import FootVelocityHistory
+    since each sample the integral is exact (the trapezoid of a line); held, it lags by half the sample period.
+    On a turning, accelerating surface with a belt the compiled integral is the formula's, piece by piece."""
+    from drs_smoother.inekf.histories import FootVelocityHistory, SurfaceHistory
+    from drs_smoother.lie import rotation_to_quat_wxyz, so3_exp
     a, b = np.array([0.3, -0.1, 0.8]), np.array([2.0, 1.0, -4.0])          # m/s, m/s^2
     s = lambda t: a + b * t                                                   # noqa: E731
+    t_s = np.arange(0.0, 1.0, 1 / 100)                                        # the surface: translating only
+    surface = SurfaceHistory(np.array([0.0, 0.0, -9.81]))
+    surface.extend(t_s, np.stack([a * x + 0.5 * b * x ** 2 for x in t_s]), np.tile([1.0, 0, 0, 0], (len(t_s), 1)),
+                   np.stack([s(x) for x in t_s]), np.zeros((len(t_s), 3)))
     t = np.arange(0.0, 1.0, 1 / 30)
     hist = FootVelocityHistory(1, 1.0)
     hist.extend(t, np.stack([s(x) for x in t])[:, None, :])
     t0, t1 = 0.21, 0.62
     exact = a * (t1 - t0) + 0.5 * b * (t1 ** 2 - t0 ** 2)
-    np.testing.assert_allclose(hist.carried_integral(t0, t1, 0, s), exact, atol=1e-12)
+    x, u0 = np.array([0.4, -0.2, 0.1]), np.zeros(3)
+    np.testing.assert_allclose(hist.carried_integral(t0, t1, 0, surface, x, u0), exact, atol=1e-12)
     held = hist.integral(t0, t1, 0)
     assert np.linalg.norm(held - exact) > 0.3 * np.linalg.norm(b) * (t1 - t0) / 60   # about b T h / 2 behind
+    # a rocking, accelerating surface with a belt, two feet (the second taken): the formula evaluated here
+    rng = np.random.default_rng(3)
+    w_of = lambda x: np.array([0.4 * np.cos(3 * x), -0.3 * np.sin(2 * x), 0.2])   # noqa: E731
+    R = [np.eye(3)]
+    for k in range(1, len(t_s)):
+        R.append(so3_exp(w_of(t_s[k - 1]) * (t_s[k] - t_s[k - 1])) @ R[-1])
+    rocking = SurfaceHistory(np.array([0.0, 0.0, -9.81]))
+    rocking.extend(t_s, rng.normal(size=(len(t_s), 3)) * 0.01, np.stack([rotation_to_quat_wxyz(r) for r in R]),
+                   np.stack([s(x) for x in t_s]), np.stack([w_of(x) for x in t_s]))
+    v2 = rng.normal(size=(len(t), 2, 3))
+    two = FootVelocityHistory(2, 1.0)
+    two.extend(t, v2)
+    u = np.array([0.5, 0.0, 0.0])
+    sv = lambda time: rocking.point_velocity(time, x, u)                       # noqa: E731
+    ts = two.t.a
+    i0, i1 = max(int(np.searchsorted(ts, t0, side="right")) - 1, 0), int(np.searchsorted(ts, t1, side="right"))
+    edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)
+    ref = sum((v2[i, 1] - (sv(edges[n]) if n else sv(ts[i])) + 0.5 * (sv(edges[n]) + sv(edges[n + 1])))
+              * (edges[n + 1] - edges[n]) for n, i in enumerate(range(i0, i1)))
+    np.testing.assert_allclose(two.carried_integral(t0, t1, 1, rocking, x, u), ref, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(two.carried_integral(-1.0, -0.5, 1, rocking, x, u), np.zeros(3))   # no sample
 
 
 def test_the_surface_carried_foot_motion_is_the_rigid_motion_of_a_surface_point():

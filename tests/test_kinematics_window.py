@@ -65,3 +65,37 @@ def test_window_average_is_the_keyframe_kinematics(clean):
         assert w.rot_var == pytest.approx(0.1) and w.n == 10
         checked += 1
     assert checked > 20
+
+
+def test_keyframe_window_is_the_track_and_window_of_its_readings():
+    """The graph's one-call window (keyframe_window: gathering, bias-corrected track over the IMU samples around
+    the readings, the surface's normals) equals imu_track + window_measurement of the same readings, with and
+    without sole normals, on a noisy log with an IMU bias."""
+    from drs_smoother.inekf.histories import SurfaceHistory
+    from drs_smoother.smoother.kinematics_window import keyframe_window
+    log = simulate(SimConfig(duration_s=2.0, seed=7))[0]
+    kin = kinematics_from_log(log, 1e-3)
+    surface = SurfaceHistory(np.asarray(log.metadata.gravity))
+    s = log.surface
+    surface.extend(s.t, s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface, s.w_world_surface)
+    bias = np.array([0.01, -0.02, 0.005, 0.1, -0.05, 0.2])
+    imu_t, gyro, accel = log.imu.t, log.imu.gyro_base, log.imu.accel_base
+    g, extra, R_k, v_c = np.asarray(log.metadata.gravity), 1e-6 * np.eye(3), np.eye(3), np.array([0.1, 0.0, -0.02])
+    for j, foot in ((300, 0), (517, 1), (800, 0)):
+        idx = np.arange(j - 9, j + 1)
+        t_q = np.append(kin.t[idx], kin.t[j])
+        lo = max(int(np.searchsorted(imu_t, t_q.min(), side="right")) - 1, 0)
+        hi = min(int(np.searchsorted(imu_t, t_q.max(), side="right")) + 1, len(imu_t))
+        track = imu_track(imu_t[lo:hi], gyro[lo:hi] - bias[:3], accel[lo:hi] - bias[3:], t_q)
+        rot_var = np.trace(kin.cov_rot[idx, foot], axis1=1, axis2=2) / 3 + 0.01
+        ref = window_measurement(track, t_q, len(idx), np.arange(len(idx)), kin.p_base_sole[idx, foot],
+                                 kin.cov_pos[idx, foot] + extra, R_k, g, v_c, kin.n_base_sole[idx, foot],
+                                 surface.normals_at(kin.t[idx]), rot_var)
+        got = keyframe_window(imu_t, gyro, accel, bias, kin.t, idx, j, foot, kin.p_base_sole, kin.cov_pos, extra, R_k,
+                              g, v_c, kin.n_base_sole, kin.cov_rot, 0.01, surface)
+        for name in ("p_base_sole", "cov", "tau_s", "n_base_sole", "n_world_surface", "rot_var"):
+            np.testing.assert_allclose(getattr(got, name), getattr(ref, name), rtol=1e-12, atol=1e-15, err_msg=name)
+        plain = keyframe_window(imu_t, gyro, accel, bias, kin.t, idx, j, foot, kin.p_base_sole, kin.cov_pos, extra, R_k,
+                                g, v_c)
+        np.testing.assert_allclose(plain.p_base_sole, ref.p_base_sole, rtol=1e-12, atol=1e-15)
+        assert plain.n_base_sole is None and plain.n == got.n == 10

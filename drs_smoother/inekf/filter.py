@@ -117,8 +117,7 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
 
 def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState) -> FilterResult:
     """The FilterResult of a log that went through f, which kept `out`."""
-    J = len(out.st_foot)
-    steps = [f.contacts.recorded_step(out, j) for j in range(J)] if out.at_kinematics else None
+    steps = f.contacts.recorded_steps(out) if out.at_kinematics else None
     return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out.std, log.imu.t[out.std_idx],
                         log.imu.t[out.cov_idx], out.P,
                         out.support, f.stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,

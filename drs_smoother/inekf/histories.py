@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from ..lie import hat, quat_wxyz_to_rotation
+from ..lie import quat_wxyz_to_rotation
 from ..numba_cache import njit
 from .kernel import small_matmul, small_matvec, so3_exp
 
@@ -235,11 +235,11 @@ class SurfaceHistory:
 
     def velocity_field(self, t: float, u_belt_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(a, W): the surface's material velocity at world point x is a + W x (W = w_s^, a = v_s - w_s x p_s +
-        R_s u_belt), the twist as point_velocity's (surface_velocity_field's, in NumPy's arithmetic: the
-        smoothers' factors are built with it)."""
-        R, p, v, w = surface_motion_at(self.t.a, self.R.a, self.p.a, self.v.a, self.w.a, self.t.n, t)
-        W = hat(w)
-        return v - W @ p + R @ u_belt_surface, W
+        R_s u_belt), the twist first-order between samples as point_velocity's (surface_velocity_field, the
+        loop's own: the smoothers' factors are built with it)."""
+        aW = surface_velocity_field(self.t.buffer, self.R.buffer, self.p.buffer, self.v.buffer, self.w.buffer,
+                                    self.t.n, float(t), u_belt_surface, True)
+        return aW[:, 0], aW[:, 1:]
 
     def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
         """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt, the
@@ -284,29 +284,64 @@ class FootVelocityHistory:
         held, edges = self._held(t0, t1)
         return np.sum(self.v.a[held, foot] * np.diff(edges)[:, None], axis=0) if len(held) else np.zeros(3)
 
-    def carried_integral(self, t0: float, t1: float, foot: int, surface_velocity) -> np.ndarray:
+    def carried_integral(self, t0: float, t1: float, foot: int, surface: "SurfaceHistory", x_world: np.ndarray,
+                         u_belt_surface: np.ndarray) -> np.ndarray:
         """Integral over [t0, t1] of the held samples of one foot, each carried to its time with the surface's
-        motion since the sample (the filter's v~d, vd_model "state"): surface_velocity(t) is the world velocity
-        of the surface point under the foot at t. A piece [a, b] held from sample i adds
-        (v_i - s(t_i)) (b - a) + (s(a) + s(b)) (b - a) / 2: without the carry a held sample lags by half the
-        stream's period (17 ms at 30 Hz)."""
-        held, edges = self._held(t0, t1)
-        out = np.zeros(3)
-        if not len(held):
-            return out
-        at_edges = [surface_velocity(e) for e in edges]       # each edge once (a piece's end is the next's start)
-        for n, i in enumerate(held):
-            a, b = edges[n], edges[n + 1]
-            if b > a:
-                # a piece after the first starts at its own sample (inside (t0, t1]): s(t_i) is its edge's
-                s_i = at_edges[n] if n > 0 else surface_velocity(self.t.a[i])
-                out += (self.v.a[i, foot] - s_i + 0.5 * (at_edges[n] + at_edges[n + 1])) * (b - a)
-        return out
+        motion since the sample (the filter's v~d, vd_model "state"), the surface point under the foot taken at
+        x_world (carried_foot_integral)."""
+        s = surface
+        return carried_foot_integral(self.t.buffer, self.v.buffer, self.t.n, int(foot), float(t0), float(t1),
+                                     s.t.buffer, s.R.buffer, s.p.buffer, s.v.buffer, s.w.buffer, s.t.n,
+                                     np.ascontiguousarray(x_world, dtype=float), np.ascontiguousarray(u_belt_surface, dtype=float))
 
     def rate_hz(self, recent: int = 50) -> float | None:
         """1 / the median interval of the latest samples (None before two samples)."""
         rate = median_rate_hz(self.t.a, self.t.n, recent)
         return None if rate == 0.0 else float(rate)
+
+
+@njit(cache=True)
+def _surface_point_velocity(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, x_world, u_belt_surface):
+    """World velocity a + W x of the surface's material point at x_world at t (surface_velocity_field)."""
+    aW = surface_velocity_field(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, u_belt_surface, True)
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = aW[i, 0] + aW[i, 1] * x_world[0] + aW[i, 2] * x_world[1] + aW[i, 3] * x_world[2]
+    return out
+
+
+@njit(cache=True)
+def carried_foot_integral(fv_t, fv_v, n_fv, foot, t0, t1, surf_t, surf_R, surf_p, surf_v, surf_w, n_surf, x_world,
+                          u_belt_surface):
+    """Integral over [t0, t1] of one foot's held foot-velocity samples (the first n_fv; those at or before t1),
+    each carried to its time with the surface's motion since the sample: with s(t) the world velocity of the
+    surface point at x_world, a piece [a, b] held from sample i adds (v_i - s(t_i)) (b - a) + (s(a) + s(b)) (b - a)
+    / 2 (without the carry a held sample lags by half the stream's period: 17 ms at 30 Hz)."""
+    ts = fv_t[:n_fv]
+    out = np.zeros(3)
+    i0 = max(np.searchsorted(ts, t0, side="right") - 1, 0)
+    i1 = np.searchsorted(ts, t1, side="right")
+    m = i1 - i0                                            # the held samples i0 .. i1 - 1
+    if m <= 0:
+        return out
+    edges = np.empty(m + 1)                                # each piece's [edges[k], edges[k + 1]], within [t0, t1]
+    edges[0], edges[m] = t0, t1
+    for k in range(1, m):
+        edges[k] = ts[i0 + k]
+    s_edge = np.empty((m + 1, 3))                          # each edge once (a piece's end is the next's start)
+    for k in range(m + 1):
+        edges[k] = min(max(edges[k], t0), t1)
+        s_edge[k] = _surface_point_velocity(surf_t, surf_R, surf_p, surf_v, surf_w, n_surf, edges[k], x_world,
+                                            u_belt_surface)
+    for k in range(m):
+        a, b = edges[k], edges[k + 1]
+        if b > a:
+            # a piece after the first starts at its own sample (inside (t0, t1]): s(t_i) is its edge's
+            s_i = s_edge[k] if k > 0 else _surface_point_velocity(surf_t, surf_R, surf_p, surf_v, surf_w, n_surf,
+                                                                  ts[i0], x_world, u_belt_surface)
+            for c in range(3):
+                out[c] += (fv_v[i0 + k, foot, c] - s_i[c] + 0.5 * (s_edge[k, c] + s_edge[k + 1, c])) * (b - a)
+    return out
 
 
 class CameraPoseHistory:

@@ -37,7 +37,7 @@ from ..inekf.histories import CameraPoseHistory, FootVelocityHistory, Growing, S
 from ..inekf.contact_models.columns import ColumnsStep
 from ..inekf.contact_models.support_foot import REINIT, SWITCH, SupportStep
 from ..lie import hat
-from .kinematics_window import imu_track, window_measurement
+from .kinematics_window import imu_track, keyframe_window
 from .stats import GraphCounts
 
 X = lambda k: gtsam.symbol("x", k)  # noqa: E731
@@ -271,7 +271,7 @@ class GraphBuilder:
         elif data.has_fv and (not state or not len(data.surface)):
             disp = data.fv.integral(t0, t1, foot)
         elif data.has_fv:
-            disp = data.fv.carried_integral(t0, t1, foot, lambda t: data.surface.point_velocity(t, x, self.u_belt))
+            disp = data.fv.carried_integral(t0, t1, foot, data.surface, x, self.u_belt)
         else:                         # the surface's twist at D, trapezoid over the interval
             (a0, W0), (a1, W1) = data.surface.velocity_field(t0, self.u_belt), data.surface.velocity_field(t1, self.u_belt)
             offset, W = 0.5 * (a0 + a1) * (t1 - t0), 0.5 * (W0 + W1) * (t1 - t0)
@@ -294,17 +294,11 @@ class GraphBuilder:
         if not len(idx):
             return
         data = self.data
-        kin_t = data.kin_t.a
-        t_q = np.append(kin_t[idx], kin_t[j])
-        track = self._track(t_q)
-        local = np.arange(len(idx))
         use_n = self.use_orientation and data.n_base_sole is not None
-        n_s = data.surface.normals_at(kin_t[idx]) if use_n else None
-        w = window_measurement(track, t_q, len(idx), local, data.p_base_sole.a[idx, foot],
-                               data.cov_pos.a[idx, foot] + self.s2c, R_k, self.g, v_contact,
-                               data.n_base_sole.a[idx, foot] if use_n else None, n_s,
-                               None if data.cov_rot is None else
-                               np.trace(data.cov_rot.a[idx, foot], axis1=1, axis2=2) / 3 + self.tilt2)
+        w = keyframe_window(data.imu_t.a, data.gyro.a, data.accel.a, self.b_init, data.kin_t.a, idx, j, foot,
+                            data.p_base_sole.a, data.cov_pos.a, self.s2c, R_k, self.g, v_contact,
+                            data.n_base_sole.a if use_n else None,
+                            data.cov_rot.a if use_n and data.cov_rot is not None else None, self.tilt2, data.surface)
         self.graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s, self.config.contact_huber_k))
         self.counts.kinematics += 1
         self.counts.kinematics_readings += w.n

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..inekf.histories import SurfaceHistory, surface_normals_at
 from ..inekf.kernel import small_matmul, small_matmul_t, small_matvec, so3_exp
 from ..numba_cache import njit
 
@@ -137,3 +138,57 @@ def _window(track_R, track_p, track_v, t_kin, k, idx, p_base_sole, cov_pos, R_wo
         ns /= np.sqrt(ns @ ns)
         var = rot_var_sum / (n * n)
     return y / n, cov / (n * n), tau_sum / n, nb, ns, var
+
+
+def keyframe_window(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, bias: np.ndarray, kin_t: np.ndarray,
+                    idx: np.ndarray, j: int, foot: int, p_base_sole: np.ndarray, cov_pos: np.ndarray,
+                    extra_cov: np.ndarray, R_world_base_k: np.ndarray, gravity_world: np.ndarray,
+                    v_contact_world: np.ndarray, n_base_sole: np.ndarray | None = None,
+                    cov_rot: np.ndarray | None = None, extra_rot_var: float = 0.0,
+                    surface: SurfaceHistory | None = None) -> WindowMeasurement:
+    """window_measurement of one foot's readings idx (rows of the kinematics arrays (J, F, ...); their
+    covariances cov_pos + extra_cov, the normals' variances trace(cov_rot) / 3 + extra_rot_var) referred to
+    kinematics sample j, with imu_track over the IMU samples around them (readings less bias [bg, ba]) and the
+    surface's normals at the readings' times: one compiled call, the same arithmetic."""
+    has_n = n_base_sole is not None
+    F3, F4 = np.zeros((1, 1, 3)), np.zeros((1, 1, 3, 3))
+    s = surface
+    y, cov, tau_mean, nb, ns, var = _keyframe_window(
+        imu_t, gyro, accel, np.ascontiguousarray(bias, dtype=float), kin_t, np.ascontiguousarray(idx, dtype=np.int64),
+        int(j), int(foot), p_base_sole, cov_pos, np.ascontiguousarray(extra_cov, dtype=float),
+        np.ascontiguousarray(R_world_base_k, dtype=float), np.asarray(gravity_world, dtype=float),
+        np.asarray(v_contact_world, dtype=float), n_base_sole if has_n else F3,
+        cov_rot if has_n and cov_rot is not None else F4, float(extra_rot_var), has_n, has_n and cov_rot is not None,
+        *((s.t.buffer, s.R.buffer, s.p.buffer, s.v.buffer, s.w.buffer, s.t.n) if has_n else
+          (np.zeros(1), np.zeros((1, 3, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), 0)))
+    return WindowMeasurement(y, cov, tau_mean, nb if has_n else None, ns if has_n else None, var, len(idx))
+
+
+@njit(cache=True)
+def _keyframe_window(imu_t, gyro, accel, bias, kin_t, idx, j, foot, p_base_sole, cov_pos, extra_cov, R_world_base_k,
+                     g, v_contact, n_base_sole, cov_rot, extra_rot_var, has_n, has_rot, surf_t, surf_R, surf_p,
+                     surf_v, surf_w, n_surf):
+    """keyframe_window's gathering, track and window (graph's readings referred to the keyframe), compiled."""
+    n = len(idx)
+    t_q = np.empty(n + 1)
+    for m in range(n):
+        t_q[m] = kin_t[idx[m]]
+    t_q[n] = kin_t[j]
+    lo = max(np.searchsorted(imu_t, t_q.min(), side="right") - 1, 0)
+    hi = min(np.searchsorted(imu_t, t_q.max(), side="right") + 1, len(imu_t))
+    R, v, p = _imu_track(imu_t[lo:hi], gyro[lo:hi] - bias[:3], accel[lo:hi] - bias[3:], t_q)
+    P, C = np.empty((n, 3)), np.empty((n, 3, 3))
+    NB = np.zeros((n if has_n else 1, 3))
+    rot_var_sum = 0.0
+    for m in range(n):
+        P[m] = p_base_sole[idx[m], foot]
+        C[m] = cov_pos[idx[m], foot] + extra_cov
+        if has_n:
+            NB[m] = n_base_sole[idx[m], foot]
+            if has_rot:
+                c = cov_rot[idx[m], foot]
+                rot_var_sum += (c[0, 0] + c[1, 1] + c[2, 2]) / 3 + extra_rot_var
+            else:
+                rot_var_sum += extra_rot_var
+    NS = surface_normals_at(surf_t, surf_R, surf_p, surf_v, surf_w, n_surf, t_q[:n]) if has_n else NB
+    return _window(R, p, v, t_q, n, np.arange(n), P, C, R_world_base_k, g, v_contact, NB, NS, rot_var_sum, has_n)

@@ -148,6 +148,10 @@ class ColumnContacts:
             return None
         return ColumnsStep(outputs.st_has[j].copy(), outputs.st_measure_f[j].copy())
 
+    def recorded_steps(self, outputs) -> list[ColumnsStep | None]:
+        """recorded_step of every kinematics sample, in order."""
+        return [self.recorded_step(outputs, j) for j in range(len(outputs.st_foot))]
+
     def counts(self, registers) -> ColumnCounts:
         """stats.ColumnCounts of the run so far."""
         si = registers.si

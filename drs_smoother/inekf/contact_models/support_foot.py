@@ -258,6 +258,12 @@ class SupportContacts:
         return SupportStep(int(outputs.st_foot[j]), int(outputs.st_action[j]), int(outputs.st_previous[j]),
                            bool(outputs.st_measure[j]))
 
+    def recorded_steps(self, outputs) -> list[SupportStep | None]:
+        """recorded_step of every kinematics sample, in order (one pass over the kept arrays)."""
+        return [None if foot == -2 else SupportStep(foot, action, previous, measure) for foot, action, previous, measure
+                in zip(outputs.st_foot.tolist(), outputs.st_action.tolist(), outputs.st_previous.tolist(),
+                       outputs.st_measure.tolist())]
+
     def counts(self, registers) -> SupportCounts:
         """stats.SupportCounts of the run so far."""
         si = registers.si
