@@ -8,7 +8,8 @@ GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU s
 contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
 and the process's peak resident memory so far. The log runs get the log's kinematics computed
 once beforehand (as GTSAM's does; the compiled kinematics, chain.py, are timed apart). The first
-call pays the kernels' compile or cache load; it is timed apart and reported.
+call pays the kernels' compile or cache load; it is timed apart and reported. After the streaming
+run, the latency per IMU sample of `replay --speed 0` (mean, p99, max).
 Usage: python scripts/bench_filter.py [--durations 30] [--imu-rate 400] [--kin-rate 250] [--trials 100] [--no-stream]
 """
 from __future__ import annotations
@@ -26,6 +27,7 @@ from drs_smoother.inekf.filter import log_events, prior_covariance, resolve_nois
 from drs_smoother.inekf.inputs import kinematics_from_log
 from drs_smoother.lie import quat_wxyz_to_rotation, so3_exp
 from drs_smoother.peers import legged_peer
+from drs_smoother.replay import replay
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.sim.sensors import SensorConfig
 
@@ -103,6 +105,12 @@ def main() -> None:
         for name, sec, m in rows:
             us = sec / n / m * 1e6
             print(f"{T:7.0f} {name:<22} {sec:9.2f} {us:12.1f} {us / us_gtsam:8.2f} {peak_rss_mb():13.0f}", flush=True)
+        if not args.no_stream:            # the streaming API's latency per IMU sample, as `replay --speed 0` prints it
+            imu = replay(log, "filter", speed=0.0, config=cfg1).streams.get("imu")
+            print(f"{T:7.0f} {'  replay --speed 0':<22} " + (
+                f"IMU sample until its estimate: mean {imu.mean * 1e6:.1f} us, p99 {imu.p99 * 1e6:.1f} us, "
+                f"max {imu.max * 1e6:.0f} us (after the 1 s warm-up)" if imu is not None else
+                "no IMU sample after the 1 s warm-up (a longer log: --durations)"), flush=True)
 
 
 if __name__ == "__main__":
