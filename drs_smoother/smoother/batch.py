@@ -62,11 +62,14 @@ def levenberg_marquardt(graph: gtsam.NonlinearFactorGraph, values: gtsam.Values,
     zero = values.zeroVectors()
     dims = {k: zero.at(k).shape[0] for k in values.keys()}        # tangent sizes
     lam = 0.0
+    ordering = None           # the undamped systems' COLAMD ordering: their structure is the graph's, every iteration
     for it in range(max_iterations):
         lin = graph.linearize(values)
+        if ordering is None:
+            ordering = gtsam.Ordering.ColamdGaussianFactorGraph(lin)
         accepted = False
         while lam < 1e10:
-            delta = _solve(_damped(lin, dims, lam) if lam > 0 else lin)
+            delta = _solve(_damped(lin, dims, lam)) if lam > 0 else _solve(lin, ordering)
             trial = values.retract(delta)
             new_err = graph.error(trial)
             if new_err <= err:
@@ -99,13 +102,14 @@ def _damped(lin: gtsam.GaussianFactorGraph, dims: dict, lam: float) -> gtsam.Gau
     return damped
 
 
-def _solve(lin: gtsam.GaussianFactorGraph) -> gtsam.VectorValues:
-    """Multifrontal Cholesky (COLAMD); on a numerically indeterminate elimination (a weakly
+def _solve(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering | None = None) -> gtsam.VectorValues:
+    """Multifrontal Cholesky (COLAMD, or the given ordering: GTSAM's own COLAMD of the same structure, kept
+    between iterations); on a numerically indeterminate elimination (a weakly
     anchored graph: large position priors) once more with a METIS ordering, then by QR (slower,
     but it does not square the condition number: the flat feet's 1 mrad factors beside a 30 m
     position prior)."""
     try:
-        return lin.optimize()
+        return lin.optimize() if ordering is None else lin.optimize(ordering)
     except RuntimeError:
         pass
     try:
