@@ -238,7 +238,7 @@ class SurfaceHistory:
         R_s u_belt), the twist first-order between samples as point_velocity's (surface_velocity_field, the
         loop's own: the smoothers' factors are built with it)."""
         aW = surface_velocity_field(self.t.buffer, self.R.buffer, self.p.buffer, self.v.buffer, self.w.buffer,
-                                    self.t.n, float(t), u_belt_surface, True)
+                                    self.t.n, float(t), np.ascontiguousarray(u_belt_surface, dtype=float), True)
         return aW[:, 0], aW[:, 1:]
 
     def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:

@@ -243,7 +243,7 @@ class OnlineFixedLag:
             data.has_fv = bool(n_fv[n])
             if j in states:
                 self._front_state[j] = states.pop(j)
-            self._keyframe(j)
+            self._keyframe(j, state_kept=j in self._front_state)
             if self.progress is not None and n % every == 0:
                 self.progress[0]("fixed-lag", n / len(keyframes))
         self._lag_out_window()
@@ -291,7 +291,9 @@ class OnlineFixedLag:
         return KeyframeEstimate(b.t_kf[k], nav.attitude().matrix(), nav.velocity(), nav.position(), np.asarray(d),
                                 bias, cov, 0.0, iterations)
 
-    def _keyframe(self, j: int) -> None:
+    def _keyframe(self, j: int, state_kept: bool = True) -> None:
+        """Keyframe j's factors, update and estimates (state_kept: the front end's state at j was kept, as
+        streaming keeps it at every keyframe and run_log where a window starts)."""
         f = self.filter
         if self.builder is None:
             if self.config.flat_feet and self._sole_rotation is None:
@@ -308,7 +310,7 @@ class OnlineFixedLag:
         self._d_start.append(n_d)
         self._o_start.append(n_o)
         k = b.add_keyframe(j)
-        if j in self._front_state:                         # (run_log keeps it only where a window starts)
+        if state_kept:
             self._prior_of[k] = self._front_state.pop(j)  # mapped to a FrontPrior if a window starts there
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         self._o_in_force[k] = b.cur_o

@@ -147,7 +147,8 @@ def keyframe_window(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, bias
                     cov_rot: np.ndarray | None = None, extra_rot_var: float = 0.0,
                     surface: SurfaceHistory | None = None) -> WindowMeasurement:
     """window_measurement of one foot's readings idx (rows of the kinematics arrays (J, F, ...); their
-    covariances cov_pos + extra_cov, the normals' variances trace(cov_rot) / 3 + extra_rot_var) referred to
+    covariances cov_pos + extra_cov, the normals' variances trace(cov_rot) / 3 + extra_rot_var, extra_rot_var
+    alone without cov_rot) referred to
     kinematics sample j, with imu_track over the IMU samples around them (readings less bias [bg, ba]) and the
     surface's normals at the readings' times: one compiled call, the same arithmetic."""
     has_n = n_base_sole is not None
