@@ -240,8 +240,34 @@ def _init_worker(log: WalkingLog) -> None:
     _WORKER_LOG = log
 
 
+_COMPILED_HERE = False       # this worker has compiled what its tasks need (its first one ran under the lock)
+
+
 def _run_in_worker(config: StudyConfig, estimator: str, trials: list[int]) -> list[TrialResult]:
+    """run_task in a local worker. While numba's cache lacks the core, the first worker to need it compiles it
+    under warmup.compile_lock and the others wait for its cache instead of compiling it too (each worker at
+    most once: where the cache cannot be written, each compiles for itself as before)."""
+    global _COMPILED_HERE
+    from .numba_cache import core_is_cached
+    if estimator not in PEERS and not _COMPILED_HERE and not core_is_cached():
+        from .warmup import compile_lock
+        with compile_lock():
+            if not core_is_cached():
+                _COMPILED_HERE = True
+                return run_task(_WORKER_LOG, config, estimator, trials)
     return run_task(_WORKER_LOG, config, estimator, trials)
+
+
+def cold_order(todo: list[tuple[str, list[int]]]) -> list[tuple[str, list[int]]]:
+    """The tasks' order while the core is not compiled yet: one compiled task first (its worker compiles the
+    core), then GTSAM's peers (they need no compiled code: the other workers run them meanwhile), then the rest
+    in their order."""
+    first = next((i for i, (est, _) in enumerate(todo) if est not in PEERS), None)
+    if first is None:
+        return list(todo)
+    peers = [t for t in todo if t[0] in PEERS]
+    rest = [t for i, t in enumerate(todo) if t[0] not in PEERS and i != first]
+    return [todo[first]] + peers + rest
 
 
 @dataclass
@@ -328,6 +354,10 @@ def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, 
             client.close()
     else:
         n = min(workers or os.cpu_count() or 1, len(todo))      # no more processes than tasks (how says it)
+        if n > 1:
+            from .numba_cache import core_is_cached
+            if not core_is_cached():
+                todo = cold_order(todo)
         if n == 1:
             for i, (e, tr) in enumerate(todo):
                 collect(run_task(log, config, e, tr), i)

@@ -17,6 +17,25 @@ from pathlib import Path
 
 STARTED: list[int] = []          # the pid of the warm-up this process started (start)
 LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-warmup-{os.getuid() if hasattr(os, 'getuid') else 0}.pid"
+COMPILE_LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-compile-{os.getuid() if hasattr(os, 'getuid') else 0}.lock"
+
+
+@contextlib.contextmanager
+def compile_lock():
+    """Held by the one process that compiles the core while others that need it wait for its cache (a study's
+    workers): an exclusive lock (flock) on a file beside the temporary files, released when the holder ends
+    even if it fails; no lock where the platform has no flock."""
+    try:
+        import fcntl
+    except ImportError:                      # (Windows: each process compiles for itself, as before)
+        yield
+        return
+    with open(COMPILE_LOCK, "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
 
 
 def running() -> int | None:

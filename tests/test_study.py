@@ -111,6 +111,49 @@ def test_both_smoothers_share_their_front_end():
     assert out["fixed-lag"].note == "" and np.isfinite(out["fixed-lag"].summary["rmse_yaw_deg"])
 
 
+def test_a_cold_study_compiles_once_while_the_peers_run(monkeypatch):
+    """While numba's cache lacks the core: one compiled task first, GTSAM's peers next (no compiled code), the
+    rest after; a worker's first compiled task runs under the compile lock, which it takes at most once, and
+    not at all once the cache holds the core; the lock excludes another process."""
+    import subprocess
+    import sys
+
+    from drs_smoother import study, warmup
+    todo = [("fixed-lag+batch", [0]), ("fixed-lag+batch", [1]), ("gtsam-legged-fls", [0]), ("proposed", [0, 1]),
+            ("gtsam-legged-iekf", [0])]
+    assert study.cold_order(todo) == [todo[0], todo[2], todo[4], todo[1], todo[3]]
+    assert study.cold_order([todo[2]]) == [todo[2]]
+    ran, locked, cached = [], [], [False]
+    monkeypatch.setattr(study, "run_task", lambda log, cfg, est, tr: ran.append((est, locked[-1] if locked else None)))
+    monkeypatch.setattr("drs_smoother.numba_cache.core_is_cached", lambda: cached[0])
+
+    class Lock:
+        def __enter__(self):
+            locked.append(True)
+
+        def __exit__(self, *exc):
+            locked.append(False)
+    monkeypatch.setattr(warmup, "compile_lock", Lock)
+    monkeypatch.setattr(study, "_COMPILED_HERE", False)
+    cfg = StudyConfig(trials=2)
+    study._run_in_worker(cfg, "gtsam-legged-fls", [0])            # a peer: no lock
+    study._run_in_worker(cfg, "batch", [0])                       # the first compiled task: under the lock
+    study._run_in_worker(cfg, "fixed-lag", [1])                   # this worker has compiled: no lock again
+    assert ran == [("gtsam-legged-fls", None), ("batch", True), ("fixed-lag", False)]
+    monkeypatch.setattr(study, "_COMPILED_HERE", False)
+    cached[0] = True
+    study._run_in_worker(cfg, "proposed", [0])                    # the cache holds the core: no lock
+    assert len(locked) == 2
+    code = ("import fcntl, sys; f = open(sys.argv[1], 'a')\n"
+            "try:\n    fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB); print('free')\n"
+            "except BlockingIOError:\n    print('held')")
+    monkeypatch.undo()
+    with warmup.compile_lock():
+        held = subprocess.run([sys.executable, "-c", code, str(warmup.COMPILE_LOCK)], capture_output=True, text=True)
+    free = subprocess.run([sys.executable, "-c", code, str(warmup.COMPILE_LOCK)], capture_output=True, text=True)
+    assert (held.stdout.strip(), free.stdout.strip()) == ("held", "free")
+
+
 def test_study_on_a_recorded_log(tmp_path, capsys):
     """study --log: a recording with groundtruth.csv (here a simulated one on disk, its clock starting at
     1000 s) instead of a simulated log; the initial errors are drawn around its ground truth where the
