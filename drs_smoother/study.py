@@ -23,7 +23,7 @@ import numpy as np
 
 from .atomic import atomic_open
 from .errors import SettingError
-from .estimators import ESTIMATORS, PEERS
+from .estimators import ESTIMATORS, PEERS, SMOOTHERS
 from .evaluation import Summary, TrajectoryErrors, groundtruth_at, summarize, summary_rows, trajectory_errors
 from .inekf import VARIANTS, FilterConfig, InitialState, run_filter
 from .inekf.filter import prior_covariance
@@ -141,7 +141,6 @@ def _result(estimator, trial, t, R, v, p, log, config, t_grid, seconds) -> Trial
                        asdict(summarize(err, settle_s=config.settle_s)), seconds)
 
 
-SMOOTHERS = ("fixed-lag", "batch")
 BOTH_SMOOTHERS = "+".join(SMOOTHERS)      # one task: both smoothers of a trial on one run of their front end
 
 

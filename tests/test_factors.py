@@ -150,7 +150,9 @@ def test_foot_motion_carries_each_sample_with_the_surfaces_motion():
     two = FootVelocityHistory(2, 1.0)
     two.extend(t, v2)
     u = np.array([0.5, 0.0, 0.0])
-    sv = lambda time: rocking.point_velocity(time, x, u)                       # noqa: E731
+    def sv(time):                                                             # the surface point's velocity
+        a_s, W = rocking.velocity_field(time, u)
+        return a_s + W @ x
     ts = two.t.a
     i0, i1 = max(int(np.searchsorted(ts, t0, side="right")) - 1, 0), int(np.searchsorted(ts, t1, side="right"))
     edges = np.clip(np.concatenate([[t0], ts[i0 + 1:i1], [t1]]), t0, t1)

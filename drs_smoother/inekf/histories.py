@@ -235,18 +235,12 @@ class SurfaceHistory:
 
     def velocity_field(self, t: float, u_belt_surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(a, W): the surface's material velocity at world point x is a + W x (W = w_s^, a = v_s - w_s x p_s +
-        R_s u_belt), the twist first-order between samples as point_velocity's (surface_velocity_field, the
-        loop's own: the smoothers' factors are built with it)."""
+        R_s u_belt), the twist first-order between samples (surface_motion_at, as the filter's v~d: a held twist
+        lags by half the stream's period; surface_velocity_field, the loop's own: the smoothers' factors are built
+        with it)."""
         aW = surface_velocity_field(self.t.buffer, self.R.buffer, self.p.buffer, self.v.buffer, self.w.buffer,
                                     self.t.n, float(t), np.ascontiguousarray(u_belt_surface, dtype=float), True)
         return aW[:, 0], aW[:, 1:]
-
-    def point_velocity(self, t: float, x_world: np.ndarray, u_belt_surface: np.ndarray) -> np.ndarray:
-        """World velocity of the surface material point at x_world: v_s + w_s x (x - p_s) + R_s u_belt, the
-        twist first-order between samples (surface_motion_at, as the filter's v~d: a held twist lags by half
-        the stream's period)."""
-        a, W = self.velocity_field(t, u_belt_surface)
-        return a + W @ np.asarray(x_world, float)
 
 
 class FootVelocityHistory:

@@ -241,9 +241,10 @@ class OnlineFixedLag:
             _set_counts((data.fv.t, data.fv.v), n_fv[n])
             _set_counts(camera_arrays, n_cam[n])
             data.has_fv = bool(n_fv[n])
-            if j in states:
+            kept = j in states
+            if kept:
                 self._front_state[j] = states.pop(j)
-            self._keyframe(j, state_kept=j in self._front_state)
+            self._keyframe(j, state_kept=kept)
             if self.progress is not None and n % every == 0:
                 self.progress[0]("fixed-lag", n / len(keyframes))
         self._lag_out_window()
