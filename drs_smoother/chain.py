@@ -194,11 +194,24 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
     F = sole_joint.shape[0]
     p_out, n_out = np.empty((N, F, 3)), np.empty((N, F, 3))
     cov_p, cov_r = np.empty((N, F, 3, 3)), np.empty((N, F, 3, 3))
-    Jp = np.empty((N, F, 3, nq))
-    R_out, Jr = np.empty((N, F, 3, 3)), np.empty((F, 3, nq))
+    Jp, R_out = np.empty((N, F, 3, nq)), np.empty((N, F, 3, 3))
+    sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+                           p_j_sole, var_q, 0, p_out, n_out, cov_p, cov_r, Jp, R_out)
+    return p_out, n_out, cov_p, cov_r, Jp, R_out
+
+
+@njit(cache=True)
+def sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+                           p_j_sole, var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out):
+    """sole_measurements_batch's arrays of Q (N, nq) into rows row0 .. row0 + N of the given ones (the streaming
+    filter's buffers)."""
+    N, nq = Q.shape
+    F = sole_joint.shape[0]
+    Jr = np.empty((F, 3, nq))
     work = _work(parent.shape[0], nq)
-    for n in range(N):
-        _sole_sample(Q[n], parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+    for k in range(N):
+        n = row0 + k
+        _sole_sample(Q[k], parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                      p_j_sole, work, p_out[n], R_out[n], Jp[n], Jr)
         R1 = R_out[n]
         for f in range(F):
@@ -210,4 +223,3 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
                         a += Jp[n, f, i, c] * Jp[n, f, j, c]
                         b += Jr[f, i, c] * Jr[f, j, c]
                     cov_p[n, f, i, j], cov_r[n, f, i, j] = var_q * a, var_q * b
-    return p_out, n_out, cov_p, cov_r, Jp, R_out

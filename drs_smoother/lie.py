@@ -145,24 +145,29 @@ def quat_wxyz_to_rotation(q: np.ndarray) -> np.ndarray:
 
 @njit(cache=True)
 def _quat_rotations(q):
-    """(N, 3, 3) rotations of (N, 4) quaternions (w, x, y, z), compiled (the streaming filter converts one
-    surface sample at a time)."""
+    """(N, 3, 3) rotations of (N, 4) quaternions (w, x, y, z), compiled."""
     R = np.empty((q.shape[0], 3, 3))
     for i in range(q.shape[0]):
-        s = np.sqrt(q[i, 0] ** 2 + q[i, 1] ** 2 + q[i, 2] ** 2 + q[i, 3] ** 2)
-        if s == 0.0:
-            s = np.nan                  # no rotation: NaN, as NumPy's division gave
-        w, x, y, z = q[i, 0] / s, q[i, 1] / s, q[i, 2] / s, q[i, 3] / s
-        R[i, 0, 0] = 1 - 2 * (y * y + z * z)
-        R[i, 0, 1] = 2 * (x * y - w * z)
-        R[i, 0, 2] = 2 * (x * z + w * y)
-        R[i, 1, 0] = 2 * (x * y + w * z)
-        R[i, 1, 1] = 1 - 2 * (x * x + z * z)
-        R[i, 1, 2] = 2 * (y * z - w * x)
-        R[i, 2, 0] = 2 * (x * z - w * y)
-        R[i, 2, 1] = 2 * (y * z + w * x)
-        R[i, 2, 2] = 1 - 2 * (x * x + y * y)
+        quat_rotation_into(q[i, 0], q[i, 1], q[i, 2], q[i, 3], R[i])
     return R
+
+
+@njit(cache=True, inline="always")
+def quat_rotation_into(qw, qx, qy, qz, R):
+    """R (3, 3) <- the rotation of the quaternion (w, x, y, z) normalised (NaN for a zero one), compiled."""
+    s = np.sqrt(qw ** 2 + qx ** 2 + qy ** 2 + qz ** 2)
+    if s == 0.0:
+        s = np.nan                  # no rotation: NaN, as NumPy's division gave
+    w, x, y, z = qw / s, qx / s, qy / s, qz / s
+    R[0, 0] = 1 - 2 * (y * y + z * z)
+    R[0, 1] = 2 * (x * y - w * z)
+    R[0, 2] = 2 * (x * z + w * y)
+    R[1, 0] = 2 * (x * y + w * z)
+    R[1, 1] = 1 - 2 * (x * x + z * z)
+    R[1, 2] = 2 * (y * z - w * x)
+    R[2, 0] = 2 * (x * z - w * y)
+    R[2, 1] = 2 * (y * z + w * x)
+    R[2, 2] = 1 - 2 * (x * x + y * y)
 
 
 def so3_log(R: np.ndarray) -> np.ndarray:

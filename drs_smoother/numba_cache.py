@@ -149,3 +149,25 @@ def njit(*args, **kwargs):
         invalidate_if_sources_changed()
     from numba import njit as numba_njit
     return numba_njit(*args, **kwargs)
+
+
+class CompiledCall:
+    """A compiled function called through numba's compiled entry point for its arguments' types, which skips the
+    dispatcher's typing of every argument at each call (the streaming filter's loop takes ~80 arrays: about 10 us
+    per IMU sample). The caller gives a key that changes whenever an argument's type may (a buffer made or
+    replaced, another layout): on a new key the dispatcher runs the call (compiling or loading it if need be) and
+    the entry point of the arguments' types is looked up; a function run as plain Python (interpret_uncompiled)
+    is called as it is."""
+
+    def __init__(self, dispatcher):
+        self.dispatcher = dispatcher
+        self.key, self.entry = None, None
+
+    def __call__(self, key, args: tuple):
+        if key == self.key:
+            return self.entry(*args)
+        result = self.dispatcher(*args)
+        overloads = getattr(self.dispatcher, "overloads", None)
+        cres = None if overloads is None else overloads.get(tuple(self.dispatcher.typeof_pyval(a) for a in args))
+        self.key, self.entry = (key, cres.entry_point) if cres is not None else (None, None)
+        return result

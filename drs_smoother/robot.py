@@ -132,13 +132,18 @@ class RobotModel:
         estimators take."""
         return sole_measurements_batch(*self._chain_args(Q), float(encoder_std_rad) ** 2)
 
+    def chain_arrays(self) -> tuple:
+        """The chain's arrays as chain.py's compiled functions take them after the joint vectors Q (their other
+        arguments: chain.sole_measurements_into writes a batch into given buffers)."""
+        c = self.chain
+        return (c.parent, c.R_parent_joint, c.p_parent_joint, c.S_joint, c.q_index, *self._imu_frame,
+                *self._sole_frames)
+
     def _chain_args(self, Q: np.ndarray) -> tuple:
         Q = np.ascontiguousarray(Q, dtype=float)
         if Q.ndim != 2 or Q.shape[1] != self.nq:
             raise DrsError(f"{self.urdf_path}: expected joint vectors of {self.nq} angles, got shape {Q.shape}")
-        c = self.chain
-        return (Q, c.parent, c.R_parent_joint, c.p_parent_joint, c.S_joint, c.q_index, *self._imu_frame,
-                *self._sole_frames)
+        return (Q, *self.chain_arrays())
 
     # ------------------------------------------------------------------ inverse kinematics
 

@@ -91,3 +91,18 @@ def test_measurements_are_the_kinematics_with_encoder_covariances(tmp_path):
     np.testing.assert_array_equal(Jp2, Jp)
     np.testing.assert_allclose(cov_p, 1e-4 * Jp @ np.swapaxes(Jp, -1, -2), rtol=1e-13, atol=1e-18)
     np.testing.assert_allclose(cov_r, 1e-4 * Jr @ np.swapaxes(Jr, -1, -2), rtol=1e-13, atol=1e-18)
+
+
+def test_measurements_into_given_rows_are_the_batchs(tmp_path):
+    """chain.sole_measurements_into (the streaming filter's: a batch of readings into its buffers' rows) writes
+    rows row0 .. row0 + N exactly as sole_measurements_batch returns them, and nothing else."""
+    from drs_smoother.chain import sole_measurements_into
+    rng = np.random.default_rng(8)
+    robot = RobotModel(_random_urdf(rng, tmp_path / "r.urdf"), "imu", {f"f{k}": f"sole{k}" for k in range(2)})
+    Q = rng.uniform(-2.0, 2.0, (3, robot.nq))
+    ref = robot.sole_measurements_batch(Q, 0.02)
+    out = tuple(np.full((7,) + a.shape[1:], -7.0) for a in ref)
+    sole_measurements_into(Q, *robot.chain_arrays(), 0.02 ** 2, 2, *out)
+    for a, b in zip(out, ref):
+        np.testing.assert_array_equal(a[2:5], b)
+        assert (a[:2] == -7.0).all() and (a[5:] == -7.0).all()

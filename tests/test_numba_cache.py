@@ -69,3 +69,30 @@ def test_an_unusable_numba_cache_dir_falls_back_beside_the_sources_as_numba_does
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "new-folder"))
     folders, stamp = numba_cache.cache_locations()
     assert stamp.parent.parent == tmp_path / "new-folder" and (tmp_path / "new-folder").is_dir()
+
+
+def test_a_compiled_call_goes_through_the_entry_point_of_its_keys_types():
+    """numba_cache.CompiledCall: the first call of a key through the dispatcher, the next ones through the compiled
+    entry point of those arguments' types (the same results); a new key (here: arguments of another layout and
+    type) goes through the dispatcher again; a plain Python function is called as it is."""
+    import numpy as np
+    from numba import njit
+
+    @njit
+    def weighted(a, w):
+        s = 0.0
+        for i in range(a.shape[0]):
+            s += a[i] * w
+        return s
+
+    call = numba_cache.CompiledCall(weighted)
+    a = np.arange(6.0)
+    assert call("c", (a, 2.0)) == 30.0
+    assert call.key == "c" and call.entry is not None
+    assert call("c", (a + 1.0, 0.5)) == 10.5                     # through the entry point
+    strided = np.arange(12.0)[::2]                               # another layout: another key, another overload
+    assert call("a", (strided, 2.0)) == 60.0
+    assert call.key == "a" and len(weighted.overloads) == 2
+    assert call("a", (np.arange(12.0)[1::2], 1.0)) == 36.0
+    plain = numba_cache.CompiledCall(weighted.py_func)
+    assert plain("x", (a, 1.0)) == 15.0 and plain.entry is None and plain.key is None

@@ -241,6 +241,63 @@ def test_bad_measurements_give_one_line_errors(log):
             call()
 
 
+def test_joints_readings_are_computed_with_their_batch_and_read_back_when_asked(log):
+    """add_joints keeps the reading and computes the kinematics of a batch's readings in one compiled call before
+    the loop: the same estimates as each reading's kinematics handed over by add_kinematics, last_kinematics the
+    latest reading's; the contact model's step and probability are read from the loop's outputs when asked
+    (after many batches: the latest sample's, as when asked at every sample); a batch that mixes a joints
+    reading with a sample without orientations is refused as such samples always were."""
+    from drs_smoother.inekf.inputs import joint_kinematics
+    from drs_smoother.inekf.online import KinematicsSample
+    cfg = FilterConfig()
+    init = default_initial_state(log, cfg, False)
+    robot = log.robot_model()
+    a, b, c = (OnlineFilter(log.metadata, cfg, init, robot=robot) for _ in range(3))
+    enc = a.noise["encoder"]
+    steps_b = []
+    for t, kind, r in _measurements(log):
+        if kind == KINEMATICS:
+            q = log.joints.q[r]
+            a.add_joints(t, q)
+            b.add_kinematics(t, KinematicsSample(*joint_kinematics(robot, q, enc)))
+            c.add_joints(t, q)
+            steps_b.append((b.last_step, b.last_p_contact.copy()))     # b asked at every sample
+            np.testing.assert_array_equal(c.last_kinematics.p_base_sole, b.last_kinematics.p_base_sole)
+        else:
+            for f in (a, b, c):
+                send(f, log, t, kind, r)
+        if kind == IMU and r % 7 == 0:
+            a.estimate()                                   # a asks rarely: batches of many events
+    ea, eb = a.estimate(), b.estimate()
+    np.testing.assert_array_equal(ea.p, eb.p)
+    np.testing.assert_array_equal(ea.P, eb.P)
+    assert a.last_step == steps_b[-1][0] and a.last_step is not None
+    np.testing.assert_array_equal(a.last_p_contact, steps_b[-1][1])
+    q = log.joints.q[-1]
+    np.testing.assert_array_equal(a.last_kinematics.J_pos, joint_kinematics(robot, q, enc)[4])
+    t_end = float(log.imu.t[-1]) + 1.0
+    a.add_joints(t_end, q)
+    from drs_smoother.errors import DrsError
+    with pytest.raises(DrsError, match="kinematics: cov_rot given for some samples and not for others"):
+        a.add_kinematics(t_end + 0.01, KinematicsSample(np.zeros((2, 3)), np.tile([0.0, 0.0, 1.0], (2, 1)),
+                                                        np.broadcast_to(np.eye(3), (2, 3, 3)), None, None))
+
+
+def test_a_streamed_surface_is_the_logs_to_the_last_bit(log):
+    """The surface samples appended one at a time (compiled: histories.surface_append) hold the rotations and
+    cumulative normals of a whole stream's extend, bit for bit (the streaming and log runs read the same numbers)."""
+    from drs_smoother.inekf.histories import SurfaceHistory
+    s = log.surface
+    one, whole = SurfaceHistory(np.array([0.0, 0.0, -9.81])), SurfaceHistory(np.array([0.0, 0.0, -9.81]))
+    q = s.quat_world_surface_wxyz * 1.0004                # not normalised (within the accepted 1e-3)
+    whole.extend(s.t, s.p_world_surface, q, s.v_world_surface, s.w_world_surface)
+    for i in range(len(s.t)):
+        one.append(s.t[i], s.p_world_surface[i], q[i], s.v_world_surface[i], s.w_world_surface[i])
+    assert len(one) == len(whole) == len(s.t)
+    for name in ("t", "R", "p", "v", "w", "n_sum"):
+        np.testing.assert_array_equal(getattr(one, name).a, getattr(whole, name).a)
+
+
 def test_streaming_inputs_are_copied_checked_and_consistent(log):
     """Measurements applied later than they arrive (batched until the next state query) keep the values
     they had when added; a foot count that differs from the metadata and biases given without being

@@ -14,8 +14,8 @@ import math
 
 import numpy as np
 
-from ..lie import quat_wxyz_to_rotation
-from ..numba_cache import njit
+from ..lie import quat_rotation_into, quat_wxyz_to_rotation
+from ..numba_cache import CompiledCall, njit
 from .kernel import small_matmul, small_matvec, so3_exp
 
 
@@ -156,6 +156,14 @@ class Growing:
         self._buf[self.n] = row
         self.n += 1
 
+    def reserve(self, n: int) -> None:
+        """Room for n rows (the buffer replaced when it has less, or is the caller's)."""
+        if n > len(self._buf) or self._shared:
+            grown = np.empty((max(n, 2 * len(self._buf)),) + self._buf.shape[1:], self._buf.dtype)
+            grown[:self.n] = self._buf[:self.n]
+            self._buf, self._shared = grown, False
+            Growing.epoch += 1
+
     def extend(self, rows: np.ndarray) -> None:
         rows = np.asarray(rows, self._buf.dtype)
         if self.n == 0 and len(rows) and rows.shape[1:] == self._buf.shape[1:] and rows.flags.c_contiguous:
@@ -163,11 +171,7 @@ class Growing:
             Growing.epoch += 1
             return
         need = self.n + len(rows)
-        if need > len(self._buf) or self._shared:
-            grown = np.empty((max(need, 2 * len(self._buf)),) + self._buf.shape[1:], self._buf.dtype)
-            grown[:self.n] = self._buf[:self.n]
-            self._buf, self._shared = grown, False
-            Growing.epoch += 1
+        self.reserve(need)
         self._buf[self.n:need] = rows
         self.n = need
 
@@ -181,6 +185,19 @@ class Growing:
         return self._buf
 
 
+@njit(cache=True)
+def surface_append(t_buf, R_buf, p_buf, v_buf, w_buf, n_buf, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz):
+    """Row n of a surface history's buffers (SurfaceHistory.append) <- one sample: its rotation from the
+    quaternion (normalised), the cumulative sum of the normals (R e3)."""
+    t_buf[n] = t
+    p_buf[n, 0], p_buf[n, 1], p_buf[n, 2] = px, py, pz
+    v_buf[n, 0], v_buf[n, 1], v_buf[n, 2] = vx, vy, vz
+    w_buf[n, 0], w_buf[n, 1], w_buf[n, 2] = wx, wy, wz
+    quat_rotation_into(qw, qx, qy, qz, R_buf[n])
+    for c in range(3):
+        n_buf[n, c] = R_buf[n, c, 2] + n_buf[n - 1, c] if n else R_buf[n, c, 2]
+
+
 class SurfaceHistory:
     """surface.csv samples: pose, origin velocity and angular velocity in the world."""
 
@@ -192,16 +209,26 @@ class SurfaceHistory:
         # 'up' (against gravity); without gravity (the relative form: relative.py) the surface frame's z axis
         self.up = -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
         self._cache = None
+        self._append = CompiledCall(surface_append)         # (append: its key, the buffers and their room)
+        self._key, self._buffers, self._room = None, (), 0
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
-        R = quat_wxyz_to_rotation(q_wxyz)
-        n = self.n_sum.n
-        self.t.append(t)
-        self.p.append(p)
-        self.v.append(v)
-        self.w.append(w)
-        self.R.append(R)
-        self.n_sum.append(R[:, 2] + self.n_sum.buffer[n - 1] if n else R[:, 2])
+        """One sample: position, orientation (w, x, y, z; normalised), velocity, angular velocity, world (arrays)."""
+        self.append_values(t, (*np.asarray(p, float).tolist(), *np.asarray(q_wxyz, float).tolist(),
+                               *np.asarray(v, float).tolist(), *np.asarray(w, float).tolist()))
+
+    def append_values(self, t: float, values) -> None:
+        """One sample as 13 floats: p (3), q_wxyz (4), v (3), w (3) (the compiled surface_append)."""
+        n = self.t.n
+        out = (self.t, self.R, self.p, self.v, self.w, self.n_sum)
+        if self._key != Growing.epoch or n >= self._room:
+            for g in out:
+                g.reserve(n + 1)
+            self._room = min(len(g.buffer) for g in out)
+            self._key, self._buffers = Growing.epoch, tuple(g.buffer for g in out)
+        self._append(self._key, (*self._buffers, n, float(t), *values))
+        for g in out:
+            g.n = n + 1
 
     def extend(self, t, p, q_wxyz, v, w) -> None:
         R = quat_wxyz_to_rotation(np.asarray(q_wxyz, float))

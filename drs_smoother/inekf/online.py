@@ -41,6 +41,7 @@ import numpy as np
 
 from ..contact_forces import force_trigger
 from ..errors import DrsError, SettingError
+from ..numba_cache import CompiledCall
 from .setup import SensorSetup, sensor_setup
 from . import engine
 from .config import (FilterConfig, InitialState, attitude_initial_state, estimates_bias, resolve_noise,
@@ -111,11 +112,14 @@ class OnlineFilter:
         self._batch = EventBatch(len(kinds))     # released events not yet through the loop
         self._streams_tuple, self._streams_epoch = (), -1     # _streams' kept tuple
         self._loop = engine.loop_for(kinds)
+        self._loop_entry = CompiledCall(self._loop) if kinds is REGISTRY else None    # the streaming calls' (_run)
         self.outputs = outputs
         self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
         self._last_p_contact = np.ones(F)   # the measured contacts' probability there (contact_probability)
+        self._kept_step = None      # (outputs, row) to read them from (_read_kept_step)
+        self._per_batch = [h for h in self.histories if h.per_batch]
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
         if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
@@ -146,14 +150,21 @@ class OnlineFilter:
         self._push(t, code, self.kinds.modules[code].payload(self, *args))
 
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
-        self.add("imu", t, gyro_base, accel_base)
+        self._push(t, IMU, self.kinds.modules[IMU].payload(self, gyro_base, accel_base))
 
     def add_joints(self, t: float, q) -> None:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
         if self.robot is None:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
-        p, n, cov_pos, cov_rot, J_pos, R = joint_kinematics(self.robot, vector(q, (self.robot.nq,), "add_joints: q"),
-                                                            self.noise["encoder"])
+        q = vector(q, (self.robot.nq,), "add_joints: q")
+        if self._at_once():             # the reading kept, its kinematics computed with the batch's (stage)
+            t = float(t)
+            if self.events.accept(t, KINEMATICS):
+                self._batch.add(t, KINEMATICS, self.histories[KINEMATICS].append_joints(q.copy()))
+                if self.recorder is not None:
+                    self._process_pending()
+            return
+        p, n, cov_pos, cov_rot, J_pos, R = joint_kinematics(self.robot, q, self.noise["encoder"])
         # the arrays are this call's own (no copy) and of the model's shapes (no check)
         self._push(t, KINEMATICS, KinematicsSample(p, n, cov_pos, cov_rot, J_pos, R))
 
@@ -177,21 +188,21 @@ class OnlineFilter:
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None, R))
 
     def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
-        self.add("kinematics", t, sample)
+        self._push(t, KINEMATICS, self.kinds.modules[KINEMATICS].payload(self, sample))
 
     def add_contacts(self, t: float, flags) -> None:
-        self.add("contacts", t, flags)
+        self._push(t, CONTACTS, self.kinds.modules[CONTACTS].payload(self, flags))
 
     def add_foot_velocity(self, t: float, v_world) -> None:
-        self.add("foot_velocity", t, v_world)
+        self._push(t, FOOT_VELOCITY, self.kinds.modules[FOOT_VELOCITY].payload(self, v_world))
 
     def add_camera_pose(self, t: float, R_world_base, p_world_base, cov) -> None:
         """The base's world pose measured by the camera at t (vision.base_pose): cov (6, 6) over
         [rotation error (world, R_meas = Exp(n) R), position]."""
-        self.add("camera_pose", t, R_world_base, p_world_base, cov)
+        self._push(t, CAMERA_POSE, self.kinds.modules[CAMERA_POSE].payload(self, R_world_base, p_world_base, cov))
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
-        self.add("surface", t, p, q_wxyz, v, w)
+        self._push(t, SURFACE, self.kinds.modules[SURFACE].payload(self, p, q_wxyz, v, w))
 
     def add_foot_force(self, t: float, force_n) -> None:
         """Each foot's normal force (F,) in N (NaN: no reading): the contact probability's prior (with
@@ -297,6 +308,7 @@ class OnlineFilter:
         """The contact model's step (support.SupportStep / contacts.ColumnsStep) at the latest applied
         kinematics sample (None: skipped, before the first IMU sample)."""
         self._process_pending()
+        self._read_kept_step()
         return self._last_step
 
     @property
@@ -304,6 +316,7 @@ class OnlineFilter:
         """(F,) the measured contacts' probability at the latest applied kinematics sample (1: not computed,
         FilterConfig.contact_probability off, or the foot not measured)."""
         self._process_pending()
+        self._read_kept_step()
         return self._last_p_contact
 
     def apply_pending(self) -> None:
@@ -332,11 +345,10 @@ class OnlineFilter:
                            reg.loop(self._config_array, self.g, self.u_belt, self.surface.up), self._streams(),
                            held[0], held[1], t - t_est)
             t_est = t
-        n_std = 12 + (6 if self.with_bias else 0)
         d, foot = self.contacts.reported(st, registers)
         return OnlineEstimate(t_est, st.R.copy(), st.v.copy(), st.p.copy(), d.copy(),
-                              None if st.bias is None else st.bias.copy(), self.contacts.reported_covariance(st, n_std),
-                              foot)
+                              None if st.bias is None else st.bias.copy(),
+                              self.contacts.reported_covariance(st, 18 if self.with_bias else 12), foot)
 
     @property
     def t_cur(self) -> float:
@@ -387,9 +399,13 @@ class OnlineFilter:
         return self.stats.nis_per_dof
 
     # ------------------------------------------------------------------ internals
+    def _at_once(self) -> bool:
+        """Whether a measurement arriving now is released at once (no tolerance, initialised, nothing buffered)."""
+        return self.tolerance_s == 0.0 and self._state is not None and not self.events.pending()
+
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
-        if self.tolerance_s == 0.0 and self._state is not None and not self.events.pending():
+        if self._at_once():
             if self.events.accept(t, kind):      # released at once, nothing buffered to order it against
                 self._apply(t, kind, payload)
             return
@@ -495,11 +511,17 @@ class OnlineFilter:
         else:
             si[rg.I_BASE_IMU], si[rg.I_BASE_KIN] = si[rg.I_N_IMU], si[rg.I_N_KIN]
             out = self._scratch_outputs(n_imu, n_kin)
+        d, P = st.d, st.P
+        args = (n_events, times, kinds, rows, d, P, self._grouped_state, self._grouped_registers, self._streams(),
+                out.loop())
         try:
-            st.d, st.P = self._loop(n_events, times, kinds, rows, st.d, st.P, self._grouped_state,
-                                    self._grouped_registers, self._streams(), out.loop())
+            if self._loop_entry is not None and times is self._batch.t:
+                st.d, st.P = self._loop_entry((Growing.epoch, id(out), d.flags.c_contiguous, P.flags.c_contiguous),
+                                              args)
+            else:
+                st.d, st.P = self._loop(*args)
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
-            raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[-1]:.6f} s") from None
+            raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[n_events - 1]:.6f} s") from None
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
         """Outputs for a batch of released events (without `outputs`): grown as needed, reused."""
@@ -508,6 +530,7 @@ class OnlineFilter:
             size = max(8, n_imu, n_kin)
             sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, self.with_bias, 10 ** 9, True, self.F,
                                                10 ** 9)
+            sc.cov_slot[:] = sc.std_slot[:] = -1        # no covariance kept: estimate() reads the state's
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:
@@ -530,26 +553,41 @@ class OnlineFilter:
         n = batch.n
         if n == 0:
             return
-        reg = self._registers
-        n_imu, n_kin = int(reg.si[rg.I_N_IMU]), int(reg.si[rg.I_N_KIN])
+        si = self._registers.si
+        n_imu, n_kin = int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])
         n_kin_batch = batch.count[KINEMATICS]
-        first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         out = self.outputs
+        if self.recorder is not None:
+            first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         try:
+            if n_kin_batch:
+                self.histories[KINEMATICS].stage()
             self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
+        except BaseException:
+            if n_kin_batch and self._kept_step is not None:
+                self._kept_step = None          # its rows may be overwritten: the step and probability unknown
+                self._last_step, self._last_p_contact = None, np.ones(self.F)
+            raise
         finally:
             batch.clear()
-            for h in self.histories:
-                if h.per_batch:
-                    h.clear()
-        if n_kin_batch:
-            j = n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1
-            kept = out if out is not None else self._scratch
+            for h in self._per_batch:
+                h.clear()
+        if n_kin_batch:     # the contact model's step and probability of the latest sample, read when asked
+            self._kept_step = (out, n_kin + n_kin_batch - 1) if out is not None else (self._scratch, n_kin_batch - 1)
+        imu = self.histories[IMU]
+        if out is None and imu.gyro.n > 1024:
+            self._compact_imu()
+        if self.recorder is not None:           # one event
+            if first_kind == IMU and si[rg.I_N_IMU] > n_imu:
+                self.recorder.imu(n_imu, first_t, self)
+            elif first_kind == KINEMATICS and si[rg.I_N_KIN] > n_kin:
+                self.recorder.kinematics(n_kin, first_t, self)
+
+    def _read_kept_step(self) -> None:
+        """last_step and last_p_contact from the outputs' rows of the latest kinematics sample (kept until
+        asked: the next batch with kinematics writes over the scratch outputs' rows only after this is read)."""
+        if self._kept_step is not None:
+            kept, j = self._kept_step
             self._last_step = self.contacts.recorded_step(kept, j)
             self._last_p_contact = kept.st_p_contact[j].copy()
-        self._compact_imu()
-        if self.recorder is not None:           # one event
-            if first_kind == IMU and reg.si[rg.I_N_IMU] > n_imu:
-                self.recorder.imu(n_imu, first_t, self)
-            elif first_kind == KINEMATICS and reg.si[rg.I_N_KIN] > n_kin:
-                self.recorder.kinematics(n_kin, first_t, self)
+            self._kept_step = None

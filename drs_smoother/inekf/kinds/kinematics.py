@@ -20,6 +20,9 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..contact_models import contact_probability as cp
+from ...chain import sole_measurements_into
+from ...numba_cache import CompiledCall
+from ..inputs import joint_kinematics
 from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at, surface_velocity_field
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
@@ -118,21 +121,71 @@ class History:
         self.rot = Growing((F, 3, 3), 16)
         self.J: Growing | None = None
         self.present = (False, False, False, False)     # n_base_sole, cov_rot, J_pos, R_base_sole of the batch's
-        self.last: KinematicsSample | None = None   # the latest sample appended
+        self._last: KinematicsSample | None = None  # the latest sample appended (None: of the latest joints, _last_q)
+        self._last_q = None
         self._rows = None                           # a log's window (use_rows)
+        self.robot, self.encoder_std_rad = f.robot, f.noise.get("encoder", 0.0)
+        self.q: Growing | None = None               # joints readings whose kinematics are not computed yet
+        self._chain_call = CompiledCall(sole_measurements_into)      # (stage: its key, arguments, room)
+        self._chain_key, self._chain_rest, self._buffers, self._room = None, (), (), 0
+
+    @property
+    def last(self) -> KinematicsSample | None:
+        """The latest sample appended (of joints: their kinematics, computed when asked)."""
+        if self._last is None and self._last_q is not None:
+            self._last = KinematicsSample(*joint_kinematics(self.robot, self._last_q, self.encoder_std_rad))
+        return self._last
+
+    def append_joints(self, q: np.ndarray) -> int:
+        """A joints reading (nq,) through the robot model: its kinematics are computed with the batch's other
+        readings, in one compiled call (stage), before the loop reads them; returns its row."""
+        if self.p.n == 0 and (self.q is None or self.q.n == 0):
+            self._begin_batch((True, True, True, True), (self.F, 3, len(q)))
+        elif self.present != (True, True, True, True):
+            self._mixed((True, True, True, True))
+        if self.q is None:
+            self.q = Growing((len(q),), 16)
+        self.q.append(q)
+        self._last, self._last_q = None, q
+        return self.p.n + self.q.n - 1
+
+    def stage(self) -> None:
+        """The pending joints readings' kinematics (inputs.joint_kinematics_batch) into the batch's rows."""
+        if self.q is None or self.q.n == 0:
+            return
+        k, n = self.q.n, self.p.n
+        self.q.n = 0
+        out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
+        if self._chain_key != Growing.epoch or n + k > self._room:
+            for g in out:
+                g.reserve(n + k)
+            self._room = min(len(g.buffer) for g in out)
+            self._chain_key = Growing.epoch
+            self._chain_rest = (*self.robot.chain_arrays(), self.encoder_std_rad ** 2)
+            self._buffers = tuple(g.buffer for g in out)
+        self._chain_call(self._chain_key, (self.q.buffer[:k], *self._chain_rest, n, *self._buffers))
+        for g in out:
+            g.n = n + k
+
+    def _begin_batch(self, present: tuple, J_shape: tuple | None) -> None:
+        if present != self.present:
+            Growing.epoch += 1          # arrays() changes with it
+        self.present = present
+        if present[2] and (self.J is None or self.J.buffer.shape[1:] != J_shape):
+            self.J = Growing(J_shape, 16)
+
+    def _mixed(self, present: tuple):
+        name = ("n_base_sole", "cov_rot", "J_pos", "R_base_sole")[[a != b for a, b in zip(present, self.present)].index(True)]
+        raise DrsError(f"kinematics: {name} given for some samples and not for others")
 
     def append(self, t: float, sample: KinematicsSample) -> int:
+        self.stage()                    # (the joints readings before it first: rows in order)
         present = (sample.n_base_sole is not None, sample.cov_rot is not None, sample.J_pos is not None,
                    sample.R_base_sole is not None)
         if self.p.n == 0:
-            if present != self.present:
-                Growing.epoch += 1          # arrays() changes with it
-            self.present = present
-            if present[2] and (self.J is None or self.J.buffer.shape[1:] != sample.J_pos.shape):
-                self.J = Growing(sample.J_pos.shape, 16)
+            self._begin_batch(present, None if sample.J_pos is None else sample.J_pos.shape)
         elif present != self.present:
-            name = ("n_base_sole", "cov_rot", "J_pos", "R_base_sole")[[a != b for a, b in zip(present, self.present)].index(True)]
-            raise DrsError(f"kinematics: {name} given for some samples and not for others")
+            self._mixed(present)
         self.p.append(sample.p_base_sole)
         self.cov_pos.append(sample.cov_pos)
         if present[0]:
@@ -143,7 +196,7 @@ class History:
             self.J.append(sample.J_pos)
         if present[3]:
             self.rot.append(sample.R_base_sole)
-        self.last = sample
+        self._last, self._last_q = sample, None
         return self.p.n - 1
 
     def begin_log(self, log, kin) -> None:
@@ -167,10 +220,9 @@ class History:
                 self.rot.buffer if has_R else _zeros((cap, F, 3, 3)), has_R)
 
     def clear(self) -> None:
-        for g in (self.p, self.cov_pos, self.n, self.cov_rot, self.rot):
-            g.n = 0
-        if self.J is not None:
-            self.J.n = 0
+        for g in (self.p, self.cov_pos, self.n, self.cov_rot, self.rot, self.J, self.q):
+            if g is not None:
+                g.n = 0
 
 
 _ZEROS: dict = {}

@@ -9,7 +9,7 @@ from ...numba_cache import njit
 from ..histories import SurfaceHistory
 from ..registers import I_N_SURF
 from .counting import skip_nothing
-from .validation import vector
+from .validation import floats
 
 LABEL = "surface"
 CODE = 1
@@ -21,13 +21,14 @@ INNOVATIONS = ()
 skip = skip_nothing
 
 
-def payload(f, p, q_wxyz, v, w):
-    """Position (m), orientation (unit quaternion w, x, y, z), velocity (m/s), angular velocity (rad/s), world."""
-    q = vector(q_wxyz, (4,), "add_surface: q_wxyz")
-    norm = math.sqrt(sum(c * c for c in q.tolist()))
+def payload(f, p, q_wxyz, v, w) -> list:
+    """Position (m), orientation (unit quaternion w, x, y, z), velocity (m/s), angular velocity (rad/s), world:
+    their 13 values (History.append_values)."""
+    q = floats(q_wxyz, 4, "add_surface: q_wxyz")
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if abs(norm - 1.0) > 1e-3:
         raise DrsError(f"add_surface: quaternion norm {norm:.6f} is not 1")
-    return (vector(p, (3,), "add_surface: p"), q, vector(v, (3,), "add_surface: v"), vector(w, (3,), "add_surface: w"))
+    return floats(p, 3, "add_surface: p") + q + floats(v, 3, "add_surface: v") + floats(w, 3, "add_surface: w")
 
 
 class History(SurfaceHistory):
@@ -39,7 +40,7 @@ class History(SurfaceHistory):
         super().__init__(f.g)
 
     def append(self, t: float, payload) -> int:
-        super().append(t, *payload)
+        self.append_values(t, payload)
         return len(self) - 1
 
     def begin_log(self, log, kin) -> None:

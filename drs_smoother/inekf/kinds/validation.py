@@ -16,3 +16,14 @@ def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     if not math.isfinite(sum(a.ravel().tolist())) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
         raise DrsError(f"{what}: not finite ({a.tolist()})")
     return a
+
+
+def floats(x, n: int, what: str) -> list:
+    """x (n values) as a list of finite floats (vector's checks and messages; the streaming calls' fast path)."""
+    a = np.asarray(x, dtype=float)
+    if a.shape != (n,):
+        raise DrsError(f"{what}: expected shape {(n,)}, got {a.shape}")
+    values = a.tolist()
+    if not math.isfinite(sum(values)):
+        vector(a, (n,), what)          # one not finite: its message (else a sum that overflowed)
+    return values
