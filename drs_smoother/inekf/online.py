@@ -405,9 +405,11 @@ class OnlineFilter:
 
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
-        if self._at_once():
+        if self.tolerance_s == 0.0 and self._state is not None and not self.events.pending():     # (_at_once)
             if self.events.accept(t, kind):      # released at once, nothing buffered to order it against
-                self._apply(t, kind, payload)
+                self._batch.add(t, kind, self.histories[kind].append(t, payload))         # (_apply)
+                if self.recorder is not None:
+                    self._process_pending()
             return
         newer = t > self.events.newest
         if not self.events.push(t, kind, payload):
