@@ -281,6 +281,18 @@ def test_joints_readings_are_computed_with_their_batch_and_read_back_when_asked(
     with pytest.raises(DrsError, match="kinematics: cov_rot given for some samples and not for others"):
         a.add_kinematics(t_end + 0.01, KinematicsSample(np.zeros((2, 3)), np.tile([0.0, 0.0, 1.0], (2, 1)),
                                                         np.broadcast_to(np.eye(3), (2, 3, 3)), None, None))
+    # a reading of another joint count than a batch's J_pos, a robot of other feet than the setup's: refused
+    g = OnlineFilter(log.metadata, FilterConfig(flat_feet=True), init, robot=robot)
+    g.add_imu(0.0, log.imu.gyro_base[0], log.imu.accel_base[0])
+    eye = np.broadcast_to(np.eye(3), (2, 3, 3))
+    g.add_kinematics(0.001, KinematicsSample(np.tile([0.0, 0.1, -0.8], (2, 1)), np.tile([0.0, 0.0, 1.0], (2, 1)),
+                                             1e-6 * eye, 1e-6 * eye, np.zeros((2, 3, robot.nq + 1)), eye.copy()))
+    with pytest.raises(DrsError, match=f"J_pos of {robot.nq + 1} joints and a joints reading of {robot.nq} in one"):
+        g.add_joints(0.002, log.joints.q[0])
+    from dataclasses import replace
+    setup = log.metadata.setup()
+    with pytest.raises(DrsError, match="the robot model has 2 feet .*, the setup 3"):
+        OnlineFilter(replace(setup, foot_names=tuple(setup.foot_names) + ("third",)), cfg, robot=robot)
 
 
 def test_a_streamed_surface_is_the_logs_to_the_last_bit(log):

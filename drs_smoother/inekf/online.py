@@ -100,6 +100,9 @@ class OnlineFilter:
             raise DrsError("initial covariance size does not match the bias setting (9 without biases: "
                            "FilterConfig(estimate_bias=False), --no-bias)")
         self.F = F = len(setup.foot_names)
+        if robot is not None and len(robot.foot_names) != F:
+            raise DrsError(f"OnlineFilter: the robot model has {len(robot.foot_names)} feet "
+                           f"({', '.join(robot.foot_names)}), the setup {F} ({', '.join(setup.foot_names)})")
         self.g = np.asarray(setup.gravity, float)
         self.u_belt = np.asarray(setup.belt_velocity_surface, float)
         self.use_orientation = config.variant == "proposed" and use_sole_orientation
@@ -517,9 +520,9 @@ class OnlineFilter:
         args = (n_events, times, kinds, rows, d, P, self._grouped_state, self._grouped_registers, self._streams(),
                 out.loop())
         try:
-            if self._loop_entry is not None and times is self._batch.t:
-                st.d, st.P = self._loop_entry((Growing.epoch, id(out), d.flags.c_contiguous, P.flags.c_contiguous),
-                                              args)
+            if self._loop_entry is not None and times is self._batch.t and d.flags.c_contiguous and \
+                    P.flags.c_contiguous:          # (the kernels return C arrays: another layout is never keyed)
+                st.d, st.P = self._loop_entry((Growing.epoch, id(out), id(st)), args)
             else:
                 st.d, st.P = self._loop(*args)
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
@@ -566,7 +569,7 @@ class OnlineFilter:
                 self.histories[KINEMATICS].stage()
             self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
         except BaseException:
-            if n_kin_batch and self._kept_step is not None:
+            if n_kin_batch and self._kept_step is not None and self._kept_step[0] is self._scratch:
                 self._kept_step = None          # its rows may be overwritten: the step and probability unknown
                 self._last_step, self._last_p_contact = None, np.ones(self.F)
             raise

@@ -122,7 +122,7 @@ class History:
         self.J: Growing | None = None
         self.present = (False, False, False, False)     # n_base_sole, cov_rot, J_pos, R_base_sole of the batch's
         self._last: KinematicsSample | None = None  # the latest sample appended (None: of the latest joints, _last_q)
-        self._last_q = None
+        self._last_q = self._last_row = None        # (the latest joints reading; its staged row)
         self._rows = None                           # a log's window (use_rows)
         self.robot, self.encoder_std_rad = f.robot, f.noise.get("encoder", 0.0)
         self.q: Growing | None = None               # joints readings whose kinematics are not computed yet
@@ -131,8 +131,12 @@ class History:
 
     @property
     def last(self) -> KinematicsSample | None:
-        """The latest sample appended (of joints: their kinematics, computed when asked)."""
-        if self._last is None and self._last_q is not None:
+        """The latest sample appended (of joints: their kinematics when asked, from the buffers once staged)."""
+        if self._last is None and self._last_row is not None:
+            r = self._last_row
+            self._last = KinematicsSample(*(g.buffer[r].copy() for g in (self.p, self.n, self.cov_pos, self.cov_rot,
+                                                                         self.J, self.rot)))
+        elif self._last is None and self._last_q is not None:
             self._last = KinematicsSample(*joint_kinematics(self.robot, self._last_q, self.encoder_std_rad))
         return self._last
 
@@ -143,10 +147,13 @@ class History:
             self._begin_batch((True, True, True, True), (self.F, 3, len(q)))
         elif self.present != (True, True, True, True):
             self._mixed((True, True, True, True))
+        elif self.J.buffer.shape[1:] != (self.F, 3, len(q)):
+            raise DrsError(f"kinematics: J_pos of {self.J.buffer.shape[-1]} joints and a joints reading of {len(q)} "
+                           "in one batch")
         if self.q is None:
             self.q = Growing((len(q),), 16)
         self.q.append(q)
-        self._last, self._last_q = None, q
+        self._last, self._last_q, self._last_row = None, q, None
         return self.p.n + self.q.n - 1
 
     def stage(self) -> None:
@@ -161,11 +168,13 @@ class History:
                 g.reserve(n + k)
             self._room = min(len(g.buffer) for g in out)
             self._chain_key = Growing.epoch
-            self._chain_rest = (*self.robot.chain_arrays(), self.encoder_std_rad ** 2)
+            self._chain_rest = (*self.robot.chain_arrays(), float(self.encoder_std_rad) ** 2)
             self._buffers = tuple(g.buffer for g in out)
         self._chain_call(self._chain_key, (self.q.buffer[:k], *self._chain_rest, n, *self._buffers))
         for g in out:
             g.n = n + k
+        if self._last is None and self._last_q is not None:
+            self._last_row = n + k - 1              # (the latest sample: last reads it from the buffers)
 
     def _begin_batch(self, present: tuple, J_shape: tuple | None) -> None:
         if present != self.present:
@@ -196,7 +205,7 @@ class History:
             self.J.append(sample.J_pos)
         if present[3]:
             self.rot.append(sample.R_base_sole)
-        self._last, self._last_q = sample, None
+        self._last, self._last_q, self._last_row = sample, None, None
         return self.p.n - 1
 
     def begin_log(self, log, kin) -> None:
