@@ -123,6 +123,7 @@ class OnlineFilter:
         self._last_p_contact = np.ones(F)   # the measured contacts' probability there (contact_probability)
         self._kept_step = None      # (outputs, row) to read them from (_read_kept_step)
         self._per_batch = [h for h in self.histories if h.per_batch]
+        self._staged = [h for h in self.histories if hasattr(h, "stage")]     # (their rows filled before a loop call)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
         if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
@@ -565,8 +566,8 @@ class OnlineFilter:
         if self.recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         try:
-            if n_kin_batch:
-                self.histories[KINEMATICS].stage()
+            for h in self._staged:
+                h.stage()
             self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
         except BaseException:
             if n_kin_batch and self._kept_step is not None and self._kept_step[0] is self._scratch:

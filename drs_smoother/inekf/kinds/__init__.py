@@ -13,7 +13,9 @@ A kind's module holds everything about one stream (`imu.py` is the smallest comp
     payload(f, ...)  the arguments of `OnlineFilter.add(LABEL, t, ...)` checked and converted
     History          its history in the online filter: `append(t, payload) -> row`, `arrays()` (the tuple
                      the compiled functions read as streams[CODE]), `begin_log(log, kin)` (a whole log's
-                     samples at once), `per_batch` (rows restart with each batch of released events)
+                     samples at once), `per_batch` (rows restart with each batch of released events),
+                     optionally `stage()` (fills the rows its appends left to compute, before each loop call:
+                     the kinematics of joints readings, one compiled call per batch)
     log_times(log, kin_t)   its time stamps in a log (None: the log has none)
     send(f, log, t, r, kin) row r of the log's stream to the online filter
     apply, skip      compiled (numba): apply(t, r, d, P, x, reg, streams, out) -> (d, P) updates the
