@@ -21,15 +21,19 @@ def fail_at(src: str, msg: str, row: int | None = None, col: str | None = None):
     raise LogFormatError(f"{src}{where}: {msg}")
 
 
-def read_csv_text(path: Path):
+def read_csv_text(path: Path, quoting: int = csv.QUOTE_MINIMAL):
     """Header list and data rows (list of lists of str) of a CSV file (a regular file: a FIFO would block
-    the read until something writes it, a device never ends)."""
+    the read until something writes it, a device never ends); quoting: csv's (QUOTE_NONE: a quote is a
+    character of its cell, as a table of numbers reads it)."""
     _require_regular(path)
     try:
         text = path.read_text()
     except UnicodeDecodeError:
         fail_at(path.name, "not a text CSV file")
-    rows = list(csv.reader(io.StringIO(text.removeprefix("\ufeff"))))     # a UTF-8 byte-order mark: not data
+    text = text.removeprefix("\ufeff")                   # a UTF-8 byte-order mark: not data
+    rows = list(csv.reader(io.StringIO(text), quoting=quoting))
+    if rows and quoting == csv.QUOTE_NONE:               # the header's names as csv reads them (quotes removed)
+        rows[0] = next(csv.reader([text.split("\n", 1)[0]]), [])
     header = _checked_header(path, rows[0] if rows else [])
     data = [r for r in rows[1:] if r and any(c.strip() for c in r)]
     if len(data) != len([r for r in rows[1:] if r]):
@@ -82,7 +86,7 @@ def read_numeric(path: Path, required: list[str], src: str, nan_ok: tuple[str, .
         out = out[:, [header.index(c) for c in wanted]]
         _check_finite(out, wanted, src, nan_ok, missing_ok)
         return header if not nan_ok else wanted, out[:, 0], out[:, 1:]
-    header, rows = read_csv_text(path)
+    header, rows = read_csv_text(path, csv.QUOTE_NONE)       # a quoted cell is no number ('""0' is not 0)
     if missing_ok:
         rows = [[c if c.strip() else "nan" for c in row] for row in rows]
     for c in ["t"] + required:

@@ -7,7 +7,7 @@ import shutil
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 from drs_smoother.cli import main
 from cli_helpers import fail_line, run_fail
@@ -162,6 +162,7 @@ def _arrays(log) -> dict:
 
 
 @settings(max_examples=250, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@example(name="imu.csv", kind="garbage", row=0, col=0, garbage='""0', cut=0.0)    # csv's quotes read it as 0
 @given(name=st.sampled_from(STREAMS), kind=st.sampled_from(["garbage", "ragged", "truncate", "benign"]),
        row=st.integers(0, 10 ** 6), col=st.integers(0, 10 ** 6), garbage=GARBAGE, cut=st.floats(0, 1))
 def test_random_corruptions_raise_the_format_error_or_read_back_the_data(small_log, tmp_path_factory, name, kind,
