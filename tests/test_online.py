@@ -295,6 +295,43 @@ def test_joints_readings_are_computed_with_their_batch_and_read_back_when_asked(
         OnlineFilter(replace(setup, foot_names=tuple(setup.foot_names) + ("third",)), cfg, robot=robot)
 
 
+def test_a_failed_batch_keeps_the_step_before_it_and_bad_values_are_one_line(log):
+    """A batch the loop cannot apply (an indefinite kinematics covariance) is a DrsError naming its time span;
+    last_step and last_p_contact stay those of the latest sample applied before it, whether or not they had been
+    read. A kinematics sample whose J_pos has another joint count than its batch's, complex or text values: one
+    line, before anything is appended."""
+    from drs_smoother.errors import DrsError
+    from drs_smoother.inekf.inputs import joint_kinematics
+    from drs_smoother.inekf.online import KinematicsSample
+    ms = _measurements(log)
+    for read_before in (False, True):
+        f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
+        for t, kind, r in ms[:2600]:
+            send(f, log, t, kind, r)
+        t, q = ms[2600][0], log.joints.q[len(log.joints.q) // 2]
+        f.add_joints(t, q)
+        f.estimate()
+        before = f.last_step if read_before else None
+        p, n, _, cr, J, _ = joint_kinematics(f.robot, q, f.noise["encoder"])
+        indefinite = np.array([[0.0, 1e3, 0.0], [1e3, 0.0, 0.0], [0.0, 0.0, 0.0]])[None].repeat(2, 0)
+        f.add_kinematics(t + 1e-4, KinematicsSample(p, n, indefinite, cr, J))
+        with pytest.raises(DrsError, match=rf"not positive definite between t = {t + 1e-4:.6f} s and {t + 1e-4:.6f} s"):
+            f.estimate()
+        assert f.last_step is not None and (before is None or f.last_step == before)
+        assert f.last_step.foot >= 0
+    cfg = FilterConfig(variant="position-only")
+    g = OnlineFilter(log.metadata, cfg, default_initial_state(log, cfg, False), robot=log.robot_model())
+    g.add_imu(0.0, log.imu.gyro_base[0], log.imu.accel_base[0])            # initialised: applied at once
+    g.add_kinematics(0.0, KinematicsSample(p, None, 1e-6 * np.broadcast_to(np.eye(3), (2, 3, 3)), None, J))
+    with pytest.raises(DrsError, match=r"J_pos of shape \(2, 3, 7\) in a batch of \(2, 3, %d\)" % J.shape[-1]):
+        g.add_kinematics(0.001, KinematicsSample(p, None, 1e-6 * np.broadcast_to(np.eye(3), (2, 3, 3)), None,
+                                                 np.zeros((2, 3, 7))))
+    with pytest.raises(DrsError, match=r"add_imu: gyro: complex numbers \(complex128\)"):
+        g.add_imu(0.0, np.array([1j, 0.0, 0.0]), np.zeros(3))
+    with pytest.raises(DrsError, match=r"add_surface: p: not real numbers \(str: could not convert"):
+        g.add_surface(0.0, "0 0 0", [1.0, 0.0, 0.0, 0.0], np.zeros(3), np.zeros(3))
+
+
 def test_a_streamed_surface_is_the_logs_to_the_last_bit(log):
     """The surface samples appended one at a time (compiled: histories.surface_append) hold the rotations and
     cumulative normals of a whole stream's extend, bit for bit (the streaming and log runs read the same numbers)."""

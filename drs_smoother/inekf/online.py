@@ -565,15 +565,12 @@ class OnlineFilter:
         out = self.outputs
         if self.recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
+        if n_kin_batch and self._kept_step is not None and self._kept_step[0] is self._scratch:
+            self._read_kept_step()              # (the batch writes over those rows: read before, whatever happens)
         try:
             for h in self._staged:
                 h.stage()
             self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
-        except BaseException:
-            if n_kin_batch and self._kept_step is not None and self._kept_step[0] is self._scratch:
-                self._kept_step = None          # its rows may be overwritten: the step and probability unknown
-                self._last_step, self._last_p_contact = None, np.ones(self.F)
-            raise
         finally:
             batch.clear()
             for h in self._per_batch:
@@ -590,8 +587,8 @@ class OnlineFilter:
                 self.recorder.kinematics(n_kin, first_t, self)
 
     def _read_kept_step(self) -> None:
-        """last_step and last_p_contact from the outputs' rows of the latest kinematics sample (kept until
-        asked: the next batch with kinematics writes over the scratch outputs' rows only after this is read)."""
+        """last_step and last_p_contact from the outputs' rows of the latest kinematics sample (kept until asked, or
+        until the next batch with kinematics, which writes over the scratch outputs' rows, runs)."""
         if self._kept_step is not None:
             kept, j = self._kept_step
             self._last_step = self.contacts.recorded_step(kept, j)

@@ -195,6 +195,9 @@ class History:
             self._begin_batch(present, None if sample.J_pos is None else sample.J_pos.shape)
         elif present != self.present:
             self._mixed(present)
+        elif present[2] and np.shape(sample.J_pos) != self.J.buffer.shape[1:]:
+            raise DrsError(f"kinematics: J_pos of shape {np.shape(sample.J_pos)} in a batch of "
+                           f"{self.J.buffer.shape[1:]} (another joint count)")
         self.p.append(sample.p_base_sole)
         self.cov_pos.append(sample.cov_pos)
         if present[0]:

@@ -10,7 +10,7 @@ from ...errors import DrsError
 
 def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
-    a = np.asarray(x, dtype=float)
+    a = as_floats(x, what)
     if a.shape != shape:
         raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
     if not math.isfinite(sum(a.ravel().tolist())) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
@@ -20,10 +20,23 @@ def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
 
 def floats(x, n: int, what: str) -> list:
     """x (n values) as a list of finite floats (vector's checks and messages; the streaming calls' fast path)."""
-    a = np.asarray(x, dtype=float)
+    a = as_floats(x, what)
     if a.shape != (n,):
         raise DrsError(f"{what}: expected shape {(n,)}, got {a.shape}")
     values = a.tolist()
     if not math.isfinite(sum(values)):
         vector(a, (n,), what)          # one not finite: its message (else a sum that overflowed)
     return values
+
+
+def as_floats(x, what: str) -> np.ndarray:
+    """x as a float array, or a one-line error naming the argument (complex numbers, text, ragged lists)."""
+    given = type(x).__name__
+    try:
+        if not isinstance(x, np.ndarray):
+            x = np.asarray(x)
+        if x.dtype.kind == "c":
+            raise DrsError(f"{what}: complex numbers ({x.dtype})")      # (NumPy would drop their imaginary parts)
+        return np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise DrsError(f"{what}: not real numbers ({given}: {exc})") from None
