@@ -117,7 +117,10 @@ class OnlineFilter:
         self._loop = engine.loop_for(kinds)
         self._loop_entry = CompiledCall(self._loop) if kinds is REGISTRY else None    # the streaming calls' (_run)
         self.outputs = outputs
-        self._scratch: FilterOutputs | None = None          # outputs of a batch of events without `outputs`
+        # outputs of a batch of events without `outputs`: two, a batch with kinematics takes the other one, so that
+        # the latest sample's rows (_kept_step) outlive the next batch with kinematics, whatever becomes of it
+        self._scratch: list = [None, None]
+        self._scratch_k = 0
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
         self._last_p_contact = np.ones(F)   # the measured contacts' probability there (contact_probability)
@@ -506,9 +509,10 @@ class OnlineFilter:
             self._streams_epoch = Growing.epoch
         return self._streams_tuple
 
-    def _run(self, n_events, times, kinds, rows, outputs, n_imu=0, n_kin=0) -> None:
+    def _run(self, n_events, times, kinds, rows, outputs, n_imu=0, n_kin=0) -> "FilterOutputs":
         """The compiled loop over the first n_events events; outputs: rows from the run's start, else
-        (None) rows of this batch of n_imu IMU and n_kin kinematics samples in the scratch outputs."""
+        (None) rows of this batch of n_imu IMU and n_kin kinematics samples in scratch outputs; returns the
+        outputs written."""
         st, reg = self._state, self._registers
         si = reg.si
         if outputs is not None:
@@ -523,19 +527,24 @@ class OnlineFilter:
         try:
             if self._loop_entry is not None and times is self._batch.t and d.flags.c_contiguous and \
                     P.flags.c_contiguous:          # (the kernels return C arrays: another layout is never keyed)
-                st.d, st.P = self._loop_entry((Growing.epoch, id(out), id(st)), args)
+                # (every FilterOutputs has the same array types: the key is the streams' buffers and the state)
+                st.d, st.P = self._loop_entry((Growing.epoch, id(st)), args)
             else:
                 st.d, st.P = self._loop(*args)
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
             raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[n_events - 1]:.6f} s") from None
+        return out
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
-        """Outputs for a batch of released events (without `outputs`): grown as needed, reused."""
-        sc = self._scratch
+        """Outputs for a batch of released events (without `outputs`): grown as needed, reused; a batch with
+        kinematics takes the other of the two."""
+        if n_kin:
+            self._scratch_k ^= 1
+        sc = self._scratch[self._scratch_k]
         if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
             size = max(8, n_imu, n_kin)
-            sc = self._scratch = FilterOutputs(size, size, self._state.n_trials, self.with_bias, 10 ** 9, True, self.F,
-                                               10 ** 9)
+            sc = self._scratch[self._scratch_k] = FilterOutputs(size, size, self._state.n_trials, self.with_bias,
+                                                                10 ** 9, True, self.F, 10 ** 9)
             sc.cov_slot[:] = sc.std_slot[:] = -1        # no covariance kept: estimate() reads the state's
         return sc
 
@@ -565,18 +574,19 @@ class OnlineFilter:
         out = self.outputs
         if self.recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
-        if n_kin_batch and self._kept_step is not None and self._kept_step[0] is self._scratch:
-            self._read_kept_step()              # (the batch writes over those rows: read before, whatever happens)
         try:
             for h in self._staged:
                 h.stage()
-            self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
+            written = self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
+        except BaseException:
+            self._read_kept_step()          # the latest applied sample's rows, in the outputs this batch did not take
+            raise
         finally:
             batch.clear()
             for h in self._per_batch:
                 h.clear()
         if n_kin_batch:     # the contact model's step and probability of the latest sample, read when asked
-            self._kept_step = (out, n_kin + n_kin_batch - 1) if out is not None else (self._scratch, n_kin_batch - 1)
+            self._kept_step = (written, n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1)
         imu = self.histories[IMU]
         if out is None and imu.gyro.n > 1024:
             self._compact_imu()
@@ -587,8 +597,8 @@ class OnlineFilter:
                 self.recorder.kinematics(n_kin, first_t, self)
 
     def _read_kept_step(self) -> None:
-        """last_step and last_p_contact from the outputs' rows of the latest kinematics sample (kept until asked, or
-        until the next batch with kinematics, which writes over the scratch outputs' rows, runs)."""
+        """last_step and last_p_contact from the outputs' rows of the latest kinematics sample (kept until asked: the
+        next batch with kinematics writes the other scratch outputs)."""
         if self._kept_step is not None:
             kept, j = self._kept_step
             self._last_step = self.contacts.recorded_step(kept, j)

@@ -31,6 +31,8 @@ def floats(x, n: int, what: str) -> list:
 
 def as_floats(x, what: str) -> np.ndarray:
     """x as a float array, or a one-line error naming the argument (complex numbers, text, ragged lists)."""
+    if type(x) is np.ndarray and x.dtype.kind == "f":
+        return np.asarray(x, dtype=float)
     given = type(x).__name__
     try:
         if not isinstance(x, np.ndarray):
