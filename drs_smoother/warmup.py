@@ -16,8 +16,9 @@ import tempfile
 from pathlib import Path
 
 STARTED: list[int] = []          # the pid of the warm-up this process started (start)
-LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-warmup-{os.getuid() if hasattr(os, 'getuid') else 0}.pid"
-COMPILE_LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-compile-{os.getuid() if hasattr(os, 'getuid') else 0}.lock"
+_USER = os.getuid() if hasattr(os, "getuid") else 0
+LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-warmup-{_USER}.pid"
+COMPILE_LOCK = Path(tempfile.gettempdir()) / f"drs-smoother-compile-{_USER}.lock"
 
 
 @contextlib.contextmanager

@@ -51,7 +51,7 @@ class EventQueue:
     def accept(self, t: float, kind: Stream) -> bool:
         """Release one measurement at once, unbuffered (tolerance 0, nothing pending): push and release in
         one step; False (and counted) when it is older than what was released."""
-        if not self.done[0] < t < math.inf and not self._admitted(t, kind):     # (newer than applied: admitted)
+        if not self._admitted(t, kind):
             return False
         self.done = (t, self._priority[kind])
         if t > self.newest:
@@ -90,16 +90,14 @@ class EventBatch:
 
     def __init__(self, n_kinds: int = len(REGISTRY), capacity: int = 64):
         self.t, self.kind, self.row = np.empty(capacity), np.empty(capacity, np.int64), np.empty(capacity, np.int64)
-        self._capacity = capacity
         self.n = 0
         self.n_kinds = n_kinds
         self.count = [0] * n_kinds      # events of each kind in the batch
 
     def add(self, t: float, kind: int, row: int) -> None:
         n = self.n
-        if n == self._capacity:
+        if n == len(self.t):
             self.t, self.kind, self.row = (np.concatenate([a, np.empty_like(a)]) for a in (self.t, self.kind, self.row))
-            self._capacity *= 2
         self.t[n], self.kind[n], self.row[n] = t, kind, row
         self.n = n + 1
         self.count[kind] += 1

@@ -185,6 +185,16 @@ class Growing:
         return self._buf
 
 
+def buffers_with_room(growings: tuple, n: int, kept: tuple | None) -> tuple:
+    """(key, buffers, room) of Growings filled row by row together (by a compiled function: key, its CompiledCall
+    key), with room for n rows: kept as it is while none was made or replaced (Growing.epoch) and it has room."""
+    if kept is not None and kept[0] == Growing.epoch and n <= kept[2]:
+        return kept
+    for g in growings:
+        g.reserve(n)
+    return Growing.epoch, tuple(g.buffer for g in growings), min(len(g.buffer) for g in growings)
+
+
 @njit(cache=True)
 def surface_append(t_buf, R_buf, p_buf, v_buf, w_buf, n_buf, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz):
     """Row n of a surface history's buffers (SurfaceHistory.append) <- one sample: its rotation from the
@@ -209,8 +219,8 @@ class SurfaceHistory:
         # 'up' (against gravity); without gravity (the relative form: relative.py) the surface frame's z axis
         self.up = -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
         self._cache = None
-        self._append = CompiledCall(surface_append)         # (append: its key, the buffers and their room)
-        self._key, self._buffers, self._room = None, (), 0
+        self._append = CompiledCall(surface_append)
+        self._kept = None                                   # append_values' buffers_with_room
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
         """One sample: position, orientation (w, x, y, z; normalised), velocity, angular velocity, world (arrays)."""
@@ -221,12 +231,8 @@ class SurfaceHistory:
         """One sample as 13 floats: p (3), q_wxyz (4), v (3), w (3) (the compiled surface_append)."""
         n = self.t.n
         out = (self.t, self.R, self.p, self.v, self.w, self.n_sum)
-        if self._key != Growing.epoch or n >= self._room:
-            for g in out:
-                g.reserve(n + 1)
-            self._room = min(len(g.buffer) for g in out)
-            self._key, self._buffers = Growing.epoch, tuple(g.buffer for g in out)
-        self._append(self._key, (*self._buffers, n, float(t), *values))
+        self._kept = key, buffers, _ = buffers_with_room(out, n + 1, self._kept)
+        self._append(key, (*buffers, n, float(t), *values))
         for g in out:
             g.n = n + 1
 

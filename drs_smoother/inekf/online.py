@@ -167,9 +167,7 @@ class OnlineFilter:
         if self._at_once():             # the reading kept, its kinematics computed with the batch's (stage)
             t = float(t)
             if self.events.accept(t, KINEMATICS):
-                self._batch.add(t, KINEMATICS, self.histories[KINEMATICS].append_joints(q.copy()))
-                if self.recorder is not None:
-                    self._process_pending()
+                self._released(t, KINEMATICS, self.histories[KINEMATICS].append_joints(q.copy()))
             return
         p, n, cov_pos, cov_rot, J_pos, R = joint_kinematics(self.robot, q, self.noise["encoder"])
         # the arrays are this call's own (no copy) and of the model's shapes (no check)
@@ -412,11 +410,9 @@ class OnlineFilter:
 
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
-        if self.tolerance_s == 0.0 and self._state is not None and not self.events.pending():     # (_at_once)
+        if self._at_once():
             if self.events.accept(t, kind):      # released at once, nothing buffered to order it against
-                self._batch.add(t, kind, self.histories[kind].append(t, payload))         # (_apply)
-                if self.recorder is not None:
-                    self._process_pending()
+                self._apply(t, kind, payload)
             return
         newer = t > self.events.newest
         if not self.events.push(t, kind, payload):
@@ -552,7 +548,11 @@ class OnlineFilter:
         """A released measurement: into its kind's history (contacts and kinematics: the batch's rows),
         then through the loop, at once with a recorder (it is called after each IMU and kinematics
         sample), else with the next state query."""
-        self._batch.add(t, int(kind), self.histories[kind].append(t, payload))
+        self._released(t, int(kind), self.histories[kind].append(t, payload))
+
+    def _released(self, t: float, kind: int, row: int) -> None:
+        """A released measurement in its history's row: into the batch (through the loop at once with a recorder)."""
+        self._batch.add(t, kind, row)
         if self.recorder is not None:
             self._process_pending()
 
@@ -587,9 +587,7 @@ class OnlineFilter:
                 h.clear()
         if n_kin_batch:     # the contact model's step and probability of the latest sample, read when asked
             self._kept_step = (written, n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1)
-        imu = self.histories[IMU]
-        if out is None and imu.gyro.n > 1024:
-            self._compact_imu()
+        self._compact_imu()
         if self.recorder is not None:           # one event
             if first_kind == IMU and si[rg.I_N_IMU] > n_imu:
                 self.recorder.imu(n_imu, first_t, self)

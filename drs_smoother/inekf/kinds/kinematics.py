@@ -23,7 +23,7 @@ from ..contact_models import contact_probability as cp
 from ...chain import sole_measurements_into
 from ...numba_cache import CompiledCall
 from ..inputs import joint_kinematics
-from ..histories import Growing, foot_velocity_at, smoothed_normal, surface_at, surface_velocity_field
+from ..histories import Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_at, surface_velocity_field
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
                          C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
@@ -125,9 +125,10 @@ class History:
         self._last_q = self._last_row = None        # (the latest joints reading; its staged row)
         self._rows = None                           # a log's window (use_rows)
         self.robot, self.encoder_std_rad = f.robot, f.noise.get("encoder", 0.0)
+        self._chain = () if f.robot is None else (*f.robot.chain_arrays(), float(self.encoder_std_rad) ** 2)
         self.q: Growing | None = None               # joints readings whose kinematics are not computed yet
-        self._chain_call = CompiledCall(sole_measurements_into)      # (stage: its key, arguments, room)
-        self._chain_key, self._chain_rest, self._buffers, self._room = None, (), (), 0
+        self._chain_call = CompiledCall(sole_measurements_into)
+        self._kept = None                           # stage's buffers_with_room
 
     @property
     def last(self) -> KinematicsSample | None:
@@ -157,20 +158,14 @@ class History:
         return self.p.n + self.q.n - 1
 
     def stage(self) -> None:
-        """The pending joints readings' kinematics (inputs.joint_kinematics_batch) into the batch's rows."""
+        """The pending joints readings' kinematics (chain.sole_measurements_into) into the batch's rows."""
         if self.q is None or self.q.n == 0:
             return
         k, n = self.q.n, self.p.n
         self.q.n = 0
         out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
-        if self._chain_key != Growing.epoch or n + k > self._room:
-            for g in out:
-                g.reserve(n + k)
-            self._room = min(len(g.buffer) for g in out)
-            self._chain_key = Growing.epoch
-            self._chain_rest = (*self.robot.chain_arrays(), float(self.encoder_std_rad) ** 2)
-            self._buffers = tuple(g.buffer for g in out)
-        self._chain_call(self._chain_key, (self.q.buffer[:k], *self._chain_rest, n, *self._buffers))
+        self._kept = key, buffers, _ = buffers_with_room(out, n + k, self._kept)
+        self._chain_call(key, (self.q.buffer[:k], *self._chain, n, *buffers))
         for g in out:
             g.n = n + k
         if self._last is None and self._last_q is not None:

@@ -19,14 +19,8 @@ def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
 
 
 def floats(x, n: int, what: str) -> list:
-    """x (n values) as a list of finite floats (vector's checks and messages; the streaming calls' fast path)."""
-    a = as_floats(x, what)
-    if a.shape != (n,):
-        raise DrsError(f"{what}: expected shape {(n,)}, got {a.shape}")
-    values = a.tolist()
-    if not math.isfinite(sum(values)):
-        vector(a, (n,), what)          # one not finite: its message (else a sum that overflowed)
-    return values
+    """x (n values) as a list of finite floats (vector's checks and messages)."""
+    return vector(x, (n,), what).tolist()
 
 
 def as_floats(x, what: str) -> np.ndarray:
