@@ -135,6 +135,12 @@ def core_is_cached() -> bool:
     return (folder / name).is_file()
 
 
+def cache_writable() -> bool:
+    """Whether numba can write its cache of the event loop's module (cache_locations)."""
+    root = _external_root()
+    return _writable_folder(PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0]))
+
+
 def njit(*args, **kwargs):
     """numba.njit, after invalidate_if_sources_changed (once per process, before the first compiled function
     is defined: numba loads a cached function when it is first called); the function itself when the process

@@ -2,8 +2,8 @@
 
 A first run on a short log interprets the core (numba_cache.interpret_uncompiled) and starts this in a process
 of its own, at low priority (`start`): it runs `filter` (both bias models) and the batch `smooth` on a 2 s
-simulated walk in a temporary folder, which compiles into numba's cache what those commands use, so that the
-next command loads it in about a second. A lock file beside the temporary files keeps it to one at a time.
+simulated walk in a temporary folder, after building the core with a helper process (compile_plan.build), which
+puts into numba's cache what those commands use, so that the next command loads it in about a second. A lock file beside the temporary files keeps it to one at a time.
 """
 from __future__ import annotations
 
@@ -72,6 +72,8 @@ def main() -> int:
     LOCK.write_text(f"{os.getpid()}\n")
     try:
         from .cli import main as cli
+        from .compile_plan import build
+        build()                             # (two processes; the commands below then load what they use)
         with tempfile.TemporaryDirectory(prefix="drs-smoother-warmup-") as tmp, \
                 contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             log = Path(tmp) / "walk"

@@ -5,8 +5,11 @@ numba's cache empty (a temporary NUMBA_CACHE_DIR), and the same commands again w
 Runs, each in its own process: `drs-smoother filter LOG -o EST.csv` on a 2 s simulated log (a fresh install's
 first run: the core interpreted while the background warm-up compiles it, drs_smoother/warmup.py), then `smooth`
 on it at once (the warm-up still running), then the wait for the warm-up to finish (its time since the first
-command), then both again warm; and, with a second empty cache, `drs-smoother demo` (the README's main job, a
-30 s log: compiled in the foreground; --demo-duration to shorten it, 0 to skip).
+command), then both again warm; then `filter` on the 2 s log compiling the core in the foreground (DRS_SMOOTHER_INTERPRET=never,
+as a longer log does), each with an empty cache: built by two processes (drs_smoother/compile_plan.py) and, its
+peer, by this process alone (DRS_SMOOTHER_NO_PLAN=1); and, with empty caches again, `drs-smoother demo` (the
+README's main job, a 30 s log: compiled in the foreground) the same two ways (--demo-duration to shorten it, 0 to
+skip), each followed by its warm run.
 Targets (issue 31): the first filter <= 15 s, the first smooth <= 15 s, install and demo <= 90 s.
 Usage: python scripts/bench_first_run.py [--demo-duration 30] [--keep DIR]
 """
@@ -37,6 +40,12 @@ def timed(argv: list[str], env: dict) -> tuple[float, float, str]:
                                                  lines[-1] if lines else "")
 
 
+def _wait_for_helper() -> None:
+    """Until no compile_plan helper runs (it may go on with the later group after its command ended)."""
+    while subprocess.run(["pgrep", "-f", "drs_smoother.compile_plan"], stdout=subprocess.DEVNULL).returncode == 0:
+        time.sleep(0.5)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demo-duration", type=float, default=30.0, help="the demo's log length in s (0: skip it)")
@@ -65,15 +74,29 @@ def main() -> None:
                 time.sleep(0.5)
             rows.append(("background warm-up", "done", time.perf_counter() - t_first, float("nan"),
                          "compiled since the first command started"))
+    ratios = []
+    foreground = {**env, "DRS_SMOOTHER_INTERPRET": "never", "DRS_SMOOTHER_NO_WARMUP": "1"}
+    runs = [("filter (2 s log)", ["filter", str(log), "-o", str(work / "f.csv")], ("empty cache",))]
     if args.demo_duration > 0:
-        shutil.rmtree(cache, ignore_errors=True)
-        for state in ("empty cache", "cached"):
-            wall, rss, line = timed(exe + ["demo", "--out", str(work / "demo"), "--duration", f"{args.demo_duration:g}"],
-                                    env)
-            rows.append((f"demo ({args.demo_duration:g} s log)", state, wall, rss, line))
-    print(f"{'command':22s} {'numba cache':12s} {'wall [s]':>9s} {'peak RSS [MB]':>14s}  what it said")
+        runs.append((f"demo ({args.demo_duration:g} s log)",
+                     ["demo", "--out", str(work / "demo"), "--duration", f"{args.demo_duration:g}"],
+                     ("empty cache", "cached")))
+    for name, cmd, states in runs:
+        walls = []
+        for how, extra in (("two processes", {}), ("one process", {"DRS_SMOOTHER_NO_PLAN": "1"})):
+            shutil.rmtree(cache, ignore_errors=True)
+            for state in states:
+                wall, rss, line = timed(exe + cmd, {**foreground, **extra})
+                rows.append((name, f"{state}, {how}" if state == "empty cache" else state, wall, rss, line))
+                if state == "empty cache":
+                    walls.append(wall)
+            _wait_for_helper()
+        ratios.append(f"{name}, empty cache: two processes / one process = {walls[0] / walls[1]:.2f}x")
+    print(f"{'command':22s} {'numba cache, compiled by':29s} {'wall [s]':>9s} {'peak RSS [MB]':>14s}  what it said")
     for name, state, wall, rss, line in rows:
-        print(f"{name:22s} {state:12s} {wall:9.1f} {rss:14.0f}  {line[:90]}")
+        print(f"{name:22s} {state:29s} {wall:9.1f} {rss:14.0f}  {line[:70]}")
+    for line in ratios:
+        print(line)
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
 

@@ -12,6 +12,16 @@ sys.path.insert(0, str(Path(__file__).parent))
 os.environ.setdefault("DRS_SMOOTHER_INTERPRET", "never")
 os.environ.setdefault("DRS_SMOOTHER_NO_WARMUP", "1")
 
+
+
+def pytest_configure(config):
+    """On a fresh clone the core is built once, by two processes (compile_plan.build), before the test workers
+    start: they load it instead of each compiling it."""
+    if not hasattr(config, "workerinput"):
+        from drs_smoother.compile_plan import build
+        build()
+
+
 # seeds of the accuracy tests: figures that depend on the noise are bounded over all of them
 SEEDS = (1, 2, 3)
 ROCKING_DURATION_S = 15.0

@@ -22,7 +22,7 @@ def cmd_study(args) -> int:
         from ..study import check_scheduler_address
         check_scheduler_address(args.scheduler)
     from ..pipeline import say_if_compiling
-    say_if_compiling()
+    say_if_compiling(build=False)     # (a worker compiles it while the others run GTSAM's peers: study.py)
     progress = Progress("study")
     if args.log is None:
         _check_settle(args.settle, args.duration)

@@ -46,7 +46,7 @@ def _density(reg, fv_t):
     si, sf, cfg = reg.si, reg.sf, reg.cfg
     n = si[I_N_FV]
     if si[I_DENSITY_N] != n:
-        sf[F_DENSITY] = density_of(cfg[C_VD_FLOOR], cfg[C_FV_NOISE], median_rate_hz(fv_t, n, 50), cfg[C_USE_VD] == 0.0)
+        sf[F_DENSITY] = density_of(cfg[C_VD_FLOOR], cfg[C_FV_NOISE], median_rate_hz(fv_t, n, np.int64(50)), cfg[C_USE_VD] == 0.0)
         si[I_DENSITY_N] = n
     return sf[F_DENSITY]
 
@@ -97,7 +97,7 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
         if valid and state:
             # the measured v~d, carried to the step's time with the surface's motion since its sample
             held = np.empty((M, K, 3))
-            w_i = _point_velocities(surf, si[I_N_SURF], fv_t[i], d, u_belt, held, True)
+            w_i = _point_velocities(surf, si[I_N_SURF], fv_t[i], d, u_belt, held, state)     # (state: True)
         for k in range(len(feet)):
             if valid:
                 for m in range(M):

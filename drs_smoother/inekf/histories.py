@@ -330,7 +330,7 @@ class FootVelocityHistory:
 @njit(cache=True)
 def _surface_point_velocity(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, x_world, u_belt_surface):
     """World velocity a + W x of the surface's material point at x_world at t (surface_velocity_field)."""
-    aW = surface_velocity_field(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, u_belt_surface, True)
+    aW = surface_velocity_field(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, u_belt_surface, np.bool_(True))
     out = np.empty(3)
     for i in range(3):
         out[i] = aW[i, 0] + aW[i, 1] * x_world[0] + aW[i, 2] * x_world[1] + aW[i, 3] * x_world[2]

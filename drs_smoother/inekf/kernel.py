@@ -814,7 +814,7 @@ def jump(R, d, P, h_base, cov_h_base):
 def reinit_contact(R, p, d, P, h_base, cov_base):
     """Column 0 re-initialised from the base: d = p + R^ h, xi_d = xi_p (+ R^ cov R^T): the d rows and
     columns copy the position's."""
-    reinit_column(R, p, d, P, 0, h_base, cov_base)
+    reinit_column(R, p, d, P, np.int64(0), h_base, cov_base)
 
 
 @njit(cache=True)

@@ -351,7 +351,7 @@ def apply(t, r, d, P, x, reg, streams, out):
             if not has_col[f]:
                 reg.rejected[f] = 0     # the contact gate's runs end with the contact
         # lift-offs, then touchdowns (columns keep the order they were added in)
-        k = 0
+        k = np.int64(0)             # (not the literal 0: numba would compile remove_contact for it too)
         while k < K:
             if not has_col[columns[k]]:
                 d, P = kernel.remove_contact(d, P, k)
@@ -508,7 +508,7 @@ def _reference_velocity(t, f, reg, streams):
     i, valid = foot_velocity_at(fv[0], si[I_N_FV], t, cfg[C_FV_GAP])
     if valid:
         if state:                   # v_i + s(t) - s(t_i): the field's change since the sample added to it
-            out -= surface_velocity_field(surf[0], surf[1], surf[2], surf[3], surf[4], n, fv[0][i], reg.u_belt, True)
+            out -= surface_velocity_field(surf[0], surf[1], surf[2], surf[3], surf[4], n, fv[0][i], reg.u_belt, state)
             out[:, 0] += fv[1][i, f]
         else:
             out[:, :] = 0.0
