@@ -8,7 +8,8 @@ calls, each with the argument types it calls them with, and the compiled functio
 Python, with the seconds each took. `build()` starts a helper process that compiles about half of the filter's
 share into numba's cache while this process compiles the other half; this process then compiles the loop, which
 loads the helper's functions from the cache, while the helper goes on with the smoothers' and the simulator's.
-A plan recorded for other sources or another numba or Python is not used (the core then compiles at its first
+While the background warm-up (warmup.py, one process) compiles the core, build waits for it instead. A plan
+recorded for other sources or another numba or Python is not used (the core then compiles at its first
 call, as without a plan); a function of the plan that fails to compile is left to that first call.
 """
 from __future__ import annotations
@@ -17,6 +18,7 @@ import contextlib
 import importlib
 import os
 import pickle
+import select
 import subprocess
 import sys
 from pathlib import Path
@@ -25,6 +27,7 @@ PLAN_FILE = Path(__file__).resolve().with_name("compile_plan.pkl")
 CORE_GROUP, LATER_GROUP = "core", "later"    # the filter's functions; the smoothers' and the simulator's
 FIRST_GROUP = "first"                        # compiled before the two processes share the rest (entries_of)
 READY = "ready"                              # the helper's line once its share of the core is in the cache
+HELPER_TIMEOUT_S = 600.0                     # how long build waits for that line
 
 
 def _versions() -> tuple[str, str]:
@@ -156,22 +159,29 @@ def _cores() -> int:
         return os.cpu_count() or 1
 
 
+def buildable(path: Path = PLAN_FILE) -> dict | None:
+    """The plan build would follow now (build's conditions), else None."""
+    from .numba_cache import cache_writable, core_is_cached, interpreted
+    if (interpreted() or os.environ.get("NUMBA_DISABLE_JIT") == "1" or os.environ.get("DRS_SMOOTHER_NO_PLAN")
+            or core_is_cached() or not cache_writable()):
+        return None
+    return load(path)
+
+
 def build(path: Path = PLAN_FILE) -> bool:
     """Compile the core into numba's cache now, with a helper process on another core (module docstring), when
     the cache lacks it, can be written and the plan is this package's; True when it did. Nothing when this process
     interprets the core, numba's JIT is disabled or DRS_SMOOTHER_NO_PLAN is set (the core then compiles at its
     first call, in this process alone)."""
-    from .numba_cache import cache_writable, core_is_cached, interpreted
-    if (interpreted() or os.environ.get("NUMBA_DISABLE_JIT") == "1" or os.environ.get("DRS_SMOOTHER_NO_PLAN")
-            or core_is_cached() or not cache_writable()):
-        return False
-    plan = load(path)
+    plan = buildable(path)
     if plan is None:
+        return False
+    if _wait_for_warmup():
         return False
     entries = plan["entries"]
     mine, theirs = split(entries)
     helper = None
-    if _cores() > 1:                  # started now: it imports while this process compiles the first group
+    if _cores() > 1 and os.name == "posix":     # started now: it imports while this compiles the first group
         helper = subprocess.Popen([sys.executable, "-m", "drs_smoother.compile_plan", str(path)], stdin=subprocess.PIPE,
                                   stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
                                   start_new_session=True)
@@ -184,10 +194,26 @@ def build(path: Path = PLAN_FILE) -> bool:
             helper.stdin.close()
     compile_entries(mine)
     if helper is not None:
-        helper.stdout.readline()            # its share is in the cache (or it ended: "" at its end of file)
+        # its share is in the cache (or it ended: end of file); a helper stuck for 10 minutes is left behind
+        if select.select([helper.stdout], [], [], HELPER_TIMEOUT_S)[0]:
+            helper.stdout.readline()
         helper.stdout.close()
     compile_entries(_group(entries, "loop"))
     return True
+
+
+def _wait_for_warmup() -> bool:
+    """Wait while the background warm-up (warmup.py) compiles the same core, rather than compile it beside it;
+    True when the core is cached then."""
+    import time
+
+    from .numba_cache import core_is_cached
+    from .warmup import running
+    if running() in (None, os.getpid()):
+        return False
+    while running() is not None:
+        time.sleep(0.5)
+    return core_is_cached()
 
 
 def _group(entries: list[tuple], group: str) -> list[tuple]:

@@ -2,8 +2,9 @@
 
 A first run on a short log interprets the core (numba_cache.interpret_uncompiled) and starts this in a process
 of its own, at low priority (`start`): it runs `filter` (both bias models) and the batch `smooth` on a 2 s
-simulated walk in a temporary folder, after building the core with a helper process (compile_plan.build), which
-puts into numba's cache what those commands use, so that the next command loads it in about a second. A lock file beside the temporary files keeps it to one at a time.
+simulated walk in a temporary folder, which compiles into numba's cache what those commands use, so that the
+next command loads it in about a second; in one process (no compile_plan helper: the interpreted command has the
+other core). A lock file beside the temporary files keeps it to one at a time.
 """
 from __future__ import annotations
 
@@ -57,7 +58,9 @@ def start() -> int | None:
     pid = running()
     if pid is not None:
         return pid
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}
+    # one compiling process (no compile_plan helper): the interpreted command runs on the other core, which a
+    # second compiling process would share (the first filter on a 2 s log took 14-19 s instead of 10 beside two)
+    env = {**{k: v for k, v in os.environ.items() if k != "NUMBA_DISABLE_JIT"}, "DRS_SMOOTHER_NO_PLAN": "1"}
     proc = subprocess.Popen([sys.executable, "-m", "drs_smoother.warmup"], env=env, stdin=subprocess.DEVNULL,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True,
                             preexec_fn=(lambda: os.nice(10)) if hasattr(os, "nice") else None)
@@ -72,8 +75,6 @@ def main() -> int:
     LOCK.write_text(f"{os.getpid()}\n")
     try:
         from .cli import main as cli
-        from .compile_plan import build
-        build()                             # (two processes; the commands below then load what they use)
         with tempfile.TemporaryDirectory(prefix="drs-smoother-warmup-") as tmp, \
                 contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
             log = Path(tmp) / "walk"

@@ -13,12 +13,14 @@ os.environ.setdefault("DRS_SMOOTHER_INTERPRET", "never")
 os.environ.setdefault("DRS_SMOOTHER_NO_WARMUP", "1")
 
 
-
 def pytest_configure(config):
     """On a fresh clone the core is built once, by two processes (compile_plan.build), before the test workers
     start: they load it instead of each compiling it."""
     if not hasattr(config, "workerinput"):
-        from drs_smoother.compile_plan import build
+        from drs_smoother.compile_plan import build, buildable
+        if buildable() is not None:
+            print("conftest: compiling the filter core into numba's cache, once (two processes, about 1.5 minutes)",
+                  file=sys.stderr, flush=True)
         build()
 
 

@@ -96,9 +96,9 @@ def test_a_plan_of_other_sources_is_not_used(tmp_path):
 
 
 def test_build_compiles_the_helpers_share_in_the_helper(tmp_path):
-    """A small plan built in a fresh cache: after build, the cache holds every entry; this process compiled its
-    share and the first group, the helper the other share (this process has no overload of it) and the later
-    group; the plan's loop last."""
+    """A small plan built in a fresh cache: after build, the cache holds the core's entries; this process compiled
+    its share, the first group and the plan's loop, the helper the other share (this process has no overload of
+    it)."""
     script = textwrap.dedent(f"""
         import numba, sys
         from numba import types as t
@@ -127,3 +127,36 @@ def test_build_compiles_the_helpers_share_in_the_helper(tmp_path):
     index = {p.name.split("-")[0] for p in (tmp_path / "cache").rglob("*.nbi")}
     # the helper's share is in the cache although this process never compiled it; its later group follows
     assert {"kernel.so3_exp", "kernel.small_matvec", "kernel.small_matmul", "kernel.coefficients"} <= index
+
+
+def test_the_warm_up_compiles_in_one_process(monkeypatch):
+    """The background warm-up is started without the plan's helper (it would share the interpreted command's core)."""
+    from drs_smoother import warmup
+    seen = {}
+
+    class _Proc:
+        pid = 12345
+
+    def popen(argv, **kwargs):
+        seen.update(kwargs)
+        return _Proc()
+    monkeypatch.delenv("DRS_SMOOTHER_NO_WARMUP", raising=False)
+    monkeypatch.setattr(warmup, "running", lambda: None)
+    monkeypatch.setattr(warmup.subprocess, "Popen", popen)
+    monkeypatch.setattr(warmup, "STARTED", [])
+    assert warmup.start() == 12345
+    assert seen["env"]["DRS_SMOOTHER_NO_PLAN"] == "1"
+
+
+def test_build_waits_for_a_running_warm_up_instead_of_compiling_beside_it(monkeypatch):
+    from drs_smoother import numba_cache, warmup
+    states = iter([4242, 4242, 4242, None])
+    cached = iter([False, True])            # buildable's check, then after the warm-up ended
+    monkeypatch.delenv("DRS_SMOOTHER_NO_PLAN", raising=False)
+    monkeypatch.setattr(warmup, "running", lambda: next(states))
+    monkeypatch.setattr(numba_cache, "core_is_cached", lambda: next(cached))
+    monkeypatch.setattr(numba_cache, "cache_writable", lambda: True)
+    monkeypatch.setattr(compile_plan, "load", lambda path: {"entries": []})
+    monkeypatch.setattr("time.sleep", lambda s: None)
+    assert compile_plan.build() is False            # nothing compiled here: the warm-up's cache is the core
+    assert next(states, "done") == "done"
