@@ -19,15 +19,17 @@ import importlib
 import os
 import pickle
 import select
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 PLAN_FILE = Path(__file__).resolve().with_name("compile_plan.pkl")
+PACKAGE_PARENT = Path(__file__).resolve().parent.parent
 CORE_GROUP, LATER_GROUP = "core", "later"    # the filter's functions; the smoothers' and the simulator's
 FIRST_GROUP = "first"                        # compiled before the two processes share the rest (entries_of)
 READY = "ready"                              # the helper's line once its share of the core is in the cache
-HELPER_TIMEOUT_S = 600.0                     # how long build waits for that line
+HELPER_TIMEOUT_S = 600.0                     # how long build waits for the helper (and for the warm-up)
 
 
 def _versions() -> tuple[str, str]:
@@ -38,7 +40,7 @@ def _versions() -> tuple[str, str]:
 # ---- recording (scripts/compile_plan.py) ----
 
 class Trace:
-    """numba's compile events of this process as (kind "start" | "end", dispatcher, argument types, time s, group:
+    """numba's compile events of this process as (kind "start" | "end" | "failed", dispatcher, argument types, time s, group:
     the label in force), while registered (numba.core.event)."""
 
     def __init__(self):
@@ -55,7 +57,8 @@ class Trace:
                                      trace.label))
 
             def on_end(self, ev):
-                trace.events.append(("end", ev.data["dispatcher"], ev.data["args"], time.perf_counter(), trace.label))
+                trace.events.append(("failed" if ev.is_failed else "end", ev.data["dispatcher"], ev.data["args"],
+                                     time.perf_counter(), trace.label))
 
         self._listener = _Listener()
         event.register("numba:compile", self._listener)
@@ -79,7 +82,7 @@ def entries_of(events: list[tuple], loop) -> list[tuple]:
             continue
         disp, args0, t0, group = stack.pop()
         name = _attribute_of(disp)
-        if name is None:
+        if name is None or kind == "failed":
             continue
         outer = next((d for d, *_ in reversed(stack) if _attribute_of(d) is not None), None)
         found.append((disp is loop, outer is None or outer is loop, (name[0], name[1], tuple(args0)), t - t0, group))
@@ -133,16 +136,17 @@ def split(entries: list[tuple]) -> tuple[list[tuple], list[tuple]]:
     """The core group's entries in two shares of about equal seconds (the longest first to the lighter share),
     each in the plan's order."""
     shares, load_s = ([], []), [0.0, 0.0]
-    for e in sorted(_group(entries, CORE_GROUP), key=lambda e: -e[4]):
-        i = 0 if load_s[0] <= load_s[1] else 1
-        shares[i].append(e)
-        load_s[i] += e[4]
-    order = {id(e): n for n, e in enumerate(entries)}
-    return tuple(sorted(s, key=lambda e: order[id(e)]) for s in shares)
+    for n, e in sorted(enumerate(entries), key=lambda ne: -ne[1][4]):
+        if e[0] == CORE_GROUP:
+            i = 0 if load_s[0] <= load_s[1] else 1
+            shares[i].append((n, e))
+            load_s[i] += e[4]
+    return tuple([e for _, e in sorted(share)] for share in shares)
 
 
 def compile_entries(entries: list[tuple]) -> int:
-    """Compile each entry (numba loads it if cached); returns how many failed (left to their first call)."""
+    """Compile each entry (numba loads it if cached); returns how many failed (left to their first call, which
+    says why)."""
     failed = 0
     for _, module, attribute, args, _ in entries:
         try:
@@ -161,57 +165,90 @@ def _cores() -> int:
 
 def buildable(path: Path = PLAN_FILE) -> dict | None:
     """The plan build would follow now (build's conditions), else None."""
+    from numba import config
+
     from .numba_cache import cache_writable, core_is_cached, interpreted
-    if (interpreted() or os.environ.get("NUMBA_DISABLE_JIT") == "1" or os.environ.get("DRS_SMOOTHER_NO_PLAN")
-            or core_is_cached() or not cache_writable()):
+    if (interpreted() or config.DISABLE_JIT or os.environ.get("DRS_SMOOTHER_NO_PLAN") or core_is_cached()
+            or not cache_writable()):
         return None
     return load(path)
 
 
 def build(path: Path = PLAN_FILE) -> bool:
     """Compile the core into numba's cache now, with a helper process on another core (module docstring), when
-    the cache lacks it, can be written and the plan is this package's; True when it did. Nothing when this process
+    the cache lacks it, can be written and the plan is this package's; True when it ran. Nothing when this process
     interprets the core, numba's JIT is disabled or DRS_SMOOTHER_NO_PLAN is set (the core then compiles at its
-    first call, in this process alone)."""
+    first call, in this process alone). The helper has ended when build returns (or is stopped if build fails)."""
     plan = buildable(path)
-    if plan is None:
-        return False
-    if _wait_for_warmup():
+    if plan is None or _wait_for_warmup():
         return False
     entries = plan["entries"]
     mine, theirs = split(entries)
-    helper = None
-    if _cores() > 1 and os.name == "posix":     # started now: it imports while this compiles the first group
-        helper = subprocess.Popen([sys.executable, "-m", "drs_smoother.compile_plan", str(path)], stdin=subprocess.PIPE,
-                                  stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True,
-                                  start_new_session=True)
-    else:
-        mine = mine + theirs
-    compile_entries(_group(entries, FIRST_GROUP))
-    if helper is not None:
-        with contextlib.suppress(OSError):
-            helper.stdin.write("go\n")
-            helper.stdin.close()
-    compile_entries(mine)
-    if helper is not None:
-        # its share is in the cache (or it ended: end of file); a helper stuck for 10 minutes is left behind
-        if select.select([helper.stdout], [], [], HELPER_TIMEOUT_S)[0]:
-            helper.stdout.readline()
-        helper.stdout.close()
-    compile_entries(_group(entries, "loop"))
+    helper = _start_helper(path) if _cores() > 1 and os.name == "posix" else None
+    try:
+        # a first-group function that failed here could be compiled with another signature by the helper: stop it
+        go = compile_entries(_group(entries, FIRST_GROUP)) == 0
+        if helper is not None:
+            with contextlib.suppress(OSError):
+                helper.stdin.write("go\n" if go else "stop\n")
+                helper.stdin.close()
+            if not go:
+                _finish(helper)
+                helper = None
+        if helper is None:
+            mine = mine + theirs
+        compile_entries(mine)
+        if helper is not None and select.select([helper.stdout], [], [], HELPER_TIMEOUT_S)[0]:
+            helper.stdout.readline()            # its share is in the cache (or it ended: end of file)
+        compile_entries(_group(entries, "loop"))
+        _finish(helper)                         # its later group: within the loop's compile, which is longer
+    except BaseException:
+        if helper is not None:
+            with contextlib.suppress(OSError):
+                os.killpg(helper.pid, signal.SIGTERM)
+        raise
     return True
 
 
+def _start_helper(path: Path) -> subprocess.Popen:
+    """The helper process (main), importing this package from where this process did."""
+    code = (f"import sys; sys.path.insert(0, {str(PACKAGE_PARENT)!r}); from drs_smoother.compile_plan import main; "
+            "sys.exit(main(sys.argv[1:]))")
+    return subprocess.Popen([sys.executable, "-c", code, str(path)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True, start_new_session=True)
+
+
+def _finish(helper: subprocess.Popen | None) -> None:
+    """Wait for the helper's end (at most HELPER_TIMEOUT_S, then stop it); a line when it failed (this process
+    then compiled what the helper did not)."""
+    if helper is None:
+        return
+    try:
+        code = helper.wait(timeout=HELPER_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        with contextlib.suppress(OSError):
+            os.killpg(helper.pid, signal.SIGTERM)
+        code = "stopped after 10 minutes"
+    with contextlib.suppress(OSError):
+        helper.stdout.close()
+    if code not in (0, 2):
+        print(f"note: the compile helper (pid {helper.pid}) ended with {code}: this process compiled its share",
+              file=sys.stderr)
+
+
 def _wait_for_warmup() -> bool:
-    """Wait while the background warm-up (warmup.py) compiles the same core, rather than compile it beside it;
-    True when the core is cached then."""
+    """Wait while the background warm-up (warmup.py) compiles the same core, rather than compile it beside it (at
+    most HELPER_TIMEOUT_S); True when the core is cached then."""
     import time
 
     from .numba_cache import core_is_cached
     from .warmup import running
-    if running() in (None, os.getpid()):
+    pid = running()
+    if pid in (None, os.getpid()):
         return False
-    while running() is not None:
+    print(f"note: waiting for the background compile of the filter core (pid {pid}) to finish", file=sys.stderr)
+    deadline = time.monotonic() + HELPER_TIMEOUT_S
+    while running() is not None and time.monotonic() < deadline:
         time.sleep(0.5)
     return core_is_cached()
 
@@ -222,9 +259,11 @@ def _group(entries: list[tuple], group: str) -> list[tuple]:
 
 def main(argv: list[str]) -> int:
     """The helper (build; argv: the plan's path): once this process's parent has compiled the first group (its line
-    on stdin), the second share of the core, the line READY, then the later group's functions."""
+    "go" on stdin; "stop": exit 2), the second share of the core, the line READY, then the later group's
+    functions."""
     plan = load(Path(argv[0]))
-    sys.stdin.readline()
+    if sys.stdin.readline().strip() != "go":
+        return 2
     if plan is None:
         print(READY, flush=True)
         return 1

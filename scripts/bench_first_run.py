@@ -40,12 +40,6 @@ def timed(argv: list[str], env: dict) -> tuple[float, float, str]:
                                                  lines[-1] if lines else "")
 
 
-def _wait_for_helper() -> None:
-    """Until no compile_plan helper runs (it may go on with the later group after its command ended)."""
-    while subprocess.run(["pgrep", "-f", "drs_smoother.compile_plan"], stdout=subprocess.DEVNULL).returncode == 0:
-        time.sleep(0.5)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demo-duration", type=float, default=30.0, help="the demo's log length in s (0: skip it)")
@@ -90,7 +84,6 @@ def main() -> None:
                 rows.append((name, f"{state}, {how}" if state == "empty cache" else state, wall, rss, line))
                 if state == "empty cache":
                     walls.append(wall)
-            _wait_for_helper()
         ratios.append(f"{name}, empty cache: two processes / one process = {walls[0] / walls[1]:.2f}x")
     print(f"{'command':22s} {'numba cache, compiled by':29s} {'wall [s]':>9s} {'peak RSS [MB]':>14s}  what it said")
     for name, state, wall, rss, line in rows:

@@ -1,5 +1,6 @@
 """Shared, session-scoped logs and estimator runs: built once, on first use, for the whole suite."""
 import os
+import subprocess
 import sys
 from functools import lru_cache
 from pathlib import Path
@@ -14,14 +15,14 @@ os.environ.setdefault("DRS_SMOOTHER_NO_WARMUP", "1")
 
 
 def pytest_configure(config):
-    """On a fresh clone the core is built once, by two processes (compile_plan.build), before the test workers
-    start: they load it instead of each compiling it."""
+    """On a fresh clone the core is built once, by two processes (compile_plan.build, in a process of its own: the
+    controller does not keep its memory), before the test workers start: they load it instead of each compiling it."""
     if not hasattr(config, "workerinput"):
-        from drs_smoother.compile_plan import build, buildable
+        from drs_smoother.compile_plan import buildable
         if buildable() is not None:
             print("conftest: compiling the filter core into numba's cache, once (two processes, about 1.5 minutes)",
                   file=sys.stderr, flush=True)
-        build()
+            subprocess.run([sys.executable, "-c", "from drs_smoother.compile_plan import build; build()"], check=False)
 
 
 # seeds of the accuracy tests: figures that depend on the noise are bounded over all of them

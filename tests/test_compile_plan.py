@@ -2,7 +2,6 @@
 import os
 import subprocess
 import sys
-import textwrap
 import types
 
 import pytest
@@ -49,9 +48,11 @@ def test_entries_are_the_loops_calls_the_top_level_and_every_signature_of_a_func
              (m.loop, ("tuple",), [(m.a, ("f8",), [(m.c, ("i8",), []), (numba_impl, (), [])]),
                                    (m.b, ("f8",), [(m.c, ("i8",), [])]),
                                    (m.c, ("Literal0",), [])])]
-    entries = compile_plan.entries_of(_events(calls) + _events([(m.d, ("i8",), [])], "later"), m.loop)
+    failed = [("start", m.b, ("text",), 9.0, "later"), ("failed", m.b, ("text",), 9.5, "later")]
+    entries = compile_plan.entries_of(_events(calls) + _events([(m.d, ("i8",), [])], "later") + failed, m.loop)
     got = [(g, a, args) for g, _, a, args, _ in entries]
-    # c: two signatures (first), each once; a and b: the loop's calls; d: twice at the top, so first too
+    # c: two signatures (first), each once; a and b: the loop's calls; d: twice at the top, so first too; b's failed
+    # compilation is not an entry (and does not make b a function of two signatures)
     assert got == [("first", "d", ("f8",)), ("first", "c", ("i8",)), ("core", "a", ("f8",)),
                    ("core", "b", ("f8",)), ("first", "c", ("Literal0",)), ("loop", "loop", ("tuple",)),
                    ("first", "d", ("i8",))]
@@ -70,9 +71,14 @@ def test_split_balances_the_cores_seconds_in_the_plans_order():
 
 
 def test_the_shipped_plan_is_these_sources_and_names_compiled_functions():
-    plan = compile_plan.load()
-    assert plan is not None, ("drs_smoother/compile_plan.pkl was recorded for other sources (or another numba or "
-                              "Python): run python scripts/compile_plan.py")
+    import pickle
+    plan = pickle.loads(compile_plan.PLAN_FILE.read_bytes())
+    if (plan["numba"], plan["python"]) != compile_plan._versions():
+        pytest.skip(f"the plan is numba {plan['numba']}'s on Python {plan['python']} (a build then compiles as before)")
+    from drs_smoother.numba_cache import sources_digest
+    assert plan["digest"] == sources_digest(), ("drs_smoother/compile_plan.pkl was recorded for other sources: run "
+                                                "python scripts/compile_plan.py")
+    assert compile_plan.load() is not None
     groups = {e[0] for e in plan["entries"]}
     assert groups == {"first", "core", "later", "loop"}
     import importlib
@@ -95,38 +101,44 @@ def test_a_plan_of_other_sources_is_not_used(tmp_path):
     assert compile_plan.load(tmp_path / "p.pkl") is None
 
 
-def test_build_compiles_the_helpers_share_in_the_helper(tmp_path):
-    """A small plan built in a fresh cache: after build, the cache holds the core's entries; this process compiled
-    its share, the first group and the plan's loop, the helper the other share (this process has no overload of
-    it)."""
-    script = textwrap.dedent(f"""
-        import numba, sys
-        from numba import types as t
-        from drs_smoother import compile_plan
-        from drs_smoother.inekf import kernel
-        v3 = t.Array(t.float64, 1, "C")
-        m3 = t.Array(t.float64, 2, "C")
-        entries = [("first", "drs_smoother.inekf.kernel", "small_matmul", (m3, m3), 1.0),
-                   ("first", "drs_smoother.inekf.kernel", "small_matmul", (t.Array(t.float64, 2, "F"), m3), 1.0),
-                   ("core", "drs_smoother.inekf.kernel", "so3_exp", (v3,), 2.0),
-                   ("core", "drs_smoother.inekf.kernel", "small_matvec", (m3, v3), 1.0),
-                   ("later", "drs_smoother.inekf.kernel", "so3_log", (m3,), 1.0),
-                   ("loop", "drs_smoother.inekf.kernel", "coefficients", (t.float64,), 1.0)]
-        compile_plan.write(entries, compile_plan.Path(r"{tmp_path / 'plan.pkl'}"))
-        assert compile_plan.build(compile_plan.Path(r"{tmp_path / 'plan.pkl'}"))
-        mine, theirs = compile_plan.split(entries)
-        here = lambda name: len(getattr(kernel, name).overloads)
-        assert here("small_matmul") == 2 and here("coefficients") == 1
-        assert [here(e[2]) for e in mine] == [1] and [here(e[2]) for e in theirs] == [0], (mine, theirs)
-        print("ok")
-    """)
+_BUILD_SCRIPT = """
+import sys
+from numba import types as t
+from drs_smoother import compile_plan
+from drs_smoother.inekf import kernel
+v3, m3 = t.Array(t.float64, 1, "C"), t.Array(t.float64, 2, "C")
+first = sys.argv[2]
+entries = [("first", "drs_smoother.inekf.kernel", "small_matmul", (m3, m3), 1.0),
+           ("first", "drs_smoother.inekf.kernel", first, (t.Array(t.float64, 2, "F"), m3), 1.0),
+           ("core", "drs_smoother.inekf.kernel", "small_matvec", (m3, v3), 2.0),
+           ("core", "drs_smoother.inekf.kernel", "_so3_series", (v3,), 1.0),
+           ("loop", "drs_smoother.inekf.kernel", "so3_exp", (v3,), 1.0)]
+path = compile_plan.Path(sys.argv[1])
+compile_plan.write(entries, path)
+mine, theirs = compile_plan.split(entries)
+assert [e[2] for e in mine] == ["small_matvec"] and [e[2] for e in theirs] == ["_so3_series"]
+assert compile_plan.build(path)
+stats = lambda name: getattr(kernel, name).stats
+# the loop's callee: loaded from the cache the helper filled, or compiled here when the helper was stopped
+series = stats("_so3_series")
+print(sum(series.cache_hits.values()), sum(series.cache_misses.values()), len(kernel.small_matvec.overloads))
+"""
+
+
+@pytest.mark.skipif(compile_plan._cores() < 2 or os.name != "posix", reason="build has no helper on one core")
+@pytest.mark.parametrize("first, expected", [("small_matmul", "1 0 1"),
+                                             pytest.param("so3_log", "0 1 1", id="a-first-entry-fails")])
+def test_build_compiles_the_helpers_share_in_the_helper_and_the_loop_loads_it(tmp_path, first, expected):
+    """A small plan built in a fresh cache: the loop's callee (the helper's share) is loaded from the cache, not
+    compiled here; with a first-group entry that fails to compile, the helper is stopped before it compiles anything
+    and this process compiles its share (so3_log takes one argument: that entry's two fail)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("NUMBA_DISABLE_JIT", None)
-    run = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
-    assert run.returncode == 0 and run.stdout.strip() == "ok", run.stderr[-3000:]
-    index = {p.name.split("-")[0] for p in (tmp_path / "cache").rglob("*.nbi")}
-    # the helper's share is in the cache although this process never compiled it; its later group follows
-    assert {"kernel.so3_exp", "kernel.small_matvec", "kernel.small_matmul", "kernel.coefficients"} <= index
+    run = subprocess.run([sys.executable, "-c", _BUILD_SCRIPT, str(tmp_path / "plan.pkl"), first], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert run.stdout.strip() == expected, run.stderr[-3000:]
+    assert "compile helper" not in run.stderr           # it ended as it should (exit 0, or 2 when stopped)
 
 
 def test_the_warm_up_compiles_in_one_process(monkeypatch):
