@@ -81,8 +81,9 @@ def test_the_kept_stream_arrays_are_the_histories_own(log, monkeypatch):
         fresh = tuple(h.arrays() for h in self.histories)
         for mine, theirs in zip(out, fresh):
             for a, b in zip(mine, theirs):
-                same_zeros = isinstance(a, np.ndarray) and a.shape == b.shape and not a.any() and not b.any()
-                assert a is b or same_zeros or (isinstance(a, bool) and a == b)
+                # (the zeros' test last: a buffer's unset rows hold whatever memory held, NaNs among it)
+                assert a is b or (isinstance(a, bool) and a == b) or (
+                    isinstance(a, np.ndarray) and a.shape == b.shape and not a.any() and not b.any())
         calls.append(1)
         return out
 
