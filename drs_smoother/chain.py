@@ -195,8 +195,9 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
     p_out, n_out = np.empty((N, F, 3)), np.empty((N, F, 3))
     cov_p, cov_r = np.empty((N, F, 3, 3)), np.empty((N, F, 3, 3))
     Jp, R_out = np.empty((N, F, 3, nq)), np.empty((N, F, 3, 3))
+    # (the first row typed, not the literal 0: one compilation for this call and the stream's)
     sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
-                           p_j_sole, var_q, 0, p_out, n_out, cov_p, cov_r, Jp, R_out)
+                           p_j_sole, var_q, np.int64(0), p_out, n_out, cov_p, cov_r, Jp, R_out)
     return p_out, n_out, cov_p, cov_r, Jp, R_out
 
 

@@ -57,7 +57,9 @@ class Trace:
                                      trace.label))
 
             def on_end(self, ev):
-                trace.events.append(("failed" if ev.is_failed else "end", ev.data["dispatcher"], ev.data["args"],
+                # (numba 0.68's Event.is_failed says the opposite: it tests that no exception is carried)
+                failed = getattr(ev, "_exc_details", None) is not None
+                trace.events.append(("failed" if failed else "end", ev.data["dispatcher"], ev.data["args"],
                                      time.perf_counter(), trace.label))
 
         self._listener = _Listener()

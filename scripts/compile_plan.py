@@ -2,8 +2,8 @@
 two processes build the core on a fresh install: drs_smoother/compile_plan.py).
 
 Run it after editing a module with compiled functions (tests/test_compile_plan.py fails until then): it runs
-`filter` (both bias models), then `simulate`, the batch and the fixed-lag `smooth` on 2 s simulated walks with an
-empty numba cache of its own and numba's compile events on, about 2.5 minutes on 2 cores.
+`filter` (both bias models), then `simulate`, the batch and the fixed-lag `smooth` and `replay` with both
+estimators on 2 s simulated walks with an empty numba cache of its own and numba's compile events on, about 2.5 minutes on 2 cores.
 
     python scripts/compile_plan.py
 """
@@ -36,7 +36,9 @@ def main() -> int:
             (compile_plan.CORE_GROUP, ["filter", str(log), "-o", str(tmp / "n.csv"), "--no-bias"]),
             (compile_plan.LATER_GROUP, ["simulate", str(tmp / "walk2"), "--duration", "2", "--seed", "2"]),
             (compile_plan.LATER_GROUP, ["smooth", str(log), "-o", str(tmp / "b.csv"), "--mode", "batch"]),
-            (compile_plan.LATER_GROUP, ["smooth", str(log), "-o", str(tmp / "l.csv"), "--mode", "fixed-lag"])]
+            (compile_plan.LATER_GROUP, ["smooth", str(log), "-o", str(tmp / "l.csv"), "--mode", "fixed-lag"]),
+            (compile_plan.LATER_GROUP, ["replay", str(log), "--speed", "0"]),
+            (compile_plan.LATER_GROUP, ["replay", str(log), "--speed", "0", "--estimator", "fixed-lag"])]
     for label, argv in runs:
         trace.label = label
         if cli(argv) != 0:

@@ -742,3 +742,20 @@ def test_init_from_the_groundtruth_an_estimate_or_a_given_heading(logs, filtered
                          ("estimate:/nonexistent.csv", "estimate file not found"),
                          ("groundtruth@1e9", "outside imu.csv's span"), ("groundtruth@soon", "after '@'")):
         assert message in fail_line(capsys, "filter", log.folder, "-o", tmp_path / "x.csv", "--init", bad)
+
+
+class _Said(Exception):
+    """Raised by the test's say_if_compiling: the command asked before its work."""
+
+
+@pytest.mark.parametrize("command", [["replay", "--speed", "0"], ["tune"]])
+def test_replay_and_tune_say_when_the_core_compiles_before_their_work(logs, monkeypatch, command):
+    """Like filter and smooth, they say (and build: compile_plan) a fresh install's compile before streaming or
+    tuning (a compile in the stream would be timed as its latency)."""
+    import drs_smoother.pipeline as pipeline
+
+    def said(build=True):
+        raise _Said
+    monkeypatch.setattr(pipeline, "say_if_compiling", said)
+    with pytest.raises(_Said):
+        main([command[0], str(logs["bias"].folder), *command[1:]])

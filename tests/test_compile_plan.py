@@ -172,3 +172,21 @@ def test_build_waits_for_a_running_warm_up_instead_of_compiling_beside_it(monkey
     monkeypatch.setattr("time.sleep", lambda s: None)
     assert compile_plan.build() is False            # nothing compiled here: the warm-up's cache is the core
     assert next(states, "done") == "done"
+
+
+def test_the_trace_tells_a_failed_compilation_from_a_compiled_one():
+    """numba's compile events: a signature that does not type ends "failed", one that compiles "end"."""
+    from numba import njit, types
+
+    def add_one(x):
+        return x + 1
+    fn = njit(add_one)
+    trace = compile_plan.Trace()
+    try:
+        fn.compile((types.float64,))
+        with pytest.raises(Exception):
+            fn.compile((types.unicode_type,))
+    finally:
+        trace.close()
+    ends = [(kind, args) for kind, d, args, _, _ in trace.events if d is fn and kind != "start"]
+    assert ends == [("end", (types.float64,)), ("failed", (types.unicode_type,))]

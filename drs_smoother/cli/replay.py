@@ -10,11 +10,12 @@ def cmd_replay(args) -> int:
     variant_of(args)
     import json
     from ..inekf import FilterConfig
-    from ..pipeline import contact_policy, estimate_bias, estimation_log, write_rerun
+    from ..pipeline import contact_policy, estimate_bias, estimation_log, say_if_compiling, write_rerun
     from ..progress import Progress
     from ..replay import replay
     from ..smoother.graph import SmootherConfig
     log = estimation_log(args.log, args.variant, noise_of(args))
+    say_if_compiling()              # (a compile during the stream would be timed as its latency)
     fcfg = FilterConfig(variant=args.variant, contacts=contact_policy(args.contacts, log), debounce_s=args.debounce,
                         estimate_bias=estimate_bias(args.variant, bias_of(args)))
     config = fcfg if args.estimator == "filter" else SmootherConfig(keyframe_hz=args.keyframe_rate, filter=fcfg)

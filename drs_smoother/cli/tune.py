@@ -12,13 +12,14 @@ def cmd_tune(args) -> int:
     variant_of(args)
     import json
     from ..inekf import FilterConfig
-    from ..pipeline import contact_policy, estimate_bias, estimation_log, with_noise
+    from ..pipeline import contact_policy, estimate_bias, estimation_log, say_if_compiling, with_noise
     from ..progress import Progress
     from ..sources import resolve_camera
     from ..tuning import format_result, tune
     log, _ = resolve_camera(estimation_log(args.log, args.variant, relative_hint=False))
     own = dict(log.metadata.noise)              # the block is the log's own noise with the tuned values
     log = with_noise(log, noise_of(args))
+    say_if_compiling()
     config = FilterConfig(variant=args.variant, contacts=contact_policy(args.contacts, log), debounce_s=args.debounce,
                           estimate_bias=estimate_bias(args.variant, bias_of(args)))
     progress = Progress("tune")
