@@ -7,7 +7,8 @@ commands with numba's compile events on and writes compile_plan.pkl beside this 
 calls, each with the argument types it calls them with, and the compiled functions the commands call from
 Python, with the seconds each took. `build()` starts a helper process that compiles about half of the filter's
 share into numba's cache while this process compiles the other half; this process then compiles the loop, which
-loads the helper's functions from the cache, while the helper goes on with the smoothers' and the simulator's.
+loads the helper's functions from the cache, while the helper goes on with the smoothers' and the streaming
+API's (build returns once it has ended).
 While the background warm-up (warmup.py, one process) compiles the core, build waits for it instead. A plan
 recorded for other sources or another numba or Python is not used (the core then compiles at its first
 call, as without a plan); a function of the plan that fails to compile is left to that first call.
@@ -26,7 +27,7 @@ from pathlib import Path
 
 PLAN_FILE = Path(__file__).resolve().with_name("compile_plan.pkl")
 PACKAGE_PARENT = Path(__file__).resolve().parent.parent
-CORE_GROUP, LATER_GROUP = "core", "later"    # the filter's functions; the smoothers' and the simulator's
+CORE_GROUP, LATER_GROUP = "core", "later"    # the filter's functions; the smoothers' and the streaming API's
 FIRST_GROUP = "first"                        # compiled before the two processes share the rest (entries_of)
 READY = "ready"                              # the helper's line once its share of the core is in the cache
 HELPER_TIMEOUT_S = 600.0                     # how long build waits for the helper (and for the warm-up)
