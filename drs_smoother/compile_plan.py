@@ -41,8 +41,8 @@ def _versions() -> tuple[str, str]:
 # ---- recording (scripts/compile_plan.py) ----
 
 class Trace:
-    """numba's compile events of this process as (kind "start" | "end" | "failed", dispatcher, argument types, time s, group:
-    the label in force), while registered (numba.core.event)."""
+    """numba's compile events of this process as (kind "start" | "end" | "failed", dispatcher, argument types,
+    time s, group: the label in force), while registered (numba.core.event)."""
 
     def __init__(self):
         import time
@@ -75,20 +75,20 @@ def entries_of(events: list[tuple], loop) -> list[tuple]:
     """The plan's entries from a compile trace (Trace.events), each as (group, module, attribute, argument types,
     seconds with what it compiled), in the trace's order: the loop's ("loop"); every compilation of a package
     function that no other package function's compilation contains, or that the loop's contains directly
-    (the group in force when it started); and, "first", every compilation of a function compiled with more than one signature in the trace,
-    at any depth (two processes must not compile one function's two signatures at once: numba's cache index
-    would give both the same data file). Each function and signature once, where first compiled."""
-    stack, found = [], []
+    (the group in force when it started); and, "first", every compilation of a function compiled with more than
+    one signature in the trace, at any depth (two processes must not compile one function's two signatures at
+    once: numba's cache index would give both the same data file). Each function and signature once, where first
+    compiled."""
+    stack, found = [], []          # stack: (dispatcher, its package name or None, start time, group)
     for kind, dispatcher, args, t, label in events:
         if kind == "start":
-            stack.append((dispatcher, args, t, label))
+            stack.append((dispatcher, _attribute_of(dispatcher), t, label))
             continue
-        disp, args0, t0, group = stack.pop()
-        name = _attribute_of(disp)
+        disp, name, t0, group = stack.pop()
         if name is None or kind == "failed":
             continue
-        outer = next((d for d, *_ in reversed(stack) if _attribute_of(d) is not None), None)
-        found.append((disp is loop, outer is None or outer is loop, (name[0], name[1], tuple(args0)), t - t0, group))
+        outer = next((d for d, outer_name, _, _ in reversed(stack) if outer_name is not None), None)
+        found.append((disp is loop, outer is None or outer is loop, (*name, tuple(args)), t - t0, group))
     signatures: dict = {}
     for _, _, key, _, _ in found:
         signatures.setdefault(key[:2], set()).add(key[2])
@@ -112,13 +112,13 @@ def _attribute_of(dispatcher) -> tuple[str, str] | None:
 
 
 def write(entries: list[tuple], path: Path = PLAN_FILE) -> None:
-    """The plan for the current sources, numba and Python (written whole: a temporary file renamed)."""
+    """The plan for the current sources, numba and Python (written whole: atomic.py)."""
+    from .atomic import atomic_open
     from .numba_cache import sources_digest
     numba_version, python = _versions()
     plan = {"digest": sources_digest(), "numba": numba_version, "python": python, "entries": entries}
-    tmp = path.with_suffix(".tmp")
-    tmp.write_bytes(pickle.dumps(plan, protocol=4))
-    os.replace(tmp, path)
+    with atomic_open(path, "wb") as fh:
+        pickle.dump(plan, fh, protocol=4)
 
 
 # ---- building ----

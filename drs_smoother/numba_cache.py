@@ -130,15 +130,18 @@ def core_is_cached() -> bool:
         return False
     line = source.count("\n", 0, match.start()) + 1
     name = f"{Path(CORE[1]).stem}.{CORE[2]}-{line}.py{sys.version_info[0]}{sys.version_info[1]}.nbi"
-    root = _external_root()
-    folder = PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0])
-    return (folder / name).is_file()
+    return (_core_cache_folder() / name).is_file()
 
 
 def cache_writable() -> bool:
     """Whether numba can write its cache of the event loop's module (cache_locations)."""
+    return _writable_folder(_core_cache_folder())
+
+
+def _core_cache_folder() -> Path:
+    """The folder numba caches the event loop's module in (cache_locations)."""
     root = _external_root()
-    return _writable_folder(PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0]))
+    return PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0])
 
 
 def njit(*args, **kwargs):

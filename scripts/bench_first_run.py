@@ -5,8 +5,8 @@ numba's cache empty (a temporary NUMBA_CACHE_DIR), and the same commands again w
 Runs, each in its own process: `drs-smoother filter LOG -o EST.csv` on a 2 s simulated log (a fresh install's
 first run: the core interpreted while the background warm-up compiles it, drs_smoother/warmup.py), then `smooth`
 on it at once (the warm-up still running), then the wait for the warm-up to finish (its time since the first
-command), then both again warm; then `filter` on the 2 s log compiling the core in the foreground (DRS_SMOOTHER_INTERPRET=never,
-as a longer log does), each with an empty cache: built by two processes (drs_smoother/compile_plan.py) and, its
+command), then both again warm; then `filter` on the 2 s log compiling the core in the foreground
+(DRS_SMOOTHER_INTERPRET=never, as a longer log does), each with an empty cache: built by two processes (drs_smoother/compile_plan.py) and, its
 peer, by this process alone (DRS_SMOOTHER_NO_PLAN=1); and, with empty caches again, `drs-smoother demo` (the
 README's main job, a 30 s log: compiled in the foreground) the same two ways (--demo-duration to shorten it, 0 to
 skip), each followed by its warm run.

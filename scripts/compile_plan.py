@@ -3,7 +3,8 @@ two processes build the core on a fresh install: drs_smoother/compile_plan.py).
 
 Run it after editing a module with compiled functions (tests/test_compile_plan.py fails until then): it runs
 `filter` (both bias models), then `simulate`, the batch and the fixed-lag `smooth` and `replay` with both
-estimators on 2 s simulated walks with an empty numba cache of its own and numba's compile events on, about 2.5 minutes on 2 cores.
+estimators on 2 s simulated walks with an empty numba cache of its own and numba's compile events on, about
+2.5 minutes on 2 cores.
 
     python scripts/compile_plan.py
 """
