@@ -8,6 +8,7 @@
 | support-foot switching | X_k, D_old, D_new | support_switch.py | CustomFactor |
 | leg kinematics | X_k, D_k | leg_kinematics.py | CustomFactor |
 | foot/surface normal alignment | X_k | normal_alignment.py | AttitudeFactorNavState (built in) |
+| the InEKF's estimate as a prior (fixed-lag window) | X_k, D_c.., B | invariant_prior.py | CustomFactor |
 
 X_k are gtsam.NavState (tangent [dR, dp, dv], retract (R Exp(dR), p + R dp, v + R dv)),
 D_k world points (numpy (3,)), B a gtsam.imuBias.ConstantBias.

@@ -23,8 +23,8 @@ IncrementalFixedLagSmoother: it marginalises one keyframe per update, which re-e
 whole window every time (3.6 ms an update at 50 Hz keyframes), and its marginal factors stay
 linearised at the estimates of the moment they were made, in NavState's body-frame chart,
 so that a yaw corrected later leaves them wrong (the online yaw was 1.1-1.2x the filter's).
-The filter's right-invariant error is the chart its covariance is valid in whatever the yaw;
-it is mapped to NavState's chart at its own estimate (graph.navstate_jacobian, front_prior).
+The filter's right-invariant error is the chart its covariance is valid in whatever the yaw: the
+window's prior is that Gaussian in that chart (factors/invariant_prior.py, window_prior).
 QR factorisation: GTSAM's Cholesky stops as "indeterminate" on short IMU factors here.
 Covariances: ISAM2's marginal of X_k, for the output that is written.
 """
@@ -46,10 +46,10 @@ from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
 from ..streams import WalkingLog
 from ..options import Covariances, EstimatesOutput
+from ..factors.invariant_prior import invariant_prior_factor
 from .batch import SmootherResult, check_imu_noise, front_end_run, world_std
 from ..inekf.state import FilterState, sl_d
-from ..lie import hat
-from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event, navstate_jacobian
+from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event
 from .stats import FixedLagStats
 
 
@@ -117,7 +117,7 @@ class OnlineFixedLag:
         self.restarts = 0
         self.shadow: _Shadow | None = None               # the next window while it is built
         self._front_state: dict[int, tuple] = {}          # undecided kinematics sample -> (front end's state, feet)
-        self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same (front_prior's input)
+        self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same (window_prior's input)
         self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
         self._d_start: list[int] = []                     # keyframe -> its first D index
@@ -312,7 +312,7 @@ class OnlineFixedLag:
         self._o_start.append(n_o)
         k = b.add_keyframe(j)
         if state_kept:
-            self._prior_of[k] = self._front_state.pop(j)  # mapped to a FrontPrior if a window starts there
+            self._prior_of[k] = self._front_state.pop(j)  # a window's prior if one starts there
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         self._o_in_force[k] = b.cur_o
         t0 = time.perf_counter()
@@ -364,16 +364,15 @@ class OnlineFixedLag:
         b = self.builder
         k0 = _window_start(b.t_kf, k, self.k0, self.lag_s)
         graph = gtsam.NonlinearFactorGraph()
-        prior = front_prior(*self._prior_of[k0])
-        for factor in window_priors(prior, X(k0), B if b.with_bias else None, self._d_in_force[k0]):
-            graph.add(factor)
+        st, feet = self._prior_of[k0]
+        graph.add(window_prior(st, feet, X(k0), B if b.with_bias else None, self._d_in_force[k0]))
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
         o_key_in_force = self._o_in_force[k0]      # flat feet: the sole orientation in force stays, without prior
         o_min = gtsam.Symbol(o_key_in_force).index() if o_key_in_force >= 0 else self._o_start[k0]
         in_force = self._d_in_force[k0]
-        prior_keys = {X(k0)} | {in_force[f] for f in prior.feet if f in in_force}
+        prior_keys = {X(k0)} | {in_force[f] for f in feet if f in in_force}
         # support points created at k0 that no later factor uses (the old foot's at a switch, a foot
         # lifting off): their readings, too, are in the front end's estimate at k0
         created = {D(n) for n in self._d_range(k0, k0 + 1, k)}
@@ -486,80 +485,24 @@ def _kept(key: int, k0: int, d_min: int, o_min: int) -> bool:
     return key == B or (first is not None and sym.index() >= first)
 
 
-@dataclass
-class FrontPrior:
-    """The front end's estimate at a kinematics sample, in the smoother's charts: the NavState, the
-    bias (None when not estimated), the contact points (K, 3) and their feet (K,), and the joint
-    covariance over [NavState tangent (9), contact points (3 K, world), bias ([ba, bg], 6)]."""
-
-    nav: gtsam.NavState
-    bias: gtsam.imuBias.ConstantBias | None
-    d: np.ndarray
-    feet: list[int]
-    cov: np.ndarray
-
-
 def _snapshot(st):
     """A copy of trial 0 of a FilterState (the loop updates the state in place)."""
     return FilterState(st.R[:1].copy(), st.v[:1].copy(), st.p[:1].copy(), st.d[:1].copy(),
                        None if st.bias is None else st.bias[:1].copy(), st.P[:1].copy())
 
 
-def front_prior(st, feet: list[int]) -> FrontPrior:
-    """Trial 0 of a FilterState as a FrontPrior: its right-invariant covariance mapped at its estimate
-    (navstate_jacobian for X; a contact point's world error is xi_d - d^ x xi_R; the bias's is e_b)."""
-    P = st.P[0]
-    K, n = len(feet), P.shape[0]
-    rows = 9 + 3 * K + (6 if st.bias is not None else 0)
-    J = np.zeros((rows, n))
-    J[:9, :9] = navstate_jacobian(st.R[0], st.v[0], st.p[0])
-    for c in range(K):
-        J[9 + 3 * c:12 + 3 * c, 0:3] = -hat(st.d[0, c])
-        J[9 + 3 * c:12 + 3 * c, sl_d(c)] = np.eye(3)
-    bias = None
-    if st.bias is not None:
-        b0 = st.sl_bias.start
-        J[rows - 6:rows - 3, b0 + 3:b0 + 6] = np.eye(3)            # ConstantBias's order: accelerometer, gyro
-        J[rows - 3:, b0:b0 + 3] = np.eye(3)
-        bias = gtsam.imuBias.ConstantBias(st.bias[0, 3:].copy(), st.bias[0, :3].copy())
-    nav = gtsam.NavState(gtsam.Rot3(st.R[0]), st.p[0].copy(), st.v[0].copy())
-    return FrontPrior(nav, bias, st.d[0, :K].copy(), list(feet), J @ P @ J.T)
-
-
-def window_priors(prior: FrontPrior, key_x: int, key_b: int | None, d_keys: dict[int, int]) -> list:
-    """The window's prior factors from the front end's estimate at its first keyframe: X (and B, jointly)
-    by their marginal, and each support point in force there (d_keys: foot -> D key) by its conditional
-    given X and B (the exact joint with one support point; with several, their correlation given the
-    base is dropped). Linear factors at the front end's estimate."""
-    K = len(prior.feet)
-    y = np.r_[0:9, (np.arange(9 + 3 * K, 15 + 3 * K) if key_b is not None else np.arange(0))]
-    C = 0.5 * (prior.cov + prior.cov.T)
-    C_yy = C[np.ix_(y, y)] + 1e-12 * np.eye(len(y))
-    lin = gtsam.Values()
-    lin.insert(key_x, nav_state=prior.nav)
-    if key_b is None:
-        out = [gtsam.PriorFactorNavState(key_x, prior.nav, gtsam.noiseModel.Gaussian.Covariance(C_yy))]
-    else:
-        lin.insert(key_b, constant_bias=prior.bias)
-        A = np.linalg.inv(np.linalg.cholesky(C_yy))          # whitened: |A dy|^2 = dy^T C_yy^-1 dy
-        out = [gtsam.LinearContainerFactor(gtsam.JacobianFactor(key_x, A[:, :9], key_b, A[:, 9:], np.zeros(15),
-                                                                gtsam.noiseModel.Unit.Create(15)), lin)]
-    for c, foot in enumerate(prior.feet):
-        if foot not in d_keys:
-            continue
-        dc = np.arange(9 + 3 * c, 12 + 3 * c)
-        G = np.linalg.solve(C_yy, C[np.ix_(y, dc)]).T           # E[dD | dy] = G dy
-        S = C[np.ix_(dc, dc)] - G @ C[np.ix_(y, dc)] + 1e-12 * np.eye(3)
-        A = np.linalg.inv(np.linalg.cholesky(S))
-        lin_d = gtsam.Values(lin)
-        lin_d.insert(d_keys[foot], prior.d[c])
-        unit = gtsam.noiseModel.Unit.Create(3)
-        if key_b is None:
-            jf = gtsam.JacobianFactor(d_keys[foot], A, key_x, -A @ G, np.zeros(3), unit)
-        else:
-            jf = gtsam.JacobianFactor(d_keys[foot], A, key_x, -A @ G[:, :9], key_b, -A @ G[:, 9:], np.zeros(3), unit)
-        out.append(gtsam.LinearContainerFactor(jf, lin_d))
-    return out
+def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dict[int, int]) -> gtsam.CustomFactor:
+    """The window's prior from the front end's state st (trial 0 of a FilterState) at its first keyframe: X, the
+    support points in force there (d_keys: foot -> D key; feet: the foot of each of st's contact columns) and B
+    when it is estimated, jointly, by the filter's own Gaussian (factors.invariant_prior: its right-invariant
+    error and covariance, exact at any distance, whatever is unobservable)."""
+    cols = [c for c, foot in enumerate(feet) if foot in d_keys]
+    rows = list(range(9)) + [i for c in cols for i in range(sl_d(c).start, sl_d(c).stop)]
+    if key_b is not None:
+        rows += list(range(st.sl_bias.start, st.sl_bias.start + 6))
+    P = st.P[0][np.ix_(rows, rows)] + 1e-12 * np.eye(len(rows))
+    est = (st.R[0], st.v[0], st.p[0], st.d[0, cols], None if key_b is None else st.bias[0])
+    return invariant_prior_factor(key_x, [d_keys[feet[c]] for c in cols], key_b, est, P)
 
 
 def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(), lag_s: float = 1.0,
