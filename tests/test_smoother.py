@@ -172,7 +172,8 @@ def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
 def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs, ship_runs):
     """Each keyframe's estimate once it is 1 s old against the batch smoother over the whole log
     (rocking treadmill seeds 1, 2): within 1.3x in velocity, 1.35x in yaw. Measured, lagged over batch:
-    v 1.01/0.99, yaw 1.31/0.73 (1.30/0.73 with the window's prior in NavState's chart). On the ship deck the velocity is within 1.3x (1.01) but not the yaw
+    v 1.01/0.99, yaw 1.31/0.73 (1.30/0.73 with the window's prior in NavState's chart). On the ship
+    deck the velocity is within 1.3x (1.01) but not the yaw
     (3.5x): from a 30 deg heading error the filter's yaw settles to 1-1.6 deg within 2 s and then drifts
     back over 10 s as the slow roll makes yaw observable; the batch smoother uses those 10 s for the
     start too (0.3 deg), a 1 s lag cannot (asserted: lagged yaw below the filter's)."""
@@ -356,7 +357,7 @@ def test_batch_converges_on_gtsams_staircase_with_an_offset_imu(tmp_path):
 def test_fixed_lag_windows_anchor_the_support_points_in_multi_contact_mode():
     """`--contacts all` at 100 Hz keyframes (shorter than the 20 ms debounce): after each lift-off a
     column lives on unmeasured, so a window starting there has support points joined only by
-    foot-motion factors; the front end's conditional prior on each support point anchors them
+    foot-motion factors; the window's prior on each support point in force (jointly with X) anchors them
     (without it iSAM2 stopped as "indeterminate")."""
     from drs_smoother.inekf import FilterConfig
     from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
