@@ -150,7 +150,8 @@ def icub_runs(tmp_path_factory):
     d = tmp_path_factory.mktemp("icub")
     gt = read_log(ICUB).groundtruth
     out = {}
-    for name, args in (("filter", ["filter"]), ("batch", ["smooth"]), ("filter-nobias", ["filter", "--no-bias"])):
+    for name, args in (("filter", ["filter"]), ("batch", ["smooth"]), ("filter-nobias", ["filter", "--no-bias"]),
+                       ("fixed-lag", ["smooth", "--mode", "fixed-lag", "--no-cov"])):
         path = d / f"{name}.csv"
         assert main([args[0], str(ICUB), "-o", str(path), *args[1:]]) == 0
         out[name] = static_floor_scores(read_estimate_csv(path), gt)
@@ -161,8 +162,12 @@ def icub_runs(tmp_path_factory):
 def test_the_default_filter_and_smoother_on_the_real_icub_walk(icub_runs):
     """Default flags, the command line's start; scored against Vicon with the first pose aligned in yaw and
     position (the estimator's world is its own on a static floor). Measured: filter 0.038 m, batch 0.035 m,
-    tilt 0.84 / 0.75 deg; --no-bias 0.080 m; the previous default (biases from zero, wide prior) 0.163 m."""
+    tilt 0.84 / 0.75 deg; --no-bias 0.080 m; the previous default (biases from zero, wide prior) 0.163 m. The
+    fixed-lag smoother online: ATE 0.0108 m against the filter's 0.0100, final 0.045 m (0.022 / 0.042 with the
+    window's prior in NavState's chart, 0.018 / 0.080 in the filter's without the heading held)."""
     f, b, nb = icub_runs["filter"], icub_runs["batch"], icub_runs["filter-nobias"]
+    fl = icub_runs["fixed-lag"]
+    assert fl["tilt_rmse_deg"] < 1.0 and fl["ate_se3_m"] <= 1.2 * f["ate_se3_m"] and fl["final_error_m"] <= 0.05, fl
     assert f["tilt_rmse_deg"] < 1.0 and b["tilt_rmse_deg"] < 1.0, (f, b)
     assert f["final_error_m"] <= 0.045 and b["final_error_m"] <= 0.040, (f, b)
     assert b["final_error_m"] <= f["final_error_m"] and b["ate_se3_m"] <= f["ate_se3_m"], (f, b)

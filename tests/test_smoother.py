@@ -271,13 +271,25 @@ def test_the_window_prior_is_the_filters_gaussian_in_its_own_chart():
     turned = invariant_prior_error(gtsam.NavState(gtsam.Rot3(G @ R), G @ p, G @ v), [G @ d[1]],
                                    gtsam.imuBias.ConstantBias(bias[3:], bias[:3]), est)
     np.testing.assert_allclose(turned, np.r_[0, 0, 0.8, np.zeros(15)], atol=1e-12)
+    # the heading held within 0.01 rad: its marginal variance that, the information changed on it alone
+    C_held = window_prior(st, [0, 1], X(0), B, {1: D(7)}, heading_std_rad=0.01).noiseModel().covariance()
+    assert abs(C_held[2, 2] - 1e-4) < 1e-12
+    dI = np.linalg.inv(C_held) - np.linalg.inv(C)
+    dI[2, 2] = 0.0
+    assert np.abs(dI).max() < 1e-6 * np.abs(np.linalg.inv(C)).max()
+    assert window_prior(st, [0, 1], X(0), B, {1: D(7)}, heading_std_rad=10.0).noiseModel().covariance()[2, 2] \
+        == pytest.approx(C[2, 2])                                # less certain than the filter's: unchanged
 
 
-def test_on_a_level_floor_with_biases_the_fixed_lag_smoother_keeps_the_filters_heading(tmp_path, capsys):
+@pytest.mark.parametrize("variant", ["proposed", "static-contact"])
+def test_on_a_level_floor_with_biases_the_fixed_lag_smoother_keeps_the_filters_heading(tmp_path, capsys, variant):
     """A floor that does not tilt (heading unobservable), the command line's own start (heading unknown: yaw std
     0.6 rad), biases, a 200 Hz IMU mounted turned 90 deg and offset, jittered streams: the fixed-lag smoother's
-    online estimate within 1.5x of its front end's velocity and 4x its heading error. With the window's prior in
-    NavState's chart, each window's yaw wandered with the gyro bias: 0.52 m/s and 31 deg against 0.030 and 0.97."""
+    online estimate within 1.5x of its front end's velocity and 2x its heading error. Measured (velocity, heading
+    after 5 s): proposed 0.030 m/s and 1.53 deg against the filter's 0.030 and 0.97; static-contact (no bias
+    states) 3.24 deg against 2.90. With the window's prior in NavState's chart, each window's yaw wandered with the
+    gyro bias (proposed: 0.52 m/s, 31 deg); in the filter's chart without the heading held (fixed_lag_heading_std_rad
+    0), 0.034 m/s and 2.6 deg, and the baseline variants' windows moved their heading by tens of degrees."""
     import json
     from drs_smoother.cli import main
     from drs_smoother.logs import write_log
@@ -288,13 +300,14 @@ def test_on_a_level_floor_with_biases_the_fixed_lag_smoother_keeps_the_filters_h
                              imu_mount=(0.0, 0.0, 90.0, 0.05, -0.02, 0.03)))[0]
     folder = str(write_log(log, tmp_path / "log"))
     figures = {}
+    flags = ["--variant", variant] + (["--no-bias"] if variant == "static-contact" else [])
     for name, args in (("filter", ["filter"]), ("fixed-lag", ["smooth", "--mode", "fixed-lag", "--no-cov"])):
-        assert main(args + [folder, "-o", str(tmp_path / f"{name}.csv")]) == 0
-        assert "IMU biases estimated" in capsys.readouterr().err          # the bias model kept
+        assert main(args + [folder, "-o", str(tmp_path / f"{name}.csv")] + flags) == 0
+        assert ("IMU biases estimated" in capsys.readouterr().err) == (variant == "proposed")    # the bias model kept
         assert main(["evaluate", folder, str(tmp_path / f"{name}.csv"), "--json"]) == 0
         figures[name] = json.loads(capsys.readouterr().out)
     f, s = figures["filter"], figures["fixed-lag"]
-    assert s["rmse_v_m_s"] <= 1.5 * f["rmse_v_m_s"] and s["rmse_yaw_deg"] <= 4.0 * f["rmse_yaw_deg"], (s, f)
+    assert s["rmse_v_m_s"] <= 1.5 * f["rmse_v_m_s"] and s["rmse_yaw_deg"] <= 2.0 * f["rmse_yaw_deg"], (s, f)
 
 
 def test_smoothers_with_a_loose_position_prior():
@@ -491,3 +504,14 @@ def test_flat_feet_hold_each_support_phases_sole_orientation():
             send(fl.filter, log, t, kind, r, kin)
     with pytest.raises(SettingError, match="support policy only"):
         smooth_batch(log, SmootherConfig(filter=FilterConfig(contacts="all"), flat_feet=True), covariances=False)
+
+
+def test_the_fixed_lag_window_settings_are_checked():
+    """A negative heading hold, a restart chunk under 2 keyframes: one line naming the setting, before any work."""
+    from drs_smoother.errors import DrsError
+    from drs_smoother.smoother.fixed_lag import OnlineFixedLag
+    log = simulate(SimConfig(duration_s=1.0, seed=0))[0]
+    for setting, pattern in ((dict(fixed_lag_heading_std_rad=-0.1), "heading_std_rad must be >= 0"),
+                             (dict(fixed_lag_restart_chunk=1), "restart_chunk must be at least 2")):
+        with pytest.raises(DrsError, match=pattern):
+            OnlineFixedLag(log.metadata, SmootherConfig(**setting), 1.0, robot=log.robot_model())

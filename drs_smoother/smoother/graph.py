@@ -61,6 +61,9 @@ class SmootherConfig:
     isam2_relinearize_skip: int = 1                       # ... checked every n-th update
     fixed_lag_restart_every_s: float = 0.5                # fixed-lag: a new window starts once one spans lag_s + this
     fixed_lag_restart_chunk: int = 10                     # ... built over several updates, this many keyframes each
+    # fixed-lag: a window's heading at its first keyframe held to the front end's within this std (rad) where the
+    # front end's is less certain (an unknown heading on a level floor: a window's own data carry none; 0: off)
+    fixed_lag_heading_std_rad: float = 0.05
     relative_tolerance: float = 1e-6                      # batch: stop when a step lowers the error less
     # leg-kinematics and foot-motion factors under a Huber loss of this threshold (whitened std; a slip or a
     # false contact weighs linearly): None, plain Gaussians (the default until measured on every family)
