@@ -1,14 +1,16 @@
 """The InEKF's estimate as a prior in its own chart: X_k, the support points D_c and the bias B against the
 filter's right-invariant error, e = [Log(X X^-1), b - b^] with X = (R, v, p, d_1..d_K) in SE_K(3).
 
-The filter's covariance P is that of xi in X = Exp(xi) X^ (world-frame errors), so this factor is its Gaussian
-exactly, at any distance from the estimate. A NavState-chart prior (the front end's covariance mapped at its
-estimate) is the same Gaussian only to first order, and the difference matters where a direction is
-unobservable: turning the whole window about the vertical leaves every other factor's error unchanged and
-moves e by the turn alone (e = [psi e_z, 0, ...] exactly), while the mapped prior sees the turn as a straight
-line in its chart and charges the curvature (|p| psi^2 / 2 of position at psi of yaw). With the command line's
-unknown heading (yaw std 0.6 rad) on a floor that does not tilt, that charge let each window's yaw wander by
-degrees from the filter's and drag the gyro bias with it (docs/model.md).
+The filter's covariance P is that of xi in X^ = Exp(xi) X and of e_b = b^ - b (world-frame errors, the
+estimate against the truth); this error is -[xi, e_b] for a candidate X, b, with the same covariance, so the
+factor is the filter's Gaussian exactly, at any distance from the estimate. A NavState-chart prior (the
+front end's covariance mapped at its estimate) is the same Gaussian only to first order, and the difference
+matters where a direction is unobservable: turning the whole window about the vertical leaves every other
+factor's error unchanged and moves e by the turn alone (e = [psi e_z, 0, ...] exactly), while the mapped
+prior sees the turn as a straight line in its chart and charges the curvature (|p| psi^2 / 2 of position at
+psi of yaw). With the command line's unknown heading (yaw std 0.6 rad) on a floor that does not tilt, that
+charge let each window's yaw wander by degrees from the filter's and drag the gyro bias with it
+(docs/model.md).
 
 Jacobians: with eta = X X^-1 and e_X = Log(eta), a world-frame perturbation zeta of X (X' = Exp(zeta) X) gives
 e_X' = e_X + J_l(e_X)^-1 zeta; NavState's retract is zeta = Ad_X [dR, dv, dp] to first order, i.e.

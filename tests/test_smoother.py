@@ -172,7 +172,7 @@ def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
 def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs, ship_runs):
     """Each keyframe's estimate once it is 1 s old against the batch smoother over the whole log
     (rocking treadmill seeds 1, 2): within 1.3x in velocity, 1.35x in yaw. Measured, lagged over batch:
-    v 1.01/0.99, yaw 1.31/0.73 (1.30/0.73 with the window's prior in NavState's chart). On the ship
+    v 1.01/0.99, yaw 1.31/0.73 (1.30/0.73 with the window's prior in NavState's chart, on the same code). On the ship
     deck the velocity is within 1.3x (1.01) but not the yaw
     (3.5x): from a 30 deg heading error the filter's yaw settles to 1-1.6 deg within 2 s and then drifts
     back over 10 s as the slow roll makes yaw observable; the batch smoother uses those 10 s for the
@@ -231,7 +231,8 @@ def test_the_window_restarts_on_the_front_ends_prior_and_its_covariance_is_gtsam
 
 def test_the_window_prior_is_the_filters_gaussian_in_its_own_chart():
     """window_prior at the front end's state (one support point of two columns, bias estimated): its error at
-    X = Exp(xi) X^ (right-invariant, any size) is 0.5 xi^T P^-1 xi over the selected rows of the filter's P; its
+    X = Exp(xi) X^ (right-invariant, any size; the filter's X^ = Exp(-xi) X) is 0.5 xi^T P^-1 xi over the selected
+    rows of the filter's P; its
     Jacobians are the numerical ones; turning the whole window about the vertical costs the turn alone."""
     from drs_smoother.factors.invariant_prior import invariant_prior_error
     from drs_smoother.factors.numerical import numerical_jacobians
@@ -279,6 +280,10 @@ def test_the_window_prior_is_the_filters_gaussian_in_its_own_chart():
     assert np.abs(dI).max() < 1e-6 * np.abs(np.linalg.inv(C)).max()
     assert window_prior(st, [0, 1], X(0), B, {1: D(7)}, heading_std_rad=10.0).noiseModel().covariance()[2, 2] \
         == pytest.approx(C[2, 2])                                # less certain than the filter's: unchanged
+    up = np.array([0.3, 0.0, 1.0]) / np.hypot(0.3, 1.0)         # gravity off the z axis: the heading about up
+    C_up = window_prior(st, [0, 1], X(0), B, {1: D(7)}, heading_std_rad=0.01, up_world=up).noiseModel().covariance()
+    u = np.r_[up, np.zeros(15)]
+    assert abs(u @ C_up @ u - 1e-4) < 1e-12
 
 
 @pytest.mark.parametrize("variant", ["proposed", "static-contact"])
@@ -511,7 +516,8 @@ def test_the_fixed_lag_window_settings_are_checked():
     from drs_smoother.errors import DrsError
     from drs_smoother.smoother.fixed_lag import OnlineFixedLag
     log = simulate(SimConfig(duration_s=1.0, seed=0))[0]
-    for setting, pattern in ((dict(fixed_lag_heading_std_rad=-0.1), "heading_std_rad must be >= 0"),
+    for setting, pattern in ((dict(fixed_lag_heading_std_rad=-0.1), "heading_std_rad must be 0"),
+                             (dict(fixed_lag_heading_std_rad=1e-9), "or at least 1e-4 rad"),
                              (dict(fixed_lag_restart_chunk=1), "restart_chunk must be at least 2")):
         with pytest.raises(DrsError, match=pattern):
             OnlineFixedLag(log.metadata, SmootherConfig(**setting), 1.0, robot=log.robot_model())

@@ -93,9 +93,9 @@ class OnlineFixedLag:
                  cov_every: int = 10, front_outputs: FilterOutputs | None = None, keep_lagged: bool = True):
         if init is not None and init.R.shape[0] != 1:
             raise DrsError("the smoother runs one trial at a time")
-        if not config.fixed_lag_heading_std_rad >= 0:
-            raise DrsError(f"fixed-lag: heading_std_rad must be >= 0 (0: the filter's heading std alone), got "
-                           f"{config.fixed_lag_heading_std_rad}")
+        if not (config.fixed_lag_heading_std_rad == 0 or config.fixed_lag_heading_std_rad >= 1e-4):
+            raise DrsError(f"fixed-lag: heading_std_rad must be 0 (the filter's heading std alone) or at least "
+                           f"1e-4 rad, got {config.fixed_lag_heading_std_rad}")
         if config.fixed_lag_restart_chunk < 2 or not config.fixed_lag_restart_every_s >= 0:
             raise DrsError("fixed-lag: restart_chunk must be at least 2 keyframes (else the next window never "
                            f"catches up) and restart_every_s >= 0, got {config.fixed_lag_restart_chunk} and "
@@ -369,7 +369,7 @@ class OnlineFixedLag:
         graph = gtsam.NonlinearFactorGraph()
         st, feet = self._prior_of[k0]
         graph.add(window_prior(st, feet, X(k0), B if b.with_bias else None, self._d_in_force[k0],
-                               self.config.fixed_lag_heading_std_rad))
+                               self.config.fixed_lag_heading_std_rad, -np.asarray(self.filter.g, float)))
         if not b.with_bias:
             graph.add(b.graph.at(0))                     # the fixed bias's prior
         d_min = self._d_start[k0]
@@ -496,12 +496,13 @@ def _snapshot(st):
 
 
 def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dict[int, int],
-                 heading_std_rad: float = 0.0) -> gtsam.CustomFactor:
+                 heading_std_rad: float = 0.0, up_world=(0.0, 0.0, 1.0)) -> gtsam.CustomFactor:
     """The window's prior from the front end's state st (trial 0 of a FilterState) at its first keyframe: X, the
     support points in force there (d_keys: foot -> D key; feet: the foot of each of st's contact columns) and B
     when it is estimated, jointly, by the filter's own Gaussian (factors.invariant_prior: its right-invariant
     error and covariance, exact at any distance, whatever is unobservable). heading_std_rad > 0: where the
-    filter's heading (its world-vertical rotation error) is less certain than that, the prior holds it to the
+    filter's heading (its rotation error about up_world, against gravity) is less certain than that, the prior
+    holds it to the
     filter's within heading_std_rad, by the information that takes (the rest conditioned accordingly): a window
     whose data carry no heading (a level floor) would move it by their noise and model errors alone."""
     cols = [c for c, foot in enumerate(feet) if foot in d_keys]
@@ -509,11 +510,16 @@ def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dic
     if key_b is not None:
         rows += list(range(st.sl_bias.start, st.sl_bias.start + 6))
     P = st.P[0][np.ix_(rows, rows)] + 1e-12 * np.eye(len(rows))
-    if heading_std_rad > 0 and P[2, 2] > heading_std_rad ** 2:
-        # information delta on the heading: its marginal variance becomes heading_std_rad^2 (Sherman-Morrison,
-        # without inverting P: P - P e e^T P delta / (1 + delta P_ee))
-        delta = 1.0 / heading_std_rad ** 2 - 1.0 / P[2, 2]
-        P = P - np.outer(P[:, 2], P[2, :]) * (delta / (1.0 + delta * P[2, 2]))
+    u = np.zeros(len(rows))
+    u[:3] = np.asarray(up_world, float) / np.linalg.norm(up_world)      # the heading: the rotation error about up
+    s_uu = float(u @ P @ u)
+    if heading_std_rad > 0 and s_uu > heading_std_rad ** 2:
+        # information delta on u^T xi: its marginal variance becomes heading_std_rad^2 (Sherman-Morrison, without
+        # inverting P: P - (P u)(P u)^T delta / (1 + delta u^T P u))
+        delta = 1.0 / heading_std_rad ** 2 - 1.0 / s_uu
+        Pu = P @ u
+        P = P - np.outer(Pu, Pu) * (delta / (1.0 + delta * s_uu))
+        P = 0.5 * (P + P.T)
     est = (st.R[0], st.v[0], st.p[0], st.d[0, cols], None if key_b is None else st.bias[0])
     return invariant_prior_factor(key_x, [d_keys[feet[c]] for c in cols], key_b, est, P)
 
