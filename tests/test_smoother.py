@@ -284,6 +284,8 @@ def test_the_window_prior_is_the_filters_gaussian_in_its_own_chart():
     C_up = window_prior(st, [0, 1], X(0), B, {1: D(7)}, heading_std_rad=0.01, up_world=up).noiseModel().covariance()
     u = np.r_[up, np.zeros(15)]
     assert abs(u @ C_up @ u - 1e-4) < 1e-12
+    C_rel = window_prior(st, [0, 1], X(0), B, {1: D(7)}, heading_std_rad=0.01, up_world=np.zeros(3))
+    assert abs(C_rel.noiseModel().covariance()[2, 2] - 1e-4) < 1e-12      # no gravity (relative): about z
 
 
 @pytest.mark.parametrize("variant", ["proposed", "static-contact"])

@@ -501,7 +501,8 @@ def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dic
     support points in force there (d_keys: foot -> D key; feet: the foot of each of st's contact columns) and B
     when it is estimated, jointly, by the filter's own Gaussian (factors.invariant_prior: its right-invariant
     error and covariance, exact at any distance, whatever is unobservable). heading_std_rad > 0: where the
-    filter's heading (its rotation error about up_world, against gravity) is less certain than that, the prior
+    filter's heading (its rotation error about up_world, against gravity; z without gravity: the relative
+    variant's surface normal) is less certain than that, the prior
     holds it to the
     filter's within heading_std_rad, by the information that takes (the rest conditioned accordingly): a window
     whose data carry no heading (a level floor) would move it by their noise and model errors alone."""
@@ -511,7 +512,8 @@ def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dic
         rows += list(range(st.sl_bias.start, st.sl_bias.start + 6))
     P = st.P[0][np.ix_(rows, rows)] + 1e-12 * np.eye(len(rows))
     u = np.zeros(len(rows))
-    u[:3] = np.asarray(up_world, float) / np.linalg.norm(up_world)      # the heading: the rotation error about up
+    up = np.asarray(up_world, float)
+    u[:3] = up / np.linalg.norm(up) if np.linalg.norm(up) > 0 else (0.0, 0.0, 1.0)   # the heading: turning about up
     s_uu = float(u @ P @ u)
     if heading_std_rad > 0 and s_uu > heading_std_rad ** 2:
         # information delta on u^T xi: its marginal variance becomes heading_std_rad^2 (Sherman-Morrison, without
