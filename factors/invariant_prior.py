@@ -13,28 +13,19 @@ charge let each window's yaw wander by degrees from the filter's and drag the gy
 (docs/model.md).
 
 Jacobians: with eta = X X^-1 and e_X = Log(eta), a world-frame perturbation zeta of X (X' = Exp(zeta) X) gives
-e_X' = e_X + J_l(e_X)^-1 zeta; NavState's retract is zeta = Ad_X [dR, dv, dp] to first order, i.e.
-zeta = T^-1 xi_nav with T = graph.navstate_jacobian at X (and zeta_d = d^ zeta_R: the points do not turn
-with the base), and a point's retract d + dd is zeta_d = dd.
+e_X' = e_X + J_l(e_X)^-1 zeta; NavState's retract is X Exp([dR, dv, dp, 0..]) to first order (the points do
+not move with the base), so zeta = Ad_X [dR, dv, dp, 0..]; a point's retract d + dd is zeta_d = dd.
 """
 from __future__ import annotations
 
 import gtsam
 import numpy as np
 
-from ..lie import hat, sek3_left_jacobian_inverse, sek3_log, sek3_make
+from ..lie import sek3_adjoint, sek3_inverse, sek3_left_jacobian_inverse, sek3_log, sek3_make
 
 
-def _navstate_jacobian_inverse(R: np.ndarray, v: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(9, 9) [dR, dp, dv] (NavState's tangent at (R, v, p)) -> the world-frame perturbation [zeta_R, zeta_v,
-    zeta_p]: zeta_R = R dR, zeta_v = R dv + v^ R dR, zeta_p = R dp + p^ R dR."""
-    Z = np.zeros((9, 9))
-    Z[0:3, 0:3] = R
-    Z[3:6, 6:9] = R
-    Z[3:6, 0:3] = hat(v) @ R
-    Z[6:9, 3:6] = R
-    Z[6:9, 0:3] = hat(p) @ R
-    return Z
+# the SE_K(3) body tangent [dR, dv, dp, d..]'s columns in NavState's tangent order [dR, dp, dv]
+_NAV_IN_BODY = np.r_[0:3, 6:9, 3:6]
 
 
 def invariant_prior_error(nav: gtsam.NavState, d_world: list, bias: gtsam.imuBias.ConstantBias | None,
@@ -48,16 +39,15 @@ def invariant_prior_error(nav: gtsam.NavState, d_world: list, bias: gtsam.imuBia
     v, p = nav.velocity(), nav.position()
     columns = np.vstack([v, p] + [np.asarray(d, float) for d in d_world])
     X = sek3_make(R, columns)
-    X_hat_inv = sek3_make(R_hat.T, -np.vstack([v_hat, p_hat, d_hat[:K]]) @ R_hat)
+    X_hat_inv = sek3_inverse(sek3_make(R_hat, np.vstack([v_hat, p_hat, d_hat[:K]])))
     e_x = sek3_log(X @ X_hat_inv)
     with_bias = bias is not None
     n = len(e_x) + (6 if with_bias else 0)
     if jacobians is not None:
         Ji = sek3_left_jacobian_inverse(e_x)                 # (9 + 3K, 9 + 3K)
         jx = np.zeros((n, 9))
-        jx[:len(e_x)] = Ji[:, :9] @ _navstate_jacobian_inverse(R, v, p)
-        for c in range(K):           # the points stay where they are as R turns: zeta_d = d^ zeta_R
-            jx[:len(e_x), 0:3] += Ji[:, 9 + 3 * c:12 + 3 * c] @ hat(columns[2 + c]) @ R
+        # NavState's retract is X Exp(body) with the points' body part 0 (they stay put): zeta = Ad_X body
+        jx[:len(e_x)] = Ji @ sek3_adjoint(X)[:, _NAV_IN_BODY]
         jacobians[0] = jx
         for c in range(K):
             jd = np.zeros((n, 3))

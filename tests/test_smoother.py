@@ -172,8 +172,8 @@ def test_fixed_lag_lies_between_the_filter_and_the_batch_smoother(seed_runs):
 def test_lagged_fixed_lag_output_is_near_the_batch_smoother(seed_runs, ship_runs):
     """Each keyframe's estimate once it is 1 s old against the batch smoother over the whole log
     (rocking treadmill seeds 1, 2): within 1.3x in velocity, 1.35x in yaw. Measured, lagged over batch:
-    v 1.01/0.99, yaw 1.31/0.73 (1.30/0.73 with the window's prior in NavState's chart, on the same code). On the ship
-    deck the velocity is within 1.3x (1.01) but not the yaw
+    v 1.01/0.99, yaw 1.31/0.73 (1.30/0.73 with the window's prior in NavState's chart, on the same code).
+    On the ship deck the velocity is within 1.3x (1.01) but not the yaw
     (3.5x): from a 30 deg heading error the filter's yaw settles to 1-1.6 deg within 2 s and then drifts
     back over 10 s as the slow roll makes yaw observable; the batch smoother uses those 10 s for the
     start too (0.3 deg), a 1 s lag cannot (asserted: lagged yaw below the filter's)."""
@@ -231,9 +231,9 @@ def test_the_window_restarts_on_the_front_ends_prior_and_its_covariance_is_gtsam
 
 def test_the_window_prior_is_the_filters_gaussian_in_its_own_chart():
     """window_prior at the front end's state (one support point of two columns, bias estimated): its error at
-    X = Exp(xi) X^ (right-invariant, any size; the filter's X^ = Exp(-xi) X) is 0.5 xi^T P^-1 xi over the selected
-    rows of the filter's P; its
-    Jacobians are the numerical ones; turning the whole window about the vertical costs the turn alone."""
+    X = Exp(xi) X^ (right-invariant, any size; the filter's X^ = Exp(-xi) X) is 0.5 xi^T P^-1 xi over the
+    selected rows of the filter's P; its Jacobians are the numerical ones; turning the whole window about the
+    vertical costs the turn alone."""
     from drs_smoother.factors.invariant_prior import invariant_prior_error
     from drs_smoother.factors.numerical import numerical_jacobians
     from drs_smoother.inekf.state import FilterState

@@ -502,10 +502,9 @@ def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dic
     when it is estimated, jointly, by the filter's own Gaussian (factors.invariant_prior: its right-invariant
     error and covariance, exact at any distance, whatever is unobservable). heading_std_rad > 0: where the
     filter's heading (its rotation error about up_world, against gravity; z without gravity: the relative
-    variant's surface normal) is less certain than that, the prior
-    holds it to the
-    filter's within heading_std_rad, by the information that takes (the rest conditioned accordingly): a window
-    whose data carry no heading (a level floor) would move it by their noise and model errors alone."""
+    variant's surface normal) is less certain than that, the prior holds it to the filter's within
+    heading_std_rad, by the information that takes (the rest conditioned accordingly): a window whose data
+    carry no heading (a level floor) would move it by their noise and model errors alone."""
     cols = [c for c, foot in enumerate(feet) if foot in d_keys]
     rows = list(range(9)) + [i for c in cols for i in range(sl_d(c).start, sl_d(c).stop)]
     if key_b is not None:
@@ -513,15 +512,15 @@ def window_prior(st, feet: list[int], key_x: int, key_b: int | None, d_keys: dic
     P = st.P[0][np.ix_(rows, rows)] + 1e-12 * np.eye(len(rows))
     u = np.zeros(len(rows))
     up = np.asarray(up_world, float)
-    u[:3] = up / np.linalg.norm(up) if np.linalg.norm(up) > 0 else (0.0, 0.0, 1.0)   # the heading: turning about up
-    s_uu = float(u @ P @ u)
+    norm = np.linalg.norm(up)
+    u[:3] = up / norm if norm > 0 else (0.0, 0.0, 1.0)              # the heading: turning about up
+    Pu = P @ u
+    s_uu = float(u @ Pu)
     if heading_std_rad > 0 and s_uu > heading_std_rad ** 2:
         # information delta on u^T xi: its marginal variance becomes heading_std_rad^2 (Sherman-Morrison, without
-        # inverting P: P - (P u)(P u)^T delta / (1 + delta u^T P u))
+        # inverting P: P - (P u)(P u)^T delta / (1 + delta u^T P u); the factor symmetrises it)
         delta = 1.0 / heading_std_rad ** 2 - 1.0 / s_uu
-        Pu = P @ u
         P = P - np.outer(Pu, Pu) * (delta / (1.0 + delta * s_uu))
-        P = 0.5 * (P + P.T)
     est = (st.R[0], st.v[0], st.p[0], st.d[0, cols], None if key_b is None else st.bias[0])
     return invariant_prior_factor(key_x, [d_keys[feet[c]] for c in cols], key_b, est, P)
 
