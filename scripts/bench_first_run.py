@@ -9,9 +9,14 @@ command), then both again warm; then `filter` on the 2 s log compiling the core 
 (DRS_SMOOTHER_INTERPRET=never, as a longer log does), each with an empty cache: built by two processes (drs_smoother/compile_plan.py) and, its
 peer, by this process alone (DRS_SMOOTHER_NO_PLAN=1); and, with empty caches again, `drs-smoother demo` (the
 README's main job, a 30 s log: compiled in the foreground) the same two ways (--demo-duration to shorten it, 0 to
-skip), each followed by its warm run.
+skip), each followed by its warm run; then the README's first command as a new user runs it (--no-install to skip):
+`pip install -e .` in a clean clone of this repository's HEAD, in a new virtual environment that sees the
+machine's installed packages (--system-site-packages: the dependencies' download is not timed, the package's
+install is), then its `drs-smoother demo` (numba's cache beside the clone's sources, empty). Last, the host's
+speed in the same run: gtsam.LeggedFixedLagSmoother over the demo's 30 s log, in this process (the host's
+speed varies by up to 2x between hours: compare figures taken at different times by this one).
 Targets (issue 31): the first filter <= 15 s, the first smooth <= 15 s, install and demo <= 90 s.
-Usage: python scripts/bench_first_run.py [--demo-duration 30] [--keep DIR]
+Usage: python scripts/bench_first_run.py [--demo-duration 30] [--no-install] [--keep DIR]
 """
 from __future__ import annotations
 
@@ -25,10 +30,10 @@ import time
 from pathlib import Path
 
 
-def timed(argv: list[str], env: dict) -> tuple[float, float, str]:
-    """(wall s, peak RSS MB, the last stderr line) of one command in its own process."""
+def timed(argv: list[str], env: dict, cwd: Path | None = None) -> tuple[float, float, str]:
+    """(wall s, peak RSS MB, the last stderr line) of one command in its own process (in the folder cwd)."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     err = proc.stderr.read()
     _, status, usage = os.wait4(proc.pid, 0)
     wall = time.perf_counter() - t0
@@ -43,6 +48,7 @@ def timed(argv: list[str], env: dict) -> tuple[float, float, str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--demo-duration", type=float, default=30.0, help="the demo's log length in s (0: skip it)")
+    ap.add_argument("--no-install", action="store_true", help="skip the README's first command in a clean clone")
     ap.add_argument("--keep", default=None, help="work folder to keep (default: a temporary one, removed)")
     args = ap.parse_args()
     work = Path(args.keep or tempfile.mkdtemp(prefix="first_run_"))
@@ -85,13 +91,48 @@ def main() -> None:
                 if state == "empty cache":
                     walls.append(wall)
         ratios.append(f"{name}, empty cache: two processes / one process = {walls[0] / walls[1]:.2f}x")
+    if not args.no_install:
+        rows += readme_first_command(work, {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"})
     print(f"{'command':22s} {'numba cache, compiled by':29s} {'wall [s]':>9s} {'peak RSS [MB]':>14s}  what it said")
     for name, state, wall, rss, line in rows:
         print(f"{name:22s} {state:29s} {wall:9.1f} {rss:14.0f}  {line[:70]}")
     for line in ratios:
         print(line)
+    print(f"the host's speed in this run: gtsam.LeggedFixedLagSmoother over the demo's 30 s log {gtsam_yardstick():.2f} s")
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
+
+
+def readme_first_command(work: Path, env: dict) -> list[tuple]:
+    """Rows of `pip install -e . && drs-smoother demo` in a clean clone of this repository's HEAD (a new virtual
+    environment seeing the machine's packages), and their sum."""
+    repo = Path(__file__).resolve().parents[1]
+    clone, venv = work / "clone", work / "venv"
+    subprocess.run(["git", "clone", "-q", str(repo), str(clone)], check=True)
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
+    env = {k: v for k, v in env.items() if k != "PYTHONPATH"}
+    install = timed([str(venv / "bin" / "pip"), "install", "-q", "-e", "."], env, clone)
+    demo = timed([str(venv / "bin" / "drs-smoother"), "demo"], env, clone)
+    return [("pip install -e .", "clean clone, new venv", *install),
+            ("then drs-smoother demo", "empty, beside the clone", *demo),
+            ("install and demo", "", install[0] + demo[0], float("nan"), "the README's first command")]
+
+
+def gtsam_yardstick() -> float:
+    """Seconds of gtsam.LeggedFixedLagSmoother over the demo's log (the rocking treadmill, 30 s, seed 0) from the
+    true initial state: the host's speed in this run."""
+    import gtsam
+    import numpy as np
+
+    from drs_smoother.lie import quat_wxyz_to_rotation
+    from drs_smoother.peers import legged_peer_or_fallback
+    from drs_smoother.sim import SimConfig, simulate
+    log, _ = simulate(SimConfig(scenario="rocking-treadmill", duration_s=30.0, seed=0))
+    gt = log.groundtruth
+    nav0 = gtsam.NavState(gtsam.Rot3(quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])), gt.p_world_base[0],
+                          gt.v_world_base[0])
+    res, _ = legged_peer_or_fallback(log, nav0, np.diag([0.01] * 3 + [1e-4] * 3 + [0.01] * 3), "gtsam-legged-fls")
+    return res.seconds
 
 
 if __name__ == "__main__":
