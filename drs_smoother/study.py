@@ -378,13 +378,15 @@ TABLE_ROWS = summary_rows([("rmse_v_m_s", "{:.3f}"), ("rmse_tilt_deg", "{:.2f}")
                            ("rmse_pitch_deg", "{:.2f}"), ("rmse_yaw_deg", "{:.2f}"), ("rmse_yaw_all_deg", "{:.2f}"),
                            ("rmse_v_all_m_s", "{:.3f}"), ("final_position_drift_m", "{:.2f}"),
                            ("final_height_error_m", "{:+.3f}"), ("convergence_yaw_s", "{:.1f}")]) + [
-              ("wall time per trial [s]", "seconds", "{:.2f}"),
+              ("wall time per trial [s], median (max: a first trial may include numba's compile)", "seconds",
+               "{:.2f}"),
               ("failed trials", "failed", "{:.0f}"),
               ("trials run with the peers' fallback prior (see notes)", "fallback", "{:.0f}")]
 
 
 def markdown_table(study: StudyResult) -> str:
-    """Mean +- std over trials (yaw convergence: median and the share of trials that converged)."""
+    """Mean +- std over trials (yaw convergence: median and the share of trials that converged; wall time: median
+    and max, as a cold study's first trials include the compile)."""
     rows = {(r["estimator"], r["metric"]): r for r in study.table()}
     ests = list(study.config.estimators)
     lines = ["| | " + " | ".join(LABELS[e] for e in ests) + " |", "|---|" + "---:|" * len(ests),
@@ -397,6 +399,8 @@ def markdown_table(study: StudyResult) -> str:
             r = rows[(e, metric)]
             if metric in ("failed", "fallback"):
                 cells.append(f"{r['mean']:.0f}")
+            elif metric == "seconds":
+                cells.append(f"{fmt.format(r['median'])} (max {fmt.format(r['max'])})")
             elif metric == "convergence_yaw_s":
                 cells.append(f"{fmt.format(r['median'])} ({r['finite']}/{r['n']})" if r["finite"] else
                              f"never (0/{r['n']})")

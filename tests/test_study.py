@@ -196,3 +196,18 @@ def test_the_peers_run_on_the_first_peer_trials(log):
     assert ran == {"proposed": [0, 1, 2], "gtsam-legged-iekf": [0]}
     assert "| trials | 3 | 1 |" in markdown_table(res)
     assert StudyConfig().peer_trials == 20 and StudyConfig(peer_trials=None).trials_of("gtsam-legged-fls") == 100
+
+
+def test_the_tables_wall_time_is_the_median_and_the_max(study):
+    """A cold study's first trial of an estimator includes numba's compile (seconds, against the others' fraction of
+    one): the table gives the median per trial and the max beside it, not a mean the compile dominates."""
+    import copy
+    cold = copy.copy(study)
+    cold.results = [copy.copy(r) for r in study.results]
+    first = next(r for r in cold.results if r.estimator == "fixed-lag")
+    first.seconds = 60.0
+    seconds = sorted(r.seconds for r in cold.results if r.estimator == "fixed-lag")
+    row = next(ln for ln in markdown_table(cold).splitlines() if ln.startswith("| wall time per trial"))
+    cells = [c.strip() for c in row.strip("|").split("|")[1:]]
+    col = list(cold.config.estimators).index("fixed-lag")
+    assert cells[col] == f"{np.median(seconds):.2f} (max 60.00)"
