@@ -98,7 +98,8 @@ def main() -> None:
         print(f"{name:22s} {state:29s} {wall:9.1f} {rss:14.0f}  {line[:70]}")
     for line in ratios:
         print(line)
-    print(f"the host's speed in this run: gtsam.LeggedFixedLagSmoother over the demo's 30 s log {gtsam_yardstick():.2f} s")
+    print(f"the host's speed in this run: gtsam.LeggedFixedLagSmoother over the demo's 30 s log "
+          f"{gtsam_yardstick():.2f} s")
     if args.keep is None:
         shutil.rmtree(work, ignore_errors=True)
 
