@@ -3,12 +3,16 @@
 Every estimator (the three filter variants, the fixed-lag and batch smoothers through
 their InEKF front end, GTSAM's LeggedInvariantEKF and LeggedFixedLagSmoother) starts
 from Gao & Gu's large initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s
-velocity), applied to the true initial state, with the same prior.
+velocity), applied to the true initial state, with the same prior. GTSAM's run in a worker process on another
+core while ours run here (the same results as in turn: they share nothing but the log).
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,14 +42,18 @@ def seed_initial_errors(log, config: FilterConfig) -> InitialState:
                         prior_covariance(config, R0, False, gt.v_world_base[0], gt.p_world_base[0])[None])
 
 
-def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdout) -> dict:
-    """Simulate, filter with every variant, print the table, write estimates and the figure."""
+def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) -> dict:
+    """Simulate, filter with every variant, print the table (on stream, default: sys.stdout when called), write
+    estimates and the figure."""
+    stream = sys.stdout if stream is None else stream
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress("demo")
     log, extra = simulate(SimConfig(scenario="rocking-treadmill", duration_s=duration_s, seed=seed),
                           progress=progress)
     write_simulation(log, extra, out / "log")
+    init = seed_initial_errors(log, FilterConfig())
+    peers = _peers_in_background(log, init)
     summaries, errors = {}, {}
     for variant in VARIANTS:
         cfg = FilterConfig(variant=variant)
@@ -55,7 +63,6 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
         _write(est, out, variant, "filter", {"variant": variant})
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
-    init = seed_initial_errors(log, FilterConfig())
     for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
                                                              progress=lambda _, f: progress("fixed-lag smoother", f))),
                       ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
@@ -65,7 +72,8 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=sys.stdo
                {"lag": 1.0} if name == "fixed-lag" else {})
         errors[name] = estimate_errors(est, log.groundtruth)
         summaries[name] = summarize(errors[name], settle_s=5.0)
-    notes = _run_peers(log, init, out, errors, summaries, progress)
+    notes = _collect_peers(peers if peers is not None else _peers_task(log, init), log.groundtruth, out, errors,
+                           summaries, progress)
     names = list(summaries)
     fig = plot_errors(errors, out / "errors.png",
                       title=f"Rocking treadmill (3 deg, 0.75 Hz), {duration_s:g} s, initial errors 10/10/30 deg, 0.5 m/s")
@@ -111,26 +119,51 @@ def _write_report(out: Path, names: list[str], duration_s: float) -> Path:
     return write_report(out / "report.html", build_report(log, runs, title))
 
 
-def _run_peers(log, init: InitialState, out: Path, errors: dict, summaries: dict, progress) -> dict[str, str]:
-    """GTSAM's legged estimators from the same initial state and prior; failures and fallbacks are
-    returned (printed), not hidden."""
+def _peers_in_background(log, init: InitialState) -> Future | None:
+    """_peers_task started in a worker process on another core (None with a single core: they run here after ours)."""
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if cores < 2:
+        return None
+    pool = ProcessPoolExecutor(1)
+    future = pool.submit(_peers_task, replace(log, _robot=None), init)     # (the Pinocchio model is rebuilt there)
+    pool.shutdown(wait=False)               # the worker ends with its task
+    return future
+
+
+def _peers_task(log, init: InitialState) -> list[tuple]:
+    """GTSAM's legged estimators from the same initial state and prior: (name, PeerResult or None, the note or the
+    failure) per peer; failures and fallbacks are returned (printed), not hidden."""
     import gtsam
 
     from .peers import PEERS, legged_peer_or_fallback
     nav0 = gtsam.NavState(gtsam.Rot3(init.R[0]), init.p[0], init.v[0])
     cov0 = navstate_covariance(init.R[0], init.v[0], init.p[0], init.P0[0])
-    notes = {}
+    runs = []
     for kind in PEERS:
-        progress(kind, 0.0)
         try:
             res, note = legged_peer_or_fallback(log, nav0, cov0, kind)
         except RuntimeError as exc:
-            notes[kind] = f"failed: {str(exc).strip().splitlines()[0]}"
+            runs.append((kind, None, f"failed: {str(exc).strip().splitlines()[0]}"))
             continue
+        runs.append((kind, res, note))
+    return runs
+
+
+def _collect_peers(runs: "Future | list[tuple]", truth, out: Path, errors: dict, summaries: dict,
+                   progress) -> dict[str, str]:
+    """The peers' estimates written and scored against the log's truth (runs: _peers_task's, or its future);
+    returns their notes."""
+    if isinstance(runs, Future):
+        progress("GTSAM's legged estimators (a worker process)", 0.0)
+        runs = runs.result()
+    notes = {}
+    for kind, res, note in runs:
         if note:
             notes[kind] = note
+        if res is None:
+            continue
         est = res.estimate()
         _write(est, out, kind, kind, {}, [f"note: {note}"] if note else [])
-        errors[kind] = estimate_errors(est, log.groundtruth)
+        errors[kind] = estimate_errors(est, truth)
         summaries[kind] = summarize(errors[kind], settle_s=5.0)
     return notes
