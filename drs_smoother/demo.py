@@ -4,15 +4,17 @@ Every estimator (the three filter variants, the fixed-lag and batch smoothers th
 their InEKF front end, GTSAM's LeggedInvariantEKF and LeggedFixedLagSmoother) starts
 from Gao & Gu's large initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s
 velocity), applied to the true initial state, with the same prior. GTSAM's run in a worker process on another
-core while ours run here (the same results as in turn: they share nothing but the log).
+core while ours run here (the same results as in turn: the worker gets the log and the initial state, and
+returns the trajectories).
 """
 from __future__ import annotations
 
+import multiprocessing
 import os
+import pickle
+import signal
 import sys
 import time
-from concurrent.futures import Future, ProcessPoolExecutor
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -53,27 +55,15 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) ->
                           progress=progress)
     write_simulation(log, extra, out / "log")
     init = seed_initial_errors(log, FilterConfig())
-    peers = _peers_in_background(log, init)
-    summaries, errors = {}, {}
-    for variant in VARIANTS:
-        cfg = FilterConfig(variant=variant)
-        res = run_filter(log, cfg, seed_initial_errors(log, cfg),
-                         progress=lambda s, f, v=variant: progress(f"filter {v}", f))
-        est = res.estimate()
-        _write(est, out, variant, "filter", {"variant": variant})
-        errors[variant] = estimate_errors(est, log.groundtruth)
-        summaries[variant] = summarize(errors[variant], settle_s=5.0)
-    for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
-                                                             progress=lambda _, f: progress("fixed-lag smoother", f))),
-                      ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
-                                                              progress=lambda _, f: progress("batch smoother", f)))):
-        est = run().estimate()
-        _write(est, out, name, "smooth " + ("batch" if name == "batch-smoother" else "fixed-lag"),
-               {"lag": 1.0} if name == "fixed-lag" else {})
-        errors[name] = estimate_errors(est, log.groundtruth)
-        summaries[name] = summarize(errors[name], settle_s=5.0)
-    notes = _collect_peers(peers if peers is not None else _peers_task(log, init), log.groundtruth, out, errors,
-                           summaries, progress)
+    peers = peers_in_background(log, init)
+    try:
+        summaries, errors = _ours(log, init, out, progress)
+        progress("GTSAM's legged estimators" + ("" if peers is None else " (a worker process)"), 0.0)
+        runs = _peers_task(log, init) if peers is None else peers.result()
+    finally:
+        if peers is not None:
+            peers.stop()
+    notes = _collect_peers(runs, log.groundtruth, out, errors, summaries)
     names = list(summaries)
     fig = plot_errors(errors, out / "errors.png",
                       title=f"Rocking treadmill (3 deg, 0.75 Hz), {duration_s:g} s, initial errors 10/10/30 deg, 0.5 m/s")
@@ -101,6 +91,29 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) ->
     return summaries
 
 
+def _ours(log, init: InitialState, out: Path, progress) -> tuple[dict, dict]:
+    """The three filter variants and the two smoothers: their estimates written; (summaries, errors) by name."""
+    summaries, errors = {}, {}
+    for variant in VARIANTS:
+        cfg = FilterConfig(variant=variant)
+        res = run_filter(log, cfg, seed_initial_errors(log, cfg),
+                         progress=lambda s, f, v=variant: progress(f"filter {v}", f))
+        est = res.estimate()
+        _write(est, out, variant, "filter", {"variant": variant})
+        errors[variant] = estimate_errors(est, log.groundtruth)
+        summaries[variant] = summarize(errors[variant], settle_s=5.0)
+    for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
+                                                             progress=lambda _, f: progress("fixed-lag smoother", f))),
+                      ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
+                                                              progress=lambda _, f: progress("batch smoother", f)))):
+        est = run().estimate()
+        _write(est, out, name, "smooth " + ("batch" if name == "batch-smoother" else "fixed-lag"),
+               {"lag": 1.0} if name == "fixed-lag" else {})
+        errors[name] = estimate_errors(est, log.groundtruth)
+        summaries[name] = summarize(errors[name], settle_s=5.0)
+    return summaries, errors
+
+
 def _write(est, out: Path, name: str, estimator: str, options: dict, messages=()) -> None:
     """est_NAME.csv and its sidecar (the demo's options: Gao & Gu's initial errors)."""
     from .provenance import write_sidecar
@@ -119,15 +132,37 @@ def _write_report(out: Path, names: list[str], duration_s: float) -> Path:
     return write_report(out / "report.html", build_report(log, runs, title))
 
 
-def _peers_in_background(log, init: InitialState) -> Future | None:
-    """_peers_task started in a worker process on another core (None with a single core: they run here after ours)."""
+def peers_in_background(log, init: InitialState) -> PeersInBackground | None:
+    """GTSAM's estimators started in a worker process on another core (PeersInBackground), None with a single core
+    or without the fork start method (they then run after ours, in this process)."""
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if cores < 2:
+    if cores < 2 or not sys.platform.startswith("linux"):
         return None
-    pool = ProcessPoolExecutor(1)
-    future = pool.submit(_peers_task, replace(log, _robot=None), init)     # (the Pinocchio model is rebuilt there)
-    pool.shutdown(wait=False)               # the worker ends with its task
-    return future
+    return PeersInBackground(log, init)
+
+
+class PeersInBackground:
+    """_peers_task in a forked worker process (it ignores Ctrl-C: this process stops it); the log and the initial
+    state are pickled here, before our estimators run."""
+
+    def __init__(self, log, init: InitialState):
+        self._pool = multiprocessing.get_context("fork").Pool(1, initializer=signal.signal,
+                                                              initargs=(signal.SIGINT, signal.SIG_IGN))
+        self._run = self._pool.apply_async(_peers_task_of, (pickle.dumps((log.shippable(), init)),))
+
+    def result(self) -> list[tuple]:
+        """_peers_task's result (waits for it; its exception, if it raised)."""
+        return self._run.get()
+
+    def stop(self) -> None:
+        """End the worker, done or not (the demo failed or was interrupted: it must not outlive it)."""
+        self._pool.terminate()
+        self._pool.join()
+
+
+def _peers_task_of(shipped: bytes) -> list[tuple]:
+    """_peers_task of the pickled (log, initial state)."""
+    return _peers_task(*pickle.loads(shipped))
 
 
 def _peers_task(log, init: InitialState) -> list[tuple]:
@@ -149,13 +184,8 @@ def _peers_task(log, init: InitialState) -> list[tuple]:
     return runs
 
 
-def _collect_peers(runs: "Future | list[tuple]", truth, out: Path, errors: dict, summaries: dict,
-                   progress) -> dict[str, str]:
-    """The peers' estimates written and scored against the log's truth (runs: _peers_task's, or its future);
-    returns their notes."""
-    if isinstance(runs, Future):
-        progress("GTSAM's legged estimators (a worker process)", 0.0)
-        runs = runs.result()
+def _collect_peers(runs: list[tuple], truth, out: Path, errors: dict, summaries: dict) -> dict[str, str]:
+    """The peers' estimates (_peers_task's runs) written and scored against the log's truth; returns their notes."""
     notes = {}
     for kind, res, note in runs:
         if note:

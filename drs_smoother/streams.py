@@ -421,6 +421,10 @@ class WalkingLog:
             self._robot = RobotModel(spec.urdf, spec.imu_frame, spec.feet)
         return self._robot
 
+    def shippable(self) -> "WalkingLog":
+        """A copy without the loaded Pinocchio model, to hand to another process (it loads its own there)."""
+        return replace(self, _robot=None)
+
     def without_groundtruth(self) -> "WalkingLog":
         """A copy with the ground-truth streams removed (what an estimator may see)."""
         return replace(self, groundtruth=None, groundtruth_feet=None)

@@ -324,7 +324,7 @@ def run_study(log: WalkingLog, config: StudyConfig, workers: int | None = None, 
     """Run every task; workers=None uses every local core."""
     t0 = time.perf_counter()
     todo = tasks(config)
-    shipped = replace(log, _robot=None)          # the Pinocchio model is rebuilt where it runs
+    shipped = log.shippable()
     results: list[TrialResult] = []
 
     def collect(done_list, i):

@@ -10,11 +10,13 @@ command), then both again warm; then `filter` on the 2 s log compiling the core 
 peer, by this process alone (DRS_SMOOTHER_NO_PLAN=1); and, with empty caches again, `drs-smoother demo` (the
 README's main job, a 30 s log: compiled in the foreground) the same two ways (--demo-duration to shorten it, 0 to
 skip), each followed by its warm run; then the README's first command as a new user runs it (--no-install to skip):
-`pip install -e .` in a clean clone of this repository's HEAD, in a new virtual environment that sees the
-machine's installed packages (--system-site-packages: the dependencies' download is not timed, the package's
-install is), then its `drs-smoother demo` (numba's cache beside the clone's sources, empty). Last, the host's
-speed in the same run: gtsam.LeggedFixedLagSmoother over the demo's 30 s log, in this process (the host's
-speed varies by up to 2x between hours: compare figures taken at different times by this one).
+`pip install -e .` in a clean clone of this repository's HEAD (committed work only: a note says when the working
+tree differs), in a new virtual environment that sees the machine's installed packages (--system-site-packages:
+the project's dependencies are not downloaded; pip's isolated build environment, setuptools and wheel, is fetched
+as on a new machine, from pip's cache where it has them), then its `drs-smoother demo` (numba's cache beside the
+clone's sources, empty). Last, the host's speed in the same run: gtsam.LeggedFixedLagSmoother over the demo's
+30 s log from its true initial state, in this script's process (the host's speed varies by up to 2x between
+hours: compare figures taken at different times by this one).
 Targets (issue 31): the first filter <= 15 s, the first smooth <= 15 s, install and demo <= 90 s.
 Usage: python scripts/bench_first_run.py [--demo-duration 30] [--no-install] [--keep DIR]
 """
@@ -109,6 +111,11 @@ def readme_first_command(work: Path, env: dict) -> list[tuple]:
     environment seeing the machine's packages), and their sum."""
     repo = Path(__file__).resolve().parents[1]
     clone, venv = work / "clone", work / "venv"
+    if subprocess.run(["git", "-C", str(repo), "status", "--porcelain"], capture_output=True, text=True).stdout.strip():
+        print("note: the working tree has uncommitted changes: the clean clone measures HEAD without them",
+              file=sys.stderr)
+    shutil.rmtree(clone, ignore_errors=True)           # (a kept work folder's earlier run)
+    shutil.rmtree(venv, ignore_errors=True)
     subprocess.run(["git", "clone", "-q", str(repo), str(clone)], check=True)
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
     env = {k: v for k, v in env.items() if k != "PYTHONPATH"}
