@@ -94,7 +94,7 @@ def main() -> None:
                     walls.append(wall)
         ratios.append(f"{name}, empty cache: two processes / one process = {walls[0] / walls[1]:.2f}x")
     if not args.no_install:
-        rows += readme_first_command(work, {k: v for k, v in env.items() if k != "NUMBA_CACHE_DIR"})
+        rows += readme_first_command(work, env)
     print(f"{'command':22s} {'numba cache, compiled by':29s} {'wall [s]':>9s} {'peak RSS [MB]':>14s}  what it said")
     for name, state, wall, rss, line in rows:
         print(f"{name:22s} {state:29s} {wall:9.1f} {rss:14.0f}  {line[:70]}")
@@ -108,7 +108,7 @@ def main() -> None:
 
 def readme_first_command(work: Path, env: dict) -> list[tuple]:
     """Rows of `pip install -e . && drs-smoother demo` in a clean clone of this repository's HEAD (a new virtual
-    environment seeing the machine's packages), and their sum."""
+    environment seeing the machine's packages; env without its PYTHONPATH and NUMBA_CACHE_DIR), and their sum."""
     repo = Path(__file__).resolve().parents[1]
     clone, venv = work / "clone", work / "venv"
     if subprocess.run(["git", "-C", str(repo), "status", "--porcelain"], capture_output=True, text=True).stdout.strip():
@@ -118,7 +118,7 @@ def readme_first_command(work: Path, env: dict) -> list[tuple]:
     shutil.rmtree(venv, ignore_errors=True)
     subprocess.run(["git", "clone", "-q", str(repo), str(clone)], check=True)
     subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(venv)], check=True)
-    env = {k: v for k, v in env.items() if k != "PYTHONPATH"}
+    env = {k: v for k, v in env.items() if k not in ("PYTHONPATH", "NUMBA_CACHE_DIR")}    # the clone's own
     install = timed([str(venv / "bin" / "pip"), "install", "-q", "-e", "."], env, clone)
     demo = timed([str(venv / "bin" / "drs-smoother"), "demo"], env, clone)
     return [("pip install -e .", "clean clone, new venv", *install),

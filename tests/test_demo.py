@@ -8,14 +8,19 @@ import pytest
 from drs_smoother import demo
 
 
+def _recording(started: list):
+    """demo.peers_in_background that always starts the worker, recording (PeersInBackground, its worker process)."""
+    def start(log, init):
+        before = set(multiprocessing.active_children())
+        peers = demo.PeersInBackground(log, init)
+        started.append((peers, *(set(multiprocessing.active_children()) - before)))
+        return peers
+    return start
+
+
 def test_the_demos_peers_in_a_worker_process_give_what_a_run_in_turn_gives(tmp_path, monkeypatch):
     started = []
-
-    def recorded(log, init):
-        started.append(peers := demo.PeersInBackground(log, init))
-        return peers
-
-    monkeypatch.setattr(demo, "peers_in_background", recorded)
+    monkeypatch.setattr(demo, "peers_in_background", _recording(started))
     outputs = {}
     for how in ("worker", "in turn"):
         if how == "in turn":
@@ -33,19 +38,14 @@ def test_the_demos_peers_in_a_worker_process_give_what_a_run_in_turn_gives(tmp_p
 
 def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
     """Our estimators fail while the peers run in the worker: the demo raises at once and the worker is ended."""
-    workers = []
-
-    def recorded(log, init):
-        before = set(multiprocessing.active_children())
-        peers = demo.PeersInBackground(log, init)
-        workers.extend(set(multiprocessing.active_children()) - before)
-        return peers
+    started = []
 
     def failing(*args):
         raise RuntimeError("our estimators failed")
 
-    monkeypatch.setattr(demo, "peers_in_background", recorded)
+    monkeypatch.setattr(demo, "peers_in_background", _recording(started))
     monkeypatch.setattr(demo, "_ours", failing)
     with pytest.raises(RuntimeError, match="our estimators failed"):
         demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
+    workers = [w for _, *ws in started for w in ws]
     assert len(workers) == 1 and not workers[0].is_alive()
