@@ -169,7 +169,7 @@ def _work(nj, nq):
             np.empty(3))
 
 
-@njit(cache=True)
+@njit(cache=True, opt=3)
 def sole_kinematics_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                           p_j_sole):
     """For joint vectors Q (N, nq): p_imu_sole (N, F, 3), R_imu_sole (N, F, 3, 3), J_pos and J_rot (N, F, 3, nq)."""
@@ -184,7 +184,7 @@ def sole_kinematics_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu,
     return p_out, R_out, Jp, Jr
 
 
-@njit(cache=True)
+@njit(cache=True, opt=3)
 def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                             p_j_sole, var_q):
     """What the estimators take of each joints reading Q (N, nq), without keeping J_rot: p_imu_sole (N, F, 3),
@@ -201,7 +201,7 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
     return p_out, n_out, cov_p, cov_r, Jp, R_out
 
 
-@njit(cache=True)
+@njit(cache=True, opt=3)
 def sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                            p_j_sole, var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out):
     """sole_measurements_batch's arrays of Q (N, nq) into rows row0 .. row0 + N of the given ones (the streaming

@@ -17,6 +17,7 @@ minutes of the compile. The results are the compiled code's (the same NumPy oper
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 from pathlib import Path
 
@@ -144,10 +145,11 @@ def _core_cache_folder() -> Path:
     return PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0])
 
 
-def njit(*args, **kwargs):
+def njit(*args, opt: int | None = None, **kwargs):
     """numba.njit, after invalidate_if_sources_changed (once per process, before the first compiled function
-    is defined: numba loads a cached function when it is first called); the function itself when the process
-    interprets (interpret_uncompiled)."""
+    is defined: numba loads a cached function when it is first called), compiling at the package's LLVM
+    optimisation level (OPT_LEVEL; opt: this function's, for the few whose arithmetic a higher level speeds up);
+    the function itself when the process interprets (interpret_uncompiled)."""
     global _checked
     if _interpreted:
         if len(args) == 1 and callable(args[0]) and not kwargs:
@@ -157,7 +159,48 @@ def njit(*args, **kwargs):
         _checked = True
         invalidate_if_sources_changed()
     from numba import njit as numba_njit
-    return numba_njit(*args, **kwargs)
+    level = OPT_LEVEL if opt is None else opt
+    if len(args) == 1 and callable(args[0]) and not kwargs:
+        return _at_opt_level(lambda: numba_njit(args[0]), level)
+    return lambda fn: _at_opt_level(lambda: numba_njit(*args, **kwargs)(fn), level)
+
+
+# LLVM's optimisation level for the package's functions (numba's default, NUMBA_OPT, is 3): -O1 builds the core
+# in about 0.8x the time, as fast warm and with byte-equal estimates, except the chain kinematics' loops over 3x3
+# rotations, kept at 3 (docs/benchmarks.md). A NUMBA_OPT set in the environment is left to rule.
+OPT_LEVEL = 1
+
+
+def _at_opt_level(make_dispatcher, level: int):
+    """The dispatcher make_dispatcher() returns, compiling at LLVM's optimisation level `level`: numba's pass
+    builders read numba.core.config.OPT when a function (with the code it calls, linked into its library) is
+    optimised, within its dispatcher's compile, so it is set for that call only and other numba code in the
+    process keeps its own level. The process's first dispatcher also makes numba's code generator, whose
+    machine-code level is then OPT_LEVEL for the process (for other code too: made earlier, it keeps its own). A
+    cached function loads as it was compiled."""
+    import os
+    if "NUMBA_OPT" in os.environ:
+        return make_dispatcher()
+    with _numba_opt_level(OPT_LEVEL):
+        dispatcher = make_dispatcher()
+    compile_at_numba_level = dispatcher.compile
+
+    def compile(sig):
+        with _numba_opt_level(level):
+            return compile_at_numba_level(sig)
+    dispatcher.compile = compile
+    return dispatcher
+
+
+@contextlib.contextmanager
+def _numba_opt_level(level: int):
+    from numba.core import config
+    saved = config.OPT
+    config.OPT = getattr(config, "_OptLevel", int)(level)
+    try:
+        yield
+    finally:
+        config.OPT = saved
 
 
 class CompiledCall:

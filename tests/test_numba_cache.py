@@ -96,3 +96,41 @@ def test_a_compiled_call_goes_through_the_entry_point_of_its_keys_types():
     assert call("a", (np.arange(12.0)[1::2], 1.0)) == 36.0
     plain = numba_cache.CompiledCall(weighted.py_func)
     assert plain("x", (a, 1.0)) == 15.0 and plain.entry is None and plain.key is None
+
+
+def test_the_packages_functions_are_optimised_at_its_level_and_other_code_at_numbas(monkeypatch):
+    """numba_cache.njit's functions go through LLVM's passes at OPT_LEVEL, or their own opt= (numba's pass
+    builder, spied on, is the outside reference), a plain numba.njit function in the same process at numba's own
+    level, which is restored after each compile; a NUMBA_OPT set in the environment rules the package's functions
+    too."""
+    import numba
+    import pytest
+    from numba.core import codegen, config
+    if numba_cache.interpreted():
+        pytest.skip("this process interprets the compiled core")
+    levels = []
+    real = codegen.create_pass_builder
+
+    def spy(tm, opt, **kwargs):
+        if opt:                                  # (numba's cheap inlining pass runs at 0 for every function)
+            levels.append(int(opt))
+        return real(tm, opt=opt, **kwargs)
+    monkeypatch.setattr(codegen, "create_pass_builder", spy)
+    numba_level = int(config.OPT)
+    assert numba_cache.OPT_LEVEL != numba_level
+
+    monkeypatch.delenv("NUMBA_OPT", raising=False)
+    ours = numba_cache.njit(lambda x: x + 1)
+    assert ours(1) == 2 and levels and set(levels) == {numba_cache.OPT_LEVEL}
+    assert int(config.OPT) == numba_level
+    levels.clear()
+    theirs = numba.njit(lambda x: x + 2)
+    assert theirs(1) == 3 and levels and set(levels) == {numba_level}
+    levels.clear()
+    own_level = numba_cache.njit(cache=False, opt=2)(lambda x: x + 4)      # a function's own level
+    assert own_level(1) == 5 and levels and set(levels) == {2}
+
+    monkeypatch.setenv("NUMBA_OPT", str(numba_level))
+    levels.clear()
+    ruled = numba_cache.njit(cache=False)(lambda x: x + 3)
+    assert ruled(1) == 4 and levels and set(levels) == {numba_level}

@@ -45,7 +45,7 @@ def imu_track(t_imu: np.ndarray, gyro: np.ndarray, accel: np.ndarray, t_query: n
                                 np.ascontiguousarray(accel, dtype=float), np.ascontiguousarray(t_query, dtype=float)))
 
 
-@njit(cache=True)
+@njit(cache=True, opt=3)
 def _imu_track(t_imu, gyro, accel, t_query):
     N = len(t_imu)
     R, v, p = np.empty((N, 3, 3)), np.zeros((N, 3)), np.zeros((N, 3))
@@ -108,7 +108,7 @@ def window_measurement(track: ImuTrack, t_kin: np.ndarray, k: int, idx: np.ndarr
     return WindowMeasurement(y, cov, tau_mean, nb if has_n else None, ns if has_n else None, var, len(idx))
 
 
-@njit(cache=True)
+@njit(cache=True, opt=3)
 def _window(track_R, track_p, track_v, t_kin, k, idx, p_base_sole, cov_pos, R_world_base_k, g, v_contact,
             n_base_sole, n_world_surface, rot_var_sum, has_n):
     """window_measurement's arithmetic (module docstring), compiled."""
@@ -165,7 +165,7 @@ def keyframe_window(imu_t: np.ndarray, gyro: np.ndarray, accel: np.ndarray, bias
     return WindowMeasurement(y, cov, tau_mean, nb if has_n else None, ns if has_n else None, var, len(idx))
 
 
-@njit(cache=True)
+@njit(cache=True, opt=3)
 def _keyframe_window(imu_t, gyro, accel, bias, kin_t, idx, j, foot, p_base_sole, cov_pos, extra_cov, R_world_base_k,
                      g, v_contact, n_base_sole, cov_rot, extra_rot_var, has_n, has_rot, surf_t, surf_R, surf_p,
                      surf_v, surf_w, n_surf):
