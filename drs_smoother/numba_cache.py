@@ -148,7 +148,8 @@ def _core_cache_folder() -> Path:
 def njit(*args, opt: int | None = None, **kwargs):
     """numba.njit, after invalidate_if_sources_changed (once per process, before the first compiled function
     is defined: numba loads a cached function when it is first called), compiling at the package's LLVM
-    optimisation level (OPT_LEVEL; opt: this function's, for the few whose arithmetic a higher level speeds up);
+    optimisation level (OPT_LEVEL; opt: this function's, for the few whose arithmetic a higher level speeds up,
+    its passes at that level: _at_opt_level);
     the function itself when the process interprets (interpret_uncompiled)."""
     global _checked
     if _interpreted:
@@ -166,8 +167,9 @@ def njit(*args, opt: int | None = None, **kwargs):
 
 
 # LLVM's optimisation level for the package's functions (numba's default, NUMBA_OPT, is 3): -O1 builds the core
-# in about 0.8x the time, as fast warm and with byte-equal estimates, except the chain kinematics' loops over 3x3
-# rotations, kept at 3 (docs/benchmarks.md). A NUMBA_OPT set in the environment is left to rule.
+# in 0.8-0.9x the time, as fast warm and with byte-equal estimates; the chain kinematics and the smoother's IMU
+# windows ask for 3 (their loops over 3x3 rotations: docs/benchmarks.md). A NUMBA_OPT set in the environment rules
+# the functions a process compiles (a cache is loaded as it was built).
 OPT_LEVEL = 1
 
 
@@ -176,31 +178,40 @@ def _at_opt_level(make_dispatcher, level: int):
     builders read numba.core.config.OPT when a function (with the code it calls, linked into its library) is
     optimised, within its dispatcher's compile, so it is set for that call only and other numba code in the
     process keeps its own level. The process's first dispatcher also makes numba's code generator, whose
-    machine-code level is then OPT_LEVEL for the process (for other code too: made earlier, it keeps its own). A
-    cached function loads as it was compiled."""
+    machine-code level (instruction selection, register allocation) is then that dispatcher's for every function
+    of the process, another library's too (a generator made earlier keeps its own). A cached function loads as
+    it was compiled."""
+    import functools
     import os
     if "NUMBA_OPT" in os.environ:
         return make_dispatcher()
-    with _numba_opt_level(OPT_LEVEL):
+    with _numba_opt_level(level):
         dispatcher = make_dispatcher()
-    compile_at_numba_level = dispatcher.compile
+    original_compile = dispatcher.compile
 
-    def compile(sig):
+    @functools.wraps(original_compile)
+    def compile_at_level(sig):
         with _numba_opt_level(level):
-            return compile_at_numba_level(sig)
-    dispatcher.compile = compile
+            return original_compile(sig)
+    dispatcher.compile = compile_at_level
     return dispatcher
 
 
 @contextlib.contextmanager
 def _numba_opt_level(level: int):
+    """numba's optimisation level set to `level` within, under numba's compiler lock (re-entrant); the environment
+    re-read first (numba re-reads it at each compile, which would reset the level after a change of a NUMBA_
+    variable)."""
     from numba.core import config
-    saved = config.OPT
-    config.OPT = getattr(config, "_OptLevel", int)(level)
-    try:
-        yield
-    finally:
-        config.OPT = saved
+    from numba.core.compiler_lock import global_compiler_lock
+    with global_compiler_lock:
+        config.reload_config()
+        saved = config.OPT
+        config.OPT = type(saved)(level)
+        try:
+            yield
+        finally:
+            config.OPT = saved
 
 
 class CompiledCall:

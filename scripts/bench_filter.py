@@ -8,9 +8,11 @@ GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU s
 contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
 and the process's peak resident memory so far. The log runs get the log's kinematics computed
 once beforehand (as GTSAM's does; the compiled kinematics, chain.py, are timed apart). The first
-call pays the kernels' compile or cache load; it is timed apart and reported. After the streaming
-run, the latency per IMU sample of `replay --speed 0` (mean, p99, max).
-Usage: python scripts/bench_filter.py [--durations 30] [--imu-rate 400] [--kin-rate 250] [--trials 100] [--no-stream]
+call pays the kernels' compile or cache load; it is timed apart and reported. Every other row is the best of
+--repeat runs (GTSAM's too: this host's speed swings by 1.5x between seconds, and the best run is the one least
+slowed). After the streaming run, the latency per IMU sample of `replay --speed 0` (mean, p99, max).
+Usage: python scripts/bench_filter.py [--durations 30] [--imu-rate 400] [--kin-rate 250] [--trials 100] [--repeat 3]
+[--no-stream]
 """
 from __future__ import annotations
 
@@ -51,6 +53,11 @@ def timed(f):
     return time.perf_counter() - t0, out
 
 
+def best(f, repeat: int) -> float:
+    """The least wall time of `repeat` runs of f (s)."""
+    return min(timed(f)[0] for _ in range(repeat))
+
+
 def stream(log, cfg, init) -> None:
     """The log through the streaming API, one call per measurement (kinematics computed online by
     add_joints), the estimate read after every IMU sample, as a robot's control loop would."""
@@ -70,6 +77,7 @@ def main() -> None:
     ap.add_argument("--imu-rate", type=float, default=400.0)
     ap.add_argument("--kin-rate", type=float, default=250.0, help="joints and contacts rate in Hz (default 250)")
     ap.add_argument("--trials", type=int, default=100, help="trials of the batched run (default 100)")
+    ap.add_argument("--repeat", type=int, default=3, help="runs per row, the best kept (default 3)")
     ap.add_argument("--no-stream", action="store_true", help="skip the streaming-API run")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -84,24 +92,25 @@ def main() -> None:
         nav0 = gtsam.NavState(gtsam.Rot3(quat_wxyz_to_rotation(gt.quat_world_base_wxyz[0])), gt.p_world_base[0],
                               gt.v_world_base[0])
         cov0 = np.diag([0.01] * 3 + [1e-4] * 3 + [0.01] * 3)
-        peer = legged_peer(log, nav0, cov0, "gtsam-legged-iekf", at_kinematics=True)
-        us_gtsam = peer.seconds / n * 1e6
-        rows = [("gtsam LeggedInvariantEKF", peer.seconds, 1)]
+        r = max(1, args.repeat)
+        peer_s = min(legged_peer(log, nav0, cov0, "gtsam-legged-iekf", at_kinematics=True).seconds for _ in range(r))
+        us_gtsam = peer_s / n * 1e6
+        rows = [("gtsam LeggedInvariantEKF", peer_s, 1)]
         t_kin, kin = timed(lambda: kinematics_from_log(log, resolve_noise(log, cfg1)["encoder"]))
         rows.append(("kinematics (chain.py)", t_kin, 1))
         first, _ = timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng), kinematics=kin))
         rows.append(("first run (load/compile)", first, 1))
-        rows.append(("ours, log, 1 trial", timed(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng),
-                                                                     kinematics=kin))[0], 1))
+        rows.append(("ours, log, 1 trial", best(lambda: run_filter(log, cfg1, initial_states(log, cfg1, 1, rng),
+                                                                    kinematics=kin), r), 1))
         cfgB = FilterConfig(estimate_bias=True)            # the command line's default: with bias states
         timed(lambda: run_filter(log, cfgB, initial_states(log, cfgB, 1, rng), kinematics=kin))   # its load
-        rows.append(("ours, log, with biases", timed(lambda: run_filter(log, cfgB, initial_states(log, cfgB, 1, rng),
-                                                                         kinematics=kin))[0], 1))
+        rows.append(("ours, log, with biases", best(lambda: run_filter(log, cfgB, initial_states(log, cfgB, 1, rng),
+                                                                        kinematics=kin), r), 1))
         if not args.no_stream:
-            rows.append(("ours, streaming API", timed(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng)))[0], 1))
+            rows.append(("ours, streaming API", best(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng)), r), 1))
         M = args.trials
-        rows.append((f"ours, log, {M} trials", timed(lambda: run_filter(log, cfgM, initial_states(log, cfgM, M, rng),
-                                                                         kinematics=kin))[0], M))
+        rows.append((f"ours, log, {M} trials", best(lambda: run_filter(log, cfgM, initial_states(log, cfgM, M, rng),
+                                                                        kinematics=kin), r), M))
         for name, sec, m in rows:
             us = sec / n / m * 1e6
             print(f"{T:7.0f} {name:<22} {sec:9.2f} {us:12.1f} {us / us_gtsam:8.2f} {peak_rss_mb():13.0f}", flush=True)

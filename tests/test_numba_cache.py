@@ -106,8 +106,9 @@ def test_the_packages_functions_are_optimised_at_its_level_and_other_code_at_num
     import numba
     import pytest
     from numba.core import codegen, config
-    if numba_cache.interpreted():
-        pytest.skip("this process interprets the compiled core")
+    import os
+    if numba_cache.interpreted() or "NUMBA_OPT" in os.environ:
+        pytest.skip("this process interprets the compiled core, or NUMBA_OPT rules every level")
     levels = []
     real = codegen.create_pass_builder
 
@@ -129,6 +130,11 @@ def test_the_packages_functions_are_optimised_at_its_level_and_other_code_at_num
     levels.clear()
     own_level = numba_cache.njit(cache=False, opt=2)(lambda x: x + 4)      # a function's own level
     assert own_level(1) == 5 and levels and set(levels) == {2}
+    levels.clear()
+    explicit = numba_cache.njit(cache=False)(lambda x: x * 2)               # compile_plan's .compile(signature)
+    explicit.compile((numba.types.float64,))
+    assert levels and set(levels) == {numba_cache.OPT_LEVEL} and explicit(2.0) == 4.0
+    assert int(config.OPT) == numba_level
 
     monkeypatch.setenv("NUMBA_OPT", str(numba_level))
     levels.clear()
