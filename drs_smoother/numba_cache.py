@@ -187,6 +187,8 @@ def _at_opt_level(make_dispatcher, level: int):
         return make_dispatcher()
     with _numba_opt_level(level):
         dispatcher = make_dispatcher()
+    if not hasattr(dispatcher, "compile"):          # NUMBA_DISABLE_JIT: numba gives the Python function back
+        return dispatcher
     original_compile = dispatcher.compile
 
     @functools.wraps(original_compile)

@@ -140,3 +140,16 @@ def test_the_packages_functions_are_optimised_at_its_level_and_other_code_at_num
     levels.clear()
     ruled = numba_cache.njit(cache=False)(lambda x: x + 3)
     assert ruled(1) == 4 and levels and set(levels) == {numba_level}
+
+
+def test_with_numbas_jit_disabled_the_package_imports_and_runs_its_functions_as_python(monkeypatch):
+    """NUMBA_DISABLE_JIT: numba.njit gives the function itself back, which numba_cache.njit passes on."""
+    from numba.core import config
+    if numba_cache.interpreted() or "NUMBA_OPT" in __import__("os").environ:
+        return
+    with monkeypatch.context() as m:
+        m.setenv("NUMBA_DISABLE_JIT", "1")         # (numba_cache re-reads numba's environment before decorating)
+        plain = numba_cache.njit(cache=True)(lambda x: x + 1)
+    config.reload_config()                          # numba's JIT on again for the tests after this one
+    assert not config.DISABLE_JIT
+    assert not hasattr(plain, "compile") and plain(1) == 2
