@@ -159,7 +159,8 @@ def compile_entries(entries: list[tuple]) -> int:
     return failed
 
 
-def _cores() -> int:
+def usable_cores() -> int:
+    """The cores this process may run on."""
     try:
         return len(os.sched_getaffinity(0))
     except (AttributeError, OSError):
@@ -187,7 +188,7 @@ def build(path: Path = PLAN_FILE) -> bool:
         return False
     entries = plan["entries"]
     mine, theirs = split(entries)
-    helper = _start_helper(path) if _cores() > 1 and os.name == "posix" else None
+    helper = _start_helper(path) if usable_cores() > 1 and os.name == "posix" else None
     try:
         # a first-group function that failed here could be compiled with another signature by the helper: stop it
         go = compile_entries(_group(entries, FIRST_GROUP)) == 0

@@ -10,7 +10,6 @@ returns the trajectories).
 from __future__ import annotations
 
 import multiprocessing
-import os
 import pickle
 import signal
 import sys
@@ -135,8 +134,8 @@ def _write_report(out: Path, names: list[str], duration_s: float) -> Path:
 def peers_in_background(log, init: InitialState) -> PeersInBackground | None:
     """GTSAM's estimators started in a worker process on another core (PeersInBackground), None with a single core
     or without the fork start method (they then run after ours, in this process)."""
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    if cores < 2 or not sys.platform.startswith("linux"):
+    from .compile_plan import usable_cores
+    if usable_cores() < 2 or not sys.platform.startswith("linux"):
         return None
     return PeersInBackground(log, init)
 

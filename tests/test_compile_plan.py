@@ -125,7 +125,7 @@ print(sum(series.cache_hits.values()), sum(series.cache_misses.values()), len(ke
 """
 
 
-@pytest.mark.skipif(compile_plan._cores() < 2 or os.name != "posix", reason="build has no helper on one core")
+@pytest.mark.skipif(compile_plan.usable_cores() < 2 or os.name != "posix", reason="build has no helper on one core")
 @pytest.mark.parametrize("first, expected", [("small_matmul", "1 0 1"),
                                              pytest.param("so3_log", "0 1 1", id="a-first-entry-fails")])
 def test_build_compiles_the_helpers_share_in_the_helper_and_the_loop_loads_it(tmp_path, first, expected):

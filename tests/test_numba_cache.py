@@ -1,5 +1,7 @@
 """The compiled core's cache is dropped when any compiled module's source changes (numba alone
 checks only each function's own file)."""
+import os
+
 from drs_smoother import numba_cache
 
 
@@ -25,8 +27,6 @@ def test_a_numba_cache_dir_is_dropped_too_in_numbas_own_folders(tmp_path, monkey
     """Under NUMBA_CACHE_DIR numba caches each source folder's functions in a folder it names itself (its
     _CacheLocator.get_suitable_cache_subpath, the outside reference here); those are dropped when the compiled
     sources change, with the hash recorded there, and a module without compiled functions changes nothing."""
-    import os
-
     from numba.core.caching import _CacheLocator
     pkg, root = tmp_path / "pkg", tmp_path / "numba-cache"
     (pkg / "inner").mkdir(parents=True)
@@ -106,7 +106,6 @@ def test_the_packages_functions_are_optimised_at_its_level_and_other_code_at_num
     import numba
     import pytest
     from numba.core import codegen, config
-    import os
     if numba_cache.interpreted() or "NUMBA_OPT" in os.environ:
         pytest.skip("this process interprets the compiled core, or NUMBA_OPT rules every level")
     levels = []
@@ -145,7 +144,7 @@ def test_the_packages_functions_are_optimised_at_its_level_and_other_code_at_num
 def test_with_numbas_jit_disabled_the_package_imports_and_runs_its_functions_as_python(monkeypatch):
     """NUMBA_DISABLE_JIT: numba.njit gives the function itself back, which numba_cache.njit passes on."""
     from numba.core import config
-    if numba_cache.interpreted() or "NUMBA_OPT" in __import__("os").environ:
+    if numba_cache.interpreted() or "NUMBA_OPT" in os.environ:
         return
     with monkeypatch.context() as m:
         m.setenv("NUMBA_DISABLE_JIT", "1")         # (numba_cache re-reads numba's environment before decorating)
