@@ -69,25 +69,28 @@ def test_streaming_filter_gives_the_log_path_estimates(log):
     np.testing.assert_allclose(final.std_world[0], ref.std_world[0, -1], rtol=1e-7, atol=1e-12)
 
 
-def test_the_kept_stream_arrays_are_the_histories_own(log, monkeypatch):
-    """The streaming filter keeps the loop's tuple of stream arrays until a buffer is made or replaced: at every
-    loop call of a stream (IMU compaction, batches with and without kinematics, growing buffers) it holds the very
-    arrays and flags its histories give then."""
+def test_the_kept_loop_arguments_are_the_histories_and_the_states_own(log, monkeypatch):
+    """The streaming filter keeps the loop's arguments (loop_args.LoopArgs) until a buffer is made or replaced or
+    d and P change: at every loop call of a stream (IMU compaction, batches with and without kinematics, growing
+    buffers, contact changes) they hold the very arrays and flags its histories and its state give then."""
     calls = []
-    kept = OnlineFilter._streams
+    kept = OnlineFilter._loop_args
 
-    def checked(self):
-        out = kept(self)
+    def checked(self, out):
+        args = kept(self, out)
+        d, P, _, _, streams, outputs = args.fields()
         fresh = tuple(h.arrays() for h in self.histories)
-        for mine, theirs in zip(out, fresh):
+        for mine, theirs in zip(streams, fresh):
             for a, b in zip(mine, theirs):
                 # (the zeros' test last: a buffer's unset rows hold whatever memory held, NaNs among it)
                 assert a is b or (isinstance(a, bool) and a == b) or (
                     isinstance(a, np.ndarray) and a.shape == b.shape and not a.any() and not b.any())
+        assert d is self._state.d and P is self._state.P
+        assert all(a is b for a, b in zip(outputs, out.loop()))
         calls.append(1)
-        return out
+        return args
 
-    monkeypatch.setattr(OnlineFilter, "_streams", checked)
+    monkeypatch.setattr(OnlineFilter, "_loop_args", checked)
     f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())
     for t, kind, r in _measurements(log):
         _send(f, log, t, kind, r)
@@ -95,6 +98,7 @@ def test_the_kept_stream_arrays_are_the_histories_own(log, monkeypatch):
             f.estimate()
     f.flush()
     assert len(calls) > 1000
+    assert len(f._args) <= 2               # (one per scratch outputs)
 
 
 def test_shuffled_arrivals_within_the_tolerance_give_the_same_result(log):

@@ -158,12 +158,14 @@ def predict(d, P, state, registers, streams, gyro, accel, dt):
                dt, False)
 
 
-def _apply_events(n_events, times, kinds, rows, d, P, state, registers, streams, outputs):
+def _apply_events(n_events, times, kinds, rows, args):
     """Apply the first n_events events (times, kinds: the registry's codes, rows into each kind's arrays)
-    in order; returns (d, P), whose sizes change with the contact columns. state, registers, outputs: the
-    fields of LoopState, LoopRegisters and LoopOutputs. What each kind writes to the outputs: its module."""
-    x, reg, out = named_state(borrowed(state)), named_registers(borrowed(registers)), named_outputs(borrowed(outputs))
-    streams = borrowed(streams)
+    in order; returns (d, P), whose sizes change with the contact columns, and stores them in args. args: a
+    loop_args.LoopArgs (d, P, and the fields of LoopState, LoopRegisters, the streams and LoopOutputs). What each
+    kind writes to the outputs: its module."""
+    d, P = args.d, args.P
+    x, reg = named_state(borrowed(args.state)), named_registers(borrowed(args.registers))
+    out, streams = named_outputs(borrowed(args.outputs)), borrowed(args.streams)
     si, sf = reg.si, reg.sf
     imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):
@@ -183,6 +185,7 @@ def _apply_events(n_events, times, kinds, rows, d, P, state, registers, streams,
         if x.Rf.shape[1] > 0 and _off_origin(d):
             raise ValueError("a measurement kind's update moved the flat foot's column off the origin (its "
                              "update_rows call must pass the state's x.Rf)")
+    args.d, args.P = d, P
     return d, P
 
 
@@ -196,11 +199,12 @@ def _off_origin(d):
     return False
 
 
-def _apply_events_builtin(n_events, times, kinds, rows, d, P, state, registers, streams, outputs):
+def _apply_events_builtin(n_events, times, kinds, rows, args):
     """_apply_events for the package's own kinds (BUILTIN), each called by name: their code is inlined into
     the loop, which compiles in two thirds of the time and runs 3 % faster than the generic loop."""
-    x, reg, out = named_state(borrowed(state)), named_registers(borrowed(registers)), named_outputs(borrowed(outputs))
-    streams = borrowed(streams)
+    d, P = args.d, args.P
+    x, reg = named_state(borrowed(args.state)), named_registers(borrowed(args.registers))
+    out, streams = named_outputs(borrowed(args.outputs)), borrowed(args.streams)
     si, sf = reg.si, reg.sf
     imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):
@@ -230,6 +234,7 @@ def _apply_events_builtin(n_events, times, kinds, rows, d, P, state, registers, 
                 d, P = kinematics.apply(t, r, d, P, x, reg, streams, out)
             else:
                 d, P = camera_pose.apply(t, r, d, P, x, reg, streams, out)
+    args.d, args.P = d, P
     return d, P
 
 

@@ -55,6 +55,7 @@ from .kinds import REGISTRY
 from .kinds.kinematics import KinematicsSample  # noqa: F401  (re-exported: the streaming API's sample)
 from .kinds.validation import vector
 from .histories import Growing
+from .loop_args import args_type, loop_args
 from .state import FilterState, with_flat_foot, world_std
 from .stats import FilterStats
 
@@ -114,6 +115,7 @@ class OnlineFilter:
         self._registers: EngineRegisters | None = None
         self._batch = EventBatch(len(kinds))     # released events not yet through the loop
         self._streams_tuple, self._streams_epoch = (), -1     # _streams' kept tuple
+        self._args, self._args_epoch, self._args_type = {}, -1, None     # _loop_args' kept LoopArgs
         self._loop = engine.loop_for(kinds)
         self._loop_entry = CompiledCall(self._loop) if kinds is REGISTRY else None    # the streaming calls' (_run)
         self.outputs = outputs
@@ -493,6 +495,7 @@ class OnlineFilter:
         # as the compiled loop takes them (the arrays are updated in place; d and P go apart: they change size)
         self._grouped_state = (st.R, st.v, st.p, st.bias_array, st.Rf)     # registers.LoopState's fields
         self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)
+        self._args.clear()
 
     def _streams(self) -> tuple:
         """Each kind's arrays as the compiled functions read them (streams[code]). The package's kinds read
@@ -517,19 +520,32 @@ class OnlineFilter:
         else:
             si[rg.I_BASE_IMU], si[rg.I_BASE_KIN] = si[rg.I_N_IMU], si[rg.I_N_KIN]
             out = self._scratch_outputs(n_imu, n_kin)
-        d, P = st.d, st.P
-        args = (n_events, times, kinds, rows, d, P, self._grouped_state, self._grouped_registers, self._streams(),
-                out.loop())
+        args = self._loop_args(out)
         try:
-            if self._loop_entry is not None and times is self._batch.t and d.flags.c_contiguous and \
-                    P.flags.c_contiguous:          # (the kernels return C arrays: another layout is never keyed)
-                # (every FilterOutputs has the same array types: the key is the streams' buffers and the state)
-                st.d, st.P = self._loop_entry((Growing.epoch, id(st)), args)
+            if self._loop_entry is not None and times is self._batch.t:
+                # (the batch's arrays never change type: the key is the LoopArgs' numba type)
+                st.d, st.P = self._loop_entry(self._args_type, (n_events, times, kinds, rows, args))
             else:
-                st.d, st.P = self._loop(*args)
+                st.d, st.P = self._loop(n_events, times, kinds, rows, args)
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
             raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[n_events - 1]:.6f} s") from None
         return out
+
+    def _loop_args(self, out: "FilterOutputs"):
+        """The loop's LoopArgs of the state, the registers, the streams and these outputs: kept, one per outputs
+        object, while none of their arrays is replaced (a history's buffer: Growing.epoch; d or P: the kept ones
+        are the loop's latest); another registry's streams are built at every call (_streams), so are its LoopArgs."""
+        st = self._state
+        kept = self._args.get(id(out)) if self._args_epoch == Growing.epoch and self.kinds is REGISTRY else None
+        if kept is not None and kept[1] is st.d and kept[2] is st.P:
+            return kept[0]
+        if self._args_epoch != Growing.epoch:
+            self._args.clear()
+            self._args_epoch = Growing.epoch
+        args = loop_args(st.d, st.P, self._grouped_state, self._grouped_registers, self._streams(), out.loop())
+        self._args[id(out)] = (args, st.d, st.P, out)          # (out kept alive: its id stays its own)
+        self._args_type = args_type(args)
+        return args
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
         """Outputs for a batch of released events (without `outputs`): grown as needed, reused; a batch with

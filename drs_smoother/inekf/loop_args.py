@@ -1,0 +1,70 @@
+"""The event loop's arguments that outlive one call, held in one compiled object (numba's StructRef).
+
+The loop (engine.py) reads the filter's d and P, its state, its registers, the kinds' streams and the
+outputs it writes: 75 arrays in groups (registers.py). numba unboxes each array passed from Python
+with a new MemInfo (about 5 us per call for all of them), which the streaming filter paid at every
+state query; one LoopArgs is unboxed in about 0.1 us. The caller makes a LoopArgs again whenever one
+of its arrays is replaced (a history's buffer grows, another outputs object); the loop itself stores
+the d and P it returns. Interpreted (numba_cache.interpreted): a plain Python object with the same fields.
+"""
+from __future__ import annotations
+
+from ..numba_cache import interpreted, njit
+
+FIELDS = ("d", "P", "state", "registers", "streams", "outputs")
+
+if interpreted():
+    class LoopArgs:
+        """The loop's arguments (FIELDS) as plain attributes."""
+
+        __slots__ = FIELDS
+
+        def __init__(self, d, P, state, registers, streams, outputs):
+            self.d, self.P, self.state, self.registers, self.streams, self.outputs = (
+                d, P, state, registers, streams, outputs)
+
+        def fields(self) -> tuple:
+            """(d, P, state, registers, streams, outputs)."""
+            return self.d, self.P, self.state, self.registers, self.streams, self.outputs
+
+    def loop_args(d, P, state, registers, streams, outputs) -> LoopArgs:
+        """A LoopArgs of these arrays (d (M, K, 3) and P: the filter's; the rest: registers.py's groups)."""
+        return LoopArgs(d, P, state, registers, streams, outputs)
+
+    def args_type(args: LoopArgs):
+        """What tells LoopArgs apart for a compiled call (numba_cache.CompiledCall's key): their class."""
+        return LoopArgs
+else:
+    from numba import typeof, types
+    from numba.experimental import structref
+
+    @structref.register
+    class LoopArgsType(types.StructRef):
+        """numba's type of a LoopArgs: one per combination of its fields' types."""
+
+        def preprocess_fields(self, fields):
+            return tuple((name, types.unliteral(t)) for name, t in fields)
+
+    class LoopArgs(structref.StructRefProxy):
+        """The loop's arguments (FIELDS), made by loop_args (compiled and cached: numba's own constructor of a
+        proxy is compiled again in every process)."""
+
+        def fields(self) -> tuple:
+            """(d, P, state, registers, streams, outputs) as they are now (compiled; the arrays are the ones
+            handed to loop_args, or the loop's own d and P)."""
+            return _fields(self)
+
+    structref.define_proxy(LoopArgs, LoopArgsType, list(FIELDS))
+
+    @njit(cache=True)
+    def loop_args(d, P, state, registers, streams, outputs):
+        """A LoopArgs of these arrays (d (M, K, 3) and P: the filter's; the rest: registers.py's groups)."""
+        return LoopArgs(d, P, state, registers, streams, outputs)
+
+    @njit(cache=True)
+    def _fields(args):
+        return args.d, args.P, args.state, args.registers, args.streams, args.outputs
+
+    def args_type(args: LoopArgs):
+        """numba's type of a LoopArgs (numba_cache.CompiledCall's key: the loop's entry point is one per type)."""
+        return typeof(args)
