@@ -131,11 +131,12 @@ def _frame_jacobian(joint, p_frame, Ro, po, parent, S, q_index, J):
         k = parent[k]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sole_sample(q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole, p_j_sole,
                  work, p_out, R_out, Jp, Jr):
     """One joint vector q: p_imu_sole (F, 3), R_imu_sole (F, 3, 3), J_pos and J_rot (F, 3, nq) into the
-    given arrays (the formulas of robot.py's docstring); work: _work's arrays."""
+    given arrays (the formulas of robot.py's docstring); work: _work's arrays. Inlined: called, it counted
+    references to the 13 arrays at each sample (a fifth of a joints reading's kinematics in the streaming filter)."""
     Ro, po, Rx, px, Rm, pm, Ri, pi, Rs, ps, Ji, Js, dp = work
     nq = Ji.shape[1]
     _joint_poses(q, parent, R_pj, p_pj, S, q_index, Ro, po, Rx, px, Rm, pm)

@@ -229,7 +229,7 @@ class CompiledCall:
         self.key, self.entry = None, None
 
     def __call__(self, key, args: tuple):
-        if key == self.key:
+        if key is self.key or key == self.key:
             return self.entry(*args)
         result = self.dispatcher(*args)
         overloads = getattr(self.dispatcher, "overloads", None)

@@ -3,7 +3,8 @@
 
 For each log length: our filter over the log (one trial without and with bias states, and M
 trials batched), our filter
-through the streaming API (add_imu / add_joints ... per sample, as a robot calls it), and
+through the streaming API (add_imu / add_joints ... per sample, as a robot calls it; and with the kinematics
+given, add_kinematics, as GTSAM's row takes them), and
 GTSAM's legged invariant EKF over the same IMU and kinematics (predict per IMU sample,
 contacts at every kinematics sample); time per IMU sample (per trial), the ratio to GTSAM,
 and the process's peak resident memory so far. The log runs get the log's kinematics computed
@@ -58,14 +59,15 @@ def best(f, repeat: int) -> float:
     return min(timed(f)[0] for _ in range(repeat))
 
 
-def stream(log, cfg, init) -> None:
+def stream(log, cfg, init, kin=None) -> None:
     """The log through the streaming API, one call per measurement (kinematics computed online by
-    add_joints), the estimate read after every IMU sample, as a robot's control loop would."""
+    add_joints; or, kin given, its samples by add_kinematics, as GTSAM's row takes them), the estimate read
+    after every IMU sample, as a robot's control loop would."""
     f = OnlineFilter(log.metadata.setup(), cfg, init, robot=log.robot_model() if log.joints is not None else None)
     kin_t = log.joints.t if log.joints is not None else log.feet.t
     times, kinds, rows = log_events(log, kin_t)
     for t, kind, r in zip(times.tolist(), kinds.tolist(), rows.tolist()):
-        send(f, log, t, kind, r)
+        send(f, log, t, kind, r, kin)
         if kind == IMU:
             f.estimate()
     f.flush()
@@ -108,6 +110,8 @@ def main() -> None:
                                                                         kinematics=kin), r), 1))
         if not args.no_stream:
             rows.append(("ours, streaming API", best(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng)), r), 1))
+            rows.append(("  kinematics given", best(lambda: stream(log, cfg1, initial_states(log, cfg1, 1, rng), kin),
+                                                    r), 1))
         M = args.trials
         rows.append((f"ours, log, {M} trials", best(lambda: run_filter(log, cfgM, initial_states(log, cfgM, M, rng),
                                                                         kinematics=kin), r), M))

@@ -7,9 +7,14 @@ import numpy as np
 
 from ...errors import DrsError
 
+FLOAT64 = np.dtype(np.float64)
+
 
 def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
+    if type(x) is np.ndarray and x.dtype is FLOAT64 and x.shape == shape and x.ndim == 1 and \
+            math.isfinite(sum(x.tolist())):
+        return x                                # (the streaming calls' usual argument: checked in ~0.3 us)
     a = as_floats(x, what)
     if a.shape != shape:
         raise DrsError(f"{what}: expected shape {shape}, got {a.shape}")
@@ -20,6 +25,10 @@ def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
 
 def floats(x, n: int, what: str) -> list:
     """x (n values) as a list of finite floats (vector's checks and messages)."""
+    if type(x) is np.ndarray and x.dtype is FLOAT64 and x.shape == (n,):
+        values = x.tolist()
+        if math.isfinite(sum(values)):
+            return values
     return vector(x, (n,), what).tolist()
 
 
