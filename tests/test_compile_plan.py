@@ -111,16 +111,16 @@ first = sys.argv[2]
 entries = [("first", "drs_smoother.inekf.kernel", "small_matmul", (m3, m3), 1.0),
            ("first", "drs_smoother.inekf.kernel", first, (t.Array(t.float64, 2, "F"), m3), 1.0),
            ("core", "drs_smoother.inekf.kernel", "small_matvec", (m3, v3), 2.0),
-           ("core", "drs_smoother.inekf.kernel", "_so3_series", (v3,), 1.0),
+           ("core", "drs_smoother.inekf.kernel", "so3_exp_tuple", (t.float64, t.float64, t.float64), 1.0),
            ("loop", "drs_smoother.inekf.kernel", "so3_exp", (v3,), 1.0)]
 path = compile_plan.Path(sys.argv[1])
 compile_plan.write(entries, path)
 mine, theirs = compile_plan.split(entries)
-assert [e[2] for e in mine] == ["small_matvec"] and [e[2] for e in theirs] == ["_so3_series"]
+assert [e[2] for e in mine] == ["small_matvec"] and [e[2] for e in theirs] == ["so3_exp_tuple"]
 assert compile_plan.build(path)
 stats = lambda name: getattr(kernel, name).stats
 # the loop's callee: loaded from the cache the helper filled, or compiled here when the helper was stopped
-series = stats("_so3_series")
+series = stats("so3_exp_tuple")
 print(sum(series.cache_hits.values()), sum(series.cache_misses.values()), len(kernel.small_matvec.overloads))
 """
 

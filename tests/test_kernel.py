@@ -254,3 +254,32 @@ def test_the_contact_gates_nis_is_the_updates_own_innovation():
                                     0.0, 0.0)
     want = np.mean([z[m] @ np.linalg.solve(H[m] @ P[m] @ H[m].T + N[m], z[m]) for m in range(M)])
     assert kernel.position_nis(R, p, d, P, 1, h, cov) == pytest.approx(want, rel=1e-10)
+
+
+def test_the_rotation_series_without_temporary_arrays_match_their_closed_forms():
+    """so3_exp, so3_exp_tuple and _so3_series (W and W^2 as tuples, the small-angle series in scalars) against the
+    closed forms in NumPy (lie.so3_exp; J_l and the G2 term from their coefficients) at zero, small, moderate and
+    large angles; so3_exp and the tuple form equal the series' first term bit for bit, and small_matmul_into equals
+    small_matmul."""
+    rng = np.random.default_rng(7)
+    phis = [np.zeros(3), np.array([1e-9, -2e-9, 3e-9]), np.array([1e-4, 0.0, -2e-4]), np.array([0.0, 0.0, 2.5]),
+            *rng.normal(0.0, 1.0, (20, 3))]
+    for phi in phis:
+        G0, G1, G2 = kernel._so3_series(phi)
+        np.testing.assert_array_equal(kernel.so3_exp(phi), G0)
+        np.testing.assert_array_equal(np.array(kernel.so3_exp_tuple(*phi)), G0)
+        np.testing.assert_allclose(G0, so3_exp(phi), rtol=0, atol=1e-14)
+        t = np.linalg.norm(phi)
+        W = np.array([[0.0, -phi[2], phi[1]], [phi[2], 0.0, -phi[0]], [-phi[1], phi[0], 0.0]])
+        if t > 1e-3:
+            b, c = (1 - np.cos(t)) / t ** 2, (t - np.sin(t)) / t ** 3
+            q2 = (t * t + 2 * np.cos(t) - 2) / (2 * t ** 4)
+        else:
+            b, c, q2 = 0.5 - t * t / 24, 1 / 6 - t * t / 120, 1 / 24 - t * t / 720
+        np.testing.assert_allclose(G1, np.eye(3) + b * W + c * W @ W, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(G2, 0.5 * np.eye(3) + c * W + q2 * W @ W, rtol=0, atol=1e-12)
+    A, B = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    A[0, 1] = A[2, 2] = 0.0
+    out = np.full((3, 3), np.nan)
+    kernel.small_matmul_into(A, B, out)
+    np.testing.assert_array_equal(out, kernel.small_matmul(A, B))

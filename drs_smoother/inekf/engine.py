@@ -84,9 +84,9 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
         feet = np.full(1, si[I_SUP_CUR], np.int64)
     else:
         feet = np.empty(0, np.int64)
-    vd = np.zeros((M, K, 3))
-    vl = np.zeros((M, K, 3))
-    wl = np.zeros((M, K, 3))        # where v~d is the surface twist at the estimate: its angular velocity
+    work = np.zeros((4, M, K, 3))   # (one allocation: this runs before every IMU and kinematics sample)
+    vd, vl = work[0], work[1]
+    wl = work[2]                    # where v~d is the surface twist at the estimate: its angular velocity
     t_cur = sf[F_T_CUR]
     state = cfg[C_VD_STATE] != 0.0
     if cfg[C_USE_VD] and len(feet) > 0 and si[I_N_SURF] > 0:
@@ -96,7 +96,7 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
         i, valid = foot_velocity_at(fv_t, si[I_N_FV], t_cur, cfg[C_FV_GAP])
         if valid and state:
             # the measured v~d, carried to the step's time with the surface's motion since its sample
-            held = np.empty((M, K, 3))
+            held = work[3]
             w_i = _point_velocities(surf, si[I_N_SURF], fv_t[i], d, u_belt, held, state)     # (state: True)
         for k in range(len(feet)):
             if valid:

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..lie import quat_rotation_into, quat_wxyz_to_rotation
 from ..numba_cache import CompiledCall, njit
-from .kernel import small_matmul, small_matvec, so3_exp
+from .kernel import small_matmul, small_matvec, so3_exp, so3_exp_tuple
 
 
 @njit(cache=True)
@@ -49,9 +49,22 @@ def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
     one before the first), extrapolated with its own twist."""
     i = max(latest_index(surf_t, n, t), 0)
     h = max(t - surf_t[i], 0.0)
-    w = surf_w[i]
-    R = small_matmul(so3_exp(w * h), surf_R[i]) if h > 0 else surf_R[i].copy()
-    return R, surf_p[i] + surf_v[i] * h, surf_v[i].copy(), w.copy()
+    if h > 0:
+        E = so3_exp_tuple(surf_w[i, 0] * h, surf_w[i, 1] * h, surf_w[i, 2] * h)
+        R = np.empty((3, 3))
+        for r in range(3):          # small_matmul(E, surf_R[i]): its products in its order
+            for c in range(3):
+                acc = 0.0
+                for k in range(3):
+                    if E[r][k] != 0.0:
+                        acc += E[r][k] * surf_R[i, k, c]
+                R[r, c] = acc
+    else:
+        R = surf_R[i].copy()
+    p = np.empty(3)
+    for c in range(3):
+        p[c] = surf_p[i, c] + surf_v[i, c] * h
+    return R, p, surf_v[i].copy(), surf_w[i].copy()
 
 
 @njit(cache=True)

@@ -28,13 +28,13 @@ def coefficients(theta):
     (t^2 + 2 cos t - 2)/(2 t^4); Taylor series below SMALL_ANGLE."""
     if theta < _SMALL:
         t2 = theta * theta
-        out = np.empty(4)
-        for r in range(4):
-            acc = 0.0
-            for j in range(4, -1, -1):
-                acc = acc * t2 + _SERIES4[r, j]
-            out[r] = acc
-        return out[0], out[1], out[2], out[3]
+        c0 = c1 = c2 = c3 = 0.0
+        for j in range(4, -1, -1):
+            c0 = c0 * t2 + _SERIES4[0, j]
+            c1 = c1 * t2 + _SERIES4[1, j]
+            c2 = c2 * t2 + _SERIES4[2, j]
+            c3 = c3 * t2 + _SERIES4[3, j]
+        return c0, c1, c2, c3
     sn, cs = math.sin(theta), math.cos(theta)
     t2 = theta * theta
     return sn / theta, (1.0 - cs) / t2, (theta - sn) / (t2 * theta), (t2 + 2.0 * cs - 2.0) / (2.0 * t2 * t2)
@@ -47,27 +47,56 @@ def _hat(w, out):
     out[2, 0], out[2, 1], out[2, 2] = -w[1], w[0], 0.0
 
 
+@njit(cache=True, inline="always")
+def _hat_squared(x, y, z):
+    """W = (x, y, z)^ and W W as nested tuples (no arrays: these run several times per IMU sample); W W's
+    entries are small_matmul's products summed in its order."""
+    W = ((0.0, -z, y), (z, 0.0, -x), (-y, x, 0.0))
+    W2 = ((W[0][1] * W[1][0] + W[0][2] * W[2][0], W[0][2] * W[2][1], W[0][1] * W[1][2]),
+          (W[1][2] * W[2][0], W[1][0] * W[0][1] + W[1][2] * W[2][1], W[1][0] * W[0][2]),
+          (W[2][1] * W[1][0], W[2][0] * W[0][1], W[2][0] * W[0][2] + W[2][1] * W[1][2]))
+    return W, W2
+
+
 @njit(cache=True)
 def _so3_series(phi):
     """(I + a W + b W^2, I + b W + c W^2, 1/2 I + c W + q2 W^2) of phi: Exp, J_l and the G2 term."""
-    a, b, c, q2 = coefficients(math.sqrt(phi[0] * phi[0] + phi[1] * phi[1] + phi[2] * phi[2]))
-    W = np.empty((3, 3))
-    _hat(phi, W)
-    W2 = small_matmul(W, W)
+    return _so3_series_of(phi[0], phi[1], phi[2])
+
+
+@njit(cache=True)
+def _so3_series_of(x, y, z):
+    """_so3_series of phi = (x, y, z)."""
+    a, b, c, q2 = coefficients(math.sqrt(x * x + y * y + z * z))
+    W, W2 = _hat_squared(x, y, z)
     G0, G1, G2 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for i in range(3):
         for j in range(3):
             e = 1.0 if i == j else 0.0
-            G0[i, j] = e + a * W[i, j] + b * W2[i, j]
-            G1[i, j] = e + b * W[i, j] + c * W2[i, j]
-            G2[i, j] = 0.5 * e + c * W[i, j] + q2 * W2[i, j]
+            G0[i, j] = e + a * W[i][j] + b * W2[i][j]
+            G1[i, j] = e + b * W[i][j] + c * W2[i][j]
+            G2[i, j] = 0.5 * e + c * W[i][j] + q2 * W2[i][j]
     return G0, G1, G2
+
+
+@njit(cache=True)
+def so3_exp_tuple(x, y, z):
+    """Exp((x, y, z)) as nested tuples (rows; _so3_series' first term, no array)."""
+    a, b, _, _ = coefficients(math.sqrt(x * x + y * y + z * z))
+    W, W2 = _hat_squared(x, y, z)
+    return ((1.0 + a * W[0][0] + b * W2[0][0], 0.0 + a * W[0][1] + b * W2[0][1], 0.0 + a * W[0][2] + b * W2[0][2]),
+            (0.0 + a * W[1][0] + b * W2[1][0], 1.0 + a * W[1][1] + b * W2[1][1], 0.0 + a * W[1][2] + b * W2[1][2]),
+            (0.0 + a * W[2][0] + b * W2[2][0], 0.0 + a * W[2][1] + b * W2[2][1], 1.0 + a * W[2][2] + b * W2[2][2]))
 
 
 @njit(cache=True)
 def so3_exp(phi):
     """Exp(phi) (3, 3) of one rotation vector."""
-    R, _, _ = _so3_series(phi)
+    E = so3_exp_tuple(phi[0], phi[1], phi[2])
+    R = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            R[i, j] = E[i][j]
     return R
 
 
@@ -83,6 +112,18 @@ def small_matmul(A, B):
                 for j in range(B.shape[1]):
                     out[i, j] += a * B[k, j]
     return out
+
+
+@njit(cache=True)
+def small_matmul_into(A, B, out):
+    """out <- A B (small_matmul's products in its order, into a given array)."""
+    out[:] = 0.0
+    for i in range(A.shape[0]):
+        for k in range(A.shape[1]):
+            a = A[i, k]
+            if a != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += a * B[k, j]
 
 
 @njit(cache=True)
@@ -159,18 +200,21 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s
     if dt <= 0.0:
         return
     M, K, n = R.shape[0], d.shape[1], P.shape[1]
-    phi = gyro * dt
-    G0, G1, G2 = _so3_series(phi)
-    U1 = small_matvec(G1, accel) * dt
-    U2 = small_matvec(G2, accel) * (dt * dt)
+    G0, G1, G2 = _so3_series_of(gyro[0] * dt, gyro[1] * dt, gyro[2] * dt)
+    U = np.empty((2, 3))
+    U1, U2 = U[0], U[1]
+    for i in range(3):                  # small_matvec(G1, accel) * dt, small_matvec(G2, accel) * dt^2
+        a1 = a2 = 0.0
+        for k in range(3):
+            a1 += G1[i, k] * accel[k]
+            a2 += G2[i, k] * accel[k]
+        U1[i], U2[i] = a1 * dt, a2 * (dt * dt)
     A = np.empty((2 + K, 3, 3))         # the (v, R), (p, R), (d_k, R) blocks of Phi
-    X = np.empty((n, n))
     for m in range(M):
-        X[:] = P[m]
+        X = P[m]                        # (in place)
         _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_contact, n, A)
         _transition_rows(X, A, dt, K)
         _transition_columns(X, A, dt, K)
-        P[m] = X
         _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g)
 
 
@@ -265,7 +309,8 @@ def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_con
     rotating surface (_contact_blocks, on every column); fills A with the (v, R), (p, R), (d_k, R)
     blocks of Phi."""
     K = d.shape[1]
-    gx = np.empty((3, 3))
+    work = np.empty((7, 3, 3))          # the 3x3 temporaries (one allocation: this runs at every step)
+    gx, W, Wd, Ww, Bk, WB, WW = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     _hat(g, gx)
     for i in range(3):
         for j in range(3):
@@ -273,9 +318,6 @@ def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_con
             A[1, i, j] = 0.5 * dt * dt * gx[i, j]
     Dd = np.zeros((K, 3, 3))            # the (d_k, d_k) blocks of Phi - I
     C = np.empty((3 * (2 + K), 3))
-    W = np.empty((3, 3))
-    Wd = np.empty((3, 3))
-    Ww = np.empty((3, 3))
     moving = False
     sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
     _hat(v[m], W)
@@ -289,9 +331,12 @@ def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_con
         if wl[m, k, 0] != 0.0 or wl[m, k, 1] != 0.0 or wl[m, k, 2] != 0.0:
             moving = True
             _hat(wl[m, k], Ww)
-            Bk = W - small_matmul(Ww, Wd)
-            WB = small_matmul(Ww, Bk)
-            WW = small_matmul(Ww, Ww)
+            small_matmul_into(Ww, Wd, WB)
+            for i in range(3):
+                for j in range(3):
+                    Bk[i, j] = W[i, j] - WB[i, j]
+            small_matmul_into(Ww, Bk, WB)
+            small_matmul_into(Ww, Ww, WW)
             for i in range(3):
                 for j in range(3):
                     A[2 + k, i, j] = dt * Bk[i, j] + 0.5 * dt * dt * WB[i, j]

@@ -324,7 +324,9 @@ def apply(t, r, d, P, x, reg, streams, out):
     j_out = si[I_N_KIN] - si[I_BASE_KIN]
     if j_out < out.st_p_contact.shape[0]:
         out.st_p_contact[j_out, :] = 1.0        # (reused rows of the streaming calls' outputs)
-    finite = np.ones(F, np.bool_)
+    flags = np.empty((3, F), np.bool_)      # finite, use, down (one allocation: this runs at every sample)
+    finite = flags[0]
+    finite[:] = True
     for f in range(F):
         for c in range(3):
             if not np.isfinite(kin_p[r, f, c]):
@@ -334,13 +336,15 @@ def apply(t, r, d, P, x, reg, streams, out):
     if cfg[C_TOUCH_SPEED] > 0.0 or cfg[C_CONTACT_PROB] != 0.0:
         _sole_rates(t, r, reg, streams, finite)
     started = si[I_DEB_STARTED] != 0
-    use = np.zeros(F, np.bool_)
+    use = flags[1]
+    use[:] = False
     if started:
         for f in range(F):
             use[f] = deb_raw[f] and finite[f]
-    down = deb_stable.copy()
-    meas_cols = np.empty(F, np.int64)
-    meas_feet = np.empty(F, np.int64)
+    down = flags[2]
+    down[:] = deb_stable
+    measured = np.empty((2, F), np.int64)
+    meas_cols, meas_feet = measured[0], measured[1]
     L = 0
     if multi:
         K = d.shape[1]
@@ -645,29 +649,31 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
     if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:
         counts[CODE, N_ORIENTATION_BEFORE] += 1
     flat = x.Rf.shape[1] > 0
-    hp = np.empty((L, 3))
-    cp = np.empty((L, 3, 3))
-    nb = np.zeros((L, 3))
-    cr = np.zeros((L, 3, 3))
-    rb = np.zeros((L, 3, 3))
+    work = np.zeros(33 * L)             # hp, cp, nb, cr, rb in one allocation (this runs at every sample)
+    hp = work[0:3 * L].reshape((L, 3))
+    cp = work[3 * L:12 * L].reshape((L, 3, 3))
+    nb = work[12 * L:15 * L].reshape((L, 3))
+    cr = work[15 * L:24 * L].reshape((L, 3, 3))
+    rb = work[24 * L:33 * L].reshape((L, 3, 3))
     for l in range(L):
         hp[l] = kin_p[r, feet[l]]
-        cp[l] = _with_contact_var(kin_cp[r, feet[l]], cfg)
+        cp[l] = kin_cp[r, feet[l]]
+        for i in range(3):              # (_with_contact_var)
+            cp[l, i, i] += cfg[C_CONTACT_VAR]
         if use_orientation:
             nb[l] = kin_n[r, feet[l]]
         if use_orientation or flat:
             cr[l] = kin_cr[r, feet[l]]
         if flat:
             rb[l] = streams[CODE][7][r, feet[l]]
-    n_s = np.zeros(3)
-    n_lin = reg.up.copy()
-    B = np.zeros((3, 2))
     if use_orientation:
         R_s, _, _, _ = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
         n_s = R_s[:, 2].copy()
         n_lin = smoothed_normal(surf[0], surf[5], si[I_N_SURF], t, cfg[C_SMOOTHING], cfg[C_SURF_STD], reg.up)
         B = plane_basis_of(n_lin)
         counts[CODE, N_ORIENTATION] += L
+    else:                               # (unused: the position rows only)
+        n_s, n_lin, B = np.zeros(3), reg.up.copy(), np.zeros((3, 2))
     w2, logd = kernel.contact_update(x.R, x.v, x.p, d, x.bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
                                      B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR], x.Rf, rb)
     counts[CODE, N_POSITION] += L
