@@ -218,8 +218,8 @@ def _numba_opt_level(level: int):
 
 class CompiledCall:
     """A compiled function called through numba's compiled entry point for its arguments' types, which skips the
-    dispatcher's typing of every argument at each call (the streaming filter's loop takes ~80 arrays: about 10 us
-    per IMU sample). The caller gives a key that changes whenever an argument's type may (a buffer made or
+    dispatcher's typing of every argument at each call (the streaming filter's loop, at every state query; the
+    chain kinematics of a joints reading, 20 arrays). The caller gives a key that changes whenever an argument's type may (a buffer made or
     replaced, another layout): on a new key the dispatcher runs the call (compiling or loading it if need be) and
     the entry point of the arguments' types is looked up; a function run as plain Python (interpret_uncompiled)
     is called as it is."""

@@ -8,6 +8,7 @@ from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf.config import default_initial_state
 from drs_smoother.inekf.filter import log_events, send
 from drs_smoother.inekf.events import IMU, KINEMATICS
+from drs_smoother.inekf.loop_args import args_type
 from drs_smoother.logs import write_log
 from drs_smoother.sim import SimConfig, simulate
 from drs_smoother.smoother.fixed_lag import OnlineFixedLag, smooth_fixed_lag
@@ -77,7 +78,8 @@ def test_the_kept_loop_arguments_are_the_histories_and_the_states_own(log, monke
     kept = OnlineFilter._loop_args
 
     def checked(self, out):
-        args = kept(self, out)
+        args, key = kept(self, out)
+        assert key == args_type(args)
         d, P, _, _, streams, outputs = args.fields()
         fresh = tuple(h.arrays() for h in self.histories)
         for mine, theirs in zip(streams, fresh):
@@ -88,7 +90,7 @@ def test_the_kept_loop_arguments_are_the_histories_and_the_states_own(log, monke
         assert d is self._state.d and P is self._state.P
         assert all(a is b for a, b in zip(outputs, out.loop()))
         calls.append(1)
-        return args
+        return args, key
 
     monkeypatch.setattr(OnlineFilter, "_loop_args", checked)
     f = OnlineFilter(log.metadata, FilterConfig(), robot=log.robot_model())

@@ -5,8 +5,9 @@ tuple such as LoopRegisters) or passed to a compiled function that is not inline
 and a decrement when it is dropped. The event loop takes its arrays in groups (registers.py) and hands
 them on per event, so on a log this counting was a tenth of the filter's time. `borrowed(group)` gives the
 same arrays (same data, shape and strides) with no owner: numba skips the counting of an array without
-one. The caller keeps the originals alive for the call (they are the Python objects it passed in), and a
-borrowed array must not outlive the call: the loop never returns or stores one.
+one. The originals stay alive for the call (the loop's LoopArgs holds them, loop_args.py), and a borrowed
+array must not outlive the call: the loop never returns one or stores one in its LoopArgs (its d and P are
+taken from it unborrowed).
 """
 from __future__ import annotations
 

@@ -196,7 +196,7 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s
     (d_k, R) with B = v~d_lin^ - W d^ and dt W + dt^2/2 W^2 in (d_k, d_k), W = wl_k^.
     vd: v~d of the mean, vl: v~d of Phi, wl: the surface's angular velocity where v~d is the surface
     twist at the estimated contact point (0 where it is measured), all (M, K, 3). Phi is applied by
-    its blocks (rows, then columns) in work arrays."""
+    its blocks (rows, then columns), in place on each trial's P."""
     if dt <= 0.0:
         return
     M, K, n = R.shape[0], d.shape[1], P.shape[1]

@@ -4,8 +4,10 @@ The loop (engine.py) reads the filter's d and P, its state, its registers, the k
 outputs it writes: 75 arrays in groups (registers.py). numba unboxes each array passed from Python
 with a new MemInfo (about 5 us per call for all of them), which the streaming filter paid at every
 state query; one LoopArgs is unboxed in about 0.1 us. The caller makes a LoopArgs again whenever one
-of its arrays is replaced (a history's buffer grows, another outputs object); the loop itself stores
-the d and P it returns. Interpreted (numba_cache.interpreted): a plain Python object with the same fields.
+of its arrays is replaced (a history's buffer grows, another outputs object, new d and P after a contact
+change); the loop stores the d and P it returns, so that a LoopArgs always holds the state's. Interpreted
+(numba_cache.interpreted): a plain Python object with the same fields. The compiled one has no Python
+attributes: `fields()` reads them.
 """
 from __future__ import annotations
 
@@ -48,6 +50,8 @@ else:
     class LoopArgs(structref.StructRefProxy):
         """The loop's arguments (FIELDS), made by loop_args (compiled and cached: numba's own constructor of a
         proxy is compiled again in every process)."""
+
+        __slots__ = ()          # (a field set from Python would be a Python attribute the loop never reads)
 
         def fields(self) -> tuple:
             """(d, P, state, registers, streams, outputs) as they are now (compiled; the arrays are the ones

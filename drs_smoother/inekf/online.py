@@ -115,7 +115,7 @@ class OnlineFilter:
         self._registers: EngineRegisters | None = None
         self._batch = EventBatch(len(kinds))     # released events not yet through the loop
         self._streams_tuple, self._streams_epoch = (), -1     # _streams' kept tuple
-        self._args, self._args_epoch, self._args_type = {}, -1, None     # _loop_args' kept LoopArgs
+        self._args, self._args_epoch = {}, -1     # _loop_args' kept LoopArgs
         self._loop = engine.loop_for(kinds)
         self._loop_entry = CompiledCall(self._loop) if kinds is REGISTRY else None    # the streaming calls' (_run)
         self.outputs = outputs
@@ -520,32 +520,33 @@ class OnlineFilter:
         else:
             si[rg.I_BASE_IMU], si[rg.I_BASE_KIN] = si[rg.I_N_IMU], si[rg.I_N_KIN]
             out = self._scratch_outputs(n_imu, n_kin)
-        args = self._loop_args(out)
+        args, args_key = self._loop_args(out)
         try:
             if self._loop_entry is not None and times is self._batch.t:
                 # (the batch's arrays never change type: the key is the LoopArgs' numba type)
-                st.d, st.P = self._loop_entry(self._args_type, (n_events, times, kinds, rows, args))
+                st.d, st.P = self._loop_entry(args_key, (n_events, times, kinds, rows, args))
             else:
                 st.d, st.P = self._loop(n_events, times, kinds, rows, args)
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
             raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[n_events - 1]:.6f} s") from None
         return out
 
-    def _loop_args(self, out: "FilterOutputs"):
-        """The loop's LoopArgs of the state, the registers, the streams and these outputs: kept, one per outputs
-        object, while none of their arrays is replaced (a history's buffer: Growing.epoch; d or P: the kept ones
-        are the loop's latest); another registry's streams are built at every call (_streams), so are its LoopArgs."""
+    def _loop_args(self, out: "FilterOutputs") -> tuple:
+        """(the loop's LoopArgs of the state, the registers, the streams and these outputs, its numba type: the key
+        of its compiled call). Kept, one per outputs object, while none of their arrays is replaced (a history's
+        buffer: Growing.epoch; d or P: new ones after a contact change, made again from the state's so that numba's
+        arrays have their Python owners); another registry's streams are built at every call (_streams), so are its
+        LoopArgs."""
         st = self._state
         kept = self._args.get(id(out)) if self._args_epoch == Growing.epoch and self.kinds is REGISTRY else None
-        if kept is not None and kept[1] is st.d and kept[2] is st.P:
-            return kept[0]
+        if kept is not None and kept[2] is st.d and kept[3] is st.P:
+            return kept[0], kept[1]
         if self._args_epoch != Growing.epoch:
             self._args.clear()
             self._args_epoch = Growing.epoch
         args = loop_args(st.d, st.P, self._grouped_state, self._grouped_registers, self._streams(), out.loop())
-        self._args[id(out)] = (args, st.d, st.P, out)          # (out kept alive: its id stays its own)
-        self._args_type = args_type(args)
-        return args
+        self._args[id(out)] = kept = (args, args_type(args), st.d, st.P, out)     # (out kept: its id stays its own)
+        return kept[0], kept[1]
 
     def _scratch_outputs(self, n_imu: int, n_kin: int) -> "FilterOutputs":
         """Outputs for a batch of released events (without `outputs`): grown as needed, reused; a batch with
@@ -555,6 +556,7 @@ class OnlineFilter:
         sc = self._scratch[self._scratch_k]
         if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
             size = max(8, n_imu, n_kin)
+            self._args.pop(id(sc), None)                     # (the LoopArgs of the outputs replaced)
             sc = self._scratch[self._scratch_k] = FilterOutputs(size, size, self._state.n_trials, self.with_bias,
                                                                 10 ** 9, True, self.F, 10 ** 9)
             sc.cov_slot[:] = sc.std_slot[:] = -1        # no covariance kept: estimate() reads the state's

@@ -45,8 +45,8 @@ LoopOutputs = namedtuple("LoopOutputs", [
     "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f", "st_p_contact"])
 
 
-# Python hands the groups over as plain tuples (numba types a plain tuple of arrays faster than a named
-# one, on every call); the compiled code names them again
+# Python hands the groups over as plain tuples (in a loop_args.LoopArgs; numba types a plain tuple of arrays
+# faster than a named one); the compiled code names them again
 @njit(cache=True)
 def named_state(t):
     return LoopState(t[0], t[1], t[2], t[3], t[4])
