@@ -100,23 +100,10 @@ def so3_exp(phi):
     return R
 
 
-@njit(cache=True)
-def small_matmul(A, B):
-    """A B by explicit loops, skipping the zeros of A (at these sizes faster than a BLAS call; the
-    transition and the Jacobians are mostly zeros)."""
-    out = np.zeros((A.shape[0], B.shape[1]))
-    for i in range(A.shape[0]):
-        for k in range(A.shape[1]):
-            a = A[i, k]
-            if a != 0.0:
-                for j in range(B.shape[1]):
-                    out[i, j] += a * B[k, j]
-    return out
-
-
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def small_matmul_into(A, B, out):
-    """out <- A B (small_matmul's products in its order, into a given array)."""
+    """out <- A B by explicit loops, skipping the zeros of A (at these sizes faster than a BLAS call; the
+    transition and the Jacobians are mostly zeros)."""
     out[:] = 0.0
     for i in range(A.shape[0]):
         for k in range(A.shape[1]):
@@ -124,6 +111,14 @@ def small_matmul_into(A, B, out):
             if a != 0.0:
                 for j in range(B.shape[1]):
                     out[i, j] += a * B[k, j]
+
+
+@njit(cache=True)
+def small_matmul(A, B):
+    """A B (small_matmul_into, into a new array)."""
+    out = np.empty((A.shape[0], B.shape[1]))
+    small_matmul_into(A, B, out)
+    return out
 
 
 @njit(cache=True)
