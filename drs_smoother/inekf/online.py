@@ -114,7 +114,6 @@ class OnlineFilter:
         self._state: FilterState | None = None
         self._registers: EngineRegisters | None = None
         self._batch = EventBatch(len(kinds))     # released events not yet through the loop
-        self._streams_tuple, self._streams_epoch = (), -1     # _streams' kept tuple
         self._args, self._args_epoch = {}, -1     # _loop_args' kept LoopArgs
         self._loop = engine.loop_for(kinds)
         self._loop_entry = CompiledCall(self._loop) if kinds is REGISTRY else None    # the streaming calls' (_run)
@@ -498,15 +497,9 @@ class OnlineFilter:
         self._args.clear()
 
     def _streams(self) -> tuple:
-        """Each kind's arrays as the compiled functions read them (streams[code]). The package's kinds read
-        Growing buffers only: their tuple is kept until one is made or replaced (Growing.epoch); another
-        registry's is built at every call."""
-        if self.kinds is not REGISTRY:
-            return tuple(h.arrays() for h in self.histories)
-        if self._streams_epoch != Growing.epoch:
-            self._streams_tuple = tuple(h.arrays() for h in self.histories)
-            self._streams_epoch = Growing.epoch
-        return self._streams_tuple
+        """Each kind's arrays as the compiled functions read them (streams[code]); the loop's are kept in its LoopArgs
+        (_loop_args)."""
+        return tuple(h.arrays() for h in self.histories)
 
     def _run(self, n_events, times, kinds, rows, outputs, n_imu=0, n_kin=0) -> "FilterOutputs":
         """The compiled loop over the first n_events events; outputs: rows from the run's start, else

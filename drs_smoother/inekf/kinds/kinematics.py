@@ -302,12 +302,18 @@ def plane_basis_of(n):
     return B
 
 
+@njit(cache=True, inline="always")
+def _add_contact_var(cov, cfg):
+    """cov (3, 3) += the contact point's own variance (FilterConfig.contact_std_m^2) on the diagonal, in place."""
+    for i in range(3):
+        cov[i, i] += cfg[C_CONTACT_VAR]
+
+
 @njit(cache=True)
 def _with_contact_var(cov, cfg):
-    """cov (3, 3) + the contact point's own variance (FilterConfig.contact_std_m^2) on the diagonal."""
+    """cov (3, 3) + the contact point's own variance on the diagonal (_add_contact_var)."""
     out = cov.copy()
-    for i in range(3):
-        out[i, i] += cfg[C_CONTACT_VAR]
+    _add_contact_var(out, cfg)
     return out
 
 
@@ -658,8 +664,7 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
     for l in range(L):
         hp[l] = kin_p[r, feet[l]]
         cp[l] = kin_cp[r, feet[l]]
-        for i in range(3):              # (_with_contact_var)
-            cp[l, i, i] += cfg[C_CONTACT_VAR]
+        _add_contact_var(cp[l], cfg)
         if use_orientation:
             nb[l] = kin_n[r, feet[l]]
         if use_orientation or flat:
