@@ -165,9 +165,14 @@ def _sole_sample(q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu,
 
 @njit(cache=True)
 def _work(nj, nq):
-    return (np.empty((nj, 3, 3)), np.empty((nj, 3)), np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3),
-            np.empty((3, 3)), np.empty(3), np.empty((3, 3)), np.empty(3), np.empty((6, nq)), np.empty((6, nq)),
-            np.empty(3))
+    """_sole_sample's work arrays, views of one allocation (it runs at every joints reading)."""
+    buf = np.empty(12 * nj + 51 + 12 * nq)
+    a, b, c = 9 * nj, 12 * nj, 12 * nj + 48           # (nj, 3, 3), (nj, 3), four (3, 3) and (3,), two (6, nq), (3,)
+    return (buf[0:a].reshape((nj, 3, 3)), buf[a:b].reshape((nj, 3)),
+            buf[b:b + 9].reshape((3, 3)), buf[b + 9:b + 12], buf[b + 12:b + 21].reshape((3, 3)), buf[b + 21:b + 24],
+            buf[b + 24:b + 33].reshape((3, 3)), buf[b + 33:b + 36], buf[b + 36:b + 45].reshape((3, 3)),
+            buf[b + 45:b + 48], buf[c:c + 6 * nq].reshape((6, nq)), buf[c + 6 * nq:c + 12 * nq].reshape((6, nq)),
+            buf[c + 12 * nq:c + 12 * nq + 3])
 
 
 @njit(cache=True, opt=3)

@@ -26,7 +26,7 @@ from . import kernel
 from .borrowed import borrowed
 from ..numba_cache import njit
 from .config import density_of
-from .histories import foot_velocity_at, median_rate_hz, surface_at, surface_motion_at
+from .histories import foot_velocity_at, median_rate_hz, surface_motion_at, surface_values
 from .kinds import REGISTRY, camera_pose, contacts, foot_force, foot_velocity, imu, kinematics, surface
 from .registers import named_outputs, named_registers, named_state
 from .registers import (C_ACCEL, C_ACCEL_BIAS, C_FV_GAP, C_FV_NOISE, C_GYRO, C_GYRO_BIAS, C_LIN_MEASURED, C_MULTI,
@@ -51,17 +51,22 @@ def _density(reg, fv_t):
     return sf[F_DENSITY]
 
 
+@njit(cache=True, inline="always")
+def _dot3(row, x):
+    """row (3-tuple) . x (3,), summed from 0.0 in order (kernel.small_matvec's)."""
+    acc = 0.0
+    for k in range(3):
+        acc += row[k] * x[k]
+    return acc
+
+
 @njit(cache=True)
 def _point_velocities(surf, n, t, d, u_belt, out, first_order):
     """out (M, K, 3) <- the world velocity v_s + w_s x (d - p_s) + R_s u_belt of the surface's material
-    points at the contact point estimates d at t (histories.surface_motion_at, or with first_order
-    False surface_at: the twist held); returns w_s. surf: the surface kind's arrays."""
-    surf_t, surf_R, surf_p, surf_v, surf_w = surf[0], surf[1], surf[2], surf[3], surf[4]
-    if first_order:
-        R_s, p_s, v_s, w_s = surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
-    else:
-        R_s, p_s, v_s, w_s = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
-    belt = kernel.small_matvec(R_s, u_belt)
+    points at the contact point estimates d at t (histories.surface_values: with first_order its velocities
+    first-order, else the twist held); returns w_s (a 3-tuple). surf: the surface kind's arrays."""
+    R_s, p_s, v_s, w_s = surface_values(surf[0], surf[1], surf[2], surf[3], surf[4], n, t, first_order)
+    belt = (_dot3(R_s[0], u_belt), _dot3(R_s[1], u_belt), _dot3(R_s[2], u_belt))     # R_s u_belt
     for m in range(d.shape[0]):
         for k in range(d.shape[1]):
             r0, r1, r2 = d[m, k, 0] - p_s[0], d[m, k, 1] - p_s[1], d[m, k, 2] - p_s[2]
@@ -110,7 +115,8 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
             else:
                 if state:
                     for m in range(M):
-                        wl[m, k] = w_s
+                        for c in range(3):
+                            wl[m, k, c] = w_s[c]
                 if count:
                     si[I_FALLBACK] += 1
         if cfg[C_LIN_MEASURED]:
@@ -137,7 +143,7 @@ def _flat_foot_step(P, Rf, reg, surf, t, dt, density, vd, vl, wl):
     k = vd.shape[1] - 1
     w_s = np.zeros(3)
     if cfg[C_USE_VD] != 0.0 and si[I_N_SURF] > 0:
-        _, _, _, w_s = surface_motion_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
+        w_s = surface_motion_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)[3]
     o = 9 + 3 * k
     q = (cfg[C_FOOT_TURN] ** 2 - density * density) * dt
     for m in range(P.shape[0]):

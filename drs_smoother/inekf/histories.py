@@ -43,40 +43,37 @@ def latest_index(ts, n, t):
     return np.searchsorted(ts[:n], t, side="right") - 1
 
 
+@njit(cache=True, inline="always")
+def _row_times(e, Ri, c):
+    """Element c of the row e (3-tuple) times the 3x3 Ri, skipping e's zeros (small_matmul's order)."""
+    acc = 0.0
+    for k in range(3):
+        if e[k] != 0.0:
+            acc += e[k] * Ri[k, c]
+    return acc
+
+
 @njit(cache=True)
-def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
-    """(R, p, v, w) of the surface at t from the latest of the first n samples at or before t (the first
-    one before the first), extrapolated with its own twist."""
+def surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, first_order):
+    """(R, p, v, w) of the surface at t as tuples (R: its rows; no array made: the loop calls this at every step),
+    from the latest of the first n samples at or before t (the first one before the first), extrapolated with its
+    own twist; with first_order, v and w interpolated linearly between the samples around t, or past the latest one
+    extrapolated with the rate of change of the last two (for at most twice their interval; held beyond, and with a
+    single sample), the position also with that acceleration."""
     i = max(latest_index(surf_t, n, t), 0)
     h = max(t - surf_t[i], 0.0)
+    Ri = surf_R[i]
     if h > 0:
         E = so3_exp_tuple(surf_w[i, 0] * h, surf_w[i, 1] * h, surf_w[i, 2] * h)
-        R = np.empty((3, 3))
-        for r in range(3):          # small_matmul(E, surf_R[i]): its products in its order
-            for c in range(3):
-                acc = 0.0
-                for k in range(3):
-                    if E[r][k] != 0.0:
-                        acc += E[r][k] * surf_R[i, k, c]
-                R[r, c] = acc
+        R = ((_row_times(E[0], Ri, 0), _row_times(E[0], Ri, 1), _row_times(E[0], Ri, 2)),
+             (_row_times(E[1], Ri, 0), _row_times(E[1], Ri, 1), _row_times(E[1], Ri, 2)),
+             (_row_times(E[2], Ri, 0), _row_times(E[2], Ri, 1), _row_times(E[2], Ri, 2)))
     else:
-        R = surf_R[i].copy()
-    p = np.empty(3)
-    for c in range(3):
-        p[c] = surf_p[i, c] + surf_v[i, c] * h
-    return R, p, surf_v[i].copy(), surf_w[i].copy()
-
-
-@njit(cache=True)
-def surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
-    """(R, p, v, w) of the surface at t with its velocities first-order: v and w interpolated linearly
-    between the first n samples around t, or past the latest one extrapolated with the rate of change of
-    the last two (for at most twice their interval; held beyond, and with a single sample); p and R as surface_at
-    (the position also with the acceleration). The contact point's v~d at an IMU step's own time: a
-    held twist misses the surface's acceleration (10 m/s^2 on a platform: 5 mm/s per ms)."""
-    R, p, v, w = surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t)
-    i = latest_index(surf_t, n, t)
-    if i < 0:                                         # before the first sample: held
+        R = ((Ri[0, 0], Ri[0, 1], Ri[0, 2]), (Ri[1, 0], Ri[1, 1], Ri[1, 2]), (Ri[2, 0], Ri[2, 1], Ri[2, 2]))
+    p = (surf_p[i, 0] + surf_v[i, 0] * h, surf_p[i, 1] + surf_v[i, 1] * h, surf_p[i, 2] + surf_v[i, 2] * h)
+    v = (surf_v[i, 0], surf_v[i, 1], surf_v[i, 2])
+    w = (surf_w[i, 0], surf_w[i, 1], surf_w[i, 2])
+    if not first_order or latest_index(surf_t, n, t) < 0:     # (before the first sample: held)
         return R, p, v, w
     if i + 1 < n:                                     # a sample after t: interpolate
         j, k = i, i + 1
@@ -85,15 +82,42 @@ def surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
     else:
         return R, p, v, w
     span = surf_t[k] - surf_t[j]
-    h = t - surf_t[i]
     if not span > 0.0 or h > 2.0 * span:
         return R, p, v, w
-    for c in range(3):
-        a = (surf_v[k, c] - surf_v[j, c]) / span
-        v[c] = surf_v[i, c] + a * h
-        p[c] += 0.5 * a * h * h
-        w[c] = surf_w[i, c] + (surf_w[k, c] - surf_w[j, c]) / span * h
+    a0, a1, a2 = ((surf_v[k, 0] - surf_v[j, 0]) / span, (surf_v[k, 1] - surf_v[j, 1]) / span,
+                  (surf_v[k, 2] - surf_v[j, 2]) / span)
+    v = (surf_v[i, 0] + a0 * h, surf_v[i, 1] + a1 * h, surf_v[i, 2] + a2 * h)
+    p = (p[0] + 0.5 * a0 * h * h, p[1] + 0.5 * a1 * h * h, p[2] + 0.5 * a2 * h * h)
+    w = (surf_w[i, 0] + (surf_w[k, 0] - surf_w[j, 0]) / span * h, surf_w[i, 1] + (surf_w[k, 1] - surf_w[j, 1]) / span * h,
+         surf_w[i, 2] + (surf_w[k, 2] - surf_w[j, 2]) / span * h)
     return R, p, v, w
+
+
+@njit(cache=True)
+def _as_arrays(values):
+    """surface_values' (R, p, v, w) as arrays (3, 3), (3,), (3,), (3,)."""
+    R_t, p_t, v_t, w_t = values
+    R, p, v, w = np.empty((3, 3)), np.empty(3), np.empty(3), np.empty(3)
+    for r in range(3):
+        for c in range(3):
+            R[r, c] = R_t[r][c]
+        p[r], v[r], w[r] = p_t[r], v_t[r], w_t[r]
+    return R, p, v, w
+
+
+@njit(cache=True)
+def surface_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
+    """(R, p, v, w) of the surface at t from the latest of the first n samples at or before t (the first
+    one before the first), extrapolated with its own twist (surface_values, as arrays)."""
+    return _as_arrays(surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, False))
+
+
+@njit(cache=True)
+def surface_motion_at(surf_t, surf_R, surf_p, surf_v, surf_w, n, t):
+    """(R, p, v, w) of the surface at t with its velocities first-order (surface_values, as arrays). The contact
+    point's v~d at an IMU step's own time: a held twist misses the surface's acceleration (10 m/s^2 on a platform:
+    5 mm/s per ms)."""
+    return _as_arrays(surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, True))
 
 
 @njit(cache=True)

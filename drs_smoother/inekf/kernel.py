@@ -69,7 +69,8 @@ def _so3_series_of(x, y, z):
     """_so3_series of phi = (x, y, z)."""
     a, b, c, q2 = coefficients(math.sqrt(x * x + y * y + z * z))
     W, W2 = _hat_squared(x, y, z)
-    G0, G1, G2 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    G = np.empty((3, 3, 3))             # (one allocation)
+    G0, G1, G2 = G[0], G[1], G[2]
     for i in range(3):
         for j in range(3):
             e = 1.0 if i == j else 0.0
@@ -121,16 +122,23 @@ def small_matmul(A, B):
     return out
 
 
-@njit(cache=True)
-def small_matmul_t(A, B):
-    """A B^T by explicit loops, skipping the zeros of B."""
-    out = np.zeros((A.shape[0], B.shape[0]))
+@njit(cache=True, inline="always")
+def small_matmul_t_into(A, B, out):
+    """out <- A B^T by explicit loops, skipping the zeros of B."""
+    out[:] = 0.0
     for j in range(B.shape[0]):
         for k in range(B.shape[1]):
             b = B[j, k]
             if b != 0.0:
                 for i in range(A.shape[0]):
                     out[i, j] += A[i, k] * b
+
+
+@njit(cache=True)
+def small_matmul_t(A, B):
+    """A B^T (small_matmul_t_into, into a new array)."""
+    out = np.empty((A.shape[0], B.shape[0]))
+    small_matmul_t_into(A, B, out)
     return out
 
 
@@ -161,6 +169,13 @@ if interpreted():       # the interpreted core (numba_cache.interpret_uncompiled
 def _sandwich(A, X):
     """A X A^T."""
     return small_matmul_t(small_matmul(A, X), A)
+
+
+@njit(cache=True, inline="always")
+def _sandwich_into(A, X, tmp, out):
+    """out <- A X A^T (_sandwich's products; tmp: A X's room)."""
+    small_matmul_into(A, X, tmp)
+    small_matmul_t_into(tmp, A, out)
 
 
 @njit(cache=True)
@@ -196,7 +211,8 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s
         return
     M, K, n = R.shape[0], d.shape[1], P.shape[1]
     G0, G1, G2 = _so3_series_of(gyro[0] * dt, gyro[1] * dt, gyro[2] * dt)
-    U = np.empty((2, 3))
+    work = np.empty(6 + 9 * (2 + K))    # U, then A: the (v, R), (p, R), (d_k, R) blocks of Phi (one allocation)
+    U = work[0:6].reshape((2, 3))
     U1, U2 = U[0], U[1]
     for i in range(3):                  # small_matvec(G1, accel) * dt, small_matvec(G2, accel) * dt^2
         a1 = a2 = 0.0
@@ -204,7 +220,7 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s
             a1 += G1[i, k] * accel[k]
             a2 += G2[i, k] * accel[k]
         U1[i], U2[i] = a1 * dt, a2 * (dt * dt)
-    A = np.empty((2 + K, 3, 3))         # the (v, R), (p, R), (d_k, R) blocks of Phi
+    A = work[6:].reshape((2 + K, 3, 3))
     for m in range(M):
         X = P[m]                        # (in place)
         _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_contact, n, A)
@@ -304,15 +320,17 @@ def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_con
     rotating surface (_contact_blocks, on every column); fills A with the (v, R), (p, R), (d_k, R)
     blocks of Phi."""
     K = d.shape[1]
-    work = np.empty((7, 3, 3))          # the 3x3 temporaries (one allocation: this runs at every step)
+    buf = np.empty(63 + 9 * K + 9 * (2 + K))    # one allocation (this runs at every step):
+    work = buf[0:63].reshape((7, 3, 3))         # the 3x3 temporaries,
     gx, W, Wd, Ww, Bk, WB, WW = work[0], work[1], work[2], work[3], work[4], work[5], work[6]
     _hat(g, gx)
     for i in range(3):
         for j in range(3):
             A[0, i, j] = dt * gx[i, j]
             A[1, i, j] = 0.5 * dt * dt * gx[i, j]
-    Dd = np.zeros((K, 3, 3))            # the (d_k, d_k) blocks of Phi - I
-    C = np.empty((3 * (2 + K), 3))
+    Dd = buf[63:63 + 9 * K].reshape((K, 3, 3))      # the (d_k, d_k) blocks of Phi - I,
+    Dd[:] = 0.0
+    C = buf[63 + 9 * K:].reshape((3 * (2 + K), 3))  # C
     moving = False
     sg2, sa2, sd2 = s_gyro * s_gyro, s_accel * s_accel, s_contact * s_contact
     _hat(v[m], W)
@@ -642,15 +660,19 @@ def _update_rows(R, v, p, d, bias, P, z, H, N, Rf):
     whitened innovation (L^-1 z)_a^2 and log L_aa^2: row a's term of the NIS and of log det S, the
     innovation taken row after row (a's given the rows before it; their sums are the NIS and log det S)."""
     M, n, k = P.shape[0], P.shape[1], z.shape[1]
-    w2 = np.empty((M, k))
-    logd = np.empty((M, k))
-    PHt = np.empty((n, k))
-    S = np.empty((k, k))
-    L = np.empty((k, k))
-    B = np.empty((k, n + 1))        # [ (P H^T)^T | z ], then L^-1 of it
-    delta = np.empty(n)
-    nz = np.empty((k, n), np.int64)         # the nonzero columns of each row of H
-    n_nz = np.empty(k, np.int64)
+    buf = np.empty(2 * M * k + n * k + 2 * k * k + k * (n + 1) + n)     # (one allocation of each type)
+    w2 = buf[0:M * k].reshape((M, k))
+    logd = buf[M * k:2 * M * k].reshape((M, k))
+    o = 2 * M * k
+    PHt = buf[o:o + n * k].reshape((n, k))
+    S = buf[o + n * k:o + n * k + k * k].reshape((k, k))
+    L = buf[o + n * k + k * k:o + n * k + 2 * k * k].reshape((k, k))
+    o += n * k + 2 * k * k
+    B = buf[o:o + k * (n + 1)].reshape((k, n + 1))        # [ (P H^T)^T | z ], then L^-1 of it
+    delta = buf[o + k * (n + 1):]
+    ibuf = np.empty(k * n + k, np.int64)
+    nz = ibuf[0:k * n].reshape((k, n))          # the nonzero columns of each row of H
+    n_nz = ibuf[k * n:]
     for m in range(M):
         Hm, Pm = H[m], P[m]
         for c in range(k):
@@ -705,17 +727,30 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
     M, L = R.shape[0], columns.shape[0]
     rows = 3 + (2 if use_orientation else 0)
     k_tot = L * rows
-    z, H, N = np.zeros((M, k_tot)), np.zeros((M, k_tot, n)), np.zeros((M, k_tot, k_tot))
-    Ns, nb = np.empty((3, 3)), np.empty((3, 3))
+    zs = np.zeros(M * k_tot * (1 + n + k_tot))      # z, H, N in one allocation
+    z = zs[0:M * k_tot].reshape((M, k_tot))
+    H = zs[M * k_tot:M * k_tot * (1 + n)].reshape((M, k_tot, n))
+    N = zs[M * k_tot * (1 + n):].reshape((M, k_tot, k_tot))
+    sc = np.empty((10, 3, 3))           # the 3x3 (and 2x3, 2x2) temporaries
+    Ns, nb, Np, tmp, nbc = sc[0], sc[1], sc[2], sc[3], sc[4]
+    BtNs, Nsurf, BR, tmp2, No = sc[5, 0:2], sc[6, 0:2, 0:2], sc[7, 0:2], sc[8, 0:2], sc[9, 0:2, 0:2]
     _hat(n_linearize, Ns)
-    BtNs = small_matmul(B.T, Ns)
-    Nsurf = surface_var * small_matmul_t(BtNs, BtNs)
+    small_matmul_into(B.T, Ns, BtNs)
+    small_matmul_t_into(BtNs, BtNs, Nsurf)
+    for i in range(2):
+        for j in range(2):
+            Nsurf[i, j] = surface_var * Nsurf[i, j]
+    zp, z3 = np.empty(3), np.empty(3)
     for m in range(M):
         Rm = R[m]
         for l in range(L):
             k, o = columns[l], l * rows
-            zp = small_matvec(Rm, h[l]) + p[m] - d[m, k]
-            Np = _sandwich(Rm, cov_h[l])
+            for i in range(3):          # small_matvec(Rm, h[l]) + p[m] - d[m, k]
+                acc = 0.0
+                for c in range(3):
+                    acc += Rm[i, c] * h[l, c]
+                zp[i] = acc + p[m, i] - d[m, k, i]
+            _sandwich_into(Rm, cov_h[l], tmp, Np)
             for i in range(3):
                 z[m, o + i] = zp[i]
                 H[m, o + i, 6 + i] = -1.0
@@ -723,10 +758,18 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
                 for j in range(3):
                     N[m, o + i, o + j] = Np[i, j]
             if use_orientation:
-                z3 = small_matvec(Rm, n_base_sole[l]) - n_world_surface
+                for i in range(3):      # small_matvec(Rm, n_base_sole[l]) - n_world_surface
+                    acc = 0.0
+                    for c in range(3):
+                        acc += Rm[i, c] * n_base_sole[l, c]
+                    z3[i] = acc - n_world_surface[i]
                 _hat(n_base_sole[l], nb)
-                BR = small_matmul(B.T, Rm)
-                No = _sandwich(BR, _sandwich(nb, cov_rot[l])) + Nsurf
+                small_matmul_into(B.T, Rm, BR)
+                _sandwich_into(nb, cov_rot[l], tmp, nbc)
+                _sandwich_into(BR, nbc, tmp2, No)
+                for i in range(2):
+                    for j in range(2):
+                        No[i, j] += Nsurf[i, j]
                 for i in range(2):
                     z[m, o + 3 + i] = B[0, i] * z3[0] + B[1, i] * z3[1] + B[2, i] * z3[2]
                     for j in range(3):

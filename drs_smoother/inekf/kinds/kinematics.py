@@ -23,7 +23,7 @@ from ..contact_models import contact_probability as cp
 from ...chain import sole_measurements_into
 from ...numba_cache import CompiledCall
 from ..inputs import joint_kinematics
-from ..histories import Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_at, surface_velocity_field
+from ..histories import Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_values, surface_velocity_field
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
                          C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
@@ -655,12 +655,13 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
     if cfg[C_USE_ORIENT] != 0.0 and not use_orientation:
         counts[CODE, N_ORIENTATION_BEFORE] += 1
     flat = x.Rf.shape[1] > 0
-    work = np.zeros(33 * L)             # hp, cp, nb, cr, rb in one allocation (this runs at every sample)
+    work = np.zeros(33 * L + 3)         # hp, cp, nb, cr, rb, n_s in one allocation (this runs at every sample)
     hp = work[0:3 * L].reshape((L, 3))
     cp = work[3 * L:12 * L].reshape((L, 3, 3))
     nb = work[12 * L:15 * L].reshape((L, 3))
     cr = work[15 * L:24 * L].reshape((L, 3, 3))
     rb = work[24 * L:33 * L].reshape((L, 3, 3))
+    n_s = work[33 * L:]
     for l in range(L):
         hp[l] = kin_p[r, feet[l]]
         cp[l] = kin_cp[r, feet[l]]
@@ -672,13 +673,14 @@ def _update(t, r, d, P, x, reg, streams, cols, feet):
         if flat:
             rb[l] = streams[CODE][7][r, feet[l]]
     if use_orientation:
-        R_s, _, _, _ = surface_at(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t)
-        n_s = R_s[:, 2].copy()
+        R_s = surface_values(surf[0], surf[1], surf[2], surf[3], surf[4], si[I_N_SURF], t, False)[0]
+        for c in range(3):
+            n_s[c] = R_s[c][2]
         n_lin = smoothed_normal(surf[0], surf[5], si[I_N_SURF], t, cfg[C_SMOOTHING], cfg[C_SURF_STD], reg.up)
         B = plane_basis_of(n_lin)
         counts[CODE, N_ORIENTATION] += L
     else:                               # (unused: the position rows only)
-        n_s, n_lin, B = np.zeros(3), reg.up.copy(), np.zeros((3, 2))
+        n_lin, B = reg.up.copy(), np.zeros((3, 2))
     w2, logd = kernel.contact_update(x.R, x.v, x.p, d, x.bias, P, cols, hp, cp, use_orientation, nb, cr, n_s, n_lin,
                                      B, cfg[C_SURF_STD] ** 2, cfg[C_TILT_VAR], x.Rf, rb)
     counts[CODE, N_POSITION] += L
