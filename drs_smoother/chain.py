@@ -207,15 +207,28 @@ def sole_measurements_batch(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_im
     return p_out, n_out, cov_p, cov_r, Jp, R_out
 
 
+def kept_work(n_joints: int, n_feet: int, nq: int) -> tuple:
+    """(sole_measurements_rows' work arrays, J_rot's room (F, 3, nq)) for a chain of n_joints joints, made once by a
+    caller that computes reading after reading."""
+    return _work(n_joints, nq), np.empty((n_feet, 3, nq))
+
+
 @njit(cache=True, opt=3)
 def sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                            p_j_sole, var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out):
     """sole_measurements_batch's arrays of Q (N, nq) into rows row0 .. row0 + N of the given ones (the streaming
     filter's buffers)."""
+    sole_measurements_rows(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole, p_j_sole,
+                       var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out, _work(parent.shape[0], Q.shape[1]),
+                       np.empty((sole_joint.shape[0], 3, Q.shape[1])))
+
+
+@njit(cache=True, opt=3)
+def sole_measurements_rows(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
+                       p_j_sole, var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out, work, Jr):
+    """sole_measurements_into with its work arrays (_work) and J_rot's room (F, 3, nq) given."""
     N, nq = Q.shape
     F = sole_joint.shape[0]
-    Jr = np.empty((F, 3, nq))
-    work = _work(parent.shape[0], nq)
     for k in range(N):
         n = row0 + k
         _sole_sample(Q[k], parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,

@@ -7,7 +7,7 @@ from drs_smoother.cli import main
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf.config import default_initial_state
 from drs_smoother.inekf.filter import log_events, send
-from drs_smoother.inekf.events import IMU, KINEMATICS
+from drs_smoother.inekf.events import CONTACTS, IMU, KINEMATICS
 from drs_smoother.inekf.loop_args import args_type
 from drs_smoother.logs import write_log
 from drs_smoother.sim import SimConfig, simulate
@@ -125,6 +125,29 @@ def test_shuffled_arrivals_within_the_tolerance_give_the_same_result(log):
     np.testing.assert_array_equal(a.t, b.t)
     np.testing.assert_allclose(np.array(b.p), np.array(a.p), atol=1e-12)
     np.testing.assert_allclose(np.array(b.P), np.array(a.P), atol=1e-15)
+
+
+def test_a_buffered_measurement_keeps_its_values_when_the_caller_reuses_its_arrays(log):
+    """A robot fills the same arrays with every reading: a measurement waiting within the tolerance keeps its own."""
+    cfg = FilterConfig()
+    init = default_initial_state(log, cfg, False)
+    gyro, accel, flags = np.empty(3), np.empty(3), np.empty(len(log.metadata.foot_names), bool)
+    ends = []
+    for reuse in (False, True):
+        f = OnlineFilter(log.metadata, cfg, init, robot=log.robot_model(), tolerance_s=0.01)
+        for t, kind, r in _measurements(log):
+            if reuse and kind == IMU:
+                gyro[:], accel[:] = log.imu.gyro_base[r], log.imu.accel_base[r]
+                f.add_imu(t, gyro, accel)
+            elif reuse and kind == CONTACTS:
+                flags[:] = log.contacts.in_contact[r]
+                f.add_contacts(t, flags)
+            else:
+                _send(f, log, t, kind, r)
+        f.flush()
+        ends.append(f.estimate())
+    np.testing.assert_array_equal(ends[1].p, ends[0].p)
+    np.testing.assert_array_equal(ends[1].P, ends[0].P)
 
 
 def test_a_measurement_later_than_the_tolerance_is_rejected_and_reported(log):

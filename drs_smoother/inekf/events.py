@@ -95,10 +95,13 @@ class EventBatch:
         self.count = [0] * n_kinds      # events of each kind in the batch
 
     def add(self, t: float, kind: int, row: int) -> None:
-        n = self.n
-        if n == len(self.t):
+        n, times = self.n, self.t
+        if n == times.shape[0]:
             self.t, self.kind, self.row = (np.concatenate([a, np.empty_like(a)]) for a in (self.t, self.kind, self.row))
-        self.t[n], self.kind[n], self.row[n] = t, kind, row
+            times = self.t
+        times[n] = t
+        self.kind[n] = kind
+        self.row[n] = row
         self.n = n + 1
         self.count[kind] += 1
 

@@ -186,12 +186,13 @@ class Growing:
         Growing.epoch += 1
 
     def append(self, row) -> None:
-        if self.n == len(self._buf) or self._shared:
-            self._buf = np.concatenate([self._buf, np.empty_like(self._buf)])
+        n, buf = self.n, self._buf
+        if n == buf.shape[0] or self._shared:
+            buf = self._buf = np.concatenate([buf, np.empty_like(buf)])
             self._shared = False
             Growing.epoch += 1
-        self._buf[self.n] = row
-        self.n += 1
+        buf[n] = row
+        self.n = n + 1
 
     def reserve(self, n: int) -> None:
         """Room for n rows (the buffer replaced when it has less, or is the caller's)."""
@@ -258,6 +259,7 @@ class SurfaceHistory:
         self._cache = None
         self._append = CompiledCall(surface_append)
         self._kept = None                                   # append_values' buffers_with_room
+        self._growings = (self.t, self.R, self.p, self.v, self.w, self.n_sum)     # (surface_append's order)
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
         """One sample: position, orientation (w, x, y, z; normalised), velocity, angular velocity, world (arrays)."""
@@ -266,8 +268,8 @@ class SurfaceHistory:
 
     def append_values(self, t: float, values) -> None:
         """One sample as 13 floats: p (3), q_wxyz (4), v (3), w (3) (the compiled surface_append)."""
-        n = self.t.n
-        out = (self.t, self.R, self.p, self.v, self.w, self.n_sum)
+        out = self._growings
+        n = out[0].n
         self._kept = key, buffers, _ = buffers_with_room(out, n + 1, self._kept)
         self._append(key, (*buffers, n, float(t), *values))
         for g in out:

@@ -8,6 +8,9 @@ of its arrays is replaced (a history's buffer grows, another outputs object, new
 change); the loop stores the d and P it returns, so that a LoopArgs always holds the state's. Interpreted
 (numba_cache.interpreted): a plain Python object with the same fields. The compiled one has no Python
 attributes: `fields()` reads them.
+
+A Bundle is the same for any other compiled call with many lasting arrays: one tuple of them, unboxed at once (the
+chain kinematics of the streaming filter's joints readings: chain.sole_measurements_kept).
 """
 from __future__ import annotations
 
@@ -36,6 +39,18 @@ if interpreted():
     def args_type(args: LoopArgs):
         """What tells LoopArgs apart for a compiled call (numba_cache.CompiledCall's key): their class."""
         return LoopArgs
+
+    class Bundle:
+        """A tuple of arrays for a compiled call, as the attribute `arrays`."""
+
+        __slots__ = ("arrays",)
+
+        def __init__(self, arrays):
+            self.arrays = arrays
+
+    def bundle(arrays: tuple) -> Bundle:
+        """A Bundle of these arrays."""
+        return Bundle(arrays)
 else:
     from numba import typeof, types
     from numba.experimental import structref
@@ -69,6 +84,26 @@ else:
     def _fields(args):
         return args.d, args.P, args.state, args.registers, args.streams, args.outputs
 
-    def args_type(args: LoopArgs):
-        """numba's type of a LoopArgs (numba_cache.CompiledCall's key: the loop's entry point is one per type)."""
+    def args_type(args):
+        """numba's type of a LoopArgs or a Bundle (numba_cache.CompiledCall's key: the entry point is one per
+        type)."""
         return typeof(args)
+
+    @structref.register
+    class BundleType(types.StructRef):
+        """numba's type of a Bundle: one per type of its tuple."""
+
+        def preprocess_fields(self, fields):
+            return tuple((name, types.unliteral(t)) for name, t in fields)
+
+    class Bundle(structref.StructRefProxy):
+        """A tuple of arrays for a compiled call (its field `arrays`), made by bundle."""
+
+        __slots__ = ()
+
+    structref.define_proxy(Bundle, BundleType, ["arrays"])
+
+    @njit(cache=True)
+    def bundle(arrays):
+        """A Bundle of these arrays (a tuple)."""
+        return Bundle(arrays)

@@ -60,6 +60,11 @@ from .state import FilterState, with_flat_foot, world_std
 from .stats import FilterStats
 
 
+# the built-in kinds' codes as plain ints (indexing with them is faster than with the Stream enum's members: every
+# add call does)
+CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE = (
+    int(s) for s in (CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE))
+
 @dataclass
 class OnlineEstimate:
     """The filter's state at time t for M trials, with the covariance of [R, v, p, d, (biases)]."""
@@ -79,6 +84,16 @@ class OnlineEstimate:
         std = np.empty(self.P.shape[:2])
         world_std(self.P, self.v, self.p, self.d, std)
         return std
+
+
+def _owned(payload):
+    """A payload with its own copies of the caller's arrays: a buffered one waits to be released, and a caller may
+    fill the same array with its next reading meanwhile (a payload released at once is copied into its history)."""
+    if type(payload) is np.ndarray:
+        return payload.copy()
+    if type(payload) is tuple:
+        return tuple(_owned(x) for x in payload)
+    return payload
 
 
 class OnlineFilter:
@@ -121,6 +136,7 @@ class OnlineFilter:
         # outputs of a batch of events without `outputs`: two, a batch with kinematics takes the other one, so that
         # the latest sample's rows (_kept_step) outlive the next batch with kinematics, whatever becomes of it
         self._scratch: list = [None, None]
+        self._scratch_rows = [-1, -1]           # their rows of IMU and of kinematics samples (-1: none yet)
         self._scratch_k = 0
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
@@ -130,6 +146,7 @@ class OnlineFilter:
         self._staged = [h for h in self.histories if hasattr(h, "stage")]     # (their rows filled before a loop call)
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
+        self._payload = tuple(m.payload for m in kinds.modules)      # (each kind's checks, looked up once)
         if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
             try:                                            # a log's metadata.json "contact_force"
                 self._use_trigger(force_trigger(None, setup.contact_force))
@@ -155,10 +172,10 @@ class OnlineFilter:
     def add(self, kind: str, t: float, *args) -> None:
         """A measurement of any registered kind by its label (kinds/: its module's payload takes args)."""
         code = self.kinds.code(kind)
-        self._push(t, code, self.kinds.modules[code].payload(self, *args))
+        self._push(t, code, self._payload[code](self, *args))
 
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
-        self._push(t, IMU, self.kinds.modules[IMU].payload(self, gyro_base, accel_base))
+        self._push(t, IMU, self._payload[IMU](self, gyro_base, accel_base))
 
     def add_joints(self, t: float, q) -> None:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
@@ -194,21 +211,21 @@ class OnlineFilter:
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None, R))
 
     def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
-        self._push(t, KINEMATICS, self.kinds.modules[KINEMATICS].payload(self, sample))
+        self._push(t, KINEMATICS, self._payload[KINEMATICS](self, sample))
 
     def add_contacts(self, t: float, flags) -> None:
-        self._push(t, CONTACTS, self.kinds.modules[CONTACTS].payload(self, flags))
+        self._push(t, CONTACTS, self._payload[CONTACTS](self, flags))
 
     def add_foot_velocity(self, t: float, v_world) -> None:
-        self._push(t, FOOT_VELOCITY, self.kinds.modules[FOOT_VELOCITY].payload(self, v_world))
+        self._push(t, FOOT_VELOCITY, self._payload[FOOT_VELOCITY](self, v_world))
 
     def add_camera_pose(self, t: float, R_world_base, p_world_base, cov) -> None:
         """The base's world pose measured by the camera at t (vision.base_pose): cov (6, 6) over
         [rotation error (world, R_meas = Exp(n) R), position]."""
-        self._push(t, CAMERA_POSE, self.kinds.modules[CAMERA_POSE].payload(self, R_world_base, p_world_base, cov))
+        self._push(t, CAMERA_POSE, self._payload[CAMERA_POSE](self, R_world_base, p_world_base, cov))
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
-        self._push(t, SURFACE, self.kinds.modules[SURFACE].payload(self, p, q_wxyz, v, w))
+        self._push(t, SURFACE, self._payload[SURFACE](self, p, q_wxyz, v, w))
 
     def add_foot_force(self, t: float, force_n) -> None:
         """Each foot's normal force (F,) in N (NaN: no reading): the contact probability's prior (with
@@ -411,12 +428,14 @@ class OnlineFilter:
 
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
-        if self._at_once():
+        if self.tolerance_s == 0.0 and self._state is not None and not self.events.pending():     # (_at_once)
             if self.events.accept(t, kind):      # released at once, nothing buffered to order it against
-                self._apply(t, kind, payload)
+                self._batch.add(t, kind, self.histories[kind].append(t, payload))      # (_apply)
+                if self.recorder is not None:
+                    self._process_pending()
             return
         newer = t > self.events.newest
-        if not self.events.push(t, kind, payload):
+        if not self.events.push(t, kind, _owned(payload)):
             return
         if kind == IMU and self._state is None:
             a, b = self._imu_span or (t, t)
@@ -547,12 +566,13 @@ class OnlineFilter:
         if n_kin:
             self._scratch_k ^= 1
         sc = self._scratch[self._scratch_k]
-        if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
+        if n_imu > self._scratch_rows[self._scratch_k] or n_kin > self._scratch_rows[self._scratch_k]:
             size = max(8, n_imu, n_kin)
             self._args.pop(id(sc), None)                     # (the LoopArgs of the outputs replaced)
             sc = self._scratch[self._scratch_k] = FilterOutputs(size, size, self._state.n_trials, self.with_bias,
                                                                 10 ** 9, True, self.F, 10 ** 9)
             sc.cov_slot[:] = sc.std_slot[:] = -1        # no covariance kept: estimate() reads the state's
+            self._scratch_rows[self._scratch_k] = size
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:

@@ -13,6 +13,7 @@ from ..histories import Growing
 from ..registers import C_DEBOUNCE, I_DEB_STARTED
 from .counting import skip_nothing
 
+BOOL = np.dtype(np.bool_)
 LABEL = "contacts"
 CODE = 0
 PRIORITY = 0
@@ -25,6 +26,8 @@ skip = skip_nothing
 
 
 def payload(f, flags):
+    if type(flags) is np.ndarray and flags.dtype is BOOL and flags.shape == (f.F,):
+        return flags                    # (the streaming calls' usual argument; appended as a copy)
     a = np.asarray(flags)
     if a.shape != (f.F,):
         raise DrsError(f"add_contacts: expected {f.F} flags (feet {', '.join(f.setup.foot_names)}), got shape {a.shape}")

@@ -7,6 +7,8 @@ intervals); through such a hole the covariance grows by the motion the held samp
 (kernel.inflate_for_hole)."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ...numba_cache import njit
@@ -16,7 +18,7 @@ from ..registers import I_BASE_IMU, F_NOMINAL_DT, F_T_IMU_LAST, I_HAS_SUPPORT, I
     I_SUP_CUR, C_MULTI, C_HOLE_ACCEL, C_HOLE_GYRO
 from ..state import reported_covariance, world_std
 from .counting import skip_nothing
-from .validation import vector
+from .validation import FLOAT64, vector
 
 LABEL = "imu"
 CODE = 3
@@ -31,6 +33,11 @@ skip = skip_nothing
 
 def payload(f, gyro_base, accel_base):
     """(gyro rad/s, accel m/s^2), IMU frame."""
+    if type(gyro_base) is np.ndarray and type(accel_base) is np.ndarray and gyro_base.dtype is FLOAT64 and \
+            accel_base.dtype is FLOAT64 and gyro_base.shape == (3,) and accel_base.shape == (3,):
+        g, a = gyro_base.tolist(), accel_base.tolist()      # (the usual arguments: checked in one pass)
+        if math.isfinite(g[0] + g[1] + g[2] + a[0] + a[1] + a[2]):
+            return gyro_base, accel_base
     return vector(gyro_base, (3,), "add_imu: gyro"), vector(accel_base, (3,), "add_imu: accel")
 
 

@@ -20,10 +20,12 @@ from .. import kernel
 from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..contact_models import contact_probability as cp
-from ...chain import sole_measurements_into
+from ...chain import kept_work, sole_measurements_rows
 from ...numba_cache import CompiledCall
 from ..inputs import joint_kinematics
 from ..histories import Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_values, surface_velocity_field
+from ..borrowed import borrowed
+from ..loop_args import args_type, bundle
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
                          C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
@@ -108,6 +110,17 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
         sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)), rot)
 
 
+@njit(cache=True)
+def sole_measurements_kept(Q, row0, kept):
+    """chain.sole_measurements_rows with its lasting arrays in one Bundle (loop_args), kept.arrays: the chain's
+    arrays and var_q (robot.chain_arrays' order), the buffers p, n, cov_pos, cov_rot, J_pos, R_base_sole, then
+    chain.kept_work's (numba unboxes 20 arrays passed one by one, and counts references to each, in about 1 us).
+    The arrays are borrowed: the History's Bundle holds them."""
+    a = borrowed(kept.arrays)
+    sole_measurements_rows(Q, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], row0, a[12],
+                           a[13], a[14], a[15], a[16], a[17], a[18], a[19])
+
+
 class History:
     """The kinematics samples of the current batch of released events, stacked as the loop reads them
     (a log: one window of rows at a time, `use_rows`)."""
@@ -127,8 +140,9 @@ class History:
         self.robot, self.encoder_std_rad = f.robot, f.noise.get("encoder", 0.0)
         self._chain = () if f.robot is None else (*f.robot.chain_arrays(), float(self.encoder_std_rad) ** 2)
         self.q: Growing | None = None               # joints readings whose kinematics are not computed yet
-        self._chain_call = CompiledCall(sole_measurements_into)
+        self._chain_call = CompiledCall(sole_measurements_kept)
         self._kept = None                           # stage's buffers_with_room
+        self._bundle = None                         # (the chain's arrays and those buffers, its numba type)
 
     @property
     def last(self) -> KinematicsSample | None:
@@ -164,8 +178,12 @@ class History:
         k, n = self.q.n, self.p.n
         self.q.n = 0
         out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
-        self._kept = key, buffers, _ = buffers_with_room(out, n + k, self._kept)
-        self._chain_call(key, (self.q.buffer[:k], *self._chain, n, *buffers))
+        kept = buffers_with_room(out, n + k, self._kept)
+        if kept is not self._kept or self._bundle is None:
+            kept_arrays = bundle((*self._chain, *kept[1], *kept_work(len(self._chain[0]), self.F, self.q.buffer.shape[1])))
+            self._bundle = (kept_arrays, args_type(kept_arrays))
+        self._kept = kept
+        self._chain_call(self._bundle[1], (self.q.buffer[:k], n, self._bundle[0]))
         for g in out:
             g.n = n + k
         if self._last is None and self._last_q is not None:

@@ -9,7 +9,7 @@ from ...numba_cache import njit
 from ..histories import SurfaceHistory
 from ..registers import I_N_SURF
 from .counting import skip_nothing
-from .validation import floats
+from .validation import floats, plain_values
 
 LABEL = "surface"
 CODE = 1
@@ -24,11 +24,15 @@ skip = skip_nothing
 def payload(f, p, q_wxyz, v, w) -> list:
     """Position (m), orientation (unit quaternion w, x, y, z), velocity (m/s), angular velocity (rad/s), world:
     their 13 values (History.append_values)."""
-    q = floats(q_wxyz, 4, "add_surface: q_wxyz")
+    values = plain_values((p, q_wxyz, v, w), (3, 4, 3, 3))
+    if values is None:
+        values = (floats(p, 3, "add_surface: p") + floats(q_wxyz, 4, "add_surface: q_wxyz") +
+                  floats(v, 3, "add_surface: v") + floats(w, 3, "add_surface: w"))
+    q = values[3:7]
     norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if abs(norm - 1.0) > 1e-3:
         raise DrsError(f"add_surface: quaternion norm {norm:.6f} is not 1")
-    return floats(p, 3, "add_surface: p") + q + floats(v, 3, "add_surface: v") + floats(w, 3, "add_surface: w")
+    return values
 
 
 class History(SurfaceHistory):

@@ -12,8 +12,8 @@ FLOAT64 = np.dtype(np.float64)
 
 def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
-    if type(x) is np.ndarray and x.dtype is FLOAT64 and x.shape == shape and x.ndim == 1 and \
-            math.isfinite(sum(x.tolist())):
+    if type(x) is np.ndarray and x.dtype is FLOAT64 and x.shape == shape and \
+            math.isfinite(sum(x.tolist() if x.ndim == 1 else x.ravel().tolist())):
         return x                                # (the streaming calls' usual argument: checked in ~0.3 us)
     a = as_floats(x, what)
     if a.shape != shape:
@@ -21,6 +21,17 @@ def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     if not math.isfinite(sum(a.ravel().tolist())) and not (np.isfinite(a) | (nan_ok & np.isnan(a))).all():
         raise DrsError(f"{what}: not finite ({a.tolist()})")
     return a
+
+
+def plain_values(arrays: tuple, sizes: tuple) -> list | None:
+    """The values of float64 NumPy vectors of the given sizes, all finite, as one list (the streaming calls' usual
+    arguments, checked in one pass); None otherwise (the caller's full checks then name what is wrong)."""
+    values = []
+    for x, n in zip(arrays, sizes):
+        if type(x) is not np.ndarray or x.dtype is not FLOAT64 or x.shape != (n,):
+            return None
+        values += x.tolist()
+    return values if math.isfinite(sum(values)) else None
 
 
 def floats(x, n: int, what: str) -> list:
