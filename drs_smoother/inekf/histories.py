@@ -16,7 +16,9 @@ import numpy as np
 
 from ..lie import quat_rotation_into, quat_wxyz_to_rotation
 from ..numba_cache import CompiledCall, njit
-from .kernel import small_matmul, small_matvec, so3_exp, so3_exp_tuple
+from .borrowed import borrowed
+from .kernel import small_matvec, so3_exp, so3_exp_tuple
+from .loop_args import args_type, bundle
 
 
 @njit(cache=True)
@@ -246,6 +248,13 @@ def surface_append(t_buf, R_buf, p_buf, v_buf, w_buf, n_buf, n, t, px, py, pz, q
         n_buf[n, c] = R_buf[n, c, 2] + n_buf[n - 1, c] if n else R_buf[n, c, 2]
 
 
+@njit(cache=True)
+def surface_append_kept(kept, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz):
+    """surface_append with the six buffers in one Bundle (loop_args; borrowed: the history's Bundle holds them)."""
+    a = borrowed(kept.arrays)
+    surface_append(a[0], a[1], a[2], a[3], a[4], a[5], n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz)
+
+
 class SurfaceHistory:
     """surface.csv samples: pose, origin velocity and angular velocity in the world."""
 
@@ -257,8 +266,9 @@ class SurfaceHistory:
         # 'up' (against gravity); without gravity (the relative form: relative.py) the surface frame's z axis
         self.up = -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
         self._cache = None
-        self._append = CompiledCall(surface_append)
+        self._append = CompiledCall(surface_append_kept)
         self._kept = None                                   # append_values' buffers_with_room
+        self._bundle = None                                 # (its buffers as a Bundle, the Bundle's numba type)
         self._growings = (self.t, self.R, self.p, self.v, self.w, self.n_sum)     # (surface_append's order)
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
@@ -270,10 +280,13 @@ class SurfaceHistory:
         """One sample as 13 floats: p (3), q_wxyz (4), v (3), w (3) (the compiled surface_append)."""
         out = self._growings
         n = out[0].n
-        self._kept = key, buffers, _ = buffers_with_room(out, n + 1, self._kept)
-        self._append(key, (*buffers, n, float(t), *values))
-        for g in out:
-            g.n = n + 1
+        kept = buffers_with_room(out, n + 1, self._kept)
+        if kept is not self._kept:
+            buffers = bundle(kept[1])
+            self._kept, self._bundle = kept, (buffers, args_type(buffers))
+        self._append(self._bundle[1], (self._bundle[0], n, float(t), *values))
+        g0, g1, g2, g3, g4, g5 = out
+        g0.n = g1.n = g2.n = g3.n = g4.n = g5.n = n + 1
 
     def extend(self, t, p, q_wxyz, v, w) -> None:
         R = quat_wxyz_to_rotation(np.asarray(q_wxyz, float))

@@ -590,7 +590,7 @@ class OnlineFilter:
     def _compact_imu(self) -> None:
         """Streaming: keep only the held IMU sample once every released event went through the loop."""
         reg, imu = self._registers, self.histories[IMU]
-        if self.outputs is None and imu.gyro.n > 1024 and reg.si[rg.I_HELD]:
+        if self.outputs is None and imu.gyro.n > 1024 and reg.si[rg.I_HELD]:     # (_process_pending asks first)
             reg.si[rg.I_HELD_ROW] = imu.compact(int(reg.si[rg.I_HELD_ROW]))
 
     def _process_pending(self) -> None:
@@ -600,10 +600,10 @@ class OnlineFilter:
         if n == 0:
             return
         si = self._registers.si
-        n_imu, n_kin = int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])
+        out, recorder = self.outputs, self.recorder
+        n_imu, n_kin = (int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])) if recorder is not None or out is not None else (0, 0)
         n_kin_batch = batch.count[KINEMATICS]
-        out = self.outputs
-        if self.recorder is not None:
+        if recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         try:
             for h in self._staged:
@@ -618,8 +618,9 @@ class OnlineFilter:
                 h.clear()
         if n_kin_batch:     # the contact model's step and probability of the latest sample, read when asked
             self._kept_step = (written, n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1)
-        self._compact_imu()
-        if self.recorder is not None:           # one event
+        if out is None and self.histories[IMU].gyro.n > 1024:
+            self._compact_imu()
+        if recorder is not None:                # one event
             if first_kind == IMU and si[rg.I_N_IMU] > n_imu:
                 self.recorder.imu(n_imu, first_t, self)
             elif first_kind == KINEMATICS and si[rg.I_N_KIN] > n_kin:

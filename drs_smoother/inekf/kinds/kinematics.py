@@ -245,9 +245,10 @@ class History:
                 self.rot.buffer if has_R else _zeros((cap, F, 3, 3)), has_R)
 
     def clear(self) -> None:
-        for g in (self.p, self.cov_pos, self.n, self.cov_rot, self.rot, self.J, self.q):
-            if g is not None:
-                g.n = 0
+        if self.p.n or (self.q is not None and self.q.n):     # (rows appended in this batch: all of them at 0 else)
+            for g in (self.p, self.cov_pos, self.n, self.cov_rot, self.rot, self.J, self.q):
+                if g is not None:
+                    g.n = 0
 
 
 _ZEROS: dict = {}
