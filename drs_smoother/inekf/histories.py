@@ -62,7 +62,8 @@ def surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, first_order):
     own twist; with first_order, v and w interpolated linearly between the samples around t, or past the latest one
     extrapolated with the rate of change of the last two (for at most twice their interval; held beyond, and with a
     single sample), the position also with that acceleration."""
-    i = max(latest_index(surf_t, n, t), 0)
+    latest = latest_index(surf_t, n, t)
+    i = max(latest, 0)
     h = max(t - surf_t[i], 0.0)
     Ri = surf_R[i]
     if h > 0:
@@ -75,7 +76,7 @@ def surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, first_order):
     p = (surf_p[i, 0] + surf_v[i, 0] * h, surf_p[i, 1] + surf_v[i, 1] * h, surf_p[i, 2] + surf_v[i, 2] * h)
     v = (surf_v[i, 0], surf_v[i, 1], surf_v[i, 2])
     w = (surf_w[i, 0], surf_w[i, 1], surf_w[i, 2])
-    if not first_order or latest_index(surf_t, n, t) < 0:     # (before the first sample: held)
+    if not first_order or latest < 0:                 # (before the first sample: held)
         return R, p, v, w
     if i + 1 < n:                                     # a sample after t: interpolate
         j, k = i, i + 1

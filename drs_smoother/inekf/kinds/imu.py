@@ -113,14 +113,14 @@ def _record(i, d, P, x, reg, out):
     multi = reg.cfg[C_MULTI] != 0.0
     with_bias = x.bias.shape[1] == 6
     n_std = 12 + (6 if with_bias else 0)
-    out.R[:, i], out.v[:, i], out.p[:, i] = x.R, x.v, x.p
     K = d.shape[1]
     reported = (K > 0) if multi else reg.si[I_HAS_SUPPORT] != 0
-    for m in range(M):
-        if reported:
-            out.d[m, i] = d[m, 0]
-        else:
-            out.d[m, i] = np.nan
+    for m in range(M):                  # (element by element: a slice assignment costs a view and a broadcast)
+        for r in range(3):
+            out.v[m, i, r], out.p[m, i, r] = x.v[m, r], x.p[m, r]
+            out.d[m, i, r] = d[m, 0, r] if reported else np.nan
+            for c in range(3):
+                out.R[m, i, r, c] = x.R[m, r, c]
     out.support[i] = (reg.columns[0] if multi else reg.si[I_SUP_CUR]) if reported else -1
     if with_bias:
         out.b[:, i] = x.bias
