@@ -362,6 +362,46 @@ def test_a_failed_batch_keeps_the_step_before_it_and_bad_values_are_one_line(log
         g.add_surface(0.0, "0 0 0", [1.0, 0.0, 0.0, 0.0], np.zeros(3), np.zeros(3))
 
 
+def test_add_kinematics_takes_float_arrays_as_they_are_and_checks_them(log):
+    """A sample of float64 arrays is checked in one compiled pass and appended as it is: the same estimates as the
+    same values given as lists (converted and checked in NumPy); a bad variance where the foot has a position is one
+    line naming it (none where it has not); last_kinematics is the filter's copy, not the caller's arrays."""
+    from drs_smoother.errors import DrsError
+    from drs_smoother.inekf.online import KinematicsSample
+    cfg = FilterConfig(variant="position-only")
+    init = default_initial_state(log, cfg, False)
+    p = np.array([[0.0, 0.1, -0.8], [0.0, -0.1, -0.8]])
+    cov = np.stack([np.eye(3) * 1e-4] * 2)
+    ests = []
+    for as_lists in (False, True):
+        f = OnlineFilter(log.metadata, cfg, init)
+        for i, t in enumerate(log.imu.t[:400]):
+            f.add_contacts(t, [True, True])
+            f.add_imu(t, log.imu.gyro_base[i], log.imu.accel_base[i])
+            pi = p + 1e-4 * i
+            f.add_kinematics(t, KinematicsSample(pi.tolist(), None, cov.tolist(), None, None) if as_lists
+                             else KinematicsSample(pi, None, cov, None, None))
+            if not as_lists and i > 0:                  # (applied once the IMU stream is newer than its start)
+                pi[:] = 7.0                             # the caller reuses its array: nothing changes
+                np.testing.assert_array_equal(f.last_kinematics.p_base_sole, p + 1e-4 * i)
+        ests.append(f.estimate())
+    np.testing.assert_array_equal(ests[0].p, ests[1].p)
+    np.testing.assert_array_equal(ests[0].P, ests[1].P)
+    bad = cov.copy()
+    bad[1, 2, 2] = -1e-4
+    foot = log.metadata.foot_names[1]
+    off_nan = cov.copy()
+    off_nan[1, 0, 1] = np.nan
+    for c in (bad, off_nan):
+        with pytest.raises(DrsError, match=rf"add_kinematics: cov_pos of foot {foot}: not a covariance"):
+            f.add_kinematics(1.0, KinematicsSample(p, None, c, None, None))
+    with pytest.raises(DrsError, match=rf"add_kinematics: cov_rot of foot {foot}: not a covariance"):
+        f.add_kinematics(1.0, KinematicsSample(p, np.tile([0.0, 0.0, 1.0], (2, 1)), cov, bad, None))
+    no_position = p.copy()
+    no_position[1] = np.nan
+    f.add_kinematics(1.0, KinematicsSample(no_position, None, bad, None, None))     # foot 1 without: not checked
+
+
 def test_a_streamed_surface_is_the_logs_to_the_last_bit(log):
     """The surface samples appended one at a time (compiled: histories.surface_append) hold the rotations and
     cumulative normals of a whole stream's extend, bit for bit (the streaming and log runs read the same numbers)."""

@@ -93,6 +93,8 @@ def _owned(payload):
         return payload.copy()
     if type(payload) is tuple:
         return tuple(_owned(x) for x in payload)
+    if type(payload) is KinematicsSample:
+        return payload.copy()
     return payload
 
 

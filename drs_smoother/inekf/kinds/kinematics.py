@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ...errors import DrsError
+from .validation import FLOAT64
 from ...numba_cache import njit
 from .. import kernel
 from ..contact_models.columns import columns_step
@@ -69,10 +70,54 @@ class KinematicsSample:
     def finite(self) -> np.ndarray:
         return np.isfinite(self.p_base_sole).all(axis=-1)
 
+    def copy(self) -> "KinematicsSample":
+        """The sample with copies of its arrays."""
+        return KinematicsSample(*(None if a is None else a.copy() for a in (
+            self.p_base_sole, self.n_base_sole, self.cov_pos, self.cov_rot, self.J_pos, self.R_base_sole)))
+
+
+@njit(cache=True)
+def _not_covariance(p, cov):
+    """The first foot with a finite position whose cov (F, 3, 3) has a non-finite entry or a negative variance
+    (-1: none)."""
+    for f in range(p.shape[0]):
+        if not (np.isfinite(p[f, 0]) and np.isfinite(p[f, 1]) and np.isfinite(p[f, 2])):
+            continue
+        for i in range(3):
+            if not cov[f, i, i] >= 0.0:
+                return f
+            for j in range(3):
+                if not np.isfinite(cov[f, i, j]):
+                    return f
+    return -1
+
+
+def _plain(sample: KinematicsSample, F: int, flat: bool) -> bool:
+    """Whether the sample's arrays are float64 NumPy arrays of its feet's shapes (the streaming calls' usual
+    argument: checked by _not_covariance, used as it is; without the flat foot, whose rotations are checked in NumPy)."""
+    for a, shape in ((sample.p_base_sole, (F, 3)), (sample.n_base_sole, (F, 3)), (sample.cov_pos, (F, 3, 3)),
+                     (sample.cov_rot, (F, 3, 3)), (sample.J_pos, None)):
+        if a is not None and (type(a) is not np.ndarray or a.dtype is not FLOAT64 or (shape and a.shape != shape)):
+            return False
+    return not flat and (sample.J_pos is None or (sample.J_pos.ndim == 3 and sample.J_pos.shape[:2] == (F, 3)))
+
 
 def payload(f, sample: KinematicsSample) -> KinematicsSample:
-    """The sample checked against the feet and the variant, copied (it may be applied later than the
-    caller reuses its arrays)."""
+    """The sample checked against the feet and the variant (as float arrays; the streaming filter copies a
+    buffered one, online._owned, and appends its values)."""
+    if f.use_orientation and sample.n_base_sole is None:
+        raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
+                       "quat_base_sole_wxyz); use the position-only variant")
+    if _plain(sample, f.F, f.config.flat_feet):
+        bad = _not_covariance(sample.p_base_sole, sample.cov_pos)
+        name = "cov_pos"
+        if bad < 0 and sample.cov_rot is not None:
+            bad, name = _not_covariance(sample.p_base_sole, sample.cov_rot), "cov_rot"
+        if bad < 0:                     # (the rotations kept with the flat foot only)
+            return sample if sample.R_base_sole is None else KinematicsSample(
+                sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)
+        raise DrsError(f"add_kinematics: {name} of foot {f.setup.foot_names[bad]}: not a covariance (a "
+                       f"non-finite or negative variance) where its position is given")
     if f.use_orientation and sample.n_base_sole is None:
         raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
                        "quat_base_sole_wxyz); use the position-only variant")
@@ -149,8 +194,11 @@ class History:
         """The latest sample appended (of joints: their kinematics when asked, from the buffers once staged)."""
         if self._last is None and self._last_row is not None:
             r = self._last_row
-            self._last = KinematicsSample(*(g.buffer[r].copy() for g in (self.p, self.n, self.cov_pos, self.cov_rot,
-                                                                         self.J, self.rot)))
+            has_n, has_r, has_J, has_R = self.present
+            self._last = KinematicsSample(self.p.buffer[r].copy(), self.n.buffer[r].copy() if has_n else None,
+                                          self.cov_pos.buffer[r].copy(), self.cov_rot.buffer[r].copy() if has_r else None,
+                                          self.J.buffer[r].copy() if has_J else None,
+                                          self.rot.buffer[r].copy() if has_R else None)
         elif self._last is None and self._last_q is not None:
             self._last = KinematicsSample(*joint_kinematics(self.robot, self._last_q, self.encoder_std_rad))
         return self._last
@@ -221,7 +269,7 @@ class History:
             self.J.append(sample.J_pos)
         if present[3]:
             self.rot.append(sample.R_base_sole)
-        self._last, self._last_q, self._last_row = sample, None, None
+        self._last, self._last_q, self._last_row = None, None, self.p.n - 1     # (last: a copy when asked)
         return self.p.n - 1
 
     def begin_log(self, log, kin) -> None:
