@@ -166,10 +166,12 @@ def predict(d, P, state, registers, streams, gyro, accel, dt):
 
 def _apply_events(n_events, times, kinds, rows, args):
     """Apply the first n_events events (times, kinds: the registry's codes, rows into each kind's arrays)
-    in order; returns (d, P), whose sizes change with the contact columns, and stores them in args. args: a
+    in order; stores d and P, whose sizes change with the contact columns, in args and returns whether they are other
+    arrays than args' at the start (the caller then reads them: LoopArgs.d_and_P; boxing them at every call costs
+    0.5 us). args: a
     loop_args.LoopArgs (d, P, and the fields of LoopState, LoopRegisters, the streams and LoopOutputs). What each
     kind writes to the outputs: its module."""
-    d, P = args.d, args.P
+    d, P = d0, P0 = args.d, args.P
     x, reg = named_state(borrowed(args.state)), named_registers(borrowed(args.registers))
     out, streams = named_outputs(borrowed(args.outputs)), borrowed(args.streams)
     si, sf = reg.si, reg.sf
@@ -192,7 +194,13 @@ def _apply_events(n_events, times, kinds, rows, args):
             raise ValueError("a measurement kind's update moved the flat foot's column off the origin (its "
                              "update_rows call must pass the state's x.Rf)")
     args.d, args.P = d, P
-    return d, P
+    return _replaced(d, d0) or _replaced(P, P0)
+
+
+@njit(cache=True, inline="always")
+def _replaced(a, a0):
+    """Whether a is another array than a0 (a0 kept alive by the caller: its buffer is not reused meanwhile)."""
+    return a.ctypes.data != a0.ctypes.data or a.shape != a0.shape
 
 
 @njit(cache=True)
@@ -208,7 +216,7 @@ def _off_origin(d):
 def _apply_events_builtin(n_events, times, kinds, rows, args):
     """_apply_events for the package's own kinds (BUILTIN), each called by name: their code is inlined into
     the loop, which compiles in two thirds of the time and runs 3 % faster than the generic loop."""
-    d, P = args.d, args.P
+    d, P = d0, P0 = args.d, args.P
     x, reg = named_state(borrowed(args.state)), named_registers(borrowed(args.registers))
     out, streams = named_outputs(borrowed(args.outputs)), borrowed(args.streams)
     si, sf = reg.si, reg.sf
@@ -241,7 +249,7 @@ def _apply_events_builtin(n_events, times, kinds, rows, args):
             else:
                 d, P = camera_pose.apply(t, r, d, P, x, reg, streams, out)
     args.d, args.P = d, P
-    return d, P
+    return _replaced(d, d0) or _replaced(P, P0)
 
 
 def dispatch_table(registry) -> tuple:

@@ -91,7 +91,8 @@ def surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, first_order):
                   (surf_v[k, 2] - surf_v[j, 2]) / span)
     v = (surf_v[i, 0] + a0 * h, surf_v[i, 1] + a1 * h, surf_v[i, 2] + a2 * h)
     p = (p[0] + 0.5 * a0 * h * h, p[1] + 0.5 * a1 * h * h, p[2] + 0.5 * a2 * h * h)
-    w = (surf_w[i, 0] + (surf_w[k, 0] - surf_w[j, 0]) / span * h, surf_w[i, 1] + (surf_w[k, 1] - surf_w[j, 1]) / span * h,
+    w = (surf_w[i, 0] + (surf_w[k, 0] - surf_w[j, 0]) / span * h,
+         surf_w[i, 1] + (surf_w[k, 1] - surf_w[j, 1]) / span * h,
          surf_w[i, 2] + (surf_w[k, 2] - surf_w[j, 2]) / span * h)
     return R, p, v, w
 

@@ -5,7 +5,8 @@ outputs it writes: 75 arrays in groups (registers.py). numba unboxes each array 
 with a new MemInfo (about 5 us per call for all of them), which the streaming filter paid at every
 state query; one LoopArgs is unboxed in about 0.1 us. The caller makes a LoopArgs again whenever one
 of its arrays is replaced (a history's buffer grows, another outputs object, new d and P after a contact
-change); the loop stores the d and P it returns, so that a LoopArgs always holds the state's. Interpreted
+change); the loop stores its d and P in it and returns whether it replaced them (the caller then reads them:
+`d_and_P`), so that a LoopArgs always holds the state's. Interpreted
 (numba_cache.interpreted): a plain Python object with the same fields. The compiled one has no Python
 attributes: `fields()` reads them.
 
@@ -31,6 +32,10 @@ if interpreted():
         def fields(self) -> tuple:
             """(d, P, state, registers, streams, outputs)."""
             return self.d, self.P, self.state, self.registers, self.streams, self.outputs
+
+        def d_and_P(self) -> tuple:
+            """(d, P)."""
+            return self.d, self.P
 
     def loop_args(d, P, state, registers, streams, outputs) -> LoopArgs:
         """A LoopArgs of these arrays (d (M, K, 3) and P: the filter's; the rest: registers.py's groups)."""
@@ -73,6 +78,10 @@ else:
             handed to loop_args, or the loop's own d and P)."""
             return _fields(self)
 
+        def d_and_P(self) -> tuple:
+            """(d, P) as they are now (compiled): the loop's, after it replaced them."""
+            return _d_and_P(self)
+
     structref.define_proxy(LoopArgs, LoopArgsType, list(FIELDS))
 
     @njit(cache=True)
@@ -83,6 +92,10 @@ else:
     @njit(cache=True)
     def _fields(args):
         return args.d, args.P, args.state, args.registers, args.streams, args.outputs
+
+    @njit(cache=True)
+    def _d_and_P(args):
+        return args.d, args.P
 
     def args_type(args):
         """numba's type of a LoopArgs or a Bundle (numba_cache.CompiledCall's key: the entry point is one per

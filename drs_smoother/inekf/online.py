@@ -538,9 +538,11 @@ class OnlineFilter:
         try:
             if self._loop_entry is not None and times is self._batch.t:
                 # (the batch's arrays never change type: the key is the LoopArgs' numba type)
-                st.d, st.P = self._loop_entry(args_key, (n_events, times, kinds, rows, args))
+                replaced = self._loop_entry(args_key, (n_events, times, kinds, rows, args))
             else:
-                st.d, st.P = self._loop(n_events, times, kinds, rows, args)
+                replaced = self._loop(n_events, times, kinds, rows, args)
+            if replaced:                # (a contact column added or removed)
+                st.d, st.P = args.d_and_P()
         except ValueError as exc:      # the kernel's numerical failures (kernel.update: S not positive definite)
             raise DrsError(f"filter: {exc} between t = {times[0]:.6f} s and {times[n_events - 1]:.6f} s") from None
         return out

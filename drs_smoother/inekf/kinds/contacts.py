@@ -26,7 +26,7 @@ skip = skip_nothing
 
 
 def payload(f, flags):
-    if type(flags) is np.ndarray and flags.dtype is BOOL and flags.shape == (f.F,):
+    if type(flags) is np.ndarray and (flags.dtype is BOOL or flags.dtype == BOOL) and flags.shape == (f.F,):
         return flags                    # (the streaming calls' usual argument; appended as a copy)
     a = np.asarray(flags)
     if a.shape != (f.F,):

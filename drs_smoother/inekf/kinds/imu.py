@@ -33,8 +33,9 @@ skip = skip_nothing
 
 def payload(f, gyro_base, accel_base):
     """(gyro rad/s, accel m/s^2), IMU frame."""
-    if type(gyro_base) is np.ndarray and type(accel_base) is np.ndarray and gyro_base.dtype is FLOAT64 and \
-            accel_base.dtype is FLOAT64 and gyro_base.shape == (3,) and accel_base.shape == (3,):
+    g_dtype, a_dtype = getattr(gyro_base, "dtype", None), getattr(accel_base, "dtype", None)
+    if type(gyro_base) is np.ndarray and type(accel_base) is np.ndarray and (g_dtype is FLOAT64 or g_dtype == FLOAT64) \
+            and (a_dtype is FLOAT64 or a_dtype == FLOAT64) and gyro_base.shape == (3,) and accel_base.shape == (3,):
         g, a = gyro_base.tolist(), accel_base.tolist()      # (the usual arguments: checked in one pass)
         if math.isfinite(g[0] + g[1] + g[2] + a[0] + a[1] + a[2]):
             return gyro_base, accel_base

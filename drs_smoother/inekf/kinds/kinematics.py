@@ -24,7 +24,8 @@ from ..contact_models import contact_probability as cp
 from ...chain import kept_work, sole_measurements_rows
 from ...numba_cache import CompiledCall
 from ..inputs import joint_kinematics
-from ..histories import Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_values, surface_velocity_field
+from ..histories import (Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_values,
+                         surface_velocity_field)
 from ..borrowed import borrowed
 from ..loop_args import args_type, bundle
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
@@ -94,10 +95,12 @@ def _not_covariance(p, cov):
 
 def _plain(sample: KinematicsSample, F: int, flat: bool) -> bool:
     """Whether the sample's arrays are float64 NumPy arrays of its feet's shapes (the streaming calls' usual
-    argument: checked by _not_covariance, used as it is; without the flat foot, whose rotations are checked in NumPy)."""
+    argument: checked by _not_covariance, used as it is; without the flat foot, whose rotations are checked in
+    NumPy)."""
     for a, shape in ((sample.p_base_sole, (F, 3)), (sample.n_base_sole, (F, 3)), (sample.cov_pos, (F, 3, 3)),
                      (sample.cov_rot, (F, 3, 3)), (sample.J_pos, None)):
-        if a is not None and (type(a) is not np.ndarray or a.dtype is not FLOAT64 or (shape and a.shape != shape)):
+        if a is not None and (type(a) is not np.ndarray or not (a.dtype is FLOAT64 or a.dtype == FLOAT64) or
+                              (shape and a.shape != shape)):
             return False
     return not flat and (sample.J_pos is None or (sample.J_pos.ndim == 3 and sample.J_pos.shape[:2] == (F, 3)))
 
@@ -196,7 +199,8 @@ class History:
             r = self._last_row
             has_n, has_r, has_J, has_R = self.present
             self._last = KinematicsSample(self.p.buffer[r].copy(), self.n.buffer[r].copy() if has_n else None,
-                                          self.cov_pos.buffer[r].copy(), self.cov_rot.buffer[r].copy() if has_r else None,
+                                          self.cov_pos.buffer[r].copy(),
+                                          self.cov_rot.buffer[r].copy() if has_r else None,
                                           self.J.buffer[r].copy() if has_J else None,
                                           self.rot.buffer[r].copy() if has_R else None)
         elif self._last is None and self._last_q is not None:
@@ -228,7 +232,8 @@ class History:
         out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
         kept = buffers_with_room(out, n + k, self._kept)
         if kept is not self._kept or self._bundle is None:
-            kept_arrays = bundle((*self._chain, *kept[1], *kept_work(len(self._chain[0]), self.F, self.q.buffer.shape[1])))
+            work = kept_work(len(self._chain[0]), self.F, self.q.buffer.shape[1])
+            kept_arrays = bundle((*self._chain, *kept[1], *work))
             self._bundle = (kept_arrays, args_type(kept_arrays))
         self._kept = kept
         self._chain_call(self._bundle[1], (self.q.buffer[:k], n, self._bundle[0]))

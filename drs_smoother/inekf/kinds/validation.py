@@ -7,12 +7,12 @@ import numpy as np
 
 from ...errors import DrsError
 
-FLOAT64 = np.dtype(np.float64)
+FLOAT64 = np.dtype(np.float64)      # (an array made by compiled code has its own equal one: `is`, then ==)
 
 
 def vector(x, shape: tuple, what: str, nan_ok: bool = False) -> np.ndarray:
     """x as a float array of the given shape, finite (NaN allowed with nan_ok), else a one-line error."""
-    if type(x) is np.ndarray and x.dtype is FLOAT64 and x.shape == shape and \
+    if type(x) is np.ndarray and (x.dtype is FLOAT64 or x.dtype == FLOAT64) and x.shape == shape and \
             math.isfinite(sum(x.tolist() if x.ndim == 1 else x.ravel().tolist())):
         return x                                # (the streaming calls' usual argument: checked in ~0.3 us)
     a = as_floats(x, what)
@@ -28,7 +28,7 @@ def plain_values(arrays: tuple, sizes: tuple) -> list | None:
     arguments, checked in one pass); None otherwise (the caller's full checks then name what is wrong)."""
     values = []
     for x, n in zip(arrays, sizes):
-        if type(x) is not np.ndarray or x.dtype is not FLOAT64 or x.shape != (n,):
+        if type(x) is not np.ndarray or not (x.dtype is FLOAT64 or x.dtype == FLOAT64) or x.shape != (n,):
             return None
         values += x.tolist()
     return values if math.isfinite(sum(values)) else None
@@ -36,7 +36,7 @@ def plain_values(arrays: tuple, sizes: tuple) -> list | None:
 
 def floats(x, n: int, what: str) -> list:
     """x (n values) as a list of finite floats (vector's checks and messages)."""
-    if type(x) is np.ndarray and x.dtype is FLOAT64 and x.shape == (n,):
+    if type(x) is np.ndarray and (x.dtype is FLOAT64 or x.dtype == FLOAT64) and x.shape == (n,):
         values = x.tolist()
         if math.isfinite(sum(values)):
             return values
