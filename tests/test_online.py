@@ -48,8 +48,11 @@ class _Trace:
         pass
 
 
-def test_streaming_filter_gives_the_log_path_estimates(log):
-    cfg = FilterConfig()
+@pytest.mark.parametrize("contacts", ["support", "all"])
+def test_streaming_filter_gives_the_log_path_estimates(log, contacts):
+    """The same estimates as the log runner's, also with a contact column per foot (d and P replaced by the loop at
+    every touchdown and lift-off: the streaming filter reads them back, LoopArgs.d_and_P)."""
+    cfg = FilterConfig(contacts=contacts)
     ref = run_filter(log, cfg)
     f = OnlineFilter(log.metadata, cfg, robot=log.robot_model())
     seen = []
