@@ -51,7 +51,7 @@ def _density(reg, fv_t):
     return sf[F_DENSITY]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _dot3(row, x):
     """row (3-tuple) . x (3,), summed from 0.0 in order (kernel.small_matvec's)."""
     acc = 0.0

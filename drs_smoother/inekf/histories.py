@@ -45,7 +45,7 @@ def latest_index(ts, n, t):
     return np.searchsorted(ts[:n], t, side="right") - 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _row_times(e, Ri, c):
     """Element c of the row e (3-tuple) times the 3x3 Ri, skipping e's zeros (small_matmul's order)."""
     acc = 0.0

@@ -122,7 +122,7 @@ def small_matmul(A, B):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def small_matmul_t_into(A, B, out):
     """out <- A B^T by explicit loops, skipping the zeros of B."""
     out[:] = 0.0
@@ -155,6 +155,12 @@ def small_matvec(A, x):
 
 
 if interpreted():       # the interpreted core (numba_cache.interpret_uncompiled): NumPy's products, not loops
+    def small_matmul_into(A, B, out):       # noqa: F811
+        out[...] = A @ B
+
+    def small_matmul_t_into(A, B, out):     # noqa: F811
+        out[...] = A @ B.T
+
     def small_matmul(A, B):         # noqa: F811
         return A @ B
 
@@ -171,7 +177,7 @@ def _sandwich(A, X):
     return small_matmul_t(small_matmul(A, X), A)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _sandwich_into(A, X, tmp, out):
     """out <- A X A^T (_sandwich's products; tmp: A X's room)."""
     small_matmul_into(A, X, tmp)

@@ -41,9 +41,9 @@ if interpreted():
         """A LoopArgs of these arrays (d (M, K, 3) and P: the filter's; the rest: registers.py's groups)."""
         return LoopArgs(d, P, state, registers, streams, outputs)
 
-    def args_type(args: LoopArgs):
-        """What tells LoopArgs apart for a compiled call (numba_cache.CompiledCall's key): their class."""
-        return LoopArgs
+    def args_type(args):
+        """What tells LoopArgs (or Bundles) apart for a compiled call (numba_cache.CompiledCall's key): their class."""
+        return type(args)
 
     class Bundle:
         """A tuple of arrays for a compiled call, as the attribute `arrays`."""

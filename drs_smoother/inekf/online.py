@@ -65,6 +65,7 @@ from .stats import FilterStats
 CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE = (
     int(s) for s in (CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE))
 
+
 @dataclass
 class OnlineEstimate:
     """The filter's state at time t for M trials, with the covariance of [R, v, p, d, (biases)]."""
@@ -89,12 +90,10 @@ class OnlineEstimate:
 def _owned(payload):
     """A payload with its own copies of the caller's arrays: a buffered one waits to be released, and a caller may
     fill the same array with its next reading meanwhile (a payload released at once is copied into its history)."""
-    if type(payload) is np.ndarray:
+    if isinstance(payload, (np.ndarray, KinematicsSample)):
         return payload.copy()
-    if type(payload) is tuple:
-        return tuple(_owned(x) for x in payload)
-    if type(payload) is KinematicsSample:
-        return payload.copy()
+    if type(payload) in (tuple, list):
+        return type(payload)(_owned(x) for x in payload)
     return payload
 
 
@@ -190,7 +189,7 @@ class OnlineFilter:
                 self._released(t, KINEMATICS, self.histories[KINEMATICS].append_joints(q.copy()))
             return
         p, n, cov_pos, cov_rot, J_pos, R = joint_kinematics(self.robot, q, self.noise["encoder"])
-        # the arrays are this call's own (no copy) and of the model's shapes (no check)
+        # the arrays are this call's own and of the model's shapes (no check; buffered, _push copies them)
         self._push(t, KINEMATICS, KinematicsSample(p, n, cov_pos, cov_rot, J_pos, R))
 
     def add_feet(self, t: float, p_base_sole, quat_base_sole_wxyz=None, pos_std_m: float | None = None,
@@ -594,7 +593,7 @@ class OnlineFilter:
     def _compact_imu(self) -> None:
         """Streaming: keep only the held IMU sample once every released event went through the loop."""
         reg, imu = self._registers, self.histories[IMU]
-        if self.outputs is None and imu.gyro.n > 1024 and reg.si[rg.I_HELD]:     # (_process_pending asks first)
+        if self.outputs is None and imu.gyro.n > 1024 and reg.si[rg.I_HELD]:
             reg.si[rg.I_HELD_ROW] = imu.compact(int(reg.si[rg.I_HELD_ROW]))
 
     def _process_pending(self) -> None:
@@ -622,8 +621,7 @@ class OnlineFilter:
                 h.clear()
         if n_kin_batch:     # the contact model's step and probability of the latest sample, read when asked
             self._kept_step = (written, n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1)
-        if out is None and self.histories[IMU].gyro.n > 1024:
-            self._compact_imu()
+        self._compact_imu()
         if recorder is not None:                # one event
             if first_kind == IMU and si[rg.I_N_IMU] > n_imu:
                 self.recorder.imu(n_imu, first_t, self)

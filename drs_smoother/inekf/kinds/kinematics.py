@@ -97,8 +97,10 @@ def _plain(sample: KinematicsSample, F: int, flat: bool) -> bool:
     """Whether the sample's arrays are float64 NumPy arrays of its feet's shapes (the streaming calls' usual
     argument: checked by _not_covariance, used as it is; without the flat foot, whose rotations are checked in
     NumPy)."""
+    if sample.p_base_sole is None or sample.cov_pos is None:
+        return False
     for a, shape in ((sample.p_base_sole, (F, 3)), (sample.n_base_sole, (F, 3)), (sample.cov_pos, (F, 3, 3)),
-                     (sample.cov_rot, (F, 3, 3)), (sample.J_pos, None)):
+                     (sample.cov_rot, (F, 3, 3)), (sample.R_base_sole, (F, 3, 3)), (sample.J_pos, None)):
         if a is not None and (type(a) is not np.ndarray or not (a.dtype is FLOAT64 or a.dtype == FLOAT64) or
                               (shape and a.shape != shape)):
             return False
@@ -121,9 +123,6 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
                 sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos)
         raise DrsError(f"add_kinematics: {name} of foot {f.setup.foot_names[bad]}: not a covariance (a "
                        f"non-finite or negative variance) where its position is given")
-    if f.use_orientation and sample.n_base_sole is None:
-        raise DrsError("add_kinematics: the proposed variant needs sole orientations (n_base_sole; add_feet: "
-                       "quat_base_sole_wxyz); use the position-only variant")
     if f.config.flat_feet and (sample.R_base_sole is None or sample.cov_rot is None):
         raise DrsError("add_kinematics: FilterConfig.flat_feet needs the soles' rotations and their covariance "
                        "(R_base_sole, cov_rot; add_feet: quat_base_sole_wxyz)")
@@ -224,7 +223,7 @@ class History:
         return self.p.n + self.q.n - 1
 
     def stage(self) -> None:
-        """The pending joints readings' kinematics (chain.sole_measurements_into) into the batch's rows."""
+        """The pending joints readings' kinematics (sole_measurements_kept) into the batch's rows."""
         if self.q is None or self.q.n == 0:
             return
         k, n = self.q.n, self.p.n

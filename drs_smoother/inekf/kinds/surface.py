@@ -25,13 +25,12 @@ def payload(f, p, q_wxyz, v, w) -> list:
     """Position (m), orientation (unit quaternion w, x, y, z), velocity (m/s), angular velocity (rad/s), world:
     their 13 values (History.append_values)."""
     values = plain_values((p, q_wxyz, v, w), (3, 4, 3, 3))
-    if values is None:
-        values = (floats(p, 3, "add_surface: p") + floats(q_wxyz, 4, "add_surface: q_wxyz") +
-                  floats(v, 3, "add_surface: v") + floats(w, 3, "add_surface: w"))
-    q = values[3:7]
+    q = floats(q_wxyz, 4, "add_surface: q_wxyz") if values is None else values[3:7]
     norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     if abs(norm - 1.0) > 1e-3:
         raise DrsError(f"add_surface: quaternion norm {norm:.6f} is not 1")
+    if values is None:                  # (the checks in the order of their messages: q first)
+        values = floats(p, 3, "add_surface: p") + q + floats(v, 3, "add_surface: v") + floats(w, 3, "add_surface: w")
     return values
 
 
