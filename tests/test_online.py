@@ -403,6 +403,15 @@ def test_add_kinematics_takes_float_arrays_as_they_are_and_checks_them(log):
     no_position = p.copy()
     no_position[1] = np.nan
     f.add_kinematics(1.0, KinematicsSample(no_position, None, bad, None, None))     # foot 1 without: not checked
+    # what the NumPy checks refuse, the fast path refuses with the same line
+    with pytest.raises(DrsError, match=r"add_kinematics: p_base_sole: missing \(None\)"):
+        f.add_kinematics(1.0, KinematicsSample(None, None, cov, None, None))
+    with pytest.raises(DrsError, match=r"add_kinematics: cov_pos: missing \(None\)"):
+        f.add_kinematics(1.0, KinematicsSample(p, None, None, None, None))
+    with pytest.raises(DrsError, match=r"add_kinematics: R_base_sole: expected shape \(2, 3, 3\)"):
+        f.add_kinematics(1.0, KinematicsSample(p, None, cov, None, None, np.zeros((2, 3))))
+    with pytest.raises(DrsError, match="add_surface: quaternion norm 2.000000 is not 1"):      # (q is checked first)
+        f.add_surface(1.0, "0 0 0", np.array([2.0, 0.0, 0.0, 0.0]), np.zeros(3), np.zeros(3))
 
 
 def test_a_streamed_surface_is_the_logs_to_the_last_bit(log):

@@ -127,6 +127,10 @@ def payload(f, sample: KinematicsSample) -> KinematicsSample:
         raise DrsError("add_kinematics: FilterConfig.flat_feet needs the soles' rotations and their covariance "
                        "(R_base_sole, cov_rot; add_feet: quat_base_sole_wxyz)")
     F = f.F
+    for name in ("p_base_sole", "cov_pos"):
+        if getattr(sample, name) is None:
+            raise DrsError(f"add_kinematics: {name}: missing (None): a sample needs the soles' positions and their "
+                           "covariance")
     for name, shape in (("p_base_sole", (F, 3)), ("n_base_sole", (F, 3)), ("cov_pos", (F, 3, 3)),
                         ("cov_rot", (F, 3, 3)), ("R_base_sole", (F, 3, 3))):
         a = getattr(sample, name)
