@@ -137,7 +137,6 @@ class OnlineFilter:
         # outputs of a batch of events without `outputs`: two, a batch with kinematics takes the other one, so that
         # the latest sample's rows (_kept_step) outlive the next batch with kinematics, whatever becomes of it
         self._scratch: list = [None, None]
-        self._scratch_rows = [-1, -1]           # their rows of IMU and of kinematics samples (-1: none yet)
         self._scratch_k = 0
         self._imu_span = None                   # (first, last) IMU time stamps before initialisation
         self._last_step = None      # the contact model's step at the latest kinematics sample (None: skipped)
@@ -429,11 +428,9 @@ class OnlineFilter:
 
     def _push(self, t: float, kind: int, payload) -> None:
         t = float(t)
-        if self.tolerance_s == 0.0 and self._state is not None and not self.events.pending():     # (_at_once)
+        if self._at_once():
             if self.events.accept(t, kind):      # released at once, nothing buffered to order it against
-                self._batch.add(t, kind, self.histories[kind].append(t, payload))      # (_apply)
-                if self.recorder is not None:
-                    self._process_pending()
+                self._released(t, kind, self.histories[kind].append(t, payload))
             return
         newer = t > self.events.newest
         if not self.events.push(t, kind, _owned(payload)):
@@ -569,13 +566,12 @@ class OnlineFilter:
         if n_kin:
             self._scratch_k ^= 1
         sc = self._scratch[self._scratch_k]
-        if n_imu > self._scratch_rows[self._scratch_k] or n_kin > self._scratch_rows[self._scratch_k]:
+        if sc is None or len(sc.support) < max(n_imu, 1) or len(sc.st_foot) < max(n_kin, 1):
             size = max(8, n_imu, n_kin)
             self._args.pop(id(sc), None)                     # (the LoopArgs of the outputs replaced)
             sc = self._scratch[self._scratch_k] = FilterOutputs(size, size, self._state.n_trials, self.with_bias,
                                                                 10 ** 9, True, self.F, 10 ** 9)
             sc.cov_slot[:] = sc.std_slot[:] = -1        # no covariance kept: estimate() reads the state's
-            self._scratch_rows[self._scratch_k] = size
         return sc
 
     def _apply(self, t: float, kind: int, payload) -> None:
@@ -604,7 +600,7 @@ class OnlineFilter:
             return
         si = self._registers.si
         out, recorder = self.outputs, self.recorder
-        n_imu, n_kin = (int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])) if recorder is not None or out is not None else (0, 0)
+        n_imu, n_kin = int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])
         n_kin_batch = batch.count[KINEMATICS]
         if recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])

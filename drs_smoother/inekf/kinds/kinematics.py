@@ -234,7 +234,7 @@ class History:
         self.q.n = 0
         out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
         kept = buffers_with_room(out, n + k, self._kept)
-        if kept is not self._kept or self._bundle is None:
+        if kept is not self._kept:
             work = kept_work(len(self._chain[0]), self.F, self.q.buffer.shape[1])
             kept_arrays = bundle((*self._chain, *kept[1], *work))
             self._bundle = (kept_arrays, args_type(kept_arrays))
