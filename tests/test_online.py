@@ -7,7 +7,7 @@ from drs_smoother.cli import main
 from drs_smoother.inekf import FilterConfig, OnlineFilter, run_filter
 from drs_smoother.inekf.config import default_initial_state
 from drs_smoother.inekf.filter import log_events, send
-from drs_smoother.inekf.events import CONTACTS, IMU, KINEMATICS
+from drs_smoother.inekf.events import CONTACTS, IMU, KINEMATICS, SURFACE
 from drs_smoother.inekf.loop_args import args_type
 from drs_smoother.logs import write_log
 from drs_smoother.sim import SimConfig, simulate
@@ -548,3 +548,72 @@ def test_the_first_second_of_a_stream_is_checked_as_a_log_is(log):
     with pytest.raises(DrsError, match=r"add_imu against add_kinematics: the feet in contact .* above the IMU"):
         stream(log.metadata.setup(), upside_down)
     assert stream(log.metadata.setup(), log).state is not None          # the log as it is: no complaint
+
+
+def _lists_of(log, kind, r):
+    """Row r of a log's stream as the add call's arguments in plain lists (what the at-once path leaves to the
+    general one), or None for a kind without an at-once path."""
+    if kind == IMU:
+        return log.imu.gyro_base[r].tolist(), log.imu.accel_base[r].tolist()
+    if kind == KINEMATICS:
+        return (log.joints.q[r].tolist(),)
+    if kind == CONTACTS:
+        return (log.contacts.in_contact[r].tolist(),)
+    if kind == SURFACE:
+        s = log.surface
+        return tuple(x[r].tolist() for x in (s.p_world_surface, s.quat_world_surface_wxyz, s.v_world_surface,
+                                              s.w_world_surface))
+    return None
+
+
+def test_the_at_once_path_gives_the_general_paths_estimates_counts_and_refusals(log):
+    """Without tolerance a measurement of float (bool) arrays is appended and released in one compiled call
+    (inekf/front.py); the same values as lists take the general path. Both give the same estimates to the last
+    bit at every state query (at every IMU sample for a second, then every 40th: batches of over a hundred
+    events, which grow the batch and the buffers), and count and report the same late measurements; strided
+    joints readings take the general path. A bad value after the start is still one line naming it."""
+    from drs_smoother.errors import DrsError
+    cfg = FilterConfig()
+    init = default_initial_state(log, cfg, False)
+    robot = log.robot_model()
+    fast, slow = OnlineFilter(log.metadata, cfg, init, robot=robot), OnlineFilter(log.metadata, cfg, init, robot=robot)
+    adds = {IMU: "add_imu", KINEMATICS: "add_joints", CONTACTS: "add_contacts", SURFACE: "add_surface"}
+    q_strided = np.repeat(log.joints.q, 2, axis=0)[::2]         # (the rows of a non-contiguous view)
+    late = []
+    n_imu = 0
+    for t, kind, r in _measurements(log):
+        lists = _lists_of(log, kind, r)
+        if lists is None:
+            for f in (fast, slow):
+                send(f, log, t, kind, r)
+        else:
+            if kind == KINEMATICS and r % 3 == 0:
+                fast.add_joints(t, q_strided[r])
+            else:
+                send(fast, log, t, kind, r)
+            getattr(slow, adds[kind])(t, *lists)
+        if kind in (IMU, SURFACE) and r % 97 == 5:              # a late one of each: refused by both
+            late.append(kind)
+            send(fast, log, t - 0.05, kind, r)
+            getattr(slow, adds[kind])(t - 0.05, *_lists_of(log, kind, r))
+        if kind == IMU:
+            n_imu += 1
+            if t < 1.0 or n_imu % 40 == 0:
+                ea, eb = fast.estimate(), slow.estimate()
+                if ea is not None:
+                    for name in ("R", "v", "p", "d", "P"):
+                        np.testing.assert_array_equal(getattr(ea, name), getattr(eb, name), err_msg=f"{name} {t}")
+    assert late and fast.stats == slow.stats
+    assert fast.stats.late_rejected == {"imu": late.count(IMU), "surface": late.count(SURFACE)}
+    assert fast.warnings == slow.warnings and "imu: measurement at t = " in fast.warnings[0]
+    np.testing.assert_array_equal(fast.last_kinematics.p_base_sole, slow.last_kinematics.p_base_sole)
+    t = float(log.imu.t[-1]) + 0.01
+    for call, msg in ((lambda: fast.add_imu(t, np.array([0.0, np.nan, 0.0]), np.zeros(3)), "add_imu: gyro: not finite"),
+                      (lambda: fast.add_imu(float("inf"), np.zeros(3), np.zeros(3)), "imu: time stamp inf is not finite"),
+                      (lambda: fast.add_surface(t, np.zeros(3), np.array([1.0, 0.1, 0.0, 0.0]), np.zeros(3),
+                                                np.zeros(3)), "add_surface: quaternion norm 1.004988 is not 1"),
+                      (lambda: fast.add_joints(t, np.full(robot.nq, np.inf)), "add_joints: q: not finite"),
+                      (lambda: fast.add_contacts(t, np.ones(3, bool)), "add_contacts: expected 2 flags")):
+        with pytest.raises(DrsError, match=msg.replace("(", r"\(").replace(")", r"\)")):
+            call()
+    assert fast.stats == slow.stats                            # (nothing of them applied)

@@ -1,18 +1,20 @@
 """Arrays the compiled loop borrows from its caller for one call, without reference counting.
 
 numba counts references to every array it holds: each time an array is taken out of a group (a named
-tuple such as LoopRegisters) or passed to a compiled function that is not inlined, an atomic increment,
-and a decrement when it is dropped. The event loop takes its arrays in groups (registers.py) and hands
-them on per event, so on a log this counting was a tenth of the filter's time. `borrowed(group)` gives the
-same arrays (same data, shape and strides) with no owner: numba skips the counting of an array without
-one. The originals stay alive for the call (the loop's LoopArgs holds them, loop_args.py), and a borrowed
-array must not outlive the call: the loop never returns one or stores one in its LoopArgs (its d and P are
-taken from it unborrowed).
+tuple such as LoopRegisters, a StructRef's field) or passed to a compiled function that is not inlined, an
+atomic increment, and a decrement when it is dropped. The event loop takes its arrays in groups (registers.py)
+from its LoopArgs and hands them on per event, so on a log this counting was a tenth of the filter's time, and
+reading the LoopArgs' fields (75 arrays) about 1 us of each streaming call. `borrowed_field(struct, "name")`
+gives a StructRef's field with the same arrays (same data, shape and strides) with no owner, read without
+counting: numba skips the counting of an array without one. The originals stay alive for the call (the
+LoopArgs or Bundle holds them, loop_args.py), and a borrowed array must not outlive the call: the loop never
+returns one or stores one in its LoopArgs (its d and P are taken from it unborrowed).
 """
 from __future__ import annotations
 
 from numba import types
 from numba.core import cgutils
+from numba.experimental import structref
 from numba.extending import intrinsic
 
 from ..numba_cache import interpreted
@@ -39,15 +41,22 @@ def _borrow(context, builder, ty, value):
 
 
 @intrinsic
-def borrowed(typingctx, group):
-    """group (an array, or a tuple of arrays, scalars and such tuples) with its arrays borrowed (module
-    docstring). Compiled code only."""
+def borrowed_field(typingctx, struct, name):
+    """The field `name` (a string literal) of a StructRef (loop_args: LoopArgs, Bundle) with its arrays borrowed,
+    read without counting a reference to any of them (`struct.field` counts one to each of its arrays when it is
+    read and again when it is dropped). The struct holds them for the call. Compiled code only."""
+    if not isinstance(struct, types.StructRef) or not isinstance(name, types.StringLiteral):
+        return None
+    field = name.literal_value
+    field_ty = struct.field_dict[field]
+
     def codegen(context, builder, signature, args):
-        return _borrow(context, builder, signature.args[0], args[0])
-    return group(group), codegen
+        data = structref._Utils(context, builder, struct).get_data_struct(args[0])     # (numba's own accessor)
+        return _borrow(context, builder, field_ty, getattr(data, field))
+    return field_ty(struct, name), codegen
 
 
 if interpreted():                   # plain Python (numba_cache.interpret_uncompiled): nothing is counted
-    def borrowed(group):            # noqa: F811
-        """group itself (the interpreted core keeps Python's references)."""
-        return group
+    def borrowed_field(struct, name):     # noqa: F811
+        """The field itself (the interpreted core keeps Python's references)."""
+        return getattr(struct, name)

@@ -23,7 +23,7 @@ import numpy as np
 from numba import literal_unroll
 
 from . import kernel
-from .borrowed import borrowed
+from .borrowed import borrowed_field
 from ..numba_cache import njit
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, surface_motion_at, surface_values
@@ -172,8 +172,8 @@ def _apply_events(n_events, times, kinds, rows, args):
     loop_args.LoopArgs (d, P, and the fields of LoopState, LoopRegisters, the streams and LoopOutputs). What each
     kind writes to the outputs: its module."""
     d, P = d0, P0 = args.d, args.P
-    x, reg = named_state(borrowed(args.state)), named_registers(borrowed(args.registers))
-    out, streams = named_outputs(borrowed(args.outputs)), borrowed(args.streams)
+    x, reg = named_state(borrowed_field(args, "state")), named_registers(borrowed_field(args, "registers"))
+    out, streams = named_outputs(borrowed_field(args, "outputs")), borrowed_field(args, "streams")
     si, sf = reg.si, reg.sf
     imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):
@@ -217,8 +217,8 @@ def _apply_events_builtin(n_events, times, kinds, rows, args):
     """_apply_events for the package's own kinds (BUILTIN), each called by name: their code is inlined into
     the loop, which compiles in two thirds of the time and runs 3 % faster than the generic loop."""
     d, P = d0, P0 = args.d, args.P
-    x, reg = named_state(borrowed(args.state)), named_registers(borrowed(args.registers))
-    out, streams = named_outputs(borrowed(args.outputs)), borrowed(args.streams)
+    x, reg = named_state(borrowed_field(args, "state")), named_registers(borrowed_field(args, "registers"))
+    out, streams = named_outputs(borrowed_field(args, "outputs")), borrowed_field(args, "streams")
     si, sf = reg.si, reg.sf
     imu_arrays, surf, fv = streams[imu.CODE], streams[surface.CODE], streams[foot_velocity.CODE]
     for e in range(n_events):

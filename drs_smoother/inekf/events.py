@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from ..errors import DrsError
+from .histories import Growing
 from .kinds import REGISTRY, Stream  # noqa: F401  (the stream kinds, derived from the registry)
 
 PRIORITY = {s: REGISTRY.priority[s] for s in Stream}
@@ -33,10 +34,29 @@ class EventQueue:
         self._priority, self._labels = kinds.priority, kinds.labels
         self._heap: list = []
         self._seq = 0
-        self.done = (-np.inf, -1)          # (t, priority) of the latest released event
-        self.newest = -np.inf              # newest time stamp pushed
+        # [t, priority] of the latest released event, the newest time stamp pushed (done, newest; an array: the
+        # streaming calls' compiled at-once path updates it, front.py)
+        self.clock = np.array([-np.inf, -1.0, -np.inf])
         self.late_rejected: dict[str, int] = {}
         self.warnings: list[str] = []
+
+    @property
+    def done(self) -> tuple[float, int]:
+        """(t, priority) of the latest released event."""
+        return float(self.clock[0]), int(self.clock[1])
+
+    @done.setter
+    def done(self, t_prio: tuple[float, int]) -> None:
+        self.clock[0], self.clock[1] = t_prio
+
+    @property
+    def newest(self) -> float:
+        """The newest time stamp pushed."""
+        return float(self.clock[2])
+
+    @newest.setter
+    def newest(self, t: float) -> None:
+        self.clock[2] = t
 
     def push(self, t: float, kind: Stream, payload) -> bool:
         """Buffer one measurement; False (and counted) when it is older than what was released."""
@@ -53,9 +73,10 @@ class EventQueue:
         one step; False (and counted) when it is older than what was released."""
         if not self._admitted(t, kind):
             return False
-        self.done = (t, self._priority[kind])
-        if t > self.newest:
-            self.newest = t
+        clock = self.clock
+        clock[0], clock[1] = t, self._priority[kind]
+        if t > clock[2]:
+            clock[2] = t
         return True
 
     def _admitted(self, t: float, kind: Stream) -> bool:
@@ -63,7 +84,7 @@ class EventQueue:
         if not math.isfinite(t):
             raise DrsError(f"{self._labels[kind]}: time stamp {t} is not finite")
         if (t, self._priority[kind]) >= self.done:
-            return True
+            return True                 # (the at-once path's compiled test: front.admitted)
         name = self._labels[kind]
         n = self.late_rejected[name] = self.late_rejected.get(name, 0) + 1
         if n <= 3:
@@ -86,32 +107,39 @@ class EventQueue:
 
 class EventBatch:
     """Released events not yet through the loop, in release order: time, kind and row (into the
-    stream's history, or for contacts and kinematics into this batch's own rows, `row_of`)."""
+    stream's history, or for contacts and kinematics into this batch's own rows). `sizes`: [the number of
+    events, then the events of each kind] (an array: the streaming calls' compiled at-once path adds to it,
+    front.py); a batch that grows counts as a replaced buffer (Growing.epoch)."""
 
     def __init__(self, n_kinds: int = len(REGISTRY), capacity: int = 64):
         self.t, self.kind, self.row = np.empty(capacity), np.empty(capacity, np.int64), np.empty(capacity, np.int64)
-        self.n = 0
-        self.n_kinds = n_kinds
-        self.count = [0] * n_kinds      # events of each kind in the batch
+        self.sizes = np.zeros(1 + n_kinds, np.int64)
+
+    @property
+    def n(self) -> int:
+        """The number of events."""
+        return int(self.sizes[0])
+
+    @property
+    def count(self) -> np.ndarray:
+        """(kinds,) the events of each kind."""
+        return self.sizes[1:]
 
     def add(self, t: float, kind: int, row: int) -> None:
-        n, times = self.n, self.t
+        sizes, times = self.sizes, self.t
+        n = int(sizes[0])
         if n == times.shape[0]:
             self.t, self.kind, self.row = (np.concatenate([a, np.empty_like(a)]) for a in (self.t, self.kind, self.row))
             times = self.t
+            Growing.epoch += 1
         times[n] = t
         self.kind[n] = kind
         self.row[n] = row
-        self.n = n + 1
-        self.count[kind] += 1
-
-    def row_of(self, kind: int) -> int:
-        """The batch row of the next event of a kind."""
-        return self.count[kind]
+        sizes[0] = n + 1
+        sizes[1 + kind] += 1
 
     def clear(self) -> None:
-        self.n = 0
-        self.count = [0] * self.n_kinds
+        self.sizes.fill(0)
 
 
 def log_events(log, kin_t: np.ndarray, t_from: float = -np.inf, t_to: float = np.inf, kinds=REGISTRY

@@ -16,7 +16,7 @@ import numpy as np
 
 from ..lie import quat_rotation_into, quat_wxyz_to_rotation
 from ..numba_cache import CompiledCall, njit
-from .borrowed import borrowed
+from .borrowed import borrowed_field
 from .kernel import small_matvec, so3_exp, so3_exp_tuple
 from .loop_args import args_type, bundle
 
@@ -253,7 +253,7 @@ def surface_append(t_buf, R_buf, p_buf, v_buf, w_buf, n_buf, n, t, px, py, pz, q
 @njit(cache=True)
 def surface_append_kept(kept, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz):
     """surface_append with the six buffers in one Bundle (loop_args; borrowed: the history's Bundle holds them)."""
-    a = borrowed(kept.arrays)
+    a = borrowed_field(kept, "arrays")
     surface_append(a[0], a[1], a[2], a[3], a[4], a[5], n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz)
 
 
@@ -271,7 +271,7 @@ class SurfaceHistory:
         self._append = CompiledCall(surface_append_kept)
         self._kept = None                                   # append_values' buffers_with_room
         self._bundle = None                                 # (its buffers as a Bundle, the Bundle's numba type)
-        self._growings = (self.t, self.R, self.p, self.v, self.w, self.n_sum)     # (surface_append's order)
+        self.growings = (self.t, self.R, self.p, self.v, self.w, self.n_sum)     # (surface_append's order)
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
         """One sample: position, orientation (w, x, y, z; normalised), velocity, angular velocity, world (arrays)."""
@@ -280,7 +280,7 @@ class SurfaceHistory:
 
     def append_values(self, t: float, values) -> None:
         """One sample as 13 floats: p (3), q_wxyz (4), v (3), w (3) (the compiled surface_append)."""
-        out = self._growings
+        out = self.growings
         n = out[0].n
         kept = buffers_with_room(out, n + 1, self._kept)
         if kept is not self._kept:

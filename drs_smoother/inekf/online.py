@@ -49,10 +49,12 @@ from .config import (FilterConfig, InitialState, attitude_initial_state, estimat
 from .contact_models import CONTACT_MODELS
 from . import registers as rg
 from .registers import EngineRegisters, FilterOutputs, engine_config
+from .registers import I_BASE_IMU, I_BASE_KIN, I_N_IMU, I_N_KIN
 from .events import CAMERA_POSE, CONTACTS, FOOT_VELOCITY, IMU, KINEMATICS, SURFACE, EventBatch, EventQueue, log_events
+from .front import Front
 from .inputs import attitude_from_specific_force, joint_kinematics
 from .kinds import REGISTRY
-from .kinds.kinematics import KinematicsSample  # noqa: F401  (re-exported: the streaming API's sample)
+from .kinds.kinematics import KinematicsSample, joints_at_once  # (KinematicsSample re-exported: the streaming API's sample)
 from .kinds.validation import vector
 from .histories import Growing
 from .loop_args import args_type, loop_args
@@ -85,6 +87,11 @@ class OnlineEstimate:
         std = np.empty(self.P.shape[:2])
         world_std(self.P, self.v, self.p, self.d, std)
         return std
+
+
+def _not_at_once(f, front, t, *args) -> bool:
+    """A kind without an at-once path (front.py): its general one takes every measurement."""
+    return False
 
 
 def _owned(payload):
@@ -147,6 +154,8 @@ class OnlineFilter:
         self.warnings = self.events.warnings
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
         self._payload = tuple(m.payload for m in kinds.modules)      # (each kind's checks, looked up once)
+        self._at_once_of = tuple(getattr(m, "at_once", _not_at_once) for m in kinds.modules)    # (front.py)
+        self._front: Front | None = None      # the at-once path, once initialised without tolerance and recorder
         if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
             try:                                            # a log's metadata.json "contact_force"
                 self._use_trigger(force_trigger(None, setup.contact_force))
@@ -172,13 +181,20 @@ class OnlineFilter:
     def add(self, kind: str, t: float, *args) -> None:
         """A measurement of any registered kind by its label (kinds/: its module's payload takes args)."""
         code = self.kinds.code(kind)
-        self._push(t, code, self._payload[code](self, *args))
+        front = self._front
+        if front is None or not self._at_once_of[code](self, front, t, *args):
+            self._push(t, code, self._payload[code](self, *args))
 
     def add_imu(self, t: float, gyro_base, accel_base) -> None:
-        self._push(t, IMU, self._payload[IMU](self, gyro_base, accel_base))
+        front = self._front
+        if front is None or not self._at_once_of[IMU](self, front, t, gyro_base, accel_base):
+            self._push(t, IMU, self._payload[IMU](self, gyro_base, accel_base))
 
     def add_joints(self, t: float, q) -> None:
         """Joint positions in the robot model's (URDF) order; the sole kinematics come from the model."""
+        front = self._front
+        if front is not None and joints_at_once(self, front, t, q):
+            return
         if self.robot is None:
             raise DrsError("add_joints needs the robot model (OnlineFilter(..., robot=log.robot_model()))")
         q = vector(q, (self.robot.nq,), "add_joints: q")
@@ -214,7 +230,9 @@ class OnlineFilter:
         self._push(t, KINEMATICS, self._payload[KINEMATICS](self, sample))
 
     def add_contacts(self, t: float, flags) -> None:
-        self._push(t, CONTACTS, self._payload[CONTACTS](self, flags))
+        front = self._front
+        if front is None or not self._at_once_of[CONTACTS](self, front, t, flags):
+            self._push(t, CONTACTS, self._payload[CONTACTS](self, flags))
 
     def add_foot_velocity(self, t: float, v_world) -> None:
         self._push(t, FOOT_VELOCITY, self._payload[FOOT_VELOCITY](self, v_world))
@@ -225,7 +243,9 @@ class OnlineFilter:
         self._push(t, CAMERA_POSE, self._payload[CAMERA_POSE](self, R_world_base, p_world_base, cov))
 
     def add_surface(self, t: float, p, q_wxyz, v, w) -> None:
-        self._push(t, SURFACE, self._payload[SURFACE](self, p, q_wxyz, v, w))
+        front = self._front
+        if front is None or not self._at_once_of[SURFACE](self, front, t, p, q_wxyz, v, w):
+            self._push(t, SURFACE, self._payload[SURFACE](self, p, q_wxyz, v, w))
 
     def add_foot_force(self, t: float, force_n) -> None:
         """Each foot's normal force (F,) in N (NaN: no reading): the contact probability's prior (with
@@ -512,6 +532,8 @@ class OnlineFilter:
         self._grouped_state = (st.R, st.v, st.p, st.bias_array, st.Rf)     # registers.LoopState's fields
         self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)
         self._args.clear()
+        if self.tolerance_s == 0.0 and self.recorder is None:     # (nothing is buffered from now on: front.py)
+            self._front = Front(self.events, self._batch)
 
     def _streams(self) -> tuple:
         """Each kind's arrays as the compiled functions read them (streams[code]); the loop's are kept in its LoopArgs
@@ -525,10 +547,10 @@ class OnlineFilter:
         st, reg = self._state, self._registers
         si = reg.si
         if outputs is not None:
-            si[rg.I_BASE_IMU] = si[rg.I_BASE_KIN] = 0
+            si[I_BASE_IMU] = si[I_BASE_KIN] = 0
             out = outputs
         else:
-            si[rg.I_BASE_IMU], si[rg.I_BASE_KIN] = si[rg.I_N_IMU], si[rg.I_N_KIN]
+            si[I_BASE_IMU], si[I_BASE_KIN] = si[I_N_IMU], si[I_N_KIN]
             out = self._scratch_outputs(n_imu, n_kin)
         args, args_key = self._loop_args(out)
         try:
@@ -595,19 +617,20 @@ class OnlineFilter:
     def _process_pending(self) -> None:
         """The batch of released events through the loop in one call."""
         batch = self._batch
-        n = batch.n
+        sizes = batch.sizes.tolist()            # (the number of events, then of each kind's: EventBatch)
+        n = sizes[0]
         if n == 0:
             return
         si = self._registers.si
         out, recorder = self.outputs, self.recorder
-        n_imu, n_kin = int(si[rg.I_N_IMU]), int(si[rg.I_N_KIN])
-        n_kin_batch = batch.count[KINEMATICS]
+        n_imu, n_kin = si[I_N_IMU].item(), si[I_N_KIN].item()
+        n_kin_batch = sizes[1 + KINEMATICS]
         if recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])
         try:
             for h in self._staged:
                 h.stage()
-            written = self._run(n, batch.t, batch.kind, batch.row, out, batch.count[IMU], n_kin_batch)
+            written = self._run(n, batch.t, batch.kind, batch.row, out, sizes[1 + IMU], n_kin_batch)
         except BaseException:
             self._read_kept_step()          # the latest applied sample's rows, in the outputs this batch did not take
             raise
@@ -619,9 +642,9 @@ class OnlineFilter:
             self._kept_step = (written, n_kin + n_kin_batch - 1 if out is not None else n_kin_batch - 1)
         self._compact_imu()
         if recorder is not None:                # one event
-            if first_kind == IMU and si[rg.I_N_IMU] > n_imu:
+            if first_kind == IMU and si[I_N_IMU] > n_imu:
                 self.recorder.imu(n_imu, first_t, self)
-            elif first_kind == KINEMATICS and si[rg.I_N_KIN] > n_kin:
+            elif first_kind == KINEMATICS and si[I_N_KIN] > n_kin:
                 self.recorder.kinematics(n_kin, first_t, self)
 
     def _read_kept_step(self) -> None:

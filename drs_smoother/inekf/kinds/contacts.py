@@ -8,6 +8,8 @@ import numpy as np
 
 from ...errors import DrsError
 from ...numba_cache import njit
+from ..borrowed import borrowed_field
+from ..front import admitted, release
 from ..contact_models.support_foot import debounce_update
 from ..histories import Growing
 from ..registers import C_DEBOUNCE, I_DEB_STARTED
@@ -32,6 +34,34 @@ def payload(f, flags):
     if a.shape != (f.F,):
         raise DrsError(f"add_contacts: expected {f.F} flags (feet {', '.join(f.setup.foot_names)}), got shape {a.shape}")
     return a.astype(bool)
+
+
+def at_once(f, front, t, flags) -> bool:
+    """add_contacts' at-once path (front.py): a bool array (F,) appended and released in one compiled call; False:
+    not taken (the general path checks, appends and reports)."""
+    if type(flags) is not np.ndarray or not (flags.dtype is BOOL or flags.dtype == BOOL) or flags.shape != (f.F,):
+        return False
+    h = f.histories[CODE].flags
+    n = h.n
+    call, kept, key = front.call(CODE, _at_once_kept, (h,), n)
+    if not call(key, (kept, n, float(t), tuple(flags.tolist()))):
+        return False
+    h.n = n + 1
+    return True
+
+
+@njit(cache=True)
+def _at_once_kept(kept, n, t, flags) -> bool:
+    """Row n of the batch's flags (kept.arrays: the front's shared arrays, the flags' buffer) <- flags (a tuple)
+    at t, released (front.release); False, nothing written: not released at once."""
+    a = borrowed_field(kept, "arrays")
+    if not admitted(a[:5], t, PRIORITY):
+        return False
+    buf = a[5]
+    for k in range(len(flags)):
+        buf[n, k] = flags[k]
+    release(a[:5], t, PRIORITY, CODE, n)
+    return True
 
 
 class History:

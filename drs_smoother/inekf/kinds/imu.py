@@ -13,6 +13,8 @@ import numpy as np
 
 from ...numba_cache import njit
 from .. import kernel
+from ..borrowed import borrowed_field
+from ..front import admitted, release
 from ..histories import Growing
 from ..registers import I_BASE_IMU, F_NOMINAL_DT, F_T_IMU_LAST, I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_N_IMU, I_N_INTERVALS, \
     I_SUP_CUR, C_MULTI, C_HOLE_ACCEL, C_HOLE_GYRO
@@ -40,6 +42,40 @@ def payload(f, gyro_base, accel_base):
         if math.isfinite(g[0] + g[1] + g[2] + a[0] + a[1] + a[2]):
             return gyro_base, accel_base
     return vector(gyro_base, (3,), "add_imu: gyro"), vector(accel_base, (3,), "add_imu: accel")
+
+
+def at_once(f, front, t, gyro_base, accel_base) -> bool:
+    """add_imu's at-once path (front.py): float64 arrays (3,) appended and released in one compiled call; False:
+    not taken (the general path checks, appends and reports)."""
+    if type(gyro_base) is not np.ndarray or type(accel_base) is not np.ndarray or gyro_base.shape != (3,) or \
+            accel_base.shape != (3,):
+        return False
+    g_dtype, a_dtype = gyro_base.dtype, accel_base.dtype
+    if not ((g_dtype is FLOAT64 or g_dtype == FLOAT64) and (a_dtype is FLOAT64 or a_dtype == FLOAT64)):
+        return False
+    h = f.histories[CODE]
+    gyro, accel = h.gyro, h.accel
+    n = gyro.n
+    call, kept, key = front.call(CODE, _at_once_kept, (gyro, accel), n)
+    g, a = gyro_base.tolist(), accel_base.tolist()
+    if not call(key, (kept, n, float(t), g[0], g[1], g[2], a[0], a[1], a[2])):
+        return False
+    gyro.n = accel.n = n + 1
+    return True
+
+
+@njit(cache=True)
+def _at_once_kept(kept, n, t, g0, g1, g2, a0, a1, a2) -> bool:
+    """Row n of the history's buffers (kept.arrays: the front's shared arrays, gyro, accel) <- one finite sample
+    at t, released (front.release); False, nothing written: not finite, or not released at once."""
+    a = borrowed_field(kept, "arrays")
+    if not (math.isfinite(g0 + g1 + g2 + a0 + a1 + a2) and admitted(a[:5], t, PRIORITY)):
+        return False
+    gyro, accel = a[5], a[6]
+    gyro[n, 0], gyro[n, 1], gyro[n, 2] = g0, g1, g2
+    accel[n, 0], accel[n, 1], accel[n, 2] = a0, a1, a2
+    release(a[:5], t, PRIORITY, CODE, n)
+    return True
 
 
 class History:

@@ -10,6 +10,7 @@ normal alignment then on it, and its rotation taken from the base at each new su
 the contacts' probability are recorded (row n_kinematics)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,7 +27,8 @@ from ...numba_cache import CompiledCall
 from ..inputs import joint_kinematics
 from ..histories import (Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_values,
                          surface_velocity_field)
-from ..borrowed import borrowed
+from ..borrowed import borrowed_field
+from ..front import admitted, release
 from ..loop_args import args_type, bundle
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
@@ -167,9 +169,59 @@ def sole_measurements_kept(Q, row0, kept):
     arrays and var_q (robot.chain_arrays' order), the buffers p, n, cov_pos, cov_rot, J_pos, R_base_sole, then
     chain.kept_work's (numba unboxes 20 arrays passed one by one, and counts references to each, in about 1 us).
     The arrays are borrowed: the History's Bundle holds them."""
-    a = borrowed(kept.arrays)
+    a = borrowed_field(kept, "arrays")
     sole_measurements_rows(Q, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], row0, a[12],
                            a[13], a[14], a[15], a[16], a[17], a[18], a[19])
+
+
+ALL_PRESENT = (True, True, True, True)        # a joints reading's sample: normals, cov_rot, J_pos, R_base_sole
+
+
+def joints_at_once(f, front, t, q) -> bool:
+    """add_joints' at-once path (front.py): a float64 array (nq,) (C-contiguous, writeable: the compiled call's
+    argument type) through the robot model into the batch's rows and released, in one compiled call; False: not
+    taken (the general path checks, appends and reports)."""
+    h = f.histories[CODE]
+    robot = f.robot
+    if robot is None or type(q) is not np.ndarray or not (q.dtype is FLOAT64 or q.dtype == FLOAT64) or \
+            q.shape != (robot.nq,) or (h.q is not None and h.q.n):      # (readings left to stage: rows in order)
+        return False
+    flags = q.flags
+    if not (flags.c_contiguous and flags.writeable and flags.aligned):
+        return False
+    n = h.p.n
+    J_shape = (h.F, 3, q.shape[0])
+    if n == 0:
+        h._begin_batch(ALL_PRESENT, J_shape)
+    elif h.present != ALL_PRESENT or h.J.buffer.shape[1:] != J_shape:
+        return False
+    out = (h.p, h.n, h.cov_pos, h.cov_rot, h.J, h.rot)
+    call, kept, key = front.call(CODE, _joints_at_once_kept, out, n, h.chain_and_work)
+    if not call(key, (kept, n, float(t), q)):
+        return False
+    for g in out:
+        g.n = n + 1
+    h._last, h._last_q, h._last_row = None, None, n         # (last: read from the buffers when asked)
+    return True
+
+
+@njit(cache=True)
+def _joints_at_once_kept(kept, n, t, q) -> bool:
+    """Row n of the batch's buffers <- the kinematics of the joints reading q at t (chain.sole_measurements_rows;
+    kept.arrays: the front's shared arrays, the chain's arrays and var_q, chain.kept_work's, then the buffers p, n,
+    cov_pos, cov_rot, J_pos, R_base_sole), released (front.release); False, nothing written: q not finite, or not
+    released at once."""
+    a = borrowed_field(kept, "arrays")
+    for i in range(q.shape[0]):
+        if not math.isfinite(q[i]):
+            return False
+    if not admitted(a[:5], t, PRIORITY):
+        return False
+    c = a[5:]
+    sole_measurements_rows(q.reshape((1, q.shape[0])), c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9],
+                           c[10], c[11], n, c[14], c[15], c[16], c[17], c[18], c[19], c[12], c[13])
+    release(a[:5], t, PRIORITY, CODE, n)
+    return True
 
 
 class History:
@@ -190,6 +242,8 @@ class History:
         self._rows = None                           # a log's window (use_rows)
         self.robot, self.encoder_std_rad = f.robot, f.noise.get("encoder", 0.0)
         self._chain = () if f.robot is None else (*f.robot.chain_arrays(), float(self.encoder_std_rad) ** 2)
+        # (the chain's arrays and var_q, then chain.kept_work's: the compiled chain kinematics' lasting arguments)
+        self.chain_and_work = () if f.robot is None else (*self._chain, *kept_work(len(self._chain[0]), F, f.robot.nq))
         self.q: Growing | None = None               # joints readings whose kinematics are not computed yet
         self._chain_call = CompiledCall(sole_measurements_kept)
         self._kept = None                           # stage's buffers_with_room
@@ -235,8 +289,8 @@ class History:
         out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
         kept = buffers_with_room(out, n + k, self._kept)
         if kept is not self._kept:
-            work = kept_work(len(self._chain[0]), self.F, self.q.buffer.shape[1])
-            kept_arrays = bundle((*self._chain, *kept[1], *work))
+            chain, work = self.chain_and_work[:-2], self.chain_and_work[-2:]
+            kept_arrays = bundle((*chain, *kept[1], *work))
             self._bundle = (kept_arrays, args_type(kept_arrays))
         self._kept = kept
         self._chain_call(self._bundle[1], (self.q.buffer[:k], n, self._bundle[0]))

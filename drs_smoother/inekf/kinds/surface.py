@@ -6,7 +6,9 @@ import math
 
 from ...errors import DrsError
 from ...numba_cache import njit
-from ..histories import SurfaceHistory
+from ..borrowed import borrowed_field
+from ..front import admitted, release
+from ..histories import SurfaceHistory, surface_append
 from ..registers import I_N_SURF
 from .counting import skip_nothing
 from .validation import floats, plain_values
@@ -32,6 +34,37 @@ def payload(f, p, q_wxyz, v, w) -> list:
     if values is None:                  # (the checks in the order of their messages: q first)
         values = floats(p, 3, "add_surface: p") + q + floats(v, 3, "add_surface: v") + floats(w, 3, "add_surface: w")
     return values
+
+
+def at_once(f, front, t, p, q_wxyz, v, w) -> bool:
+    """add_surface's at-once path (front.py): float64 arrays appended and released in one compiled call; False: not
+    taken (the general path checks, appends and reports)."""
+    values = plain_values((p, q_wxyz, v, w), (3, 4, 3, 3))
+    if values is None:
+        return False
+    h = f.histories[CODE]
+    n = h.t.n
+    call, kept, key = front.call(CODE, _at_once_kept, h.growings, n)
+    if not call(key, (kept, n, float(t), *values)):
+        return False
+    for g in h.growings:
+        g.n = n + 1
+    return True
+
+
+@njit(cache=True)
+def _at_once_kept(kept, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz) -> bool:
+    """Row n of the history's buffers (kept.arrays: the front's shared arrays, then surface_append's) <- one sample
+    at t (a unit quaternion within payload's 1e-3), released (front.release); False, nothing written: the
+    quaternion's norm is off, or the sample is not released at once."""
+    a = borrowed_field(kept, "arrays")
+    norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
+    if not (abs(norm - 1.0) <= 1e-3 and admitted(a[:5], t, PRIORITY)):
+        return False
+    b = a[5:]
+    surface_append(b[0], b[1], b[2], b[3], b[4], b[5], n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz)
+    release(a[:5], t, PRIORITY, CODE, n)
+    return True
 
 
 class History(SurfaceHistory):
