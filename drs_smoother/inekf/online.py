@@ -379,7 +379,7 @@ class OnlineFilter:
         st, registers = self._state, self._registers
         if st is None:
             return None
-        t_est = float(registers.sf[rg.F_T_CUR])
+        t_est = registers.sf.item(rg.F_T_CUR)
         if t is not None and t > t_est and registers.si[rg.I_HELD]:
             held = self.histories[IMU].sample(int(registers.si[rg.I_HELD_ROW]))
             st = st.copy()
@@ -623,7 +623,7 @@ class OnlineFilter:
             return
         si = self._registers.si
         out, recorder = self.outputs, self.recorder
-        n_imu, n_kin = si[I_N_IMU].item(), si[I_N_KIN].item()
+        n_imu, n_kin = si.item(I_N_IMU), si.item(I_N_KIN)
         n_kin_batch = sizes[1 + KINEMATICS]
         if recorder is not None:
             first_t, first_kind = float(batch.t[0]), int(batch.kind[0])

@@ -241,8 +241,9 @@ class SupportContacts:
 
     def reported(self, state, registers) -> tuple[np.ndarray, int]:
         """(d (M, 3) of the support point, NaN without one; its foot, -1 without)."""
-        if registers.si[rg.I_HAS_SUPPORT]:
-            return state.d[:, 0], int(registers.si[rg.I_SUP_CUR])
+        si = registers.si
+        if si.item(rg.I_HAS_SUPPORT):
+            return state.d[:, 0], si.item(rg.I_SUP_CUR)
         return np.full((state.n_trials, 3), np.nan), -1
 
     def reported_covariance(self, state, n_std: int) -> np.ndarray:

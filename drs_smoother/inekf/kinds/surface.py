@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from ...errors import DrsError
 from ...numba_cache import njit
 from ..borrowed import borrowed_field
@@ -11,7 +13,7 @@ from ..front import admitted, release
 from ..histories import SurfaceHistory, surface_append
 from ..registers import I_N_SURF
 from .counting import skip_nothing
-from .validation import floats, plain_values
+from .validation import FLOAT64, floats, plain_values
 
 LABEL = "surface"
 CODE = 1
@@ -39,13 +41,16 @@ def payload(f, p, q_wxyz, v, w) -> list:
 def at_once(f, front, t, p, q_wxyz, v, w) -> bool:
     """add_surface's at-once path (front.py): float64 arrays appended and released in one compiled call; False: not
     taken (the general path checks, appends and reports)."""
-    values = plain_values((p, q_wxyz, v, w), (3, 4, 3, 3))
-    if values is None:
+    if not (type(p) is np.ndarray and type(q_wxyz) is np.ndarray and type(v) is np.ndarray and
+            type(w) is np.ndarray and p.shape == (3,) and q_wxyz.shape == (4,) and v.shape == (3,) and w.shape == (3,)):
         return False
+    for x in (p, q_wxyz, v, w):
+        if not (x.dtype is FLOAT64 or x.dtype == FLOAT64):
+            return False
     h = f.histories[CODE]
     n = h.t.n
     call, kept, key = front.call(CODE, _at_once_kept, h.growings, n)
-    if not call(key, (kept, n, float(t), *values)):
+    if not call(key, (kept, n, float(t), *p.tolist(), *q_wxyz.tolist(), *v.tolist(), *w.tolist())):
         return False
     for g in h.growings:
         g.n = n + 1
@@ -55,11 +60,12 @@ def at_once(f, front, t, p, q_wxyz, v, w) -> bool:
 @njit(cache=True)
 def _at_once_kept(kept, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz) -> bool:
     """Row n of the history's buffers (kept.arrays: the front's shared arrays, then surface_append's) <- one sample
-    at t (a unit quaternion within payload's 1e-3), released (front.release); False, nothing written: the
-    quaternion's norm is off, or the sample is not released at once."""
+    at t (finite, a unit quaternion within payload's 1e-3), released (front.release); False, nothing written: a
+    value not finite, the quaternion's norm off, or the sample not released at once."""
     a = borrowed_field(kept, "arrays")
     norm = math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
-    if not (abs(norm - 1.0) <= 1e-3 and admitted(a[:5], t, PRIORITY)):
+    finite = math.isfinite(px + py + pz + qw + qx + qy + qz + vx + vy + vz + wx + wy + wz)
+    if not (finite and abs(norm - 1.0) <= 1e-3 and admitted(a[:5], t, PRIORITY)):
         return False
     b = a[5:]
     surface_append(b[0], b[1], b[2], b[3], b[4], b[5], n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz)
