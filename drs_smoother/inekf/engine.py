@@ -83,12 +83,13 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
     R, v, p, bias = x.R, x.v, x.p, x.bias
     si, sf, cfg, u_belt = reg.si, reg.sf, reg.cfg, reg.u_belt
     M, K = R.shape[0], d.shape[1]
+    # each column's foot: views, no array made (this runs before every IMU and kinematics sample)
     if cfg[C_MULTI] != 0.0:
         feet = reg.columns[:K]
     elif si[I_HAS_SUPPORT] and si[I_SUP_CUR] >= 0:
-        feet = np.full(1, si[I_SUP_CUR], np.int64)
+        feet = si[I_SUP_CUR:I_SUP_CUR + 1]              # the support foot
     else:
-        feet = np.empty(0, np.int64)
+        feet = si[:0]
     work = np.zeros((4, M, K, 3))   # (one allocation: this runs before every IMU and kinematics sample)
     vd, vl = work[0], work[1]
     wl = work[2]                    # where v~d is the surface twist at the estimate: its angular velocity

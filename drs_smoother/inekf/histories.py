@@ -17,7 +17,7 @@ import numpy as np
 from ..lie import quat_rotation_into, quat_wxyz_to_rotation
 from ..numba_cache import CompiledCall, njit
 from .borrowed import borrowed_field
-from .kernel import small_matvec, so3_exp, so3_exp_tuple
+from .kernel import small_matvec, so3_exp_tuple
 from .loop_args import args_type, bundle
 
 
@@ -139,22 +139,30 @@ def smoothed_normal(surf_t, surf_nsum, n, t, window_s, noise_std_rad, up):
     """The mean of the sample normals R_s e3 within (t - window_s, t] (the latest one if none) of the first
     n samples (surf_nsum: their cumulative sums), its tilt from 'up' shrunk by 3 x the mean's noise
     (noise / sqrt(samples)), so a level floor yields 'up' exactly. The filter linearises the orientation
-    measurement about it: a noisy normal would make yaw falsely observable on a level floor."""
+    measurement about it: a noisy normal would make yaw falsely observable on a level floor. (In scalars: one
+    array made, the result; it runs at every kinematics sample.)"""
     ts = surf_t[:n]
     hi = np.searchsorted(ts, t, side="right")
     lo = np.searchsorted(ts, t - window_s, side="right")
     if hi <= lo:
         hi = max(hi, 1)
         lo = hi - 1
-    total = surf_nsum[hi - 1] - (surf_nsum[lo - 1] if lo > 0 else np.zeros(3))
-    mean = total / np.linalg.norm(total)
-    axis = np.cross(up, mean)
-    s = np.linalg.norm(axis)
-    tilt = math.atan2(s, mean @ up)
+    m0, m1, m2 = surf_nsum[hi - 1, 0], surf_nsum[hi - 1, 1], surf_nsum[hi - 1, 2]
+    if lo > 0:
+        m0, m1, m2 = m0 - surf_nsum[lo - 1, 0], m1 - surf_nsum[lo - 1, 1], m2 - surf_nsum[lo - 1, 2]
+    norm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    m0, m1, m2 = m0 / norm, m1 / norm, m2 / norm                      # the mean normal
+    a0, a1, a2 = up[1] * m2 - up[2] * m1, up[2] * m0 - up[0] * m2, up[0] * m1 - up[1] * m0      # up x mean
+    s = math.sqrt(a0 * a0 + a1 * a1 + a2 * a2)
+    tilt = math.atan2(s, m0 * up[0] + m1 * up[1] + m2 * up[2])
     shrunk = max(tilt - 3.0 * noise_std_rad / math.sqrt(hi - lo), 0.0)
+    out = up.copy()
     if s > 1e-15:
-        return small_matvec(so3_exp(axis / s * shrunk), up)
-    return up.copy()
+        k = shrunk / s
+        E = so3_exp_tuple(a0 * k, a1 * k, a2 * k)
+        for i in range(3):
+            out[i] = E[i][0] * up[0] + E[i][1] * up[1] + E[i][2] * up[2]
+    return out
 
 
 @njit(cache=True)

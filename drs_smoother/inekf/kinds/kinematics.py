@@ -421,13 +421,17 @@ def skip(t, r, reg, streams, out):
 
 @njit(cache=True)
 def plane_basis_of(n):
-    """(3, 2) orthonormal basis of the plane normal to one unit vector n (3,)."""
-    helper = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    b1 = np.cross(n, helper)
-    b1 /= np.linalg.norm(b1)
-    b2 = np.cross(n, b1)
+    """(3, 2) orthonormal basis of the plane normal to one unit vector n (3,): b1 = n x e (e = e_x, or e_y where n is
+    near e_x) normalised, b2 = n x b1 (in scalars: one array made; it runs at every kinematics sample)."""
+    if abs(n[0]) < 0.9:
+        b0, b1, b2 = 0.0, n[2], -n[1]                # n x e_x
+    else:
+        b0, b1, b2 = -n[2], 0.0, n[0]                # n x e_y
+    norm = math.sqrt(b0 * b0 + b1 * b1 + b2 * b2)
+    b0, b1, b2 = b0 / norm, b1 / norm, b2 / norm
     B = np.empty((3, 2))
-    B[:, 0], B[:, 1] = b1, b2
+    B[0, 0], B[1, 0], B[2, 0] = b0, b1, b2
+    B[0, 1], B[1, 1], B[2, 1] = n[1] * b2 - n[2] * b1, n[2] * b0 - n[0] * b2, n[0] * b1 - n[1] * b0
     return B
 
 
