@@ -30,18 +30,19 @@ class Front:
         self.events, self.batch = events, batch
         self._kept: dict = {}
 
-    def call(self, code: int, compiled, growings: tuple, n: int, extra: tuple = ()) -> tuple:
+    def call(self, compiled, growings: tuple, n: int, extra: tuple = ()) -> tuple:
         """(the CompiledCall of a kind's compiled at-once function, its Bundle, the Bundle's type: the call's key)
         with room for row n in the history's growings: the Bundle holds the shared arrays, then extra (arrays the
-        call keeps: a chain's), then the growings' buffers; kept while none is replaced and it has room."""
-        kept = self._kept.get(code)
+        call keeps: a chain's), then the growings' buffers; kept (per compiled function) while none is replaced and
+        it has room."""
+        kept = self._kept.get(compiled)
         if kept is not None and kept[0] == Growing.epoch and n < kept[1]:
             return kept[2], kept[3], kept[4]
         room = buffers_with_room(growings, n + 1, None)
         b = self.batch
         arrays = bundle((self.events.clock, b.t, b.kind, b.row, b.sizes, *extra, *room[1]))
         entry = kept[2] if kept is not None else CompiledCall(compiled)
-        self._kept[code] = kept = (Growing.epoch, room[2], entry, arrays, args_type(arrays))
+        self._kept[compiled] = kept = (Growing.epoch, room[2], entry, arrays, args_type(arrays))
         return kept[2], kept[3], kept[4]
 
 

@@ -227,7 +227,9 @@ class OnlineFilter:
         self.add_kinematics(t, KinematicsSample(p, n, cov, cov_r, None, R))
 
     def add_kinematics(self, t: float, sample: KinematicsSample) -> None:
-        self._push(t, KINEMATICS, self._payload[KINEMATICS](self, sample))
+        front = self._front
+        if front is None or not self._at_once_of[KINEMATICS](self, front, t, sample):
+            self._push(t, KINEMATICS, self._payload[KINEMATICS](self, sample))
 
     def add_contacts(self, t: float, flags) -> None:
         front = self._front

@@ -16,6 +16,9 @@ A kind's module holds everything about one stream (`imu.py` is the smallest comp
                      samples at once), `per_batch` (rows restart with each batch of released events),
                      optionally `stage()` (fills the rows its appends left to compute, before each loop call:
                      the kinematics of joints readings, one compiled call per batch)
+    at_once(f, front, t, ...)   optional: the add call's at-once path (front.py): the usual arguments appended
+                     and released in one compiled call, True; False leaves the measurement to payload and the
+                     general path (which checks, reports and refuses); without it every measurement takes that one
     log_times(log, kin_t)   its time stamps in a log (None: the log has none)
     send(f, log, t, r, kin) row r of the log's stream to the online filter
     apply, skip      compiled (numba): apply(t, r, d, P, x, reg, streams, out) -> (d, P) updates the

@@ -43,7 +43,7 @@ def at_once(f, front, t, flags) -> bool:
         return False
     h = f.histories[CODE].flags
     n = h.n
-    call, kept, key = front.call(CODE, _at_once_kept, (h,), n)
+    call, kept, key = front.call(_at_once_kept, (h,), n)
     if not call(key, (kept, n, float(t), tuple(flags.tolist()))):
         return False
     h.n = n + 1

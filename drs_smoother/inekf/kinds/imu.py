@@ -56,7 +56,7 @@ def at_once(f, front, t, gyro_base, accel_base) -> bool:
     h = f.histories[CODE]
     gyro, accel = h.gyro, h.accel
     n = gyro.n
-    call, kept, key = front.call(CODE, _at_once_kept, (gyro, accel), n)
+    call, kept, key = front.call(_at_once_kept, (gyro, accel), n)
     g, a = gyro_base.tolist(), accel_base.tolist()
     if not call(key, (kept, n, float(t), g[0], g[1], g[2], a[0], a[1], a[2])):
         return False

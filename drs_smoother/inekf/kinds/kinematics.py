@@ -196,7 +196,7 @@ def joints_at_once(f, front, t, q) -> bool:
     elif h.present != ALL_PRESENT or h.J.buffer.shape[1:] != J_shape:
         return False
     out = (h.p, h.n, h.cov_pos, h.cov_rot, h.J, h.rot)
-    call, kept, key = front.call(CODE, _joints_at_once_kept, out, n, h.chain_and_work)
+    call, kept, key = front.call(_joints_at_once_kept, out, n, h.chain_and_work)
     if not call(key, (kept, n, float(t), q)):
         return False
     for g in out:
@@ -224,6 +224,76 @@ def _joints_at_once_kept(kept, n, t, q) -> bool:
     return True
 
 
+def _c_arrays(*arrays) -> bool:
+    """Whether every array is C-contiguous, writeable and aligned (the compiled at-once calls' argument types)."""
+    for a in arrays:
+        flags = a.flags
+        if not (flags.c_contiguous and flags.writeable and flags.aligned):
+            return False
+    return True
+
+
+def at_once(f, front, t, sample) -> bool:
+    """add_kinematics' at-once path (front.py): a sample of float64 arrays (payload's fast check, _plain; without
+    the flat foot) checked, appended and released in one compiled call; False: not taken (the general path checks,
+    appends and reports)."""
+    if type(sample) is not KinematicsSample or not _plain(sample, f.F, f.config.flat_feet):
+        return False
+    p, nb, cp, cr, J = sample.p_base_sole, sample.n_base_sole, sample.cov_pos, sample.cov_rot, sample.J_pos
+    present = (nb is not None, cr is not None, J is not None, False)      # (R_base_sole: kept with the flat foot only)
+    if (f.use_orientation and nb is None) or not _c_arrays(p, cp, *(a for a in (nb, cr, J) if a is not None)):
+        return False
+    h = f.histories[CODE]
+    if h.q is not None and h.q.n:                   # (joints readings left to stage: rows in order)
+        return False
+    n = h.p.n
+    if n == 0:
+        h._begin_batch(present, None if J is None else J.shape)
+    elif present != h.present or (J is not None and J.shape != h.J.buffer.shape[1:]):
+        return False
+    if J is None:
+        J_rows, J_sample = h.no_J, h.no_J_sample
+    else:
+        J_rows, J_sample = h.J, J
+    out = (h.p, h.n, h.cov_pos, h.cov_rot, J_rows)
+    call, kept, key = front.call(_sample_at_once_kept, out, n)
+    if not call(key, (kept, n, float(t), p, p if nb is None else nb, cp, cp if cr is None else cr, J_sample,
+                      present[0], present[1], present[2])):
+        return False
+    h.p.n = h.cov_pos.n = n + 1                         # (the rows it has: as History.append counts them)
+    if present[0]:
+        h.n.n = n + 1
+    if present[1]:
+        h.cov_rot.n = n + 1
+    if present[2]:
+        h.J.n = n + 1
+    h._last, h._last_q, h._last_row = None, None, n         # (last: read from the buffers when asked)
+    return True
+
+
+@njit(cache=True)
+def _sample_at_once_kept(kept, n, t, p, nb, cp, cr, J, has_n, has_r, has_J) -> bool:
+    """Row n of the batch's buffers (kept.arrays: the front's shared arrays, then p, n, cov_pos, cov_rot, J_pos) <- a
+    sample at t (nb, cr, J: unused without has_n, has_r, has_J), released (front.release); False, nothing written: a
+    covariance is not one where its foot has a position (_not_covariance), or the sample is not released at once."""
+    if _not_covariance(p, cp) >= 0 or (has_r and _not_covariance(p, cr) >= 0):
+        return False
+    a = borrowed_field(kept, "arrays")
+    if not admitted(a[:5], t, PRIORITY):
+        return False
+    c = a[5:]
+    c[0][n] = p
+    c[2][n] = cp
+    if has_n:
+        c[1][n] = nb
+    if has_r:
+        c[3][n] = cr
+    if has_J:
+        c[4][n] = J
+    release(a[:5], t, PRIORITY, CODE, n)
+    return True
+
+
 class History:
     """The kinematics samples of the current batch of released events, stacked as the loop reads them
     (a log: one window of rows at a time, `use_rows`)."""
@@ -236,6 +306,8 @@ class History:
         self.n, self.cov_rot = Growing((F, 3), 16), Growing((F, 3, 3), 16)
         self.rot = Growing((F, 3, 3), 16)
         self.J: Growing | None = None
+        # (the at-once path's stand-ins for a sample without J_pos: a buffer and a sample of no joints, unused)
+        self.no_J, self.no_J_sample = Growing((F, 3, 0), 16), np.zeros((F, 3, 0))
         self.present = (False, False, False, False)     # n_base_sole, cov_rot, J_pos, R_base_sole of the batch's
         self._last: KinematicsSample | None = None  # the latest sample appended (None: of the latest joints, _last_q)
         self._last_q = self._last_row = None        # (the latest joints reading; its staged row)

@@ -49,7 +49,7 @@ def at_once(f, front, t, p, q_wxyz, v, w) -> bool:
             return False
     h = f.histories[CODE]
     n = h.t.n
-    call, kept, key = front.call(CODE, _at_once_kept, h.growings, n)
+    call, kept, key = front.call(_at_once_kept, h.growings, n)
     if not call(key, (kept, n, float(t), *p.tolist(), *q_wxyz.tolist(), *v.tolist(), *w.tolist())):
         return False
     for g in h.growings:
