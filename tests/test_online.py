@@ -617,3 +617,23 @@ def test_the_at_once_path_gives_the_general_paths_estimates_counts_and_refusals(
         with pytest.raises(DrsError, match=msg.replace("(", r"\(").replace(")", r"\)")):
             call()
     assert fast.stats == slow.stats                            # (nothing of them applied)
+
+
+def test_a_refused_at_once_measurement_leaves_the_batch_as_it_was(log):
+    """A late joints reading after a sample without normals or J_pos is refused and counted, and the latest sample
+    stays what it was (the batch's fields are begun by the measurement it takes, not by a refused one)."""
+    from drs_smoother.inekf.online import KinematicsSample
+    cfg = FilterConfig(variant="position-only")
+    f = OnlineFilter(log.metadata, cfg, default_initial_state(log, cfg, False), robot=log.robot_model())
+    p = np.array([[0.0, 0.1, -0.8], [0.0, -0.1, -0.8]])
+    cov = np.stack([np.eye(3) * 1e-4] * 2)
+    for i in range(3):
+        t = float(log.imu.t[i])
+        f.add_imu(t, log.imu.gyro_base[i], log.imu.accel_base[i])
+        f.add_kinematics(t, KinematicsSample(p + 1e-3 * i, None, cov, None, None))
+        f.estimate()
+    f.add_joints(0.0, log.joints.q[0])                          # late: refused
+    last = f.last_kinematics
+    assert f.stats.late_rejected == {"kinematics": 1}
+    assert last.n_base_sole is None and last.J_pos is None and last.cov_rot is None
+    np.testing.assert_array_equal(last.p_base_sole, p + 2e-3)

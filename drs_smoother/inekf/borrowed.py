@@ -51,7 +51,9 @@ def borrowed_field(typingctx, struct, name):
     field_ty = struct.field_dict[field]
 
     def codegen(context, builder, signature, args):
-        data = structref._Utils(context, builder, struct).get_data_struct(args[0])     # (numba's own accessor)
+        # (numba's own accessor of a StructRef's payload, as its getattr uses it; a numba without it fails the test
+        # of this function, tests/test_borrowed.py)
+        data = structref._Utils(context, builder, struct).get_data_struct(args[0])
         return _borrow(context, builder, field_ty, getattr(data, field))
     return field_ty(struct, name), codegen
 

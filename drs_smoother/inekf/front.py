@@ -1,14 +1,14 @@
 """The streaming calls' at-once path: a measurement released as it arrives, in one compiled call.
 
-With no tolerance (tolerance_s 0) and no recorder, once the filter is initialised, a measurement is released as
-it arrives (nothing is buffered then: the first release emptied the buffer, and every later measurement is
-released at once). Each add call then checks its time stamp against what was released (events.EventQueue's
+With no tolerance (tolerance_s 0) and no recorder, once the filter is initialised and what it buffered before is
+released, a measurement is released as it arrives (nothing is buffered from then on: a measurement is buffered only
+while others are). Each add call then checks its time stamp against what was released (events.EventQueue's
 clock), appends its values to its kind's history and its event to the batch of released events (EventBatch) in
-one compiled call of its kind (a kind's `at_once`: kinds/imu, surface, contacts and kinematics' add_joints),
-where the general path took a dozen Python calls. The compiled call changes nothing and returns False when the
-values are not the usual ones (not finite, a time stamp not after the latest release, a batch or buffer without
-room); the general path then takes the measurement, with its checks and messages (a late one is counted and
-reported there).
+one compiled call of its kind (a kind's `at_once`: kinds/imu, surface, contacts and kinematics, and kinematics'
+joints_at_once for add_joints), where the general path took a dozen Python calls. The call writes nothing and
+returns False when the values are not the usual ones (not finite, a time stamp not after the latest release, a
+batch or buffer without room, a kinematics batch of other samples); the general path then takes the measurement,
+with its checks and messages (a late one is counted and reported there).
 
 A kind's Bundle (loop_args) holds the five shared arrays (clock, batch t, kind, row, sizes: `shared`, the Bundle's
 a[:5]) and its history's buffers; it is made again when one of them is replaced (Growing.epoch: a buffer grown,
@@ -21,6 +21,7 @@ import math
 from ..numba_cache import CompiledCall, njit
 from .histories import Growing, buffers_with_room
 from .loop_args import args_type, bundle
+
 
 class Front:
     """The at-once path's shared arrays (the event queue's clock, the batch's arrays and sizes) and, per kind, its

@@ -155,7 +155,7 @@ class OnlineFilter:
         self._config_array = engine_config(config, self.noise, self.use_orientation, F)
         self._payload = tuple(m.payload for m in kinds.modules)      # (each kind's checks, looked up once)
         self._at_once_of = tuple(getattr(m, "at_once", _not_at_once) for m in kinds.modules)    # (front.py)
-        self._front: Front | None = None      # the at-once path, once initialised without tolerance and recorder
+        self._front: Front | None = None      # the at-once path: without tolerance and recorder, once all is released
         if config.contact_probability and config.contact_force_on_n is None and setup.contact_force is not None:
             try:                                            # a log's metadata.json "contact_force"
                 self._use_trigger(force_trigger(None, setup.contact_force))
@@ -468,6 +468,10 @@ class OnlineFilter:
             return
         for t, kind, payload in self.events.release(horizon):
             self._apply(t, kind, payload)
+        if self._front is None and self.tolerance_s == 0.0 and self.recorder is None:
+            # everything buffered is released (a failed release leaves the rest buffered: no front until it is
+            # released); from now on nothing is buffered (front.py)
+            self._front = Front(self.events, self._batch)
 
     def _try_initialise(self, horizon: float) -> bool:
         """Initialise once the IMU covers init_window_s (or at the end of the stream)."""
@@ -534,8 +538,6 @@ class OnlineFilter:
         self._grouped_state = (st.R, st.v, st.p, st.bias_array, st.Rf)     # registers.LoopState's fields
         self._grouped_registers = reg.loop(self._config_array, self.g, self.u_belt, self.surface.up)
         self._args.clear()
-        if self.tolerance_s == 0.0 and self.recorder is None:     # (nothing is buffered from now on: front.py)
-            self._front = Front(self.events, self._batch)
 
     def _streams(self) -> tuple:
         """Each kind's arrays as the compiled functions read them (streams[code]); the loop's are kept in its LoopArgs

@@ -190,11 +190,8 @@ def joints_at_once(f, front, t, q) -> bool:
     if not (flags.c_contiguous and flags.writeable and flags.aligned):
         return False
     n = h.p.n
-    J_shape = (h.F, 3, q.shape[0])
-    if n == 0:
-        h._begin_batch(ALL_PRESENT, J_shape)
-    elif h.present != ALL_PRESENT or h.J.buffer.shape[1:] != J_shape:
-        return False
+    if h.present != ALL_PRESENT or h.J.buffer.shape[1:] != (h.F, 3, q.shape[0]):
+        return False                    # (a batch of other samples, or its first reading: the general path begins it)
     out = (h.p, h.n, h.cov_pos, h.cov_rot, h.J, h.rot)
     call, kept, key = front.call(_joints_at_once_kept, out, n, h.chain_and_work)
     if not call(key, (kept, n, float(t), q)):
@@ -247,10 +244,8 @@ def at_once(f, front, t, sample) -> bool:
     if h.q is not None and h.q.n:                   # (joints readings left to stage: rows in order)
         return False
     n = h.p.n
-    if n == 0:
-        h._begin_batch(present, None if J is None else J.shape)
-    elif present != h.present or (J is not None and J.shape != h.J.buffer.shape[1:]):
-        return False
+    if present != h.present or (J is not None and J.shape != h.J.buffer.shape[1:]):
+        return False                    # (a batch of other samples, or the first of their kind: the general path)
     if J is None:
         J_rows, J_sample = h.no_J, h.no_J_sample
     else:
