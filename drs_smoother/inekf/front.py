@@ -18,14 +18,13 @@ from __future__ import annotations
 
 import math
 
-from ..numba_cache import CompiledCall, njit
-from .histories import Growing, buffers_with_room
-from .loop_args import args_type, bundle
+from ..numba_cache import njit
+from .histories import KeptBundle
 
 
 class Front:
-    """The at-once path's shared arrays (the event queue's clock, the batch's arrays and sizes) and, per kind, its
-    compiled call and its kept Bundle."""
+    """The at-once path's shared arrays (the event queue's clock, the batch's arrays and sizes) and, per compiled
+    at-once function, its KeptBundle."""
 
     def __init__(self, events, batch):
         self.events, self.batch = events, batch
@@ -34,17 +33,16 @@ class Front:
     def call(self, compiled, growings: tuple, n: int, extra: tuple = ()) -> tuple:
         """(the CompiledCall of a kind's compiled at-once function, its Bundle, the Bundle's type: the call's key)
         with room for row n in the history's growings: the Bundle holds the shared arrays, then extra (arrays the
-        call keeps: a chain's), then the growings' buffers; kept (per compiled function) while none is replaced and
-        it has room."""
+        call keeps: a chain's), then the growings' buffers (histories.KeptBundle; the batch grown counts as a
+        buffer replaced)."""
         kept = self._kept.get(compiled)
-        if kept is not None and kept[0] == Growing.epoch and n < kept[1]:
-            return kept[2], kept[3], kept[4]
-        room = buffers_with_room(growings, n + 1, None)
-        b = self.batch
-        arrays = bundle((self.events.clock, b.t, b.kind, b.row, b.sizes, *extra, *room[1]))
-        entry = kept[2] if kept is not None else CompiledCall(compiled)
-        self._kept[compiled] = kept = (Growing.epoch, room[2], entry, arrays, args_type(arrays))
-        return kept[2], kept[3], kept[4]
+        if kept is None:
+            kept = self._kept[compiled] = KeptBundle(compiled)
+        current = kept.kept(n + 1)          # (the usual case: the shared arrays' tuple is not built)
+        if current is None:
+            b = self.batch
+            current = kept.bundle(growings, n + 1, (self.events.clock, b.t, b.kind, b.row, b.sizes, *extra))
+        return kept.call, current[0], current[1]
 
 
 @njit(cache=True, inline="always")

@@ -235,14 +235,32 @@ class Growing:
         return self._buf
 
 
-def buffers_with_room(growings: tuple, n: int, kept: tuple | None) -> tuple:
-    """(key, buffers, room) of Growings filled row by row together (by a compiled function: key, its CompiledCall
-    key), with room for n rows: kept as it is while none was made or replaced (Growing.epoch) and it has room."""
-    if kept is not None and kept[0] == Growing.epoch and n <= kept[2]:
-        return kept
-    for g in growings:
-        g.reserve(n)
-    return Growing.epoch, tuple(g.buffer for g in growings), min(len(g.buffer) for g in growings)
+class KeptBundle:
+    """A compiled function called with Growings' buffers (filled row by row together) in one Bundle (loop_args), and
+    its CompiledCall: the Bundle of (before, the buffers, after) is kept while none was made or replaced
+    (Growing.epoch) and they have room for the rows asked."""
+
+    def __init__(self, compiled):
+        self.call = CompiledCall(compiled)
+        self._kept = None                   # (Growing.epoch, room, Bundle, its numba type)
+
+    def kept(self, n: int) -> tuple | None:
+        """(the kept Bundle, its numba type) while it holds and has room for n rows; None: to be made (bundle)."""
+        kept = self._kept
+        if kept is not None and kept[0] == Growing.epoch and n <= kept[1]:
+            return kept[2], kept[3]
+        return None
+
+    def bundle(self, growings: tuple, n: int, before: tuple = (), after: tuple = ()) -> tuple:
+        """(the Bundle, its numba type: the call's key), with room for n rows in the growings."""
+        kept = self.kept(n)
+        if kept is not None:
+            return kept
+        for g in growings:
+            g.reserve(n)
+        arrays = bundle((*before, *(g.buffer for g in growings), *after))
+        self._kept = kept = (Growing.epoch, min(len(g.buffer) for g in growings), arrays, args_type(arrays))
+        return kept[2], kept[3]
 
 
 @njit(cache=True)
@@ -276,9 +294,7 @@ class SurfaceHistory:
         # 'up' (against gravity); without gravity (the relative form: relative.py) the surface frame's z axis
         self.up = -g / n if n > 0 else np.array([0.0, 0.0, 1.0])
         self._cache = None
-        self._append = CompiledCall(surface_append_kept)
-        self._kept = None                                   # append_values' buffers_with_room
-        self._bundle = None                                 # (its buffers as a Bundle, the Bundle's numba type)
+        self._append = KeptBundle(surface_append_kept)
         self.growings = (self.t, self.R, self.p, self.v, self.w, self.n_sum)     # (surface_append's order)
 
     def append(self, t: float, p, q_wxyz, v, w) -> None:
@@ -290,11 +306,8 @@ class SurfaceHistory:
         """One sample as 13 floats: p (3), q_wxyz (4), v (3), w (3) (the compiled surface_append)."""
         out = self.growings
         n = out[0].n
-        kept = buffers_with_room(out, n + 1, self._kept)
-        if kept is not self._kept:
-            buffers = bundle(kept[1])
-            self._kept, self._bundle = kept, (buffers, args_type(buffers))
-        self._append(self._bundle[1], (self._bundle[0], n, float(t), *values))
+        buffers, key = self._append.bundle(out, n + 1)
+        self._append.call(key, (buffers, n, float(t), *values))
         g0, g1, g2, g3, g4, g5 = out
         g0.n = g1.n = g2.n = g3.n = g4.n = g5.n = n + 1
 

@@ -23,13 +23,11 @@ from ..contact_models.columns import columns_step
 from ..contact_models.support_foot import REINIT, SWITCH, support_step
 from ..contact_models import contact_probability as cp
 from ...chain import kept_work, sole_measurements_rows
-from ...numba_cache import CompiledCall
 from ..inputs import joint_kinematics
-from ..histories import (Growing, buffers_with_room, foot_velocity_at, smoothed_normal, surface_values,
+from ..histories import (Growing, KeptBundle, foot_velocity_at, smoothed_normal, surface_values,
                          surface_velocity_field)
 from ..borrowed import borrowed_field
 from ..front import admitted, release
-from ..loop_args import args_type, bundle
 from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONTACT_VAR, C_ENCODER, C_FORCE_GAP,
                          C_FORCE_OFF, C_FORCE_ON, C_FV_GAP, C_MULTI, C_REANCHOR, C_SLIP_DENSITY, C_SLIP_SPEED,
                          C_SMOOTHING, C_STANCE_SPEED, C_SURF_STD, C_TILT_VAR, C_TOUCH_SPEED, C_USE_ORIENT, C_USE_VD,
@@ -186,8 +184,7 @@ def joints_at_once(f, front, t, q) -> bool:
     if robot is None or type(q) is not np.ndarray or not (q.dtype is FLOAT64 or q.dtype == FLOAT64) or \
             q.shape != (robot.nq,) or (h.q is not None and h.q.n):      # (readings left to stage: rows in order)
         return False
-    flags = q.flags
-    if not (flags.c_contiguous and flags.writeable and flags.aligned):
+    if not _c_arrays(q):
         return False
     n = h.p.n
     if h.present != ALL_PRESENT or h.J.buffer.shape[1:] != (h.F, 3, q.shape[0]):
@@ -310,11 +307,10 @@ class History:
         self.robot, self.encoder_std_rad = f.robot, f.noise.get("encoder", 0.0)
         self._chain = () if f.robot is None else (*f.robot.chain_arrays(), float(self.encoder_std_rad) ** 2)
         # (the chain's arrays and var_q, then chain.kept_work's: the compiled chain kinematics' lasting arguments)
-        self.chain_and_work = () if f.robot is None else (*self._chain, *kept_work(len(self._chain[0]), F, f.robot.nq))
+        self._work = () if f.robot is None else kept_work(len(self._chain[0]), F, f.robot.nq)
+        self.chain_and_work = (*self._chain, *self._work)
         self.q: Growing | None = None               # joints readings whose kinematics are not computed yet
-        self._chain_call = CompiledCall(sole_measurements_kept)
-        self._kept = None                           # stage's buffers_with_room
-        self._bundle = None                         # (the chain's arrays and those buffers, its numba type)
+        self._chain_call = KeptBundle(sole_measurements_kept)      # (stage's)
 
     @property
     def last(self) -> KinematicsSample | None:
@@ -354,13 +350,8 @@ class History:
         k, n = self.q.n, self.p.n
         self.q.n = 0
         out = (self.p, self.n, self.cov_pos, self.cov_rot, self.J, self.rot)
-        kept = buffers_with_room(out, n + k, self._kept)
-        if kept is not self._kept:
-            chain, work = self.chain_and_work[:-2], self.chain_and_work[-2:]
-            kept_arrays = bundle((*chain, *kept[1], *work))
-            self._bundle = (kept_arrays, args_type(kept_arrays))
-        self._kept = kept
-        self._chain_call(self._bundle[1], (self.q.buffer[:k], n, self._bundle[0]))
+        kept, key = self._chain_call.bundle(out, n + k, self._chain, self._work)
+        self._chain_call.call(key, (self.q.buffer[:k], n, kept))
         for g in out:
             g.n = n + k
         if self._last is None and self._last_q is not None:
