@@ -27,17 +27,20 @@ def preintegrate(params: gtsam.PreintegrationParams, bias: gtsam.imuBias.Constan
     n = len(t)
     i0 = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
     i1 = min(max(int(np.searchsorted(t, t1, side="left")), i0 + 1), n)   # samples i0 .. i1 - 1 start a step
-    ts = t[i0:i1 + 1].tolist()                         # plain floats: the steps' times as the loop below adds them
-    j = np.minimum(np.arange(i0 + 1, i1 + 1), n - 1)   # each step's second reading (the last one held)
-    a_mid, w_mid = 0.5 * (accel[i0:i1] + accel[j]), 0.5 * (gyro[i0:i1] + gyro[j])
-    tau = t0
-    for m in range(i1 - i0):
-        if tau >= t1 - 1e-12:
+    hi = min(i1 + 1, n)
+    a, w = accel[i0:hi], gyro[i0:hi]
+    a_mid, w_mid = 0.5 * (a[:-1] + a[1:]), 0.5 * (w[:-1] + w[1:])
+    ends = t[i0 + 1:hi].tolist()                        # each step's end: the next sample's time (plain floats)
+    if hi == i1:                                        # the last sample starts a step: its reading held to t1
+        a_mid, w_mid = np.vstack((a_mid, a[-1:])), np.vstack((w_mid, w[-1:]))
+        ends.append(t1)
+    tau, stop = t0, t1 - 1e-12
+    for a_m, w_m, end in zip(a_mid, w_mid, ends):
+        if tau >= stop:
             break
-        nxt = ts[m + 1] if i0 + m + 1 < n else t1
-        dt = min(nxt, t1) - tau
+        dt = min(end, t1) - tau
         if dt > 0:
-            pim.integrateMeasurement(a_mid[m], w_mid[m], dt)   # GTSAM's order: acc, omega, dt
+            pim.integrateMeasurement(a_m, w_m, dt)      # GTSAM's order: acc, omega, dt
         tau += dt
     return pim
 
