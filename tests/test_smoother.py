@@ -354,6 +354,46 @@ def test_levenberg_marquardt_damps_steps_that_increase_the_error():
     assert abs(lm.atVector(0)[0] - out.atVector(0)[0]) < 1e-6
 
 
+def test_the_batch_solve_falls_back_to_the_multifrontal_solve_then_metis_then_qr():
+    """The batch smoother's linear solve: sequential Cholesky on the kept ordering (GTSAM's own, the
+    multifrontal solve's within 1e-9), and where GTSAM finds an elimination indeterminate (a RuntimeError) the
+    multifrontal solve on the same ordering, then a METIS ordering, then QR: each GTSAM's to the last bit."""
+    from drs_smoother.smoother.batch import _solve, prepare
+    kg, _, _ = prepare(simulate(SimConfig(duration_s=2.0, seed=3))[0], SmootherConfig(), None)
+    lin = kg.graph.linearize(kg.values)
+    ordering = gtsam.Ordering.ColamdGaussianFactorGraph(lin)
+    keys = list(kg.values.keys())
+
+    def stacked(delta):
+        return np.concatenate([delta.at(k) for k in keys])
+
+    class Failing(gtsam.GaussianFactorGraph):
+        """The same factors; its first `optimize_failures` optimize calls and every sequential elimination fail."""
+
+        def __init__(self, optimize_failures):
+            super().__init__()
+            self.push_back(lin)
+            self.left = optimize_failures
+
+        def eliminateSequential(self, *args, **kwargs):
+            raise RuntimeError("indeterminate (test)")
+
+        def optimize(self, *args):
+            if self.left > 0:
+                self.left -= 1
+                raise RuntimeError("indeterminate (test)")
+            return super().optimize(*args)
+
+    multifrontal = stacked(lin.optimize(ordering))
+    assert np.array_equal(stacked(_solve(lin, ordering)), stacked(lin.eliminateSequential(ordering).optimize()))
+    assert np.allclose(stacked(_solve(lin, ordering)), multifrontal, rtol=1e-9, atol=1e-12)
+    assert np.array_equal(stacked(_solve(Failing(0), ordering)), multifrontal)
+    metis = stacked(lin.optimize(gtsam.Ordering.MetisGaussianFactorGraph(lin)))
+    assert np.array_equal(stacked(_solve(Failing(1), ordering)), metis)
+    qr = stacked(lin.eliminateMultifrontal(function=gtsam.EliminateQR).optimize())
+    assert np.array_equal(stacked(_solve(Failing(2), ordering)), qr)
+
+
 def test_batch_converges_on_the_test_logs_within_15_iterations(seed_runs):
     for seed in (1, 2, 3):
         s = seed_runs.batch(seed).stats

@@ -2,7 +2,7 @@
 
 Why not GTSAM's own optimisers: with Python CustomFactors they cost time proportional
 to the whole Values per factor (quadratic in the log length); `graph.linearize` +
-`GaussianFactorGraph.optimize` + `retract` from Python stays linear. The damping is
+a sequential Cholesky solve of the linearised graph (`_solve`) + `retract` from Python stays linear. The damping is
 GTSAM's (a sqrt(lambda) I prior on every variable added to the linearised graph).
 """
 from __future__ import annotations
@@ -104,13 +104,19 @@ def _damped(lin: gtsam.GaussianFactorGraph, dims: dict, lam: float) -> gtsam.Gau
 
 def _solve(lin: gtsam.GaussianFactorGraph, ordering: gtsam.Ordering | None = None) -> gtsam.VectorValues:
     """Sequential Cholesky elimination (COLAMD, or the given ordering: GTSAM's own COLAMD of the same structure,
-    kept between iterations; on the keyframe chain 0.7-0.85x the multifrontal solve's time, the same solution
-    within 2e-10); on a numerically indeterminate elimination (a weakly
-    anchored graph: large position priors) once more with a METIS ordering, then by QR (slower,
-    but it does not square the condition number: the flat feet's 1 mrad factors beside a 30 m
-    position prior)."""
+    kept between iterations; on the keyframe chain 0.7-0.85x the multifrontal solve's time, the same estimates
+    within 3e-9 m where both solve, and numerically indeterminate less often: never on 25 logs from the smoother's own start where
+    the multifrontal solve was, 7-12 times each, on the three without foot_velocity.csv); on a numerically
+    indeterminate elimination (a weakly anchored graph: large position priors) the multifrontal solve on the same
+    ordering (its pivots are checked per clique, the sequential ones per variable), then a METIS ordering, then QR
+    (slower, but it does not square the condition number: the flat feet's 1 mrad factors beside a 30 m position
+    prior)."""
     try:
         return (lin.eliminateSequential() if ordering is None else lin.eliminateSequential(ordering)).optimize()
+    except RuntimeError:
+        pass
+    try:
+        return lin.optimize() if ordering is None else lin.optimize(ordering)
     except RuntimeError:
         pass
     try:
