@@ -15,6 +15,7 @@ import signal
 import sys
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -54,9 +55,13 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) ->
                           progress=progress)
     write_simulation(log, extra, out / "log")
     init = seed_initial_errors(log, FilterConfig())
-    peers = peers_in_background(log, init)
+    peers: PeersInBackground | None = None
+
+    def start_peers() -> None:       # after our first filter run: with an empty cache that run builds the core on
+        nonlocal peers               # both cores, and GTSAM's estimators running meanwhile would slow it
+        peers = peers_in_background(log, init)
     try:
-        summaries, errors = _ours(log, init, out, progress)
+        summaries, errors = _ours(log, init, out, progress, start_peers)
         progress("GTSAM's legged estimators" + ("" if peers is None else " (a worker process)"), 0.0)
         runs = _peers_task(log, init) if peers is None else peers.result()
     finally:
@@ -90,10 +95,11 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) ->
     return summaries
 
 
-def _ours(log, init: InitialState, out: Path, progress) -> tuple[dict, dict]:
-    """The three filter variants and the two smoothers: their estimates written; (summaries, errors) by name."""
+def _ours(log, init: InitialState, out: Path, progress, after_first: Callable[[], None]) -> tuple[dict, dict]:
+    """The three filter variants and the two smoothers: their estimates written; (summaries, errors) by name.
+    after_first() is called once the first variant's filter has run."""
     summaries, errors = {}, {}
-    for variant in VARIANTS:
+    for n, variant in enumerate(VARIANTS):
         cfg = FilterConfig(variant=variant)
         res = run_filter(log, cfg, seed_initial_errors(log, cfg),
                          progress=lambda s, f, v=variant: progress(f"filter {v}", f))
@@ -101,6 +107,8 @@ def _ours(log, init: InitialState, out: Path, progress) -> tuple[dict, dict]:
         _write(est, out, variant, "filter", {"variant": variant})
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
+        if n == 0:
+            after_first()
     for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
                                                              progress=lambda _, f: progress("fixed-lag smoother", f))),
                       ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
