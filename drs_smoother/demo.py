@@ -15,7 +15,6 @@ import signal
 import sys
 import time
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -55,13 +54,9 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) ->
                           progress=progress)
     write_simulation(log, extra, out / "log")
     init = seed_initial_errors(log, FilterConfig())
-    peers: PeersInBackground | None = None
-
-    def start_peers() -> None:       # after our first filter run: with an empty cache that run builds the core on
-        nonlocal peers               # both cores, and GTSAM's estimators running meanwhile would slow it
-        peers = peers_in_background(log, init)
+    peers = peers_in_background(log, init)
     try:
-        summaries, errors = _ours(log, init, out, progress, start_peers)
+        summaries, errors = _ours(log, init, out, progress)
         progress("GTSAM's legged estimators" + ("" if peers is None else " (a worker process)"), 0.0)
         runs = _peers_task(log, init) if peers is None else peers.result()
     finally:
@@ -95,11 +90,10 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) ->
     return summaries
 
 
-def _ours(log, init: InitialState, out: Path, progress, after_first: Callable[[], None]) -> tuple[dict, dict]:
-    """The three filter variants and the two smoothers: their estimates written; (summaries, errors) by name.
-    after_first() is called once the first variant's filter has run."""
+def _ours(log, init: InitialState, out: Path, progress) -> tuple[dict, dict]:
+    """The three filter variants and the two smoothers: their estimates written; (summaries, errors) by name."""
     summaries, errors = {}, {}
-    for n, variant in enumerate(VARIANTS):
+    for variant in VARIANTS:
         cfg = FilterConfig(variant=variant)
         res = run_filter(log, cfg, seed_initial_errors(log, cfg),
                          progress=lambda s, f, v=variant: progress(f"filter {v}", f))
@@ -107,8 +101,6 @@ def _ours(log, init: InitialState, out: Path, progress, after_first: Callable[[]
         _write(est, out, variant, "filter", {"variant": variant})
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
-        if n == 0:
-            after_first()
     for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
                                                              progress=lambda _, f: progress("fixed-lag smoother", f))),
                       ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,

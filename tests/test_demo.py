@@ -36,31 +36,11 @@ def test_the_demos_peers_in_a_worker_process_give_what_a_run_in_turn_gives(tmp_p
     assert outputs["in turn"] == outputs["worker"]
 
 
-def test_the_peers_start_after_our_first_filter_run(tmp_path, monkeypatch):
-    """With an empty cache our first filter run builds the compiled core on both cores: the peers' worker starts
-    once it has returned, not beside it."""
-    events = []
-    run_filter = demo.run_filter
-
-    def recording_filter(*args, **kwargs):
-        events.append("filter")
-        return run_filter(*args, **kwargs)
-
-    def recording_peers(log, init):
-        events.append("peers")
-        return None                          # then they run in turn, after ours
-    monkeypatch.setattr(demo, "run_filter", recording_filter)
-    monkeypatch.setattr(demo, "peers_in_background", recording_peers)
-    demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
-    assert events[:2] == ["filter", "peers"] and events.count("peers") == 1 and events.count("filter") == 3
-
-
 def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
     """Our estimators fail while the peers run in the worker: the demo raises at once and the worker is ended."""
     started = []
 
-    def failing(log, init, out, progress, after_first):
-        after_first()                        # the peers' worker starts after our first filter run
+    def failing(*args):
         raise RuntimeError("our estimators failed")
 
     monkeypatch.setattr(demo, "peers_in_background", _recording(started))
