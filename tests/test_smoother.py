@@ -394,6 +394,38 @@ def test_the_batch_solve_falls_back_to_the_multifrontal_solve_then_metis_then_qr
     assert np.array_equal(stacked(_solve(Failing(2), ordering)), qr)
 
 
+def test_the_log_s_kinematics_are_computed_once_for_a_front_end_and_its_smoothers(monkeypatch):
+    """front_end_run keeps the kinematics it computed in its result, and the smoothers given it take them: one
+    computation of the log's kinematics for the front end and both smoothers (the study's trial), one for the
+    bias choice's two runs and the smoother after them (the command line's smooth), the estimates the same."""
+    from drs_smoother.bias_choice import choose_bias_model
+    from drs_smoother.inekf import inputs
+    from drs_smoother.smoother import batch
+    from drs_smoother.smoother.batch import front_end_config, front_end_run
+    from drs_smoother.smoother.fixed_lag import smooth_fixed_lag
+    log = simulate(SimConfig(duration_s=3.0, seed=4))[0]
+    config = SmootherConfig()
+    alone = smooth_batch(log, config, covariances=False), smooth_fixed_lag(log, config, 1.0, covariances=False)
+    calls, original = [], inputs.kinematics_from_log
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return original(*args, **kwargs)
+    monkeypatch.setattr(batch, "kinematics_from_log", counted)
+    front = front_end_run(log, config.filter, None)
+    assert front.kinematics is not None and len(calls) == 1
+    shared = (smooth_batch(log, config, covariances=False, front=front),
+              smooth_fixed_lag(log, config, 1.0, covariances=False, front=front))
+    assert len(calls) == 1
+    for a, b in zip(alone, shared):
+        assert np.array_equal(a.p, b.p) and np.array_equal(a.R, b.R) and np.array_equal(a.v, b.v)
+    monkeypatch.setattr(inputs, "kinematics_from_log", counted)
+    calls.clear()
+    choice = choose_bias_model(log, front_end_config(config.filter), states_at_kinematics=True)
+    smooth_batch(choice.log, SmootherConfig(filter=choice.config), choice.init, covariances=False, front=choice.result)
+    assert len(calls) == 1 and choice.result.kinematics is not None
+
+
 def test_batch_converges_on_the_test_logs_within_15_iterations(seed_runs):
     for seed in (1, 2, 3):
         s = seed_runs.batch(seed).stats

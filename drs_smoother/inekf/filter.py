@@ -78,6 +78,9 @@ class FilterResult(TrajectoryResult):
     P0: np.ndarray | None = None   # (M, n, n) the initial covariance (reported layout)
     # with states_at_kinematics: (J, F) the measured contacts' probability (FilterConfig.contact_probability; 1 else)
     p_contact: np.ndarray | None = None
+    # with states_at_kinematics and a precomputed inputs.Kinematics given: that (a smoother given this run as its
+    # front end takes it instead of computing the log's kinematics again)
+    kinematics: object = None
 
 
 def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
@@ -112,16 +115,18 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
                             config.cov_every if config.std_every is None else config.std_every)
     f = OnlineFilter(log.metadata.setup(), config, init, outputs=outputs)
     f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
-    return filter_result(log, outputs, f, init)
+    return filter_result(log, outputs, f, init, kinematics if states_at_kinematics else None)
 
 
-def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState) -> FilterResult:
-    """The FilterResult of a log that went through f, which kept `out`."""
+def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState,
+                  kinematics=None) -> FilterResult:
+    """The FilterResult of a log that went through f, which kept `out` (kinematics: the precomputed
+    inputs.Kinematics it ran on, kept in the result)."""
     steps = f.contacts.recorded_steps(out) if out.at_kinematics else None
     return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out.std, log.imu.t[out.std_idx],
                         log.imu.t[out.cov_idx], out.P,
                         out.support, f.stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
-                        init.P0, out.st_p_contact if out.at_kinematics else None)
+                        init.P0, out.st_p_contact if out.at_kinematics else None, kinematics)
 
 
 def feed_log(f: OnlineFilter, log: WalkingLog, kin) -> None:

@@ -150,7 +150,7 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
     t0 = time.perf_counter()
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
-    kin = kinematics_from_log(log, noise["encoder"])
+    kin = front_end_kinematics(log, noise, front)
     if init is None:
         init = default_initial_state(log, config.filter, estimates_bias(log.metadata, config.filter))
     timing["kinematics_s"] = time.perf_counter() - t0
@@ -174,8 +174,18 @@ def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | No
             raise DrsError(f"smoother: the given front end {problem} (front_end_run of this log, configuration and "
                            "start)")
         return given
+    if kinematics is None:
+        kinematics = kinematics_from_log(log, resolve_noise(log, config)["encoder"])
     return run_filter(log, front_end_config(config), init, kinematics=kinematics, states_at_kinematics=True,
                       progress=(lambda s, f: progress("front end", f)) if progress else None)
+
+
+def front_end_kinematics(log: WalkingLog, noise: dict, front=None):
+    """The log's kinematics for a smoother: those its given front end ran on (FilterResult.kinematics: front_end_run
+    and the bias choice's runs keep them), else computed (inputs.kinematics_from_log with noise's encoder std)."""
+    if front is not None and front.kinematics is not None:
+        return front.kinematics
+    return kinematics_from_log(log, noise["encoder"])
 
 
 def front_end_config(config: FilterConfig) -> FilterConfig:

@@ -41,13 +41,13 @@ from ..errors import DrsError, SettingError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.registers import FilterOutputs
-from ..inekf.inputs import kinematics_from_log, require_contact_velocity_source
+from ..inekf.inputs import require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
 from ..streams import WalkingLog
 from ..options import Covariances, EstimatesOutput
 from ..factors.invariant_prior import invariant_prior_factor
-from .batch import SmootherResult, check_imu_noise, front_end_run, world_std
+from .batch import SmootherResult, check_imu_noise, front_end_kinematics, front_end_run, world_std
 from ..inekf.state import FilterState, sl_d
 from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, SmootherConfig, is_event
 from .stats import FixedLagStats
@@ -538,7 +538,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
     t_start = time.perf_counter()
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config.filter)
-    kin = kinematics_from_log(log, noise["encoder"])
+    kin = front_end_kinematics(log, noise, front)
     if len(kin.t) < 2:
         raise DrsError("joints.csv/feet.csv: at least two kinematics samples are needed to smooth")
     with_bias = estimates_bias(log.metadata, config.filter)
