@@ -399,6 +399,7 @@ def test_the_log_s_kinematics_are_computed_once_for_a_front_end_and_its_smoother
     computation of the log's kinematics for the front end and both smoothers (the study's trial), one for the
     bias choice's two runs and the smoother after them (the command line's smooth), the estimates the same."""
     from drs_smoother.bias_choice import choose_bias_model
+    from drs_smoother.errors import DrsError
     from drs_smoother.inekf import inputs
     from drs_smoother.smoother import batch
     from drs_smoother.smoother.batch import front_end_config, front_end_run
@@ -424,6 +425,9 @@ def test_the_log_s_kinematics_are_computed_once_for_a_front_end_and_its_smoother
     choice = choose_bias_model(log, front_end_config(config.filter), states_at_kinematics=True)
     smooth_batch(choice.log, SmootherConfig(filter=choice.config), choice.init, covariances=False, front=choice.result)
     assert len(calls) == 1 and choice.result.kinematics is not None
+    other = simulate(SimConfig(duration_s=3.5, seed=4))[0]          # a front end of another log: its kinematics unused
+    with pytest.raises(DrsError, match="kinematics samples, this log"):
+        smooth_batch(other, config, covariances=False, front=front)
 
 
 def test_batch_converges_on_the_test_logs_within_15_iterations(seed_runs):

@@ -21,7 +21,7 @@ from ..estimates import TrajectoryResult
 from ..inekf.config import FilterConfig, default_initial_state, estimates_bias, with_bias_prior
 from ..inekf.contact_models.columns import STEP_TYPES
 from ..inekf.filter import InitialState, resolve_noise, run_filter
-from ..inekf.inputs import belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
+from ..inekf.inputs import Kinematics, belt_velocity_surface, kinematics_from_log, require_contact_velocity_source
 from ..lie import quat_wxyz_to_rotation
 from ..streams import WalkingLog
 from ..options import Covariances
@@ -182,9 +182,13 @@ def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | No
 
 def front_end_kinematics(log: WalkingLog, noise: dict, front=None):
     """The log's kinematics for a smoother: those its given front end ran on (FilterResult.kinematics: front_end_run
-    and the bias choice's runs keep them), else computed (inputs.kinematics_from_log with noise's encoder std)."""
-    if front is not None and front.kinematics is not None:
-        return front.kinematics
+    and the bias choice's runs keep them) when their time stamps are this log's, else computed
+    (inputs.kinematics_from_log with noise's encoder std; a front end of another log is then told by
+    front_end_run's check)."""
+    kin = None if front is None else front.kinematics
+    stream = log.joints if log.joints is not None else log.feet
+    if isinstance(kin, Kinematics) and stream is not None and np.array_equal(kin.t, stream.t):
+        return kin
     return kinematics_from_log(log, noise["encoder"])
 
 
