@@ -179,8 +179,6 @@ def _smoother_trials(log: WalkingLog, config: StudyConfig, which: tuple[str, ...
                      init: InitialState, t_grid: np.ndarray) -> list[TrialResult]:
     """One trial of the smoothers `which` (SMOOTHERS) on one run of their front end (the kinematics and the
     InEKF, batch.front_end_run, as each would run it alone)."""
-    from .inekf.config import resolve_noise
-    from .inekf.inputs import kinematics_from_log
     from .smoother.batch import front_end_run, smooth_batch
     from .smoother.fixed_lag import smooth_fixed_lag
     from .smoother.graph import SmootherConfig
@@ -188,7 +186,7 @@ def _smoother_trials(log: WalkingLog, config: StudyConfig, which: tuple[str, ...
     scfg = SmootherConfig(filter=config.errors.filter_config())
     t0 = time.perf_counter()
     try:
-        front = front_end_run(log, scfg.filter, init, kinematics_from_log(log, resolve_noise(log, scfg.filter)["encoder"]))
+        front = front_end_run(log, scfg.filter, init)       # (it computes the log's kinematics and keeps them)
     except RuntimeError as exc:
         return [_failed(est, m, t_grid, time.perf_counter() - t0, exc) for est in which]
     shared_s = time.perf_counter() - t0

@@ -115,16 +115,6 @@ class EventBatch:
         self.t, self.kind, self.row = np.empty(capacity), np.empty(capacity, np.int64), np.empty(capacity, np.int64)
         self.sizes = np.zeros(1 + n_kinds, np.int64)
 
-    @property
-    def n(self) -> int:
-        """The number of events."""
-        return int(self.sizes[0])
-
-    @property
-    def count(self) -> np.ndarray:
-        """(kinds,) the events of each kind."""
-        return self.sizes[1:]
-
     def add(self, t: float, kind: int, row: int) -> None:
         sizes, times = self.sizes, self.t
         n = int(sizes[0])

@@ -181,10 +181,9 @@ def joints_at_once(f, front, t, q) -> bool:
     taken (the general path checks, appends and reports)."""
     h = f.histories[CODE]
     robot = f.robot
+    # (h.q: joints readings left to stage, the rows then in order only through the general path)
     if robot is None or type(q) is not np.ndarray or not (q.dtype is FLOAT64 or q.dtype == FLOAT64) or \
-            q.shape != (robot.nq,) or (h.q is not None and h.q.n):      # (readings left to stage: rows in order)
-        return False
-    if not _c_arrays(q):
+            q.shape != (robot.nq,) or (h.q is not None and h.q.n) or not _c_arrays(q):
         return False
     n = h.p.n
     if h.present != ALL_PRESENT or h.J.buffer.shape[1:] != (h.F, 3, q.shape[0]):
