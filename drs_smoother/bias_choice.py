@@ -71,12 +71,13 @@ class BiasChoice:
 
 
 def choose_bias_model(log: WalkingLog, config: FilterConfig, init: InitialState | None = None,
-                      progress=None, states_at_kinematics: bool = False) -> BiasChoice:
+                      progress=None, states_at_kinematics: bool = False, keeper=None) -> BiasChoice:
     """Run the bias-free and the bias filter on `log` (one trial; init: the caller's initial state
     without biases, None for the command line's start) and keep the one the data favour (module
     docstring). config's estimate_bias is ignored; its other settings are both runs'.
     states_at_kinematics: both runs keep them (the kept run is then a smoother's front end) and run on one
-    computation of the log's kinematics, which the kept run's result keeps (FilterResult.kinematics)."""
+    computation of the log's kinematics, which the kept run's result keeps (FilterResult.kinematics).
+    keeper: makes each run's run_filter keeper (fixed_lag.WindowStates: the kept run is a fixed-lag front end)."""
     from .inekf.filter import run_filter
     from .inekf.inputs import kinematics_from_log
     noise = resolve_noise(log, config)
@@ -85,11 +86,11 @@ def choose_bias_model(log: WalkingLog, config: FilterConfig, init: InitialState 
     free_log = log if still is None else corrected_log(log, still)
     free_cfg = replace(config, estimate_bias=False)
     free = run_filter(free_log, free_cfg, init, progress=_stage(progress, "bias-free model"), kinematics=kin,
-                      states_at_kinematics=states_at_kinematics)
+                      states_at_kinematics=states_at_kinematics, keeper=keeper() if keeper else None)
     bias_cfg = replace(config, estimate_bias=True)
     bias_init = bias_initial_state(log, bias_cfg, init, still)
     biased = run_filter(log, bias_cfg, bias_init, progress=_stage(progress, "bias model"), kinematics=kin,
-                        states_at_kinematics=states_at_kinematics)
+                        states_at_kinematics=states_at_kinematics, keeper=keeper() if keeper else None)
     ll_free, ll_bias = free.stats.innovation_log_likelihood(), biased.stats.innovation_log_likelihood()
     threshold = keep_threshold(len(log.imu.t))
     if ll_bias - ll_free > threshold:

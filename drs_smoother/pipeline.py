@@ -150,9 +150,11 @@ def _run_filter(case, log, config, init, bar):
 
 def _run_smoother(case, log, config, init, bar):
     from .smoother.batch import front_end_config, smooth_batch
-    from .smoother.fixed_lag import smooth_fixed_lag
+    from .smoother.fixed_lag import WindowStates, smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     front = None
+    smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config,
+                                     contact_huber_k=case.contact_huber_k, flat_feet=case.flat_feet)
     if case.flat_feet:              # the soles' orientations checked before any filter runs
         from .smoother.batch import sole_rotations_of
         sole_rotations_of(log, SmootherConfig(filter=config, flat_feet=True))
@@ -161,11 +163,13 @@ def _run_smoother(case, log, config, init, bar):
         from .inekf.config import default_initial_state
         if init is None:
             init = default_initial_state(log, config, False)
-        choice = choose_bias_model(log, front_end_config(config), init, progress=bar, states_at_kinematics=True)
+        windows = (None if case.smoother == SmootherMode.BATCH else
+                   (lambda: WindowStates(smoother_config, case.lag_s)))      # (the fixed-lag front end's window starts)
+        choice = choose_bias_model(log, front_end_config(config), init, progress=bar, states_at_kinematics=True,
+                                   keeper=windows)
         log, config, init, front = choice.log, choice.config, choice.init, choice.result    # the kept run: the front end
         note(choice.note())
-    smoother_config = SmootherConfig(keyframe_hz=case.keyframe_hz or SmootherConfig.keyframe_hz, filter=config,
-                                     contact_huber_k=case.contact_huber_k, flat_feet=case.flat_feet)
+        smoother_config = replace(smoother_config, filter=config)
     if case.smoother == SmootherMode.BATCH:
         result = smooth_batch(log, smoother_config, init, covariances=case.covariances, progress=bar, front=front)
     else:

@@ -180,13 +180,15 @@ def _smoother_trials(log: WalkingLog, config: StudyConfig, which: tuple[str, ...
     """One trial of the smoothers `which` (SMOOTHERS) on one run of their front end (the kinematics and the
     InEKF, batch.front_end_run, as each would run it alone)."""
     from .smoother.batch import front_end_run, smooth_batch
-    from .smoother.fixed_lag import smooth_fixed_lag
+    from .smoother.fixed_lag import WindowStates, smooth_fixed_lag
     from .smoother.graph import SmootherConfig
     (m,) = trials
     scfg = SmootherConfig(filter=config.errors.filter_config())
     t0 = time.perf_counter()
     try:
-        front = front_end_run(log, scfg.filter, init)       # (it computes the log's kinematics and keeps them)
+        # (it computes the log's kinematics and keeps them, and the fixed-lag windows' first states)
+        front = front_end_run(log, scfg.filter, init,
+                              keeper=WindowStates(scfg, config.lag_s) if "fixed-lag" in which else None)
     except RuntimeError as exc:
         return [_failed(est, m, t_grid, time.perf_counter() - t0, exc) for est in which]
     shared_s = time.perf_counter() - t0

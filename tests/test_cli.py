@@ -489,7 +489,7 @@ def test_replay_filter_json(logs, capsys):
     assert per_stream == streams["all"]["n"] and per_stream + rep["warmup_n"] == _n_measurements(log)
     assert 0.9 < rep["warmup_s"] < 1.5                             # the 1 s initialisation window
     a = streams["all"]
-    assert 0 < a["mean"] <= a["p99"] <= a["max"] < 1.0
+    assert 0 < a["mean"] <= a["max"] and 0 < a["p99"] <= a["max"] < 1.0   # (one stall of a shared host: mean > p99)
 
 
 def test_replay_tiny_deadline_reports_misses(logs, capsys):

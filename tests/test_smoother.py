@@ -599,3 +599,83 @@ def test_the_fixed_lag_window_settings_are_checked():
                              (dict(fixed_lag_restart_chunk=1), "restart_chunk must be at least 2")):
         with pytest.raises(DrsError, match=pattern):
             OnlineFixedLag(log.metadata, SmootherConfig(**setting), 1.0, robot=log.robot_model())
+
+
+class _EveryStop:
+    """A run_filter keeper that reads the ring back at its stops (and at the end, rows it no longer holds)."""
+
+    def __init__(self, ring: int, stops):
+        self.ring, self.rows, self.read, self.missed = ring, np.asarray(stops, int), {}, []
+
+    def start(self, log, kin_t):
+        return self.ring, self.rows
+
+    def at_stop(self, j, outputs, f):
+        st, si, columns = outputs.ring_state(j)
+        self.read[j] = (st, si, columns, f.contacts.column_feet(st, f.registers))
+
+    def at_end(self, outputs, f):
+        self.missed = [j for j in self.rows if outputs.ring_state(int(j)) is None]
+
+
+@pytest.mark.parametrize("kw", [dict(contacts="all"), dict(flat_feet=True, estimate_bias=False)])
+def test_the_ring_holds_the_filters_whole_state_after_each_kinematics_sample(kw):
+    """FilterOutputs.ring_state(j): trial 0's state after kinematics row j as the streaming filter holds it then
+    (every contact column, the biases, a flat foot's column, the full covariance), bit for bit, and the registers
+    the contact model reads (the feet of its columns); a row the ring has since overwritten is None."""
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.inekf.config import estimates_bias
+    from drs_smoother.inekf.filter import run_filter
+    from drs_smoother.inekf.inputs import kinematics_from_log
+    from drs_smoother.inekf.online import OnlineFilter
+    from drs_smoother.inekf.registers import FilterOutputs
+    log = simulate(SimConfig(duration_s=4.0, seed=5))[0]
+    cfg = FilterConfig(**kw)
+    kin = kinematics_from_log(log, log.metadata.noise.get("encoder", 0.0))
+    stops = np.arange(40, len(kin.t), 97)
+    keeper = _EveryStop(50, stops)
+    run_filter(log, cfg, kinematics=kin, keeper=keeper)
+    assert keeper.missed == list(stops[:-1])           # 50 rows: only the last stop's is still in the ring
+    outputs = FilterOutputs(len(log.imu.t), len(kin.t), 1, estimates_bias(log.metadata, cfg), 10 ** 9, False,
+                            len(log.foot_names))
+    f, seen = OnlineFilter(log.metadata, cfg, outputs=outputs), {}
+    f.run_log(log, kin, stops=stops, on_stop=lambda j: seen.update({j: (f.state.copy(), f.contacts.column_feet(
+        f.state, f.registers))}))
+    widths = set()
+    for j in stops:
+        st, si, columns, feet = keeper.read[j]
+        ref, ref_feet = seen[j]
+        for name in ("R", "v", "p", "d", "P"):
+            assert np.array_equal(getattr(st, name), getattr(ref, name)), (j, name)
+        assert (st.bias is None) == (ref.bias is None) and (st.bias is None or np.array_equal(st.bias, ref.bias))
+        assert st.n_rotations == ref.n_rotations and feet == ref_feet
+        widths.add(st.d.shape[1])
+    assert len(widths) > 1 if kw.get("contacts") == "all" else widths == {2}    # columns come and go; the flat foot's
+
+
+@pytest.mark.parametrize("kw", [{}, dict(contacts="all", estimate_bias=False)])
+def test_the_fixed_lag_smoothers_front_end_runs_once(monkeypatch, kw):
+    """The fixed-lag smoother's own front end copies the windows' first states while it runs (WindowStates):
+    the smoother does not run it a second time, and its estimates are those of the second run's states, bit for
+    bit; a state the ring no longer held leaves it to the second run (the same estimates)."""
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.inekf.online import OnlineFilter
+    from drs_smoother.smoother import fixed_lag
+    from drs_smoother.smoother.batch import front_end_run
+    log = simulate(SimConfig(duration_s=6.0, seed=4))[0]
+    cfg = SmootherConfig(filter=FilterConfig(**kw))
+    runs = []
+    run_log = OnlineFilter.run_log
+    monkeypatch.setattr(OnlineFilter, "run_log", lambda self, *a, **k: (runs.append(1), run_log(self, *a, **k))[1])
+    once = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
+    assert len(runs) == 1 and once.front.kept.complete and len(once.front.kept.states) == once.stats.restarts > 4
+    runs.clear()
+    twice = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False, front=front_end_run(log, cfg.filter, None))
+    assert len(runs) == 2
+    assert np.array_equal(once.p, twice.p) and np.array_equal(once.R, twice.R) and np.array_equal(once.v, twice.v)
+    start = fixed_lag.WindowStates.start
+    monkeypatch.setattr(fixed_lag.WindowStates, "start", lambda self, lg, t: (8, start(self, lg, t)[1]))
+    runs.clear()
+    short = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
+    assert len(runs) == 2 and not short.front.kept.complete
+    assert np.array_equal(short.p, twice.p) and np.array_equal(short.R, twice.R)

@@ -81,16 +81,20 @@ class FilterResult(TrajectoryResult):
     # with states_at_kinematics and a precomputed inputs.Kinematics given: that (a smoother given this run as its
     # front end takes it instead of computing the log's kinematics again)
     kinematics: object = None
+    kept: object = None      # with a keeper: it, after the run (what it copied of the run's states)
 
 
 def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: InitialState | None = None,
                progress: Callable[[str, float], None] | None = None, kinematics=None,
-               states_at_kinematics: bool = False) -> FilterResult:
+               states_at_kinematics: bool = False, keeper=None) -> FilterResult:
     """Run the InEKF over a log for one or more trials (init's leading axis): the log's measurements
     in time order through OnlineFilter's compiled event loop.
 
     kinematics: a precomputed inputs.Kinematics of this log (the smoother shares it);
-    states_at_kinematics: also keep the state after each kinematics sample (the smoother's keyframes).
+    states_at_kinematics: also keep the state after each kinematics sample (the smoother's keyframes);
+    keeper: what copies whole states while the run goes (fixed_lag.WindowStates: start(log, kin_t) -> (a ring
+    length, kinematics rows), at_stop(j, outputs, filter), at_end(outputs, filter)): the run keeps trial 0's
+    latest states in a ring of that length (registers.FilterOutputs) and stops after those rows for it.
     A log with aruco.csv must have had its v~d source chosen (sources.resolve_camera)."""
     require_contact_velocity_source(log)
     noise = resolve_noise(log, config)
@@ -111,11 +115,17 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
     elif with_bias:
         init = with_bias_prior(init, config)
     M, N, J = init.R.shape[0], len(log.imu.t), len(kin.t)
+    ring, stops = keeper.start(log, kin.t) if keeper is not None else (0, None)
     outputs = FilterOutputs(N, J, M, with_bias, config.cov_every, states_at_kinematics, len(log.foot_names),
-                            config.cov_every if config.std_every is None else config.std_every)
+                            config.cov_every if config.std_every is None else config.std_every, ring)
     f = OnlineFilter(log.metadata.setup(), config, init, outputs=outputs)
-    f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None)
-    return filter_result(log, outputs, f, init, kinematics if states_at_kinematics else None)
+    f.run_log(log, kin, progress=(lambda x: progress("filter", x)) if progress else None, stops=stops,
+              on_stop=(lambda j: keeper.at_stop(j, outputs, f)) if keeper is not None else None)
+    if keeper is not None:
+        keeper.at_end(outputs, f)
+    res = filter_result(log, outputs, f, init, kinematics if states_at_kinematics else None)
+    res.kept = keeper
+    return res
 
 
 def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState,

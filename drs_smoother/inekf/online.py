@@ -280,12 +280,7 @@ class OnlineFilter:
                                                          "feet.csv with F_qw..F_qz)")
         if kin.n_feet != self.F:
             raise DrsError(f"run_log: kinematics for {kin.n_feet} feet, the metadata names {self.F}")
-        self.use_force_thresholds_of(log)
-        imu = log.imu
-        self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
-        self._start(self._init if self._init is not None else self._attitude_init(
-            imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s],
-            log.camera_pose is not None and len(log.camera_pose.t) > 0), float(imu.t[0]))
+        self.start_log(log)
         for h in self.histories:
             h.begin_log(log, kin)
         stamps = [t for m in self.kinds.modules if (t := m.log_times(log, kin.t)) is not None and len(t)]
@@ -314,6 +309,16 @@ class OnlineFilter:
                 progress((w + 1) / 40)
         kinematics.use_rows(None)
         self.events.done = (t_last, 2)
+
+    def start_log(self, log) -> None:
+        """Initialise as the log runner does at a log's first IMU sample (run_log; also a caller that takes the
+        states of a run of this filter over the log from elsewhere: OnlineFixedLag.run_log)."""
+        self.use_force_thresholds_of(log)
+        imu = log.imu
+        self._imu_span = (float(imu.t[0]), float(imu.t[-1]))
+        self._start(self._init if self._init is not None else self._attitude_init(
+            imu.accel_base[imu.t <= imu.t[0] + self.config.init_window_s],
+            log.camera_pose is not None and len(log.camera_pose.t) > 0), float(imu.t[0]))
 
     def use_force_thresholds_of(self, log) -> None:
         """The contact probability's force thresholds, when the config leaves them to the log: its contact

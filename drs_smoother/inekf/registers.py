@@ -42,7 +42,7 @@ LoopRegisters = namedtuple("LoopRegisters", [
 LoopState = namedtuple("LoopState", ["R", "v", "p", "bias", "Rf"])     # Rf: the flat foot's (state.FilterState)
 LoopOutputs = namedtuple("LoopOutputs", [
     "cov_slot", "R", "v", "p", "d", "support", "b", "P", "std_slot", "std", "kin_R", "kin_v", "kin_p",
-    "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f", "st_p_contact"])
+    "st_foot", "st_action", "st_previous", "st_measure", "st_has", "st_measure_f", "st_p_contact", "ring_f", "ring_i"])
 
 
 # Python hands the groups over as plain tuples (in a loop_args.LoopArgs; numba types a plain tuple of arrays
@@ -61,7 +61,7 @@ def named_registers(t):
 @njit(cache=True)
 def named_outputs(t):
     return LoopOutputs(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
-                       t[14], t[15], t[16], t[17], t[18], t[19])
+                       t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21])
 
 
 class EngineRegisters:
@@ -136,14 +136,22 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     return c
 
 
+# the ring's rows (FilterOutputs.ring): floats [R 9, v 3, p 3, bias 6, d 3 per column, P n x n], ints [kinematics
+# row, n, columns, flat-foot rotations, where P starts in the floats, the integer registers, the contact columns' feet]
+RING_R, RING_V, RING_P, RING_B, RING_D = 0, 9, 12, 15, 21
+RING_J, RING_N, RING_K, RING_NF, RING_COV, RING_SI = 0, 1, 2, 3, 4, 5
+
+
 class FilterOutputs:
     """What the loop keeps of a run: the state after every IMU sample (N rows; the reported covariance
     every cov_every-th, its world-frame std every std_every-th), and with at_kinematics the state and the contact model's step after every
     kinematics sample (J rows; the measured contacts' probability with FilterConfig.contact_probability, else 1),
-    for M trials."""
+    for M trials. ring > 0: also trial 0's whole state (every contact column, the biases, the full covariance) and
+    the registers the contact model reads, after each of the latest `ring` kinematics samples (row j in slot
+    j % ring; ring_state reads one back), for a caller that stops the run to copy some of them."""
 
     def __init__(self, N: int, J: int, M: int, with_bias: bool, cov_every: int, at_kinematics: bool, n_feet: int,
-                 std_every: int = 1):
+                 std_every: int = 1, ring: int = 0):
         n_std = 12 + (6 if with_bias else 0)           # [R, v, p, d of the reported column (, biases)]
         self.R = np.empty((M, N, 3, 3))
         self.v, self.p, self.d = np.empty((M, N, 3)), np.empty((M, N, 3)), np.empty((M, N, 3))
@@ -167,7 +175,29 @@ class FilterOutputs:
         self.st_measure = np.zeros(J, np.bool_)
         self.st_has, self.st_measure_f = np.zeros((J, n_feet), np.bool_), np.zeros((J, n_feet), np.bool_)
         self.st_p_contact = np.ones((J, n_feet))    # the measured contacts' probability (contact_probability)
+        max_columns = n_feet + 1                    # every foot's, or the support foot's and a flat foot's
+        n_max = 9 + 3 * max_columns + 6
+        self.ring_f = np.zeros((ring, RING_D + 3 * max_columns + n_max * n_max))
+        self.ring_i = np.full((ring, RING_SI + N_INT + n_feet), -1, np.int64)
+        self.ring_i[:, RING_COV] = RING_D + 3 * max_columns
         self._loop: tuple | None = None
+
+    def ring_state(self, j: int):
+        """(the FilterState of trial 0 after kinematics row j (a flat foot's rotation not kept: NaN), its integer
+        registers, its contact columns' feet register) from the ring; None when the ring no longer (or never) held
+        row j."""
+        from .state import FilterState
+        L = self.ring_i.shape[0]
+        if L == 0 or self.ring_i[j % L, RING_J] != j:
+            return None
+        fi, ii = self.ring_f[j % L], self.ring_i[j % L]
+        n, K = int(ii[RING_N]), int(ii[RING_K])
+        c0 = int(ii[RING_COV])
+        st = FilterState(fi[RING_R:RING_V].reshape(1, 3, 3).copy(), fi[RING_V:RING_P].reshape(1, 3).copy(),
+                         fi[RING_P:RING_B].reshape(1, 3).copy(), fi[RING_D:RING_D + 3 * K].reshape(1, K, 3).copy(),
+                         fi[RING_B:RING_D].reshape(1, 6).copy() if self.b is not None else None,
+                         fi[c0:c0 + n * n].reshape(1, n, n).copy(), np.full((1, int(ii[RING_NF]), 3, 3), np.nan))
+        return st, ii[RING_SI:RING_SI + N_INT].copy(), ii[RING_SI + N_INT:].copy()
 
     def loop(self) -> tuple:
         """The outputs as the compiled loop takes them (LoopOutputs' fields; built once: the arrays are never
@@ -179,4 +209,5 @@ class FilterOutputs:
     def _grouped(self) -> tuple:
         return (self.cov_slot, self.R, self.v, self.p, self.d, self.support, self.b_array, self.P,
                            self.std_slot, self.std, self.kin_R, self.kin_v, self.kin_p, self.st_foot, self.st_action,
-                           self.st_previous, self.st_measure, self.st_has, self.st_measure_f, self.st_p_contact)
+                           self.st_previous, self.st_measure, self.st_has, self.st_measure_f, self.st_p_contact,
+                           self.ring_f, self.ring_i)

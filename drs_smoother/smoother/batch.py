@@ -164,10 +164,11 @@ def prepare(log: WalkingLog, config: SmootherConfig, init: InitialState | None,
 
 
 def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | None, kinematics=None,
-                  progress: Callable[[str, float], None] | None = None, given=None):
+                  progress: Callable[[str, float], None] | None = None, given=None, keeper=None):
     """The smoothers' InEKF front end over a log: without covariance outputs, with the states and the
     contact schedule at the kinematics samples. given: the caller's run of it (bias_choice runs its two
-    models so, and the smoother takes the kept one's run instead of running it again), checked."""
+    models so, and the smoother takes the kept one's run instead of running it again), checked.
+    keeper: run_filter's (fixed_lag.WindowStates: the fixed-lag windows' first states, copied during the run)."""
     if given is not None:
         problem = _front_end_mismatch(given, log, config, init, kinematics)
         if problem:
@@ -177,7 +178,7 @@ def front_end_run(log: WalkingLog, config: FilterConfig, init: InitialState | No
     if kinematics is None:
         kinematics = kinematics_from_log(log, resolve_noise(log, config)["encoder"])
     return run_filter(log, front_end_config(config), init, kinematics=kinematics, states_at_kinematics=True,
-                      progress=(lambda s, f: progress("front end", f)) if progress else None)
+                      progress=(lambda s, f: progress("front end", f)) if progress else None, keeper=keeper)
 
 
 def front_end_kinematics(log: WalkingLog, noise: dict, front=None):
@@ -253,11 +254,8 @@ def keyframe_decisions(kin_t: np.ndarray, t_imu0: float, steps: list, keyframe_h
     every keyframe among the kinematics samples, in order, given the front end's contact schedule
     (steps; None before its first IMU sample)."""
     selector = KeyframeSelector(keyframe_hz)
-    out = []
-    for j in range(len(kin_t)):
-        if kin_t[j] < t_imu0 or steps[j] is None:
-            continue
-        out += [(jk, j) for jk in selector.push(j, float(kin_t[j]), is_event(steps[j]))]
+    out = selector.push_rows(kin_t, t_imu0, [s is None for s in steps], [s is not None and is_event(s) for s in steps],
+                             0, len(kin_t))
     return out + [(jk, -1) for jk in selector.flush(len(kin_t) - 1, float(kin_t[-1]))]
 
 

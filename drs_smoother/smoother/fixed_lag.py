@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Callable
 
 import gtsam
@@ -209,7 +210,9 @@ class OnlineFixedLag:
         if self.config.flat_feet:
             self._sole_rotation = sole_rotations_of(log, self.config)
         self.data = data = graph_data(log, kin, front, self.config.filter)
-        decisions = keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz)
+        kept = front.kept if isinstance(front.kept, WindowStates) and front.kept.holds(self.config, self.lag_s) else None
+        decisions = (kept.decisions if kept is not None else
+                     keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz))
         keyframes = [j for j, _ in decisions]
         # what streaming has received when it adds each keyframe: the IMU sample after the sample that
         # decided it, and every surface, foot-velocity and camera sample up to that time (the end: all)
@@ -233,10 +236,16 @@ class OnlineFixedLag:
             st = f.state
             states[j] = (_snapshot(st), f.contacts.column_feet(st, f.registers))
 
-        # the front end's full state is read only where a window starts (its prior): stop there only
+        # the front end's full state is read only where a window starts (its prior): copied while the front end ran
+        # (WindowStates), else from a run of this smoother's own front end that stops there only
         starts = window_starts(kin.t[keyframes], self.lag_s, self.config.fixed_lag_restart_every_s,
                                self.config.fixed_lag_restart_chunk)
-        f.run_log(log, kin, stops=np.asarray(keyframes, dtype=int)[starts], on_stop=keep)
+        stops = np.asarray(keyframes, dtype=int)[starts]
+        if kept is not None:
+            states = {int(j): kept.states[int(j)] for j in stops}
+            f.start_log(log)
+        else:
+            f.run_log(log, kin, stops=stops, on_stop=keep)
         every = max(1, len(keyframes) // 40)
         for n, j in enumerate(keyframes):
             _set_counts(imu_arrays, n_imu[n])
@@ -443,16 +452,101 @@ def _chunk_end(next_k: int, k: int, chunk: int) -> int:
 def window_starts(t_kf: np.ndarray, lag_s: float, every_s: float, chunk: int) -> list[int]:
     """The first keyframes of the windows that start while keyframes at times t_kf are added: the schedule
     OnlineFixedLag._keyframe follows (it depends on the keyframes' times only)."""
-    k0, shadow, out = 0, None, []            # shadow: [its first keyframe, the next keyframe it takes]
-    for k in range(len(t_kf)):
-        if shadow is None and _restart_due(t_kf, k, k0, lag_s, every_s):
-            shadow = [_window_start(t_kf, k, k0, lag_s)] * 2
-            out.append(shadow[0])
-        if shadow is not None:
-            shadow[1] = _chunk_end(shadow[1], k, chunk)
-            if shadow[1] == k + 1:
-                k0, shadow = shadow[0], None
-    return out
+    restarts = _Restarts(lag_s, every_s, chunk)
+    return [k0 for t in t_kf if (k0 := restarts.push(float(t))) is not None]
+
+
+class _Restarts:
+    """window_starts one keyframe at a time."""
+
+    def __init__(self, lag_s: float, every_s: float, chunk: int):
+        self.lag_s, self.every_s, self.chunk = lag_s, every_s, chunk
+        self.t_kf: list[float] = []
+        self.k0, self.shadow = 0, None           # shadow: [its first keyframe, the next keyframe it takes]
+
+    def push(self, t: float) -> int | None:
+        """The next keyframe's time; the first keyframe of the window that starts at it (None: none starts)."""
+        self.t_kf.append(t)
+        k, out = len(self.t_kf) - 1, None
+        if self.shadow is None and _restart_due(self.t_kf, k, self.k0, self.lag_s, self.every_s):
+            self.shadow = [_window_start(self.t_kf, k, self.k0, self.lag_s)] * 2
+            out = self.shadow[0]
+        if self.shadow is not None:
+            self.shadow[1] = _chunk_end(self.shadow[1], k, self.chunk)
+            if self.shadow[1] == k + 1:
+                self.k0, self.shadow = self.shadow[0], None
+        return out
+
+
+STOP_EVERY_S = 0.5       # WindowStates: the front end's run stops this often (its ring spans the lag and this)
+
+
+class WindowStates:
+    """The front end's whole state at the first keyframe of each fixed-lag window, copied while the front end
+    runs (front_end_run's keeper), so that the fixed-lag smoother need not run its front end a second time,
+    stopping there, to read them (OnlineFixedLag.run_log). The run keeps its latest states in a ring that spans
+    the lag and STOP_EVERY_S (registers.FilterOutputs) and stops every STOP_EVERY_S; at each stop the contact
+    schedule so far decides the keyframes (batch.keyframe_decisions' rule) and the windows' starts
+    (window_starts'), whose states are read from the ring. complete: each was still there."""
+
+    def __init__(self, config: SmootherConfig, lag_s: float):
+        self.schedule = (config.keyframe_hz, lag_s, config.fixed_lag_restart_every_s, config.fixed_lag_restart_chunk)
+        self._selector = KeyframeSelector(config.keyframe_hz)
+        self._restarts = _Restarts(*self.schedule[1:])
+        self.decisions: list[tuple[int, int]] = []   # batch.keyframe_decisions' of the run
+        self._keyframes: list[int] = []
+        self.states: dict[int, tuple] = {}    # a window's first keyframe's row -> (its FilterState, its columns' feet)
+        self.complete = True
+        self._kin_t, self._t_imu0, self._next, self._ended = None, 0.0, 0, False
+
+    def start(self, log: WalkingLog, kin_t: np.ndarray) -> tuple[int, np.ndarray]:
+        """(the ring's length, the kinematics rows to stop after) for a run over the log (run_filter's call)."""
+        self._kin_t, self._t_imu0 = kin_t, float(log.imu.t[0])
+        hz, lag_s = self.schedule[0], self.schedule[1]
+        # a window's start is decided at most a keyframe period (and two samples) after the keyframe lag_s later
+        span = lag_s + STOP_EVERY_S + 1.0 / hz
+        J = len(kin_t)
+        ring = int(np.max(np.searchsorted(kin_t, kin_t + span, side="right") - np.arange(J))) + 4 if J else 0
+        grid = np.arange(kin_t[0] + STOP_EVERY_S, kin_t[-1], STOP_EVERY_S) if J else np.zeros(0)
+        return min(ring, J), np.unique(np.minimum(np.searchsorted(kin_t, grid), max(J - 1, 0)))
+
+    def at_stop(self, j: int, outputs, f) -> None:
+        """Rows up to j are applied: the keyframes and window starts they decide."""
+        self._decide(j + 1, outputs, f)
+
+    def at_end(self, outputs, f) -> None:
+        """The run is over: the rest, and the keyframes the end of the data decides."""
+        J = len(self._kin_t)
+        self._decide(J, outputs, f)
+        if J:
+            self._add([(jk, -1) for jk in self._selector.flush(J - 1, float(self._kin_t[-1]))], outputs, f)
+        self._ended = True
+
+    def holds(self, config: SmootherConfig, lag_s: float) -> bool:
+        """Whether the run is over and these are the states a fixed-lag smoother with this config and lag needs
+        (else it runs its front end again)."""
+        return self.complete and self._ended and self.schedule == (
+            config.keyframe_hz, lag_s, config.fixed_lag_restart_every_s, config.fixed_lag_restart_chunk)
+
+    def _decide(self, j1: int, outputs, f) -> None:
+        j0, self._next = self._next, j1
+        skipped, event = f.contacts.recorded_events(outputs, j0, j1)
+        self._add(self._selector.push_rows(self._kin_t, self._t_imu0, skipped, event, j0, j1), outputs, f)
+
+    def _add(self, decided: list[tuple[int, int]], outputs, f) -> None:
+        self.decisions += decided
+        for j, _ in decided:
+            self._keyframes.append(j)
+            k0 = self._restarts.push(float(self._kin_t[j]))
+            if k0 is None:
+                continue
+            row = self._keyframes[k0]
+            kept = outputs.ring_state(row)
+            if kept is None:
+                self.complete = False
+                continue
+            st, si, columns = kept
+            self.states[row] = (_snapshot(st), f.contacts.column_feet(st, SimpleNamespace(si=si, columns=columns)))
 
 
 def _set_counts(arrays, n: int) -> None:
@@ -546,7 +640,8 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
         from ..inekf.config import default_initial_state
         init = default_initial_state(log, config.filter, with_bias)
     front_end_given = front is not None
-    front = front_end_run(log, config.filter, init, kin, given=front)
+    front = front_end_run(log, config.filter, init, kin, given=front,
+                          keeper=None if front_end_given else WindowStates(config, lag_s))
     fl = OnlineFixedLag(log.metadata.setup(), config, lag_s, init, covariances=estimates if covariances else None,
                         cov_every=cov_every, front_outputs=FilterOutputs(len(log.imu.t), len(kin.t), 1, with_bias,
                                                                          10 ** 9, False, len(log.foot_names), 10 ** 9),
@@ -569,7 +664,7 @@ def smooth_fixed_lag(log: WalkingLog, config: SmootherConfig = SmootherConfig(),
                           estimates=estimates, update_mean_s=float(update_s.mean()),
                           update_p99_s=float(np.percentile(update_s, 99)), update_max_s=float(update_s.max()),
                           iterations_mean=float(iterations.mean()), iterations_max=int(iterations.max()),
-                          front_end_s=total - float(update_s.sum()), graph_s=0.0, front_end=fl.filter.stats,
+                          front_end_s=total - float(update_s.sum()), graph_s=0.0, front_end=front.stats,
                           front_end_given=front_end_given, restarts=fl.restarts)
     return SmootherResult(np.array([e.t for e in ks]), R, v, p, d, ks[-1].bias if K else None, cov_nav, std, stats,
                           front)

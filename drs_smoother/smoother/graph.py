@@ -124,6 +124,17 @@ class KeyframeSelector:
             self.pending = (j, t)
         return out
 
+    def push_rows(self, kin_t, t_imu0: float, skipped, event, j0: int, j1: int) -> list[tuple[int, int]]:
+        """push each kinematics row j0 .. j1 - 1 (time kin_t[j]; skipped[j - j0]: the front end's step is None,
+        event[j - j0]: is_event), those before the first IMU sample left out: (keyframe, the row that decided
+        it) for the keyframes decided, in order."""
+        out = []
+        for j in range(j0, j1):
+            if kin_t[j] < t_imu0 or skipped[j - j0]:
+                continue
+            out += [(jk, j) for jk in self.push(j, float(kin_t[j]), bool(event[j - j0]))]
+        return out
+
     def flush(self, j_last: int, t_last: float) -> list[int]:
         """At the end of the stream: the pending keyframe, and the last sample unless it is within half a
         period of the last keyframe (an IMU factor of 1.7 ms at the end of a 30 s log made GTSAM's

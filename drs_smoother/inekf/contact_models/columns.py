@@ -152,6 +152,10 @@ class ColumnContacts:
         """recorded_step of every kinematics sample, in order."""
         return [self.recorded_step(outputs, j) for j in range(len(outputs.st_foot))]
 
+    def recorded_events(self, outputs, j0: int, j1: int) -> tuple[np.ndarray, np.ndarray]:
+        """(skipped, event) of kinematics samples j0 .. j1 - 1: recorded_step None, and its is_event (never)."""
+        return outputs.st_foot[j0:j1] == -2, np.zeros(j1 - j0, np.bool_)
+
     def counts(self, registers) -> ColumnCounts:
         """stats.ColumnCounts of the run so far."""
         si = registers.si

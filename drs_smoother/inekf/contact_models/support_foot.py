@@ -265,6 +265,11 @@ class SupportContacts:
                 in zip(outputs.st_foot.tolist(), outputs.st_action.tolist(), outputs.st_previous.tolist(),
                        outputs.st_measure.tolist())]
 
+    def recorded_events(self, outputs, j0: int, j1: int) -> tuple[np.ndarray, np.ndarray]:
+        """(skipped, event) of kinematics samples j0 .. j1 - 1: recorded_step None, and its is_event."""
+        skipped = outputs.st_foot[j0:j1] == -2
+        return skipped, (outputs.st_action[j0:j1] != NONE) & ~skipped
+
     def counts(self, registers) -> SupportCounts:
         """stats.SupportCounts of the run so far."""
         si = registers.si

@@ -34,7 +34,8 @@ from ..registers import (C_CONTACT_GATE, C_CONTACT_PRIOR, C_CONTACT_PROB, C_CONT
                          C_VD_STATE, F_KIN_DT, F_T_KIN_PREV, I_BASE_KIN, I_DEB_STARTED,
                          I_HAS_SUPPORT, I_HELD, I_HELD_ROW, I_MAX_COLS, I_N_FV, I_N_KIN, I_N_LIFT, I_N_REINIT,
                          I_N_SURF, I_N_SWITCH, I_N_TOUCH, I_REANCHORED, I_SUP_CUR, I_SUP_FIRST, I_SUP_HELD,
-                         I_SUP_INITIAL)
+                         I_SUP_INITIAL, N_INT, RING_B, RING_D, RING_J, RING_K, RING_N, RING_NF, RING_P, RING_R,
+                         RING_COV, RING_SI, RING_V)
 from . import foot_velocity, imu, surface
 from .counting import count_innovations
 
@@ -632,8 +633,34 @@ def apply(t, r, d, P, x, reg, streams, out):
     j = si[I_N_KIN] - si[I_BASE_KIN]
     if j < out.kin_R.shape[1]:                  # the states at the kinematics samples are kept
         out.kin_R[:, j], out.kin_v[:, j], out.kin_p[:, j] = R, v, p
+    if out.ring_i.shape[0] > 0:
+        keep_in_ring(j, d, P, R, v, p, bias, x.Rf.shape[1], si, columns, out.ring_f, out.ring_i)
     si[I_N_KIN] += 1
     return d, P
+
+
+@njit(cache=True)
+def keep_in_ring(j, d, P, R, v, p, bias, n_rotations, si, columns, ring_f, ring_i):
+    """Trial 0's whole state after kinematics row j, with the registers the contact model reads, into slot j % L
+    of the ring (registers.FilterOutputs.ring_state reads it back)."""
+    fi, ii = ring_f[j % ring_f.shape[0]], ring_i[j % ring_i.shape[0]]
+    n, K = P.shape[1], d.shape[1]
+    ii[RING_J], ii[RING_N], ii[RING_K], ii[RING_NF] = j, n, K, n_rotations
+    ii[RING_SI:RING_SI + N_INT] = si
+    ii[RING_SI + N_INT:] = columns
+    for a in range(3):
+        for b in range(3):
+            fi[RING_R + 3 * a + b] = R[0, a, b]
+        fi[RING_V + a], fi[RING_P + a] = v[0, a], p[0, a]
+    for a in range(bias.shape[1]):
+        fi[RING_B + a] = bias[0, a]
+    for k in range(K):
+        for a in range(3):
+            fi[RING_D + 3 * k + a] = d[0, k, a]
+    p0 = ii[RING_COV]
+    for a in range(n):
+        for b in range(n):
+            fi[p0 + n * a + b] = P[0, a, b]
 
 
 @njit(cache=True)
