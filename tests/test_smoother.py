@@ -657,11 +657,12 @@ def test_the_ring_holds_the_filters_whole_state_after_each_kinematics_sample(kw)
 def test_the_fixed_lag_smoothers_front_end_runs_once(monkeypatch, kw):
     """The fixed-lag smoother's own front end copies the windows' first states while it runs (WindowStates):
     the smoother does not run it a second time, and its estimates are those of the second run's states, bit for
-    bit; a state the ring no longer held leaves it to the second run (the same estimates)."""
+    bit; a state the ring no longer held leaves it to the second run (the same estimates). The keyframes it
+    decided are keyframe_decisions' (the batch smoother takes them: the same estimates)."""
     from drs_smoother.inekf import FilterConfig
     from drs_smoother.inekf.online import OnlineFilter
     from drs_smoother.smoother import fixed_lag
-    from drs_smoother.smoother.batch import front_end_run
+    from drs_smoother.smoother.batch import front_end_run, keyframe_decisions
     log = simulate(SimConfig(duration_s=6.0, seed=4))[0]
     cfg = SmootherConfig(filter=FilterConfig(**kw))
     runs = []
@@ -670,9 +671,15 @@ def test_the_fixed_lag_smoothers_front_end_runs_once(monkeypatch, kw):
     once = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
     assert len(runs) == 1 and once.front.kept.complete and len(once.front.kept.states) == once.stats.restarts > 4
     runs.clear()
-    twice = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False, front=front_end_run(log, cfg.filter, None))
+    plain = front_end_run(log, cfg.filter, None)
+    twice = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False, front=plain)
     assert len(runs) == 2
     assert np.array_equal(once.p, twice.p) and np.array_equal(once.R, twice.R) and np.array_equal(once.v, twice.v)
+    # its keyframe decisions are keyframe_decisions', which the batch smoother given this front end takes too
+    assert once.front.kept.decisions == keyframe_decisions(plain.kinematics.t, log.imu.t[0], plain.steps, 50.0)
+    assert once.front.kept.keyframe_decisions(25.0) is None
+    a, b = (smooth_batch(log, cfg, covariances=False, front=fr) for fr in (once.front, plain))
+    assert np.array_equal(a.p, b.p) and np.array_equal(a.R, b.R)
     start = fixed_lag.WindowStates.start
     monkeypatch.setattr(fixed_lag.WindowStates, "start", lambda self, lg, t: (8, start(self, lg, t)[1]))
     runs.clear()

@@ -259,6 +259,14 @@ def keyframe_decisions(kin_t: np.ndarray, t_imu0: float, steps: list, keyframe_h
     return out + [(jk, -1) for jk in selector.flush(len(kin_t) - 1, float(kin_t[-1]))]
 
 
+def front_keyframe_decisions(kin_t: np.ndarray, t_imu0: float, front, keyframe_hz: float) -> list[tuple[int, int]]:
+    """keyframe_decisions of a front end's contact schedule: those its run's keeper made at this rate
+    (fixed_lag.WindowStates.keyframe_decisions), else computed."""
+    made = getattr(front.kept, "keyframe_decisions", None)
+    decisions = made(keyframe_hz) if made is not None else None
+    return decisions if decisions is not None else keyframe_decisions(kin_t, t_imu0, front.steps, keyframe_hz)
+
+
 def sole_rotations_of(log: WalkingLog, config: SmootherConfig) -> Callable[[int, int], np.ndarray]:
     """(kinematics sample j, foot) -> the sole's rotation in the base frame: from joints.csv through the URDF
     (compiled chain, one sample at a time), or feet.csv's quaternions; the flat feet need one of them."""
@@ -287,7 +295,7 @@ def build_graph(log: WalkingLog, kin, front, config: SmootherConfig, noise: dict
                            front.bias[0, 0] if with_bias else None)
     if config.flat_feet:
         builder.sole_rotation = sole_rotations_of(log, config)
-    for j, _ in keyframe_decisions(kin.t, log.imu.t[0], front.steps, config.keyframe_hz):
+    for j, _ in front_keyframe_decisions(kin.t, log.imu.t[0], front, config.keyframe_hz):
         builder.add_keyframe(j)
     kg = builder.keyframe_graph()
     if kg.counts.kinematics == 0:

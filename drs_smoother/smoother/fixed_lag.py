@@ -202,17 +202,17 @@ class OnlineFixedLag:
         """A whole log offline: the keyframes, factors and updates of streaming it (each keyframe's
         update reads data only up to the IMU sample after it), without the per-sample streaming calls.
         front: run_filter over the log with states_at_kinematics (the contact schedule and states at
-        the kinematics samples); the front end's full state at each keyframe comes from a run of this
+        the kinematics samples); the front end's whole state where a window starts comes from that run when it
+        kept them (its keeper a WindowStates of this config and lag: front_end_run's), else from a run of this
         smoother's own front end that stops there."""
-        from .batch import graph_data, keyframe_decisions, sole_rotations_of
+        from .batch import front_keyframe_decisions, graph_data, sole_rotations_of
         if self.builder is not None or self.data.kin_t.n:
             raise DrsError("run_log: the fixed-lag smoother has already received measurements")
         if self.config.flat_feet:
             self._sole_rotation = sole_rotations_of(log, self.config)
         self.data = data = graph_data(log, kin, front, self.config.filter)
         kept = front.kept if isinstance(front.kept, WindowStates) and front.kept.holds(self.config, self.lag_s) else None
-        decisions = (kept.decisions if kept is not None else
-                     keyframe_decisions(kin.t, log.imu.t[0], front.steps, self.config.keyframe_hz))
+        decisions = front_keyframe_decisions(kin.t, log.imu.t[0], front, self.config.keyframe_hz)
         keyframes = [j for j, _ in decisions]
         # what streaming has received when it adds each keyframe: the IMU sample after the sample that
         # decided it, and every surface, foot-velocity and camera sample up to that time (the end: all)
@@ -493,7 +493,7 @@ class WindowStates:
         self.schedule = (config.keyframe_hz, lag_s, config.fixed_lag_restart_every_s, config.fixed_lag_restart_chunk)
         self._selector = KeyframeSelector(config.keyframe_hz)
         self._restarts = _Restarts(*self.schedule[1:])
-        self.decisions: list[tuple[int, int]] = []   # batch.keyframe_decisions' of the run
+        self.decisions: list[tuple[int, int]] = []   # batch.keyframe_decisions' of the run (keyframe_decisions)
         self._keyframes: list[int] = []
         self.states: dict[int, tuple] = {}    # a window's first keyframe's row -> (its FilterState, its columns' feet)
         self.complete = True
@@ -521,6 +521,10 @@ class WindowStates:
         if J:
             self._add([(jk, -1) for jk in self._selector.flush(J - 1, float(self._kin_t[-1]))], outputs, f)
         self._ended = True
+
+    def keyframe_decisions(self, keyframe_hz: float) -> list[tuple[int, int]] | None:
+        """batch.keyframe_decisions of the run at this keyframe rate (None: another rate, or the run not over)."""
+        return self.decisions if self._ended and keyframe_hz == self.schedule[0] else None
 
     def holds(self, config: SmootherConfig, lag_s: float) -> bool:
         """Whether the run is over and these are the states a fixed-lag smoother with this config and lag needs
