@@ -686,3 +686,17 @@ def test_the_fixed_lag_smoothers_front_end_runs_once(monkeypatch, kw):
     short = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
     assert len(runs) == 2 and not short.front.kept.complete
     assert np.array_equal(short.p, twice.p) and np.array_equal(short.R, twice.R)
+
+
+def test_the_window_states_ring_spans_the_lag_and_is_bounded():
+    """WindowStates' ring: the rows of lag + 0.5 s + a keyframe period (and a margin), at most the log's rows and
+    RING_MAX_BYTES (a longer lag leaves its starts to the smoother's second front-end run); stops every 0.5 s."""
+    from drs_smoother.inekf.registers import ring_row_bytes
+    from drs_smoother.smoother.fixed_lag import RING_MAX_BYTES, WindowStates
+    log = simulate(SimConfig(duration_s=3.0, seed=0))[0]
+    kin_t = np.arange(0.0, 600.0, 0.002)                                   # 500 Hz for 10 minutes
+    ring, stops = WindowStates(SmootherConfig(), 1.0).start(log, kin_t)
+    assert ring == round((1.0 + 0.5 + 0.02) / 0.002) + 1 + 4
+    assert len(stops) == 1199 and np.allclose(np.diff(kin_t[stops]), 0.5)
+    long, _ = WindowStates(SmootherConfig(), 300.0).start(log, kin_t)
+    assert long == RING_MAX_BYTES // ring_row_bytes(len(log.foot_names)) < round(300.5 / 0.002)

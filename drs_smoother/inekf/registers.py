@@ -136,19 +136,34 @@ def engine_config(config, noise: dict, use_orientation: bool, n_feet: int) -> np
     return c
 
 
-# the ring's rows (FilterOutputs.ring): floats [R 9, v 3, p 3, bias 6, d 3 per column, P n x n], ints [kinematics
+# the ring's rows (FilterOutputs' ring_f, ring_i): floats [R 9, v 3, p 3, bias 6, d 3 per column, P n x n], ints [kinematics
 # row, n, columns, flat-foot rotations, where P starts in the floats, the integer registers, the contact columns' feet]
 RING_R, RING_V, RING_P, RING_B, RING_D = 0, 9, 12, 15, 21
 RING_J, RING_N, RING_K, RING_NF, RING_COV, RING_SI = 0, 1, 2, 3, 4, 5
+
+
+def ring_widths(n_feet: int) -> tuple[int, int, int]:
+    """(floats, ints per ring row, where P starts in the floats): room for a contact column per foot, or the support
+    foot's and a flat foot's."""
+    max_columns = n_feet + 1
+    n_max = 9 + 3 * max_columns + 6
+    return RING_D + 3 * max_columns + n_max * n_max, RING_SI + N_INT + n_feet, RING_D + 3 * max_columns
+
+
+def ring_row_bytes(n_feet: int) -> int:
+    """The memory of one ring row."""
+    n_f, n_i, _ = ring_widths(n_feet)
+    return 8 * (n_f + n_i)
 
 
 class FilterOutputs:
     """What the loop keeps of a run: the state after every IMU sample (N rows; the reported covariance
     every cov_every-th, its world-frame std every std_every-th), and with at_kinematics the state and the contact model's step after every
     kinematics sample (J rows; the measured contacts' probability with FilterConfig.contact_probability, else 1),
-    for M trials. ring > 0: also trial 0's whole state (every contact column, the biases, the full covariance) and
-    the registers the contact model reads, after each of the latest `ring` kinematics samples (row j in slot
-    j % ring; ring_state reads one back), for a caller that stops the run to copy some of them."""
+    for M trials. ring > 0: also trial 0's whole state (every contact column, the biases, the full covariance; a flat
+    foot's rotation only counted) and the integer and contact-column registers (the contact model reads its columns'
+    feet from them), after each of the latest `ring` kinematics samples (row j in slot j % ring; ring_state reads one
+    back), for a caller that stops the run to copy some of them."""
 
     def __init__(self, N: int, J: int, M: int, with_bias: bool, cov_every: int, at_kinematics: bool, n_feet: int,
                  std_every: int = 1, ring: int = 0):
@@ -175,11 +190,10 @@ class FilterOutputs:
         self.st_measure = np.zeros(J, np.bool_)
         self.st_has, self.st_measure_f = np.zeros((J, n_feet), np.bool_), np.zeros((J, n_feet), np.bool_)
         self.st_p_contact = np.ones((J, n_feet))    # the measured contacts' probability (contact_probability)
-        max_columns = n_feet + 1                    # every foot's, or the support foot's and a flat foot's
-        n_max = 9 + 3 * max_columns + 6
-        self.ring_f = np.zeros((ring, RING_D + 3 * max_columns + n_max * n_max))
-        self.ring_i = np.full((ring, RING_SI + N_INT + n_feet), -1, np.int64)
-        self.ring_i[:, RING_COV] = RING_D + 3 * max_columns
+        n_f, n_i, cov_at = ring_widths(n_feet)
+        self.ring_f = np.zeros((ring, n_f))
+        self.ring_i = np.full((ring, n_i), -1, np.int64)
+        self.ring_i[:, RING_COV] = cov_at
         self._loop: tuple | None = None
 
     def ring_state(self, j: int):

@@ -41,7 +41,7 @@ import numpy as np
 from ..errors import DrsError, SettingError
 from ..inekf.config import InitialState, estimates_bias, resolve_noise
 from ..inekf.contact_models.columns import STEP_TYPES
-from ..inekf.registers import FilterOutputs
+from ..inekf.registers import FilterOutputs, ring_row_bytes
 from ..inekf.inputs import require_contact_velocity_source
 from ..inekf.online import OnlineFilter
 from ..inekf.setup import SensorSetup
@@ -203,8 +203,9 @@ class OnlineFixedLag:
         update reads data only up to the IMU sample after it), without the per-sample streaming calls.
         front: run_filter over the log with states_at_kinematics (the contact schedule and states at
         the kinematics samples); the front end's whole state where a window starts comes from that run when it
-        kept them (its keeper a WindowStates of this config and lag: front_end_run's), else from a run of this
-        smoother's own front end that stops there."""
+        kept them (its keeper a WindowStates of this config and lag, as smooth_fixed_lag runs it), else from a run
+        of this smoother's own front end that stops there. (In the first case that front end, self.filter, is only
+        initialised: its state and stats are the start's; the run's are front's.)"""
         from .batch import front_keyframe_decisions, graph_data, sole_rotations_of
         if self.builder is not None or self.data.kin_t.n:
             raise DrsError("run_log: the fixed-lag smoother has already received measurements")
@@ -253,10 +254,10 @@ class OnlineFixedLag:
             _set_counts((data.fv.t, data.fv.v), n_fv[n])
             _set_counts(camera_arrays, n_cam[n])
             data.has_fv = bool(n_fv[n])
-            kept = j in states
-            if kept:
+            has_state = j in states
+            if has_state:
                 self._front_state[j] = states.pop(j)
-            self._keyframe(j, state_kept=kept)
+            self._keyframe(j, state_kept=has_state)
             if self.progress is not None and n % every == 0:
                 self.progress[0]("fixed-lag", n / len(keyframes))
         self._lag_out_window()
@@ -479,6 +480,7 @@ class _Restarts:
 
 
 STOP_EVERY_S = 0.5       # WindowStates: the front end's run stops this often (its ring spans the lag and this)
+RING_MAX_BYTES = 64 * 2 ** 20     # ... and its ring takes at most this
 
 
 class WindowStates:
@@ -503,12 +505,16 @@ class WindowStates:
         """(the ring's length, the kinematics rows to stop after) for a run over the log (run_filter's call)."""
         self._kin_t, self._t_imu0 = kin_t, float(log.imu.t[0])
         hz, lag_s = self.schedule[0], self.schedule[1]
-        # a window's start is decided at most a keyframe period (and two samples) after the keyframe lag_s later
+        # a window's start is read at the stop after the keyframe lag_s later is decided (half a keyframe period
+        # and a sample after it): the rows within that span of any row, and a margin (the rows, not the time,
+        # count: a hole in the kinematics delays the decision but holds no row); at most RING_MAX_BYTES (a
+        # start the ring no longer holds leaves the smoother to run its front end again)
         span = lag_s + STOP_EVERY_S + 1.0 / hz
         J = len(kin_t)
         ring = int(np.max(np.searchsorted(kin_t, kin_t + span, side="right") - np.arange(J))) + 4 if J else 0
         grid = np.arange(kin_t[0] + STOP_EVERY_S, kin_t[-1], STOP_EVERY_S) if J else np.zeros(0)
-        return min(ring, J), np.unique(np.minimum(np.searchsorted(kin_t, grid), max(J - 1, 0)))
+        return (min(ring, J, RING_MAX_BYTES // ring_row_bytes(len(log.foot_names))),
+                np.unique(np.minimum(np.searchsorted(kin_t, grid), max(J - 1, 0))))
 
     def at_stop(self, j: int, outputs, f) -> None:
         """Rows up to j are applied: the keyframes and window starts they decide."""
