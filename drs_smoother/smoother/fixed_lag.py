@@ -54,20 +54,18 @@ from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, Smooth
 from .stats import FixedLagStats
 
 
-def copy_value(src: gtsam.Values, dst: gtsam.Values, key: int) -> None:
-    """dst.insert(key, src's value), typed by the key's symbol (the keyword picks the insert's overload: without
-    it pybind11 tries some 40 overloads before NavState's, 60 us an insert instead of 10)."""
-    ch = gtsam.Symbol(key).chr()
-    if ch == ord("x"):
+def copy_values(src: gtsam.Values, dst: gtsam.Values, navs=(), points=(), rotations=(), bias: bool = False) -> None:
+    """dst.insert each key's value of src, by its type: NavStates, support points, sole rotations and (bias) B (the
+    keywords pick the insert's overload: without them pybind11 tries some 40 overloads before NavState's, 60 us an
+    insert instead of 10)."""
+    for key in navs:
         dst.insert(key, nav_state=src.atNavState(key))
-    elif ch == ord("d"):
+    for key in points:
         dst.insert(key, src.atPoint3(key))            # (an array: GTSAM's Vector, as the builder inserts it)
-    elif ch == ord("o"):
+    for key in rotations:
         dst.insert(key, rot3=src.atRot3(key))
-    elif ch == ord("b"):
-        dst.insert(key, constant_bias=src.atConstantBias(key))
-    else:
-        raise DrsError(f"fixed-lag smoother: no value type for the key {gtsam.Symbol(key).string()}")
+    if bias:
+        dst.insert(B, constant_bias=src.atConstantBias(B))
 
 
 @dataclass
@@ -330,9 +328,8 @@ class OnlineFixedLag:
         self._o_in_force[k] = b.cur_o
         t0 = time.perf_counter()
         new = gtsam.Values()
-        for key in ([X(k)] + [D(n) for n in range(n_d, b.n_d)] + [O(n) for n in range(n_o, b.n_o)]
-                    + ([B] if k == 0 else [])):
-            copy_value(b.values, new, key)
+        copy_values(b.values, new, [X(k)], [D(n) for n in range(n_d, b.n_d)], [O(n) for n in range(n_o, b.n_o)],
+                    k == 0)
         _update(self.isam, b.t_kf[k], b.factors_since(start), new)
         nav = self.isam.calculateEstimateNavState(X(k))
         moved = b.values.atNavState(X(k)).localCoordinates(nav)
@@ -410,17 +407,13 @@ class OnlineFixedLag:
         current = self.isam.calculateEstimate()
         values = gtsam.Values()
         for m in range(sh.next_k, last):
-            copy_value(current, values, X(m))
             if m > sh.k0:
                 for i in self._factor_range(m, k):
                     sh.pending.add(b.graph.at(i))
-        for n in self._d_range(sh.next_k, last, k):
-            if D(n) not in sh.unused:
-                copy_value(current, values, D(n))
-        for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k):
-            copy_value(current, values, O(n))
-        if sh.next_k == sh.k0:
-            copy_value(current, values, B)
+        copy_values(current, values, [X(m) for m in range(sh.next_k, last)],
+                    [D(n) for n in self._d_range(sh.next_k, last, k) if D(n) not in sh.unused],
+                    [O(n) for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k)],
+                    sh.next_k == sh.k0)
         _update(sh.isam, b.t_kf[k], sh.pending, values)
         sh.pending = gtsam.NonlinearFactorGraph()
         sh.next_k = last
