@@ -97,6 +97,20 @@ def test_the_smoothers_take_the_kept_models_run_as_their_front_end(bias, kept):
         again, reused = smooth(), smooth(front=choice.result)
         assert np.array_equal(again.p, reused.p) and np.array_equal(again.R, reused.R)
         assert reused.front is choice.result
+    # with a keeper for each run (the command line's fixed-lag mode), the kept run's window states spare the
+    # fixed-lag smoother its second front-end run: the same estimates
+    from drs_smoother.inekf.online import OnlineFilter
+    from drs_smoother.smoother.fixed_lag import WindowStates
+    windowed = choose_bias_model(log, FilterConfig(**QUIET), init, states_at_kinematics=True,
+                                 keeper=lambda: WindowStates(cfg, 1.0))
+    runs, run_log = [], OnlineFilter.run_log
+    OnlineFilter.run_log = lambda self, *a, **k: (runs.append(1), run_log(self, *a, **k))[1]
+    try:
+        once = smooth_fixed_lag(windowed.log, cfg, 1.0, windowed.init, covariances=False, front=windowed.result)
+    finally:
+        OnlineFilter.run_log = run_log
+    assert not runs and windowed.result.kept.complete
+    assert np.array_equal(once.p, reused.p) and np.array_equal(once.R, reused.R)
     plain = run_filter(choice.log, choice.config, choice.init)
     with pytest.raises(DrsError, match="without states_at_kinematics"):
         smooth_batch(choice.log, cfg, choice.init, covariances=False, front=plain)
