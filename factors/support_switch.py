@@ -15,7 +15,6 @@ import gtsam
 import numpy as np
 
 
-
 def support_switch_error(nav: gtsam.NavState, d_old: np.ndarray, d_new: np.ndarray, h_d_base: np.ndarray,
                          jacobians: list | None = None) -> np.ndarray:
     """Error (3,) in the base frame; fills jacobians [dX (3x9), dD_old, dD_new] when given (the arithmetic on

@@ -123,20 +123,18 @@ def run_filter(log: WalkingLog, config: FilterConfig = FilterConfig(), init: Ini
               on_stop=(lambda j: keeper.at_stop(j, outputs, f)) if keeper is not None else None)
     if keeper is not None:
         keeper.at_end(outputs, f)
-    res = filter_result(log, outputs, f, init, kinematics if states_at_kinematics else None)
-    res.kept = keeper
-    return res
+    return filter_result(log, outputs, f, init, kinematics if states_at_kinematics else None, keeper)
 
 
 def filter_result(log: WalkingLog, out: FilterOutputs, f: OnlineFilter, init: InitialState,
-                  kinematics=None) -> FilterResult:
+                  kinematics=None, kept=None) -> FilterResult:
     """The FilterResult of a log that went through f, which kept `out` (kinematics: the precomputed
-    inputs.Kinematics it ran on, kept in the result)."""
+    inputs.Kinematics it ran on, kept in the result; kept: the run's keeper)."""
     steps = f.contacts.recorded_steps(out) if out.at_kinematics else None
     return FilterResult(log.imu.t, out.R, out.v, out.p, out.d, out.b, out.std, log.imu.t[out.std_idx],
                         log.imu.t[out.cov_idx], out.P,
                         out.support, f.stats, (out.kin_R, out.kin_v, out.kin_p) if out.at_kinematics else None, steps,
-                        init.P0, out.st_p_contact if out.at_kinematics else None, kinematics)
+                        init.P0, out.st_p_contact if out.at_kinematics else None, kinematics, kept)
 
 
 def feed_log(f: OnlineFilter, log: WalkingLog, kin) -> None:

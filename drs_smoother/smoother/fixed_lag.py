@@ -489,7 +489,6 @@ class WindowStates:
         self._selector = KeyframeSelector(config.keyframe_hz)
         self._restarts = _Restarts(*self.schedule[1:])
         self.decisions: list[tuple[int, int]] = []   # batch.keyframe_decisions' of the run (keyframe_decisions)
-        self._keyframes: list[int] = []
         self.states: dict[int, tuple] = {}    # a window's first keyframe's row -> (its FilterState, its columns' feet)
         self.complete = True
         self._kin_t, self._t_imu0, self._next, self._ended = None, 0.0, 0, False
@@ -539,11 +538,10 @@ class WindowStates:
     def _add(self, decided: list[tuple[int, int]], outputs, f) -> None:
         self.decisions += decided
         for j, _ in decided:
-            self._keyframes.append(j)
             k0 = self._restarts.push(float(self._kin_t[j]))
             if k0 is None:
                 continue
-            row = self._keyframes[k0]
+            row = self.decisions[k0][0]            # (the decisions are in keyframe order)
             kept = outputs.ring_state(row)
             if kept is None:
                 self.complete = False
