@@ -700,3 +700,42 @@ def test_the_window_states_ring_spans_the_lag_and_is_bounded():
     assert len(stops) == 1199 and np.allclose(np.diff(kin_t[stops]), 0.5)
     long, _ = WindowStates(SmootherConfig(), 300.0).start(log, kin_t)
     assert long == RING_MAX_BYTES // ring_row_bytes(len(log.foot_names)) < round(300.5 / 0.002)
+
+
+@pytest.mark.parametrize("kw", [{}, dict(contacts="all", estimate_bias=False), dict(flat_feet=True)])
+def test_the_next_window_is_ordered_in_time_with_the_bias_last(monkeypatch, kw):
+    """The next window's updates order its keyframes in time and B last (OnlineFixedLag._chunk_groups): every
+    key of the update in a group, groups 0 .. n_keyframes, each keyframe's X in its own, B (and a sole orientation)
+    in the last; iSAM2 then re-eliminates
+    fewer variables per update than with its own order (the update's keys as one group), and the estimates are
+    the same within the solver's tolerances (only the order of elimination differs)."""
+    from drs_smoother.inekf import FilterConfig
+    from drs_smoother.smoother import fixed_lag
+    from drs_smoother.smoother.graph import B, X
+    log = simulate(SimConfig(duration_s=6.0, seed=4))[0]
+    cfg = SmootherConfig(filter=FilterConfig(**{k: v for k, v in kw.items() if k != "flat_feet"}),
+                         flat_feet=kw.get("flat_feet", False))
+    update, reelim, checked = fixed_lag._update, {}, []
+
+    def counted(isam, t, *args):                       # the next window's updates carry their order
+        ordered = len(args) == 3
+        result = update(isam, t, *(args[:2] if mode == "isam2" else args))
+        if ordered:
+            reelim.setdefault(mode, []).append(result.getVariablesReeliminated())
+        if ordered and mode == "time":
+            groups, keys = args[2].constrainedKeys, list(args[1].keys())
+            g = {key: groups.at(key) for key in keys}
+            n_x = sum(gtsam.Symbol(key).chr() == ord("x") for key in keys)
+            assert groups.size() == len(keys) + (B not in keys) and groups.at(B) == n_x
+            assert sorted(g[key] for key in keys if gtsam.Symbol(key).chr() == ord("x")) == list(range(n_x))
+            assert all(0 <= v <= n_x for v in g.values())
+            checked.append(1)
+        return result
+    monkeypatch.setattr(fixed_lag, "_update", counted)
+    res = {}
+    for mode in ("isam2", "time"):
+        res[mode] = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
+    assert checked and res["time"].stats.restarts > 4
+    assert np.mean(reelim["time"]) < 0.9 * np.mean(reelim["isam2"])      # 0.63x, 0.68x, with flat feet 0.85x
+    assert np.abs(res["time"].p - res["isam2"].p).max() < 5e-3
+    assert np.abs(res["time"].R - res["isam2"].R).max() < 2e-3

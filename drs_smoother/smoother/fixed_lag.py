@@ -13,7 +13,8 @@ as streaming the log, tested, without the per-sample streaming calls).
 The window: new keyframes are added to a gtsam.ISAM2 incrementally (only the top of its
 Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, the next window
 starts at the first keyframe k0 no older than lag_s (a new ISAM2, filled with the factors among
-the kept keyframes restart_chunk keyframes per update, then swapped in) and holds, as the
+the kept keyframes restart_chunk keyframes per update, ordered in time so that each update
+re-eliminates only the top of its tree, then swapped in) and holds, as the
 prior of X_k0 (and of the bias B when it is estimated) and of its support points, the front
 end's estimate and covariance at t_k0, which summarise every measurement up to t_k0 (so
 keyframe k0's own leg-kinematics and normal factors are left out); with flat feet the sole
@@ -30,6 +31,7 @@ Covariances: ISAM2's marginal of X_k, for the output that is written.
 """
 from __future__ import annotations
 
+import bisect
 import time
 from dataclasses import dataclass
 from types import SimpleNamespace
@@ -410,11 +412,13 @@ class OnlineFixedLag:
             if m > sh.k0:
                 for i in self._factor_range(m, k):
                     sh.pending.add(b.graph.at(i))
-        copy_values(current, values, [X(m) for m in range(sh.next_k, last)],
-                    [D(n) for n in self._d_range(sh.next_k, last, k) if D(n) not in sh.unused],
-                    [O(n) for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k)],
-                    sh.next_k == sh.k0)
-        _update(sh.isam, b.t_kf[k], sh.pending, values)
+        navs = [X(m) for m in range(sh.next_k, last)]
+        points = [D(n) for n in self._d_range(sh.next_k, last, k) if D(n) not in sh.unused]
+        rotations = [O(n) for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k)]
+        copy_values(current, values, navs, points, rotations, sh.next_k == sh.k0)
+        order = gtsam.ISAM2UpdateParams()
+        order.constrainedKeys = self._chunk_groups(sh.next_k, last, navs, points, rotations)
+        _update(sh.isam, b.t_kf[k], sh.pending, values, order)
         sh.pending = gtsam.NonlinearFactorGraph()
         sh.next_k = last
         if last == k + 1:
@@ -424,6 +428,23 @@ class OnlineFixedLag:
                 self._o_in_force.pop(m, None)
             self.isam, self.k0, self.shadow = sh.isam, sh.k0, None
             self.restarts += 1
+
+    def _chunk_groups(self, first: int, last: int, navs, points, rotations) -> gtsam.KeyGroupMap:
+        """iSAM2's elimination order of the next window's keyframes first .. last - 1 (their keys navs, points,
+        rotations): keyframe by keyframe in time, then B and the sole orientations (which span many keyframes),
+        so that the newest keyframe's variables end at the Bayes tree's root and the next update re-eliminates
+        only the top (iSAM2 orders all of an update's keys as one group otherwise: 24 variables re-eliminated
+        per update instead of 41 on a 30 s log, the same factors). Groups are 0 .. last - first, each holding a
+        keyframe's X (B the last): below the number of variables ordered, as CCOLAMD requires."""
+        groups = gtsam.KeyGroupMap()
+        for key in navs:
+            groups.insert2(key, gtsam.Symbol(key).index() - first)
+        for key in points:               # created at the keyframe whose first D index it is at or after
+            m = bisect.bisect_right(self._d_start, gtsam.Symbol(key).index()) - 1
+            groups.insert2(key, min(max(m, first), last - 1) - first)
+        for key in [*rotations, B]:      # a support phase's sole orientation spans its keyframes, as B all
+            groups.insert2(key, last - first)
+        return groups
 
 
 def _restart_due(t_kf, k: int, k0: int, lag_s: float, every_s: float) -> bool:
@@ -568,10 +589,10 @@ class _Shadow:
     o_min: int             # flat feet: the first O index in the window (the one in force at k0)
 
 
-def _update(isam: gtsam.ISAM2, t_s: float, *args) -> None:
+def _update(isam: gtsam.ISAM2, t_s: float, *args) -> gtsam.ISAM2Result:
     """isam.update(*args), GTSAM's failure as one line naming the keyframe's time."""
     try:
-        isam.update(*args)
+        return isam.update(*args)
     except RuntimeError as exc:
         raise DrsError(f"fixed-lag smoother: iSAM2 failed at the keyframe at t = {t_s:.3f} s "
                        f"({str(exc).strip().splitlines()[0]})") from None
