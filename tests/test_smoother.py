@@ -726,7 +726,8 @@ def test_the_next_window_is_ordered_in_time_with_the_bias_last(monkeypatch, kw):
             groups, keys = args[2].constrainedKeys, list(args[1].keys())
             g = {key: groups.at(key) for key in keys}
             n_x = sum(gtsam.Symbol(key).chr() == ord("x") for key in keys)
-            assert groups.size() == len(keys) + (B not in keys) and groups.at(B) == n_x
+            extra = groups.size() - len(keys) - (B not in keys)      # the sole orientations in force, already in
+            assert groups.at(B) == n_x and (extra == 0 or (kw.get("flat_feet") and extra > 0))
             assert sorted(g[key] for key in keys if gtsam.Symbol(key).chr() == ord("x")) == list(range(n_x))
             assert all(0 <= v <= n_x for v in g.values())
             checked.append(1)
@@ -736,6 +737,6 @@ def test_the_next_window_is_ordered_in_time_with_the_bias_last(monkeypatch, kw):
     for mode in ("isam2", "time"):
         res[mode] = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
     assert checked and res["time"].stats.restarts > 4
-    assert np.mean(reelim["time"]) < 0.9 * np.mean(reelim["isam2"])      # 0.63x, 0.68x, with flat feet 0.85x
+    assert np.mean(reelim["time"]) < 0.85 * np.mean(reelim["isam2"])     # 0.63x, 0.68x, with flat feet 0.72x
     assert np.abs(res["time"].p - res["isam2"].p).max() < 5e-3
     assert np.abs(res["time"].R - res["isam2"].R).max() < 2e-3

@@ -14,7 +14,7 @@ The window: new keyframes are added to a gtsam.ISAM2 incrementally (only the top
 Bayes tree is re-eliminated). Once the window spans lag_s + restart_every_s, the next window
 starts at the first keyframe k0 no older than lag_s (a new ISAM2, filled with the factors among
 the kept keyframes restart_chunk keyframes per update, ordered in time so that each update
-re-eliminates only the top of its tree, then swapped in) and holds, as the
+re-eliminates less of its tree, then swapped in) and holds, as the
 prior of X_k0 (and of the bias B when it is estimated) and of its support points, the front
 end's estimate and covariance at t_k0, which summarise every measurement up to t_k0 (so
 keyframe k0's own leg-kinematics and normal factors are left out); with flat feet the sole
@@ -433,16 +433,18 @@ class OnlineFixedLag:
         """iSAM2's elimination order of the next window's keyframes first .. last - 1 (their keys navs, points,
         rotations): keyframe by keyframe in time, then B and the sole orientations (which span many keyframes),
         so that the newest keyframe's variables end at the Bayes tree's root and the next update re-eliminates
-        only the top (iSAM2 orders all of an update's keys as one group otherwise: 24 variables re-eliminated
-        per update instead of 41 on a 30 s log, the same factors). Groups are 0 .. last - first, each holding a
-        keyframe's X (B the last): below the number of variables ordered, as CCOLAMD requires."""
+        less (iSAM2 orders all of an update's keys as one group otherwise: 24 variables re-eliminated per update
+        instead of 41 on a 30 s log, the same factors). Groups are 0 .. last - first, each holding a keyframe's X
+        (B the last): every X and B of the chunk are among the variables ordered (their IMU factors are new), so
+        each group is below their number, as CCOLAMD requires; iSAM2 drops the keys it does not reorder."""
         groups = gtsam.KeyGroupMap()
         for key in navs:
             groups.insert2(key, gtsam.Symbol(key).index() - first)
         for key in points:               # created at the keyframe whose first D index it is at or after
             m = bisect.bisect_right(self._d_start, gtsam.Symbol(key).index()) - 1
             groups.insert2(key, min(max(m, first), last - 1) - first)
-        for key in [*rotations, B]:      # a support phase's sole orientation spans its keyframes, as B all
+        in_force = {self._o_in_force[m] for m in range(first, last)} - {-1}     # (some from an earlier chunk)
+        for key in {*rotations, *in_force, B}:   # a support phase's sole orientation spans its keyframes, as B all
             groups.insert2(key, last - first)
         return groups
 
@@ -590,10 +592,11 @@ class _Shadow:
 
 
 def _update(isam: gtsam.ISAM2, t_s: float, *args) -> gtsam.ISAM2Result:
-    """isam.update(*args), GTSAM's failure as one line naming the keyframe's time."""
+    """isam.update(*args) and its result, GTSAM's failure as one line naming the keyframe's time (its ordering's
+    errors come as IndexError or ValueError)."""
     try:
         return isam.update(*args)
-    except RuntimeError as exc:
+    except (RuntimeError, IndexError, ValueError) as exc:
         raise DrsError(f"fixed-lag smoother: iSAM2 failed at the keyframe at t = {t_s:.3f} s "
                        f"({str(exc).strip().splitlines()[0]})") from None
 
