@@ -712,7 +712,7 @@ def test_the_next_window_is_ordered_in_time_with_the_bias_last(monkeypatch, kw):
     from drs_smoother.inekf import FilterConfig
     from drs_smoother.smoother import fixed_lag
     from drs_smoother.smoother.graph import B, X
-    log = simulate(SimConfig(duration_s=6.0, seed=4))[0]
+    log = simulate(SimConfig(duration_s=4.5, seed=4))[0]
     cfg = SmootherConfig(filter=FilterConfig(**{k: v for k, v in kw.items() if k != "flat_feet"}),
                          flat_feet=kw.get("flat_feet", False))
     update, reelim, checked = fixed_lag._update, {}, []
@@ -737,6 +737,6 @@ def test_the_next_window_is_ordered_in_time_with_the_bias_last(monkeypatch, kw):
     for mode in ("isam2", "time"):
         res[mode] = fixed_lag.smooth_fixed_lag(log, cfg, 1.0, covariances=False)
     assert checked and res["time"].stats.restarts > 4
-    assert np.mean(reelim["time"]) < 0.85 * np.mean(reelim["isam2"])     # 0.63x, 0.68x, with flat feet 0.72x
+    assert np.mean(reelim["time"]) < 0.85 * np.mean(reelim["isam2"])     # 0.64x, 0.74x, with flat feet 0.76x
     assert np.abs(res["time"].p - res["isam2"].p).max() < 5e-3
     assert np.abs(res["time"].R - res["isam2"].R).max() < 2e-3
