@@ -438,11 +438,10 @@ class OnlineFixedLag:
         (B the last): every X and B of the chunk are among the variables ordered (their IMU factors are new), so
         each group is below their number, as CCOLAMD requires; iSAM2 drops the keys it does not reorder."""
         groups = gtsam.KeyGroupMap()
-        for key in navs:
-            groups.insert2(key, gtsam.Symbol(key).index() - first)
+        for g, key in enumerate(navs):   # X(first), X(first + 1), ...
+            groups.insert2(key, g)
         for key in points:               # created at the keyframe whose first D index it is at or after
-            m = bisect.bisect_right(self._d_start, gtsam.Symbol(key).index()) - 1
-            groups.insert2(key, min(max(m, first), last - 1) - first)
+            groups.insert2(key, bisect.bisect_right(self._d_start, gtsam.Symbol(key).index()) - 1 - first)
         in_force = {self._o_in_force[m] for m in range(first, last)} - {-1}     # (some from an earlier chunk)
         for key in {*rotations, *in_force, B}:   # a support phase's sole orientation spans its keyframes, as B all
             groups.insert2(key, last - first)
