@@ -124,6 +124,7 @@ class OnlineFixedLag:
         self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same (window_prior's input)
         self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
         self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
+        self._new_factors: dict[int, gtsam.NonlinearFactorGraph] = {}   # keyframe in the window -> its own factors
         self._d_start: list[int] = []                     # keyframe -> its first D index
         self._o_start: list[int] = []                     # flat feet: keyframe -> its first O index
         self._o_in_force: dict[int, int] = {}              # flat feet: keyframe in the window -> its O key (-1)
@@ -328,13 +329,11 @@ class OnlineFixedLag:
             self._prior_of[k] = self._front_state.pop(j)  # a window's prior if one starts there
         self._d_in_force[k] = dict(b.chains) if b.multi else ({b.cur_foot: b.cur_key} if b.cur_key >= 0 else {})
         self._o_in_force[k] = b.cur_o
+        self._new_factors[k] = b.new_factors               # (the next window takes them from here)
         t0 = time.perf_counter()
-        new = gtsam.Values()
-        copy_values(b.values, new, [X(k)], [D(n) for n in range(n_d, b.n_d)], [O(n) for n in range(n_o, b.n_o)],
-                    k == 0)
-        _update(self.isam, b.t_kf[k], b.factors_since(start), new)
+        _update(self.isam, b.t_kf[k], b.new_factors, b.new_values)
         nav = self.isam.calculateEstimateNavState(X(k))
-        moved = b.values.atNavState(X(k)).localCoordinates(nav)
+        moved = b.new_values.atNavState(X(k)).localCoordinates(nav)
         iterations = 1
         for _ in range(self.config.fixed_lag_iterations - 1):
             # another linearisation while the newest attitude still moves (far from the front end's)
@@ -408,10 +407,8 @@ class OnlineFixedLag:
         last = _chunk_end(sh.next_k, k, self.config.fixed_lag_restart_chunk)
         current = self.isam.calculateEstimate()
         values = gtsam.Values()
-        for m in range(sh.next_k, last):
-            if m > sh.k0:
-                for i in self._factor_range(m, k):
-                    sh.pending.add(b.graph.at(i))
+        for m in range(max(sh.next_k, sh.k0 + 1), last):
+            sh.pending.push_back(self._new_factors[m])
         navs = [X(m) for m in range(sh.next_k, last)]
         points = [D(n) for n in self._d_range(sh.next_k, last, k) if D(n) not in sh.unused]
         rotations = [O(n) for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k)]
@@ -423,6 +420,7 @@ class OnlineFixedLag:
         sh.next_k = last
         if last == k + 1:
             for m in range(self.k0, sh.k0):
+                self._new_factors.pop(m, None)
                 self._prior_of.pop(m, None)
                 self._d_in_force.pop(m, None)
                 self._o_in_force.pop(m, None)

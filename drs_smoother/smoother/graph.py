@@ -242,16 +242,20 @@ class GraphBuilder:
         self.params = preintegration_params(gravity, noise["gyro"], noise["accel"])
         self.b_init = np.zeros(6) if b0 is None else np.asarray(b0, float)
         self.b0 = gtsam.imuBias.ConstantBias(self.b_init[3:], self.b_init[:3])
-        self.graph = gtsam.NonlinearFactorGraph()
-        self.values = gtsam.Values()
-        self.values.insert(B, constant_bias=self.b0)       # (the keyword: pybind11 skips the other overloads)
+        self.graph = gtsam.NonlinearFactorGraph()         # every keyframe's factors, in order
+        self.values = gtsam.Values()                      # every keyframe's variables
+        # the latest keyframe's own factors and new variables (B and its prior with the first keyframe's), added to
+        # graph and values as a whole when the keyframe is complete: an online smoother takes them as they are
+        self.new_factors = gtsam.NonlinearFactorGraph()
+        self.new_values = gtsam.Values()
+        self.new_values.insert(B, constant_bias=self.b0)   # (the keyword: pybind11 skips the other overloads)
         if with_bias and P0.shape[0] == 15:
             order = np.r_[12:15, 9:12]                  # gtsam's ConstantBias vector: [accelerometer, gyroscope]
             bias_model = gtsam.noiseModel.Gaussian.Covariance(P0[np.ix_(order, order)])
         else:
             s = DEFAULT_BIAS_PRIOR_STD if with_bias else (FIXED_BIAS_STD, FIXED_BIAS_STD)
             bias_model = gtsam.noiseModel.Diagonal.Sigmas(np.r_[[s[1]] * 3, [s[0]] * 3])
-        self.graph.add(gtsam.PriorFactorConstantBias(B, self.b0, bias_model))
+        self.new_factors.add(gtsam.PriorFactorConstantBias(B, self.b0, bias_model))
         self.s2c = fcfg.contact_std_m ** 2 * np.eye(3)
         self.tilt2 = fcfg.sole_tilt_std_rad ** 2
         self.counts = GraphCounts()
@@ -269,7 +273,7 @@ class GraphBuilder:
     def _new_d(self, value: np.ndarray) -> int:
         key = D(self.n_d)
         self.n_d += 1
-        self.values.insert(key, value)
+        self.new_values.insert(key, value)
         return key
 
     def _moved_d(self, k: int, key: int, foot: int) -> tuple[int, np.ndarray]:
@@ -297,7 +301,7 @@ class GraphBuilder:
             slip = slip_variance(data.kin_t.a, data.p_contact.a, t0, t1, foot, fc.slip_density_m_s_sqrt_hz)
             density = np.sqrt(density ** 2 + slip / (t1 - t0))
         k_h = self.config.contact_huber_k
-        self.graph.add(foot_motion_factor(key, new, disp, t1 - t0, density, k_h) if rate is None else
+        self.new_factors.add(foot_motion_factor(key, new, disp, t1 - t0, density, k_h) if rate is None else
                        surface_foot_motion_factor(key, new, offset, rate, t1 - t0, density, k_h))
         self.counts.foot_motion += 1
         return new, disp / (t1 - t0)
@@ -313,12 +317,12 @@ class GraphBuilder:
                             data.p_base_sole.a, data.cov_pos.a, self.s2c, R_k, self.g, v_contact,
                             data.n_base_sole.a if use_n else None,
                             data.cov_rot.a if use_n and data.cov_rot is not None else None, self.tilt2, data.surface)
-        self.graph.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s, self.config.contact_huber_k))
+        self.new_factors.add(leg_kinematics_factor(X(k), key, w.p_base_sole, w.cov, w.tau_s, self.config.contact_huber_k))
         self.counts.kinematics += 1
         self.counts.kinematics_readings += w.n
         if w.n_base_sole is not None:
             sigma = np.sqrt(w.rot_var + self.noise["surface_orientation"] ** 2)
-            self.graph.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
+            self.new_factors.add(normal_alignment_factor(X(k), w.n_world_surface, w.n_base_sole, sigma))
             self.counts.orientation += 1
 
     def _track(self, t_query: np.ndarray):
@@ -334,26 +338,30 @@ class GraphBuilder:
         """Add kinematics sample j as the next keyframe; returns its index k."""
         data = self.data
         k = len(self.kf)
+        if k:
+            self.new_factors, self.new_values = gtsam.NonlinearFactorGraph(), gtsam.Values()
         self.kf.append(j)
         self.t_kf.append(float(data.kin_t.a[j]))
         self.counts.keyframes += 1
         R_k, v_k, p_k = data.front_R.a[j], data.front_v.a[j], data.front_p.a[j]
         nav_k = _nav(R_k, p_k, v_k)
-        self.values.insert(X(k), nav_state=nav_k)
+        self.new_values.insert(X(k), nav_state=nav_k)
         if k == 0:
             cov = navstate_covariance(R_k, v_k, p_k, self.P0)
-            self.graph.add(gtsam.PriorFactorNavState(X(0), nav_k, gtsam.noiseModel.Gaussian.Covariance(
+            self.new_factors.add(gtsam.PriorFactorNavState(X(0), nav_k, gtsam.noiseModel.Gaussian.Covariance(
                 cov + 1e-12 * np.eye(9))))
         else:
             pim = preintegrate(self.params, self.b0, data.imu_t.a, data.gyro.a, data.accel.a, self.t_kf[k - 1],
                                self.t_kf[k])
-            self.graph.add(imu_factor(X(k - 1), X(k), B, pim))
+            self.new_factors.add(imu_factor(X(k - 1), X(k), B, pim))
             self.counts.imu += 1
         window = np.arange(self.kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
         self.d_key_of.append(self._multi(k, j, window, R_k, p_k) if self.multi else
                              self._support(k, j, R_k, p_k))
         if len(data.camera):
             self._camera_factors(k, R_k)
+        self.graph.push_back(self.new_factors)
+        self.values.insert(self.new_values)
         return k
 
     def _camera_factors(self, k: int, R_k: np.ndarray) -> None:
@@ -374,7 +382,7 @@ class GraphBuilder:
             tau = float(ts[i] - t_k)
             dR = Rk_t.T @ track.R[n]                                  # R_k^T R(t_f)
             beyond = Rk_t.T @ (track.p[n] - pk_t - vk_t * tau)         # base frame at t_k, without gravity
-            self.graph.add(camera_pose_factor(X(k), cam.R.a[i], cam.p.a[i], cam.cov.a[i], dR, beyond, self.g, tau,
+            self.new_factors.add(camera_pose_factor(X(k), cam.R.a[i], cam.p.a[i], cam.cov.a[i], dR, beyond, self.g, tau,
                                               R_k))
             self.counts.camera += 1
 
@@ -432,8 +440,8 @@ class GraphBuilder:
                 cov_h = self.noise["encoder"] ** 2 * Jh @ Jh.T + self.s2c
             else:
                 cov_h = data.cov_pos.a[j, foot] + data.cov_pos.a[j, before] + self.s2c
-            new = self._new_d(self.values.atPoint3(self.cur_key) + R_k @ h)
-            self.graph.add(support_switch_factor(X(k), self.cur_key, new, h, cov_h))
+            new = self._new_d(self.new_values.atPoint3(self.cur_key) + R_k @ h)   # (created at this keyframe)
+            self.new_factors.add(support_switch_factor(X(k), self.cur_key, new, h, cov_h))
             self.counts.switch += 1
             self.cur_key = new
             if self.config.flat_feet:
@@ -454,20 +462,14 @@ class GraphBuilder:
         if new_phase:
             self.cur_o = O(self.n_o)
             self.n_o += 1
-            self.values.insert(self.cur_o, rot3=sole_orientation_in_surface(R_s, R_k, R_bf))
+            self.new_values.insert(self.cur_o, rot3=sole_orientation_in_surface(R_s, R_k, R_bf))
         rot_var = 0.0 if self.data.cov_rot is None else float(np.trace(self.data.cov_rot.a[j, foot])) / 3
-        self.graph.add(sole_orientation_factor(X(k), self.cur_o, R_s, R_bf, float(np.sqrt(rot_var + self.tilt2))))
+        self.new_factors.add(sole_orientation_factor(X(k), self.cur_o, R_s, R_bf, float(np.sqrt(rot_var + self.tilt2))))
         self.counts.flat_foot += 1
 
     def keyframe_graph(self) -> KeyframeGraph:
         return KeyframeGraph(self.graph, self.values, np.asarray(self.t_kf), np.asarray(self.kf, dtype=int),
                              np.asarray(self.d_key_of, dtype=int), self.with_bias, replace(self.counts))
-
-    def factors_since(self, start: int) -> gtsam.NonlinearFactorGraph:
-        out = gtsam.NonlinearFactorGraph()
-        for i in range(start, self.graph.size()):
-            out.add(self.graph.at(i))
-        return out
 
 
 def slip_variance(kin_t: np.ndarray, p_contact: np.ndarray, t0: float, t1: float, foot: int,
