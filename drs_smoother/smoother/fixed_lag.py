@@ -56,20 +56,6 @@ from .graph import B, D, O, X, GraphBuilder, GraphData, KeyframeSelector, Smooth
 from .stats import FixedLagStats
 
 
-def copy_values(src: gtsam.Values, dst: gtsam.Values, navs=(), points=(), rotations=(), bias: bool = False) -> None:
-    """dst.insert each key's value of src, by its type: NavStates, support points, sole rotations and (bias) B (the
-    keywords pick the insert's overload: without them pybind11 tries some 40 overloads before NavState's, 60 us an
-    insert instead of 10)."""
-    for key in navs:
-        dst.insert(key, nav_state=src.atNavState(key))
-    for key in points:
-        dst.insert(key, src.atPoint3(key))            # (an array: GTSAM's Vector, as the builder inserts it)
-    for key in rotations:
-        dst.insert(key, rot3=src.atRot3(key))
-    if bias:
-        dst.insert(B, constant_bias=src.atConstantBias(B))
-
-
 @dataclass
 class KeyframeEstimate:
     """The fixed-lag smoother's online estimate of one keyframe."""
@@ -405,14 +391,13 @@ class OnlineFixedLag:
         current window's estimates; once it holds keyframe k it becomes the window."""
         b, sh = self.builder, self.shadow
         last = _chunk_end(sh.next_k, k, self.config.fixed_lag_restart_chunk)
-        current = self.isam.calculateEstimate()
-        values = gtsam.Values()
         for m in range(max(sh.next_k, sh.k0 + 1), last):
             sh.pending.push_back(self._new_factors[m])
         navs = [X(m) for m in range(sh.next_k, last)]
         points = [D(n) for n in self._d_range(sh.next_k, last, k) if D(n) not in sh.unused]
         rotations = [O(n) for n in self._o_range(sh.o_min if sh.next_k == sh.k0 else self._o_start[sh.next_k], last, k)]
-        copy_values(current, values, navs, points, rotations, sh.next_k == sh.k0)
+        # the current window's estimates of the chunk's variables (B with the first chunk)
+        values = self.isam.calculateEstimate().extract(navs + points + rotations + ([B] if sh.next_k == sh.k0 else []))
         order = gtsam.ISAM2UpdateParams()
         order.constrainedKeys = self._chunk_groups(sh.next_k, last, navs, points, rotations)
         _update(sh.isam, b.t_kf[k], sh.pending, values, order)
