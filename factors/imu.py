@@ -25,8 +25,8 @@ def preintegrate(params: gtsam.PreintegrationParams, bias: gtsam.imuBias.Constan
     mean of the two readings (second order; the last sample is held up to t1)."""
     pim = gtsam.PreintegratedImuMeasurements(params, bias)
     n = len(t)
-    i0 = max(int(np.searchsorted(t, t0, side="right")) - 1, 0)
-    i1 = min(max(int(np.searchsorted(t, t1, side="left")), i0 + 1), n)   # samples i0 .. i1 - 1 start a step
+    i0 = max(int(t.searchsorted(t0, side="right")) - 1, 0)
+    i1 = min(max(int(t.searchsorted(t1, side="left")), i0 + 1), n)   # samples i0 .. i1 - 1 start a step
     hi = min(i1 + 1, n)
     a, w = accel[i0:hi], gyro[i0:hi]
     a_mid, w_mid = 0.5 * (a[:-1] + a[1:]), 0.5 * (w[:-1] + w[1:])

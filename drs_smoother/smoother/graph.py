@@ -355,9 +355,11 @@ class GraphBuilder:
                                self.t_kf[k])
             self.new_factors.add(imu_factor(X(k - 1), X(k), B, pim))
             self.counts.imu += 1
-        window = np.arange(self.kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
-        self.d_key_of.append(self._multi(k, j, window, R_k, p_k) if self.multi else
-                             self._support(k, j, R_k, p_k))
+        if self.multi:
+            window = np.arange(self.kf[k - 1] + 1, j + 1) if k > 0 else np.array([j])
+            self.d_key_of.append(self._multi(k, j, window, R_k, p_k))
+        else:
+            self.d_key_of.append(self._support(k, j, R_k, p_k))
         if len(data.camera):
             self._camera_factors(k, R_k)
         self.graph.push_back(self.new_factors)
@@ -423,13 +425,15 @@ class GraphBuilder:
             return -1
         # the kinematics of the window (t_{k-1}, t_k], referred to t_k and averaged
         lo = self.kf[k - 1] + 1 if k > 0 else j
-        idx = np.arange(lo, j) if k > 0 and not fresh else np.arange(0)
-        ok = (measure[idx] != 0) & (support[idx] == before)
-        if fresh and k > 0:
-            self.counts.kinematics_unused += int(np.count_nonzero(measure[lo:j]))
-        idx = idx[ok]
-        if measure[j] or act == SWITCH or fresh:
-            idx = np.append(idx, j)
+        at_j = bool(measure[j]) or act == SWITCH or fresh          # sample j's own reading
+        if k > 0 and not fresh:     # the window's readings of the foot on the ground before the action, and j's
+            sel = (measure[lo:j + 1] != 0) & (support[lo:j + 1] == before)
+            sel[-1] = at_j
+            idx = np.flatnonzero(sel) + lo
+        else:
+            idx = np.array([j] if at_j else [], dtype=np.int64)
+            if fresh and k > 0:
+                self.counts.kinematics_unused += int(np.count_nonzero(measure[lo:j]))
         self._kinematics_factors(k, j, idx, before, self.cur_key, R_k, v_contact)
         if self.config.flat_feet:
             self._flat_foot(k, j, before, R_k, fresh or self.cur_o < 0)
