@@ -109,7 +109,6 @@ class OnlineFixedLag:
         self._front_state: dict[int, tuple] = {}          # undecided kinematics sample -> (front end's state, feet)
         self._prior_of: dict[int, tuple] = {}             # keyframe in the window -> the same (window_prior's input)
         self._d_in_force: dict[int, dict[int, int]] = {}  # keyframe in the window -> {foot: its D key}
-        self._factor_start: list[int] = []                # keyframe -> its first factor in the builder's graph
         self._new_factors: dict[int, gtsam.NonlinearFactorGraph] = {}   # keyframe in the window -> its own factors
         self._d_start: list[int] = []                     # keyframe -> its first D index
         self._o_start: list[int] = []                     # flat feet: keyframe -> its first O index
@@ -306,10 +305,8 @@ class OnlineFixedLag:
                                         f.with_bias, P0, b0)
             self.builder.sole_rotation = self._sole_rotation
         b = self.builder
-        start, n_d, n_o = (b.graph.size() if b.kf else 0), b.n_d, b.n_o
-        self._factor_start.append(start)
-        self._d_start.append(n_d)
-        self._o_start.append(n_o)
+        self._d_start.append(b.n_d)
+        self._o_start.append(b.n_o)
         k = b.add_keyframe(j)
         if state_kept:
             self._prior_of[k] = self._front_state.pop(j)  # a window's prior if one starts there
@@ -343,10 +340,6 @@ class OnlineFixedLag:
         if self.on_keyframe is not None:
             self.on_keyframe(out)
 
-    def _factor_range(self, m: int, k: int) -> range:
-        """The builder's factors of keyframe m (k: the newest keyframe)."""
-        return range(self._factor_start[m], self._factor_start[m + 1] if m < k else self.builder.graph.size())
-
     def _d_range(self, m: int, end: int, k: int) -> range:
         """The D indices created at keyframes m .. end - 1 (k: the newest keyframe)."""
         return range(self._d_start[m], self._d_start[end] if end <= k else self.builder.n_d)
@@ -376,8 +369,9 @@ class OnlineFixedLag:
         created = {D(n) for n in self._d_range(k0, k0 + 1, k)}
         dead = created - set(in_force.values())
         used = set()
-        for i in self._factor_range(k0, k):
-            factor = b.graph.at(i)                       # keyframe k0's factors that stay in the window
+        own = self._new_factors[k0]
+        for i in range(own.size()):
+            factor = own.at(i)                           # keyframe k0's factors that stay in the window
             keys = set(factor.keys())
             if keys <= prior_keys | dead:
                 continue                                 # its readings are in the front end's prior
