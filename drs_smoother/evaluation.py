@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, replace
 
 import numpy as np
-from scipy.stats import chi2
+from scipy.special import gammaincinv
 
 from .errors import DrsError, SettingError
 from .estimates import Estimate
@@ -194,9 +194,15 @@ def nees(xi: np.ndarray, P: np.ndarray) -> np.ndarray:
     return np.einsum("ni,ni->n", xi, np.linalg.solve(P, xi[..., None])[..., 0])
 
 
+def chi2_quantile(prob, dof: int):
+    """The chi-square distribution's quantile: scipy.stats.chi2.ppf(prob, dof) for prob in (0, 1), as scipy computes
+    it, without importing scipy.stats (a second at every command's start)."""
+    return 2.0 * gammaincinv(dof / 2, prob)
+
+
 def chi2_band(dof: int, n_runs: int = 1, prob: float = 0.95) -> tuple[float, float]:
     """Two-sided band of the average NEES over n_runs independent runs."""
-    lo, hi = chi2.ppf([(1 - prob) / 2, (1 + prob) / 2], dof * n_runs)
+    lo, hi = chi2_quantile(np.array([(1 - prob) / 2, (1 + prob) / 2]), dof * n_runs)
     return lo / n_runs, hi / n_runs
 
 
@@ -278,7 +284,7 @@ def summarize(err: TrajectoryErrors, settle_s: float = 5.0, tol_v_m_s: float = 0
         convergence_yaw_s=convergence_time(t, np.abs(rpy[:, 2]), tol_yaw_deg) - t[0],
         mean_nees_6dof=None if nees_values is None else float(np.mean(nees_values[after])),
         nees_within_95_fraction=None if nees_values is None else
-        float(np.mean(nees_values[after] <= chi2.ppf(0.95, 6))),
+        float(np.mean(nees_values[after] <= chi2_quantile(0.95, 6))),
         alignment="position" if err.alignment is None else err.alignment.describe(),
     )
 

@@ -153,16 +153,20 @@ class RobotModel:
 
         Raises DrsError when the targets are out of reach (no convergence)."""
         q = np.array(q0, dtype=float)
+        if q.shape != (self.nq,):
+            raise DrsError(f"{self.urdf_path}: expected joint vectors of {self.nq} angles, got shape {q.shape}")
+        chain = self.chain_arrays()           # (the compiled kinematics called directly: a simulated log runs this
+        F = len(chain[-3])                    # at every sample, and sole_kinematics' wrapping tripled its cost)
+        err = np.empty(6 * F)
+        regularised = damping * np.eye(6 * F)
         for _ in range(max_iter):
-            kin = self.sole_kinematics(q)
-            F = len(kin.p_imu_sole)
-            err = np.empty(6 * F)
+            p, R, J_pos, J_rot = sole_kinematics_batch(q[None], *chain)
             for k in range(F):
-                err[6 * k:6 * k + 3] = p_imu_sole[k] - kin.p_imu_sole[k]
-                err[6 * k + 3:6 * k + 6] = pin.log3(R_imu_sole[k] @ kin.R_imu_sole[k].T)
-            if np.max(np.abs(err)) < tol_m:
+                err[6 * k:6 * k + 3] = p_imu_sole[k] - p[0, k]
+                err[6 * k + 3:6 * k + 6] = pin.log3(R_imu_sole[k] @ R[0, k].T)
+            if np.abs(err).max() < tol_m:
                 return q
-            J = np.concatenate([kin.J_pos, kin.J_rot], axis=1).reshape(6 * F, self.nq)
-            q = q + J.T @ np.linalg.solve(J @ J.T + damping * np.eye(6 * F), err)
+            J = np.concatenate([J_pos[0], J_rot[0]], axis=1).reshape(6 * F, self.nq)
+            q = q + J.T @ np.linalg.solve(J @ J.T + regularised, err)
         raise DrsError(f"{self.urdf_path}: inverse kinematics did not converge "
                        f"(residual {np.max(np.abs(err)):.2e} after {max_iter} iterations): sole target out of reach?")

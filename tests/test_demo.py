@@ -1,39 +1,45 @@
-"""The demo's GTSAM peers run in a worker process on another core while our estimators run: the same estimates and
-table as the peers run in turn (a single core); the worker does not outlive a demo that fails."""
+"""The demo's walk and GTSAM's peers run in a worker process on another core while our estimators run: the same
+estimates and table as everything run in turn (a single core), also when the worker starts in the middle of the core's
+build (a fresh install); the worker does not outlive a demo that fails, and its own failure is raised here."""
 import io
-import multiprocessing
 
 import pytest
 
-from drs_smoother import demo
+from drs_smoother import demo, pipeline
+from drs_smoother.errors import DrsError
 
 
 def _recording(started: list):
-    """demo.peers_in_background that always starts the worker, recording (PeersInBackground, its worker process)."""
-    def start(log, init):
-        before = set(multiprocessing.active_children())
-        peers = demo.PeersInBackground(log, init)
-        started.append((peers, *(set(multiprocessing.active_children()) - before)))
-        return peers
+    """demo.walk_in_background that always starts the worker, recording (WalkInBackground, during_compile)."""
+    def start(config, folder, during_compile=False):
+        worker = demo.WalkInBackground(config, folder, during_compile)
+        started.append((worker, during_compile))
+        return worker
     return start
 
 
-def test_the_demos_peers_in_a_worker_process_give_what_a_run_in_turn_gives(tmp_path, monkeypatch):
+def _outputs(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.glob("est_*.csv"))}
+
+
+def test_the_demos_worker_gives_what_a_run_in_turn_gives(tmp_path, monkeypatch):
     started = []
-    monkeypatch.setattr(demo, "peers_in_background", _recording(started))
+    monkeypatch.setattr(demo, "walk_in_background", _recording(started))
+    # the command's start on a fresh install: the worker is started by the build's callback, before the loop compiles
+    monkeypatch.setattr(pipeline, "say_if_compiling", lambda before_loop=None: before_loop())
     outputs = {}
-    for how in ("worker", "in turn"):
+    for how in ("worker", "during the build", "in turn"):
         if how == "in turn":
-            monkeypatch.setattr(demo, "peers_in_background", lambda log, init: None)
+            monkeypatch.setattr(demo, "walk_in_background", lambda *args, **kw: None)
         text = io.StringIO()
-        demo.run_demo(tmp_path / how.replace(" ", "_"), duration_s=5.5, stream=text)
-        table = text.getvalue().split("\nlog: ")[0]
-        files = {p.name: p.read_bytes() for p in sorted((tmp_path / how.replace(" ", "_")).glob("est_*.csv"))}
-        outputs[how] = (table, files)
-    assert len(started) == 1
-    table, files = outputs["worker"]
+        folder = tmp_path / how.replace(" ", "_")
+        demo.run_demo(folder, duration_s=5.5, stream=text, compile_first=how == "during the build")
+        outputs[how] = (text.getvalue().split("\nlog: ")[0], _outputs(folder), (folder / "log" / "imu.csv").read_bytes())
+    assert [during for _, during in started] == [False, True]
+    assert all(not w.process.is_alive() for w, _ in started)
+    table, files, _ = outputs["worker"]
     assert {"est_gtsam-legged-iekf.csv", "est_gtsam-legged-fls.csv"} <= set(files) or "failed" in table
-    assert outputs["in turn"] == outputs["worker"]
+    assert outputs["in turn"] == outputs["worker"] == outputs["during the build"]
 
 
 def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
@@ -43,9 +49,22 @@ def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
     def failing(*args):
         raise RuntimeError("our estimators failed")
 
-    monkeypatch.setattr(demo, "peers_in_background", _recording(started))
+    monkeypatch.setattr(demo, "walk_in_background", _recording(started))
     monkeypatch.setattr(demo, "_ours", failing)
     with pytest.raises(RuntimeError, match="our estimators failed"):
         demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
-    workers = [w for _, *ws in started for w in ws]
-    assert len(workers) == 1 and not workers[0].is_alive()
+    assert len(started) == 1 and not started[0][0].process.is_alive()
+
+
+def test_the_workers_failure_is_raised_by_the_demo(tmp_path, monkeypatch):
+    """The simulation fails in the worker: the demo raises its error (not a hang, not a lost message)."""
+    started = []
+
+    def failing_walk(config, folder, progress=None):
+        raise DrsError(f"{folder}: the walk could not be simulated")
+
+    monkeypatch.setattr(demo, "walk_in_background", _recording(started))
+    monkeypatch.setattr(demo, "walk", failing_walk)
+    with pytest.raises(DrsError, match="the walk could not be simulated"):
+        demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
+    assert len(started) == 1 and not started[0][0].process.is_alive()

@@ -151,3 +151,13 @@ def test_the_position_on_the_surface_is_the_error_in_the_surface_frame():
     out = surface_position_errors(est, truth, surface, settle_s=2.0)
     assert abs(out["rmse_p_surface_m"] - 0.1) < 1e-12
     np.testing.assert_allclose(out["rmse_p_surface_xyz_m"], [0.1, 0.0, 0.0], atol=1e-12)
+
+
+def test_chi2_quantile_is_scipy_stats_chi2_ppf_bit_for_bit():
+    from scipy.stats import chi2
+
+    from drs_smoother.evaluation import chi2_quantile
+    probs = np.array([1e-6, 0.025, 0.05, 0.5, 0.95, 0.975, 1 - 1e-6])
+    for dof in (1, 5, 6, 9, 15, 60, 900):
+        assert np.array_equal(chi2_quantile(probs, dof), chi2.ppf(probs, dof))
+        assert chi2_quantile(0.95, dof) == chi2.ppf(0.95, dof)

@@ -4,10 +4,7 @@ from __future__ import annotations
 from pathlib import Path
 
 
-
 def cmd_demo(args) -> int:
     from ..demo import run_demo
-    from ..pipeline import say_if_compiling
-    say_if_compiling()
-    run_demo(Path(args.out), duration_s=args.duration)
+    run_demo(Path(args.out), duration_s=args.duration, compile_first=True)
     return 0
