@@ -28,8 +28,8 @@ from .lie import quat_wxyz_to_rotation, so3_exp
 from .plots import plot_errors
 from .progress import Progress
 from .sim import SimConfig, simulate, write_simulation
-from .smoother.batch import smooth_batch
-from .smoother.fixed_lag import smooth_fixed_lag
+from .smoother.batch import front_end_run, smooth_batch
+from .smoother.fixed_lag import WindowStates, smooth_fixed_lag
 from .smoother.graph import SmootherConfig, navstate_covariance
 
 INITIAL_ROTATION_ERROR = np.deg2rad([10.0, -10.0, 30.0])   # world-frame rotation vector
@@ -115,9 +115,13 @@ def _ours(log, init: InitialState, out: Path, progress) -> tuple[dict, dict]:
         _write(est, out, variant, "filter", {"variant": variant})
         errors[variant] = estimate_errors(est, log.groundtruth)
         summaries[variant] = summarize(errors[variant], settle_s=5.0)
-    for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, SmootherConfig(), 1.0, init, covariances=False,
+    scfg = SmootherConfig()
+    # the smoothers' front end run once for both (as the study's trials run it), with the fixed-lag windows' first states
+    front = front_end_run(log, scfg.filter, init, keeper=WindowStates(scfg, 1.0),
+                          progress=lambda _, f: progress("the smoothers' front end", f))
+    for name, run in (("fixed-lag", lambda: smooth_fixed_lag(log, scfg, 1.0, init, covariances=False, front=front,
                                                              progress=lambda _, f: progress("fixed-lag smoother", f))),
-                      ("batch-smoother", lambda: smooth_batch(log, SmootherConfig(), init,
+                      ("batch-smoother", lambda: smooth_batch(log, scfg, init, front=front,
                                                               progress=lambda _, f: progress("batch smoother", f)))):
         est = run().estimate()
         _write(est, out, name, "smooth " + ("batch" if name == "batch-smoother" else "fixed-lag"),
