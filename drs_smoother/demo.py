@@ -54,28 +54,25 @@ def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None, co
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress("demo")
     config = SimConfig(scenario="rocking-treadmill", duration_s=duration_s, seed=seed)
-    started = {}
-
-    def start(during_compile: bool = False) -> None:
-        started["worker"] = walk_in_background(config, out / "log", during_compile)
+    # forked now, while this process is small: forked from the compile (800 MB of pages it goes on writing), the
+    # copy-on-write faults cost the compile more than the worker saves; it waits for go()
+    worker = walk_in_background(config, out / "log", nice=compile_first and _core_uncompiled())
     try:
         if compile_first:
             from .pipeline import say_if_compiling
-            say_if_compiling(before_loop=lambda: start(during_compile=True))
-        if "worker" not in started:
-            start()
-        worker = started["worker"]
+            say_if_compiling(before_loop=None if worker is None else worker.go)
         if worker is None:
             log, init = walk(config, out / "log", progress)
         else:
+            worker.go()
             progress("simulate (a worker process)", 0.0)
             log, init = worker.walk()
         summaries, errors = _ours(log, init, out, progress)
         progress("GTSAM's legged estimators" + ("" if worker is None else " (a worker process)"), 0.0)
         runs = _peers_task(log, init) if worker is None else worker.peers()
     finally:
-        if started.get("worker") is not None:
-            started["worker"].stop()
+        if worker is not None:
+            worker.stop()
     notes = _collect_peers(runs, log.groundtruth, out, errors, summaries)
     names = list(summaries)
     fig = plot_errors(errors, out / "errors.png",
@@ -156,25 +153,38 @@ def walk(config: SimConfig, folder: Path, progress=None) -> tuple:
     return log, seed_initial_errors(log, FilterConfig())
 
 
-def walk_in_background(config: SimConfig, folder: Path, during_compile: bool = False) -> WalkInBackground | None:
+def _core_uncompiled() -> bool:
+    """Whether numba's cache lacks the compiled core (the command then builds it first)."""
+    from .inekf.engine import compile_notice
+    return bool(compile_notice())
+
+
+def walk_in_background(config: SimConfig, folder: Path, nice: bool = False) -> WalkInBackground | None:
     """walk, then GTSAM's estimators, in a worker process on another core (WalkInBackground), None with a single core
     or without the fork start method (they then run here, in turn)."""
     from .compile_plan import usable_cores
     if usable_cores() < 2 or not sys.platform.startswith("linux"):
         return None
-    return WalkInBackground(config, folder, during_compile)
+    return WalkInBackground(config, folder, nice)
 
 
 class WalkInBackground:
-    """walk and _peers_task in a forked worker process (it ignores Ctrl-C: this process stops it); during_compile:
-    at nice 10, so that the compile it runs beside (this process and its helper) keeps the cores."""
+    """walk and _peers_task in a forked worker process, once go() is called (it ignores Ctrl-C: this process stops
+    it); nice: at nice 10, so that the compile it runs beside (this process and its helper) keeps the cores."""
 
-    def __init__(self, config: SimConfig, folder: Path, during_compile: bool = False):
+    def __init__(self, config: SimConfig, folder: Path, nice: bool = False):
         context = multiprocessing.get_context("fork")
-        self._conn, theirs = context.Pipe(duplex=False)
-        self.process = context.Process(target=_worker, args=(config, folder, theirs, during_compile), daemon=True)
+        self._conn, theirs = context.Pipe(duplex=True)
+        self.process = context.Process(target=_worker, args=(config, folder, theirs, nice), daemon=True)
         self.process.start()
         theirs.close()
+        self._going = False
+
+    def go(self) -> None:
+        """Let the worker start (once; the core it calls is compiled by then)."""
+        if not self._going:
+            self._going = True
+            self._conn.send("go")
 
     def walk(self) -> tuple:
         """walk's (log, initial state) (waits for them; the worker's exception, if it raised)."""
@@ -203,12 +213,18 @@ class WalkInBackground:
 
 
 def _worker(config: SimConfig, folder: Path, conn, nice: bool) -> None:
-    """WalkInBackground's process: sends ("walk", the pickled log and initial state), then ("peers", the pickled
+    """WalkInBackground's process: once it reads "go", sends ("walk", the pickled log and initial state), then ("peers", the pickled
     runs), or ("failed", the pickled exception)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     if nice:
         os.nice(10)
     try:
+        go = conn.recv()
+    except EOFError:            # the demo ended before it needed the walk
+        return
+    try:
+        if go != "go":
+            return
         log, init = walk(config, folder)
         conn.send(("walk", pickle.dumps((log.shippable(), init))))
         conn.send(("peers", pickle.dumps(_peers_task(log, init))))

@@ -10,10 +10,10 @@ from drs_smoother.errors import DrsError
 
 
 def _recording(started: list):
-    """demo.walk_in_background that always starts the worker, recording (WalkInBackground, during_compile)."""
-    def start(config, folder, during_compile=False):
-        worker = demo.WalkInBackground(config, folder, during_compile)
-        started.append((worker, during_compile))
+    """demo.walk_in_background that always starts the worker, recording each WalkInBackground."""
+    def start(config, folder, nice=False):
+        worker = demo.WalkInBackground(config, folder, nice)
+        started.append(worker)
         return worker
     return start
 
@@ -23,10 +23,14 @@ def _outputs(folder):
 
 
 def test_the_demos_worker_gives_what_a_run_in_turn_gives(tmp_path, monkeypatch):
-    started = []
+    started, callbacks = [], []
     monkeypatch.setattr(demo, "walk_in_background", _recording(started))
-    # the command's start on a fresh install: the worker is started by the build's callback, before the loop compiles
-    monkeypatch.setattr(pipeline, "say_if_compiling", lambda before_loop=None: before_loop())
+
+    def building(before_loop=None):
+        """The command's start on a fresh install: the build lets the worker go before the loop compiles."""
+        callbacks.append(before_loop)
+        before_loop()
+    monkeypatch.setattr(pipeline, "say_if_compiling", building)
     outputs = {}
     for how in ("worker", "during the build", "in turn"):
         if how == "in turn":
@@ -35,8 +39,8 @@ def test_the_demos_worker_gives_what_a_run_in_turn_gives(tmp_path, monkeypatch):
         folder = tmp_path / how.replace(" ", "_")
         demo.run_demo(folder, duration_s=5.5, stream=text, compile_first=how == "during the build")
         outputs[how] = (text.getvalue().split("\nlog: ")[0], _outputs(folder), (folder / "log" / "imu.csv").read_bytes())
-    assert [during for _, during in started] == [False, True]
-    assert all(not w.process.is_alive() for w, _ in started)
+    assert len(started) == 2 and callbacks == [started[1].go]
+    assert all(not w.process.is_alive() for w in started)
     table, files, _ = outputs["worker"]
     assert {"est_gtsam-legged-iekf.csv", "est_gtsam-legged-fls.csv"} <= set(files) or "failed" in table
     assert outputs["in turn"] == outputs["worker"] == outputs["during the build"]
@@ -53,7 +57,7 @@ def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
     monkeypatch.setattr(demo, "_ours", failing)
     with pytest.raises(RuntimeError, match="our estimators failed"):
         demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
-    assert len(started) == 1 and not started[0][0].process.is_alive()
+    assert len(started) == 1 and not started[0].process.is_alive()
 
 
 def test_the_workers_failure_is_raised_by_the_demo(tmp_path, monkeypatch):
@@ -67,4 +71,4 @@ def test_the_workers_failure_is_raised_by_the_demo(tmp_path, monkeypatch):
     monkeypatch.setattr(demo, "walk", failing_walk)
     with pytest.raises(DrsError, match="the walk could not be simulated"):
         demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
-    assert len(started) == 1 and not started[0][0].process.is_alive()
+    assert len(started) == 1 and not started[0].process.is_alive()
