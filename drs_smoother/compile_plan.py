@@ -24,7 +24,6 @@ import signal
 import subprocess
 import sys
 from pathlib import Path
-from typing import Callable
 
 PLAN_FILE = Path(__file__).resolve().with_name("compile_plan.pkl")
 PACKAGE_PARENT = Path(__file__).resolve().parent.parent
@@ -179,13 +178,11 @@ def buildable(path: Path = PLAN_FILE) -> dict | None:
     return load(path)
 
 
-def build(path: Path = PLAN_FILE, before_loop: Callable[[], None] | None = None) -> bool:
+def build(path: Path = PLAN_FILE) -> bool:
     """Compile the core into numba's cache now, with a helper process on another core (module docstring), when
     the cache lacks it, can be written and the plan is this package's; True when it ran. Nothing when this process
     interprets the core, numba's JIT is disabled or DRS_SMOOTHER_NO_PLAN is set (the core then compiles at its
-    first call, in this process alone). The helper has ended when build returns (or is stopped if build fails).
-    before_loop: called once the functions the loop calls are in the cache, before the loop's compile (whose 20 s
-    leave the other core half idle: the demo simulates its walk and runs GTSAM's estimators there)."""
+    first call, in this process alone). The helper has ended when build returns (or is stopped if build fails)."""
     plan = buildable(path)
     if plan is None or _wait_for_warmup():
         return False
@@ -207,8 +204,6 @@ def build(path: Path = PLAN_FILE, before_loop: Callable[[], None] | None = None)
         compile_entries(mine)
         if helper is not None and select.select([helper.stdout], [], [], HELPER_TIMEOUT_S)[0]:
             helper.stdout.readline()            # its share is in the cache (or it ended: end of file)
-        if before_loop is not None:
-            before_loop()
         compile_entries(_group(entries, "loop"))
         _finish(helper)                         # its later group: within the loop's compile, which is longer
     except BaseException:

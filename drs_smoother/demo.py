@@ -3,15 +3,13 @@
 Every estimator (the three filter variants, the fixed-lag and batch smoothers through
 their InEKF front end, GTSAM's LeggedInvariantEKF and LeggedFixedLagSmoother) starts
 from Gao & Gu's large initial errors (10 deg roll and pitch, 30 deg yaw, 0.5 m/s
-velocity), applied to the true initial state, with the same prior. A worker process on another core simulates the
-walk, writes the log and then runs GTSAM's estimators while ours run here (the same results as in turn: the worker
-sends the log and the initial state, then the peers' trajectories). On a fresh install the worker starts while this
-process compiles the filter core's event loop, which leaves the other core half idle.
+velocity), applied to the true initial state, with the same prior. GTSAM's run in a worker process on another
+core while ours run here (the same results as in turn: the worker gets the log and the initial state, and
+returns the trajectories).
 """
 from __future__ import annotations
 
 import multiprocessing
-import os
 import pickle
 import signal
 import sys
@@ -45,34 +43,25 @@ def seed_initial_errors(log, config: FilterConfig) -> InitialState:
                         prior_covariance(config, R0, False, gt.v_world_base[0], gt.p_world_base[0])[None])
 
 
-def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None, compile_first: bool = False) -> dict:
+def run_demo(out: Path, duration_s: float = 30.0, seed: int = 0, stream=None) -> dict:
     """Simulate, filter with every variant, print the table (on stream, default: sys.stdout when called), write
-    estimates and the figure. compile_first: build the compiled core first when it is not cached (the command's
-    notice and compile_plan.build), the walk simulated meanwhile."""
+    estimates and the figure."""
     stream = sys.stdout if stream is None else stream
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     progress = Progress("demo")
-    config = SimConfig(scenario="rocking-treadmill", duration_s=duration_s, seed=seed)
-    # forked now, while this process is small: forked from the compile (800 MB of pages it goes on writing), the
-    # copy-on-write faults cost the compile more than the worker saves; it waits for go()
-    worker = walk_in_background(config, out / "log", nice=compile_first and _core_uncompiled())
+    log, extra = simulate(SimConfig(scenario="rocking-treadmill", duration_s=duration_s, seed=seed),
+                          progress=progress)
+    write_simulation(log, extra, out / "log")
+    init = seed_initial_errors(log, FilterConfig())
+    peers = peers_in_background(log, init)
     try:
-        if compile_first:
-            from .pipeline import say_if_compiling
-            say_if_compiling(before_loop=None if worker is None else worker.go)
-        if worker is None:
-            log, init = walk(config, out / "log", progress)
-        else:
-            worker.go()
-            progress("simulate (a worker process)", 0.0)
-            log, init = worker.walk()
         summaries, errors = _ours(log, init, out, progress)
-        progress("GTSAM's legged estimators" + ("" if worker is None else " (a worker process)"), 0.0)
-        runs = _peers_task(log, init) if worker is None else worker.peers()
+        progress("GTSAM's legged estimators" + ("" if peers is None else " (a worker process)"), 0.0)
+        runs = _peers_task(log, init) if peers is None else peers.result()
     finally:
-        if worker is not None:
-            worker.stop()
+        if peers is not None:
+            peers.stop()
     notes = _collect_peers(runs, log.groundtruth, out, errors, summaries)
     names = list(summaries)
     fig = plot_errors(errors, out / "errors.png",
@@ -146,97 +135,37 @@ def _write_report(out: Path, names: list[str], duration_s: float) -> Path:
     return write_report(out / "report.html", build_report(log, runs, title))
 
 
-def walk(config: SimConfig, folder: Path, progress=None) -> tuple:
-    """The demo's walk simulated and written to folder; (log, initial state with Gao & Gu's errors)."""
-    log, extra = simulate(config, progress=progress)
-    write_simulation(log, extra, folder)
-    return log, seed_initial_errors(log, FilterConfig())
-
-
-def _core_uncompiled() -> bool:
-    """Whether numba's cache lacks the compiled core (the command then builds it first)."""
-    from .inekf.engine import compile_notice
-    return bool(compile_notice())
-
-
-def walk_in_background(config: SimConfig, folder: Path, nice: bool = False) -> WalkInBackground | None:
-    """walk, then GTSAM's estimators, in a worker process on another core (WalkInBackground), None with a single core
-    or without the fork start method (they then run here, in turn)."""
+def peers_in_background(log, init: InitialState) -> PeersInBackground | None:
+    """GTSAM's estimators started in a worker process on another core (PeersInBackground), None with a single core
+    or without the fork start method (they then run after ours, in this process)."""
     from .compile_plan import usable_cores
     if usable_cores() < 2 or not sys.platform.startswith("linux"):
         return None
-    return WalkInBackground(config, folder, nice)
+    return PeersInBackground(log, init)
 
 
-class WalkInBackground:
-    """walk and _peers_task in a forked worker process, once go() is called (it ignores Ctrl-C: this process stops
-    it); nice: at nice 10, so that the compile it runs beside (this process and its helper) keeps the cores."""
+class PeersInBackground:
+    """_peers_task in a forked worker process (it ignores Ctrl-C: this process stops it); the log and the initial
+    state are pickled here, before our estimators run."""
 
-    def __init__(self, config: SimConfig, folder: Path, nice: bool = False):
-        context = multiprocessing.get_context("fork")
-        self._conn, theirs = context.Pipe(duplex=True)
-        self.process = context.Process(target=_worker, args=(config, folder, theirs, nice), daemon=True)
-        self.process.start()
-        theirs.close()
-        self._going = False
+    def __init__(self, log, init: InitialState):
+        self._pool = multiprocessing.get_context("fork").Pool(1, initializer=signal.signal,
+                                                              initargs=(signal.SIGINT, signal.SIG_IGN))
+        self._run = self._pool.apply_async(_peers_task_of, (pickle.dumps((log.shippable(), init)),))
 
-    def go(self) -> None:
-        """Let the worker start (once; the core it calls is compiled by then)."""
-        if not self._going:
-            self._going = True
-            self._conn.send("go")
-
-    def walk(self) -> tuple:
-        """walk's (log, initial state) (waits for them; the worker's exception, if it raised)."""
-        return self._receive("walk")
-
-    def peers(self) -> list[tuple]:
-        """_peers_task's result (waits for it; the worker's exception, if it raised)."""
-        return self._receive("peers")
-
-    def _receive(self, what: str):
-        try:
-            kind, value = self._conn.recv()
-        except EOFError:
-            raise RuntimeError(f"the demo's worker process (pid {self.process.pid}) ended before its {what} "
-                               f"(exit status {self.process.exitcode})") from None
-        if kind == "failed":
-            raise pickle.loads(value)
-        return pickle.loads(value)
+    def result(self) -> list[tuple]:
+        """_peers_task's result (waits for it; its exception, if it raised)."""
+        return self._run.get()
 
     def stop(self) -> None:
         """End the worker, done or not (the demo failed or was interrupted: it must not outlive it)."""
-        if self.process.is_alive():
-            self.process.terminate()
-        self.process.join()
-        self._conn.close()
+        self._pool.terminate()
+        self._pool.join()
 
 
-def _worker(config: SimConfig, folder: Path, conn, nice: bool) -> None:
-    """WalkInBackground's process: once it reads "go", sends ("walk", the pickled log and initial state), then ("peers", the pickled
-    runs), or ("failed", the pickled exception)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    if nice:
-        os.nice(10)
-    try:
-        go = conn.recv()
-    except EOFError:            # the demo ended before it needed the walk
-        return
-    try:
-        if go != "go":
-            return
-        log, init = walk(config, folder)
-        conn.send(("walk", pickle.dumps((log.shippable(), init))))
-        conn.send(("peers", pickle.dumps(_peers_task(log, init))))
-    except Exception as exc:    # noqa: BLE001 (handed to the demo, which raises it)
-        try:
-            message = pickle.dumps(exc)
-            pickle.loads(message)
-        except Exception:       # noqa: BLE001 (an exception that does not pickle and unpickle: its text)
-            message = pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
-        conn.send(("failed", message))
-    finally:
-        conn.close()
+def _peers_task_of(shipped: bytes) -> list[tuple]:
+    """_peers_task of the pickled (log, initial state)."""
+    return _peers_task(*pickle.loads(shipped))
 
 
 def _peers_task(log, init: InitialState) -> list[tuple]:

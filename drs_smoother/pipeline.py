@@ -178,16 +178,16 @@ def _run_smoother(case, log, config, init, bar):
     return result, result.estimate()
 
 
-def say_if_compiling(build: bool = True, before_loop=None) -> None:
+def say_if_compiling(build: bool = True) -> None:
     """A note before the first run of a fresh install: the compiled filter core is built then (engine.compile_notice),
-    with build by two processes at once (compile_plan.build; before_loop: its callback)."""
+    with build by two processes at once (compile_plan.build)."""
     from .inekf.engine import compile_notice
     line = compile_notice()
     if line:
         note(line)
         if build:
             from .compile_plan import build as build_core
-            build_core(before_loop=before_loop)
+            build_core()
 
 
 def _case_options(case: EstimationCase) -> dict:

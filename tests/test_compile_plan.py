@@ -117,9 +117,7 @@ path = compile_plan.Path(sys.argv[1])
 compile_plan.write(entries, path)
 mine, theirs = compile_plan.split(entries)
 assert [e[2] for e in mine] == ["small_matvec"] and [e[2] for e in theirs] == ["so3_exp_tuple"]
-calls = []       # before_loop: once, after the shares, before the loop's compile
-assert compile_plan.build(path, before_loop=lambda: calls.append(len(kernel.so3_exp.overloads)))
-assert calls == [0], calls
+assert compile_plan.build(path)
 stats = lambda name: getattr(kernel, name).stats
 # the loop's callee: loaded from the cache the helper filled, or compiled here when the helper was stopped
 series = stats("so3_exp_tuple")
@@ -132,7 +130,7 @@ print(sum(series.cache_hits.values()), sum(series.cache_misses.values()), len(ke
                                              pytest.param("so3_log", "0 1 1", id="a-first-entry-fails")])
 def test_build_compiles_the_helpers_share_in_the_helper_and_the_loop_loads_it(tmp_path, first, expected):
     """A small plan built in a fresh cache: the loop's callee (the helper's share) is loaded from the cache, not
-    compiled here (before_loop is called once, before the loop compiles); with a first-group entry that fails to compile, the helper is stopped before it compiles anything
+    compiled here; with a first-group entry that fails to compile, the helper is stopped before it compiles anything
     and this process compiles its share (so3_log takes one argument: that entry's two fail)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
     env.pop("NUMBA_DISABLE_JIT", None)

@@ -1,49 +1,39 @@
-"""The demo's walk and GTSAM's peers run in a worker process on another core while our estimators run: the same
-estimates and table as everything run in turn (a single core), also when the worker starts in the middle of the core's
-build (a fresh install); the worker does not outlive a demo that fails, and its own failure is raised here."""
+"""The demo's GTSAM peers run in a worker process on another core while our estimators run: the same estimates and
+table as the peers run in turn (a single core); the worker does not outlive a demo that fails."""
 import io
+import multiprocessing
 
 import pytest
 
-from drs_smoother import demo, pipeline
-from drs_smoother.errors import DrsError
+from drs_smoother import demo
 
 
 def _recording(started: list):
-    """demo.walk_in_background that always starts the worker, recording each WalkInBackground."""
-    def start(config, folder, nice=False):
-        worker = demo.WalkInBackground(config, folder, nice)
-        started.append(worker)
-        return worker
+    """demo.peers_in_background that always starts the worker, recording (PeersInBackground, its worker process)."""
+    def start(log, init):
+        before = set(multiprocessing.active_children())
+        peers = demo.PeersInBackground(log, init)
+        started.append((peers, *(set(multiprocessing.active_children()) - before)))
+        return peers
     return start
 
 
-def _outputs(folder):
-    return {p.name: p.read_bytes() for p in sorted(folder.glob("est_*.csv"))}
-
-
-def test_the_demos_worker_gives_what_a_run_in_turn_gives(tmp_path, monkeypatch):
-    started, callbacks = [], []
-    monkeypatch.setattr(demo, "walk_in_background", _recording(started))
-
-    def building(before_loop=None):
-        """The command's start on a fresh install: the build lets the worker go before the loop compiles."""
-        callbacks.append(before_loop)
-        before_loop()
-    monkeypatch.setattr(pipeline, "say_if_compiling", building)
+def test_the_demos_peers_in_a_worker_process_give_what_a_run_in_turn_gives(tmp_path, monkeypatch):
+    started = []
+    monkeypatch.setattr(demo, "peers_in_background", _recording(started))
     outputs = {}
-    for how in ("worker", "during the build", "in turn"):
+    for how in ("worker", "in turn"):
         if how == "in turn":
-            monkeypatch.setattr(demo, "walk_in_background", lambda *args, **kw: None)
+            monkeypatch.setattr(demo, "peers_in_background", lambda log, init: None)
         text = io.StringIO()
-        folder = tmp_path / how.replace(" ", "_")
-        demo.run_demo(folder, duration_s=5.5, stream=text, compile_first=how == "during the build")
-        outputs[how] = (text.getvalue().split("\nlog: ")[0], _outputs(folder), (folder / "log" / "imu.csv").read_bytes())
-    assert len(started) == 2 and callbacks == [started[1].go]
-    assert all(not w.process.is_alive() for w in started)
-    table, files, _ = outputs["worker"]
+        demo.run_demo(tmp_path / how.replace(" ", "_"), duration_s=5.5, stream=text)
+        table = text.getvalue().split("\nlog: ")[0]
+        files = {p.name: p.read_bytes() for p in sorted((tmp_path / how.replace(" ", "_")).glob("est_*.csv"))}
+        outputs[how] = (table, files)
+    assert len(started) == 1
+    table, files = outputs["worker"]
     assert {"est_gtsam-legged-iekf.csv", "est_gtsam-legged-fls.csv"} <= set(files) or "failed" in table
-    assert outputs["in turn"] == outputs["worker"] == outputs["during the build"]
+    assert outputs["in turn"] == outputs["worker"]
 
 
 def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
@@ -53,22 +43,9 @@ def test_a_failing_demo_stops_its_worker(tmp_path, monkeypatch):
     def failing(*args):
         raise RuntimeError("our estimators failed")
 
-    monkeypatch.setattr(demo, "walk_in_background", _recording(started))
+    monkeypatch.setattr(demo, "peers_in_background", _recording(started))
     monkeypatch.setattr(demo, "_ours", failing)
     with pytest.raises(RuntimeError, match="our estimators failed"):
         demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
-    assert len(started) == 1 and not started[0].process.is_alive()
-
-
-def test_the_workers_failure_is_raised_by_the_demo(tmp_path, monkeypatch):
-    """The simulation fails in the worker: the demo raises its error (not a hang, not a lost message)."""
-    started = []
-
-    def failing_walk(config, folder, progress=None):
-        raise DrsError(f"{folder}: the walk could not be simulated")
-
-    monkeypatch.setattr(demo, "walk_in_background", _recording(started))
-    monkeypatch.setattr(demo, "walk", failing_walk)
-    with pytest.raises(DrsError, match="the walk could not be simulated"):
-        demo.run_demo(tmp_path / "d", duration_s=5.5, stream=io.StringIO())
-    assert len(started) == 1 and not started[0].process.is_alive()
+    workers = [w for _, *ws in started for w in ws]
+    assert len(workers) == 1 and not workers[0].is_alive()

@@ -4,7 +4,10 @@ from __future__ import annotations
 from pathlib import Path
 
 
+
 def cmd_demo(args) -> int:
     from ..demo import run_demo
-    run_demo(Path(args.out), duration_s=args.duration, compile_first=True)
+    from ..pipeline import say_if_compiling
+    say_if_compiling()
+    run_demo(Path(args.out), duration_s=args.duration)
     return 0
