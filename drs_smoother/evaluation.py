@@ -120,11 +120,29 @@ def estimate_errors(est: Estimate, gt: GroundTruth, align_time_s: float = 0.0, a
                              groundtruth_at(gt, est.t), align_time_s, align)
 
 
+def quadratic_fit_derivative(x: np.ndarray, window: int, dt: float) -> np.ndarray:
+    """d x / d t of samples x (N, C) dt apart, by least-squares quadratics over `window` (odd) samples: centred
+    inside, the first and the last window's fit at the ends (Savitzky-Golay, as scipy.signal.savgol_filter(x, window,
+    2, deriv=1, delta=dt, axis=0, mode="interp"); written here because scipy.signal imports scipy.stats, a second at
+    every command's start)."""
+    m = window // 2
+    j = np.arange(-m, m + 1, dtype=float)
+    c = j / (dt * float(j @ j))              # a centred quadratic's slope at 0 is the linear fit's
+    out = np.empty_like(x, dtype=float)
+    out[m:len(x) - m] = np.stack([np.correlate(x[:, k], c, mode="valid") for k in range(x.shape[1])], axis=1)
+    s = np.arange(window, dtype=float)
+    V = np.stack([np.ones(window), s, s * s], axis=1)   # an end window's quadratic a + b s + q s^2, s in samples
+    first, last = slice(0, m), slice(len(x) - m, len(x))
+    for fitted, ends, s_ends in ((x[:window], first, s[:m]), (x[len(x) - window:], last, s[window - m:])):
+        _, b, q = np.linalg.lstsq(V, fitted, rcond=None)[0]
+        out[ends] = (b[None, :] + 2.0 * q[None, :] * s_ends[:, None]) / dt
+    return out
+
+
 def reference_velocity(gt: GroundTruth, window_s: float = 0.1, noise_m_s: float = 0.05) -> tuple[GroundTruth, str | None]:
     """The ground truth with a velocity worth scoring against: where its own velocity differs from a smoothed
     derivative of its positions (a local quadratic over window_s) by more than noise_m_s RMS (motion capture's
     finite difference of jittery stamps), that derivative replaces it, and a note says so; else unchanged."""
-    from scipy.signal import savgol_filter
     t, p = gt.t, gt.p_world_base
     if len(t) < 7:
         return gt, None
@@ -134,7 +152,7 @@ def reference_velocity(gt: GroundTruth, window_s: float = 0.1, noise_m_s: float 
         return gt, None
     grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
     p_grid = np.stack([np.interp(grid, t, p[:, c]) for c in range(3)], axis=1)
-    v_grid = savgol_filter(p_grid, n, 2, deriv=1, delta=dt, axis=0, mode="interp")
+    v_grid = quadratic_fit_derivative(p_grid, n, dt)
     v = np.stack([np.interp(t, grid, v_grid[:, c]) for c in range(3)], axis=1)
     gap = float(rmse(np.linalg.norm(gt.v_world_base - v, axis=1)))
     if gap <= noise_m_s:

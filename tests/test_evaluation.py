@@ -161,3 +161,31 @@ def test_chi2_quantile_is_scipy_stats_chi2_ppf_bit_for_bit():
     for dof in (1, 5, 6, 9, 15, 60, 900):
         assert np.array_equal(chi2_quantile(probs, dof), chi2.ppf(probs, dof))
         assert chi2_quantile(0.95, dof) == chi2.ppf(0.95, dof)
+
+
+@pytest.mark.parametrize("n, window, dt", [(50, 5, 0.01), (1000, 51, 0.002), (200, 11, 0.1), (7, 5, 1.0),
+                                           (12, 11, 0.004)])
+def test_the_quadratic_fit_derivative_is_scipys_savitzky_golay(n, window, dt):
+    from scipy.signal import savgol_filter
+
+    from drs_smoother.evaluation import quadratic_fit_derivative
+    rng = np.random.default_rng(window)
+    x = np.cumsum(rng.normal(size=(n, 3)), axis=0) + rng.normal(size=(n, 3))
+    ours = quadratic_fit_derivative(x, window, dt)
+    scipys = savgol_filter(x, window, 2, deriv=1, delta=dt, axis=0, mode="interp")
+    assert np.allclose(ours, scipys, rtol=0, atol=1e-12 * np.abs(scipys).max())
+
+
+def test_scoring_an_estimate_imports_neither_scipy_stats_nor_scipy_signal(tmp_path):
+    """A second of imports at every command that scores (evaluate, report, demo, study): none of it is needed."""
+    import subprocess
+    import sys
+    code = ("import sys, numpy as np; from drs_smoother.evaluation import chi2_band, reference_velocity, summarize; "
+            "from drs_smoother.streams import GroundTruth; "
+            "t = np.arange(0, 2, 0.01); p = np.stack([t, 0 * t, 0 * t], 1); q = np.tile([1.0, 0, 0, 0], (len(t), 1)); "
+            "v = np.random.default_rng(0).normal(size=p.shape); "
+            "gt, note = reference_velocity(GroundTruth(t, p, q, v)); chi2_band(6); assert note; "
+            "print(sorted(m for m in sys.modules if m.startswith(('scipy.stats', 'scipy.signal'))))")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert run.stdout.strip() == "[]"
