@@ -124,7 +124,12 @@ def quadratic_fit_derivative(x: np.ndarray, window: int, dt: float) -> np.ndarra
     """d x / d t of samples x (N, C) dt apart, by least-squares quadratics over `window` (odd) samples: centred
     inside, the first and the last window's fit at the ends (Savitzky-Golay, as scipy.signal.savgol_filter(x, window,
     2, deriv=1, delta=dt, axis=0, mode="interp"); written here because scipy.signal imports scipy.stats, a second at
-    every command's start)."""
+    every command's start). Both lose about eps |x| / dt to rounding: ours equals SciPy's to 1e-12 of the derivative's
+    range for positions within metres of the origin."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or window % 2 != 1 or not 3 <= window <= len(x):
+        raise ValueError(f"quadratic_fit_derivative: samples (N, C) and an odd window of 3 .. N samples, got shape "
+                         f"{x.shape} and window {window}")
     m = window // 2
     j = np.arange(-m, m + 1, dtype=float)
     c = j / (dt * float(j @ j))              # a centred quadratic's slope at 0 is the linear fit's
@@ -151,6 +156,8 @@ def reference_velocity(gt: GroundTruth, window_s: float = 0.1, noise_m_s: float 
     if n >= len(t):
         return gt, None
     grid = np.arange(t[0], t[-1] + 0.5 * dt, dt)
+    if n > len(grid):                # (uneven stamps: fewer grid points than samples)
+        return gt, None
     p_grid = np.stack([np.interp(grid, t, p[:, c]) for c in range(3)], axis=1)
     v_grid = quadratic_fit_derivative(p_grid, n, dt)
     v = np.stack([np.interp(t, grid, v_grid[:, c]) for c in range(3)], axis=1)

@@ -156,8 +156,8 @@ class RobotModel:
         if q.shape != (self.nq,):
             raise DrsError(f"{self.urdf_path}: expected joint vectors of {self.nq} angles, got shape {q.shape}")
         chain = self.chain_arrays()           # (the compiled kinematics called directly: a simulated log runs this
-        F = len(chain[-3])                    # at every sample, and sole_kinematics' wrapping tripled its cost)
-        err = np.empty(6 * F)
+        F = len(self.sole_frames)             # at every sample, and sole_kinematics' wrapping tripled its cost)
+        err = np.full(6 * F, np.inf)
         regularised = damping * np.eye(6 * F)
         for _ in range(max_iter):
             p, R, J_pos, J_rot = sole_kinematics_batch(q[None], *chain)

@@ -189,3 +189,23 @@ def test_scoring_an_estimate_imports_neither_scipy_stats_nor_scipy_signal(tmp_pa
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-2000:]
     assert run.stdout.strip() == "[]"
+
+
+def test_the_quadratic_fit_derivative_refuses_what_it_cannot_fit():
+    from drs_smoother.evaluation import quadratic_fit_derivative
+    x = np.zeros((20, 3))
+    for bad_x, window in ((x, 6), (x, 1), (x, 21), (np.zeros(20), 5)):
+        with pytest.raises(ValueError, match="odd window"):
+            quadratic_fit_derivative(bad_x, window, 0.01)
+
+
+def test_a_mocap_log_with_bunched_stamps_is_left_as_it_is_not_refused():
+    """Stamps bunched 0.1 us apart: the median interval gives a window of 101 samples, but the regular grid over the
+    log's span holds 91 points: too short to judge, the truth is kept (it used to fail inside the fit)."""
+    from drs_smoother.evaluation import reference_velocity
+    from drs_smoother.streams import GroundTruth
+    t = np.r_[0, np.cumsum(np.r_[np.full(90, 0.001), np.full(20, 1e-7)])]
+    p = np.stack([t, 0 * t, 0 * t], 1)
+    gt = GroundTruth(t, p, np.tile([1.0, 0, 0, 0], (len(t), 1)), np.zeros_like(p))
+    same, note = reference_velocity(gt)
+    assert same is gt and note is None
