@@ -133,7 +133,7 @@ def quadratic_fit_derivative(x: np.ndarray, window: int, dt: float) -> np.ndarra
     m = window // 2
     j = np.arange(-m, m + 1, dtype=float)
     c = j / (dt * float(j @ j))              # a centred quadratic's slope at 0 is the linear fit's
-    out = np.empty_like(x, dtype=float)
+    out = np.empty_like(x)
     out[m:len(x) - m] = np.stack([np.correlate(x[:, k], c, mode="valid") for k in range(x.shape[1])], axis=1)
     s = np.arange(window, dtype=float)
     V = np.stack([np.ones(window), s, s * s], axis=1)   # an end window's quadratic a + b s + q s^2, s in samples

@@ -152,11 +152,11 @@ class RobotModel:
         """Joint angles that put every sole at the given IMU-frame pose (damped Newton from q0).
 
         Raises DrsError when the targets are out of reach (no convergence)."""
-        q = np.array(q0, dtype=float)
-        if q.shape != (self.nq,):
-            raise DrsError(f"{self.urdf_path}: expected joint vectors of {self.nq} angles, got shape {q.shape}")
-        chain = self.chain_arrays()           # (the compiled kinematics called directly: a simulated log runs this
-        F = len(self.sole_frames)             # at every sample, and sole_kinematics' wrapping tripled its cost)
+        # (the compiled kinematics called directly, its arguments checked once: a simulated log runs this at every
+        # sample, and sole_kinematics' wrapping tripled its cost)
+        Q, *chain = self._chain_args(np.array(q0, dtype=float)[None])
+        q = Q[0]
+        F = len(self.sole_frames)
         err = np.full(6 * F, np.inf)
         regularised = damping * np.eye(6 * F)
         for _ in range(max_iter):
