@@ -149,8 +149,11 @@ def njit(*args, opt: int | None = None, **kwargs):
     """numba.njit, after invalidate_if_sources_changed (once per process, before the first compiled function
     is defined: numba loads a cached function when it is first called), compiling at the package's LLVM
     optimisation level (OPT_LEVEL; opt: this function's, for the few whose arithmetic a higher level speeds up,
-    its passes at that level: _at_opt_level);
-    the function itself when the process interprets (interpret_uncompiled)."""
+    its passes at that level: _at_opt_level), without the C-callable wrapper numba otherwise compiles beside each
+    function (for a function passed as a first-class function value or read as a cfunc's address, which the package
+    never does: the generic loop calls each kind's functions directly, by literal_unroll; without them the core
+    builds in about 0.95x the time: docs/benchmarks.md; njit(no_cfunc_wrapper=False) keeps it); the function itself when the process interprets
+    (interpret_uncompiled)."""
     global _checked
     if _interpreted:
         if len(args) == 1 and callable(args[0]) and not kwargs:
@@ -161,8 +164,9 @@ def njit(*args, opt: int | None = None, **kwargs):
         invalidate_if_sources_changed()
     from numba import njit as numba_njit
     level = OPT_LEVEL if opt is None else opt
-    if len(args) == 1 and callable(args[0]) and not kwargs:
-        return _at_opt_level(lambda: numba_njit(args[0]), level)
+    kwargs.setdefault("no_cfunc_wrapper", True)
+    if len(args) == 1 and callable(args[0]):
+        return _at_opt_level(lambda: numba_njit(**kwargs)(args[0]), level)
     return lambda fn: _at_opt_level(lambda: numba_njit(*args, **kwargs)(fn), level)
 
 

@@ -152,3 +152,29 @@ def test_with_numbas_jit_disabled_the_package_imports_and_runs_its_functions_as_
     config.reload_config()                          # numba's JIT on again for the tests after this one
     assert not config.DISABLE_JIT
     assert not hasattr(plain, "compile") and plain(1) == 2
+
+
+def _defines_cfunc_wrapper(dispatcher) -> bool:
+    """Whether the LLVM module numba compiled for the dispatcher's first signature defines its C-callable
+    wrapper (numba names it "cfunc." and the function's mangled name)."""
+    import re
+    ir = dispatcher.overloads[dispatcher.signatures[0]].library.get_llvm_str()
+    return re.search(r'^define [^@]*@"?cfunc\.', ir, re.M) is not None
+
+
+def test_the_packages_functions_are_compiled_without_a_c_callable_wrapper():
+    """numba_cache.njit leaves out the wrapper numba's njit compiles for a first-class function value (read in the
+    LLVM module numba made); njit(no_cfunc_wrapper=False) keeps it, as a plain numba.njit function has it. The
+    package's own functions run the same (the rest of the suite)."""
+    import numba
+    import pytest
+    if numba_cache.interpreted():
+        pytest.skip("this process interprets the compiled core")
+    ours = numba_cache.njit(cache=False)(lambda x: x * 3.0)
+    kept = numba_cache.njit(cache=False, no_cfunc_wrapper=False)(lambda x: x * 5.0)
+    theirs = numba.njit(lambda x: x * 7.0)
+    assert (ours(1.0), kept(1.0), theirs(1.0)) == (3.0, 5.0, 7.0)
+    assert not _defines_cfunc_wrapper(ours)
+    assert _defines_cfunc_wrapper(kept) and _defines_cfunc_wrapper(theirs)
+    from drs_smoother.inekf import kernel
+    assert kernel.so3_exp.targetoptions["no_cfunc_wrapper"] is True
