@@ -56,7 +56,7 @@ class ChainModel:
         return int(f.parentJoint), np.asarray(f.placement.rotation).copy(), np.asarray(f.placement.translation).copy()
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _exp_twist(v, w, q, R, p):
     """(R, p) = Exp([v, w] q) in SE(3), written into R (3, 3) and p (3,)."""
     x, y, z = w[0] * q, w[1] * q, w[2] * q
@@ -80,7 +80,7 @@ def _exp_twist(v, w, q, R, p):
         p[i] = acc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _compose(Ra, pa, Rb, pb, R, p):
     """(R, p) = (Ra, pa) (Rb, pb), into R and p (distinct from the inputs)."""
     for i in range(3):
@@ -100,7 +100,7 @@ if interpreted():       # the interpreted core (numba_cache.interpret_uncompiled
         p[:] = pa + Ra @ pb
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _joint_poses(q, parent, R_pj, p_pj, S, q_index, Ro, po, Rx, px, Rm, pm):
     """World (root) poses of all joints into Ro (nj, 3, 3), po (nj, 3); Rx, px, Rm, pm: work arrays."""
     Ro[0] = R_pj[0]
@@ -111,7 +111,7 @@ def _joint_poses(q, parent, R_pj, p_pj, S, q_index, Ro, po, Rx, px, Rm, pm):
         _compose(Rx, px, Rm, pm, Ro[i], po[i])
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _frame_jacobian(joint, p_frame, Ro, po, parent, S, q_index, J):
     """J (6, nq) = LOCAL_WORLD_ALIGNED Jacobian [J_v; J_w] of a point p_frame on joint `joint`."""
     J[:] = 0.0
@@ -131,7 +131,7 @@ def _frame_jacobian(joint, p_frame, Ro, po, parent, S, q_index, J):
         k = parent[k]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _sole_sample(q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole, p_j_sole,
                  work, p_out, R_out, Jp, Jr):
     """One joint vector q: p_imu_sole (F, 3), R_imu_sole (F, 3, 3), J_pos and J_rot (F, 3, nq) into the
@@ -213,7 +213,7 @@ def kept_work(n_joints: int, n_feet: int, nq: int) -> tuple:
     return _work(n_joints, nq), np.empty((n_feet, 3, nq))
 
 
-@njit(cache=True, opt=3)
+@njit(cache=True, internal=True, opt=3)
 def sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                            p_j_sole, var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out):
     """sole_measurements_batch's arrays of Q (N, nq) into rows row0 .. row0 + N of the given ones (the streaming
@@ -223,7 +223,7 @@ def sole_measurements_into(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu
                        np.empty((sole_joint.shape[0], 3, Q.shape[1])))
 
 
-@njit(cache=True, opt=3)
+@njit(cache=True, internal=True, opt=3)
 def sole_measurements_rows(Q, parent, R_pj, p_pj, S, q_index, imu_joint, R_j_imu, p_j_imu, sole_joint, R_j_sole,
                        p_j_sole, var_q, row0, p_out, n_out, cov_p, cov_r, Jp, R_out, work, Jr):
     """sole_measurements_into with its work arrays (_work) and J_rot's room (F, 3, nq) given."""

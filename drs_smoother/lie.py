@@ -152,7 +152,7 @@ def _quat_rotations(q):
     return R
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def quat_rotation_into(qw, qx, qy, qz, R):
     """R (3, 3) <- the rotation of the quaternion (w, x, y, z) normalised (NaN for a zero one), compiled."""
     s = np.sqrt(qw ** 2 + qx ** 2 + qy ** 2 + qz ** 2)

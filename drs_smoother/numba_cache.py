@@ -145,15 +145,16 @@ def _core_cache_folder() -> Path:
     return PACKAGE / CORE[0] / "__pycache__" if root is None else external_folder(root, PACKAGE / CORE[0])
 
 
-def njit(*args, opt: int | None = None, **kwargs):
+def njit(*args, opt: int | None = None, internal: bool = False, **kwargs):
     """numba.njit, after invalidate_if_sources_changed (once per process, before the first compiled function
     is defined: numba loads a cached function when it is first called), compiling at the package's LLVM
     optimisation level (OPT_LEVEL; opt: this function's, for the few whose arithmetic a higher level speeds up,
     its passes at that level: _at_opt_level), without the C-callable wrapper numba otherwise compiles beside each
     function (for a function passed as a first-class function value or read as a cfunc's address, which the package
     never does: the generic loop calls each kind's functions directly, by literal_unroll; without them the core
-    builds in about 0.95x the time: docs/benchmarks.md; njit(no_cfunc_wrapper=False) keeps it); the function itself when the process interprets
-    (interpret_uncompiled)."""
+    builds in about 0.95x the time: docs/benchmarks.md; njit(no_cfunc_wrapper=False) keeps it); internal=True: a
+    function the package calls from compiled code only, compiled without numba's CPython wrapper
+    (CompiledOnlyDispatcher); the function itself when the process interprets (interpret_uncompiled)."""
     global _checked
     if _interpreted:
         if len(args) == 1 and callable(args[0]) and not kwargs:
@@ -165,9 +166,72 @@ def njit(*args, opt: int | None = None, **kwargs):
     from numba import njit as numba_njit
     level = OPT_LEVEL if opt is None else opt
     kwargs.setdefault("no_cfunc_wrapper", True)
-    if len(args) == 1 and callable(args[0]):
-        return _at_opt_level(lambda: numba_njit(**kwargs)(args[0]), level)
-    return lambda fn: _at_opt_level(lambda: numba_njit(*args, **kwargs)(fn), level)
+
+    def decorate(fn):
+        if not internal:
+            return _at_opt_level(lambda: numba_njit(**kwargs)(fn), level)
+        dispatcher = _at_opt_level(lambda: numba_njit(no_cpython_wrapper=True, **kwargs)(fn), level)
+        if hasattr(dispatcher, "compile"):          # (NUMBA_DISABLE_JIT: the function itself)
+            dispatcher.__class__ = compiled_only_dispatcher_class()
+            dispatcher.twin_recipe, dispatcher.twin = (kwargs, level), None
+        return dispatcher
+    if args and not (len(args) == 1 and callable(args[0])):
+        raise TypeError("numba_cache.njit takes keyword options only (no signatures)")
+    return decorate(args[0]) if args else decorate
+
+
+TWIN_SUFFIX = "__from_python"       # the name of an internal function's twin (its cache files' too)
+
+
+def compiled_only_dispatcher_class():
+    """The class of an internal function's dispatcher (njit(internal=True)), made at its first use (numba is
+    imported then). numba compiled the function without the CPython wrapper by which Python calls compiled code:
+    the wrappers are about a third of the code numba generates for the core (a wrapper unboxes every argument, and
+    the kinds' functions take the filter's state, registers and outputs, tens of arrays), and leaving them out of
+    the functions only compiled code calls shortens the build (docs/benchmarks.md). numba's own dispatcher would
+    jump to the missing wrapper (a crash): a call from Python (a test, a user's script) goes to the function's twin
+    instead, the same function compiled with the wrapper under its own name (TWIN_SUFFIX) and cache files, at its
+    first such call (python_callable). Calls from compiled code are numba's, unchanged."""
+    global _COMPILED_ONLY
+    if _COMPILED_ONLY is None:
+        from numba.core.registry import CPUDispatcher
+
+        class CompiledOnlyDispatcher(CPUDispatcher):
+            def __call__(self, *args, **kwargs):
+                return python_callable(self)(*args, **kwargs)
+
+        CompiledOnlyDispatcher.__module__, CompiledOnlyDispatcher.__qualname__ = __name__, "CompiledOnlyDispatcher"
+        CompiledOnlyDispatcher.__doc__ = compiled_only_dispatcher_class.__doc__
+        _COMPILED_ONLY = CompiledOnlyDispatcher
+    return _COMPILED_ONLY
+
+
+_COMPILED_ONLY = None
+
+
+def __getattr__(name: str):
+    """CompiledOnlyDispatcher by its name (as pickle finds a class), made on demand."""
+    if name == "CompiledOnlyDispatcher":
+        return compiled_only_dispatcher_class()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def python_callable(dispatcher):
+    """What Python calls for a compiled function: the dispatcher itself, or for an internal function its twin
+    (compiled_only_dispatcher_class), made at the first call and kept."""
+    if _COMPILED_ONLY is None or not isinstance(dispatcher, _COMPILED_ONLY):
+        return dispatcher
+    if dispatcher.twin is None:
+        import types
+        from numba import njit as numba_njit
+        fn = dispatcher.py_func
+        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + TWIN_SUFFIX, fn.__defaults__,
+                                  fn.__closure__)
+        twin.__qualname__, twin.__module__ = fn.__qualname__ + TWIN_SUFFIX, fn.__module__
+        twin.__kwdefaults__, twin.__doc__ = fn.__kwdefaults__, fn.__doc__
+        kwargs, level = dispatcher.twin_recipe
+        dispatcher.twin = _at_opt_level(lambda: numba_njit(**kwargs)(twin), level)
+    return dispatcher.twin
 
 
 # LLVM's optimisation level for the package's functions (numba's default, NUMBA_OPT, is 3): -O1 builds the core
@@ -229,7 +293,7 @@ class CompiledCall:
     is called as it is."""
 
     def __init__(self, dispatcher):
-        self.dispatcher = dispatcher
+        self.dispatcher = python_callable(dispatcher)
         self.key, self.entry = None, None
 
     def __call__(self, key, args: tuple):

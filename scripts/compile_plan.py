@@ -46,6 +46,12 @@ def main() -> int:
             print(f"compile_plan: `drs-smoother {' '.join(argv)}` failed", file=sys.stderr)
             return 1
     trace.close()
+    from drs_smoother.numba_cache import TWIN_SUFFIX
+    twins = sorted({ev[1].py_func.__qualname__ for ev in trace.events if ev[1].py_func.__name__.endswith(TWIN_SUFFIX)})
+    if twins:       # an internal function a command calls from Python: compiled twice (numba_cache.python_callable)
+        print(f"compile_plan: the commands call these internal functions from Python: {', '.join(twins)} "
+              "(drop their njit(internal=True))", file=sys.stderr)
+        return 1
     entries = compile_plan.entries_of(trace.events, apply_events)
     compile_plan.write(entries)
     for group in (compile_plan.FIRST_GROUP, compile_plan.CORE_GROUP, compile_plan.LATER_GROUP, "loop"):

@@ -178,3 +178,47 @@ def test_the_packages_functions_are_compiled_without_a_c_callable_wrapper():
     assert _defines_cfunc_wrapper(kept) and _defines_cfunc_wrapper(theirs)
     from drs_smoother.inekf import kernel
     assert kernel.so3_exp.targetoptions["no_cfunc_wrapper"] is True
+
+
+def _defines_cpython_wrapper(dispatcher) -> bool:
+    """Whether the LLVM module numba compiled for the dispatcher's first signature defines the wrapper by which
+    Python calls it (numba mangles its name with a "cpython" namespace)."""
+    import re
+    cres = dispatcher.overloads[dispatcher.signatures[0]]
+    ir = cres.library.get_llvm_str()
+    name = "_ZN7cpython" + cres.fndesc.mangled_name[len("_ZN"):]
+    return re.search(rf'^define [^@]*@"?{re.escape(name)}"?\(', ir, re.M) is not None
+
+
+def test_an_internal_function_lacks_the_cpython_wrapper_and_python_calls_its_twin():
+    """njit(internal=True): compiled code calls the function as numba does; its own module has no CPython wrapper
+    (numba's would crash if Python called it); Python's calls, and a CompiledCall's, go to its twin, compiled once
+    with the wrapper, and give the same results."""
+    import numpy as np
+    import pytest
+    if numba_cache.interpreted():
+        pytest.skip("this process interprets the compiled core")
+
+    @numba_cache.njit(cache=False, internal=True)
+    def doubled_sum(a):
+        return 2.0 * a.sum()
+
+    @numba_cache.njit(cache=False)
+    def caller(a):
+        return doubled_sum(a) + 1.0
+
+    x = np.arange(4.0)
+    assert caller(x) == 13.0
+    assert not _defines_cpython_wrapper(doubled_sum) and _defines_cpython_wrapper(caller)
+    assert numba_cache.python_callable(caller) is caller
+    twin = numba_cache.python_callable(doubled_sum)
+    assert twin is not doubled_sum and not twin.signatures       # not compiled before Python calls it
+    assert doubled_sum(x) == 12.0 and doubled_sum(x + 1.0) == 20.0 == doubled_sum.py_func(x + 1.0)
+    assert numba_cache.python_callable(doubled_sum) is twin and len(twin.signatures) == 1
+    assert _defines_cpython_wrapper(twin) and twin.py_func.__name__ == "doubled_sum" + numba_cache.TWIN_SUFFIX
+    call = numba_cache.CompiledCall(doubled_sum)
+    assert call("key", (x,)) == 12.0 and call("key", (x,)) == 12.0 and call.entry is not None
+
+    from drs_smoother.inekf import kernel
+    assert isinstance(kernel.so3_exp, numba_cache.CompiledOnlyDispatcher)
+    assert np.array_equal(kernel.so3_exp(np.zeros(3)), np.eye(3))

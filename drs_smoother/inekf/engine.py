@@ -39,7 +39,7 @@ from .registers import (C_ACCEL, C_ACCEL_BIAS, C_FV_GAP, C_FV_NOISE, C_GYRO, C_G
 warnings.filterwarnings("ignore", message=".*First-class function type feature is experimental")
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _density(reg, fv_t):
     """Process-noise density of a contact point (config.contact_velocity_density), recomputed when the
     number of applied v~d samples changes: the rate is 1 / the median of the latest 50 intervals."""
@@ -51,7 +51,7 @@ def _density(reg, fv_t):
     return sf[F_DENSITY]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _dot3(row, x):
     """row (3-tuple) . x (3,), summed from 0.0 in order (kernel.small_matvec's)."""
     acc = 0.0
@@ -60,7 +60,7 @@ def _dot3(row, x):
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _point_velocities(surf, n, t, d, u_belt, out, first_order):
     """out (M, K, 3) <- the world velocity v_s + w_s x (d - p_s) + R_s u_belt of the surface's material
     points at the contact point estimates d at t (histories.surface_values: with first_order its velocities
@@ -76,7 +76,7 @@ def _point_velocities(surf, n, t, d, u_belt, out, first_order):
     return w_s
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
     """One step of dt from t_cur with the IMU sample (gyro, accel), v~d (fv_t, fv_v: the foot velocity's
     arrays) and the surface (surf: its arrays) known at t_cur."""
@@ -133,7 +133,7 @@ def _propagate(d, P, x, reg, surf, fv_t, fv_v, gyro, accel, dt, count):
                                    density)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _flat_foot_step(P, Rf, reg, surf, t, dt, density, vd, vl, wl):
     """The flat foot's column (the last) in the propagation's inputs: it stays at the origin (vd = vl = 0) and its
     error turns with the surface (wl = w_s at t: the surface's first-order motion, zero without surface samples or
@@ -198,13 +198,13 @@ def _apply_events(n_events, times, kinds, rows, args):
     return _replaced(d, d0) or _replaced(P, P0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _replaced(a, a0):
     """Whether a is another array than a0 (a0 kept alive by the caller: its buffer is not reused meanwhile)."""
     return a.ctypes.data != a0.ctypes.data or a.shape != a0.shape
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _off_origin(d):
     """Whether the flat foot's column (the last) left the origin in any trial."""
     for m in range(d.shape[0]):

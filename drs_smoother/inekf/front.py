@@ -45,7 +45,7 @@ class Front:
         return kept.call, current[0], current[1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def admitted(shared, t, prio) -> bool:
     """Whether an event at t of this priority is released at once: t finite, (t, prio) not before the latest
     release's (EventQueue: a late one is rejected), room in the batch."""

@@ -39,13 +39,13 @@ def surface_velocity_field(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, u_belt_
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def latest_index(ts, n, t):
     """Index of the latest of the first n samples at or before t (-1: none)."""
     return np.searchsorted(ts[:n], t, side="right") - 1
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _row_times(e, Ri, c):
     """Element c of the row e (3-tuple) times the 3x3 Ri, skipping e's zeros (small_matmul's order)."""
     acc = 0.0
@@ -55,7 +55,7 @@ def _row_times(e, Ri, c):
     return acc
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, first_order):
     """(R, p, v, w) of the surface at t as tuples (R: its rows; no array made: the loop calls this at every step),
     from the latest of the first n samples at or before t (the first one before the first), extrapolated with its
@@ -97,7 +97,7 @@ def surface_values(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, first_order):
     return R, p, v, w
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _as_arrays(values):
     """surface_values' (R, p, v, w) as arrays (3, 3), (3,), (3,), (3,)."""
     R_t, p_t, v_t, w_t = values
@@ -263,7 +263,7 @@ class KeptBundle:
         return kept[2], kept[3]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def surface_append(t_buf, R_buf, p_buf, v_buf, w_buf, n_buf, n, t, px, py, pz, qw, qx, qy, qz, vx, vy, vz, wx, wy, wz):
     """Row n of a surface history's buffers (SurfaceHistory.append) <- one sample: its rotation from the
     quaternion (normalised), the cumulative sum of the normals (R e3)."""
@@ -402,7 +402,7 @@ class FootVelocityHistory:
         return None if rate == 0.0 else float(rate)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _surface_point_velocity(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, x_world, u_belt_surface):
     """World velocity a + W x of the surface's material point at x_world at t (surface_velocity_field)."""
     aW = surface_velocity_field(surf_t, surf_R, surf_p, surf_v, surf_w, n, t, u_belt_surface, np.bool_(True))

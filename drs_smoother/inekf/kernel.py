@@ -22,7 +22,7 @@ _SERIES4 = np.ascontiguousarray(SERIES[:4])
 _SMALL = float(SMALL_ANGLE)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def coefficients(theta):
     """(a, b, c, q2) of lie._coefficients for one angle: sin t / t, (1 - cos t)/t^2, (t - sin t)/t^3,
     (t^2 + 2 cos t - 2)/(2 t^4); Taylor series below SMALL_ANGLE."""
@@ -40,14 +40,14 @@ def coefficients(theta):
     return sn / theta, (1.0 - cs) / t2, (theta - sn) / (t2 * theta), (t2 + 2.0 * cs - 2.0) / (2.0 * t2 * t2)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _hat(w, out):
     out[0, 0], out[0, 1], out[0, 2] = 0.0, -w[2], w[1]
     out[1, 0], out[1, 1], out[1, 2] = w[2], 0.0, -w[0]
     out[2, 0], out[2, 1], out[2, 2] = -w[1], w[0], 0.0
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _hat_squared(x, y, z):
     """W = (x, y, z)^ and W W as nested tuples (no arrays: these run several times per IMU sample); W W's
     entries are small_matmul's products summed in its order."""
@@ -58,13 +58,13 @@ def _hat_squared(x, y, z):
     return W, W2
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _so3_series(phi):
     """(I + a W + b W^2, I + b W + c W^2, 1/2 I + c W + q2 W^2) of phi: Exp, J_l and the G2 term."""
     return _so3_series_of(phi[0], phi[1], phi[2])
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _so3_series_of(x, y, z):
     """_so3_series of phi = (x, y, z)."""
     a, b, c, q2 = coefficients(math.sqrt(x * x + y * y + z * z))
@@ -80,7 +80,7 @@ def _so3_series_of(x, y, z):
     return G0, G1, G2
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def so3_exp_tuple(x, y, z):
     """Exp((x, y, z)) as nested tuples (rows; _so3_series' first term, no array)."""
     a, b, _, _ = coefficients(math.sqrt(x * x + y * y + z * z))
@@ -90,7 +90,7 @@ def so3_exp_tuple(x, y, z):
             (0.0 + a * W[2][0] + b * W2[2][0], 0.0 + a * W[2][1] + b * W2[2][1], 1.0 + a * W[2][2] + b * W2[2][2]))
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def so3_exp(phi):
     """Exp(phi) (3, 3) of one rotation vector."""
     E = so3_exp_tuple(phi[0], phi[1], phi[2])
@@ -101,7 +101,7 @@ def so3_exp(phi):
     return R
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def small_matmul_into(A, B, out):
     """out <- A B by explicit loops, skipping the zeros of A (at these sizes faster than a BLAS call; the
     transition and the Jacobians are mostly zeros)."""
@@ -114,7 +114,7 @@ def small_matmul_into(A, B, out):
                     out[i, j] += a * B[k, j]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def small_matmul(A, B):
     """A B (small_matmul_into, into a new array)."""
     out = np.empty((A.shape[0], B.shape[1]))
@@ -122,7 +122,7 @@ def small_matmul(A, B):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def small_matmul_t_into(A, B, out):
     """out <- A B^T by explicit loops, skipping the zeros of B."""
     out[:] = 0.0
@@ -134,7 +134,7 @@ def small_matmul_t_into(A, B, out):
                     out[i, j] += A[i, k] * b
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def small_matmul_t(A, B):
     """A B^T (small_matmul_t_into, into a new array)."""
     out = np.empty((A.shape[0], B.shape[0]))
@@ -142,7 +142,7 @@ def small_matmul_t(A, B):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def small_matvec(A, x):
     """A x (A (a, b), x (b,))."""
     out = np.zeros(A.shape[0])
@@ -171,20 +171,20 @@ if interpreted():       # the interpreted core (numba_cache.interpret_uncompiled
         return A @ x
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _sandwich(A, X):
     """A X A^T."""
     return small_matmul_t(small_matmul(A, X), A)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _sandwich_into(A, X, tmp, out):
     """out <- A X A^T (_sandwich's products; tmp: A X's room)."""
     small_matmul_into(A, X, tmp)
     small_matmul_t_into(tmp, A, out)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g):
     """ZOH mean of trial m with the increments U1 = G1 a dt, U2 = G2 a dt^2 (base frame)."""
     Rm = R[m]
@@ -202,7 +202,7 @@ def _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g):
             d[m, k, i] = d[m, k, i] + vd[m, k, i] * dt
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s_accel, s_contact):
     """One prediction step without biases, in place: P = Phi (P + Q dt) Phi^T, then the mean.
 
@@ -235,7 +235,7 @@ def propagate_isotropic(R, v, p, d, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s
         _mean_step(R, v, p, d, m, G0, U1, U2, vd, dt, g)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, s_gyro, s_accel, s_contact,
                      s_gyro_bias, s_accel_bias):
     """propagate_isotropic with the gyro and accelerometer biases [bg, ba] as the last 6 states, in
@@ -279,7 +279,7 @@ def propagate_biased(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, s_gyro
         _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _bias_coupling(R, v, p, d, vl, wl, m, dt, g, ng, out):
     """out (ng, 6) = -(dt I + dt^2/2 A_g + dt^3/6 A_g^2) [Ad_X^[:, R], Ad_X^[:, v]] on the group rows, by
     blocks (A_g: g^ in (v, R), I in (p, v), B_k = v~d_lin^ - W d_k^ in (d_k, R), W = wl_k^ in (d_k, d_k);
@@ -319,7 +319,7 @@ def _bias_coupling(R, v, p, d, vl, wl, m, dt, g, ng, out):
                 out[o + i, j] = -dt * dR[i, j] - h2 * BR[i, j] - h3 * WBR[i, j]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_contact, ng, A):
     """Trial m's step on the group block (the first ng states) of X in place: X += Q dt there
     (propagate_isotropic's Q), then the (d_k, d_k) blocks of Phi when a contact point moves with a
@@ -381,7 +381,7 @@ def _group_noise_and_blocks(X, v, p, d, vl, wl, m, dt, g, s_gyro, s_accel, s_con
         _contact_blocks(X, Dd, K)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _contact_blocks(X, Dd, K):
     """X <- D X D^T for D = I + blockdiag(0, 0, 0, Dd_k ...): the (d_k, d_k) blocks of Phi, applied before
     the other blocks (Phi = Phi_0 D exactly: only the d_k rows of Phi_0 have entries in the d_k columns,
@@ -399,7 +399,7 @@ def _contact_blocks(X, Dd, K):
                 X[j, o + i] += Dd[k, i, 0] * r0 + Dd[k, i, 1] * r1 + Dd[k, i, 2] * r2
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _transition_rows(X, A, dt, K):
     """X <- Phi X for Phi = I + [A_0 in (v, R), A_1 in (p, R), dt I in (p, v), A_2+k in (d_k, R)]
     (rows p before v: p reads the old v)."""
@@ -414,7 +414,7 @@ def _transition_rows(X, A, dt, K):
                 X[9 + 3 * k + i, j] += A[2 + k, i, 0] * r0 + A[2 + k, i, 1] * r1 + A[2 + k, i, 2] * r2
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _transition_columns(X, A, dt, K):
     """X <- X Phi^T (the transpose of _transition_rows)."""
     for j in range(X.shape[0]):
@@ -428,7 +428,7 @@ def _transition_columns(X, A, dt, K):
                 X[j, 9 + 3 * k + i] += A[2 + k, i, 0] * r0 + A[2 + k, i, 1] * r1 + A[2 + k, i, 2] * r2
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def inflate_for_hole(R, v, p, d, P, accel_held, T, s_w, s_a):
     """P += the covariance of an IMU hole of T s: the angular velocity and acceleration, unmeasured, differ
     from the held sample by constant w ~ N(0, s_w^2 I) and a ~ N(0, s_a^2 I) (world axes), so that
@@ -465,7 +465,7 @@ def inflate_for_hole(R, v, p, d, P, accel_held, T, s_w, s_a):
                 P[m, i, j] += acc
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def adjoint(R, v, p, d, m, n, with_bias):
     """(n, n) Ad_X^ of trial m on the group part, identity on the biases."""
     K = d.shape[1]
@@ -485,7 +485,7 @@ def adjoint(R, v, p, d, m, n, with_bias):
     return Ad
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def error_dynamics(R, v, p, d, m, n, with_bias, vl, wl, g):
     """A (n, n) of trial m's right-invariant error: [[0],[g^,0],[0,I,0],[(v~d_lin)^ - W d^,0,0,W]],
     W = wl^ the surface's angular velocity where v~d is the surface twist at the estimated contact
@@ -517,7 +517,7 @@ def error_dynamics(R, v, p, d, m, n, with_bias, vl, wl, g):
     return A
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def transition(A, dt, with_bias):
     """Phi = expm(A dt) by its series: to A^2 without biases (exact while no contact point moves with
     a rotating surface: A^3 = 0), to A^3 with them."""
@@ -529,7 +529,7 @@ def transition(A, dt, with_bias):
     return Phi
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g):
     """The ZOH mean of trial m with its bias-corrected inputs gyro, accel (3,)."""
     w, a = gyro.copy(), accel.copy()
@@ -541,7 +541,7 @@ def _mean_trial(R, v, p, d, bias, m, gyro, accel, vd, dt, g):
     _mean_step(R, v, p, d, m, G0, small_matvec(G1, a) * dt, small_matvec(G2, a) * (dt * dt), vd, dt, g)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def propagate_mean(R, v, p, d, bias, gyro, accel, vd, dt, g):
     """Exact ZOH integration of the mean over dt, in place, with per-trial inputs gyro, accel (M, 3)
     corrected by the biases (bias (M, 6) or (M, 0)): R+ = R G0, v+ = v + R G1 a dt + g dt,
@@ -550,7 +550,7 @@ def propagate_mean(R, v, p, d, bias, gyro, accel, vd, dt, g):
         _mean_trial(R, v, p, d, bias, m, gyro[m], accel[m], vd, dt, g)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def propagate_general(R, v, p, d, bias, P, gyro, accel, vd, vl, wl, dt, g, qc_diag):
     """One prediction step with biases (or any diagonal Qc), in place: A at the pre-step estimate,
     Qd = Phi Ad Qc Ad^T Phi^T dt, P = Phi P Phi^T + Qd; then the mean (bias (M, 6), or (M, 0) for none)."""
@@ -597,7 +597,7 @@ def retract(R, v, p, d, bias, m, delta, Rf):
             bias[m, i] += delta[ng + i]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _cholesky(S, L):
     """Lower Cholesky factor of the symmetric S into L; False when S is not positive definite."""
     k = S.shape[0]
@@ -618,7 +618,7 @@ def _cholesky(S, L):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _forward(L, B):
     """B <- L^-1 B in place (B (k, r))."""
     k, r = B.shape
@@ -630,7 +630,7 @@ def _forward(L, B):
             B[i, c] = acc / L[i, i]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _times_h_transpose(X, H, nz, n_nz, out):
     """out = X H^T over the nonzero columns nz[c, :n_nz[c]] of each row c of H."""
     for i in range(X.shape[0]):
@@ -642,14 +642,14 @@ def _times_h_transpose(X, H, nz, n_nz, out):
             out[i, c] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def update(R, v, p, d, bias, P, z, H, N, Rf=None):
     """update_rows; returns the NIS z^T S^-1 z per trial."""
     w2, _ = update_rows(R, v, p, d, bias, P, z, H, N, Rf)
     return w2.sum(axis=1)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def update_rows(R, v, p, d, bias, P, z, H, N, Rf=None):
     """_update_rows; Rf: the flat foot's rotations (retract; a kind's update passes its state's, x.Rf), None:
     none."""
@@ -658,7 +658,7 @@ def update_rows(R, v, p, d, bias, P, z, H, N, Rf=None):
     return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _update_rows(R, v, p, d, bias, P, z, H, N, Rf):
     """Right-invariant EKF update of every trial in place, z (M, k), H (M, k, n), N (M, k, k):
     S = H P H^T + N, K = P H^T S^-1, X^ <- Exp(K z) X^, P <- P - K S K^T (symmetric by construction:
@@ -722,7 +722,7 @@ def _update_rows(R, v, p, d, bias, P, z, H, N, Rf):
     return w2, logd
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sole, cov_rot, n_world_surface,
                    n_linearize, B, surface_var, tilt_var):
     """Stacked (z, H, N) of the measured contact columns, per column the position rows (3) then, with
@@ -785,7 +785,7 @@ def contact_models(R, v, p, d, n, columns, h, cov_h, use_orientation, n_base_sol
     return z, H, N
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
                    n_world_surface, n_linearize, B, surface_var, tilt_var, Rf=None, R_base_sole=None):
     """contact_models, then update_rows (per column 3 position rows, then 2 orientation rows with use_orientation).
@@ -799,7 +799,7 @@ def contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_ba
                            n_world_surface, n_linearize, B, surface_var, tilt_var, Rf, R_base_sole)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_base_sole, cov_rot,
                     n_world_surface, n_linearize, B, surface_var, tilt_var, Rf, R_base_sole):
     flat = Rf.shape[1] > 0
@@ -812,7 +812,7 @@ def _contact_update(R, v, p, d, bias, P, columns, h, cov_h, use_orientation, n_b
     return _update_rows(R, v, p, d, bias, P, z, H, N, Rf)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def flat_foot_models(R, Rf, P, k, R_base_sole, cov_rot, tilt_var, use_normal, n_world_surface, n_linearize, B,
                      surface_var):
     """(z, H, N) of the flat foot (Hartley's convention z = -H xi; k: the rotation's column; P (M, n, n)):
@@ -863,7 +863,7 @@ def flat_foot_models(R, Rf, P, k, R_base_sole, cov_rot, tilt_var, use_normal, n_
     return z, H, N
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def stacked(z1, H1, N1, z2, H2, N2):
     """Two independent measurements' (z, H, N) as one, rows of the first then the second."""
     M, k1, k2, n = z1.shape[0], z1.shape[1], z2.shape[1], H1.shape[2]
@@ -874,7 +874,7 @@ def stacked(z1, H1, N1, z2, H2, N2):
     return z, H, N
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def reset_rotation(R, Rf, P, k, R_base_sole, cov_rot, tilt_var):
     """The flat foot's rotation (column k) taken from the base at a new support: Rf = R^ bR_f, xi_f = xi_R plus the
     kinematics noise (R^ cov_rot R^T + tilt_var I): its rows and columns copy the base rotation's."""
@@ -889,7 +889,7 @@ def reset_rotation(R, Rf, P, k, R_base_sole, cov_rot, tilt_var):
             P[m, s + i, s + i] += tilt_var
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def jump(R, d, P, h_base, cov_h_base):
     """The support switch d+ = d + R^ h_d on column 0; the right-invariant error is unchanged, the encoder
     noise of h_d adds R^ cov_h R^T to the d block."""
@@ -899,14 +899,14 @@ def jump(R, d, P, h_base, cov_h_base):
         P[m, 9:12, 9:12] += _sandwich(Rm, cov_h_base)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def reinit_contact(R, p, d, P, h_base, cov_base):
     """Column 0 re-initialised from the base: d = p + R^ h, xi_d = xi_p (+ R^ cov R^T): the d rows and
     columns copy the position's."""
     reinit_column(R, p, d, P, np.int64(0), h_base, cov_base)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def reinit_column(R, p, d, P, k, h_base, cov_base):
     """Column k re-initialised from the base (reinit_contact's rule for any column)."""
     s = 9 + 3 * k
@@ -918,7 +918,7 @@ def reinit_column(R, p, d, P, k, h_base, cov_base):
         P[m, s:s + 3, s:s + 3] = P[m, 6:9, 6:9] + _sandwich(Rm, cov_base)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def position_nis(R, p, d, P, k, h_base, cov_base):
     """The trials' mean NIS of column k's leg-kinematics position measurement before it is applied: the
     innovation R^ h + p^ - d^_k with S = P_pp + P_dd - P_pd - P_dp + R^ cov R^T (contact_models' rows)."""
@@ -980,7 +980,7 @@ def remove_contact(d, P, k):
     return d_new, P_new
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def so3_log(R):
     """Log(R) (3,) of one rotation, through its quaternion (Shepperd's choice of the largest component:
     accurate near 0 and near pi)."""
@@ -1005,7 +1005,7 @@ def so3_log(R):
     return q[1:] * ratio
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def pose_models(R, p, n, R_meas, p_meas):
     """(z (M, 6), H (M, 6, n)) of a world-frame base pose measurement (R_meas, p_meas) in Hartley's
     convention z = -H xi: z = [Log(R_meas R^T), p_meas - p^], H = [[I, 0, 0, 0], [-p^^, 0, I, 0]]
@@ -1027,7 +1027,7 @@ def pose_models(R, p, n, R_meas, p_meas):
     return z, H
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def pose_update(R, v, p, d, bias, P, R_meas, p_meas, cov, Rf=None):
     """pose_models, then update with the measurement's covariance cov (6, 6) of [rotation (world, left:
     R_meas = Exp(n_R) R), position]; returns update_rows's per-row terms."""

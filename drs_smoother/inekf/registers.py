@@ -47,18 +47,18 @@ LoopOutputs = namedtuple("LoopOutputs", [
 
 # Python hands the groups over as plain tuples (in a loop_args.LoopArgs; numba types a plain tuple of arrays
 # faster than a named one); the compiled code names them again
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def named_state(t):
     return LoopState(t[0], t[1], t[2], t[3], t[4])
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def named_registers(t):
     return LoopRegisters(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
                          t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21], t[22], t[23])
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def named_outputs(t):
     return LoopOutputs(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10], t[11], t[12], t[13],
                        t[14], t[15], t[16], t[17], t[18], t[19], t[20], t[21])

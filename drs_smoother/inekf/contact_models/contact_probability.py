@@ -19,7 +19,7 @@ STANCE_TAU_S = 2.0          # the stance speed variance: a running mean over abo
 DOUBTED = 0.5               # a measured contact whose probability is below this is counted as doubted
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def prior_of_force(force_n, on_n, off_n, prior):
     """P(contact) of a foot before its sole's speed: `prior` (a foot that stays) times a logistic of its normal
     force (N) centred between the contact thresholds, 0.88 at on_n and 0.12 at off_n, at least 0.01; `prior`
@@ -31,7 +31,7 @@ def prior_of_force(force_n, on_n, off_n, prior):
     return max(prior * p, 0.01)
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def probability(speed_sq, var_stance, var_slip, prior):
     """P(the foot stays | its sole's squared speed relative to the surface, m^2/s^2) by Bayes' rule: the sole's
     velocity ~ N(0, var_stance I) when it stays, N(0, (var_stance + var_slip) I) when it slips (3-D), `prior` the
@@ -44,7 +44,7 @@ def probability(speed_sq, var_stance, var_slip, prior):
     return prior / (prior + (1.0 - prior) * np.exp(log_ratio))
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def sole_speed_sq(R_world_base, v_world, p_world, w_base, h_base, h_rate_base, v_ref_of_point):
     """The squared speed (m^2/s^2) of a sole relative to a reference velocity field: v + R (w x h + h_rate) -
     v_ref(p + R h) (world), w the bias-corrected angular velocity (base frame), h, h_rate the sole's position
@@ -63,7 +63,7 @@ def sole_speed_sq(R_world_base, v_world, p_world, w_base, h_base, h_rate_base, v
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def stance_weight(dt_s, weight_sum):
     """The running stance variance's weight of a sample of probability 1 (the weights so far weight_sum, this
     one's included): the mean over the first samples, an exponential forgetting over STANCE_TAU_S after."""

@@ -60,7 +60,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_camera_pose(t, c.R_world_base[r], c.p_world_base[r], c.cov[r])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     R_meas, p_meas, cov = streams[CODE][0][r], streams[CODE][1][r], streams[CODE][2][r]
     w2, logd = kernel.pose_update(x.R, x.v, x.p, d, x.bias, P, R_meas, p_meas, cov, x.Rf)
@@ -69,6 +69,6 @@ def apply(t, r, d, P, x, reg, streams, out):
     return d, P
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def skip(t, r, reg, streams, out):
     reg.counts[CODE, N_BEFORE] += 1

@@ -95,7 +95,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_contacts(t, log.contacts.in_contact[r])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     reg.counts[CODE, N_FLICKERS] += debounce_update(t, streams[CODE][0][r], reg.stable, reg.raw, reg.since,
                                                     reg.si[I_DEB_STARTED] != 0, reg.cfg[C_DEBOUNCE])

@@ -5,7 +5,7 @@ from ...numba_cache import njit
 from ..registers import F_NIS_SUM, I_NIS_DOF
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def count_innovations(reg, code, w2, logd, rows_per_column, first_rows):
     """Add an update's per-row NIS and log det S terms (kernel.update_rows; the trials' mean) to the
     total and to the innovation kinds of kind `code`: within each column of rows_per_column rows, the
@@ -24,7 +24,7 @@ def count_innovations(reg, code, w2, logd, rows_per_column, first_rows):
         reg.innovations[code, slot, 2] += 1.0
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def skip_nothing(t, r, reg, streams, out):
     """The skip of a kind that counts nothing before the first IMU sample."""
     return

@@ -59,7 +59,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_foot_force(t, log.foot_force.force_n[r])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     row = streams[CODE][0][r]
     for f in range(row.shape[0]):

@@ -52,7 +52,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_foot_velocity(t, log.foot_velocity.v_world[r])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     reg.si[I_N_FV] += 1
     return d, P

@@ -119,7 +119,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_imu(t, log.imu.gyro_base[r], log.imu.accel_base[r])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     si, sf, counts, fcounts = reg.si, reg.sf, reg.counts, reg.fcounts
     if not np.isnan(sf[F_T_IMU_LAST]):
@@ -143,7 +143,7 @@ def apply(t, r, d, P, x, reg, streams, out):
     return d, P
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _record(i, d, P, x, reg, out):
     """The state after IMU sample i into row i of the outputs."""
     M = x.R.shape[0]

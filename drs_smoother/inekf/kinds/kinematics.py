@@ -199,7 +199,7 @@ def joints_at_once(f, front, t, q) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _joints_at_once_kept(kept, n, t, q) -> bool:
     """Row n of the batch's buffers <- the kinematics of the joints reading q at t (chain.sole_measurements_rows;
     kept.arrays: the front's shared arrays, the chain's arrays and var_q, chain.kept_work's, then the buffers p, n,
@@ -263,7 +263,7 @@ def at_once(f, front, t, sample) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _sample_at_once_kept(kept, n, t, p, nb, cp, cr, J, has_n, has_r, has_J) -> bool:
     """Row n of the batch's buffers (kept.arrays: the front's shared arrays, then p, n, cov_pos, cov_rot, J_pos) <- a
     sample at t (nb, cr, J: unused without has_n, has_r, has_J), released (front.release); False, nothing written: a
@@ -466,7 +466,7 @@ def send(f, log, t, r, kin) -> None:
         f.add_feet(t, log.feet.p_base_sole[r], None if q is None else q[r])
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def skip(t, r, reg, streams, out):
     """A sample before the first IMU sample: counted, its step recorded as skipped (-2)."""
     si = reg.si
@@ -477,7 +477,7 @@ def skip(t, r, reg, streams, out):
     si[I_N_KIN] += 1
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def plane_basis_of(n):
     """(3, 2) orthonormal basis of the plane normal to one unit vector n (3,): b1 = n x e (e = e_x, or e_y where n is
     near e_x) normalised, b2 = n x b1 (in scalars: one array made; it runs at every kinematics sample)."""
@@ -493,14 +493,14 @@ def plane_basis_of(n):
     return B
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _add_contact_var(cov, cfg):
     """cov (3, 3) += the contact point's own variance (FilterConfig.contact_std_m^2) on the diagonal, in place."""
     for i in range(3):
         cov[i, i] += cfg[C_CONTACT_VAR]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _with_contact_var(cov, cfg):
     """cov (3, 3) + the contact point's own variance on the diagonal (_add_contact_var)."""
     out = cov.copy()
@@ -508,7 +508,7 @@ def _with_contact_var(cov, cfg):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     R, v, p, bias = x.R, x.v, x.p, x.bias
     si, cfg, counts = reg.si, reg.cfg, reg.counts
@@ -639,7 +639,7 @@ def apply(t, r, d, P, x, reg, streams, out):
     return d, P
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def keep_in_ring(j, d, P, R, v, p, bias, n_rotations, si, columns, ring_f, ring_i):
     """Trial 0's whole state after kinematics row j, with the registers the contact model reads, into slot j % L
     of the ring (registers.FilterOutputs.ring_state reads it back)."""
@@ -663,7 +663,7 @@ def keep_in_ring(j, d, P, R, v, p, bias, n_rotations, si, columns, ring_f, ring_
             fi[p0 + n * a + b] = P[0, a, b]
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _sole_rates(t, r, reg, streams, finite):
     """Each sole's rate in the base frame (reg.h_rate), its position differences smoothed over TOUCH_TAU_S (NaN
     after a sample without kinematics: it starts again, at reg.rate_since), and sf[F_KIN_DT], the interval since
@@ -690,7 +690,7 @@ def _sole_rates(t, r, reg, streams, finite):
     sf[F_T_KIN_PREV] = t
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _still_feet(r, reg, streams, finite):
     """(F,) the feet that may take support from the support foot (support_step's still): with C_TOUCH_SPEED
     > 0, those whose sole moves slower than it relative to the support sole, |h_rate_f - h_rate_s + w x (h_f -
@@ -718,7 +718,7 @@ def _still_feet(r, reg, streams, finite):
     return still
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _reference_velocity(t, f, reg, streams):
     """(3, 4) [v0 | W]: the velocity v0 + W x of the surface's material point at x under foot f, as the
     propagation takes v~d (engine._propagate): with vd_model "state" the surface's first-order twist and a fresh
@@ -743,7 +743,7 @@ def _reference_velocity(t, f, reg, streams):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _doubt(t, r, P, x, reg, streams, out, meas_cols, meas_feet, L):
     """FilterConfig.contact_probability: each measured column's contact probability (contact_probability.py),
     its point's process noise raised by (1 - p) slip_density^2 dt per axis (world; dt since the previous
@@ -792,7 +792,7 @@ def _doubt(t, r, P, x, reg, streams, out, meas_cols, meas_feet, L):
             stance[m, 0] += a * (kin_sum_m[m] / n_feet - stance[m, 0])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume):
     """The consistency check of the measured columns' position updates (a slip or a false contact); returns how
     many are kept (meas_cols, meas_feet compacted in place).
@@ -847,7 +847,7 @@ def _gate(r, d, P, x, reg, streams, out, meas_cols, meas_feet, L, multi, resume)
     return kept
 
 
-@njit(cache=True)
+@njit(cache=True, internal=True)
 def _reset_flat_foot(r, foot, d, P, x, reg, streams):
     """The flat foot's rotation taken from the base and foot's kinematics at a new support point (a switch, a
     re-initialisation, a re-anchoring, a held support's return), in place; nothing without the flat foot."""
@@ -858,7 +858,7 @@ def _reset_flat_foot(r, foot, d, P, x, reg, streams):
                           reg.cfg[C_TILT_VAR])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def _update(t, r, d, P, x, reg, streams, cols, feet):
     """The stacked update of the measured columns cols (their feet): sole positions, and with the
     sole orientation the normal alignment against the surface's (smoothed for the linearisation); with the flat

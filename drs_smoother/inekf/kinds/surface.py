@@ -103,7 +103,7 @@ def send(f, log, t, r, kin) -> None:
     f.add_surface(t, s.p_world_surface[r], s.quat_world_surface_wxyz[r], s.v_world_surface[r], s.w_world_surface[r])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, internal=True, inline="always")
 def apply(t, r, d, P, x, reg, streams, out):
     reg.si[I_N_SURF] += 1
     return d, P
