@@ -221,7 +221,7 @@ def python_callable(dispatcher):
     (compiled_only_dispatcher_class), made at the first call and kept."""
     if _COMPILED_ONLY is None or not isinstance(dispatcher, _COMPILED_ONLY):
         return dispatcher
-    if dispatcher.twin is None:
+    if getattr(dispatcher, "twin", None) is None:
         import types
         from numba import njit as numba_njit
         fn = dispatcher.py_func
@@ -229,7 +229,10 @@ def python_callable(dispatcher):
                                   fn.__closure__)
         twin.__qualname__, twin.__module__ = fn.__qualname__ + TWIN_SUFFIX, fn.__module__
         twin.__kwdefaults__, twin.__doc__ = fn.__kwdefaults__, fn.__doc__
-        kwargs, level = dispatcher.twin_recipe
+        # (a dispatcher numba rebuilt from a pickle has its options, not njit's arguments: its twin is not cached)
+        kwargs, level = getattr(dispatcher, "twin_recipe", None) or (
+            {k: v for k, v in dispatcher.targetoptions.items() if k not in ("nopython", "no_cpython_wrapper")},
+            OPT_LEVEL)
         dispatcher.twin = _at_opt_level(lambda: numba_njit(**kwargs)(twin), level)
     return dispatcher.twin
 

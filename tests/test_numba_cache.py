@@ -219,6 +219,9 @@ def test_an_internal_function_lacks_the_cpython_wrapper_and_python_calls_its_twi
     call = numba_cache.CompiledCall(doubled_sum)
     assert call("key", (x,)) == 12.0 and call("key", (x,)) == 12.0 and call.entry is not None
 
+    del doubled_sum.twin_recipe, doubled_sum.twin       # as a dispatcher numba rebuilt from a pickle has them
+    assert doubled_sum(x) == 12.0 and numba_cache.python_callable(doubled_sum) is not twin
+
     from drs_smoother.inekf import kernel
     assert isinstance(kernel.so3_exp, numba_cache.CompiledOnlyDispatcher)
     assert np.array_equal(kernel.so3_exp(np.zeros(3)), np.eye(3))
