@@ -222,19 +222,26 @@ def python_callable(dispatcher):
     if _COMPILED_ONLY is None or not isinstance(dispatcher, _COMPILED_ONLY):
         return dispatcher
     if getattr(dispatcher, "twin", None) is None:
-        import types
         from numba import njit as numba_njit
         fn = dispatcher.py_func
-        twin = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__ + TWIN_SUFFIX, fn.__defaults__,
-                                  fn.__closure__)
-        twin.__qualname__, twin.__module__ = fn.__qualname__ + TWIN_SUFFIX, fn.__module__
-        twin.__kwdefaults__, twin.__doc__ = fn.__kwdefaults__, fn.__doc__
+        twin = renamed(fn, fn.__name__ + TWIN_SUFFIX, fn.__qualname__ + TWIN_SUFFIX)
         # (a dispatcher numba rebuilt from a pickle has its options, not njit's arguments: its twin is not cached)
         kwargs, level = getattr(dispatcher, "twin_recipe", None) or (
             {k: v for k, v in dispatcher.targetoptions.items() if k not in ("nopython", "no_cpython_wrapper")},
             OPT_LEVEL)
         dispatcher.twin = _at_opt_level(lambda: numba_njit(**kwargs)(twin), level)
     return dispatcher.twin
+
+
+def renamed(fn, name: str, qualname: str, globals_: dict | None = None):
+    """fn's code as another function, named name and qualname (numba names its cache files after the qualified name:
+    the copy is cached apart from fn), with fn's globals or globals_."""
+    import types
+    copy = types.FunctionType(fn.__code__, fn.__globals__ if globals_ is None else globals_, name, fn.__defaults__,
+                              fn.__closure__)
+    copy.__qualname__, copy.__module__ = qualname, fn.__module__
+    copy.__kwdefaults__, copy.__doc__ = fn.__kwdefaults__, fn.__doc__
+    return copy
 
 
 # LLVM's optimisation level for the package's functions (numba's default, NUMBA_OPT, is 3): -O1 builds the core

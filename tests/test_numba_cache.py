@@ -154,12 +154,15 @@ def test_with_numbas_jit_disabled_the_package_imports_and_runs_its_functions_as_
     assert not hasattr(plain, "compile") and plain(1) == 2
 
 
-def _defines_cfunc_wrapper(dispatcher) -> bool:
-    """Whether the LLVM module numba compiled for the dispatcher's first signature defines its C-callable
-    wrapper (numba names it "cfunc." and the function's mangled name)."""
+def _wrappers(dispatcher) -> set[str]:
+    """Which of numba's wrappers the LLVM module it compiled for the dispatcher's first signature defines: "cfunc"
+    (the C-callable one, named "cfunc." and the function's mangled name) and "cpython" (by which Python calls it,
+    the mangled name with a "cpython" namespace)."""
     import re
-    ir = dispatcher.overloads[dispatcher.signatures[0]].library.get_llvm_str()
-    return re.search(r'^define [^@]*@"?cfunc\.', ir, re.M) is not None
+    cres = dispatcher.overloads[dispatcher.signatures[0]]
+    ir, name = cres.library.get_llvm_str(), cres.fndesc.mangled_name
+    names = {"cfunc": "cfunc." + name, "cpython": "_ZN7cpython" + name[len("_ZN"):]}
+    return {kind for kind, n in names.items() if re.search(rf'^define [^@]*@"?{re.escape(n)}"?\(', ir, re.M)}
 
 
 def test_the_packages_functions_are_compiled_without_a_c_callable_wrapper():
@@ -174,20 +177,10 @@ def test_the_packages_functions_are_compiled_without_a_c_callable_wrapper():
     kept = numba_cache.njit(cache=False, no_cfunc_wrapper=False)(lambda x: x * 5.0)
     theirs = numba.njit(lambda x: x * 7.0)
     assert (ours(1.0), kept(1.0), theirs(1.0)) == (3.0, 5.0, 7.0)
-    assert not _defines_cfunc_wrapper(ours)
-    assert _defines_cfunc_wrapper(kept) and _defines_cfunc_wrapper(theirs)
+    assert "cfunc" not in _wrappers(ours)
+    assert "cfunc" in _wrappers(kept) and "cfunc" in _wrappers(theirs)
     from drs_smoother.inekf import kernel
     assert kernel.so3_exp.targetoptions["no_cfunc_wrapper"] is True
-
-
-def _defines_cpython_wrapper(dispatcher) -> bool:
-    """Whether the LLVM module numba compiled for the dispatcher's first signature defines the wrapper by which
-    Python calls it (numba mangles its name with a "cpython" namespace)."""
-    import re
-    cres = dispatcher.overloads[dispatcher.signatures[0]]
-    ir = cres.library.get_llvm_str()
-    name = "_ZN7cpython" + cres.fndesc.mangled_name[len("_ZN"):]
-    return re.search(rf'^define [^@]*@"?{re.escape(name)}"?\(', ir, re.M) is not None
 
 
 def test_an_internal_function_lacks_the_cpython_wrapper_and_python_calls_its_twin():
@@ -209,13 +202,13 @@ def test_an_internal_function_lacks_the_cpython_wrapper_and_python_calls_its_twi
 
     x = np.arange(4.0)
     assert caller(x) == 13.0
-    assert not _defines_cpython_wrapper(doubled_sum) and _defines_cpython_wrapper(caller)
+    assert "cpython" not in _wrappers(doubled_sum) and "cpython" in _wrappers(caller)
     assert numba_cache.python_callable(caller) is caller
     twin = numba_cache.python_callable(doubled_sum)
     assert twin is not doubled_sum and not twin.signatures       # not compiled before Python calls it
     assert doubled_sum(x) == 12.0 and doubled_sum(x + 1.0) == 20.0 == doubled_sum.py_func(x + 1.0)
     assert numba_cache.python_callable(doubled_sum) is twin and len(twin.signatures) == 1
-    assert _defines_cpython_wrapper(twin) and twin.py_func.__name__ == "doubled_sum" + numba_cache.TWIN_SUFFIX
+    assert "cpython" in _wrappers(twin) and twin.py_func.__name__ == "doubled_sum" + numba_cache.TWIN_SUFFIX
     call = numba_cache.CompiledCall(doubled_sum)
     assert call("key", (x,)) == 12.0 and call("key", (x,)) == 12.0 and call.entry is not None
 

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import inspect
-import types
 import warnings
 
 import numpy as np
@@ -24,7 +23,7 @@ from numba import literal_unroll
 
 from . import kernel
 from .borrowed import borrowed_field
-from ..numba_cache import njit
+from ..numba_cache import njit, renamed
 from .config import density_of
 from .histories import foot_velocity_at, median_rate_hz, surface_motion_at, surface_values
 from .kinds import REGISTRY, camera_pose, contacts, foot_force, foot_velocity, imu, kinematics, surface
@@ -276,9 +275,7 @@ def loop_for(registry):
         for m in registry.modules:
             h.update(inspect.getsource(m).encode())
         name = f"apply_events_{h.hexdigest()[:12]}"
-        fn = types.FunctionType(_apply_events.__code__,
-                                {**_apply_events.__globals__, "DISPATCH": dispatch_table(registry)}, name)
-        fn.__qualname__ = name
+        fn = renamed(_apply_events, name, name, {**_apply_events.__globals__, "DISPATCH": dispatch_table(registry)})
         _LOOPS[key] = njit(cache=True)(fn)
     return _LOOPS[key]
 
